@@ -1,0 +1,18 @@
+"""flexitraj: elastic multibody models, reference trajectories and closed-loop
+validation for humanoid and legged robots whose joints may be elastic.
+
+Data flows one way: description -> model -> optimal control problem ->
+reference -> simulation -> analysis.
+"""
+from .description import (Control, DH, Foot, Joint, Limits, Motor, Point, Problem, Robot,
+                          Task, load_problem, load_robot)
+from .dynamics import ElasticModel, ModelStructure, build_model
+from .errors import FlexitrajError, ProblemError, SolverError
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Control", "DH", "ElasticModel", "FlexitrajError", "Foot", "Joint", "Limits",
+    "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
+    "Task", "build_model", "load_problem", "load_robot", "__version__",
+]

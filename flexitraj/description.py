@@ -1,0 +1,802 @@
+"""Robot and problem description files (TOML) -> validated, immutable dataclasses.
+
+The format is specified in DESIGN §2. Every error names the file, the table and
+the field, and says what was expected (:class:`flexitraj.ProblemError`).
+Nothing is computed from an invalid description.
+"""
+from __future__ import annotations
+
+import copy
+import difflib
+import hashlib
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .errors import ProblemError
+
+JOINT_TYPES = ("AE", "LE", "AR", "LR")
+DEFAULT_MOTOR = {"I": 0.0229, "B": 0.0328, "S": 0.0022}
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def _frozen_array(values, shape=None) -> np.ndarray:
+    a = np.array(values, dtype=float)
+    if shape is not None:
+        a = a.reshape(shape)
+    a.setflags(write=False)
+    return a
+
+
+# --------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Motor:
+    """DC-motor model of DESIGN §1: ``u = I ddtheta + B dtheta + S * load``.
+
+    Attributes
+    ----------
+    I : float
+        Rotor inertia term [V s^2/rad].
+    B : float
+        Viscous term [V s/rad].
+    S : float
+        Torque-to-voltage factor [V/(N m)]; the reflected inertia is ``I/S``.
+    """
+
+    I: float
+    B: float
+    S: float
+
+
+@dataclass(frozen=True)
+class DH:
+    """Denavit–Hartenberg parameters of one joint (rad, m, m, rad)."""
+
+    alpha: float = 0.0
+    l: float = 0.0
+    d: float = 0.0
+    theta0: float = 0.0
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Optional bounds; each is ``None`` or a ``(lo, hi)`` tuple."""
+
+    q: tuple[float, float] | None = None
+    dq: tuple[float, float] | None = None
+    u: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Joint:
+    """One joint and the link it moves.
+
+    Attributes
+    ----------
+    name, parent : str
+        ``parent`` is a joint name or ``"ground"``.
+    type : {"AE", "LE", "AR", "LR"}
+    dh : DH
+    origin : ndarray, shape (4, 4)
+        Fixed transform from the parent frame to the joint's base frame.
+    stiffness, damping : float
+        ``C`` [N m/rad] and ``Bxi`` [N m s/rad] of the elastic element.
+    q_locked : float
+        LR: the constant angle; LE: the rest angle of the spring [rad].
+    motor : Motor
+    limits : Limits
+    mass : float
+        [kg] of the link this joint moves.
+    com : ndarray, shape (3,)
+        [m] in this joint's frame (after the full DH transform).
+    inertia : ndarray, shape (3, 3)
+        [kg m^2] about the CoM, in this joint's frame.
+    """
+
+    name: str
+    parent: str
+    type: str
+    dh: DH
+    origin: np.ndarray
+    stiffness: float
+    damping: float
+    q_locked: float
+    motor: Motor
+    limits: Limits
+    mass: float
+    com: np.ndarray
+    inertia: np.ndarray
+
+    @property
+    def elastic(self) -> bool:
+        return self.type in ("AE", "LE")
+
+    @property
+    def actuated(self) -> bool:
+        return self.type in ("AE", "AR")
+
+
+@dataclass(frozen=True)
+class Point:
+    """A named point fixed to a joint's frame (``xyz`` in that frame, m)."""
+
+    name: str
+    joint: str
+    xyz: np.ndarray
+
+
+@dataclass(frozen=True)
+class Foot:
+    """Support rectangle of the stance foot on the ground (m)."""
+
+    center: np.ndarray
+    size: np.ndarray
+
+    def bounds(self, margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Return ``(lo, hi)`` corners, each (2,), shrunk by ``margin``."""
+        half = self.size / 2.0 - margin
+        return self.center - half, self.center + half
+
+    def contains(self, p, margin: float = 0.0, tol: float = 0.0) -> np.ndarray:
+        """Whether points ``p`` (..., 2) lie inside the rectangle."""
+        lo, hi = self.bounds(margin)
+        p = np.asarray(p, dtype=float)
+        return np.all((p >= lo - tol) & (p <= hi + tol), axis=-1)
+
+
+@dataclass(frozen=True, eq=False)
+class Robot:
+    """A validated robot: joints in file order, points, foot, gravity."""
+
+    name: str
+    gravity: np.ndarray
+    joints: tuple[Joint, ...]
+    points: tuple[Point, ...]
+    foot: Foot
+    description: str = ""
+    file: str = ""
+
+    def joint(self, name: str) -> Joint:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise KeyError(name)
+
+    def point(self, name: str) -> Point:
+        for p in self.points:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Non-LR joints (the model's ``q`` order)."""
+        return tuple(j.name for j in self.joints if j.type != "LR")
+
+    @property
+    def motor_names(self) -> tuple[str, ...]:
+        """AE and AR joints (the model's ``u`` order)."""
+        return tuple(j.name for j in self.joints if j.actuated)
+
+    @property
+    def total_mass(self) -> float:
+        return float(sum(j.mass for j in self.joints))
+
+    def with_joints(self, joints: Sequence[Joint]) -> "Robot":
+        """A copy with other joints (e.g. every elastic element made rigid)."""
+        return replace(self, joints=tuple(joints))
+
+    def rigid(self) -> "Robot":
+        """The rigid robot of the same configuration (DESIGN §1, References).
+
+        Every elastic element is taken as rigid: AE becomes AR, LE becomes LR at
+        its rest angle.
+        """
+        out = []
+        for j in self.joints:
+            if j.type == "AE":
+                j = replace(j, type="AR")
+            elif j.type == "LE":
+                j = replace(j, type="LR")
+            out.append(j)
+        return self.with_joints(out)
+
+    def scaled_elasticity(self, factor: float) -> "Robot":
+        """A copy whose elastic elements have ``C`` and ``Bxi`` times ``factor``."""
+        return self.with_joints([
+            replace(j, stiffness=j.stiffness * factor, damping=j.damping * factor)
+            if j.elastic else j for j in self.joints])
+
+
+@dataclass(frozen=True)
+class Control:
+    """Sampled joint-level controller of DESIGN §1 (seed eqs. 18–19).
+
+    ``kp`` [V/rad] and ``kv`` [V s/rad] are arrays over ``motor_names``.
+    """
+
+    dt: float
+    kp: np.ndarray
+    kv: np.ndarray
+
+
+@dataclass(frozen=True)
+class Task:
+    """The half-step task (see ``flexitraj.ocp``)."""
+
+    kind: str = "halfstep"
+    duration: float = 0.75
+    swing_point: str = "l_sole"
+    start: np.ndarray = field(default_factory=lambda: _frozen_array([-0.25, 0.2, 0.0]))
+    end: np.ndarray = field(default_factory=lambda: _frozen_array([0.25, 0.2, 0.0]))
+    clearance: float = 0.04
+    lane_y_min: float | None = 0.15
+    swing_tilt_max: float | None = 0.05
+    zmp_target: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0]))
+    zmp_margin: float = 0.0
+    torque_limit: float = 300.0
+    weights: Mapping[str, float] = field(default_factory=lambda: dict(
+        zmp=1.0e3, torque=1.0e-4, velocity=1.0e-3, acceleration=1.0e-4))
+    q_start: np.ndarray | None = None
+    q_end: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Transcription:
+    """Collocation scheme and grid."""
+
+    scheme: str = "hermite-simpson"
+    intervals: int = 25
+
+
+@dataclass(frozen=True)
+class ReferenceOptions:
+    """How the elastic reference is built (``elasticity_estimate`` scales C, Bxi)."""
+
+    elasticity_estimate: float = 1.0
+
+
+@dataclass(frozen=True)
+class SimulationOptions:
+    """Closed-loop simulation options."""
+
+    initial_state: str = "equilibrium"
+    dtheta0: np.ndarray | None = None
+    ddtheta0: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Problem:
+    """A validated problem: a robot plus control, task and solver options.
+
+    Attributes
+    ----------
+    name : str
+        The problem file's stem (used for result folders).
+    file : str
+        Path of the problem file ("" when built in memory).
+    text : str
+        The problem file's text (and the robot file's, if separate), for records.
+    sha256 : str
+        Hash of ``text`` and of the applied overrides.
+    """
+
+    name: str
+    file: str
+    robot: Robot
+    control: Control
+    task: Task | None
+    transcription: Transcription
+    reference: ReferenceOptions
+    simulation: SimulationOptions
+    description: str = ""
+    text: str = ""
+    sha256: str = ""
+    overrides: tuple[tuple[str, Any], ...] = ()
+
+
+# --------------------------------------------------------------------------- reader
+class _Table:
+    """A TOML table with checked access: every error names file, table, field."""
+
+    def __init__(self, data: Any, file: str, name: str):
+        if not isinstance(data, dict):
+            raise ProblemError(f"expected a table, got {type(data).__name__}",
+                               file=file, table=name)
+        self.data = data
+        self.file = file
+        self.name = name
+        self.used: set[str] = set()
+
+    def err(self, field: str | None, message: str) -> ProblemError:
+        return ProblemError(message, file=self.file, table=self.name, field=field)
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        self.used.add(key)
+        return self.data.get(key, default)
+
+    def sub(self, key: str, *, required: bool = False) -> "_Table | None":
+        self.used.add(key)
+        if key not in self.data:
+            if required:
+                raise self.err(key, "missing table")
+            return None
+        name = f"{self.name}.{key}" if self.name else key
+        return _Table(self.data[key], self.file, name)
+
+    def str(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, "missing field (expected a string)")
+            return default
+        v = self.data[key]
+        if not isinstance(v, str):
+            raise self.err(key, f"expected a string, got {v!r}")
+        if choices is not None and v not in choices:
+            hint = difflib.get_close_matches(v, choices, n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise self.err(key, f"expected one of {', '.join(choices)}, got {v!r}{extra}")
+        return v
+
+    def num(self, key: str, default: Any = ..., *, lo: float | None = None,
+            hi: float | None = None, lo_open: bool = False, integer: bool = False) -> float:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, "missing field (expected a number)")
+            return default
+        v = self.data[key]
+        return _check_number(v, self.err, key, lo=lo, hi=hi, lo_open=lo_open, integer=integer)
+
+    def vec(self, key: str, n: int | None, default: Any = ..., *,
+            lo: float | None = None) -> np.ndarray | None:
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise self.err(key, f"missing field (expected a list of {n} numbers)")
+            return None if default is None else _frozen_array(default)
+        v = self.data[key]
+        if not isinstance(v, list):
+            raise self.err(key, f"expected a list of {n if n else ''} numbers, got {v!r}".replace("of  ", "of "))
+        if n is not None and len(v) != n:
+            raise self.err(key, f"expected a list of {n} numbers, got {len(v)}")
+        vals = [_check_number(x, self.err, f"{key}[{i}]", lo=lo) for i, x in enumerate(v)]
+        return _frozen_array(vals)
+
+    def finish(self) -> None:
+        unknown = [k for k in self.data if k not in self.used]
+        if unknown:
+            k = unknown[0]
+            hint = difflib.get_close_matches(k, sorted(self.used), n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            allowed = ", ".join(sorted(self.used))
+            raise self.err(k, f"unknown key{extra}; allowed: {allowed}")
+
+
+def _check_number(v, err, key, *, lo=None, hi=None, lo_open=False, integer=False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise err(key, f"expected a number, got {v!r}")
+    if integer and not isinstance(v, int):
+        raise err(key, f"expected an integer, got {v!r}")
+    if not math.isfinite(v):
+        raise err(key, f"expected a finite number, got {v!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        rel = ">" if lo_open else ">="
+        raise err(key, f"expected a number {rel} {lo:g}, got {v!r}")
+    if hi is not None and v > hi:
+        raise err(key, f"expected a number <= {hi:g}, got {v!r}")
+    return int(v) if integer else float(v)
+
+
+def _rot_rpy(r: float, p: float, y: float) -> np.ndarray:
+    """R = Rz(y) Ry(p) Rx(r): roll-pitch-yaw about fixed axes X, then Y, then Z."""
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _read_toml(path: Path) -> tuple[dict, str]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemError("file not found", file=str(path)) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"cannot read file ({exc})", file=str(path)) from None
+    try:
+        return tomllib.loads(text), text
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"invalid TOML ({exc})", file=str(path)) from None
+
+
+def _limits(t: _Table | None) -> Limits:
+    if t is None:
+        return Limits()
+    out = {}
+    for key in ("q", "dq", "u"):
+        v = t.vec(key, 2, default=None)
+        if v is not None:
+            if not v[0] < v[1]:
+                raise t.err(key, f"expected [lo, hi] with lo < hi, got {list(v)}")
+            out[key] = (float(v[0]), float(v[1]))
+    t.finish()
+    return Limits(**out)
+
+
+def _motor(t: _Table | None, default: Motor) -> Motor:
+    if t is None:
+        return default
+    m = Motor(I=t.num("I", default.I, lo=0.0, lo_open=True),
+              B=t.num("B", default.B, lo=0.0),
+              S=t.num("S", default.S, lo=0.0, lo_open=True))
+    t.finish()
+    return m
+
+
+def _inertia(t: _Table, mass: float) -> np.ndarray:
+    v = t.vec("inertia", 6, default=[0.0] * 6)
+    ixx, iyy, izz, ixy, ixz, iyz = v
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    eig = np.linalg.eigvalsh(inertia)
+    scale = max(1e-12, float(np.max(np.abs(eig))))
+    if mass == 0.0:
+        if np.any(np.abs(v) > 0):
+            raise t.err("inertia", "a massless link must have zero inertia")
+        return _frozen_array(inertia)
+    if eig[0] <= 1e-12 * scale:
+        raise t.err("inertia", f"expected a positive definite inertia, eigenvalues {eig.round(12).tolist()}")
+    a, b, c = eig
+    if a + b < c * (1 - 1e-9):
+        raise t.err("inertia", "principal moments violate the triangle inequality "
+                    f"({a:.6g} + {b:.6g} < {c:.6g}): not a physical body")
+    return _frozen_array(inertia)
+
+
+def _joint(t: _Table, default_motor: Motor, joint_override: Mapping[str, Any] | None) -> Joint:
+    name = t.str("name")
+    parent = t.str("parent")
+    jtype = t.str("type", choices=JOINT_TYPES)
+    dh_t = t.sub("dh")
+    if dh_t is None:
+        dh = DH()
+    else:
+        dh = DH(alpha=dh_t.num("alpha", 0.0), l=dh_t.num("l", 0.0),
+                d=dh_t.num("d", 0.0), theta0=dh_t.num("theta0", 0.0))
+        dh_t.finish()
+    o_t = t.sub("origin")
+    origin = np.eye(4)
+    if o_t is not None:
+        xyz = o_t.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+        rpy = o_t.vec("rpy", 3, default=[0.0, 0.0, 0.0])
+        o_t.finish()
+        origin[:3, :3] = _rot_rpy(*rpy)
+        origin[:3, 3] = xyz
+    stiffness = t.num("stiffness", None, lo=0.0)
+    damping = t.num("damping", 0.0, lo=0.0)
+    q_locked = t.num("q_locked", 0.0)
+    motor = _motor(t.sub("motor"), default_motor)
+    limits = _limits(t.sub("limits"))
+    mass = t.num("mass", 0.0, lo=0.0)
+    com = t.vec("com", 3, default=[0.0, 0.0, 0.0])
+    inertia = _inertia(t, mass)
+    t.finish()
+    if jtype in ("AE", "LE"):
+        if stiffness is None:
+            raise t.err("stiffness", f"an {jtype} joint needs a stiffness (N m/rad)")
+        if stiffness <= 0.0:
+            raise t.err("stiffness", f"an {jtype} joint needs a positive stiffness, got {stiffness!r}")
+    if limits.q is not None and jtype == "LR" and not (limits.q[0] <= q_locked <= limits.q[1]):
+        raise t.err("q_locked", f"locked angle {q_locked} outside limits.q {list(limits.q)}")
+    return Joint(name=name, parent=parent, type=jtype, dh=dh, origin=_frozen_array(origin),
+                 stiffness=float(stiffness or 0.0), damping=damping, q_locked=q_locked,
+                 motor=motor, limits=limits, mass=mass, com=com, inertia=inertia)
+
+
+def _apply_joint_overrides(joints_raw: list, overrides: _Table, robot_file: str) -> list:
+    """Merge ``[joints.NAME]`` tables of a problem file into the robot's joint dicts."""
+    allowed = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
+    by_name = {}
+    for j in joints_raw:
+        if isinstance(j, dict) and isinstance(j.get("name"), str):
+            by_name[j["name"]] = j
+    for name in list(overrides.data):
+        overrides.used.add(name)
+        if name not in by_name:
+            hint = difflib.get_close_matches(name, list(by_name), n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise overrides.err(name, f"override of an unknown joint{extra} of robot {robot_file}")
+        sub = overrides.sub(name)
+        for key in sub.data:
+            if key not in allowed:
+                hint = difflib.get_close_matches(key, allowed, n=1)
+                extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+                raise sub.err(key, f"cannot override this field{extra}; allowed: {', '.join(allowed)}")
+            val = sub.data[key]
+            if isinstance(val, dict) and isinstance(by_name[name].get(key), dict):
+                merged = dict(by_name[name][key])
+                merged.update(val)
+                val = merged
+            by_name[name][key] = val
+    return joints_raw
+
+
+def _robot(data: dict, file: str, table: str = "robot",
+           overrides: _Table | None = None, robot_file_for_msgs: str | None = None) -> Robot:
+    t = _Table(data, file, table)
+    name = t.str("name")
+    description = t.str("description", "")
+    gravity = t.vec("gravity", 3, default=DEFAULT_GRAVITY)
+    mt = t.sub("motor")
+    default_motor = _motor(mt, Motor(**DEFAULT_MOTOR))
+    joints_raw = t.raw("joints")
+    if not isinstance(joints_raw, list) or not joints_raw:
+        raise t.err("joints", "expected a non-empty array of tables [[robot.joints]]")
+    if overrides is not None:
+        joints_raw = _apply_joint_overrides(joints_raw, overrides, robot_file_for_msgs or file)
+    joints = []
+    seen: dict[str, int] = {}
+    for i, jd in enumerate(joints_raw):
+        jt = _Table(jd, file, f"{table}.joints[{i}]")
+        j = _joint(jt, default_motor, None)
+        if j.name == "ground":
+            raise jt.err("name", "'ground' is reserved for the immobile platform")
+        if j.name in seen:
+            raise jt.err("name", f"duplicate joint name {j.name!r} (also joints[{seen[j.name]}])")
+        seen[j.name] = i
+        joints.append(j)
+    names = set(seen)
+    for i, j in enumerate(joints):
+        if j.parent != "ground" and j.parent not in names:
+            hint = difflib.get_close_matches(j.parent, sorted(names | {"ground"}), n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise ProblemError(f"unknown parent {j.parent!r}{extra}", file=file,
+                               table=f"{table}.joints[{i}]", field="parent")
+    parent_of = {j.name: j.parent for j in joints}
+    for i, j in enumerate(joints):
+        chain, cur = [j.name], j.parent
+        while cur != "ground":
+            if cur in chain:
+                raise ProblemError(f"the joint tree has a cycle: {' -> '.join(chain + [cur])}",
+                                   file=file, table=f"{table}.joints[{i}]", field="parent")
+            chain.append(cur)
+            cur = parent_of[cur]
+    points = []
+    pts = t.raw("points", [])
+    if not isinstance(pts, list):
+        raise t.err("points", "expected an array of tables [[robot.points]]")
+    pseen: set[str] = set()
+    for i, pd in enumerate(pts):
+        pt = _Table(pd, file, f"{table}.points[{i}]")
+        pname = pt.str("name")
+        pj = pt.str("joint")
+        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+        pt.finish()
+        if pj != "ground" and pj not in names:
+            hint = difflib.get_close_matches(pj, sorted(names), n=1)
+            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            raise pt.err("joint", f"point on an unknown joint {pj!r}{extra}")
+        if pname in pseen:
+            raise pt.err("name", f"duplicate point name {pname!r}")
+        pseen.add(pname)
+        points.append(Point(name=pname, joint=pj, xyz=xyz))
+    ft_ = t.sub("foot")
+    if ft_ is None:
+        foot = Foot(center=_frozen_array([0.0, 0.0]), size=_frozen_array([0.30, 0.15]))
+    else:
+        center = ft_.vec("center", 2, default=[0.0, 0.0])
+        size = ft_.vec("size", 2, default=[0.30, 0.15])
+        for k in range(2):
+            if size[k] <= 0.0:
+                raise ft_.err("size", f"expected a positive foot size, got {list(size)}")
+        ft_.finish()
+        foot = Foot(center=center, size=size)
+    t.finish()
+    if sum(j.mass for j in joints) <= 0.0:
+        raise t.err("joints", "the robot has no mass")
+    return Robot(name=name, gravity=gravity, joints=tuple(joints), points=tuple(points),
+                 foot=foot, description=description, file=file)
+
+
+def load_robot(path: str | Path) -> Robot:
+    """Load and validate a robot file (a TOML file with a ``[robot]`` table)."""
+    path = Path(path)
+    data, _ = _read_toml(path)
+    t = _Table(data, str(path), "")
+    rt = t.raw("robot")
+    if rt is None:
+        raise ProblemError("missing table [robot]", file=str(path), table="robot")
+    t.finish()
+    return _robot(rt, str(path))
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
+    if "=" not in item:
+        raise ProblemError(f"--set expects key=value, got {item!r}", table="--set")
+    key, value = item.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ProblemError(f"--set expects a dotted key, got {key!r}", table="--set")
+    try:
+        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+    except tomllib.TOMLDecodeError:
+        # bare words are strings: --set transcription.scheme=trapezoidal
+        parsed = value.strip()
+    return key, parsed
+
+
+def _set_dotted(data: dict, key: str, value: Any) -> None:
+    parts = key.split(".")
+    cur = data
+    for p in parts[:-1]:
+        nxt = cur.get(p)
+        if nxt is None:
+            nxt = cur[p] = {}
+        if not isinstance(nxt, dict):
+            raise ProblemError(f"--set {key}: {p!r} is not a table", table="--set", field=key)
+        cur = nxt
+    cur[parts[-1]] = value
+
+
+def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Problem:
+    """Load and validate a problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML problem file: it holds a ``[robot]`` table or names a robot file
+        with ``robot = "robots/NAME.toml"`` (relative to the problem file).
+    overrides : sequence of "key=value" strings, or mapping, optional
+        Field overrides applied before validation, e.g.
+        ``["reference.elasticity_estimate=0.8", "joints.r_knee.stiffness=1e4"]``.
+        Values are TOML literals (never evaluated as code).
+
+    Returns
+    -------
+    Problem
+        Frozen, validated.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file, table and field of the first problem found.
+    """
+    path = Path(path)
+    data, text = _read_toml(path)
+    if isinstance(overrides, Mapping):
+        items = list(overrides.items())
+    else:
+        items = [_parse_override(s) for s in overrides]
+    data = copy.deepcopy(data)
+    for k, v in items:
+        _set_dotted(data, k, v)
+    file = str(path)
+    t = _Table(data, file, "")
+    robot_ref = t.raw("robot")
+    joint_ovr = t.sub("joints")
+    robot_text = ""
+    if isinstance(robot_ref, str):
+        rpath = (path.parent / robot_ref)
+        rdata, robot_text = _read_toml(rpath)
+        rt = _Table(rdata, str(rpath), "")
+        inner = rt.raw("robot")
+        if inner is None:
+            raise ProblemError("missing table [robot]", file=str(rpath), table="robot")
+        rt.finish()
+        # robot-level overrides from --set robot.xxx are not supported when the robot is a file
+        robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
+                       robot_file_for_msgs=str(rpath))
+        if joint_ovr is not None:
+            joint_ovr.finish()
+    elif isinstance(robot_ref, dict):
+        robot = _robot(robot_ref, file, overrides=joint_ovr)
+        if joint_ovr is not None:
+            joint_ovr.finish()
+    elif robot_ref is None:
+        raise t.err("robot", "missing: a [robot] table or robot = \"robots/NAME.toml\"")
+    else:
+        raise t.err("robot", f"expected a table or a file name, got {robot_ref!r}")
+    description = t.str("description", "")
+    n_motors = len(robot.motor_names)
+
+    ct = t.sub("control")
+    ct = ct if ct is not None else _Table({}, file, "control")
+    dt = ct.num("dt", 0.001, lo=0.0, lo_open=True)
+    gains = {}
+    for key, default in (("kp", 300.0), ("kv", 35.0)):
+        v = ct.raw(key, default)
+        if isinstance(v, list):
+            arr = ct.vec(key, n_motors, lo=0.0)
+        else:
+            arr = _frozen_array(np.full(n_motors, _check_number(v, ct.err, key, lo=0.0)))
+        gains[key] = arr
+    ct.finish()
+    control = Control(dt=dt, kp=gains["kp"], kv=gains["kv"])
+
+    task = None
+    tt = t.sub("task")
+    if tt is not None:
+        task = _task(tt, robot)
+        if dt >= task.duration:
+            raise ProblemError(f"control period dt = {dt} must be shorter than the task duration "
+                               f"{task.duration}", file=file, table="control", field="dt")
+
+    tr = t.sub("transcription")
+    tr = tr if tr is not None else _Table({}, file, "transcription")
+    transcription = Transcription(
+        scheme=tr.str("scheme", "hermite-simpson", choices=("hermite-simpson", "trapezoidal")),
+        intervals=int(tr.num("intervals", 25, lo=2, integer=True)))
+    tr.finish()
+
+    rf = t.sub("reference")
+    rf = rf if rf is not None else _Table({}, file, "reference")
+    reference = ReferenceOptions(
+        elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True))
+    rf.finish()
+
+    st = t.sub("simulation")
+    st = st if st is not None else _Table({}, file, "simulation")
+    simulation = SimulationOptions(
+        initial_state=st.str("initial_state", "equilibrium", choices=("equilibrium", "reference")),
+        dtheta0=st.vec("dtheta0", n_motors, default=None),
+        ddtheta0=st.vec("ddtheta0", n_motors, default=None))
+    st.finish()
+    t.finish()
+
+    h = hashlib.sha256(text.encode())
+    h.update(robot_text.encode())
+    h.update(repr(items).encode())
+    return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
+                   transcription=transcription, reference=reference, simulation=simulation,
+                   description=description, text=text + ("\n" + robot_text if robot_text else ""),
+                   sha256=h.hexdigest(), overrides=tuple(items))
+
+
+def _task(tt: _Table, robot: Robot) -> Task:
+    d = Task()
+    kind = tt.str("kind", "halfstep", choices=("halfstep",))
+    duration = tt.num("duration", d.duration, lo=0.0, lo_open=True)
+    swing_point = tt.str("swing_point", d.swing_point)
+    if swing_point not in {p.name for p in robot.points}:
+        names = [p.name for p in robot.points]
+        hint = difflib.get_close_matches(swing_point, names, n=1)
+        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+        raise tt.err("swing_point", f"unknown point {swing_point!r}{extra}")
+    start = tt.vec("start", 3, default=d.start)
+    end = tt.vec("end", 3, default=d.end)
+    clearance = tt.num("clearance", d.clearance, lo=0.0)
+    lane = tt.raw("lane_y_min", d.lane_y_min)
+    if lane is not None:
+        lane = _check_number(lane, tt.err, "lane_y_min")
+    tilt = tt.raw("swing_tilt_max", d.swing_tilt_max)
+    if tilt is not None:
+        tilt = _check_number(tilt, tt.err, "swing_tilt_max", lo=0.0)
+    zmp_target = tt.vec("zmp_target", 2, default=d.zmp_target)
+    zmp_margin = tt.num("zmp_margin", d.zmp_margin, lo=0.0)
+    lo, hi = robot.foot.bounds(zmp_margin)
+    if np.any(hi - lo <= 0.0):
+        raise tt.err("zmp_margin", f"margin {zmp_margin} leaves no support area in the "
+                     f"{robot.foot.size.tolist()} m foot")
+    torque_limit = tt.num("torque_limit", d.torque_limit, lo=0.0, lo_open=True)
+    wt = tt.sub("weights")
+    weights = dict(d.weights)
+    if wt is not None:
+        for k in list(weights):
+            weights[k] = wt.num(k, weights[k], lo=0.0)
+        wt.finish()
+    n = len(robot.joint_names)
+    q_start = tt.vec("q_start", n, default=None)
+    q_end = tt.vec("q_end", n, default=None)
+    tt.finish()
+    return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
+                clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
+                zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
+                weights=weights, q_start=q_start, q_end=q_end)

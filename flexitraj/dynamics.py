@@ -1,0 +1,638 @@
+"""Tree dynamics (RNEA, CRBA, ABA) and the elastic joint model of DESIGN §1 -> ElasticModel.
+
+The link side is a fixed-base tree whose root is the ground (the stance-foot
+platform). Joint typing (seed eqs. 14–17)::
+
+    P = H(q) ddq + h(q, dq) + J^T F                      (load torque)
+    LE: 0   = P_i + C_i xi_i + Bxi_i dxi_i,  xi_i = q_i - q_rest_i
+    AE: 0   = P_i + C_i xi_i + Bxi_i dxi_i,  xi_i = q_i - theta_i
+        u_i = I_i ddtheta_i + B_i dtheta_i - S_i (C_i xi_i + Bxi_i dxi_i)
+    AR: u_i = I_i ddq_i + B_i dq_i + S_i P_i
+
+so the forward dynamics is the ABA of the tree with joint torques
+``-(C xi + Bxi dxi)`` (LE, AE) and ``(u - B dq)/S`` (AR), and an armature
+``I/S`` on AR joints.
+
+``F`` (6,) is the wrench (force, moment; ground frame, moment about the point)
+that the robot exerts on the environment at the model's ``force_point``.
+"""
+from __future__ import annotations
+
+import time
+import types
+from dataclasses import dataclass
+from typing import Mapping
+
+import casadi as ca
+import numpy as np
+
+from . import spatial
+from .description import Robot
+from .kinematics import Tree, body_frames, joint_angles, link_transform, point_jacobian, rot_z
+
+
+# ------------------------------------------------------------------ symbolic tree pieces
+def _parent_link(robot: Robot, tree: Tree, k: int):
+    p = tree.parent[k]
+    if p < 0:
+        return np.eye(4)
+    jp = robot.joints[p]
+    return link_transform(jp.dh.alpha, jp.dh.l, jp.dh.d)
+
+
+def _joint_transforms(robot: Robot, tree: Tree, q) -> list:
+    """Plücker transforms parent body frame -> body frame ``B_k`` (file order)."""
+    angles = joint_angles(robot, tree, q)
+    X = [None] * len(robot.joints)
+    for k, j in enumerate(robot.joints):
+        Lp = _parent_link(robot, tree, k)
+        C = Lp @ j.origin
+        th = angles[k] + j.dh.theta0
+        if tree.dof[k] < 0:
+            c, s = np.cos(th), np.sin(th)
+            R = C[:3, :3] @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            X[k] = ca.SX(spatial.xlt(ca.DM(R), ca.DM(C[:3, 3])))
+        else:
+            R = ca.DM(C[:3, :3]) @ rot_z(ca.cos(th), ca.sin(th))
+            X[k] = spatial.xlt(R, ca.DM(C[:3, 3]))
+    return X
+
+
+def _body_inertias(robot: Robot) -> list:
+    """Spatial inertia of each link in its body frame ``B_k`` (numpy, 6×6)."""
+    out = []
+    for j in robot.joints:
+        L = link_transform(j.dh.alpha, j.dh.l, j.dh.d)
+        RL, pL = L[:3, :3], L[:3, 3]
+        out.append(spatial.inertia(j.mass, RL @ j.com + pL, RL @ j.inertia @ RL.T))
+    return out
+
+
+_S = ca.DM([0, 0, 1, 0, 0, 0])
+
+
+def _ground_accel(robot: Robot):
+    return ca.vertcat(ca.DM.zeros(3), -ca.DM(robot.gravity))
+
+
+def rnea(robot: Robot, tree: Tree, X, Ib, q, dq, ddq, fext=None):
+    """Recursive Newton–Euler: joint torques (n,) and the spatial force that the
+    ground transmits to the robot, ``[n; f]`` in the ground frame about its origin."""
+    nb = len(robot.joints)
+    v, a, f = [None] * nb, [None] * nb, [None] * nb
+    a0 = _ground_accel(robot)
+    for k in tree.order:
+        p = tree.parent[k]
+        vp = ca.SX.zeros(6) if p < 0 else v[p]
+        ap = a0 if p < 0 else a[p]
+        i = tree.dof[k]
+        if i < 0:
+            v[k] = X[k] @ vp
+            a[k] = X[k] @ ap
+        else:
+            vj = _S * dq[i]
+            v[k] = X[k] @ vp + vj
+            a[k] = X[k] @ ap + _S * ddq[i] + spatial.crm(v[k]) @ vj
+        I = ca.DM(Ib[k])
+        f[k] = I @ a[k] + spatial.crf(v[k]) @ (I @ v[k])
+        if fext is not None and fext[k] is not None:
+            f[k] = f[k] - fext[k]
+    n = sum(1 for d in tree.dof if d >= 0)
+    tau = [None] * n
+    f_root = ca.SX.zeros(6)
+    for k in reversed(tree.order):
+        i = tree.dof[k]
+        if i >= 0:
+            tau[i] = f[k][2]
+        p = tree.parent[k]
+        if p < 0:
+            f_root = f_root + X[k].T @ f[k]
+        else:
+            f[p] = f[p] + X[k].T @ f[k]
+    return ca.vertcat(*tau), f_root
+
+
+def crba(robot: Robot, tree: Tree, X, Ib):
+    """Composite-rigid-body algorithm: the joint-space inertia matrix H (n×n)."""
+    n = sum(1 for d in tree.dof if d >= 0)
+    Ic = [ca.SX(ca.DM(I)) for I in Ib]
+    for k in reversed(tree.order):
+        p = tree.parent[k]
+        if p >= 0:
+            Ic[p] = Ic[p] + X[k].T @ Ic[k] @ X[k]
+    H = ca.SX.zeros(n, n)
+    for k in tree.order:
+        i = tree.dof[k]
+        if i < 0:
+            continue
+        F = Ic[k][:, 2]
+        H[i, i] = F[2]
+        j = k
+        while tree.parent[j] >= 0:
+            F = X[j].T @ F
+            j = tree.parent[j]
+            jj = tree.dof[j]
+            if jj >= 0:
+                H[i, jj] = F[2]
+                H[jj, i] = F[2]
+    return H
+
+
+def aba(robot: Robot, tree: Tree, X, Ib, q, dq, tau, armature, fext=None):
+    """Articulated-body algorithm: ddq (n,) for joint torques ``tau`` with ``armature``."""
+    nb = len(robot.joints)
+    n = sum(1 for d in tree.dof if d >= 0)
+    v, c, IA, pA = [None] * nb, [None] * nb, [None] * nb, [None] * nb
+    for k in tree.order:
+        p = tree.parent[k]
+        vp = ca.SX.zeros(6) if p < 0 else v[p]
+        i = tree.dof[k]
+        if i < 0:
+            v[k] = X[k] @ vp
+            c[k] = ca.SX.zeros(6)
+        else:
+            vj = _S * dq[i]
+            v[k] = X[k] @ vp + vj
+            c[k] = spatial.crm(v[k]) @ vj
+        I = ca.SX(ca.DM(Ib[k]))
+        IA[k] = I
+        pA[k] = spatial.crf(v[k]) @ (I @ v[k])
+        if fext is not None and fext[k] is not None:
+            pA[k] = pA[k] - fext[k]
+    U, D, uu = [None] * nb, [None] * nb, [None] * nb
+    for k in reversed(tree.order):
+        i = tree.dof[k]
+        if i >= 0:
+            U[k] = IA[k][:, 2]
+            D[k] = U[k][2] + armature[i]
+            uu[k] = tau[i] - pA[k][2]
+            Ia = IA[k] - (U[k] @ U[k].T) / D[k]
+            pa = pA[k] + Ia @ c[k] + U[k] * (uu[k] / D[k])
+        else:
+            Ia = IA[k]
+            pa = pA[k]
+        p = tree.parent[k]
+        if p >= 0:
+            IA[p] = IA[p] + X[k].T @ Ia @ X[k]
+            pA[p] = pA[p] + X[k].T @ pa
+    a = [None] * nb
+    ddq = [None] * n
+    a0 = _ground_accel(robot)
+    for k in tree.order:
+        p = tree.parent[k]
+        ap = a0 if p < 0 else a[p]
+        a[k] = X[k] @ ap + c[k]
+        i = tree.dof[k]
+        if i >= 0:
+            ddq[i] = (uu[k] - U[k].T @ a[k]) / D[k]
+            a[k] = a[k] + _S * ddq[i]
+    return ca.vertcat(*ddq)
+
+
+def _wrench_on_platform(f_root):
+    """(F, M) on the platform from the spatial force ``[n; f]`` the ground gives the robot."""
+    return ca.vertcat(-f_root[3:6], -f_root[0:3])
+
+
+def zmp_from_wrench(w):
+    """ZMP (2,) on the sole plane z = 0 from the platform wrench (F, M) about the origin."""
+    return ca.vertcat(-w[4] / w[2], w[3] / w[2])
+
+
+# ------------------------------------------------------------------------ the model
+@dataclass(frozen=True)
+class ModelStructure:
+    """Counts and layout of a generated elastic model (what ``flexitraj model`` prints)."""
+
+    joint_names: tuple[str, ...]
+    motor_names: tuple[str, ...]
+    types: tuple[str, ...]
+    locked: tuple[str, ...]
+    ne: int   # LE
+    eo: int   # AE
+    nr: int   # AR
+    nc: int   # LR
+
+    @property
+    def n(self) -> int:
+        return len(self.joint_names)
+
+    @property
+    def nx(self) -> int:
+        return 2 * self.n + 2 * self.eo
+
+    @property
+    def nu(self) -> int:
+        return len(self.motor_names)
+
+
+class ElasticModel:
+    """The generated elastic multibody model of one robot configuration.
+
+    Immutable: solvers and simulators take it as an argument and never change it.
+    Numeric methods take and return numpy arrays; the CasADi functions are in
+    :attr:`casadi`. Coordinates follow :attr:`joint_names` (``q, dq, ddq``, load
+    torque ``P``) and :attr:`motor_names` (``u``); ``theta`` follows
+    :attr:`elastic_motor_names` (the AE joints) inside the state
+    ``x = (q, dq, theta, dtheta)``.
+
+    Build with :func:`build_model`.
+    """
+
+    def __init__(self, robot: Robot, functions: Mapping[str, ca.Function],
+                 structure: ModelStructure, force_point: str | None, build_time: float):
+        self.robot = robot
+        self.structure = structure
+        self.force_point = force_point
+        self.build_time = build_time
+        self.casadi = types.MappingProxyType(dict(functions))
+        s = structure
+        self.joint_names = s.joint_names
+        self.motor_names = s.motor_names
+        self.types = s.types
+        self.elastic_motor_names = tuple(nm for nm, t in zip(s.joint_names, s.types) if t == "AE")
+        idx = {nm: i for i, nm in enumerate(s.joint_names)}
+        self.index_AE = np.array([idx[nm] for nm, t in zip(s.joint_names, s.types) if t == "AE"], int)
+        self.index_LE = np.array([idx[nm] for nm, t in zip(s.joint_names, s.types) if t == "LE"], int)
+        self.index_AR = np.array([idx[nm] for nm, t in zip(s.joint_names, s.types) if t == "AR"], int)
+        self.index_motor = np.array([idx[nm] for nm in s.motor_names], int)
+        """Position in ``q`` of each motor (``motor_names`` order)."""
+        mtypes = [s.types[idx[nm]] for nm in s.motor_names]
+        self.motor_is_AE = np.array([t == "AE" for t in mtypes], bool)
+        joints = {j.name: j for j in robot.joints}
+        self.stiffness = np.array([joints[nm].stiffness for nm in s.joint_names])
+        self.damping = np.array([joints[nm].damping for nm in s.joint_names])
+        self.q_rest = np.array([joints[nm].q_locked for nm in s.joint_names])
+        self.motor_I = np.array([joints[nm].motor.I for nm in s.motor_names])
+        self.motor_B = np.array([joints[nm].motor.B for nm in s.motor_names])
+        self.motor_S = np.array([joints[nm].motor.S for nm in s.motor_names])
+        for a in (self.stiffness, self.damping, self.q_rest, self.motor_I, self.motor_B,
+                  self.motor_S, self.index_AE, self.index_LE, self.index_AR, self.index_motor,
+                  self.motor_is_AE):
+            a.setflags(write=False)
+        self.frame_names = tuple(j.name for j in robot.joints)
+        self.point_names = tuple(p.name for p in robot.points)
+        self._mapped: dict = {}
+
+    # ----------------------------------------------------------------- sizes
+    @property
+    def n(self) -> int:
+        """Number of link coordinates (non-LR joints)."""
+        return self.structure.n
+
+    @property
+    def nx(self) -> int:
+        return self.structure.nx
+
+    @property
+    def nu(self) -> int:
+        return self.structure.nu
+
+    @property
+    def n_theta(self) -> int:
+        return self.structure.eo
+
+    @property
+    def total_mass(self) -> float:
+        return self.robot.total_mass
+
+    def split_state(self, x):
+        """``x`` (..., nx) -> ``q, dq, theta, dtheta``."""
+        x = np.asarray(x, dtype=float)
+        n, e = self.n, self.n_theta
+        return x[..., :n], x[..., n:2 * n], x[..., 2 * n:2 * n + e], x[..., 2 * n + e:]
+
+    def join_state(self, q, dq, theta, dtheta) -> np.ndarray:
+        """Inverse of :meth:`split_state`."""
+        return np.concatenate([np.asarray(a, float) for a in (q, dq, theta, dtheta)], axis=-1)
+
+    def deflection(self, q, theta):
+        """``xi`` over ``joint_names``: ``q - theta`` (AE), ``q - q_rest`` (LE), 0 (AR)."""
+        q = np.asarray(q, float)
+        xi = np.zeros_like(q)
+        xi[..., self.index_AE] = q[..., self.index_AE] - np.asarray(theta, float)
+        xi[..., self.index_LE] = q[..., self.index_LE] - self.q_rest[self.index_LE]
+        return xi
+
+    def motor_angles(self, q, theta):
+        """Motor angles over ``motor_names``: ``theta`` for AE, ``q`` for AR."""
+        q = np.asarray(q, float)
+        out = np.array(q[..., self.index_motor], copy=True)
+        out[..., self.motor_is_AE] = theta
+        return out
+
+    # ----------------------------------------------------------------- numerics
+    def _call(self, name: str, *args):
+        f = self.casadi[name]
+        arrs = [np.asarray(a, dtype=float) for a in args]
+        batch = max((a.ndim for a in arrs), default=1) >= 2
+        if not batch:
+            out = f(*[ca.DM(a) for a in arrs])
+            if not isinstance(out, (list, tuple)):
+                out = [out]
+            res = [np.array(o) for o in out]
+            res = [r.ravel() if r.shape[1] == 1 else r for r in res]
+            return res[0] if len(res) == 1 else tuple(res)
+        N = max(a.shape[0] for a in arrs if a.ndim >= 2)
+        key = (name, N)
+        if key not in self._mapped:
+            self._mapped[key] = f.map(N, "serial")
+        fm = self._mapped[key]
+        ins = [np.broadcast_to(a, (N, a.shape[-1])).T if a.ndim == 1 else a.T for a in arrs]
+        out = fm(*[ca.DM(np.ascontiguousarray(a)) for a in ins])
+        if not isinstance(out, (list, tuple)):
+            out = [out]
+        res = [np.array(o).T for o in out]
+        return res[0] if len(res) == 1 else tuple(res)
+
+    def _with_force(self, name, args, F):
+        if F is None:
+            if self.force_point is not None:
+                args = args + (np.zeros(6),)
+            return self._call(name, *args)
+        if self.force_point is None:
+            raise ValueError("this model was built without a force_point; "
+                             "use build_model(robot, force_point=NAME)")
+        return self._call(name, *args, F)
+
+    def mass_matrix(self, q) -> np.ndarray:
+        """Link-side inertia matrix ``H(q)``, (n, n) [kg m^2]."""
+        return self._call("mass_matrix", q)
+
+    def bias(self, q, dq) -> np.ndarray:
+        """Centrifugal, Coriolis and gravity torques ``h(q, dq)``, (n,) [N m]."""
+        return self._call("bias", q, dq)
+
+    def load_torque(self, q, dq, ddq, F=None) -> np.ndarray:
+        """Load (reduced) torque ``P = H ddq + h (+ J^T F)``, (n,) [N m] (RNEA)."""
+        return self._with_force("load_torque", (q, dq, ddq), F)
+
+    def ground_wrench(self, q, dq, ddq, F=None) -> np.ndarray:
+        """Wrench the robot exerts on the platform, (6,): force [N] and moment about
+        the ground origin [N m], ground frame."""
+        return self._with_force("ground_wrench", (q, dq, ddq), F)
+
+    def zmp(self, q, dq, ddq, F=None) -> np.ndarray:
+        """Zero-Moment Point (2,) [m] on the sole plane, from the ground wrench."""
+        return self._with_force("zmp", (q, dq, ddq), F)
+
+    def zmp_from_masses(self, q, dq, ddq) -> np.ndarray:
+        """ZMP (2,) from the motion of all link masses (Vukobratović–Borovac)."""
+        return self._call("zmp_masses", q, dq, ddq)
+
+    def wrench_from_masses(self, q, dq, ddq) -> np.ndarray:
+        """Platform wrench (6,) from the link masses' momentum rates (no F)."""
+        return self._call("wrench_masses", q, dq, ddq)
+
+    def frame(self, q, name: str) -> np.ndarray:
+        """World pose (4, 4) of joint ``name``'s link frame ``T_i``."""
+        k = self.frame_names.index(name)
+        R, p = self._call("frames", q)[2 * k:2 * k + 2]
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = p
+        return T
+
+    def point(self, q, name: str) -> np.ndarray:
+        """World position (3,) [m] of the named point."""
+        k = self.point_names.index(name)
+        P = self._call("points", q)
+        return P[..., k] if P.ndim == 2 and np.asarray(q).ndim == 1 else P[..., k]
+
+    def points(self, q) -> np.ndarray:
+        """World positions (3, n_points) of all named points."""
+        return self._call("points", q)
+
+    def com(self, q) -> np.ndarray:
+        """Centre of mass (3,) [m]."""
+        return self._call("com", q)
+
+    def jacobian(self, q, name: str) -> np.ndarray:
+        """Geometric Jacobian (6, n) of a named point or joint frame origin:
+        rows ``[linear; angular]`` in the ground frame."""
+        return self._call(f"jacobian:{name}", q)
+
+    def state_derivative(self, x, u, F=None) -> np.ndarray:
+        """``dx/dt`` (nx,) of the full elastic dynamics (eqs. 14–17); batched over
+        leading rows when ``x`` is (N, nx)."""
+        return self._with_force("state_derivative", (x, u), F)
+
+    def energy(self, x) -> tuple[float, float]:
+        """Kinetic (links + rotors) and potential (gravity + springs) energy [J]."""
+        return self._call("energy", x)
+
+    def spring_torque(self, q, dq, theta, dtheta) -> np.ndarray:
+        """``C xi + Bxi dxi`` over ``joint_names`` (0 on AR rows)."""
+        xi = self.deflection(q, theta)
+        dxi = np.array(dq, dtype=float)
+        dxi[..., self.index_AR] = 0.0
+        dxi[..., self.index_AE] -= np.asarray(dtheta, float)
+        return self.stiffness * xi + self.damping * dxi
+
+    def static_state(self, q, *, tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
+        """The static equilibrium state ``x`` (dq = 0, dtheta = 0) whose link angles equal
+        ``q`` on AE/AR joints; LE joints settle where their springs hold the load.
+
+        Motor angles follow from ``C (q - theta) = -P`` on AE joints (``P`` the
+        gravity load). Returns ``x`` (nx,).
+        """
+        q = np.array(q, dtype=float)
+        zero = np.zeros(self.n)
+        le = self.index_LE
+        for _ in range(max_iter):
+            if le.size == 0:
+                break
+            P = self.bias(q, zero)
+            r = P[le] + self.stiffness[le] * (q[le] - self.q_rest[le])
+            if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(P))):
+                break
+            Jg = self._call("gravity_jacobian", q)[np.ix_(le, le)] + np.diag(self.stiffness[le])
+            q[le] -= np.linalg.solve(Jg, r)
+        P = self.bias(q, zero)
+        ae = self.index_AE
+        theta = q[ae] + P[ae] / self.stiffness[ae]
+        return self.join_state(q, zero, theta, np.zeros(ae.size))
+
+    def __repr__(self) -> str:
+        s = self.structure
+        return (f"ElasticModel({self.robot.name!r}: n={s.n} (AE {s.eo}, LE {s.ne}, AR {s.nr}; "
+                f"LR {s.nc} locked), nx={s.nx}, nu={s.nu})")
+
+
+def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel:
+    """Generate the symbolic elastic model of ``robot`` for its joint types.
+
+    Parameters
+    ----------
+    robot : Robot
+        A validated description (``problem.robot``).
+    force_point : str, optional
+        Named point (or joint frame) where an environment wrench ``F`` (6,) acts;
+        when given, the load/wrench/dynamics functions take ``F`` as an extra input.
+
+    Returns
+    -------
+    ElasticModel
+    """
+    t0 = time.perf_counter()
+    tree = Tree.of(robot)
+    types_all = [j.type for j in robot.joints]
+    names = tuple(j.name for j in robot.joints if j.type != "LR")
+    types = tuple(j.type for j in robot.joints if j.type != "LR")
+    motors = tuple(j.name for j in robot.joints if j.type in ("AE", "AR"))
+    structure = ModelStructure(
+        joint_names=names, motor_names=motors, types=types,
+        locked=tuple(j.name for j in robot.joints if j.type == "LR"),
+        ne=types_all.count("LE"), eo=types_all.count("AE"),
+        nr=types_all.count("AR"), nc=types_all.count("LR"))
+    n = structure.n
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    ddq = ca.SX.sym("ddq", n)
+    X = _joint_transforms(robot, tree, q)
+    Ib = _body_inertias(robot)
+    B, T = body_frames(robot, tree, q)
+
+    # named points & frames
+    pts, pt_joint = [], []
+    for p in robot.points:
+        k = -1 if p.joint == "ground" else [j.name for j in robot.joints].index(p.joint)
+        if k < 0:
+            pts.append(ca.DM(p.xyz))
+        else:
+            R, o = T[k]
+            pts.append(o + R @ ca.DM(p.xyz))
+        pt_joint.append(k)
+    fns: dict[str, ca.Function] = {}
+    frames_out = []
+    for k in range(len(robot.joints)):
+        frames_out += [T[k][0], T[k][1]]
+    fns["frames"] = ca.Function("frames", [q], frames_out, ["q"],
+                                [f"{a}_{j.name}" for j in robot.joints for a in ("R", "p")])
+    P_all = ca.horzcat(*pts) if pts else ca.SX.zeros(3, 0)
+    fns["points"] = ca.Function("points", [q], [P_all], ["q"], ["points"])
+    m_tot = robot.total_mass
+    coms = []
+    for k, j in enumerate(robot.joints):
+        R, o = T[k]
+        coms.append(o + R @ ca.DM(j.com))
+    com = sum((j.mass * c for j, c in zip(robot.joints, coms)), ca.SX.zeros(3)) / m_tot
+    fns["com"] = ca.Function("com", [q], [com], ["q"], ["com"])
+    for p, k, pw in zip(robot.points, pt_joint, pts):
+        fns[f"jacobian:{p.name}"] = ca.Function(
+            f"jacobian_{p.name}", [q], [point_jacobian(robot, tree, B, k, pw, n)], ["q"], ["J"])
+    for k, j in enumerate(robot.joints):
+        if f"jacobian:{j.name}" not in fns:
+            fns[f"jacobian:{j.name}"] = ca.Function(
+                f"jacobian_{j.name}", [q], [point_jacobian(robot, tree, B, k, T[k][1], n)],
+                ["q"], ["J"])
+
+    # external wrench
+    F = ca.SX.sym("F", 6) if force_point is not None else None
+    fext = None
+    if F is not None:
+        if force_point in [p.name for p in robot.points]:
+            i = [p.name for p in robot.points].index(force_point)
+            kf, pf = pt_joint[i], pts[i]
+        else:
+            kf = [j.name for j in robot.joints].index(force_point)
+            pf = T[kf][1]
+        fext = [None] * len(robot.joints)
+        Rb, pb = B[kf]
+        # the environment exerts -F on the robot at pf
+        fext[kf] = spatial.force_to_body(Rb, pb, -F[0:3], -F[3:6] + ca.cross(pf, -F[0:3]))
+    fin = [F] if F is not None else []
+    fnames = ["F"] if F is not None else []
+
+    tau, f_root = rnea(robot, tree, X, Ib, q, dq, ddq, fext)
+    wrench = _wrench_on_platform(f_root)
+    H = crba(robot, tree, X, Ib)
+    h_tau, _ = rnea(robot, tree, X, Ib, q, dq, ca.SX.zeros(n), None)
+    fns["mass_matrix"] = ca.Function("mass_matrix", [q], [H], ["q"], ["H"])
+    fns["bias"] = ca.Function("bias", [q, dq], [h_tau], ["q", "dq"], ["h"])
+    fns["load_torque"] = ca.Function("load_torque", [q, dq, ddq] + fin, [tau],
+                                     ["q", "dq", "ddq"] + fnames, ["P"])
+    fns["ground_wrench"] = ca.Function("ground_wrench", [q, dq, ddq] + fin, [wrench],
+                                       ["q", "dq", "ddq"] + fnames, ["wrench"])
+    fns["zmp"] = ca.Function("zmp", [q, dq, ddq] + fin, [zmp_from_wrench(wrench)],
+                             ["q", "dq", "ddq"] + fnames, ["zmp"])
+    fns["load_and_wrench"] = ca.Function("load_and_wrench", [q, dq, ddq] + fin, [tau, wrench],
+                                         ["q", "dq", "ddq"] + fnames, ["P", "wrench"])
+    g_tau, _ = rnea(robot, tree, X, Ib, q, ca.SX.zeros(n), ca.SX.zeros(n), None)
+    fns["gravity_jacobian"] = ca.Function("gravity_jacobian", [q], [ca.jacobian(g_tau, q)],
+                                          ["q"], ["dg"])
+
+    # ZMP from mass motion (independent route: AD of the CoM kinematics)
+    g = ca.DM(robot.gravity)
+    Fm = ca.SX.zeros(3)
+    Mm = ca.SX.zeros(3)
+    for k, j in enumerate(robot.joints):
+        if j.mass == 0.0:
+            continue
+        c = coms[k]
+        vc = ca.jtimes(c, q, dq)
+        ac = ca.jtimes(vc, q, dq) + ca.jtimes(vc, dq, ddq)
+        Rk = T[k][0]
+        # angular velocity from dR/dt R^T
+        dR = ca.reshape(ca.jtimes(ca.reshape(Rk, 9, 1), q, dq), 3, 3)
+        W = dR @ Rk.T
+        w = ca.vertcat(W[2, 1], W[0, 2], W[1, 0])
+        dw = ca.jtimes(w, q, dq) + ca.jtimes(w, dq, ddq)
+        Iw = Rk @ ca.DM(j.inertia) @ Rk.T
+        Ldot = Iw @ dw + ca.cross(w, Iw @ w)
+        fi = j.mass * (g - ac)
+        Fm = Fm + fi
+        Mm = Mm + ca.cross(c, fi) - Ldot
+    wm = ca.vertcat(Fm, Mm)
+    fns["wrench_masses"] = ca.Function("wrench_masses", [q, dq, ddq], [wm],
+                                       ["q", "dq", "ddq"], ["wrench"])
+    fns["zmp_masses"] = ca.Function("zmp_masses", [q, dq, ddq], [zmp_from_wrench(wm)],
+                                    ["q", "dq", "ddq"], ["zmp"])
+
+    # elastic forward dynamics
+    joints = {j.name: j for j in robot.joints}
+    ne_ = structure.eo
+    th = ca.SX.sym("theta", ne_)
+    dth = ca.SX.sym("dtheta", ne_)
+    u = ca.SX.sym("u", structure.nu)
+    x = ca.vertcat(q, dq, th, dth)
+    tau_j = [None] * n
+    arm = [0.0] * n
+    ddth = [None] * ne_
+    ae_i = 0
+    mot = {nm: i for i, nm in enumerate(motors)}
+    for i, (nm, ty) in enumerate(zip(names, types)):
+        j = joints[nm]
+        if ty == "LE":
+            tau_j[i] = -(j.stiffness * (q[i] - j.q_locked) + j.damping * dq[i])
+        elif ty == "AE":
+            spring = j.stiffness * (q[i] - th[ae_i]) + j.damping * (dq[i] - dth[ae_i])
+            tau_j[i] = -spring
+            m = j.motor
+            ddth[ae_i] = (u[mot[nm]] - m.B * dth[ae_i] + m.S * spring) / m.I
+            ae_i += 1
+        else:  # AR
+            m = j.motor
+            tau_j[i] = (u[mot[nm]] - m.B * dq[i]) / m.S
+            arm[i] = m.I / m.S
+    ddq_fd = aba(robot, tree, X, Ib, q, dq, ca.vertcat(*tau_j), arm, fext)
+    dx = ca.vertcat(dq, ddq_fd, dth, ca.vertcat(*ddth) if ne_ else ca.SX.zeros(0))
+    fns["state_derivative"] = ca.Function("state_derivative", [x, u] + fin, [dx],
+                                          ["x", "u"] + fnames, ["dx"])
+
+    # energy (for conservation checks)
+    kin = 0.5 * ca.dot(dq, H @ dq)
+    pot = -sum((j.mass * ca.dot(g, c) for j, c in zip(robot.joints, coms)), ca.SX(0))
+    ae_i = 0
+    for i, (nm, ty) in enumerate(zip(names, types)):
+        j = joints[nm]
+        if ty == "LE":
+            pot += 0.5 * j.stiffness * (q[i] - j.q_locked) ** 2
+        elif ty == "AE":
+            pot += 0.5 * j.stiffness * (q[i] - th[ae_i]) ** 2
+            kin += 0.5 * j.motor.I / j.motor.S * dth[ae_i] ** 2
+            ae_i += 1
+        else:
+            kin += 0.5 * j.motor.I / j.motor.S * dq[i] ** 2
+    fns["energy"] = ca.Function("energy", [x], [kin, pot], ["x"], ["kinetic", "potential"])
+    return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0)

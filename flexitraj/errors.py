@@ -1,0 +1,73 @@
+"""Exception types of flexitraj.
+
+Two families only:
+
+* :class:`ProblemError` -- the user's input is wrong (a file, a table, a field).
+  The command line prints it on one line and exits with code 2.
+* :class:`SolverError` -- a numerical procedure (optimizer, simulator) failed.
+  The command line prints its status and exits with code 3.
+"""
+from __future__ import annotations
+
+
+class FlexitrajError(Exception):
+    """Base class of every error raised on purpose by flexitraj."""
+
+
+class ProblemError(FlexitrajError, ValueError):
+    """An invalid robot or problem description.
+
+    Parameters
+    ----------
+    message : str
+        What was expected, e.g. ``"expected a positive number, got -1.0"``.
+    file : str, optional
+        The file in which the error was found.
+    table : str, optional
+        The TOML table, e.g. ``"robot.joints[3]"`` or ``"task"``.
+    field : str, optional
+        The offending key inside that table.
+    """
+
+    def __init__(self, message: str, *, file: str | None = None,
+                 table: str | None = None, field: str | None = None):
+        self.file = file
+        self.table = table
+        self.field = field
+        self.reason = message
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        where = []
+        if self.file:
+            where.append(str(self.file))
+        loc = ".".join(x for x in (self.table, self.field) if x)
+        if loc:
+            where.append(loc)
+        prefix = ": ".join(where)
+        return f"{prefix}: {self.reason}" if prefix else self.reason
+
+    def with_file(self, file: str) -> "ProblemError":
+        """Return a copy of this error that names ``file`` (if none was named)."""
+        if self.file:
+            return self
+        return ProblemError(self.reason, file=file, table=self.table, field=self.field)
+
+
+class SolverError(FlexitrajError, RuntimeError):
+    """A numerical procedure failed.
+
+    Parameters
+    ----------
+    message : str
+        Human-readable description.
+    status : str
+        The solver's own status (e.g. IPOPT's ``return_status``).
+    result : object, optional
+        Whatever partial result was computed (kept as diagnostics).
+    """
+
+    def __init__(self, message: str, *, status: str = "failed", result=None):
+        self.status = status
+        self.result = result
+        super().__init__(f"{message} (status: {status})")
