@@ -199,6 +199,15 @@ def zmp_from_wrench(w):
     return ca.vertcat(-w[4] / w[2], w[3] / w[2])
 
 
+def _vector_outputs(f: ca.Function) -> list[bool]:
+    """Which outputs of ``f`` are vectors (returned as 1-D arrays): column outputs of
+    functions that are not matrix-valued by nature (H, Jacobians, points, frames)."""
+    name = f.name()
+    matrix = name in ("mass_matrix", "points", "gravity_jacobian", "frames") or \
+        name.startswith("jacobian_")
+    return [(not matrix) and f.size2_out(i) == 1 for i in range(f.n_out())]
+
+
 # ------------------------------------------------------------------------ the model
 @dataclass(frozen=True)
 class ModelStructure:
@@ -322,8 +331,11 @@ class ElasticModel:
         return out
 
     # ----------------------------------------------------------------- numerics
-    def _call(self, name: str, *args):
-        f = self.casadi[name]
+    def evaluate(self, fn, *args):
+        """Evaluate a casadi Function (or the name of one in :attr:`casadi`) on numpy
+        arguments; 2-D arguments (N, k) are batched over rows with ``Function.map``
+        and outputs come back as (N, ...) arrays."""
+        f = self.casadi[fn] if isinstance(fn, str) else fn
         arrs = [np.asarray(a, dtype=float) for a in args]
         batch = max((a.ndim for a in arrs), default=1) >= 2
         if not batch:
@@ -331,37 +343,41 @@ class ElasticModel:
             if not isinstance(out, (list, tuple)):
                 out = [out]
             res = [np.array(o) for o in out]
-            res = [r.ravel() if r.shape[1] == 1 else r for r in res]
+            vec = _vector_outputs(f)
+            res = [r.ravel() if v else r for r, v in zip(res, vec)]
             return res[0] if len(res) == 1 else tuple(res)
         N = max(a.shape[0] for a in arrs if a.ndim >= 2)
-        key = (name, N)
+        key = (id(f), N)
         if key not in self._mapped:
-            self._mapped[key] = f.map(N, "serial")
-        fm = self._mapped[key]
+            self._mapped[key] = (f, f.map(N, "serial"))
+        fm = self._mapped[key][1]
         ins = [np.broadcast_to(a, (N, a.shape[-1])).T if a.ndim == 1 else a.T for a in arrs]
         out = fm(*[ca.DM(np.ascontiguousarray(a)) for a in ins])
         if not isinstance(out, (list, tuple)):
             out = [out]
-        res = [np.array(o).T for o in out]
+        vec = _vector_outputs(f)
+        res = [np.array(o).T if v else
+               np.array(o).reshape(f.size1_out(i), N, f.size2_out(i), order="F").transpose(1, 0, 2)
+               for i, (o, v) in enumerate(zip(out, vec))]
         return res[0] if len(res) == 1 else tuple(res)
 
     def _with_force(self, name, args, F):
         if F is None:
             if self.force_point is not None:
                 args = args + (np.zeros(6),)
-            return self._call(name, *args)
+            return self.evaluate(name, *args)
         if self.force_point is None:
             raise ValueError("this model was built without a force_point; "
                              "use build_model(robot, force_point=NAME)")
-        return self._call(name, *args, F)
+        return self.evaluate(name, *args, F)
 
     def mass_matrix(self, q) -> np.ndarray:
         """Link-side inertia matrix ``H(q)``, (n, n) [kg m^2]."""
-        return self._call("mass_matrix", q)
+        return self.evaluate("mass_matrix", q)
 
     def bias(self, q, dq) -> np.ndarray:
         """Centrifugal, Coriolis and gravity torques ``h(q, dq)``, (n,) [N m]."""
-        return self._call("bias", q, dq)
+        return self.evaluate("bias", q, dq)
 
     def load_torque(self, q, dq, ddq, F=None) -> np.ndarray:
         """Load (reduced) torque ``P = H ddq + h (+ J^T F)``, (n,) [N m] (RNEA)."""
@@ -378,39 +394,37 @@ class ElasticModel:
 
     def zmp_from_masses(self, q, dq, ddq) -> np.ndarray:
         """ZMP (2,) from the motion of all link masses (Vukobratović–Borovac)."""
-        return self._call("zmp_masses", q, dq, ddq)
+        return self.evaluate("zmp_masses", q, dq, ddq)
 
     def wrench_from_masses(self, q, dq, ddq) -> np.ndarray:
         """Platform wrench (6,) from the link masses' momentum rates (no F)."""
-        return self._call("wrench_masses", q, dq, ddq)
+        return self.evaluate("wrench_masses", q, dq, ddq)
 
     def frame(self, q, name: str) -> np.ndarray:
         """World pose (4, 4) of joint ``name``'s link frame ``T_i``."""
         k = self.frame_names.index(name)
-        R, p = self._call("frames", q)[2 * k:2 * k + 2]
+        R, p = self.evaluate("frames", q)[2 * k:2 * k + 2]
         T = np.eye(4)
         T[:3, :3] = R
-        T[:3, 3] = p
+        T[:3, 3] = np.ravel(p)
         return T
 
     def point(self, q, name: str) -> np.ndarray:
-        """World position (3,) [m] of the named point."""
-        k = self.point_names.index(name)
-        P = self._call("points", q)
-        return P[..., k] if P.ndim == 2 and np.asarray(q).ndim == 1 else P[..., k]
+        """World position (3,) [m] of the named point ((N, 3) for (N, n) ``q``)."""
+        return self.evaluate("points", q)[..., self.point_names.index(name)]
 
     def points(self, q) -> np.ndarray:
         """World positions (3, n_points) of all named points."""
-        return self._call("points", q)
+        return self.evaluate("points", q)
 
     def com(self, q) -> np.ndarray:
         """Centre of mass (3,) [m]."""
-        return self._call("com", q)
+        return self.evaluate("com", q)
 
     def jacobian(self, q, name: str) -> np.ndarray:
         """Geometric Jacobian (6, n) of a named point or joint frame origin:
         rows ``[linear; angular]`` in the ground frame."""
-        return self._call(f"jacobian:{name}", q)
+        return self.evaluate(f"jacobian:{name}", q)
 
     def state_derivative(self, x, u, F=None) -> np.ndarray:
         """``dx/dt`` (nx,) of the full elastic dynamics (eqs. 14–17); batched over
@@ -419,7 +433,7 @@ class ElasticModel:
 
     def energy(self, x) -> tuple[float, float]:
         """Kinetic (links + rotors) and potential (gravity + springs) energy [J]."""
-        return self._call("energy", x)
+        return self.evaluate("energy", x)
 
     def spring_torque(self, q, dq, theta, dtheta) -> np.ndarray:
         """``C xi + Bxi dxi`` over ``joint_names`` (0 on AR rows)."""
@@ -446,12 +460,17 @@ class ElasticModel:
             r = P[le] + self.stiffness[le] * (q[le] - self.q_rest[le])
             if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(P))):
                 break
-            Jg = self._call("gravity_jacobian", q)[np.ix_(le, le)] + np.diag(self.stiffness[le])
+            Jg = self.evaluate("gravity_jacobian", q)[np.ix_(le, le)] + np.diag(self.stiffness[le])
             q[le] -= np.linalg.solve(Jg, r)
         P = self.bias(q, zero)
         ae = self.index_AE
         theta = q[ae] + P[ae] / self.stiffness[ae]
         return self.join_state(q, zero, theta, np.zeros(ae.size))
+
+    def to_urdf(self, **kwargs) -> str:
+        """URDF of the rigid-body tree (LR joints fixed); see :func:`flexitraj.urdf.to_urdf`."""
+        from .urdf import to_urdf
+        return to_urdf(self.robot, **kwargs)
 
     def __repr__(self) -> str:
         s = self.structure

@@ -1,0 +1,60 @@
+"""Inverse dynamics through the springs: the motor side of an elastic reference.
+
+Given the link motion ``q°(t)`` (with velocity, acceleration and jerk), the load
+torque ``P°(t) = H a + h`` is known. On every AE joint the spring must carry it
+(seed eq. 15)::
+
+    Bxi dxi + C xi = -P°(t)
+
+a stable first-order linear ODE per joint (time constant ``Bxi/C``), integrated
+here *exactly* for a piecewise-linear ``P°`` on a fine grid (an exponential
+integrator; the only error is the piecewise-linear representation of ``P°``,
+O(dt_fine²)). Starting from the static deflection ``xi(0) = -P°(0)/C``. Then
+``theta° = q° - xi``, ``ddxi = (-dP° - C dxi)/Bxi`` (needs the jerk of q°) and the
+motor equation (eq. 16) gives ``u° = I ddtheta + B dtheta + S P°``.
+(DESIGN §10: this pass makes the elastic reference ~50× more accurate than
+collocating the motor side.)
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+
+def load_rate_function(model) -> ca.Function:
+    """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque."""
+    n = model.n
+    q, v, a, j = (ca.SX.sym(s, n) for s in ("q", "v", "a", "j"))
+    P = model.casadi["load_torque"](q, v, a) if model.force_point is None else \
+        model.casadi["load_torque"](q, v, a, ca.DM.zeros(6))
+    dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j)
+    return ca.Function("load_rate", [q, v, a, j], [dP], ["q", "v", "a", "jerk"], ["dP"])
+
+
+def integrate_deflection(P: np.ndarray, t: np.ndarray, C: np.ndarray, Bxi: np.ndarray,
+                         xi0: np.ndarray) -> np.ndarray:
+    """Exact solution of ``Bxi dxi + C xi = -P(t)`` for piecewise-linear ``P``.
+
+    Parameters
+    ----------
+    P : ndarray, shape (m, k)
+        Load torque [N m] at the grid times, for k joints.
+    t : ndarray, shape (m,)
+    C, Bxi : ndarray, shape (k,)
+        Stiffness [N m/rad] and damping [N m s/rad] (Bxi > 0).
+    xi0 : ndarray, shape (k,)
+
+    Returns
+    -------
+    xi : ndarray, shape (m, k) [rad]
+    """
+    lam = C / Bxi
+    xi = np.empty_like(P)
+    xi[0] = xi0
+    h = np.diff(t)
+    for i in range(len(h)):
+        E = np.exp(-lam * h[i])
+        phi1 = -np.expm1(-lam * h[i]) / lam
+        m = (P[i + 1] - P[i]) / h[i]
+        xi[i + 1] = E * xi[i] - (P[i] * phi1 + m * (h[i] - phi1) / lam) / Bxi
+    return xi

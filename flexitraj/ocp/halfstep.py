@@ -1,0 +1,179 @@
+"""The half-step task: constraints and objective of the seed's half step as a
+:class:`~flexitraj.ocp.nlp.MechanicalOCP` over an :class:`~flexitraj.ElasticModel`.
+
+Single support on the stance foot (the model's root). The swing point moves from
+``task.start`` (A) to ``task.end`` (B) in ``task.duration`` seconds, starting and
+ending at rest in a static posture, clearing the ground by ``task.clearance`` at
+mid swing and never going below it. The ZMP stays inside the foot rectangle
+(shrunk by ``task.zmp_margin``) at every collocation point and between them.
+
+Objective (weights ``task.weights``)::
+
+    zmp * ∫|ZMP - zmp_target|² + torque * ∫|P_motors|² + velocity * ∫|v|²
+    + acceleration * ∫|a|²
+
+Additions that make the task well-posed (DESIGN §9): a swing-foot lane
+(``swing y >= lane_y_min``), a nearly flat swing foot (tilt <= ``swing_tilt_max``)
+and the velocity/acceleration regularisation. Static ends (v = a = 0 and zero
+jerk at t0 and T) let an elastic robot start from equilibrium (DESIGN §10).
+
+LE joints (passive springs) are coordinates of the model, and their rows of the
+dynamics ``0 = P + C xi + Bxi dxi`` are path constraints: the NLP supplies the
+link motion, LE joints included. AE and AR joints are actuated, so their rows
+only define the required torque (see ``flexitraj.motor``).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..description import Foot, Task
+from ..dynamics import ElasticModel
+from ..errors import SolverError
+from .nlp import MechanicalOCP, PathConstraint, PointConstraint
+
+
+def _node_pieces(model: ElasticModel, task: Task):
+    """SX expressions at one point: load torque P, wrench, swing point, foot up-z."""
+    n = model.n
+    q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
+    P, w = model.casadi["load_and_wrench"](q, v, a)
+    pts = model.casadi["points"](q)
+    k = model.point_names.index(task.swing_point)
+    swing = pts[:, k]
+    foot_joint = model.robot.point(task.swing_point).joint
+    kj = model.frame_names.index(foot_joint)
+    R = model.casadi["frames"](q)[2 * kj]
+    R0 = model.frame(np.zeros(n), foot_joint)[:3, :3]
+    up = R @ ca.DM(R0.T @ np.array([0.0, 0.0, 1.0]))
+    return q, v, a, P, w, swing, up
+
+
+def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray,
+                 q_end: np.ndarray, mid_index: int) -> MechanicalOCP:
+    """Build the half-step problem for ``model`` (rigid or elastic configuration).
+
+    Parameters
+    ----------
+    model : ElasticModel
+        LE joints, if any, get their spring dynamics as path constraints.
+    task : Task
+    foot : Foot
+        Support rectangle of the stance foot.
+    q_start, q_end : ndarray, shape (n,)
+        Static postures at t0 and T (see :func:`static_pose`).
+    mid_index : int
+        Collocation point at mid swing (clearance constraint).
+    """
+    n = model.n
+    q, v, a, P, w, swing, up = _node_pieces(model, task)
+    W = task.weights
+    mot = model.index_motor
+    Fz, Mx, My = w[2], w[3], w[4]
+    zmp = ca.vertcat(-My / Fz, Mx / Fz)
+    target = ca.DM(task.zmp_target)
+    L = (W["zmp"] * ca.sumsqr(zmp - target) + W["torque"] * ca.sumsqr(P[mot])
+         + W["velocity"] * ca.sumsqr(v) + W["acceleration"] * ca.sumsqr(a))
+    cost = ca.Function("cost", [q, v, a], [L])
+    lo, hi = foot.bounds(task.zmp_margin)
+    mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
+    # ZMP in the box, linear in the wrench (Fz < 0 while the robot presses on the platform)
+    g_zmp = ca.vertcat(-My - lo[0] * Fz, -My - hi[0] * Fz, Mx - lo[1] * Fz, Mx - hi[1] * Fz, Fz)
+    cons = [PathConstraint("ZMP inside the foot", ca.Function("zmp_box", [q, v, a], [g_zmp]),
+                           np.array([-np.inf, 0.0, -np.inf, 0.0, -np.inf]),
+                           np.array([0.0, np.inf, 0.0, np.inf, -0.05 * mg]), interior=True)]
+    if mot.size:
+        tl = task.torque_limit
+        cons.append(PathConstraint("torque limit", ca.Function("torque", [q, v, a], [P[mot]]),
+                                   np.full(mot.size, -tl), np.full(mot.size, tl)))
+    g_sw, lb_sw, ub_sw = [swing[2]], [0.0], [np.inf]
+    if task.lane_y_min is not None:
+        g_sw.append(swing[1])
+        lb_sw.append(task.lane_y_min)
+        ub_sw.append(np.inf)
+    if task.swing_tilt_max is not None:
+        g_sw.append(up[2])
+        lb_sw.append(np.cos(task.swing_tilt_max))
+        ub_sw.append(np.inf)
+    cons.append(PathConstraint("swing foot (ground, lane, tilt)",
+                               ca.Function("swing", [q, v, a], [ca.vertcat(*g_sw)]),
+                               np.array(lb_sw), np.array(ub_sw), interior=True))
+    le = model.index_LE
+    if le.size:
+        spring = (ca.DM(model.stiffness[le]) * (q[le] - ca.DM(model.q_rest[le]))
+                  + ca.DM(model.damping[le]) * v[le])
+        cons.append(PathConstraint("LE dynamics (eq. 14)",
+                                   ca.Function("le", [q, v, a], [P[le] + spring]),
+                                   np.zeros(le.size), np.zeros(le.size)))
+    pcons = [PointConstraint("mid-swing clearance", mid_index,
+                             ca.Function("clear", [q, v, a], [swing[2]]),
+                             np.array([task.clearance]), np.array([np.inf]))]
+    qlo, qhi = joint_bounds(model)
+    fixed = {("q", "start"): q_start, ("q", "end"): q_end,
+             ("v", "start"): np.zeros(n), ("v", "end"): np.zeros(n),
+             ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
+    return MechanicalOCP(n=n, cost=cost, constraints=cons, point_constraints=pcons,
+                         q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
+                         names=model.joint_names)
+
+
+def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:
+    """Position limits (n,) of the model's joints (±inf where none is given)."""
+    joints = {j.name: j for j in model.robot.joints}
+    lo = np.array([joints[nm].limits.q[0] if joints[nm].limits.q else -np.inf
+                   for nm in model.joint_names])
+    hi = np.array([joints[nm].limits.q[1] if joints[nm].limits.q else np.inf
+                   for nm in model.joint_names])
+    return lo, hi
+
+
+def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
+                q_guess: np.ndarray | None = None) -> np.ndarray:
+    """Inverse kinematics of a static posture with the swing point at ``target``.
+
+    Minimises ``|q - q_guess|²`` subject to: swing point at ``target``, swing foot
+    flat, centre of mass above ``task.zmp_target`` (the static ZMP), LE springs
+    in static equilibrium, joint limits.
+
+    Raises
+    ------
+    SolverError
+        When no such posture exists (e.g. the target is out of reach).
+    """
+    n = model.n
+    lo, hi = joint_bounds(model)
+    if q_guess is None:
+        q_guess = default_guess(model)
+    q = ca.SX.sym("q", n)
+    z = ca.SX.zeros(n)
+    qs, vs, as_, Ps, ws, sws, ups = _node_pieces(model, task)
+    f_node = ca.Function("node", [qs, vs, as_], [Ps, sws, ups])
+    Pq, sw, upq = f_node(q, z, z)
+    com = model.casadi["com"](q)
+    g = [sw - ca.DM(target), upq[0:2], com[0:2] - ca.DM(task.zmp_target)]
+    le = model.index_LE
+    if le.size:
+        g.append(Pq[le] + ca.DM(model.stiffness[le]) * (q[le] - ca.DM(model.q_rest[le])))
+    g = ca.vertcat(*g)
+    solver = ca.nlpsol("ik", "ipopt", {"x": q, "f": ca.sumsqr(q - ca.DM(q_guess)), "g": g},
+                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                        "ipopt.linear_solver": "mumps", "ipopt.tol": 1e-12})
+    lbx = np.where(np.isfinite(lo), lo, -1e19)
+    ubx = np.where(np.isfinite(hi), hi, 1e19)
+    sol = solver(x0=np.clip(q_guess, lbx, ubx), lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    st = solver.stats()
+    qv = np.array(sol["x"]).ravel()
+    gv = np.array(ca.Function("g", [q], [g])(qv)).ravel()
+    if not st["success"] or np.max(np.abs(gv)) > 1e-8:
+        raise SolverError(f"no static posture puts {task.swing_point} at {list(np.round(target, 4))} "
+                          f"with the centre of mass over {list(task.zmp_target)} "
+                          f"(residual {np.max(np.abs(gv)):.2e}): out of reach?",
+                          status=st["return_status"])
+    return qv
+
+
+def default_guess(model: ElasticModel) -> np.ndarray:
+    """A posture guess: zero, moved 10 % inside any limit that zero touches."""
+    lo, hi = joint_bounds(model)
+    span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    return np.clip(np.zeros(model.n), lo + 0.1 * span, hi - 0.1 * span)

@@ -1,0 +1,161 @@
+"""Reference synthesis: problem -> half-step NLP -> IPOPT -> :class:`Reference`.
+
+* ``reference="rigid"``: the rigid robot of the same configuration (AE as AR,
+  LE as LR at its rest angle); ``theta° = q°``, ``xi° = 0``, ``u° = tau_r°``.
+* ``reference="elastic"``: the robot with its elasticity scaled by
+  ``problem.reference.elasticity_estimate``; the NLP (warm-started from the
+  rigid solution, the C -> ∞ limit) supplies the link motion with the LE
+  springs' dynamics, and the exact inverse dynamics through the springs
+  (:mod:`flexitraj.motor`) supplies ``xi°, theta°, u° = tau_i°``.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..description import Problem
+from ..dynamics import ElasticModel, build_model
+from ..errors import ProblemError, SolverError
+from ..reference import Reference
+from .halfstep import default_guess, halfstep_ocp, static_pose
+from .nlp import solve_nlp
+from .transcription import Collocation
+
+
+def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
+    """Rows of ``values`` (over ``src.joint_names``) placed into ``dst``'s joint order;
+    joints absent from ``src`` take ``fill`` (dst order)."""
+    out = np.repeat(np.asarray(fill, float)[:, None], values.shape[1], axis=1)
+    pos = {nm: i for i, nm in enumerate(src.joint_names)}
+    for k, nm in enumerate(dst.joint_names):
+        if nm in pos:
+            out[k] = values[pos[nm]]
+    return out
+
+
+def _smooth_guess(colloc: Collocation, q0: np.ndarray, q1: np.ndarray):
+    """Minimum-jerk blend between two postures: q, v, a (n × n_points)."""
+    s = colloc.t / colloc.T
+    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / colloc.T
+    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / colloc.T ** 2
+    d = (q1 - q0)[:, None]
+    return q0[:, None] + d * b, d * db, d * ddb
+
+
+def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
+               scheme: str | None = None, warm_start: Reference | None = None,
+               verbose: bool = False, max_iter: int = 1000, model: ElasticModel | None = None,
+               rigid_model: ElasticModel | None = None) -> Reference:
+    """Synthesize a reference trajectory for ``problem.task``.
+
+    Parameters
+    ----------
+    problem : Problem
+        Must have a ``[task]``.
+    reference : {"rigid", "elastic"}
+    intervals, scheme : optional
+        Override ``problem.transcription``.
+    warm_start : Reference, optional
+        Initial guess (e.g. a rigid reference for an elastic solve). For an
+        elastic reference without one, the rigid reference is solved first.
+    verbose : bool
+        Print IPOPT's iteration lines and a summary.
+    model, rigid_model : ElasticModel, optional
+        Pre-built models of the reference's robot (elastic estimate / rigid), to
+        reuse across calls.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ProblemError
+        The problem has no task, or asks for an unknown reference kind.
+    SolverError
+        IPOPT did not converge (``status`` is IPOPT's), or no static posture
+        reaches A or B. The partial :class:`Reference` is in ``error.result``.
+    """
+    if reference not in ("rigid", "elastic"):
+        raise ProblemError(f"expected 'rigid' or 'elastic', got {reference!r}", field="reference")
+    task = problem.task
+    if task is None:
+        raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
+    colloc = Collocation(scheme=scheme or problem.transcription.scheme,
+                         intervals=int(intervals or problem.transcription.intervals),
+                         duration=task.duration)
+    robot = problem.robot
+    est = problem.reference.elasticity_estimate
+    t0 = time.perf_counter()
+    if reference == "rigid":
+        m_nlp = rigid_model or build_model(robot.rigid())
+        # the reference is expressed over the problem's joints (LE at rest), with the
+        # problem's structure; P and wrench depend only on the kinematics and masses
+        m_ref = model or build_model(robot)
+    else:
+        m_nlp = model or build_model(robot.scaled_elasticity(est))
+        m_ref = m_nlp
+        if warm_start is None:
+            if verbose:
+                print("elastic reference: solving the rigid reference first (warm start)")
+            warm_start = synthesize(problem, reference="rigid", intervals=colloc.N,
+                                    scheme=colloc.scheme, verbose=verbose, max_iter=max_iter,
+                                    rigid_model=rigid_model)
+    build_models = time.perf_counter() - t0
+
+    def pose(target, given):
+        if given is not None:
+            full = build_model(robot) if m_nlp.joint_names != tuple(robot.joint_names) else m_nlp
+            return _embed(np.asarray(given, float)[:, None], full, m_nlp,
+                          np.zeros(m_nlp.n))[:, 0]
+        return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp))
+
+    q_start = pose(task.start, task.q_start)
+    q_end = pose(task.end, task.q_end)
+    mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+    ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid)
+    nlp = ocp.transcribe(colloc)
+    if warm_start is not None:
+        ws = warm_start
+        src = ws.model
+        Q, V, A = ws.link_motion(colloc.t)[:3]
+        Q, V, A = Q.T, V.T, A.T
+        qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
+        # joints the warm start lacks follow the static blend
+        idx = {nm: i for i, nm in enumerate(src.joint_names)}
+        guess = {"q": qs.copy(), "v": vs.copy(), "a": as_.copy()}
+        for k, nm in enumerate(m_nlp.joint_names):
+            if nm in idx and m_nlp.types[k] != "LE":
+                guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
+    else:
+        qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
+        guess = {"q": qs, "v": vs, "a": as_}
+    label = f"[{reference}] "
+    res = solve_nlp(nlp, guess=nlp.layout.pack(guess), verbose=verbose, max_iter=max_iter,
+                    label=label)
+    vals = res.values
+    fill = m_ref.q_rest.copy()
+    Q = _embed(vals["q"], m_nlp, m_ref, fill)
+    V = _embed(vals["v"], m_nlp, m_ref, np.zeros(m_ref.n))
+    A = _embed(vals["a"], m_nlp, m_ref, np.zeros(m_ref.n))
+    stats = {"iterations": res.iterations, "objective": res.objective,
+             "nlp_build_time": res.build_time, "solve_time": res.solve_time,
+             "model_build_time": build_models, "max_violation": res.max_violation,
+             "worst_constraint": res.worst_constraint, "variables": nlp.layout.size,
+             "constraints": int(nlp.g.shape[0]), "message": res.message}
+    ref = Reference(kind=reference, status=res.status, success=res.success,
+                    duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N, model=m_ref,
+                    q=Q, v=V, a=A, stats=stats,
+                    elasticity_estimate=est if reference == "elastic" else np.inf)
+    if not res.success:
+        raise SolverError(f"the {reference} reference did not converge; most violated: "
+                          f"{res.worst_constraint} ({res.max_violation:.3g})",
+                          status=res.status, result=ref)
+    if reference == "elastic":
+        ref.compute_motor_side()
+    if verbose:
+        print(f"{label}{res.message}: objective {res.objective:.6g}, "
+              f"NLP build {res.build_time:.2f} s, solve {res.solve_time:.2f} s")
+    return ref

@@ -1,0 +1,224 @@
+"""Direct-collocation transcription of second-order (mechanical) trajectories.
+
+The trajectory is ``q(t)`` (n coordinates) with velocity ``v`` and acceleration ``a``.
+In the *implicit* (inverse-dynamics) form used by flexitraj, ``q, v, a`` are all
+decision variables at the collocation points and the dynamics enter as path
+constraints or as expressions of ``(q, v, a)`` (e.g. ``tau = H a + h``).
+
+Schemes
+-------
+``hermite-simpson`` (separated form)
+    points at knots and interval midpoints (2N + 1 points); ``q`` and ``v`` are
+    cubic Hermite polynomials in each interval, ``a`` is quadratic. Defects::
+
+        q_m = (q_k + q_k1)/2 + h/8 (v_k - v_k1),   q_k1 - q_k = h/6 (v_k + 4 v_m + v_k1)
+        v_m = (v_k + v_k1)/2 + h/8 (a_k - a_k1),   v_k1 - v_k = h/6 (a_k + 4 a_m + a_k1)
+
+    Integrals use Simpson's rule (4th order).
+``trapezoidal``
+    points at knots (N + 1 points); ``q`` quadratic, ``v`` and ``a`` linear in each
+    interval; ``q_k1 - q_k = h/2 (v_k + v_k1)`` and likewise for ``v``. Integrals
+    use the trapezoidal rule (2nd order).
+
+:class:`Layout` owns the map between the flat NLP vector and named trajectories.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+SCHEMES = ("hermite-simpson", "trapezoidal")
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Named blocks of a flat decision vector.
+
+    Each block is a matrix of shape ``(rows, cols)`` stored column-major (one
+    column per collocation point) at ``offset``.
+    """
+
+    blocks: tuple[tuple[str, int, int, int], ...]   # name, offset, rows, cols
+
+    @staticmethod
+    def of(shapes: dict[str, tuple[int, int]]) -> "Layout":
+        out, off = [], 0
+        for name, (r, c) in shapes.items():
+            out.append((name, off, r, c))
+            off += r * c
+        return Layout(tuple(out))
+
+    @property
+    def size(self) -> int:
+        if not self.blocks:
+            return 0
+        _, off, r, c = self.blocks[-1]
+        return off + r * c
+
+    def _block(self, name: str):
+        for b in self.blocks:
+            if b[0] == name:
+                return b
+        raise KeyError(name)
+
+    def unpack(self, z) -> dict:
+        """Flat vector (numpy or casadi) -> ``{name: (rows, cols) matrix}``."""
+        out = {}
+        for name, off, r, c in self.blocks:
+            if isinstance(z, np.ndarray):
+                out[name] = z[off:off + r * c].reshape((c, r)).T
+            else:
+                out[name] = ca.reshape(z[off:off + r * c], r, c)
+        return out
+
+    def pack(self, values: dict, default: float = 0.0) -> np.ndarray:
+        """``{name: (rows, cols) array}`` -> flat numpy vector (missing blocks = default)."""
+        z = np.full(self.size, default, dtype=float)
+        for name, off, r, c in self.blocks:
+            if name in values:
+                v = np.broadcast_to(np.asarray(values[name], float), (r, c))
+                z[off:off + r * c] = v.T.ravel()
+        return z
+
+
+class Collocation:
+    """Collocation grid and defects of one scheme over ``[0, duration]``.
+
+    Parameters
+    ----------
+    scheme : {"hermite-simpson", "trapezoidal"}
+    intervals : int
+        Number of intervals N.
+    duration : float
+        T [s].
+    """
+
+    def __init__(self, *, scheme: str, intervals: int, duration: float):
+        if scheme not in SCHEMES:
+            raise ValueError(f"unknown scheme {scheme!r}; expected one of {SCHEMES}")
+        if intervals < 1:
+            raise ValueError("intervals must be >= 1")
+        if not duration > 0:
+            raise ValueError("duration must be > 0")
+        self.scheme = scheme
+        self.N = int(intervals)
+        self.T = float(duration)
+        self.h = self.T / self.N
+        self.hs = scheme == "hermite-simpson"
+        self.n_points = 2 * self.N + 1 if self.hs else self.N + 1
+        self.stride = 2 if self.hs else 1
+        self.t = np.linspace(0.0, self.T, self.n_points)
+        self.knots = np.arange(0, self.n_points, self.stride)
+        w = np.zeros(self.n_points)
+        if self.hs:
+            for k in range(self.N):
+                w[2 * k] += self.h / 6
+                w[2 * k + 1] += 4 * self.h / 6
+                w[2 * k + 2] += self.h / 6
+        else:
+            w[:-1] += self.h / 2
+            w[1:] += self.h / 2
+        self.weights = w
+        """Quadrature weights (n_points,) for integrals over [0, T]."""
+
+    @property
+    def order(self) -> int:
+        """Order of accuracy of the scheme."""
+        return 4 if self.hs else 2
+
+    def defects(self, q, v, a):
+        """Collocation defects (a casadi column) of ``q, v, a`` (each n × n_points)."""
+        h = self.h
+        out = []
+        if self.hs:
+            qk, vk, ak = q[:, 0:-1:2], v[:, 0:-1:2], a[:, 0:-1:2]
+            qm, vm, am = q[:, 1::2], v[:, 1::2], a[:, 1::2]
+            q1, v1, a1 = q[:, 2::2], v[:, 2::2], a[:, 2::2]
+            out += [qm - (qk + q1) / 2 - h / 8 * (vk - v1),
+                    q1 - qk - h / 6 * (vk + 4 * vm + v1),
+                    vm - (vk + v1) / 2 - h / 8 * (ak - a1),
+                    v1 - vk - h / 6 * (ak + 4 * am + a1)]
+        else:
+            out += [q[:, 1:] - q[:, :-1] - h / 2 * (v[:, 1:] + v[:, :-1]),
+                    v[:, 1:] - v[:, :-1] - h / 2 * (a[:, 1:] + a[:, :-1])]
+        return ca.vertcat(*[ca.vec(d) for d in out])
+
+    # ------------------------------------------------------------- interpolation
+    def interval_of(self, t):
+        """Interval index k (0..N-1) and local time ``tau = t - t_k`` for times ``t``."""
+        t = np.clip(np.asarray(t, float), 0.0, self.T)
+        k = np.minimum((t / self.h).astype(int), self.N - 1)
+        return k, t - k * self.h
+
+    def sample(self, q, v, a, t):
+        """Evaluate the scheme's interpolants at times ``t`` (numpy).
+
+        Parameters
+        ----------
+        q, v, a : ndarray, shape (n, n_points)
+        t : float or ndarray, shape (m,)
+
+        Returns
+        -------
+        q, v, a, jerk : ndarray, shape (m, n) (or (n,) for scalar t)
+            ``jerk`` is the derivative of the acceleration interpolant.
+        """
+        scalar = np.ndim(t) == 0
+        k, tau = self.interval_of(np.atleast_1d(t))
+        h = self.h
+        s = self.stride
+        i0, i1 = s * k, s * k + s
+        qk, q1 = q[:, i0].T, q[:, i1].T
+        vk, v1 = v[:, i0].T, v[:, i1].T
+        ak, a1 = a[:, i0].T, a[:, i1].T
+        tt = (tau / h)[:, None]
+        if self.hs:
+            am = a[:, i0 + 1].T
+            qs = _hermite(qk, vk, q1, v1, h, tt)
+            vs = _hermite(vk, ak, v1, a1, h, tt)
+            # quadratic through (0, ak), (1/2, am), (1, a1)
+            c1 = -3 * ak + 4 * am - a1
+            c2 = 2 * ak - 4 * am + 2 * a1
+            as_ = ak + c1 * tt + c2 * tt ** 2
+            js = (c1 + 2 * c2 * tt) / h
+        else:
+            qs = qk + vk * (tt * h) + (v1 - vk) * (tt * h) ** 2 / (2 * h)
+            vs = vk + (v1 - vk) * tt
+            as_ = ak + (a1 - ak) * tt
+            js = np.broadcast_to((a1 - ak) / h, as_.shape).copy()
+        out = (qs, vs, as_, js)
+        return tuple(o[0] for o in out) if scalar else out
+
+    def interior_fractions(self) -> np.ndarray:
+        """Fractions of an interval (besides the collocation points) where path
+        constraints are also enforced: the quarter points."""
+        return np.array([0.25, 0.75]) if self.hs else np.array([0.5])
+
+    def interior(self, q, v, a, frac: float):
+        """Symbolic interpolants at fraction ``frac`` of every interval: q, v, a (n × N)."""
+        h = self.h
+        s = self.stride
+        qk, q1 = q[:, 0:-1:s], q[:, s::s]
+        vk, v1 = v[:, 0:-1:s], v[:, s::s]
+        ak, a1 = a[:, 0:-1:s], a[:, s::s]
+        if self.hs:
+            am = a[:, 1::2]
+            qs = _hermite(qk, vk, q1, v1, h, frac)
+            vs = _hermite(vk, ak, v1, a1, h, frac)
+            as_ = ak + (-3 * ak + 4 * am - a1) * frac + (2 * ak - 4 * am + 2 * a1) * frac ** 2
+        else:
+            qs = qk + vk * (frac * h) + (v1 - vk) * (frac * h) / 2 * frac
+            vs = vk + (v1 - vk) * frac
+            as_ = ak + (a1 - ak) * frac
+        return qs, vs, as_
+
+
+def _hermite(y0, d0, y1, d1, h, s):
+    """Cubic Hermite interpolant on [0, h] at fraction s (arrays or casadi)."""
+    h00 = 2 * s ** 3 - 3 * s ** 2 + 1
+    h10 = s ** 3 - 2 * s ** 2 + s
+    h01 = -2 * s ** 3 + 3 * s ** 2
+    h11 = s ** 3 - s ** 2
+    return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
