@@ -30,7 +30,7 @@ import numpy as np
 from ..description import Foot, Task
 from ..dynamics import ElasticModel
 from ..errors import SolverError
-from .nlp import MechanicalOCP, PathConstraint, PointConstraint
+from .nlp import MechanicalOCP
 
 
 def _node_pieces(model: ElasticModel, task: Task):
@@ -50,7 +50,7 @@ def _node_pieces(model: ElasticModel, task: Task):
 
 
 def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray,
-                 q_end: np.ndarray, mid_index: int) -> MechanicalOCP:
+                 q_end: np.ndarray, mid_index: int, compile: bool = True) -> MechanicalOCP:
     """Build the half-step problem for ``model`` (rigid or elastic configuration).
 
     Parameters
@@ -64,6 +64,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         Static postures at t0 and T (see :func:`static_pose`).
     mid_index : int
         Collocation point at mid swing (clearance constraint).
+    compile : bool
+        Compile the per-point derivative functions to C (cached).
     """
     n = model.n
     q, v, a, P, w, swing, up = _node_pieces(model, task)
@@ -74,47 +76,54 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     target = ca.DM(task.zmp_target)
     L = (W["zmp"] * ca.sumsqr(zmp - target) + W["torque"] * ca.sumsqr(P[mot])
          + W["velocity"] * ca.sumsqr(v) + W["acceleration"] * ca.sumsqr(a))
-    cost = ca.Function("cost", [q, v, a], [L])
     lo, hi = foot.bounds(task.zmp_margin)
     mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
-    # ZMP in the box, linear in the wrench (Fz < 0 while the robot presses on the platform)
-    g_zmp = ca.vertcat(-My - lo[0] * Fz, -My - hi[0] * Fz, Mx - lo[1] * Fz, Mx - hi[1] * Fz, Fz)
-    cons = [PathConstraint("ZMP inside the foot", ca.Function("zmp_box", [q, v, a], [g_zmp]),
-                           np.array([-np.inf, 0.0, -np.inf, 0.0, -np.inf]),
-                           np.array([0.0, np.inf, 0.0, np.inf, -0.05 * mg]), interior=True)]
-    if mot.size:
-        tl = task.torque_limit
-        cons.append(PathConstraint("torque limit", ca.Function("torque", [q, v, a], [P[mot]]),
-                                   np.full(mot.size, -tl), np.full(mot.size, tl)))
-    g_sw, lb_sw, ub_sw = [swing[2]], [0.0], [np.inf]
+    inf = np.inf
+    # rows: (expression, lb, ub, enforced between points, name)
+    rows = [
+        # ZMP in the box, linear in the wrench (Fz < 0 while the robot presses on the platform)
+        (-My - lo[0] * Fz, -inf, 0.0, True, "ZMP x >= foot min"),
+        (-My - hi[0] * Fz, 0.0, inf, True, "ZMP x <= foot max"),
+        (Mx - lo[1] * Fz, -inf, 0.0, True, "ZMP y >= foot min"),
+        (Mx - hi[1] * Fz, 0.0, inf, True, "ZMP y <= foot max"),
+        (Fz, -inf, -0.05 * mg, True, "foot pressing on the ground"),
+        (swing[2], 0.0, inf, True, "swing point above the ground"),
+    ]
     if task.lane_y_min is not None:
-        g_sw.append(swing[1])
-        lb_sw.append(task.lane_y_min)
-        ub_sw.append(np.inf)
+        rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
     if task.swing_tilt_max is not None:
-        g_sw.append(up[2])
-        lb_sw.append(np.cos(task.swing_tilt_max))
-        ub_sw.append(np.inf)
-    cons.append(PathConstraint("swing foot (ground, lane, tilt)",
-                               ca.Function("swing", [q, v, a], [ca.vertcat(*g_sw)]),
-                               np.array(lb_sw), np.array(ub_sw), interior=True))
+        rows.append((up[2], float(np.cos(task.swing_tilt_max)), inf, True, "swing-foot tilt"))
+    tl = task.torque_limit
+    for i in mot:
+        rows.append((P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}"))
     le = model.index_LE
-    if le.size:
-        spring = (ca.DM(model.stiffness[le]) * (q[le] - ca.DM(model.q_rest[le]))
-                  + ca.DM(model.damping[le]) * v[le])
-        cons.append(PathConstraint("LE dynamics (eq. 14)",
-                                   ca.Function("le", [q, v, a], [P[le] + spring]),
-                                   np.zeros(le.size), np.zeros(le.size)))
-    pcons = [PointConstraint("mid-swing clearance", mid_index,
-                             ca.Function("clear", [q, v, a], [swing[2]]),
-                             np.array([task.clearance]), np.array([np.inf]))]
+    for i in le:
+        rows.append((P[i] + model.stiffness[i] * (q[i] - model.q_rest[i]) + model.damping[i] * v[i],
+                     0.0, 0.0, False, f"LE dynamics (eq. 14) {model.joint_names[i]}"))
+    clear_row = len(rows)
+    rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
+    node = ca.Function("halfstep_node", [q, v, a], [L, ca.vertcat(*[r[0] for r in rows])])
+    lb = np.array([r[1] for r in rows], float)
+    ub = np.array([r[2] for r in rows], float)
+    between = np.array([r[3] for r in rows], bool)
+
+    def bounds(colloc):
+        K = colloc.n_points
+        nb = colloc.N * len(colloc.interior_fractions())
+        lp = np.repeat(lb[:, None], K, axis=1)
+        up_ = np.repeat(ub[:, None], K, axis=1)
+        lp[clear_row, mid_index] = task.clearance
+        lbt = np.where(between[:, None], lb[:, None], -inf) * np.ones((1, nb))
+        ubt = np.where(between[:, None], ub[:, None], inf) * np.ones((1, nb))
+        return lp, up_, lbt, ubt
+
     qlo, qhi = joint_bounds(model)
     fixed = {("q", "start"): q_start, ("q", "end"): q_end,
              ("v", "start"): np.zeros(n), ("v", "end"): np.zeros(n),
              ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
-    return MechanicalOCP(n=n, cost=cost, constraints=cons, point_constraints=pcons,
+    return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
-                         names=model.joint_names)
+                         names=model.joint_names, compile=compile)
 
 
 def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:

@@ -1,14 +1,21 @@
 """A mechanical trajectory optimization problem, its NLP and the IPOPT solve.
 
 :class:`MechanicalOCP` is the *problem*: coordinates ``q`` with velocities and
-accelerations, a running cost and path constraints as functions of ``(q, v, a)``,
-bounds, fixed boundary values. :meth:`MechanicalOCP.transcribe` applies a
-:class:`~flexitraj.ocp.transcription.Collocation` and returns an :class:`NLP`
-(the flat decision vector, its :class:`Layout`, constraint vector and bounds);
-:func:`solve_nlp` runs IPOPT (MUMPS, exact Hessian) and returns an
-:class:`NLPResult` with IPOPT's status, never hiding a failure.
+accelerations, one per-point function ``node(q, v, a) -> (L, G)`` giving the
+running cost and the path-constraint rows, the bounds of those rows at every
+point, variable bounds and fixed boundary values.
+:meth:`MechanicalOCP.transcribe` applies a
+:class:`~flexitraj.ocp.transcription.Collocation` and returns an :class:`NLP`.
 
-Per-point functions are built once as SX functions and ``map``-ped over the grid.
+Derivatives are *structured*: every nonlinear term of the NLP is the node
+function at some linear combination ``W_k = M_k z`` of the decision vector
+(collocation points select ``(q, v, a)``; points between them interpolate), and
+the collocation defects are linear. So the gradient, the constraint Jacobian
+and the Hessian of the Lagrangian are assembled from the node's own gradient,
+Jacobian and Hessian (``M^T blockdiag(∇²ℓ_k) M``), which are generated once as
+SX, compiled to C (cached on disk by a hash of the expressions; see
+:mod:`flexitraj.ocp.compiled`) and ``map``-ped over the points. IPOPT (MUMPS)
+gets these exact derivatives through casadi's ``grad_f``/``jac_g``/``hess_lag``.
 """
 from __future__ import annotations
 
@@ -18,43 +25,10 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
+from .compiled import compile_functions
 from .transcription import Collocation, Layout
-
-
-@dataclass(frozen=True)
-class PathConstraint:
-    """``lb <= fn(q, v, a) <= ub`` at every collocation point (and, if ``interior``,
-    also at the scheme's interior points between them)."""
-
-    name: str
-    fn: ca.Function
-    lb: np.ndarray
-    ub: np.ndarray
-    interior: bool = False
-
-
-@dataclass(frozen=True)
-class PointConstraint:
-    """``lb <= fn(q, v, a) <= ub`` at one collocation point ``index``."""
-
-    name: str
-    index: int
-    fn: ca.Function
-    lb: np.ndarray
-    ub: np.ndarray
-
-
-def _fuse(cost: ca.Function, cons: list, n: int):
-    """One SX function per point: (q, v, a) -> (L, g_all) sharing subexpressions,
-    and one for the interior points: (q, v, a) -> g_interior."""
-    q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
-    L = cost(q, v, a)
-    g = [c.fn(q, v, a) for c in cons]
-    gi = [c.fn(q, v, a) for c in cons if c.interior]
-    node = ca.Function("node", [q, v, a], [L, ca.vertcat(*g) if g else ca.SX.zeros(0)])
-    inner = ca.Function("inner", [q, v, a], [ca.vertcat(*gi) if gi else ca.SX.zeros(0)])
-    return node, inner
 
 
 @dataclass
@@ -65,78 +39,122 @@ class MechanicalOCP:
     ----------
     n : int
         Number of coordinates.
-    cost : casadi.Function
-        Running cost ``L(q, v, a)`` (scalar), integrated over [0, T].
-    constraints : list of PathConstraint
-    point_constraints : list of PointConstraint
+    node : casadi.Function
+        SX function ``(q, v, a) -> (L, G)``: running cost (integrated over
+        [0, T]) and constraint rows (ng,).
+    row_names : tuple of str
+        A name per row of ``G`` (for diagnostics).
+    bounds : callable
+        ``bounds(colloc) -> (lb, ub, lb_between, ub_between)``: row bounds at the
+        collocation points (ng × n_points) and at the interior points between
+        them (ng × N·n_interior); use ±inf for rows not enforced somewhere.
     q_bounds, v_bounds, a_bounds : (lb, ub) pairs of (n,) arrays, optional
     fixed : dict
         ``{("q" | "v" | "a", "start" | "end"): (n,) values}``.
     static_ends : bool
-        Also require zero jerk at both ends (Hermite–Simpson only): the
-        acceleration interpolant starts and ends with zero slope.
-
-    Notes
-    -----
-    The cost and all path constraints are fused into one SX function per point
-    (one inverse-dynamics evaluation shared by all of them), ``map``-ped over the
-    grid, so the NLP's derivative code contains each per-point derivative once.
+        Also require zero jerk at both ends (Hermite–Simpson only).
     """
 
     n: int
-    cost: ca.Function
-    constraints: list = field(default_factory=list)
-    point_constraints: list = field(default_factory=list)
+    node: ca.Function
+    row_names: tuple = ()
+    bounds: object = None
     q_bounds: tuple | None = None
     v_bounds: tuple | None = None
     a_bounds: tuple | None = None
     fixed: dict = field(default_factory=dict)
     static_ends: bool = False
     names: tuple = ()
+    compile: bool = True
 
-    def transcribe(self, colloc: Collocation) -> "NLP":
+    @property
+    def ng(self) -> int:
+        return self.node.size1_out(1)
+
+    def layout(self, colloc: Collocation) -> Layout:
         n, K = self.n, colloc.n_points
-        layout = Layout.of({"q": (n, K), "v": (n, K), "a": (n, K)})
-        z = ca.MX.sym("z", layout.size)
-        Z = layout.unpack(z)
-        q, v, a = Z["q"], Z["v"], Z["a"]
-        g, lbg, ubg, gnames = [], [], [], []
+        return Layout.of({"q": (n, K), "v": (n, K), "a": (n, K)})
 
-        def add(expr, lb, ub, names):
-            expr = ca.vec(expr)
-            m = expr.shape[0]
-            g.append(expr)
-            lbg.append(np.broadcast_to(lb, (m,)) if np.ndim(lb) == 0 else np.asarray(lb, float).ravel())
-            ubg.append(np.broadcast_to(ub, (m,)) if np.ndim(ub) == 0 else np.asarray(ub, float).ravel())
-            gnames.extend([names] * m if isinstance(names, str) else list(names))
+    def guess(self, colloc: Collocation, q, v, a) -> np.ndarray:
+        return self.layout(colloc).pack({"q": q, "v": v, "a": a})
 
-        add(colloc.defects(q, v, a), 0.0, 0.0, "collocation")
-        node, inner = _fuse(self.cost, self.constraints, n)
-        L, G = node.map(K)(q, v, a)
-        if self.constraints:
-            lb = np.concatenate([c.lb for c in self.constraints])
-            ub = np.concatenate([c.ub for c in self.constraints])
-            rows = [c.name for c in self.constraints for _ in range(len(c.lb))]
-            add(G, np.tile(lb, K), np.tile(ub, K), rows * K)
-        interior = [c for c in self.constraints if c.interior]
-        if interior:
-            lb = np.concatenate([c.lb for c in interior])
-            ub = np.concatenate([c.ub for c in interior])
-            rows = [c.name + " (between points)" for c in interior for _ in range(len(c.lb))]
-            fmap = inner.map(colloc.N)
-            for frac in colloc.interior_fractions():
-                qi, vi, ai = colloc.interior(q, v, a, float(frac))
-                add(fmap(qi, vi, ai), np.tile(lb, colloc.N), np.tile(ub, colloc.N),
-                    rows * colloc.N)
-        for pc in self.point_constraints:
-            i = pc.index
-            add(pc.fn(q[:, i], v[:, i], a[:, i]), pc.lb, pc.ub, pc.name)
+    def transcribe(self, colloc: Collocation, *, verbose: bool = False) -> "NLP":
+        t0 = time.perf_counter()
+        n, K, ng = self.n, colloc.n_points, self.ng
+        layout = self.layout(colloc)
+        nz = layout.size
+        # ---- linear parts: defects and static ends, as a constant sparse matrix
+        zs = ca.MX.sym("z", nz)
+        Z = layout.unpack(zs)
+        lin = [colloc.defects(Z["q"], Z["v"], Z["a"])]
+        lin_names = ["collocation"] * lin[0].shape[0]
         if self.static_ends and colloc.hs:
-            add(a[:, 1] - a[:, 2] / 4, 0.0, 0.0, "static start (zero jerk)")
-            add(a[:, -2] - a[:, -3] / 4, 0.0, 0.0, "static end (zero jerk)")
-        J = ca.dot(ca.vec(L), ca.DM(colloc.weights))
-        lb = {}
-        ub = {}
+            a = Z["a"]
+            for expr, nm in ((a[:, 1] - a[:, 2] / 4, "static start (zero jerk)"),
+                             (a[:, -2] - a[:, -3] / 4, "static end (zero jerk)")):
+                lin.append(expr)
+                lin_names += [nm] * n
+        lin = ca.vertcat(*lin)
+        D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
+        D = ca.DM(D)
+        # ---- node inputs W = M z
+        M, n_between = _node_map(colloc, layout, n)
+        Kt = K + n_between
+        Mdm = _to_dm(M)
+        weights = np.concatenate([colloc.weights, np.zeros(n_between)])
+        # ---- compiled per-node functions
+        W = ca.SX.sym("w", 3 * n)
+        L, G = self.node(W[:n], W[n:2 * n], W[2 * n:])
+        sig = ca.SX.sym("sigma")
+        lam = ca.SX.sym("lam", ng)
+        lag = sig * L + ca.dot(lam, G)
+        f_val = ca.Function("node_val", [W], [L, G])
+        f_jac = ca.Function("node_jac", [W], [L, ca.gradient(L, W), G, ca.jacobian(G, W)])
+        f_hess = ca.Function("node_hess", [W, sig, lam], [ca.hessian(lag, W)[0]])
+        t1 = time.perf_counter()
+        # f and g stay SX (casadi may differentiate them internally); the
+        # derivatives IPOPT asks for every iteration are compiled
+        f_jac, f_hess = compile_functions([f_jac, f_hess], enabled=self.compile, verbose=verbose)
+        compile_time = time.perf_counter() - t1
+        # ---- NLP functions over z
+        x = ca.MX.sym("x", nz)
+        p = ca.MX.sym("p", 0)
+        Wm = ca.reshape(ca.mtimes(Mdm, x), 3 * n, Kt)
+        Lr, Gm = f_val.map(Kt)(Wm)
+        c = ca.DM(weights)
+        f = ca.mtimes(Lr, c)
+        g = ca.vertcat(ca.mtimes(D, x), ca.vec(Gm))
+        Lj, gL, Gj, JG = f_jac.map(Kt)(Wm)
+        grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, 3 * n, 1)))
+        grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c), grad], ["x", "p"], ["f", "grad_f_x"])
+        blocks = ca.diagcat(*ca.horzsplit(JG, 3 * n))
+        jac = ca.vertcat(ca.sparsify(D), ca.mtimes(blocks, Mdm))
+        jac_g = ca.Function("jac_g", [x, p], [ca.vertcat(ca.mtimes(D, x), ca.vec(Gj)), jac],
+                            ["x", "p"], ["g", "jac_g_x"])
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", g.shape[0])
+        lam_nodes = ca.reshape(lam_g[D.shape[0]:], ng, Kt)
+        Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes)
+        B = ca.diagcat(*ca.horzsplit(Hn, 3 * n))
+        Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm))
+        hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        # ---- bounds
+        lb_pts, ub_pts, lb_btw, ub_btw = self.bounds(colloc)
+        lbg = np.concatenate([np.zeros(D.shape[0]), np.column_stack([lb_pts, lb_btw]).T.ravel()])
+        ubg = np.concatenate([np.zeros(D.shape[0]), np.column_stack([ub_pts, ub_btw]).T.ravel()])
+        rn = list(self.row_names) or [f"row {i}" for i in range(ng)]
+        gnames = lin_names + [rn[i] + ("" if k < K else " (between points)")
+                              for k in range(Kt) for i in range(ng)]
+        lbz, ubz = self._variable_bounds(colloc, layout)
+        return NLP(x=x, p=p, f=f, g=g, grad_f=grad_f, jac_g=jac_g, hess_l=hess,
+                   lbz=lbz, ubz=ubz, lbg=lbg, ubg=ubg, layout=layout, colloc=colloc,
+                   gnames=tuple(gnames), build_time=time.perf_counter() - t0,
+                   compile_time=compile_time)
+
+    def _variable_bounds(self, colloc, layout):
+        n, K = self.n, colloc.n_points
+        lb, ub = {}, {}
         for key, bnd in (("q", self.q_bounds), ("v", self.v_bounds), ("a", self.a_bounds)):
             lo = np.full((n, K), -np.inf)
             hi = np.full((n, K), np.inf)
@@ -149,18 +167,82 @@ class MechanicalOCP:
                     lo[:, col] = val
                     hi[:, col] = val
             lb[key], ub[key] = lo, hi
-        return NLP(z=z, f=J, g=ca.vertcat(*g), lbz=layout.pack(lb), ubz=layout.pack(ub),
-                   lbg=np.concatenate(lbg), ubg=np.concatenate(ubg), layout=layout,
-                   colloc=colloc, gnames=tuple(gnames))
+        return layout.pack(lb, -np.inf), layout.pack(ub, np.inf)
+
+
+def _node_map(colloc: Collocation, layout: Layout, n: int):
+    """Sparse M with ``W = M z``: node inputs (q, v, a) at the collocation points,
+    then at the interior points (interpolated), stacked column by column."""
+    K = colloc.n_points
+    off = {b[0]: b[1] for b in layout.blocks}
+    rows, cols, vals = [], [], []
+
+    def put(r, name, point, weight):
+        for i in range(n):
+            rows.append(r + i)
+            cols.append(off[name] + point * n + i)
+            vals.append(weight)
+
+    for k in range(K):
+        base = 3 * n * k
+        put(base, "q", k, 1.0)
+        put(base + n, "v", k, 1.0)
+        put(base + 2 * n, "a", k, 1.0)
+    fracs = colloc.interior_fractions()
+    s, h = colloc.stride, colloc.h
+    col = K
+    for frac in fracs:
+        for j in range(colloc.N):
+            k0, k1 = s * j, s * j + s
+            base = 3 * n * col
+            w = _interp_weights(colloc, float(frac))
+            for name, row_off, terms in (("q", 0, w["q"]), ("v", n, w["v"]), ("a", 2 * n, w["a"])):
+                for (src, which), wt in terms.items():
+                    point = {"k0": k0, "k1": k1, "m": k0 + 1}[which]
+                    put(base + row_off, src, point, wt)
+            col += 1
+    n_between = len(fracs) * colloc.N
+    M = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n * (K + n_between), layout.size))
+    M.sum_duplicates()
+    return M, n_between
+
+
+def _interp_weights(colloc: Collocation, s: float) -> dict:
+    """Weights of the scheme's interpolants at fraction ``s`` of an interval."""
+    h = colloc.h
+    if colloc.hs:
+        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
+        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+        c0 = 1 - 3 * s + 2 * s ** 2
+        cm = 4 * s - 4 * s ** 2
+        c1 = -s + 2 * s ** 2
+        return {"q": {("q", "k0"): h00, ("v", "k0"): h10 * h, ("q", "k1"): h01, ("v", "k1"): h11 * h},
+                "v": {("v", "k0"): h00, ("a", "k0"): h10 * h, ("v", "k1"): h01, ("a", "k1"): h11 * h},
+                "a": {("a", "k0"): c0, ("a", "m"): cm, ("a", "k1"): c1}}
+    tau = s * h
+    return {"q": {("q", "k0"): 1.0, ("v", "k0"): tau - tau ** 2 / (2 * h), ("v", "k1"): tau ** 2 / (2 * h)},
+            "v": {("v", "k0"): 1 - s, ("v", "k1"): s},
+            "a": {("a", "k0"): 1 - s, ("a", "k1"): s}}
+
+
+def _to_dm(M: sp.spmatrix) -> ca.DM:
+    M = sp.csc_matrix(M)
+    sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
+    return ca.DM(sparsity, M.data.tolist())
 
 
 @dataclass
 class NLP:
-    """The transcribed nonlinear program ``min f(z) s.t. lbg <= g(z) <= ubg, lbz <= z <= ubz``."""
+    """The transcribed nonlinear program ``min f(z) s.t. lbg <= g(z) <= ubg, lbz <= z <= ubz``
+    with its structured exact derivatives."""
 
-    z: ca.MX
+    x: ca.MX
+    p: ca.MX
     f: ca.MX
     g: ca.MX
+    grad_f: ca.Function
+    jac_g: ca.Function
+    hess_l: ca.Function
     lbz: np.ndarray
     ubz: np.ndarray
     lbg: np.ndarray
@@ -168,11 +250,16 @@ class NLP:
     layout: Layout
     colloc: Collocation
     gnames: tuple
+    build_time: float = 0.0
+    compile_time: float = 0.0
+
+    def functions(self) -> tuple[ca.Function, ca.Function]:
+        """``f(z)`` and ``g(z)`` as casadi Functions."""
+        return (ca.Function("f", [self.x], [self.f]), ca.Function("g", [self.x], [self.g]))
 
     def violation(self, zval) -> tuple[float, str]:
         """Largest constraint violation at ``zval`` and the name of its constraint."""
-        gf = ca.Function("g", [self.z], [self.g])
-        gv = np.array(gf(zval)).ravel()
+        gv = np.array(self.functions()[1](zval)).ravel()
         viol = np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0)
         zv = np.maximum(self.lbz - zval, 0) + np.maximum(zval - self.ubz, 0)
         if viol.size and viol.max() >= (zv.max() if zv.size else 0):
@@ -199,8 +286,8 @@ class NLPResult:
 
 
 def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
-              max_iter: int = 1000, tol: float = 1e-8, expand: bool = True,
-              options: dict | None = None, label: str = "") -> NLPResult:
+              max_iter: int = 1000, tol: float = 1e-8, options: dict | None = None,
+              label: str = "") -> NLPResult:
     """Solve an :class:`NLP` with IPOPT (MUMPS, exact Hessian).
 
     Progress (one line per IPOPT iteration) is printed when ``verbose``.
@@ -208,15 +295,15 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
     t0 = time.perf_counter()
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.print_frequency_iter": 1, "ipopt.mu_strategy": "adaptive",
-            "expand": expand}
+            "ipopt.mu_strategy": "adaptive", "grad_f": nlp.grad_f, "jac_g": nlp.jac_g,
+            "hess_lag": nlp.hess_l}
     if options:
         opts.update(options)
-    solver = ca.nlpsol("solver", "ipopt", {"x": nlp.z, "f": nlp.f, "g": nlp.g}, opts)
-    build = time.perf_counter() - t0
+    solver = ca.nlpsol("solver", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+    build = time.perf_counter() - t0 + nlp.build_time
     if verbose:
         print(f"{label}NLP: {nlp.layout.size} variables, {nlp.g.shape[0]} constraints, "
-              f"built in {build:.2f} s", flush=True)
+              f"built in {build:.2f} s (compile {nlp.compile_time:.2f} s)", flush=True)
     t1 = time.perf_counter()
     sol = solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
     solve_time = time.perf_counter() - t1

@@ -116,7 +116,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     q_end = pose(task.end, task.q_end)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid)
-    nlp = ocp.transcribe(colloc)
+    nlp = ocp.transcribe(colloc, verbose=verbose)
     if warm_start is not None:
         ws = warm_start
         src = ws.model
@@ -133,7 +133,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
     label = f"[{reference}] "
-    res = solve_nlp(nlp, guess=nlp.layout.pack(guess), verbose=verbose, max_iter=max_iter,
+    res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"]),
+                    verbose=verbose, max_iter=max_iter,
                     label=label)
     vals = res.values
     fill = m_ref.q_rest.copy()
