@@ -38,3 +38,36 @@ def structure_text(model: ElasticModel) -> str:
               "",
               f"build time {model.build_time:.3f} s"]
     return "\n".join(lines)
+
+
+def structure_markdown(model: ElasticModel, *, latex: bool = False) -> str:
+    """The equations of the generated model for its configuration (Markdown, or
+    LaTeX when ``latex``), with the joints of each block (seed eqs. 14–17)."""
+    s = model.structure
+    rows = {t: [nm for nm, ty in zip(s.joint_names, s.types) if ty == t] for t in ("LE", "AE", "AR")}
+
+    def names(t):
+        return ", ".join(rows[t]) if rows[t] else "(none)"
+
+    if latex:
+        lines = [r"\begin{align}",
+                 r"P &= H(q)\,\ddot q + h(q,\dot q) + J^T F \\",
+                 rf"0_{{{s.ne}}} &= P_n + C_n \xi_n + B_{{\xi n}} \dot\xi_n && \text{{(14) LE: {names('LE')}}} \\",
+                 rf"0_{{{s.eo}}} &= P_e + C_e \xi_e + B_{{\xi e}} \dot\xi_e && \text{{(15) AE: {names('AE')}}} \\",
+                 rf"u_e &= I_e \ddot\theta_e + B_e \dot\theta_e - S_e (C_e \xi_e + B_{{\xi e}} \dot\xi_e) && \text{{(16) AE motors}} \\",
+                 rf"u_k &= I_k \ddot q_k + B_k \dot q_k + S_k P_k && \text{{(17) AR: {names('AR')}}}",
+                 r"\end{align}",
+                 rf"% LR (constants of the kinematics): {', '.join(s.locked) or '(none)'}"]
+        return "\n".join(lines)
+    lines = [f"# Model of `{model.robot.name}`", "",
+             f"{s.n} link coordinates q, {s.eo} motor angles theta, {s.nu} inputs u (volts); "
+             f"state size {s.nx}.", "",
+             "| block | equation | rows | joints |", "|---|---|---|---|",
+             "| load | P = H(q) ddq + h(q, dq) + J^T F | "
+             f"{s.n} | {', '.join(s.joint_names)} |",
+             f"| (14) LE | 0 = P + C xi + Bxi dxi, xi = q - q_rest | {s.ne} | {names('LE')} |",
+             f"| (15) AE | 0 = P + C xi + Bxi dxi, xi = q - theta | {s.eo} | {names('AE')} |",
+             f"| (16) AE | u = I ddtheta + B dtheta - S (C xi + Bxi dxi) | {s.eo} | {names('AE')} |",
+             f"| (17) AR | u = I ddq + B dq + S P | {s.nr} | {names('AR')} |",
+             f"| LR | q = q_locked (constant) | {s.nc} | {', '.join(s.locked) or '(none)'} |"]
+    return "\n".join(lines)

@@ -1,0 +1,90 @@
+"""Command line: argument parsing and dispatch only.
+
+Exit codes: 0 success, 2 invalid input (one line naming file, table, field),
+3 the optimizer or the simulation failed (status printed, diagnostics kept).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .errors import ProblemError, SolverError
+
+EXIT_OK, EXIT_INPUT, EXIT_FAILED = 0, 2, 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="flexitraj",
+        description="Elastic humanoid models, optimal reference trajectories and closed-loop "
+                    "validation.")
+    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def problem_cmd(name, help_):
+        c = sub.add_parser(name, help=help_, description=help_)
+        c.add_argument("problem", help="problem file (TOML)")
+        c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a problem field; VALUE is a TOML literal "
+                            "(e.g. --set reference.elasticity_estimate=0.8)")
+        c.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+        return c
+
+    def solver_opts(c):
+        c.add_argument("--intervals", type=int, help="collocation intervals N")
+        c.add_argument("--scheme", choices=("hermite-simpson", "trapezoidal"))
+        c.add_argument("--results", default="results", help="results root folder [results]")
+        c.add_argument("--run", help="run name (default: kind + timestamp)")
+        c.add_argument("--force", action="store_true", help="replace an existing run folder")
+        c.add_argument("--quiet", action="store_true", help="no IPOPT iteration lines")
+
+    c = problem_cmd("model", "print the structure of the generated model")
+    c.add_argument("--markdown", action="store_true", help="the equations as Markdown")
+    c.add_argument("--latex", action="store_true", help="the equations as LaTeX")
+    c = problem_cmd("export-urdf", "write the rigid-body tree as URDF")
+    c.add_argument("-o", "--output", help="output file (default: stdout)")
+    c.add_argument("--mujoco", action="store_true", help="MuJoCo-loadable (tiny masses on massless links)")
+    c = problem_cmd("optimize", "synthesize a reference trajectory (IPOPT)")
+    c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid")
+    c.add_argument("--warm-start", metavar="RESULT", help="a saved reference run folder")
+    solver_opts(c)
+    c = problem_cmd("simulate", "simulate the true elastic robot under u° + Kp Δθ + Kv Δθ̇")
+    c.add_argument("--reference", choices=("rigid", "elastic"), default="elastic")
+    c.add_argument("--reference-result", metavar="R", help="a saved reference run folder")
+    solver_opts(c)
+    c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot")
+    solver_opts(c)
+    c = sub.add_parser("plot", help="(re)draw the figures of a saved run")
+    c.add_argument("result", help="run folder")
+    c.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        return _dispatch(args)
+    except ProblemError as exc:
+        if args.debug:
+            raise
+        print(f"flexitraj: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SolverError as exc:
+        if args.debug:
+            raise
+        print(f"flexitraj: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("flexitraj: interrupted", file=sys.stderr)
+        return 130
+
+
+def _dispatch(args) -> int:
+    from . import commands
+    return getattr(commands, args.command.replace("-", "_"))(args)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
