@@ -11,9 +11,10 @@ import difflib
 import hashlib
 import math
 import tomllib
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from collections import abc
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -225,8 +226,41 @@ class Control:
 
 
 @dataclass(frozen=True)
+class Weights(abc.Mapping):
+    """Objective weights of the half-step task (immutable).
+
+    A frozen dataclass that is also a read-only mapping, so that
+    ``task.weights["zmp"]``, ``dict(task.weights)`` and ``task.weights.zmp``
+    all work, while ``task.weights["zmp"] = 0.0`` raises :class:`TypeError`.
+    """
+
+    zmp: float = 1.0e3
+    torque: float = 1.0e-4
+    velocity: float = 1.0e-3
+    acceleration: float = 1.0e-4
+
+    def __getitem__(self, key: str) -> float:
+        if key in self._names():
+            return getattr(self, key)
+        raise KeyError(key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._names())
+
+    def __len__(self) -> int:
+        return len(self._names())
+
+    @classmethod
+    def _names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True)
 class Task:
-    """The half-step task (see ``flexitraj.ocp``)."""
+    """The half-step task (see ``flexitraj.ocp``).
+
+    ``weights`` is a :class:`Weights` (a mapping given here is converted to one).
+    """
 
     kind: str = "halfstep"
     duration: float = 0.75
@@ -239,10 +273,13 @@ class Task:
     zmp_target: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0]))
     zmp_margin: float = 0.0
     torque_limit: float = 300.0
-    weights: Mapping[str, float] = field(default_factory=lambda: dict(
-        zmp=1.0e3, torque=1.0e-4, velocity=1.0e-3, acceleration=1.0e-4))
+    weights: Weights = field(default_factory=Weights)
     q_start: np.ndarray | None = None
     q_end: np.ndarray | None = None
+
+    def __post_init__(self):
+        if not isinstance(self.weights, Weights):
+            object.__setattr__(self, "weights", Weights(**dict(self.weights)))
 
 
 @dataclass(frozen=True)
@@ -283,6 +320,9 @@ class Problem:
         The problem file's text (and the robot file's, if separate), for records.
     sha256 : str
         Hash of ``text`` and of the applied overrides.
+    overrides : tuple of (str, object)
+        The applied overrides ``(key, value)``, in order, for the record. Values
+        are immutable: lists become tuples, tables tuples of ``(key, value)`` pairs.
     """
 
     name: str
@@ -300,6 +340,55 @@ class Problem:
 
 
 # --------------------------------------------------------------------------- reader
+def _show(v: Any, limit: int = 120) -> str:
+    """A short one-value repr for messages: plain numbers (never numpy reprs),
+    long values shortened, integers too long to print summarized."""
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    elif isinstance(v, np.generic):
+        v = v.item()
+    try:
+        s = repr(v)
+    except ValueError:              # an int beyond sys.get_int_max_str_digits()
+        return f"an integer of {_int_digits(v)} digits"
+    if len(s) > limit:
+        s = f"{s[:limit - 20]}...{s[-12:]} ({len(s)} characters)"
+    return s
+
+
+def _int_digits(v: int) -> str:
+    """The number of decimal digits of ``v`` (estimated beyond Python's digit limit)."""
+    try:
+        return str(len(str(abs(v))))
+    except ValueError:
+        return f"about {int(abs(v).bit_length() * math.log10(2)) + 1}"
+
+
+def _hint(word: Any, candidates) -> str:
+    """`` (did you mean 'X'?)`` for the closest candidate, ignoring case; else ""."""
+    if not isinstance(word, str):
+        return ""
+    by_lower: dict[str, str] = {}
+    for c in candidates:
+        if isinstance(c, str):
+            by_lower.setdefault(c.lower(), c)
+    match = difflib.get_close_matches(word.lower(), list(by_lower), n=1)
+    return f" (did you mean {by_lower[match[0]]!r}?)" if match else ""
+
+
+def _freeze(v: Any) -> Any:
+    """An immutable copy of a TOML-like value: lists -> tuples, tables -> tuples of pairs."""
+    if isinstance(v, np.ndarray):
+        v = v.tolist()
+    if isinstance(v, Mapping):
+        return tuple((k, _freeze(x)) for k, x in v.items())
+    if isinstance(v, (list, tuple)):
+        return tuple(_freeze(x) for x in v)
+    if isinstance(v, (set, frozenset)):
+        return frozenset(_freeze(x) for x in v)
+    return v
+
+
 class _Table:
     """A TOML table with checked access: every error names file, table, field."""
 
@@ -339,11 +428,10 @@ class _Table:
             return default
         v = self.data[key]
         if not isinstance(v, str):
-            raise self.err(key, f"expected a string, got {v!r}")
+            raise self.err(key, f"expected a string, got {_show(v)}")
         if choices is not None and v not in choices:
-            hint = difflib.get_close_matches(v, choices, n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise self.err(key, f"expected one of {', '.join(choices)}, got {v!r}{extra}")
+            raise self.err(key, f"expected one of {', '.join(choices)}, got {_show(v)}"
+                                f"{_hint(v, choices)}")
         return v
 
     def num(self, key: str, default: Any = ..., *, lo: float | None = None,
@@ -365,7 +453,7 @@ class _Table:
             return None if default is None else _frozen_array(default)
         v = self.data[key]
         if not isinstance(v, list):
-            raise self.err(key, f"expected a list of {n if n else ''} numbers, got {v!r}".replace("of  ", "of "))
+            raise self.err(key, f"expected a list of {n if n else ''} numbers, got {_show(v)}".replace("of  ", "of "))
         if n is not None and len(v) != n:
             raise self.err(key, f"expected a list of {n} numbers, got {len(v)}")
         vals = [_check_number(x, self.err, f"{key}[{i}]", lo=lo) for i, x in enumerate(v)]
@@ -375,24 +463,31 @@ class _Table:
         unknown = [k for k in self.data if k not in self.used]
         if unknown:
             k = unknown[0]
-            hint = difflib.get_close_matches(k, sorted(self.used), n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            extra = _hint(k, sorted(self.used))
             allowed = ", ".join(sorted(self.used))
             raise self.err(k, f"unknown key{extra}; allowed: {allowed}")
 
 
 def _check_number(v, err, key, *, lo=None, hi=None, lo_open=False, integer=False) -> float:
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise err(key, f"expected a number, got {v!r}")
+        raise err(key, f"expected a number, got {_show(v)}")
     if integer and not isinstance(v, int):
-        raise err(key, f"expected an integer, got {v!r}")
-    if not math.isfinite(v):
-        raise err(key, f"expected a finite number, got {v!r}")
+        raise err(key, f"expected an integer, got {_show(v)}")
+    if isinstance(v, int):
+        # TOML integers are unbounded: math.isfinite (and float()) overflow beyond ~1.8e308
+        try:
+            float(v)
+        except OverflowError:
+            sign = "-" if v < 0 else ""
+            raise err(key, f"expected a finite number, got {sign}an integer of {_int_digits(v)} "
+                           "digits (beyond the float range)") from None
+    elif not math.isfinite(v):
+        raise err(key, f"expected a finite number, got {_show(v)}")
     if lo is not None and (v < lo or (lo_open and v == lo)):
         rel = ">" if lo_open else ">="
-        raise err(key, f"expected a number {rel} {lo:g}, got {v!r}")
+        raise err(key, f"expected a number {rel} {lo:g}, got {_show(v)}")
     if hi is not None and v > hi:
-        raise err(key, f"expected a number <= {hi:g}, got {v!r}")
+        raise err(key, f"expected a number <= {hi:g}, got {_show(v)}")
     return int(v) if integer else float(v)
 
 
@@ -405,17 +500,38 @@ def _rot_rpy(r: float, p: float, y: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
-def _read_toml(path: Path) -> tuple[dict, str]:
+def _value_error_text(exc: ValueError) -> str:
+    """The message of a plain ValueError of tomllib (Python's int digit limit),
+    without the advice to call sys.set_int_max_str_digits()."""
+    return str(exc).split("; use sys.set_int_max_str_digits()")[0]
+
+
+def _read_text(path: Path) -> str:
+    """The text of ``path``; a ProblemError naming the file if it cannot be read."""
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ProblemError("file not found", file=str(path)) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ProblemError(f"cannot read file ({exc})", file=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise ProblemError(f"cannot read file (not UTF-8: {exc})", file=str(path)) from None
+    except OSError as exc:
+        raise ProblemError(f"cannot read file ({exc.strerror or exc})", file=str(path)) from None
+    except ValueError as exc:           # e.g. "embedded null byte" in the path
+        raise ProblemError(f"cannot read file (invalid path: {exc})", file=str(path)) from None
+
+
+def _parse_toml(text: str, path: Path) -> dict:
     try:
-        return tomllib.loads(text), text
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ProblemError(f"invalid TOML ({exc})", file=str(path)) from None
+    except ValueError as exc:           # an integer beyond Python's 4300-digit limit
+        raise ProblemError(f"invalid TOML ({_value_error_text(exc)})", file=str(path)) from None
+
+
+def _read_toml(path: Path) -> tuple[dict, str]:
+    text = _read_text(path)
+    return _parse_toml(text, path), text
 
 
 def _limits(t: _Table | None) -> Limits:
@@ -426,7 +542,7 @@ def _limits(t: _Table | None) -> Limits:
         v = t.vec(key, 2, default=None)
         if v is not None:
             if not v[0] < v[1]:
-                raise t.err(key, f"expected [lo, hi] with lo < hi, got {list(v)}")
+                raise t.err(key, f"expected [lo, hi] with lo < hi, got {v.tolist()}")
             out[key] = (float(v[0]), float(v[1]))
     t.finish()
     return Limits(**out)
@@ -453,7 +569,7 @@ def _inertia(t: _Table, mass: float) -> np.ndarray:
             raise t.err("inertia", "a massless link must have zero inertia")
         return _frozen_array(inertia)
     if eig[0] <= 1e-12 * scale:
-        raise t.err("inertia", f"expected a positive definite inertia, eigenvalues {eig.round(12).tolist()}")
+        raise t.err("inertia", f"expected a positive definite inertia, eigenvalues {[round(float(e), 12) for e in eig]}")
     a, b, c = eig
     if a + b < c * (1 - 1e-9):
         raise t.err("inertia", "principal moments violate the triangle inequality "
@@ -461,76 +577,148 @@ def _inertia(t: _Table, mass: float) -> np.ndarray:
     return _frozen_array(inertia)
 
 
-def _joint(t: _Table, default_motor: Motor, joint_override: Mapping[str, Any] | None) -> Joint:
-    name = t.str("name")
-    parent = t.str("parent")
-    jtype = t.str("type", choices=JOINT_TYPES)
-    dh_t = t.sub("dh")
-    if dh_t is None:
-        dh = DH()
-    else:
-        dh = DH(alpha=dh_t.num("alpha", 0.0), l=dh_t.num("l", 0.0),
-                d=dh_t.num("d", 0.0), theta0=dh_t.num("theta0", 0.0))
-        dh_t.finish()
-    o_t = t.sub("origin")
-    origin = np.eye(4)
-    if o_t is not None:
-        xyz = o_t.vec("xyz", 3, default=[0.0, 0.0, 0.0])
-        rpy = o_t.vec("rpy", 3, default=[0.0, 0.0, 0.0])
-        o_t.finish()
-        origin[:3, :3] = _rot_rpy(*rpy)
-        origin[:3, 3] = xyz
-    stiffness = t.num("stiffness", None, lo=0.0)
-    damping = t.num("damping", 0.0, lo=0.0)
-    q_locked = t.num("q_locked", 0.0)
-    motor = _motor(t.sub("motor"), default_motor)
-    limits = _limits(t.sub("limits"))
-    mass = t.num("mass", 0.0, lo=0.0)
-    com = t.vec("com", 3, default=[0.0, 0.0, 0.0])
-    inertia = _inertia(t, mass)
-    t.finish()
+def _path_base(name: str | None) -> str | None:
+    """``"q[1]"`` -> ``"q"`` (the element of a list field belongs to the field)."""
+    return name.split("[", 1)[0] if name else name
+
+
+@dataclass(frozen=True)
+class _JointOverride:
+    """Which fields of one joint a problem's ``[joints.NAME]`` table overrides.
+
+    ``fields`` maps a joint field to ``None`` (the value was replaced) or to the
+    keys merged into the robot's own table (``motor``, ``limits``).
+    """
+
+    file: str
+    name: str
+    fields: Mapping[str, frozenset | None]
+
+    def covers(self, path: str) -> bool:
+        """Whether the problem file set ``path`` (``"stiffness"``, ``"limits.q"``)."""
+        top, _, sub = path.partition(".")
+        if top not in self.fields:
+            return False
+        keys = self.fields[top]
+        return keys is None or (bool(sub) and sub in keys)
+
+    def blame(self, exc: ProblemError, joint_table: str, also: Sequence[str] = ()) -> ProblemError:
+        """``exc`` moved to the problem file, table ``joints.NAME``, if it concerns an
+        overridden field (or one of ``also``, the other fields of a cross-field check)."""
+        table = exc.table or ""
+        if table == joint_table:
+            rest, path = "", _path_base(exc.field) or ""
+        elif table.startswith(joint_table + "."):
+            rest = table[len(joint_table) + 1:]
+            path = rest if exc.field is None else f"{rest}.{_path_base(exc.field)}"
+        else:
+            return exc
+        if not (self.covers(path) or any(self.covers(a) for a in also)):
+            return exc
+        where = f"joints.{self.name}" + (f".{rest}" if rest else "")
+        return ProblemError(exc.reason, file=self.file, table=where, field=exc.field)
+
+
+def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = None) -> Joint:
+    """Validate one ``[[robot.joints]]`` table (already merged with its override).
+
+    Errors in fields that ``override`` says come from the problem's
+    ``[joints.NAME]`` table are reported there; the others in the robot file.
+    """
+    def fail(exc: ProblemError, also: Sequence[str] = ()) -> ProblemError:
+        return exc if override is None else override.blame(exc, t.name, also)
+
+    try:
+        name = t.str("name")
+        parent = t.str("parent")
+        jtype = t.str("type", choices=JOINT_TYPES)
+        dh_t = t.sub("dh")
+        if dh_t is None:
+            dh = DH()
+        else:
+            dh = DH(alpha=dh_t.num("alpha", 0.0), l=dh_t.num("l", 0.0),
+                    d=dh_t.num("d", 0.0), theta0=dh_t.num("theta0", 0.0))
+            dh_t.finish()
+        o_t = t.sub("origin")
+        origin = np.eye(4)
+        if o_t is not None:
+            xyz = o_t.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+            rpy = o_t.vec("rpy", 3, default=[0.0, 0.0, 0.0])
+            o_t.finish()
+            origin[:3, :3] = _rot_rpy(*rpy)
+            origin[:3, 3] = xyz
+        stiffness = t.num("stiffness", None, lo=0.0)
+        damping = t.num("damping", 0.0, lo=0.0)
+        q_locked = t.num("q_locked", 0.0)
+        motor = _motor(t.sub("motor"), default_motor)
+        limits = _limits(t.sub("limits"))
+        mass = t.num("mass", 0.0, lo=0.0)
+        com = t.vec("com", 3, default=[0.0, 0.0, 0.0])
+        inertia = _inertia(t, mass)
+        t.finish()
+    except ProblemError as exc:
+        raise fail(exc) from None
     if jtype in ("AE", "LE"):
         if stiffness is None:
-            raise t.err("stiffness", f"an {jtype} joint needs a stiffness (N m/rad)")
+            raise fail(t.err("stiffness", f"an {jtype} joint needs a stiffness (N m/rad)"),
+                       also=("type",))
         if stiffness <= 0.0:
-            raise t.err("stiffness", f"an {jtype} joint needs a positive stiffness, got {stiffness!r}")
+            raise fail(t.err("stiffness", f"an {jtype} joint needs a positive stiffness, "
+                                          f"got {stiffness!r}"), also=("type",))
     if limits.q is not None and jtype == "LR" and not (limits.q[0] <= q_locked <= limits.q[1]):
-        raise t.err("q_locked", f"locked angle {q_locked} outside limits.q {list(limits.q)}")
+        raise fail(t.err("q_locked", f"locked angle {q_locked} outside limits.q {list(limits.q)}"),
+                   also=("type", "limits.q"))
     return Joint(name=name, parent=parent, type=jtype, dh=dh, origin=_frozen_array(origin),
                  stiffness=float(stiffness or 0.0), damping=damping, q_locked=q_locked,
                  motor=motor, limits=limits, mass=mass, com=com, inertia=inertia)
 
 
-def _apply_joint_overrides(joints_raw: list, overrides: _Table, robot_file: str) -> list:
-    """Merge ``[joints.NAME]`` tables of a problem file into the robot's joint dicts."""
+def _apply_joint_overrides(joints_raw: list, overrides: _Table,
+                           robot_file: str) -> tuple[list, dict[int, _JointOverride]]:
+    """Merge ``[joints.NAME]`` tables of a problem file into the robot's joint dicts.
+
+    Returns the joint dicts and, per index of an overridden joint, which of its
+    fields the problem file set (so that their errors are reported there).
+    """
     allowed = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
-    by_name = {}
-    for j in joints_raw:
+    by_name: dict[str, int] = {}
+    for i, j in enumerate(joints_raw):
         if isinstance(j, dict) and isinstance(j.get("name"), str):
-            by_name[j["name"]] = j
+            by_name[j["name"]] = i
+    blamed: dict[int, _JointOverride] = {}
     for name in list(overrides.data):
         overrides.used.add(name)
         if name not in by_name:
-            hint = difflib.get_close_matches(name, list(by_name), n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise overrides.err(name, f"override of an unknown joint{extra} of robot {robot_file}")
+            raise overrides.err(name, f"override of an unknown joint{_hint(name, by_name)} "
+                                      f"of robot {robot_file}")
         sub = overrides.sub(name)
+        target = joints_raw[by_name[name]]
+        set_fields: dict[str, frozenset | None] = {}
         for key in sub.data:
             if key not in allowed:
-                hint = difflib.get_close_matches(key, allowed, n=1)
-                extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-                raise sub.err(key, f"cannot override this field{extra}; allowed: {', '.join(allowed)}")
+                raise sub.err(key, f"cannot override this field{_hint(key, allowed)}; "
+                                   f"allowed: {', '.join(allowed)}")
             val = sub.data[key]
-            if isinstance(val, dict) and isinstance(by_name[name].get(key), dict):
-                merged = dict(by_name[name][key])
+            if isinstance(val, dict) and isinstance(target.get(key), dict):
+                merged = dict(target[key])
                 merged.update(val)
+                set_fields[key] = frozenset(val)
                 val = merged
-            by_name[name][key] = val
-    return joints_raw
+            else:
+                set_fields[key] = None
+            target[key] = val
+        blamed[by_name[name]] = _JointOverride(file=overrides.file, name=name, fields=set_fields)
+    return joints_raw, blamed
 
 
 def _robot(data: dict, file: str, table: str = "robot",
            overrides: _Table | None = None, robot_file_for_msgs: str | None = None) -> Robot:
+    """Validate a ``[robot]`` table of ``file``.
+
+    ``overrides`` is the ``[joints]`` table of a problem file: its
+    ``[joints.NAME]`` tables are merged into the joints first, and errors in the
+    fields they set are reported in the problem file (``overrides.file``).
+    """
     t = _Table(data, file, table)
     name = t.str("name")
     description = t.str("description", "")
@@ -540,13 +728,15 @@ def _robot(data: dict, file: str, table: str = "robot",
     joints_raw = t.raw("joints")
     if not isinstance(joints_raw, list) or not joints_raw:
         raise t.err("joints", "expected a non-empty array of tables [[robot.joints]]")
+    blamed: dict[int, _JointOverride] = {}
     if overrides is not None:
-        joints_raw = _apply_joint_overrides(joints_raw, overrides, robot_file_for_msgs or file)
+        joints_raw, blamed = _apply_joint_overrides(joints_raw, overrides,
+                                                    robot_file_for_msgs or file)
     joints = []
     seen: dict[str, int] = {}
     for i, jd in enumerate(joints_raw):
         jt = _Table(jd, file, f"{table}.joints[{i}]")
-        j = _joint(jt, default_motor, None)
+        j = _joint(jt, default_motor, blamed.get(i))
         if j.name == "ground":
             raise jt.err("name", "'ground' is reserved for the immobile platform")
         if j.name in seen:
@@ -556,8 +746,7 @@ def _robot(data: dict, file: str, table: str = "robot",
     names = set(seen)
     for i, j in enumerate(joints):
         if j.parent != "ground" and j.parent not in names:
-            hint = difflib.get_close_matches(j.parent, sorted(names | {"ground"}), n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
+            extra = _hint(j.parent, sorted(names | {"ground"}))
             raise ProblemError(f"unknown parent {j.parent!r}{extra}", file=file,
                                table=f"{table}.joints[{i}]", field="parent")
     parent_of = {j.name: j.parent for j in joints}
@@ -581,9 +770,7 @@ def _robot(data: dict, file: str, table: str = "robot",
         xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
         pt.finish()
         if pj != "ground" and pj not in names:
-            hint = difflib.get_close_matches(pj, sorted(names), n=1)
-            extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise pt.err("joint", f"point on an unknown joint {pj!r}{extra}")
+            raise pt.err("joint", f"point on an unknown joint {pj!r}{_hint(pj, sorted(names))}")
         if pname in pseen:
             raise pt.err("name", f"duplicate point name {pname!r}")
         pseen.add(pname)
@@ -596,7 +783,7 @@ def _robot(data: dict, file: str, table: str = "robot",
         size = ft_.vec("size", 2, default=[0.30, 0.15])
         for k in range(2):
             if size[k] <= 0.0:
-                raise ft_.err("size", f"expected a positive foot size, got {list(size)}")
+                raise ft_.err("size", f"expected a positive foot size, got {size.tolist()}")
         ft_.finish()
         foot = Foot(center=center, size=size)
     t.finish()
@@ -618,32 +805,66 @@ def load_robot(path: str | Path) -> Robot:
     return _robot(rt, str(path))
 
 
-def _parse_override(item: str) -> tuple[str, Any]:
-    if "=" not in item:
-        raise ProblemError(f"--set expects key=value, got {item!r}", table="--set")
+def _parse_override(item: Any, file: str) -> tuple[str, Any]:
+    """``"key=value"`` -> ``(key, value)``; the value is a TOML literal, or else a
+    bare string (``transcription.scheme=trapezoidal``). Never evaluated as code."""
+    if not isinstance(item, str) or "=" not in item:
+        raise ProblemError(f"expected key=value, got {_show(item)}", file=file, table="--set")
     key, value = item.split("=", 1)
-    key = key.strip()
-    if not key or any(not part for part in key.split(".")):
-        raise ProblemError(f"--set expects a dotted key, got {key!r}", table="--set")
+    key = _check_override_key(key.strip(), file, "--set")
+    value = value.strip()
     try:
-        parsed = tomllib.loads(f"v = {value.strip()}")["v"]
+        doc = tomllib.loads(f"v = {value}")
     except tomllib.TOMLDecodeError:
         # bare words are strings: --set transcription.scheme=trapezoidal
-        parsed = value.strip()
-    return key, parsed
+        return key, value
+    except ValueError as exc:           # an integer beyond Python's 4300-digit limit
+        raise ProblemError(f"invalid value ({_value_error_text(exc)})", file=file,
+                           table=f"--set {key}") from None
+    if set(doc) != {"v"}:               # e.g. "1\nother = 2": one value only
+        raise ProblemError(f"expected a single TOML value, got {_show(value)}", file=file,
+                           table=f"--set {key}")
+    return key, doc["v"]
 
 
-def _set_dotted(data: dict, key: str, value: Any) -> None:
+def _check_override_key(key: Any, file: str, label: str) -> str:
+    if not isinstance(key, str) or not key or any(not part for part in key.split(".")):
+        raise ProblemError(f"expected a dotted key (e.g. task.duration), got {_show(key)}",
+                           file=file, table=label)
+    return key
+
+
+def _set_dotted(data: dict, key: str, value: Any, file: str, label: str = "--set") -> None:
     parts = key.split(".")
     cur = data
-    for p in parts[:-1]:
+    for i, p in enumerate(parts[:-1]):
         nxt = cur.get(p)
         if nxt is None:
             nxt = cur[p] = {}
         if not isinstance(nxt, dict):
-            raise ProblemError(f"--set {key}: {p!r} is not a table", table="--set", field=key)
+            if i == 0 and p == "robot" and isinstance(nxt, str):
+                reason = (f"'robot' names the robot file {nxt!r}, not a table; "
+                          "override its joints with joints.NAME.FIELD")
+            else:
+                reason = f"{'.'.join(parts[:i + 1])!r} is not a table (got {_show(nxt)})"
+            raise ProblemError(reason, file=file, table=f"{label} {key}")
         cur = nxt
     cur[parts[-1]] = value
+
+
+def _from_override(exc: ProblemError, file: str, keys: Sequence[str], label: str) -> ProblemError:
+    """Say so when an error of the problem file is in a value set by an override."""
+    loc = ".".join(x for x in (exc.table, exc.field) if x)
+    if exc.file != file or not loc or (exc.table or "").startswith(label):
+        return exc
+    for key in reversed(keys):                  # the last override of a key wins
+        if loc == key:
+            return ProblemError(f"{exc.reason} (value from {label})", file=exc.file,
+                                table=exc.table, field=exc.field)
+        if loc.startswith((key + ".", key + "[")):
+            return ProblemError(f"{exc.reason} (value from {label} {key})", file=exc.file,
+                                table=exc.table, field=exc.field)
+    return exc
 
 
 def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Problem:
@@ -667,17 +888,31 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     Raises
     ------
     ProblemError
-        Naming the file, table and field of the first problem found.
+        Naming the file, table and field of the first problem found. Errors of
+        an override name the problem file and the override (``--set KEY``).
     """
     path = Path(path)
+    file = str(path)
     data, text = _read_toml(path)
     if isinstance(overrides, Mapping):
-        items = list(overrides.items())
+        label = "override"
+        items = [(_check_override_key(k, file, label), copy.deepcopy(v))
+                 for k, v in overrides.items()]
     else:
-        items = [_parse_override(s) for s in overrides]
+        label = "--set"
+        if isinstance(overrides, str):          # a single "key=value"
+            overrides = [overrides]
+        items = [_parse_override(s, file) for s in overrides]
     data = copy.deepcopy(data)
     for k, v in items:
-        _set_dotted(data, k, v)
+        _set_dotted(data, k, v, file, label)
+    try:
+        return _problem(path, data, text, items)
+    except ProblemError as exc:
+        raise _from_override(exc, file, [k for k, _ in items], label) from None
+
+
+def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
     file = str(path)
     t = _Table(data, file, "")
     robot_ref = t.raw("robot")
@@ -685,7 +920,11 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     robot_text = ""
     if isinstance(robot_ref, str):
         rpath = (path.parent / robot_ref)
-        rdata, robot_text = _read_toml(rpath)
+        try:
+            robot_text = _read_text(rpath)
+        except ProblemError as exc:         # reported where the file is named
+            raise t.err("robot", f"cannot load robot file {robot_ref!r}: {exc.reason}") from None
+        rdata = _parse_toml(robot_text, rpath)   # syntax errors: in the robot file
         rt = _Table(rdata, str(rpath), "")
         inner = rt.raw("robot")
         if inner is None:
@@ -703,7 +942,7 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     elif robot_ref is None:
         raise t.err("robot", "missing: a [robot] table or robot = \"robots/NAME.toml\"")
     else:
-        raise t.err("robot", f"expected a table or a file name, got {robot_ref!r}")
+        raise t.err("robot", f"expected a table or a file name, got {_show(robot_ref)}")
     description = t.str("description", "")
     n_motors = len(robot.motor_names)
 
@@ -757,7 +996,7 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
                    transcription=transcription, reference=reference, simulation=simulation,
                    description=description, text=text + ("\n" + robot_text if robot_text else ""),
-                   sha256=h.hexdigest(), overrides=tuple(items))
+                   sha256=h.hexdigest(), overrides=_freeze(items))
 
 
 def _task(tt: _Table, robot: Robot) -> Task:
@@ -767,9 +1006,7 @@ def _task(tt: _Table, robot: Robot) -> Task:
     swing_point = tt.str("swing_point", d.swing_point)
     if swing_point not in {p.name for p in robot.points}:
         names = [p.name for p in robot.points]
-        hint = difflib.get_close_matches(swing_point, names, n=1)
-        extra = f" (did you mean {hint[0]!r}?)" if hint else ""
-        raise tt.err("swing_point", f"unknown point {swing_point!r}{extra}")
+        raise tt.err("swing_point", f"unknown point {swing_point!r}{_hint(swing_point, names)}")
     start = tt.vec("start", 3, default=d.start)
     end = tt.vec("end", 3, default=d.end)
     clearance = tt.num("clearance", d.clearance, lo=0.0)
@@ -792,6 +1029,7 @@ def _task(tt: _Table, robot: Robot) -> Task:
         for k in list(weights):
             weights[k] = wt.num(k, weights[k], lo=0.0)
         wt.finish()
+    weights = Weights(**weights)
     n = len(robot.joint_names)
     q_start = tt.vec("q_start", n, default=None)
     q_end = tt.vec("q_end", n, default=None)

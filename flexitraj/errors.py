@@ -10,6 +10,19 @@ Two families only:
 from __future__ import annotations
 
 
+def printable(text: object) -> str:
+    """``str(text)`` with every non-printable character escaped (``\\n``, ``\\x00``, ...).
+
+    Messages are one line: a line break (or any other control or separator
+    character, see :meth:`str.isprintable`) in a path or value is shown escaped,
+    as in a Python literal. Printable text (including non-ASCII) is kept as is.
+    """
+    text = str(text)
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+
+
 class FlexitrajError(Exception):
     """Base class of every error raised on purpose by flexitraj."""
 
@@ -27,6 +40,10 @@ class ProblemError(FlexitrajError, ValueError):
         The TOML table, e.g. ``"robot.joints[3]"`` or ``"task"``.
     field : str, optional
         The offending key inside that table.
+
+    The attributes keep these values as given; ``str(error)`` is the one-line
+    ``FILE: table.field: reason`` with non-printable characters escaped
+    (see :func:`printable`).
     """
 
     def __init__(self, message: str, *, file: str | None = None,
@@ -40,12 +57,13 @@ class ProblemError(FlexitrajError, ValueError):
     def _format(self) -> str:
         where = []
         if self.file:
-            where.append(str(self.file))
-        loc = ".".join(x for x in (self.table, self.field) if x)
+            where.append(printable(self.file))
+        loc = ".".join(printable(x) for x in (self.table, self.field) if x)
         if loc:
             where.append(loc)
+        reason = printable(self.reason)
         prefix = ": ".join(where)
-        return f"{prefix}: {self.reason}" if prefix else self.reason
+        return f"{prefix}: {reason}" if prefix else reason
 
     def with_file(self, file: str) -> "ProblemError":
         """Return a copy of this error that names ``file`` (if none was named)."""

@@ -27,6 +27,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import flexitraj as ft
+from flexitraj.errors import printable
 
 ROOT = Path(__file__).resolve().parents[1]
 BAD = ROOT / "tests" / "data" / "bad"
@@ -66,10 +67,12 @@ def _loader_for(path: Path, entry: dict):
 def _check_format(err: ft.ProblemError) -> str:
     msg = str(err)
     assert len(msg.splitlines()) == 1, f"message is not one line: {msg!r}"
+    assert msg.isprintable(), f"message has non-printable characters: {msg!r}"
     assert type(err) is ft.ProblemError
     loc = _location(err)
     parts = [p for p in (err.file, loc) if p]
-    assert msg == ": ".join(parts + [err.reason]), msg
+    # the attributes are kept as given; the message shows them with non-printables escaped
+    assert msg == ": ".join(printable(p) for p in parts + [err.reason]), msg
     return msg
 
 
@@ -81,7 +84,7 @@ def test_corpus_is_complete():
         f"files without an EXPECTED entry: {sorted(set(files) - set(EXPECTED))}; "
         f"entries without a file: {sorted(set(EXPECTED) - set(files))}")
     for name, entry in EXPECTED.items():
-        assert set(entry) <= {"fragment", "field", "loader", "file", "xfail"}, name
+        assert set(entry) <= {"fragment", "field", "loader", "file"}, name
         assert entry["fragment"], name
 
 
@@ -91,10 +94,8 @@ def test_corpus_helpers_are_valid():
 
 
 @pytest.mark.parametrize("name", _corpus())
-def test_bad_file(name, request):
+def test_bad_file(name):
     entry = EXPECTED[name]
-    if "xfail" in entry:
-        request.applymarker(pytest.mark.xfail(reason=entry["xfail"], strict=False))
     path = BAD / name
     load = _loader_for(path, entry)
     with pytest.raises(ft.ProblemError) as info:
@@ -112,8 +113,6 @@ def test_bad_file(name, request):
     assert entry["fragment"] in msg, f"{entry['fragment']!r} not in {msg!r}"
 
 
-@pytest.mark.xfail(reason="loader bug: foot.size and limits messages print numpy reprs "
-                          "('got [np.float64(0.3), np.float64(0.0)]'); use .tolist()", strict=False)
 def test_messages_print_plain_numbers():
     bad = []
     for name in _corpus():
@@ -258,8 +257,6 @@ def test_halfstep13_immutable(halfstep13):
     assert isinstance(p.robot.joints, tuple)
 
 
-@pytest.mark.xfail(reason="loader bug: Task.weights is a plain dict, so a 'frozen' Problem's "
-                          "objective weights can be changed in place", strict=False)
 def test_task_weights_immutable():
     p = ft.load_problem(PROBLEM_OK)
     with pytest.raises(TypeError):
@@ -320,12 +317,148 @@ def test_override_errors_are_problem_errors():
         ft.load_problem(PROBLEM_OK, overrides=["task.duration=nan"])
 
 
-@pytest.mark.xfail(reason="loader bug: --set values are integers beyond float range (OverflowError) "
-                          "or beyond Python's 4300-digit limit (ValueError from tomllib)", strict=False)
 @pytest.mark.parametrize("digits", [400, 5000])
 def test_set_huge_integer_is_a_problem_error(digits):
-    with pytest.raises(ft.ProblemError):
+    with pytest.raises(ft.ProblemError) as info:
         ft.load_problem(PROBLEM_OK, overrides=["transcription.intervals=" + "9" * digits])
+    msg = _check_format(info.value)
+    assert Path(info.value.file).name == PROBLEM_OK.name
+    assert "transcription.intervals" in msg and "digits" in msg
+    assert len(msg) < 300                       # the number itself is not printed
+
+
+def test_huge_integers_in_numeric_fields(tmp_path):
+    for value in ("1" + "0" * 400, "-1" + "0" * 400):
+        (tmp_path / "r.toml").write_text(
+            ROBOT_OK.read_text(encoding="utf-8").replace("mass = 3.0", f"mass = {value}"))
+        with pytest.raises(ft.ProblemError, match="finite") as info:
+            ft.load_robot(tmp_path / "r.toml")
+        assert _location(info.value) == "robot.joints[0].mass"
+    # the mapping form accepts any Python int, also beyond the 4300-digit limit of str()
+    for key in ("task.weights.zmp", "description", "joints.hip.stiffness"):
+        with pytest.raises(ft.ProblemError) as info:
+            ft.load_problem(PROBLEM_OK, overrides={key: 10 ** 5000})
+        assert key in _check_format(info.value)
+
+
+def test_set_errors_name_the_problem_file():
+    cases = {"robot.name=x": "--set robot.name: ", "transcription": "--set: ",
+             "task..duration=1": "--set: ", "control.dt.x=1": "--set control.dt.x: ",
+             "task.duration=1\nother = 2": "--set task.duration: "}
+    for item, loc in cases.items():
+        with pytest.raises(ft.ProblemError) as info:
+            ft.load_problem(PROBLEM_OK, overrides=[item])
+        msg = _check_format(info.value)
+        assert msg.startswith(f"{PROBLEM_OK}: {loc}"), msg
+        assert msg.count("--set") == 1, msg                 # no "--set.x: --set x: ..."
+    # an invalid value set by --set is reported at its field, and says where it came from
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(PROBLEM_OK, overrides=["joints.knee.motor={ I = -1.0 }"])
+    assert str(info.value) == (f"{PROBLEM_OK}: joints.knee.motor.I: expected a number > 0, "
+                               "got -1.0 (value from --set joints.knee.motor)")
+
+
+def test_problem_overrides_are_immutable():
+    p = ft.load_problem(PROBLEM_OK, overrides=[
+        "control.kp=[100.0, 200.0]", "joints.knee.motor={ I = 0.05, B = 0.03 }",
+        "joints.knee.limits={ q = [-1.0, 1.0] }",
+        "task.duration=0.8"])
+    assert p.overrides == (("control.kp", (100.0, 200.0)),
+                           ("joints.knee.motor", (("I", 0.05), ("B", 0.03))),
+                           ("joints.knee.limits", (("q", (-1.0, 1.0)),)),
+                           ("task.duration", 0.8))
+    hash(p.overrides)                                       # hashable: nothing mutable inside
+    q = ft.load_problem(PROBLEM_OK, overrides={"control.kp": [100.0, 200.0]})
+    assert q.overrides == (("control.kp", (100.0, 200.0)),)
+
+
+def test_task_weights_mapping_copy_replace():
+    p = ft.load_problem(PROBLEM_OK)
+    w = p.task.weights
+    assert w["zmp"] == 1.0e3 and w["torque"] == 1.0e-4          # from the file
+    assert w["velocity"] == 1.0e-3 and w["acceleration"] == 1.0e-4   # defaults
+    assert dict(w) == {"zmp": 1.0e3, "torque": 1.0e-4, "velocity": 1.0e-3,
+                       "acceleration": 1.0e-4}
+    with pytest.raises(KeyError):
+        w["nope"]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        w.zmp = 0.0
+    t2 = copy.deepcopy(p.task)
+    assert t2.weights == w
+    t3 = dataclasses.replace(p.task, weights={**w, "zmp": 5.0})
+    assert t3.weights["zmp"] == 5.0 and p.task.weights["zmp"] == 1.0e3
+    with pytest.raises(TypeError):
+        t3.weights["zmp"] = 0.0
+    assert ft.Task().weights["zmp"] == 1.0e3
+
+
+def test_override_errors_blame_the_right_file(tmp_path):
+    """[joints.NAME] errors are in the problem file; the robot's own errors stay there."""
+    robot = ROBOT_OK.read_text(encoding="utf-8").replace(
+        "motor = { I = 0.03 }", "motor = { I = 0.03, S = -1.0 }")
+    (tmp_path / "r.toml").write_text(robot, encoding="utf-8")
+    problem = PROBLEM_OK.read_text(encoding="utf-8").replace('"_robot_ok.toml"', '"r.toml"')
+    (tmp_path / "p.toml").write_text(problem, encoding="utf-8")
+    # knee's motor.S is wrong in the robot file; the problem only overrides motor.I
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(tmp_path / "p.toml", overrides=["joints.knee.motor={ I = 0.05 }"])
+    assert (Path(info.value.file).name, _location(info.value)) == ("r.toml",
+                                                                   "robot.joints[1].motor.S")
+    # an override of motor.S is blamed on the problem file
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(PROBLEM_OK, overrides=["joints.knee.motor={ S = -1.0 }"])
+    assert (info.value.file, _location(info.value)) == (str(PROBLEM_OK), "joints.knee.motor.S")
+    # a locked angle outside overridden limits: the problem file
+    with pytest.raises(ft.ProblemError, match="outside limits.q") as info:
+        ft.load_problem(PROBLEM_OK, overrides=["joints.toe.limits={ q = [0.2, 0.3] }"])
+    assert (info.value.file, _location(info.value)) == (str(PROBLEM_OK), "joints.toe.q_locked")
+    # the same joint with a non-overridden bad field: still the robot file
+    (tmp_path / "r.toml").write_text(robot.replace("motor = { I = 0.03, S = -1.0 }",
+                                                   "motor = { I = 0.03 }\nmass_ = 1.0"))
+    with pytest.raises(ft.ProblemError, match="unknown key") as info:
+        ft.load_problem(tmp_path / "p.toml")
+    assert Path(info.value.file).name == "r.toml"
+    assert _location(info.value) == "robot.joints[1].mass_"
+    # a syntax error inside the robot file is reported in the robot file
+    (tmp_path / "r.toml").write_text("[robot\n", encoding="utf-8")
+    with pytest.raises(ft.ProblemError, match="invalid TOML") as info:
+        ft.load_problem(tmp_path / "p.toml")
+    assert Path(info.value.file).name == "r.toml"
+
+
+def test_inline_robot_override_errors(tmp_path):
+    """With an inline [robot] the file is the same, the table is joints.NAME."""
+    data = tomllib.loads(PROBLEM_OK.read_text(encoding="utf-8"))
+    data["robot"] = BASE_ROBOT["robot"]
+    (tmp_path / "p.toml").write_text(_dump(data), encoding="utf-8")
+    assert ft.load_problem(tmp_path / "p.toml").robot.joint("knee").type == "AE"
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(tmp_path / "p.toml", overrides=["joints.knee.damping=-2"])
+    assert _location(info.value) == "joints.knee.damping"
+
+
+def test_messages_escape_non_printables(tmp_path):
+    for name in ("a\nb.toml", "a\rb.toml", "a\u2028b.toml", "a\x00b.toml"):
+        for load in (ft.load_robot, ft.load_problem):
+            with pytest.raises(ft.ProblemError) as info:
+                load(tmp_path / name)
+            _check_format(info.value)
+    err = ft.ProblemError("bad\nvalue", file="x\ny.toml", table="joints.a\tb", field="c")
+    assert str(err) == "x\\ny.toml: joints.a\\tb.c: bad\\nvalue"
+    assert err.file == "x\ny.toml" and err.reason == "bad\nvalue"   # kept as given
+    # a joint name with a line break, in an override
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(PROBLEM_OK, overrides=['joints."kn\nee".stiffness=1'])
+    assert "did you mean 'knee'" in _check_format(info.value)
+
+
+def test_suggestions_ignore_case():
+    with pytest.raises(ft.ProblemError, match="did you mean 'trapezoidal'"):
+        ft.load_problem(PROBLEM_OK, overrides=['transcription.scheme="TRAPEZOIDAL"'])
+    with pytest.raises(ft.ProblemError, match="did you mean 'knee'"):
+        ft.load_problem(PROBLEM_OK, overrides=["joints.KNEE.stiffness=1"])
+    with pytest.raises(ft.ProblemError, match="did you mean 'duration'"):
+        ft.load_problem(PROBLEM_OK, overrides=["task.Duration=1"])
 
 
 CODE_VALUES = [
@@ -469,18 +602,18 @@ BASE_PROBLEM = tomllib.loads(PROBLEM_OK.read_text(encoding="utf-8"))
 OVERRIDABLE = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
 KINDS = ("drop", "dup_joint", "retype", "perturb", "shuffle", "reparent", "rename",
          "override", "set", "robot_path")
-# Inputs of known loader bugs are covered by xfail entries of the corpus and left out of
-# the fuzz, so that it can find new ones: integers beyond float range
-# (robot_huge_int_mass.toml), robot paths containing NUL (problem_robot_path_nul.toml) or a
-# line break, which the message prints verbatim (problem_robot_path_newline.toml).
+# The fuzz also feeds the inputs of former loader bugs (see the corpus): integers beyond
+# float range, robot paths containing NUL or a line break, text with line breaks.
 
 bad_numbers = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e308, -1e308, 1e-308,
-                     5e-324, 2.0 ** 63, 2 ** 63 - 1, -(2 ** 63), 0, 1, 2, -1]),
+                     5e-324, 2.0 ** 63, 2 ** 63 - 1, -(2 ** 63), 0, 1, 2, -1,
+                     10 ** 400, -(10 ** 400)]),
     st.floats(allow_nan=True, allow_infinity=True),
     st.integers(min_value=-(2 ** 63), max_value=2 ** 63 - 1))
 LINE_BREAKS = "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"
-text = st.text(st.characters(blacklist_characters="\x00" + LINE_BREAKS), max_size=10)
+text = st.one_of(st.text(max_size=10),
+                 st.text(st.sampled_from("ab.=\"[]{} \x00\t" + LINE_BREAKS), max_size=10))
 retyped = st.one_of(
     text, st.booleans(), st.just([]), st.lists(st.floats(-10, 10), max_size=7),
     st.just({}), st.just({"x": 1.0}), st.sampled_from(["AE", "LE", "AR", "LR", "ground", "tip"]),
@@ -513,8 +646,13 @@ def _mutate(draw, robot: dict, problem: dict, kind: str) -> str:
         if paths:
             path = draw(st.sampled_from(paths))
             old = _get(target, path)
-            new = draw(st.one_of(bad_numbers, st.just(-old), st.just(old * 1e6),
-                                 st.just(old * (1 + 1e-9)), st.just(int(old) if math.isfinite(old) else 0)))
+            if isinstance(old, int):                # unbounded: keep the arithmetic exact
+                near = st.sampled_from([-old, old * 10 ** 6, old + 1, float(old) if
+                                        abs(old) < 2 ** 1000 else old])
+            else:
+                near = st.sampled_from([-old, old * 1e6, old * (1 + 1e-9),
+                                        int(old) if math.isfinite(old) else 0])
+            new = draw(st.one_of(bad_numbers, near))
             _get(target, path[:-1])[path[-1]] = new
     elif kind == "shuffle" and joints:
         rt["joints"] = draw(st.permutations(joints))
@@ -539,7 +677,8 @@ def _mutate(draw, robot: dict, problem: dict, kind: str) -> str:
     elif kind == "robot_path":
         problem["robot"] = draw(st.sampled_from(
             ["", ".", "..", "nope.toml", "problem.toml", "_robot_ok.toml", "./_robot_ok.toml",
-             "sub/_robot_ok.toml", "x" * 300, "_robot_ok.toml/", "~/_robot_ok.toml"]))
+             "sub/_robot_ok.toml", "x" * 300, "_robot_ok.toml/", "~/_robot_ok.toml",
+             "_robot\x00ok.toml", "robots/x\nnot_found.toml", "_robot_ok.toml\r"]))
     elif kind == "set":
         key = draw(st.sampled_from([
             "task.duration", "control.dt", "control.kp", "transcription.intervals",
