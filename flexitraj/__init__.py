@@ -8,11 +8,15 @@ from .description import (Control, DH, Foot, Joint, Limits, Motor, Point, Proble
                           Task, load_problem, load_robot)
 from .dynamics import ElasticModel, ModelStructure, build_model
 from .errors import FlexitrajError, ProblemError, SolverError
+from .ocp import synthesize                      # before .reference (it imports the transcription)
+from .reference import Reference, ReferenceSample
+from .io import load, save
 
 __version__ = "0.1.0"
 
 __all__ = [
     "Control", "DH", "ElasticModel", "FlexitrajError", "Foot", "Joint", "Limits",
     "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
-    "Task", "build_model", "load_problem", "load_robot", "__version__",
+    "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
+    "save", "synthesize", "__version__",
 ]

@@ -54,14 +54,14 @@ def _reference_summary(ref, problem) -> str:
     from .analysis import reference_metrics
     met = reference_metrics(ref, problem)
     st = ref.stats
-    lines = [f"{ref.kind} reference: {ref.status}, {st.get('iterations')} iterations, "
-             f"NLP build {st.get('nlp_build_time', 0):.2f} s, solve {st.get('solve_time', 0):.2f} s",
-             f"  objective {st.get('objective', float('nan')):.6g}",
-             f"  max ZMP excursion from the foot {1e3 * met['zmp_excursion']:.3f} mm",
-             f"  swing point error at A / B {1e3 * met['swing_error_start']:.3f} / "
-             f"{1e3 * met['swing_error_end']:.3f} mm",
-             f"  max dynamics residual (eqs. 14-17) {met['dynamics_residual']:.2e} of the peak load"]
-    return "\n".join(lines)
+    return "\n".join([
+        f"{ref.kind} reference: {ref.status}, {st.get('iterations')} iterations, "
+        f"NLP build {st.get('nlp_build_time', 0):.2f} s, solve {st.get('solve_time', 0):.2f} s, "
+        f"objective {st.get('objective', float('nan')):.6g}",
+        f"  max ZMP excursion from the foot {1e3 * met['zmp_excursion_max']:.3f} mm, "
+        f"swing point error at A / B {1e3 * met.get('swing_error_A', 0):.3f} / "
+        f"{1e3 * met.get('swing_error_B', 0):.3f} mm, "
+        f"max residual of eqs. 14-17 {met['residual_max']:.2e} of the peak load torque"])
 
 
 def _synthesize(problem, args, kind, warm=None):
@@ -71,24 +71,35 @@ def _synthesize(problem, args, kind, warm=None):
 
 
 def _save_failed(exc: SolverError, args, problem, kind):
-    """Keep the diagnostics of a failed solve in a folder marked failed."""
-    from .io import save
+    """Keep the diagnostics of a failed solve (the last iterate) in a folder marked failed."""
+    from .io import Run, save
     if exc.result is None:
         return
     folder = _run_folder(args, problem, f"{kind}-failed")
     try:
-        save(exc.result, folder, problem=problem, force=args.force)
+        save(Run(reference=exc.result, info={"error": str(exc)}, problem=problem), folder,
+             problem=problem, force=args.force)
         print(f"diagnostics (last iterate, marked failed) in {folder}", file=sys.stderr)
     except Exception as err:  # never hide the solver failure behind a saving problem
         print(f"could not save diagnostics: {err}", file=sys.stderr)
 
 
+def _save_run(folder, problem, args, *, reference=None, simulation=None, figures=None,
+              metrics=None, info=None):
+    from . import plots
+    from .io import Run, save
+    figs = figures if figures is not None else plots.standard_figures(
+        reference, simulation, problem=problem)
+    run = Run(reference=reference, simulation=simulation, figures=figs, metrics=metrics or {},
+              info=dict(info or {}, command=" ".join(sys.argv)), problem=problem)
+    path = save(run, folder, problem=problem, force=args.force)
+    return path
+
+
 def optimize(args) -> int:
-    from .io import load, save
+    from .io import load
     problem = _problem(args)
-    warm = None
-    if args.warm_start:
-        warm = load(args.warm_start).reference
+    warm = load(args.warm_start).reference if args.warm_start else None
     folder = _run_folder(args, problem, args.reference)
     try:
         ref = _synthesize(problem, args, args.reference, warm)
@@ -96,15 +107,23 @@ def optimize(args) -> int:
         _save_failed(exc, args, problem, args.reference)
         raise
     print(_reference_summary(ref, problem))
-    save(ref, folder, problem=problem, force=args.force)
-    print(f"saved {folder}")
+    print(f"saved {_save_run(folder, problem, args, reference=ref)}")
     return EXIT_OK
 
 
-def simulate(args) -> int:
-    from .analysis import tracking_metrics
-    from .io import load, save
+def _simulate(problem, ref, args):
     from .simulate import simulate as run_sim
+    sim = run_sim(problem, ref, verbose=not args.quiet)
+    return sim
+
+
+def _sim_failure(sim) -> str:
+    return f"simulation {sim.status} at t = {sim.t_fail:.4f} s: {sim.message}"
+
+
+def simulate(args) -> int:
+    from .analysis import comparison_table, to_markdown, tracking_metrics
+    from .io import load
     problem = _problem(args)
     if args.reference_result:
         ref = load(args.reference_result).reference
@@ -114,28 +133,22 @@ def simulate(args) -> int:
         except SolverError as exc:
             _save_failed(exc, args, problem, args.reference)
             raise
-    sim = run_sim(problem, ref, verbose=not args.quiet)
+        print(_reference_summary(ref, problem))
+    sim = _simulate(problem, ref, args)
+    met = tracking_metrics(ref, sim, foot=problem.robot.foot)
     folder = _run_folder(args, problem, f"simulate-{ref.kind}")
-    save(sim, folder, problem=problem, force=args.force, reference=ref)
-    met = tracking_metrics(ref, sim)
-    _print_metrics({ref.kind: met})
-    print(f"saved {folder}")
+    print(to_markdown(comparison_table({ref.kind: met})))
+    print(f"saved {_save_run(folder, problem, args, reference=ref, simulation=sim)}")
     if not sim.success:
-        print(f"flexitraj: failed: simulation {sim.status} at t = {sim.t_fail:.4f} s: {sim.message}",
-              file=sys.stderr)
+        print(f"flexitraj: failed: {_sim_failure(sim)}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
 
 
-def _print_metrics(results: dict) -> None:
-    from .analysis import comparison_table, to_markdown
-    print(to_markdown(comparison_table(results)))
-
-
 def compare(args) -> int:
+    """Both references, both simulated on the true elastic robot; figures and a table."""
+    from . import plots
     from .analysis import comparison_table, to_csv, to_markdown, tracking_metrics
-    from .io import save_comparison
-    from .simulate import simulate as run_sim
     problem = _problem(args)
     t0 = time.perf_counter()
     refs = {}
@@ -147,25 +160,45 @@ def compare(args) -> int:
         raise
     for ref in refs.values():
         print(_reference_summary(ref, problem))
-    sims, metrics = {}, {}
+    name = args.run or _run_folder(args, problem, "compare").name
+    sims, metrics, runs = {}, {}, {}
     for kind, ref in refs.items():
-        sims[kind] = run_sim(problem, ref, verbose=not args.quiet)
-        metrics[kind] = tracking_metrics(ref, sims[kind])
-    folder = _run_folder(args, problem, "compare")
-    save_comparison(refs, sims, metrics, folder, problem=problem, force=args.force)
-    print(to_markdown(comparison_table(metrics)))
-    print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {folder}")
+        sims[kind] = _simulate(problem, ref, args)
+        metrics[kind] = tracking_metrics(ref, sims[kind], foot=problem.robot.foot)
+        from .io import run_folder
+        runs[kind] = _save_run(run_folder(problem.name, f"{name}-{kind}", root=args.results),
+                               problem, args, reference=ref, simulation=sims[kind])
+    rows = comparison_table(metrics)
+    table = to_markdown(rows)
+    overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
+                                   foot=problem.robot.foot,
+                                   title=f"{problem.name}: ZMP of the elastic robot")
+    from .io import run_folder
+    folder = run_folder(problem.name, name, root=args.results)
+    path = _save_run(folder, problem, args, figures={"zmp_overlay": overlay},
+                     metrics=metrics, info={"runs": {k: str(v) for k, v in runs.items()},
+                                            "table_markdown": table})
+    to_csv(rows, path / "metrics.csv")
+    (path / "metrics.md").write_text(table + "\n")
+    print(table)
+    print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {path} "
+          f"(and {', '.join(str(v) for v in runs.values())})")
     failed = [k for k, s in sims.items() if not s.success]
     if failed:
-        print(f"flexitraj: failed: the simulation of the {', '.join(failed)} reference diverged",
-              file=sys.stderr)
+        for k in failed:
+            print(f"flexitraj: failed: {k} reference: {_sim_failure(sims[k])}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
 
 
 def plot(args) -> int:
-    from .io import load, redraw
+    from . import plots
+    from .io import load, save
     rec = load(args.result)
-    out = redraw(rec, args.result)
-    print(f"wrote {len(out)} figures to {Path(args.result) / 'figures'}")
+    run = rec.to_run()
+    if run.reference is not None:
+        run.figures.update(plots.standard_figures(run.reference, run.simulation,
+                                                  problem=rec.problem))
+    save(run, args.result, problem=rec.problem, force=True)
+    print(f"wrote {len(run.figures)} figures to {Path(args.result) / 'figures'}")
     return EXIT_OK

@@ -238,6 +238,7 @@ class Weights(abc.Mapping):
     torque: float = 1.0e-4
     velocity: float = 1.0e-3
     acceleration: float = 1.0e-4
+    jerk: float = 1.0e-6
 
     def __getitem__(self, key: str) -> float:
         if key in self._names():

@@ -357,7 +357,7 @@ class ElasticModel:
             out = [out]
         vec = _vector_outputs(f)
         res = [np.array(o).T if v else
-               np.array(o).reshape(f.size1_out(i), N, f.size2_out(i), order="F").transpose(1, 0, 2)
+               np.array(o).reshape(f.size1_out(i), N, f.size2_out(i)).transpose(1, 0, 2)
                for i, (o, v) in enumerate(zip(out, vec))]
         return res[0] if len(res) == 1 else tuple(res)
 

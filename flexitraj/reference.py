@@ -117,7 +117,8 @@ class Reference:
         """Evaluate the reference at times ``t`` (scalar or (m,) array) [s]."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         m = self.model
-        q, dq, ddq, jerk = self.link_motion(t)
+        tc = np.clip(t, 0.0, self.duration)   # the reference holds its end state beyond [0, T]
+        q, dq, ddq, jerk = self.link_motion(tc)
         P, w = m.evaluate("load_and_wrench", q, dq, ddq) if m.force_point is None else \
             m.evaluate("load_and_wrench", q, dq, ddq, np.zeros(6))
         P, w = np.atleast_2d(P), np.atleast_2d(w)
@@ -130,7 +131,7 @@ class Reference:
         ae = m.index_AE
         if self.kind == "elastic" and ae.size:
             C, B = m.stiffness[ae], m.damping[ae]
-            x_ae, dx_ae, ddx_ae = self._deflection(t, q, dq, ddq, jerk, P, C, B)
+            x_ae, dx_ae, ddx_ae = self._deflection(tc, q, dq, ddq, jerk, P, C, B)
             xi[:, ae], dxi[:, ae], ddxi[:, ae] = x_ae, dx_ae, ddx_ae
         mot = m.index_motor
         theta = q[:, mot] - xi[:, mot]

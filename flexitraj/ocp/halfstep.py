@@ -123,7 +123,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
              ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
-                         names=model.joint_names, compile=compile)
+                         names=model.joint_names, compile=compile,
+                         jerk_weight=W.get("jerk", 0.0))
 
 
 def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:

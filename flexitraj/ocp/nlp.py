@@ -53,6 +53,10 @@ class MechanicalOCP:
         ``{("q" | "v" | "a", "start" | "end"): (n,) values}``.
     static_ends : bool
         Also require zero jerk at both ends (Hermite–Simpson only).
+    jerk_weight : float
+        Adds ``jerk_weight * ∫|jerk|²`` (jerk of the acceleration interpolant) to
+        the objective: smooth accelerations make the motor side of an elastic
+        reference (which needs the jerk) smooth.
     """
 
     n: int
@@ -66,6 +70,7 @@ class MechanicalOCP:
     static_ends: bool = False
     names: tuple = ()
     compile: bool = True
+    jerk_weight: float = 0.0
 
     @property
     def ng(self) -> int:
@@ -122,11 +127,14 @@ class MechanicalOCP:
         Wm = ca.reshape(ca.mtimes(Mdm, x), 3 * n, Kt)
         Lr, Gm = f_val.map(Kt)(Wm)
         c = ca.DM(weights)
-        f = ca.mtimes(Lr, c)
+        Qz = self._jerk_matrix(colloc, layout)
+        f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
         g = ca.vertcat(ca.mtimes(D, x), ca.vec(Gm))
         Lj, gL, Gj, JG = f_jac.map(Kt)(Wm)
         grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, 3 * n, 1)))
-        grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c), grad], ["x", "p"], ["f", "grad_f_x"])
+        grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
+                                                grad + 2 * ca.mtimes(Qz, x)],
+                             ["x", "p"], ["f", "grad_f_x"])
         blocks = ca.diagcat(*ca.horzsplit(JG, 3 * n))
         jac = ca.vertcat(ca.sparsify(D), ca.mtimes(blocks, Mdm))
         jac_g = ca.Function("jac_g", [x, p], [ca.vertcat(ca.mtimes(D, x), ca.vec(Gj)), jac],
@@ -136,7 +144,7 @@ class MechanicalOCP:
         lam_nodes = ca.reshape(lam_g[D.shape[0]:], ng, Kt)
         Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes)
         B = ca.diagcat(*ca.horzsplit(Hn, 3 * n))
-        Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm))
+        Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm)) + 2 * lam_f * Qz
         hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         # ---- bounds
@@ -151,6 +159,18 @@ class MechanicalOCP:
                    lbz=lbz, ubz=ubz, lbg=lbg, ubg=ubg, layout=layout, colloc=colloc,
                    gnames=tuple(gnames), build_time=time.perf_counter() - t0,
                    compile_time=compile_time)
+
+    def _jerk_matrix(self, colloc, layout) -> ca.DM:
+        """Sparse ``Qz`` with ``z^T Qz z = jerk_weight ∫|jerk|²`` over all coordinates."""
+        nz = layout.size
+        if not self.jerk_weight:
+            return _to_dm(sp.csc_matrix((nz, nz)))
+        off = {b[0]: b[1] for b in layout.blocks}["a"]
+        Q = sp.kron(sp.csc_matrix(colloc.jerk_quadratic()), sp.identity(self.n))
+        S = sp.csc_matrix((np.ones(Q.shape[0]), (np.arange(Q.shape[0]),
+                                                 off + np.arange(Q.shape[0]))),
+                          shape=(Q.shape[0], nz))
+        return _to_dm(self.jerk_weight * (S.T @ Q @ S))
 
     def _variable_bounds(self, colloc, layout):
         n, K = self.n, colloc.n_points

@@ -106,11 +106,11 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     build_models = time.perf_counter() - t0
 
     def pose(target, given):
-        if given is not None:
-            full = build_model(robot) if m_nlp.joint_names != tuple(robot.joint_names) else m_nlp
-            return _embed(np.asarray(given, float)[:, None], full, m_nlp,
-                          np.zeros(m_nlp.n))[:, 0]
-        return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp))
+        if given is None:
+            return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp))
+        # a given posture is over the problem's joints; the rigid NLP lacks the LE ones
+        names = robot.joint_names
+        return np.array([given[names.index(nm)] for nm in m_nlp.joint_names], float)
 
     q_start = pose(task.start, task.q_start)
     q_end = pose(task.end, task.q_end)

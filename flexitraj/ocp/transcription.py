@@ -145,6 +145,25 @@ class Collocation:
                     v[:, 1:] - v[:, :-1] - h / 2 * (a[:, 1:] + a[:, :-1])]
         return ca.vertcat(*[ca.vec(d) for d in out])
 
+    def jerk_quadratic(self) -> np.ndarray:
+        """``Q`` (n_points × n_points) with ``∫_0^T jerk(t)² dt = a^T Q a`` for one
+        coordinate's accelerations ``a`` at the points (jerk of the interpolant)."""
+        K, h = self.n_points, self.h
+        Q = np.zeros((K, K))
+        for k in range(self.N):
+            if self.hs:
+                i = [2 * k, 2 * k + 1, 2 * k + 2]
+                c1 = np.array([-3.0, 4.0, -1.0])
+                c2 = np.array([2.0, -4.0, 2.0])
+                blk = (np.outer(c1, c1) + np.outer(c1, c2) + np.outer(c2, c1)
+                       + 4.0 / 3.0 * np.outer(c2, c2)) / h
+            else:
+                i = [k, k + 1]
+                d = np.array([-1.0, 1.0])
+                blk = np.outer(d, d) / h
+            Q[np.ix_(i, i)] += blk
+        return Q
+
     # ------------------------------------------------------------- interpolation
     def interval_of(self, t):
         """Interval index k (0..N-1) and local time ``tau = t - t_k`` for times ``t``."""

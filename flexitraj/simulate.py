@@ -1,0 +1,774 @@
+"""Closed-loop simulation of the true elastic plant under the sampled controller.
+
+The plant is the problem's robot with its TRUE parameters (``build_model(problem.robot)``),
+the controller that of DESIGN §1 (:mod:`flexitraj.control`): every ``dt`` it reads the
+motor angles and velocities and computes ``u = u° + Kp (theta° - theta) + Kv (dtheta° -
+dtheta)``, held constant (zero-order hold) until the next sample. The reference
+``theta°, dtheta°, u°`` is sampled at the control instants ``t_k = k dt``.
+
+Integration
+-----------
+Between two samples the plant is integrated by ``substeps`` fixed steps of the classical
+Runge–Kutta scheme (RK4), ``u`` held. The springs of the AE joints (``C = 2e4``,
+``Bxi = 30``) on light links make the plant stiff: on ``problems/halfstep13.toml`` the
+linearization has real eigenvalues down to ``-1.18e4 1/s`` (the swing foot relaxing on
+its ankle springs), then ``-2.9e3``, ``-870``, ``-710``, and lightly damped spring modes
+up to ``|lambda| = 145 1/s``. RK4 is stable for ``|lambda h| < 2.79`` on the negative
+real axis; the number of substeps is chosen from the spectral radius ``rho`` of the
+linearization (at the initial state and along the reference) so that ``rho h <=``
+:data:`RHO_H` ``= 1.5``: 8 substeps of 125 µs for the seed's robot at 1 ms.
+Measured against scipy's Radau (``rtol 1e-10``, ``atol 1e-12``, restarted at every
+sample with the held ``u``) over the first 0.1 s of the synthesized half step, the worst
+component (always the swing foot's ``dq``) is off by 4.8e-7 rad/s with 8 substeps
+(angles: 2e-10 rad); 6 substeps: 1.7e-6; 12: 8.6e-8; 5 (``rho h = 2.4``, still stable):
+2.2e-5; 4 (``rho h = 2.95``) diverge. Steps of the input (the ZOH itself, or a push)
+excite the stiff modes: a 36 N push gives 5e-6 rad/s at 8 substeps, 1e-6 needs 16.
+An implicit scheme (Radau IIA or implicit midpoint by a casadi rootfinder, or cvodes)
+would lift the stability bound, but every step needs the 32×32 Jacobian (about 18
+evaluations of the dynamics' cost by casadi's AD) and a factorization, and the 1e-6
+accuracy wanted here keeps the steps small anyway for the 145 1/s spring modes: RK4 at
+32 evaluations per millisecond was the cheapest accurate choice.
+
+The whole stepping loop runs in compiled code: one casadi Function for a control period
+(the controller, then the RK4 substeps, each calling the model's ``state_derivative``)
+is generated as C, compiled once with the system C compiler and cached on disk (keyed by
+a hash of the generated source, so a second run of the same configuration starts at
+once), then ``Function.mapaccum`` runs it over all control periods. Without a C
+compiler the same Function runs in casadi's virtual machine (about 30× slower; a warning
+says so).
+
+External push
+-------------
+:class:`Push` is the wrench the ENVIRONMENT applies to the robot at a named point.
+The model's ``F`` input is the wrench the robot exerts on the environment, so the plant
+is built with ``force_point=push.point`` and fed ``F = -push.wrench`` while the push is
+on. Inside a control period the push is applied per substep, weighted by the fraction
+of the substep it covers (exact when ``start`` and ``stop`` lie on the substep grid).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .control import Controller, motor_state, sampling_margin
+from .description import Problem
+from .dynamics import ElasticModel, build_model
+from .errors import SolverError
+
+#: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
+#: negative real axis; 1.5 is for accuracy (see the module docstring).
+RHO_H = 1.5
+#: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
+MAX_ANGLE = 10.0
+MAX_VELOCITY = 1.0e3
+#: C compiler flags for the generated closed-loop code (the first set that compiles is
+#: used; ``-march=native`` gained about 10 %, and the cache key names the CPU).
+CFLAGS = (("-O3", "-march=native", "-fPIC", "-shared"), ("-O2", "-fPIC", "-shared"))
+
+
+# ----------------------------------------------------------------------------- data
+@dataclass(frozen=True)
+class Push:
+    """An external push: the wrench the environment applies to the robot.
+
+    Attributes
+    ----------
+    point : str
+        Named point (``[[robot.points]]``) or joint frame where it acts.
+    wrench : ndarray, shape (6,)
+        Force [N] and moment [N m], ground frame, moment about the point.
+    start, stop : float
+        The push is on for ``start <= t < stop`` [s].
+    """
+
+    point: str
+    wrench: np.ndarray
+    start: float
+    stop: float
+
+    def __post_init__(self):
+        w = np.array(self.wrench, dtype=float).ravel()
+        if w.shape != (6,) or not np.all(np.isfinite(w)):
+            raise ValueError(f"Push.wrench: expected 6 finite numbers (force, moment), "
+                             f"got {self.wrench!r}")
+        w.setflags(write=False)
+        object.__setattr__(self, "wrench", w)
+        if not (np.isfinite(self.start) and np.isfinite(self.stop) and self.stop >= self.start):
+            raise ValueError(f"Push: expected finite start <= stop, got {self.start!r}, {self.stop!r}")
+        object.__setattr__(self, "start", float(self.start))
+        object.__setattr__(self, "stop", float(self.stop))
+
+    def active(self, t) -> np.ndarray:
+        """Whether the push is on at times ``t`` (right-continuous)."""
+        t = np.asarray(t, float)
+        return (t >= self.start) & (t < self.stop)
+
+    def coverage(self, a, b) -> np.ndarray:
+        """Fraction of each interval ``[a, b)`` during which the push is on."""
+        a, b = np.asarray(a, float), np.asarray(b, float)
+        overlap = np.clip(np.minimum(b, self.stop) - np.maximum(a, self.start), 0.0, None)
+        return overlap / (b - a)
+
+
+def _frozen(a) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """Result of :func:`simulate`; arrays are time-first, one row per control instant.
+
+    Attributes
+    ----------
+    t : (m,) [s]
+        Control instants ``t_k = k dt`` (k = 0..K, or up to the last good sample).
+    q, dq : (m, n) [rad, rad/s] over ``joint_names``
+    theta, dtheta : (m, nu) [rad, rad/s] motor angles over ``motor_names`` (theta = q on AR)
+    xi : (m, n) [rad] deflection (``q - theta`` AE, ``q - q_rest`` LE, 0 AR)
+    u : (m, nu) [V] the input applied from ``t_k`` to ``t_{k+1}`` (at the last sample:
+        what the controller would output)
+    load : (m, n) [N m] load torque ``P = H ddq + h (+ J^T F)`` at ``t_k`` under ``u_k``
+    wrench : (m, 6) [N, N m] on the platform (force, moment about the ground origin)
+    zmp : (m, 2) [m]
+    x : (m, nx) the full plant state ``(q, dq, theta_AE, dtheta_AE)``
+    q_ref, theta_ref, dtheta_ref, u_ref, zmp_ref : the reference at the same instants
+    success : bool
+        False when the simulation diverged.
+    status : {"ok", "diverged"}
+    message : str
+    t_fail : float or None
+        First control instant with a NaN, ``|q| > 10 rad`` or ``|dq| > 1e3 rad/s``.
+    zmp_exit_time : float or None
+        First instant at which the ZMP is outside ``problem.robot.foot``.
+    fraction_outside : float
+        Fraction of the samples with the ZMP outside the foot.
+    joint_names, motor_names : tuple of str
+    kind : str
+        The reference's kind ("rigid" / "elastic").
+    dt : float
+    substeps : int
+        RK4 substeps per control period.
+    spectral_radius : float
+        ``rho`` [1/s] of the plant's linearization used to choose ``substeps``
+        (NaN when ``substeps`` was given).
+    initial_state : str
+        "equilibrium", "reference" or "given".
+    push : Push or None
+    wall_time : float [s]
+        Whole :func:`simulate` call; ``timings`` splits it.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    xi: np.ndarray
+    u: np.ndarray
+    load: np.ndarray
+    wrench: np.ndarray
+    zmp: np.ndarray
+    x: np.ndarray
+    q_ref: np.ndarray
+    theta_ref: np.ndarray
+    dtheta_ref: np.ndarray
+    u_ref: np.ndarray
+    zmp_ref: np.ndarray
+    success: bool
+    status: str
+    message: str
+    t_fail: float | None
+    zmp_exit_time: float | None
+    fraction_outside: float
+    joint_names: tuple
+    motor_names: tuple
+    kind: str
+    dt: float
+    substeps: int
+    spectral_radius: float
+    initial_state: str
+    push: Push | None
+    wall_time: float
+    timings: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        return (f"Simulation({self.kind} reference, {self.status}, {len(self.t)} samples, "
+                f"t = 0..{self.t[-1] if len(self.t) else float('nan'):.4g} s, "
+                f"zmp_exit_time={self.zmp_exit_time}, wall_time={self.wall_time:.3g} s)")
+
+
+# ------------------------------------------------------------------ compiled functions
+def _compiler() -> str | None:
+    cc = os.environ.get("CC")
+    if cc and shutil.which(cc):
+        return shutil.which(cc)
+    for name in ("gcc", "cc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def cache_dir() -> Path:
+    """Where compiled closed-loop libraries are kept (``$FLEXITRAJ_CACHE``, else
+    ``$XDG_CACHE_HOME/flexitraj``, else ``~/.cache/flexitraj``)."""
+    env = os.environ.get("FLEXITRAJ_CACHE")
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "flexitraj"
+
+
+_LIBRARIES: dict[str, dict[str, ca.Function]] = {}
+_WARNED_NO_CC = [False]
+
+
+def _cpu_id() -> str:
+    """A string naming this CPU (for the cache key of ``-march=native`` code)."""
+    info = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith(("model name", "flags", "Features", "CPU part")):
+                    info += line
+                if line.strip() == "":
+                    break
+    except OSError:
+        pass
+    return platform.machine() + hashlib.sha256(info.encode()).hexdigest()[:16]
+
+
+def _compile(functions: list[ca.Function], stem: str) -> dict[str, ca.Function] | None:
+    """Generate C for ``functions``, compile it (cached on disk by a hash of the source,
+    compiler, flags and CPU) and load them with ``ca.external``. Returns None when no C
+    compiler works."""
+    cg = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    src = cg.dump()
+    cc = _compiler()
+    if cc is None:
+        return None
+    folder = cache_dir() / "simulate"
+    errors = []
+    for flags in CFLAGS:
+        key = hashlib.sha256("\n".join([src, cc, " ".join(flags), _cpu_id(),
+                                        ca.__version__]).encode()).hexdigest()[:24]
+        if key in _LIBRARIES:
+            return _LIBRARIES[key]
+        lib = folder / f"{stem}_{key}.so"
+        if not lib.exists():
+            try:
+                folder.mkdir(parents=True, exist_ok=True)
+                with tempfile.TemporaryDirectory(dir=folder) as tmp:
+                    c_file = Path(tmp) / f"{stem}.c"
+                    c_file.write_text(src)
+                    out = Path(tmp) / "lib.so"
+                    subprocess.run([cc, *flags, str(c_file), "-o", str(out), "-lm"],
+                                   check=True, capture_output=True, timeout=600)
+                    os.replace(out, lib)          # atomic: never a half-written library
+            except (OSError, subprocess.SubprocessError) as exc:
+                errors.append(f"{' '.join(flags)}: {exc}")
+                continue
+        try:
+            funcs = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
+        except RuntimeError as exc:           # e.g. a corrupt cache entry
+            errors.append(f"loading {lib}: {exc}")
+            continue
+        _LIBRARIES[key] = funcs
+        return funcs
+    warnings.warn("compiling the closed-loop step failed (" + "; ".join(errors) + "); it "
+                  "runs in casadi's virtual machine instead (about 30x slower)",
+                  RuntimeWarning, stacklevel=3)
+    return None
+
+
+class ClosedLoop:
+    """The compiled closed-loop step of one plant model and one substep count.
+
+    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act) -> (x_next, u)``: the
+    controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
+    (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
+    ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    """
+
+    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True):
+        self.model = model
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.build_time = 0.0
+        self.compiled = False
+        t0 = time.perf_counter()
+        step, post = self._symbolic()
+        funcs = None
+        if compile:
+            funcs = _compile([step, post], f"flexitraj_closed_loop_{model.robot.name}")
+            if funcs is None and not _WARNED_NO_CC[0]:
+                _WARNED_NO_CC[0] = True
+                if _compiler() is None:
+                    warnings.warn("no C compiler found (gcc, cc, clang or $CC): the closed "
+                                  "loop runs in casadi's virtual machine (about 30x slower)",
+                                  RuntimeWarning, stacklevel=3)
+        if funcs is not None:
+            self.step, self.post = funcs[step.name()], funcs[post.name()]
+            self.compiled = True
+        else:
+            self.step, self.post = step.expand(), post.expand()
+        self.build_time = time.perf_counter() - t0
+        self._acc: dict[int, ca.Function] = {}
+        self._post_map: dict[int, ca.Function] = {}
+
+    def _symbolic(self):
+        m = self.model
+        f = m.casadi["state_derivative"]
+        has_F = m.force_point is not None
+        nx, nu, ns = m.nx, m.nu, self.substeps
+        h = self.dt / ns
+        x = ca.MX.sym("x", nx)
+        u = ca.MX.sym("u", nu)
+        F = ca.MX.sym("F", 6)
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF) if has_F else f(xx, uu)
+
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        th, dth = motor_state(m, x)
+        uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act], [xn, uc],
+                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"],
+                           ["x_next", "u"])
+        n = m.n
+        dx = rhs(x, u, F)
+        ddq = dx[n:2 * n]
+        lw = m.casadi["load_and_wrench"]
+        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        post = ca.Function("flexitraj_cl_post", [x, u, F], [ddq, P, w],
+                           ["x", "u", "F"], ["ddq", "P", "wrench"])
+        return step, post
+
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None):
+        """Run ``K = len(theta_ref)`` control periods from ``x0``.
+
+        ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
+        (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
+        ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
+        ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
+        """
+        K = int(np.shape(theta_ref)[0])
+        if K == 0:
+            return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
+        if K not in self._acc:
+            self._acc[K] = self.step.mapaccum("flexitraj_cl_run", K)
+        if F is None:
+            F = np.zeros((K, 6))
+            act = np.zeros((K, self.substeps))
+        X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+                            np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
+                            np.asarray(kp, float), np.asarray(kv, float),
+                            np.asarray(F, float).T, np.asarray(act, float).T)
+        X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+        return X, np.array(U).T
+
+    def evaluate_post(self, X, U, F=None):
+        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu)."""
+        N = X.shape[0]
+        if N not in self._post_map:
+            self._post_map[N] = self.post.map(N, "serial")
+        if F is None:
+            F = np.zeros((N, 6))
+        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T)
+        return np.array(ddq).T, np.array(P).T, np.array(w).T
+
+
+_CLOSED_LOOPS: dict = {}
+
+
+def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True) -> ClosedLoop:
+    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt`` and ``substeps``."""
+    key = (id(model), float(dt), int(substeps), bool(compile))
+    hit = _CLOSED_LOOPS.get(key)
+    if hit is not None and hit.model is model:
+        return hit
+    cl = ClosedLoop(model, dt, substeps, compile=compile)
+    _CLOSED_LOOPS[key] = cl
+    return cl
+
+
+# --------------------------------------------------------------- linearization tools
+_LIN: dict = {}
+
+
+def _linearization(model: ElasticModel) -> ca.Function:
+    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
+    hit = _LIN.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    f = model.casadi["state_derivative"]
+    x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
+    dx = f(x, u, F) if model.force_point is not None else f(x, u)
+    lin = ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+    _LIN[id(model)] = (model, lin)
+    return lin
+
+
+def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
+    """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
+    (inputs (m, nu), held), i.e. of the plant's linearization."""
+    lin = _linearization(model)
+    states = np.atleast_2d(states)
+    inputs = np.atleast_2d(inputs)
+    F = np.zeros((states.shape[0], 6)) if F is None else np.atleast_2d(F)
+    rho = 0.0
+    for x, u, w in zip(states, inputs, F):
+        A = np.array(lin(x, u, w)[1])
+        if not np.all(np.isfinite(A)):
+            continue
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return rho
+
+
+def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
+    """RK4 substeps per control period so that ``rho * dt / substeps <= rho_h``."""
+    return max(1, int(np.ceil(rho * dt / rho_h - 1e-9)))
+
+
+def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
+                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+    """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
+    the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
+    accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
+    (and the robot-on-environment wrench ``F``), the motors hold them.
+
+    Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
+    reference's motor angles on motor joints, rest angles on LE joints).
+
+    Raises
+    ------
+    SolverError
+        Newton did not converge.
+    """
+    m = model
+    n, e, nu = m.n, m.n_theta, m.nu
+    u_ref = np.asarray(u_ref, float)
+    theta_ref = np.asarray(theta_ref, float)
+    dtheta_ref = np.zeros(nu) if dtheta_ref is None else np.asarray(dtheta_ref, float)
+    F = np.zeros(6) if F is None else np.asarray(F, float)
+    lin = _linearization(m)
+    if q_guess is None:
+        q = np.array(m.q_rest, dtype=float)
+        q[m.index_motor] = theta_ref
+    else:
+        q = np.array(q_guess, dtype=float)
+    theta = theta_ref[m.motor_is_AE].copy()
+    # d(theta_motor)/dz, z = (q, theta_AE)
+    Tm = np.zeros((nu, n + e))
+    ia = 0
+    for k, is_ae in enumerate(m.motor_is_AE):
+        if is_ae:
+            Tm[k, n + ia] = 1.0
+            ia += 1
+        else:
+            Tm[k, m.index_motor[k]] = 1.0
+    rows = np.r_[np.arange(n, 2 * n), np.arange(2 * n + e, 2 * n + 2 * e)]
+    cols = np.r_[np.arange(n), np.arange(2 * n, 2 * n + e)]
+    z = np.r_[q, theta]
+    kp, kv = controller.kp, controller.kv
+    res_norm = np.inf
+
+    def residual(zz):
+        xx = np.zeros(m.nx)
+        xx[cols] = zz
+        uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
+        return xx, uu
+
+    for _ in range(max_iter):
+        x, u = residual(z)
+        dx, A, B = (np.array(v) for v in lin(x, u, F))
+        r = dx.ravel()[rows]
+        res_norm = float(np.max(np.abs(r)))
+        if not np.isfinite(res_norm):
+            break
+        if res_norm < tol:
+            return x
+        J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+        step = np.linalg.solve(J, r)
+        # damped Newton: halve the step until the residual decreases
+        lam, improved = 1.0, False
+        for _ in range(30):
+            rt = np.array(lin(*residual(z - lam * step), F)[0]).ravel()[rows]
+            if np.all(np.isfinite(rt)) and np.max(np.abs(rt)) < res_norm:
+                improved = True
+                break
+            lam /= 2
+        if not improved:
+            if res_norm < 1e2 * tol:     # stagnating at round-off
+                return x
+            break
+        z = z - lam * step
+    raise SolverError(f"no static equilibrium of the closed loop found "
+                      f"(residual {res_norm:.3g} rad/s² after {max_iter} Newton steps)",
+                      status="equilibrium_failed")
+
+
+# ------------------------------------------------------------------------- simulate
+def _reference_at(reference, t: np.ndarray):
+    """The reference at ``t``; beyond its duration it is held at its end, at rest."""
+    T = float(reference.duration)
+    s = reference.sample(np.minimum(t, T))
+    beyond = t > T + 1e-12
+    dtheta = np.array(s.dtheta, dtype=float)
+    if np.any(beyond):
+        dtheta[beyond] = 0.0
+    return s, dtheta
+
+
+def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0):
+    n, e = model.n, model.n_theta
+    if isinstance(option, str):
+        if option == "equilibrium":
+            x = equilibrium(model, controller, sample0.u[0], sample0.theta[0], dtheta_ref0,
+                            F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0])
+            label = "equilibrium"
+        elif option == "reference":
+            ae = model.motor_is_AE
+            x = model.join_state(sample0.q[0], sample0.dq[0], sample0.theta[0][ae],
+                                 sample0.dtheta[0][ae])
+            label = "reference"
+        else:
+            raise ValueError(f"initial_state: expected 'equilibrium', 'reference' or a state "
+                             f"array, got {option!r}")
+    else:
+        x = np.array(option, dtype=float).ravel()
+        if x.shape != (model.nx,):
+            raise ValueError(f"initial_state: expected a state of {model.nx} values "
+                             f"(q, dq, theta, dtheta), got shape {np.shape(option)}")
+        label = "given"
+    x = np.array(x, dtype=float)
+    for offset, vec in ((0, dtheta0), (n, ddtheta0)):
+        if vec is None:
+            continue
+        vec = np.asarray(vec, float).ravel()
+        if vec.shape != (model.nu,):
+            raise ValueError(f"expected {model.nu} values over motor_names, got {vec.shape}")
+        ia = 0
+        for k, is_ae in enumerate(model.motor_is_AE):
+            if is_ae:
+                x[2 * n + (0 if offset == 0 else e) + ia] += vec[k]
+                ia += 1
+            else:
+                x[offset + model.index_motor[k]] += vec[k]
+    return x, label
+
+
+def _first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
+    n, e = model.n, model.n_theta
+    ang = np.abs(np.concatenate([x[:, :n], x[:, 2 * n:2 * n + e]], axis=1))
+    vel = np.abs(np.concatenate([x[:, n:2 * n], x[:, 2 * n + e:]], axis=1))
+    bad = ~np.all(np.isfinite(x), axis=1) | np.any(ang > MAX_ANGLE, axis=1) | \
+        np.any(vel > MAX_VELOCITY, axis=1)
+    idx = np.flatnonzero(bad)
+    return int(idx[0]) if idx.size else None
+
+
+def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
+             initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
+             gains=None, duration: float | None = None, substeps: int | None = None,
+             compile: bool = True, verbose: bool = False) -> Simulation:
+    """Simulate the true elastic plant under the sampled controller tracking ``reference``.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its robot (TRUE parameters) is the plant; ``problem.control`` the controller;
+        ``problem.simulation`` the defaults of ``initial_state``, ``dtheta0``, ``ddtheta0``.
+    reference : Reference
+        Anything with ``sample(t)`` (a :class:`~flexitraj.reference.ReferenceSample`),
+        ``model`` (same ``joint_names``/``motor_names`` as the plant), ``kind`` and
+        ``duration``.
+    model : ElasticModel, optional
+        The plant, to reuse one: ``build_model(problem.robot)`` (with
+        ``force_point=push.point`` when there is a push).
+    initial_state : {"equilibrium", "reference"} or ndarray (nx,), optional
+        "equilibrium": the static equilibrium of the closed loop at t0 (controller on
+        with ``u°(0), theta°(0)``, springs loaded by gravity, at rest);
+        "reference": exactly the reference state ``(q°, dq°, theta°_AE, dtheta°_AE)``.
+    dtheta0, ddtheta0 : array (nu,), optional
+        Added to the motor angles (``theta``; ``q`` on AR) and velocities at t0.
+    push : Push, optional
+        External wrench applied by the environment.
+    gains : (kp, kv), optional
+        Override ``problem.control``'s gains (scalars or per motor); ``(0, 0)`` opens
+        the loop (then ``u = u°``).
+    duration : float, optional
+        Default: ``reference.duration``; beyond it the reference is held at its end
+        with ``dtheta° = 0``.
+    substeps : int, optional
+        RK4 substeps per control period; default from the spectral radius (``rho h <= 1.5``).
+    compile : bool
+        Compile the closed-loop step to C (default); False runs casadi's VM.
+    verbose : bool
+        Print a summary.
+
+    Returns
+    -------
+    Simulation
+        A diverged run (NaN, ``|q| > 10 rad`` or ``|dq| > 1e3 rad/s``) stops at the last
+        good sample with ``success=False``, ``status="diverged"`` and ``t_fail`` set.
+    """
+    wall0 = time.perf_counter()
+    timings = {}
+    if model is None:
+        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    elif push is not None and model.force_point != push.point:
+        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
+                         f"force_point={model.force_point!r}; use "
+                         f"build_model(problem.robot, force_point={push.point!r})")
+    timings["model"] = time.perf_counter() - wall0
+    rm = getattr(reference, "model", None)
+    if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
+                           or tuple(rm.motor_names) != tuple(model.motor_names)):
+        raise ValueError("the reference and the plant have different joints: "
+                         f"{rm.joint_names} / {model.joint_names}")
+    controller = Controller.from_control(problem.control, gains)
+    if controller.nu != model.nu:
+        raise ValueError(f"the controller has {controller.nu} channels, the plant {model.nu} motors")
+    sampling_margin(model, controller)
+    opts = problem.simulation
+    if initial_state is None:
+        initial_state = opts.initial_state
+    if dtheta0 is None:
+        dtheta0 = opts.dtheta0
+    if ddtheta0 is None:
+        ddtheta0 = opts.ddtheta0
+    dt = controller.dt
+    T = float(reference.duration if duration is None else duration)
+    K = int(np.floor(T / dt + 1e-9))
+    t = np.arange(K + 1) * dt
+
+    t1 = time.perf_counter()
+    s, dtheta_ref = _reference_at(reference, t)
+    timings["reference"] = time.perf_counter() - t1
+
+    # the environment wrench on the plant's F input (robot on environment = -push)
+    F_samples = None
+    if push is not None:
+        F_samples = -np.outer(push.active(t), push.wrench)
+    elif model.force_point is not None:
+        F_samples = np.zeros((K + 1, 6))
+    F0 = None if F_samples is None else F_samples[0]
+
+    t1 = time.perf_counter()
+    x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+                               ddtheta0, F0)
+    timings["initial_state"] = time.perf_counter() - t1
+
+    # substeps from the spectral radius at the start and along the reference
+    t1 = time.perf_counter()
+    if substeps is None:
+        ae = model.motor_is_AE
+        probe = np.unique(np.linspace(0, K, min(K + 1, 5)).round().astype(int))
+        xs = [x0] + [model.join_state(s.q[k], s.dq[k], s.theta[k][ae], s.dtheta[k][ae])
+                     for k in probe]
+        us = [s.u[0]] + [s.u[k] for k in probe]
+        rho = spectral_radius(model, np.array(xs), np.array(us),
+                              None if F_samples is None else np.vstack([F0, F_samples[probe]]))
+        ns = choose_substeps(rho, dt)
+    else:
+        ns = int(substeps)
+        if ns < 1:
+            raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+        rho = float("nan")
+    timings["substeps"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    cl = closed_loop(model, dt, ns, compile=compile)
+    timings["build"] = time.perf_counter() - t1
+
+    if push is not None:
+        Fk = np.tile(-push.wrench, (K, 1))
+        a = t[:K, None] + dt * np.arange(ns)[None, :] / ns
+        act = push.coverage(a, a + dt / ns)
+    else:
+        Fk, act = None, None
+    t1 = time.perf_counter()
+    X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
+                  Fk, act)
+    timings["integrate"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    kb = _first_bad(X, model)
+    if kb is None:
+        m_good = K + 1
+        status, success, t_fail = "ok", True, None
+        message = f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms"
+    else:
+        m_good = kb
+        status, success, t_fail = "diverged", False, float(t[kb])
+        message = (f"diverged at t = {t[kb]:.4g} s (NaN, |angle| > {MAX_ANGLE:g} rad or "
+                   f"|velocity| > {MAX_VELOCITY:g} rad/s); result kept up to "
+                   f"t = {t[max(kb - 1, 0)]:.4g} s")
+    X = X[:m_good]
+    q, dq, th_ae, dth_ae = model.split_state(X)
+    theta = model.motor_angles(q, th_ae)
+    dtheta = model.motor_angles(dq, dth_ae)
+    Uall = np.zeros((m_good, model.nu))
+    n_held = min(m_good, K)
+    Uall[:n_held] = U[:n_held]
+    if m_good == K + 1:
+        Uall[K] = controller(s.u[K], s.theta[K], dtheta_ref[K], theta[K], dtheta[K])
+    if m_good:
+        _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
+    else:
+        P, w = np.zeros((0, model.n)), np.zeros((0, 6))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]], axis=1)
+    inside = problem.robot.foot.contains(zmp)
+    outside = ~inside
+    zmp_exit = float(t[np.flatnonzero(outside)[0]]) if np.any(outside) else None
+    frac = float(np.mean(outside)) if m_good else 0.0
+    timings["post"] = time.perf_counter() - t1
+    wall = time.perf_counter() - wall0
+    sim = Simulation(
+        t=_frozen(t[:m_good]), q=_frozen(q), dq=_frozen(dq), theta=_frozen(theta),
+        dtheta=_frozen(dtheta), xi=_frozen(model.deflection(q, th_ae)), u=_frozen(Uall),
+        load=_frozen(P), wrench=_frozen(w), zmp=_frozen(zmp), x=_frozen(X),
+        q_ref=_frozen(s.q[:m_good]), theta_ref=_frozen(s.theta[:m_good]),
+        dtheta_ref=_frozen(dtheta_ref[:m_good]), u_ref=_frozen(s.u[:m_good]),
+        zmp_ref=_frozen(s.zmp[:m_good]), success=success, status=status, message=message,
+        t_fail=t_fail, zmp_exit_time=zmp_exit, fraction_outside=frac,
+        joint_names=tuple(model.joint_names), motor_names=tuple(model.motor_names),
+        kind=str(getattr(reference, "kind", "")), dt=dt, substeps=ns, spectral_radius=rho,
+        initial_state=label, push=push, wall_time=wall, timings=timings)
+    if verbose:
+        print(f"simulate: {sim.kind} reference, {K} periods of {dt * 1e3:.4g} ms, RK4 x {ns} "
+              f"substeps (rho = {rho:.4g} 1/s, rho h = {rho * dt / ns:.3g}), "
+              f"{'compiled' if cl.compiled else 'casadi VM'}; {status}; "
+              f"integration {timings['integrate'] * 1e3:.1f} ms, total {wall * 1e3:.1f} ms")
+        print(f"  {message}")
+        if zmp_exit is not None:
+            print(f"  ZMP leaves the foot at t = {zmp_exit:.4g} s "
+                  f"({frac:.1%} of the samples outside)")
+    return sim

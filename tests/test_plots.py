@@ -1,0 +1,133 @@
+"""Figures: each plot function returns a Figure with the expected axes and saves a
+non-empty PNG; the stick-figure GIF is written; only flexitraj.plots imports matplotlib."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+import flexitraj as ft
+import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
+from flexitraj import io, plots
+from flexitraj.reference import Reference
+
+matplotlib = pytest.importorskip("matplotlib")
+from matplotlib.figure import Figure  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def setup():
+    problem = ft.load_problem(ROOT / "problems" / "arm2.toml",
+                              overrides=['joints.elbow.type="AE"'])
+    model = ft.build_model(problem.robot)
+    from flexitraj.ocp.transcription import Collocation
+    T, N = 0.4, 8
+    c = Collocation(scheme="hermite-simpson", intervals=N, duration=T)
+    s = c.t / T
+    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
+    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T ** 2
+    q0, d = np.array([-0.5, 0.4]), np.array([0.6, -0.5])[:, None]
+    ref = Reference(kind="elastic", status="Solve_Succeeded", success=True, duration=T,
+                    scheme="hermite-simpson", intervals=N, model=model,
+                    q=q0[:, None] + d * b, v=d * db, a=d * ddb)
+    ref.compute_motor_side()
+    t = np.arange(401) * 1e-3
+    sm = ref.sample(t)
+    bump = np.sin(np.pi * t / T)[:, None]
+    sim = SimpleNamespace(t=t, q=sm.q + 1e-3 * bump, dq=sm.dq, xi=sm.xi * 1.1, load=sm.load,
+                          theta=sm.theta + 1e-4 * bump, dtheta=sm.dtheta, u=sm.u,
+                          wrench=sm.wrench, zmp=0.05 * np.hstack([bump, -bump]),
+                          joint_names=ref.joint_names, motor_names=ref.motor_names,
+                          kind="elastic", success=True)
+    return problem, ref, sim
+
+
+def _check(fig, n_axes, tmp_path, name):
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == n_axes, [a.get_title() for a in fig.axes]
+    assert fig.get_suptitle()
+    paths = plots.save_figures({name: fig}, tmp_path)
+    assert paths == [tmp_path / f"{name}.png"]
+    data = paths[0].read_bytes()
+    assert data.startswith(PNG) and len(data) > 5000
+    return paths[0]
+
+
+def test_each_plot(setup, tmp_path):
+    problem, ref, sim = setup
+    foot = problem.robot.foot
+    nu, n = len(ref.motor_names), len(ref.joint_names)
+    _check(plots.plot_motor_angles(ref, sim), nu, tmp_path, "fig07")
+    _check(plots.plot_motor_angles(ref), nu, tmp_path, "fig07_ref_only")
+    _check(plots.plot_motor_error(ref, sim), 1, tmp_path, "fig08")
+    _check(plots.plot_link_error(ref, sim), 1, tmp_path, "link_error")
+    _check(plots.plot_load_torques(ref, sim), n, tmp_path, "fig09")
+    _check(plots.plot_deflections(ref, sim), 1, tmp_path, "fig10")          # elbow only
+    _check(plots.plot_wrench(ref, sim), 6, tmp_path, "fig11")
+    _check(plots.plot_zmp_time(ref, sim, foot=foot), 2, tmp_path, "fig12")
+    _check(plots.plot_zmp_path(ref, sim, foot=foot), 1, tmp_path, "fig13")
+    _check(plots.plot_zmp_paths({"reference °": ref, "simulated": sim,
+                                 "array": np.array([[0.0, 0.0], [0.1, 0.02]])}, foot=foot),
+           1, tmp_path, "zmp_overlay")
+    _check(plots.plot_stick_figure(ref, frames=5, trace=("tip",)), 3, tmp_path, "stick")  # + colorbar
+
+
+def test_deflections_without_elastic_joints(tmp_path):
+    problem = ft.load_problem(ROOT / "problems" / "arm2.toml")
+    model = ft.build_model(problem.robot)
+    q = np.zeros((2, 3))
+    ref = Reference(kind="rigid", status="x", success=True, duration=0.1, scheme="trapezoidal",
+                    intervals=2, model=model, q=q, v=q, a=q)
+    fig = plots.plot_deflections(ref)
+    assert isinstance(fig, Figure)
+    plots.save_figures({"none": fig}, tmp_path)
+
+
+def test_standard_figures_and_saved_run(setup, tmp_path):
+    problem, ref, sim = setup
+    figs = plots.standard_figures(ref, sim, problem=problem)
+    assert set(figs) == {"fig07_motor_angles", "fig08_motor_error", "link_error",
+                         "fig09_load_torques", "fig10_deflections", "fig11_wrench",
+                         "fig12_zmp_time", "fig13_zmp_path", "stick_figure"}
+    folder = io.save(io.Run(reference=ref, simulation=sim, figures=figs), tmp_path / "run",
+                     problem=problem)
+    rec = io.load(folder)
+    assert set(rec.figures) == set(figs)
+    assert all(p.read_bytes().startswith(PNG) for p in rec.figures.values())
+    # the saved equivalents plot the same way (no model rebuilt)
+    figs2 = plots.standard_figures(rec.reference, rec.simulation, foot=problem.robot.foot)
+    assert set(figs2) == set(figs)
+    for k in figs:
+        assert len(figs2[k].axes) == len(figs[k].axes), k
+    assert rec.reference._exact is None
+    plots.save_figures(figs2, tmp_path / "again")
+
+
+def test_gif(setup, tmp_path):
+    _, ref, _ = setup
+    path = plots.animate_stick_figure(ref, tmp_path / "anim" / "stick.gif", frames=4, fps=10,
+                                      trace=("tip",))
+    assert path.is_file()
+    data = path.read_bytes()
+    assert data[:4] == b"GIF8" and len(data) > 1000
+    from PIL import Image
+    with Image.open(path) as im:
+        assert im.n_frames == 4
+
+
+def test_only_plots_imports_matplotlib():
+    pkg = ROOT / "flexitraj"
+    offenders = [p.relative_to(ROOT).as_posix() for p in pkg.rglob("*.py")
+                 if p.name != "plots.py"
+                 and re.search(r"^\s*(import|from)\s+matplotlib", p.read_text(), re.M)]
+    assert offenders == []
+    src = (pkg / "plots.py").read_text()
+    assert not re.search(r"^\s*(import|from)\s+matplotlib\.pyplot|import pyplot", src, re.M)
+    assert ".show(" not in src
