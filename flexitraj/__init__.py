@@ -11,6 +11,8 @@ from .errors import FlexitrajError, ProblemError, SolverError
 from .ocp import synthesize                      # before .reference (it imports the transcription)
 from .reference import Reference, ReferenceSample
 from .io import load, save
+from .simulate import Push, Simulation, simulate
+from .control import Controller, sampling_margin
 
 __version__ = "0.1.0"
 
@@ -18,5 +20,6 @@ __all__ = [
     "Control", "DH", "ElasticModel", "FlexitrajError", "Foot", "Joint", "Limits",
     "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
-    "save", "synthesize", "__version__",
+    "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
+    "__version__",
 ]

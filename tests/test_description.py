@@ -378,7 +378,7 @@ def test_task_weights_mapping_copy_replace():
     assert w["zmp"] == 1.0e3 and w["torque"] == 1.0e-4          # from the file
     assert w["velocity"] == 1.0e-3 and w["acceleration"] == 1.0e-4   # defaults
     assert dict(w) == {"zmp": 1.0e3, "torque": 1.0e-4, "velocity": 1.0e-3,
-                       "acceleration": 1.0e-4}
+                       "acceleration": 1.0e-4, "jerk": 1.0e-6}
     with pytest.raises(KeyError):
         w["nope"]
     with pytest.raises(dataclasses.FrozenInstanceError):
