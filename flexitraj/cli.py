@@ -7,12 +7,20 @@ from __future__ import annotations
 
 import argparse
 import sys
-import time
-from pathlib import Path
 
 from .errors import ProblemError, SolverError
 
 EXIT_OK, EXIT_INPUT, EXIT_FAILED = 0, 2, 3
+
+
+def _intervals(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
+    if n < 2:   # 0 must not silently mean "the problem's default"
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {n}")
+    return n
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -29,11 +37,13 @@ def _parser() -> argparse.ArgumentParser:
         c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                        help="override a problem field; VALUE is a TOML literal "
                             "(e.g. --set reference.elasticity_estimate=0.8)")
-        c.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+        # SUPPRESS: a subcommand's default must not reset a global `flexitraj --debug CMD`
+        c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)
         return c
 
     def solver_opts(c):
-        c.add_argument("--intervals", type=int, help="collocation intervals N")
+        c.add_argument("--intervals", type=_intervals, help="collocation intervals N (>= 2)")
         c.add_argument("--scheme", choices=("hermite-simpson", "trapezoidal"))
         c.add_argument("--results", default="results", help="results root folder [results]")
         c.add_argument("--run", help="run name (default: kind + timestamp)")
@@ -58,15 +68,21 @@ def _parser() -> argparse.ArgumentParser:
     solver_opts(c)
     c = sub.add_parser("plot", help="(re)draw the figures of a saved run")
     c.add_argument("result", help="run folder")
-    c.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    # the command line as given (recorded in meta.json; sys.argv is wrong when main([...])
+    # is called from Python)
+    args.argv = ["flexitraj", *(sys.argv[1:] if argv is None else argv)]
     try:
         return _dispatch(args)
-    except ProblemError as exc:
+    except (ProblemError, FileExistsError) as exc:
+        # FileExistsError: a run folder appeared between the check and the save (a user
+        # error like the check itself: use --force or another --run)
         if args.debug:
             raise
         print(f"flexitraj: error: {exc}", file=sys.stderr)

@@ -1,11 +1,12 @@
 """The work behind each command-line command (the CLI module only parses)."""
 from __future__ import annotations
 
+import os
+import shutil
 import sys
 import time
+import zipfile
 from pathlib import Path
-
-import numpy as np
 
 from .description import load_problem
 from .dynamics import build_model
@@ -35,19 +36,111 @@ def export_urdf(args) -> int:
     text = to_urdf(problem.robot, mujoco=args.mujoco)
     if args.output:
         out = Path(args.output)
-        tmp = out.with_name(out.name + ".tmp")
-        tmp.write_text(text)
-        tmp.replace(out)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        try:
+            tmp.write_text(text)
+            tmp.replace(out)
+        except OSError as exc:   # e.g. a missing folder: the user's path, exit 2
+            tmp.unlink(missing_ok=True)
+            raise ProblemError(f"cannot write the URDF: {exc.strerror or exc}",
+                               file=str(out), field="--output") from None
         print(f"wrote {out}")
     else:
         sys.stdout.write(text)
     return EXIT_OK
 
 
-def _run_folder(args, problem, kind):
+def _run_folder(args, problem, kind, suffix=""):
     from .io import new_run_name, run_folder
-    name = args.run or new_run_name(kind)
-    return run_folder(problem.name, name, root=args.results)
+    name = (args.run + suffix) if args.run else new_run_name(kind)
+    try:
+        return run_folder(problem.name, name, root=args.results)
+    except ValueError as exc:   # e.g. --run ../x
+        raise ProblemError(str(exc), field="--run") from None
+
+
+def _check_free(*folders):
+    """Refuse (exit 2) *before* any work when a run folder exists and --force is not given."""
+    for folder in folders:
+        if folder.exists():
+            raise ProblemError("run folder exists; use --force to replace it (or another --run)",
+                               file=str(folder))
+
+
+def _load_run(path, option, *, need_reference=True):
+    """A saved run given on the command line; a missing, unfinished or foreign folder is
+    the user's error (exit 2), not a traceback."""
+    from .io import load
+    try:
+        rec = load(path)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise ProblemError(f"cannot load the run: {exc}", field=option) from None
+    if need_reference and rec.reference is None:
+        raise ProblemError(f"{path} holds no reference", field=option)
+    return rec
+
+
+def _stage(folder: Path) -> Path:
+    """A hidden staging folder next to ``folder`` (``.<run>.stage.tmp-<pid>``: refused by
+    ``io.load``, removed by ``io.clean_stale`` when this process is dead)."""
+    stage = folder.parent / f".{folder.name}.stage.tmp-{os.getpid()}"
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    return stage
+
+
+def _save_with_files(run, folder, *, problem, force, write_extra):
+    """``io.save`` plus extra files (``write_extra(path)`` writes them into the run), all
+    published at once: the run is saved inside a hidden staging folder, completed, and
+    only then renamed into place (swapped atomically with an existing one on --force)."""
+    from . import io
+    folder = Path(folder)
+    if folder.exists() and not force:
+        raise FileExistsError(f"run folder exists: {folder} (use --force to replace it)")
+    stage = _stage(folder)
+    try:
+        inner = io.save(run, stage / folder.name, problem=problem)
+        write_extra(inner)
+        io._fsync_dir(inner)
+        io._publish(inner, folder, force)
+        io._fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return folder
+
+
+def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
+    """A failure without a partial result (e.g. no static posture reaches A or B): a run
+    folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
+    problem copy, versions) and the ``FAILED`` marker."""
+    import datetime as dt
+    from . import io
+    if folder.exists() and not args.force:
+        raise FileExistsError(f"run folder exists: {folder}")
+    failures = [f"{kind} reference: {exc}"]
+    meta = {"format": io.FORMAT, "format_version": io.FORMAT_VERSION, "status": "failed",
+            "run": folder.name,
+            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "problem": io._problem_record(problem), "versions": io.versions(),
+            "failures": failures, "solver_status": {"reference": exc.status},
+            "timings": {}, "metrics": {}, "files": {}, "figures": [],
+            "info": {"error": str(exc), "status": exc.status, "command": _command(args)}}
+    stage = _stage(folder)
+    try:
+        inner = stage / folder.name
+        inner.mkdir()
+        io._write_text(inner / "FAILED", "\n".join(failures) + "\n")
+        io._write_text(inner / "meta.json", io._dumps(meta))
+        io._fsync_dir(inner)
+        io._publish(inner, folder, args.force)
+        io._fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _command(args) -> str:
+    return " ".join(getattr(args, "argv", None) or sys.argv)
 
 
 def _reference_summary(ref, problem) -> str:
@@ -73,12 +166,15 @@ def _synthesize(problem, args, kind, warm=None):
 def _save_failed(exc: SolverError, args, problem, kind):
     """Keep the diagnostics of a failed solve (the last iterate) in a folder marked failed."""
     from .io import Run, save
-    if exc.result is None:
-        return
-    folder = _run_folder(args, problem, f"{kind}-failed")
     try:
-        save(Run(reference=exc.result, info={"error": str(exc)}, problem=problem), folder,
-             problem=problem, force=args.force)
+        folder = _run_folder(args, problem, f"{kind}-failed")
+        if exc.result is None:
+            _save_failure_note(exc, folder, problem, args, kind)
+            print(f"diagnostics (error and status, marked failed) in {folder}", file=sys.stderr)
+            return
+        save(Run(reference=exc.result, info={"error": str(exc), "status": exc.status,
+                                             "command": _command(args)}, problem=problem),
+             folder, problem=problem, force=args.force)
         print(f"diagnostics (last iterate, marked failed) in {folder}", file=sys.stderr)
     except Exception as err:  # never hide the solver failure behind a saving problem
         print(f"could not save diagnostics: {err}", file=sys.stderr)
@@ -91,16 +187,17 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
     figs = figures if figures is not None else plots.standard_figures(
         reference, simulation, problem=problem)
     run = Run(reference=reference, simulation=simulation, figures=figs, metrics=metrics or {},
-              info=dict(info or {}, command=" ".join(sys.argv)), problem=problem)
+              info=dict(info or {}, command=_command(args)), problem=problem)
     path = save(run, folder, problem=problem, force=args.force)
     return path
 
 
 def optimize(args) -> int:
-    from .io import load
     problem = _problem(args)
-    warm = load(args.warm_start).reference if args.warm_start else None
+    warm = _load_run(args.warm_start, "--warm-start").reference if args.warm_start else None
     folder = _run_folder(args, problem, args.reference)
+    if args.run and not args.force:
+        _check_free(folder)
     try:
         ref = _synthesize(problem, args, args.reference, warm)
     except SolverError as exc:
@@ -123,10 +220,11 @@ def _sim_failure(sim) -> str:
 
 def simulate(args) -> int:
     from .analysis import comparison_table, to_markdown, tracking_metrics
-    from .io import load
     problem = _problem(args)
+    if args.run and not args.force:
+        _check_free(_run_folder(args, problem, "simulate"))
     if args.reference_result:
-        ref = load(args.reference_result).reference
+        ref = _load_run(args.reference_result, "--reference-result").reference
     else:
         try:
             ref = _synthesize(problem, args, args.reference)
@@ -150,6 +248,9 @@ def compare(args) -> int:
     from . import plots
     from .analysis import comparison_table, to_csv, to_markdown, tracking_metrics
     problem = _problem(args)
+    if args.run and not args.force:
+        _check_free(*(_run_folder(args, problem, "compare", sfx)
+                      for sfx in ("", "-rigid", "-elastic")))
     t0 = time.perf_counter()
     refs = {}
     try:
@@ -173,13 +274,17 @@ def compare(args) -> int:
     overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
                                    foot=problem.robot.foot,
                                    title=f"{problem.name}: ZMP of the elastic robot")
-    from .io import run_folder
+    from .io import Run, _write_text, run_folder
     folder = run_folder(problem.name, name, root=args.results)
-    path = _save_run(folder, problem, args, figures={"zmp_overlay": overlay},
-                     metrics=metrics, info={"runs": {k: str(v) for k, v in runs.items()},
-                                            "table_markdown": table})
-    to_csv(rows, path / "metrics.csv")
-    (path / "metrics.md").write_text(table + "\n")
+    run = Run(figures={"zmp_overlay": overlay}, metrics=metrics, problem=problem,
+              info={"runs": {k: str(v) for k, v in runs.items()}, "table_markdown": table,
+                    "command": _command(args)})
+
+    def tables(path):   # written before the folder is published, never after
+        to_csv(rows, path / "metrics.csv")
+        _write_text(path / "metrics.md", table + "\n")
+
+    path = _save_with_files(run, folder, problem=problem, force=args.force, write_extra=tables)
     print(table)
     print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {path} "
           f"(and {', '.join(str(v) for v in runs.values())})")
@@ -191,14 +296,28 @@ def compare(args) -> int:
     return EXIT_OK
 
 
+_SAVED_BY_IO = {"meta.json", "reference.npz", "simulation.npz", "FAILED"}
+
+
 def plot(args) -> int:
     from . import plots
-    from .io import load, save
-    rec = load(args.result)
+    rec = _load_run(args.result, "RESULT", need_reference=False)
     run = rec.to_run()
     if run.reference is not None:
         run.figures.update(plots.standard_figures(run.reference, run.simulation,
                                                   problem=rec.problem))
-    save(run, args.result, problem=rec.problem, force=True)
-    print(f"wrote {len(run.figures)} figures to {Path(args.result) / 'figures'}")
+    folder = Path(args.result)
+    # files io.save does not know (a comparison's metrics.csv / metrics.md) are carried over
+    extra = {p.name: p.read_bytes() for p in folder.iterdir()
+             if p.is_file() and p.name not in _SAVED_BY_IO}
+
+    def copy_extra(path):
+        for name, data in extra.items():
+            with open(path / name, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+
+    _save_with_files(run, folder, problem=rec.problem, force=True, write_extra=copy_extra)
+    print(f"wrote {len(run.figures)} figures to {folder / 'figures'}")
     return EXIT_OK

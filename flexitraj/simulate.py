@@ -47,20 +47,13 @@ of the substep it covers (exact when ``start`` and ``stop`` lie on the substep g
 """
 from __future__ import annotations
 
-import hashlib
-import os
-import platform
-import shutil
-import subprocess
-import tempfile
 import time
-import warnings
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, sampling_margin
 from .description import Problem
 from .dynamics import ElasticModel, build_model
@@ -74,7 +67,6 @@ MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
 #: C compiler flags for the generated closed-loop code (the first set that compiles is
 #: used; ``-march=native`` gained about 10 %, and the cache key names the CPU).
-CFLAGS = (("-O3", "-march=native", "-fPIC", "-shared"), ("-O2", "-fPIC", "-shared"))
 
 
 # ----------------------------------------------------------------------------- data
@@ -210,92 +202,6 @@ class Simulation:
                 f"zmp_exit_time={self.zmp_exit_time}, wall_time={self.wall_time:.3g} s)")
 
 
-# ------------------------------------------------------------------ compiled functions
-def _compiler() -> str | None:
-    cc = os.environ.get("CC")
-    if cc and shutil.which(cc):
-        return shutil.which(cc)
-    for name in ("gcc", "cc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return path
-    return None
-
-
-def cache_dir() -> Path:
-    """Where compiled closed-loop libraries are kept (``$FLEXITRAJ_CACHE``, else
-    ``$XDG_CACHE_HOME/flexitraj``, else ``~/.cache/flexitraj``)."""
-    env = os.environ.get("FLEXITRAJ_CACHE")
-    if env:
-        return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "flexitraj"
-
-
-_LIBRARIES: dict[str, dict[str, ca.Function]] = {}
-_WARNED_NO_CC = [False]
-
-
-def _cpu_id() -> str:
-    """A string naming this CPU (for the cache key of ``-march=native`` code)."""
-    info = platform.processor() or ""
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
-            for line in fh:
-                if line.startswith(("model name", "flags", "Features", "CPU part")):
-                    info += line
-                if line.strip() == "":
-                    break
-    except OSError:
-        pass
-    return platform.machine() + hashlib.sha256(info.encode()).hexdigest()[:16]
-
-
-def _compile(functions: list[ca.Function], stem: str) -> dict[str, ca.Function] | None:
-    """Generate C for ``functions``, compile it (cached on disk by a hash of the source,
-    compiler, flags and CPU) and load them with ``ca.external``. Returns None when no C
-    compiler works."""
-    cg = ca.CodeGenerator(f"{stem}.c", {"with_header": False})
-    for f in functions:
-        cg.add(f)
-    src = cg.dump()
-    cc = _compiler()
-    if cc is None:
-        return None
-    folder = cache_dir() / "simulate"
-    errors = []
-    for flags in CFLAGS:
-        key = hashlib.sha256("\n".join([src, cc, " ".join(flags), _cpu_id(),
-                                        ca.__version__]).encode()).hexdigest()[:24]
-        if key in _LIBRARIES:
-            return _LIBRARIES[key]
-        lib = folder / f"{stem}_{key}.so"
-        if not lib.exists():
-            try:
-                folder.mkdir(parents=True, exist_ok=True)
-                with tempfile.TemporaryDirectory(dir=folder) as tmp:
-                    c_file = Path(tmp) / f"{stem}.c"
-                    c_file.write_text(src)
-                    out = Path(tmp) / "lib.so"
-                    subprocess.run([cc, *flags, str(c_file), "-o", str(out), "-lm"],
-                                   check=True, capture_output=True, timeout=600)
-                    os.replace(out, lib)          # atomic: never a half-written library
-            except (OSError, subprocess.SubprocessError) as exc:
-                errors.append(f"{' '.join(flags)}: {exc}")
-                continue
-        try:
-            funcs = {f.name(): ca.external(f.name(), str(lib)) for f in functions}
-        except RuntimeError as exc:           # e.g. a corrupt cache entry
-            errors.append(f"loading {lib}: {exc}")
-            continue
-        _LIBRARIES[key] = funcs
-        return funcs
-    warnings.warn("compiling the closed-loop step failed (" + "; ".join(errors) + "); it "
-                  "runs in casadi's virtual machine instead (about 30x slower)",
-                  RuntimeWarning, stacklevel=3)
-    return None
-
-
 class ClosedLoop:
     """The compiled closed-loop step of one plant model and one substep count.
 
@@ -315,13 +221,8 @@ class ClosedLoop:
         step, post = self._symbolic()
         funcs = None
         if compile:
-            funcs = _compile([step, post], f"flexitraj_closed_loop_{model.robot.name}")
-            if funcs is None and not _WARNED_NO_CC[0]:
-                _WARNED_NO_CC[0] = True
-                if _compiler() is None:
-                    warnings.warn("no C compiler found (gcc, cc, clang or $CC): the closed "
-                                  "loop runs in casadi's virtual machine (about 30x slower)",
-                                  RuntimeWarning, stacklevel=3)
+            funcs = compile_functions([step, post], f"flexitraj_closed_loop_{model.robot.name}",
+                                      flags=FAST_FLAGS, folder="simulate")
         if funcs is not None:
             self.step, self.post = funcs[step.name()], funcs[post.name()]
             self.compiled = True

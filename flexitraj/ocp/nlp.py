@@ -14,7 +14,7 @@ the collocation defects are linear. So the gradient, the constraint Jacobian
 and the Hessian of the Lagrangian are assembled from the node's own gradient,
 Jacobian and Hessian (``M^T blockdiag(∇²ℓ_k) M``), which are generated once as
 SX, compiled to C (cached on disk by a hash of the expressions; see
-:mod:`flexitraj.ocp.compiled`) and ``map``-ped over the points. IPOPT (MUMPS)
+:mod:`flexitraj.compiled`) and ``map``-ped over the points. IPOPT (MUMPS)
 gets these exact derivatives through casadi's ``grad_f``/``jac_g``/``hess_lag``.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .compiled import compile_functions
+from ..compiled import LARGE_FLAGS, compile_functions
 from .transcription import Collocation, Layout
 
 
@@ -119,7 +119,11 @@ class MechanicalOCP:
         t1 = time.perf_counter()
         # f and g stay SX (casadi may differentiate them internally); the
         # derivatives IPOPT asks for every iteration are compiled
-        f_jac, f_hess = compile_functions([f_jac, f_hess], enabled=self.compile, verbose=verbose)
+        if self.compile:
+            lib = compile_functions([f_jac, f_hess], "flexitraj_nlp_node", flags=LARGE_FLAGS,
+                                    folder="ocp", verbose=verbose)
+            if lib is not None:
+                f_jac, f_hess = lib["node_jac"], lib["node_hess"]
         compile_time = time.perf_counter() - t1
         # ---- NLP functions over z
         x = ca.MX.sym("x", nz)
@@ -209,7 +213,7 @@ def _node_map(colloc: Collocation, layout: Layout, n: int):
         put(base + n, "v", k, 1.0)
         put(base + 2 * n, "a", k, 1.0)
     fracs = colloc.interior_fractions()
-    s, h = colloc.stride, colloc.h
+    s = colloc.stride
     col = K
     for frac in fracs:
         for j in range(colloc.N):
