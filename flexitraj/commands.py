@@ -302,10 +302,14 @@ _SAVED_BY_IO = {"meta.json", "reference.npz", "simulation.npz", "FAILED"}
 def plot(args) -> int:
     from . import plots
     rec = _load_run(args.result, "RESULT", need_reference=False)
-    run = rec.to_run()
+    run = rec.to_run()   # keeps the saved problem record (file, hash, text) as it was
     if run.reference is not None:
+        try:
+            problem = rec.problem        # re-loaded from the saved copy, for the figures
+        except ValueError:               # no usable copy: figures without the problem
+            problem = None
         run.figures.update(plots.standard_figures(run.reference, run.simulation,
-                                                  problem=rec.problem))
+                                                  problem=problem))
     folder = Path(args.result)
     # files io.save does not know (a comparison's metrics.csv / metrics.md) are carried over
     extra = {p.name: p.read_bytes() for p in folder.iterdir()
@@ -318,6 +322,7 @@ def plot(args) -> int:
                 fh.flush()
                 os.fsync(fh.fileno())
 
-    _save_with_files(run, folder, problem=rec.problem, force=True, write_extra=copy_extra)
+    # problem=None: a re-loaded problem would record its temporary copy as the file
+    _save_with_files(run, folder, problem=None, force=True, write_extra=copy_extra)
     print(f"wrote {len(run.figures)} figures to {folder / 'figures'}")
     return EXIT_OK

@@ -1,0 +1,291 @@
+"""Optimizer benchmark: the 13-DOF half step (see benchmarks/README.md).
+
+    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--skip-soft] [--max-solve 120]
+
+Measures, in one run on this machine:
+
+* the one-off cost of building the NLP of a configuration: cold (compile cache
+  ``FLEXITRAJ_CACHE`` pointed at a fresh temporary folder, in a child process: C
+  generation + gcc of the per-point derivatives) and warm (library cached on disk);
+* ``synthesize`` of the rigid and the elastic reference of problems/halfstep13.toml (and
+  the elastic reference of problems/halfstep13_soft.toml, whose LE sole joints make the
+  elastic NLP differ from the rigid one) at N = 25 (the default), 50, 100 and, if the
+  previous grid solved quickly enough, 200: NLP build, IPOPT solve, iterations, time per
+  iteration, and the motor-side pass of the elastic reference;
+* a baseline: the same rigid NLP at N = 25 (same variables, constraints, bounds and
+  initial guess) handed to IPOPT with casadi's own automatic differentiation of the
+  mapped node graph (``expand=True``: the whole NLP expanded to SX, casadi builds the
+  Jacobian and the Hessian of the Lagrangian) instead of flexitraj's structured,
+  compiled derivatives; the ratio of the two.
+
+Targets at N = 25: rigid <= 3 s, elastic <= 10 s, elastic <= 4 x rigid; time per
+iteration about linear in N.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import flexitraj as ft  # noqa: E402
+from flexitraj.dynamics import build_model  # noqa: E402
+from flexitraj.ocp import synthesize  # noqa: E402
+from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, static_pose  # noqa: E402
+from flexitraj.ocp.nlp import solve_nlp  # noqa: E402
+from flexitraj.ocp.transcription import Collocation  # noqa: E402
+
+HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+SOFT = ROOT / "problems" / "halfstep13_soft.toml"
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def ipopt_version() -> str:
+    try:
+        return ca.nlpsol("v", "ipopt", {"x": ca.SX.sym("x")}, {"print_time": False,
+                         "ipopt.print_level": 0, "ipopt.sb": "yes"}).stats().get("version", "?")
+    except Exception:  # noqa: BLE001 -- just a header
+        return "?"
+
+
+def halfstep_nlp(problem, kind: str, N: int):
+    """The NLP ``synthesize`` builds for ``kind`` at N intervals, with its initial guess
+    (minimum-jerk blend between the static end postures)."""
+    task = problem.task
+    robot = problem.robot
+    m = build_model(robot.rigid() if kind == "rigid" else
+                    robot.scaled_elasticity(problem.reference.elasticity_estimate))
+    colloc = Collocation(scheme=problem.transcription.scheme, intervals=N,
+                         duration=task.duration)
+    q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
+    q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
+    mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid)
+    t0 = time.perf_counter()
+    nlp = ocp.transcribe(colloc)
+    build = time.perf_counter() - t0
+    s = colloc.t / colloc.T
+    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / colloc.T
+    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / colloc.T ** 2
+    d = (q1 - q0)[:, None]
+    guess = ocp.guess(colloc, q0[:, None] + d * b, d * db, d * ddb)
+    return nlp, guess, build
+
+
+# ------------------------------------------------------------------------- cold child
+def cold_child() -> None:
+    """Run with FLEXITRAJ_CACHE set to an empty folder: build the NLPs once (compiling),
+    then again in the same process (in-memory library) and print the times as JSON."""
+    out = {}
+    for label, path, kind in (("rigid halfstep13", HALFSTEP, "rigid"),
+                              ("elastic halfstep13", HALFSTEP, "elastic"),
+                              ("elastic halfstep13_soft", SOFT, "elastic")):
+        if label.endswith("_soft") and os.environ.get("BENCH_SKIP_SOFT"):
+            continue
+        nlp, _, build = halfstep_nlp(ft.load_problem(path), kind, 25)
+        out[label] = {"build": build, "compile": nlp.compile_time}
+    print("JSON" + json.dumps(out), flush=True)
+
+
+def cold_builds(skip_soft: bool) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, FLEXITRAJ_CACHE=tmp)
+        if skip_soft:
+            env["BENCH_SKIP_SOFT"] = "1"
+        t0 = time.perf_counter()
+        run = subprocess.run([sys.executable, __file__, "--cold-child"], env=env,
+                             capture_output=True, text=True, timeout=3600)
+        wall = time.perf_counter() - t0
+    line = [ln for ln in run.stdout.splitlines() if ln.startswith("JSON")]
+    if run.returncode or not line:
+        print(run.stdout[-2000:], run.stderr[-2000:])
+        raise SystemExit("cold-cache child failed")
+    res = json.loads(line[0][4:])
+    res["_wall"] = wall
+    return res
+
+
+# ------------------------------------------------------------------------------ main
+def fmt(x, unit="s", digits=2):
+    return "n/a" if x is None else f"{x:.{digits}f} {unit}".strip()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grids", type=int, nargs="+", default=[25, 50, 100, 200])
+    ap.add_argument("--skip-soft", action="store_true", help="leave out halfstep13_soft")
+    ap.add_argument("--max-solve", type=float, default=90.0,
+                    help="skip the next (doubled) grid of a case once a solve took longer [s]")
+    ap.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.cold_child:
+        cold_child()
+        return
+
+    print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, IPOPT {ipopt_version()} "
+          f"(MUMPS), numpy {np.__version__}, Python {platform.python_version()}")
+    print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}\n", flush=True)
+
+    # ---- 1. one-off build cost: cold vs warm (N = 25)
+    print("NLP build at N = 25 (transcription + per-point derivative functions)", flush=True)
+    cold = cold_builds(args.skip_soft)
+    for label, c in cold.items():
+        if label.startswith("_"):
+            continue
+        print(f"  {label:<26} cold cache: {fmt(c['build']):>9}  (of which codegen + gcc "
+              f"{fmt(c['compile'])})", flush=True)
+    warm = {}
+    for label, path, kind in (("rigid halfstep13", HALFSTEP, "rigid"),
+                              ("elastic halfstep13", HALFSTEP, "elastic"),
+                              ("elastic halfstep13_soft", SOFT, "elastic")):
+        if label.endswith("_soft") and args.skip_soft:
+            continue
+        # in a child so the in-memory library cache does not hide the disk load
+        env = dict(os.environ)
+        code = ("import sys, json; sys.argv=['x']; sys.path.insert(0, %r); "
+                "import importlib.util as u; s=u.spec_from_file_location('b', %r); "
+                "b=u.module_from_spec(s); s.loader.exec_module(b); import flexitraj as ft; "
+                "nlp,_,t=b.halfstep_nlp(ft.load_problem(%r), %r, 25); "
+                "print('JSON'+json.dumps([t, nlp.compile_time]))"
+                % (str(ROOT), __file__, str(path), kind))
+        run = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, timeout=3600)
+        line = [ln for ln in run.stdout.splitlines() if ln.startswith("JSON")]
+        if line:
+            warm[label] = json.loads(line[0][4:])
+            print(f"  {label:<26} warm cache: {fmt(warm[label][0]):>9}  (of which loading the "
+                  f"library {fmt(warm[label][1])})", flush=True)
+        else:
+            print(f"  {label:<26} warm cache: failed: {run.stderr[-300:]}", flush=True)
+    print()
+
+    # ---- 2. synthesize at N = 25, 50, 100, (200)
+    cases = [("rigid", HALFSTEP, "rigid"), ("elastic", HALFSTEP, "elastic")]
+    if not args.skip_soft:
+        cases.append(("elastic soft", SOFT, "elastic"))
+    rows = []
+    print(f"{'case':<14}{'N':>5}{'status':>26}{'iter':>6}{'build':>9}{'solve':>9}"
+          f"{'per it':>10}{'motor':>8}{'total':>9}", flush=True)
+    stop = {}
+    rigid_refs = {}
+    for N in args.grids:
+        for label, path, kind in cases:
+            if stop.get(label):
+                print(f"{label:<14}{N:>5}  skipped: the N = {stop[label][0]} solve took "
+                      f"{stop[label][1]:.0f} s (> --max-solve {args.max_solve:.0f} s)", flush=True)
+                continue
+            problem = ft.load_problem(path)
+            t0 = time.perf_counter()
+            try:
+                if kind == "rigid":
+                    ref = synthesize(problem, reference="rigid", intervals=N)
+                else:
+                    ws = rigid_refs.get((path, N))
+                    if ws is None:
+                        ws = rigid_refs[(path, N)] = synthesize(problem, reference="rigid",
+                                                                intervals=N)
+                        t0 = time.perf_counter()    # the warm start is not part of the row
+                    ref = synthesize(problem, reference="elastic", intervals=N, warm_start=ws)
+                status = ref.status
+            except ft.SolverError as exc:
+                ref, status = exc.result, f"FAILED {exc.status}"
+            total = time.perf_counter() - t0
+            if kind == "rigid":
+                rigid_refs[(path, N)] = ref
+            st = ref.stats
+            it = st["iterations"]
+            motor = total - st["nlp_build_time"] - st["solve_time"] - st["model_build_time"]
+            r = {"case": label, "N": N, "status": status, "iterations": it,
+                 "build": st["nlp_build_time"], "solve": st["solve_time"],
+                 "per_iter": st["solve_time"] / max(it, 1), "motor": motor, "total": total,
+                 "objective": st["objective"]}
+            rows.append(r)
+            print(f"{label:<14}{N:>5}{status:>26}{it:>6}{fmt(r['build']):>9}{fmt(r['solve']):>9}"
+                  f"{fmt(1e3 * r['per_iter'], 'ms', 1):>10}{fmt(motor):>8}{fmt(total):>9}",
+                  flush=True)
+            if st["solve_time"] > args.max_solve:
+                stop[label] = (N, st["solve_time"])
+    print()
+
+    # ---- 3. baseline: casadi's own AD of the same rigid NLP (N = 25)
+    print("baseline: the rigid NLP at N = 25 with casadi's automatic derivatives "
+          "(MX graph of the mapped node, expand=True)", flush=True)
+    problem = ft.load_problem(HALFSTEP)
+    nlp, guess, build_s = halfstep_nlp(problem, "rigid", 25)
+    t0 = time.perf_counter()
+    res_s = solve_nlp(nlp, guess=guess, verbose=False)
+    wall_s = time.perf_counter() - t0
+    opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
+            "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.mu_strategy": "adaptive", "expand": True}
+    t0 = time.perf_counter()
+    solver = ca.nlpsol("auto", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+    build_a = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+    solve_a = time.perf_counter() - t0
+    sa = solver.stats()
+    it_a = sa["iter_count"]
+    z_a = np.array(sol["x"]).ravel()
+    print(f"  {'structured (flexitraj)':<30} build {fmt(build_s + res_s.build_time - nlp.build_time)}, "
+          f"solve {fmt(res_s.solve_time)} in {res_s.iterations} it "
+          f"({fmt(1e3 * res_s.solve_time / res_s.iterations, 'ms', 1)}/it), objective "
+          f"{res_s.objective:.8g}, {res_s.status}")
+    print(f"  {'casadi automatic, expand=True':<30} build {fmt(build_a)}, solve {fmt(solve_a)} "
+          f"in {it_a} it ({fmt(1e3 * solve_a / max(it_a, 1), 'ms', 1)}/it), objective "
+          f"{float(sol['f']):.8g}, {sa['return_status']}")
+    print(f"  same optimum: |z_auto - z_structured|_inf = {np.abs(z_a - res_s.z).max():.2e}")
+    tot_s = build_s + (res_s.build_time - nlp.build_time) + res_s.solve_time
+    tot_a = build_a + solve_a
+    print(f"  ratio automatic / structured: solve {solve_a / res_s.solve_time:.1f}x, per "
+          f"iteration {(solve_a / max(it_a, 1)) / (res_s.solve_time / res_s.iterations):.1f}x, "
+          f"build + solve {tot_a / tot_s:.1f}x  (structured build counted warm; cold adds "
+          f"{fmt(cold['rigid halfstep13']['compile'])} once)")
+    del wall_s
+
+    # ---- 4. targets
+    print("\ntargets at N = 25 (synthesize, warm cache):")
+    by = {(r["case"], r["N"]): r for r in rows}
+    rg, el = by.get(("rigid", 25)), by.get(("elastic", 25))
+    soft = by.get(("elastic soft", 25))
+    if rg:
+        print(f"  rigid {fmt(rg['total'])} (target <= 3 s): {'met' if rg['total'] <= 3 else 'NOT met'}")
+    for lab, e in (("elastic halfstep13", el), ("elastic halfstep13_soft", soft)):
+        if e and rg:
+            print(f"  {lab} {fmt(e['total'])} (target <= 10 s): "
+                  f"{'met' if e['total'] <= 10 else 'NOT met'}; {e['total'] / rg['total']:.1f} x rigid "
+                  f"(target <= 4): {'met' if e['total'] <= 4 * rg['total'] else 'NOT met'}")
+    for case in ("rigid", "elastic", "elastic soft"):
+        pts = [(r["N"], r["per_iter"]) for r in rows if r["case"] == case]
+        if len(pts) >= 2:
+            Ns, per = np.array(pts).T
+            slope = np.polyfit(np.log(Ns), np.log(per), 1)[0]
+            print(f"  time per iteration, {case}: " + ", ".join(
+                f"N={int(n)}: {1e3 * p:.1f} ms ({1e3 * p / n:.2f} ms/interval)" for n, p in pts)
+                + f"; fitted exponent {slope:.2f} (1 = linear)")
+
+
+if __name__ == "__main__":
+    main()

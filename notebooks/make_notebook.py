@@ -1,0 +1,452 @@
+"""Generate ``notebooks/rigid_vs_elastic.ipynb`` (outputs cleared, stable cell ids).
+
+The notebook is written from this script so that its source stays reviewable as
+plain Python: edit the cells here, then run
+
+    python notebooks/make_notebook.py
+
+and commit both files. The notebook is executed headless by
+``tests/test_notebook.py`` (coarse grid, parameters from environment variables).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
+
+HERE = Path(__file__).resolve().parent
+OUT = HERE / "rigid_vs_elastic.ipynb"
+
+CELLS: list[tuple[str, str] | tuple[str, str, list[str]]] = []
+
+
+def md(text: str) -> None:
+    CELLS.append(("markdown", text.strip("\n")))
+
+
+def code(text: str, tags: list[str] | None = None) -> None:
+    CELLS.append(("code", text.strip("\n"), tags or []))
+
+
+# ---------------------------------------------------------------------------------------
+md(r"""
+# Rigid vs elastic reference on the elastic humanoid
+
+A rigid reference (every spring taken as rigid: `θ° = q°`, `u° = τ_r°`) and an elastic
+reference (the springs known: `q°, θ°, ξ°, u° = τ_i°` satisfying eqs. 14–17) are
+synthesized for the same half step and both are tracked, in closed loop, by the **true**
+elastic robot under `u = u° + Kp (θ° − θ) + Kv (θ̇° − θ̇)`. Then two small sensitivity
+studies: how the picture changes with the true robot's stiffness, and with an elastic
+reference built from a wrong estimate of the elasticity.
+
+**Parameters** (next cell; each can also be set by an environment variable, which wins):
+
+| parameter | environment variable | meaning |
+|---|---|---|
+| `PROBLEM` | `FLEXITRAJ_NB_PROBLEM` | problem file (relative to the repository root or the working folder) |
+| `INTERVALS` | `FLEXITRAJ_NB_INTERVALS` | collocation intervals N of every reference |
+| `STIFFNESS_SCALES` | `FLEXITRAJ_NB_SCALES` (comma list) | factors on the TRUE robot's C and Bxi |
+| `ESTIMATES` | `FLEXITRAJ_NB_ESTIMATES` (comma list) | `reference.elasticity_estimate` values |
+| `RESULTS` | `FLEXITRAJ_NB_RESULTS` | a `flexitraj compare` run folder to load instead of optimising |
+| `VERBOSE` | `FLEXITRAJ_NB_VERBOSE` (0/1) | IPOPT progress of the two main references |
+| | `FLEXITRAJ_NB_SUMMARY` | if set, the last cell writes a JSON summary there |
+
+**Results kept in variables** (for further work in the notebook):
+
+* `problem`, `model` — the problem and the generated model of the true robot;
+* `refs`, `sims`, `metrics` — dicts keyed `"rigid"`, `"elastic"`: the references, their
+  closed-loop simulations on the true robot and `flexitraj.analysis.tracking_metrics`;
+* `table` — pandas DataFrame of the comparison: index `metric` (the key of
+  `tracking_metrics`), columns `label`, `unit`, `rigid`, `elastic` (SI units);
+* `sensitivity` — DataFrame, one row per (stiffness scale, reference kind): columns
+  `scale`, `kind`, `zmp_error_max` [m], `q_error_max` [rad], `zmp_error_rms` [m],
+  `zmp_excursion_max` [m], `success`;
+* `estimate_study` — DataFrame, one row per estimate: columns `estimate`,
+  `zmp_error_max` [m], `q_error_max` [rad], `zmp_error_rms` [m], `zmp_excursion_max` [m],
+  `success`.
+
+pandas is needed by this notebook only (`pip install pandas`).
+""")
+
+code(r"""
+# Parameters (environment variables FLEXITRAJ_NB_* override them: see the table above)
+PROBLEM = "problems/halfstep13.toml"
+INTERVALS = 25
+STIFFNESS_SCALES = [0.5, 1, 2, 4]
+ESTIMATES = [0.6, 0.8, 1.0, 1.2, 1.4]
+RESULTS = None        # e.g. "results/halfstep13/compare-20250101-120000-abcdef"
+VERBOSE = True
+""", tags=["parameters"])
+
+code(r"""
+import dataclasses
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.ticker import FormatStrFormatter, NullFormatter
+from IPython.display import Markdown, display
+
+import flexitraj as ft
+from flexitraj import plots
+from flexitraj.analysis import comparison_table, to_markdown, tracking_metrics
+from flexitraj.report import structure_text
+from flexitraj.simulate import simulate
+
+%matplotlib inline
+
+
+def _floats(text):
+    return [float(v) for v in text.replace(";", ",").split(",") if v.strip()]
+
+
+_env = os.environ.get
+PROBLEM = _env("FLEXITRAJ_NB_PROBLEM") or PROBLEM
+INTERVALS = int(_env("FLEXITRAJ_NB_INTERVALS") or INTERVALS)
+STIFFNESS_SCALES = _floats(_env("FLEXITRAJ_NB_SCALES")) if _env("FLEXITRAJ_NB_SCALES") \
+    else [float(s) for s in STIFFNESS_SCALES]
+ESTIMATES = _floats(_env("FLEXITRAJ_NB_ESTIMATES")) if _env("FLEXITRAJ_NB_ESTIMATES") \
+    else [float(e) for e in ESTIMATES]
+RESULTS = _env("FLEXITRAJ_NB_RESULTS") or RESULTS
+VERBOSE = VERBOSE if _env("FLEXITRAJ_NB_VERBOSE") is None else _env("FLEXITRAJ_NB_VERBOSE") not in ("", "0", "false", "no")
+SUMMARY = _env("FLEXITRAJ_NB_SUMMARY")
+
+# the repository root: the first folder up from here that holds problems/
+ROOT = next((p for p in (Path.cwd(), *Path.cwd().parents) if (p / "problems").is_dir()), Path.cwd())
+
+
+def _resolve(path):
+    path = Path(path).expanduser()
+    if path.is_absolute() or path.exists():
+        return path.resolve()
+    return (ROOT / path).resolve()
+
+
+t_start = time.perf_counter()
+timings = {}
+print(f"flexitraj {ft.__version__}; "
+      + (f"results {RESULTS}" if RESULTS else f"problem {PROBLEM}, N = {INTERVALS}")
+      + f"; stiffness scales {STIFFNESS_SCALES}, estimates {ESTIMATES}")
+""")
+
+md(r"""
+## The problem and the generated model
+
+The model is generated symbolically for this problem's assignment of joint types
+(AE / LE / AR / LR): the structure below lists the joints of each type, the layout of
+the state `x = (q, dq, θ, θ̇)` and the input `u`, and the equation blocks (14)–(17).
+""")
+
+code(r"""
+def load_compare(folder):
+    # the two runs {kind: RunRecord} of a `flexitraj compare` folder (its siblings
+    # <folder>-rigid and <folder>-elastic); references rebuilt exactly (exact=True)
+    folder = _resolve(folder)
+    runs = (ft.load(folder).meta.get("info") or {}).get("runs") or {}
+    records = {}
+    for kind in ("rigid", "elastic"):
+        candidates = [folder.parent / f"{folder.name}-{kind}"]
+        if kind in runs:
+            candidates += [Path(runs[kind]), ROOT / runs[kind]]
+        path = next((p for p in candidates if (p / "meta.json").is_file()), None)
+        if path is None:
+            raise FileNotFoundError(f"{folder}: no {kind} run next to it")
+        records[kind] = ft.load(path, exact=True)
+    return records
+
+
+if RESULTS:
+    records = load_compare(RESULTS)
+    problem = records["rigid"].problem           # the saved copy of the problem file
+    problem_file = None
+    print(f"loaded {', '.join(str(r.folder) for r in records.values())}")
+else:
+    records = None
+    problem_file = _resolve(PROBLEM)
+    problem = ft.load_problem(problem_file)
+model = ft.build_model(problem.robot)            # the TRUE robot (the plant)
+print(structure_text(model))
+""")
+
+md(r"""
+## The two references
+
+The rigid reference is solved first; the elastic one is warm-started from it (the rigid
+robot is the `C → ∞` limit). With `VERBOSE`, IPOPT prints its iterations. When `RESULTS`
+names a `flexitraj compare` folder, both references (and their simulations) are loaded
+from it instead.
+""")
+
+code(r"""
+t0 = time.perf_counter()
+if records is not None:
+    refs = {kind: rec.reference for kind, rec in records.items()}
+else:
+    refs = {}
+    refs["rigid"] = ft.synthesize(problem, reference="rigid", intervals=INTERVALS, verbose=VERBOSE)
+    refs["elastic"] = ft.synthesize(problem, reference="elastic", intervals=INTERVALS,
+                                    warm_start=refs["rigid"], verbose=VERBOSE)
+timings["references"] = time.perf_counter() - t0
+N = refs["rigid"].intervals                       # the studies below use the same grid
+for kind, ref in refs.items():
+    st = ref.stats
+    print(f"{kind:8s} reference: {ref.status}, N = {ref.intervals}, "
+          f"{st.get('iterations')} iterations, objective {st.get('objective', float('nan')):.6g}")
+""")
+
+md(r"""
+## Closed loop on the true elastic robot
+
+Both references are tracked by the true plant (the problem's robot, with its true `C`,
+`Bxi`), sampled every `dt` with zero-order hold, starting from the static equilibrium.
+""")
+
+code(r"""
+t0 = time.perf_counter()
+sims = {}
+for kind, ref in refs.items():
+    saved = records[kind].simulation if records is not None else None
+    sims[kind] = saved if saved is not None else simulate(problem, ref, model=model)
+metrics = {kind: tracking_metrics(refs[kind], sims[kind], foot=problem.robot.foot) for kind in refs}
+timings["simulations"] = time.perf_counter() - t0
+for kind, m in metrics.items():
+    print(f"{kind:8s} reference: simulation success {m['success']}, "
+          f"max |ZMP - ZMP°| {1e3 * m['zmp_error_max']:.1f} mm, "
+          f"max |q° - q| {1e3 * m['q_error_max']:.3f} mrad, "
+          f"ZMP outside the foot {m['time_outside']:.3f} s")
+""")
+
+md(r"""
+## Figures
+
+The ZMP of the elastic robot under both references, then the seed's figures (Figs. 7–13,
+the link tracking error and a stick figure) for each reference. Reference curves are
+dashed (`°`), simulated curves solid.
+""")
+
+code(r"""
+display(plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
+                             foot=problem.robot.foot,
+                             title=f"{problem.name}: ZMP of the elastic robot"))
+""")
+
+code(r"""
+for kind in refs:
+    display(Markdown(f"### {kind.capitalize()} reference"))
+    for name, fig in plots.standard_figures(refs[kind], sims[kind], problem=problem).items():
+        display(fig)
+""")
+
+md(r"""
+## Comparison table
+
+`table` (SI units: rad, m, s, V) — the same metrics as `flexitraj compare`.
+""")
+
+code(r"""
+table = pd.DataFrame(comparison_table(metrics)).set_index("metric")
+table
+""")
+
+md(r"""
+## Sensitivity to the true stiffness
+
+Every elastic joint's stiffness **and** damping of the TRUE robot are scaled by `s`
+(`problem.robot.scaled_elasticity(s)`). The rigid reference is the same for every `s`
+(it ignores the springs); the elastic reference is rebuilt for each `s` with the true
+elasticity (estimate 1). Both are simulated on the scaled robot.
+
+`zmp_error_max` is a peak: it is set mostly by the fast ZMP° transients at the start and
+the end of the step, where the springs ring; `zmp_error_rms` and `q_error_max` measure
+the whole motion (dashed: RMS).
+""")
+
+code(r"""
+def _row(ref, sim, foot):
+    m = tracking_metrics(ref, sim, foot=foot)
+    return {"zmp_error_max": m["zmp_error_max"], "q_error_max": m["q_error_max"],
+            "zmp_error_rms": m["zmp_error_rms"], "zmp_excursion_max": m["zmp_excursion_max"],
+            "success": bool(sim.success)}
+
+
+t0 = time.perf_counter()
+rows = []
+for s in STIFFNESS_SCALES:
+    true_s = dataclasses.replace(problem, robot=problem.robot.scaled_elasticity(s))
+    true_s = dataclasses.replace(true_s, reference=dataclasses.replace(
+        true_s.reference, elasticity_estimate=1.0))          # the exact elasticity
+    plant = ft.build_model(true_s.robot)
+    ref_s = ft.synthesize(true_s, reference="elastic", intervals=N, warm_start=refs["rigid"],
+                          model=plant)
+    for kind, ref in (("rigid", refs["rigid"]), ("elastic", ref_s)):
+        sim = simulate(true_s, ref, model=plant)
+        rows.append({"scale": float(s), "kind": kind, **_row(ref, sim, problem.robot.foot)})
+    print(f"scale {s:g}: done ({time.perf_counter() - t0:.1f} s)")
+sensitivity = pd.DataFrame(rows)
+timings["sensitivity"] = time.perf_counter() - t0
+sensitivity
+""")
+
+code(r"""
+def study_figure(df, x, xlabel, title, *, logx=False, baseline=None):
+    # two panels: max (solid) and RMS (dashed) ZMP deviation [mm]; max |q° − q| [mrad]
+    fig = plots.new_figure(9.0, 3.8)
+    ax_z, ax_q = fig.subplots(1, 2)
+    groups = df.groupby("kind", sort=False) if "kind" in df else [("elastic", df)]
+    for k, (kind, d) in enumerate(groups):
+        d = d.sort_values(x)
+        color = {"rigid": "C1", "elastic": "C0"}.get(kind, f"C{k}")
+        ax_z.plot(d[x], 1e3 * d["zmp_error_max"], "o-", color=color, label=f"{kind} ref., max")
+        ax_z.plot(d[x], 1e3 * d["zmp_error_rms"], "s--", color=color, ms=4, lw=1,
+                  label=f"{kind} ref., RMS")
+        ax_q.plot(d[x], 1e3 * d["q_error_max"], "o-", color=color, label=f"{kind} ref.")
+    if baseline is not None:
+        ax_z.axhline(1e3 * baseline["zmp_error_max"], color="C1", ls=":", label="rigid ref., max")
+        ax_q.axhline(1e3 * baseline["q_error_max"], color="C1", ls=":", label="rigid ref.")
+    for ax, ylabel in ((ax_z, "|ZMP − ZMP°| [mm]"), (ax_q, "max |q° − q| [mrad]")):
+        if logx:
+            ax.set_xscale("log", base=2)
+        ax.set_xticks(sorted(df[x].unique()))
+        ax.xaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.set_yscale("log")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.grid(True, which="both", alpha=0.35)
+        ax.legend(fontsize=8)
+    fig.suptitle(title, fontsize=11)
+    return fig
+
+
+display(study_figure(sensitivity, "scale", "stiffness and damping scale s of the true robot",
+                     "Tracking on the true robot vs its elasticity", logx=True))
+""")
+
+md(r"""
+## A wrong estimate of the elasticity
+
+The elastic reference is built with `C, Bxi` = estimate × true values
+(`load_problem(..., overrides=["reference.elasticity_estimate=e"])`) and simulated on the
+TRUE robot. Dotted: the rigid reference on the same robot.
+""")
+
+code(r"""
+def with_estimate(e):
+    # the problem whose elastic reference uses C, Bxi = e x the true values
+    if problem_file is not None:
+        return ft.load_problem(problem_file, overrides=[f"reference.elasticity_estimate={e}"])
+    return dataclasses.replace(problem, reference=dataclasses.replace(
+        problem.reference, elasticity_estimate=float(e)))
+
+
+t0 = time.perf_counter()
+rows = []
+for e in ESTIMATES:
+    ref_e = ft.synthesize(with_estimate(e), reference="elastic", intervals=N,
+                          warm_start=refs["rigid"])
+    sim = simulate(problem, ref_e, model=model)
+    rows.append({"estimate": float(e), **_row(ref_e, sim, problem.robot.foot)})
+    print(f"estimate {e:g}: done ({time.perf_counter() - t0:.1f} s)")
+estimate_study = pd.DataFrame(rows)
+timings["estimate_study"] = time.perf_counter() - t0
+estimate_study
+""")
+
+code(r"""
+display(study_figure(estimate_study, "estimate", "elasticity estimate (C, Bxi) / true",
+                     "Elastic reference built with an estimate, on the true robot",
+                     baseline=metrics["rigid"]))
+""")
+
+md(r"""
+## Summary
+""")
+
+code(r"""
+timings["total"] = time.perf_counter() - t_start
+rig, ela = metrics["rigid"], metrics["elastic"]
+best = estimate_study.loc[estimate_study["zmp_error_max"].idxmin()]
+lines = [
+    f"* On the true robot the rigid reference leaves max |ZMP − ZMP°| = "
+    f"{1e3 * rig['zmp_error_max']:.1f} mm (ZMP outside the foot for {rig['time_outside']:.3f} s), "
+    f"the elastic one {1e3 * ela['zmp_error_max']:.1f} mm "
+    f"({rig['zmp_error_max'] / max(ela['zmp_error_max'], 1e-12):.0f}× less); max |q° − q| "
+    f"{1e3 * rig['q_error_max']:.2f} vs {1e3 * ela['q_error_max']:.3f} mrad.",
+    "* Stiffness scales " + ", ".join(f"{s:g}" for s in STIFFNESS_SCALES) + ": rigid-reference "
+    "max |q° − q| " + ", ".join(f"{1e3 * v:.2f}" for v in
+                                sensitivity.query("kind == 'rigid'").sort_values("scale")["q_error_max"])
+    + " mrad; RMS ZMP deviation " + ", ".join(f"{1e3 * v:.0f}" for v in
+                                             sensitivity.query("kind == 'rigid'").sort_values("scale")["zmp_error_rms"])
+    + " mm.",
+    f"* Best estimate {best['estimate']:g} (max ZMP deviation {1e3 * best['zmp_error_max']:.1f} mm).",
+    f"* Wall time {timings['total']:.0f} s.",
+]
+display(Markdown("\n".join(lines)))
+""")
+
+code(r"""
+# Machine-readable summary for tests and scripts (only when FLEXITRAJ_NB_SUMMARY is set)
+def _clean(v):
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, (np.integer, int)):
+        return int(v)
+    if isinstance(v, (np.floating, float)):
+        return float(v) if np.isfinite(v) else None
+    return v if v is None or isinstance(v, str) else str(v)
+
+
+def _records(df):
+    return [{k: _clean(v) for k, v in row.items()} for row in df.to_dict(orient="records")]
+
+
+summary = {
+    "parameters": {"problem": str(problem_file or RESULTS), "intervals": int(N),
+                   "stiffness_scales": STIFFNESS_SCALES, "estimates": ESTIMATES,
+                   "results": RESULTS},
+    "statuses": {k: r.status for k, r in refs.items()},
+    "table": {"index_name": table.index.name, "columns": list(table.columns),
+              "rows": {m: {c: _clean(v) for c, v in row.items()}
+                       for m, row in table.to_dict(orient="index").items()}},
+    "sensitivity": {"columns": list(sensitivity.columns), "rows": _records(sensitivity)},
+    "estimate_study": {"columns": list(estimate_study.columns), "rows": _records(estimate_study)},
+    "timings": {k: float(v) for k, v in timings.items()},
+}
+if SUMMARY:
+    Path(SUMMARY).write_text(json.dumps(summary, indent=1), encoding="utf-8")
+    print(f"wrote {SUMMARY}")
+""")
+
+
+# ---------------------------------------------------------------------------------------
+def build() -> nbformat.NotebookNode:
+    nb = new_notebook()
+    nb.metadata = {
+        "kernelspec": {"display_name": "Python 3", "language": "python", "name": "python3"},
+        "language_info": {"name": "python"},
+    }
+    for i, cell in enumerate(CELLS):
+        if cell[0] == "markdown":
+            c = new_markdown_cell(cell[1])
+        else:
+            c = new_code_cell(cell[1])
+            if cell[2]:
+                c.metadata["tags"] = list(cell[2])
+        c["id"] = f"cell-{i:02d}"                 # stable ids: regenerating gives no diff
+        nb.cells.append(c)
+    nbformat.validate(nb)
+    return nb
+
+
+def main() -> None:
+    nb = build()
+    OUT.write_text(nbformat.writes(nb) + "\n", encoding="utf-8")
+    print(f"wrote {OUT} ({len(nb.cells)} cells, outputs cleared)")
+
+
+if __name__ == "__main__":
+    main()

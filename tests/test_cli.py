@@ -1,0 +1,699 @@
+"""The command line end to end (DESIGN §4-§5): every command through
+``flexitraj.cli.main([...])`` (and the installed ``flexitraj`` script), exit codes
+0 / 2 / 3, the layout and the atomicity of the results folders, determinism, and
+a run killed with SIGKILL.
+
+Coarse grids everywhere (``--intervals 10``-``12``); the expensive runs are made
+once per module (fixtures) and reused. The optimizer's compiled derivative
+functions are cached (``~/.cache/flexitraj``): the first run ever of the file
+compiles them (about 30 s per configuration).
+"""
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
+from flexitraj import cli, io
+from flexitraj.errors import ProblemError
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+P13 = PROBLEMS / "halfstep13.toml"
+P13_SOFT = PROBLEMS / "halfstep13_soft.toml"
+BAD = Path(__file__).resolve().parent / "data" / "bad"
+N = "12"                       # collocation intervals of the good runs
+N_FAIL = "10"                  # ... of the runs made to fail
+NAME = "halfstep13"            # problem.name -> results/<problem>/<run>
+# wall-time keys of a reference's stats (they differ between two identical solves)
+TIME_KEYS = {"nlp_build_time", "solve_time", "model_build_time"}
+FIGURES_OF_A_REFERENCE = {"fig07_motor_angles.png", "fig13_zmp_path.png", "stick_figure.png"}
+
+
+# --------------------------------------------------------------------------- helpers
+def run_cli(capsys, *argv) -> tuple[int, str, str]:
+    """``cli.main(argv)`` in this process: (exit code, stdout, stderr)."""
+    rc = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def script() -> list[str]:
+    exe = shutil.which("flexitraj")
+    if exe is None:
+        pytest.skip("the flexitraj console script is not installed (pip install -e .)")
+    return [exe]
+
+
+def env() -> dict:
+    return dict(os.environ, PYTHONUNBUFFERED="1", MPLBACKEND="Agg")
+
+
+def run_script(*argv, timeout=300) -> subprocess.CompletedProcess:
+    return subprocess.run(script() + [str(a) for a in argv], capture_output=True, text=True,
+                          timeout=timeout, env=env())
+
+
+def one_error_line(err: str) -> str:
+    """The single non-warning line of stderr (Python warnings may precede it)."""
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert "Traceback" not in err, err
+    assert len(lines) == 1, f"expected one line on stderr, got:\n{err}"
+    return lines[0]
+
+
+def tree_digest(folder: Path) -> dict:
+    """sha256 of every file under ``folder`` (relative path -> digest)."""
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def npz(path: Path) -> dict:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def meta(folder: Path) -> dict:
+    return json.loads((Path(folder) / "meta.json").read_text(encoding="utf-8"))
+
+
+def assert_complete_run(folder: Path, *, simulation: bool = False):
+    """The DESIGN §5 layout of a good run folder."""
+    folder = Path(folder)
+    assert folder.is_dir(), folder
+    assert not (folder / "FAILED").exists()
+    m = meta(folder)
+    assert m["status"] == "complete" and m["failures"] == []
+    assert io.is_complete(folder)
+    # the problem file: its hash and a copy of its text
+    assert m["problem"]["name"] == NAME
+    assert re.fullmatch(r"[0-9a-f]{64}", m["problem"]["sha256"])
+    assert Path(m["problem"]["file"]).name == f"{NAME}.toml"
+    assert m["problem"]["problem_text"] == P13.read_text(encoding="utf-8")
+    # versions of flexitraj, casadi, IPOPT
+    for k in ("flexitraj", "casadi", "ipopt"):
+        assert m["versions"].get(k), (k, m["versions"])
+    # solver status and timings
+    assert m["solver_status"]["reference"] == "Solve_Succeeded"
+    assert m["timings"]["reference_solve_time"] > 0
+    assert m["timings"]["reference_nlp_build_time"] >= 0
+    # arrays: no pickle needed
+    ref = npz(folder / "reference.npz")
+    assert str(ref["status"]) == "Solve_Succeeded" and bool(ref["success"])
+    assert all(v.dtype.kind != "O" for v in ref.values())
+    assert ref["q"].shape[0] == ref["t"].shape[0] and np.all(np.isfinite(ref["q"]))
+    if simulation:
+        sim = npz(folder / "simulation.npz")
+        assert all(v.dtype.kind != "O" for v in sim.values())
+        assert m["solver_status"]["simulation"] == m["simulation"]["status"] == "ok"
+        assert m["simulation"]["success"] is True
+    else:
+        assert not (folder / "simulation.npz").exists()
+    figs = {p.name for p in (folder / "figures").glob("*.png")}
+    assert FIGURES_OF_A_REFERENCE <= figs, figs
+    assert set(m["figures"]) == figs
+    for p in (folder / "figures").glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    return m
+
+
+def assert_failed_run(folder: Path) -> dict:
+    """A folder marked failed: FAILED marker, meta status failed, never complete."""
+    folder = Path(folder)
+    assert folder.is_dir(), folder
+    assert (folder / "FAILED").is_file() and (folder / "FAILED").read_text().strip()
+    m = meta(folder)
+    assert m["status"] == "failed" and m["failures"]
+    assert not io.is_complete(folder)
+    assert not io.load(folder).complete
+    return m
+
+
+def no_leftovers(parent: Path):
+    hidden = [p.name for p in Path(parent).iterdir() if p.name.startswith(".")]
+    assert hidden == [], hidden
+
+
+def parse_bad_expectations() -> dict:
+    import tomllib
+    return tomllib.loads((BAD / "EXPECTED.toml").read_text(encoding="utf-8"))
+
+
+# --------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def results(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("results")
+
+
+def _main(*argv) -> int:
+    return cli.main([str(a) for a in argv])
+
+
+@pytest.fixture(scope="module")
+def rigid_run(results) -> Path:
+    rc = _main("optimize", P13, "--reference", "rigid", "--intervals", N, "--quiet",
+               "--results", results, "--run", "rigid")
+    assert rc == 0
+    return results / NAME / "rigid"
+
+
+@pytest.fixture(scope="module")
+def elastic_run(results) -> Path:
+    rc = _main("optimize", P13, "--reference", "elastic", "--intervals", N, "--quiet",
+               "--results", results, "--run", "elastic")
+    assert rc == 0
+    return results / NAME / "elastic"
+
+
+@pytest.fixture(scope="module")
+def simulate_run(results, elastic_run) -> Path:
+    rc = _main("simulate", P13, "--reference-result", elastic_run, "--quiet",
+               "--results", results, "--run", "sim")
+    assert rc == 0
+    return results / NAME / "sim"
+
+
+@pytest.fixture(scope="module")
+def compare_run(results) -> Path:
+    rc = _main("compare", P13, "--intervals", N, "--quiet", "--results", results,
+               "--run", "cmp")
+    assert rc == 0
+    return results / NAME / "cmp"
+
+
+# =========================================================================== 1. every command
+@pytest.mark.parametrize("problem", [P13, P13_SOFT], ids=["halfstep13", "halfstep13_soft"])
+def test_model_text_markdown_latex(capsys, problem):
+    import flexitraj as ft
+    m = ft.build_model(ft.load_problem(problem).robot)
+    rc, out, err = run_cli(capsys, "model", problem)
+    assert rc == 0 and err == ""
+    counts = {t: len(getattr(m, f"index_{t}")) for t in ("AE", "LE", "AR")}
+    assert re.search(rf"eo\s*=\s*{counts['AE']}\b", out), out
+    assert re.search(rf"ne\s*=\s*{counts['LE']}\b", out), out
+    assert re.search(rf"nr\s*=\s*{counts['AR']}\b", out), out
+    assert f"nx = " in out and "(14)" in out and "(17)" in out
+    rc, md, _ = run_cli(capsys, "model", problem, "--markdown")
+    assert rc == 0 and "| block |" in md and "(15) AE" in md
+    rc, tex, _ = run_cli(capsys, "model", problem, "--latex")
+    assert rc == 0 and r"\begin{align}" in tex and r"\end{align}" in tex
+
+
+def test_model_set_changes_structure(capsys):
+    rc, out, _ = run_cli(capsys, "model", P13, "--set", 'joints.l_knee.type="AE"')
+    assert rc == 0 and re.search(r"eo\s*=\s*7\b", out), out
+
+
+@pytest.mark.parametrize("problem", [P13, P13_SOFT], ids=["halfstep13", "halfstep13_soft"])
+@pytest.mark.parametrize("mujoco_flag", [False, True], ids=["urdf", "mujoco"])
+def test_export_urdf_loads_in_pinocchio(capsys, tmp_path, problem, mujoco_flag):
+    pin = pytest.importorskip("pinocchio")
+    import flexitraj as ft
+    out = tmp_path / "robot.urdf"
+    argv = ["export-urdf", problem, "-o", out] + (["--mujoco"] if mujoco_flag else [])
+    rc, stdout, err = run_cli(capsys, *argv)
+    assert rc == 0 and f"wrote {out}" in stdout
+    assert [p.name for p in tmp_path.iterdir()] == ["robot.urdf"]      # no temp file left
+    text = out.read_text()
+    model = pin.buildModelFromXML(text)
+    robot = ft.load_problem(problem).robot
+    n = ft.build_model(robot).n
+    assert model.nq == model.nv == n           # LR joints fixed, every other one revolute
+    if not mujoco_flag:
+        data = model.createData()
+        total = sum(model.inertias[i].mass for i in range(model.njoints))
+        assert total == pytest.approx(robot.total_mass if hasattr(robot, "total_mass")
+                                      else 70.0, rel=1e-9)
+        pin.crba(model, data, pin.neutral(model))
+    else:
+        mujoco = pytest.importorskip("mujoco")
+        mj = mujoco.MjModel.from_xml_string(text)
+        assert mj.nq == n
+    # stdout variant: the same text
+    rc, stdout, _ = run_cli(capsys, *[a for a in argv if a not in ("-o", out)])
+    assert rc == 0 and stdout == text
+
+
+def test_optimize_rigid_layout(rigid_run):
+    m = assert_complete_run(rigid_run)
+    assert m["reference"]["kind"] == "rigid"
+    ref = npz(rigid_run / "reference.npz")
+    assert int(ref["intervals"]) == int(N) and str(ref["scheme"]) == "hermite-simpson"
+    # rigid: theta° = q° on the motors, xi° = 0
+    assert np.all(ref["xi"] == 0)
+    # the problem copy is the file's text
+    assert "halfstep13" in m["problem"]["name"]
+    assert m["info"]["command"].startswith("flexitraj optimize")
+    no_leftovers(rigid_run.parent)
+
+
+def test_optimize_elastic_layout(elastic_run):
+    m = assert_complete_run(elastic_run)
+    assert m["reference"]["kind"] == "elastic"
+    ref = npz(elastic_run / "reference.npz")
+    assert np.max(np.abs(ref["xi"])) > 1e-4          # the springs deflect
+    assert np.all(np.isfinite(ref["u"]))
+    rec = io.load(elastic_run)
+    assert rec.complete and rec.reference.kind == "elastic"
+
+
+def test_optimize_warm_start_and_force_replace(capsys, results, rigid_run):
+    """--warm-start from a saved rigid run; the target folder exists (a copy of the rigid
+    run) and --force replaces it atomically."""
+    target = results / NAME / "ws"
+    shutil.copytree(rigid_run, target)
+    before = tree_digest(target)
+    rc, out, err = run_cli(capsys, "optimize", P13, "--reference", "elastic", "--warm-start",
+                           rigid_run, "--intervals", N, "--quiet", "--results", results,
+                           "--run", "ws")
+    assert rc == 2 and "--force" in one_error_line(err) and str(target) in err
+    assert tree_digest(target) == before              # untouched without --force
+    rc, out, err = run_cli(capsys, "optimize", P13, "--reference", "elastic", "--warm-start",
+                           rigid_run, "--intervals", N, "--quiet", "--results", results,
+                           "--run", "ws", "--force")
+    assert rc == 0, err
+    m = assert_complete_run(target)
+    assert m["reference"]["kind"] == "elastic"           # replaced
+    assert "--warm-start" in m["info"]["command"]
+    no_leftovers(target.parent)
+
+
+def test_simulate_reference_result(simulate_run, elastic_run):
+    m = assert_complete_run(simulate_run, simulation=True)
+    sim = npz(simulate_run / "simulation.npz")
+    assert sim["t"][-1] == pytest.approx(0.75, abs=2e-3)
+    assert np.all(np.isfinite(sim["q"])) and np.all(np.isfinite(sim["zmp"]))
+    # the reference of the simulated run is the saved one, bit for bit
+    a, b = npz(elastic_run / "reference.npz"), npz(simulate_run / "reference.npz")
+    for k in ("colloc_q", "colloc_v", "colloc_a", "q", "u", "theta"):
+        assert np.array_equal(a[k], b[k]), k
+    assert m["metrics"]["tracking"]
+
+
+def test_compare_folders(compare_run):
+    parent = compare_run.parent
+    for kind in ("rigid", "elastic"):
+        m = assert_complete_run(parent / f"cmp-{kind}", simulation=True)
+        assert m["reference"]["kind"] == kind
+    m = meta(compare_run)
+    assert m["status"] == "complete" and io.is_complete(compare_run)
+    assert set(m["info"]["runs"]) == {"rigid", "elastic"}
+    assert (compare_run / "figures" / "zmp_overlay.png").read_bytes()[:4] == b"\x89PNG"
+    csv = (compare_run / "metrics.csv").read_text().splitlines()
+    assert len(csv) > 5 and "rigid" in csv[0] and "elastic" in csv[0]
+    md = (compare_run / "metrics.md").read_text()
+    assert md.startswith("| metric |") and "| rigid | elastic |" in md
+    # the seed's result: the rigid reference throws the ZMP of the elastic robot out of
+    # the foot, the elastic one keeps it (nearly) inside -- at this coarse grid too
+    track = m["metrics"]
+    assert track["rigid"]["zmp_excursion_max"] > 5e-3
+    assert track["elastic"]["zmp_excursion_max"] < track["rigid"]["zmp_excursion_max"] / 5
+    assert track["elastic"]["zmp_error_max"] < track["rigid"]["zmp_error_max"] / 5
+    no_leftovers(parent)
+
+
+def test_plot_redraws_atomically(capsys, tmp_path, rigid_run, compare_run):
+    # a copy: the other tests keep reading the original
+    folder = tmp_path / NAME / "plotme"
+    shutil.copytree(rigid_run, folder)
+    for p in (folder / "figures").glob("*.png"):
+        p.unlink()
+    (folder / "figures" / "stale.png").write_bytes(b"\x89PNG\r\n\x1a\nstale")
+    ref_before = (folder / "reference.npz").read_bytes()
+    rc, out, err = run_cli(capsys, "plot", folder)
+    assert rc == 0, err
+    figs = {p.name for p in (folder / "figures").glob("*.png")}
+    assert FIGURES_OF_A_REFERENCE <= figs
+    assert (folder / "reference.npz").read_bytes() == ref_before
+    assert io.is_complete(folder)
+    assert meta(folder)["problem"] == meta(rigid_run)["problem"]     # the record as saved
+    no_leftovers(folder.parent)
+    # a comparison folder keeps its tables
+    cmp_copy = tmp_path / NAME / "cmp"
+    shutil.copytree(compare_run, cmp_copy)
+    tables = {n: (cmp_copy / n).read_bytes() for n in ("metrics.csv", "metrics.md")}
+    rc, out, err = run_cli(capsys, "plot", cmp_copy)
+    assert rc == 0, err
+    for n, data in tables.items():
+        assert (cmp_copy / n).read_bytes() == data, n
+    assert (cmp_copy / "figures" / "zmp_overlay.png").is_file()
+    no_leftovers(cmp_copy.parent)
+
+
+def test_console_script(tmp_path):
+    """The installed ``flexitraj`` script: success, and exit 2 with one line."""
+    r = run_script("model", P13, timeout=120)
+    assert r.returncode == 0 and "AE (active, elastic)" in r.stdout, r.stderr
+    out = tmp_path / "h.urdf"
+    r = run_script("export-urdf", P13, "-o", out, timeout=120)
+    assert r.returncode == 0 and out.is_file()
+    r = run_script("model", P13, "--set", "task.duration=-1", timeout=120)
+    assert r.returncode == 2
+    line = one_error_line(r.stderr)
+    assert "halfstep13.toml" in line and "task.duration" in line
+
+
+# =========================================================================== 2. exit codes
+BAD_FILES = ["problem_duration_negative.toml", "problem_unknown_swing_point.toml",
+             "problem_syntax_error.toml", "problem_missing_robot_file.toml",
+             "problem_override_unknown_joint.toml", "robot_cycle.toml",
+             "robot_negative_mass.toml", "robot_unknown_type_Ae.toml"]
+
+
+@pytest.mark.parametrize("name", BAD_FILES)
+def test_bad_file_exit_2_one_line(capsys, name):
+    expected = parse_bad_expectations()[name]
+    for command in ("model", "optimize"):
+        argv = [command, BAD / name] + (["--quiet", "--results", "/nonexistent-never-written"]
+                                        if command == "optimize" else [])
+        rc, out, err = run_cli(capsys, *argv)
+        assert rc == 2, (command, out, err)
+        line = one_error_line(err)
+        assert line.startswith("flexitraj: error: ")
+        assert str(BAD / expected.get("file", name)) in line or expected.get("file", name) in line
+        assert expected["fragment"] in line
+        if expected["field"]:
+            assert expected["field"] in line
+    assert not Path("/nonexistent-never-written").exists()
+
+
+@pytest.mark.parametrize("setting, field, fragment", [
+    ("task.duration=-1", "task.duration", "> 0"),
+    ("task.swing_point=nope", "task.swing_point", "nope"),        # not TOML: a bare word
+    ('task.swing_point="nope"', "task.swing_point", "unknown point"),
+    ("task.start=[1,2]", "task.start", "3"),
+    ("task.bogus=1", "task.bogus", "unknown key"),
+    ("task.duration=__import__('os')", "task.duration", "expected a number"),
+])
+def test_bad_set_exit_2(capsys, tmp_path, setting, field, fragment):
+    rc, out, err = run_cli(capsys, "optimize", P13, "--set", setting, "--intervals", N,
+                           "--quiet", "--results", tmp_path)
+    assert rc == 2
+    line = one_error_line(err)
+    assert "halfstep13.toml" in line and field in line and fragment in line, line
+    assert list(tmp_path.iterdir()) == []          # nothing written
+
+
+@pytest.mark.parametrize("argv", [
+    ["frobnicate", str(P13)],
+    ["model", str(P13), "--bogus"],
+    ["optimize", str(P13), "--reference", "soft"],
+    ["optimize", str(P13), "--intervals", "0"],       # 0 is not "the default"
+    ["optimize", str(P13), "--intervals", "ten"],
+    ["optimize", str(P13), "--scheme", "euler"],
+    [],
+])
+def test_usage_errors_exit_2(capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: flexitraj" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["plot", "{tmp}/nothere"], "RESULT"),
+    (["optimize", str(P13), "--warm-start", "{tmp}/nothere", "--quiet"], "--warm-start"),
+    (["simulate", str(P13), "--reference-result", "{tmp}/nothere", "--quiet"],
+     "--reference-result"),
+    (["optimize", str(P13), "--run", "../escape", "--quiet"], "--run"),
+    (["export-urdf", str(P13), "-o", "{tmp}/no/such/dir/r.urdf"], "--output"),
+])
+def test_bad_paths_exit_2(capsys, tmp_path, argv, option):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    if argv[0] in ("optimize", "simulate"):
+        argv += ["--results", str(tmp_path / "res")]
+    rc, out, err = run_cli(capsys, *argv)
+    assert rc == 2
+    assert option in one_error_line(err)
+    assert not (tmp_path / "res").exists() or not any((tmp_path / "res").rglob("meta.json"))
+
+
+def test_warm_start_from_a_folder_without_reference(capsys, tmp_path, compare_run):
+    rc, out, err = run_cli(capsys, "optimize", P13, "--warm-start", compare_run, "--quiet",
+                           "--results", tmp_path)
+    assert rc == 2 and "holds no reference" in one_error_line(err)
+
+
+def test_debug_shows_traceback(capsys):
+    bad = BAD / "problem_duration_negative.toml"
+    with pytest.raises(ProblemError):
+        cli.main(["--debug", "model", str(bad)])            # global flag, before the command
+    with pytest.raises(ProblemError):
+        cli.main(["model", str(bad), "--debug"])            # after the command
+    r = run_script("--debug", "model", bad, timeout=120)
+    assert r.returncode not in (0, 2) and "Traceback" in r.stderr
+    assert "ProblemError" in r.stderr and "task.duration" in r.stderr
+    r = run_script("model", bad, timeout=120)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_static_pose_out_of_reach_exit_3(capsys, results):
+    """B far out of reach: no static posture -> exit 3, IPOPT's status printed, a folder
+    marked failed holding the error."""
+    rc, out, err = run_cli(capsys, "optimize", P13, "--set", "task.end=[3.0,0.2,0.0]",
+                           "--intervals", N_FAIL, "--quiet", "--results", results,
+                           "--run", "far")
+    assert rc == 3
+    assert "Traceback" not in err
+    assert re.search(r"flexitraj: failed: no static posture puts l_sole at .*out of reach\? "
+                     r"\(status: \w+\)", err), err
+    status = re.search(r"\(status: (\w+)\)", err).group(1)
+    assert status != "Solve_Succeeded"
+    folder = results / NAME / "far"
+    m = assert_failed_run(folder)
+    assert m["solver_status"]["reference"] == status
+    assert "out of reach" in m["info"]["error"]
+    assert not (folder / "reference.npz").exists()       # nothing presented as a reference
+
+
+def test_ipopt_infeasible_exit_3(capsys, results):
+    """A torque limit of 0.01 N m cannot hold the robot up: IPOPT reports the problem
+    infeasible -> exit 3, status printed, the last iterate kept in a folder marked failed."""
+    rc, out, err = run_cli(capsys, "optimize", P13, "--set", "task.torque_limit=0.01",
+                           "--intervals", N_FAIL, "--quiet", "--results", results,
+                           "--run", "weak")
+    assert rc == 3
+    assert "Traceback" not in err
+    m_err = re.search(r"flexitraj: failed: the rigid reference did not converge; most "
+                      r"violated: (.+) \(status: (\w+)\)", err)
+    assert m_err, err
+    assert "torque limit" in m_err.group(1)
+    status = m_err.group(2)
+    assert status in ("Infeasible_Problem_Detected", "Restoration_Failed",
+                      "Maximum_Iterations_Exceeded", "Local_Infeasibility")
+    folder = results / NAME / "weak"
+    m = assert_failed_run(folder)
+    assert m["solver_status"]["reference"] == status
+    ref = npz(folder / "reference.npz")                 # diagnostics: the last iterate
+    assert not bool(ref["success"]) and str(ref["status"]) == status
+    assert "Solve_Succeeded" not in out and "saved" not in out   # no summary, no "saved"
+
+
+def test_ipopt_max_iter_exit_3(capsys, results, monkeypatch):
+    """IPOPT stopped by its iteration limit: a failure, never a reference."""
+    import flexitraj.ocp as ocp
+    monkeypatch.setattr(ocp, "synthesize", functools.partial(ocp.synthesize, max_iter=3))
+    rc, out, err = run_cli(capsys, "optimize", P13, "--intervals", N_FAIL, "--quiet",
+                           "--results", results, "--run", "maxiter")
+    assert rc == 3
+    assert "(status: Maximum_Iterations_Exceeded)" in err and "Traceback" not in err
+    m = assert_failed_run(results / NAME / "maxiter")
+    assert m["solver_status"]["reference"] == "Maximum_Iterations_Exceeded"
+    assert "reference: solver status 'Maximum_Iterations_Exceeded'" in \
+        (results / NAME / "maxiter" / "FAILED").read_text()
+
+
+def test_simulation_diverges_exit_3(capsys, results, elastic_run):
+    """A 2 ms control period is beyond the sampling limit 2 I/(Kv + B) = 1.31 ms of the
+    velocity loop: the closed loop diverges -> exit 3 with the time of failure, the partial
+    run saved and marked failed."""
+    with pytest.warns(RuntimeWarning, match="stability limit"):
+        rc, out, err = run_cli(capsys, "simulate", P13, "--reference-result", elastic_run,
+                               "--set", "control.dt=0.002", "--quiet", "--results", results,
+                               "--run", "diverge")
+    assert rc == 3
+    assert "Traceback" not in err
+    m_err = re.search(r"flexitraj: failed: simulation diverged at t = ([0-9.]+) s", err)
+    assert m_err, err
+    t_fail = float(m_err.group(1))
+    assert 0 < t_fail < 0.75
+    folder = results / NAME / "diverge"
+    m = assert_failed_run(folder)
+    assert m["simulation"]["success"] is False and m["simulation"]["status"] == "diverged"
+    assert m["simulation"]["t_fail"] == pytest.approx(t_fail, abs=1e-4)
+    sim = npz(folder / "simulation.npz")                # the partial run
+    assert sim["t"][-1] <= t_fail + 1e-12 and len(sim["t"]) > 1
+    assert np.all(np.isfinite(sim["q"]))
+    # the reference in that folder is still the good one
+    assert (npz(folder / "reference.npz")["colloc_q"] ==
+            npz(elastic_run / "reference.npz")["colloc_q"]).all()
+
+
+# =========================================================================== 3. no overwrite
+def test_existing_run_not_overwritten(capsys, results, rigid_run, simulate_run, compare_run,
+                                      elastic_run, monkeypatch):
+    """An existing run folder: exit 2, one line, *before* any work; untouched."""
+    import flexitraj.ocp as ocp
+
+    def no_solve(*a, **k):
+        raise AssertionError("the optimizer ran although the run folder exists")
+
+    monkeypatch.setattr(ocp, "synthesize", no_solve)
+    digests = {f: tree_digest(f) for f in (rigid_run, simulate_run, compare_run)}
+    cases = [
+        ["optimize", P13, "--intervals", N, "--run", "rigid"],
+        ["simulate", P13, "--reference-result", elastic_run, "--run", "sim"],
+        ["compare", P13, "--intervals", N, "--run", "cmp"],
+    ]
+    for argv in cases:
+        rc, out, err = run_cli(capsys, *argv, "--quiet", "--results", results)
+        assert rc == 2, (argv, err)
+        line = one_error_line(err)
+        assert "run folder exists" in line and "--force" in line
+    # compare also refuses when only one of its three folders exists
+    (results / NAME / "cmp2-elastic").mkdir()
+    rc, out, err = run_cli(capsys, "compare", P13, "--run", "cmp2", "--quiet",
+                           "--results", results)
+    assert rc == 2 and "cmp2-elastic" in one_error_line(err)
+    (results / NAME / "cmp2-elastic").rmdir()
+    for f, d in digests.items():
+        assert tree_digest(f) == d
+
+
+def test_file_exists_race_is_a_user_error(capsys, tmp_path, monkeypatch, rigid_run):
+    """If the folder appears between the check and the save, still exit 2, one line."""
+    from flexitraj import commands
+    import flexitraj.ocp as ocp
+    ref = io.load(rigid_run, exact=True).reference
+    folder = tmp_path / NAME / "race"
+
+    def solve_and_race(*a, **k):
+        folder.mkdir(parents=True)
+        (folder / "x").write_text("someone else's")
+        return ref
+
+    monkeypatch.setattr(ocp, "synthesize", solve_and_race)
+    rc, out, err = run_cli(capsys, "optimize", P13, "--intervals", N, "--quiet",
+                           "--results", tmp_path, "--run", "race")
+    assert rc == 2 and "run folder exists" in one_error_line(err)
+    assert [p.name for p in folder.iterdir()] == ["x"]
+    no_leftovers(folder.parent)
+    assert commands  # imported for the monkeypatch's module
+
+
+# =========================================================================== 4. determinism
+def test_two_processes_bitwise_identical(tmp_path):
+    """The same problem file optimized by two separate processes gives bitwise identical
+    reference arrays (the installed console script)."""
+    argv = ["optimize", P13, "--reference", "rigid", "--intervals", N, "--quiet",
+            "--results", tmp_path]
+    procs = [subprocess.Popen(script() + [str(a) for a in argv] + ["--run", f"det{i}"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env=env()) for i in (1, 2)]
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    a, b = (npz(tmp_path / NAME / f"det{i}" / "reference.npz") for i in (1, 2))
+    assert a.keys() == b.keys()
+    for k in a:
+        if k == "stats_json":
+            sa, sb = json.loads(str(a[k])), json.loads(str(b[k]))
+            for t in TIME_KEYS:
+                sa.pop(t, None), sb.pop(t, None)
+            assert sa == sb
+            continue
+        assert a[k].dtype == b[k].dtype and a[k].shape == b[k].shape, k
+        assert a[k].tobytes() == b[k].tobytes(), f"{k} differs between two runs"
+
+
+# =========================================================================== 5. SIGKILL
+def _start(argv) -> subprocess.Popen:
+    return subprocess.Popen(script() + [str(a) for a in argv], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=env())
+
+
+def _kill(proc):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=60)
+    proc.stdout.close()
+
+
+@pytest.fixture()
+def earlier(tmp_path, rigid_run):
+    """A results root holding an earlier complete run."""
+    parent = tmp_path / NAME
+    parent.mkdir()
+    shutil.copytree(rigid_run, parent / "earlier")
+    return parent, tree_digest(parent / "earlier")
+
+
+def _check_after_kill(parent: Path, earlier_digest: dict, killed: str):
+    assert tree_digest(parent / "earlier") == earlier_digest
+    assert io.load(parent / "earlier").complete
+    visible = sorted(p.name for p in parent.iterdir() if not p.name.startswith("."))
+    assert visible == ["earlier"], visible
+    for p in parent.iterdir():
+        if p.name.startswith("."):
+            assert not io.is_complete(p)
+            with pytest.raises(io.IncompleteRunError):
+                io.load(p)
+    io.clean_stale(parent)
+    assert sorted(p.name for p in parent.iterdir()) == ["earlier"]
+    assert not (parent / killed).exists()
+
+
+def test_sigkill_mid_solve(earlier):
+    parent, digest = earlier
+    proc = _start(["optimize", P13, "--intervals", N, "--results", parent.parent,
+                   "--run", "killed"])            # not --quiet: IPOPT's lines show progress
+    try:
+        deadline = time.monotonic() + 120
+        for line in proc.stdout:                  # "[rigid] NLP: ... variables" then IPOPT
+            if "NLP:" in line or time.monotonic() > deadline:
+                break
+        time.sleep(0.3)                           # inside IPOPT
+        assert proc.poll() is None, "finished before it could be killed"
+    finally:
+        _kill(proc)
+    assert proc.returncode == -signal.SIGKILL
+    _check_after_kill(parent, digest, "killed")
+
+
+@pytest.mark.parametrize("force", [False, True], ids=["new-run", "force-replace"])
+def test_sigkill_while_writing(earlier, force):
+    """Killed while the run folder is being written (its hidden temporary folder exists):
+    no complete-looking folder; with --force the run being replaced stays intact."""
+    parent, digest = earlier
+    name = "earlier" if force else "killed"
+    argv = ["optimize", P13, "--intervals", N, "--quiet", "--results", parent.parent,
+            "--run", name] + (["--force"] if force else [])
+    proc = _start(argv)
+    caught = None
+    try:
+        deadline = time.monotonic() + 240
+        while proc.poll() is None and time.monotonic() < deadline:
+            tmp = [p for p in parent.iterdir() if p.name.startswith(f".{name}.")]
+            if tmp:
+                caught = tmp[0]
+                proc.send_signal(signal.SIGKILL)
+                break
+            time.sleep(0.002)
+    finally:
+        _kill(proc)
+    assert caught is not None, "the save was not caught in progress"
+    assert proc.returncode == -signal.SIGKILL
+    _check_after_kill(parent, digest, "killed")

@@ -1,0 +1,481 @@
+"""Optimal control (flexitraj.ocp): transcription accuracy, half-step references, derivatives.
+
+1. analytic block move ``x'' = u``, x: 0 -> 1 in 1 s, rest to rest, min ∫u²: the
+   Hermite–Simpson transcription is exact (J* = 12, u = 6 - 12 t), with a node that has
+   no constraint rows at all (ng = 0);
+2. grid convergence on a smooth nonlinear problem (pendulum swing, min ∫(a + sin q)²):
+   the objective error falls at the scheme's order (4 Hermite–Simpson, 2 trapezoidal);
+3. the 13-DOF half step (problems/halfstep13.toml rigid and elastic,
+   problems/halfstep13_soft.toml elastic, which has LE sole joints): IPOPT succeeds,
+   resampled at 1 ms the ZMP° stays in the foot, the swing point is at A and B, and the
+   residual of eqs. 14–17 (load torque recomputed independently) is < 1e-3 of the peak
+   load torque;
+4. rigid limit: elastic references with stiffness x 10, x 100, x 1000 approach the rigid one;
+5. derivatives: the NLP's structured jac_g, grad_f and hess_l against central finite
+   differences of its own f and g.
+
+The half-step references are solved once per module (fixtures). The compiled per-point
+derivatives are cached on disk (flexitraj.compiled): the first run of a configuration
+compiles it (≈ 30–45 s each, see the report in tests 3–4), later runs start at once.
+Tests marked ``xfail(strict=True)`` record a measured defect of flexitraj.ocp (the reason
+gives the numbers); they turn into failures as soon as the defect is fixed, so that the
+marker is removed.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import flexitraj as ft
+from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
+from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
+from flexitraj.ocp.transcription import Collocation
+
+ROOT = Path(__file__).resolve().parents[1]
+HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+SOFT = ROOT / "problems" / "halfstep13_soft.toml"
+ARM2 = ROOT / "problems" / "arm2.toml"
+DT = 1.0e-3                      # resampling step [s]
+RESIDUAL_BOUND = 1.0e-3          # of the peak load torque
+
+
+# ============================================================================ helpers
+def no_row_bounds(colloc: Collocation):
+    """Bounds of a node without constraint rows (ng = 0)."""
+    K, nb = colloc.n_points, colloc.N * len(colloc.interior_fractions())
+    return np.zeros((0, K)), np.zeros((0, K)), np.zeros((0, nb)), np.zeros((0, nb))
+
+
+def rest_to_rest(node: ca.Function, q0: float, q1: float) -> MechanicalOCP:
+    """A 1-DOF OCP from q0 to q1, at rest at both ends, without constraint rows."""
+    zero = np.zeros(1)
+    return MechanicalOCP(n=1, node=node, bounds=no_row_bounds,
+                         fixed={("q", "start"): np.array([q0]), ("q", "end"): np.array([q1]),
+                                ("v", "start"): zero, ("v", "end"): zero})
+
+
+def cubic_guess(ocp: MechanicalOCP, colloc: Collocation, q1: float) -> np.ndarray:
+    s = colloc.t / colloc.T
+    return ocp.guess(colloc, (q1 * (3 * s ** 2 - 2 * s ** 3))[None],
+                     (q1 * (6 * s - 6 * s ** 2) / colloc.T)[None],
+                     (q1 * (6 - 12 * s) / colloc.T ** 2)[None])
+
+
+def grid(ref) -> np.ndarray:
+    """The 1 ms resampling grid of a reference, [0, T] inclusive."""
+    return np.linspace(0.0, ref.duration, int(round(ref.duration / DT)) + 1)
+
+
+def load_torque_pointwise(model, s) -> np.ndarray:
+    """P = H ddq + h recomputed from the sampled q, dq, ddq, one point at a time (not the
+    batched path the reference itself uses)."""
+    return np.array([model.load_torque(s.q[i], s.dq[i], s.ddq[i]) for i in range(len(s.t))])
+
+
+def dynamics_residuals(ref) -> dict:
+    """Largest residual of every row block of eqs. 14–17 on the 1 ms resampling [N m].
+
+    Rows LE/AE: ``P + C xi + Bxi dxi`` (dxi = dq on LE, dq - dtheta on AE);
+    motor rows, divided by S to give N m: AR ``u - (I ddq + B dq + S P)``,
+    AE ``u - (I ddtheta + B dtheta - S (C xi + Bxi dxi))``.
+    A rigid reference is the rigid robot's (AE as AR, LE as LR): every motor row is an AR
+    row, and xi° = 0, theta° = q°, LE joints at rest.
+    Also returns ``peak`` = max |P| and the arrays used.
+    """
+    m = ref.model
+    s = ref.sample(grid(ref))
+    P = load_torque_pointwise(m, s)
+    mot, is_ae = m.index_motor, m.motor_is_AE
+    I, B, S = m.motor_I, m.motor_B, m.motor_S
+    out = {"peak": float(np.abs(P).max()), "sample": s, "P": P, "model": m}
+    if ref.kind == "rigid":
+        out["AR (all motors)"] = np.abs((s.u - (I * s.ddq[:, mot] + B * s.dq[:, mot]
+                                                + S * P[:, mot])) / S).max()
+        out["rigid: |xi|, |theta - q|, |q_LE - rest|"] = max(
+            np.abs(s.xi).max(), np.abs(s.theta - s.q[:, mot]).max(),
+            np.abs(s.q[:, m.index_LE] - m.q_rest[m.index_LE]).max() if m.index_LE.size else 0.0)
+        return out
+    dxi = np.zeros_like(s.q)
+    dxi[:, m.index_LE] = s.dq[:, m.index_LE]
+    dxi[:, mot[is_ae]] = s.dq[:, mot[is_ae]] - s.dtheta[:, is_ae]
+    spring = m.stiffness * s.xi + m.damping * dxi
+    out["dxi"] = dxi
+    out["row residual"] = P + spring
+    for kind, idx in (("LE", m.index_LE), ("AE", m.index_AE)):
+        if idx.size:
+            out[kind] = np.abs(P[:, idx] + spring[:, idx]).max()
+    ar = ~is_ae
+    if ar.any():
+        out["AR motor"] = np.abs((s.u[:, ar] - (I[ar] * s.ddq[:, mot[ar]] + B[ar] * s.dq[:, mot[ar]]
+                                                + S[ar] * P[:, mot[ar]])) / S[ar]).max()
+    if is_ae.any():
+        out["AE motor"] = np.abs((s.u[:, is_ae] - (I[is_ae] * s.ddtheta[:, is_ae]
+                                                   + B[is_ae] * s.dtheta[:, is_ae]
+                                                   - S[is_ae] * spring[:, mot[is_ae]])) / S[is_ae]).max()
+    return out
+
+
+# ====================================================================== 1. block move
+@pytest.fixture(scope="module")
+def block_move():
+    q, v, a = (ca.SX.sym(nm, 1) for nm in "qva")
+    node = ca.Function("block_move", [q, v, a], [a ** 2, ca.SX(0, 1)])
+    ocp = rest_to_rest(node, 0.0, 1.0)
+    colloc = Collocation(scheme="hermite-simpson", intervals=8, duration=1.0)
+    nlp = ocp.transcribe(colloc)
+    res = solve_nlp(nlp, guess=np.zeros(nlp.layout.size), verbose=False, tol=1e-12)
+    return ocp, colloc, nlp, res
+
+
+def test_block_move_has_no_constraint_rows(block_move):
+    ocp, colloc, nlp, res = block_move
+    assert ocp.ng == 0
+    # g holds only the linear rows: 4 Hermite–Simpson defects per interval
+    assert nlp.g.shape[0] == 4 * colloc.N * ocp.n
+    assert all(nm == "collocation" for nm in nlp.gnames)
+    assert res.success, res.status
+
+
+def test_block_move_hermite_simpson_is_exact(block_move):
+    ocp, colloc, nlp, res = block_move
+    t = colloc.t
+    assert res.objective == pytest.approx(12.0, abs=1e-6)
+    np.testing.assert_allclose(res.values["a"][0], 6 - 12 * t, atol=1e-6)
+    # the cubic x = 3 t² - 2 t³ is in the Hermite–Simpson space: states exact as well
+    np.testing.assert_allclose(res.values["q"][0], 3 * t ** 2 - 2 * t ** 3, atol=1e-8)
+    np.testing.assert_allclose(res.values["v"][0], 6 * t - 6 * t ** 2, atol=1e-8)
+
+
+# ================================================================ 2. grid convergence
+GRIDS = (5, 10, 20, 40)
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    """min ∫(a + sin q)², q: 0 -> 1 in 1 s, rest to rest: a smooth nonlinear problem."""
+    q, v, a = (ca.SX.sym(nm, 1) for nm in "qva")
+    node = ca.Function("pendulum", [q, v, a], [(a + ca.sin(q)) ** 2, ca.SX(0, 1)])
+    ocp = rest_to_rest(node, 0.0, 1.0)
+
+    def solve(scheme, N):
+        colloc = Collocation(scheme=scheme, intervals=N, duration=1.0)
+        res = solve_nlp(ocp.transcribe(colloc), guess=cubic_guess(ocp, colloc, 1.0),
+                        verbose=False, tol=1e-13)
+        assert res.success, (scheme, N, res.status)
+        return res.objective
+
+    # reference: Hermite–Simpson on a fine grid (its error ≈ 4e-10, 300x below the
+    # smallest error measured here); the continuous optimum is the same for both schemes
+    J_ref = solve("hermite-simpson", 160)
+    return solve, J_ref
+
+
+@pytest.mark.parametrize("scheme, order", [("hermite-simpson", 4), ("trapezoidal", 2)])
+def test_objective_converges_at_scheme_order(pendulum, scheme, order):
+    solve, J_ref = pendulum
+    assert Collocation(scheme=scheme, intervals=1, duration=1.0).order == order
+    err = np.array([abs(solve(scheme, N) - J_ref) for N in GRIDS])
+    pairwise = np.log2(err[:-1] / err[1:])
+    slope = -np.polyfit(np.log(GRIDS), np.log(err), 1)[0]
+    print(f"\n{scheme}: errors {err}, pairwise orders {pairwise}, fitted order {slope:.3f}")
+    assert np.all(np.abs(pairwise - order) < 0.3), pairwise
+    assert abs(slope - order) < 0.3, slope
+
+
+# ===================================================================== 3. half step
+@pytest.fixture(scope="module")
+def problems():
+    return {"halfstep13": ft.load_problem(HALFSTEP), "halfstep13_soft": ft.load_problem(SOFT)}
+
+
+@pytest.fixture(scope="module")
+def rigid13(problems):
+    return synthesize(problems["halfstep13"], reference="rigid")
+
+
+@pytest.fixture(scope="module")
+def elastic13(problems, rigid13):
+    return synthesize(problems["halfstep13"], reference="elastic", warm_start=rigid13)
+
+
+@pytest.fixture(scope="module")
+def rigid_soft(problems):
+    return synthesize(problems["halfstep13_soft"], reference="rigid")
+
+
+@pytest.fixture(scope="module")
+def elastic_soft(problems, rigid_soft):
+    return synthesize(problems["halfstep13_soft"], reference="elastic", warm_start=rigid_soft)
+
+
+CASES = [("rigid13", "halfstep13"), ("elastic13", "halfstep13"),
+         ("elastic_soft", "halfstep13_soft")]
+
+
+@pytest.fixture(scope="module")
+def residuals(request):
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            cache[name] = dynamics_residuals(request.getfixturevalue(name))
+        return cache[name]
+    return get
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, problem", CASES)
+def test_halfstep_solves(request, problems, name, problem):
+    ref = request.getfixturevalue(name)
+    assert ref.success and ref.status == "Solve_Succeeded", ref.status
+    assert ref.kind == ("rigid" if name.startswith("rigid") else "elastic")
+    assert ref.stats["max_violation"] < 1e-6, (ref.stats["worst_constraint"],
+                                               ref.stats["max_violation"])
+    assert ref.joint_names == problems[problem].robot.joint_names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, problem", CASES)
+def test_halfstep_zmp_in_foot_at_1ms(request, problems, residuals, name, problem):
+    ref = request.getfixturevalue(name)
+    s = residuals(name)["sample"]
+    foot = problems[problem].robot.foot
+    inside = foot.contains(s.zmp)
+    assert inside.all(), f"ZMP° leaves the foot at t = {s.t[~inside][:5]}: {s.zmp[~inside][:5]}"
+    # the sampled ZMP is the one of the platform wrench of the sampled motion; and it agrees
+    # with the ZMP computed from the motion of the link masses (an independent path)
+    k = np.arange(0, len(s.t), 25)
+    zm = np.array([ref.model.zmp_from_masses(s.q[i], s.dq[i], s.ddq[i]) for i in k])
+    np.testing.assert_allclose(s.zmp[k], zm, atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, problem", CASES)
+def test_halfstep_swing_point_at_A_and_B(request, problems, name, problem):
+    ref = request.getfixturevalue(name)
+    task = problems[problem].task
+    s = ref.sample(np.array([0.0, ref.duration]))
+    a = ref.model.point(s.q[0], task.swing_point)
+    b = ref.model.point(s.q[1], task.swing_point)
+    assert np.linalg.norm(a - np.asarray(task.start)) < 1e-3, a
+    assert np.linalg.norm(b - np.asarray(task.end)) < 1e-3, b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rigid13", "elastic13", "elastic_soft"])
+def test_halfstep_dynamics_residual_actuated_rows(residuals, name):
+    """Eqs. 14–17 on every AE row and every motor row (LE rows: next tests)."""
+    r = residuals(name)
+    rows = {k: v for k, v in r.items() if k in ("AE", "AR motor", "AE motor", "AR (all motors)")}
+    print(f"\n{name}: peak |P| {r['peak']:.2f} N m, residuals [N m] "
+          + ", ".join(f"{k} {v:.2e}" for k, v in rows.items()))
+    assert rows
+    for k, v in rows.items():
+        assert v < RESIDUAL_BOUND * r["peak"], (k, v, r["peak"])
+    if "rigid: |xi|, |theta - q|, |q_LE - rest|" in r:
+        assert r["rigid: |xi|, |theta - q|, |q_LE - rest|"] == 0.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["elastic13", "elastic_soft"])
+def test_halfstep_deflection_rates_are_derivatives(residuals, name):
+    """The residual above uses the sampled dxi (dq - dtheta) and ddtheta; here they are
+    checked to be the time derivatives of the sampled xi and dtheta (central differences
+    on the 1 ms grid), so that the residual is not small by construction only. Measured as
+    the torques Bxi (dxi - dxi_fd) and (I/S) (ddtheta - ddtheta_fd) against the peak load."""
+    r = residuals(name)
+    m, s, dxi = r["model"], r["sample"], r["dxi"]
+    ae = m.index_AE
+    dt2 = (s.t[2:] - s.t[:-2])[:, None]
+    dxi_fd = (s.xi[2:, ae] - s.xi[:-2, ae]) / dt2
+    err_spring = np.abs(m.damping[ae] * (dxi[1:-1, ae] - dxi_fd)).max()
+    is_ae = m.motor_is_AE
+    ddth_fd = (s.dtheta[2:, is_ae] - s.dtheta[:-2, is_ae]) / dt2
+    err_motor = np.abs(m.motor_I[is_ae] / m.motor_S[is_ae]
+                       * (s.ddtheta[1:-1, is_ae] - ddth_fd)).max()
+    print(f"\n{name}: |Bxi (dxi - dxi_fd)| {err_spring:.2e} N m, "
+          f"|I/S (ddtheta - ddtheta_fd)| {err_motor:.2e} N m, peak |P| {r['peak']:.1f} N m")
+    assert err_spring < RESIDUAL_BOUND * r["peak"]
+    assert err_motor < RESIDUAL_BOUND * r["peak"]
+
+
+@pytest.mark.slow
+def test_soft_le_rows_hold_at_collocation_points(elastic_soft):
+    """The LE rows (0 = P + C xi + Bxi dxi) are constraints of the NLP at its points."""
+    ref, m = elastic_soft, elastic_soft.model
+    le = m.index_LE
+    assert le.size == 2
+    s = ref.sample(ref.t)
+    P = load_torque_pointwise(m, s)
+    r = P[:, le] + m.stiffness[le] * (s.q[:, le] - m.q_rest[le]) + m.damping[le] * s.dq[:, le]
+    assert np.abs(r).max() < 1e-6 * np.abs(P).max(), np.abs(r).max()
+
+
+LE_REASON = ("flexitraj.ocp.halfstep enforces the LE rows only at the collocation points "
+             "(not between them): resampled at 1 ms, |P + C xi + Bxi dxi| on the sole rows "
+             "reaches {:.1e} of the peak load torque at N = 25 (bound 1e-3); it falls only "
+             "at first order with N (see the report)")
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=LE_REASON.format(0.1))
+def test_soft_le_rows_hold_at_1ms(residuals):
+    r = residuals("elastic_soft")
+    print(f"\nelastic_soft: LE residual {r['LE']:.3e} N m = {r['LE'] / r['peak']:.2e} of "
+          f"peak |P| {r['peak']:.1f} N m")
+    assert r["LE"] < RESIDUAL_BOUND * r["peak"]
+
+
+# ===================================================================== 4. rigid limit
+SCALES = (1, 10, 100, 1000)
+
+
+@pytest.fixture(scope="module")
+def rigid_limit(problems, rigid_soft, elastic_soft):
+    """Elastic references of halfstep13_soft with every stiffness (LE and AE) times k
+    (dampings unchanged), compared with the rigid reference on the 1 ms grid."""
+    base = problems["halfstep13_soft"]
+    t = grid(rigid_soft)
+    q_rigid = rigid_soft.sample(t).q
+    out = []
+    for k in SCALES:
+        if k == 1:
+            ref, status = elastic_soft, elastic_soft.status
+        else:
+            ovr = [f"joints.{j.name}.stiffness={j.stiffness * k!r}"
+                   for j in base.robot.joints if j.type in ("LE", "AE")]
+            problem = ft.load_problem(SOFT, overrides=ovr)
+            try:
+                ref = synthesize(problem, reference="elastic", warm_start=rigid_soft,
+                                 max_iter=300)
+                status = ref.status
+            except ft.SolverError as exc:           # keep the partial result, report it
+                ref, status = exc.result, exc.status
+        assert ref.joint_names == rigid_soft.joint_names
+        q = ref.sample(t).q
+        out.append({"k": k, "success": bool(ref.success), "status": status,
+                    "dq": float(np.abs(q - q_rigid).max()),
+                    "le": float(np.abs(q[:, ref.model.index_LE]).max()),
+                    "objective": ref.stats.get("objective"),
+                    "iterations": ref.stats.get("iterations")})
+    print("\nrigid limit (stiffness x k): " + "; ".join(
+        f"k={r['k']}: {r['status']}, max|q-q_rigid| {r['dq']:.3e} rad, max|q_LE| {r['le']:.2e}"
+        for r in out))
+    return out
+
+
+@pytest.mark.slow
+def test_rigid_limit_deflection_vanishes(rigid_limit):
+    """The LE deflection falls like 1/k (the spring carries the same load)."""
+    le = np.array([r["le"] for r in rigid_limit])
+    ratio = le[:-1] / le[1:]
+    assert np.all((ratio > 5) & (ratio < 20)), ratio
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "at N = 25 the elastic NLP of halfstep13_soft with stiffness x 1000 stops at "
+    "Maximum_Iterations_Exceeded (LE row violation 7e-4), and max|q° - q°_rigid| stays at "
+    "2.6e-2 to 3.2e-2 rad for k = 1, 10, 100 instead of falling towards 0 (see the report)"))
+def test_rigid_limit_approaches_rigid_reference(rigid_limit):
+    assert all(r["success"] for r in rigid_limit), [r["status"] for r in rigid_limit]
+    dq = np.array([r["dq"] for r in rigid_limit])
+    assert np.all(np.diff(dq) < 0), dq
+    assert dq[-1] < 1e-3, dq
+
+
+# ====================================================================== 5. derivatives
+@pytest.fixture(scope="module")
+def arm_nlps():
+    """A made-up node over the arm2 robot's model functions (load torque P, platform
+    wrench, tip point): nonlinear cost and rows; Hermite–Simpson (static ends) and
+    trapezoidal, with a jerk regularisation (a quadratic term of f)."""
+    model = ft.build_model(ft.load_problem(ARM2).robot)
+    n = model.n
+    q, v, a = (ca.SX.sym(nm, n) for nm in "qva")
+    P, w = model.casadi["load_and_wrench"](q, v, a)
+    tip = model.casadi["points"](q)[:, 0]
+    L = 1e-2 * ca.sumsqr(P) + 1e-3 * w[2] ** 2 + ca.sin(q[0]) * v[1] ** 2 + ca.dot(tip, tip) * a[0]
+    G = ca.vertcat(P, w, tip, w[3] / w[2], q[0] * q[1] * v[0])
+    node = ca.Function("arm_node", [q, v, a], [L, G])
+    ng = G.shape[0]
+
+    def bounds(colloc):
+        K, nb = colloc.n_points, colloc.N * len(colloc.interior_fractions())
+        return (-np.ones((ng, K)), np.ones((ng, K)),
+                -np.full((ng, nb), np.inf), np.full((ng, nb), np.inf))
+
+    nlps = {}
+    for scheme in ("hermite-simpson", "trapezoidal"):
+        ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
+                            fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
+        nlps[scheme] = ocp.transcribe(Collocation(scheme=scheme, intervals=3, duration=0.6))
+    return nlps
+
+
+def _fd(fun, z, h=1e-5):
+    """Central differences of a vector function: (m, nz)."""
+    cols = []
+    for i in range(z.size):
+        e = np.zeros(z.size)
+        e[i] = h * max(1.0, abs(z[i]))
+        cols.append((fun(z + e) - fun(z - e)) / (2 * e[i]))
+    return np.column_stack(cols)
+
+
+def _point(nlp, seed):
+    rng = np.random.default_rng(seed)
+    z = rng.normal(scale=0.5, size=nlp.layout.size)
+    return z
+
+
+@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+def test_jac_g_matches_finite_differences(arm_nlps, scheme):
+    nlp = arm_nlps[scheme]
+    z = _point(nlp, 1)
+    g = nlp.functions()[1]
+    gval, J = nlp.jac_g(z, [])
+    np.testing.assert_allclose(np.array(gval).ravel(), np.array(g(z)).ravel(), rtol=0, atol=1e-12)
+    J = np.array(ca.densify(J))
+    J_fd = _fd(lambda x: np.array(g(x)).ravel(), z)
+    err = np.abs(J - J_fd).max()
+    assert err < 1e-6 * np.abs(J).max(), err
+    # and the declared sparsity holds every nonzero of the finite differences
+    assert np.all(np.abs(J_fd[J == 0]) < 1e-6 * np.abs(J).max())
+
+
+@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+def test_grad_f_matches_finite_differences(arm_nlps, scheme):
+    nlp = arm_nlps[scheme]
+    z = _point(nlp, 2)
+    f = nlp.functions()[0]
+    fval, grad = nlp.grad_f(z, [])
+    assert float(fval) == pytest.approx(float(f(z)), rel=1e-12, abs=1e-12)
+    grad = np.array(ca.densify(grad)).ravel()
+    grad_fd = _fd(lambda x: np.array(f(x)).ravel(), z)[0]
+    err = np.abs(grad - grad_fd).max()
+    assert err < 1e-6 * np.abs(grad).max(), err
+
+
+@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+def test_hess_l_matches_finite_differences(arm_nlps, scheme):
+    nlp = arm_nlps[scheme]
+    z = _point(nlp, 3)
+    rng = np.random.default_rng(4)
+    lam_f = 0.7
+    lam_g = rng.normal(size=nlp.g.shape[0])
+
+    def grad_lagrangian(x):
+        gf = np.array(ca.densify(nlp.grad_f(x, [])[1])).ravel()
+        J = np.array(ca.densify(nlp.jac_g(x, [])[1]))
+        return lam_f * gf + J.T @ lam_g
+
+    H = np.array(ca.densify(nlp.hess_l(z, [], lam_f, lam_g)))
+    assert np.all(np.tril(H, -1) == 0)                   # upper triangle only (IPOPT)
+    H = H + np.triu(H, 1).T
+    H_fd = _fd(grad_lagrangian, z)
+    err = np.abs(H - H_fd).max()
+    assert err < 1e-6 * np.abs(H).max(), err
