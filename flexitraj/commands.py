@@ -1,7 +1,9 @@
 """The work behind each command-line command (the CLI module only parses)."""
 from __future__ import annotations
 
+import json
 import os
+import re
 import shutil
 import sys
 import time
@@ -110,6 +112,18 @@ def _save_with_files(run, folder, *, problem, force, write_extra):
     return folder
 
 
+def _mark_failed(path: Path, notes) -> None:
+    """Mark a (staged, unpublished) run folder failed: ``notes`` added to its failures,
+    ``FAILED`` written, ``meta.json`` (status failed) rewritten last."""
+    from .io import _dumps, _write_text
+    meta = json.loads((path / "meta.json").read_text(encoding="utf-8"))
+    failures = list(meta.get("failures") or [])
+    failures += [n for n in notes if n not in failures]
+    meta.update(status="failed", failures=failures)
+    _write_text(path / "FAILED", "\n".join(failures) + "\n")
+    _write_text(path / "meta.json", _dumps(meta))
+
+
 def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
     """A failure without a partial result (e.g. no static posture reaches A or B): a run
     folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
@@ -215,7 +229,17 @@ def _simulate(problem, ref, args):
 
 
 def _sim_failure(sim) -> str:
-    return f"simulation {sim.status} at t = {sim.t_fail:.4f} s: {sim.message}"
+    head = f"simulation {sim.status}"
+    if sim.t_fail is not None:
+        head += f" at t = {sim.t_fail:.4f} s"
+    detail = str(sim.message or "")
+    # the simulator's message usually starts with the status and the time again
+    m = re.match(rf"{re.escape(str(sim.status))} at t = [0-9.eE+-]+ s\s*", detail)
+    if m:
+        detail = detail[m.end():]
+    if not detail:
+        return head
+    return f"{head} {detail}" if detail.startswith("(") else f"{head}: {detail}"
 
 
 def simulate(args) -> int:
@@ -236,7 +260,8 @@ def simulate(args) -> int:
     met = tracking_metrics(ref, sim, foot=problem.robot.foot)
     folder = _run_folder(args, problem, f"simulate-{ref.kind}")
     print(to_markdown(comparison_table({ref.kind: met})))
-    print(f"saved {_save_run(folder, problem, args, reference=ref, simulation=sim)}")
+    path = _save_run(folder, problem, args, reference=ref, simulation=sim)
+    print(f"saved {path}" + ("" if sim.success else " (marked failed)"))
     if not sim.success:
         print(f"flexitraj: failed: {_sim_failure(sim)}", file=sys.stderr)
         return EXIT_FAILED
@@ -276,6 +301,8 @@ def compare(args) -> int:
                                    title=f"{problem.name}: ZMP of the elastic robot")
     from .io import Run, _write_text, run_folder
     folder = run_folder(problem.name, name, root=args.results)
+    failed = [k for k, s in sims.items() if not s.success]
+    notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
     run = Run(figures={"zmp_overlay": overlay}, metrics=metrics, problem=problem,
               info={"runs": {k: str(v) for k, v in runs.items()}, "table_markdown": table,
                     "command": _command(args)})
@@ -283,15 +310,17 @@ def compare(args) -> int:
     def tables(path):   # written before the folder is published, never after
         to_csv(rows, path / "metrics.csv")
         _write_text(path / "metrics.md", table + "\n")
+        if notes:   # a comparison of a failed simulation is not a complete result either
+            _mark_failed(path, notes)
 
     path = _save_with_files(run, folder, problem=problem, force=args.force, write_extra=tables)
     print(table)
     print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {path} "
-          f"(and {', '.join(str(v) for v in runs.values())})")
-    failed = [k for k, s in sims.items() if not s.success]
+          f"(and {', '.join(str(v) for v in runs.values())})"
+          + (f"; marked failed: {', '.join(failed)} simulation" if failed else ""))
     if failed:
-        for k in failed:
-            print(f"flexitraj: failed: {k} reference: {_sim_failure(sims[k])}", file=sys.stderr)
+        for note in notes:
+            print(f"flexitraj: failed: {note}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_OK
 
@@ -315,12 +344,19 @@ def plot(args) -> int:
     extra = {p.name: p.read_bytes() for p in folder.iterdir()
              if p.is_file() and p.name not in _SAVED_BY_IO}
 
+    # a failed run stays failed (io.save only knows the failures of a reference or a
+    # simulation; a comparison or a failure note has neither)
+    failures = [] if rec.complete else (list(rec.meta.get("failures") or [])
+                                        or [f"run was marked failed ({rec.status})"])
+
     def copy_extra(path):
         for name, data in extra.items():
             with open(path / name, "wb") as fh:
                 fh.write(data)
                 fh.flush()
                 os.fsync(fh.fileno())
+        if failures:
+            _mark_failed(path, failures)
 
     # problem=None: a re-loaded problem would record its temporary copy as the file
     _save_with_files(run, folder, problem=None, force=True, write_extra=copy_extra)

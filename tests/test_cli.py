@@ -18,7 +18,6 @@ import re
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -204,7 +203,7 @@ def test_model_text_markdown_latex(capsys, problem):
     assert re.search(rf"eo\s*=\s*{counts['AE']}\b", out), out
     assert re.search(rf"ne\s*=\s*{counts['LE']}\b", out), out
     assert re.search(rf"nr\s*=\s*{counts['AR']}\b", out), out
-    assert f"nx = " in out and "(14)" in out and "(17)" in out
+    assert f"nx = 2*{m.n}" in out and "(14)" in out and "(17)" in out
     rc, md, _ = run_cli(capsys, "model", problem, "--markdown")
     assert rc == 0 and "| block |" in md and "(15) AE" in md
     rc, tex, _ = run_cli(capsys, "model", problem, "--latex")
@@ -228,15 +227,15 @@ def test_export_urdf_loads_in_pinocchio(capsys, tmp_path, problem, mujoco_flag):
     assert [p.name for p in tmp_path.iterdir()] == ["robot.urdf"]      # no temp file left
     text = out.read_text()
     model = pin.buildModelFromXML(text)
-    robot = ft.load_problem(problem).robot
-    n = ft.build_model(robot).n
+    fm = ft.build_model(ft.load_problem(problem).robot)
+    n = fm.n
     assert model.nq == model.nv == n           # LR joints fixed, every other one revolute
     if not mujoco_flag:
         data = model.createData()
         total = sum(model.inertias[i].mass for i in range(model.njoints))
-        assert total == pytest.approx(robot.total_mass if hasattr(robot, "total_mass")
-                                      else 70.0, rel=1e-9)
-        pin.crba(model, data, pin.neutral(model))
+        assert total == pytest.approx(fm.total_mass, rel=1e-9)
+        H = pin.crba(model, data, pin.neutral(model))
+        assert np.all(np.linalg.eigvalsh((H + H.T) / 2) > 0)
     else:
         mujoco = pytest.importorskip("mujoco")
         mj = mujoco.MjModel.from_xml_string(text)
@@ -322,6 +321,29 @@ def test_compare_folders(compare_run):
     assert track["elastic"]["zmp_excursion_max"] < track["rigid"]["zmp_excursion_max"] / 5
     assert track["elastic"]["zmp_error_max"] < track["rigid"]["zmp_error_max"] / 5
     no_leftovers(parent)
+
+
+def test_compare_tables_written_before_publishing(capsys, tmp_path, monkeypatch, compare_run):
+    """metrics.csv / metrics.md are part of the comparison folder when it appears: a failure
+    while writing them leaves no comparison folder that looks complete. (The solves and
+    simulations are replaced by the saved ones of the compare fixture.)"""
+    from flexitraj import analysis, commands
+    parent = compare_run.parent
+    refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
+    sims = {k: io.load(parent / f"cmp-{k}").simulation for k in ("rigid", "elastic")}
+    monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: refs[kind])
+    monkeypatch.setattr(commands, "_simulate", lambda problem, ref, args: sims[ref.kind])
+
+    def disk_full(rows, path):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(analysis, "to_csv", disk_full)
+    with pytest.raises(OSError):
+        cli.main(["compare", str(P13), "--quiet", "--results", str(tmp_path), "--run", "c"])
+    capsys.readouterr()
+    folder = tmp_path / NAME
+    assert sorted(p.name for p in folder.iterdir()) == ["c-elastic", "c-rigid"]
+    assert io.is_complete(folder / "c-rigid") and io.is_complete(folder / "c-elastic")
 
 
 def test_plot_redraws_atomically(capsys, tmp_path, rigid_run, compare_run):
@@ -477,6 +499,10 @@ def test_static_pose_out_of_reach_exit_3(capsys, results):
     assert m["solver_status"]["reference"] == status
     assert "out of reach" in m["info"]["error"]
     assert not (folder / "reference.npz").exists()       # nothing presented as a reference
+    # plot on it: nothing to draw, and it stays failed
+    rc, out, err = run_cli(capsys, "plot", folder)
+    assert rc == 0, err
+    assert assert_failed_run(folder)["failures"] == m["failures"]
 
 
 def test_ipopt_infeasible_exit_3(capsys, results):
@@ -526,7 +552,7 @@ def test_simulation_diverges_exit_3(capsys, results, elastic_run):
                                "--run", "diverge")
     assert rc == 3
     assert "Traceback" not in err
-    m_err = re.search(r"flexitraj: failed: simulation diverged at t = ([0-9.]+) s", err)
+    m_err = re.search(r"flexitraj: failed: simulation diverged at t = ([0-9.]+) s \(NaN", err)
     assert m_err, err
     t_fail = float(m_err.group(1))
     assert 0 < t_fail < 0.75
@@ -540,6 +566,34 @@ def test_simulation_diverges_exit_3(capsys, results, elastic_run):
     # the reference in that folder is still the good one
     assert (npz(folder / "reference.npz")["colloc_q"] ==
             npz(elastic_run / "reference.npz")["colloc_q"]).all()
+
+
+def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatch,
+                                                    compare_run):
+    """compare whose simulations diverge (dt = 2 ms): exit 3, the time of failure printed,
+    the two runs *and* the comparison folder marked failed. (The saved references of the
+    compare fixture stand in for the solves.)"""
+    from flexitraj import commands
+    parent = compare_run.parent
+    refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
+    monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: refs[kind])
+    with pytest.warns(RuntimeWarning, match="stability limit"):
+        rc, out, err = run_cli(capsys, "compare", P13, "--set", "control.dt=0.002", "--quiet",
+                               "--results", tmp_path, "--run", "c")
+    assert rc == 3
+    assert re.search(r"flexitraj: failed: rigid reference: simulation diverged at t = "
+                     r"[0-9.]+ s", err), err
+    assert "marked failed" in out
+    folder = tmp_path / NAME
+    for name in ("c", "c-rigid", "c-elastic"):
+        assert_failed_run(folder / name)
+    assert "diverged" in (folder / "c" / "FAILED").read_text()
+    assert (folder / "c" / "metrics.csv").is_file()     # diagnostics kept
+    failures = meta(folder / "c")["failures"]
+    rc, out, err = run_cli(capsys, "plot", folder / "c")   # redrawn, still failed
+    assert rc == 0, err
+    assert assert_failed_run(folder / "c")["failures"] == failures
+    no_leftovers(folder)
 
 
 # =========================================================================== 3. no overwrite
@@ -575,7 +629,6 @@ def test_existing_run_not_overwritten(capsys, results, rigid_run, simulate_run, 
 
 def test_file_exists_race_is_a_user_error(capsys, tmp_path, monkeypatch, rigid_run):
     """If the folder appears between the check and the save, still exit 2, one line."""
-    from flexitraj import commands
     import flexitraj.ocp as ocp
     ref = io.load(rigid_run, exact=True).reference
     folder = tmp_path / NAME / "race"
@@ -591,7 +644,6 @@ def test_file_exists_race_is_a_user_error(capsys, tmp_path, monkeypatch, rigid_r
     assert rc == 2 and "run folder exists" in one_error_line(err)
     assert [p.name for p in folder.iterdir()] == ["x"]
     no_leftovers(folder.parent)
-    assert commands  # imported for the monkeypatch's module
 
 
 # =========================================================================== 4. determinism

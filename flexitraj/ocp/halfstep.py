@@ -175,8 +175,9 @@ def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
     qv = np.array(sol["x"]).ravel()
     gv = np.array(ca.Function("g", [q], [g])(qv)).ravel()
     if not st["success"] or np.max(np.abs(gv)) > 1e-8:
-        raise SolverError(f"no static posture puts {task.swing_point} at {list(np.round(target, 4))} "
-                          f"with the centre of mass over {list(task.zmp_target)} "
+        raise SolverError(f"no static posture puts {task.swing_point} at "
+                          f"{np.round(target, 4).tolist()} with the centre of mass over "
+                          f"{np.asarray(task.zmp_target).tolist()} "
                           f"(residual {np.max(np.abs(gv)):.2e}): out of reach?",
                           status=st["return_status"])
     return qv
