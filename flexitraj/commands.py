@@ -310,6 +310,10 @@ def compare(args) -> int:
     def tables(path):   # written before the folder is published, never after
         to_csv(rows, path / "metrics.csv")
         _write_text(path / "metrics.md", table + "\n")
+        (path / "figures").mkdir(exist_ok=True)
+        trace = (problem.task.swing_point,) if problem.task is not None else ()
+        plots.animate_stick_figure(refs["elastic"], path / "figures" / "halfstep.gif",
+                                   trace=trace, foot=problem.robot.foot)
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
