@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("result", help="run folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
+    from . import sweep as _sweep
+    _sweep.add_parser(sub)
     return p
 
 
@@ -98,6 +100,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
+    if args.command == "sweep":
+        from . import sweep
+        return sweep.run(args)
     from . import commands
     return getattr(commands, args.command.replace("-", "_"))(args)
 

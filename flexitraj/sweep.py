@@ -796,7 +796,7 @@ class Progress:
         self._bar = None
         if self.enabled:
             try:
-                from tqdm.auto import tqdm
+                from tqdm import tqdm
                 self._bar = tqdm(total=total, desc="sweep", unit="case", file=self.stream,
                                  dynamic_ncols=True)
                 self._bar.set_postfix(failed=0)
@@ -888,7 +888,7 @@ def _check_context(folder: Path, sweep: Sweep) -> None:
         for k, v in ctx["options"].items():
             if (old.get("options") or {}).get(k) != v:
                 diff.append(f"options.{k}")
-        if diff and (folder / RESULTS_FILE).exists():
+        if diff and ((folder / RESULTS_FILE).exists() or (folder / "rigid").exists()):
             raise ProblemError(
                 f"the folder {folder} holds results of a sweep with another {', '.join(diff)} "
                 f"(base problem {old.get('base')}, options {old.get('options')}); "
@@ -968,10 +968,15 @@ def run_sweep(sweep: Sweep | str | os.PathLike, out: str | os.PathLike, *,
     log : callable, optional
         Gets one-line messages (default: print to stderr; ``False`` silences).
 
+    From a script, call it under ``if __name__ == "__main__":``: the LocalCluster's
+    workers are spawned processes, which import the main module.
+
     Raises
     ------
     ProblemError
         Invalid sweep file, or a folder holding another sweep's results.
+    SolverError
+        The LocalCluster did not start (status ``"cluster-failed"``).
     KeyboardInterrupt
         After cancelling what was running; the finished rows are kept.
     """
@@ -1070,8 +1075,14 @@ def _run_distributed(groups, saved, specs, record, folder, result, *, scheduler,
             dashboard = True
         except ImportError:
             dashboard = False
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0")
+        try:
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
+        except Exception as exc:
+            raise SolverError(
+                f"could not start a LocalCluster of {n} workers ({_one_line(exc)}); from a "
+                "script, call run_sweep under `if __name__ == \"__main__\":` (the workers "
+                "are spawned processes), or use workers=0", status="cluster-failed") from exc
         client = Client(cluster)
         result.scheduler = f"LocalCluster({n} workers)"
     result.cluster_time = time.perf_counter() - t0
@@ -1117,8 +1128,12 @@ def _run_distributed(groups, saved, specs, record, folder, result, *, scheduler,
                 record(obj, res)
             fut.release()
     except BaseException:
-        client.cancel(list(futures), force=True)
-        raise
+        if cluster is None:              # an external cluster: stop what we submitted
+            try:
+                client.cancel(list(futures))
+            except Exception:
+                pass
+        raise                            # (our own LocalCluster is closed below)
     finally:
         if own:
             client.close()
@@ -1299,6 +1314,11 @@ def run(args) -> int:
             raise
         print(f"flexitraj: error: {exc}", file=sys.stderr)
         return EXIT_INPUT
+    except SolverError as exc:                 # the cluster did not start
+        if debug:
+            raise
+        print(f"flexitraj: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print(f"flexitraj: interrupted; finished cases are kept in "
               f"{Path(args.out) / RESULTS_FILE}", file=sys.stderr)

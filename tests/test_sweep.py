@@ -367,3 +367,38 @@ def test_cli_parser():
     assert a.scheduler == "tcp://h:8786" and a.workers is None
     ex = sw.load_sweep(ROOT / "sweeps" / "example.toml")
     assert len(ex.cases) == 6 and ex.options["intervals"] == 25
+
+
+def test_progress(monkeypatch):
+    import io
+    import sys
+    import types
+    monkeypatch.setitem(sys.modules, "tqdm", None)          # not installed: a plain line
+    out = io.StringIO()
+    bar = sw.Progress(3, stream=out)
+    bar.update(True)
+    bar.update(False)
+    bar.close()
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("sweep: 1/3 done, 0 failed")
+    assert lines[1].startswith("sweep: 2/3 done, 1 failed") and lines[1].endswith("left")
+    calls = []
+
+    class FakeBar:
+        def __init__(self, **kw):
+            calls.append(("init", kw["total"]))
+
+        def update(self, n):
+            calls.append(("update", n))
+
+        def set_postfix(self, **kw):
+            calls.append(("postfix", kw["failed"]))
+
+        def close(self):
+            calls.append(("close",))
+
+    monkeypatch.setitem(sys.modules, "tqdm", types.SimpleNamespace(tqdm=FakeBar))
+    bar = sw.Progress(2, stream=io.StringIO())
+    bar.update(False)
+    bar.close()
+    assert calls == [("init", 2), ("postfix", 0), ("update", 1), ("postfix", 1), ("close",)]
