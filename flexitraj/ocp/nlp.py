@@ -240,7 +240,11 @@ def _interp_weights(colloc: Collocation, s: float) -> dict:
         c0 = 1 - 3 * s + 2 * s ** 2
         cm = 4 * s - 4 * s ** 2
         c1 = -s + 2 * s ** 2
-        return {"q": {("q", "k0"): h00, ("v", "k0"): h10 * h, ("q", "k1"): h01, ("v", "k1"): h11 * h},
+        # q = q_k + ∫ v (the integral of v's cubic Hermite), see transcription.py
+        H00, H10 = s ** 4 / 2 - s ** 3 + s, s ** 4 / 4 - 2 * s ** 3 / 3 + s ** 2 / 2
+        H01, H11 = -s ** 4 / 2 + s ** 3, s ** 4 / 4 - s ** 3 / 3
+        return {"q": {("q", "k0"): 1.0, ("v", "k0"): h * H00, ("a", "k0"): h * h * H10,
+                      ("v", "k1"): h * H01, ("a", "k1"): h * h * H11},
                 "v": {("v", "k0"): h00, ("a", "k0"): h10 * h, ("v", "k1"): h01, ("a", "k1"): h11 * h},
                 "a": {("a", "k0"): c0, ("a", "m"): cm, ("a", "k1"): c1}}
     tau = s * h

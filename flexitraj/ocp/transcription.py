@@ -8,8 +8,11 @@ constraints or as expressions of ``(q, v, a)`` (e.g. ``tau = H a + h``).
 Schemes
 -------
 ``hermite-simpson`` (separated form)
-    points at knots and interval midpoints (2N + 1 points); ``q`` and ``v`` are
-    cubic Hermite polynomials in each interval, ``a`` is quadratic. Defects::
+    points at knots and interval midpoints (2N + 1 points); ``v`` is the cubic
+    Hermite polynomial of ``(v, a)`` in each interval, ``a = dv/dt`` the quadratic
+    through ``a_k, a_m, a_k1``, and ``q = q_k + ∫ v`` (quartic): the Simpson defect
+    makes it land exactly on ``q_k1``, so the interpolants are exact derivatives of
+    one another (``dq/dt = v``, ``dv/dt = a``). Defects::
 
         q_m = (q_k + q_k1)/2 + h/8 (v_k - v_k1),   q_k1 - q_k = h/6 (v_k + 4 v_m + v_k1)
         v_m = (v_k + v_k1)/2 + h/8 (a_k - a_k1),   v_k1 - v_k = h/6 (a_k + 4 a_m + a_k1)
@@ -195,7 +198,7 @@ class Collocation:
         tt = (tau / h)[:, None]
         if self.hs:
             am = a[:, i0 + 1].T
-            qs = _hermite(qk, vk, q1, v1, h, tt)
+            qs = qk + _hermite_integral(vk, ak, v1, a1, h, tt)
             vs = _hermite(vk, ak, v1, a1, h, tt)
             # quadratic through (0, ak), (1/2, am), (1, a1)
             c1 = -3 * ak + 4 * am - a1
@@ -224,7 +227,7 @@ class Collocation:
         ak, a1 = a[:, 0:-1:s], a[:, s::s]
         if self.hs:
             am = a[:, 1::2]
-            qs = _hermite(qk, vk, q1, v1, h, frac)
+            qs = qk + _hermite_integral(vk, ak, v1, a1, h, frac)
             vs = _hermite(vk, ak, v1, a1, h, frac)
             as_ = ak + (-3 * ak + 4 * am - a1) * frac + (2 * ak - 4 * am + 2 * a1) * frac ** 2
         else:
@@ -241,3 +244,12 @@ def _hermite(y0, d0, y1, d1, h, s):
     h01 = -2 * s ** 3 + 3 * s ** 2
     h11 = s ** 3 - s ** 2
     return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
+
+
+def _hermite_integral(y0, d0, y1, d1, h, s):
+    """``∫_0^{s h}`` of the cubic Hermite interpolant of ``(y0, d0), (y1, d1)`` on [0, h]."""
+    H00 = s ** 4 / 2 - s ** 3 + s
+    H10 = s ** 4 / 4 - 2 * s ** 3 / 3 + s ** 2 / 2
+    H01 = -s ** 4 / 2 + s ** 3
+    H11 = s ** 4 / 4 - s ** 3 / 3
+    return h * (H00 * y0 + H10 * h * d0 + H01 * y1 + H11 * h * d1)
