@@ -1,6 +1,6 @@
 """Optimizer benchmark: the 13-DOF half step (see benchmarks/README.md).
 
-    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--skip-soft] [--max-solve 120]
+    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--soft-grids 25 50] [--max-solve 90]
 
 Measures, in one run on this machine:
 
@@ -61,11 +61,18 @@ def cpu_name() -> str:
 
 
 def ipopt_version() -> str:
+    """IPOPT's version, from its banner (printed by the C++ library, so in a child)."""
+    code = ("import casadi as ca; x = ca.SX.sym('x'); "
+            "ca.nlpsol('v', 'ipopt', {'x': x, 'f': x**2}, {'print_time': False})(x0=1)")
     try:
-        return ca.nlpsol("v", "ipopt", {"x": ca.SX.sym("x")}, {"print_time": False,
-                         "ipopt.print_level": 0, "ipopt.sb": "yes"}).stats().get("version", "?")
-    except Exception:  # noqa: BLE001 -- just a header
+        out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                             timeout=60).stdout
+    except (OSError, subprocess.SubprocessError):
         return "?"
+    for line in out.splitlines():
+        if "Ipopt version" in line:
+            return line.split("Ipopt version", 1)[1].split(",")[0].strip()
+    return "?"
 
 
 def halfstep_nlp(problem, kind: str, N: int):
@@ -134,14 +141,21 @@ def fmt(x, unit="s", digits=2):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grids", type=int, nargs="+", default=[25, 50, 100, 200])
-    ap.add_argument("--skip-soft", action="store_true", help="leave out halfstep13_soft")
+    ap.add_argument("--soft-grids", type=int, nargs="*", default=[25, 50],
+                    help="grids of the halfstep13_soft elastic case (none: leave it out)")
     ap.add_argument("--max-solve", type=float, default=90.0,
                     help="skip the next (doubled) grid of a case once a solve took longer [s]")
+    ap.add_argument("--breakdown-grids", type=int, nargs="*", default=[25, 100],
+                    help="grids of the rigid per-iteration breakdown (IPOPT's timers)")
+    ap.add_argument("--quick", action="store_true",
+                    help="smoke run: grids 25 50, soft 25, breakdown at 25")
     ap.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.cold_child:
         cold_child()
         return
+    if args.quick:
+        args.grids, args.soft_grids, args.breakdown_grids = [25, 50], [25], [25]
 
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, IPOPT {ipopt_version()} "
           f"(MUMPS), numpy {np.__version__}, Python {platform.python_version()}")
@@ -150,7 +164,8 @@ def main() -> None:
 
     # ---- 1. one-off build cost: cold vs warm (N = 25)
     print("NLP build at N = 25 (transcription + per-point derivative functions)", flush=True)
-    cold = cold_builds(args.skip_soft)
+    skip_soft = not args.soft_grids
+    cold = cold_builds(skip_soft)
     for label, c in cold.items():
         if label.startswith("_"):
             continue
@@ -160,7 +175,7 @@ def main() -> None:
     for label, path, kind in (("rigid halfstep13", HALFSTEP, "rigid"),
                               ("elastic halfstep13", HALFSTEP, "elastic"),
                               ("elastic halfstep13_soft", SOFT, "elastic")):
-        if label.endswith("_soft") and args.skip_soft:
+        if label.endswith("_soft") and skip_soft:
             continue
         # in a child so the in-memory library cache does not hide the disk load
         env = dict(os.environ)
@@ -182,16 +197,22 @@ def main() -> None:
     print()
 
     # ---- 2. synthesize at N = 25, 50, 100, (200)
-    cases = [("rigid", HALFSTEP, "rigid"), ("elastic", HALFSTEP, "elastic")]
-    if not args.skip_soft:
-        cases.append(("elastic soft", SOFT, "elastic"))
+    cases = [("rigid", HALFSTEP, "rigid"), ("elastic", HALFSTEP, "elastic"),
+             ("elastic soft", SOFT, "elastic")]
     rows = []
-    print(f"{'case':<14}{'N':>5}{'status':>26}{'iter':>6}{'build':>9}{'solve':>9}"
-          f"{'per it':>10}{'motor':>8}{'total':>9}", flush=True)
+    print("(build: NLP + IPOPT set-up, warm cache; other: models, static end postures, "
+          "guess and, for an elastic reference, the exact motor-side pass; total: the synthesize call, an elastic one warm-started from "
+          "the rigid reference of the same grid; +rigid: with that rigid solve, i.e. what "
+          "synthesize(problem, reference='elastic') costs alone)")
+    print(f"{'case':<14}{'N':>5}{'status':>28}{'iter':>6}{'build':>9}{'solve':>9}"
+          f"{'per it':>10}{'other':>8}{'total':>9}{'+rigid':>9}", flush=True)
     stop = {}
     rigid_refs = {}
-    for N in args.grids:
+    rigid_total = {}
+    for N in sorted(set(args.grids) | set(args.soft_grids)):
         for label, path, kind in cases:
+            if N not in (args.soft_grids if path == SOFT else args.grids):
+                continue
             if stop.get(label):
                 print(f"{label:<14}{N:>5}  skipped: the N = {stop[label][0]} solve took "
                       f"{stop[label][1]:.0f} s (> --max-solve {args.max_solve:.0f} s)", flush=True)
@@ -206,6 +227,7 @@ def main() -> None:
                     if ws is None:
                         ws = rigid_refs[(path, N)] = synthesize(problem, reference="rigid",
                                                                 intervals=N)
+                        rigid_total[(path, N)] = time.perf_counter() - t0
                         t0 = time.perf_counter()    # the warm start is not part of the row
                     ref = synthesize(problem, reference="elastic", intervals=N, warm_start=ws)
                 status = ref.status
@@ -214,17 +236,20 @@ def main() -> None:
             total = time.perf_counter() - t0
             if kind == "rigid":
                 rigid_refs[(path, N)] = ref
+                rigid_total[(path, N)] = total
             st = ref.stats
             it = st["iterations"]
-            motor = total - st["nlp_build_time"] - st["solve_time"] - st["model_build_time"]
+            other = total - st["nlp_build_time"] - st["solve_time"]
             r = {"case": label, "N": N, "status": status, "iterations": it,
                  "build": st["nlp_build_time"], "solve": st["solve_time"],
-                 "per_iter": st["solve_time"] / max(it, 1), "motor": motor, "total": total,
+                 "per_iter": st["solve_time"] / max(it, 1), "other": other, "total": total,
+                 "with_rigid": total + (rigid_total.get((path, N), 0.0) if kind != "rigid" else 0.0),
                  "objective": st["objective"]}
             rows.append(r)
-            print(f"{label:<14}{N:>5}{status:>26}{it:>6}{fmt(r['build']):>9}{fmt(r['solve']):>9}"
-                  f"{fmt(1e3 * r['per_iter'], 'ms', 1):>10}{fmt(motor):>8}{fmt(total):>9}",
-                  flush=True)
+            plus = fmt(r["with_rigid"]) if kind != "rigid" else ""
+            print(f"{label:<14}{N:>5}{status:>28}{it:>6}{fmt(r['build']):>9}{fmt(r['solve']):>9}"
+                  f"{fmt(1e3 * r['per_iter'], 'ms', 1):>10}{fmt(other):>8}{fmt(total):>9}"
+                  f"{plus:>9}", flush=True)
             if st["solve_time"] > args.max_solve:
                 stop[label] = (N, st["solve_time"])
     print()
@@ -265,7 +290,30 @@ def main() -> None:
           f"{fmt(cold['rigid halfstep13']['compile'])} once)")
     del wall_s
 
-    # ---- 4. targets
+    # ---- 4. where an iteration goes: IPOPT's timers of the NLP callbacks
+    if args.breakdown_grids:
+        print("\nper-iteration breakdown, rigid (IPOPT's timers): derivative callbacks "
+              "(f, g, grad_f, jac_g, hess_l) vs the rest (IPOPT itself, mostly MUMPS)")
+    for N in args.breakdown_grids:
+        nlp, guess, _ = halfstep_nlp(problem, "rigid", N)
+        opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
+                "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
+                "ipopt.mu_strategy": "adaptive", "grad_f": nlp.grad_f, "jac_g": nlp.jac_g,
+                "hess_lag": nlp.hess_l}
+        solver = ca.nlpsol("s", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+        t0 = time.perf_counter()
+        solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+        wall = time.perf_counter() - t0
+        st = solver.stats()
+        it = max(st["iter_count"], 1)
+        cb = {k: st.get(f"t_wall_nlp_{k}", 0.0) for k in ("f", "g", "grad_f", "jac_g", "hess_l")}
+        ev = sum(cb.values())
+        print(f"  N = {N:>3}: {it} it, {1e3 * wall / it:.1f} ms/it = callbacks "
+              f"{1e3 * ev / it:.1f} ms (hess_l {1e3 * cb['hess_l'] / it:.1f}, jac_g "
+              f"{1e3 * cb['jac_g'] / it:.1f}) + IPOPT/MUMPS {1e3 * (wall - ev) / it:.1f} ms; "
+              f"{nlp.layout.size} variables, {nlp.g.shape[0]} constraints", flush=True)
+
+    # ---- 5. targets
     print("\ntargets at N = 25 (synthesize, warm cache):")
     by = {(r["case"], r["N"]): r for r in rows}
     rg, el = by.get(("rigid", 25)), by.get(("elastic", 25))
@@ -274,9 +322,10 @@ def main() -> None:
         print(f"  rigid {fmt(rg['total'])} (target <= 3 s): {'met' if rg['total'] <= 3 else 'NOT met'}")
     for lab, e in (("elastic halfstep13", el), ("elastic halfstep13_soft", soft)):
         if e and rg:
-            print(f"  {lab} {fmt(e['total'])} (target <= 10 s): "
-                  f"{'met' if e['total'] <= 10 else 'NOT met'}; {e['total'] / rg['total']:.1f} x rigid "
-                  f"(target <= 4): {'met' if e['total'] <= 4 * rg['total'] else 'NOT met'}")
+            for what, val in (("warm-started", e["total"]), ("with its rigid solve", e["with_rigid"])):
+                print(f"  {lab}, {what}: {fmt(val)} (target <= 10 s): "
+                      f"{'met' if val <= 10 else 'NOT met'}; {val / rg['total']:.1f} x rigid "
+                      f"(target <= 4): {'met' if val <= 4 * rg['total'] else 'NOT met'}")
     for case in ("rigid", "elastic", "elastic soft"):
         pts = [(r["N"], r["per_iter"]) for r in rows if r["case"] == case]
         if len(pts) >= 2:
@@ -285,6 +334,7 @@ def main() -> None:
             print(f"  time per iteration, {case}: " + ", ".join(
                 f"N={int(n)}: {1e3 * p:.1f} ms ({1e3 * p / n:.2f} ms/interval)" for n, p in pts)
                 + f"; fitted exponent {slope:.2f} (1 = linear)")
+    print(f"\nload average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

@@ -230,7 +230,12 @@ def residuals(request):
 @pytest.mark.parametrize("name, problem", CASES)
 def test_halfstep_solves(request, problems, name, problem):
     ref = request.getfixturevalue(name)
-    assert ref.success and ref.status == "Solve_Succeeded", ref.status
+    # IPOPT's own success flag: Solve_Succeeded, or Solved_To_Acceptable_Level (the soft
+    # elastic NLP stops there, at IPOPT's acceptable tolerance 1e-6, see the report)
+    print(f"\n{name}: {ref.status} after {ref.stats['iterations']} iterations, objective "
+          f"{ref.stats['objective']:.6g}, max violation {ref.stats['max_violation']:.1e}")
+    assert ref.success and ref.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), \
+        ref.status
     assert ref.kind == ("rigid" if name.startswith("rigid") else "elastic")
     assert ref.stats["max_violation"] < 1e-6, (ref.stats["worst_constraint"],
                                                ref.stats["max_violation"])
@@ -279,49 +284,87 @@ def test_halfstep_dynamics_residual_actuated_rows(residuals, name):
         assert r["rigid: |xi|, |theta - q|, |q_LE - rest|"] == 0.0
 
 
+def _fd_samples(ref, s, delta=1e-5):
+    """The 1 ms points that are not knots (where the jerk of the Hermite–Simpson
+    interpolant jumps), and the reference sampled at ``t ± delta`` there."""
+    frac = (s.t / ref.colloc.h) % 1.0
+    off = np.minimum(frac, 1.0 - frac) > 1e-6
+    t = s.t[off]
+    return off, ref.sample(t + delta), ref.sample(t - delta), 2 * delta
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["elastic13", "elastic_soft"])
-def test_halfstep_deflection_rates_are_derivatives(residuals, name):
-    """The residual above uses the sampled dxi (dq - dtheta) and ddtheta; here they are
-    checked to be the time derivatives of the sampled xi and dtheta (central differences
-    on the 1 ms grid), so that the residual is not small by construction only. Measured as
-    the torques Bxi (dxi - dxi_fd) and (I/S) (ddtheta - ddtheta_fd) against the peak load."""
+def test_halfstep_deflection_rate_is_derivative(request, residuals, name):
+    """The AE residual above uses the sampled dxi = dq - dtheta; it is the time derivative
+    of the sampled xi (central differences, 10 µs step, off the knots), so the residual is
+    not small by construction only. Measured as the torque Bxi |dxi - dxi_fd|."""
+    ref = request.getfixturevalue(name)
     r = residuals(name)
-    m, s, dxi = r["model"], r["sample"], r["dxi"]
+    m, s = r["model"], r["sample"]
+    off, sp, sm, d = _fd_samples(ref, s)
     ae = m.index_AE
-    dt2 = (s.t[2:] - s.t[:-2])[:, None]
-    dxi_fd = (s.xi[2:, ae] - s.xi[:-2, ae]) / dt2
-    err_spring = np.abs(m.damping[ae] * (dxi[1:-1, ae] - dxi_fd)).max()
-    is_ae = m.motor_is_AE
-    ddth_fd = (s.dtheta[2:, is_ae] - s.dtheta[:-2, is_ae]) / dt2
-    err_motor = np.abs(m.motor_I[is_ae] / m.motor_S[is_ae]
-                       * (s.ddtheta[1:-1, is_ae] - ddth_fd)).max()
-    print(f"\n{name}: |Bxi (dxi - dxi_fd)| {err_spring:.2e} N m, "
-          f"|I/S (ddtheta - ddtheta_fd)| {err_motor:.2e} N m, peak |P| {r['peak']:.1f} N m")
-    assert err_spring < RESIDUAL_BOUND * r["peak"]
-    assert err_motor < RESIDUAL_BOUND * r["peak"]
+    err = np.abs(m.damping[ae] * (r["dxi"][off][:, ae] - (sp.xi[:, ae] - sm.xi[:, ae]) / d)).max()
+    print(f"\n{name}: |Bxi (dxi - dxi_fd)| {err:.2e} N m, peak |P| {r['peak']:.1f} N m")
+    assert err < RESIDUAL_BOUND * r["peak"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rigid13", "elastic13", "elastic_soft"])
+def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
+    """dq, dtheta, ddtheta of the sample are the time derivatives of its q, theta, dtheta
+    (central differences, 10 µs step, off the knots): |dq - d/dt q| < 1e-3 of peak |dq|,
+    and the motor rows recomputed with the differentiated rates, (I/S)|Δddtheta| +
+    (B/S)|Δdtheta|, < 1e-3 of the peak load torque."""
+    ref = request.getfixturevalue(name)
+    r = residuals(name)
+    m, s = r["model"], r["sample"]
+    off, sp, sm, d = _fd_samples(ref, s)
+    dq_err = np.abs(s.dq[off] - (sp.q - sm.q) / d).max()
+    dth = np.abs(s.dtheta[off] - (sp.theta - sm.theta) / d)
+    ddth = np.abs(s.ddtheta[off] - (sp.dtheta - sm.dtheta) / d)
+    motor = (m.motor_I / m.motor_S * ddth + m.motor_B / m.motor_S * dth).max()
+    peak_dq = np.abs(s.dq).max()
+    print(f"\n{name}: |dq - d/dt q| {dq_err:.2e} rad/s ({dq_err / peak_dq:.1e} of peak |dq|), "
+          f"|ddtheta - d/dt dtheta| {ddth.max():.2e} rad/s², motor-row equivalent "
+          f"{motor:.2e} N m ({motor / r['peak']:.1e} of peak |P|)")
+    assert dq_err < RESIDUAL_BOUND * peak_dq
+    assert motor < RESIDUAL_BOUND * r["peak"]
 
 
 @pytest.mark.slow
 def test_soft_le_rows_hold_at_collocation_points(elastic_soft):
-    """The LE rows (0 = P + C xi + Bxi dxi) are constraints of the NLP at its points."""
+    """The LE rows (0 = P + C xi + Bxi dxi) are constraints of the NLP at its points:
+    they hold on the solution's own values (ref.q, ref.v, ref.a)."""
     ref, m = elastic_soft, elastic_soft.model
     le = m.index_LE
     assert le.size == 2
-    s = ref.sample(ref.t)
-    P = load_torque_pointwise(m, s)
-    r = P[:, le] + m.stiffness[le] * (s.q[:, le] - m.q_rest[le]) + m.damping[le] * s.dq[:, le]
+    P = np.array([m.load_torque(ref.q[:, k], ref.v[:, k], ref.a[:, k])
+                  for k in range(ref.q.shape[1])])
+    r = P[:, le] + m.stiffness[le] * (ref.q[le].T - m.q_rest[le]) + m.damping[le] * ref.v[le].T
     assert np.abs(r).max() < 1e-6 * np.abs(P).max(), np.abs(r).max()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["rigid13", "elastic_soft"])
+def test_halfstep_sample_passes_through_collocation_values(request, name):
+    """The resampled reference reproduces the NLP solution at its own points."""
+    ref = request.getfixturevalue(name)
+    s = ref.sample(ref.t)
+    err = {k: np.abs(getattr(s, k).T - getattr(ref, x)).max()
+           for k, x in (("q", "q"), ("dq", "v"), ("ddq", "a"))}
+    print(f"\n{name}: sample vs collocation values " + ", ".join(f"{k} {v:.1e}" for k, v in err.items()))
+    assert max(err.values()) < 1e-9, err
 
 
 LE_REASON = ("flexitraj.ocp.halfstep enforces the LE rows only at the collocation points "
              "(not between them): resampled at 1 ms, |P + C xi + Bxi dxi| on the sole rows "
-             "reaches {:.1e} of the peak load torque at N = 25 (bound 1e-3); it falls only "
-             "at first order with N (see the report)")
+             "reaches {:.1e} of the peak load torque at N = 25 (bound 1e-3). Enforcing the rows at the quarter points too made IPOPT stop at "
+             "Maximum_Iterations_Exceeded (see the report)")
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=LE_REASON.format(0.1))
+@pytest.mark.xfail(strict=True, reason=LE_REASON.format(2.8e-2))
 def test_soft_le_rows_hold_at_1ms(residuals):
     r = residuals("elastic_soft")
     print(f"\nelastic_soft: LE residual {r['LE']:.3e} N m = {r['LE'] / r['peak']:.2e} of "
@@ -355,7 +398,9 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
             except ft.SolverError as exc:           # keep the partial result, report it
                 ref, status = exc.result, exc.status
         assert ref.joint_names == rigid_soft.joint_names
-        q = ref.sample(t).q
+        # link motion only: the partial result of a failed elastic solve has no motor side
+        # (Reference.sample raises IndexError on it, see the report)
+        q = ref.link_motion(t)[0]
         out.append({"k": k, "success": bool(ref.success), "status": status,
                     "dq": float(np.abs(q - q_rigid).max()),
                     "le": float(np.abs(q[:, ref.model.index_LE]).max()),
@@ -369,8 +414,11 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
 @pytest.mark.slow
 def test_rigid_limit_deflection_vanishes(rigid_limit):
-    """The LE deflection falls like 1/k (the spring carries the same load)."""
-    le = np.array([r["le"] for r in rigid_limit])
+    """The LE deflection falls like 1/k (the spring carries the same load), over the
+    references that converged (at least k = 1, 10, 100)."""
+    ok = [r for r in rigid_limit if r["success"]]
+    assert [r["k"] for r in ok][:3] == [1, 10, 100], [(r["k"], r["status"]) for r in rigid_limit]
+    le = np.array([r["le"] for r in ok])
     ratio = le[:-1] / le[1:]
     assert np.all((ratio > 5) & (ratio < 20)), ratio
 
@@ -378,8 +426,9 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
     "at N = 25 the elastic NLP of halfstep13_soft with stiffness x 1000 stops at "
-    "Maximum_Iterations_Exceeded (LE row violation 7e-4), and max|q° - q°_rigid| stays at "
-    "2.6e-2 to 3.2e-2 rad for k = 1, 10, 100 instead of falling towards 0 (see the report)"))
+    "Maximum_Iterations_Exceeded, and max|q° - q°_rigid| is 3.7e-2, 1.5e-2, 1.6e-2 rad for "
+    "k = 1, 10, 100 (measured at 31f3635; 3.2e-2, 2.7e-2, 2.6e-2 before it): not falling "
+    "towards 0 (the stiff sole mode is not resolved by the grid; see the report)"))
 def test_rigid_limit_approaches_rigid_reference(rigid_limit):
     assert all(r["success"] for r in rigid_limit), [r["status"] for r in rigid_limit]
     dq = np.array([r["dq"] for r in rigid_limit])

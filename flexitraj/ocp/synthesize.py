@@ -112,6 +112,25 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         names = robot.joint_names
         return np.array([given[names.index(nm)] for nm in m_nlp.joint_names], float)
 
+    if (reference == "elastic" and m_nlp.index_LE.size == 0 and warm_start is not None
+            and getattr(warm_start, "kind", None) == "rigid"
+            and warm_start.stats.get("problem_sha256") == problem.sha256
+            and warm_start.intervals == colloc.N and warm_start.scheme == colloc.scheme):
+        # Without LE joints the elastic NLP is the rigid one (AE rows only define the
+        # torque the springs must carry): its solution is the link motion; only the
+        # motor side differs.
+        stats = dict(warm_start.stats, iterations=0, solve_time=0.0, nlp_build_time=0.0,
+                     model_build_time=build_models,
+                     message="link motion of the rigid reference (identical NLP: no LE joints)")
+        ref = Reference(kind="elastic", status=warm_start.status, success=True,
+                        duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N,
+                        model=m_ref, q=np.array(warm_start.q), v=np.array(warm_start.v),
+                        a=np.array(warm_start.a), stats=stats, elasticity_estimate=est)
+        ref.compute_motor_side()
+        if verbose:
+            print("[elastic] no LE joints: the elastic NLP equals the rigid one; its link "
+                  "motion is reused, the motor side computed exactly")
+        return ref
     q_start = pose(task.start, task.q_start)
     q_end = pose(task.end, task.q_end)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
@@ -145,7 +164,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
              "nlp_build_time": res.build_time, "solve_time": res.solve_time,
              "model_build_time": build_models, "max_violation": res.max_violation,
              "worst_constraint": res.worst_constraint, "variables": nlp.layout.size,
-             "constraints": int(nlp.g.shape[0]), "message": res.message}
+             "constraints": int(nlp.g.shape[0]), "message": res.message,
+             "problem_sha256": problem.sha256}
     ref = Reference(kind=reference, status=res.status, success=res.success,
                     duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N, model=m_ref,
                     q=Q, v=V, a=A, stats=stats,

@@ -14,7 +14,8 @@ Schemes
     makes it land exactly on ``q_k1``, so the interpolants are exact derivatives of
     one another (``dq/dt = v``, ``dv/dt = a``). Defects::
 
-        q_m = (q_k + q_k1)/2 + h/8 (v_k - v_k1),   q_k1 - q_k = h/6 (v_k + 4 v_m + v_k1)
+        q_m = q_k + h (13 v_k + 3 v_k1)/32 + h² (11 a_k - 5 a_k1)/192   (q_k + ∫ v to t_m)
+        q_k1 - q_k = h/6 (v_k + 4 v_m + v_k1)
         v_m = (v_k + v_k1)/2 + h/8 (a_k - a_k1),   v_k1 - v_k = h/6 (a_k + 4 a_m + a_k1)
 
     Integrals use Simpson's rule (4th order).
@@ -139,7 +140,8 @@ class Collocation:
             qk, vk, ak = q[:, 0:-1:2], v[:, 0:-1:2], a[:, 0:-1:2]
             qm, vm, am = q[:, 1::2], v[:, 1::2], a[:, 1::2]
             q1, v1, a1 = q[:, 2::2], v[:, 2::2], a[:, 2::2]
-            out += [qm - (qk + q1) / 2 - h / 8 * (vk - v1),
+            # q_m on the integral of v's Hermite (the interpolant Collocation.sample uses)
+            out += [qm - qk - h * (13 * vk + 3 * v1) / 32 - h ** 2 * (11 * ak - 5 * a1) / 192,
                     q1 - qk - h / 6 * (vk + 4 * vm + v1),
                     vm - (vk + v1) / 2 - h / 8 * (ak - a1),
                     v1 - vk - h / 6 * (ak + 4 * am + a1)]
