@@ -223,9 +223,18 @@ def optimize(args) -> int:
 
 
 def _simulate(problem, ref, args):
+    """Simulate; a failure before the first step (e.g. no closed-loop equilibrium) keeps
+    the reference as diagnostics in a folder marked failed."""
     from .simulate import simulate as run_sim
-    sim = run_sim(problem, ref, verbose=not args.quiet)
-    return sim
+    try:
+        return run_sim(problem, ref, verbose=not args.quiet)
+    except SolverError as exc:
+        _save_failed(SolverError(f"simulation: {exc}", status=exc.status, result=ref), args,
+                     problem, f"simulate-{ref.kind}")
+        raise
+    except ValueError as exc:       # a reference of another configuration
+        raise ProblemError(f"the reference does not fit this problem ({exc})",
+                           file=problem.file, field="--reference-result") from None
 
 
 def _sim_failure(sim) -> str:

@@ -10,6 +10,7 @@ import copy
 import difflib
 import hashlib
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -492,6 +493,18 @@ def _check_number(v, err, key, *, lo=None, hi=None, lo_open=False, integer=False
     return int(v) if integer else float(v)
 
 
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def _identifier(t: "_Table", key: str) -> str:
+    """A name that is used in generated function and file names: letters, digits, '_'."""
+    v = t.str(key)
+    if not _IDENTIFIER.fullmatch(v):
+        raise t.err(key, f"expected a name of letters, digits and '_' (not starting with a "
+                         f"digit), got {v!r}")
+    return v
+
+
 def _rot_rpy(r: float, p: float, y: float) -> np.ndarray:
     """R = Rz(y) Ry(p) Rx(r): roll-pitch-yaw about fixed axes X, then Y, then Z."""
     cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
@@ -630,7 +643,7 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
         return exc if override is None else override.blame(exc, t.name, also)
 
     try:
-        name = t.str("name")
+        name = _identifier(t, "name")
         parent = t.str("parent")
         jtype = t.str("type", choices=JOINT_TYPES)
         dh_t = t.sub("dh")
@@ -721,7 +734,7 @@ def _robot(data: dict, file: str, table: str = "robot",
     fields they set are reported in the problem file (``overrides.file``).
     """
     t = _Table(data, file, table)
-    name = t.str("name")
+    name = _identifier(t, "name")
     description = t.str("description", "")
     gravity = t.vec("gravity", 3, default=DEFAULT_GRAVITY)
     mt = t.sub("motor")
@@ -766,7 +779,7 @@ def _robot(data: dict, file: str, table: str = "robot",
     pseen: set[str] = set()
     for i, pd in enumerate(pts):
         pt = _Table(pd, file, f"{table}.points[{i}]")
-        pname = pt.str("name")
+        pname = _identifier(pt, "name")
         pj = pt.str("joint")
         xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
         pt.finish()

@@ -1292,7 +1292,8 @@ def add_parser(subparsers) -> Any:
                         "process, without Dask)")
     c.add_argument("--retry-failed", action="store_true", help="recompute failed cases")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    c.add_argument("--debug", action="store_true", help=argparse.SUPPRESS)
+    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
     c.set_defaults(func=run)
     return c
 

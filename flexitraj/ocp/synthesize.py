@@ -119,14 +119,16 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         # Without LE joints the elastic NLP is the rigid one (AE rows only define the
         # torque the springs must carry): its solution is the link motion; only the
         # motor side differs.
-        stats = dict(warm_start.stats, iterations=0, solve_time=0.0, nlp_build_time=0.0,
-                     model_build_time=build_models,
+        t1 = time.perf_counter()
+        stats = dict(warm_start.stats, iterations=0, nlp_build_time=0.0,
+                     model_build_time=build_models, reused_rigid_solution=True,
                      message="link motion of the rigid reference (identical NLP: no LE joints)")
         ref = Reference(kind="elastic", status=warm_start.status, success=True,
                         duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N,
                         model=m_ref, q=np.array(warm_start.q), v=np.array(warm_start.v),
                         a=np.array(warm_start.a), stats=stats, elasticity_estimate=est)
         ref.compute_motor_side()
+        stats["solve_time"] = time.perf_counter() - t1    # the motor-side pass
         if verbose:
             print("[elastic] no LE joints: the elastic NLP equals the rigid one; its link "
                   "motion is reused, the motor side computed exactly")
