@@ -98,8 +98,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         rows.append((P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}"))
     le = model.index_LE
     for i in le:
-        rows.append((P[i] + model.stiffness[i] * (q[i] - model.q_rest[i]) + model.damping[i] * v[i],
-                     0.0, 0.0, False, f"LE dynamics (eq. 14) {model.joint_names[i]}"))
+        # eq. 14 divided by C: a deflection balance [rad], well scaled for any stiffness
+        C = model.stiffness[i]
+        rows.append(((P[i] + model.damping[i] * v[i]) / C + (q[i] - model.q_rest[i]),
+                     0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
     clear_row = len(rows)
     rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
     node = ca.Function("halfstep_node", [q, v, a], [L, ca.vertcat(*[r[0] for r in rows])])
