@@ -17,7 +17,7 @@ import numpy as np
 
 from .dynamics import ElasticModel
 from .motor import integrate_deflection, load_rate_function
-from .ocp.transcription import Collocation
+from .ocp.transcription import Collocation, _hermite
 
 
 @dataclass(frozen=True)
@@ -156,9 +156,7 @@ class Reference:
         Pf = self._P_fine
         d0 = (-Pf[i] - C * xf[i]) / B
         d1 = (-Pf[i + 1] - C * xf[i + 1]) / B
-        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
-        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
-        xi = h00 * xf[i] + h10 * h[:, None] * d0 + h01 * xf[i + 1] + h11 * h[:, None] * d1
+        xi = _hermite(xf[i], d0, xf[i + 1], d1, h[:, None], s)
         dxi = (-P[:, ae] - C * xi) / B
         ddxi = (-dP - C * dxi) / B
         return xi, dxi, ddxi
