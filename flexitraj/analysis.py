@@ -261,29 +261,15 @@ def skeleton(reference) -> dict:
             "point_joints": np.array([pos[p.joint] for p in robot.points], int)}
 
 
-def _map_eval(f, q: np.ndarray) -> list[np.ndarray]:
-    """Outputs of a one-input casadi Function over the rows of ``q`` (m, n), each
-    (m, rows, cols) (``Function.map``; column j of output block n is ``out_n[:, j]``)."""
-    import casadi as ca
-    m = q.shape[0]
-    outs = f.map(m, "serial")(ca.DM(np.ascontiguousarray(q.T)))
-    outs = outs if isinstance(outs, (list, tuple)) else [outs]
-    res = []
-    for i, o in enumerate(outs):
-        r, c = f.size1_out(i), f.size2_out(i)
-        res.append(np.array(o).reshape(r, m, c).transpose(1, 0, 2))
-    return res
-
-
 def model_positions(model, q) -> tuple[np.ndarray, np.ndarray]:
     """Frame origins (m, n_frames, 3) and named points (m, n_points, 3) [m] of an
     :class:`flexitraj.ElasticModel` for link angles ``q`` (m, n)."""
     q = np.atleast_2d(np.asarray(q, float))
     nf = len(model.robot.joints)
-    fr = _map_eval(model.casadi["frames"], q)
+    fr = model.evaluate("frames", q)          # (m, 3, 3), (m, 3, 1) per joint
     origins = np.stack([fr[2 * k + 1][:, :, 0] for k in range(nf)], axis=1)
     if len(model.robot.points):
-        pts = np.transpose(_map_eval(model.casadi["points"], q)[0], (0, 2, 1))
+        pts = np.transpose(model.evaluate("points", q), (0, 2, 1))
     else:
         pts = np.zeros((q.shape[0], 0, 3))
     return origins, pts

@@ -43,11 +43,6 @@ def _compiler() -> str | None:
     return None
 
 
-def have_compiler() -> bool:
-    """Whether functions will be compiled (a C compiler exists and it is not disabled)."""
-    return _compiler() is not None and not os.environ.get("FLEXITRAJ_NO_COMPILE")
-
-
 def cache_dir() -> Path:
     """The folder holding compiled libraries."""
     env = os.environ.get("FLEXITRAJ_CACHE")

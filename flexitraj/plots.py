@@ -114,37 +114,35 @@ def plot_motor_angles(reference, simulation=None, *, motors: Sequence[str] | Non
 
 
 # --------------------------------------------------------------------------- Fig. 8
-def plot_motor_error(reference, simulation, *, label: str | None = None) -> Figure:
-    """Fig. 8: motor tracking error ``theta° − theta`` [mrad] of every motor."""
-    mn = _sim_names(simulation, "motor_names", reference.motor_names)
+def _tracking_error(reference, simulation, attr: str, names_attr: str, symbol: str,
+                    what: str, label: str | None) -> Figure:
+    """``attr°(t) − attr(t)`` [mrad] per named column, over the simulation's times."""
+    ref_names = getattr(reference, names_attr)
+    names = _sim_names(simulation, names_attr, ref_names)
     s = reference.sample(np.asarray(simulation.t, float))
-    e = (_cols(s.theta, reference.motor_names, mn) - np.asarray(simulation.theta)) * 1e3
+    e = (_cols(getattr(s, attr), ref_names, names) - np.asarray(getattr(simulation, attr))) * 1e3
     fig = new_figure(8.0, 4.2)
     ax = fig.subplots()
-    for k, nm in enumerate(mn):
+    for k, nm in enumerate(names):
         ax.plot(simulation.t, e[:, k], lw=1.1, label=nm)
     ax.set_xlabel("t [s]")
-    ax.set_ylabel("θ° − θ [mrad]")
+    ax.set_ylabel(f"{symbol}° − {symbol} [mrad]")
     ax.grid(True, alpha=0.35)
-    ax.legend(fontsize=8, ncols=2 if len(mn) > 5 else 1, loc="best")
-    return _finish(fig, f"Motor tracking error θ° − θ [mrad], {_sim_label(simulation, label)}")
+    ax.legend(fontsize=8, ncols=2 if len(names) > 5 else 1, loc="best")
+    return _finish(fig, f"{what} {symbol}° − {symbol} [mrad], {_sim_label(simulation, label)}")
+
+
+def plot_motor_error(reference, simulation, *, label: str | None = None) -> Figure:
+    """Fig. 8: motor tracking error ``theta° − theta`` [mrad] of every motor."""
+    return _tracking_error(reference, simulation, "theta", "motor_names", "θ",
+                           "Motor tracking error", label)
 
 
 def plot_link_error(reference, simulation, *, label: str | None = None) -> Figure:
     """Link tracking error ``q° − q`` [mrad] of every joint (DESIGN §10: the measure
     that discriminates rigid from elastic references)."""
-    jn = _sim_names(simulation, "joint_names", reference.joint_names)
-    s = reference.sample(np.asarray(simulation.t, float))
-    e = (_cols(s.q, reference.joint_names, jn) - np.asarray(simulation.q)) * 1e3
-    fig = new_figure(8.0, 4.2)
-    ax = fig.subplots()
-    for k, nm in enumerate(jn):
-        ax.plot(simulation.t, e[:, k], lw=1.1, label=nm)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("q° − q [mrad]")
-    ax.grid(True, alpha=0.35)
-    ax.legend(fontsize=8, ncols=2 if len(jn) > 5 else 1, loc="best")
-    return _finish(fig, f"Link tracking error q° − q [mrad], {_sim_label(simulation, label)}")
+    return _tracking_error(reference, simulation, "q", "joint_names", "q",
+                           "Link tracking error", label)
 
 
 # --------------------------------------------------------------------------- Fig. 9

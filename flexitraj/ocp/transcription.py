@@ -194,7 +194,7 @@ class Collocation:
         h = self.h
         s = self.stride
         i0, i1 = s * k, s * k + s
-        qk, q1 = q[:, i0].T, q[:, i1].T
+        qk = q[:, i0].T
         vk, v1 = v[:, i0].T, v[:, i1].T
         ak, a1 = a[:, i0].T, a[:, i1].T
         tt = (tau / h)[:, None]
@@ -219,24 +219,6 @@ class Collocation:
         """Fractions of an interval (besides the collocation points) where path
         constraints are also enforced: the quarter points."""
         return np.array([0.25, 0.75]) if self.hs else np.array([0.5])
-
-    def interior(self, q, v, a, frac: float):
-        """Symbolic interpolants at fraction ``frac`` of every interval: q, v, a (n × N)."""
-        h = self.h
-        s = self.stride
-        qk, q1 = q[:, 0:-1:s], q[:, s::s]
-        vk, v1 = v[:, 0:-1:s], v[:, s::s]
-        ak, a1 = a[:, 0:-1:s], a[:, s::s]
-        if self.hs:
-            am = a[:, 1::2]
-            qs = qk + _hermite_integral(vk, ak, v1, a1, h, frac)
-            vs = _hermite(vk, ak, v1, a1, h, frac)
-            as_ = ak + (-3 * ak + 4 * am - a1) * frac + (2 * ak - 4 * am + 2 * a1) * frac ** 2
-        else:
-            qs = qk + vk * (frac * h) + (v1 - vk) * (frac * h) / 2 * frac
-            vs = vk + (v1 - vk) * frac
-            as_ = ak + (a1 - ak) * frac
-        return qs, vs, as_
 
 
 def _hermite(y0, d0, y1, d1, h, s):
