@@ -290,6 +290,9 @@ class Transcription:
 
     scheme: str = "hermite-simpson"
     intervals: int = 25
+    end_refinement: float = 1.0
+    """Width of the middle intervals over that of the first and last ones (1 = uniform
+    grid); see :func:`flexitraj.ocp.transcription.graded_knots`."""
 
 
 @dataclass(frozen=True)
@@ -986,7 +989,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
     tr = tr if tr is not None else _Table({}, file, "transcription")
     transcription = Transcription(
         scheme=tr.str("scheme", "hermite-simpson", choices=("hermite-simpson", "trapezoidal")),
-        intervals=int(tr.num("intervals", 25, lo=2, integer=True)))
+        intervals=int(tr.num("intervals", 25, lo=2, integer=True)),
+        end_refinement=tr.num("end_refinement", 1.0, lo=1.0, hi=100.0))
     tr.finish()
 
     rf = t.sub("reference")

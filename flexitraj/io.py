@@ -972,7 +972,8 @@ class SavedReference(_Frames):
         self.t_fine = a.get("fine_t", np.zeros(0))
         self.xi_fine = a.get("fine_xi", np.zeros((0, 0)))
         self.colloc = Collocation(scheme=self.scheme, intervals=self.intervals,
-                                  duration=self.duration)
+                                  duration=self.duration,
+                                  knots=np.asarray(a["colloc_t"], float)[::2 if self.scheme == "hermite-simpson" else 1])
         self.joint_names = _names(a["joint_names"])
         self.motor_names = _names(a["motor_names"])
         types = _names(a["joint_types"])
@@ -1148,7 +1149,8 @@ class SavedReference(_Frames):
                             intervals=self.intervals, model=model, q=np.array(self.q),
                             v=np.array(self.v), a=np.array(self.a),
                             t_fine=np.array(self.t_fine), xi_fine=np.array(self.xi_fine),
-                            stats=dict(self.stats), elasticity_estimate=self.elasticity_estimate)
+                            stats=dict(self.stats), elasticity_estimate=self.elasticity_estimate,
+                            knots=self.colloc.knot_times)
             self._exact = ref
         return self._exact
 

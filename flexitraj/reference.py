@@ -71,6 +71,8 @@ class Reference:
         reference: the *estimated* elasticity).
     q, v, a : ndarray, shape (n, n_points)
         Collocation values of the link motion.
+    knots : ndarray, shape (N + 1,), optional
+        Interval boundaries [s] (default: uniform).
     t_fine, xi_fine : ndarray
         Motor-side grid of the AE deflections (elastic kind), shape (m,), (m, n_AE).
     stats : dict
@@ -91,10 +93,12 @@ class Reference:
     xi_fine: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
     stats: dict = field(default_factory=dict)
     elasticity_estimate: float = 1.0
+    knots: np.ndarray | None = None
 
     def __post_init__(self):
         self.colloc = Collocation(scheme=self.scheme, intervals=self.intervals,
-                                  duration=self.duration)
+                                  duration=self.duration, knots=self.knots)
+        self.knots = self.colloc.knot_times
         self._dP = None
 
     @property
@@ -130,6 +134,9 @@ class Reference:
         ddxi[:, m.index_LE] = ddq[:, m.index_LE]
         ae = m.index_AE
         if self.kind == "elastic" and ae.size:
+            if self.t_fine.size < 2:
+                # e.g. the partial result of a failed solve: its motor side was not computed
+                self.compute_motor_side()
             C, B = m.stiffness[ae], m.damping[ae]
             x_ae, dx_ae, ddx_ae = self._deflection(tc, q, dq, ddq, jerk, P, C, B)
             xi[:, ae], dxi[:, ae], ddxi[:, ae] = x_ae, dx_ae, ddx_ae

@@ -15,7 +15,9 @@ Objective (weights ``task.weights``)::
 Additions that make the task well-posed (DESIGN §9): a swing-foot lane
 (``swing y >= lane_y_min``), a nearly flat swing foot (tilt <= ``swing_tilt_max``)
 and the velocity/acceleration regularisation. Static ends (v = a = 0 and zero
-jerk at t0 and T) let an elastic robot start from equilibrium (DESIGN §10).
+jerk at t0 and T) let an elastic robot start from equilibrium (DESIGN §10). On LE
+joints only q and v are fixed at the ends (``MechanicalOCP.driven``): their rows
+then give a = 0 there, since the end postures are static equilibria.
 
 LE joints (passive springs) are coordinates of the model, and their rows of the
 dynamics ``0 = P + C xi + Bxi dxi`` are path constraints: the NLP supplies the
@@ -126,7 +128,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
                          names=model.joint_names, compile=compile,
-                         jerk_weight=W.get("jerk", 0.0))
+                         jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le))
 
 
 def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:

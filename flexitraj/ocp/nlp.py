@@ -57,6 +57,13 @@ class MechanicalOCP:
         Adds ``jerk_weight * ∫|jerk|²`` (jerk of the acceleration interpolant) to
         the objective: smooth accelerations make the motor side of an elastic
         reference (which needs the jerk) smooth.
+    driven : tuple of int
+        Coordinates driven by their own dynamics rows (passive springs, LE joints):
+        at the ends only their ``q`` and ``v`` are fixed; their acceleration (and, with
+        ``static_ends``, jerk) follow from those rows. Fixing them too would
+        over-determine the discrete spring: it then rings, and for a stiff spring the
+        NLP fails to converge (measured on halfstep13_soft with the sole stiffness
+        x 100: iteration limit, against 17 iterations with ``driven``).
     """
 
     n: int
@@ -71,6 +78,7 @@ class MechanicalOCP:
     names: tuple = ()
     compile: bool = True
     jerk_weight: float = 0.0
+    driven: tuple = ()
 
     @property
     def ng(self) -> int:
@@ -95,10 +103,11 @@ class MechanicalOCP:
         lin_names = ["collocation"] * lin[0].shape[0]
         if self.static_ends and colloc.hs:
             a = Z["a"]
-            for expr, nm in ((a[:, 1] - a[:, 2] / 4, "static start (zero jerk)"),
-                             (a[:, -2] - a[:, -3] / 4, "static end (zero jerk)")):
+            rows = [i for i in range(n) if i not in set(self.driven)]
+            for expr, nm in ((a[rows, 1] - a[rows, 2] / 4, "static start (zero jerk)"),
+                             (a[rows, -2] - a[rows, -3] / 4, "static end (zero jerk)")):
                 lin.append(expr)
-                lin_names += [nm] * n
+                lin_names += [nm] * len(rows)
         lin = ca.vertcat(*lin)
         D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
         D = ca.DM(D)
@@ -185,11 +194,15 @@ class MechanicalOCP:
             if bnd is not None:
                 lo[:] = np.asarray(bnd[0], float)[:, None]
                 hi[:] = np.asarray(bnd[1], float)[:, None]
+            rows = np.ones(n, bool)
+            if key == "a":
+                rows[list(self.driven)] = False
             for (name, end), val in self.fixed.items():
                 if name == key:
                     col = 0 if end == "start" else K - 1
-                    lo[:, col] = val
-                    hi[:, col] = val
+                    val = np.broadcast_to(np.asarray(val, float), (n,))
+                    lo[rows, col] = val[rows]
+                    hi[rows, col] = val[rows]
             lb[key], ub[key] = lo, hi
         return layout.pack(lb, -np.inf), layout.pack(ub, np.inf)
 
@@ -219,7 +232,7 @@ def _node_map(colloc: Collocation, layout: Layout, n: int):
         for j in range(colloc.N):
             k0, k1 = s * j, s * j + s
             base = 3 * n * col
-            w = _interp_weights(colloc, float(frac))
+            w = _interp_weights(colloc, float(frac), float(colloc.widths[j]))
             for name, row_off, terms in (("q", 0, w["q"]), ("v", n, w["v"]), ("a", 2 * n, w["a"])):
                 for (src, which), wt in terms.items():
                     point = {"k0": k0, "k1": k1, "m": k0 + 1}[which]
@@ -231,9 +244,8 @@ def _node_map(colloc: Collocation, layout: Layout, n: int):
     return M, n_between
 
 
-def _interp_weights(colloc: Collocation, s: float) -> dict:
-    """Weights of the scheme's interpolants at fraction ``s`` of an interval."""
-    h = colloc.h
+def _interp_weights(colloc: Collocation, s: float, h: float) -> dict:
+    """Weights of the scheme's interpolants at fraction ``s`` of an interval of width ``h``."""
     if colloc.hs:
         h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
         h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2

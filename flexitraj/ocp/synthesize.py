@@ -20,7 +20,11 @@ from ..errors import ProblemError, SolverError
 from ..reference import Reference
 from .halfstep import default_guess, halfstep_ocp, static_pose
 from .nlp import solve_nlp
-from .transcription import Collocation
+from .transcription import Collocation, graded_knots
+
+
+WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
+"""IPOPT options of a warm-started solve."""
 
 
 def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
@@ -46,6 +50,7 @@ def _smooth_guess(colloc: Collocation, q0: np.ndarray, q1: np.ndarray):
 
 def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
                scheme: str | None = None, warm_start: Reference | None = None,
+               end_refinement: float | None = None,
                verbose: bool = False, max_iter: int = 1000, model: ElasticModel | None = None,
                rigid_model: ElasticModel | None = None) -> Reference:
     """Synthesize a reference trajectory for ``problem.task``.
@@ -55,8 +60,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     problem : Problem
         Must have a ``[task]``.
     reference : {"rigid", "elastic"}
-    intervals, scheme : optional
-        Override ``problem.transcription``.
+    intervals, scheme, end_refinement : optional
+        Override ``problem.transcription`` (``end_refinement``: ratio of the middle to
+        the end interval widths, see :func:`~flexitraj.ocp.transcription.graded_knots`).
     warm_start : Reference, optional
         Initial guess (e.g. a rigid reference for an elastic solve). For an
         elastic reference without one, the rigid reference is solved first.
@@ -83,9 +89,11 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     task = problem.task
     if task is None:
         raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
-    colloc = Collocation(scheme=scheme or problem.transcription.scheme,
-                         intervals=int(intervals or problem.transcription.intervals),
-                         duration=task.duration)
+    N = int(intervals or problem.transcription.intervals)
+    refine = float(problem.transcription.end_refinement if end_refinement is None
+                   else end_refinement)
+    colloc = Collocation(scheme=scheme or problem.transcription.scheme, intervals=N,
+                         duration=task.duration, knots=graded_knots(N, task.duration, refine))
     robot = problem.robot
     est = problem.reference.elasticity_estimate
     t0 = time.perf_counter()
@@ -101,7 +109,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             if verbose:
                 print("elastic reference: solving the rigid reference first (warm start)")
             warm_start = synthesize(problem, reference="rigid", intervals=colloc.N,
-                                    scheme=colloc.scheme, verbose=verbose, max_iter=max_iter,
+                                    scheme=colloc.scheme, end_refinement=refine,
+                                    verbose=verbose, max_iter=max_iter,
                                     rigid_model=rigid_model)
     build_models = time.perf_counter() - t0
 
@@ -115,7 +124,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     if (reference == "elastic" and m_nlp.index_LE.size == 0 and warm_start is not None
             and getattr(warm_start, "kind", None) == "rigid"
             and warm_start.stats.get("problem_sha256") == problem.sha256
-            and warm_start.intervals == colloc.N and warm_start.scheme == colloc.scheme):
+            and warm_start.intervals == colloc.N and warm_start.scheme == colloc.scheme
+            and np.allclose(warm_start.colloc.knot_times, colloc.knot_times)):
         # Without LE joints the elastic NLP is the rigid one (AE rows only define the
         # torque the springs must carry): its solution is the link motion; only the
         # motor side differs.
@@ -126,7 +136,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         ref = Reference(kind="elastic", status=warm_start.status, success=True,
                         duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N,
                         model=m_ref, q=np.array(warm_start.q), v=np.array(warm_start.v),
-                        a=np.array(warm_start.a), stats=stats, elasticity_estimate=est)
+                        a=np.array(warm_start.a), stats=stats, elasticity_estimate=est,
+                        knots=colloc.knot_times)
         ref.compute_motor_side()
         stats["solve_time"] = time.perf_counter() - t1    # the motor-side pass
         if verbose:
@@ -154,9 +165,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
     label = f"[{reference}] "
+    # From a warm start, a small initial barrier parameter and the monotone update keep
+    # IPOPT near it (measured on halfstep13_soft, elastic from rigid: 25 iterations instead
+    # of 74 with the adaptive strategy from mu = 0.1, which first walks far away)
+    options = WARM_START_OPTIONS if warm_start is not None else None
     res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"]),
-                    verbose=verbose, max_iter=max_iter,
-                    label=label)
+                    verbose=verbose, max_iter=max_iter, options=options, label=label)
     vals = res.values
     fill = m_ref.q_rest.copy()
     Q = _embed(vals["q"], m_nlp, m_ref, fill)
@@ -171,7 +185,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     ref = Reference(kind=reference, status=res.status, success=res.success,
                     duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N, model=m_ref,
                     q=Q, v=V, a=A, stats=stats,
-                    elasticity_estimate=est if reference == "elastic" else np.inf)
+                    elasticity_estimate=est if reference == "elastic" else np.inf,
+                    knots=colloc.knot_times)
     if not res.success:
         raise SolverError(f"the {reference} reference did not converge; most violated: "
                           f"{res.worst_constraint} ({res.max_violation:.3g})",

@@ -99,7 +99,8 @@ class Collocation:
         T [s].
     """
 
-    def __init__(self, *, scheme: str, intervals: int, duration: float):
+    def __init__(self, *, scheme: str, intervals: int, duration: float,
+                 knots: np.ndarray | None = None):
         if scheme not in SCHEMES:
             raise ValueError(f"unknown scheme {scheme!r}; expected one of {SCHEMES}")
         if intervals < 1:
@@ -109,21 +110,40 @@ class Collocation:
         self.scheme = scheme
         self.N = int(intervals)
         self.T = float(duration)
-        self.h = self.T / self.N
+        if knots is None:
+            knots = np.linspace(0.0, self.T, self.N + 1)
+        knots = np.array(knots, dtype=float)
+        if (knots.shape != (self.N + 1,) or abs(knots[0]) > 1e-12 * self.T
+                or abs(knots[-1] - self.T) > 1e-9 * self.T or np.any(np.diff(knots) <= 0)):
+            raise ValueError(f"knots must be {self.N + 1} increasing times from 0 to {self.T}")
+        knots[0], knots[-1] = 0.0, self.T
+        self.knot_times = knots
+        """Interval boundaries (N + 1,) [s]."""
+        self.widths = np.diff(knots)
+        """Interval widths h_k (N,) [s]."""
+        self.uniform = bool(np.allclose(self.widths, self.T / self.N, rtol=1e-12, atol=0.0))
+        self.h = float(self.widths.max())
+        """Largest interval width [s] (every width on a uniform grid)."""
         self.hs = scheme == "hermite-simpson"
         self.n_points = 2 * self.N + 1 if self.hs else self.N + 1
         self.stride = 2 if self.hs else 1
-        self.t = np.linspace(0.0, self.T, self.n_points)
+        if self.hs:
+            t = np.empty(self.n_points)
+            t[0::2] = knots
+            t[1::2] = knots[:-1] + self.widths / 2
+        else:
+            t = knots.copy()
+        self.t = t
         self.knots = np.arange(0, self.n_points, self.stride)
         w = np.zeros(self.n_points)
-        if self.hs:
-            for k in range(self.N):
-                w[2 * k] += self.h / 6
-                w[2 * k + 1] += 4 * self.h / 6
-                w[2 * k + 2] += self.h / 6
-        else:
-            w[:-1] += self.h / 2
-            w[1:] += self.h / 2
+        for k, hk in enumerate(self.widths):
+            if self.hs:
+                w[2 * k] += hk / 6
+                w[2 * k + 1] += 4 * hk / 6
+                w[2 * k + 2] += hk / 6
+            else:
+                w[k] += hk / 2
+                w[k + 1] += hk / 2
         self.weights = w
         """Quadrature weights (n_points,) for integrals over [0, T]."""
 
@@ -134,14 +154,16 @@ class Collocation:
 
     def defects(self, q, v, a):
         """Collocation defects (a casadi column) of ``q, v, a`` (each n × n_points)."""
-        h = self.h
+        n = q.shape[0]
+        h = ca.repmat(ca.DM(self.widths).T, n, 1)        # n × N, width of each interval
+        h2 = h * h
         out = []
         if self.hs:
             qk, vk, ak = q[:, 0:-1:2], v[:, 0:-1:2], a[:, 0:-1:2]
             qm, vm, am = q[:, 1::2], v[:, 1::2], a[:, 1::2]
             q1, v1, a1 = q[:, 2::2], v[:, 2::2], a[:, 2::2]
             # q_m on the integral of v's Hermite (the interpolant Collocation.sample uses)
-            out += [qm - qk - h * (13 * vk + 3 * v1) / 32 - h ** 2 * (11 * ak - 5 * a1) / 192,
+            out += [qm - qk - h * (13 * vk + 3 * v1) / 32 - h2 * (11 * ak - 5 * a1) / 192,
                     q1 - qk - h / 6 * (vk + 4 * vm + v1),
                     vm - (vk + v1) / 2 - h / 8 * (ak - a1),
                     v1 - vk - h / 6 * (ak + 4 * am + a1)]
@@ -153,9 +175,9 @@ class Collocation:
     def jerk_quadratic(self) -> np.ndarray:
         """``Q`` (n_points × n_points) with ``∫_0^T jerk(t)² dt = a^T Q a`` for one
         coordinate's accelerations ``a`` at the points (jerk of the interpolant)."""
-        K, h = self.n_points, self.h
+        K = self.n_points
         Q = np.zeros((K, K))
-        for k in range(self.N):
+        for k, h in enumerate(self.widths):
             if self.hs:
                 i = [2 * k, 2 * k + 1, 2 * k + 2]
                 c1 = np.array([-3.0, 4.0, -1.0])
@@ -173,8 +195,11 @@ class Collocation:
     def interval_of(self, t):
         """Interval index k (0..N-1) and local time ``tau = t - t_k`` for times ``t``."""
         t = np.clip(np.asarray(t, float), 0.0, self.T)
-        k = np.minimum((t / self.h).astype(int), self.N - 1)
-        return k, t - k * self.h
+        if self.uniform:
+            k = np.minimum((t / self.widths[0]).astype(int), self.N - 1)
+        else:
+            k = np.clip(np.searchsorted(self.knot_times, t, side="right") - 1, 0, self.N - 1)
+        return k, t - self.knot_times[k]
 
     def sample(self, q, v, a, t):
         """Evaluate the scheme's interpolants at times ``t`` (numpy).
@@ -191,13 +216,13 @@ class Collocation:
         """
         scalar = np.ndim(t) == 0
         k, tau = self.interval_of(np.atleast_1d(t))
-        h = self.h
+        h = self.widths[k][:, None]
         s = self.stride
         i0, i1 = s * k, s * k + s
         qk = q[:, i0].T
         vk, v1 = v[:, i0].T, v[:, i1].T
         ak, a1 = a[:, i0].T, a[:, i1].T
-        tt = (tau / h)[:, None]
+        tt = tau[:, None] / h
         if self.hs:
             am = a[:, i0 + 1].T
             qs = qk + _hermite_integral(vk, ak, v1, a1, h, tt)
@@ -219,6 +244,31 @@ class Collocation:
         """Fractions of an interval (besides the collocation points) where path
         constraints are also enforced: the quarter points."""
         return np.array([0.25, 0.75]) if self.hs else np.array([0.5])
+
+
+def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -> np.ndarray:
+    """Knot times (N + 1,) of a grid refined towards both ends.
+
+    ``t = T (s - alpha/(2 pi) sin(2 pi s))`` over uniform ``s``, so the interval
+    width varies smoothly as ``1 - alpha cos(2 pi s)``; ``alpha`` is chosen so that
+    the middle intervals are ``end_refinement`` times wider than the first and last
+    (1 gives the uniform grid).
+
+    Parameters
+    ----------
+    intervals : int
+        N.
+    duration : float
+        T [s].
+    end_refinement : float
+        Ratio (>= 1) of the widest (middle) to the narrowest (end) interval width, in
+        the limit of many intervals.
+    """
+    if end_refinement < 1.0:
+        raise ValueError("end_refinement must be >= 1")
+    alpha = (end_refinement - 1.0) / (end_refinement + 1.0)
+    s = np.linspace(0.0, 1.0, int(intervals) + 1)
+    return float(duration) * (s - alpha / (2 * np.pi) * np.sin(2 * np.pi * s))
 
 
 def _hermite(y0, d0, y1, d1, h, s):
