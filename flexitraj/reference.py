@@ -135,8 +135,9 @@ class Reference:
         ae = m.index_AE
         if self.kind == "elastic" and ae.size:
             if self.t_fine.size < 2:
-                # e.g. the partial result of a failed solve: its motor side was not computed
-                self.compute_motor_side()
+                raise ValueError("the motor side of this elastic reference was not computed "
+                                 "(the partial result of a failed solve?): call "
+                                 "compute_motor_side() first, or sample link_motion(t) only")
             C, B = m.stiffness[ae], m.damping[ae]
             x_ae, dx_ae, ddx_ae = self._deflection(tc, q, dq, ddq, jerk, P, C, B)
             xi[:, ae], dxi[:, ae], ddxi[:, ae] = x_ae, dx_ae, ddx_ae

@@ -17,7 +17,7 @@ import pytest
 import flexitraj as ft
 import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
 from flexitraj import io
-from flexitraj.ocp.transcription import Collocation
+from flexitraj.ocp.transcription import Collocation, graded_knots
 from flexitraj.reference import Reference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,10 +27,10 @@ SAMPLE_KEYS = ("q", "dq", "ddq", "xi", "theta", "dtheta", "ddtheta", "u", "load"
 
 
 # --------------------------------------------------------------------------- fixtures
-def _motion(T, N, scheme="hermite-simpson"):
+def _motion(T, N, scheme="hermite-simpson", knots=None):
     """Minimum-jerk motion between two postures (at rest at both ends, like a
     reference with static ends), at the collocation points."""
-    c = Collocation(scheme=scheme, intervals=N, duration=T)
+    c = Collocation(scheme=scheme, intervals=N, duration=T, knots=knots)
     s = c.t / T
     b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
     db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
@@ -49,9 +49,10 @@ def model(problem):
     return ft.build_model(problem.robot)
 
 
-def make_reference(model, kind="elastic", success=True, motor_side=True, T=0.4, N=8):
-    q, v, a = _motion(T, N)
-    ref = Reference(kind=kind, status="Solve_Succeeded" if success else "Infeasible_Problem_Detected",
+def make_reference(model, kind="elastic", success=True, motor_side=True, T=0.4, N=8,
+                   knots=None):
+    q, v, a = _motion(T, N, knots=knots)
+    ref = Reference(knots=knots, kind=kind, status="Solve_Succeeded" if success else "Infeasible_Problem_Detected",
                     success=success, duration=T, scheme="hermite-simpson", intervals=N,
                     model=model, q=q, v=v, a=a,
                     stats={"iterations": 7, "objective": 1.25, "solve_time": 0.5,
@@ -133,6 +134,21 @@ def test_round_trip_reference(tmp_path, problem, ref):
         assert np.max(np.abs(x - y)) <= 5e-3 * np.max(np.abs(x)), k
     np.testing.assert_array_equal(ex.model.stiffness, ref.model.stiffness)
     assert ex.model.types == ref.model.types
+
+
+def test_round_trip_graded_grid(tmp_path, problem, model):
+    """A reference on a grid refined towards the ends keeps its knots."""
+    knots = graded_knots(8, 0.4, 5.0)
+    r = make_reference(model, knots=knots)
+    for exact in (False, True):
+        sr = io.load(io.save(r, tmp_path / f"r{exact}", problem=problem), exact=exact).reference
+        np.testing.assert_allclose(sr.colloc.knot_times, knots, rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(sr.t, r.t)
+        tt = np.linspace(0.0, r.duration, 77)
+        a, b = r.sample(tt), sr.sample(tt)
+        for k in ("q", "dq", "ddq", "u", "xi"):
+            np.testing.assert_allclose(getattr(b, k), getattr(a, k), rtol=1e-12, atol=1e-12,
+                                       err_msg=k)
 
 
 def test_saved_without_problem(tmp_path, ref):

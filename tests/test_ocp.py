@@ -29,7 +29,7 @@ import pytest
 import flexitraj as ft
 from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
-from flexitraj.ocp.transcription import Collocation
+from flexitraj.ocp.transcription import Collocation, graded_knots
 
 ROOT = Path(__file__).resolve().parents[1]
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
@@ -136,6 +136,38 @@ def test_block_move_has_no_constraint_rows(block_move):
     assert res.success, res.status
 
 
+def test_graded_knots():
+    np.testing.assert_allclose(graded_knots(8, 0.75, 1.0), np.linspace(0, 0.75, 9), atol=1e-15)
+    k = graded_knots(40, 0.75, 6.0)
+    h = np.diff(k)
+    assert k[0] == 0.0 and k[-1] == pytest.approx(0.75, abs=1e-15)
+    np.testing.assert_allclose(h, h[::-1], atol=1e-15)              # symmetric
+    assert np.all(h > 0) and h.max() / h.min() == pytest.approx(6.0, rel=0.05)
+    with pytest.raises(ValueError, match="knots"):
+        Collocation(scheme="hermite-simpson", intervals=3, duration=1.0, knots=[0, 0.6, 0.5, 1])
+    with pytest.raises(ValueError, match="end_refinement"):
+        graded_knots(4, 1.0, 0.5)
+
+
+def test_block_move_is_exact_on_a_graded_grid():
+    """The cubic optimum lies in the Hermite–Simpson space on any grid."""
+    q, v, a = (ca.SX.sym(nm, 1) for nm in "qva")
+    ocp = rest_to_rest(ca.Function("block_move", [q, v, a], [a ** 2, ca.SX(0, 1)]), 0.0, 1.0)
+    colloc = Collocation(scheme="hermite-simpson", intervals=7, duration=1.0,
+                         knots=graded_knots(7, 1.0, 5.0))
+    assert not colloc.uniform
+    res = solve_nlp(ocp.transcribe(colloc), guess=np.zeros(3 * colloc.n_points), verbose=False,
+                    tol=1e-12)
+    assert res.objective == pytest.approx(12.0, abs=1e-6)
+    np.testing.assert_allclose(res.values["a"][0], 6 - 12 * colloc.t, atol=1e-6)
+    # the interpolants between the (unequal) points are the exact cubic too
+    t = np.linspace(0, 1, 101)
+    qs, vs, as_, js = colloc.sample(res.values["q"], res.values["v"], res.values["a"], t)
+    np.testing.assert_allclose(qs[:, 0], 3 * t ** 2 - 2 * t ** 3, atol=1e-8)
+    np.testing.assert_allclose(vs[:, 0], 6 * t - 6 * t ** 2, atol=1e-8)
+    np.testing.assert_allclose(js[:, 0], -12.0, atol=1e-5)
+
+
 def test_block_move_hermite_simpson_is_exact(block_move):
     ocp, colloc, nlp, res = block_move
     t = colloc.t
@@ -157,8 +189,9 @@ def pendulum():
     node = ca.Function("pendulum", [q, v, a], [(a + ca.sin(q)) ** 2, ca.SX(0, 1)])
     ocp = rest_to_rest(node, 0.0, 1.0)
 
-    def solve(scheme, N):
-        colloc = Collocation(scheme=scheme, intervals=N, duration=1.0)
+    def solve(scheme, N, refine=1.0):
+        colloc = Collocation(scheme=scheme, intervals=N, duration=1.0,
+                             knots=graded_knots(N, 1.0, refine))
         res = solve_nlp(ocp.transcribe(colloc), guess=cubic_guess(ocp, colloc, 1.0),
                         verbose=False, tol=1e-13)
         assert res.success, (scheme, N, res.status)
@@ -170,14 +203,18 @@ def pendulum():
     return solve, J_ref
 
 
-@pytest.mark.parametrize("scheme, order", [("hermite-simpson", 4), ("trapezoidal", 2)])
-def test_objective_converges_at_scheme_order(pendulum, scheme, order):
+@pytest.mark.parametrize("scheme, order, refine", [("hermite-simpson", 4, 1.0), ("trapezoidal", 2, 1.0),
+                                                   ("hermite-simpson", 4, 4.0),
+                                                   ("trapezoidal", 2, 4.0)])
+def test_objective_converges_at_scheme_order(pendulum, scheme, order, refine):
+    """Also on grids refined towards the ends (the same smooth map at every N)."""
     solve, J_ref = pendulum
     assert Collocation(scheme=scheme, intervals=1, duration=1.0).order == order
-    err = np.array([abs(solve(scheme, N) - J_ref) for N in GRIDS])
+    err = np.array([abs(solve(scheme, N, refine) - J_ref) for N in GRIDS])
     pairwise = np.log2(err[:-1] / err[1:])
     slope = -np.polyfit(np.log(GRIDS), np.log(err), 1)[0]
-    print(f"\n{scheme}: errors {err}, pairwise orders {pairwise}, fitted order {slope:.3f}")
+    print(f"\n{scheme} (end refinement {refine}): errors {err}, pairwise orders {pairwise}, "
+          f"fitted order {slope:.3f}")
     assert np.all(np.abs(pairwise - order) < 0.3), pairwise
     assert abs(slope - order) < 0.3, slope
 
@@ -458,7 +495,32 @@ def arm_nlps():
         ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
                             fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
         nlps[scheme] = ocp.transcribe(Collocation(scheme=scheme, intervals=3, duration=0.6))
+        # a graded grid, the second coordinate driven by its rows
+        ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
+                            fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n),
+                                   ("a", "start"): np.zeros(n)}, driven=(1,))
+        knots = graded_knots(3, 0.6, 4.0)
+        nlps[scheme + " graded"] = ocp.transcribe(Collocation(scheme=scheme, intervals=3,
+                                                              duration=0.6, knots=knots))
     return nlps
+
+
+NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapezoidal graded"]
+
+
+def test_driven_coordinates_keep_free_end_accelerations(arm_nlps):
+    """``driven`` coordinates get their q, v fixed but neither a nor a zero-jerk row."""
+    nlp = arm_nlps["hermite-simpson graded"]
+    n = nlp.layout.unpack(np.zeros(nlp.layout.size))["q"].shape[0]
+    lo = nlp.layout.unpack(nlp.lbz)
+    hi = nlp.layout.unpack(nlp.ubz)
+    assert lo["a"][0, 0] == hi["a"][0, 0] == 0.0                 # coordinate 0: fixed
+    assert lo["a"][1, 0] == -np.inf and hi["a"][1, 0] == np.inf   # coordinate 1: driven
+    assert lo["v"][1, 0] == hi["v"][1, 0] == 0.0
+    plain = arm_nlps["hermite-simpson"]
+    jerk = [nm for nm in nlp.gnames if "zero jerk" in nm]
+    assert len(jerk) == 2 * (n - 1)
+    assert len([nm for nm in plain.gnames if "zero jerk" in nm]) == 2 * n
 
 
 def _fd(fun, z, h=1e-5):
@@ -477,7 +539,7 @@ def _point(nlp, seed):
     return z
 
 
-@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+@pytest.mark.parametrize("scheme", NLP_CASES)
 def test_jac_g_matches_finite_differences(arm_nlps, scheme):
     nlp = arm_nlps[scheme]
     z = _point(nlp, 1)
@@ -492,7 +554,7 @@ def test_jac_g_matches_finite_differences(arm_nlps, scheme):
     assert np.all(np.abs(J_fd[J == 0]) < 1e-6 * np.abs(J).max())
 
 
-@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+@pytest.mark.parametrize("scheme", NLP_CASES)
 def test_grad_f_matches_finite_differences(arm_nlps, scheme):
     nlp = arm_nlps[scheme]
     z = _point(nlp, 2)
@@ -505,7 +567,7 @@ def test_grad_f_matches_finite_differences(arm_nlps, scheme):
     assert err < 1e-6 * np.abs(grad).max(), err
 
 
-@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+@pytest.mark.parametrize("scheme", NLP_CASES)
 def test_hess_l_matches_finite_differences(arm_nlps, scheme):
     nlp = arm_nlps[scheme]
     z = _point(nlp, 3)
