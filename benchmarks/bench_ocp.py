@@ -1,6 +1,7 @@
 """Optimizer benchmark: the 13-DOF half step (see benchmarks/README.md).
 
-    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--soft-grids 25 50] [--max-solve 90]
+    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--soft-grids 40 80]
+                                   [--forward-grids 25] [--max-solve 90]
 
 Measures, in one run on this machine:
 
@@ -12,6 +13,8 @@ Measures, in one run on this machine:
   elastic NLP differ from the rigid one) at N = 25 (the default), 50, 100 and, if the
   previous grid solved quickly enough, 200: NLP build, IPOPT solve, iterations, time per
   iteration, and the motor-side pass of the elastic reference;
+* the forward-dynamics form of the rigid half step (``forward_form``: states and motor
+  inputs as variables, accelerations from the ABA) against the implicit form, same grid;
 * a baseline: the same rigid NLP at N = 25 (same variables, constraints, bounds and
   initial guess) handed to IPOPT with casadi's own automatic differentiation of the
   mapped node graph (``expand=True``: the whole NLP expanded to SX, casadi builds the
@@ -41,7 +44,7 @@ sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp import synthesize  # noqa: E402
-from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, static_pose  # noqa: E402
+from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
 from flexitraj.ocp.nlp import solve_nlp  # noqa: E402
 from flexitraj.ocp.transcription import Collocation  # noqa: E402
 
@@ -100,6 +103,81 @@ def halfstep_nlp(problem, kind: str, N: int):
     return nlp, guess, build
 
 
+def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
+    """The rigid half step in *forward-dynamics* form, solved, for comparison with the
+    implicit form flexitraj uses.
+
+    Decision variables: the state ``(q, v)`` and the motor input ``u`` [V] at the
+    Hermite–Simpson points; the acceleration is ``a = FD(q, v, u)`` (the model's
+    ``state_derivative``: the ABA of the rigid robot with motor armature). The same
+    collocation defects (``Collocation.defects`` with that ``a``), the same node (cost and
+    rows of ``halfstep_ocp``) at the same points, static ends (v = 0, a = 0, zero jerk),
+    the same jerk term, the same guess (minimum-jerk blend, ``u`` from inverse dynamics).
+    Not transcribed: the rows between the points (they would need ``a`` between points).
+    Derivatives: casadi's automatic differentiation of the expanded SX graph, exact
+    Hessian, IPOPT + MUMPS -- a careful CasADi set-up of the forward form.
+    """
+    task, robot = problem.task, problem.robot
+    m = build_model(robot.rigid())
+    n = m.n
+    t_build = time.perf_counter()
+    colloc = Collocation(scheme=problem.transcription.scheme, intervals=N, duration=task.duration)
+    q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
+    q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
+    mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid, compile=False)
+    K = colloc.n_points
+    Q, V, U = ca.MX.sym("q", n, K), ca.MX.sym("v", n, K), ca.MX.sym("u", n, K)
+    dX = m.casadi["state_derivative"].map(K)(ca.vertcat(Q, V), U)
+    A = dX[n:, :]
+    L, G = ocp.node.map(K)(Q, V, A)
+    Qj = ca.DM(colloc.jerk_quadratic())
+    f = ca.mtimes(L, ca.DM(colloc.weights)) + ocp.jerk_weight * ca.sum1(
+        ca.sum2(ca.mtimes(A, Qj) * A))
+    lb_pts, ub_pts, _, _ = ocp.bounds(colloc)
+    g = [colloc.defects(Q, V, A), A[:, 0], A[:, -1], A[:, 1] - A[:, 2] / 4,
+         A[:, -2] - A[:, -3] / 4]
+    n_eq = sum(x.shape[0] for x in g)
+    g = ca.vertcat(*g, ca.vec(G))
+    lbg = np.concatenate([np.zeros(n_eq), lb_pts.T.ravel()])
+    ubg = np.concatenate([np.zeros(n_eq), ub_pts.T.ravel()])
+    x = ca.vertcat(ca.vec(Q), ca.vec(V), ca.vec(U))
+    qlo, qhi = joint_bounds(m)
+    lo = {"q": np.repeat(qlo[:, None], K, 1), "v": np.full((n, K), -np.inf),
+          "u": np.full((n, K), -np.inf)}
+    hi = {"q": np.repeat(qhi[:, None], K, 1), "v": np.full((n, K), np.inf),
+          "u": np.full((n, K), np.inf)}
+    for key, col, val in (("q", 0, q0), ("q", -1, q1), ("v", 0, 0.0), ("v", -1, 0.0)):
+        lo[key][:, col] = val
+        hi[key][:, col] = val
+    lbx = np.concatenate([lo[k].T.ravel() for k in "qvu"])
+    ubx = np.concatenate([hi[k].T.ravel() for k in "qvu"])
+    # guess: minimum-jerk blend, u by inverse dynamics (u = I a + B v + S P)
+    s = colloc.t / colloc.T
+    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / colloc.T
+    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / colloc.T ** 2
+    d = (q1 - q0)[:, None]
+    qg, vg, ag = q0[:, None] + d * b, d * db, d * ddb
+    P = np.atleast_2d(m.evaluate("load_torque", qg.T, vg.T, ag.T))
+    ug = (m.motor_I * ag.T + m.motor_B * vg.T + m.motor_S * P).T
+    x0 = np.concatenate([qg.T.ravel(), vg.T.ravel(), ug.T.ravel()])
+    opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
+            "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
+            "ipopt.mu_strategy": "adaptive", "expand": True}
+    solver = ca.nlpsol("forward", "ipopt", {"x": x, "f": f, "g": g}, opts)
+    build = time.perf_counter() - t_build
+    t0 = time.perf_counter()
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+    solve = time.perf_counter() - t0
+    st = solver.stats()
+    z = np.array(sol["x"]).ravel()
+    q_opt = z[:n * K].reshape(K, n).T
+    return {"N": N, "status": st["return_status"], "iterations": st["iter_count"],
+            "build": build, "solve": solve, "objective": float(sol["f"]), "q": q_opt,
+            "t": colloc.t, "variables": x.shape[0], "constraints": g.shape[0]}
+
+
 # ------------------------------------------------------------------------- cold child
 def cold_child() -> None:
     """Run with FLEXITRAJ_CACHE set to an empty folder: build the NLPs once (compiling),
@@ -141,12 +219,14 @@ def fmt(x, unit="s", digits=2):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grids", type=int, nargs="+", default=[25, 50, 100, 200])
-    ap.add_argument("--soft-grids", type=int, nargs="*", default=[25, 50],
+    ap.add_argument("--soft-grids", type=int, nargs="*", default=[40, 80],
                     help="grids of the halfstep13_soft elastic case (none: leave it out)")
     ap.add_argument("--max-solve", type=float, default=90.0,
                     help="skip the next (doubled) grid of a case once a solve took longer [s]")
     ap.add_argument("--breakdown-grids", type=int, nargs="*", default=[25, 100],
                     help="grids of the rigid per-iteration breakdown (IPOPT's timers)")
+    ap.add_argument("--forward-grids", type=int, nargs="*", default=[25],
+                    help="grids of the forward-dynamics-form comparison (rigid half step)")
     ap.add_argument("--quick", action="store_true",
                     help="smoke run: grids 25 50, soft 25, breakdown at 25")
     ap.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
@@ -155,7 +235,7 @@ def main() -> None:
         cold_child()
         return
     if args.quick:
-        args.grids, args.soft_grids, args.breakdown_grids = [25, 50], [25], [25]
+        args.grids, args.soft_grids, args.breakdown_grids = [25, 50], [40], [25]
 
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, IPOPT {ipopt_version()} "
           f"(MUMPS), numpy {np.__version__}, Python {platform.python_version()}")
@@ -289,6 +369,35 @@ def main() -> None:
           f"build + solve {tot_a / tot_s:.1f}x  (structured build counted warm; cold adds "
           f"{fmt(cold['rigid halfstep13']['compile'])} once)")
     del wall_s
+
+    # ---- 3b. forward-dynamics form vs the implicit form (rigid half step)
+    if args.forward_grids:
+        print("\nforward-dynamics form (states q, v and inputs u; a = ABA(q, v, u); casadi AD, "
+              "expand=True) vs flexitraj's implicit form (q, v, a; structured derivatives)",
+              flush=True)
+    for N in args.forward_grids:
+        try:
+            fw = forward_form(problem, N)
+        except Exception as exc:          # report, do not lose the rest of the run
+            print(f"  N = {N}: forward form failed: {type(exc).__name__}: {exc}")
+            continue
+        imp = {(r["case"], r["N"]): r for r in rows}.get(("rigid", N))
+        ref = rigid_refs.get((HALFSTEP, N))
+        print(f"  N = {N:>3} forward : build {fmt(fw['build'])}, solve {fmt(fw['solve'])} in "
+              f"{fw['iterations']} it ({fmt(1e3 * fw['solve'] / max(fw['iterations'], 1), 'ms', 1)}"
+              f"/it), objective {fw['objective']:.8g}, {fw['status']}; {fw['variables']} "
+              f"variables, {fw['constraints']} constraints", flush=True)
+        if imp is not None and ref is not None:
+            dq = np.abs(ref.link_motion(fw["t"])[0].T - fw["q"]).max()
+            tot_f = fw["build"] + fw["solve"]
+            tot_i = imp["build"] + imp["solve"]
+            print(f"  N = {N:>3} implicit: build {fmt(imp['build'])}, solve {fmt(imp['solve'])} in "
+                  f"{imp['iterations']} it ({fmt(1e3 * imp['per_iter'], 'ms', 1)}/it), objective "
+                  f"{imp['objective']:.8g}")
+            print(f"  ratio forward / implicit: build + solve {tot_f / tot_i:.1f}x, solve "
+                  f"{fw['solve'] / imp['solve']:.1f}x, per iteration "
+                  f"{(fw['solve'] / max(fw['iterations'], 1)) / imp['per_iter']:.1f}x; "
+                  f"max|q_forward - q_implicit| at the points {dq:.1e} rad", flush=True)
 
     # ---- 4. where an iteration goes: IPOPT's timers of the NLP callbacks
     if args.breakdown_grids:
