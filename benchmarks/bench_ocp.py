@@ -328,7 +328,7 @@ def main() -> None:
             rows.append(r)
             plus = fmt(r["with_rigid"]) if kind != "rigid" else ""
             print(f"{label:<14}{N:>5}{status:>28}{it:>6}{fmt(r['build']):>9}{fmt(r['solve']):>9}"
-                  f"{fmt(1e3 * r['per_iter'], 'ms', 1):>10}{fmt(other):>8}{fmt(total):>9}"
+                  f"{fmt(1e3 * r['per_iter'] if it else None, 'ms', 1):>10}{fmt(other):>8}{fmt(total):>9}"
                   f"{plus:>9}", flush=True)
             if st["solve_time"] > args.max_solve:
                 stop[label] = (N, st["solve_time"])
@@ -426,17 +426,22 @@ def main() -> None:
     print("\ntargets at N = 25 (synthesize, warm cache):")
     by = {(r["case"], r["N"]): r for r in rows}
     rg, el = by.get(("rigid", 25)), by.get(("elastic", 25))
-    soft = by.get(("elastic soft", 25))
+    soft_rows = [r for r in rows if r["case"] == "elastic soft"]
+    soft = soft_rows[0] if soft_rows else None
     if rg:
         print(f"  rigid {fmt(rg['total'])} (target <= 3 s): {'met' if rg['total'] <= 3 else 'NOT met'}")
-    for lab, e in (("elastic halfstep13", el), ("elastic halfstep13_soft", soft)):
+    for lab, e in (("elastic halfstep13", el),
+                   (f"elastic halfstep13_soft (its own grid, N = {soft['N'] if soft else '?'})", soft)):
         if e and rg:
             for what, val in (("warm-started", e["total"]), ("with its rigid solve", e["with_rigid"])):
                 print(f"  {lab}, {what}: {fmt(val)} (target <= 10 s): "
                       f"{'met' if val <= 10 else 'NOT met'}; {val / rg['total']:.1f} x rigid "
                       f"(target <= 4): {'met' if val <= 4 * rg['total'] else 'NOT met'}")
     for case in ("rigid", "elastic", "elastic soft"):
-        pts = [(r["N"], r["per_iter"]) for r in rows if r["case"] == case]
+        if any(r["case"] == case and r["iterations"] == 0 for r in rows):
+            print(f"  time per iteration, {case}: no IPOPT iterations at some grid (the rigid "
+                  f"NLP's solution reused: no LE joints)")
+        pts = [(r["N"], r["per_iter"]) for r in rows if r["case"] == case and r["iterations"] > 0]
         if len(pts) >= 2:
             Ns, per = np.array(pts).T
             slope = np.polyfit(np.log(Ns), np.log(per), 1)[0]

@@ -23,6 +23,16 @@ def _intervals(text: str) -> int:
     return n
 
 
+def _refinement(text: str) -> float:
+    try:
+        r = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {text!r}") from None
+    if not 1.0 <= r <= 100.0:
+        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {r}")
+    return r
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="flexitraj",
@@ -45,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     def solver_opts(c):
         c.add_argument("--intervals", type=_intervals, help="collocation intervals N (>= 2)")
         c.add_argument("--scheme", choices=("hermite-simpson", "trapezoidal"))
+        c.add_argument("--end-refinement", type=_refinement, metavar="R",
+                       help="middle / end interval width ratio of the grid (1 = uniform; "
+                            "default: the problem's [transcription] end_refinement)")
         c.add_argument("--results", default="results", help="results root folder [results]")
         c.add_argument("--run", help="run name (default: kind + timestamp)")
         c.add_argument("--force", action="store_true", help="replace an existing run folder")

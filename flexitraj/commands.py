@@ -174,6 +174,7 @@ def _reference_summary(ref, problem) -> str:
 def _synthesize(problem, args, kind, warm=None):
     from .ocp import synthesize
     return synthesize(problem, reference=kind, intervals=args.intervals, scheme=args.scheme,
+                      end_refinement=getattr(args, "end_refinement", None),
                       verbose=not args.quiet, warm_start=warm)
 
 

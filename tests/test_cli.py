@@ -258,6 +258,17 @@ def test_optimize_rigid_layout(rigid_run):
     no_leftovers(rigid_run.parent)
 
 
+def test_optimize_end_refinement_reaches_the_grid(results):
+    """``--end-refinement`` grades the saved grid (narrow end intervals)."""
+    rc = _main("optimize", P13, "--reference", "rigid", "--intervals", N, "--quiet",
+               "--end-refinement", "4", "--results", results, "--run", "graded")
+    assert rc == 0
+    ref = npz(results / NAME / "graded" / "reference.npz")
+    knots = np.asarray(ref["colloc_t"])[::2]
+    h = np.diff(knots)
+    assert knots.size == int(N) + 1 and h.max() / h.min() > 3.0, h
+
+
 def test_optimize_elastic_layout(elastic_run):
     m = assert_complete_run(elastic_run)
     assert m["reference"]["kind"] == "elastic"
@@ -435,6 +446,8 @@ def test_bad_set_exit_2(capsys, tmp_path, setting, field, fragment):
     ["optimize", str(P13), "--intervals", "0"],       # 0 is not "the default"
     ["optimize", str(P13), "--intervals", "ten"],
     ["optimize", str(P13), "--scheme", "euler"],
+    ["optimize", str(P13), "--end-refinement", "0.5"],
+    ["optimize", str(P13), "--end-refinement", "fine"],
     [],
 ])
 def test_usage_errors_exit_2(capsys, argv):

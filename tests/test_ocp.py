@@ -264,12 +264,9 @@ def residuals(request):
 @pytest.mark.parametrize("name, problem", CASES)
 def test_halfstep_solves(request, problems, name, problem):
     ref = request.getfixturevalue(name)
-    # IPOPT's own success flag: Solve_Succeeded, or Solved_To_Acceptable_Level (the soft
-    # elastic NLP stops there, at IPOPT's acceptable tolerance 1e-6, see the report)
     print(f"\n{name}: {ref.status} after {ref.stats['iterations']} iterations, objective "
           f"{ref.stats['objective']:.6g}, max violation {ref.stats['max_violation']:.1e}")
-    assert ref.success and ref.status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), \
-        ref.status
+    assert ref.success and ref.status == "Solve_Succeeded", ref.status
     assert ref.kind == ("rigid" if name.startswith("rigid") else "elastic")
     assert ref.stats["max_violation"] < 1e-6, (ref.stats["worst_constraint"],
                                                ref.stats["max_violation"])

@@ -325,6 +325,17 @@ class NLPResult:
     worst_constraint: str
 
 
+MUMPS_OPTIONS = {"ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
+                 "ipopt.mumps_permuting_scaling": 0}
+"""MUMPS settings of every flexitraj solve: AMD ordering, no scaling, no permuting
+scaling. Measured on the rigid halfstep13 NLP (same machine, same run), IPOPT's
+defaults -> these: N = 25 2.3 s -> 1.5 s (45 -> 42 iterations), N = 50 9.4 s -> 3.2 s,
+N = 100 36-46 s (129 it, acceptable level only) -> 6.8 s (50 it, solved), N = 200
+129 s (197 it, acceptable) -> 18.6 s (63 it, solved); same optimum. Without scaling the
+KKT solves of these NLPs are both cheaper and accurate enough for IPOPT's filter to
+accept full steps."""
+
+
 def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
               max_iter: int = 1000, tol: float = 1e-8, options: dict | None = None,
               label: str = "") -> NLPResult:
@@ -336,7 +347,7 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
             "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.mu_strategy": "adaptive", "grad_f": nlp.grad_f, "jac_g": nlp.jac_g,
-            "hess_lag": nlp.hess_l}
+            "hess_lag": nlp.hess_l, **MUMPS_OPTIONS}
     if options:
         opts.update(options)
     solver = ca.nlpsol("solver", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
