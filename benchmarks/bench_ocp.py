@@ -45,8 +45,8 @@ import flexitraj as ft  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp import synthesize  # noqa: E402
 from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
-from flexitraj.ocp.nlp import solve_nlp  # noqa: E402
-from flexitraj.ocp.transcription import Collocation  # noqa: E402
+from flexitraj.ocp.nlp import MUMPS_OPTIONS, solve_nlp  # noqa: E402
+from flexitraj.ocp.transcription import Collocation, graded_knots  # noqa: E402
 
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
 SOFT = ROOT / "problems" / "halfstep13_soft.toml"
@@ -86,7 +86,8 @@ def halfstep_nlp(problem, kind: str, N: int):
     m = build_model(robot.rigid() if kind == "rigid" else
                     robot.scaled_elasticity(problem.reference.elasticity_estimate))
     colloc = Collocation(scheme=problem.transcription.scheme, intervals=N,
-                         duration=task.duration)
+                         duration=task.duration,
+                         knots=graded_knots(N, task.duration, problem.transcription.end_refinement))
     q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
@@ -115,13 +116,15 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     the same jerk term, the same guess (minimum-jerk blend, ``u`` from inverse dynamics).
     Not transcribed: the rows between the points (they would need ``a`` between points).
     Derivatives: casadi's automatic differentiation of the expanded SX graph, exact
-    Hessian, IPOPT + MUMPS -- a careful CasADi set-up of the forward form.
+    Hessian, IPOPT + MUMPS with flexitraj's ``MUMPS_OPTIONS`` -- a careful CasADi set-up
+    of the forward form.
     """
     task, robot = problem.task, problem.robot
     m = build_model(robot.rigid())
     n = m.n
     t_build = time.perf_counter()
-    colloc = Collocation(scheme=problem.transcription.scheme, intervals=N, duration=task.duration)
+    colloc = Collocation(scheme=problem.transcription.scheme, intervals=N, duration=task.duration,
+                         knots=graded_knots(N, task.duration, problem.transcription.end_refinement))
     q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
@@ -164,7 +167,7 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     x0 = np.concatenate([qg.T.ravel(), vg.T.ravel(), ug.T.ravel()])
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
             "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.mu_strategy": "adaptive", "expand": True}
+            "ipopt.mu_strategy": "adaptive", "expand": True, **MUMPS_OPTIONS}
     solver = ca.nlpsol("forward", "ipopt", {"x": x, "f": f, "g": g}, opts)
     build = time.perf_counter() - t_build
     t0 = time.perf_counter()
@@ -344,7 +347,7 @@ def main() -> None:
     wall_s = time.perf_counter() - t0
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
             "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.mu_strategy": "adaptive", "expand": True}
+            "ipopt.mu_strategy": "adaptive", "expand": True, **MUMPS_OPTIONS}
     t0 = time.perf_counter()
     solver = ca.nlpsol("auto", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
     build_a = time.perf_counter() - t0
@@ -408,7 +411,7 @@ def main() -> None:
         opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
                 "ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                 "ipopt.mu_strategy": "adaptive", "grad_f": nlp.grad_f, "jac_g": nlp.jac_g,
-                "hess_lag": nlp.hess_l}
+                "hess_lag": nlp.hess_l, **MUMPS_OPTIONS}
         solver = ca.nlpsol("s", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
         t0 = time.perf_counter()
         solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)

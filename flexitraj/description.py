@@ -291,8 +291,8 @@ class Transcription:
     scheme: str = "hermite-simpson"
     intervals: int = 25
     end_refinement: float = 1.0
-    """Width of the middle intervals over that of the first and last ones (1 = uniform
-    grid); see :func:`flexitraj.ocp.transcription.graded_knots`."""
+    """Width of the middle intervals over that of the first and last ones, for large N
+    (1 = uniform grid); see :func:`flexitraj.ocp.transcription.graded_knots`."""
 
 
 @dataclass(frozen=True)

@@ -971,9 +971,10 @@ class SavedReference(_Frames):
         self.q, self.v, self.a = a["colloc_q"], a["colloc_v"], a["colloc_a"]
         self.t_fine = a.get("fine_t", np.zeros(0))
         self.xi_fine = a.get("fine_xi", np.zeros((0, 0)))
+        stride = 2 if self.scheme == "hermite-simpson" else 1
         self.colloc = Collocation(scheme=self.scheme, intervals=self.intervals,
                                   duration=self.duration,
-                                  knots=np.asarray(a["colloc_t"], float)[::2 if self.scheme == "hermite-simpson" else 1])
+                                  knots=np.asarray(a["colloc_t"], float)[::stride])
         self.joint_names = _names(a["joint_names"])
         self.motor_names = _names(a["motor_names"])
         types = _names(a["joint_types"])

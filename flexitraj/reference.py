@@ -175,6 +175,10 @@ class Reference:
         ae = m.index_AE
         steps = max(int(np.ceil(self.duration / dt_fine)), 2)
         tf = np.linspace(0.0, self.duration, steps + 1)
+        # the knots too (the jerk of q° jumps there); no step shorter than dt_fine / 100
+        knots = self.colloc.knot_times
+        near = np.abs(tf[:, None] - knots[None, :]).min(axis=1) < 1e-2 * (tf[1] - tf[0])
+        tf = np.union1d(tf[~near], knots)
         q, dq, ddq, _ = self.link_motion(tf)
         P = np.atleast_2d(m.evaluate("load_torque", q, dq, ddq))
         C, B = m.stiffness[ae], m.damping[ae]

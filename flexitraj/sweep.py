@@ -571,7 +571,8 @@ def solve_rigid(spec: Mapping) -> dict:
     st = ref.stats
     return {"ok": True, "status": ref.status, "q": np.asarray(ref.q), "v": np.asarray(ref.v),
             "a": np.asarray(ref.a), "duration": float(ref.duration), "scheme": ref.scheme,
-            "intervals": int(ref.intervals), "joint_names": list(ref.joint_names),
+            "intervals": int(ref.intervals), "knots": np.asarray(ref.colloc.knot_times),
+            "joint_names": list(ref.joint_names),
             "stats": {"iterations": int(st.get("iterations") or 0),
                       "objective": float(st.get("objective", math.nan)),
                       "solve_time": float(st.get("solve_time", math.nan)),
@@ -590,7 +591,7 @@ def _rigid_reference(payload: Mapping, model):
                      intervals=int(payload["intervals"]), model=model,
                      q=np.array(payload["q"], float), v=np.array(payload["v"], float),
                      a=np.array(payload["a"], float), stats=dict(payload["stats"]),
-                     elasticity_estimate=np.inf)
+                     elasticity_estimate=np.inf, knots=np.array(payload["knots"], float))
 
 
 def finish_case(spec: Mapping, rigid: Mapping) -> dict:
@@ -914,7 +915,7 @@ def _save_rigid(folder: Path, key: str, payload: Mapping) -> None:
                                     "joint_names", "stats", "time")}
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
-        np.savez(f, q=payload["q"], v=payload["v"], a=payload["a"],
+        np.savez(f, q=payload["q"], v=payload["v"], a=payload["a"], knots=payload["knots"],
                  meta=np.array(json.dumps(meta)))
     os.replace(tmp, path)
 
@@ -926,8 +927,9 @@ def _load_rigid(folder: Path, key: str) -> dict | None:
     try:
         with np.load(path, allow_pickle=False) as z:
             meta = json.loads(str(z["meta"]))
-            return {"ok": True, **meta, "q": z["q"], "v": z["v"], "a": z["a"]}
-    except Exception:                      # a damaged file: solve again
+            return {"ok": True, **meta, "q": z["q"], "v": z["v"], "a": z["a"],
+                    "knots": z["knots"]}
+    except Exception:                      # a damaged (or older, knot-less) file: solve again
         return None
 
 

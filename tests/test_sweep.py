@@ -205,6 +205,30 @@ def test_case_errors_are_recorded_not_raised():
     assert not row["ok"] and row["status"] == "error: ValueError"
 
 
+def test_rigid_payload_keeps_a_graded_grid(tmp_path):
+    """A shared rigid reference on a grid refined towards the ends keeps its knots through
+    the payload, its npz on disk and the rebuilt Reference; a knot-less file is stale."""
+    spec = {"id": "g", "base": str(BASE), "overrides": {}, "scales": {}, "kind": "rigid",
+            "base_overrides": {"transcription.intervals": 10, "transcription.end_refinement": 4.0},
+            "max_iter": 1000}
+    rigid = sw.solve_rigid(spec)
+    assert rigid["ok"], rigid
+    h = np.diff(rigid["knots"])
+    assert h.max() / h.min() > 3.0
+    sw._save_rigid(tmp_path, "k", rigid)
+    back = sw._load_rigid(tmp_path, "k")
+    np.testing.assert_array_equal(back["knots"], rigid["knots"])
+    model = ft.build_model(ft.load_problem(BASE).robot)
+    ref = sw._rigid_reference(back, model)
+    np.testing.assert_array_equal(ref.colloc.knot_times, rigid["knots"])
+    t = np.linspace(0.0, ref.duration, 31)
+    assert np.isfinite(ref.sample(t).q).all()
+    path = sw._rigid_path(tmp_path, "old")
+    with np.load(sw._rigid_path(tmp_path, "k")) as z:
+        np.savez(path, q=z["q"], v=z["v"], a=z["a"], meta=z["meta"])
+    assert sw._load_rigid(tmp_path, "old") is None
+
+
 def _args(sweep_file, out, workers=0):
     return argparse.Namespace(sweep_file=str(sweep_file), out=str(out), scheduler=None,
                               workers=workers, retry_failed=False, no_progress=True, debug=False)

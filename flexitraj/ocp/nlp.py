@@ -80,6 +80,11 @@ class MechanicalOCP:
     jerk_weight: float = 0.0
     driven: tuple = ()
 
+    def __post_init__(self):
+        bad = [i for i in self.driven if not 0 <= int(i) < self.n]
+        if bad:
+            raise ValueError(f"driven coordinates {bad} out of range 0..{self.n - 1}")
+
     @property
     def ng(self) -> int:
         return self.node.size1_out(1)

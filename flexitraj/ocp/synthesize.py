@@ -64,8 +64,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         Override ``problem.transcription`` (``end_refinement``: ratio of the middle to
         the end interval widths, see :func:`~flexitraj.ocp.transcription.graded_knots`).
     warm_start : Reference, optional
-        Initial guess (e.g. a rigid reference for an elastic solve). For an
-        elastic reference without one, the rigid reference is solved first.
+        Initial guess (e.g. a rigid reference for an elastic solve), sampled on this
+        grid. For an elastic reference without one, the rigid reference is solved
+        first. On the same grid IPOPT starts with :data:`WARM_START_OPTIONS` (a small
+        barrier parameter, so that it stays near the warm start).
     verbose : bool
         Print IPOPT's iteration lines and a summary.
     model, rigid_model : ElasticModel, optional
@@ -165,10 +167,13 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
     label = f"[{reference}] "
-    # From a warm start, a small initial barrier parameter and the monotone update keep
-    # IPOPT near it (measured on halfstep13_soft, elastic from rigid: 25 iterations instead
+    # From a warm start on the same grid, a small initial barrier parameter and the
+    # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid: 25 iterations instead
     # of 74 with the adaptive strategy from mu = 0.1, which first walks far away)
-    options = WARM_START_OPTIONS if warm_start is not None else None
+    same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
+                 and warm_start.intervals == colloc.N
+                 and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
+    options = WARM_START_OPTIONS if same_grid else None
     res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"]),
                     verbose=verbose, max_iter=max_iter, options=options, label=label)
     vals = res.values

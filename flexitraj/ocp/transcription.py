@@ -97,6 +97,10 @@ class Collocation:
         Number of intervals N.
     duration : float
         T [s].
+    knots : ndarray, shape (N + 1,), optional
+        Interval boundaries, increasing from 0 to T (default: uniform; see
+        :func:`graded_knots`). ``widths`` holds the interval widths; ``h`` is the
+        largest of them (the width of every interval on a uniform grid).
     """
 
     def __init__(self, *, scheme: str, intervals: int, duration: float,
@@ -261,11 +265,12 @@ def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -
     duration : float
         T [s].
     end_refinement : float
-        Ratio (>= 1) of the widest (middle) to the narrowest (end) interval width, in
-        the limit of many intervals.
+        Ratio (1 to 100) of the widest (middle) to the narrowest (end) interval width,
+        reached for large N (with 4: 3.4 at N = 8; at N = 2 the grid
+        is uniform).
     """
-    if end_refinement < 1.0:
-        raise ValueError("end_refinement must be >= 1")
+    if not 1.0 <= end_refinement <= 100.0:          # (NaN fails too)
+        raise ValueError(f"end_refinement must be in [1, 100], got {end_refinement}")
     alpha = (end_refinement - 1.0) / (end_refinement + 1.0)
     s = np.linspace(0.0, 1.0, int(intervals) + 1)
     return float(duration) * (s - alpha / (2 * np.pi) * np.sin(2 * np.pi * s))
