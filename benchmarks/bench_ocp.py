@@ -1,6 +1,6 @@
 """Optimizer benchmark: the 13-DOF half step (see benchmarks/README.md).
 
-    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--soft-grids 40 80]
+    python benchmarks/bench_ocp.py [--grids 25 50 100 200] [--soft-grids 40 80 160]
                                    [--forward-grids 25] [--max-solve 90]
 
 Measures, in one run on this machine:
@@ -222,7 +222,7 @@ def fmt(x, unit="s", digits=2):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grids", type=int, nargs="+", default=[25, 50, 100, 200])
-    ap.add_argument("--soft-grids", type=int, nargs="*", default=[40, 80],
+    ap.add_argument("--soft-grids", type=int, nargs="*", default=[40, 80, 160],
                     help="grids of the halfstep13_soft elastic case (none: leave it out)")
     ap.add_argument("--max-solve", type=float, default=90.0,
                     help="skip the next (doubled) grid of a case once a solve took longer [s]")
@@ -231,7 +231,7 @@ def main() -> None:
     ap.add_argument("--forward-grids", type=int, nargs="*", default=[25],
                     help="grids of the forward-dynamics-form comparison (rigid half step)")
     ap.add_argument("--quick", action="store_true",
-                    help="smoke run: grids 25 50, soft 25, breakdown at 25")
+                    help="smoke run: grids 25 50, soft 40, breakdown at 25, no forward form")
     ap.add_argument("--cold-child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.cold_child:
@@ -239,6 +239,7 @@ def main() -> None:
         return
     if args.quick:
         args.grids, args.soft_grids, args.breakdown_grids = [25, 50], [40], [25]
+        args.forward_grids = []
 
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, IPOPT {ipopt_version()} "
           f"(MUMPS), numpy {np.__version__}, Python {platform.python_version()}")

@@ -398,6 +398,26 @@ def test_soft_le_rows_hold_at_1ms(residuals):
     assert r["LE"] < RESIDUAL_BOUND * r["peak"]
 
 
+@pytest.mark.slow
+def test_soft_elastic_reference_is_tracked_in_closed_loop(problems, rigid_soft, elastic_soft):
+    """The point of the elastic reference: the true elastic robot (elastic sole, AE
+    motors), started in equilibrium under the seed's 1 ms PD loop, follows it. Measured
+    max |ZMP - ZMP°| 0.07 mm (rigid reference: 95 mm). With the sole's zero-jerk end rows
+    dropped it was 2.6 mm: the reference then starts the sole with a jump the plant
+    cannot follow."""
+    from flexitraj.analysis import tracking_metrics
+    from flexitraj.simulate import simulate
+    problem = problems["halfstep13_soft"]
+    err = {}
+    for name, ref in (("rigid", rigid_soft), ("elastic", elastic_soft)):
+        sim = simulate(problem, ref)
+        assert sim.success, sim.message
+        err[name] = tracking_metrics(ref, sim, foot=problem.robot.foot)["zmp_error_max"]
+    print(f"\nhalfstep13_soft closed loop: max |ZMP - ZMP°| rigid {1e3 * err['rigid']:.2f} mm, "
+          f"elastic {1e3 * err['elastic']:.3f} mm")
+    assert err["elastic"] < 1e-3 and err["elastic"] < err["rigid"] / 100, err
+
+
 # ===================================================================== 4. rigid limit
 SCALES = (1, 10, 100, 1000)
 
@@ -453,10 +473,11 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 @pytest.mark.slow
 def test_rigid_limit_approaches_rigid_reference(rigid_soft, rigid_limit):
     """max|q° - q°_rigid| and the objective gap to the rigid optimum fall monotonically as
-    the stiffness grows. (Slowly: about k^-0.25 for the motion, measured 1.8e-2 .. 2.8e-3 rad
-    for k = 1 .. 1000. The sole mode is lightly damped, zeta ~ 0.04/sqrt(k), and any
-    non-smoothness of the motion, e.g. the jerk jumps at the knots, excites it with an
-    acceleration falling only like k^-1/2, which the ZMP objective then sees.)"""
+    the stiffness grows. (Slowly: measured 1.75e-2, 1.22e-2, 8.7e-3, 2.8e-3 rad for
+    k = 1, 10, 100, 1000; objective gap 0.21, 0.090, 0.050, 0.013. Up to k = 100 the
+    sole's zero-jerk end rows hold, and with them the continuous motion's sole layer at
+    the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves
+    omega and the rows are dropped, see MechanicalOCP.driven_frequency.)"""
     dq = np.array([r["dq"] for r in rigid_limit])
     gap = np.array([r["objective"] for r in rigid_limit]) - rigid_soft.stats["objective"]
     print(f"\nmax|q - q_rigid| {dq}, objective - rigid objective {gap}")
@@ -495,7 +516,8 @@ def arm_nlps():
         # a graded grid, the second coordinate driven by its rows
         ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
                             fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n),
-                                   ("a", "start"): np.zeros(n)}, driven=(1,))
+                                   ("a", "start"): np.zeros(n)}, driven=(1,),
+                            driven_frequency=(1.0e3,))      # unresolved: omega h = 200
         knots = graded_knots(3, 0.6, 4.0)
         nlps[scheme + " graded"] = ocp.transcribe(Collocation(scheme=scheme, intervals=3,
                                                               duration=0.6, knots=knots))
@@ -506,7 +528,8 @@ NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapez
 
 
 def test_driven_coordinates_keep_free_end_accelerations(arm_nlps):
-    """``driven`` coordinates get their q, v fixed but neither a nor a zero-jerk row."""
+    """``driven`` coordinates get their q, v fixed but not a, and no zero-jerk row where
+    the end interval does not resolve their mode."""
     nlp = arm_nlps["hermite-simpson graded"]
     n = nlp.layout.unpack(np.zeros(nlp.layout.size))["q"].shape[0]
     lo = nlp.layout.unpack(nlp.lbz)
@@ -518,6 +541,15 @@ def test_driven_coordinates_keep_free_end_accelerations(arm_nlps):
     jerk = [nm for nm in nlp.gnames if "zero jerk" in nm]
     assert len(jerk) == 2 * (n - 1)
     assert len([nm for nm in plain.gnames if "zero jerk" in nm]) == 2 * n
+    q, v, a = (ca.SX.sym(nm, 3) for nm in "qva")
+    node = ca.Function("zero", [q, v, a], [ca.SX(0), ca.SX(0, 1)])
+    ocp = MechanicalOCP(n=3, node=node, driven=(0, 2), driven_frequency=(10.0, 100.0))
+    assert ocp.unresolved_driven(0.01) == []              # omega h = 0.1, 1.0 <= pi/2
+    assert ocp.unresolved_driven(0.02) == [2]             # 2.0 > pi/2
+    with pytest.raises(ValueError, match="out of range"):
+        MechanicalOCP(n=3, node=ocp.node, driven=(3,))
+    with pytest.raises(ValueError, match="one value per driven"):
+        MechanicalOCP(n=3, node=ocp.node, driven=(0, 1), driven_frequency=(1.0,))
 
 
 def _fd(fun, z, h=1e-5):

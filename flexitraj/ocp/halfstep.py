@@ -17,7 +17,8 @@ Additions that make the task well-posed (DESIGN §9): a swing-foot lane
 and the velocity/acceleration regularisation. Static ends (v = a = 0 and zero
 jerk at t0 and T) let an elastic robot start from equilibrium (DESIGN §10). On LE
 joints only q and v are fixed at the ends (``MechanicalOCP.driven``): their rows
-then give a = 0 there, since the end postures are static equilibria.
+then give a = 0 there, since the end postures are static equilibria; their zero-jerk
+rows are kept where the end interval resolves the spring's mode.
 
 LE joints (passive springs) are coordinates of the model, and their rows of the
 dynamics ``0 = P + C xi + Bxi dxi`` are path constraints: the NLP supplies the
@@ -128,7 +129,22 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
                          names=model.joint_names, compile=compile,
-                         jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le))
+                         jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
+                         driven_frequency=tuple(_le_frequencies(model, q_start, q_end)))
+
+
+def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:
+    """Natural angular frequency [rad/s] of each LE joint, the others held: the highest
+    over the postures of ``sqrt((C + dg/dq) / H)`` (diagonal entries; g the gravity
+    torque)."""
+    le = model.index_LE
+    out = np.zeros(le.size)
+    for q in postures:
+        H = np.array(model.casadi["mass_matrix"](q))
+        G = np.array(model.casadi["gravity_jacobian"](q))
+        k = model.stiffness[le] + np.diag(G)[le]
+        out = np.maximum(out, np.sqrt(np.maximum(k, 0.0) / np.diag(H)[le]))
+    return out
 
 
 def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:

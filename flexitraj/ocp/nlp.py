@@ -58,12 +58,19 @@ class MechanicalOCP:
         the objective: smooth accelerations make the motor side of an elastic
         reference (which needs the jerk) smooth.
     driven : tuple of int
-        Coordinates driven by their own dynamics rows (passive springs, LE joints):
-        at the ends only their ``q`` and ``v`` are fixed; their acceleration (and, with
-        ``static_ends``, jerk) follow from those rows. Fixing them too would
-        over-determine the discrete spring: it then rings, and for a stiff spring the
-        NLP fails to converge (measured on halfstep13_soft with the sole stiffness
-        x 100: iteration limit, against 17 iterations with ``driven``).
+        Coordinates driven by their own dynamics rows (passive springs, LE joints).
+        At the ends their acceleration is not fixed: at a static end the row at the
+        end point already gives ``a = 0``, and fixing it too adds a linearly dependent
+        constraint (measured on halfstep13_soft with the sole stiffness x 10 and x 100:
+        IPOPT stopped at its iteration limit; 18 iterations without it).
+    driven_frequency : tuple of float
+        Natural angular frequency [rad/s] of each ``driven`` coordinate. With
+        ``static_ends``, its zero-jerk end row is kept only where the end interval
+        resolves that mode (``omega h <= pi/2``): at a static end of the continuous
+        motion the spring's jerk is zero too, reached over a layer of duration ~1/omega;
+        on a grid that cannot resolve the layer the row would constrain the rest of the
+        motion instead (measured: x 1000 sole stiffness, max|q° - q°_rigid| stuck at
+        6.7e-3 rad with the row, 2.8e-3 without). Empty: every zero-jerk row is kept.
     """
 
     n: int
@@ -79,11 +86,20 @@ class MechanicalOCP:
     compile: bool = True
     jerk_weight: float = 0.0
     driven: tuple = ()
+    driven_frequency: tuple = ()
 
     def __post_init__(self):
         bad = [i for i in self.driven if not 0 <= int(i) < self.n]
         if bad:
             raise ValueError(f"driven coordinates {bad} out of range 0..{self.n - 1}")
+        if self.driven_frequency and len(self.driven_frequency) != len(self.driven):
+            raise ValueError("driven_frequency needs one value per driven coordinate")
+
+    def unresolved_driven(self, width: float) -> list[int]:
+        """The driven coordinates whose mode an interval of ``width`` [s] does not
+        resolve (``omega * width > pi / 2``)."""
+        return [int(i) for i, w in zip(self.driven, self.driven_frequency)
+                if w * width > np.pi / 2]
 
     @property
     def ng(self) -> int:
@@ -108,10 +124,12 @@ class MechanicalOCP:
         lin_names = ["collocation"] * lin[0].shape[0]
         if self.static_ends and colloc.hs:
             a = Z["a"]
-            rows = [i for i in range(n) if i not in set(self.driven)]
-            for expr, nm in ((a[rows, 1] - a[rows, 2] / 4, "static start (zero jerk)"),
-                             (a[rows, -2] - a[rows, -3] / 4, "static end (zero jerk)")):
-                lin.append(expr)
+            for width, col, nm in ((colloc.widths[0], 1, "static start (zero jerk)"),
+                                   (colloc.widths[-1], -2, "static end (zero jerk)")):
+                free = set(self.unresolved_driven(float(width)))
+                rows = [i for i in range(n) if i not in free]
+                step = 1 if col == 1 else -1          # a_m - a_end_neighbour / 4
+                lin.append(a[rows, col] - a[rows, col + step] / 4)
                 lin_names += [nm] * len(rows)
         lin = ca.vertcat(*lin)
         D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
