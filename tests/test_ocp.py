@@ -391,7 +391,7 @@ def test_halfstep_sample_passes_through_collocation_values(request, name):
 @pytest.mark.slow
 def test_soft_le_rows_hold_at_1ms(residuals):
     """Between the points too: the soft problem's grid is refined towards the ends, where
-    the motion starts and stops fast (25 uniform intervals: 2e-2 of the peak load)."""
+    the motion starts and stops fast (25 uniform intervals: 1.8e-2 of the peak load)."""
     r = residuals("elastic_soft")
     print(f"\nelastic_soft: LE residual {r['LE']:.3e} N m = {r['LE'] / r['peak']:.2e} of "
           f"peak |P| {r['peak']:.1f} N m")
