@@ -15,8 +15,8 @@ Measures, in one run on this machine:
   iteration, and the motor-side pass of the elastic reference;
 * the forward-dynamics form of the rigid half step (``forward_form``: states and motor
   inputs as variables, accelerations from the ABA) against the implicit form, same grid;
-* a baseline: the same rigid NLP at N = 25 (same variables, constraints, bounds and
-  initial guess) handed to IPOPT with casadi's own automatic differentiation of the
+* a baseline: the same rigid NLP at N = 25 (same scaled variables, constraints,
+  bounds and initial guess) handed to IPOPT with casadi's own automatic differentiation of the
   mapped node graph (``expand=True``: the whole NLP expanded to SX, casadi builds the
   Jacobian and the Hessian of the Lagrangian) instead of flexitraj's structured,
   compiled derivatives; the ratio of the two.
@@ -92,15 +92,16 @@ def halfstep_nlp(problem, kind: str, N: int):
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid)
-    t0 = time.perf_counter()
-    nlp = ocp.transcribe(colloc)
-    build = time.perf_counter() - t0
     s = colloc.t / colloc.T
     b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
     db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / colloc.T
     ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / colloc.T ** 2
     d = (q1 - q0)[:, None]
-    guess = ocp.guess(colloc, q0[:, None] + d * b, d * db, d * ddb)
+    qg, vg, ag = q0[:, None] + d * b, d * db, d * ddb
+    t0 = time.perf_counter()
+    nlp = ocp.transcribe(colloc, scale=ocp.scale_from(colloc, qg, vg, ag))
+    build = time.perf_counter() - t0
+    guess = ocp.guess(colloc, qg, vg, ag)
     return nlp, guess, build
 
 
@@ -353,11 +354,12 @@ def main() -> None:
     solver = ca.nlpsol("auto", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
     build_a = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sol = solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = solver(x0=nlp.scaled(guess), lbx=nlp.scaled(nlp.lbz), ubx=nlp.scaled(nlp.ubz),
+                 lbg=nlp.lbg, ubg=nlp.ubg)
     solve_a = time.perf_counter() - t0
     sa = solver.stats()
     it_a = sa["iter_count"]
-    z_a = np.array(sol["x"]).ravel()
+    z_a = nlp.physical(np.array(sol["x"]).ravel())
     print(f"  {'structured (flexitraj)':<30} build {fmt(build_s + res_s.build_time - nlp.build_time)}, "
           f"solve {fmt(res_s.solve_time)} in {res_s.iterations} it "
           f"({fmt(1e3 * res_s.solve_time / res_s.iterations, 'ms', 1)}/it), objective "
@@ -415,7 +417,8 @@ def main() -> None:
                 "hess_lag": nlp.hess_l, **MUMPS_OPTIONS}
         solver = ca.nlpsol("s", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
         t0 = time.perf_counter()
-        solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+        solver(x0=nlp.scaled(guess), lbx=nlp.scaled(nlp.lbz), ubx=nlp.scaled(nlp.ubz),
+               lbg=nlp.lbg, ubg=nlp.ubg)
         wall = time.perf_counter() - t0
         st = solver.stats()
         it = max(st["iter_count"], 1)

@@ -149,6 +149,20 @@ def test_graded_knots():
         graded_knots(4, 1.0, 0.5)
 
 
+def test_block_move_scaled_gives_the_same_solution(block_move):
+    """Scaling the variables changes IPOPT's iterates, not the solution."""
+    ocp, colloc, nlp, res = block_move
+    scale = ocp.scale_from(colloc, np.ones((1, colloc.n_points)), 3 * np.ones((1, colloc.n_points)),
+                           np.full((1, colloc.n_points), 40.0))
+    assert scale["a"][0] == 40.0
+    res_s = solve_nlp(ocp.transcribe(colloc, scale=scale), guess=np.zeros(nlp.layout.size),
+                      verbose=False, tol=1e-12)
+    assert res_s.success
+    assert res_s.objective == pytest.approx(12.0, abs=1e-6)
+    for k in "qva":
+        np.testing.assert_allclose(res_s.values[k], res.values[k], atol=1e-7)
+
+
 def test_block_move_is_exact_on_a_graded_grid():
     """The cubic optimum lies in the Hermite–Simpson space on any grid."""
     q, v, a = (ca.SX.sym(nm, 1) for nm in "qva")
@@ -510,9 +524,9 @@ def arm_nlps():
 
     nlps = {}
     for scheme in ("hermite-simpson", "trapezoidal"):
-        ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
-                            fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
-        nlps[scheme] = ocp.transcribe(Collocation(scheme=scheme, intervals=3, duration=0.6))
+        plain = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
+                              fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
+        nlps[scheme] = plain.transcribe(Collocation(scheme=scheme, intervals=3, duration=0.6))
         # a graded grid, the second coordinate driven by its rows
         ocp = MechanicalOCP(n=n, node=node, bounds=bounds, static_ends=True, jerk_weight=0.3,
                             fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n),
@@ -521,10 +535,31 @@ def arm_nlps():
         knots = graded_knots(3, 0.6, 4.0)
         nlps[scheme + " graded"] = ocp.transcribe(Collocation(scheme=scheme, intervals=3,
                                                               duration=0.6, knots=knots))
+        # every variable scaled (the functions are over z / s)
+        nlps[scheme + " scaled"] = plain.transcribe(
+            Collocation(scheme=scheme, intervals=3, duration=0.6),
+            scale={"q": np.array([0.3, 2.0]), "v": 5.0, "a": np.array([40.0, 0.02])})
     return nlps
 
 
-NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapezoidal graded"]
+NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapezoidal graded",
+             "hermite-simpson scaled", "trapezoidal scaled"]
+
+
+def test_scaled_nlp_is_the_same_problem(arm_nlps):
+    """f and g of the scaled NLP at z / s equal those of the unscaled one at z."""
+    for scheme in ("hermite-simpson", "trapezoidal"):
+        plain, scaled = arm_nlps[scheme], arm_nlps[scheme + " scaled"]
+        z = _point(plain, 7)
+        f0, g0 = plain.functions()
+        f1, g1 = scaled.functions()
+        x = scaled.scaled(z)
+        assert not np.allclose(x, z)
+        np.testing.assert_allclose(float(f1(x)), float(f0(z)), rtol=1e-12)
+        np.testing.assert_allclose(np.array(g1(x)).ravel(), np.array(g0(z)).ravel(),
+                                   rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(scaled.physical(x), z, rtol=1e-15)
+        np.testing.assert_array_equal(scaled.lbz, plain.lbz)       # bounds stay physical
 
 
 def test_driven_coordinates_keep_free_end_accelerations(arm_nlps):

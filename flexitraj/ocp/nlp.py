@@ -112,11 +112,34 @@ class MechanicalOCP:
     def guess(self, colloc: Collocation, q, v, a) -> np.ndarray:
         return self.layout(colloc).pack({"q": q, "v": v, "a": a})
 
-    def transcribe(self, colloc: Collocation, *, verbose: bool = False) -> "NLP":
+    def scale_from(self, colloc: Collocation, q, v, a, *, floor: float = 0.1) -> dict:
+        """Variable scales from a guess (each n × n_points): per coordinate, the largest
+        magnitude of its q, v and a, at least ``floor`` rad, ``floor / T`` rad/s and
+        ``floor / T²`` rad/s²."""
+        T = colloc.T
+        out = {}
+        for key, x, lo in (("q", q, floor), ("v", v, floor / T), ("a", a, floor / T ** 2)):
+            out[key] = np.maximum(np.abs(np.asarray(x, float)).max(axis=1), lo)
+        return out
+
+    def transcribe(self, colloc: Collocation, *, verbose: bool = False,
+                   scale: dict | None = None) -> "NLP":
+        """The NLP of this problem on ``colloc``.
+
+        ``scale`` (``{"q" | "v" | "a": (n,) or scalar}``, e.g. from :meth:`scale_from`)
+        makes IPOPT work on ``z / s``: every decision variable divided by its scale
+        (default 1). :class:`NLP` and :func:`solve_nlp` take and return physical values.
+        """
         t0 = time.perf_counter()
         n, K, ng = self.n, colloc.n_points, self.ng
         layout = self.layout(colloc)
         nz = layout.size
+        s_full = {k: np.repeat(np.broadcast_to(np.asarray(v, float), (n,))[:, None], K, axis=1)
+                  for k, v in (scale or {}).items()}
+        svec = layout.pack(s_full, 1.0)
+        if not np.all(np.isfinite(svec) & (svec > 0)):
+            raise ValueError("variable scales must be finite and > 0")
+        Sd = sp.diags(svec)
         # ---- linear parts: defects and static ends, as a constant sparse matrix
         zs = ca.MX.sym("z", nz)
         Z = layout.unpack(zs)
@@ -133,11 +156,11 @@ class MechanicalOCP:
                 lin_names += [nm] * len(rows)
         lin = ca.vertcat(*lin)
         D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
-        D = ca.DM(D)
+        D = _to_dm(sp.csc_matrix(_from_dm(ca.DM(D))) @ Sd)          # over z / s
         # ---- node inputs W = M z
         M, n_between = _node_map(colloc, layout, n)
         Kt = K + n_between
-        Mdm = _to_dm(M)
+        Mdm = _to_dm(M @ Sd)
         weights = np.concatenate([colloc.weights, np.zeros(n_between)])
         # ---- compiled per-node functions
         W = ca.SX.sym("w", 3 * n)
@@ -163,7 +186,7 @@ class MechanicalOCP:
         Wm = ca.reshape(ca.mtimes(Mdm, x), 3 * n, Kt)
         Lr, Gm = f_val.map(Kt)(Wm)
         c = ca.DM(weights)
-        Qz = self._jerk_matrix(colloc, layout)
+        Qz = _to_dm(Sd @ _from_dm(self._jerk_matrix(colloc, layout)) @ Sd)
         f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
         g = ca.vertcat(ca.mtimes(D, x), ca.vec(Gm))
         Lj, gL, Gj, JG = f_jac.map(Kt)(Wm)
@@ -194,7 +217,7 @@ class MechanicalOCP:
         return NLP(x=x, p=p, f=f, g=g, grad_f=grad_f, jac_g=jac_g, hess_l=hess,
                    lbz=lbz, ubz=ubz, lbg=lbg, ubg=ubg, layout=layout, colloc=colloc,
                    gnames=tuple(gnames), build_time=time.perf_counter() - t0,
-                   compile_time=compile_time)
+                   compile_time=compile_time, scale=svec)
 
     def _jerk_matrix(self, colloc, layout) -> ca.DM:
         """Sparse ``Qz`` with ``z^T Qz z = jerk_weight ∫|jerk|²`` over all coordinates."""
@@ -288,8 +311,16 @@ def _interp_weights(colloc: Collocation, s: float, h: float) -> dict:
             "a": {("a", "k0"): 1 - s, ("a", "k1"): s}}
 
 
+def _from_dm(D: ca.DM) -> sp.csc_matrix:
+    """casadi DM -> scipy CSC (same sparsity)."""
+    sparsity = D.sparsity()
+    return sp.csc_matrix((np.array(D.nonzeros(), float), sparsity.row(), sparsity.colind()),
+                         shape=D.shape)
+
+
 def _to_dm(M: sp.spmatrix) -> ca.DM:
     M = sp.csc_matrix(M)
+    M.sort_indices()                     # casadi wants sorted row indices per column
     sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
     return ca.DM(sparsity, M.data.tolist())
 
@@ -297,7 +328,12 @@ def _to_dm(M: sp.spmatrix) -> ca.DM:
 @dataclass
 class NLP:
     """The transcribed nonlinear program ``min f(z) s.t. lbg <= g(z) <= ubg, lbz <= z <= ubz``
-    with its structured exact derivatives."""
+    with its structured exact derivatives.
+
+    ``x`` and every function (``f``, ``g``, ``grad_f``, ``jac_g``, ``hess_l``,
+    :meth:`functions`) are over the *scaled* vector ``x = z / scale``; ``lbz``, ``ubz``
+    and :attr:`layout` are physical. :meth:`scaled` and :meth:`physical` convert.
+    """
 
     x: ca.MX
     p: ca.MX
@@ -315,14 +351,27 @@ class NLP:
     gnames: tuple
     build_time: float = 0.0
     compile_time: float = 0.0
+    scale: np.ndarray | None = None
+    """Scale of every decision variable (nz,); ``None``: all 1."""
+
+    def scaled(self, z) -> np.ndarray:
+        """Physical ``z`` -> the solver's ``x = z / scale``."""
+        z = np.asarray(z, float)
+        return z if self.scale is None else z / self.scale
+
+    def physical(self, x) -> np.ndarray:
+        """The solver's ``x`` -> physical ``z``."""
+        x = np.asarray(x, float)
+        return x if self.scale is None else x * self.scale
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
         """``f(z)`` and ``g(z)`` as casadi Functions."""
         return (ca.Function("f", [self.x], [self.f]), ca.Function("g", [self.x], [self.g]))
 
     def violation(self, zval) -> tuple[float, str]:
-        """Largest constraint violation at ``zval`` and the name of its constraint."""
-        gv = np.array(self.functions()[1](zval)).ravel()
+        """Largest constraint violation at the physical ``zval`` and the name of its
+        constraint."""
+        gv = np.array(self.functions()[1](self.scaled(zval))).ravel()
         viol = np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0)
         zv = np.maximum(self.lbz - zval, 0) + np.maximum(zval - self.ubz, 0)
         if viol.size and viol.max() >= (zv.max() if zv.size else 0):
@@ -364,7 +413,8 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
               label: str = "") -> NLPResult:
     """Solve an :class:`NLP` with IPOPT (MUMPS, exact Hessian).
 
-    Progress (one line per IPOPT iteration) is printed when ``verbose``.
+    ``guess`` and the result's ``z``/``values`` are physical (IPOPT works on the scaled
+    variables). Progress (one line per IPOPT iteration) is printed when ``verbose``.
     """
     t0 = time.perf_counter()
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
@@ -379,11 +429,12 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
         print(f"{label}NLP: {nlp.layout.size} variables, {nlp.g.shape[0]} constraints, "
               f"built in {build:.2f} s (compile {nlp.compile_time:.2f} s)", flush=True)
     t1 = time.perf_counter()
-    sol = solver(x0=guess, lbx=nlp.lbz, ubx=nlp.ubz, lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = solver(x0=nlp.scaled(guess), lbx=nlp.scaled(nlp.lbz), ubx=nlp.scaled(nlp.ubz),
+                 lbg=nlp.lbg, ubg=nlp.ubg)
     solve_time = time.perf_counter() - t1
     sys.stdout.flush()
     stats = solver.stats()
-    z = np.array(sol["x"]).ravel()
+    z = nlp.physical(np.array(sol["x"]).ravel())
     status = stats.get("return_status", "unknown")
     success = bool(stats.get("success", False))
     viol, worst = nlp.violation(z)

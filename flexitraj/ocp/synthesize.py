@@ -150,7 +150,6 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     q_end = pose(task.end, task.q_end)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid)
-    nlp = ocp.transcribe(colloc, verbose=verbose)
     if warm_start is not None:
         ws = warm_start
         src = ws.model
@@ -166,6 +165,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     else:
         qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
+    # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
+    nlp = ocp.transcribe(colloc, verbose=verbose,
+                         scale=ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"]))
     label = f"[{reference}] "
     # From a warm start on the same grid, a small initial barrier parameter and the
     # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid: 25 iterations instead
