@@ -156,7 +156,7 @@ class MechanicalOCP:
                 lin_names += [nm] * len(rows)
         lin = ca.vertcat(*lin)
         D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
-        D = _to_dm(sp.csc_matrix(_from_dm(ca.DM(D))) @ Sd)          # over z / s
+        D = _to_dm(_from_dm(ca.DM(D)) @ Sd)          # over z / s
         # ---- node inputs W = M z
         M, n_between = _node_map(colloc, layout, n)
         Kt = K + n_between
@@ -403,9 +403,8 @@ MUMPS_OPTIONS = {"ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
 scaling. Measured on the rigid halfstep13 NLP (same machine, same run), IPOPT's
 defaults -> these: N = 25 2.3 s -> 1.5 s (45 -> 42 iterations), N = 50 9.4 s -> 3.2 s,
 N = 100 36-46 s (129 it, acceptable level only) -> 6.8 s (50 it, solved), N = 200
-129 s (197 it, acceptable) -> 18.6 s (63 it, solved); same optimum. Without scaling the
-KKT solves of these NLPs are both cheaper and accurate enough for IPOPT's filter to
-accept full steps."""
+129 s (197 it, acceptable) -> 18.6 s (63 it, solved); same optimum. (Measured, not
+explained: fewer rejected steps as well as cheaper factorizations.)"""
 
 
 def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,

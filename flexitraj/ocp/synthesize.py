@@ -123,11 +123,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         names = robot.joint_names
         return np.array([given[names.index(nm)] for nm in m_nlp.joint_names], float)
 
-    if (reference == "elastic" and m_nlp.index_LE.size == 0 and warm_start is not None
+    same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
+                 and warm_start.intervals == colloc.N
+                 and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
+    if (reference == "elastic" and m_nlp.index_LE.size == 0 and same_grid
             and getattr(warm_start, "kind", None) == "rigid"
-            and warm_start.stats.get("problem_sha256") == problem.sha256
-            and warm_start.intervals == colloc.N and warm_start.scheme == colloc.scheme
-            and np.allclose(warm_start.colloc.knot_times, colloc.knot_times)):
+            and warm_start.stats.get("problem_sha256") == problem.sha256):
         # Without LE joints the elastic NLP is the rigid one (AE rows only define the
         # torque the springs must carry): its solution is the link motion; only the
         # motor side differs.
@@ -170,11 +171,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                          scale=ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"]))
     label = f"[{reference}] "
     # From a warm start on the same grid, a small initial barrier parameter and the
-    # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid: 25 iterations instead
-    # of 74 with the adaptive strategy from mu = 0.1, which first walks far away)
-    same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
-                 and warm_start.intervals == colloc.N
-                 and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
+    # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
+    # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
+    # walks far away)
     options = WARM_START_OPTIONS if same_grid else None
     res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"]),
                     verbose=verbose, max_iter=max_iter, options=options, label=label)
