@@ -134,16 +134,17 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:
-    """Natural angular frequency [rad/s] of each LE joint, the others held: the highest
-    over the postures of ``sqrt((C + dg/dq) / H)`` (diagonal entries; g the gravity
-    torque)."""
+    """Natural angular frequency [rad/s] of each LE joint, every other joint held (the
+    coupling between LE joints ignored): the highest over the postures of
+    ``sqrt(|C + dg/dq| / H)`` (diagonal entries; g the gravity torque; the modulus gives
+    the rate of a gravity-unstable spring too)."""
     le = model.index_LE
     out = np.zeros(le.size)
     for q in postures:
         H = np.array(model.casadi["mass_matrix"](q))
         G = np.array(model.casadi["gravity_jacobian"](q))
         k = model.stiffness[le] + np.diag(G)[le]
-        out = np.maximum(out, np.sqrt(np.maximum(k, 0.0) / np.diag(H)[le]))
+        out = np.maximum(out, np.sqrt(np.abs(k) / np.diag(H)[le]))
     return out
 
 

@@ -319,7 +319,7 @@ def _from_dm(D: ca.DM) -> sp.csc_matrix:
 
 
 def _to_dm(M: sp.spmatrix) -> ca.DM:
-    M = sp.csc_matrix(M)
+    M = sp.csc_matrix(M, copy=True)
     M.sort_indices()                     # casadi wants sorted row indices per column
     sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
     return ca.DM(sparsity, M.data.tolist())
@@ -365,7 +365,8 @@ class NLP:
         return x if self.scale is None else x * self.scale
 
     def functions(self) -> tuple[ca.Function, ca.Function]:
-        """``f(z)`` and ``g(z)`` as casadi Functions."""
+        """``f(x)`` and ``g(x)`` as casadi Functions, over the scaled ``x = z / scale``
+        (evaluate them at :meth:`scaled` ``(z)``)."""
         return (ca.Function("f", [self.x], [self.f]), ca.Function("g", [self.x], [self.g]))
 
     def violation(self, zval) -> tuple[float, str]:
