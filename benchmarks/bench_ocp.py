@@ -46,8 +46,7 @@ from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp import synthesize  # noqa: E402
 from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
 from flexitraj.ocp.nlp import MUMPS_OPTIONS, solve_nlp  # noqa: E402
-from flexitraj.ocp.synthesize import _smooth_guess  # noqa: E402  (synthesize's own guess)
-from flexitraj.ocp.transcription import Collocation, graded_knots  # noqa: E402
+from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
 
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
 SOFT = ROOT / "problems" / "halfstep13_soft.toml"
@@ -95,7 +94,7 @@ def halfstep_nlp(problem, kind: str, N: int):
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid)
-    qg, vg, ag = _smooth_guess(colloc, q0, q1)
+    qg, vg, ag = minimum_jerk(colloc, q0, q1)
     t0 = time.perf_counter()
     nlp = ocp.transcribe(colloc, scale=ocp.scale_from(colloc, qg, vg, ag))
     build = time.perf_counter() - t0
@@ -155,7 +154,7 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     lbx = np.concatenate([lo[k].T.ravel() for k in "qvu"])
     ubx = np.concatenate([hi[k].T.ravel() for k in "qvu"])
     # guess: minimum-jerk blend, u by inverse dynamics (u = I a + B v + S P)
-    qg, vg, ag = _smooth_guess(colloc, q0, q1)
+    qg, vg, ag = minimum_jerk(colloc, q0, q1)
     P = np.atleast_2d(m.evaluate("load_torque", qg.T, vg.T, ag.T))
     ug = (m.motor_I * ag.T + m.motor_B * vg.T + m.motor_S * P).T
     x0 = np.concatenate([qg.T.ravel(), vg.T.ravel(), ug.T.ravel()])

@@ -17,7 +17,7 @@ import pytest
 import flexitraj as ft
 import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
 from flexitraj import io
-from flexitraj.ocp.transcription import Collocation, graded_knots
+from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
 from flexitraj.reference import Reference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -31,12 +31,7 @@ def _motion(T, N, scheme="hermite-simpson", knots=None):
     """Minimum-jerk motion between two postures (at rest at both ends, like a
     reference with static ends), at the collocation points."""
     c = Collocation(scheme=scheme, intervals=N, duration=T, knots=knots)
-    s = c.t / T
-    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
-    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T ** 2
-    q0, d = np.array([-0.5, 0.4]), np.array([0.6, -0.5])[:, None]
-    return q0[:, None] + d * b, d * db, d * ddb
+    return minimum_jerk(c, [-0.5, 0.4], [0.1, -0.1])
 
 
 @pytest.fixture(scope="module")

@@ -26,17 +26,13 @@ def setup():
     problem = ft.load_problem(ROOT / "problems" / "arm2.toml",
                               overrides=['joints.elbow.type="AE"'])
     model = ft.build_model(problem.robot)
-    from flexitraj.ocp.transcription import Collocation
+    from flexitraj.ocp.transcription import Collocation, minimum_jerk
     T, N = 0.4, 8
     c = Collocation(scheme="hermite-simpson", intervals=N, duration=T)
-    s = c.t / T
-    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
-    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T ** 2
-    q0, d = np.array([-0.5, 0.4]), np.array([0.6, -0.5])[:, None]
+    q, v, a = minimum_jerk(c, [-0.5, 0.4], [0.1, -0.1])
     ref = Reference(kind="elastic", status="Solve_Succeeded", success=True, duration=T,
                     scheme="hermite-simpson", intervals=N, model=model,
-                    q=q0[:, None] + d * b, v=d * db, a=d * ddb)
+                    q=q, v=v, a=a)
     ref.compute_motor_side()
     t = np.arange(401) * 1e-3
     sm = ref.sample(t)

@@ -20,7 +20,7 @@ from ..errors import ProblemError, SolverError
 from ..reference import Reference
 from .halfstep import default_guess, halfstep_ocp, static_pose
 from .nlp import solve_nlp
-from .transcription import Collocation, graded_knots
+from .transcription import Collocation, graded_knots, minimum_jerk
 
 
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
@@ -36,16 +36,6 @@ def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.nd
         if nm in pos:
             out[k] = values[pos[nm]]
     return out
-
-
-def _smooth_guess(colloc: Collocation, q0: np.ndarray, q1: np.ndarray):
-    """Minimum-jerk blend between two postures: q, v, a (n × n_points)."""
-    s = colloc.t / colloc.T
-    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / colloc.T
-    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / colloc.T ** 2
-    d = (q1 - q0)[:, None]
-    return q0[:, None] + d * b, d * db, d * ddb
 
 
 def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
@@ -156,7 +146,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         src = ws.model
         Q, V, A = ws.link_motion(colloc.t)[:3]
         Q, V, A = Q.T, V.T, A.T
-        qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
+        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
         # joints the warm start lacks follow the static blend
         idx = {nm: i for i, nm in enumerate(src.joint_names)}
         guess = {"q": qs.copy(), "v": vs.copy(), "a": as_.copy()}
@@ -164,7 +154,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             if nm in idx and m_nlp.types[k] != "LE":
                 guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
     else:
-        qs, vs, as_ = _smooth_guess(colloc, q_start, q_end)
+        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
     # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
     nlp = ocp.transcribe(colloc, verbose=verbose,

@@ -250,6 +250,28 @@ class Collocation:
         return np.array([0.25, 0.75]) if self.hs else np.array([0.5])
 
 
+def minimum_jerk(colloc: "Collocation", q0, q1):
+    """Minimum-jerk blend ``q0 -> q1`` (at rest at both ends) at the collocation points.
+
+    Parameters
+    ----------
+    colloc : Collocation
+    q0, q1 : array_like, shape (n,)
+
+    Returns
+    -------
+    q, v, a : ndarray, shape (n, n_points) [rad, rad/s, rad/s²]
+    """
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    T = colloc.T
+    s = colloc.t / T
+    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
+    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T ** 2
+    d = (q1 - q0)[:, None]
+    return q0[:, None] + d * b, d * db, d * ddb
+
+
 def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -> np.ndarray:
     """Knot times (N + 1,) of a grid refined towards both ends.
 
