@@ -114,6 +114,20 @@ class Joint:
     inertia: np.ndarray
 
     @property
+    def link(self) -> np.ndarray:
+        """Constant transform from the joint's body frame to its link frame, (4, 4).
+
+        The body frame is ``T_parent · origin · Rz(q + theta0)``; the link frame (where
+        ``com`` and ``inertia`` are given, and where children attach) is the body frame
+        times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint.
+        """
+        ca_, sa = np.cos(self.dh.alpha), np.sin(self.dh.alpha)
+        return np.array([[1.0, 0.0, 0.0, self.dh.l],
+                         [0.0, ca_, -sa, 0.0],
+                         [0.0, sa, ca_, self.dh.d],
+                         [0.0, 0.0, 0.0, 1.0]])
+
+    @property
     def elastic(self) -> bool:
         return self.type in ("AE", "LE")
 

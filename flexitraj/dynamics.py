@@ -28,7 +28,7 @@ import numpy as np
 
 from . import spatial
 from .description import Robot
-from .kinematics import Tree, body_frames, joint_angles, link_transform, point_jacobian, rot_z
+from .kinematics import Tree, body_frames, joint_angles, point_jacobian, rot_z
 
 
 # ------------------------------------------------------------------ symbolic tree pieces
@@ -37,7 +37,7 @@ def _parent_link(robot: Robot, tree: Tree, k: int):
     if p < 0:
         return np.eye(4)
     jp = robot.joints[p]
-    return link_transform(jp.dh.alpha, jp.dh.l, jp.dh.d)
+    return jp.link
 
 
 def _joint_transforms(robot: Robot, tree: Tree, q) -> list:
@@ -62,7 +62,7 @@ def _body_inertias(robot: Robot) -> list:
     """Spatial inertia of each link in its body frame ``B_k`` (numpy, 6×6)."""
     out = []
     for j in robot.joints:
-        L = link_transform(j.dh.alpha, j.dh.l, j.dh.d)
+        L = j.link
         RL, pL = L[:3, :3], L[:3, 3]
         out.append(spatial.inertia(j.mass, RL @ j.com + pL, RL @ j.inertia @ RL.T))
     return out

@@ -109,7 +109,7 @@ def body_frames(robot: Robot, tree: Tree, q) -> tuple[list, list]:
             Rp, pp = T[tree.parent[k]]
         Rb = Rp @ Ro @ R_rot
         pb = pp + Rp @ po
-        L = link_transform(j.dh.alpha, j.dh.l, j.dh.d)
+        L = j.link
         B[k] = (Rb, pb)
         T[k] = (Rb @ ca.DM(L[:3, :3]), pb + Rb @ ca.DM(L[:3, 3]))
     return B, T

@@ -106,11 +106,6 @@ def _rz(t: float) -> np.ndarray:
     return M
 
 
-def _dh_const(alpha: float, l: float, d: float) -> np.ndarray:
-    c, s = math.cos(alpha), math.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0, l], [0.0, c, -s, 0.0], [0.0, s, c, d], [0.0, 0.0, 0.0, 1.0]])
-
-
 def mujoco_robot(robot: Robot) -> Robot:
     """The robot that ``to_urdf(robot, mujoco=True)`` describes exactly: ``robot`` with
     the tiny inertial of MuJoCo's massless moving links (see the module docstring)."""
@@ -182,7 +177,7 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
         out.append(f"    <child link={quoteattr(body)}/>")
         out.append("  </joint>")
         out.append(f"  <link name={quoteattr(body)}/>")
-        L = _dh_const(j.dh.alpha, j.dh.l, j.dh.d)
+        L = j.link
         out.append(f'  <joint name={quoteattr(j.name + DH_SUFFIX)} type="fixed">')
         out.append(f"    {_origin(L)}")
         out.append(f"    <parent link={quoteattr(body)}/>")
