@@ -323,6 +323,8 @@ class SimulationOptions:
     initial_state: str = "equilibrium"
     dtheta0: np.ndarray | None = None
     ddtheta0: np.ndarray | None = None
+    friction: float = 1.0
+    """Sliding friction coefficient of the soles on the floor (``plant="mujoco-floor"``)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -1018,7 +1020,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
     simulation = SimulationOptions(
         initial_state=st.str("initial_state", "equilibrium", choices=("equilibrium", "reference")),
         dtheta0=st.vec("dtheta0", n_motors, default=None),
-        ddtheta0=st.vec("ddtheta0", n_motors, default=None))
+        ddtheta0=st.vec("ddtheta0", n_motors, default=None),
+        friction=st.num("friction", 1.0, lo=0.0))
     st.finish()
     t.finish()
 

@@ -65,6 +65,8 @@ RHO_H = 1.5
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
+#: The plants :func:`simulate` can run (``plant=``).
+PLANTS = ("flexitraj", "mujoco", "mujoco-floor")
 #: C compiler flags for the generated closed-loop code (the first set that compiles is
 #: used; ``-march=native`` gained about 10 %, and the cache key names the CPU).
 
@@ -161,6 +163,10 @@ class Simulation:
     push : Push or None
     wall_time : float [s]
         Whole :func:`simulate` call; ``timings`` splits it.
+    plant : {"flexitraj", "mujoco", "mujoco-floor"}
+        The plant that produced the run (:mod:`flexitraj.mujoco_plant`; floor runs are a
+        :class:`~flexitraj.mujoco_plant.FloorSimulation` with ``cop``, ``foot_tilt``,
+        ``foot_slip``, ``liftoff_time``, ``fell``).
     """
 
     t: np.ndarray
@@ -195,6 +201,7 @@ class Simulation:
     push: Push | None
     wall_time: float
     timings: dict = field(default_factory=dict)
+    plant: str = "flexitraj"
 
     def __repr__(self) -> str:
         return (f"Simulation({self.kind} reference, {self.status}, {len(self.t)} samples, "
@@ -497,7 +504,8 @@ def _first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
-             compile: bool = True, verbose: bool = False) -> Simulation:
+             compile: bool = True, verbose: bool = False,
+             plant: str = "flexitraj") -> Simulation:
     """Simulate the true elastic plant under the sampled controller tracking ``reference``.
 
     Parameters
@@ -532,6 +540,10 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Compile the closed-loop step to C (default); False runs casadi's VM.
     verbose : bool
         Print a summary.
+    plant : {"flexitraj", "mujoco", "mujoco-floor"}
+        "flexitraj": flexitraj's compiled RK4 plant (this module); "mujoco": the MJCF of
+        :func:`flexitraj.mjcf.to_mjcf` in MuJoCo, stance sole welded; "mujoco-floor":
+        the stance foot free on a floor (:mod:`flexitraj.mujoco_plant`).
 
     Returns
     -------
@@ -539,6 +551,14 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         A diverged run (NaN, ``|q| > 10 rad`` or ``|dq| > 1e3 rad/s``) stops at the last
         good sample with ``success=False``, ``status="diverged"`` and ``t_fail`` set.
     """
+    if plant != "flexitraj":
+        if plant not in PLANTS:
+            raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
+        from .mujoco_plant import simulate_mujoco
+        return simulate_mujoco(problem, reference, floor=plant == "mujoco-floor", model=model,
+                               initial_state=initial_state, dtheta0=dtheta0, ddtheta0=ddtheta0,
+                               push=push, gains=gains, duration=duration, substeps=substeps,
+                               verbose=verbose)
     wall0 = time.perf_counter()
     timings = {}
     if model is None:

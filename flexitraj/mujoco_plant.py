@@ -1,0 +1,477 @@
+"""The true robot in MuJoCo: an independent plant for :func:`flexitraj.simulate`.
+
+``plant="mujoco"``
+    The MJCF of :func:`flexitraj.mjcf.to_mjcf` with the stance sole welded to the world:
+    the same physics as flexitraj's own simulator in another engine. The ZMP is computed
+    from MuJoCo's own quantities — the interaction forces ``cfrc_int`` that the world
+    gives the bodies hanging from it (``mj_rnePostConstraint``), moved to the ground
+    origin — never from flexitraj's model.
+``plant="mujoco-floor"``
+    The stance foot is a free body with a box sole resting on a floor plane (unilateral,
+    frictional contact; the swing foot has a box sole too). The initial state is the
+    SETTLED static equilibrium: flexitraj's welded closed-loop equilibrium put on the
+    floor, then held by the controller at ``u°(0), theta°(0)`` until it is at rest
+    (:data:`SETTLE_TIME`). The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
+    ``liftoff_time`` and ``fell`` (:class:`FloorSimulation`).
+
+Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``, computed
+per control instant by :func:`control_law`), MuJoCo's ``RK4`` integrator with the
+timestep ``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's
+robot), and return a :class:`flexitraj.simulate.Simulation`.
+
+A MuJoCo warning (bad accelerations, too many contacts or constraints...) or a diverged
+state is a failed simulation: ``success=False``, ``status="mujoco_warning"`` or
+``"diverged"``, and the result stops at the last good sample.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .control import Controller, sampling_margin
+from .description import Problem
+from .dynamics import ElasticModel, build_model
+from .errors import SolverError
+from .mjcf import to_mjcf
+from .simulate import Simulation, _frozen, _initial_state, _reference_at
+
+#: Settling of the floor plant's initial state [s] (at most) and its rest test:
+#: every joint speed below SETTLE_SPEED [rad/s or m/s].
+SETTLE_TIME = 1.0
+SETTLE_SPEED = 1.0e-7
+#: A sole corner has left the floor when it is higher than this [m] (the settled
+#: contact penetrates about 0.04 mm; see ``mjcf.FLOOR_SOLREF``).
+LIFTOFF_HEIGHT = 1.0e-4
+#: ``fell``: the stance foot tilts more than FALL_TILT [rad] or the robot's centre of
+#: mass drops more than FALL_DROP [m] below its settled height.
+FALL_TILT = 0.2
+FALL_DROP = 0.1
+#: Divergence thresholds, as flexitraj's simulator: |angle| [rad], |velocity| [rad/s].
+MAX_ANGLE = 10.0
+MAX_VELOCITY = 1.0e3
+
+
+def _mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:     # pragma: no cover - depends on the installation
+        raise ImportError("the MuJoCo plants need the mujoco package: "
+                          "pip install 'flexitraj[mujoco]'") from exc
+    return mujoco
+
+
+def control_law(controller: Controller, u_ref, theta_ref, dtheta_ref, theta, dtheta) -> np.ndarray:
+    """The voltage ``u`` (nu,) [V] at one control instant (PD plus feed-forward,
+    DESIGN §1): ``u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``."""
+    return controller(u_ref, theta_ref, dtheta_ref, theta, dtheta)
+
+
+@dataclass(frozen=True, eq=False)
+class FloorSimulation(Simulation):
+    """A :class:`~flexitraj.simulate.Simulation` on the floor (``plant="mujoco-floor"``).
+
+    Attributes (besides those of Simulation)
+    ----------------------------------------
+    cop : (m, 2) [m]
+        Centre of pressure of the stance sole's contact forces on the floor (the measured
+        ZMP); NaN while the stance sole carries no load.
+    foot_tilt : (m,) [rad]
+        Angle between the stance sole's normal and the vertical.
+    foot_slip : (m,) [m]
+        Horizontal displacement of the stance sole's origin from its settled position.
+    corner_height : (m,) [m]
+        Height of the highest bottom corner of the stance sole above the floor.
+    com_drop : (m,) [m]
+        Drop of the robot's centre of mass below its settled height.
+    liftoff_time : float or None
+        First control instant at which a corner of the stance sole is higher than
+        :data:`LIFTOFF_HEIGHT` above the floor.
+    fell : bool
+        ``foot_tilt > FALL_TILT`` or ``com_drop > FALL_DROP`` at some sample.
+    settle_time, settle_residual : float
+        [s] time the initial state took to settle, and its max ``|qvel|`` then.
+    """
+
+    cop: np.ndarray | None = None
+    foot_tilt: np.ndarray | None = None
+    foot_slip: np.ndarray | None = None
+    corner_height: np.ndarray | None = None
+    com_drop: np.ndarray | None = None
+    liftoff_time: float | None = None
+    fell: bool = False
+    settle_time: float = 0.0
+    settle_residual: float = 0.0
+
+
+class MujocoPlant:
+    """A compiled MuJoCo model of ``problem``'s robot and the map between flexitraj's
+    state ``x = (q, dq, theta_AE, dtheta_AE)`` and MuJoCo's ``qpos, qvel``.
+
+    Parameters
+    ----------
+    problem : Problem
+    model : ElasticModel
+        flexitraj's model of the same robot (for names and orders only).
+    floor : bool
+    timestep : float
+        [s] MuJoCo's RK4 step.
+    """
+
+    def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float):
+        mj = _mujoco()
+        self.mj = mj
+        self.floor = bool(floor)
+        self.xml = to_mjcf(problem, floor=floor, timestep=timestep)
+        self.m = mj.MjModel.from_xml_string(self.xml)
+        self.d = mj.MjData(self.m)
+        m = self.m
+        types = dict(zip(model.joint_names, model.types))
+        jadr = lambda nm: int(m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)])  # noqa: E731
+        vadr = lambda nm: int(m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)])  # noqa: E731
+        # q_i = sum of qpos over qa[i]; theta_AE_k = qpos[th[k]]
+        self.q_pos, self.q_vel = [], []
+        self.th_pos, self.th_vel = [], []
+        for nm in model.joint_names:
+            if types[nm] == "AE":
+                self.q_pos.append((jadr(nm + "_theta"), jadr(nm + "_xi")))
+                self.q_vel.append((vadr(nm + "_theta"), vadr(nm + "_xi")))
+            else:
+                self.q_pos.append((jadr(nm),))
+                self.q_vel.append((vadr(nm),))
+        for nm in model.elastic_motor_names:
+            self.th_pos.append(jadr(nm + "_theta"))
+            self.th_vel.append(vadr(nm + "_theta"))
+        self.model = model
+        self.n, self.e = model.n, model.n_theta
+        self.act = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, nm)
+                             for nm in model.motor_names], int)
+        if np.any(self.act < 0):
+            raise RuntimeError("MJCF without an actuator per motor")
+        self.top_bodies = [b for b in range(1, m.nbody) if m.body_parentid[b] == 0]
+        if floor:
+            self.sole_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "stance_sole")
+            self.sole_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "stance_sole")
+            self.floor_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "floor")
+            self.free_pos = int(m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
+            self.free_vel = int(m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
+            self.sole_size = np.array(m.geom_size[self.sole_geom])
+            self.sole_pos = np.array(m.geom_pos[self.sole_geom])
+        self._force6 = np.zeros(6)
+
+    # -------------------------------------------------------------- state maps
+    def set_state(self, x: np.ndarray) -> None:
+        """Put flexitraj's state ``x`` (nx,) into ``qpos, qvel`` (free body untouched)."""
+        q, dq, th, dth = self.model.split_state(np.asarray(x, float))
+        qpos, qvel = self.d.qpos, self.d.qvel
+        ia = 0
+        for i, (pa, va) in enumerate(zip(self.q_pos, self.q_vel)):
+            if len(pa) == 2:                       # AE: theta, xi = q - theta
+                qpos[pa[0]], qpos[pa[1]] = th[ia], q[i] - th[ia]
+                qvel[va[0]], qvel[va[1]] = dth[ia], dq[i] - dth[ia]
+                ia += 1
+            else:
+                qpos[pa[0]], qvel[va[0]] = q[i], dq[i]
+
+    def get_state(self) -> np.ndarray:
+        """flexitraj's state ``x`` (nx,) from ``qpos, qvel``."""
+        qpos, qvel = self.d.qpos, self.d.qvel
+        q = np.array([sum(qpos[a] for a in pa) for pa in self.q_pos])
+        dq = np.array([sum(qvel[a] for a in va) for va in self.q_vel])
+        return np.concatenate([q, dq, qpos[self.th_pos], qvel[self.th_vel]])
+
+    def motor_state(self, x: np.ndarray):
+        q, dq, th, dth = self.model.split_state(x)
+        return self.model.motor_angles(q, th), self.model.motor_angles(dq, dth)
+
+    # -------------------------------------------------------------- measurements
+    def wrench_on_world(self) -> np.ndarray:
+        """(6,) force [N] and moment [N m] about the world origin that the robot exerts on
+        what holds it: the weld (``cfrc_int`` of the bodies hanging from the world) or,
+        on the floor, the contact forces. Needs ``mj_forward`` + ``mj_rnePostConstraint``."""
+        d = self.d
+        F, M = np.zeros(3), np.zeros(3)
+        if not self.floor:
+            for b in self.top_bodies:
+                c = d.subtree_com[self.m.body_rootid[b]]
+                tau, f = d.cfrc_int[b, :3], d.cfrc_int[b, 3:]
+                F += f
+                M += tau + np.cross(c, f)
+            return -np.r_[F, M]
+        for i in range(d.ncon):
+            f, p = self.contact_force(i)
+            F += f
+            M += np.cross(p, f)
+        return -np.r_[F, M]
+
+    def contact_force(self, i: int):
+        """World force (3,) the floor exerts on the sole of contact ``i``, and its point."""
+        mj, d = self.mj, self.d
+        con = d.contact[i]
+        mj.mj_contactForce(self.m, d, i, self._force6)
+        frame = np.asarray(con.frame).reshape(3, 3)    # rows: normal, tangents
+        f = frame.T @ self._force6[:3]                 # geom1 (floor) on geom2 (sole)
+        if con.geom1 != self.floor_geom:               # the pair's order is fixed, but be safe
+            f = -f
+        return f, np.array(con.pos)
+
+    def cop(self) -> tuple[np.ndarray, float]:
+        """CoP (2,) of the stance sole's contacts on the floor and their normal load [N]."""
+        d = self.d
+        num, fz = np.zeros(2), 0.0
+        for i in range(d.ncon):
+            con = d.contact[i]
+            if self.sole_geom not in (con.geom1, con.geom2):
+                continue
+            f, p = self.contact_force(i)
+            num += p[:2] * f[2]
+            fz += f[2]
+        return (num / fz if fz > 0 else np.full(2, np.nan)), fz
+
+    def sole_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World position (3,) and rotation (3, 3) of the stance sole body."""
+        b = self.sole_body
+        return np.array(self.d.xpos[b]), np.array(self.d.xmat[b]).reshape(3, 3)
+
+    def sole_corners(self) -> np.ndarray:
+        """World positions (4, 3) of the stance sole's bottom corners."""
+        p, R = self.sole_pose()
+        sx, sy, sz = self.sole_size
+        loc = np.array([[a * sx, b * sy, -sz] for a in (-1, 1) for b in (-1, 1)]) + self.sole_pos
+        return p + loc @ R.T
+
+    def warnings(self) -> list[str]:
+        """Names of the MuJoCo warnings raised so far."""
+        out = []
+        for name, w in self.mj.mjtWarning.__members__.items():
+            if name != "mjNWARNING" and self.d.warning[int(w)].number > 0:
+                out.append(name)
+        return out
+
+
+def _substeps(model, problem, controller, x0, s, K, substeps):
+    from .simulate import choose_substeps, spectral_radius
+    dt = controller.dt
+    if substeps is not None:
+        ns = int(substeps)
+        if ns < 1:
+            raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+        return ns, float("nan")
+    ae = model.motor_is_AE
+    probe = np.unique(np.linspace(0, K, min(K + 1, 5)).round().astype(int))
+    xs = [x0] + [model.join_state(s.q[k], s.dq[k], s.theta[k][ae], s.dtheta[k][ae])
+                 for k in probe]
+    us = [s.u[0]] + [s.u[k] for k in probe]
+    rho = spectral_radius(model, np.array(xs), np.array(us))
+    return choose_substeps(rho, dt), rho
+
+
+def _bad(x: np.ndarray, n: int, e: int) -> bool:
+    ang = np.abs(np.r_[x[:n], x[2 * n:2 * n + e]])
+    vel = np.abs(np.r_[x[n:2 * n], x[2 * n + e:]])
+    return (not np.all(np.isfinite(x))) or bool(np.any(ang > MAX_ANGLE)) or \
+        bool(np.any(vel > MAX_VELOCITY))
+
+
+def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
+                    model: ElasticModel | None = None, initial_state=None, dtheta0=None,
+                    ddtheta0=None, push=None, gains=None, duration: float | None = None,
+                    substeps: int | None = None, verbose: bool = False):
+    """Simulate ``reference`` tracked on the MuJoCo plant (see the module docstring).
+
+    Parameters are those of :func:`flexitraj.simulate` (``push`` is not supported on
+    the MuJoCo plants yet); ``floor`` selects ``mujoco-floor``.
+
+    Returns
+    -------
+    Simulation
+        With ``plant`` = "mujoco" or "mujoco-floor"; on the floor also ``cop`` (m, 2),
+        ``foot_tilt`` (m,), ``foot_slip`` (m,), ``liftoff_time``, ``fell``,
+        ``settle_time`` and ``settle_residual`` (see :class:`FloorSimulation`).
+
+    Raises
+    ------
+    SolverError
+        No static equilibrium, or the floor plant did not settle (MuJoCo warning).
+    """
+    if push is not None:
+        raise ValueError("push: not supported on the MuJoCo plants (use plant='flexitraj')")
+    mj = _mujoco()
+    wall0 = time.perf_counter()
+    timings = {}
+    if model is None:
+        model = build_model(problem.robot)
+    timings["model"] = time.perf_counter() - wall0
+    rm = getattr(reference, "model", None)
+    if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
+                           or tuple(rm.motor_names) != tuple(model.motor_names)):
+        raise ValueError("the reference and the plant have different joints: "
+                         f"{rm.joint_names} / {model.joint_names}")
+    controller = Controller.from_control(problem.control, gains)
+    sampling_margin(model, controller)
+    opts = problem.simulation
+    initial_state = opts.initial_state if initial_state is None else initial_state
+    dtheta0 = opts.dtheta0 if dtheta0 is None else dtheta0
+    ddtheta0 = opts.ddtheta0 if ddtheta0 is None else ddtheta0
+    dt = controller.dt
+    T = float(reference.duration if duration is None else duration)
+    K = int(np.floor(T / dt + 1e-9))
+    t = np.arange(K + 1) * dt
+    t1 = time.perf_counter()
+    s, dtheta_ref = _reference_at(reference, t)
+    timings["reference"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+                               ddtheta0, None)
+    timings["initial_state"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    ns, rho = _substeps(model, problem, controller, x0, s, K, substeps)
+    timings["substeps"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    plant = MujocoPlant(problem, model, floor=floor, timestep=dt / ns)
+    d, m = plant.d, plant.m
+    timings["build"] = time.perf_counter() - t1
+    n, e, nu = model.n, model.n_theta, model.nu
+    motor_B = np.asarray(model.motor_B, float)
+    motor_I = np.asarray(model.motor_I, float)
+    motor_S = np.asarray(model.motor_S, float)
+    types = np.array(model.types)
+
+    t1 = time.perf_counter()
+    plant.set_state(x0)
+    settle_time, settle_res = 0.0, 0.0
+    z_com0 = None
+    if floor:
+        mj.mj_forward(m, d)
+        # the lowest point of both soles at z = 0 (the welded equilibrium sags a little)
+        d.qpos[plant.free_pos + 2] -= float(np.min(plant.sole_corners()[:, 2]))
+        theta_hold = s.theta[0]
+        u0 = s.u[0]
+        nsettle = int(round(SETTLE_TIME / dt))
+        for k in range(nsettle):
+            xs = plant.get_state()
+            th, dth = plant.motor_state(xs)
+            d.ctrl[plant.act] = control_law(controller, u0, theta_hold, dtheta_ref[0], th, dth)
+            for _ in range(ns):
+                mj.mj_step(m, d)
+            settle_res = float(np.max(np.abs(d.qvel)))
+            if plant.warnings():
+                raise SolverError(f"the floor plant did not settle: MuJoCo warning "
+                                  f"{', '.join(plant.warnings())}", status="mujoco_warning")
+            if settle_res < SETTLE_SPEED:
+                break
+        settle_time = (k + 1) * dt
+        d.time = 0.0
+        mj.mj_forward(m, d)
+        z_com0 = float(d.subtree_com[plant.sole_body][2])
+        x0 = plant.get_state()
+        label = label + " (settled on the floor)"
+    timings["settle"] = time.perf_counter() - t1
+
+    t1 = time.perf_counter()
+    X = np.zeros((K + 1, model.nx))
+    U = np.zeros((K + 1, nu))
+    W = np.zeros((K + 1, 6))
+    ddq_all = np.zeros((K + 1, n))
+    cop = np.full((K + 1, 2), np.nan)
+    tilt = np.zeros(K + 1)
+    slip = np.zeros(K + 1)
+    corner_h = np.zeros(K + 1)
+    com_drop = np.zeros(K + 1)
+    p_sole0 = plant.sole_pose()[0] if floor else None
+    status, message, t_fail, m_good = "ok", "", None, K + 1
+    dof_q = plant.q_vel
+    for k in range(K + 1):
+        x = plant.get_state()
+        if _bad(x, n, e):
+            status, t_fail, m_good = "diverged", float(t[k]), k
+            message = (f"diverged at t = {t[k]:.4g} s (NaN, |angle| > {MAX_ANGLE:g} rad or "
+                       f"|velocity| > {MAX_VELOCITY:g} rad/s)")
+            break
+        th, dth = plant.motor_state(x)
+        u = control_law(controller, s.u[k], s.theta[k], dtheta_ref[k], th, dth)
+        d.ctrl[plant.act] = u
+        mj.mj_forward(m, d)
+        mj.mj_rnePostConstraint(m, d)
+        X[k], U[k] = x, u
+        W[k] = plant.wrench_on_world()
+        ddq_all[k] = [sum(d.qacc[a] for a in va) for va in dof_q]
+        if floor:
+            cop[k] = plant.cop()[0]
+            p, R = plant.sole_pose()
+            tilt[k] = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
+            slip[k] = float(np.hypot(*(p[:2] - p_sole0[:2])))
+            corner_h[k] = float(np.max(plant.sole_corners()[:, 2]))
+            com_drop[k] = z_com0 - float(d.subtree_com[plant.sole_body][2])
+        if k == K:
+            break
+        for _ in range(ns):
+            mj.mj_step(m, d)
+        warn = plant.warnings()
+        if warn:
+            status, t_fail, m_good = "mujoco_warning", float(t[k + 1]), k + 1
+            message = (f"MuJoCo warning {', '.join(warn)} between t = {t[k]:.4g} and "
+                       f"{t[k + 1]:.4g} s; result kept up to t = {t[k]:.4g} s")
+            break
+    timings["integrate"] = time.perf_counter() - t1
+    success = status == "ok"
+    if success:
+        message = (f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms "
+                   f"(MuJoCo {mj.__version__}, RK4, {ns} steps of {dt / ns * 1e6:.4g} µs)")
+
+    t1 = time.perf_counter()
+    sl = slice(0, m_good)
+    X, U, W, ddq_all = X[sl], U[sl], W[sl], ddq_all[sl]
+    q, dq, th_ae, dth_ae = model.split_state(X)
+    theta = model.motor_angles(q, th_ae)
+    dtheta = model.motor_angles(dq, dth_ae)
+    xi = model.deflection(q, th_ae)
+    dxi = model.deflection(dq, dth_ae)
+    dxi[:, model.index_LE] = dq[:, model.index_LE]
+    # the load P from MuJoCo's motion: springs (AE, LE), the motor row (AR)
+    P = -(np.asarray(model.stiffness) * xi + np.asarray(model.damping) * dxi)
+    for k_m, i in enumerate(model.index_motor):
+        if types[i] == "AR":
+            P[:, i] = (U[:, k_m] - motor_I[k_m] * ddq_all[:, i]
+                       - motor_B[k_m] * dq[:, i]) / motor_S[k_m]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = np.stack([-W[:, 4] / W[:, 2], W[:, 3] / W[:, 2]], axis=1)
+    outside = ~problem.robot.foot.contains(zmp)
+    zmp_exit = float(t[np.flatnonzero(outside)[0]]) if np.any(outside) else None
+    frac = float(np.mean(outside)) if m_good else 0.0
+    timings["post"] = time.perf_counter() - t1
+    wall = time.perf_counter() - wall0
+    extra = {}
+    if floor:
+        lifted = np.flatnonzero(corner_h[sl] > LIFTOFF_HEIGHT)
+        extra = dict(cop=_frozen(cop[sl]), foot_tilt=_frozen(tilt[sl]),
+                     foot_slip=_frozen(slip[sl]), corner_height=_frozen(corner_h[sl]),
+                     com_drop=_frozen(com_drop[sl]),
+                     liftoff_time=float(t[lifted[0]]) if lifted.size else None,
+                     fell=bool(np.any(tilt[sl] > FALL_TILT) or np.any(com_drop[sl] > FALL_DROP)),
+                     settle_time=settle_time, settle_residual=settle_res)
+    sim = (FloorSimulation if floor else Simulation)(
+        t=_frozen(t[sl]), q=_frozen(q), dq=_frozen(dq), theta=_frozen(theta),
+        dtheta=_frozen(dtheta), xi=_frozen(xi), u=_frozen(U), load=_frozen(P),
+        wrench=_frozen(W), zmp=_frozen(zmp), x=_frozen(X),
+        q_ref=_frozen(s.q[sl]), theta_ref=_frozen(s.theta[sl]),
+        dtheta_ref=_frozen(dtheta_ref[sl]), u_ref=_frozen(s.u[sl]),
+        zmp_ref=_frozen(s.zmp[sl]), success=success, status=status, message=message,
+        t_fail=t_fail, zmp_exit_time=zmp_exit, fraction_outside=frac,
+        joint_names=tuple(model.joint_names), motor_names=tuple(model.motor_names),
+        kind=str(getattr(reference, "kind", "")), dt=dt, substeps=ns, spectral_radius=rho,
+        initial_state=label, push=None, wall_time=wall, timings=timings,
+        plant="mujoco-floor" if floor else "mujoco", **extra)
+    if verbose:
+        print(f"simulate: {sim.kind} reference on the {sim.plant} plant, {K} periods of "
+              f"{dt * 1e3:.4g} ms, MuJoCo RK4 x {ns} steps; {status}; "
+              f"integration {timings['integrate'] * 1e3:.1f} ms, total {wall * 1e3:.1f} ms")
+        print(f"  {message}")
+        if floor:
+            print(f"  settled in {settle_time:.3g} s (max |qvel| {settle_res:.2g}); "
+                  f"max foot tilt {np.max(sim.foot_tilt):.3g} rad, "
+                  f"lift-off {sim.liftoff_time}, max slip {np.max(sim.foot_slip) * 1e3:.3g} mm, "
+                  f"fell {sim.fell}")
+    return sim
