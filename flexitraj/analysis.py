@@ -350,6 +350,12 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "residual_AR": ("max residual AR rows / (S peak |P°|)", ""),
     "residual_AE_motor": ("max residual AE motor rows / (S peak |P°|)", ""),
     "load_peak": ("peak |P°|", "N m"),
+    "foot_tilt_max": ("max stance-foot tilt (floor)", "rad"),
+    "liftoff_time": ("first lift-off of a sole corner (floor)", "s"),
+    "foot_slip_max": ("max stance-foot slip (floor)", "m"),
+    "fell": ("fell (floor)", ""),
+    "cop_error_max": ("max |CoP − ZMP°| (floor)", "m"),
+    "cop_error_rms": ("RMS |CoP − ZMP°| (floor)", "m"),
     "t_end": ("simulated time", "s"),
     "samples": ("samples", ""),
     "success": ("success", ""),
@@ -373,6 +379,35 @@ def _flatten(d: Mapping, prefix: str = "", details: bool = False) -> dict:
         else:
             out[key] = v
     return out
+
+
+def floor_metrics(reference, simulation) -> dict:
+    """What a run on the floor (``plant="mujoco-floor"``) did with the stance foot.
+
+    Returns
+    -------
+    dict
+        ``foot_tilt_max`` [rad], ``liftoff_time`` [s or None], ``foot_slip_max`` [m],
+        ``fell`` (bool), ``cop_error_max``, ``cop_error_rms`` [m]: of ``|CoP − ZMP°|``
+        (the measured centre of pressure of the stance sole against the reference's
+        ZMP; samples where the sole carries no load count as NaN and are skipped).
+        Empty for a run that has no ``cop`` (another plant).
+    """
+    sim = simulation
+    if getattr(sim, "cop", None) is None:
+        return {}
+    t = np.asarray(sim.t, float)
+    s = reference.sample(np.minimum(t, float(reference.duration)))
+    e = np.linalg.norm(np.asarray(sim.cop, float) - np.asarray(s.zmp, float), axis=1)
+    e = e[np.isfinite(e)]
+    return {
+        "foot_tilt_max": float(np.max(sim.foot_tilt)) if t.size else 0.0,
+        "liftoff_time": None if sim.liftoff_time is None else float(sim.liftoff_time),
+        "foot_slip_max": float(np.max(sim.foot_slip)) if t.size else 0.0,
+        "fell": bool(sim.fell),
+        "cop_error_max": float(e.max()) if e.size else float("nan"),
+        "cop_error_rms": float(_rms(e)) if e.size else float("nan"),
+    }
 
 
 def comparison_table(results: Mapping[str, Mapping], *, metrics: Iterable[str] | None = None,

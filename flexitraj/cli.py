@@ -63,12 +63,22 @@ def _parser() -> argparse.ArgumentParser:
         c.add_argument("--force", action="store_true", help="replace an existing run folder")
         c.add_argument("--quiet", action="store_true", help="no IPOPT iteration lines")
 
+    def plant_opt(c):
+        c.add_argument("--plant", choices=("flexitraj", "mujoco", "mujoco-floor"),
+                       default="flexitraj",
+                       help="the simulated robot: flexitraj's plant, MuJoCo welded, or MuJoCo "
+                            "standing on a floor [flexitraj]")
+
     c = problem_cmd("model", "print the structure of the generated model")
     c.add_argument("--markdown", action="store_true", help="the equations as Markdown")
     c.add_argument("--latex", action="store_true", help="the equations as LaTeX")
     c = problem_cmd("export-urdf", "write the rigid-body tree as URDF")
     c.add_argument("-o", "--output", help="output file (default: stdout)")
     c.add_argument("--mujoco", action="store_true", help="MuJoCo-loadable (tiny masses on massless links)")
+    c = problem_cmd("export-mjcf", "write the elastic robot as MuJoCo MJCF")
+    c.add_argument("-o", "--output", help="output file (default: stdout)")
+    c.add_argument("--floor", action="store_true",
+                   help="the stance foot free on a floor (default: welded to the world)")
     c = problem_cmd("optimize", "synthesize a reference trajectory (IPOPT)")
     c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid")
     c.add_argument("--warm-start", metavar="RESULT", help="a saved reference run folder")
@@ -77,8 +87,10 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--reference", choices=("rigid", "elastic"), default="elastic")
     c.add_argument("--reference-result", metavar="R", help="a saved reference run folder")
     solver_opts(c)
+    plant_opt(c)
     c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot")
     solver_opts(c)
+    plant_opt(c)
     c = sub.add_parser("plot", help="(re)draw the figures of a saved run")
     c.add_argument("result", help="run folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

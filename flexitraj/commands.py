@@ -52,6 +52,32 @@ def export_urdf(args) -> int:
     return EXIT_OK
 
 
+def export_mjcf(args) -> int:
+    from .mjcf import to_mjcf
+    problem = _problem(args)
+    text = to_mjcf(problem, floor=args.floor)
+    if args.output:
+        out = Path(args.output)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        try:
+            tmp.write_text(text)
+            tmp.replace(out)
+        except OSError as exc:   # e.g. a missing folder: the user's path, exit 2
+            tmp.unlink(missing_ok=True)
+            raise ProblemError(f"cannot write the MJCF: {exc.strerror or exc}",
+                               file=str(out), field="--output") from None
+        print(f"wrote {out}")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _metrics(ref, sim, problem) -> dict:
+    """Tracking metrics, and the floor's (foot tilt, lift-off, slip, fall, CoP error)."""
+    from .analysis import floor_metrics, tracking_metrics
+    return {**tracking_metrics(ref, sim, foot=problem.robot.foot), **floor_metrics(ref, sim)}
+
+
 def _run_folder(args, problem, kind, suffix=""):
     from .io import new_run_name, run_folder
     name = (args.run + suffix) if args.run else new_run_name(kind)
@@ -228,7 +254,8 @@ def _simulate(problem, ref, args):
     the reference as diagnostics in a folder marked failed."""
     from .simulate import simulate as run_sim
     try:
-        return run_sim(problem, ref, verbose=not args.quiet)
+        return run_sim(problem, ref, verbose=not args.quiet,
+                       plant=getattr(args, "plant", None) or "flexitraj")
     except SolverError as exc:
         _save_failed(SolverError(f"simulation: {exc}", status=exc.status, result=ref), args,
                      problem, f"simulate-{ref.kind}")
@@ -267,7 +294,7 @@ def simulate(args) -> int:
             raise
         print(_reference_summary(ref, problem))
     sim = _simulate(problem, ref, args)
-    met = tracking_metrics(ref, sim, foot=problem.robot.foot)
+    met = _metrics(ref, sim, problem)
     folder = _run_folder(args, problem, f"simulate-{ref.kind}")
     print(to_markdown(comparison_table({ref.kind: met})))
     path = _save_run(folder, problem, args, reference=ref, simulation=sim)
@@ -300,7 +327,7 @@ def compare(args) -> int:
     sims, metrics, runs = {}, {}, {}
     for kind, ref in refs.items():
         sims[kind] = _simulate(problem, ref, args)
-        metrics[kind] = tracking_metrics(ref, sims[kind], foot=problem.robot.foot)
+        metrics[kind] = _metrics(ref, sims[kind], problem)
         from .io import run_folder
         runs[kind] = _save_run(run_folder(problem.name, f"{name}-{kind}", root=args.results),
                                problem, args, reference=ref, simulation=sims[kind])

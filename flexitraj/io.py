@@ -167,7 +167,9 @@ SIMULATION_SCHEMA: dict[str, tuple[str, str]] = {
 SIMULATION_ARRAYS = ("t", "q", "dq", "xi", "load", "theta", "dtheta", "u", "wrench", "zmp")
 SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",
                       "fraction_outside", "kind", "wall_time", "dt", "substeps",
-                      "spectral_radius", "initial_state", "push", "timings")
+                      "spectral_radius", "initial_state", "push", "timings",
+                      # the MuJoCo plants (flexitraj.mujoco_plant)
+                      "plant", "liftoff_time", "fell", "settle_time", "settle_residual")
 
 _LOCK = threading.Lock()
 _COUNTER_LOCK = threading.Lock()

@@ -40,7 +40,7 @@ from .simulate import Simulation, _frozen, _initial_state, _reference_at
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
 SETTLE_TIME = 1.0
-SETTLE_SPEED = 1.0e-7
+SETTLE_SPEED = 1.0e-5
 #: A sole corner has left the floor when it is higher than this [m] (the settled
 #: contact penetrates about 0.04 mm; see ``mjcf.FLOOR_SOLREF``).
 LIFTOFF_HEIGHT = 1.0e-4

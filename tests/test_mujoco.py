@@ -1,0 +1,184 @@
+"""The true robot in MuJoCo (flexitraj.mjcf, flexitraj.mujoco_plant).
+
+MuJoCo is an independent engine: its equations of motion are compared with flexitraj's
+(seed eqs. 14–17) at random states, its closed loop with flexitraj's simulator, and its
+ZMP is computed from its own constraint forces (``cfrc_int``), not from flexitraj.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+mujoco = pytest.importorskip("mujoco")
+
+import flexitraj as ft                          # noqa: E402
+from flexitraj.mjcf import to_mjcf              # noqa: E402
+from flexitraj.mujoco_plant import SETTLE_SPEED, MujocoPlant  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+
+def _mj_derivative(plant, x, u):
+    """(ddq, ddtheta_AE) of MuJoCo's forward dynamics at flexitraj's state x, input u."""
+    plant.set_state(x)
+    plant.d.ctrl[plant.act] = u
+    mujoco.mj_forward(plant.m, plant.d)
+    qacc = plant.d.qacc
+    ddq = np.array([sum(qacc[a] for a in va) for va in plant.q_vel])
+    return np.r_[ddq, qacc[plant.th_vel]]
+
+
+@pytest.mark.parametrize("name", ["halfstep13", "halfstep13_soft", "arm2", "toytree"])
+def test_mjcf_equations_are_the_models(name):
+    """MuJoCo's forward dynamics of the MJCF equal flexitraj's eqs. 14–17 (AE rotor +
+    spring hinges, AR armature, LE springs) at random states and voltages."""
+    problem = ft.load_problem(PROBLEMS / f"{name}.toml")
+    model = ft.build_model(problem.robot)
+    plant = MujocoPlant(problem, model, floor=False, timestep=1e-4)
+    rng = np.random.default_rng(1)
+    n, e = model.n, model.n_theta
+    for _ in range(5):
+        q, dq = 0.4 * rng.standard_normal(n), rng.standard_normal(n)
+        th = q[model.index_AE] + 0.01 * rng.standard_normal(e)
+        dth = dq[model.index_AE] + 0.1 * rng.standard_normal(e)
+        x = model.join_state(q, dq, th, dth)
+        u = 3.0 * rng.standard_normal(model.nu)
+        plant.set_state(x)
+        np.testing.assert_allclose(plant.get_state(), x, rtol=0, atol=1e-15)
+        dx = model.state_derivative(x, u)
+        want = np.r_[dx[n:2 * n], dx[2 * n + e:]]
+        got = _mj_derivative(plant, x, u)
+        # tiny masses (1e-10 kg) on massless moving bodies are the only difference
+        assert np.max(np.abs(got - want)) <= 1e-8 * max(1.0, np.max(np.abs(want)))
+
+
+def test_mjcf_names_and_parameters():
+    problem = ft.load_problem(PROBLEMS / "halfstep13_soft.toml")
+    m = mujoco.MjModel.from_xml_string(to_mjcf(problem))
+    joints = {j.name: j for j in problem.robot.joints}
+    for nm, j in joints.items():
+        if j.type == "AE":
+            th = m.joint(nm + "_theta")
+            xi = m.joint(nm + "_xi")
+            assert th.armature[0] == pytest.approx(j.motor.I / j.motor.S)
+            assert m.dof_damping[th.dofadr[0]] == pytest.approx(j.motor.B / j.motor.S)
+            assert m.jnt_stiffness[xi.id] == pytest.approx(j.stiffness)
+            assert m.dof_damping[xi.dofadr[0]] == pytest.approx(j.damping)
+            assert m.actuator(nm).gear[0] == pytest.approx(1.0 / j.motor.S)
+            assert m.actuator(nm).trnid[0] == th.id
+        elif j.type == "LE":
+            assert m.jnt_stiffness[m.joint(nm).id] == pytest.approx(j.stiffness)
+            assert m.qpos_spring[m.joint(nm).qposadr[0]] == pytest.approx(j.q_locked)
+        elif j.type == "AR":
+            assert m.actuator(nm).trnid[0] == m.joint(nm).id
+        else:   # LR: a body without a joint
+            assert m.body(nm).jntnum[0] == 0
+    assert m.nu == len(problem.robot.motor_names)
+    assert m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4
+
+
+def test_export_mjcf_cli(tmp_path):
+    out = tmp_path / "h13.xml"
+    r = subprocess.run([sys.executable, "-m", "flexitraj.cli", "export-mjcf",
+                        str(PROBLEMS / "halfstep13.toml"), "--floor", "-o", str(out)],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    m = mujoco.MjModel.from_xml_path(str(out))
+    assert m.joint("stance_sole").type[0] == mujoco.mjtJoint.mjJNT_FREE
+    r = subprocess.run([sys.executable, "-m", "flexitraj.cli", "export-mjcf",
+                        str(PROBLEMS / "halfstep13.toml"), "-o", str(tmp_path / "no" / "x.xml")],
+                       capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 2 and "--output" in r.stderr and r.stderr.count("\n") == 1
+
+
+# ------------------------------------------------------------ closed-loop agreement
+_REFS: dict = {}
+
+
+def _references(name):
+    """Both references of a problem, synthesized once per test module."""
+    if name not in _REFS:
+        problem = ft.load_problem(PROBLEMS / f"{name}.toml")
+        rigid = ft.synthesize(problem, reference="rigid")
+        elastic = ft.synthesize(problem, reference="elastic", warm_start=rigid)
+        _REFS[name] = (problem, {"rigid": rigid, "elastic": elastic})
+    return _REFS[name]
+
+
+@pytest.fixture(scope="module")
+def halfstep13():
+    return _references("halfstep13")
+
+
+def _agreement(problem, ref):
+    a = ft.simulate(problem, ref)
+    b = ft.simulate(problem, ref, plant="mujoco")
+    assert a.success and b.success, (a.message, b.message)
+    assert b.plant == "mujoco" and a.plant == "flexitraj"
+    assert a.t[-1] == pytest.approx(0.75) and len(a.t) == len(b.t)
+    assert np.max(np.abs(a.q - b.q)) <= 1e-6
+    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-5          # 0.01 mm
+    return a, b
+
+
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_welded_mujoco_agrees_halfstep13(halfstep13, kind):
+    problem, refs = halfstep13
+    _agreement(problem, refs[kind])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_welded_mujoco_agrees_halfstep13_soft(kind):
+    """LE sole joints and ten AE joints (CI covers the LE rows of the MJCF through
+    test_mjcf_equations_are_the_models)."""
+    problem, refs = _references("halfstep13_soft")
+    _agreement(problem, refs[kind])
+
+
+# ------------------------------------------------------------------------- floor
+@pytest.fixture(scope="module")
+def floor_runs(halfstep13):
+    problem, refs = halfstep13
+    return {k: ft.simulate(problem, r, plant="mujoco-floor") for k, r in refs.items()}
+
+
+def test_floor_elastic_reference_keeps_the_foot_flat(halfstep13, floor_runs):
+    problem, refs = halfstep13
+    sim = floor_runs["elastic"]
+    assert sim.success, sim.message
+    assert sim.plant == "mujoco-floor"
+    assert sim.t[-1] == pytest.approx(0.75)
+    assert np.max(sim.foot_tilt) <= 1e-3
+    assert sim.liftoff_time is None
+    assert not sim.fell
+    assert np.all(np.isfinite(sim.cop))
+    assert np.all(problem.robot.foot.contains(sim.cop))
+    # the measured CoP is the ZMP of the contact forces: it follows flexitraj's welded ZMP
+    welded = ft.simulate(problem, refs["elastic"])
+    assert np.max(np.abs(sim.cop - welded.zmp)) <= 0.02     # m, the floor is not a weld
+
+
+def test_floor_measurements_are_consistent(halfstep13, floor_runs):
+    """CoP on the sole, total contact load = weight at rest, tilt from corner heights."""
+    problem, _ = halfstep13
+    for kind, sim in floor_runs.items():
+        assert sim.success, (kind, sim.message)
+        if sim.settle_residual < SETTLE_SPEED:
+            # settled at rest: the floor carries the robot's weight
+            assert -sim.wrench[0, 2] == pytest.approx(problem.robot.total_mass * 9.81,
+                                                      rel=1e-4)
+        lo, hi = problem.robot.foot.bounds()
+        ok = np.isfinite(sim.cop).all(axis=1)
+        tol = float(np.max(sim.foot_slip)) + 1e-6     # the sole may have slid
+        assert np.all(sim.cop[ok] >= lo - tol) and np.all(sim.cop[ok] <= hi + tol)
+        # a tilt of the sole raises a corner by about half the sole's size times the tilt
+    assert floor_runs["elastic"].settle_residual < SETTLE_SPEED
+    for sim in floor_runs.values():
+        span = 0.5 * float(np.max(problem.robot.foot.size))
+        assert np.all(sim.corner_height <= span * sim.foot_tilt + 1e-4)
