@@ -80,7 +80,14 @@ class FloorSimulation(Simulation):
     foot_tilt : (m,) [rad]
         Angle between the stance sole's normal and the vertical.
     foot_slip : (m,) [m]
-        Horizontal displacement of the stance sole's origin from its settled position.
+        Horizontal displacement of the stance sole's origin from where it was put on the
+        floor (the ground origin, before settling).
+    sole_position : (m, 3) [m]
+        World position of the stance sole's origin (the ground frame of flexitraj).
+    sole_rotation : (m, 3, 3)
+        Its orientation (columns: the sole's axes in the world).
+    foot_yaw : (m,) [rad]
+        Rotation of the stance sole about the vertical (its x axis' heading).
     corner_height : (m,) [m]
         Height of the highest bottom corner of the stance sole above the floor.
     com_drop : (m,) [m]
@@ -97,6 +104,9 @@ class FloorSimulation(Simulation):
     cop: np.ndarray | None = None
     foot_tilt: np.ndarray | None = None
     foot_slip: np.ndarray | None = None
+    sole_position: np.ndarray | None = None
+    sole_rotation: np.ndarray | None = None
+    foot_yaw: np.ndarray | None = None
     corner_height: np.ndarray | None = None
     com_drop: np.ndarray | None = None
     liftoff_time: float | None = None
@@ -380,7 +390,9 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     slip = np.zeros(K + 1)
     corner_h = np.zeros(K + 1)
     com_drop = np.zeros(K + 1)
-    p_sole0 = plant.sole_pose()[0] if floor else None
+    p_sole0 = np.zeros(3)           # where the sole was put (the ground origin)
+    sole_p = np.zeros((K + 1, 3))
+    sole_R = np.zeros((K + 1, 3, 3))
     status, message, t_fail, m_good = "ok", "", None, K + 1
     dof_q = plant.q_vel
     for k in range(K + 1):
@@ -403,6 +415,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             p, R = plant.sole_pose()
             tilt[k] = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
             slip[k] = float(np.hypot(*(p[:2] - p_sole0[:2])))
+            sole_p[k], sole_R[k] = p, R
             corner_h[k] = float(np.max(plant.sole_corners()[:, 2]))
             com_drop[k] = z_com0 - float(d.subtree_com[plant.sole_body][2])
         if k == K:
@@ -447,7 +460,10 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     if floor:
         lifted = np.flatnonzero(corner_h[sl] > LIFTOFF_HEIGHT)
         extra = dict(cop=_frozen(cop[sl]), foot_tilt=_frozen(tilt[sl]),
-                     foot_slip=_frozen(slip[sl]), corner_height=_frozen(corner_h[sl]),
+                     foot_slip=_frozen(slip[sl]), sole_position=_frozen(sole_p[sl]),
+                     sole_rotation=_frozen(sole_R[sl]),
+                     foot_yaw=_frozen(np.arctan2(sole_R[sl, 1, 0], sole_R[sl, 0, 0])),
+                     corner_height=_frozen(corner_h[sl]),
                      com_drop=_frozen(com_drop[sl]),
                      liftoff_time=float(t[lifted[0]]) if lifted.size else None,
                      fell=bool(np.any(tilt[sl] > FALL_TILT) or np.any(com_drop[sl] > FALL_DROP)),

@@ -175,8 +175,11 @@ def test_floor_measurements_are_consistent(halfstep13, floor_runs):
                                                       rel=1e-4)
         lo, hi = problem.robot.foot.bounds()
         ok = np.isfinite(sim.cop).all(axis=1)
-        tol = float(np.max(sim.foot_slip)) + 1e-6     # the sole may have slid
-        assert np.all(sim.cop[ok] >= lo - tol) and np.all(sim.cop[ok] <= hi + tol)
+        # in the sole's frame (it may have slid; tilts are mrad: 1e-4 m of slack)
+        rel = np.c_[sim.cop[ok], np.zeros(ok.sum())] - sim.sole_position[ok]
+        c = np.einsum("kji,kj->ki", sim.sole_rotation[ok], rel)[:, :2]
+        assert np.all(c >= lo - 1e-4) and np.all(c <= hi + 1e-4)
+        assert np.allclose(np.hypot(*sim.sole_position[:, :2].T), sim.foot_slip)
         # a tilt of the sole raises a corner by about half the sole's size times the tilt
     assert floor_runs["elastic"].settle_residual < SETTLE_SPEED
     for sim in floor_runs.values():
