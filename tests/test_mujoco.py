@@ -180,8 +180,9 @@ def test_floor_measurements_are_consistent(halfstep13, floor_runs):
         c = np.einsum("kji,kj->ki", sim.sole_rotation[ok], rel)[:, :2]
         assert np.all(c >= lo - 1e-4) and np.all(c <= hi + 1e-4)
         assert np.allclose(np.hypot(*sim.sole_position[:, :2].T), sim.foot_slip)
-        # a tilt of the sole raises a corner by about half the sole's size times the tilt
     assert floor_runs["elastic"].settle_residual < SETTLE_SPEED
     for sim in floor_runs.values():
-        span = 0.5 * float(np.max(problem.robot.foot.size))
+        # tilted about a corner, the sole raises its far corner by at most its diagonal
+        # times the tilt (the settled contact penetrates by micrometres)
+        span = float(np.hypot(*problem.robot.foot.size))
         assert np.all(sim.corner_height <= span * sim.foot_tilt + 1e-4)
