@@ -48,6 +48,9 @@ LIFTOFF_HEIGHT = 1.0e-4
 #: mass drops more than FALL_DROP [m] below its settled height.
 FALL_TILT = 0.2
 FALL_DROP = 0.1
+#: MuJoCo integrators by name.
+INTEGRATORS = {"RK4": "mjINT_RK4", "Euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT",
+               "implicitfast": "mjINT_IMPLICITFAST"}
 #: Divergence thresholds, as flexitraj's simulator: |angle| [rad], |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
@@ -126,15 +129,23 @@ class MujocoPlant:
         flexitraj's model of the same robot (for names and orders only).
     floor : bool
     timestep : float
-        [s] MuJoCo's RK4 step.
+        [s] MuJoCo's step.
+    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
+        MuJoCo's integrator (RK4 by default: see the module docstring).
     """
 
-    def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float):
+    def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float,
+                 integrator: str = "RK4"):
         mj = _mujoco()
         self.mj = mj
         self.floor = bool(floor)
         self.xml = to_mjcf(problem, floor=floor, timestep=timestep)
         self.m = mj.MjModel.from_xml_string(self.xml)
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator: expected one of {', '.join(INTEGRATORS)}, "
+                             f"got {integrator!r}")
+        self.m.opt.integrator = getattr(mj.mjtIntegrator, INTEGRATORS[integrator])
+        self.integrator = integrator
         self.d = mj.MjData(self.m)
         m = self.m
         types = dict(zip(model.joint_names, model.types))
@@ -287,11 +298,13 @@ def _bad(x: np.ndarray, n: int, e: int) -> bool:
 def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                     model: ElasticModel | None = None, initial_state=None, dtheta0=None,
                     ddtheta0=None, push=None, gains=None, duration: float | None = None,
-                    substeps: int | None = None, verbose: bool = False):
+                    substeps: int | None = None, integrator: str = "RK4",
+                    verbose: bool = False):
     """Simulate ``reference`` tracked on the MuJoCo plant (see the module docstring).
 
     Parameters are those of :func:`flexitraj.simulate` (``push`` is not supported on
-    the MuJoCo plants yet); ``floor`` selects ``mujoco-floor``.
+    the MuJoCo plants yet); ``floor`` selects ``mujoco-floor``; ``integrator`` is
+    MuJoCo's (:data:`INTEGRATORS`), with ``substeps`` steps per control period.
 
     Returns
     -------
@@ -340,7 +353,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     timings["substeps"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    plant = MujocoPlant(problem, model, floor=floor, timestep=dt / ns)
+    plant = MujocoPlant(problem, model, floor=floor, timestep=dt / ns, integrator=integrator)
     d, m = plant.d, plant.m
     timings["build"] = time.perf_counter() - t1
     n, e, nu = model.n, model.n_theta, model.nu
@@ -432,7 +445,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     success = status == "ok"
     if success:
         message = (f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms "
-                   f"(MuJoCo {mj.__version__}, RK4, {ns} steps of {dt / ns * 1e6:.4g} µs)")
+                   f"(MuJoCo {mj.__version__}, {integrator}, {ns} steps of {dt / ns * 1e6:.4g} µs)")
 
     t1 = time.perf_counter()
     sl = slice(0, m_good)
@@ -482,7 +495,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         plant="mujoco-floor" if floor else "mujoco", **extra)
     if verbose:
         print(f"simulate: {sim.kind} reference on the {sim.plant} plant, {K} periods of "
-              f"{dt * 1e3:.4g} ms, MuJoCo RK4 x {ns} steps; {status}; "
+              f"{dt * 1e3:.4g} ms, MuJoCo {integrator} x {ns} steps; {status}; "
               f"integration {timings['integrate'] * 1e3:.1f} ms, total {wall * 1e3:.1f} ms")
         print(f"  {message}")
         if floor:

@@ -132,11 +132,9 @@ def test_welded_mujoco_agrees_halfstep13(halfstep13, kind):
     _agreement(problem, refs[kind])
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
 def test_welded_mujoco_agrees_halfstep13_soft(kind):
-    """LE sole joints and ten AE joints (CI covers the LE rows of the MJCF through
-    test_mjcf_equations_are_the_models)."""
+    """LE sole joints and ten AE joints."""
     problem, refs = _references("halfstep13_soft")
     _agreement(problem, refs[kind])
 
