@@ -10,8 +10,10 @@
     The stance foot is a free body with a box sole resting on a floor plane (unilateral,
     frictional contact; the swing foot has a box sole too). The initial state is the
     SETTLED static equilibrium: flexitraj's welded closed-loop equilibrium put on the
-    floor, then held by the controller at ``u°(0), theta°(0)`` until it is at rest
-    (:data:`SETTLE_TIME`). The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
+    floor (its lowest sole corner at z = 0), then held by the controller at
+    ``u°(0), theta°(0)``, first with a viscous drag on the free foot
+    (:data:`SETTLE_DRAG`), then without, each phase until every speed is below
+    :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is reset to 0 there. The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
     ``liftoff_time`` and ``fell`` (:class:`FloorSimulation`).
 
 Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``, computed
@@ -41,6 +43,9 @@ from .simulate import Simulation, _frozen, _initial_state, _reference_at
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
 SETTLE_TIME = 1.0
 SETTLE_SPEED = 1.0e-5
+#: Viscous drag on the free stance foot during the first phase of settling: linear
+#: [N s/m] and angular [N m s/rad] (removed before the second phase and t = 0).
+SETTLE_DRAG = (2.0e3, 2.0e2)
 #: A sole corner has left the floor when it is higher than this [m] (the settled
 #: contact penetrates about 0.04 mm; see ``mjcf.FLOOR_SOLREF``).
 LIFTOFF_HEIGHT = 1.0e-4
@@ -175,6 +180,7 @@ class MujocoPlant:
             self.sole_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "stance_sole")
             self.sole_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "stance_sole")
             self.floor_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "floor")
+            self.swing_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "swing_sole")
             self.free_pos = int(m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
             self.free_vel = int(m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
             self.sole_size = np.array(m.geom_size[self.sole_geom])
@@ -261,6 +267,18 @@ class MujocoPlant:
         sx, sy, sz = self.sole_size
         loc = np.array([[a * sx, b * sy, -sz] for a in (-1, 1) for b in (-1, 1)]) + self.sole_pos
         return p + loc @ R.T
+
+    def lowest_sole_point(self) -> float:
+        """[m] height of the lowest corner of the stance and swing soles."""
+        z = []
+        for g in (self.sole_geom, self.swing_geom):
+            if g < 0:
+                continue
+            p, R = np.array(self.d.geom_xpos[g]), np.array(self.d.geom_xmat[g]).reshape(3, 3)
+            h = self.m.geom_size[g]
+            loc = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
+            z.append(np.min((p + loc @ R.T)[:, 2]))
+        return float(min(z))
 
     def warnings(self) -> list[str]:
         """Names of the MuJoCo warnings raised so far."""
@@ -368,24 +386,36 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     z_com0 = None
     if floor:
         mj.mj_forward(m, d)
-        # the lowest point of both soles at z = 0 (the welded equilibrium sags a little)
-        d.qpos[plant.free_pos + 2] -= float(np.min(plant.sole_corners()[:, 2]))
+        # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
+        # equilibrium of a rigid reference sags the swing sole below the stance sole)
+        d.qpos[plant.free_pos + 2] -= plant.lowest_sole_point()
+        mj.mj_forward(m, d)
         theta_hold = s.theta[0]
         u0 = s.u[0]
         nsettle = int(round(SETTLE_TIME / dt))
-        for k in range(nsettle):
-            xs = plant.get_state()
-            th, dth = plant.motor_state(xs)
-            d.ctrl[plant.act] = control_law(controller, u0, theta_hold, dtheta_ref[0], th, dth)
-            for _ in range(ns):
-                mj.mj_step(m, d)
-            settle_res = float(np.max(np.abs(d.qvel)))
-            if plant.warnings():
-                raise SolverError(f"the floor plant did not settle: MuJoCo warning "
-                                  f"{', '.join(plant.warnings())}", status="mujoco_warning")
-            if settle_res < SETTLE_SPEED:
-                break
-        settle_time = (k + 1) * dt
+        free = slice(plant.free_vel, plant.free_vel + 6)
+        damping0 = np.array(m.dof_damping[free])
+        steps = 0
+        # first with a viscous drag on the free stance foot (a gentle put-down), then free
+        for drag in (SETTLE_DRAG, None):
+            m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
+            for _ in range(nsettle):
+                xs = plant.get_state()
+                th, dth = plant.motor_state(xs)
+                d.ctrl[plant.act] = control_law(controller, u0, theta_hold, dtheta_ref[0],
+                                                th, dth)
+                for _ in range(ns):
+                    mj.mj_step(m, d)
+                steps += 1
+                settle_res = float(np.max(np.abs(d.qvel)))
+                if plant.warnings():
+                    m.dof_damping[free] = damping0
+                    raise SolverError(f"the floor plant did not settle: MuJoCo warning "
+                                      f"{', '.join(plant.warnings())}", status="mujoco_warning")
+                if settle_res < SETTLE_SPEED:
+                    break
+        m.dof_damping[free] = damping0
+        settle_time = steps * dt
         d.time = 0.0
         mj.mj_forward(m, d)
         z_com0 = float(d.subtree_com[plant.sole_body][2])
