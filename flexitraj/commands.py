@@ -336,11 +336,16 @@ def compare(args) -> int:
     overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
                                    foot=problem.robot.foot,
                                    title=f"{problem.name}: ZMP of the elastic robot")
+    figures = {"zmp_overlay": overlay}
+    if all(getattr(s, "cop", None) is not None for s in sims.values()):
+        figures["floor"] = plots.plot_floor(
+            {f"{k} reference": s for k, s in sims.items()}, foot=problem.robot.foot,
+            title=f"{problem.name} on the floor: stance-foot tilt and centre of pressure")
     from .io import Run, _write_text, run_folder
     folder = run_folder(problem.name, name, root=args.results)
     failed = [k for k, s in sims.items() if not s.success]
     notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
-    run = Run(figures={"zmp_overlay": overlay}, metrics=metrics, problem=problem,
+    run = Run(figures=figures, metrics=metrics, problem=problem,
               info={"runs": {k: str(v) for k, v in runs.items()}, "table_markdown": table,
                     "command": _command(args)})
 

@@ -280,6 +280,27 @@ class MujocoPlant:
             z.append(np.min((p + loc @ R.T)[:, 2]))
         return float(min(z))
 
+    def apply_push(self, push, t0: float, h: float | None) -> None:
+        """Set ``xfrc_applied`` for the step ``[t0, t0 + h)``: the push's wrench (force,
+        moment about its point, world frame) moved to the CoM of the point's body and
+        weighted by the fraction of the step it covers (``h=None``: the push at the
+        instant ``t0``, for the measurements at a sample)."""
+        mj, m, d = self.mj, self.m, self.d
+        site = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, push.point)
+        if site < 0:
+            raise ValueError(f"push: no point or joint frame {push.point!r} in the MJCF")
+        body = int(m.site_bodyid[site])
+        frac = float(push.active(t0)) if h is None else float(push.coverage(t0, t0 + h))
+        if frac <= 0.0:
+            d.xfrc_applied[body] = 0.0
+            return
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        F, M = push.wrench[:3], push.wrench[3:]
+        lever = np.array(d.site_xpos[site]) - np.array(d.xipos[body])
+        d.xfrc_applied[body, :3] = frac * F
+        d.xfrc_applied[body, 3:] = frac * (M + np.cross(lever, F))
+
     def warnings(self) -> list[str]:
         """Names of the MuJoCo warnings raised so far."""
         out = []
@@ -320,8 +341,10 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                     verbose: bool = False):
     """Simulate ``reference`` tracked on the MuJoCo plant (see the module docstring).
 
-    Parameters are those of :func:`flexitraj.simulate` (``push`` is not supported on
-    the MuJoCo plants yet); ``floor`` selects ``mujoco-floor``; ``integrator`` is
+    Parameters are those of :func:`flexitraj.simulate`; ``floor`` selects
+    ``mujoco-floor``; a ``push`` is applied through ``xfrc_applied`` on the body of its
+    point (moved to the body's centre of mass at the start of every step, weighted by
+    the fraction of the step it covers, as in flexitraj's plant); ``integrator`` is
     MuJoCo's (:data:`INTEGRATORS`), with ``substeps`` steps per control period.
 
     Returns
@@ -336,13 +359,14 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     SolverError
         No static equilibrium, or the floor plant did not settle (MuJoCo warning).
     """
-    if push is not None:
-        raise ValueError("push: not supported on the MuJoCo plants (use plant='flexitraj')")
     mj = _mujoco()
     wall0 = time.perf_counter()
     timings = {}
     if model is None:
-        model = build_model(problem.robot)
+        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    elif push is not None and model.force_point != push.point:
+        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
+                         f"force_point={model.force_point!r}")
     timings["model"] = time.perf_counter() - wall0
     rm = getattr(reference, "model", None)
     if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
@@ -363,8 +387,11 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     s, dtheta_ref = _reference_at(reference, t)
     timings["reference"] = time.perf_counter() - t1
     t1 = time.perf_counter()
+    F0 = None
+    if model.force_point is not None:
+        F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
     x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, None)
+                               ddtheta0, F0)
     timings["initial_state"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     ns, rho = _substeps(model, problem, controller, x0, s, K, substeps)
@@ -448,6 +475,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         th, dth = plant.motor_state(x)
         u = control_law(controller, s.u[k], s.theta[k], dtheta_ref[k], th, dth)
         d.ctrl[plant.act] = u
+        if push is not None:
+            plant.apply_push(push, t[k], None)
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
         X[k], U[k] = x, u
@@ -463,7 +492,9 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             com_drop[k] = z_com0 - float(d.subtree_com[plant.sole_body][2])
         if k == K:
             break
-        for _ in range(ns):
+        for j in range(ns):
+            if push is not None:
+                plant.apply_push(push, t[k] + j * dt / ns, dt / ns)
             mj.mj_step(m, d)
         warn = plant.warnings()
         if warn:
@@ -521,7 +552,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         t_fail=t_fail, zmp_exit_time=zmp_exit, fraction_outside=frac,
         joint_names=tuple(model.joint_names), motor_names=tuple(model.motor_names),
         kind=str(getattr(reference, "kind", "")), dt=dt, substeps=ns, spectral_radius=rho,
-        initial_state=label, push=None, wall_time=wall, timings=timings,
+        initial_state=label, push=push, wall_time=wall, timings=timings,
         plant="mujoco-floor" if floor else "mujoco", **extra)
     if verbose:
         print(f"simulate: {sim.kind} reference on the {sim.plant} plant, {K} periods of "

@@ -320,6 +320,38 @@ def plot_zmp_paths(paths: Mapping[str, Any], *, foot, title: str | None = None) 
     return _finish(fig, title or "ZMP paths on the foot [m] (■: end)")
 
 
+def plot_floor(runs: Mapping[str, Any], *, foot, title: str | None = None) -> Figure:
+    """The stance foot on the floor (``plant="mujoco-floor"`` runs) over time.
+
+    ``runs`` maps a label (e.g. "rigid reference") to a floor simulation (``t``,
+    ``foot_tilt`` [rad], ``cop`` (m, 2) [m], ``zmp_ref``). Rows: foot tilt [mrad];
+    CoP x and CoP y [m] with the reference's ZMP° (dotted) and the foot (grey).
+    """
+    lo, hi = foot.bounds()
+    fig = new_figure(8.0, 7.0)
+    axes = fig.subplots(3, 1, sharex=True)
+    for k, (lab, sim) in enumerate(runs.items()):
+        t = np.asarray(sim.t, float)
+        axes[0].plot(t, 1e3 * np.asarray(sim.foot_tilt, float), color=f"C{k}", label=lab,
+                     **SIM_STYLE)
+        cop = np.asarray(sim.cop, float)
+        zr = np.asarray(sim.zmp_ref, float)
+        for i in (0, 1):
+            axes[i + 1].plot(t, cop[:, i], color=f"C{k}", label=f"CoP, {lab}", **SIM_STYLE)
+            axes[i + 1].plot(t, zr[:, i], color=f"C{k}", ls=":", lw=1.0,
+                             label=f"ZMP°, {lab}")
+    axes[0].set_ylabel("foot tilt [mrad]")
+    for i, axis in ((0, "x"), (1, "y")):
+        axes[i + 1].axhspan(lo[i], hi[i], color="0.85", alpha=0.6, lw=0, label="foot")
+        axes[i + 1].set_ylabel(f"CoP {axis} [m]")
+    for ax in axes:
+        ax.grid(True, alpha=0.35)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="best")
+    axes[1].legend(fontsize=7, loc="best", ncol=2)
+    return _finish(fig, title or "Stance foot on the floor: tilt and centre of pressure")
+
+
 # --------------------------------------------------------------------------- stick figures
 def _segments(sk) -> list[tuple[int, int]]:
     """(parent, child) pairs over frames; parent -1 is the ground origin."""

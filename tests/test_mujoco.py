@@ -132,6 +132,22 @@ def test_welded_mujoco_agrees_halfstep13(halfstep13, kind):
     _agreement(problem, refs[kind])
 
 
+def test_welded_mujoco_agrees_with_a_push(halfstep13):
+    """A push at the pelvis (xfrc_applied in MuJoCo, the F input in flexitraj), starting
+    and stopping off the substep grid."""
+    problem, refs = halfstep13
+    push = ft.Push(point="pelvis", wrench=[30.0, 10.0, 0.0, 0.0, 0.0, 2.0], start=0.2001,
+                   stop=0.30037)
+    a = ft.simulate(problem, refs["elastic"], push=push)
+    b = ft.simulate(problem, refs["elastic"], push=push, plant="mujoco")
+    assert a.success and b.success
+    assert np.max(np.abs(a.q - b.q)) <= 1e-6
+    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-5
+    # the push did something: the ZMP moved by millimetres
+    c = ft.simulate(problem, refs["elastic"])
+    assert np.max(np.abs(a.zmp - c.zmp)) > 1e-3
+
+
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
 def test_welded_mujoco_agrees_halfstep13_soft(kind):
     """LE sole joints and ten AE joints."""
