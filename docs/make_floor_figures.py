@@ -8,7 +8,7 @@ references, tracked by the robot standing on a floor in MuJoCo; ≈ 1 min) into 
 temporary results folder (or ``--results``, to keep it), copies the floor figure
 (``plots.plot_floor``: stance-foot tilt and centre of pressure over time for both
 references) to ``--out/floor_<problem>.png`` and prints the metrics table (Markdown).
-Default problems: halfstep13 and halfstep13_fast (the standing-or-falling case).
+Default problems: halfstep13 and halfstep13_compliant (the standing-or-falling case).
 """
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from make_figures import MAX_BYTES, compact_png  # noqa: E402
 
-DEFAULT = ("problems/halfstep13.toml", "problems/halfstep13_fast.toml")
+DEFAULT = ("problems/halfstep13.toml", "problems/halfstep13_compliant.toml")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -354,6 +354,7 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "liftoff_time": ("first lift-off of a sole corner (floor)", "s"),
     "foot_slip_max": ("max stance-foot slip (floor)", "m"),
     "fell": ("fell (floor)", ""),
+    "fall_time": ("time of the fall (floor)", "s"),
     "cop_error_max": ("max |CoP − ZMP°| (floor)", "m"),
     "cop_error_rms": ("RMS |CoP − ZMP°| (floor)", "m"),
     "t_end": ("simulated time", "s"),
@@ -388,7 +389,7 @@ def floor_metrics(reference, simulation) -> dict:
     -------
     dict
         ``foot_tilt_max`` [rad], ``liftoff_time`` [s or None], ``foot_slip_max`` [m],
-        ``fell`` (bool), ``cop_error_max``, ``cop_error_rms`` [m]: of ``|CoP − ZMP°|``
+        ``fell`` (bool), ``fall_time`` [s or None], ``cop_error_max``, ``cop_error_rms`` [m]: of ``|CoP − ZMP°|``
         (the measured centre of pressure of the stance sole against the reference's
         ZMP; samples where the sole carries no load count as NaN and are skipped).
         Empty for a run that has no ``cop`` (another plant).
@@ -405,6 +406,7 @@ def floor_metrics(reference, simulation) -> dict:
         "liftoff_time": None if sim.liftoff_time is None else float(sim.liftoff_time),
         "foot_slip_max": float(np.max(sim.foot_slip)) if t.size else 0.0,
         "fell": bool(sim.fell),
+        "fall_time": None if getattr(sim, "fall_time", None) is None else float(sim.fall_time),
         "cop_error_max": float(e.max()) if e.size else float("nan"),
         "cop_error_rms": float(_rms(e)) if e.size else float("nan"),
     }

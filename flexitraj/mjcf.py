@@ -68,9 +68,10 @@ SOLE_THICKNESS = 0.01
 """m: height of the box soles (their underside is the sole plane)."""
 FLOOR_SOLREF = (0.002, 1.0)
 """Contact ``solref = (timeconst, dampratio)``: a critically damped contact of time
-constant 2 ms, 16 timesteps of 125 µs (MuJoCo asks for at least 2): the 70 kg robot
-standing on it sinks about ``g · timeconst² ≈ 0.04 mm`` — stiff and barely
-penetrating, yet resolved by the integrator."""
+constant 2 ms, 16 timesteps of 125 µs (MuJoCo asks for at least 2), stiff enough that
+the 70 kg robot standing on it sinks 2.5 µm (measured on halfstep13; the reference
+acceleration ``g · timeconst²`` bounds it by 0.04 mm, the impedance of
+:data:`FLOOR_SOLIMP` takes most of that away), yet resolved by the integrator."""
 FLOOR_SOLIMP = (0.99, 0.999, 0.001, 0.5, 2.0)
 """Contact ``solimp``: impedance 0.99 → 0.999 over 1 mm of penetration (MuJoCo's default
 is 0.9 → 0.95), so that nearly all of the constraint force is the stiff reference

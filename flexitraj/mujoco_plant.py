@@ -46,9 +46,9 @@ SETTLE_SPEED = 1.0e-5
 #: Viscous drag on the free stance foot during the first phase of settling: linear
 #: [N s/m] and angular [N m s/rad] (removed before the second phase and t = 0).
 SETTLE_DRAG = (2.0e3, 2.0e2)
-#: A sole corner has left the floor when it is higher than this [m] (the settled
-#: contact penetrates about 0.04 mm; see ``mjcf.FLOOR_SOLREF``).
-LIFTOFF_HEIGHT = 1.0e-4
+#: A sole corner has left the floor when it is higher than this [m]: 10 µm, four times
+#: the settled penetration of the 70 kg robot (2.5 µm; see ``mjcf.FLOOR_SOLREF``).
+LIFTOFF_HEIGHT = 1.0e-5
 #: ``fell``: the stance foot tilts more than FALL_TILT [rad] or the robot's centre of
 #: mass drops more than FALL_DROP [m] below its settled height.
 FALL_TILT = 0.2
@@ -105,6 +105,8 @@ class FloorSimulation(Simulation):
         :data:`LIFTOFF_HEIGHT` above the floor.
     fell : bool
         ``foot_tilt > FALL_TILT`` or ``com_drop > FALL_DROP`` at some sample.
+    fall_time : float or None
+        The first such sample.
     settle_time, settle_residual : float
         [s] time the initial state took to settle, and its max ``|qvel|`` then.
     """
@@ -119,6 +121,7 @@ class FloorSimulation(Simulation):
     com_drop: np.ndarray | None = None
     liftoff_time: float | None = None
     fell: bool = False
+    fall_time: float | None = None
     settle_time: float = 0.0
     settle_residual: float = 0.0
 
@@ -533,6 +536,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     extra = {}
     if floor:
         lifted = np.flatnonzero(corner_h[sl] > LIFTOFF_HEIGHT)
+        fallen = np.flatnonzero((tilt[sl] > FALL_TILT) | (com_drop[sl] > FALL_DROP))
         extra = dict(cop=_frozen(cop[sl]), foot_tilt=_frozen(tilt[sl]),
                      foot_slip=_frozen(slip[sl]), sole_position=_frozen(sole_p[sl]),
                      sole_rotation=_frozen(sole_R[sl]),
@@ -540,7 +544,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                      corner_height=_frozen(corner_h[sl]),
                      com_drop=_frozen(com_drop[sl]),
                      liftoff_time=float(t[lifted[0]]) if lifted.size else None,
-                     fell=bool(np.any(tilt[sl] > FALL_TILT) or np.any(com_drop[sl] > FALL_DROP)),
+                     fell=bool(fallen.size), fall_time=float(t[fallen[0]]) if fallen.size else None,
                      settle_time=settle_time, settle_residual=settle_res)
     sim = (FloorSimulation if floor else Simulation)(
         t=_frozen(t[sl]), q=_frozen(q), dq=_frozen(dq), theta=_frozen(theta),
