@@ -200,3 +200,18 @@ def test_floor_measurements_are_consistent(halfstep13, floor_runs):
         # times the tilt (the settled contact penetrates by micrometres)
         span = float(np.hypot(*problem.robot.foot.size))
         assert np.all(sim.corner_height <= span * sim.foot_tilt + 1e-4)
+
+
+def test_compliant_robot_stands_or_falls_by_the_reference():
+    """problems/halfstep13_compliant.toml (AE joints 10x softer): on the floor the rigid
+    reference tips the stance foot over its edge and the robot falls; the elastic
+    reference keeps the foot flat and the robot stands."""
+    problem, refs = _references("halfstep13_compliant")
+    rigid = ft.simulate(problem, refs["rigid"], plant="mujoco-floor")
+    elastic = ft.simulate(problem, refs["elastic"], plant="mujoco-floor")
+    assert rigid.success and elastic.success, (rigid.message, elastic.message)
+    assert rigid.fell and rigid.fall_time is not None and rigid.fall_time <= 0.75
+    assert np.max(rigid.foot_tilt) > 0.2
+    assert not elastic.fell and elastic.fall_time is None
+    assert np.max(elastic.foot_tilt) <= 1e-3 and elastic.liftoff_time is None
+    assert np.all(problem.robot.foot.contains(elastic.cop))
