@@ -9,6 +9,11 @@ temporary results folder (or ``--results``, to keep it), copies the floor figure
 (``plots.plot_floor``: stance-foot tilt and centre of pressure over time for both
 references) to ``--out/floor_<problem>.png`` and prints the metrics table (Markdown).
 Default problems: halfstep13 and halfstep13_compliant (the standing-or-falling case).
+
+Then (unless ``--no-agreement``) the agreement of the welded MuJoCo plant with
+flexitraj's simulator: for halfstep13 and halfstep13_soft, both references, 0.75 s,
+max |q - q_mujoco| and max |ZMP - ZMP_mujoco| (ZMP from MuJoCo's cfrc_int), as a
+Markdown table.
 """
 from __future__ import annotations
 
@@ -30,6 +35,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--problem", action="append", help="problem file (repeatable)")
     p.add_argument("--out", default=str(ROOT / "docs" / "figures"))
     p.add_argument("--results", help="keep the compare runs in this results root")
+    p.add_argument("--no-agreement", action="store_true",
+                   help="skip the welded agreement table")
     args = p.parse_args(argv)
 
     from flexitraj import cli, load_problem
@@ -67,7 +74,34 @@ def main(argv: list[str] | None = None) -> int:
                 rc_all = 1
             print(f"\nmetrics of {name} on the floor (for the README):\n")
             print((folder / "metrics.md").read_text(encoding="utf-8"))
+    if not args.no_agreement:
+        print(agreement_table())
     return rc_all
+
+
+def agreement_table(names=("halfstep13", "halfstep13_soft")) -> str:
+    """Markdown table: flexitraj's simulator against the welded MuJoCo plant."""
+    import numpy as np
+
+    import flexitraj as ft
+    lines = ["| problem | reference | max \\|q − q_mujoco\\| [rad] | "
+             "max \\|ZMP − ZMP_mujoco\\| [mm] | flexitraj / MuJoCo wall time [s] |",
+             "|---|---|---:|---:|---:|"]
+    for name in names:
+        problem = ft.load_problem(ROOT / "problems" / f"{name}.toml")
+        rigid = ft.synthesize(problem, reference="rigid")
+        refs = {"rigid": rigid,
+                "elastic": ft.synthesize(problem, reference="elastic", warm_start=rigid)}
+        for kind, ref in refs.items():
+            a = ft.simulate(problem, ref)
+            b = ft.simulate(problem, ref, plant="mujoco")
+            if not (a.success and b.success):
+                lines.append(f"| {name} | {kind} | failed: {a.status} / {b.status} | | |")
+                continue
+            lines.append(f"| {name} | {kind} | {np.max(np.abs(a.q - b.q)):.1e} | "
+                         f"{1e3 * np.max(np.abs(a.zmp - b.zmp)):.1e} | "
+                         f"{a.wall_time:.2f} / {b.wall_time:.2f} |")
+    return "\nwelded agreement (0.75 s, 1 ms ZOH, RK4 8 x 125 µs in both):\n\n" + "\n".join(lines)
 
 
 if __name__ == "__main__":

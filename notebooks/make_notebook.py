@@ -363,6 +363,41 @@ display(study_figure(estimate_study, "estimate", "elasticity estimate (C, Bxi) /
 """)
 
 md(r"""
+## On a real floor (MuJoCo)
+
+The same two references, tracked by the robot standing on a floor in MuJoCo
+(`plant="mujoco-floor"`: the stance foot a free body with a box sole, friction 1, the
+settled static equilibrium as initial state): stance-foot tilt and centre of pressure
+(the measured ZMP). Then `problems/halfstep13_compliant.toml`, the same half step with
+the six AE joints ten times softer, where the reference decides whether the robot
+stands or falls. Skipped when mujoco is not installed.
+""")
+
+code(r"""
+try:
+    import mujoco  # noqa: F401
+except ImportError:
+    mujoco = None
+    print("mujoco is not installed: pip install -e '.[mujoco]'")
+if mujoco is not None:
+    from flexitraj.analysis import floor_metrics
+    t0 = time.perf_counter()
+    floor = {k: simulate(problem, r, plant="mujoco-floor") for k, r in refs.items()}
+    compliant = ft.load_problem(ROOT / "problems" / "halfstep13_compliant.toml")
+    c_refs = {"rigid": ft.synthesize(compliant, reference="rigid", intervals=N)}
+    c_refs["elastic"] = ft.synthesize(compliant, reference="elastic", intervals=N,
+                                      warm_start=c_refs["rigid"])
+    c_floor = {k: simulate(compliant, r, plant="mujoco-floor") for k, r in c_refs.items()}
+    timings["floor"] = time.perf_counter() - t0
+    for title, runs, rr, prob in (("the seed's robot", floor, refs, problem),
+                                  ("AE joints 10x softer", c_floor, c_refs, compliant)):
+        display(plots.plot_floor({f"{k} reference": v for k, v in runs.items()},
+                                 foot=prob.robot.foot, title=f"On the floor: {title}"))
+        display(Markdown(to_markdown(comparison_table(
+            {k: floor_metrics(rr[k], v) for k, v in runs.items()}))))
+""")
+
+md(r"""
 ## Summary
 """)
 

@@ -215,3 +215,14 @@ def test_compliant_robot_stands_or_falls_by_the_reference():
     assert not elastic.fell and elastic.fall_time is None
     assert np.max(elastic.foot_tilt) <= 1e-3 and elastic.liftoff_time is None
     assert np.all(problem.robot.foot.contains(elastic.cop))
+
+
+def test_bad_plant_and_friction_are_input_errors():
+    problem = ft.load_problem(PROBLEMS / "halfstep13.toml")
+    with pytest.raises(ValueError, match="plant"):
+        ft.simulate(problem, None, plant="bullet")
+    with pytest.raises(ft.ProblemError, match="friction"):
+        ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=["simulation.friction=-1.0"])
+    p = ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=["simulation.friction=0.4"])
+    m = mujoco.MjModel.from_xml_string(to_mjcf(p, floor=True))
+    assert np.allclose(m.pair_friction[:, :2], 0.4)
