@@ -355,6 +355,8 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "foot_slip_max": ("max stance-foot slip (floor)", "m"),
     "fell": ("fell (floor)", ""),
     "fall_time": ("time of the fall (floor)", "s"),
+    "put_down_lift": ("lowest sole below the stance sole at the start (floor)", "m"),
+    "settle_residual": ("max speed after settling (floor)", "rad/s, m/s"),
     "cop_error_max": ("max |CoP − ZMP°| (floor)", "m"),
     "cop_error_rms": ("RMS |CoP − ZMP°| (floor)", "m"),
     "t_end": ("simulated time", "s"),
@@ -389,7 +391,9 @@ def floor_metrics(reference, simulation) -> dict:
     -------
     dict
         ``foot_tilt_max`` [rad], ``liftoff_time`` [s or None], ``foot_slip_max`` [m],
-        ``fell`` (bool), ``fall_time`` [s or None], ``cop_error_max``, ``cop_error_rms`` [m]: of ``|CoP − ZMP°|``
+        ``fell`` (bool), ``fall_time`` [s or None], ``put_down_lift`` [m] (how far
+        below the stance sole the lowest sole corner was at the welded equilibrium),
+        ``settle_residual`` (max speed after settling, rad/s or m/s), ``cop_error_max``, ``cop_error_rms`` [m]: of ``|CoP − ZMP°|``
         (the measured centre of pressure of the stance sole against the reference's
         ZMP; samples where the sole carries no load count as NaN and are skipped).
         Empty for a run that has no ``cop`` (another plant).
@@ -407,6 +411,8 @@ def floor_metrics(reference, simulation) -> dict:
         "foot_slip_max": float(np.max(sim.foot_slip)) if t.size else 0.0,
         "fell": bool(sim.fell),
         "fall_time": None if getattr(sim, "fall_time", None) is None else float(sim.fall_time),
+        "put_down_lift": float(getattr(sim, "put_down_lift", 0.0) or 0.0),
+        "settle_residual": float(getattr(sim, "settle_residual", 0.0) or 0.0),
         "cop_error_max": float(e.max()) if e.size else float("nan"),
         "cop_error_rms": float(_rms(e)) if e.size else float("nan"),
     }

@@ -169,7 +169,8 @@ SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",
                       "fraction_outside", "kind", "wall_time", "dt", "substeps",
                       "spectral_radius", "initial_state", "push", "timings",
                       # the MuJoCo plants (flexitraj.mujoco_plant)
-                      "plant", "liftoff_time", "fell", "fall_time", "settle_time", "settle_residual")
+                      "plant", "liftoff_time", "fell", "fall_time", "settle_time", "settle_residual",
+                      "put_down_lift")
 
 _LOCK = threading.Lock()
 _COUNTER_LOCK = threading.Lock()

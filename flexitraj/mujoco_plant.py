@@ -108,7 +108,12 @@ class FloorSimulation(Simulation):
     fall_time : float or None
         The first such sample.
     settle_time, settle_residual : float
-        [s] time the initial state took to settle, and its max ``|qvel|`` then.
+        [s] time the initial state took to settle, and its max ``|qvel|`` then
+        (above :data:`SETTLE_SPEED` when it did not come to rest).
+    put_down_lift : float
+        [m] how far the welded equilibrium was lifted so that no sole starts inside the
+        floor (the depth of its lowest sole corner below the stance sole plane; 0 when
+        the stance sole is the lowest).
     """
 
     cop: np.ndarray | None = None
@@ -124,6 +129,7 @@ class FloorSimulation(Simulation):
     fall_time: float | None = None
     settle_time: float = 0.0
     settle_residual: float = 0.0
+    put_down_lift: float = 0.0
 
 
 class MujocoPlant:
@@ -412,13 +418,14 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
 
     t1 = time.perf_counter()
     plant.set_state(x0)
-    settle_time, settle_res = 0.0, 0.0
+    settle_time, settle_res, put_down_lift = 0.0, 0.0, 0.0
     z_com0 = None
     if floor:
         mj.mj_forward(m, d)
         # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
         # equilibrium of a rigid reference sags the swing sole below the stance sole)
-        d.qpos[plant.free_pos + 2] -= plant.lowest_sole_point()
+        put_down_lift = -plant.lowest_sole_point()
+        d.qpos[plant.free_pos + 2] += put_down_lift
         mj.mj_forward(m, d)
         theta_hold = s.theta[0]
         u0 = s.u[0]
@@ -545,7 +552,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                      com_drop=_frozen(com_drop[sl]),
                      liftoff_time=float(t[lifted[0]]) if lifted.size else None,
                      fell=bool(fallen.size), fall_time=float(t[fallen[0]]) if fallen.size else None,
-                     settle_time=settle_time, settle_residual=settle_res)
+                     settle_time=settle_time, settle_residual=settle_res,
+                     put_down_lift=put_down_lift)
     sim = (FloorSimulation if floor else Simulation)(
         t=_frozen(t[sl]), q=_frozen(q), dq=_frozen(dq), theta=_frozen(theta),
         dtheta=_frozen(dtheta), xi=_frozen(xi), u=_frozen(U), load=_frozen(P),
