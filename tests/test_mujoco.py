@@ -226,3 +226,24 @@ def test_bad_plant_and_friction_are_input_errors():
     p = ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=["simulation.friction=0.4"])
     m = mujoco.MjModel.from_xml_string(to_mjcf(p, floor=True))
     assert np.allclose(m.pair_friction[:, :2], 0.4)
+
+
+def test_unstable_mujoco_run_is_a_failure(halfstep13, tmp_path):
+    """RK4 at 1 ms cannot hold the stiff spring modes: never a good-looking result."""
+    from flexitraj.mujoco_plant import simulate_mujoco
+    problem, refs = halfstep13
+    bad = simulate_mujoco(problem, refs["elastic"], substeps=1)
+    assert not bad.success and bad.status in ("diverged", "mujoco_warning")
+    assert bad.t_fail is not None and bad.t[-1] < 0.75
+    with pytest.raises(ft.SolverError) as exc:
+        simulate_mujoco(problem, refs["elastic"], substeps=1, floor=True)
+    assert exc.value.status == "mujoco_warning"
+
+
+def test_floor_run_saves_and_loads(halfstep13, tmp_path):
+    problem, refs = halfstep13
+    sim = ft.simulate(problem, refs["elastic"], plant="mujoco-floor", duration=0.05)
+    back = ft.load(ft.save(sim, tmp_path / "run", problem=problem)).simulation
+    assert back.plant == "mujoco-floor" and back.fell is False and back.liftoff_time is None
+    np.testing.assert_array_equal(back.cop, sim.cop)
+    np.testing.assert_array_equal(back.foot_tilt, sim.foot_tilt)
