@@ -7,7 +7,9 @@ For each problem, runs ``flexitraj compare PROBLEM --plant mujoco-floor`` (both
 references, tracked by the robot standing on a floor in MuJoCo; ≈ 1 min) into a
 temporary results folder (or ``--results``, to keep it), copies the floor figure
 (``plots.plot_floor``: stance-foot tilt and centre of pressure over time for both
-references) to ``--out/floor_<problem>.png`` and prints the metrics table (Markdown).
+references) to ``--out/floor_<problem>.png`` and the stick figures of the runs
+(``plots.plot_floor_stick``) to ``--out/floor_stick_<problem>.png``, and prints the
+metrics table (Markdown).
 Default problems: halfstep13 and halfstep13_compliant (the standing-or-falling case).
 
 Then (unless ``--no-agreement``) the agreement of the welded MuJoCo plant with
@@ -64,14 +66,14 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             if rc != 0:      # a simulation failed (e.g. MuJoCo gave up on a fall): shown
                 print(f"make_floor_figures: compare exit {rc} (see the table)", file=sys.stderr)
-            src = folder / "figures" / "floor.png"
-            dst = out / f"floor_{name}.png"
-            size = compact_png(src, dst)
-            print(f"  {dst}: {size / 1e3:.0f} kB")
-            if size > MAX_BYTES:
-                print(f"make_floor_figures: {dst} larger than {MAX_BYTES // 1000} kB",
-                      file=sys.stderr)
-                rc_all = 1
+            for fig, stem in (("floor", f"floor_{name}"), ("floor_stick", f"floor_stick_{name}")):
+                dst = out / f"{stem}.png"
+                size = compact_png(folder / "figures" / f"{fig}.png", dst)
+                print(f"  {dst}: {size / 1e3:.0f} kB")
+                if size > MAX_BYTES:
+                    print(f"make_floor_figures: {dst} larger than {MAX_BYTES // 1000} kB",
+                          file=sys.stderr)
+                    rc_all = 1
             print(f"\nmetrics of {name} on the floor (for the README):\n")
             print((folder / "metrics.md").read_text(encoding="utf-8"))
     if not args.no_agreement:

@@ -341,6 +341,9 @@ def compare(args) -> int:
         figures["floor"] = plots.plot_floor(
             {f"{k} reference": s for k, s in sims.items()}, foot=problem.robot.foot,
             title=f"{problem.name} on the floor: stance-foot tilt and centre of pressure")
+        figures["floor_stick"] = plots.plot_floor_stick(
+            {f"{k} reference": s for k, s in sims.items()},
+            title=f"{problem.name} on the floor, seen from the front (later: darker)")
     from .io import Run, _write_text, run_folder
     folder = run_folder(problem.name, name, root=args.results)
     failed = [k for k, s in sims.items() if not s.success]

@@ -98,6 +98,13 @@ class FloorSimulation(Simulation):
         Rotation of the stance sole about the vertical (its x axis' heading).
     corner_height : (m,) [m]
         Height of the highest bottom corner of the stance sole above the floor.
+    link_positions : (m, nj, 3) [m]
+        World position of every joint's link frame (``problem.robot.joints`` order),
+        for stick figures of the run (:func:`flexitraj.plots.plot_floor_stick`).
+    link_parents : tuple of int
+        Index of each joint's parent in that order (-1: the stance sole's origin).
+    sole_corner_positions : (m, 4, 3) [m]
+        World positions of the stance sole's bottom corners.
     com_drop : (m,) [m]
         Drop of the robot's centre of mass below its settled height.
     liftoff_time : float or None
@@ -123,6 +130,9 @@ class FloorSimulation(Simulation):
     sole_rotation: np.ndarray | None = None
     foot_yaw: np.ndarray | None = None
     corner_height: np.ndarray | None = None
+    link_positions: np.ndarray | None = None
+    link_parents: tuple = ()
+    sole_corner_positions: np.ndarray | None = None
     com_drop: np.ndarray | None = None
     liftoff_time: float | None = None
     fell: bool = False
@@ -195,6 +205,10 @@ class MujocoPlant:
             self.sole_size = np.array(m.geom_size[self.sole_geom])
             self.sole_pos = np.array(m.geom_pos[self.sole_geom])
         self._force6 = np.zeros(6)
+        names = [j.name for j in problem.robot.joints]
+        self.link_sites = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, nm) for nm in names])
+        self.link_parents = tuple(names.index(j.parent) if j.parent in names else -1
+                                  for j in problem.robot.joints)
 
     # -------------------------------------------------------------- state maps
     def set_state(self, x: np.ndarray) -> None:
@@ -473,6 +487,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     p_sole0 = np.zeros(3)           # where the sole was put (the ground origin)
     sole_p = np.zeros((K + 1, 3))
     sole_R = np.zeros((K + 1, 3, 3))
+    corner_p = np.zeros((K + 1, 4, 3))
+    link_p = np.zeros((K + 1, len(problem.robot.joints), 3))
     status, message, t_fail, m_good = "ok", "", None, K + 1
     dof_q = plant.q_vel
     for k in range(K + 1):
@@ -498,7 +514,10 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             tilt[k] = float(np.arccos(np.clip(R[2, 2], -1.0, 1.0)))
             slip[k] = float(np.hypot(*(p[:2] - p_sole0[:2])))
             sole_p[k], sole_R[k] = p, R
-            corner_h[k] = float(np.max(plant.sole_corners()[:, 2]))
+            corners = plant.sole_corners()
+            corner_h[k] = float(np.max(corners[:, 2]))
+            corner_p[k] = corners
+            link_p[k] = d.site_xpos[plant.link_sites]
             com_drop[k] = z_com0 - float(d.subtree_com[plant.sole_body][2])
         if k == K:
             break
@@ -549,6 +568,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                      sole_rotation=_frozen(sole_R[sl]),
                      foot_yaw=_frozen(np.arctan2(sole_R[sl, 1, 0], sole_R[sl, 0, 0])),
                      corner_height=_frozen(corner_h[sl]),
+                     link_positions=_frozen(link_p[sl]), link_parents=plant.link_parents,
+                     sole_corner_positions=_frozen(corner_p[sl]),
                      com_drop=_frozen(com_drop[sl]),
                      liftoff_time=float(t[lifted[0]]) if lifted.size else None,
                      fell=bool(fallen.size), fall_time=float(t[fallen[0]]) if fallen.size else None,

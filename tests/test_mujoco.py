@@ -247,3 +247,22 @@ def test_floor_run_saves_and_loads(halfstep13, tmp_path):
     assert back.plant == "mujoco-floor" and back.fell is False and back.liftoff_time is None
     np.testing.assert_array_equal(back.cop, sim.cop)
     np.testing.assert_array_equal(back.foot_tilt, sim.foot_tilt)
+
+
+def test_floor_figures(halfstep13, floor_runs):
+    from flexitraj import plots
+    problem, _ = halfstep13
+    runs = {f"{k} reference": s for k, s in floor_runs.items()}
+    fig = plots.plot_floor(runs, foot=problem.robot.foot)
+    assert len(fig.axes) == 3 and len(fig.axes[0].lines) == 2
+    fig = plots.plot_floor_stick(runs, frames=4)
+    assert len(fig.axes) == 2
+    sim = floor_runs["elastic"]
+    assert sim.link_positions.shape == (len(sim.t), len(problem.robot.joints), 3)
+    # the stick figure's frames are MuJoCo's: at the settled start the right knee stands
+    # where flexitraj's kinematics put it for the simulated q (the sole barely moved)
+    model = ft.build_model(problem.robot)
+    k = problem.robot.joints.index(problem.robot.joint("r_knee"))
+    np.testing.assert_allclose(sim.link_positions[0, k],
+                               model.frame(sim.q[0], "r_knee")[:3, 3] + sim.sole_position[0],
+                               atol=1e-4)
