@@ -266,3 +266,20 @@ def test_floor_figures(halfstep13, floor_runs):
     np.testing.assert_allclose(sim.link_positions[0, k],
                                model.frame(sim.q[0], "r_knee")[:3, 3] + sim.sole_position[0],
                                atol=1e-4)
+
+
+def test_cli_simulate_on_the_floor(halfstep13, tmp_path, capsys):
+    """`flexitraj simulate P --reference-result R --plant mujoco-floor`: exit 0, the floor
+    rows in the table, the floor arrays in simulation.npz."""
+    from flexitraj import cli
+    problem, refs = halfstep13
+    saved = ft.save(refs["elastic"], tmp_path / "ref", problem=problem)
+    rc = cli.main(["simulate", str(PROBLEMS / "halfstep13.toml"), "--reference-result",
+                   str(saved), "--plant", "mujoco-floor", "--results", str(tmp_path / "res"),
+                   "--run", "floor", "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "max stance-foot tilt (floor)" in out and "fell (floor)" in out
+    run = ft.load(tmp_path / "res" / "halfstep13" / "floor")
+    assert run.simulation.plant == "mujoco-floor"
+    assert np.max(run.simulation.foot_tilt) <= 1e-3
