@@ -228,9 +228,10 @@ def test_bad_plant_and_friction_are_input_errors():
     assert np.allclose(m.pair_friction[:, :2], 0.4)
 
 
-def test_unstable_mujoco_run_is_a_failure(halfstep13, tmp_path):
+def test_unstable_mujoco_run_is_a_failure(halfstep13, tmp_path, monkeypatch):
     """RK4 at 1 ms cannot hold the stiff spring modes: never a good-looking result."""
     from flexitraj.mujoco_plant import simulate_mujoco
+    monkeypatch.chdir(tmp_path)               # MuJoCo logs its warnings to MUJOCO_LOG.TXT
     problem, refs = halfstep13
     bad = simulate_mujoco(problem, refs["elastic"], substeps=1)
     assert not bad.success and bad.status in ("diverged", "mujoco_warning")
