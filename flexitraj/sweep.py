@@ -933,6 +933,30 @@ def _load_rigid(folder: Path, key: str) -> dict | None:
         return None
 
 
+LOOPBACK = "127.0.0.1"
+"""The only interface an embedded cluster listens on (scheduler, workers, nannies and
+dashboard): a sweep on a laptop or a shared machine exposes nothing to the network."""
+
+
+def local_cluster(n: int, *, dashboard: bool = True):
+    """Start the embedded Dask cluster of a sweep, every socket on loopback.
+
+    Parameters
+    ----------
+    n : int
+        Worker processes (one thread each: the solves are CPU bound).
+    dashboard : bool
+        Serve Dask's dashboard (needs bokeh) on ``127.0.0.1`` at a free port.
+
+    Returns
+    -------
+    distributed.LocalCluster
+    """
+    from distributed import LocalCluster
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host=LOOPBACK,
+                        dashboard_address=f"{LOOPBACK}:0" if dashboard else None)
+
+
 def _default_workers() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -1078,8 +1102,7 @@ def _run_distributed(groups, saved, specs, record, folder, result, *, scheduler,
         except ImportError:
             dashboard = False
         try:
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0")
+            cluster = local_cluster(n, dashboard=dashboard)
         except Exception as exc:
             raise SolverError(
                 f"could not start a LocalCluster of {n} workers ({_one_line(exc)}); from a "

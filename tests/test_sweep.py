@@ -58,8 +58,7 @@ def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
 
 @pytest.fixture(scope="module")
 def client():
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0")
+    cluster = sw.local_cluster(2)
     c = distributed.Client(cluster)
     yield c
     c.close()
@@ -426,3 +425,30 @@ def test_progress(monkeypatch):
     bar.update(False)
     bar.close()
     assert calls == [("init", 2), ("postfix", 0), ("update", 1), ("postfix", 1), ("close",)]
+
+
+def test_embedded_cluster_listens_on_loopback_only():
+    """Every listening socket of the embedded cluster (scheduler, nanny, worker and, when
+    bokeh is installed, the dashboard) is bound to 127.0.0.1, never to all interfaces."""
+    psutil = pytest.importorskip("psutil")
+    me = psutil.Process()
+    before = {c.laddr for c in me.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN}
+    cluster = sw.local_cluster(1, dashboard=True)
+    try:
+        procs = [me] + me.children(recursive=True)
+        listening = []
+        for p in procs:
+            try:
+                conns = p.net_connections(kind="inet")
+            except (psutil.NoSuchProcess, psutil.AccessDenied):
+                continue
+            listening += [c.laddr for c in conns
+                          if c.status == psutil.CONN_LISTEN and c.laddr not in before]
+        ports = {int(a.rsplit(":", 1)[1]) for a in
+                 [cluster.scheduler_address] + list(cluster.workers and
+                  [w.worker_address for w in cluster.workers.values()])}
+    finally:
+        cluster.close()
+    assert listening, "the cluster opened no listening socket"
+    assert {a.ip for a in listening} == {"127.0.0.1"}, listening
+    assert ports <= {a.port for a in listening}     # scheduler and worker among them
