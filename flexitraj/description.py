@@ -97,6 +97,12 @@ class Joint:
         [m] in this joint's frame (after the full DH transform).
     inertia : ndarray, shape (3, 3)
         [kg m^2] about the CoM, in this joint's frame.
+    body_to_link : ndarray, shape (4, 4), optional
+        The constant transform :attr:`link` for a joint that is not a DH joint (a URDF
+        joint: its axis and the fixed transform to the link it moves, see
+        :mod:`flexitraj.urdf_import`); ``None`` (DH joints): ``Tz(d) Tx(l) Rx(alpha)``.
+    urdf_link : str
+        The URDF link whose frame is this joint's link frame ("" for DH joints).
     """
 
     name: str
@@ -112,6 +118,8 @@ class Joint:
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    body_to_link: np.ndarray | None = None
+    urdf_link: str = ""
 
     @property
     def link(self) -> np.ndarray:
@@ -119,8 +127,11 @@ class Joint:
 
         The body frame is ``T_parent · origin · Rz(q + theta0)``; the link frame (where
         ``com`` and ``inertia`` are given, and where children attach) is the body frame
-        times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint.
+        times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint, the stored
+        :attr:`body_to_link` for a joint read from a URDF (frame + axis form).
         """
+        if self.body_to_link is not None:
+            return np.array(self.body_to_link, dtype=float)
         ca_, sa = np.cos(self.dh.alpha), np.sin(self.dh.alpha)
         return np.array([[1.0, 0.0, 0.0, self.dh.l],
                          [0.0, ca_, -sa, 0.0],
@@ -949,6 +960,7 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
     robot_ref = t.raw("robot")
     joint_ovr = t.sub("joints")
     robot_text = ""
+    robot_hashed = ""               # the URDF of a [robot] urdf = ... table (hash only)
     if isinstance(robot_ref, str):
         rpath = (path.parent / robot_ref)
         try:
@@ -966,6 +978,10 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
                        robot_file_for_msgs=str(rpath))
         if joint_ovr is not None:
             joint_ovr.finish()
+    elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
+        from .urdf_import import robot_from_table      # the URDF reader imports this module
+        robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)
+        robot_hashed = urdf_text
     elif isinstance(robot_ref, dict):
         robot = _robot(robot_ref, file, overrides=joint_ovr)
         if joint_ovr is not None:
@@ -1024,6 +1040,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
 
     h = hashlib.sha256(text.encode())
     h.update(robot_text.encode())
+    if robot_hashed:
+        h.update(robot_hashed.encode())
     h.update(repr(items).encode())
     return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
                    transcription=transcription, reference=reference, simulation=simulation,
