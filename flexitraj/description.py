@@ -836,7 +836,12 @@ def _robot(data: dict, file: str, table: str = "robot",
 
 
 def load_robot(path: str | Path) -> Robot:
-    """Load and validate a robot file (a TOML file with a ``[robot]`` table)."""
+    """Load and validate a robot file (a TOML file with a ``[robot]`` table).
+
+    A ``[robot]`` table with ``urdf = ...`` reads that URDF (:mod:`flexitraj.urdf_import`;
+    its joints then take their types from ``default_type``: a problem file's ``[joints]``
+    table sets them per joint).
+    """
     path = Path(path)
     data, _ = _read_toml(path)
     t = _Table(data, str(path), "")
@@ -844,6 +849,9 @@ def load_robot(path: str | Path) -> Robot:
     if rt is None:
         raise ProblemError("missing table [robot]", file=str(path), table="robot")
     t.finish()
+    if isinstance(rt, dict) and "urdf" in rt:          # a URDF robot (flexitraj.urdf_import)
+        from .urdf_import import robot_from_table
+        return robot_from_table(rt, str(path), joints=None)[0]
     return _robot(rt, str(path))
 
 
@@ -974,10 +982,14 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
             raise ProblemError("missing table [robot]", file=str(rpath), table="robot")
         rt.finish()
         # robot-level overrides from --set robot.xxx are not supported when the robot is a file
-        robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
-                       robot_file_for_msgs=str(rpath))
-        if joint_ovr is not None:
-            joint_ovr.finish()
+        if isinstance(inner, dict) and "urdf" in inner:
+            from .urdf_import import robot_from_table
+            robot, robot_hashed = robot_from_table(inner, str(rpath), joints=joint_ovr)
+        else:
+            robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
+                           robot_file_for_msgs=str(rpath))
+            if joint_ovr is not None:
+                joint_ovr.finish()
     elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
         from .urdf_import import robot_from_table      # the URDF reader imports this module
         robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)

@@ -243,6 +243,14 @@ def parse_urdf(path: str | Path) -> Urdf:
         I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
                       [vals["ixy"], vals["iyy"], vals["iyz"]],
                       [vals["ixz"], vals["iyz"], vals["izz"]]])
+        eig = np.linalg.eigvalsh(I)
+        scale = float(np.max(np.abs(eig)))
+        if mass == 0.0 and scale > 0.0:
+            raise e("inertial.inertia")("a link of zero mass must have zero inertia")
+        if eig[0] < -1e-12 * scale or eig[0] + eig[1] < eig[2] - 1e-9 * scale:
+            raise e("inertial.inertia")(
+                f"not the inertia of a body: principal moments {[float(x) for x in eig]} "
+                "must be >= 0 and satisfy the triangle inequality")
         R = Mi[:3, :3]
         links[name] = UrdfLink(name, mass, Mi[:3, 3].copy(), R @ I @ R.T, True)
 
@@ -469,6 +477,20 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
     elif not _IDENTIFIER.fullmatch(rname):
         raise t.err("name", f"expected a name of letters, digits and '_', got {rname!r}")
 
+    # ---- joint types
+    for j in urdf.joints:
+        if j.type in REFUSED_TYPES:
+            raise ProblemError(REFUSED_TYPES[j.type], file=file, table=f"joint[{j.name}]",
+                               field="type")
+        if j.type not in MOVING_TYPES + ("fixed",):
+            raise ProblemError(f"unknown joint type {j.type!r} (expected revolute, "
+                               "continuous or fixed)", file=file, table=f"joint[{j.name}]",
+                               field="type")
+        if j.mimic and j.type != "fixed":
+            raise ProblemError("mimic joints are not supported (make the joint fixed, or "
+                               "remove <mimic>)", file=file, table=f"joint[{j.name}]",
+                               field="mimic")
+
     # ---- root
     jnames = {j.name for j in urdf.joints}
     if root not in urdf.links:
@@ -529,11 +551,7 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
                 T = j.origin if e.forward else _inv(j.origin)
                 body_of[b] = body_of[a]
                 X[b] = X[a] @ T
-            elif j.type in MOVING_TYPES:
-                if j.mimic:
-                    raise ProblemError("mimic joints are not supported (make the joint fixed, "
-                                       "or remove <mimic>)", file=file,
-                                       table=f"joint[{j.name}]", field="mimic")
+            else:                                   # revolute, continuous
                 if e.forward:
                     Ra = z_to(j.axis)
                     origin = X[a] @ j.origin @ Ra
@@ -546,13 +564,6 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
                              "link": link, "child_link": b})
                 body_of[b] = len(made) - 1
                 X[b] = np.eye(4)
-            elif j.type in REFUSED_TYPES:
-                raise ProblemError(REFUSED_TYPES[j.type], file=file, table=f"joint[{j.name}]",
-                                   field="type")
-            else:
-                raise ProblemError(f"unknown joint type {j.type!r} (expected revolute, "
-                                   "continuous, fixed)", file=file, table=f"joint[{j.name}]",
-                                   field="type")
             reached_by[b] = j.name
             stack.append(b)
     for ln in urdf.links:

@@ -264,3 +264,157 @@ def test_export_import_round_trip_humanoid25(tmp_path):
                     rel(m1.bias(q, dq), m0.bias(q, dq)),
                     rel(m1.ground_wrench(q, dq, ddq), m0.ground_wrench(q, dq, ddq)))
     assert worst <= 1e-12, worst
+
+
+# ------------------------------------------------------------------ problem files
+BAD = ROOT / "tests" / "data" / "bad"
+TALOS_PROBLEM = ROOT / "problems" / "talos_halfstep.toml"
+
+
+def test_talos_problem_file():
+    problem = ft.load_problem(TALOS_PROBLEM)
+    robot = problem.robot
+    hips_knees = {f"leg_{s}_{i}_joint" for s in ("left", "right") for i in (1, 2, 3, 4)}
+    assert set(robot.joint_names) == hips_knees | {
+        f"leg_{s}_{i}_joint" for s in ("left", "right") for i in (5, 6)} | {
+        "torso_1_joint", "torso_2_joint"}
+    for j in robot.joints:
+        if j.name in hips_knees:
+            assert (j.type, j.stiffness, j.damping) == ("AE", 2.0e4, 30.0)
+        elif j.name in robot.joint_names:
+            assert j.type == "AR"
+        else:
+            assert j.type == "LR"
+        assert (j.motor.I, j.motor.B, j.motor.S) == (0.0229, 0.0328, 0.0022)
+    assert robot.foot.size.tolist() == [0.21, 0.13]
+    model = ft.build_model(robot)
+    q0 = np.zeros(model.n)
+    # the two soles of the URDF's zero pose: 0.17 m apart, flat, on the ground
+    assert np.abs(model.point(q0, "l_sole") - [0.0, 0.17, 0.0]).max() < 1e-12
+    # a URDF limit taken over: the knee bends one way only
+    assert robot.joint("leg_left_4_joint").limits.q == (0.0, 2.618)
+
+
+def test_set_overrides_a_urdf_joint():
+    p = ft.load_problem(TALOS_PROBLEM, overrides=["joints.leg_left_5_joint.type=\"LR\"",
+                                                  "joints.leg_left_5_joint.q_locked=0.1"])
+    j = p.robot.joint("leg_left_5_joint")
+    assert (j.type, j.q_locked) == ("LR", 0.1)
+    assert p.sha256 != ft.load_problem(TALOS_PROBLEM).sha256
+
+
+def test_package_path_and_hash(tmp_path, monkeypatch):
+    """package:// looks in FLEXITRAJ_PACKAGE_PATH first; the URDF's text enters the hash."""
+    pkg = tmp_path / "pkgs" / "tiny_description" / "urdf"
+    pkg.mkdir(parents=True)
+    text = (BAD / "_urdf_ok.urdf").read_text(encoding="utf-8")
+    (pkg / "tiny.urdf").write_text(text, encoding="utf-8")
+    prob = (BAD / "_problem_urdf_ok.toml").read_text(encoding="utf-8").replace(
+        '"_urdf_ok.urdf"', '"package://tiny_description/urdf/tiny.urdf"')
+    (tmp_path / "p.toml").write_text(prob, encoding="utf-8")
+    monkeypatch.setenv("FLEXITRAJ_PACKAGE_PATH", str(tmp_path / "pkgs"))
+    monkeypatch.setenv("ROS_PACKAGE_PATH", "")
+    a = ft.load_problem(tmp_path / "p.toml")
+    assert a.robot.file == str(pkg / "tiny.urdf")
+    assert a.robot.joint_names == ("knee", "hip")
+    (pkg / "tiny.urdf").write_text(text.replace('value="6.0"', 'value="6.5"'), encoding="utf-8")
+    b = ft.load_problem(tmp_path / "p.toml")
+    assert a.sha256 != b.sha256
+    assert b.robot.total_mass == pytest.approx(a.robot.total_mass + 0.5, abs=1e-12)
+    monkeypatch.setenv("FLEXITRAJ_PACKAGE_PATH", "")
+    with pytest.raises(ft.ProblemError, match="package 'tiny_description' not found"):
+        ft.load_problem(tmp_path / "p.toml")
+
+
+def test_tiny_urdf_against_hand_computed_values():
+    """The corpus' tiny URDF rooted at its foot: the rigid body foot + shank (welded by
+    a fixed joint) is the ground, so the root LR body carries 3.5 kg at the combined CoM;
+    the knee is reversed (its URDF child is the shank) and keeps the URDF's sign."""
+    robot = ft.load_problem(BAD / "_problem_urdf_ok.toml").robot
+    root = robot.joints[0]
+    assert (root.name, root.type, root.parent) == ("foot", "LR", "ground")
+    assert root.mass == pytest.approx(3.5, abs=1e-15)
+    # foot CoM (0.05, 0, 0.02) in the foot frame; shank CoM (0, 0, 0.2) in the shank
+    # frame, which is the foot frame shifted by +0.05 in z (the fixed joint's inverse)
+    want = (0.5 * np.array([0.05, 0, 0.02]) + 3.0 * np.array([0, 0, 0.25])) / 3.5
+    assert np.abs(root.com - want).max() < 1e-15
+    model = ft.build_model(robot)
+    # knee angle q: thigh = shank · Rot(y, q)^-1 · origin^-1: the thigh's CoM, 0.2 m above
+    # the knee, rotates by -q about y seen from the shank
+    q = np.array([0.3, 0.0])
+    T = model.frame(q, "knee")                     # the thigh link frame
+    knee_at = np.array([0, 0, 0.05])               # the knee axis in the foot frame
+    c, s = math.cos(-0.3), math.sin(-0.3)
+    Ry = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    assert np.abs(T[:3, :3] - Ry).max() < 1e-15
+    assert np.abs(T[:3, 3] - knee_at).max() < 1e-15
+
+
+# ------------------------------------------------------------------ fuzz
+from collections import Counter  # noqa: E402
+import re  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_OK_URDF = (BAD / "_urdf_ok.urdf").read_text(encoding="utf-8")
+_OK_PROBLEM = (BAD / "_problem_urdf_ok.toml").read_text(encoding="utf-8")
+_ATTR = list(re.finditer(r'(\w+)="([^"]*)"', _OK_URDF))
+_ELEMENTS = list(re.finditer(r"<(inertial|origin|axis|limit|mass|inertia|parent|child)\b"
+                             r"[^>]*?(/>|>.*?</\1>)", _OK_URDF, re.S))
+_VALUES = st.one_of(
+    st.sampled_from(["nan", "inf", "-inf", "", "1 2", "0 0 0 0", "-1", "abc", "1e400",
+                     "0 0 0", "1 0 0", "foot", "shank", "thigh", "tip", "knee", "hip",
+                     "fixed", "continuous", "prismatic", "floating", "0", "1e-300"]),
+    st.floats(allow_nan=True, allow_infinity=True).map(repr),
+    st.lists(st.floats(-2, 2), min_size=1, max_size=4).map(lambda v: " ".join(map(repr, v))),
+    st.text(max_size=8))
+
+
+def _escape_attr(v: str) -> str:
+    return (v.replace("&", "&amp;").replace("<", "&lt;").replace('"', "&quot;"))
+
+
+@settings(max_examples=200, deadline=None, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(data=st.data())
+def _fuzz_urdf_once(data, tmp, outcomes):
+    text = _OK_URDF
+    kind = data.draw(st.sampled_from(["attribute", "delete", "truncate", "root"]))
+    if kind == "attribute":
+        m = data.draw(st.sampled_from(_ATTR))
+        v = _escape_attr(data.draw(_VALUES))
+        text = text[:m.start(2)] + v + text[m.end(2):]
+    elif kind == "delete":
+        m = data.draw(st.sampled_from(_ELEMENTS))
+        text = text[:m.start()] + text[m.end():]
+    elif kind == "truncate":
+        text = text[:data.draw(st.integers(0, len(text) - 1))]
+    root = data.draw(st.sampled_from(["foot", "shank", "thigh", "tip"])) if kind == "root" \
+        else "foot"
+    (tmp / "_urdf_ok.urdf").write_text(text, encoding="utf-8")
+    (tmp / "p.toml").write_text(_OK_PROBLEM.replace('root = "foot"', f'root = "{root}"'),
+                                encoding="utf-8")
+    try:
+        problem = ft.load_problem(tmp / "p.toml")
+    except ft.ProblemError as err:
+        msg = str(err)
+        assert len(msg.splitlines()) == 1 and msg.isprintable(), msg
+        assert err.file in (str(tmp / "p.toml"), str(tmp / "_urdf_ok.urdf")), msg
+        assert err.reason
+        outcomes["ProblemError"] += 1
+    else:
+        for j in problem.robot.joints:
+            for a in (j.origin, j.link, j.com, j.inertia):
+                assert np.all(np.isfinite(a))
+            assert j.mass >= 0.0 and np.linalg.eigvalsh(j.inertia)[0] >= -1e-12
+        outcomes["loaded"] += 1
+    outcomes[kind] += 1
+
+
+def test_fuzz_urdf(tmp_path):
+    """Mutated URDFs (attribute values, deleted elements, truncation, other roots): a
+    Problem or a one-line ProblemError naming the problem or the URDF file, nothing else."""
+    outcomes: Counter = Counter()
+    _fuzz_urdf_once(tmp=tmp_path, outcomes=outcomes)
+    assert outcomes["loaded"] > 0 and outcomes["ProblemError"] > 0, outcomes
