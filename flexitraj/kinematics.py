@@ -8,7 +8,12 @@ Joint ``i`` rotates about the z axis of ``T_parent · T_origin_i``. For the
 dynamics every joint gets a *body frame* ``B_i = T_parent · T_origin_i · Rz(q_i + theta0_i)``,
 in which the joint's motion subspace is the constant ``[0, 0, 1, 0, 0, 0]``;
 the link frame ``T_i`` (where the inertial data are given) is ``B_i · L_i`` with
-the constant ``L_i = Tz(d_i) · Tx(l_i) · Rx(alpha_i)``.
+the constant ``L_i = Joint.link``: ``Tz(d_i) · Tx(l_i) · Rx(alpha_i)`` for a DH joint.
+
+The same form holds any joint given as frame + axis (a URDF joint, see
+:mod:`flexitraj.urdf_import`): its axis is folded into ``T_origin_i`` (which takes z onto
+the axis) and ``L_i`` (which takes the body frame to the child link's frame), with
+``theta0_i = 0``; the DH tables are one input form of this tree.
 
 LR joints are frozen at ``q_locked``: their angle is a constant in every expression.
 """

@@ -402,7 +402,8 @@ def test_console_script(tmp_path):
 BAD_FILES = ["problem_duration_negative.toml", "problem_unknown_swing_point.toml",
              "problem_syntax_error.toml", "problem_missing_robot_file.toml",
              "problem_override_unknown_joint.toml", "robot_cycle.toml",
-             "robot_negative_mass.toml", "robot_unknown_type_Ae.toml"]
+             "robot_negative_mass.toml", "robot_unknown_type_Ae.toml",
+             "problem_urdf_loop.toml", "problem_urdf_unknown_root.toml"]
 
 
 @pytest.mark.parametrize("name", BAD_FILES)

@@ -124,6 +124,23 @@ class PinSoleFixed:
         tau = pin.rnea(m, d, qp, v, a0)
         return G.T @ M @ G, G.T @ tau
 
+    def platform_wrench(self, q, dq, ddq):
+        """The wrench the robot exerts on the sole's platform, ``[force; moment about the
+        sole origin]`` in the sole frame: minus the weld's constraint wrench ``lambda``,
+        from the unactuated base rows ``rnea(q, v, a)[:6] = J_b^T lambda``."""
+        m, d = self.model, self.data
+        qp, G = self.configure(q)
+        v = G @ dq
+        J = pin.computeFrameJacobian(m, d, qp, self.fid, pin.LOCAL)
+        pin.forwardKinematics(m, d, qp, v, np.zeros(m.nv))
+        drift = pin.getFrameAcceleration(m, d, self.fid, pin.LOCAL).vector
+        a = np.zeros(m.nv)
+        a[self.iv] = ddq
+        a[:6] = -np.linalg.solve(J[:, :6], J[:, self.iv] @ ddq + drift)
+        tau = pin.rnea(m, d, qp, v, a)
+        lam = np.linalg.solve(J[:, :6].T, tau[:6])        # [force; moment], LOCAL = world
+        return -lam
+
     def frames(self, q):
         qp, _ = self.configure(q)
         return qp
@@ -175,7 +192,23 @@ def test_mass_matrix_and_bias_vs_pinocchio(case, built):
         H_ref, h_ref = ref.dynamics(q, dq)
         worst[0] = max(worst[0], rel(model.mass_matrix(q), H_ref))
         worst[1] = max(worst[1], rel(model.bias(q, dq), h_ref))
+    print(f"\n{case}: n = {model.n}, {N_STATES} states: max rel. error H {worst[0]:.1e}, "
+          f"h {worst[1]:.1e}")
     assert worst[0] <= RTOL and worst[1] <= RTOL, worst
+
+
+@pytest.mark.parametrize("case", ["talos", "g1"])
+def test_ground_wrench_vs_pinocchio(case, built):
+    """The platform wrench (hence the ZMP), root body's weight included."""
+    robot, model, ref, _, _ = built(case)
+    rng = np.random.default_rng(4)
+    worst = 0.0
+    for q, dq in _states(model.n, 4, count=10):
+        ddq = rng.uniform(-10.0, 10.0, model.n)
+        worst = max(worst, rel(model.ground_wrench(q, dq, ddq),
+                               ref.platform_wrench(q, dq, ddq)))
+    print(f"\n{case}: ground wrench max rel. error {worst:.1e}")
+    assert worst <= RTOL, worst
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -194,6 +227,9 @@ def test_frames_mass_com_vs_pinocchio(case, built):
             worst_R = max(worst_R, float(np.abs(got[:3, :3] - want.rotation).max()))
         c_ref = pin.centerOfMass(ref.model, ref.data, qp)
         worst_c = max(worst_c, rel(model.com(q), c_ref))
+    print(f"\n{case}: mass {robot.total_mass:.6f} kg (rel. error "
+          f"{abs(robot.total_mass - m_ref) / m_ref:.1e}), frames: position {worst_p:.1e}, "
+          f"rotation {worst_R:.1e}, CoM {worst_c:.1e}")
     assert max(worst_p, worst_R, worst_c) <= RTOL, (worst_p, worst_R, worst_c)
 
 
@@ -263,6 +299,7 @@ def test_export_import_round_trip_humanoid25(tmp_path):
         worst = max(worst, rel(m1.mass_matrix(q), m0.mass_matrix(q)),
                     rel(m1.bias(q, dq), m0.bias(q, dq)),
                     rel(m1.ground_wrench(q, dq, ddq), m0.ground_wrench(q, dq, ddq)))
+    print(f"\nround trip: max rel. error of H, h, ground wrench {worst:.1e}")
     assert worst <= 1e-12, worst
 
 
