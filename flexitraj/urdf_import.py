@@ -376,7 +376,7 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
     Parameters
     ----------
     path : str or Path
-        The URDF file.
+        The URDF file, or a ``package://`` or ``file://`` URI (:func:`resolve_uri`).
     root : str
         The link whose frame becomes the ground frame (the stance sole).
     default_type : {"LR", "AR", "AE", "LE"}
@@ -417,6 +417,11 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
                 **({"motor": dict(motor)} if motor is not None else {}),
                 **({"name": name} if name is not None else {})}, "", "robot")
     jt = _Table({k: dict(v) for k, v in (joints or {}).items()}, "", "joints")
+    if isinstance(path, str) and path.startswith(("package://", "file://")):
+        try:
+            path = resolve_uri(path, base=Path.cwd())
+        except ProblemError as exc:
+            raise ProblemError(exc.reason, table="urdf") from None
     return _build(parse_urdf(path), t, jt)
 
 
