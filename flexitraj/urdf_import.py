@@ -168,12 +168,13 @@ def _floats(text: str | None, n: int, default: Sequence[float] | None, err) -> n
             raise err("missing attribute")
         return np.array(default, dtype=float)
     parts = text.split()
+    what = "a number" if n == 1 else f"{n} numbers"
     try:
         vals = [float(p) for p in parts]
     except ValueError:
-        raise err(f"expected {n} numbers, got {text!r}") from None
+        raise err(f"expected {what}, got {text!r}") from None
     if len(vals) != n:
-        raise err(f"expected {n} numbers, got {text!r}")
+        raise err(f"expected {what}, got {text!r}")
     if not all(math.isfinite(v) for v in vals):
         raise err(f"expected finite numbers, got {text!r}")
     return np.array(vals, dtype=float)

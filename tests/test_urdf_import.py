@@ -86,18 +86,22 @@ class PinSoleFixed:
         for name, val in locked.items():
             jid = full.getJointId(name)
             ids.append(jid)
-            q0[full.joints[jid].idx_q] = val
+            j = full.joints[jid]
+            q0[j.idx_q:j.idx_q + j.nq] = [val] if j.nq == 1 else [math.cos(val), math.sin(val)]
         self.model = pin.buildReducedModel(full, ids, q0)
         self.data = self.model.createData()
         self.fid = self.model.getFrameId(sole)
-        self.iq = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in moving])
-        self.iv = np.array([self.model.joints[self.model.getJointId(n)].idx_v for n in moving])
+        jm = [self.model.joints[self.model.getJointId(n)] for n in moving]
+        self.iq = np.array([j.idx_q for j in jm])
+        self.nq = np.array([j.nq for j in jm])          # 2 for continuous (cos, sin)
+        self.iv = np.array([j.idx_v for j in jm])
         assert self.model.nv == 6 + len(moving)
 
     def configure(self, q):
         m, d = self.model, self.data
         qp = pin.neutral(m)
-        qp[self.iq] = q
+        for i, nq, x in zip(self.iq, self.nq, q):
+            qp[i:i + nq] = [x] if nq == 1 else [math.cos(x), math.sin(x)]
         pin.framesForwardKinematics(m, d, qp)
         base_to_sole = d.oMf[self.fid]
         qp[:7] = pin.SE3ToXYZQUAT(base_to_sole.inverse())
@@ -231,6 +235,95 @@ def test_frames_mass_com_vs_pinocchio(case, built):
           f"{abs(robot.total_mass - m_ref) / m_ref:.1e}), frames: position {worst_p:.1e}, "
           f"rotation {worst_R:.1e}, CoM {worst_c:.1e}")
     assert max(worst_p, worst_R, worst_c) <= RTOL, (worst_p, worst_R, worst_c)
+
+
+def _random_urdf(seed: int) -> str:
+    """A random tree URDF: oblique unit axes, origins and inertial frames with random rpy,
+    fixed joints inside the tree, a continuous joint, and a massless fixed "sole" leaf
+    deep in the tree (rooting there reverses several joints)."""
+    rng = np.random.default_rng(seed)
+    n = 10
+    parent = [-1] + [int(rng.integers(0, i)) for i in range(1, n)]
+    deepest = max(range(n), key=lambda k: _depth(parent, k))
+    kinds = ["revolute"] * (n - 1)
+    kinds[2], kinds[5], kinds[7] = "fixed", "fixed", "continuous"
+
+    def vec(v):
+        return " ".join(repr(float(x)) for x in v)
+
+    out = ['<?xml version="1.0"?>', f'<robot name="random{seed}">']
+    for k in range(n):
+        moments = (rng.uniform(0.1, 1.0, 3) ** 2)
+        a, b, c = moments[0] + moments[1], moments[1] + moments[2], moments[0] + moments[2]
+        I = 0.05 * np.diag([a, b, c])                    # from a box: triangle inequality
+        out.append(f'<link name="l{k}"><inertial><origin xyz="{vec(rng.normal(0, 0.1, 3))}" '
+                   f'rpy="{vec(rng.uniform(-3, 3, 3))}"/><mass value="{float(rng.uniform(0.5, 5))!r}"/>'
+                   f'<inertia ixx="{float(I[0, 0])!r}" ixy="0" ixz="0" iyy="{float(I[1, 1])!r}" '
+                   f'iyz="0" izz="{float(I[2, 2])!r}"/></inertial></link>')
+    out.append('<link name="sole"/>')
+    for k in range(1, n):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        lim = ('<limit lower="-3" upper="3" effort="100" velocity="10"/>'
+               if kinds[k - 1] == "revolute" else "")
+        out.append(f'<joint name="j{k}" type="{kinds[k - 1]}"><parent link="l{parent[k]}"/>'
+                   f'<child link="l{k}"/><origin xyz="{vec(rng.normal(0, 0.3, 3))}" '
+                   f'rpy="{vec(rng.uniform(-3, 3, 3))}"/><axis xyz="{vec(axis)}"/>{lim}</joint>')
+    out.append(f'<joint name="sole_fix" type="fixed"><parent link="l{deepest}"/>'
+               f'<child link="sole"/><origin xyz="{vec(rng.normal(0, 0.1, 3))}" '
+               f'rpy="{vec(rng.uniform(-3, 3, 3))}"/></joint>')
+    out.append("</robot>")
+    return "\n".join(out)
+
+
+def _depth(parent, k):
+    d = 0
+    while parent[k] >= 0:
+        k, d = parent[k], d + 1
+    return d
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_random_oblique_tree_vs_pinocchio(seed, tmp_path):
+    """Any unit axis, origin and inertial rpy, fixed joints inside the tree, a continuous
+    joint, re-rooted at a sole deep in the tree: H, h, ground wrench, frames, CoM."""
+    path = tmp_path / "random.urdf"
+    path.write_text(_random_urdf(seed), encoding="utf-8")
+    moving = [f"j{k}" for k in range(1, 10) if k - 1 not in (2, 5)]
+    joints = {nm: {"type": "AR"} for nm in moving}
+    joints[moving[0]] = {"type": "LR", "q_locked": 0.7}
+    joints[moving[3]] = {"type": "AE", "stiffness": 1e3, "damping": 1.0}
+    robot = load_urdf(path, root="sole", joints=joints)
+    model = ft.build_model(robot)
+    ref = PinSoleFixed(path, "sole", {moving[0]: 0.7}, model.joint_names)
+    rng = np.random.default_rng(seed)
+    worst = {}
+    for q, dq in _states(model.n, seed, count=10):
+        ddq = rng.uniform(-10, 10, model.n)
+        H_ref, h_ref = ref.dynamics(q, dq)
+        qp = ref.frames(q)
+        errs = {"H": rel(model.mass_matrix(q), H_ref), "h": rel(model.bias(q, dq), h_ref),
+                "wrench": rel(model.ground_wrench(q, dq, ddq), ref.platform_wrench(q, dq, ddq)),
+                "com": rel(model.com(q), pin.centerOfMass(ref.model, ref.data, qp))}
+        for j in robot.joints:
+            want = ref.data.oMf[ref.model.getFrameId(j.urdf_link)].homogeneous
+            errs["frames"] = max(errs.get("frames", 0.0),
+                                 float(np.abs(model.frame(q, j.name) - want).max()))
+        for k, v in errs.items():
+            worst[k] = max(worst.get(k, 0.0), v)
+    print(f"\nrandom tree {seed}: n = {model.n}, " +
+          ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert any(j.parent != "ground" and j.urdf_link == f"l{_parent_of(path, j.name)}"
+               for j in robot.joints), "no joint was reversed"
+    assert max(worst.values()) <= RTOL, worst
+
+
+def _parent_of(path, joint):
+    import xml.etree.ElementTree as ET
+    for el in ET.parse(path).getroot().findall("joint"):
+        if el.get("name") == joint:
+            return el.find("parent").get("link")[1:]
+    return None
 
 
 def test_q_keeps_urdf_meaning_whatever_the_root(built):
