@@ -924,7 +924,9 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     ----------
     path : str or Path
         A TOML problem file: it holds a ``[robot]`` table or names a robot file
-        with ``robot = "robots/NAME.toml"`` (relative to the problem file).
+        with ``robot = "robots/NAME.toml"`` (relative to the problem file). A
+        ``[robot]`` table with ``urdf = ...`` reads a URDF (:mod:`flexitraj.urdf_import`);
+        ``[joints.NAME]`` then names URDF joints.
     overrides : sequence of "key=value" strings, or mapping, optional
         Field overrides applied before validation, e.g.
         ``["reference.elasticity_estimate=0.8", "joints.r_knee.stiffness=1e4"]``.

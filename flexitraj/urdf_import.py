@@ -315,8 +315,8 @@ def _inv(M: np.ndarray) -> np.ndarray:
 def z_to(axis: np.ndarray) -> np.ndarray:
     """A rotation (4, 4 homogeneous) taking z onto the unit vector ``axis``.
 
-    Exact (to rounding) for the coordinate axes: ``+z`` -> identity, ``-z`` -> a half
-    turn about x, ``±x``, ``±y`` -> quarter turns.
+    Exact (entries 0 and ±1) for the six coordinate axes: ``+z`` -> identity, ``-z`` ->
+    a half turn about x.
     """
     a = np.asarray(axis, dtype=float)
     z = np.array([0.0, 0.0, 1.0])

@@ -547,4 +547,5 @@ def test_fuzz_urdf(tmp_path):
     Problem or a one-line ProblemError naming the problem or the URDF file, nothing else."""
     outcomes: Counter = Counter()
     _fuzz_urdf_once(tmp=tmp_path, outcomes=outcomes)
+    assert outcomes["loaded"] + outcomes["ProblemError"] >= 150, outcomes
     assert outcomes["loaded"] > 0 and outcomes["ProblemError"] > 0, outcomes
