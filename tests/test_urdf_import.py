@@ -549,3 +549,22 @@ def test_fuzz_urdf(tmp_path):
     _fuzz_urdf_once(tmp=tmp_path, outcomes=outcomes)
     assert outcomes["loaded"] + outcomes["ProblemError"] >= 150, outcomes
     assert outcomes["loaded"] > 0 and outcomes["ProblemError"] > 0, outcomes
+
+
+def test_export_of_an_imported_robot(built):
+    """``flexitraj export-urdf`` of the re-rooted Talos (frame + axis joints, reversed
+    ones included), read back by Pinocchio with a fixed base: the same H and h."""
+    robot, model, *_ = built("talos")
+    pm = pin.buildModelFromXML(urdf_export.to_urdf(robot))
+    pd = pm.createData()
+    iv = np.array([pm.joints[pm.getJointId(n)].idx_v for n in model.joint_names])
+    assert pm.nv == model.n
+    worst = 0.0
+    for q, dq in _states(model.n, 6, count=5):
+        qp, vp = np.zeros(pm.nq), np.zeros(pm.nv)
+        qp[iv], vp[iv] = q, dq
+        M = pin.crba(pm, pd, qp)
+        M = (np.triu(M) + np.triu(M, 1).T)[np.ix_(iv, iv)]
+        h = pin.rnea(pm, pd, qp, vp, np.zeros(pm.nv))[iv]
+        worst = max(worst, rel(model.mass_matrix(q), M), rel(model.bias(q, dq), h))
+    assert worst <= RTOL, worst
