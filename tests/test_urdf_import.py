@@ -568,3 +568,17 @@ def test_export_of_an_imported_robot(built):
         h = pin.rnea(pm, pd, qp, vp, np.zeros(pm.nv))[iv]
         worst = max(worst, rel(model.mass_matrix(q), M), rel(model.bias(q, dq), h))
     assert worst <= RTOL, worst
+
+
+def test_cli_model_and_record_of_a_urdf_problem(capsys):
+    """``flexitraj model`` on the Talos problem; a saved run's problem record rebuilds the
+    same problem (same hash: the URDF read again through package://)."""
+    from flexitraj import cli
+    from flexitraj.io import _problem_record, problem_from_record
+    assert cli.main(["model", str(TALOS_PROBLEM)]) == 0
+    out = capsys.readouterr().out
+    assert "AE (active, elastic)  eo =  8" in out and "leg_right_4_joint" in out
+    problem = ft.load_problem(TALOS_PROBLEM, overrides=["joints.torso_1_joint.type=\"LR\""])
+    again = problem_from_record(_problem_record(problem))
+    assert again.sha256 == problem.sha256
+    assert again.robot.joint_names == problem.robot.joint_names
