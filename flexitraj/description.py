@@ -94,9 +94,10 @@ class Joint:
     mass : float
         [kg] of the link this joint moves.
     com : ndarray, shape (3,)
-        [m] in this joint's frame (after the full DH transform).
+        [m] in this joint's link frame (after the full DH transform, or the URDF
+        link's frame).
     inertia : ndarray, shape (3, 3)
-        [kg m^2] about the CoM, in this joint's frame.
+        [kg m^2] about the CoM, in this joint's link frame.
     body_to_link : ndarray, shape (4, 4), optional
         The constant transform :attr:`link` for a joint that is not a DH joint (a URDF
         joint: its axis and the fixed transform to the link it moves, see
