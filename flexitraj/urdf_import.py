@@ -30,8 +30,10 @@ stance sole. :func:`load_urdf` reads the URDF and re-roots its tree at the link 
   tensor in the link frame; the tensor is rotated into the link frame (``R I R^T``).
 
 Supported joint types: ``revolute`` and ``continuous`` (one angle) and ``fixed``.
-``prismatic``, ``floating`` and ``planar`` joints and ``<mimic>`` on a moving joint are
-refused with a message naming the joint. ``<mimic>`` on a fixed joint is ignored (the
+``prismatic``, ``floating`` and ``planar`` joints are refused with a message naming the
+joint. A ``<mimic>`` joint must be LR, as must the joint it mimics: its locked angle is
+then ``multiplier * q_locked(master) + offset`` (a gripper's fingers); a moving mimic
+joint is refused. ``<mimic>`` on a fixed joint is ignored (the
 joint does not move).
 
 ``package://PKG/rest`` resolves the ROS way (:func:`resolve_uri`): the folders of
@@ -148,7 +150,8 @@ class UrdfJoint:
     axis: np.ndarray
     limits: tuple[float, float] | None
     velocity: float | None
-    mimic: bool
+    mimic: tuple[str, float, float] | None = None
+    """``(master joint, multiplier, offset)`` of a ``<mimic>`` element."""
 
 
 @dataclass(frozen=True)
@@ -299,9 +302,20 @@ def parse_urdf(path: str | Path) -> Urdf:
             velocity = v if v > 0.0 else None
         joints.append(UrdfJoint(name=name, type=jtype, parent=ends["parent"],
                                 child=ends["child"], origin=origin, axis=axis, limits=limits,
-                                velocity=velocity, mimic=el.find("mimic") is not None))
+                                velocity=velocity, mimic=_mimic(el.find("mimic"), e)))
     return Urdf(name=root.get("name") or path.stem, file=file, links=links,
                 joints=tuple(joints), text=text)
+
+
+def _mimic(el, e) -> tuple[str, float, float] | None:
+    if el is None:
+        return None
+    master = el.get("joint")
+    if not master:
+        raise e("mimic.joint")("missing attribute joint")
+    mult = float(_floats(el.get("multiplier"), 1, (1.0,), e("mimic.multiplier"))[0])
+    off = float(_floats(el.get("offset"), 1, (0.0,), e("mimic.offset"))[0])
+    return master, mult, off
 
 
 # --------------------------------------------------------------------------- geometry
@@ -492,10 +506,14 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
             raise ProblemError(f"unknown joint type {j.type!r} (expected revolute, "
                                "continuous or fixed)", file=file, table=f"joint[{j.name}]",
                                field="type")
-        if j.mimic and j.type != "fixed":
-            raise ProblemError("mimic joints are not supported (make the joint fixed, or "
-                               "remove <mimic>)", file=file, table=f"joint[{j.name}]",
-                               field="mimic")
+    by_name = {j.name: j for j in urdf.joints}
+    for j in urdf.joints:
+        if j.mimic is not None and j.type != "fixed":
+            master = by_name.get(j.mimic[0])
+            if master is None or master.type not in MOVING_TYPES or master.mimic is not None:
+                raise ProblemError(f"mimic of {j.mimic[0]!r}, which is not a moving joint "
+                                   "without <mimic>", file=file, table=f"joint[{j.name}]",
+                                   field="mimic")
 
     # ---- root
     jnames = {j.name for j in urdf.joints}
@@ -620,6 +638,8 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         if uj.velocity is not None:
             raw.setdefault("limits", {})["dq"] = [-uj.velocity, uj.velocity]
         user = jt.data.get(uj.name)
+        if uj.mimic is not None:
+            _mimic_locked(uj, user, jt, default_type, file, raw)
         if user is not None:
             for key, val in user.items():
                 if key == "limits" and isinstance(val, dict):
@@ -687,6 +707,27 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         points.append(Point(name=pname, joint=owner, xyz=_frozen_array(p)))
     return Robot(name=rname, gravity=gravity, joints=tuple(out), points=tuple(points),
                  foot=foot, description=description, file=file)
+
+
+def _mimic_locked(uj: UrdfJoint, user, jt: _Table, default_type: str, file: str,
+                  raw: dict) -> None:
+    """Set ``raw["q_locked"]`` of the mimic joint ``uj`` from its master's locked angle;
+    refuse a moving mimic joint, a moving master, or a q_locked of its own."""
+    master, mult, off = uj.mimic
+    mine = (user or {}).get("type", default_type)
+    theirs = jt.data.get(master, {}) if isinstance(jt.data.get(master), dict) else {}
+    if mine != "LR" or theirs.get("type", default_type) != "LR":
+        raise ProblemError(f"mimic joints are supported locked only: {uj.name!r} (mimic of "
+                           f"{master!r}) and {master!r} must both be LR", file=file,
+                           table=f"joint[{uj.name}]", field="mimic")
+    if user is not None and "q_locked" in user:
+        raise ProblemError(f"the locked angle of a mimic joint follows {master!r} "
+                           f"(multiplier {mult}, offset {off}): set q_locked there",
+                           file=jt.file, table=f"joints.{uj.name}", field="q_locked")
+    qm = theirs.get("q_locked", 0.0)
+    if isinstance(qm, bool) or not isinstance(qm, (int, float)) or not math.isfinite(qm):
+        qm = 0.0                        # the master's own validation reports it
+    raw["q_locked"] = mult * float(qm) + off
 
 
 def _topo(joints: Sequence[Joint]) -> list[Joint]:

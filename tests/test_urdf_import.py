@@ -63,6 +63,8 @@ CASES = {
     "g1": (G1, "right_ankle_roll_link", _g1_joints),
     "talos_left": (TALOS, "left_sole_link", _talos_joints),
     "talos_pelvis": (TALOS, "base_link", _talos_joints),
+    "talos_full": ("package://talos_data/robots/talos_full_v2.urdf", "right_sole_link",
+                   _talos_joints),
 }
 
 
@@ -168,12 +170,15 @@ def built():
             import xml.etree.ElementTree as ET
             for el in ET.parse(path).getroot().findall("joint"):
                 n = el.get("name")
+                if el.find("mimic") is not None:       # locked: follows its master
+                    continue
                 if el.get("type") in ("revolute", "continuous") and n not in joints:
                     lo, hi = limits.get(n, (-1.0, 1.0))
                     joints[n] = {"type": "LR", "q_locked": float(rng.uniform(lo, hi))}
             robot = load_urdf(path, root=root, joints=joints)
             model = ft.build_model(robot)
-            locked = {n: v["q_locked"] for n, v in joints.items() if v["type"] == "LR"}
+            locked = {j.name: j.q_locked for j in robot.joints     # mimic joints included
+                      if j.type == "LR" and j.name != root}
             ref = PinSoleFixed(path, root, locked, model.joint_names)
             cache[case] = (robot, model, ref, path, root)
         return cache[case]
@@ -582,3 +587,25 @@ def test_cli_model_and_record_of_a_urdf_problem(capsys):
     again = problem_from_record(_problem_record(problem))
     assert again.sha256 == problem.sha256
     assert again.robot.joint_names == problem.robot.joint_names
+
+
+def test_locked_mimic_joints_follow_their_master(built):
+    import xml.etree.ElementTree as ET
+    robot, _, _, path, _ = built("talos_full")
+    mimics = [(el.get("name"), el.find("mimic")) for el in ET.parse(path).getroot().findall("joint")
+              if el.find("mimic") is not None and el.get("type") != "fixed"]
+    assert len(mimics) >= 4
+    for name, m in mimics:
+        want = (float(m.get("multiplier", 1.0)) * robot.joint(m.get("joint")).q_locked
+                + float(m.get("offset", 0.0)))
+        assert robot.joint(name).type == "LR"
+        assert abs(robot.joint(name).q_locked - want) < 1e-15
+    tiny = BAD / "_urdf_mimic.urdf"                 # knee mimics hip
+    r = load_urdf(tiny, root="foot", joints={"hip": {"type": "LR", "q_locked": 0.5},
+                                             "knee": {"type": "LR"}})
+    assert r.joint("knee").q_locked == 0.5
+    with pytest.raises(ft.ProblemError, match="follows 'hip'"):
+        load_urdf(tiny, root="foot", joints={"hip": {"type": "LR"},
+                                             "knee": {"type": "LR", "q_locked": 0.1}})
+    with pytest.raises(ft.ProblemError, match="must both be LR"):
+        load_urdf(tiny, root="foot", joints={"hip": {"type": "AR"}, "knee": {"type": "LR"}})
