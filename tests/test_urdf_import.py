@@ -609,3 +609,26 @@ def test_locked_mimic_joints_follow_their_master(built):
                                              "knee": {"type": "LR", "q_locked": 0.1}})
     with pytest.raises(ft.ProblemError, match="must both be LR"):
         load_urdf(tiny, root="foot", joints={"hip": {"type": "AR"}, "knee": {"type": "LR"}})
+
+
+def test_urdf_robot_file_named_by_a_problem(tmp_path):
+    """``robot = "robots/x.toml"`` whose [robot] table names a URDF (relative to the robot
+    file); the problem's [joints] set the URDF joints' types; load_robot reads it too."""
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "tiny.urdf").write_text(
+        (BAD / "_urdf_ok.urdf").read_text(encoding="utf-8"), encoding="utf-8")
+    (tmp_path / "robots" / "tiny.toml").write_text(
+        '[robot]\nurdf = "tiny.urdf"\nroot = "foot"\ndefault_type = "AR"\n', encoding="utf-8")
+    (tmp_path / "p.toml").write_text(
+        'robot = "robots/tiny.toml"\n[joints]\nknee = { type = "AE", stiffness = 1e4, '
+        'damping = 5.0 }\n', encoding="utf-8")
+    p = ft.load_problem(tmp_path / "p.toml")
+    assert [(j.name, j.type) for j in p.robot.joints] == [("foot", "LR"), ("knee", "AE"),
+                                                          ("hip", "AR")]
+    r = ft.load_robot(tmp_path / "robots" / "tiny.toml")
+    assert [j.type for j in r.joints] == ["LR", "AR", "AR"]
+    (tmp_path / "q.toml").write_text('robot = "robots/tiny.toml"\n[joints]\nankle = {}\n',
+                                     encoding="utf-8")
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(tmp_path / "q.toml")
+    assert info.value.file == str(tmp_path / "q.toml") and info.value.field == "ankle"
