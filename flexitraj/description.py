@@ -94,9 +94,16 @@ class Joint:
     mass : float
         [kg] of the link this joint moves.
     com : ndarray, shape (3,)
-        [m] in this joint's frame (after the full DH transform).
+        [m] in this joint's link frame (after the full DH transform, or the URDF
+        link's frame).
     inertia : ndarray, shape (3, 3)
-        [kg m^2] about the CoM, in this joint's frame.
+        [kg m^2] about the CoM, in this joint's link frame.
+    body_to_link : ndarray, shape (4, 4), optional
+        The constant transform :attr:`link` for a joint that is not a DH joint (a URDF
+        joint: its axis and the fixed transform to the link it moves, see
+        :mod:`flexitraj.urdf_import`); ``None`` (DH joints): ``Tz(d) Tx(l) Rx(alpha)``.
+    urdf_link : str
+        The URDF link whose frame is this joint's link frame ("" for DH joints).
     """
 
     name: str
@@ -112,6 +119,8 @@ class Joint:
     mass: float
     com: np.ndarray
     inertia: np.ndarray
+    body_to_link: np.ndarray | None = None
+    urdf_link: str = ""
 
     @property
     def link(self) -> np.ndarray:
@@ -119,8 +128,11 @@ class Joint:
 
         The body frame is ``T_parent · origin · Rz(q + theta0)``; the link frame (where
         ``com`` and ``inertia`` are given, and where children attach) is the body frame
-        times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint.
+        times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint, the stored
+        :attr:`body_to_link` for a joint read from a URDF (frame + axis form).
         """
+        if self.body_to_link is not None:
+            return np.array(self.body_to_link, dtype=float)
         ca_, sa = np.cos(self.dh.alpha), np.sin(self.dh.alpha)
         return np.array([[1.0, 0.0, 0.0, self.dh.l],
                          [0.0, ca_, -sa, 0.0],
@@ -825,7 +837,12 @@ def _robot(data: dict, file: str, table: str = "robot",
 
 
 def load_robot(path: str | Path) -> Robot:
-    """Load and validate a robot file (a TOML file with a ``[robot]`` table)."""
+    """Load and validate a robot file (a TOML file with a ``[robot]`` table).
+
+    A ``[robot]`` table with ``urdf = ...`` reads that URDF (:mod:`flexitraj.urdf_import`;
+    its joints then take their types from ``default_type``: a problem file's ``[joints]``
+    table sets them per joint).
+    """
     path = Path(path)
     data, _ = _read_toml(path)
     t = _Table(data, str(path), "")
@@ -833,6 +850,9 @@ def load_robot(path: str | Path) -> Robot:
     if rt is None:
         raise ProblemError("missing table [robot]", file=str(path), table="robot")
     t.finish()
+    if isinstance(rt, dict) and "urdf" in rt:          # a URDF robot (flexitraj.urdf_import)
+        from .urdf_import import robot_from_table
+        return robot_from_table(rt, str(path), joints=None)[0]
     return _robot(rt, str(path))
 
 
@@ -905,7 +925,9 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     ----------
     path : str or Path
         A TOML problem file: it holds a ``[robot]`` table or names a robot file
-        with ``robot = "robots/NAME.toml"`` (relative to the problem file).
+        with ``robot = "robots/NAME.toml"`` (relative to the problem file). A
+        ``[robot]`` table with ``urdf = ...`` reads a URDF (:mod:`flexitraj.urdf_import`);
+        ``[joints.NAME]`` then names URDF joints.
     overrides : sequence of "key=value" strings, or mapping, optional
         Field overrides applied before validation, e.g.
         ``["reference.elasticity_estimate=0.8", "joints.r_knee.stiffness=1e4"]``.
@@ -949,6 +971,7 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
     robot_ref = t.raw("robot")
     joint_ovr = t.sub("joints")
     robot_text = ""
+    robot_hashed = ""               # the URDF of a [robot] urdf = ... table (hash only)
     if isinstance(robot_ref, str):
         rpath = (path.parent / robot_ref)
         try:
@@ -962,10 +985,18 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
             raise ProblemError("missing table [robot]", file=str(rpath), table="robot")
         rt.finish()
         # robot-level overrides from --set robot.xxx are not supported when the robot is a file
-        robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
-                       robot_file_for_msgs=str(rpath))
-        if joint_ovr is not None:
-            joint_ovr.finish()
+        if isinstance(inner, dict) and "urdf" in inner:
+            from .urdf_import import robot_from_table
+            robot, robot_hashed = robot_from_table(inner, str(rpath), joints=joint_ovr)
+        else:
+            robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
+                           robot_file_for_msgs=str(rpath))
+            if joint_ovr is not None:
+                joint_ovr.finish()
+    elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
+        from .urdf_import import robot_from_table      # the URDF reader imports this module
+        robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)
+        robot_hashed = urdf_text
     elif isinstance(robot_ref, dict):
         robot = _robot(robot_ref, file, overrides=joint_ovr)
         if joint_ovr is not None:
@@ -1024,6 +1055,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
 
     h = hashlib.sha256(text.encode())
     h.update(robot_text.encode())
+    if robot_hashed:
+        h.update(robot_hashed.encode())
     h.update(repr(items).encode())
     return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
                    transcription=transcription, reference=reference, simulation=simulation,
