@@ -153,15 +153,34 @@ def swing_link(problem: Problem) -> str | None:
             else None
 
 
+def _children(robot) -> dict:
+    """``{joint or "ground": [child joints, file order]}`` (joints may come in any order)."""
+    children: dict[str, list] = {"ground": []}
+    for j in robot.joints:
+        children.setdefault(j.name, [])
+    for j in robot.joints:
+        if j.parent not in children:
+            raise ProblemError(f"joint {j.name!r}: unknown parent {j.parent!r}",
+                               file=robot.file, table="robot.joints", field="parent")
+        children[j.parent].append(j.name)
+    return children
+
+
 def _standing_frames(problem: Problem) -> dict:
     """World pose (4×4) of every link frame at ``q = q_locked`` (LR and LE rest angles,
     0 elsewhere)."""
     robot = problem.robot
+    joints = {j.name: j for j in robot.joints}
+    children = _children(robot)
     out = {"ground": np.eye(4)}
-    for j in robot.joints:
-        parent = out[j.parent]
-        q = j.q_locked if j.type in ("LR", "LE") else 0.0
-        out[j.name] = parent @ np.asarray(j.origin, float) @ _rz(q + j.dh.theta0) @ j.link
+    stack = ["ground"]
+    while stack:
+        parent = stack.pop()
+        for c in children[parent]:
+            j = joints[c]
+            q = j.q_locked if j.type in ("LR", "LE") else 0.0
+            out[c] = out[parent] @ np.asarray(j.origin, float) @ _rz(q + j.dh.theta0) @ j.link
+            stack.append(c)
     return out
 
 
@@ -193,13 +212,7 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
     """
     robot = problem.robot
     joints = {j.name: j for j in robot.joints}
-    children: dict[str, list] = {"ground": []}
-    for j in robot.joints:
-        children.setdefault(j.name, [])
-        if j.parent not in children:
-            raise ProblemError(f"joint {j.name!r}: parent {j.parent!r} must come before it",
-                               file=robot.file, table="robot.joints", field="parent")
-        children[j.parent].append(j.name)
+    children = _children(robot)
     points: dict[str, list] = {}
     for p in robot.points:
         points.setdefault(p.joint, []).append(p)

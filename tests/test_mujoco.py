@@ -33,7 +33,8 @@ def _mj_derivative(plant, x, u):
     return np.r_[ddq, qacc[plant.th_vel]]
 
 
-@pytest.mark.parametrize("name", ["halfstep13", "halfstep13_soft", "arm2", "toytree"])
+@pytest.mark.parametrize("name", ["halfstep13", "halfstep13_soft", "arm2", "toytree",
+                                  "talos_halfstep"])
 def test_mjcf_equations_are_the_models(name):
     """MuJoCo's forward dynamics of the MJCF equal flexitraj's eqs. 14–17 (AE rotor +
     spring hinges, AR armature, LE springs) at random states and voltages."""
