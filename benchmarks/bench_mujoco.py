@@ -57,7 +57,8 @@ def main(argv=None) -> int:
     import casadi
     import mujoco
     print(f"flexitraj {ft.__version__}, casadi {casadi.__version__}, mujoco {mujoco.__version__}, "
-          f"numpy {np.__version__}, Python {platform.python_version()}, {platform.processor() or platform.machine()}")
+          f"numpy {np.__version__}, Python {platform.python_version()}, "
+          f"{platform.processor() or platform.machine()}")
     problem = ft.load_problem(args.problem)
     t0 = time.perf_counter()
     rigid = ft.synthesize(problem, reference="rigid")

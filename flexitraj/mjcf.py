@@ -309,12 +309,13 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         if plate:
             m = STANCE_SOLE_MASS
             a, b, c = foot.size[0], foot.size[1], SOLE_THICKNESS
+            box = [m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12]
             out.append(f'      <inertial pos="{_vec([foot.center[0], foot.center[1], hz])}" '
-                       f'mass="{_num(m)}" diaginertia="'
-                       f'{_vec([m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12])}"/>')
+                       f'mass="{_num(m)}" diaginertia="{_vec(box)}"/>')
         out.append(f'      <geom name="stance_sole" type="box" '
                    f'pos="{_vec([foot.center[0], foot.center[1], hz])}" '
-                   f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" rgba="0.8 0.4 0.3 1"/>')
+                   f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" '
+                   'rgba="0.8 0.4 0.3 1"/>')
         for c in children["ground"]:
             emit(c, np.eye(4), "      ")
         out.append("    </body>")

@@ -13,7 +13,8 @@
     floor (its lowest sole corner at z = 0), then held by the controller at
     ``u°(0), theta°(0)``, first with a viscous drag on the free foot
     (:data:`SETTLE_DRAG`), then without, each phase until every speed is below
-    :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is reset to 0 there. The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
+    :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is reset to 0 there.
+    The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
     ``liftoff_time`` and ``fell`` (:class:`FloorSimulation`).
 
 Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``, computed
@@ -173,8 +174,14 @@ class MujocoPlant:
         self.d = mj.MjData(self.m)
         m = self.m
         types = dict(zip(model.joint_names, model.types))
-        jadr = lambda nm: int(m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)])  # noqa: E731
-        vadr = lambda nm: int(m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)])  # noqa: E731
+        def jid(nm):
+            return mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)
+
+        def jadr(nm):
+            return int(m.jnt_qposadr[jid(nm)])
+
+        def vadr(nm):
+            return int(m.jnt_dofadr[jid(nm)])
         # q_i = sum of qpos over qa[i]; theta_AE_k = qpos[th[k]]
         self.q_pos, self.q_vel = [], []
         self.th_pos, self.th_vel = [], []
@@ -200,8 +207,8 @@ class MujocoPlant:
             self.sole_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "stance_sole")
             self.floor_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "floor")
             self.swing_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "swing_sole")
-            self.free_pos = int(m.jnt_qposadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
-            self.free_vel = int(m.jnt_dofadr[mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, "stance_sole")])
+            self.free_pos = jadr("stance_sole")
+            self.free_vel = vadr("stance_sole")
             self.sole_size = np.array(m.geom_size[self.sole_geom])
             self.sole_pos = np.array(m.geom_pos[self.sole_geom])
         self._force6 = np.zeros(6)
