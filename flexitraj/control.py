@@ -15,6 +15,51 @@ gain setting).
 
 :func:`sampling_margin` checks DESIGN §10's stability limit of the discrete velocity
 loop, ``dt < 2 I / (Kv + B)``.
+
+Control laws (``[control] law``)
+--------------------------------
+Every law is sampled every ``dt`` with zero-order hold and runs inside the compiled
+closed-loop step of :mod:`flexitraj.simulate` (its time-varying data enter as
+per-period inputs of ``mapaccum``: no Python per step).
+
+``pd`` (default; seed eqs. 18–19; sensors: motor encoders)
+    ``u = u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``.
+``pd+torque`` (sensors: motor encoders and the spring's torque, i.e. its deflection)
+    ``u = u° + Kp (theta° - theta) + Kv (dtheta° - dtheta) + Kt (tau_s° - tau_s)`` with
+    ``tau_s = C xi + Bxi dxi`` the torque of the series elastic element on AE motors
+    (0 on AR motors), measured with the plant's true ``C``, ``Bxi`` (an ideal torque
+    sensor), and ``tau_s° = -P°`` the spring torque the reference needs (eq. 15). This
+    is the torque loop of series-elastic actuators (Pratt & Williamson, "Series elastic
+    actuators", IROS 1995) combined with motor-position PD as in the DLR arms'
+    joint-torque feedback (Albu-Schäffer, Ott & Hirzinger, "A unified passivity-based
+    control framework for position, torque and impedance control of flexible joint
+    robots", IJRR 26(1), 2007). With the sign of eq. 16 (``u = I ddtheta + B dtheta -
+    S tau_s``) a positive ``Kt`` removes part of the spring's load from the motor
+    (``Kt = S`` removes all of it: the motor then sees ``tau_s°`` instead of
+    ``tau_s``), a negative ``Kt`` is the inertia-reducing torque feedback of
+    Albu-Schäffer et al. ``Kt = 0`` gives exactly ``pd`` (bitwise: the term is added
+    last).
+``tvlqr`` (sensors: motor and link encoders, full state)
+    ``u_k = u°_k - K_k (x_k - x°_k)``, ``x = (q, dq, theta_AE, dtheta_AE)``, with the
+    time-varying LQR gains of :func:`flexitraj.tvlqr.tvlqr` (design model: the
+    reference's estimated elastic model; ZOH-exact discretization; backward Riccati
+    from the DARE of the final posture).
+``pd+zmp`` (sensors: motor encoders and the ground reaction, i.e. a force plate or
+the stance foot's force/torque sensor)
+    ``pd`` with the stance-ankle motor references corrected in proportion to the
+    measured ZMP error: ``theta°_a <- theta°_a + G (zmp - zmp°)``, with
+    ``G = -k pinv(S)``, ``S = d zmp / d theta°_a`` the instantaneous sensitivity of the
+    ZMP to the stance-ankle motor references at the reference's start posture (through
+    the ankle torque: :func:`zmp_sensitivity`), and ``k = zmp_gain``: the correction
+    moves the ZMP back by the fraction ``k`` of the measured error (the sign follows
+    from the model, not from the joint axes' conventions). The *static* sensitivity
+    (the CoM's ground projection moving with the ankle angle) is about 200 times smaller
+    and of the opposite sign on halfstep13: a law built on it pushes the ZMP the wrong
+    way at once and diverged at every gain tried (0.02 to 1). This is the ankle strategy of humanoid ZMP stabilizers (Kajita et al.,
+    "Biped walking stabilization based on linear inverted pendulum tracking", IROS
+    2010; Nagasaka's ZMP damping control). The ZMP is measured at ``t_k`` from the
+    state and the input held over the previous period (the reading just before the
+    sample: no algebraic loop).
 """
 from __future__ import annotations
 
@@ -113,6 +158,17 @@ class Controller:
         (inputs of a compiled function) or numbers."""
         return u_ref + kp * (theta_ref - theta) + kv * (dtheta_ref - dtheta)
 
+    @staticmethod
+    def torque_expression(u_pd, tau_ref, tau, kt):
+        """``pd+torque``: the ``pd`` output ``u_pd`` plus ``Kt (tau_s° - tau_s)``, added
+        last so that ``Kt = 0`` returns ``u_pd`` bitwise."""
+        return u_pd + kt * (tau_ref - tau)
+
+    @staticmethod
+    def lqr_expression(u_ref, x_ref, x, K):
+        """``tvlqr``: ``u° - K (x - x°)``; ``K`` (nu, nx)."""
+        return u_ref - ca.mtimes(K, x - x_ref)
+
     def casadi(self, u_ref, theta_ref, dtheta_ref, theta, dtheta):
         """The control law with this controller's gains, as a casadi expression."""
         return self.expression(u_ref, theta_ref, dtheta_ref, theta, dtheta,
@@ -145,6 +201,98 @@ def motor_state(model, x):
         return ca.vertcat(*ths), ca.vertcat(*dths)
     q, dq, th, dth = model.split_state(x)
     return model.motor_angles(q, th), model.motor_angles(dq, dth)
+
+
+def spring_torque(model, x):
+    """``tau_s = C xi + Bxi dxi`` [N m] of the series elastic element of each motor
+    (``motor_names`` order; 0 on AR motors) with ``model``'s ``C``, ``Bxi``.
+
+    ``x`` may be a casadi expression (returns a casadi column) or a numpy array
+    (..., nx) (returns (..., nu)).
+    """
+    n, e = model.n, model.n_theta
+    ae = [int(i) for i in model.index_AE]
+    C = np.asarray(model.stiffness, float)[ae]
+    Bx = np.asarray(model.damping, float)[ae]
+    if isinstance(x, (ca.SX, ca.MX, ca.DM)):
+        out, ia = [], 0
+        for is_ae in model.motor_is_AE:
+            if is_ae:
+                i = ae[ia]
+                out.append(C[ia] * (x[i] - x[2 * n + ia])
+                           + Bx[ia] * (x[n + i] - x[2 * n + e + ia]))
+                ia += 1
+            else:
+                out.append(ca.DM(0.0) * x[0])
+        return ca.vertcat(*out) if out else x[0:0]
+    x = np.asarray(x, float)
+    q, dq, th, dth = model.split_state(x)
+    tau = np.zeros(x.shape[:-1] + (model.nu,))
+    tau[..., model.motor_is_AE] = C * (q[..., ae] - th) + Bx * (dq[..., ae] - dth)
+    return tau
+
+
+def stance_ankles(model) -> tuple[str, ...]:
+    """The default ``zmp_joints``: the motor joints with fewer than two motor joints
+    between them and the ground (on a leg standing on its sole: the ankle roll and
+    pitch)."""
+    parent = {j.name: j.parent for j in model.robot.joints}
+    motors = set(model.motor_names)
+    out = []
+    for nm in model.motor_names:
+        count, p = 0, parent.get(nm)
+        while p is not None and p != "ground":
+            count += p in motors
+            p = parent.get(p)
+        if count < 2:
+            out.append(nm)
+    return tuple(out)
+
+
+def zmp_sensitivity(model, q, joints, kp) -> np.ndarray:
+    """``S = d zmp / d theta°_a`` (2, n_a) [m/rad]: the instantaneous change of the ZMP
+    when the motor references of ``joints`` change, at the static posture ``q``.
+
+    A reference change ``d`` changes the joint torque by ``k_a d``, with ``k_a`` the
+    stiffness of the position servo ``Kp/S`` [N m/rad] (AR), in series with the spring
+    ``C`` (AE); the torque accelerates the robot, ``ddq = H_eff⁻¹ e_a k_a d`` (``H`` plus
+    the AR motors' armature ``I/S``), and the ground wrench, hence the ZMP, follows
+    (central differences in ``ddq``, step 1e-3 rad/s²)."""
+    q = np.asarray(q, float)
+    jn, mn = list(model.joint_names), list(model.motor_names)
+    H = np.array(model.mass_matrix(q), float)
+    arm = np.zeros(model.n)
+    ar = np.asarray(model.index_AR, int)
+    for k, nm in enumerate(mn):
+        i = jn.index(nm)
+        if i in ar:
+            arm[i] = model.motor_I[k] / model.motor_S[k]
+    H = H + np.diag(arm)
+    z = np.zeros(model.n)
+    S = np.zeros((2, len(joints)))
+    for c, nm in enumerate(joints):
+        i, k = jn.index(nm), mn.index(nm)
+        servo = float(kp[k]) / float(model.motor_S[k])
+        ka = servo if i in ar else 1.0 / (1.0 / servo + 1.0 / float(model.stiffness[i]))
+        e = np.zeros(model.n)
+        e[i] = 1.0
+        a = np.linalg.solve(H, e) * ka            # ddq per rad of reference change
+        h = 1e-3 / max(np.max(np.abs(a)), 1e-300)
+        zp = np.ravel(model.zmp(q, z, a * h))
+        zm = np.ravel(model.zmp(q, z, -a * h))
+        S[:, c] = (zp - zm) / (2 * h)
+    return S
+
+
+def zmp_gain_matrix(model, q, joints, gain: float, kp) -> np.ndarray:
+    """``G`` (nu, 2) [rad/m] of ``pd+zmp``: ``-gain pinv(S)`` on the rows of ``joints``
+    (:func:`zmp_sensitivity` at posture ``q``), 0 elsewhere: the correction
+    ``G (zmp - zmp°)`` moves the ZMP back by the fraction ``gain`` of its error."""
+    S = zmp_sensitivity(model, q, joints, kp)
+    G = np.zeros((model.nu, 2))
+    rows = [list(model.motor_names).index(nm) for nm in joints]
+    G[rows] = -float(gain) * np.linalg.pinv(S)
+    return G
 
 
 def sampling_limit(model, control) -> np.ndarray:

@@ -228,16 +228,46 @@ class Robot:
             if j.elastic else j for j in self.joints])
 
 
+#: the control laws of ``[control] law`` (see :mod:`flexitraj.control`)
+CONTROL_LAWS = ("pd", "pd+torque", "tvlqr", "pd+zmp")
+
+
 @dataclass(frozen=True)
 class Control:
-    """Sampled joint-level controller of DESIGN §1 (seed eqs. 18–19).
+    """Sampled joint-level controller of DESIGN §1 (seed eqs. 18–19) and its variants.
 
-    ``kp`` [V/rad] and ``kv`` [V s/rad] are arrays over ``motor_names``.
+    Attributes
+    ----------
+    dt : float
+        Sampling period [s] (zero-order hold).
+    kp, kv : ndarray, shape (nu,)
+        Position [V/rad] and velocity [V s/rad] gains over ``motor_names``.
+    law : {"pd", "pd+torque", "tvlqr", "pd+zmp"}
+        The control law (:mod:`flexitraj.control`); ``"pd"`` is seed eqs. 18–19.
+    kt : ndarray, shape (nu,)
+        ``pd+torque``: spring-torque gain Kτ [V/(N m)] (0 on AR motors: no spring).
+    lqr_q : ndarray, shape (4,)
+        ``tvlqr``: diagonal state weights on ``(q, dq, theta_AE, dtheta_AE)`` errors
+        [1/rad², s²/rad², 1/rad², s²/rad²].
+    lqr_r : float
+        ``tvlqr``: input weight [1/V²] on every motor.
+    zmp_gain : float
+        ``pd+zmp``: dimensionless fraction of the measured ZMP error that the held
+        correction of the stance-ankle motor references removes quasi-statically.
+    zmp_joints : tuple of str
+        ``pd+zmp``: the stance-ankle motor joints (default: the two motors nearest the
+        ground).
     """
 
     dt: float
     kp: np.ndarray
     kv: np.ndarray
+    law: str = "pd"
+    kt: np.ndarray | None = None
+    lqr_q: tuple = (1.0e4, 1.0, 1.0e4, 1.0)
+    lqr_r: float = 1.0
+    zmp_gain: float = 0.5
+    zmp_joints: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -943,6 +973,37 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
         raise _from_override(exc, file, [k for k, _ in items], label) from None
 
 
+def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
+    """The law fields of ``[control]`` (``law``, ``kt``, ``lqr_q``, ``lqr_r``,
+    ``zmp_gain``, ``zmp_joints``); see :class:`Control` for units and defaults."""
+    n_motors = len(robot.motor_names)
+    law = ct.str("law", "pd", choices=CONTROL_LAWS)
+    v = ct.raw("kt", 0.0)
+    if isinstance(v, list):
+        kt = np.array(ct.vec("kt", n_motors), float)
+    else:
+        kt = np.full(n_motors, _check_number(v, ct.err, "kt"))
+    types = {j.name: j.type for j in robot.joints}
+    kt[[types[nm] != "AE" for nm in robot.motor_names]] = 0.0     # no spring, no torque
+    lqr_q = ct.vec("lqr_q", 4, default=(1.0e4, 1.0, 1.0e4, 1.0), lo=0.0)
+    lqr_r = ct.num("lqr_r", 1.0, lo=0.0, lo_open=True)
+    zmp_gain = ct.num("zmp_gain", 0.5, lo=0.0)
+    zj = ct.raw("zmp_joints", None)
+    if zj is None:
+        zmp_joints = ()
+    else:
+        if not (isinstance(zj, list) and all(isinstance(x, str) for x in zj) and zj):
+            raise ct.err("zmp_joints", f"expected a list of motor joint names, got {_show(zj)}")
+        for nm in zj:
+            if nm not in robot.motor_names:
+                raise ct.err("zmp_joints", f"{nm!r} is not a motor joint (AE or AR)"
+                                           f"{_hint(nm, robot.motor_names)}")
+        zmp_joints = tuple(zj)
+    return Control(dt=dt, kp=gains["kp"], kv=gains["kv"], law=law, kt=_frozen_array(kt),
+                   lqr_q=tuple(float(x) for x in lqr_q), lqr_r=float(lqr_r),
+                   zmp_gain=float(zmp_gain), zmp_joints=zmp_joints)
+
+
 def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
     file = str(path)
     t = _Table(data, file, "")
@@ -988,8 +1049,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
         else:
             arr = _frozen_array(np.full(n_motors, _check_number(v, ct.err, key, lo=0.0)))
         gains[key] = arr
+    control = _control_law(ct, robot, dt, gains)
     ct.finish()
-    control = Control(dt=dt, kp=gains["kp"], kv=gains["kv"])
 
     task = None
     tt = t.sub("task")

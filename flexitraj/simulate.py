@@ -54,7 +54,8 @@ import casadi as ca
 import numpy as np
 
 from .compiled import FAST_FLAGS, compile_functions
-from .control import Controller, motor_state, sampling_margin
+from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
+                      zmp_gain_matrix)
 from .description import Problem
 from .dynamics import ElasticModel, build_model
 from .errors import SolverError
@@ -62,6 +63,8 @@ from .errors import SolverError
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
 #: negative real axis; 1.5 is for accuracy (see the module docstring).
 RHO_H = 1.5
+#: the control laws (``[control] law``), see :mod:`flexitraj.control`
+LAWS = ("pd", "pd+torque", "tvlqr", "pd+zmp")
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
@@ -211,18 +214,26 @@ class ClosedLoop:
     ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
     """
 
-    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True):
+    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                 law: str = "pd"):
+        if law not in LAWS:
+            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
         self.model = model
         self.dt = float(dt)
         self.substeps = int(substeps)
+        self.law = law
         self.build_time = 0.0
         self.compiled = False
         t0 = time.perf_counter()
         step, post = self._symbolic()
+        if law != "pd":
+            step = self._law_step()
         funcs = None
         if compile:
-            funcs = compile_functions([step, post], f"flexitraj_closed_loop_{model.robot.name}",
-                                      flags=FAST_FLAGS, folder="simulate")
+            stem = f"flexitraj_closed_loop_{model.robot.name}"
+            if law != "pd":       # pd keeps its library (and its cache entry) as it was
+                stem += "_" + law.replace("+", "_")
+            funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
         if funcs is not None:
             self.step, self.post = funcs[step.name()], funcs[post.name()]
             self.compiled = True
@@ -270,13 +281,81 @@ class ClosedLoop:
                            ["x", "u", "F"], ["ddq", "P", "wrench"])
         return step, post
 
-    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None):
+    def _law_step(self) -> ca.Function:
+        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
+        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
+        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
+        m = self.model
+        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
+        f = m.casadi["state_derivative"]
+        has_F = m.force_point is not None
+        h = self.dt / ns
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF) if has_F else f(xx, uu)
+
+        x = ca.MX.sym("x", nx)
+        u = ca.MX.sym("u", nu)
+        F = ca.MX.sym("F", 6)
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        head = [thr, dthr, ur, kp, kv, F, act]
+        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
+        if self.law == "pd+zmp":
+            z = ca.MX.sym("z", nx + nu)
+            x, u_prev = z[:nx], z[nx:]
+        else:
+            z = ca.MX.sym("x", nx)
+            x = z
+        th, dth = motor_state(m, x)
+        if self.law == "pd+torque":
+            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
+            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
+            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
+        elif self.law == "tvlqr":
+            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
+            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
+            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
+        else:                                                  # pd+zmp
+            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
+            Fm = act[0] * F
+            dx = rhs(x, u_prev, Fm)
+            lw = m.casadi["load_and_wrench"]
+            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
+                lw(x[:n], x[n:2 * n], dx[n:2 * n])
+            zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
+            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
+            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F)
+        if self.law == "pd+zmp":
+            xn = ca.vertcat(xn, uc)
+        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
+        return ca.Function(name, [z, *head, *extra], [xn, uc],
+                           ["x", *head_names, *extra_names], ["x_next", "u"])
+
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
         (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
         ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
         ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
+
+        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
+        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
+        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
+        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
+        (the input held before ``t_0``, for the first ZMP reading).
         """
         K = int(np.shape(theta_ref)[0])
         if K == 0:
@@ -286,11 +365,30 @@ class ClosedLoop:
         if F is None:
             F = np.zeros((K, 6))
             act = np.zeros((K, self.substeps))
-        X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+        if self.law == "pd":
+            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
+                                np.asarray(kp, float), np.asarray(kv, float),
+                                np.asarray(F, float).T, np.asarray(act, float).T)
+            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+            return X, np.array(U).T
+        d = law_data or {}
+        z0 = np.asarray(x0, float)
+        if self.law == "pd+torque":
+            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
+        elif self.law == "tvlqr":
+            Kg = np.asarray(d["K"], float)
+            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
+            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
+        else:                                                  # pd+zmp
+            extra = [np.asarray(d["zmp_ref"], float).T,
+                     np.asarray(d["G"], float).T.reshape(-1)]
+            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
+        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
                             np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
                             np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T)
-        X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
+        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
         return X, np.array(U).T
 
     def evaluate_post(self, X, U, F=None):
@@ -307,13 +405,16 @@ class ClosedLoop:
 _CLOSED_LOOPS: dict = {}
 
 
-def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True) -> ClosedLoop:
-    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt`` and ``substeps``."""
+def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                law: str = "pd") -> ClosedLoop:
+    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
     key = (id(model), float(dt), int(substeps), bool(compile))
+    if law != "pd":
+        key = key + (law,)
     hit = _CLOSED_LOOPS.get(key)
     if hit is not None and hit.model is model:
         return hit
-    cl = ClosedLoop(model, dt, substeps, compile=compile)
+    cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
     _CLOSED_LOOPS[key] = cl
     return cl
 
@@ -494,6 +595,48 @@ def _first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
+def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K, x0):
+    """The per-period data of ``law`` for :meth:`ClosedLoop.run` (None for ``pd``)."""
+    if law == "pd":
+        return None
+    c = problem.control
+    if law == "pd+torque":
+        kt = np.zeros(model.nu) if c.kt is None else np.asarray(c.kt, float)
+        tau_ref = np.zeros((K + 1, model.nu))
+        ae = model.motor_is_AE
+        tau_ref[:, ae] = -np.asarray(s.load, float)[:, model.index_motor][:, ae]
+        return {"tau_ref": tau_ref[:K], "kt": kt, "tau_ref_all": tau_ref}
+    if law == "tvlqr":
+        from .tvlqr import reference_states, tvlqr
+        lq = tvlqr(problem, reference)
+        x_ref, _ = reference_states(model, reference, t)
+        return {"x_ref": x_ref[:K], "K": lq.gains_at(np.arange(K)), "x_ref_all": x_ref,
+                "K_all": lq.gains_at(np.arange(K + 1)), "design": lq}
+    # pd+zmp
+    joints = tuple(c.zmp_joints) or stance_ankles(model)
+    G = zmp_gain_matrix(model, s.q[0], joints, c.zmp_gain, controller.kp)
+    th0, dth0 = motor_state(model, x0)
+    u_prev = controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0)
+    return {"zmp_ref": np.asarray(s.zmp, float)[:K], "G": G, "u_prev": u_prev,
+            "zmp_ref_all": np.asarray(s.zmp, float), "joints": joints}
+
+
+def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
+    """What ``law`` would output at the last sample ``t_K`` (numpy)."""
+    x = X[K]
+    th, dth = motor_state(model, x)
+    if law == "pd+torque":
+        u = controller(s.u[K], s.theta[K], dtheta_ref[K], th, dth)
+        return u + d["kt"] * (d["tau_ref_all"][K] - spring_torque(model, x))
+    if law == "tvlqr":
+        return s.u[K] - d["K_all"][K] @ (x - d["x_ref_all"][K])
+    u_prev = U[K - 1] if K > 0 else d["u_prev"]
+    _, _, w = cl.evaluate_post(x[None, :], u_prev[None, :], None if F_K is None else F_K[None, :])
+    zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
+    theta_ref = s.theta[K] + d["G"] @ (zmp - d["zmp_ref_all"][K])
+    return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
+
+
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
@@ -604,9 +747,14 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         rho = float("nan")
     timings["substeps"] = time.perf_counter() - t1
 
+    law = getattr(problem.control, "law", "pd")
     t1 = time.perf_counter()
-    cl = closed_loop(model, dt, ns, compile=compile)
+    cl = closed_loop(model, dt, ns, compile=compile, law=law)
     timings["build"] = time.perf_counter() - t1
+    t1 = time.perf_counter()
+    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K, x0)
+    if law != "pd":
+        timings["law_design"] = time.perf_counter() - t1
 
     if push is not None:
         Fk = np.tile(-push.wrench, (K, 1))
@@ -616,7 +764,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Fk, act = None, None
     t1 = time.perf_counter()
     X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
-                  Fk, act)
+                  Fk, act, law_data=law_data)
     timings["integrate"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -625,6 +773,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         m_good = K + 1
         status, success, t_fail = "ok", True, None
         message = f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms"
+        if law != "pd":
+            message += f" under the {law} law"
     else:
         m_good = kb
         status, success, t_fail = "diverged", False, float(t[kb])
@@ -640,6 +790,9 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     Uall[:n_held] = U[:n_held]
     if m_good == K + 1:
         Uall[K] = controller(s.u[K], s.theta[K], dtheta_ref[K], theta[K], dtheta[K])
+        if law != "pd":
+            Uall[K] = _last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U,
+                                  K, None if F_samples is None else F_samples[K])
     if m_good:
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
     else:
