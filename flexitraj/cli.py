@@ -79,6 +79,15 @@ def _parser() -> argparse.ArgumentParser:
     solver_opts(c)
     c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot")
     solver_opts(c)
+    g = c.add_argument_group("control laws (flexitraj.laws: every law x reference x estimate "
+                             "on the sweep engine)")
+    g.add_argument("--laws", metavar="LIST",
+                   help="comma-separated control laws: pd, pd+torque, tvlqr, pd+zmp")
+    g.add_argument("--estimates", metavar="LIST",
+                   help="comma-separated stiffness estimates (x true C, Bxi) [1.0]")
+    g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
+    g.add_argument("--workers", type=int, metavar="N",
+                   help="sweep worker processes (default: one per core; 0: in this process)")
     c = sub.add_parser("plot", help="(re)draw the figures of a saved run")
     c.add_argument("result", help="run folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

@@ -279,7 +279,11 @@ def simulate(args) -> int:
 
 
 def compare(args) -> int:
-    """Both references, both simulated on the true elastic robot; figures and a table."""
+    """Both references, both simulated on the true elastic robot; figures and a table.
+    With ``--laws``: the control-law comparison of :mod:`flexitraj.laws`."""
+    if getattr(args, "laws", None) is not None:
+        from .laws import command
+        return command(args)
     from . import plots
     from .analysis import comparison_table, to_csv, to_markdown, tracking_metrics
     problem = _problem(args)

@@ -251,6 +251,8 @@ class Control:
         [1/rad², s²/rad², 1/rad², s²/rad²].
     lqr_r : float
         ``tvlqr``: input weight [1/V²] on every motor.
+    lqr_zmp : float
+        ``tvlqr``: weight [1/m²] on the sampled ZMP error (0: none).
     zmp_gain : float
         ``pd+zmp``: dimensionless fraction of the measured ZMP error that the held
         correction of the stance-ankle motor references removes quasi-statically.
@@ -266,6 +268,7 @@ class Control:
     kt: np.ndarray | None = None
     lqr_q: tuple = (1.0e4, 1.0, 1.0e4, 1.0)
     lqr_r: float = 1.0
+    lqr_zmp: float = 0.0
     zmp_gain: float = 0.5
     zmp_joints: tuple = ()
 
@@ -987,6 +990,7 @@ def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
     kt[[types[nm] != "AE" for nm in robot.motor_names]] = 0.0     # no spring, no torque
     lqr_q = ct.vec("lqr_q", 4, default=(1.0e4, 1.0, 1.0e4, 1.0), lo=0.0)
     lqr_r = ct.num("lqr_r", 1.0, lo=0.0, lo_open=True)
+    lqr_zmp = ct.num("lqr_zmp", 0.0, lo=0.0)
     zmp_gain = ct.num("zmp_gain", 0.5, lo=0.0)
     zj = ct.raw("zmp_joints", None)
     if zj is None:
@@ -1001,6 +1005,7 @@ def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
         zmp_joints = tuple(zj)
     return Control(dt=dt, kp=gains["kp"], kv=gains["kv"], law=law, kt=_frozen_array(kt),
                    lqr_q=tuple(float(x) for x in lqr_q), lqr_r=float(lqr_r),
+                   lqr_zmp=float(lqr_zmp),
                    zmp_gain=float(zmp_gain), zmp_joints=zmp_joints)
 
 

@@ -515,3 +515,46 @@ def save_figures(figs: Mapping[str, Figure], folder, *, dpi: int = 120) -> list[
         fig.savefig(p, dpi=dpi)
         out.append(p)
     return out
+
+
+# --------------------------------------------------------------------------- control laws
+def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[float],
+              path=None, *, title: str = "control laws", dpi: int = 120):
+    """Grouped bars of the closed-loop max |ZMP − ZMP°| [mm] (log scale) per stiffness
+    estimate, one bar per control law, one panel per reference kind (rows of
+    :func:`flexitraj.laws.laws_rows`). Failed cases are hatched at their last value.
+
+    Returns the Figure, or the path written when ``path`` is given.
+    """
+    fig = new_figure(11.0, 4.2)
+    axes = fig.subplots(1, 2, sharey=True)
+    width = 0.8 / max(len(laws), 1)
+    x = np.arange(len(estimates))
+    for ax, kind in zip(axes, ("rigid", "elastic")):
+        for i, law in enumerate(laws):
+            vals, failed = [], []
+            for e in estimates:
+                r = next((r for r in rows if r["law"] == law and r["reference"] == kind
+                          and r["estimate"] is not None
+                          and abs(float(r["estimate"]) - float(e)) < 1e-12), None)
+                v = None if r is None else r.get("max_zmp_error_m")
+                vals.append(np.nan if v is None else 1e3 * float(v))
+                failed.append(r is not None and not r["success"])
+            bars = ax.bar(x + (i - (len(laws) - 1) / 2) * width, vals, width, label=law)
+            for b, f in zip(bars, failed):
+                if f:
+                    b.set_hatch("xx")
+        ax.set_yscale("log")
+        ax.set_xticks(x, [f"{e:g}" for e in estimates])
+        ax.set_xlabel("stiffness estimate (× true C, Bξ)")
+        ax.set_title(f"{kind} reference")
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[0].set_ylabel("max |ZMP − ZMP°| [mm]")
+    axes[1].legend(fontsize=8)
+    _finish(fig, title)
+    if path is None:
+        return fig
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    return path

@@ -458,7 +458,8 @@ def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
 
 
 def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
-                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
+                affine=None) -> np.ndarray:
     """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
     the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
     accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
@@ -466,6 +467,10 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
 
     Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
     reference's motor angles on motor joints, rest angles on LE joints).
+
+    ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
+    (nu, nx)): the static equilibrium under another law that is affine in the state
+    (``tvlqr``, ``pd+torque``).
 
     Raises
     ------
@@ -503,6 +508,8 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
     def residual(zz):
         xx = np.zeros(m.nx)
         xx[cols] = zz
+        if affine is not None:
+            return xx, affine[0] - affine[1] @ xx
         uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
         return xx, uu
 
@@ -515,7 +522,10 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
             break
         if res_norm < tol:
             return x
-        J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+        if affine is not None:
+            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
+        else:
+            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
         step = np.linalg.solve(J, r)
         # damped Newton: halve the step until the residual decreases
         lam, improved = 1.0, False
@@ -547,12 +557,14 @@ def _reference_at(reference, t: np.ndarray):
     return s, dtheta
 
 
-def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0):
+def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
+                   affine=None):
     n, e = model.n, model.n_theta
     if isinstance(option, str):
         if option == "equilibrium":
             x = equilibrium(model, controller, sample0.u[0], sample0.theta[0], dtheta_ref0,
-                            F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0])
+                            F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0],
+                            affine=affine)
             label = "equilibrium"
         elif option == "reference":
             ae = model.motor_is_AE
@@ -595,7 +607,23 @@ def _first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
-def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K, x0):
+def _affine_law(law, d, model, controller, s, dtheta_ref):
+    """``(u0, Kx)`` with ``u = u0 - Kx x`` of ``law`` at ``t_0`` (for the equilibrium
+    start), or None for ``pd`` and ``pd+zmp`` (started from the ``pd`` equilibrium)."""
+    if law == "tvlqr":
+        K0 = d["K_all"][0]
+        return s.u[0] + K0 @ d["x_ref_all"][0], K0
+    if law == "pd+torque":
+        eye = np.eye(model.nx)
+        Th, Tdh = (a.T for a in motor_state(model, eye))        # (nu, nx) each
+        Ts = spring_torque(model, eye).T
+        kp, kv, kt = controller.kp, controller.kv, d["kt"]
+        u0 = s.u[0] + kp * s.theta[0] + kv * dtheta_ref[0] + kt * d["tau_ref_all"][0]
+        return u0, kp[:, None] * Th + kv[:, None] * Tdh + kt[:, None] * Ts
+    return None
+
+
+def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
     """The per-period data of ``law`` for :meth:`ClosedLoop.run` (None for ``pd``)."""
     if law == "pd":
         return None
@@ -615,9 +643,7 @@ def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K, x
     # pd+zmp
     joints = tuple(c.zmp_joints) or stance_ankles(model)
     G = zmp_gain_matrix(model, s.q[0], joints, c.zmp_gain, controller.kp)
-    th0, dth0 = motor_state(model, x0)
-    u_prev = controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0)
-    return {"zmp_ref": np.asarray(s.zmp, float)[:K], "G": G, "u_prev": u_prev,
+    return {"zmp_ref": np.asarray(s.zmp, float)[:K], "G": G, "u_prev": None,
             "zmp_ref_all": np.asarray(s.zmp, float), "joints": joints}
 
 
@@ -725,8 +751,17 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     F0 = None if F_samples is None else F_samples[0]
 
     t1 = time.perf_counter()
+    law = getattr(problem.control, "law", "pd")
+    t1 = time.perf_counter()
+    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law != "pd":
+        timings["law_design"] = time.perf_counter() - t1
     x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0)
+                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
+                                                                controller, s, dtheta_ref))
+    if law == "pd+zmp":     # the input that held the robot still before t0
+        th0, dth0 = motor_state(model, x0)
+        law_data["u_prev"] = controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0)
     timings["initial_state"] = time.perf_counter() - t1
 
     # substeps from the spectral radius at the start and along the reference
@@ -747,14 +782,9 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         rho = float("nan")
     timings["substeps"] = time.perf_counter() - t1
 
-    law = getattr(problem.control, "law", "pd")
     t1 = time.perf_counter()
     cl = closed_loop(model, dt, ns, compile=compile, law=law)
     timings["build"] = time.perf_counter() - t1
-    t1 = time.perf_counter()
-    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K, x0)
-    if law != "pd":
-        timings["law_design"] = time.perf_counter() - t1
 
     if push is not None:
         Fk = np.tile(-push.wrench, (K, 1))

@@ -149,9 +149,20 @@ def dare(A, B, Q, R, *, tol: float = 1e-13, max_iter: int = 100) -> np.ndarray:
                       "not converge (is the linearization stabilizable?)", status="dare_failed")
 
 
-def lqr_gain(A, B, P, R) -> np.ndarray:
-    """``(R + Bᵀ P B)⁻¹ Bᵀ P A``."""
-    return np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+def lqr_gain(A, B, P, R, N=None) -> np.ndarray:
+    """``(R + Bᵀ P B)⁻¹ (Bᵀ P A + Nᵀ)`` (``N``: the cross weight ``2 dxᵀ N du``)."""
+    rhs = B.T @ P @ A if N is None else B.T @ P @ A + N.T
+    return np.linalg.solve(R + B.T @ P @ B, rhs)
+
+
+def dare_cross(A, B, Q, R, N=None) -> np.ndarray:
+    """DARE of the cost ``dxᵀ Q dx + duᵀ R du + 2 dxᵀ N du``: :func:`dare` of
+    ``A - B R⁻¹ Nᵀ``, ``Q - N R⁻¹ Nᵀ``."""
+    if N is None:
+        return dare(A, B, Q, R)
+    RiNt = np.linalg.solve(R, N.T)
+    Qb = Q - N @ RiNt
+    return dare(A - B @ RiNt, B, 0.5 * (Qb + Qb.T), R)
 
 
 def design_model(problem, reference) -> tuple[ElasticModel, float]:
@@ -169,13 +180,21 @@ _LIN: dict = {}
 
 
 def _jacobians(model: ElasticModel) -> ca.Function:
+    """``(x, u) -> (df/dx, df/du, dzmp/dx, dzmp/du)``."""
     hit = _LIN.get(id(model))
     if hit is not None and hit[0] is model:
         return hit[1]
     f = model.casadi["state_derivative"]
+    lw = model.casadi["load_and_wrench"]
+    n = model.n
     x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
-    dx = f(x, u, ca.DM.zeros(6)) if model.force_point is not None else f(x, u)
-    fn = ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u)])
+    has_F = model.force_point is not None
+    dx = f(x, u, ca.DM.zeros(6)) if has_F else f(x, u)
+    args = (x[:n], x[n:2 * n], dx[n:2 * n])
+    _, w = lw(*args, ca.DM.zeros(6)) if has_F else lw(*args)
+    zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+    fn = ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u),
+                                                   ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
     _LIN[id(model)] = (model, fn)
     return fn
 
@@ -196,7 +215,7 @@ def reference_states(model: ElasticModel, reference, t: np.ndarray):
 
 
 def tvlqr(problem, reference, *, Q=None, R=None, model: ElasticModel | None = None,
-          duration: float | None = None) -> TVLQR:
+          duration: float | None = None, zmp_weight: float | None = None) -> TVLQR:
     """Time-varying LQR gains along ``reference`` (see the module docstring).
 
     Parameters
@@ -215,6 +234,10 @@ def tvlqr(problem, reference, *, Q=None, R=None, model: ElasticModel | None = No
         The design model (default: the estimated elastic model, :func:`design_model`).
     duration : float, optional
         Horizon [s] (default: the reference's duration).
+    zmp_weight : float, optional
+        ``w_z`` [1/m²] of the extra cost ``w_z |dzmp_k|²`` on the sampled ZMP error,
+        ``dzmp = Cz dx + Dz du`` linearized like the dynamics (default
+        ``[control] lqr_zmp``).
 
     Returns
     -------
@@ -245,9 +268,11 @@ def tvlqr(problem, reference, *, Q=None, R=None, model: ElasticModel | None = No
     xr, ur = reference_states(model, reference, t)
     jac = _jacobians(model)
     m = Kn + 1
-    Ac, Bc = jac.map(m)(xr.T, ur.T)
+    Ac, Bc, Cz, Dz = jac.map(m)(xr.T, ur.T)
     Ac = np.array(Ac).reshape(nx, m, nx).transpose(1, 0, 2)     # (m, nx, nx)
     Bc = np.array(Bc).reshape(nx, m, nu).transpose(1, 0, 2)     # (m, nx, nu)
+    Cz = np.array(Cz).reshape(2, m, nx).transpose(1, 0, 2)      # (m, 2, nx)
+    Dz = np.array(Dz).reshape(2, m, nu).transpose(1, 0, 2)      # (m, 2, nu)
     if not (np.all(np.isfinite(Ac)) and np.all(np.isfinite(Bc))):
         raise SolverError("tvlqr: the linearization along the reference is not finite",
                           status="tvlqr_failed")
@@ -256,13 +281,23 @@ def tvlqr(problem, reference, *, Q=None, R=None, model: ElasticModel | None = No
     Ad, Bd = discretize(Ac, Bc, dt)
     timings["discretize"] = time.perf_counter() - t1
     t1 = time.perf_counter()
-    P = dare(Ad[-1], Bd[-1], Q, R)
+    wz = float(zmp_weight if zmp_weight is not None else getattr(problem.control, "lqr_zmp", 0.0))
+    if wz > 0:      # + wz |Cz dx + Dz du|²: the sampled ZMP error
+        Qk = Q[None] + wz * np.einsum("kij,kil->kjl", Cz, Cz)
+        Rk = R[None] + wz * np.einsum("kij,kil->kjl", Dz, Dz)
+        Nk = wz * np.einsum("kij,kil->kjl", Cz, Dz)
+    else:
+        Qk, Rk, Nk = np.broadcast_to(Q, (m, nx, nx)), np.broadcast_to(R, (m, nu, nu)), None
+    N_end = None if Nk is None else Nk[-1]
+    P = dare_cross(Ad[-1], Bd[-1], Qk[-1], Rk[-1], N_end)
     K = np.empty((m, nu, nx))
-    K[-1] = lqr_gain(Ad[-1], Bd[-1], P, R)
+    K[-1] = lqr_gain(Ad[-1], Bd[-1], P, Rk[-1], N_end)
     Pk = P
     for k in range(m - 2, -1, -1):
-        Kk = lqr_gain(Ad[k], Bd[k], Pk, R)
-        Pk = Q + Ad[k].T @ Pk @ (Ad[k] - Bd[k] @ Kk)
+        Nkk = None if Nk is None else Nk[k]
+        Kk = lqr_gain(Ad[k], Bd[k], Pk, Rk[k], Nkk)
+        # P_k = Q + Aᵀ P A - (Aᵀ P B + N) K   (N = 0: Q + Aᵀ P (A - B K))
+        Pk = Qk[k] + Ad[k].T @ Pk @ Ad[k] - (Ad[k].T @ Pk @ Bd[k] + (0 if Nkk is None else Nkk)) @ Kk
         Pk = 0.5 * (Pk + Pk.T)
         K[k] = Kk
     if not np.all(np.isfinite(K)):

@@ -1,0 +1,328 @@
+"""Control laws for elastic joints (flexitraj.control, flexitraj.tvlqr, flexitraj.laws).
+
+1. tvlqr on the one-AE-joint pendulum: the gain at and past the horizon equals the
+   infinite-horizon gain of scipy.linalg.solve_discrete_are on an independently built
+   ZOH model (finite-difference Jacobians, scipy's expm) to 1e-8; the closed-loop
+   eigenvalues lie inside the unit circle at every control instant; the true plant under
+   tvlqr returns to the reference from an offset;
+2. pd+torque with Kt = 0 is pd bitwise; with Kt != 0 the compiled loop applies the
+   documented law (checked against numpy on the recorded states); pd+zmp likewise;
+3. on halfstep13 with its default weights tvlqr tracks the elastic reference with a
+   smaller max ZMP error than pd at every estimate 0.6-1.4;
+4. every law's run of halfstep13_soft stays finite;
+5. the `compare --laws` command writes laws.csv, laws.md and the figure.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, solve_discrete_are
+
+import flexitraj as ft
+from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
+from flexitraj.analysis import tracking_metrics
+from flexitraj.control import Controller, motor_state, spring_torque, zmp_sensitivity
+from flexitraj.reference import ReferenceSample
+from flexitraj.tvlqr import dare, discretize, tvlqr
+
+ROOT = Path(__file__).resolve().parents[1]
+PENDULUM = ROOT / "problems" / "pendulum1.toml"
+HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+SOFT = ROOT / "problems" / "halfstep13_soft.toml"
+ESTIMATES = (0.6, 0.8, 1.0, 1.2, 1.4)
+
+
+def with_law(problem, law, **fields):
+    return dataclasses.replace(problem, control=dataclasses.replace(problem.control, law=law,
+                                                                    **fields))
+
+
+class PendulumReference:
+    """An elastic-kind reference of the pendulum: ``q° = q0 + a (1 - cos w t)²/4`` for
+    ``t < T_move``, then at rest at its end; the motor side exact (``xi° = -P/C`` would
+    be static only; here ``C xi + Bxi dxi = -P`` is integrated finely), ``u°`` from
+    eq. 16."""
+
+    kind = "elastic"
+    elasticity_estimate = 1.0
+
+    def __init__(self, model, duration, *, q0=-1.2, amp=0.4, t_move=None):
+        self.model, self.duration = model, float(duration)
+        self.q0, self.amp = q0, amp
+        self.t_move = self.duration / 2 if t_move is None else t_move
+        self.w = 2 * np.pi / self.t_move / 2          # half a period: rest to rest
+        tf = np.linspace(0.0, self.duration, 20001)
+        q, dq, ddq = self._link(tf)
+        C, B = model.stiffness[0], model.damping[0]
+        P = np.ravel(model.evaluate("load_torque", q[:, None], dq[:, None], ddq[:, None]))
+        xi = np.empty_like(tf)
+        xi[0] = -P[0] / C
+        h = tf[1] - tf[0]
+        a = np.exp(-C / B * h)
+        for k in range(len(tf) - 1):              # exact for P linear over the step
+            p0, p1 = P[k], P[k + 1]
+            s = (p1 - p0) / h
+            x_inf0 = -p0 / C + s * B / C ** 2
+            xi[k + 1] = (xi[k] - x_inf0) * a + (-p1 / C + s * B / C ** 2)
+        self._tf, self._xi = tf, xi
+        self._ddxi = np.gradient((-P - C * xi) / B, tf)
+
+    def _link(self, t):
+        tm = np.minimum(t, self.t_move)
+        c, s = np.cos(self.w * tm), np.sin(self.w * tm)
+        g, dg, ddg = (1 - c) / 2, self.w * s / 2, self.w ** 2 * c / 2
+        moving = t < self.t_move
+        q = self.q0 + self.amp * g
+        dq = np.where(moving, self.amp * dg, 0.0)
+        ddq = np.where(moving, self.amp * ddg, 0.0)
+        return q, dq, ddq
+
+    def sample(self, t):
+        t = np.atleast_1d(np.asarray(t, float))
+        m = self.model
+        q, dq, ddq = self._link(t)
+        P, w = (np.atleast_2d(a) for a in m.evaluate("load_and_wrench", q[:, None],
+                                                        dq[:, None], ddq[:, None]))
+        C, B = m.stiffness[0], m.damping[0]
+        xi = np.interp(t, self._tf, self._xi)
+        dxi = (-P[:, 0] - C * xi) / B
+        ddxi = np.interp(t, self._tf, self._ddxi)
+        theta, dtheta, ddtheta = q - xi, dq - dxi, ddq - ddxi
+        u = m.motor_I[0] * ddtheta + m.motor_B[0] * dtheta + m.motor_S[0] * P[:, 0]
+        zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]], axis=1)
+        col = lambda a: np.asarray(a, float).reshape(-1, 1)        # noqa: E731
+        return ReferenceSample(t=t, q=col(q), dq=col(dq), ddq=col(ddq), xi=col(xi),
+                               theta=col(theta), dtheta=col(dtheta), ddtheta=col(ddtheta),
+                               u=col(u), load=P, wrench=w, zmp=zmp)
+
+
+def fd_linearization(model, x, u, h=1e-6):
+    """Central finite differences of the plant's state derivative (numpy)."""
+    f = lambda xx, uu: np.ravel(model.state_derivative(xx, uu))   # noqa: E731
+    A = np.column_stack([(f(x + h * e, u) - f(x - h * e, u)) / (2 * h) for e in np.eye(len(x))])
+    B = np.column_stack([(f(x, u + h * e) - f(x, u - h * e)) / (2 * h) for e in np.eye(len(u))])
+    return A, B
+
+
+# ----------------------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def pendulum():
+    problem = ft.load_problem(PENDULUM)
+    model = ft.build_model(problem.robot)
+    return problem, model, PendulumReference(model, 0.6)
+
+
+@pytest.fixture(scope="module")
+def halfstep():
+    problem = ft.load_problem(HALFSTEP)
+    model = ft.build_model(problem.robot)
+    rigid = synthesize(problem, reference="rigid", model=model)
+    return problem, model, rigid
+
+
+# --------------------------------------------------------------------------- 1. tvlqr
+def test_tvlqr_gain_past_horizon_is_scipy_dare(pendulum):
+    problem, model, ref = pendulum
+    lq = tvlqr(problem, ref)
+    m = int(np.floor(ref.duration / problem.control.dt + 1e-9)) + 1
+    assert lq.K.shape == (m, model.nu, model.nx) and lq.t.shape == (m,)
+    assert lq.Q.shape == (model.nx, model.nx) and lq.R.shape == (model.nu, model.nu)
+    # independent model of the final posture: FD Jacobians, scipy's expm, scipy's DARE
+    s = ref.sample(ref.duration)
+    x = np.r_[s.q[0], s.dq[0], s.theta[0], s.dtheta[0]]
+    A, B = fd_linearization(model, x, s.u[0])
+    M = np.zeros((model.nx + model.nu,) * 2)
+    M[:model.nx, :model.nx], M[:model.nx, model.nx:] = A, B
+    E = expm(M * problem.control.dt)
+    Ad, Bd = E[:model.nx, :model.nx], E[:model.nx, model.nx:]
+    np.testing.assert_allclose(lq.A_final, Ad, rtol=0, atol=1e-9 * np.abs(Ad).max())
+    np.testing.assert_allclose(lq.B_final, Bd, rtol=0, atol=1e-9 * np.abs(Bd).max())
+    P = solve_discrete_are(Ad, Bd, lq.Q, lq.R)
+    K_scipy = np.linalg.solve(lq.R + Bd.T @ P @ Bd, Bd.T @ P @ Ad)
+    scale = np.abs(K_scipy).max()
+    assert np.abs(lq.K[-1] - K_scipy).max() <= 1e-8 * scale
+    assert np.abs(lq.gains_at([m + 100])[0] - K_scipy).max() <= 1e-8 * scale
+    # the reference rests from T/2 on: the recursion has converged to the same gain there
+    assert np.abs(lq.K[m // 2 + 50] - K_scipy).max() <= 1e-6 * scale
+
+
+def test_dare_doubling_matches_scipy_on_random_systems():
+    rng = np.random.default_rng(3)
+    for n, k in ((2, 1), (5, 2), (8, 3)):
+        A = rng.normal(size=(n, n)) * 0.7
+        B = rng.normal(size=(n, k))
+        Q = np.diag(rng.uniform(0.1, 10, n))
+        R = np.diag(rng.uniform(0.1, 10, k))
+        P = dare(A, B, Q, R)
+        Ps = solve_discrete_are(A, B, Q, R)
+        assert np.abs(P - Ps).max() <= 1e-9 * np.abs(Ps).max()
+
+
+def test_tvlqr_closed_loop_eigenvalues_inside_unit_circle(pendulum):
+    problem, model, ref = pendulum
+    lq = tvlqr(problem, ref)
+    _, _, _ = lq.K, lq.x_ref, lq.u_ref
+    # the design model's ZOH linearization at every control instant
+    from flexitraj.tvlqr import _jacobians
+    jac = _jacobians(model)
+    worst = 0.0
+    for k in range(0, len(lq.t), 5):
+        Ac, Bc = (np.array(a) for a in jac(lq.x_ref[k], lq.u_ref[k])[:2])
+        Ad, Bd = discretize(Ac, Bc, lq.dt)
+        worst = max(worst, np.abs(np.linalg.eigvals(Ad - Bd @ lq.K[k])).max())
+    assert worst < 1.0
+    # the open loop at the final posture (pendulum off its lowest point, spring) is
+    # marginal: the feedback is what makes it converge
+    assert np.abs(np.linalg.eigvals(lq.A_final - lq.B_final @ lq.K[-1])).max() < \
+        np.abs(np.linalg.eigvals(lq.A_final)).max()
+
+
+def test_tvlqr_plant_returns_to_reference(pendulum):
+    problem, model, ref = pendulum
+    p = with_law(problem, "tvlqr")
+    s0 = ref.sample(0.0)
+    x0 = np.r_[s0.q[0] + 0.02, s0.dq[0], s0.theta[0] + 0.02, s0.dtheta[0]]
+    sim = ft.simulate(p, ref, model=model, initial_state=x0, duration=1.2)
+    assert sim.success
+    err = np.abs(sim.q[:, 0] - sim.q_ref[:, 0])
+    assert err[0] == pytest.approx(0.02)
+    assert err[-1] < 0.005 * err[0] and err[-200:].max() < 0.02 * err[0]
+    # the compiled loop applies u° - K (x - x°) (the reference held past T)
+    from flexitraj.tvlqr import reference_states
+    lq = tvlqr(p, ref)
+    xr, ur = reference_states(model, ref, sim.t)
+    u = ur - np.einsum("kij,kj->ki", lq.gains_at(np.arange(len(sim.t))), sim.x - xr)
+    np.testing.assert_allclose(sim.u, u, rtol=0, atol=1e-12)
+
+
+# ------------------------------------------------------------- 2. pd+torque and pd+zmp
+def test_pd_torque_with_zero_gain_is_pd_bitwise(halfstep):
+    problem, model, rigid = halfstep
+    for ref in (rigid,):
+        pd = ft.simulate(problem, ref, model=model)
+        tq = ft.simulate(with_law(problem, "pd+torque",
+                                  kt=np.zeros(model.nu)), ref, model=model)
+        assert np.array_equal(pd.x, tq.x) and np.array_equal(pd.u, tq.u)
+        assert np.array_equal(pd.zmp, tq.zmp)
+
+
+def test_pd_torque_applies_the_documented_law(halfstep):
+    problem, model, rigid = halfstep
+    kt = np.where(model.motor_is_AE, 0.002, 0.0)
+    p = with_law(problem, "pd+torque", kt=kt)
+    sim = ft.simulate(p, rigid, model=model)
+    assert sim.success
+    s = rigid.sample(sim.t)
+    th, dth = motor_state(model, sim.x)
+    tau_ref = np.where(model.motor_is_AE, -s.load[:, model.index_motor], 0.0)
+    u = Controller.from_control(p.control)(s.u, s.theta, s.dtheta, th, dth) \
+        + kt * (tau_ref - spring_torque(model, sim.x))
+    np.testing.assert_allclose(sim.u, u, rtol=0, atol=1e-12)
+    pd = ft.simulate(problem, rigid, model=model)
+    assert np.abs(sim.x - pd.x).max() > 1e-6          # the torque term acts
+
+
+def test_spring_torque_matches_model_deflection(halfstep):
+    _, model, rigid = halfstep
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(4, model.nx)) * 0.1
+    q, dq, th, dth = model.split_state(x)
+    tau = spring_torque(model, x)
+    ae = model.index_AE
+    expect = model.stiffness[ae] * (q[:, ae] - th) + model.damping[ae] * (dq[:, ae] - dth)
+    np.testing.assert_allclose(tau[:, model.motor_is_AE], expect, rtol=1e-14)
+    assert np.all(tau[:, ~model.motor_is_AE] == 0)
+
+
+def test_pd_zmp_applies_the_documented_law(halfstep):
+    problem, model, rigid = halfstep
+    p = with_law(problem, "pd+zmp", zmp_gain=0.1)
+    sim = ft.simulate(p, rigid, model=model)
+    assert sim.success
+    from flexitraj.control import stance_ankles, zmp_gain_matrix
+    joints = stance_ankles(model)
+    assert joints == ("r_ankle_x", "r_ankle_y")
+    s = rigid.sample(sim.t)
+    G = zmp_gain_matrix(model, s.q[0], joints, 0.1, p.control.kp)
+    # the ZMP read at t_k from x_k under u_{k-1}
+    cl_w = np.array([model.ground_wrench(*model.split_state(sim.x[k])[:2],
+                                         np.ravel(model.state_derivative(sim.x[k], sim.u[k - 1]))[model.n:2 * model.n])
+                     for k in range(1, 60)])
+    zmp = np.stack([-cl_w[:, 4] / cl_w[:, 2], cl_w[:, 3] / cl_w[:, 2]], axis=1)
+    th, dth = motor_state(model, sim.x[1:60])
+    theta_ref = s.theta[1:60] + (zmp - s.zmp[1:60]) @ G.T
+    u = Controller.from_control(p.control)(s.u[1:60], theta_ref, s.dtheta[1:60], th, dth)
+    np.testing.assert_allclose(sim.u[1:60], u, rtol=0, atol=1e-9)
+    # the correction's sign: a reference change along -pinv(S) e moves the ZMP by -e
+    S = zmp_sensitivity(model, s.q[0], joints, p.control.kp)
+    np.testing.assert_allclose(S @ (G[[model.motor_names.index(j) for j in joints]] / 0.1),
+                               -np.eye(2), atol=1e-9)
+
+
+# ------------------------------------------------------------- 3. tvlqr beats pd
+@pytest.mark.parametrize("estimate", ESTIMATES)
+def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate):
+    problem, model, rigid = halfstep
+    p = ft.load_problem(HALFSTEP, overrides={"reference.elasticity_estimate": estimate})
+    est_model = ft.build_model(p.robot.scaled_elasticity(estimate))
+    ref = synthesize(p, reference="elastic", warm_start=rigid, model=est_model)
+    pd = ft.simulate(p, ref, model=model)
+    lq = ft.simulate(with_law(p, "tvlqr"), ref, model=model)
+    assert pd.success and lq.success
+    e_pd = tracking_metrics(ref, pd, foot=p.robot.foot)["zmp_error_max"]
+    e_lq = tracking_metrics(ref, lq, foot=p.robot.foot)["zmp_error_max"]
+    assert e_lq < e_pd, (estimate, e_lq, e_pd)
+
+
+# ------------------------------------------------------------- 4. soft configuration
+@pytest.fixture(scope="module")
+def soft():
+    problem = ft.load_problem(SOFT)
+    model = ft.build_model(problem.robot)
+    rigid = synthesize(problem, reference="rigid", model=model)
+    return problem, model, rigid
+
+
+@pytest.mark.parametrize("law", ["pd", "pd+torque", "tvlqr", "pd+zmp"])
+def test_every_law_on_soft_stays_finite(soft, law):
+    problem, model, rigid = soft
+    kt = np.where(model.motor_is_AE, 0.002, 0.0)
+    p = with_law(problem, law, kt=kt)
+    sim = ft.simulate(p, rigid, model=model)
+    assert sim.success, sim.message
+    assert np.all(np.isfinite(sim.x)) and np.all(np.isfinite(sim.u))
+    assert np.all(np.isfinite(sim.zmp))
+
+
+# ------------------------------------------------------------- 5. the comparison command
+def test_compare_laws_command(tmp_path):
+    from flexitraj.cli import main
+    out = tmp_path / "laws"
+    code = main(["compare", str(HALFSTEP), "--laws", "pd,pd+torque", "--estimates", "1.0",
+                 "--out", str(out), "--workers", "0", "--quiet"])
+    assert code == 0
+    with open(out / "laws.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    for col in ("law", "reference", "estimate", "push", "max_zmp_error_m", "rms_zmp_error_m",
+                "time_outside_s", "max_link_error_rad", "peak_u_V", "success"):
+        assert col in rows[0]
+    assert sorted((r["law"], r["reference"]) for r in rows) == [
+        ("pd", "elastic"), ("pd", "rigid"), ("pd+torque", "elastic"), ("pd+torque", "rigid")]
+    assert all(r["success"] == "True" for r in rows)
+    # the rigid reference leaves the ZMP error far above the elastic one's (seed finding)
+    by = {(r["law"], r["reference"]): float(r["max_zmp_error_m"]) for r in rows}
+    assert by[("pd", "rigid")] > 10 * by[("pd", "elastic")]
+    assert "| pd | rigid |" in (out / "laws.md").read_text()
+    assert (out / "figures" / "laws.png").stat().st_size > 1000
+
+
+def test_invalid_law_is_an_input_error(tmp_path):
+    from flexitraj.cli import main
+    assert main(["compare", str(HALFSTEP), "--laws", "pd,lqr", "--out", str(tmp_path)]) == 2
+    assert main(["simulate", str(HALFSTEP), "--set", "control.law=lqr"]) == 2
+    with pytest.raises(ft.ProblemError, match="zmp_joints"):
+        ft.load_problem(HALFSTEP, overrides={"control.zmp_joints": ["sole_z"]})
