@@ -257,7 +257,10 @@ def zmp_sensitivity(model, q, joints, kp) -> np.ndarray:
     stiffness of the position servo ``Kp/S`` [N m/rad] (AR), in series with the spring
     ``C`` (AE); the torque accelerates the robot, ``ddq = H_eff⁻¹ e_a k_a d`` (``H`` plus
     the AR motors' armature ``I/S``), and the ground wrench, hence the ZMP, follows
-    (central differences in ``ddq``, step 1e-3 rad/s²)."""
+    (central differences in ``ddq``, step 1e-3 rad/s²). LE joints (a compliant sole)
+    are held still (their rows removed from ``H_eff``): through a free spring hinge
+    an internal torque reaches the ground only as the spring deflects, so the
+    rigid-sole sensitivity is the one the correction acts through."""
     q = np.asarray(q, float)
     jn, mn = list(model.joint_names), list(model.motor_names)
     H = np.array(model.mass_matrix(q), float)
@@ -268,6 +271,9 @@ def zmp_sensitivity(model, q, joints, kp) -> np.ndarray:
         if i in ar:
             arm[i] = model.motor_I[k] / model.motor_S[k]
     H = H + np.diag(arm)
+    # LE joints (a compliant sole) are held: through a free hinge an internal torque
+    # cannot reach the ground at once, the spring passes it on over its own mode
+    free = np.setdiff1d(np.arange(model.n), np.asarray(model.index_LE, int))
     z = np.zeros(model.n)
     S = np.zeros((2, len(joints)))
     for c, nm in enumerate(joints):
@@ -276,7 +282,8 @@ def zmp_sensitivity(model, q, joints, kp) -> np.ndarray:
         ka = servo if i in ar else 1.0 / (1.0 / servo + 1.0 / float(model.stiffness[i]))
         e = np.zeros(model.n)
         e[i] = 1.0
-        a = np.linalg.solve(H, e) * ka            # ddq per rad of reference change
+        a = np.zeros(model.n)                     # ddq per rad of reference change,
+        a[free] = np.linalg.solve(H[np.ix_(free, free)], e[free]) * ka   # LE held
         h = 1e-3 / max(np.max(np.abs(a)), 1e-300)
         zp = np.ravel(model.zmp(q, z, a * h))
         zm = np.ravel(model.zmp(q, z, -a * h))

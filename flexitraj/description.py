@@ -253,6 +253,8 @@ class Control:
         ``tvlqr``: input weight [1/V²] on every motor.
     lqr_zmp : float
         ``tvlqr``: weight [1/m²] on the sampled ZMP error (0: none).
+        Defaults ``lqr_q = [3e4, 1e-2, 1e5, 0.1]``, ``lqr_r = 1``, ``lqr_zmp = 1e3``
+        (see :mod:`flexitraj.tvlqr`).
     zmp_gain : float
         ``pd+zmp``: dimensionless fraction of the measured ZMP error that the held
         correction of the stance-ankle motor references removes quasi-statically.
@@ -266,10 +268,10 @@ class Control:
     kv: np.ndarray
     law: str = "pd"
     kt: np.ndarray | None = None
-    lqr_q: tuple = (1.0e4, 1.0, 1.0e4, 1.0)
+    lqr_q: tuple = (3.0e4, 1.0e-2, 1.0e5, 0.1)
     lqr_r: float = 1.0
-    lqr_zmp: float = 0.0
-    zmp_gain: float = 0.5
+    lqr_zmp: float = 1.0e3
+    zmp_gain: float = 0.1
     zmp_joints: tuple = ()
 
 
@@ -988,10 +990,10 @@ def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
         kt = np.full(n_motors, _check_number(v, ct.err, "kt"))
     types = {j.name: j.type for j in robot.joints}
     kt[[types[nm] != "AE" for nm in robot.motor_names]] = 0.0     # no spring, no torque
-    lqr_q = ct.vec("lqr_q", 4, default=(1.0e4, 1.0, 1.0e4, 1.0), lo=0.0)
+    lqr_q = ct.vec("lqr_q", 4, default=(3.0e4, 1.0e-2, 1.0e5, 0.1), lo=0.0)
     lqr_r = ct.num("lqr_r", 1.0, lo=0.0, lo_open=True)
-    lqr_zmp = ct.num("lqr_zmp", 0.0, lo=0.0)
-    zmp_gain = ct.num("zmp_gain", 0.5, lo=0.0)
+    lqr_zmp = ct.num("lqr_zmp", 1.0e3, lo=0.0)
+    zmp_gain = ct.num("zmp_gain", 0.1, lo=0.0)
     zj = ct.raw("zmp_joints", None)
     if zj is None:
         zmp_joints = ()

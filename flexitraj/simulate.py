@@ -613,7 +613,7 @@ def _affine_law(law, d, model, controller, s, dtheta_ref):
     if law == "tvlqr":
         K0 = d["K_all"][0]
         return s.u[0] + K0 @ d["x_ref_all"][0], K0
-    if law == "pd+torque":
+    if law == "pd+torque" and np.any(d["kt"] != 0):     # Kt = 0: pd, started as pd
         eye = np.eye(model.nx)
         Th, Tdh = (a.T for a in motor_state(model, eye))        # (nu, nx) each
         Ts = spring_torque(model, eye).T

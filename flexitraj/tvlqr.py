@@ -14,11 +14,19 @@ Linearization
 Discretization
     Exact for the zero-order hold: ``expm([[A, B], [0, 0]] dt) = [[Ad, Bd], [0, I]]``.
 Cost
-    ``sum_k (dx_kᵀ Q dx_k + du_kᵀ R du_k)``, ``Q = diag(w_q, w_dq, w_theta, w_dtheta)``
-    per block and ``R = r I`` from ``[control] lqr_q`` and ``lqr_r``. The defaults
-    ``lqr_q = [1e4, 1, 1e4, 1]``, ``lqr_r = 1`` weigh 10 mrad of angle error like
-    1 V of input and 1 rad/s of velocity error like 1 V (Bryson's rule with those
-    scales).
+    ``sum_k (dx_kᵀ Q dx_k + du_kᵀ R du_k + w_z |dzmp_k|²)``, ``Q = diag(w_q, w_dq,
+    w_theta, w_dtheta)`` per block and ``R = r I`` from ``[control] lqr_q`` and
+    ``lqr_r``; ``dzmp_k = Cz_k dx_k + Dz_k du_k`` is the sampled ZMP error, linearized
+    like the dynamics (``w_z = [control] lqr_zmp``; it adds ``w_z Czᵀ Cz`` to Q,
+    ``w_z Dzᵀ Dz`` to R and the cross weight ``N = w_z Czᵀ Dz``). Defaults
+    ``lqr_q = [3e4, 1e-2, 1e5, 0.1]`` [1/rad², s²/rad², 1/rad², s²/rad²],
+    ``lqr_r = 1`` [1/V²], ``lqr_zmp = 1e3`` [1/m²]: chosen on halfstep13 (N = 25) among
+    a dozen settings as the one whose max ZMP error is below pd's at every estimate
+    0.6–1.4 with the widest margin (README, "Control laws for elastic joints"). Without
+    the ZMP term (``lqr_zmp = 0``) no setting tried beat pd at the exact estimate, where
+    pd's 2.6 mm error is ZOH error: state weights alone do not see the ZMP, which the
+    AR motors' input moves at once; with a large ZMP weight (1e6–1e8) tvlqr reaches
+    0.03–0.1 mm at the exact estimate but drives the plant unstable at estimate 0.6.
 Riccati
     The terminal cost is the solution ``P_inf`` of the discrete algebraic Riccati
     equation (DARE) at the final reference state (the static end posture), solved by
