@@ -36,9 +36,14 @@ per-period inputs of ``mapaccum``: no Python per step).
     robots", IJRR 26(1), 2007). With the sign of eq. 16 (``u = I ddtheta + B dtheta -
     S tau_s``) a positive ``Kt`` removes part of the spring's load from the motor
     (``Kt = S`` removes all of it: the motor then sees ``tau_s°`` instead of
-    ``tau_s``), a negative ``Kt`` is the inertia-reducing torque feedback of
-    Albu-Schäffer et al. ``Kt = 0`` gives exactly ``pd`` (bitwise: the term is added
-    last).
+    ``tau_s``), a negative ``Kt`` is the torque-tracking feedback of Pratt & Williamson
+    and the inertia-reducing torque feedback of Albu-Schäffer et al. (a spring torque
+    above ``tau_s°`` drives the motor to relieve it). ``Kt = 0`` gives exactly ``pd``
+    (bitwise: the term is added last). Through ``Bxi dxi`` the term adds ``-Kt Bxi`` to
+    the motor's velocity gain, so the sampling limit of DESIGN §10 becomes
+    ``dt < 2 I / (Kv + B - Kt Bxi)`` (:func:`torque_sampling_margin`): with the seed's
+    numbers ``Kt > -0.36 V/(N m)`` at 1 ms; measured on halfstep13: -0.3 runs, -0.5
+    diverges. Default ``Kt = -0.2`` (90 % of the limit).
 ``tvlqr`` (sensors: motor and link encoders, full state)
     ``u_k = u°_k - K_k (x_k - x°_k)``, ``x = (q, dq, theta_AE, dtheta_AE)``, with the
     time-varying LQR gains of :func:`flexitraj.tvlqr.tvlqr` (design model: the
@@ -314,6 +319,26 @@ def sampling_limit(model, control) -> np.ndarray:
     denom = c.kv + np.asarray(model.motor_B, float)
     with np.errstate(divide="ignore"):
         return np.where(denom > 0, 2.0 * np.asarray(model.motor_I, float) / denom, np.inf)
+
+
+def torque_sampling_margin(model, control, kt, *, warn: bool = True) -> np.ndarray:
+    """``dt (Kv + B - Kt Bxi) / (2 I)`` per motor: :func:`sampling_margin` of the
+    ``pd+torque`` law, whose spring-torque term adds ``-Kt Bxi`` to the velocity gain
+    of each AE motor. Warns above :data:`MARGIN_WARNING`."""
+    c = control if isinstance(control, Controller) else Controller.from_control(control)
+    extra = np.zeros(model.nu)
+    ae = np.asarray(model.index_AE, int)
+    extra[model.motor_is_AE] = -np.asarray(kt, float)[model.motor_is_AE] * model.damping[ae]
+    denom = c.kv + np.asarray(model.motor_B, float) + extra
+    margin = c.dt * denom / (2.0 * np.asarray(model.motor_I, float))
+    if warn and margin.size and np.max(margin) > MARGIN_WARNING:
+        bad = [f"{nm} ({r:.2f})" for nm, r in zip(model.motor_names, margin)
+               if r > MARGIN_WARNING]
+        warnings.warn(
+            f"pd+torque: control period dt = {c.dt * 1e3:.4g} ms is above "
+            f"{MARGIN_WARNING:.0%} of the stability limit 2 I/(Kv + B - Kt Bxi) on: "
+            f"{', '.join(bad)}; the closed loop may diverge", RuntimeWarning, stacklevel=2)
+    return margin
 
 
 def sampling_margin(model, control, *, warn: bool = True) -> np.ndarray:

@@ -245,7 +245,8 @@ class Control:
     law : {"pd", "pd+torque", "tvlqr", "pd+zmp"}
         The control law (:mod:`flexitraj.control`); ``"pd"`` is seed eqs. 18–19.
     kt : ndarray, shape (nu,)
-        ``pd+torque``: spring-torque gain Kτ [V/(N m)] (0 on AR motors: no spring).
+        ``pd+torque``: spring-torque gain Kτ [V/(N m)] (0 on AR motors: no spring);
+        default -0.2 (scalar or a list per motor).
     lqr_q : ndarray, shape (4,)
         ``tvlqr``: diagonal state weights on ``(q, dq, theta_AE, dtheta_AE)`` errors
         [1/rad², s²/rad², 1/rad², s²/rad²].
@@ -983,7 +984,7 @@ def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
     ``zmp_gain``, ``zmp_joints``); see :class:`Control` for units and defaults."""
     n_motors = len(robot.motor_names)
     law = ct.str("law", "pd", choices=CONTROL_LAWS)
-    v = ct.raw("kt", 0.0)
+    v = ct.raw("kt", -0.2)
     if isinstance(v, list):
         kt = np.array(ct.vec("kt", n_motors), float)
     else:

@@ -55,7 +55,7 @@ import numpy as np
 
 from .compiled import FAST_FLAGS, compile_functions
 from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
-                      zmp_gain_matrix)
+                      torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
 from .dynamics import ElasticModel, build_model
 from .errors import SolverError
@@ -630,6 +630,7 @@ def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
     c = problem.control
     if law == "pd+torque":
         kt = np.zeros(model.nu) if c.kt is None else np.asarray(c.kt, float)
+        torque_sampling_margin(model, controller, kt)
         tau_ref = np.zeros((K + 1, model.nu))
         ae = model.motor_is_AE
         tau_ref[:, ae] = -np.asarray(s.load, float)[:, model.index_motor][:, ae]

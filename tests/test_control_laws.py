@@ -233,7 +233,7 @@ def test_pd_torque_with_zero_gain_is_pd_bitwise(halfstep):
 
 def test_pd_torque_applies_the_documented_law(halfstep):
     problem, model, rigid = halfstep
-    kt = np.where(model.motor_is_AE, 0.002, 0.0)
+    kt = np.where(model.motor_is_AE, -0.2, 0.0)
     p = with_law(problem, "pd+torque", kt=kt)
     sim = ft.simulate(p, rigid, model=model)
     assert sim.success
@@ -245,6 +245,22 @@ def test_pd_torque_applies_the_documented_law(halfstep):
     np.testing.assert_allclose(sim.u, u, rtol=0, atol=1e-12)
     pd = ft.simulate(problem, rigid, model=model)
     assert np.abs(sim.x - pd.x).max() > 1e-6          # the torque term acts
+
+
+def test_torque_sampling_limit(halfstep):
+    problem, model, rigid = halfstep
+    from flexitraj.control import torque_sampling_margin
+    ae = model.motor_is_AE
+    m0 = torque_sampling_margin(model, problem.control, np.zeros(model.nu), warn=False)
+    np.testing.assert_allclose(m0, ft.sampling_margin(model, problem.control, warn=False))
+    # the limit Kt at which the AE motors reach the margin 1
+    I, B, Bxi = model.motor_I[ae][0], model.motor_B[ae][0], model.damping[model.index_AE][0]
+    kt_limit = -(2 * I / problem.control.dt - problem.control.kv[0] - B) / Bxi
+    assert -0.5 < kt_limit < -0.3                 # measured: -0.3 runs, -0.5 diverges
+    m = torque_sampling_margin(model, problem.control, np.where(ae, kt_limit, 0.0), warn=False)
+    np.testing.assert_allclose(m[ae], 1.0)
+    with pytest.warns(RuntimeWarning, match="pd\\+torque"):
+        torque_sampling_margin(model, problem.control, np.where(ae, -0.34, 0.0))
 
 
 def test_spring_torque_matches_model_deflection(halfstep):
@@ -311,8 +327,7 @@ def soft():
 @pytest.mark.parametrize("law", ["pd", "pd+torque", "tvlqr", "pd+zmp"])
 def test_every_law_on_soft_stays_finite(soft, law):
     problem, model, rigid = soft
-    kt = np.where(model.motor_is_AE, 0.002, 0.0)
-    p = with_law(problem, law, kt=kt)
+    p = with_law(problem, law)                    # the default gains of every law
     sim = ft.simulate(p, rigid, model=model)
     assert sim.success, sim.message
     assert np.all(np.isfinite(sim.x)) and np.all(np.isfinite(sim.u))
