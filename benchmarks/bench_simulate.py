@@ -14,6 +14,9 @@ One 0.75 s closed-loop simulation of the 13-DOF elastic humanoid
   armature ``I/S``, torque ``(u - B dq)/S``), and the same Python loop on the elastic
   plant (Pinocchio ``aba`` for the links plus the spring and motor equations in numpy),
   which must reproduce flexitraj's states (checked);
+* (c) every control law of ``[control] law`` (pd, pd+torque, tvlqr, pd+zmp) on the
+  same reference in the same run: the whole ``simulate()`` call, its integration and the
+  law's design time (tvlqr: linearization, matrix exponentials, Riccati recursion);
 * (b) MuJoCo (``mujoco``, RK4 integrator) on the same rigid tree from
   ``flexitraj.urdf.to_urdf(robot, mujoco=True)``, armature ``I/S``, damping ``B/S``,
   the controller in Python every 1 ms, at the same 125 µs step (and at 1 ms).
@@ -299,6 +302,29 @@ def main(argv=None) -> int:
     row("flexitraj: simulate(compile=False), casadi SX VM", vm.wall_time,
         f"of which integration {vm.timings['integrate'] * 1e3:.0f} ms")
     assert np.abs(vm.x - warm.x).max() < 1e-9
+
+    # --- (c) every control law, same run, same reference (pd above is unchanged)
+    import dataclasses
+    print("\ncontrol laws ([control] law), warm: whole simulate() call / integration / "
+          "law design (tvlqr: linearize, expm, Riccati)")
+    law_rows = {}
+    for law in ("pd", "pd+torque", "tvlqr", "pd+zmp"):
+        p_law = dataclasses.replace(problem, control=dataclasses.replace(problem.control,
+                                                                         law=law))
+        simulate(p_law, ref, model=model)                      # compile / cache
+        best = None
+        for _ in range(max(2, repeat // 2)):
+            r = simulate(p_law, ref, model=model)
+            if best is None or r.wall_time < best.wall_time:
+                best = r
+        law_rows[law] = best
+        design = best.timings.get("law_design", 0.0)
+        row(f"law {law}: simulate() (warm), whole call", best.wall_time,
+            f"integration {best.timings['integrate'] * 1e3:.1f} ms, "
+            f"design {design * 1e3:.1f} ms, {best.status}")
+    for law, r in law_rows.items():
+        print(f"      {law:<10} / pd: whole call {r.wall_time / law_rows['pd'].wall_time:6.2f}, "
+              f"integration {r.timings['integrate'] / law_rows['pd'].timings['integrate']:6.2f}")
 
     # --- (a) Pinocchio Python loops
     s = ref.sample(np.arange(K + 1) * dt)

@@ -13,6 +13,7 @@ from .reference import Reference, ReferenceSample
 from .io import load, save
 from .simulate import Push, Simulation, simulate
 from .control import Controller, sampling_margin
+from .tvlqr import TVLQR, tvlqr
 
 __version__ = "0.1.0"
 
@@ -21,5 +22,6 @@ __all__ = [
     "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
     "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
+    "TVLQR", "tvlqr",
     "__version__",
 ]

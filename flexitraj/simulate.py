@@ -5,6 +5,13 @@ the controller that of DESIGN §1 (:mod:`flexitraj.control`): every ``dt`` it re
 motor angles and velocities and computes ``u = u° + Kp (theta° - theta) + Kv (dtheta° -
 dtheta)``, held constant (zero-order hold) until the next sample. The reference
 ``theta°, dtheta°, u°`` is sampled at the control instants ``t_k = k dt``.
+``[control] law`` selects another law (``pd+torque``, ``tvlqr``, ``pd+zmp``, see
+:mod:`flexitraj.control`); each has its own compiled step (the ``pd`` step, its library
+and its results are unchanged), whose time-varying data (spring-torque references,
+tvlqr gains, ZMP references) are per-period inputs of the same ``mapaccum``. With
+``initial_state = "equilibrium"`` the laws that are affine in the state (``tvlqr``,
+``pd+torque`` with ``Kt != 0``) start from the static equilibrium under themselves,
+``pd`` and ``pd+zmp`` from that of ``pd``.
 
 Integration
 -----------
@@ -673,7 +680,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     Parameters
     ----------
     problem : Problem
-        Its robot (TRUE parameters) is the plant; ``problem.control`` the controller;
+        Its robot (TRUE parameters) is the plant; ``problem.control`` the controller
+        (``law``, gains);
         ``problem.simulation`` the defaults of ``initial_state``, ``dtheta0``, ``ddtheta0``.
     reference : Reference
         Anything with ``sample(t)`` (a :class:`~flexitraj.reference.ReferenceSample`),

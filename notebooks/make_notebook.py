@@ -64,7 +64,9 @@ reference built from a wrong estimate of the elasticity.
   `zmp_excursion_max` [m], `success`;
 * `estimate_study` — DataFrame, one row per estimate: columns `estimate`,
   `zmp_error_max` [m], `q_error_max` [rad], `zmp_error_rms` [m], `zmp_excursion_max` [m],
-  `success`.
+  `success`;
+* `laws_study` — DataFrame, one row per control law × reference × estimate: the columns
+  of `laws.csv` (`law`, `reference`, `estimate`, `max_zmp_error_m`, ...).
 
 pandas is needed by this notebook only (`pip install pandas`).
 """)
@@ -363,6 +365,45 @@ display(study_figure(estimate_study, "estimate", "elasticity estimate (C, Bxi) /
 """)
 
 md(r"""
+## Control laws for elastic joints
+
+The same references tracked under each control law of `[control] law` (`pd`: the
+seed's law; `pd+torque`: plus the series-elastic torque loop; `tvlqr`: time-varying LQR
+designed on the estimated elastic model; `pd+zmp`: plus the stance-ankle ZMP
+correction), for the rigid reference and the elastic reference of every estimate
+(`flexitraj compare P --laws ... --estimates ... --out DIR` computes the same table on
+the sweep engine). Grouped bars: max |ZMP − ZMP°| on a log scale.
+""")
+
+code(r"""
+from flexitraj.laws import markdown as laws_markdown
+
+LAWS = (_env("FLEXITRAJ_NB_LAWS") or "pd,pd+torque,tvlqr,pd+zmp").split(",")
+t0 = time.perf_counter()
+law_rows = []
+for e in ESTIMATES:
+    p_e = with_estimate(e)
+    ref_e = ft.synthesize(p_e, reference="elastic", intervals=N, warm_start=refs["rigid"])
+    for law in LAWS:
+        p_law = dataclasses.replace(p_e, control=dataclasses.replace(p_e.control, law=law))
+        for kind, ref in (("rigid", refs["rigid"]), ("elastic", ref_e)):
+            sim = simulate(p_law, ref, model=model)
+            m = tracking_metrics(ref, sim, foot=problem.robot.foot)
+            law_rows.append({"law": law, "reference": kind, "estimate": float(e), "push": "none",
+                             "max_zmp_error_m": m["zmp_error_max"],
+                             "rms_zmp_error_m": m["zmp_error_rms"],
+                             "time_outside_s": m["time_outside"],
+                             "max_link_error_rad": m["q_error_max"], "peak_u_V": m["u_peak"],
+                             "success": bool(sim.success),
+                             "time_simulate_s": sim.wall_time})
+    print(f"estimate {e:g}: {len(LAWS)} laws done ({time.perf_counter() - t0:.1f} s)")
+laws_study = pd.DataFrame(law_rows)
+timings["laws_study"] = time.perf_counter() - t0
+display(Markdown(laws_markdown(law_rows, LAWS, ESTIMATES)))
+display(plots.plot_laws(law_rows, LAWS, ESTIMATES, title="Control laws on the true robot"))
+""")
+
+md(r"""
 ## Summary
 """)
 
@@ -414,6 +455,7 @@ summary = {
                        for m, row in table.to_dict(orient="index").items()}},
     "sensitivity": {"columns": list(sensitivity.columns), "rows": _records(sensitivity)},
     "estimate_study": {"columns": list(estimate_study.columns), "rows": _records(estimate_study)},
+    "laws_study": {"columns": list(laws_study.columns), "rows": _records(laws_study)},
     "timings": {k: float(v) for k, v in timings.items()},
 }
 if SUMMARY:

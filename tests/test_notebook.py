@@ -164,3 +164,17 @@ def test_estimate_study(summary):
     # the exact estimate reproduces the main elastic reference
     assert exact["zmp_error_max"] == pytest.approx(rigid["zmp_error_max"]["elastic"], rel=1e-3)
     assert exact["zmp_error_max"] < 0.1 * rigid["zmp_error_max"]["rigid"]
+
+
+def test_laws_study(summary):
+    laws = summary["laws_study"]
+    rows = laws["rows"]
+    assert len(rows) == 4 * 2 * len(ESTIMATES)
+    assert {r["law"] for r in rows} == {"pd", "pd+torque", "tvlqr", "pd+zmp"}
+    assert all(r["success"] for r in rows)
+    # the pd law on the elastic reference is the estimate study's run
+    est = {r["estimate"]: r for r in summary["estimate_study"]["rows"]}
+    for r in rows:
+        if r["law"] == "pd" and r["reference"] == "elastic":
+            assert r["max_zmp_error_m"] == pytest.approx(est[r["estimate"]]["zmp_error_max"],
+                                                         rel=1e-12)
