@@ -85,6 +85,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated control laws: pd, pd+torque, tvlqr, pd+zmp")
     g.add_argument("--estimates", metavar="LIST",
                    help="comma-separated stiffness estimates (x true C, Bxi) [1.0]")
+    g.add_argument("--push", action="append", metavar="POINT:FX,FY,FZ:START:STOP",
+                   help="also run every case under this push (N, s; repeatable), e.g. "
+                        "pelvis:40,0,0:0.2:0.3")
     g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
     g.add_argument("--workers", type=int, metavar="N",
                    help="sweep worker processes (default: one per core; 0: in this process)")

@@ -3,7 +3,9 @@
 Every control law × reference kind (rigid, elastic) × stiffness estimate runs as one
 case of a sweep (:mod:`flexitraj.sweep`, Dask): the sweep file is written to
 ``DIR/laws_sweep.toml`` (axes ``control.law``, ``reference``,
-``reference.elasticity_estimate``, plus one single-valued axis per ``--set``), the
+``reference.elasticity_estimate``, with ``--push`` the special axis ``push`` =
+``["none", {point, force, start, stop}, ...]``, plus one single-valued axis per
+``--set``), the
 sweep's own folder is ``DIR/sweep`` (``results.csv``, the shared rigid reference;
 rerunning resumes). The estimate scales the elastic reference's ``C`` and ``Bxi`` and,
 for ``tvlqr``, the design model's (so the rigid reference's rows differ across
@@ -54,6 +56,37 @@ def parse_estimates(text: str) -> tuple[float, ...]:
     return tuple(dict.fromkeys(vals))
 
 
+def parse_push(text: str, robot) -> dict:
+    """``"POINT:FX,FY,FZ:START:STOP"`` (N, s; the force the environment applies, ground
+    frame, at a named point or joint of ``robot``) -> a ``push`` axis table."""
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 4:
+            raise ValueError
+        point = parts[0].strip()
+        force = [float(x) for x in parts[1].split(",")]
+        start, stop = float(parts[2]), float(parts[3])
+        if len(force) != 3 or not all(math.isfinite(x) for x in (*force, start, stop)) \
+                or stop < start:
+            raise ValueError
+    except ValueError:
+        raise ProblemError(f"expected POINT:FX,FY,FZ:START:STOP (N, s), e.g. "
+                           f"pelvis:40,0,0:0.2:0.3, got {text!r}", field="--push") from None
+    names = {p.name for p in robot.points} | set(robot.joint_names)
+    if point not in names:
+        raise ProblemError(f"unknown point {point!r}; points: "
+                           f"{', '.join(sorted(p.name for p in robot.points))}", field="--push")
+    return {"point": point, "force": force, "start": start, "stop": stop}
+
+
+def push_label(value) -> str:
+    """``"none"`` or ``"POINT F=(fx, fy, fz) N, start-stop s"``."""
+    if value in (None, "none"):
+        return "none"
+    f = ", ".join(f"{x:g}" for x in value.get("force", (0, 0, 0)))
+    return f"{value['point']} F=({f}) N, {value['start']:g}-{value['stop']:g} s"
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -69,7 +102,7 @@ def _toml_value(v) -> str:
 
 
 def sweep_text(problem_file, laws, estimates, *, overrides=None, intervals=None,
-               scheme=None) -> str:
+               scheme=None, pushes=()) -> str:
     """The sweep file (TOML) of the comparison."""
     lines = [f"# flexitraj compare --laws: every law x reference x estimate",
              f"base = {_toml_value(str(Path(problem_file).resolve()))}",
@@ -77,6 +110,8 @@ def sweep_text(problem_file, laws, estimates, *, overrides=None, intervals=None,
              f'"control.law" = {_toml_value(list(laws))}',
              'reference = ["rigid", "elastic"]',
              f'"reference.elasticity_estimate" = {_toml_value([float(e) for e in estimates])}']
+    if pushes:
+        lines.append(f"push = {_toml_value(['none', *pushes])}")
     for k, v in (overrides or {}).items():
         if k in ("control.law", "reference.elasticity_estimate"):
             raise ProblemError(f"{k} is an axis of the comparison (use --laws / --estimates)",
@@ -96,7 +131,8 @@ def laws_rows(sweep_rows) -> list[dict]:
     out = []
     for r in sweep_rows:
         row = {"law": r.get("control.law"), "reference": r.get("reference"),
-               "estimate": r.get("reference.elasticity_estimate"), "push": "none",
+               "estimate": r.get("reference.elasticity_estimate"),
+               "push": push_label(r.get("push")),
                "success": bool(r.get("ok")), "status": r.get("status")}
         for k, src in _FROM_SWEEP.items():
             row[k] = r.get(src)
@@ -111,38 +147,40 @@ def _fmt(v, scale=1.0, digits=4) -> str:
 
 
 def markdown(rows, laws, estimates) -> str:
-    """One line per law × reference: max |ZMP − ZMP°| [mm] at each estimate, then the
+    """One line per law × push × reference: max |ZMP − ZMP°| [mm] at each estimate, then the
     worst RMS [mm], time outside the foot [s], max link error [mrad], peak u [V] and
     the mean simulation time [s] over the estimates."""
-    head = (["law", "reference"] + [f"max ZMP err [mm] @ {e:g}" for e in estimates]
+    pushes = list(dict.fromkeys(r["push"] for r in rows)) or ["none"]
+    head = (["law", "reference"] + (["push"] if pushes != ["none"] else [])
+            + [f"max ZMP err [mm] @ {e:g}" for e in estimates]
             + ["worst RMS ZMP err [mm]", "max time outside [s]", "max link err [mrad]",
                "peak u [V]", "sim time [s]"])
     lines = ["| " + " | ".join(head) + " |",
              "|" + "|".join(["---", "---"] + ["---:"] * (len(head) - 2)) + "|"]
-    for law in laws:
-        for kind in ("rigid", "elastic"):
-            sel = {float(r["estimate"]): r for r in rows
-                   if r["law"] == law and r["reference"] == kind}
-            if not sel:
-                continue
-            cells = [law, kind]
-            for e in estimates:
-                r = sel.get(float(e))
-                if r is None:
-                    cells.append("–")
-                else:
-                    cells.append(_fmt(r["max_zmp_error_m"], 1e3) +
-                                 ("" if r["success"] else " (failed)"))
+    for law, push, kind in ((a, b, c) for a in laws for b in pushes
+                            for c in ("rigid", "elastic")):
+        sel = {float(r["estimate"]): r for r in rows
+               if r["law"] == law and r["reference"] == kind and r["push"] == push}
+        if not sel:
+            continue
+        cells = [law, kind] + ([push] if pushes != ["none"] else [])
+        for e in estimates:
+            r = sel.get(float(e))
+            if r is None:
+                cells.append("–")
+            else:
+                cells.append(_fmt(r["max_zmp_error_m"], 1e3) +
+                             ("" if r["success"] else " (failed)"))
 
-            def worst(key, scale=1.0, fn=max):
-                vals = [r[key] for r in sel.values() if r.get(key) is not None]
-                return _fmt(fn(vals), scale) if vals else "–"
+        def worst(key, scale=1.0, fn=max):
+            vals = [r[key] for r in sel.values() if r.get(key) is not None]
+            return _fmt(fn(vals), scale) if vals else "–"
 
-            mean = lambda v: sum(v) / len(v)            # noqa: E731
-            cells += [worst("rms_zmp_error_m", 1e3), worst("time_outside_s"),
-                      worst("max_link_error_rad", 1e3), worst("peak_u_V"),
-                      worst("time_simulate_s", 1.0, mean)]
-            lines.append("| " + " | ".join(cells) + " |")
+        mean = lambda v: sum(v) / len(v)            # noqa: E731
+        cells += [worst("rms_zmp_error_m", 1e3), worst("time_outside_s"),
+                  worst("max_link_error_rad", 1e3), worst("peak_u_V"),
+                  worst("time_simulate_s", 1.0, mean)]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 
@@ -155,7 +193,7 @@ def write_csv(rows, path: Path) -> None:
 
 
 def run_laws(problem_file, laws, estimates, out, *, overrides=None, intervals=None,
-             scheme=None, workers=None, progress=True) -> dict:
+             scheme=None, workers=None, progress=True, pushes=()) -> dict:
     """Run the comparison into ``out`` (see the module docstring); returns
     ``{"rows", "markdown", "figure", "sweep"}``."""
     from . import plots
@@ -164,24 +202,32 @@ def run_laws(problem_file, laws, estimates, out, *, overrides=None, intervals=No
     out.mkdir(parents=True, exist_ok=True)
     sweep_file = out / "laws_sweep.toml"
     sweep_file.write_text(sweep_text(problem_file, laws, estimates, overrides=overrides,
-                                     intervals=intervals, scheme=scheme))
+                                     intervals=intervals, scheme=scheme, pushes=pushes))
     res = run_sweep(sweep_file, out / "sweep", workers=workers, progress=progress,
                     figures=False)
     rows = laws_rows(res.rows)
     order = {law: i for i, law in enumerate(laws)}
-    rows.sort(key=lambda r: (order.get(r["law"], 99), r["reference"] != "rigid",
+    labels = ["none", *(push_label(p) for p in pushes)]
+    rows.sort(key=lambda r: (order.get(r["law"], 99), labels.index(r["push"])
+                             if r["push"] in labels else 99, r["reference"] != "rigid",
                              float(r["estimate"] or 0)))
     write_csv(rows, out / "laws.csv")
     table = markdown(rows, laws, estimates)
     (out / "laws.md").write_text(table + "\n")
     (out / "figures").mkdir(exist_ok=True)
-    fig = plots.plot_laws(rows, laws, estimates, out / "figures" / "laws.png",
-                          title=f"{Path(problem_file).stem}: control laws")
+    name = Path(problem_file).stem
+    fig = plots.plot_laws([r for r in rows if r["push"] == "none"], laws, estimates,
+                          out / "figures" / "laws.png", title=f"{name}: control laws")
+    for i, lab in enumerate(labels[1:], 1):
+        plots.plot_laws([r for r in rows if r["push"] == lab], laws, estimates,
+                        out / "figures" / f"laws_push{i}.png",
+                        title=f"{name}: control laws, push {lab}")
     return {"rows": rows, "markdown": table, "figure": fig, "sweep": res}
 
 
 def command(args) -> int:
-    """``flexitraj compare P --laws ... [--estimates ...] --out DIR``: exit 0 when every
+    """``flexitraj compare P --laws ... [--estimates ...] [--push ...] --out DIR``: exit 0
+    when every
     case ran (a diverged law is a finding, recorded with ``success = False``), 2 for
     invalid input, 3 when every case failed."""
     from .description import _parse_override, load_problem
@@ -190,12 +236,13 @@ def command(args) -> int:
     estimates = parse_estimates(args.estimates or "1.0")
     if not args.out:
         raise ProblemError("compare --laws needs --out DIR", field="--out")
-    load_problem(args.problem, overrides=args.overrides)      # validates file and --set
+    problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
+    pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
     overrides = dict(_parse_override(s, args.problem) for s in args.overrides)
     res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,
                    intervals=args.intervals, scheme=args.scheme,
                    workers=getattr(args, "workers", None),
-                   progress=not getattr(args, "quiet", False))
+                   progress=not getattr(args, "quiet", False), pushes=pushes)
     print(res["markdown"])
     n = len(res["rows"])
     nf = sum(not r["success"] for r in res["rows"])

@@ -11,6 +11,8 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
     reference = ["rigid", "elastic"]          # special: the reference kind
     stiffness_scale = [0.5, 1.0, 2.0]         # special: x the TRUE stiffness of every AE/LE joint
     damping_scale = [1.0]                     # special: x the TRUE damping of every AE/LE joint
+    push = ["none", { point = "pelvis", force = [40.0, 0.0, 0.0], start = 0.2, stop = 0.3 }]
+                                              # special: an external push (N, N m, s)
 
     [random]                                  # optional: uniform samples (crossed with [axes])
     n = 20
@@ -80,7 +82,9 @@ EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 KINDS = ("rigid", "elastic")
 #: special axes: the reference kind, and factors on the TRUE spring parameters
 SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
-SPECIAL_AXES = ("reference", *SCALE_AXES)
+SPECIAL_AXES = ("reference", "push", *SCALE_AXES)
+#: keys of a ``push`` axis value (a table; or the string "none")
+PUSH_KEYS = ("point", "force", "moment", "start", "stop")
 RESULTS_FILE = "results.csv"
 CONTEXT_FILE = "sweep.json"
 
@@ -124,6 +128,12 @@ class Case:
     def overrides(self) -> dict:
         """The problem-field overrides (the special axes removed)."""
         return {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+
+    @property
+    def push(self):
+        """The ``push`` axis value: ``None`` or a table (see :func:`push_of`)."""
+        v = self.values.get("push")
+        return None if v in (None, "none") else v
 
     @property
     def scales(self) -> dict:
@@ -309,6 +319,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             bad = [v for v in vals if v not in KINDS]
             if bad:
                 raise err("axes", _quote(k), f"expected 'rigid' and/or 'elastic', got {bad[0]!r}")
+        elif k == "push":
+            for v in vals:
+                try:
+                    push_of(v)
+                except (ValueError, TypeError) as exc:
+                    raise err("axes", k, str(exc)) from None
         elif k in SCALE_AXES:
             bad = [v for v in vals if not _is_number(v) or v <= 0]
             if bad:
@@ -355,6 +371,32 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                   text=text)
     _check_fields(sweep)
     return _with_cases(sweep)
+
+
+def push_of(value):
+    """A :class:`flexitraj.Push` from a ``push`` axis value: ``"none"`` (None) or a table
+    ``{point, force = [fx, fy, fz] (N), moment = [mx, my, mz] (N m, optional), start,
+    stop (s)}`` (the wrench the environment applies, ground frame). Raises ValueError."""
+    from .simulate import Push
+    if value in (None, "none"):
+        return None
+    if not isinstance(value, Mapping):
+        raise ValueError(f"expected \"none\" or a table {{point, force, moment, start, "
+                         f"stop}}, got {value!r}")
+    unknown = [k for k in value if k not in PUSH_KEYS]
+    if unknown:
+        raise ValueError(f"unknown key {unknown[0]!r}; allowed: {', '.join(PUSH_KEYS)}")
+    point = value.get("point")
+    if not isinstance(point, str) or not point:
+        raise ValueError("point: expected the name of a point or joint")
+    vec = lambda k: [float(x) for x in value.get(k, [0.0, 0.0, 0.0])]   # noqa: E731
+    force, moment = vec("force"), vec("moment")
+    if len(force) != 3 or len(moment) != 3:
+        raise ValueError("force, moment: expected 3 numbers each")
+    if "start" not in value or "stop" not in value:
+        raise ValueError("start, stop: expected the times [s] the push is on")
+    return Push(point=point, wrench=np.r_[force, moment], start=float(value["start"]),
+                stop=float(value["stop"]))
 
 
 def _check_fields(sweep: Sweep) -> None:
@@ -447,6 +489,7 @@ def case_spec(sweep: Sweep, case: Case) -> dict:
     """What a worker needs to run ``case`` (plain data, small)."""
     return {"id": case.id, "base": str(sweep.base), "base_overrides": sweep.base_overrides,
             "overrides": case.overrides, "scales": case.scales, "kind": case.kind,
+            "push": case.push,
             "max_iter": int(sweep.options.get("max_iter") or 1000)}
 
 
@@ -493,17 +536,17 @@ def robot_key(robot) -> str:
     return _digest(_fingerprint(robot), 24)
 
 
-def cached_model(robot):
-    """``build_model(robot)``, built once per process for each robot configuration
-    (:func:`robot_key`; the last 16 are kept)."""
+def cached_model(robot, force_point=None):
+    """``build_model(robot, force_point=...)``, built once per process for each robot
+    configuration (:func:`robot_key`) and force point; the last 16 are kept."""
     from .dynamics import build_model
-    key = robot_key(robot)
+    key = robot_key(robot) + ("" if force_point is None else f"@{force_point}")
     hit = _MODEL_CACHE.get(key)
     if hit is not None:
         _MODEL_CACHE.move_to_end(key)
         MODEL_STATS["reused"] += 1
         return hit
-    model = build_model(robot)
+    model = build_model(robot, force_point=force_point)
     MODEL_STATS["built"] += 1
     _MODEL_CACHE[key] = model
     while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
@@ -640,7 +683,12 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
         row["ref_objective"] = ref.stats.get("objective")
         stage = "simulate"
         t2 = time.perf_counter()
-        sim = simulate(problem, ref, model=plant)
+        push = push_of(spec.get("push"))
+        if push is None:
+            sim = simulate(problem, ref, model=plant)
+        else:
+            sim = simulate(problem, ref, push=push,
+                           model=cached_model(problem.robot, force_point=push.point))
         met = tracking_metrics(ref, sim, foot=problem.robot.foot)
         row["time_simulate"] = time.perf_counter() - t2
     except Exception as exc:
