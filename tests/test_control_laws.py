@@ -10,7 +10,8 @@
 3. on halfstep13 with its default weights tvlqr tracks the elastic reference with a
    smaller max ZMP error than pd at every estimate 0.6-1.4;
 4. every law's run of halfstep13_soft stays finite;
-5. the `compare --laws` command writes laws.csv, laws.md and the figure.
+5. the `compare --laws` command writes laws.csv, laws.md and the figure; a pushed case
+   is `simulate(..., push=...)` itself.
 """
 from __future__ import annotations
 
@@ -335,14 +336,28 @@ def test_every_law_on_soft_stays_finite(soft, law):
 
 
 # ------------------------------------------------------------- 5. the comparison command
-def test_compare_laws_command(tmp_path):
+def test_compare_laws_command(tmp_path, halfstep):
     from flexitraj.cli import main
     out = tmp_path / "laws"
     code = main(["compare", str(HALFSTEP), "--laws", "pd,pd+torque", "--estimates", "1.0",
-                 "--out", str(out), "--workers", "0", "--quiet"])
+                 "--push", "pelvis:40,0,0:0.2:0.3", "--out", str(out), "--workers", "0",
+                 "--quiet"])
     assert code == 0
     with open(out / "laws.csv") as fh:
         rows = list(csv.DictReader(fh))
+    pushed = [r for r in rows if r["push"] != "none"]
+    rows = [r for r in rows if r["push"] == "none"]
+    assert len(pushed) == 4 and pushed[0]["push"] == "pelvis F=(40, 0, 0) N, 0.2-0.3 s"
+    # the pushed pd run of the rigid reference is simulate(..., push=...) itself
+    problem, _, rigid = halfstep
+    push = ft.Push(point="pelvis", wrench=[40, 0, 0, 0, 0, 0], start=0.2, stop=0.3)
+    sim = ft.simulate(problem, rigid, push=push)
+    m = tracking_metrics(rigid, sim, foot=problem.robot.foot)
+    r = next(r for r in pushed if r["law"] == "pd" and r["reference"] == "rigid")
+    assert float(r["max_zmp_error_m"]) == pytest.approx(m["zmp_error_max"], rel=1e-9)
+    r0 = next(r for r in rows if r["law"] == "pd" and r["reference"] == "rigid")
+    assert float(r["rms_zmp_error_m"]) != float(r0["rms_zmp_error_m"])
+    assert (out / "figures" / "laws_push1.png").is_file()
     for col in ("law", "reference", "estimate", "push", "max_zmp_error_m", "rms_zmp_error_m",
                 "time_outside_s", "max_link_error_rad", "peak_u_V", "success"):
         assert col in rows[0]
@@ -359,6 +374,10 @@ def test_compare_laws_command(tmp_path):
 def test_invalid_law_is_an_input_error(tmp_path):
     from flexitraj.cli import main
     assert main(["compare", str(HALFSTEP), "--laws", "pd,lqr", "--out", str(tmp_path)]) == 2
+    assert main(["compare", str(HALFSTEP), "--laws", "pd", "--push", "nowhere:1,0,0:0:1",
+                 "--out", str(tmp_path)]) == 2
+    assert main(["compare", str(HALFSTEP), "--laws", "pd", "--push", "pelvis:1,0:0:1",
+                 "--out", str(tmp_path)]) == 2
     assert main(["simulate", str(HALFSTEP), "--set", "control.law=lqr"]) == 2
     with pytest.raises(ft.ProblemError, match="zmp_joints"):
         ft.load_problem(HALFSTEP, overrides={"control.zmp_joints": ["sole_z"]})
