@@ -261,14 +261,15 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as cache:
         old = os.environ.get("FLEXITRAJ_CACHE")
         os.environ["FLEXITRAJ_CACHE"] = cache
-        import flexitraj.simulate as fs
-        saved = dict(fs._LIBRARIES), dict(fs._CLOSED_LOOPS)
-        fs._LIBRARIES.clear()
+        import flexitraj.compiled as fc
+        fs = sys.modules["flexitraj.simulate"]      # (ft.simulate is the function)
+        saved = dict(fc._LIBRARIES), dict(fs._CLOSED_LOOPS)
+        fc._LIBRARIES.clear()
         fs._CLOSED_LOOPS.clear()
         t0 = time.perf_counter()
         first = simulate(problem, ref, model=model)
         cold = time.perf_counter() - t0
-        fs._LIBRARIES.clear()
+        fc._LIBRARIES.clear()
         fs._CLOSED_LOOPS.clear()
         t0 = time.perf_counter()
         simulate(problem, ref, model=model)
@@ -277,7 +278,7 @@ def main(argv=None) -> int:
             os.environ.pop("FLEXITRAJ_CACHE")
         else:
             os.environ["FLEXITRAJ_CACHE"] = old
-        fs._LIBRARIES.update(saved[0])
+        fc._LIBRARIES.update(saved[0])
     ns = first.substeps
     print(f"  max |dq| of the run {np.abs(first.dq).max():.2f} rad/s")
     print(f"\nflexitraj simulate: RK4 x {ns} substeps per control period "

@@ -170,6 +170,19 @@ def test_tvlqr_gain_past_horizon_is_scipy_dare(pendulum, zmp_weight):
     assert np.abs(lq.K[m // 2 + 50] - K_scipy).max() <= 1e-6 * scale
 
 
+def test_expm_stack_matches_scipy():
+    from flexitraj.tvlqr import expm_stack
+    rng = np.random.default_rng(1)
+    R = rng.normal(size=(7, 7, 7))
+    M = np.array([*(a * r for a, r in zip((1e-3, 0.1, 1.0, 5.0), R)),
+                  # large, stiff and stable (like the ZOH blocks of the soft springs)
+                  *(-a * (r @ r.T / 7 + np.eye(7)) + r for a, r in zip((100.0, 3000.0, 1e4), R[4:]))])
+    E = expm_stack(M)
+    for m, e in zip(M, E):
+        ref = expm(m)
+        assert np.abs(e - ref).max() <= 1e-11 * np.abs(ref).max()
+
+
 def test_dare_doubling_matches_scipy_on_random_systems():
     rng = np.random.default_rng(3)
     for n, k in ((2, 1), (5, 2), (8, 3)):
