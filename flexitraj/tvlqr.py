@@ -24,9 +24,9 @@ Cost
     ``lqr_r = 1`` [1/V²], ``lqr_zmp = 1e3`` [1/m²]: chosen on halfstep13 (N = 25) among
     a dozen settings as the one whose max ZMP error is below pd's at every estimate
     0.6–1.4 with the widest margin (README, "Control laws for elastic joints"). Without
-    the ZMP term (``lqr_zmp = 0``) no setting tried beat pd at the exact estimate, where
-    pd's 2.6 mm error is ZOH error: state weights alone do not see the ZMP, which the
-    AR motors' input moves at once; with a large ZMP weight (1e6–1e8) tvlqr reaches
+    the ZMP term (``lqr_zmp = 0``) none of 8 settings tried beat pd at the exact
+    estimate (3.4–14.5 mm against 2.6 mm of ZOH error): state weights alone do not see
+    the ZMP, which the AR motors' input moves at once; with a large ZMP weight (1e6–1e8) tvlqr reaches
     0.03–0.1 mm at the exact estimate but drives the plant unstable at estimate 0.6.
 Riccati
     The terminal cost is the solution ``P_inf`` of the discrete algebraic Riccati
