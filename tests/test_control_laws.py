@@ -198,7 +198,6 @@ def test_dare_doubling_matches_scipy_on_random_systems():
 def test_tvlqr_closed_loop_eigenvalues_inside_unit_circle(pendulum):
     problem, model, ref = pendulum
     lq = tvlqr(problem, ref)
-    _, _, _ = lq.K, lq.x_ref, lq.u_ref
     # the design model's ZOH linearization at every control instant
     from flexitraj.tvlqr import _jacobians
     jac = _jacobians(model)
