@@ -314,10 +314,22 @@ def test_pd_zmp_applies_the_documented_law(halfstep):
 
 
 # ------------------------------------------------------------- 3. tvlqr beats pd
+_RIGID = {}
+
+
+@pytest.mark.parametrize("intervals", [25, 12], ids=["N25", "N12"])
 @pytest.mark.parametrize("estimate", ESTIMATES)
-def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate):
+def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
+    """A claim about the law, so checked on two references (the problem's grid, N = 25,
+    and N = 12; the README also reports N = 50)."""
     problem, model, rigid = halfstep
-    p = ft.load_problem(HALFSTEP, overrides={"reference.elasticity_estimate": estimate})
+    if intervals != problem.transcription.intervals:
+        if intervals not in _RIGID:
+            p_n = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": intervals})
+            _RIGID[intervals] = synthesize(p_n, reference="rigid", model=model)
+        rigid = _RIGID[intervals]
+    p = ft.load_problem(HALFSTEP, overrides={"reference.elasticity_estimate": estimate,
+                                             "transcription.intervals": intervals})
     est_model = ft.build_model(p.robot.scaled_elasticity(estimate))
     ref = synthesize(p, reference="elastic", warm_start=rigid, model=est_model)
     pd = ft.simulate(p, ref, model=model)
