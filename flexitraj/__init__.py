@@ -15,6 +15,7 @@ from .simulate import Push, Simulation, simulate
 from .control import Controller, sampling_margin
 from .mjcf import to_mjcf
 from .urdf_import import load_urdf
+from .tvlqr import TVLQR, tvlqr
 
 __version__ = "0.1.0"
 
@@ -23,5 +24,5 @@ __all__ = [
     "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
     "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
-    "to_mjcf", "load_urdf", "__version__",
+    "to_mjcf", "load_urdf", "TVLQR", "tvlqr", "__version__",
 ]

@@ -5,6 +5,13 @@ the controller that of DESIGN §1 (:mod:`flexitraj.control`): every ``dt`` it re
 motor angles and velocities and computes ``u = u° + Kp (theta° - theta) + Kv (dtheta° -
 dtheta)``, held constant (zero-order hold) until the next sample. The reference
 ``theta°, dtheta°, u°`` is sampled at the control instants ``t_k = k dt``.
+``[control] law`` selects another law (``pd+torque``, ``tvlqr``, ``pd+zmp``, see
+:mod:`flexitraj.control`); each has its own compiled step (the ``pd`` step, its library
+and its results are unchanged), whose time-varying data (spring-torque references,
+tvlqr gains, ZMP references) are per-period inputs of the same ``mapaccum``. With
+``initial_state = "equilibrium"`` the laws that are affine in the state (``tvlqr``,
+``pd+torque`` with ``Kt != 0``) start from the static equilibrium under themselves,
+``pd`` and ``pd+zmp`` from that of ``pd``.
 
 Integration
 -----------
@@ -54,14 +61,17 @@ import casadi as ca
 import numpy as np
 
 from .compiled import FAST_FLAGS, compile_functions
-from .control import Controller, motor_state, sampling_margin
+from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
+                      torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
 from .dynamics import ElasticModel, build_model
-from .errors import SolverError
+from .errors import ProblemError, SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
 #: negative real axis; 1.5 is for accuracy (see the module docstring).
 RHO_H = 1.5
+#: the control laws (``[control] law``), see :mod:`flexitraj.control`
+LAWS = ("pd", "pd+torque", "tvlqr", "pd+zmp")
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
@@ -218,18 +228,26 @@ class ClosedLoop:
     ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
     """
 
-    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True):
+    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                 law: str = "pd"):
+        if law not in LAWS:
+            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
         self.model = model
         self.dt = float(dt)
         self.substeps = int(substeps)
+        self.law = law
         self.build_time = 0.0
         self.compiled = False
         t0 = time.perf_counter()
         step, post = self._symbolic()
+        if law != "pd":
+            step = self._law_step()
         funcs = None
         if compile:
-            funcs = compile_functions([step, post], f"flexitraj_closed_loop_{model.robot.name}",
-                                      flags=FAST_FLAGS, folder="simulate")
+            stem = f"flexitraj_closed_loop_{model.robot.name}"
+            if law != "pd":       # pd keeps its library (and its cache entry) as it was
+                stem += "_" + law.replace("+", "_")
+            funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
         if funcs is not None:
             self.step, self.post = funcs[step.name()], funcs[post.name()]
             self.compiled = True
@@ -277,13 +295,81 @@ class ClosedLoop:
                            ["x", "u", "F"], ["ddq", "P", "wrench"])
         return step, post
 
-    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None):
+    def _law_step(self) -> ca.Function:
+        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
+        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
+        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
+        m = self.model
+        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
+        f = m.casadi["state_derivative"]
+        has_F = m.force_point is not None
+        h = self.dt / ns
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF) if has_F else f(xx, uu)
+
+        x = ca.MX.sym("x", nx)
+        u = ca.MX.sym("u", nu)
+        F = ca.MX.sym("F", 6)
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        head = [thr, dthr, ur, kp, kv, F, act]
+        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
+        if self.law == "pd+zmp":
+            z = ca.MX.sym("z", nx + nu)
+            x, u_prev = z[:nx], z[nx:]
+        else:
+            z = ca.MX.sym("x", nx)
+            x = z
+        th, dth = motor_state(m, x)
+        if self.law == "pd+torque":
+            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
+            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
+            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
+        elif self.law == "tvlqr":
+            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
+            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
+            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
+        else:                                                  # pd+zmp
+            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
+            Fm = act[0] * F
+            dx = rhs(x, u_prev, Fm)
+            lw = m.casadi["load_and_wrench"]
+            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
+                lw(x[:n], x[n:2 * n], dx[n:2 * n])
+            zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
+            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
+            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F)
+        if self.law == "pd+zmp":
+            xn = ca.vertcat(xn, uc)
+        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
+        return ca.Function(name, [z, *head, *extra], [xn, uc],
+                           ["x", *head_names, *extra_names], ["x_next", "u"])
+
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
         (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
         ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
         ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
+
+        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
+        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
+        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
+        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
+        (the input held before ``t_0``, for the first ZMP reading).
         """
         K = int(np.shape(theta_ref)[0])
         if K == 0:
@@ -293,11 +379,30 @@ class ClosedLoop:
         if F is None:
             F = np.zeros((K, 6))
             act = np.zeros((K, self.substeps))
-        X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+        if self.law == "pd":
+            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
+                                np.asarray(kp, float), np.asarray(kv, float),
+                                np.asarray(F, float).T, np.asarray(act, float).T)
+            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+            return X, np.array(U).T
+        d = law_data or {}
+        z0 = np.asarray(x0, float)
+        if self.law == "pd+torque":
+            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
+        elif self.law == "tvlqr":
+            Kg = np.asarray(d["K"], float)
+            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
+            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
+        else:                                                  # pd+zmp
+            extra = [np.asarray(d["zmp_ref"], float).T,
+                     np.asarray(d["G"], float).T.reshape(-1)]
+            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
+        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
                             np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
                             np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T)
-        X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
+        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
         return X, np.array(U).T
 
     def evaluate_post(self, X, U, F=None):
@@ -314,13 +419,16 @@ class ClosedLoop:
 _CLOSED_LOOPS: dict = {}
 
 
-def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True) -> ClosedLoop:
-    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt`` and ``substeps``."""
+def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                law: str = "pd") -> ClosedLoop:
+    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
     key = (id(model), float(dt), int(substeps), bool(compile))
+    if law != "pd":
+        key = key + (law,)
     hit = _CLOSED_LOOPS.get(key)
     if hit is not None and hit.model is model:
         return hit
-    cl = ClosedLoop(model, dt, substeps, compile=compile)
+    cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
     _CLOSED_LOOPS[key] = cl
     return cl
 
@@ -364,7 +472,8 @@ def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
 
 
 def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
-                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50) -> np.ndarray:
+                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
+                affine=None) -> np.ndarray:
     """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
     the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
     accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
@@ -372,6 +481,10 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
 
     Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
     reference's motor angles on motor joints, rest angles on LE joints).
+
+    ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
+    (nu, nx)): the static equilibrium under another law that is affine in the state
+    (``tvlqr``, ``pd+torque``).
 
     Raises
     ------
@@ -409,6 +522,8 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
     def residual(zz):
         xx = np.zeros(m.nx)
         xx[cols] = zz
+        if affine is not None:
+            return xx, affine[0] - affine[1] @ xx
         uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
         return xx, uu
 
@@ -421,7 +536,10 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
             break
         if res_norm < tol:
             return x
-        J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+        if affine is not None:
+            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
+        else:
+            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
         step = np.linalg.solve(J, r)
         # damped Newton: halve the step until the residual decreases
         lam, improved = 1.0, False
@@ -453,12 +571,14 @@ def _reference_at(reference, t: np.ndarray):
     return s, dtheta
 
 
-def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0):
+def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
+                   affine=None):
     n, e = model.n, model.n_theta
     if isinstance(option, str):
         if option == "equilibrium":
             x = equilibrium(model, controller, sample0.u[0], sample0.theta[0], dtheta_ref0,
-                            F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0])
+                            F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0],
+                            affine=affine)
             label = "equilibrium"
         elif option == "reference":
             ae = model.motor_is_AE
@@ -501,6 +621,63 @@ def _first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
     return int(idx[0]) if idx.size else None
 
 
+def _affine_law(law, d, model, controller, s, dtheta_ref):
+    """``(u0, Kx)`` with ``u = u0 - Kx x`` of ``law`` at ``t_0`` (for the equilibrium
+    start), or None for ``pd`` and ``pd+zmp`` (started from the ``pd`` equilibrium)."""
+    if law == "tvlqr":
+        K0 = d["K_all"][0]
+        return s.u[0] + K0 @ d["x_ref_all"][0], K0
+    if law == "pd+torque" and np.any(d["kt"] != 0):     # Kt = 0: pd, started as pd
+        eye = np.eye(model.nx)
+        Th, Tdh = (a.T for a in motor_state(model, eye))        # (nu, nx) each
+        Ts = spring_torque(model, eye).T
+        kp, kv, kt = controller.kp, controller.kv, d["kt"]
+        u0 = s.u[0] + kp * s.theta[0] + kv * dtheta_ref[0] + kt * d["tau_ref_all"][0]
+        return u0, kp[:, None] * Th + kv[:, None] * Tdh + kt[:, None] * Ts
+    return None
+
+
+def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
+    """The per-period data of ``law`` for :meth:`ClosedLoop.run` (None for ``pd``)."""
+    if law == "pd":
+        return None
+    c = problem.control
+    if law == "pd+torque":
+        kt = np.zeros(model.nu) if c.kt is None else np.asarray(c.kt, float)
+        torque_sampling_margin(model, controller, kt)
+        tau_ref = np.zeros((K + 1, model.nu))
+        ae = model.motor_is_AE
+        tau_ref[:, ae] = -np.asarray(s.load, float)[:, model.index_motor][:, ae]
+        return {"tau_ref": tau_ref[:K], "kt": kt, "tau_ref_all": tau_ref}
+    if law == "tvlqr":
+        from .tvlqr import reference_states, tvlqr
+        lq = tvlqr(problem, reference)
+        x_ref, _ = reference_states(model, reference, t)
+        return {"x_ref": x_ref[:K], "K": lq.gains_at(np.arange(K)), "x_ref_all": x_ref,
+                "K_all": lq.gains_at(np.arange(K + 1)), "design": lq}
+    # pd+zmp
+    joints = tuple(c.zmp_joints) or stance_ankles(model)
+    G = zmp_gain_matrix(model, s.q[0], joints, c.zmp_gain, controller.kp)
+    return {"zmp_ref": np.asarray(s.zmp, float)[:K], "G": G, "u_prev": None,
+            "zmp_ref_all": np.asarray(s.zmp, float), "joints": joints}
+
+
+def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
+    """What ``law`` would output at the last sample ``t_K`` (numpy)."""
+    x = X[K]
+    th, dth = motor_state(model, x)
+    if law == "pd+torque":
+        u = controller(s.u[K], s.theta[K], dtheta_ref[K], th, dth)
+        return u + d["kt"] * (d["tau_ref_all"][K] - spring_torque(model, x))
+    if law == "tvlqr":
+        return s.u[K] - d["K_all"][K] @ (x - d["x_ref_all"][K])
+    u_prev = U[K - 1] if K > 0 else d["u_prev"]
+    _, _, w = cl.evaluate_post(x[None, :], u_prev[None, :], None if F_K is None else F_K[None, :])
+    zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
+    theta_ref = s.theta[K] + d["G"] @ (zmp - d["zmp_ref_all"][K])
+    return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
+
+
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
@@ -511,7 +688,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     Parameters
     ----------
     problem : Problem
-        Its robot (TRUE parameters) is the plant; ``problem.control`` the controller;
+        Its robot (TRUE parameters) is the plant; ``problem.control`` the controller
+        (``law``, gains);
         ``problem.simulation`` the defaults of ``initial_state``, ``dtheta0``, ``ddtheta0``.
     reference : Reference
         Anything with ``sample(t)`` (a :class:`~flexitraj.reference.ReferenceSample`),
@@ -554,6 +732,11 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     if plant != "flexitraj":
         if plant not in PLANTS:
             raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
+        law = getattr(problem.control, "law", "pd")
+        if law != "pd":
+            raise ProblemError(f"the {plant} plant runs the pd law only, got {law!r} (use "
+                               "plant='flexitraj' for the other laws)", file=problem.file,
+                               table="control", field="law")
         from .mujoco_plant import simulate_mujoco
         return simulate_mujoco(problem, reference, floor=plant == "mujoco-floor", model=model,
                                initial_state=initial_state, dtheta0=dtheta0, ddtheta0=ddtheta0,
@@ -602,8 +785,17 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     F0 = None if F_samples is None else F_samples[0]
 
     t1 = time.perf_counter()
+    law = getattr(problem.control, "law", "pd")
+    t1 = time.perf_counter()
+    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law != "pd":
+        timings["law_design"] = time.perf_counter() - t1
     x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0)
+                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
+                                                                controller, s, dtheta_ref))
+    if law == "pd+zmp":     # the input that held the robot still before t0
+        th0, dth0 = motor_state(model, x0)
+        law_data["u_prev"] = controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0)
     timings["initial_state"] = time.perf_counter() - t1
 
     # substeps from the spectral radius at the start and along the reference
@@ -625,7 +817,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     timings["substeps"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
-    cl = closed_loop(model, dt, ns, compile=compile)
+    cl = closed_loop(model, dt, ns, compile=compile, law=law)
     timings["build"] = time.perf_counter() - t1
 
     if push is not None:
@@ -636,7 +828,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Fk, act = None, None
     t1 = time.perf_counter()
     X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
-                  Fk, act)
+                  Fk, act, law_data=law_data)
     timings["integrate"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -645,6 +837,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         m_good = K + 1
         status, success, t_fail = "ok", True, None
         message = f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms"
+        if law != "pd":
+            message += f" under the {law} law"
     else:
         m_good = kb
         status, success, t_fail = "diverged", False, float(t[kb])
@@ -660,6 +854,9 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     Uall[:n_held] = U[:n_held]
     if m_good == K + 1:
         Uall[K] = controller(s.u[K], s.theta[K], dtheta_ref[K], theta[K], dtheta[K])
+        if law != "pd":
+            Uall[K] = _last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U,
+                                  K, None if F_samples is None else F_samples[K])
     if m_good:
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
     else:
