@@ -1,0 +1,596 @@
+"""Drake against flexitraj on the same rigid half step (see benchmarks/README.md).
+
+    python benchmarks/bench_drake.py [--grids 25 50] [--problem problems/halfstep13_rigid.toml]
+    python benchmarks/bench_drake.py --quick          # N = 25 only
+
+Needs ``pip install -e ".[bench]"`` (``drake`` from PyPI, with its bundled IPOPT), casadi
+and a C compiler. Nothing is written outside temporary folders.
+
+What is solved
+--------------
+The rigid half step of the problem (default ``problems/halfstep13_rigid.toml``), read
+from ``problem.task`` and ``problem.robot`` (nothing of it is restated here):
+
+* **flexitraj**: ``ft.synthesize(problem, reference="rigid", intervals=N)``.
+* **Drake**: ``pydrake.planning.DirectCollocation`` on a ``MultibodyPlant`` parsed from
+  flexitraj's own URDF export (``flexitraj.urdf.to_urdf(robot.rigid())``), its root link
+  ``ground`` (the stance sole's platform) welded to the world, gravity
+  ``robot.gravity``, one joint actuator per motor joint (the input ``u`` is the joint
+  torque, flexitraj's load torque ``P``). Same knots (the graded grid of
+  ``problem.transcription``, each time step fixed), same static end postures (flexitraj's
+  ``static_pose``, or ``task.q_start``/``task.q_end``), same joint limits, and at every
+  knot: ZMP in the foot box shrunk by ``zmp_margin``, vertical force at most
+  ``-0.05 m g``, swing point above the ground and in its lane (``lane_y_min``), swing
+  foot tilt at most ``swing_tilt_max``, ``|u| <= torque_limit``; clearance at the same
+  mid-swing point as flexitraj's (a knot, or for odd N the Hermite midpoint of the middle
+  interval, which is linear in the knot states once the time steps are fixed). Costs:
+  ``weights.zmp |ZMP - zmp_target|^2 + weights.torque |u|^2 + weights.velocity |v|^2 +
+  weights.acceleration |a|^2`` integrated by the trapezoidal rule over the knots.
+  Initial guess: flexitraj's (minimum-jerk blend of the end postures, ``u`` its inverse
+  dynamics at the knots). Solver: Drake's ``IpoptSolver`` with its defaults
+  (``tol = 1e-8``), the same barrier strategy as flexitraj (``mu_strategy adaptive``).
+
+What differs (what Drake's ``DirectCollocation`` allows or imposes)
+------------------------------------------------------------------
+* **Forward-dynamics form.** Decision variables are the knot states ``x = (q, v)``
+  and inputs ``u``; the Hermite–Simpson defect evaluates ``f(x, u)`` (Drake's
+  forward dynamics, in AutoDiffXd) at the knots and at the interval midpoints with the
+  input linearly interpolated (first-order hold). flexitraj's form is implicit: ``q, v,
+  a`` at knots *and* midpoints are variables, the torque follows from the RNEA.
+* **L-BFGS.** Drake's IPOPT interface passes no Hessian: IPOPT runs with
+  ``hessian_approximation = limited-memory``. flexitraj gives IPOPT the exact Hessian of
+  the Lagrangian (structured, compiled).
+* **The ZMP needs the weld reaction.** The ZMP is a function of the ground wrench,
+  i.e. of the accelerations. At each knot an acceleration variable ``a_k`` (``n``)
+  and a ZMP variable ``z_k`` (2) are added, with the equality constraints
+  ``a_k = f_v(x_k, u_k)`` and ``z_k = ZMP(wrench)`` where the wrench is the reaction
+  of the world–``ground`` weld (``MultibodyPlant``'s reaction-forces port), evaluated
+  in one Python function per knot (AutoDiffXd, so IPOPT gets exact first
+  derivatives). The ZMP box is then a bound on ``z_k``. flexitraj's rows are linear in
+  the wrench; both are equivalent while the foot presses on the ground.
+* **Knots only.** Drake's path constraints and costs are at the knots (trapezoid);
+  flexitraj's are at knots and midpoints (Simpson weights), its ZMP, force and swing rows
+  also between the points, and it adds ``weights.jerk * integral |jerk|^2`` and zero jerk at
+  both ends. Drake has no jerk (no acceleration trajectory): neither is transcribed. The
+  static ends ``v = 0, a = 0`` are (``a_0 = a_N = 0`` fixes ``u`` to the gravity torque).
+* **No scaling.** flexitraj scales every variable by its guess; Drake's program is not
+  scaled.
+* Task fields this script does not know (another reformulation of the task) are
+  printed as "not transcribed for Drake" and left out of the Drake program only.
+
+What is printed
+---------------
+For each N: build (everything up to the solver call: models, plant, program; for
+flexitraj the NLP transcription, the C compilation on a cold cache, the static end
+postures and the guess) and solve (the solver call), *cold* (first in a fresh process,
+flexitraj with ``FLEXITRAJ_CACHE`` an empty temporary folder) and *warm* (the second, same
+process), the ratios flexitraj / Drake; both solutions evaluated with flexitraj's own
+objective (``halfstep_ocp``'s node at the Hermite–Simpson points, its quadrature
+weights and jerk term; Drake's midpoints from its Hermite interpolation and forward
+dynamics); the max difference of the two ZMP paths at the points; a check that Drake's
+plant of the URDF reproduces flexitraj's load torque and platform wrench.
+Goal (issue 15): flexitraj <= 0.1 x Drake warm at N = 50.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import flexitraj as ft  # noqa: E402
+from flexitraj.dynamics import build_model  # noqa: E402
+from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
+from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
+from flexitraj.urdf import to_urdf  # noqa: E402
+
+PROBLEM = ROOT / "problems" / "halfstep13_rigid.toml"
+
+KNOWN_TASK_FIELDS = {"kind", "duration", "swing_point", "start", "end", "clearance",
+                     "lane_y_min", "swing_tilt_max", "zmp_target", "zmp_margin",
+                     "torque_limit", "weights", "q_start", "q_end"}
+"""Task fields the Drake program transcribes (or, for ``kind``, checks)."""
+KNOWN_WEIGHTS = {"zmp", "torque", "velocity", "acceleration"}
+NOT_IN_DRAKE_WEIGHTS = {"jerk"}
+
+
+# --------------------------------------------------------------------- the shared task
+def grid(problem, N: int) -> Collocation:
+    """flexitraj's collocation grid of the problem at N intervals."""
+    task, tr = problem.task, problem.transcription
+    return Collocation(scheme=tr.scheme, intervals=N, duration=task.duration,
+                       knots=graded_knots(N, task.duration, tr.end_refinement))
+
+
+def end_postures(problem, m):
+    """The static end postures (n,) that ``synthesize`` uses for the rigid reference."""
+    task, robot = problem.task, problem.robot
+
+    def pose(target, given):
+        if given is None:
+            return static_pose(m, task, target=target, q_guess=default_guess(m))
+        names = robot.joint_names
+        return np.array([given[names.index(nm)] for nm in m.joint_names], float)
+    return pose(task.start, task.q_start), pose(task.end, task.q_end)
+
+
+def untranscribed(task) -> list[str]:
+    """Task fields and weights with a value that the Drake program leaves out."""
+    out = []
+    for f in dataclasses.fields(task):
+        if f.name in KNOWN_TASK_FIELDS:
+            continue
+        val = getattr(task, f.name)
+        if val is None or val is False:
+            continue
+        out.append(f"task.{f.name} = {val!r}")
+    for k in task.weights:
+        if k not in KNOWN_WEIGHTS and task.weights[k]:
+            out.append(f"task.weights.{k} = {task.weights[k]!r}")
+    return out
+
+
+# ---------------------------------------------------------------------------- Drake
+class DrakeHalfStep:
+    """The half step as a Drake ``DirectCollocation`` program (see the module docstring).
+
+    Parameters
+    ----------
+    problem : flexitraj.Problem
+    N : int
+        Intervals (``N + 1`` knots).
+    """
+
+    def __init__(self, problem, N: int):
+        import logging
+
+        from pydrake.multibody.parsing import Parser
+        from pydrake.multibody.plant import MultibodyPlant
+        from pydrake.planning import DirectCollocation
+        from pydrake.solvers import IpoptSolver
+        from pydrake.trajectories import PiecewisePolynomial
+
+        t0 = time.perf_counter()
+        # the URDF's joint limits are bounds of the program; a continuous plant warns that
+        # it does not enforce them itself, at every context clone
+        logging.getLogger("drake").setLevel(logging.ERROR)
+        task, robot = problem.task, problem.robot
+        if task.kind != "halfstep":
+            raise ValueError(f"{problem.file}: task.kind {task.kind!r} is not 'halfstep'")
+        rigid = robot.rigid()
+        m = build_model(rigid)                     # flexitraj's rigid model (names, poses)
+        self.m = m
+        n = m.n
+        self.n = n
+        colloc = grid(problem, N)
+        self.colloc = colloc
+        q0, q1 = end_postures(problem, m)
+        self.q0, self.q1 = q0, q1
+
+        # --- plant from flexitraj's URDF, ground welded to the world
+        plant = MultibodyPlant(0.0)
+        Parser(plant).AddModelsFromString(to_urdf(rigid), "urdf")
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("ground"))
+        plant.mutable_gravity_field().set_gravity_vector(np.asarray(robot.gravity, float))
+        motors = [m.joint_names[i] for i in m.index_motor]
+        self.motor_index = np.asarray(m.index_motor, int)
+        for nm in motors:
+            plant.AddJointActuator(nm, plant.GetJointByName(nm), np.inf)
+        plant.Finalize()
+        self.plant = plant
+        # flexitraj joint k <-> Drake position index perm[k]
+        self.perm = np.array([plant.GetJointByName(nm).position_start() for nm in m.joint_names])
+        assert plant.num_positions() == n and plant.num_velocities() == n
+        welds = [j for j in (plant.get_joint(i) for i in plant.GetJointIndices())
+                 if j.parent_body().index() == plant.world_body().index()]
+        self.weld_index = welds[0].index()
+        self.plant_ad = plant.ToAutoDiffXd()
+        self.ctx = {float: plant.CreateDefaultContext(),
+                    object: self.plant_ad.CreateDefaultContext()}
+        self.fixed_u = {}
+        foot_joint = rigid.point(task.swing_point).joint
+        self.swing_xyz = np.asarray(rigid.point(task.swing_point).xyz, float).reshape(3, 1)
+        self.foot_frame = {float: plant.GetFrameByName(foot_joint),
+                           object: self.plant_ad.GetFrameByName(foot_joint)}
+        R0 = m.frame(np.zeros(n), foot_joint)[:3, :3]
+        self.up_body = R0.T @ np.array([0.0, 0.0, 1.0])
+        mg = m.total_mass * float(np.linalg.norm(robot.gravity))
+
+        # --- the program
+        dc = DirectCollocation(plant, plant.CreateDefaultContext(), N + 1,
+                               1e-4, task.duration,
+                               input_port_index=plant.get_actuation_input_port().get_index())
+        self.dc = dc
+        prog = dc.prog()
+        h = np.diff(colloc.t[colloc.knots])
+        for i, hi in enumerate(h):
+            prog.AddBoundingBoxConstraint(hi, hi, dc.time_step(i))
+        qlo, qhi = joint_bounds(m)
+        lo_d, hi_d = np.full(n, -np.inf), np.full(n, np.inf)
+        lo_d[self.perm], hi_d[self.perm] = qlo, qhi
+        tl = task.torque_limit
+        for k in range(N + 1):
+            xk = dc.state(k)
+            prog.AddBoundingBoxConstraint(lo_d, hi_d, xk[:n])
+            prog.AddBoundingBoxConstraint(-tl, tl, dc.input(k))
+        qd0, qd1 = np.zeros(n), np.zeros(n)
+        qd0[self.perm], qd1[self.perm] = q0, q1
+        prog.AddBoundingBoxConstraint(np.concatenate([qd0, np.zeros(n)]),
+                                      np.concatenate([qd0, np.zeros(n)]), dc.initial_state())
+        prog.AddBoundingBoxConstraint(np.concatenate([qd1, np.zeros(n)]),
+                                      np.concatenate([qd1, np.zeros(n)]), dc.final_state())
+        # acceleration and ZMP variables at the knots, one Python function per knot
+        self.A = prog.NewContinuousVariables(n, N + 1, "a")
+        self.Z = prog.NewContinuousVariables(2, N + 1, "zmp")
+        lo_box, hi_box = robot.foot.bounds(task.zmp_margin)
+        mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+        mid_knot = mid // 2 if mid % 2 == 0 else None
+        rows_lb = [np.zeros(n), np.zeros(2), [-np.inf, 0.0]]
+        rows_ub = [np.zeros(n), np.zeros(2), [-0.05 * mg, np.inf]]
+        if task.lane_y_min is not None:
+            rows_lb.append([task.lane_y_min])
+            rows_ub.append([np.inf])
+        if task.swing_tilt_max is not None:
+            rows_lb.append([np.cos(task.swing_tilt_max)])
+            rows_ub.append([np.inf])
+        self.lane, self.tilt = task.lane_y_min is not None, task.swing_tilt_max is not None
+        lb, ub = np.concatenate(rows_lb), np.concatenate(rows_ub)
+        for k in range(N + 1):
+            lbk = lb.copy()
+            if k == mid_knot:
+                lbk[n + 3] = task.clearance
+            prog.AddConstraint(self._knot_rows, lbk, ub,
+                               np.concatenate([dc.state(k), dc.input(k), self.A[:, k],
+                                               self.Z[:, k]]),
+                               description=f"knot {k}")
+            prog.AddBoundingBoxConstraint(lo_box, hi_box, self.Z[:, k])
+        prog.AddBoundingBoxConstraint(0.0, 0.0, self.A[:, 0])
+        prog.AddBoundingBoxConstraint(0.0, 0.0, self.A[:, N])
+        if mid_knot is None:
+            i = (mid - 1) // 2          # clearance at the Hermite midpoint of interval i
+            prog.AddConstraint(lambda z, hi=h[i]: self._mid_height(z, hi), [task.clearance],
+                               [np.inf], np.concatenate([dc.state(i), dc.state(i + 1)]),
+                               description="mid-swing clearance")
+        # costs: trapezoid over the knots, quadratic in the variables
+        W = task.weights
+        wk = np.zeros(N + 1)
+        wk[:-1] += h / 2
+        wk[1:] += h / 2
+        target = np.asarray(task.zmp_target, float)
+        for k in range(N + 1):
+            xk, uk = dc.state(k), dc.input(k)
+            e = self.Z[:, k] - target
+            cost = wk[k] * (W["zmp"] * e.dot(e) + W["torque"] * uk.dot(uk)
+                            + W["velocity"] * xk[n:].dot(xk[n:])
+                            + W["acceleration"] * self.A[:, k].dot(self.A[:, k]))
+            prog.AddQuadraticCost(cost)
+        # initial guess: flexitraj's (minimum-jerk blend, u by inverse dynamics)
+        qg, vg, ag = minimum_jerk(colloc, q0, q1)
+        kn = colloc.knots
+        P = np.atleast_2d(m.evaluate("load_torque", qg[:, kn].T, vg[:, kn].T, ag[:, kn].T))
+        xg = np.zeros((2 * n, N + 1))
+        xg[self.perm] = qg[:, kn]
+        xg[n + self.perm] = vg[:, kn]
+        tk = colloc.t[kn]
+        dc.SetInitialTrajectory(PiecewisePolynomial.FirstOrderHold(tk, P[:, self.motor_index].T),
+                                PiecewisePolynomial.FirstOrderHold(tk, xg))
+        ag_d = np.zeros((n, N + 1))
+        ag_d[self.perm] = ag[:, kn]
+        prog.SetInitialGuess(self.A, ag_d)
+        zg = np.array([np.asarray(m.zmp(qg[:, j], vg[:, j], ag[:, j])).ravel() for j in kn]).T
+        prog.SetInitialGuess(self.Z, zg)
+        self.solver = IpoptSolver()
+        from pydrake.solvers import SolverOptions
+        self.options = SolverOptions()
+        self.options.SetOption(self.solver.solver_id(), "tol", 1e-8)
+        self.options.SetOption(self.solver.solver_id(), "mu_strategy", "adaptive")
+        self.options.SetOption(self.solver.solver_id(), "max_iter", 5000)
+        self.options.SetOption(self.solver.solver_id(), "print_level", 0)
+        # IPOPT's own summary goes to a file: its iteration count (not in Drake's details)
+        self._log = tempfile.NamedTemporaryFile(suffix=".ipopt", delete=False).name
+        self.options.SetOption(self.solver.solver_id(), "output_file", self._log)
+        self.options.SetOption(self.solver.solver_id(), "file_print_level", 3)
+        self.build_time = time.perf_counter() - t0
+
+    # -- one knot: a - f_v(x, u), zmp - ZMP(x, u), Fz, swing z, lane y, tilt
+    def _state(self, dtype, x, u):
+        plant = self.plant if dtype is float else self.plant_ad
+        ctx = self.ctx[dtype]
+        plant.SetPositionsAndVelocities(ctx, x)
+        plant.get_actuation_input_port().FixValue(ctx, u)
+        return plant, ctx
+
+    def wrench(self, plant, ctx):
+        """Platform wrench (F, M) (6,) in flexitraj's convention (what the robot exerts
+        on the platform, about the world origin): minus the weld's reaction on ``ground``."""
+        F = plant.get_reaction_forces_output_port().Eval(ctx)[int(self.weld_index)]
+        return -np.concatenate([F.translational(), F.rotational()])
+
+    def _swing(self, plant, ctx, dtype):
+        fr = self.foot_frame[dtype]
+        p = plant.CalcPointsPositions(ctx, fr, self.swing_xyz.astype(dtype),
+                                      plant.world_frame()).ravel()
+        R = plant.CalcRelativeTransform(ctx, plant.world_frame(), fr).rotation().matrix()
+        return p, R @ self.up_body
+
+    def _knot_rows(self, z):
+        n = self.n
+        dtype = float if z.dtype == float else object
+        x, u, a, zmp = z[:2 * n], z[2 * n:2 * n + self.motor_index.size], z[-n - 2:-2], z[-2:]
+        plant, ctx = self._state(dtype, x, u)
+        xdot = plant.EvalTimeDerivatives(ctx).CopyToVector()
+        w = self.wrench(plant, ctx)
+        Fz, Mx, My = w[2], w[3], w[4]
+        p, up = self._swing(plant, ctx, dtype)
+        rows = [a - xdot[n:], zmp - np.array([-My / Fz, Mx / Fz]), [Fz, p[2]]]
+        if self.lane:
+            rows.append([p[1]])
+        if self.tilt:
+            rows.append([up[2]])
+        return np.concatenate(rows)
+
+    def _mid_height(self, z, h):
+        n = self.n
+        x0, x1 = z[:2 * n], z[2 * n:]
+        qm = (x0[:n] + x1[:n]) / 2 + h / 8 * (x0[n:] - x1[n:])
+        dtype = float if z.dtype == float else object
+        plant, ctx = self.plant if dtype is float else self.plant_ad, self.ctx[dtype]
+        plant.SetPositions(ctx, qm)
+        fr = self.foot_frame[dtype]
+        p = plant.CalcPointsPositions(ctx, fr, self.swing_xyz.astype(dtype),
+                                      plant.world_frame()).ravel()
+        return np.array([p[2]])
+
+    def solve(self) -> dict:
+        """Solve; return times, status and the motion at flexitraj's points (knots and
+        Hermite midpoints), in flexitraj's joint order."""
+        t0 = time.perf_counter()
+        res = self.solver.Solve(self.dc.prog(), None, self.options)
+        solve = time.perf_counter() - t0
+        det = res.get_solver_details()
+        iterations = -1
+        with open(self._log, encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("Number of Iterations"):
+                    iterations = int(line.split(":")[1])
+        os.unlink(self._log)
+        n, N, colloc = self.n, self.colloc.N, self.colloc
+        Xk = np.array(res.GetSolution(np.vstack([self.dc.state(k) for k in range(N + 1)]).T))
+        Uk = np.array(res.GetSolution(np.vstack([self.dc.input(k) for k in range(N + 1)]).T))
+        Ak = res.GetSolution(self.A)
+        K = colloc.n_points
+        Q, V, A, U = np.zeros((n, K)), np.zeros((n, K)), np.zeros((n, K)), np.zeros((len(Uk), K))
+        h = np.diff(colloc.t[colloc.knots])
+        fk = np.vstack([Xk[n:], Ak])
+        for k in range(N + 1):
+            Q[:, 2 * k], V[:, 2 * k], A[:, 2 * k], U[:, 2 * k] = Xk[:n, k], Xk[n:, k], Ak[:, k], Uk[:, k]
+        for i in range(N):
+            xm = (Xk[:, i] + Xk[:, i + 1]) / 2 + h[i] / 8 * (fk[:, i] - fk[:, i + 1])
+            um = (Uk[:, i] + Uk[:, i + 1]) / 2
+            plant, ctx = self._state(float, xm, um)
+            xdot = plant.EvalTimeDerivatives(ctx).CopyToVector()
+            Q[:, 2 * i + 1], V[:, 2 * i + 1], A[:, 2 * i + 1] = xm[:n], xm[n:], xdot[n:]
+            U[:, 2 * i + 1] = um
+        # back to flexitraj's joint order
+        Q, V, A = Q[self.perm], V[self.perm], A[self.perm]
+        return {"solve": solve, "status": str(res.get_solution_result()),
+                "success": bool(res.is_success()), "iterations": iterations,
+                "ipopt_status": int(det.status),
+                "objective": float(res.get_optimal_cost()), "q": Q, "v": V, "a": A, "u": U,
+                "variables": self.dc.prog().num_vars(),
+                "constraints": sum(b.evaluator().num_constraints()
+                                   for b in self.dc.prog().GetAllConstraints())}
+
+    def check(self, rng) -> tuple[float, float]:
+        """Max difference of Drake's (inverse dynamics through forward dynamics) torque
+        and weld-reaction wrench from flexitraj's load torque and platform wrench, at
+        random states (URDF export and wrench convention check): ``(dP [N m], dw)``."""
+        n = self.n
+        dP, dw = 0.0, 0.0
+        for _ in range(3):
+            q = rng.uniform(-0.5, 0.5, n)
+            v = rng.uniform(-1, 1, n)
+            u = rng.uniform(-50, 50, self.motor_index.size)
+            x = np.zeros(2 * n)
+            x[self.perm], x[n + self.perm] = q, v
+            plant, ctx = self._state(float, x, u)
+            a = plant.EvalTimeDerivatives(ctx).CopyToVector()[n:][self.perm]
+            w = self.wrench(plant, ctx)
+            P, wf = self.m.casadi["load_and_wrench"](q, v, a)
+            P, wf = np.asarray(P).ravel(), np.asarray(wf).ravel()
+            dP = max(dP, np.abs(P[self.motor_index] - u).max())
+            dw = max(dw, np.abs(wf - w).max())
+        return dP, dw
+
+
+# ---------------------------------------------------------------------- the children
+def child(tool: str, problem_path: str, N: int, out: str) -> None:
+    """Build and solve twice in this (fresh) process; write times and the motion."""
+    problem = ft.load_problem(problem_path)
+    res = {"tool": tool, "N": N, "runs": []}
+    motion = {}
+    for run in range(2):
+        if tool == "drake":
+            t0 = time.perf_counter()
+            d = DrakeHalfStep(problem, N)
+            build = time.perf_counter() - t0
+            r = d.solve()
+            if run == 0:
+                dP, dw = d.check(np.random.default_rng(0))
+                res["check"] = {"dP": dP, "dw": dw}
+            res["runs"].append({"build": build, "solve": r["solve"], "status": r["status"],
+                                "success": r["success"], "objective_own": r["objective"],
+                                "variables": r["variables"], "constraints": r["constraints"],
+                                "iterations": r["iterations"]})
+            motion = {k: r[k] for k in ("q", "v", "a")}
+        else:
+            t0 = time.perf_counter()
+            try:
+                ref = ft.synthesize(problem, reference="rigid", intervals=N)
+                status, success = ref.status, True
+            except ft.SolverError as exc:
+                ref, status, success = exc.result, f"FAILED {exc.status}", False
+            total = time.perf_counter() - t0
+            st = ref.stats
+            res["runs"].append({"build": total - st["solve_time"], "solve": st["solve_time"],
+                                "status": status, "success": success,
+                                "objective_own": st["objective"], "iterations": st["iterations"],
+                                "variables": st["variables"], "constraints": st["constraints"]})
+            q, v, a = ref.link_motion(grid(problem, N).t)[:3]
+            mi = [ref.model.joint_names.index(nm) for nm in build_model(problem.robot.rigid()).joint_names]
+            motion = {"q": q.T[mi], "v": v.T[mi], "a": a.T[mi]}
+    np.savez(out + ".npz", **motion)
+    with open(out + ".json", "w", encoding="utf-8") as fh:
+        json.dump(res, fh)
+
+
+def run_child(tool: str, problem: Path, N: int, tmp: str) -> dict:
+    out = os.path.join(tmp, f"{tool}{N}")
+    env = dict(os.environ)
+    with tempfile.TemporaryDirectory() as cache:
+        env["FLEXITRAJ_CACHE"] = cache       # cold: an empty compile cache
+        t0 = time.perf_counter()
+        run = subprocess.run([sys.executable, __file__, "--child", tool, "--problem",
+                              str(problem), "--grids", str(N), "--out", out], env=env,
+                             capture_output=True, text=True, timeout=7200)
+        wall = time.perf_counter() - t0
+    if run.returncode:
+        print(run.stdout[-3000:], run.stderr[-3000:])
+        raise SystemExit(f"the {tool} run at N = {N} failed (exit {run.returncode})")
+    with open(out + ".json", encoding="utf-8") as fh:
+        res = json.load(fh)
+    res["wall"] = wall
+    res["motion"] = dict(np.load(out + ".npz"))
+    return res
+
+
+# -------------------------------------------------------------------- one evaluation
+def evaluate(problem, N: int, motions: dict) -> dict:
+    """flexitraj's objective and rows at its Hermite–Simpson points, and the ZMP paths,
+    of each motion (q, v, a each (n, 2N + 1), flexitraj's rigid joint order)."""
+    task = problem.task
+    m = build_model(problem.robot.rigid())
+    colloc = grid(problem, N)
+    q0, q1 = end_postures(problem, m)
+    mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+    ocp = halfstep_ocp(m, task, problem.robot.foot, q_start=q0, q_end=q1, mid_index=mid,
+                       compile=False)
+    K = colloc.n_points
+    Qj = colloc.jerk_quadratic()
+    lb, ub, _, _ = ocp.bounds(colloc)
+    out = {}
+    for name, mo in motions.items():
+        Q, V, A = mo["q"], mo["v"], mo["a"]
+        L, G = ocp.node.map(K)(Q, V, A)
+        L, G = np.asarray(L).ravel(), np.asarray(G)
+        f_path = float(L @ colloc.weights)
+        f_jerk = float(ocp.jerk_weight * np.sum((A @ Qj) * A))
+        viol = np.maximum(lb - G, G - ub)
+        viol = np.where(np.isfinite(viol), viol, 0.0)
+        # between points flexitraj also bounds rows; only the points are compared here
+        zmp = np.array([np.asarray(m.zmp(Q[:, j], V[:, j], A[:, j])).ravel() for j in range(K)])
+        r = int(np.argmax(viol.max(axis=1)))
+        out[name] = {"objective": f_path + f_jerk, "path": f_path, "jerk": f_jerk,
+                     "violation": float(viol.max()), "worst": ocp.row_names[r], "zmp": zmp}
+    return out
+
+
+def cpu_name() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grids", type=int, nargs="+", default=[25, 50])
+    ap.add_argument("--problem", type=Path, default=PROBLEM)
+    ap.add_argument("--quick", action="store_true", help="smoke run: N = 25 only")
+    ap.add_argument("--child", choices=("drake", "flexitraj"), help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        child(args.child, str(args.problem), args.grids[0], args.out)
+        return
+    if args.quick:
+        args.grids = [25]
+    try:
+        import pydrake  # noqa: F401
+        from importlib.metadata import version
+        drake_version = version("drake")
+    except ImportError:
+        raise SystemExit("bench_drake.py needs Drake: pip install drake (or -e \".[bench]\")")
+    import casadi as ca
+    problem = ft.load_problem(args.problem)
+    print(f"flexitraj {ft.__version__}, drake {drake_version}, casadi "
+          f"{ca.__version__}, numpy {np.__version__}, Python {platform.python_version()}")
+    print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"problem: {args.problem}; task fields transcribed for both tools; ", end="")
+    left = untranscribed(problem.task)
+    print("not transcribed for Drake: " + ("; ".join(left) if left else "none besides "
+          "weights.jerk and the rows between points (see the docstring)"), flush=True)
+    print("cold = first build + solve in a fresh process (flexitraj: empty FLEXITRAJ_CACHE); "
+          "warm = the second in that process\n", flush=True)
+    summary = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for N in args.grids:
+            res = {}
+            for tool in ("flexitraj", "drake"):
+                res[tool] = run_child(tool, args.problem, N, tmp)
+            ck = res["drake"].get("check", {})
+            print(f"N = {N}: Drake plant of the URDF vs flexitraj's model at random states: "
+                  f"torque {ck.get('dP', float('nan')):.1e} N m, platform wrench "
+                  f"{ck.get('dw', float('nan')):.1e}")
+            print(f"  {'tool':<10}{'run':<6}{'build':>9}{'solve':>9}{'total':>9}{'iter':>6}"
+                  f"  status")
+            for tool in ("flexitraj", "drake"):
+                for lab, r in zip(("cold", "warm"), res[tool]["runs"]):
+                    print(f"  {tool:<10}{lab:<6}{r['build']:>8.2f}s{r['solve']:>8.2f}s"
+                          f"{r['build'] + r['solve']:>8.2f}s{r['iterations']:>6}  {r['status']}"
+                          f"  ({r['variables']} variables, {r['constraints']} constraints)")
+            ratios = {}
+            for lab, i in (("cold", 0), ("warm", 1)):
+                f, d = res["flexitraj"]["runs"][i], res["drake"]["runs"][i]
+                ratios[lab] = {k: f[k] / d[k] for k in ("build", "solve")}
+                ratios[lab]["total"] = (f["build"] + f["solve"]) / (d["build"] + d["solve"])
+                print(f"  ratio flexitraj / Drake, {lab}: build {ratios[lab]['build']:.3f}, "
+                      f"solve {ratios[lab]['solve']:.3f}, build + solve "
+                      f"{ratios[lab]['total']:.3f}")
+            ev = evaluate(problem, N, {t: res[t]["motion"] for t in ("flexitraj", "drake")})
+            for tool in ("flexitraj", "drake"):
+                e = ev[tool]
+                print(f"  flexitraj's objective of the {tool:<9} solution: {e['objective']:.6f} "
+                      f"(path {e['path']:.6f} + jerk {e['jerk']:.6f}); own objective "
+                      f"{res[tool]['runs'][1]['objective_own']:.6f}; worst row violation at "
+                      f"the points {e['violation']:.1e} ({e['worst']})")
+            dz = np.abs(ev["flexitraj"]["zmp"] - ev["drake"]["zmp"]).max()
+            dq = np.abs(res["flexitraj"]["motion"]["q"] - res["drake"]["motion"]["q"]).max()
+            print(f"  max |ZMP_flexitraj - ZMP_Drake| at the {2 * N + 1} points: "
+                  f"{1e3 * dz:.3f} mm; max |q_flexitraj - q_Drake| {dq:.1e} rad\n", flush=True)
+            summary.append((N, ratios))
+    for N, r in summary:
+        if N == 50:
+            w = r["warm"]["total"]
+            print(f"goal flexitraj <= 0.1 x Drake warm at N = 50 (build + solve): {w:.3f} -> "
+                  f"{'met' if w <= 0.1 else 'NOT met'}")
+    print(f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+
+
+if __name__ == "__main__":
+    main()
