@@ -85,6 +85,10 @@ import time
 from pathlib import Path
 
 import numpy as np
+try:
+    from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+except ImportError:          # main() says what to install
+    ExtractGradient = ExtractValue = InitializeAutoDiff = None
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -229,51 +233,99 @@ class DrakeHalfStep:
                                       np.concatenate([qd0, np.zeros(n)]), dc.initial_state())
         prog.AddBoundingBoxConstraint(np.concatenate([qd1, np.zeros(n)]),
                                       np.concatenate([qd1, np.zeros(n)]), dc.final_state())
-        # acceleration and ZMP variables at the knots, one Python function per knot
+        # acceleration and ZMP variables at the knots, ZMP variables at the midpoints;
+        # one Python function per knot and one per interval midpoint
+        m_u = self.motor_index.size
         self.A = prog.NewContinuousVariables(n, N + 1, "a")
         self.Z = prog.NewContinuousVariables(2, N + 1, "zmp")
+        self.Zm = prog.NewContinuousVariables(2, N, "zmp_mid")
         lo_box, hi_box = robot.foot.bounds(task.zmp_margin)
         mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
-        mid_knot = mid // 2 if mid % 2 == 0 else None
-        rows_lb = [np.zeros(n), np.zeros(2), [-np.inf, 0.0]]
-        rows_ub = [np.zeros(n), np.zeros(2), [-0.05 * mg, np.inf]]
-        if task.lane_y_min is not None:
+        self.lane, self.tilt = task.lane_y_min is not None, task.swing_tilt_max is not None
+        rows_lb = [np.zeros(2), [-np.inf, 0.0]]
+        rows_ub = [np.zeros(2), [-0.05 * mg, np.inf]]
+        if self.lane:
             rows_lb.append([task.lane_y_min])
             rows_ub.append([np.inf])
-        if task.swing_tilt_max is not None:
+        if self.tilt:
             rows_lb.append([np.cos(task.swing_tilt_max)])
             rows_ub.append([np.inf])
-        self.lane, self.tilt = task.lane_y_min is not None, task.swing_tilt_max is not None
         lb, ub = np.concatenate(rows_lb), np.concatenate(rows_ub)
+        # knot k: z = (x, u, a, zmp); the plant sees (x, u)
+        nz = 3 * n + m_u + 2
+        S_knot = np.eye(nz)[:2 * n + m_u]
+        D_knot = np.zeros((n + lb.size, nz))
+        D_knot[:n, 2 * n + m_u:3 * n + m_u] = np.eye(n)
+        D_knot[n:n + 2, -2:] = np.eye(2)
         for k in range(N + 1):
-            lbk = lb.copy()
-            if k == mid_knot:
+            lbk = np.concatenate([np.zeros(n), lb])
+            if mid == 2 * k:
                 lbk[n + 3] = task.clearance
-            prog.AddConstraint(self._knot_rows, lbk, ub,
-                               np.concatenate([dc.state(k), dc.input(k), self.A[:, k],
-                                               self.Z[:, k]]),
-                               description=f"knot {k}")
+            prog.AddConstraint(
+                lambda z: self._rows(z, S_knot, D_knot, True), lbk,
+                np.concatenate([np.zeros(n), ub]),
+                np.concatenate([dc.state(k), dc.input(k), self.A[:, k], self.Z[:, k]]),
+                description=f"knot {k}")
             prog.AddBoundingBoxConstraint(lo_box, hi_box, self.Z[:, k])
+        # midpoint of interval i: z = (x_i, x_i+1, u_i, u_i+1, a_i, a_i+1, zmp_mid); the
+        # plant sees Drake's Hermite midpoint state and the first-order-hold input
+        nz = 6 * n + 2 * m_u + 2
+        for i in range(N):
+            S = np.zeros((2 * n + m_u, nz))
+            I, hi = np.eye(n), h[i]
+            S[:n, :n] = S[:n, 2 * n:3 * n] = I / 2                      # q
+            S[:n, n:2 * n], S[:n, 3 * n:4 * n] = hi / 8 * I, -hi / 8 * I
+            S[n:2 * n, n:2 * n] = S[n:2 * n, 3 * n:4 * n] = I / 2        # v
+            o = 4 * n + 2 * m_u
+            S[n:2 * n, o:o + n], S[n:2 * n, o + n:o + 2 * n] = hi / 8 * I, -hi / 8 * I
+            S[2 * n:, 4 * n:4 * n + m_u] = S[2 * n:, 4 * n + m_u:o] = np.eye(m_u) / 2
+            D = np.zeros((lb.size, nz))
+            D[:2, -2:] = np.eye(2)
+            lbi = lb.copy()
+            if mid == 2 * i + 1:
+                lbi[3] = task.clearance
+            prog.AddConstraint(
+                lambda z, S=S, D=D: self._rows(z, S, D, False), lbi, ub,
+                np.concatenate([dc.state(i), dc.state(i + 1), dc.input(i), dc.input(i + 1),
+                                self.A[:, i], self.A[:, i + 1], self.Zm[:, i]]),
+                description=f"midpoint {i}")
+            prog.AddBoundingBoxConstraint(lo_box, hi_box, self.Zm[:, i])
         prog.AddBoundingBoxConstraint(0.0, 0.0, self.A[:, 0])
         prog.AddBoundingBoxConstraint(0.0, 0.0, self.A[:, N])
-        if mid_knot is None:
-            i = (mid - 1) // 2          # clearance at the Hermite midpoint of interval i
-            prog.AddConstraint(lambda z, hi=h[i]: self._mid_height(z, hi), [task.clearance],
-                               [np.inf], np.concatenate([dc.state(i), dc.state(i + 1)]),
-                               description="mid-swing clearance")
-        # costs: trapezoid over the knots, quadratic in the variables
+        # costs: flexitraj's quadrature weights at knots and midpoints. v, a and u at a
+        # midpoint are linear in the knot variables (Hermite interpolation; Drake's defect
+        # makes f(x_mid, u_mid) its derivative), so every term but the ZMP's is an exact
+        # quadratic, the jerk term included (flexitraj's jerk_quadratic over the points)
         W = task.weights
-        wk = np.zeros(N + 1)
-        wk[:-1] += h / 2
-        wk[1:] += h / 2
-        target = np.asarray(task.zmp_target, float)
+        K = colloc.n_points
+        wq = np.asarray(colloc.weights, float)
+        Mv, Ma = np.zeros((K, 2 * (N + 1))), np.zeros((K, 2 * (N + 1)))
+        Mu = np.zeros((K, N + 1))
         for k in range(N + 1):
-            xk, uk = dc.state(k), dc.input(k)
-            e = self.Z[:, k] - target
-            cost = wk[k] * (W["zmp"] * e.dot(e) + W["torque"] * uk.dot(uk)
-                            + W["velocity"] * xk[n:].dot(xk[n:])
-                            + W["acceleration"] * self.A[:, k].dot(self.A[:, k]))
-            prog.AddQuadraticCost(cost)
+            Mv[2 * k, k] = Ma[2 * k, N + 1 + k] = Mu[2 * k, k] = 1.0
+        for i in range(N):
+            j, hi = 2 * i + 1, h[i]
+            Mv[j, [i, i + 1, N + 1 + i, N + 2 + i]] = [0.5, 0.5, hi / 8, -hi / 8]
+            Ma[j, [i, i + 1, N + 1 + i, N + 2 + i]] = [-1.5 / hi, 1.5 / hi, -0.25, -0.25]
+            Mu[j, [i, i + 1]] = 0.5
+        Qj = np.asarray(colloc.jerk_quadratic(), float)
+        jw = float(W["jerk"]) if "jerk" in W else 0.0
+        Hva = 2 * (W["velocity"] * Mv.T @ np.diag(wq) @ Mv + W["acceleration"] * Ma.T
+                   @ np.diag(wq) @ Ma + jw * Ma.T @ Qj @ Ma)
+        Hu = 2 * W["torque"] * Mu.T @ np.diag(wq) @ Mu
+        Xv = np.vstack([dc.state(k)[n:] for k in range(N + 1)]).T      # (n, N + 1)
+        Uv = np.vstack([dc.input(k) for k in range(N + 1)]).T
+        for r in range(n):
+            prog.AddQuadraticCost(Hva, np.zeros(2 * (N + 1)),
+                                  np.concatenate([Xv[r], self.A[r]]), is_convex=True)
+        for r in range(m_u):
+            prog.AddQuadraticCost(Hu, np.zeros(N + 1), Uv[r], is_convex=True)
+        target = np.asarray(task.zmp_target, float)
+        Zall = np.zeros((2, K), dtype=object)
+        Zall[:, 0::2], Zall[:, 1::2] = self.Z, self.Zm
+        for c in range(2):
+            prog.AddQuadraticErrorCost(2 * W["zmp"] * np.diag(wq) / 2, np.full(K, target[c]),
+                                       Zall[c])
         # initial guess: flexitraj's (minimum-jerk blend, u by inverse dynamics)
         qg, vg, ag = minimum_jerk(colloc, q0, q1)
         kn = colloc.knots
@@ -289,6 +341,9 @@ class DrakeHalfStep:
         prog.SetInitialGuess(self.A, ag_d)
         zg = np.array([np.asarray(m.zmp(qg[:, j], vg[:, j], ag[:, j])).ravel() for j in kn]).T
         prog.SetInitialGuess(self.Z, zg)
+        md = np.arange(1, colloc.n_points, 2)
+        prog.SetInitialGuess(self.Zm, np.array([np.asarray(m.zmp(qg[:, j], vg[:, j], ag[:, j]))
+                                                .ravel() for j in md]).T)
         self.solver = IpoptSolver()
         from pydrake.solvers import SolverOptions
         self.options = SolverOptions()
@@ -323,33 +378,47 @@ class DrakeHalfStep:
         R = plant.CalcRelativeTransform(ctx, plant.world_frame(), fr).rotation().matrix()
         return p, R @ self.up_body
 
-    def _knot_rows(self, z):
+    def _plant_rows(self, y, knot: bool):
+        """The nonlinear part of the rows at the plant input ``y = (x, u)``: at a knot
+        ``-f_v(x, u)`` (n), then ``-ZMP``, ``Fz``, swing z, [lane y], [tilt]."""
         n = self.n
-        dtype = float if z.dtype == float else object
-        x, u, a, zmp = z[:2 * n], z[2 * n:2 * n + self.motor_index.size], z[-n - 2:-2], z[-2:]
-        plant, ctx = self._state(dtype, x, u)
-        xdot = plant.EvalTimeDerivatives(ctx).CopyToVector()
+        dtype = float if y.dtype == float else object
+        plant, ctx = self._state(dtype, y[:2 * n], y[2 * n:])
         w = self.wrench(plant, ctx)
         Fz, Mx, My = w[2], w[3], w[4]
         p, up = self._swing(plant, ctx, dtype)
-        rows = [a - xdot[n:], zmp - np.array([-My / Fz, Mx / Fz]), [Fz, p[2]]]
+        rows = [-np.array([-My / Fz, Mx / Fz]), [Fz, p[2]]]
+        if knot:
+            rows.insert(0, -plant.EvalTimeDerivatives(ctx).CopyToVector()[n:])
         if self.lane:
             rows.append([p[1]])
         if self.tilt:
             rows.append([up[2]])
         return np.concatenate(rows)
 
-    def _mid_height(self, z, h):
-        n = self.n
-        x0, x1 = z[:2 * n], z[2 * n:]
-        qm = (x0[:n] + x1[:n]) / 2 + h / 8 * (x0[n:] - x1[n:])
-        dtype = float if z.dtype == float else object
-        plant, ctx = self.plant if dtype is float else self.plant_ad, self.ctx[dtype]
-        plant.SetPositions(ctx, qm)
-        fr = self.foot_frame[dtype]
-        p = plant.CalcPointsPositions(ctx, fr, self.swing_xyz.astype(dtype),
-                                      plant.world_frame()).ravel()
-        return np.array([p[2]])
+    def _rows(self, z, S, D, knot: bool):
+        """Constraint rows ``D z + F(S z)`` (``F``: :meth:`_plant_rows`). For AutoDiffXd
+        ``z`` the plant is differentiated with respect to ``S z`` alone (fewer AutoDiff
+        derivatives than the binding's variables), then chained by ``S``."""
+        if z.dtype == float:
+            return D @ z + self._plant_rows(S @ z, knot)
+        zv, zg = ExtractValue(z).ravel(), ExtractGradient(z)
+        y = InitializeAutoDiff(S @ zv).ravel()
+        F = self._plant_rows(y, knot)
+        val = D @ zv + ExtractValue(F).ravel()
+        grad = (D + ExtractGradient(F) @ S) @ zg
+        return InitializeAutoDiff(val, grad).ravel()
+
+    def _knot_rows(self, z):
+        """The rows of one knot, ``z = (x, u, a, zmp)`` (floats; for tests)."""
+        n, m_u = self.n, self.motor_index.size
+        S = np.eye(z.size)[:2 * n + m_u]
+        D = np.zeros((n + 2, z.size))
+        D[:n, 2 * n + m_u:3 * n + m_u] = np.eye(n)
+        D[n:n + 2, -2:] = np.eye(2)
+        F = self._plant_rows(S @ z, True)
+        F[:n + 2] += D @ z
+        return F
 
     def solve(self) -> dict:
         """Solve; return times, status and the motion at flexitraj's points (knots and
