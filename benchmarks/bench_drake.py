@@ -21,14 +21,19 @@ from ``problem.task`` and ``problem.robot`` (nothing of it is restated here):
   ``static_pose``, or ``task.q_start``/``task.q_end``), same joint limits, and at every
   knot: ZMP in the foot box shrunk by ``zmp_margin``, vertical force at most
   ``-0.05 m g``, swing point above the ground and in its lane (``lane_y_min``), swing
-  foot tilt at most ``swing_tilt_max``, ``|u| <= torque_limit``; clearance at the same
-  mid-swing point as flexitraj's (a knot, or for odd N the Hermite midpoint of the middle
-  interval, which is linear in the knot states once the time steps are fixed). Costs:
+  foot tilt at most ``swing_tilt_max``, ``|u| <= torque_limit``; all of these rows but the
+  torque bound also at every interval midpoint (Drake's Hermite midpoint state, the
+  input there linearly interpolated), the mid-swing clearance at flexitraj's point (a
+  knot, or for odd N the midpoint of the middle interval). Costs: flexitraj's
   ``weights.zmp |ZMP - zmp_target|^2 + weights.torque |u|^2 + weights.velocity |v|^2 +
-  weights.acceleration |a|^2`` integrated by the trapezoidal rule over the knots.
+  weights.acceleration |a|^2`` with flexitraj's quadrature weights at knots and midpoints,
+  plus ``weights.jerk`` times flexitraj's ``jerk_quadratic`` of the accelerations at the
+  points. At a midpoint ``v``, ``a`` and ``u`` are linear in the knot variables (the
+  Hermite interpolation; Drake's defect makes ``f(x_mid, u_mid)`` the interpolant's
+  derivative), so all of these but the ZMP term are exact quadratic costs.
   Initial guess: flexitraj's (minimum-jerk blend of the end postures, ``u`` its inverse
-  dynamics at the knots). Solver: Drake's ``IpoptSolver`` with its defaults
-  (``tol = 1e-8``), the same barrier strategy as flexitraj (``mu_strategy adaptive``).
+  dynamics at the knots). Solver: Drake's ``IpoptSolver`` (its IPOPT, linear
+  solver SPRAL) with flexitraj's ``tol = 1e-8`` and ``mu_strategy = adaptive``.
 
 What differs (what Drake's ``DirectCollocation`` allows or imposes)
 ------------------------------------------------------------------
@@ -41,18 +46,18 @@ What differs (what Drake's ``DirectCollocation`` allows or imposes)
   ``hessian_approximation = limited-memory``. flexitraj gives IPOPT the exact Hessian of
   the Lagrangian (structured, compiled).
 * **The ZMP needs the weld reaction.** The ZMP is a function of the ground wrench,
-  i.e. of the accelerations. At each knot an acceleration variable ``a_k`` (``n``)
-  and a ZMP variable ``z_k`` (2) are added, with the equality constraints
-  ``a_k = f_v(x_k, u_k)`` and ``z_k = ZMP(wrench)`` where the wrench is the reaction
-  of the world–``ground`` weld (``MultibodyPlant``'s reaction-forces port), evaluated
-  in one Python function per knot (AutoDiffXd, so IPOPT gets exact first
-  derivatives). The ZMP box is then a bound on ``z_k``. flexitraj's rows are linear in
-  the wrench; both are equivalent while the foot presses on the ground.
-* **Knots only.** Drake's path constraints and costs are at the knots (trapezoid);
-  flexitraj's are at knots and midpoints (Simpson weights), its ZMP, force and swing rows
-  also between the points, and it adds ``weights.jerk * integral |jerk|^2`` and zero jerk at
-  both ends. Drake has no jerk (no acceleration trajectory): neither is transcribed. The
-  static ends ``v = 0, a = 0`` are (``a_0 = a_N = 0`` fixes ``u`` to the gravity torque).
+  i.e. of the accelerations. Added variables: ``a_k`` (``n``) and ``zmp_k`` (2) at each
+  knot, ``zmp`` (2) at each midpoint, with the equality constraints ``a_k = f_v(x_k,
+  u_k)`` and ``zmp = ZMP(wrench)``, the wrench being the reaction of the world–``ground``
+  weld (``MultibodyPlant``'s reaction-forces port). They are evaluated in one Python
+  function per knot and one per midpoint, in AutoDiffXd with respect to the plant's
+  ``(x, u)`` only (then chained), so IPOPT gets exact first derivatives. The ZMP box is a
+  bound on the ZMP variables; flexitraj's rows are linear in the wrench. Both are
+  equivalent while the foot presses on the ground.
+* **Points only, no end jerk.** flexitraj also bounds the ZMP, force and swing rows
+  between the points, and fixes zero jerk at both ends (Drake has no jerk variable):
+  neither is transcribed. The static ends ``v = 0, a = 0`` are (``a_0 = a_N = 0`` fixes
+  ``u`` there to the gravity torque).
 * **No scaling.** flexitraj scales every variable by its guess; Drake's program is not
   scaled.
 * Task fields this script does not know (another reformulation of the task) are
@@ -104,8 +109,7 @@ KNOWN_TASK_FIELDS = {"kind", "duration", "swing_point", "start", "end", "clearan
                      "lane_y_min", "swing_tilt_max", "zmp_target", "zmp_margin",
                      "torque_limit", "weights", "q_start", "q_end"}
 """Task fields the Drake program transcribes (or, for ``kind``, checks)."""
-KNOWN_WEIGHTS = {"zmp", "torque", "velocity", "acceleration"}
-NOT_IN_DRAKE_WEIGHTS = {"jerk"}
+KNOWN_WEIGHTS = {"zmp", "torque", "velocity", "acceleration", "jerk"}
 
 
 # --------------------------------------------------------------------- the shared task
@@ -610,10 +614,10 @@ def main() -> None:
           f"{ca.__version__}, numpy {np.__version__}, Python {platform.python_version()}")
     print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average "
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    print(f"problem: {args.problem}; task fields transcribed for both tools; ", end="")
+    print(f"problem: {args.problem}; ", end="")
     left = untranscribed(problem.task)
     print("not transcribed for Drake: " + ("; ".join(left) if left else "none besides "
-          "weights.jerk and the rows between points (see the docstring)"), flush=True)
+          "the rows between the points and the zero end jerk (see the docstring)"), flush=True)
     print("cold = first build + solve in a fresh process (flexitraj: empty FLEXITRAJ_CACHE); "
           "warm = the second in that process\n", flush=True)
     summary = []
