@@ -355,10 +355,6 @@ class DrakeHalfStep:
         self.options.SetOption(self.solver.solver_id(), "mu_strategy", "adaptive")
         self.options.SetOption(self.solver.solver_id(), "max_iter", 5000)
         self.options.SetOption(self.solver.solver_id(), "print_level", 0)
-        # IPOPT's own summary goes to a file: its iteration count (not in Drake's details)
-        self._log = tempfile.NamedTemporaryFile(suffix=".ipopt", delete=False).name
-        self.options.SetOption(self.solver.solver_id(), "output_file", self._log)
-        self.options.SetOption(self.solver.solver_id(), "file_print_level", 3)
         self.build_time = time.perf_counter() - t0
 
     # -- one knot: a - f_v(x, u), zmp - ZMP(x, u), Fz, swing z, lane y, tilt
@@ -427,6 +423,11 @@ class DrakeHalfStep:
     def solve(self) -> dict:
         """Solve; return times, status and the motion at flexitraj's points (knots and
         Hermite midpoints), in flexitraj's joint order."""
+        # IPOPT's own summary goes to a file: its iteration count (not in Drake's details)
+        fd, self._log = tempfile.mkstemp(suffix=".ipopt")
+        os.close(fd)
+        self.options.SetOption(self.solver.solver_id(), "output_file", self._log)
+        self.options.SetOption(self.solver.solver_id(), "file_print_level", 3)
         t0 = time.perf_counter()
         res = self.solver.Solve(self.dc.prog(), None, self.options)
         solve = time.perf_counter() - t0
@@ -620,7 +621,7 @@ def main() -> None:
           "the rows between the points and the zero end jerk (see the docstring)"), flush=True)
     print("cold = first build + solve in a fresh process (flexitraj: empty FLEXITRAJ_CACHE); "
           "warm = the second in that process\n", flush=True)
-    summary = []
+    summary, failed = [], []
     with tempfile.TemporaryDirectory() as tmp:
         for N in args.grids:
             res = {}
@@ -657,12 +658,17 @@ def main() -> None:
             print(f"  max |ZMP_flexitraj - ZMP_Drake| at the {2 * N + 1} points: "
                   f"{1e3 * dz:.3f} mm; max |q_flexitraj - q_Drake| {dq:.1e} rad\n", flush=True)
             summary.append((N, ratios))
+            failed += [f"{t} N = {N} {lab}: {r['status']}" for t in ("flexitraj", "drake")
+                       for lab, r in zip(("cold", "warm"), res[t]["runs"]) if not r["success"]]
     for N, r in summary:
         if N == 50:
             w = r["warm"]["total"]
             print(f"goal flexitraj <= 0.1 x Drake warm at N = 50 (build + solve): {w:.3f} -> "
                   f"{'met' if w <= 0.1 else 'NOT met'}")
     print(f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    if failed:
+        print("solver failures: " + "; ".join(failed))
+        raise SystemExit(3)
 
 
 if __name__ == "__main__":
