@@ -254,6 +254,14 @@ class Weights(abc.Mapping):
     velocity: float = 1.0e-3
     acceleration: float = 1.0e-4
     jerk: float = 1.0e-6
+    zmp_rate: float = 1.0
+    """∫|dZMP°/dt|² [m²/s]: no jump of ZMP° where the motion starts and stops."""
+    voltage: float = 1.0e-3
+    """∫|u°|² [V² s] over the motors (elastic reference: the motor side is in the NLP)."""
+    voltage_rate: float = 1.0e-6
+    """∫|du°/dt|² [V²/s] (elastic reference)."""
+    posture: float = 10.0
+    """Trunk tilt ``|up_xy|²`` in the objective of the static start and end postures."""
 
     def __getitem__(self, key: str) -> float:
         if key in self._names():
@@ -292,6 +300,12 @@ class Task:
     weights: Weights = field(default_factory=Weights)
     q_start: np.ndarray | None = None
     q_end: np.ndarray | None = None
+    trunk_frame: str = "trunk_x"
+    """Frame (a joint's name) whose tilt from its pose at q = 0 is bounded."""
+    trunk_tilt_max: float | None = 0.1
+    """Bound [rad] on the trunk's pitch and roll (each), ``None``: unbounded."""
+    voltage_limit: float | None = None
+    """Bound [V] on ``|u°|`` of every motor in the elastic NLP, ``None``: unbounded."""
 
     def __post_init__(self):
         if not isinstance(self.weights, Weights):
@@ -1065,8 +1079,22 @@ def _task(tt: _Table, robot: Robot) -> Task:
     n = len(robot.joint_names)
     q_start = tt.vec("q_start", n, default=None)
     q_end = tt.vec("q_end", n, default=None)
+    trunk_tilt = tt.raw("trunk_tilt_max", d.trunk_tilt_max)
+    if trunk_tilt is False:                   # TOML has no null: false switches it off
+        trunk_tilt = None
+    if trunk_tilt is not None:
+        trunk_tilt = _check_number(trunk_tilt, tt.err, "trunk_tilt_max", lo=0.0)
+    trunk_frame = tt.str("trunk_frame", d.trunk_frame)
+    frames = [j.name for j in robot.joints]
+    if trunk_tilt is not None and trunk_frame not in frames:
+        raise tt.err("trunk_frame", f"unknown frame {trunk_frame!r}{_hint(trunk_frame, frames)}"
+                     " (set trunk_tilt_max = false to bound no trunk)")
+    vlim = tt.raw("voltage_limit", d.voltage_limit)
+    if vlim is not None:
+        vlim = _check_number(vlim, tt.err, "voltage_limit", lo=0.0)
     tt.finish()
     return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
                 clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
                 zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
-                weights=weights, q_start=q_start, q_end=q_end)
+                weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
+                trunk_tilt_max=trunk_tilt, voltage_limit=vlim)

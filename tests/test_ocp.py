@@ -539,11 +539,42 @@ def arm_nlps():
         nlps[scheme + " scaled"] = plain.transcribe(
             Collocation(scheme=scheme, intervals=3, duration=0.6),
             scale={"q": np.array([0.3, 2.0]), "v": 5.0, "a": np.array([40.0, 0.02])})
+    # a node of (q, v, a, jerk, e) with two extra variables per point, a C³ link motion,
+    # affine linear rows with bounds and a quadratic objective term (the elastic
+    # reference's structure), on a graded scaled grid
+    j, e = ca.SX.sym("j", n), ca.SX.sym("e", 2)
+    node5 = ca.Function("arm_node5", [q, v, a, j, e],
+                        [L + e[0] * j[0] ** 2 + ca.cos(e[1]) * j[1],
+                         ca.vertcat(G, e - P[0:2] * q[1], j[0] * v[1])])
+    ng5 = ng + 3
+
+    def bounds5(colloc):
+        K, nb = colloc.n_points, colloc.N * len(colloc.interior_fractions())
+        return (-np.ones((ng5, K)), np.ones((ng5, K)),
+                -np.full((ng5, nb), np.inf), np.full((ng5, nb), np.inf))
+
+    def linear(colloc, Z):
+        E = Z["e"]
+        return [(E[0, 1:] - 0.5 * E[0, :-1] + 0.1, -1.0, 1.0, "extra step"),
+                (Z["a"][0, :] - 2 * E[1, :], 0.0, 0.0, "extra tie")]
+
+    def quadratic(colloc, Z):
+        return ca.sumsqr(Z["e"][0, :] - Z["v"][1, :]) + 0.5 * ca.sumsqr(Z["e"][1, :])
+
+    for scheme in ("hermite-simpson", "trapezoidal"):
+        ocp5 = MechanicalOCP(n=n, node=node5, bounds=bounds5, static_ends=True,
+                             jerk_weight=0.3, jerk_continuous=True, extra=2, linear=linear,
+                             quadratic=quadratic,
+                             fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
+        nlps[scheme + " extra"] = ocp5.transcribe(
+            Collocation(scheme=scheme, intervals=3, duration=0.6, knots=graded_knots(3, 0.6, 3.0)),
+            scale={"q": 0.5, "e": np.array([3.0, 0.1])})
     return nlps
 
 
 NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapezoidal graded",
-             "hermite-simpson scaled", "trapezoidal scaled"]
+             "hermite-simpson scaled", "trapezoidal scaled", "hermite-simpson extra",
+             "trapezoidal extra"]
 
 
 def test_scaled_nlp_is_the_same_problem(arm_nlps):

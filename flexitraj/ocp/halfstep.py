@@ -33,27 +33,36 @@ import numpy as np
 from ..description import Foot, Task
 from ..dynamics import ElasticModel
 from ..errors import SolverError
+from .motorside import MotorSide
 from .nlp import MechanicalOCP
 
 
+def _up(model: ElasticModel, q, frame: str):
+    """The z axis of the standing pose (q = 0) of ``frame``, moved with the frame to
+    ``q`` (SX), in the ground frame: (0, 0, 1) when the frame is not tilted."""
+    kj = model.frame_names.index(frame)
+    R = model.casadi["frames"](q)[2 * kj]
+    R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
+    return R @ ca.DM(R0.T @ np.array([0.0, 0.0, 1.0]))
+
+
 def _node_pieces(model: ElasticModel, task: Task):
-    """SX expressions at one point: load torque P, wrench, swing point, foot up-z."""
+    """SX expressions at one point: load torque P, wrench, swing point, foot up-z,
+    trunk up-z (``None`` without a trunk bound)."""
     n = model.n
     q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
     P, w = model.casadi["load_and_wrench"](q, v, a)
     pts = model.casadi["points"](q)
     k = model.point_names.index(task.swing_point)
     swing = pts[:, k]
-    foot_joint = model.robot.point(task.swing_point).joint
-    kj = model.frame_names.index(foot_joint)
-    R = model.casadi["frames"](q)[2 * kj]
-    R0 = model.frame(np.zeros(n), foot_joint)[:3, :3]
-    up = R @ ca.DM(R0.T @ np.array([0.0, 0.0, 1.0]))
-    return q, v, a, P, w, swing, up
+    up = _up(model, q, model.robot.point(task.swing_point).joint)
+    trunk = _up(model, q, task.trunk_frame) if task.trunk_tilt_max is not None else None
+    return q, v, a, P, w, swing, up, trunk
 
 
 def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray,
-                 q_end: np.ndarray, mid_index: int, compile: bool = True) -> MechanicalOCP:
+                 q_end: np.ndarray, mid_index: int, compile: bool = True,
+                 motor_side: bool = False, colloc=None) -> MechanicalOCP:
     """Build the half-step problem for ``model`` (rigid or elastic configuration).
 
     Parameters
@@ -69,9 +78,19 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         Collocation point at mid swing (clearance constraint).
     compile : bool
         Compile the per-point derivative functions to C (cached).
+    motor_side : bool
+        The elastic reference's NLP: the AE deflections, the motor load torques and
+        their rates are extra variables at the points, tied to the link motion, with
+        the exact deflection steps, ``∫|u°|²``, ``∫|du°/dt|²`` and ``|u°| <=
+        task.voltage_limit`` (:mod:`flexitraj.ocp.motorside`). Needs ``colloc``.
+    colloc : Collocation, optional
+        The grid (for the motor side's exact steps).
+
+    The link motion is a C³ spline (``MechanicalOCP.jerk_continuous``) in both cases.
     """
     n = model.n
-    q, v, a, P, w, swing, up = _node_pieces(model, task)
+    q, v, a, P, w, swing, up, trunk = _node_pieces(model, task)
+    j = ca.SX.sym("j", n)
     W = task.weights
     mot = model.index_motor
     Fz, Mx, My = w[2], w[3], w[4]
@@ -96,6 +115,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
     if task.swing_tilt_max is not None:
         rows.append((up[2], float(np.cos(task.swing_tilt_max)), inf, True, "swing-foot tilt"))
+    if trunk is not None:
+        st = float(np.sin(task.trunk_tilt_max))
+        rows.append((trunk[0], -st, st, True, "trunk pitch"))
+        rows.append((trunk[1], -st, st, True, "trunk roll"))
     tl = task.torque_limit
     for i in mot:
         rows.append((P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}"))
@@ -105,9 +128,24 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         C = model.stiffness[i]
         rows.append(((P[i] + model.damping[i] * v[i]) / C + (q[i] - model.q_rest[i]),
                      0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
+    le_rows = list(range(len(rows) - le.size, len(rows)))
     clear_row = len(rows)
     rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
-    node = ca.Function("halfstep_node", [q, v, a], [L, ca.vertcat(*[r[0] for r in rows])])
+    if colloc is None:
+        raise ValueError("halfstep_ocp needs the grid (colloc)")
+    # extra variables at the points: the ZMP (its rate is a quadratic term over the
+    # points: no second derivatives of a ZMP rate in the node), then the motor side
+    ms = MotorSide(model, offset=2) if motor_side else None
+    e = ca.SX.sym("e", 2 + (ms.size if ms else 0))
+    rows.append(((e[0] * Fz + My) / mg, 0.0, 0.0, False, "ZMP x variable"))
+    rows.append(((e[1] * Fz - Mx) / mg, 0.0, 0.0, False, "ZMP y variable"))
+    if ms is not None:
+        ep = e[2 + ms.nA:2 + ms.nA + ms.nu]
+        for k_, i in enumerate(mot):
+            rows.append(((ep[k_] - P[i]) / tl, 0.0, 0.0, False,
+                         f"motor load torque {model.joint_names[i]}"))
+    node = ca.Function("halfstep_node", [q, v, a, j, e],
+                       [L, ca.vertcat(*[r[0] for r in rows])])
     lb = np.array([r[1] for r in rows], float)
     ub = np.array([r[2] for r in rows], float)
     between = np.array([r[3] for r in rows], bool)
@@ -118,6 +156,11 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         lp = np.repeat(lb[:, None], K, axis=1)
         up_ = np.repeat(ub[:, None], K, axis=1)
         lp[clear_row, mid_index] = task.clearance
+        if colloc.hs:
+            # LE rows at the knots only: the C³ spline has one degree of freedom per
+            # coordinate and interval (see MechanicalOCP.jerk_continuous)
+            lp[le_rows, 1::2] = -inf
+            up_[le_rows, 1::2] = inf
         lbt = np.where(between[:, None], lb[:, None], -inf) * np.ones((1, nb))
         ubt = np.where(between[:, None], ub[:, None], inf) * np.ones((1, nb))
         return lp, up_, lbt, ubt
@@ -126,11 +169,25 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     fixed = {("q", "start"): q_start, ("q", "end"): q_end,
              ("v", "start"): np.zeros(n), ("v", "end"): np.zeros(n),
              ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
+    dt_inv = ca.DM(1.0 / np.diff(colloc.t)).T
+    zr = W["zmp_rate"]
+    ms_quad = (ms.quadratic(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
+               if ms is not None else None)
+
+    def quadratic(c, Z):
+        dz = Z["e"][0:2, 1:] - Z["e"][0:2, :-1]          # ∫|dZMP/dt|² over the points
+        out = zr * ca.sum2(dt_inv * ca.sum1(dz * dz))
+        return out + ms_quad(c, Z) if ms_quad is not None else out
+
+    extra = dict(extra=int(e.shape[0]), quadratic=quadratic, motor_side=ms)
+    if ms is not None:
+        extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit)
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
                          names=model.joint_names, compile=compile,
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
-                         driven_frequency=tuple(_le_frequencies(model, q_start, q_end)))
+                         driven_frequency=tuple(_le_frequencies(model, q_start, q_end)),
+                         jerk_continuous=True, **extra)
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:
@@ -177,24 +234,36 @@ def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
         q_guess = default_guess(model)
     q = ca.SX.sym("q", n)
     z = ca.SX.zeros(n)
-    qs, vs, as_, Ps, ws, sws, ups = _node_pieces(model, task)
-    f_node = ca.Function("node", [qs, vs, as_], [Ps, sws, ups])
-    Pq, sw, upq = f_node(q, z, z)
+    qs, vs, as_, Ps, ws, sws, ups, trs = _node_pieces(model, task)
+    trs = ca.DM.zeros(3) if trs is None else trs
+    f_node = ca.Function("node", [qs, vs, as_], [Ps, sws, ups, trs])
+    Pq, sw, upq, trq = f_node(q, z, z)
     com = model.casadi["com"](q)
     g = [sw - ca.DM(target), upq[0:2], com[0:2] - ca.DM(task.zmp_target)]
+    glo, ghi = [0.0] * 7, [0.0] * 7
+    if task.trunk_tilt_max is not None:
+        st = float(np.sin(task.trunk_tilt_max))
+        g.append(trq[0:2])
+        glo += [-st, -st]
+        ghi += [st, st]
     le = model.index_LE
     if le.size:
         g.append(Pq[le] + ca.DM(model.stiffness[le]) * (q[le] - ca.DM(model.q_rest[le])))
+        glo += [0.0] * le.size
+        ghi += [0.0] * le.size
     g = ca.vertcat(*g)
-    solver = ca.nlpsol("ik", "ipopt", {"x": q, "f": ca.sumsqr(q - ca.DM(q_guess)), "g": g},
+    f = ca.sumsqr(q - ca.DM(q_guess)) + task.weights["posture"] * ca.sumsqr(trq[0:2])
+    solver = ca.nlpsol("ik", "ipopt", {"x": q, "f": f, "g": g},
                        {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False,
                         "ipopt.linear_solver": "mumps", "ipopt.tol": 1e-12})
     lbx = np.where(np.isfinite(lo), lo, -1e19)
     ubx = np.where(np.isfinite(hi), hi, 1e19)
-    sol = solver(x0=np.clip(q_guess, lbx, ubx), lbx=lbx, ubx=ubx, lbg=0, ubg=0)
+    glo, ghi = np.array(glo), np.array(ghi)
+    sol = solver(x0=np.clip(q_guess, lbx, ubx), lbx=lbx, ubx=ubx, lbg=glo, ubg=ghi)
     st = solver.stats()
     qv = np.array(sol["x"]).ravel()
     gv = np.array(ca.Function("g", [q], [g])(qv)).ravel()
+    gv = np.maximum(gv - ghi, 0) + np.minimum(gv - glo, 0)
     if not st["success"] or np.max(np.abs(gv)) > 1e-8:
         raise SolverError(f"no static posture puts {task.swing_point} at "
                           f"{np.round(target, 4).tolist()} with the centre of mass over "

@@ -63,6 +63,28 @@ class MechanicalOCP:
         end point already gives ``a = 0``, and fixing it too adds a linearly dependent
         constraint (measured on halfstep13_soft with the sole stiffness x 10 and x 100:
         IPOPT stopped at its iteration limit; 18 iterations without it).
+    jerk_continuous : bool
+        Hermite–Simpson only: also require the jerk (the derivative of the quadratic
+        acceleration of each interval) to be continuous at every interior knot, on every
+        coordinate not in ``driven``. ``q`` is then a C³ piecewise quartic: a chain of
+        integrators ``q, v, a, jerk`` driven by a piecewise-constant snap, integrated
+        exactly over each interval (one degree of freedom per coordinate and interval).
+        The motor side of an elastic joint needs the jerk of ``q°``: with it continuous,
+        ``u°`` is continuous.
+    extra : int
+        Number of extra per-point variables ``e`` (block ``"e"``, extra × n_points): with
+        ``extra > 0`` the node is ``node(q, v, a, jerk, e) -> (L, G)``. A node with four
+        inputs is ``node(q, v, a, jerk)``; with three, ``node(q, v, a)``. ``jerk`` at a
+        point is the derivative of the scheme's acceleration interpolant (at a knot, of
+        the interval that starts there; at ``T``, of the last one).
+    e_bounds : (lb, ub) pair of (extra,) arrays, optional
+    linear : callable, optional
+        ``linear(colloc, Z) -> [(rows, lb, ub, name), ...]`` with ``Z`` the unpacked
+        (physical) decision blocks: extra constraint rows, linear (affine) in ``z``,
+        ``lb <= rows <= ub`` (scalars or arrays).
+    quadratic : callable, optional
+        ``quadratic(colloc, Z) -> scalar``, a quadratic form of ``z`` (no linear or
+        constant part) added to the objective.
     driven_frequency : tuple of float
         Natural angular frequency [rad/s] of each ``driven`` coordinate. With
         ``static_ends``, its zero-jerk end row is kept only where the end interval
@@ -87,6 +109,13 @@ class MechanicalOCP:
     jerk_weight: float = 0.0
     driven: tuple = ()
     driven_frequency: tuple = ()
+    jerk_continuous: bool = False
+    extra: int = 0
+    e_bounds: tuple | None = None
+    linear: object = None
+    quadratic: object = None
+    motor_side: object = None
+    """The :class:`~flexitraj.ocp.motorside.MotorSide` of ``e``, if any (bookkeeping)."""
 
     def __post_init__(self):
         bad = [i for i in self.driven if not 0 <= int(i) < self.n]
@@ -94,6 +123,21 @@ class MechanicalOCP:
             raise ValueError(f"driven coordinates {bad} out of range 0..{self.n - 1}")
         if self.driven_frequency and len(self.driven_frequency) != len(self.driven):
             raise ValueError("driven_frequency needs one value per driven coordinate")
+        n_in = self.node.n_in()
+        if (self.extra and n_in != 5) or (not self.extra and n_in not in (3, 4)):
+            raise ValueError(f"a node of {n_in} inputs does not match extra = {self.extra}: "
+                             "expected (q, v, a[, jerk]) or, with extra > 0, "
+                             "(q, v, a, jerk, e)")
+
+    @property
+    def node_inputs(self) -> tuple:
+        """Names of the node's inputs: ``("q", "v", "a"[, "j"[, "e"]])``."""
+        return ("q", "v", "a", "j", "e")[:self.node.n_in()]
+
+    @property
+    def node_width(self) -> int:
+        """Length of the node's stacked input ``w``."""
+        return sum(self.n if k != "e" else self.extra for k in self.node_inputs)
 
     def unresolved_driven(self, width: float) -> list[int]:
         """The driven coordinates whose mode an interval of ``width`` [s] does not
@@ -107,10 +151,16 @@ class MechanicalOCP:
 
     def layout(self, colloc: Collocation) -> Layout:
         n, K = self.n, colloc.n_points
-        return Layout.of({"q": (n, K), "v": (n, K), "a": (n, K)})
+        shapes = {"q": (n, K), "v": (n, K), "a": (n, K)}
+        if self.extra:
+            shapes["e"] = (self.extra, K)
+        return Layout.of(shapes)
 
-    def guess(self, colloc: Collocation, q, v, a) -> np.ndarray:
-        return self.layout(colloc).pack({"q": q, "v": v, "a": a})
+    def guess(self, colloc: Collocation, q, v, a, e=None) -> np.ndarray:
+        vals = {"q": q, "v": v, "a": a}
+        if e is not None:
+            vals["e"] = e
+        return self.layout(colloc).pack(vals)
 
     def scale_from(self, colloc: Collocation, q, v, a, *, floor: float = 0.1) -> dict:
         """Variable scales from a guess (each n × n_points): per coordinate, the largest
@@ -134,7 +184,9 @@ class MechanicalOCP:
         n, K, ng = self.n, colloc.n_points, self.ng
         layout = self.layout(colloc)
         nz = layout.size
-        s_full = {k: np.repeat(np.broadcast_to(np.asarray(v, float), (n,))[:, None], K, axis=1)
+        s_full = {k: np.repeat(np.broadcast_to(np.asarray(v, float),
+                                               (self.extra if k == "e" else n,))[:, None],
+                               K, axis=1)
                   for k, v in (scale or {}).items()}
         svec = layout.pack(s_full, 1.0)
         if not np.all(np.isfinite(svec) & (svec > 0)):
@@ -154,17 +206,47 @@ class MechanicalOCP:
                 step = 1 if col == 1 else -1          # a_m - a_end_neighbour / 4
                 lin.append(a[rows, col] - a[rows, col + step] / 4)
                 lin_names += [nm] * len(rows)
+        if self.jerk_continuous and colloc.hs and colloc.N > 1:
+            rows = [i for i in range(n) if i not in set(int(d) for d in self.driven)]
+            if rows:
+                a = Z["a"][rows, :]
+                h = colloc.widths
+                for k in range(colloc.N - 1):     # jerk at the end of k = at the start of k + 1
+                    i = 2 * k
+                    left = (a[:, i] - 4 * a[:, i + 1] + 3 * a[:, i + 2]) / h[k]
+                    right = (-3 * a[:, i + 2] + 4 * a[:, i + 3] - a[:, i + 4]) / h[k + 1]
+                    lin.append((left - right) * h[k + 1])
+                lin_names += ["jerk continuity"] * (len(rows) * (colloc.N - 1))
+        n_eq = sum(int(r.shape[0]) for r in lin)
+        lin_lb, lin_ub = [np.zeros(n_eq)], [np.zeros(n_eq)]
+        for expr, lo_, hi_, nm in (self.linear(colloc, Z) if self.linear else []):
+            expr = ca.vec(expr)
+            m = int(expr.shape[0])
+            lin.append(expr)
+            lin_lb.append(np.broadcast_to(np.asarray(lo_, float), (m,)).ravel())
+            lin_ub.append(np.broadcast_to(np.asarray(hi_, float), (m,)).ravel())
+            lin_names += [nm] * m
+        lin_lb, lin_ub = np.concatenate(lin_lb), np.concatenate(lin_ub)
         lin = ca.vertcat(*lin)
-        D = ca.Function("D", [zs], [ca.jacobian(lin, zs)])(np.zeros(nz))
+        lin_f = ca.Function("D", [zs], [ca.jacobian(lin, zs), lin])
+        D, d0 = lin_f(np.zeros(nz))
+        d0 = np.array(ca.densify(d0)).ravel()           # affine rows: D z + d0
+        lin_lb, lin_ub = lin_lb - d0, lin_ub - d0
         D = _to_dm(_from_dm(ca.DM(D)) @ Sd)          # over z / s
         # ---- node inputs W = M z
-        M, n_between = _node_map(colloc, layout, n)
+        M, n_between = _node_map(colloc, layout, n, self.node_inputs, self.extra)
         Kt = K + n_between
         Mdm = _to_dm(M @ Sd)
         weights = np.concatenate([colloc.weights, np.zeros(n_between)])
         # ---- compiled per-node functions
-        W = ca.SX.sym("w", 3 * n)
-        L, G = self.node(W[:n], W[n:2 * n], W[2 * n:])
+        nw = self.node_width
+        W = ca.SX.sym("w", nw)
+        parts, at = [], 0
+        for key in self.node_inputs:
+            width = self.extra if key == "e" else n
+            parts.append(W[at:at + width])
+            at += width
+        L, G = self.node(*parts)
         sig = ca.SX.sym("sigma")
         lam = ca.SX.sym("lam", ng)
         lag = sig * L + ca.dot(lam, G)
@@ -183,33 +265,34 @@ class MechanicalOCP:
         # ---- NLP functions over z
         x = ca.MX.sym("x", nz)
         p = ca.MX.sym("p", 0)
-        Wm = ca.reshape(ca.mtimes(Mdm, x), 3 * n, Kt)
+        Wm = ca.reshape(ca.mtimes(Mdm, x), nw, Kt)
         Lr, Gm = f_val.map(Kt)(Wm)
         c = ca.DM(weights)
-        Qz = _to_dm(Sd @ _from_dm(self._jerk_matrix(colloc, layout)) @ Sd)
+        Qz = _to_dm(Sd @ (_from_dm(self._jerk_matrix(colloc, layout))
+                          + self._quadratic_matrix(colloc, layout)) @ Sd)
         f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
-        g = ca.vertcat(ca.mtimes(D, x), ca.vec(Gm))
+        g = ca.vertcat(ca.mtimes(D, x) + ca.DM(d0), ca.vec(Gm))
         Lj, gL, Gj, JG = f_jac.map(Kt)(Wm)
-        grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, 3 * n, 1)))
+        grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, nw, 1)))
         grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
                                                 grad + 2 * ca.mtimes(Qz, x)],
                              ["x", "p"], ["f", "grad_f_x"])
-        blocks = ca.diagcat(*ca.horzsplit(JG, 3 * n))
+        blocks = ca.diagcat(*ca.horzsplit(JG, nw))
         jac = ca.vertcat(ca.sparsify(D), ca.mtimes(blocks, Mdm))
-        jac_g = ca.Function("jac_g", [x, p], [ca.vertcat(ca.mtimes(D, x), ca.vec(Gj)), jac],
+        jac_g = ca.Function("jac_g", [x, p], [ca.vertcat(ca.mtimes(D, x) + ca.DM(d0), ca.vec(Gj)), jac],
                             ["x", "p"], ["g", "jac_g_x"])
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", g.shape[0])
         lam_nodes = ca.reshape(lam_g[D.shape[0]:], ng, Kt)
         Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes)
-        B = ca.diagcat(*ca.horzsplit(Hn, 3 * n))
+        B = ca.diagcat(*ca.horzsplit(Hn, nw))
         Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm)) + 2 * lam_f * Qz
         hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
         # ---- bounds
         lb_pts, ub_pts, lb_btw, ub_btw = self.bounds(colloc)
-        lbg = np.concatenate([np.zeros(D.shape[0]), np.column_stack([lb_pts, lb_btw]).T.ravel()])
-        ubg = np.concatenate([np.zeros(D.shape[0]), np.column_stack([ub_pts, ub_btw]).T.ravel()])
+        lbg = np.concatenate([lin_lb, np.column_stack([lb_pts, lb_btw]).T.ravel()])
+        ubg = np.concatenate([lin_ub, np.column_stack([ub_pts, ub_btw]).T.ravel()])
         rn = list(self.row_names) or [f"row {i}" for i in range(ng)]
         gnames = lin_names + [rn[i] + ("" if k < K else " (between points)")
                               for k in range(Kt) for i in range(ng)]
@@ -231,16 +314,36 @@ class MechanicalOCP:
                           shape=(Q.shape[0], nz))
         return _to_dm(self.jerk_weight * (S.T @ Q @ S))
 
+    def _quadratic_matrix(self, colloc, layout) -> sp.csc_matrix:
+        """Sparse ``Q`` with ``z^T Q z`` = the ``quadratic`` objective term (physical z)."""
+        nz = layout.size
+        if self.quadratic is None:
+            return sp.csc_matrix((nz, nz))
+        zs = ca.MX.sym("z", nz)
+        expr = self.quadratic(colloc, layout.unpack(zs))
+        H, g0, f0 = ca.Function("Q", [zs], [ca.hessian(expr, zs)[0], ca.gradient(expr, zs),
+                                            expr])(np.zeros(nz))
+        if np.abs(np.array(ca.densify(g0))).max(initial=0.0) > 0 or abs(float(f0)) > 0:
+            raise ValueError("the quadratic objective term must be a quadratic form of z")
+        return _from_dm(ca.DM(H)) / 2
+
     def _variable_bounds(self, colloc, layout):
         n, K = self.n, colloc.n_points
         lb, ub = {}, {}
-        for key, bnd in (("q", self.q_bounds), ("v", self.v_bounds), ("a", self.a_bounds)):
-            lo = np.full((n, K), -np.inf)
-            hi = np.full((n, K), np.inf)
+        blocks = [("q", self.q_bounds), ("v", self.v_bounds), ("a", self.a_bounds)]
+        if self.extra:
+            blocks.append(("e", self.e_bounds))
+        for key, bnd in blocks:
+            rows_n = self.extra if key == "e" else n
+            lo = np.full((rows_n, K), -np.inf)
+            hi = np.full((rows_n, K), np.inf)
             if bnd is not None:
                 lo[:] = np.asarray(bnd[0], float)[:, None]
                 hi[:] = np.asarray(bnd[1], float)[:, None]
-            rows = np.ones(n, bool)
+            rows = np.ones(rows_n, bool)
+            if key == "e":
+                lb[key], ub[key] = lo, hi
+                continue
             if key == "a":
                 rows[list(self.driven)] = False
             for (name, end), val in self.fixed.items():
@@ -253,39 +356,74 @@ class MechanicalOCP:
         return layout.pack(lb, -np.inf), layout.pack(ub, np.inf)
 
 
-def _node_map(colloc: Collocation, layout: Layout, n: int):
-    """Sparse M with ``W = M z``: node inputs (q, v, a) at the collocation points,
-    then at the interior points (interpolated), stacked column by column."""
+def _node_map(colloc: Collocation, layout: Layout, n: int, inputs=("q", "v", "a"),
+              extra: int = 0):
+    """Sparse M with ``W = M z``: node inputs (``inputs`` among q, v, a, j, e, stacked) at
+    the collocation points, then at the interior points (interpolated), column by column.
+    ``j`` is the jerk of the acceleration interpolant, ``e`` the extra variables
+    (interpolated linearly between the points)."""
     K = colloc.n_points
     off = {b[0]: b[1] for b in layout.blocks}
+    widths = {k: (extra if k == "e" else n) for k in inputs}
+    pos, at = {}, 0
+    for k in inputs:
+        pos[k] = at
+        at += widths[k]
+    nw = at
     rows, cols, vals = [], [], []
 
     def put(r, name, point, weight):
-        for i in range(n):
+        m = widths.get(name, n) if name == "e" else n
+        for i in range(m):
             rows.append(r + i)
-            cols.append(off[name] + point * n + i)
+            cols.append(off[name] + point * m + i)
             vals.append(weight)
 
-    for k in range(K):
-        base = 3 * n * k
-        put(base, "q", k, 1.0)
-        put(base + n, "v", k, 1.0)
-        put(base + 2 * n, "a", k, 1.0)
-    fracs = colloc.interior_fractions()
     s = colloc.stride
+    for k in range(K):
+        base = nw * k
+        for name in inputs:
+            if name != "j":
+                put(base + pos[name], name, k, 1.0)
+        if "j" in pos:
+            j = min(k // s, colloc.N - 1)            # the interval that starts at k (the last at T)
+            h = float(colloc.widths[j])
+            k0 = s * j
+            if colloc.hs:
+                frac = (k - k0) / 2.0
+                for point, wt in ((k0, -3 + 4 * frac), (k0 + 1, 4 - 8 * frac), (k0 + 2, -1 + 4 * frac)):
+                    put(base + pos["j"], "a", point, wt / h)
+            else:
+                put(base + pos["j"], "a", k0, -1.0 / h)
+                put(base + pos["j"], "a", k0 + 1, 1.0 / h)
+    fracs = colloc.interior_fractions()
     col = K
     for frac in fracs:
         for j in range(colloc.N):
             k0, k1 = s * j, s * j + s
-            base = 3 * n * col
-            w = _interp_weights(colloc, float(frac), float(colloc.widths[j]))
-            for name, row_off, terms in (("q", 0, w["q"]), ("v", n, w["v"]), ("a", 2 * n, w["a"])):
+            base = nw * col
+            h = float(colloc.widths[j])
+            w = _interp_weights(colloc, float(frac), h)
+            for name, terms in (("q", w["q"]), ("v", w["v"]), ("a", w["a"])):
+                if name not in pos:
+                    continue
                 for (src, which), wt in terms.items():
                     point = {"k0": k0, "k1": k1, "m": k0 + 1}[which]
-                    put(base + row_off, src, point, wt)
+                    put(base + pos[name], src, point, wt)
+            if "j" in pos:
+                if colloc.hs:
+                    f = float(frac)
+                    for point, wt in ((k0, -3 + 4 * f), (k0 + 1, 4 - 8 * f), (k0 + 2, -1 + 4 * f)):
+                        put(base + pos["j"], "a", point, wt / h)
+                else:
+                    put(base + pos["j"], "a", k0, -1.0 / h)
+                    put(base + pos["j"], "a", k1, 1.0 / h)
+            if "e" in pos:
+                put(base + pos["e"], "e", k0, 1.0 - float(frac))
+                put(base + pos["e"], "e", k1, float(frac))
             col += 1
     n_between = len(fracs) * colloc.N
-    M = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n * (K + n_between), layout.size))
+    M = sp.csc_matrix((vals, (rows, cols)), shape=(nw * (K + n_between), layout.size))
     M.sum_duplicates()
     return M, n_between
 

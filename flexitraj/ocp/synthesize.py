@@ -3,10 +3,15 @@
 * ``reference="rigid"``: the rigid robot of the same configuration (AE as AR,
   LE as LR at its rest angle); ``theta° = q°``, ``xi° = 0``, ``u° = tau_r°``.
 * ``reference="elastic"``: the robot with its elasticity scaled by
-  ``problem.reference.elasticity_estimate``; the NLP (warm-started from the
-  rigid solution, the C -> ∞ limit) supplies the link motion with the LE
-  springs' dynamics, and the exact inverse dynamics through the springs
-  (:mod:`flexitraj.motor`) supplies ``xi°, theta°, u° = tau_i°``.
+  ``problem.reference.elasticity_estimate``; its NLP is always solved (warm-started
+  from the rigid solution, the C -> ∞ limit): the link motion with the LE springs'
+  dynamics and the motor side (AE deflections and ``u°`` at the points, eqs. 15–16,
+  :mod:`flexitraj.ocp.motorside`) with the motor effort in the objective. The
+  reference then samples ``xi°, theta°, u° = tau_i°`` from the exact inverse dynamics
+  through the springs over its ``q°`` (:mod:`flexitraj.motor`); ``stats`` keeps the
+  NLP's own peak ``u°`` and its largest gap to the exact pass at the points.
+
+Both link motions are C³ splines (Hermite–Simpson with a continuous jerk).
 """
 from __future__ import annotations
 
@@ -116,31 +121,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
                  and warm_start.intervals == colloc.N
                  and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
-    if (reference == "elastic" and m_nlp.index_LE.size == 0 and same_grid
-            and getattr(warm_start, "kind", None) == "rigid"
-            and warm_start.stats.get("problem_sha256") == problem.sha256):
-        # Without LE joints the elastic NLP is the rigid one (AE rows only define the
-        # torque the springs must carry): its solution is the link motion; only the
-        # motor side differs.
-        t1 = time.perf_counter()
-        stats = dict(warm_start.stats, iterations=0, nlp_build_time=0.0,
-                     model_build_time=build_models, reused_rigid_solution=True,
-                     message="link motion of the rigid reference (identical NLP: no LE joints)")
-        ref = Reference(kind="elastic", status=warm_start.status, success=True,
-                        duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N,
-                        model=m_ref, q=np.array(warm_start.q), v=np.array(warm_start.v),
-                        a=np.array(warm_start.a), stats=stats, elasticity_estimate=est,
-                        knots=colloc.knot_times)
-        ref.compute_motor_side()
-        stats["solve_time"] = time.perf_counter() - t1    # the motor-side pass
-        if verbose:
-            print("[elastic] no LE joints: the elastic NLP equals the rigid one; its link "
-                  "motion is reused, the motor side computed exactly")
-        return ref
     q_start = pose(task.start, task.q_start)
     q_end = pose(task.end, task.q_end)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
-    ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid)
+    elastic = reference == "elastic"
+    ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid,
+                       motor_side=elastic, colloc=colloc)
     if warm_start is not None:
         ws = warm_start
         src = ws.model
@@ -157,15 +143,32 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
         guess = {"q": qs, "v": vs, "a": as_}
     # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
-    nlp = ocp.transcribe(colloc, verbose=verbose,
-                         scale=ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"]))
+    scale = ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"])
+    # the extra variables at the points: ZMP, then (elastic) the motor side
+    qg, vg, ag = guess["q"].T, guess["v"].T, guess["a"].T
+    P, w = m_nlp.evaluate("load_and_wrench", qg, vg, ag)
+    P, w = np.atleast_2d(P), np.atleast_2d(w)
+    zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]])
+    e_guess, e_scale = [zmp], [np.maximum(np.abs(zmp).max(axis=1), 0.01)]
+    ms = ocp.motor_side
+    if ms is not None:
+        e_ms = ms.guess(colloc.t, P)
+        xi, p, pd = (x[:, :] for x in ms.split(np.vstack([zmp, e_ms])))
+        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
+        e_guess.append(e_ms)
+        e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
+                    np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+    guess["e"] = np.vstack(e_guess)
+    scale["e"] = np.concatenate(e_scale)
+    nlp = ocp.transcribe(colloc, verbose=verbose, scale=scale)
     label = f"[{reference}] "
     # From a warm start on the same grid, a small initial barrier parameter and the
     # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
     # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
     # walks far away)
     options = WARM_START_OPTIONS if same_grid else None
-    res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"]),
+    res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"],
+                                         guess.get("e")),
                     verbose=verbose, max_iter=max_iter, options=options, label=label)
     vals = res.values
     fill = m_ref.q_rest.copy()
@@ -187,8 +190,13 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         raise SolverError(f"the {reference} reference did not converge; most violated: "
                           f"{res.worst_constraint} ({res.max_violation:.3g})",
                           status=res.status, result=ref)
-    if reference == "elastic":
+    if ms is not None:
         ref.compute_motor_side()
+        # u° of the NLP (at the points) against the exact motor pass over the same q°
+        u_nlp = ms.voltage(vals["e"], vals["v"], vals["a"])
+        u_exact = ref.sample(colloc.t).u.T
+        stats["u_nlp_peak"] = float(np.abs(u_nlp).max())
+        stats["motor_side_gap"] = float(np.abs(u_nlp - u_exact).max())
     if verbose:
         print(f"{label}{res.message}: objective {res.objective:.6g}, "
               f"NLP build {res.build_time:.2f} s, solve {res.solve_time:.2f} s")

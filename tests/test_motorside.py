@@ -1,0 +1,124 @@
+"""The C³ link motion and the motor side inside the elastic NLP (flexitraj.ocp.motorside).
+
+1. the exact deflection step (exponential time differencing with a cubic Hermite load)
+   against scipy's stiff integrator, for the stiffest AE joint of the half step;
+2. ``MechanicalOCP(jerk_continuous=True)`` on the minimum-jerk move (x: 0 -> 1 in 1 s,
+   v = a = 0 at both ends, min ∫ jerk²; analytic optimum: the quintic 10 s³ − 15 s⁴ +
+   6 s⁵, J* = 720): the jerk is continuous at every knot, and the objective converges to
+   720 as the grid is refined (plain Hermite–Simpson, with a jerk that jumps, goes below
+   it: it is not a C³ motion);
+3. the motor side's voltage map ``u = I (a − ddxi) + B (v − dxi) + S p`` against eq. 16
+   evaluated directly.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexitraj.ocp.motorside import etd_weights
+from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
+from flexitraj.ocp.transcription import Collocation, graded_knots
+
+
+@pytest.mark.parametrize("lam, h", [(-2.0e4 / 30, 0.015), (-2.0e3 / 10, 0.004), (-5.0, 0.1)])
+def test_exact_deflection_step_matches_a_stiff_integrator(lam, h):
+    """xi' = lam xi + f(t), f the cubic with f(0) = f0, f'(0) = d0, f(h) = f1, f'(h) = d1."""
+    f0, d0, f1, d1, xi0 = 0.7, -30.0, -0.4, 55.0, 2e-3
+    E, w0, w0d, w1, w1d = etd_weights(np.array([lam]), h)[0]
+    step = E * xi0 + w0 * f0 + w0d * d0 + w1 * f1 + w1d * d1
+
+    def f(t):
+        s = t / h
+        return ((2 * s ** 3 - 3 * s ** 2 + 1) * f0 + h * (s ** 3 - 2 * s ** 2 + s) * d0
+                + (-2 * s ** 3 + 3 * s ** 2) * f1 + h * (s ** 3 - s ** 2) * d1)
+
+    sol = solve_ivp(lambda t, x: lam * x + f(t), (0.0, h), [xi0], method="Radau",
+                    rtol=1e-12, atol=1e-15)
+    assert step == pytest.approx(sol.y[0, -1], rel=1e-8, abs=1e-14)
+
+
+def _min_jerk(N: int, continuous: bool, refine: float = 1.0, cost=None):
+    q, v, a = (ca.SX.sym(nm, 1) for nm in "qva")
+    L = ca.SX(0) if cost is None else cost(q, v, a)
+    node = ca.Function("free", [q, v, a], [L, ca.SX(0, 1)])
+    z = np.zeros(1)
+    ocp = MechanicalOCP(n=1, node=node, bounds=lambda c: (np.zeros((0, c.n_points)),) * 2
+                        + (np.zeros((0, c.N * 2)),) * 2,
+                        fixed={("q", "start"): z, ("q", "end"): np.ones(1),
+                               ("v", "start"): z, ("v", "end"): z,
+                               ("a", "start"): z, ("a", "end"): z},
+                        jerk_weight=1.0 if cost is None else 1e-6, jerk_continuous=continuous)
+    colloc = Collocation(scheme="hermite-simpson", intervals=N, duration=1.0,
+                         knots=graded_knots(N, 1.0, refine))
+    nlp = ocp.transcribe(colloc)
+    res = solve_nlp(nlp, guess=np.zeros(nlp.layout.size), verbose=False, tol=1e-12)
+    assert res.success, res.status
+    return colloc, res
+
+
+@pytest.mark.parametrize("refine", [1.0, 4.0])
+def test_jerk_continuous_spline_is_c3_and_converges(refine):
+    errors = []
+    for N in (4, 8, 16):
+        colloc, res = _min_jerk(N, True, refine)
+        Q, V, A = (res.values[k] for k in "qva")
+        tk = colloc.knot_times[1:-1]
+        left = colloc.sample(Q, V, A, tk - 1e-9)[3][:, 0]
+        right = colloc.sample(Q, V, A, tk + 1e-9)[3][:, 0]
+        assert np.abs(left - right).max() < 1e-5 * np.abs(right).max(), (left, right)
+        errors.append(res.objective - 720.0)
+    # a C³ spline cannot beat the smooth optimum; the gap closes at least quadratically
+    assert all(e > -1e-6 for e in errors), errors
+    assert errors[1] < errors[0] / 4 and errors[2] < errors[1] / 4, errors
+
+
+@pytest.mark.parametrize("continuous", [False, True])
+def test_jerk_jumps_only_without_continuity(continuous):
+    """min ∫ v² + 1e-3 a² with v = a = 0 at both ends: the optimum has boundary layers,
+    Hermite–Simpson's jerk jumps at the knots; the C³ spline's does not."""
+    colloc, res = _min_jerk(8, continuous, cost=lambda q, v, a: v ** 2 + 1e-3 * a ** 2)
+    Q, V, A = (res.values[k] for k in "qva")
+    tk = colloc.knot_times[1:-1]
+    right = colloc.sample(Q, V, A, tk + 1e-9)[3][:, 0]
+    jump = np.abs(right - colloc.sample(Q, V, A, tk - 1e-9)[3][:, 0]).max()
+    if continuous:
+        assert jump < 1e-6 * np.abs(right).max(), jump
+    else:
+        assert jump > 0.1 * np.abs(right).max(), jump
+
+
+class _Model:
+    """Two motors: joint 0 AE (C, Bxi), joint 1 AR."""
+    index_motor = np.array([0, 1])
+    index_AE = np.array([0])
+    stiffness = np.array([2.0e4, 0.0])
+    damping = np.array([30.0, 0.0])
+    motor_I = np.array([0.0229, 0.0229])
+    motor_B = np.array([0.0328, 0.0328])
+    motor_S = np.array([0.0022, 0.0022])
+    joint_names = ("a", "b")
+
+
+def test_voltage_map_is_eq16():
+    from flexitraj.ocp.motorside import MotorSide
+    ms = MotorSide(_Model())
+    rng = np.random.default_rng(1)
+    K = 5
+    xi, p, pd = rng.normal(size=(1, K)) * 1e-3, rng.normal(size=(2, K)) * 50, rng.normal(size=(1, K)) * 500
+    v, a = rng.normal(size=(2, K)), rng.normal(size=(2, K)) * 10
+    u = ms.voltage(np.vstack([xi, p, pd]), v, a)
+    C, B = 2.0e4, 30.0
+    dxi = -(p[0] + C * xi[0]) / B                     # eq. 15
+    ddxi = -(pd[0] + C * dxi) / B                     # its time derivative
+    I, Bm, S = 0.0229, 0.0328, 0.0022
+    u_ae = I * (a[0] - ddxi) + Bm * (v[0] - dxi) - S * (C * xi[0] + B * dxi)   # eq. 16
+    u_ar = I * a[1] + Bm * v[1] + S * p[1]                                     # eq. 17
+    np.testing.assert_allclose(u[0], u_ae, rtol=1e-12)
+    np.testing.assert_allclose(u[1], u_ar, rtol=1e-12)
+    # the same map on casadi symbols (the NLP's rows and objective)
+    E = ca.MX.sym("e", 4, K)
+    Vs, As = ca.MX.sym("v", 2, K), ca.MX.sym("a", 2, K)
+    f = ca.Function("u", [E, Vs, As], [ms.voltage(E, Vs, As)])
+    np.testing.assert_allclose(np.array(f(np.vstack([xi, p, pd]), v, a)), u, rtol=1e-12)
