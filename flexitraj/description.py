@@ -254,6 +254,11 @@ class Weights(abc.Mapping):
     velocity: float = 1.0e-3
     acceleration: float = 1.0e-4
     jerk: float = 1.0e-6
+    snap: float = 1.0e-9
+    """∫|snap|² of the C³ link motion [rad² / s⁷]: a smooth jerk, hence a smooth u°."""
+    crackle: float = 1.0e-12
+    """Σ (Δsnap)² / h at the knots [rad² / s⁹]: a continuous snap in the limit (the AE
+    motor voltage follows the link's snap over the spring's time constant)."""
     zmp_rate: float = 1.0
     """∫|dZMP°/dt|² [m²/s]: no jump of ZMP° where the motion starts and stops."""
     voltage: float = 1.0e-3

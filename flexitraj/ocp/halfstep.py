@@ -187,7 +187,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
                          names=model.joint_names, compile=compile,
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
                          driven_frequency=tuple(_le_frequencies(model, q_start, q_end)),
-                         jerk_continuous=True, **extra)
+                         jerk_continuous=True, snap_weight=W["snap"],
+                         crackle_weight=W["crackle"], **extra)
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:

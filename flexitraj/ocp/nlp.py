@@ -63,6 +63,17 @@ class MechanicalOCP:
         end point already gives ``a = 0``, and fixing it too adds a linearly dependent
         constraint (measured on halfstep13_soft with the sole stiffness x 10 and x 100:
         IPOPT stopped at its iteration limit; 18 iterations without it).
+    snap_weight : float
+        Hermite–Simpson only: adds ``snap_weight * ∫|snap|²`` (the snap is constant in
+        each interval): with a C³ motion it makes the jerk itself smooth, so that the
+        optimum of the refined grid has no layer in the jerk (hence in ``u°``) at the
+        ends.
+    crackle_weight : float
+        Hermite–Simpson only: adds ``crackle_weight * Σ (Δsnap)² / h`` over the interior
+        knots (≈ ∫ of the squared derivative of the snap). The voltage of an AE motor
+        follows the link's *snap* over the spring's time constant ``Bxi / C``
+        (``θ̈ ≈ q̈ - H q⁗ / C``): a snap that jumps at the knots gives ``u°`` a
+        quasi-step there.
     jerk_continuous : bool
         Hermite–Simpson only: also require the jerk (the derivative of the quadratic
         acceleration of each interval) to be continuous at every interior knot, on every
@@ -110,6 +121,8 @@ class MechanicalOCP:
     driven: tuple = ()
     driven_frequency: tuple = ()
     jerk_continuous: bool = False
+    snap_weight: float = 0.0
+    crackle_weight: float = 0.0
     extra: int = 0
     e_bounds: tuple | None = None
     linear: object = None
@@ -305,14 +318,19 @@ class MechanicalOCP:
     def _jerk_matrix(self, colloc, layout) -> ca.DM:
         """Sparse ``Qz`` with ``z^T Qz z = jerk_weight ∫|jerk|²`` over all coordinates."""
         nz = layout.size
-        if not self.jerk_weight:
+        if not (self.jerk_weight or self.snap_weight or self.crackle_weight):
             return _to_dm(sp.csc_matrix((nz, nz)))
         off = {b[0]: b[1] for b in layout.blocks}["a"]
-        Q = sp.kron(sp.csc_matrix(colloc.jerk_quadratic()), sp.identity(self.n))
+        Qa = self.jerk_weight * colloc.jerk_quadratic()
+        if self.snap_weight and colloc.hs:
+            Qa = Qa + self.snap_weight * colloc.snap_quadratic()
+        if self.crackle_weight and colloc.hs:
+            Qa = Qa + self.crackle_weight * colloc.crackle_quadratic()
+        Q = sp.kron(sp.csc_matrix(Qa), sp.identity(self.n))
         S = sp.csc_matrix((np.ones(Q.shape[0]), (np.arange(Q.shape[0]),
                                                  off + np.arange(Q.shape[0]))),
                           shape=(Q.shape[0], nz))
-        return _to_dm(self.jerk_weight * (S.T @ Q @ S))
+        return _to_dm(S.T @ Q @ S)
 
     def _quadratic_matrix(self, colloc, layout) -> sp.csc_matrix:
         """Sparse ``Q`` with ``z^T Q z`` = the ``quadratic`` objective term (physical z)."""

@@ -195,6 +195,45 @@ class Collocation:
             Q[np.ix_(i, i)] += blk
         return Q
 
+    def snap_quadratic(self) -> np.ndarray:
+        """Hermite–Simpson: ``Q`` (n_points × n_points) with ``∫_0^T snap(t)² dt = a^T Q a``
+        (the acceleration is quadratic in each interval: its snap ``2 c2 / h²`` with
+        ``c2 = 2 a_k - 4 a_m + 2 a_k1`` is constant there)."""
+        if not self.hs:
+            raise ValueError("the snap of the trapezoidal scheme's acceleration is zero")
+        K = self.n_points
+        Q = np.zeros((K, K))
+        c2 = np.array([2.0, -4.0, 2.0])
+        for k, h in enumerate(self.widths):
+            i = [2 * k, 2 * k + 1, 2 * k + 2]
+            Q[np.ix_(i, i)] += 4.0 * np.outer(c2, c2) / h ** 3
+        return Q
+
+    def crackle_quadratic(self) -> np.ndarray:
+        """Hermite–Simpson: ``Q`` with ``a^T Q a = Σ_k (s_k+1 - s_k)² / ((h_k + h_k+1) / 2)``
+        over the interior knots, plus ``s_0² / (h_0 / 2)`` and ``s_N-1² / (h_N-1 / 2)``
+        (from rest into the first and out of the last interval), ``s_k`` the constant
+        snap of interval k: ≈ ∫ of the squared derivative of the snap, which makes the
+        snap continuous (and zero at static ends) in the limit."""
+        if not self.hs:
+            raise ValueError("the trapezoidal scheme has no snap")
+        K = self.n_points
+        Q = np.zeros((K, K))
+        c2 = np.array([2.0, -4.0, 2.0])
+        for k in range(self.N - 1):
+            h0, h1 = self.widths[k], self.widths[k + 1]
+            row = np.zeros(K)
+            row[2 * k:2 * k + 3] -= 2 * c2 / h0 ** 2
+            row[2 * k + 2:2 * k + 5] += 2 * c2 / h1 ** 2
+            Q += np.outer(row, row) / ((h0 + h1) / 2)
+        # and from rest (snap 0 before t0 and after T) into the first and last intervals
+        for k, i in ((0, 0), (self.N - 1, K - 3)):
+            h = self.widths[k]
+            row = np.zeros(K)
+            row[i:i + 3] = 2 * c2 / h ** 2
+            Q += np.outer(row, row) / (h / 2)
+        return Q
+
     # ------------------------------------------------------------- interpolation
     def interval_of(self, t):
         """Interval index k (0..N-1) and local time ``tau = t - t_k`` for times ``t``."""
