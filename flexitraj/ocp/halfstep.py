@@ -86,7 +86,9 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     colloc : Collocation, optional
         The grid (for the motor side's exact steps).
 
-    The link motion is a C³ spline (``MechanicalOCP.jerk_continuous``) in both cases.
+    The link motion is a C³ spline (``MechanicalOCP.jerk_continuous``) in both cases,
+    except on LE joints (``driven``): their rows, at every collocation point, determine
+    their Hermite–Simpson motion (two degrees of freedom per interval), as before.
     """
     n = model.n
     q, v, a, P, w, swing, up, trunk = _node_pieces(model, task)
@@ -128,7 +130,6 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         C = model.stiffness[i]
         rows.append(((P[i] + model.damping[i] * v[i]) / C + (q[i] - model.q_rest[i]),
                      0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
-    le_rows = list(range(len(rows) - le.size, len(rows)))
     clear_row = len(rows)
     rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
     if colloc is None:
@@ -156,11 +157,6 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         lp = np.repeat(lb[:, None], K, axis=1)
         up_ = np.repeat(ub[:, None], K, axis=1)
         lp[clear_row, mid_index] = task.clearance
-        if colloc.hs:
-            # LE rows at the knots only: the C³ spline has one degree of freedom per
-            # coordinate and interval (see MechanicalOCP.jerk_continuous)
-            lp[le_rows, 1::2] = -inf
-            up_[le_rows, 1::2] = inf
         lbt = np.where(between[:, None], lb[:, None], -inf) * np.ones((1, nb))
         ubt = np.where(between[:, None], ub[:, None], inf) * np.ones((1, nb))
         return lp, up_, lbt, ubt
