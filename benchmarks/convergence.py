@@ -3,6 +3,9 @@
     python benchmarks/convergence.py [--problems halfstep13 halfstep13_soft]
                                      [--grids 25 50 100] [--out FILE.json] [--markdown]
 
+The README table: ``--problems halfstep13 --grids 25 50 100 --out c.json``, then
+``--problems halfstep13_soft --grids 25 50 100 40 --out c.json --markdown``.
+
 For each problem and grid: ``synthesize`` the rigid reference, then the elastic one
 (warm-started from it, same grid), simulate both on the true elastic plant
 (``simulate``, the problem's controller and initial state) and report, per reference,
@@ -74,7 +77,7 @@ def markdown(results: dict) -> str:
             "| build / solve [s] |")
     lines = [head, "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, grids in results.items():
-        for N, kinds in grids.items():
+        for N, kinds in sorted(grids.items(), key=lambda kv: int(kv[0])):
             for kind, r in kinds.items():
                 lines.append(
                     f"| {name} | {N} | {kind} | {r['objective']:.5g} | {r['u_ref_peak']:.3f} "
@@ -88,7 +91,8 @@ def markdown(results: dict) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--problems", nargs="+", default=["halfstep13", "halfstep13_soft"])
-    ap.add_argument("--grids", nargs="+", type=int, default=[25, 50, 100])
+    ap.add_argument("--grids", nargs="*", type=int, default=[25, 50, 100],
+                    help="intervals (none: only print the table of --out)")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     ap.add_argument("--markdown", action="store_true", help="print the README table")
     ap.add_argument("--problem-dir", type=Path, default=ROOT / "problems")

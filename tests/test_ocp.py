@@ -12,7 +12,10 @@
    load torque;
 4. rigid limit: elastic references with stiffness x 10, x 100, x 1000 approach the rigid one;
 5. derivatives: the NLP's structured jac_g, grad_f and hess_l against central finite
-   differences of its own f and g.
+   differences of its own f and g (also with extra per-point variables, a C³ link
+   motion, affine rows and a quadratic term: the elastic reference's structure);
+6. grid convergence: halfstep13's elastic reference on N and 2N intervals (peak u°,
+   closed-loop ZMP error within 10 %; the NLP's u° approaches the exact motor pass).
 
 The half-step references are solved once per module (fixtures). The compiled per-point
 derivatives are cached on disk (flexitraj.compiled): the first run of a configuration
@@ -681,3 +684,49 @@ def test_hess_l_matches_finite_differences(arm_nlps, scheme):
     H_fd = _fd(grad_lagrangian, z)
     err = np.abs(H - H_fd).max()
     assert err < 1e-6 * np.abs(H).max(), err
+
+
+# ===================================================================== 6. grid convergence
+@pytest.fixture(scope="module")
+def halfstep13_grids(problems, rigid13, elastic13):
+    """The elastic reference of halfstep13 on its default grid N (50) and on 2N,
+    simulated on the true elastic plant: peak |u°| (1 ms resampling), closed-loop max
+    ZMP error, and the gap between the NLP's own u° and the exact motor pass."""
+    from flexitraj.analysis import tracking_metrics
+    problem = problems["halfstep13"]
+    N = elastic13.intervals
+    rigid_2N = synthesize(problem, reference="rigid", intervals=2 * N)
+    elastic_2N = synthesize(problem, reference="elastic", intervals=2 * N, warm_start=rigid_2N)
+    out = {}
+    for n_, ref in ((N, elastic13), (2 * N, elastic_2N)):
+        run = ft.simulate(problem, ref)
+        u = ref.sample(grid(ref)).u
+        out[n_] = {"ref": ref, "u_peak": float(np.abs(u).max()),
+                   "metrics": tracking_metrics(ref, run)}
+    print("\nhalfstep13 elastic: " + "; ".join(
+        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max ZMP error "
+        f"{1e3 * r['metrics']['zmp_error_max']:.4f} mm, NLP - exact u° "
+        f"{r['ref'].stats['motor_side_gap']:.2e} V" for n_, r in out.items()))
+    return out
+
+
+@pytest.mark.slow
+def test_elastic_reference_holds_when_the_grid_is_refined(halfstep13_grids):
+    """Peak u° and the elastic reference's closed-loop max ZMP error at N and 2N within
+    10 % (before the C³ link motion and the motor side in the NLP both grew with N:
+    2.29 -> 4.03 -> 4.67 V and 2.64 -> 4.61 -> 11.4 mm at N = 25, 50, 100)."""
+    (N, a), (N2, b) = sorted(halfstep13_grids.items())
+    assert b["metrics"]["success"] and a["metrics"]["success"]
+    assert abs(b["u_peak"] - a["u_peak"]) <= 0.10 * b["u_peak"], (a["u_peak"], b["u_peak"])
+    za, zb = a["metrics"]["zmp_error_max"], b["metrics"]["zmp_error_max"]
+    assert abs(zb - za) <= 0.10 * zb, (za, zb)
+
+
+@pytest.mark.slow
+def test_nlp_motor_side_approaches_the_exact_pass(halfstep13_grids):
+    """u° of the NLP (deflections by exact steps, load rate from the spline of the load)
+    approaches the exact inverse dynamics through the springs over the same q°."""
+    (N, a), (N2, b) = sorted(halfstep13_grids.items())
+    gap = [a["ref"].stats["motor_side_gap"], b["ref"].stats["motor_side_gap"]]
+    assert gap[1] < gap[0] / 2, gap                      # at least first order
+    assert gap[1] < 0.05 * b["u_peak"], (gap, b["u_peak"])
