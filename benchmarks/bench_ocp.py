@@ -93,7 +93,7 @@ def halfstep_nlp(problem, kind: str, N: int):
     q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
-    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid)
+    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid, colloc=colloc)
     qg, vg, ag = minimum_jerk(colloc, q0, q1)
     t0 = time.perf_counter()
     nlp = ocp.transcribe(colloc, scale=ocp.scale_from(colloc, qg, vg, ag))
@@ -126,7 +126,8 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     q0 = static_pose(m, task, target=task.start, q_guess=default_guess(m))
     q1 = static_pose(m, task, target=task.end, q_guess=default_guess(m))
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
-    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid, compile=False)
+    ocp = halfstep_ocp(m, task, robot.foot, q_start=q0, q_end=q1, mid_index=mid, compile=False,
+                       colloc=colloc)
     K = colloc.n_points
     Q, V, U = ca.MX.sym("q", n, K), ca.MX.sym("v", n, K), ca.MX.sym("u", n, K)
     dX = m.casadi["state_derivative"].map(K)(ca.vertcat(Q, V), U)

@@ -305,8 +305,9 @@ class Task:
     weights: Weights = field(default_factory=Weights)
     q_start: np.ndarray | None = None
     q_end: np.ndarray | None = None
-    trunk_frame: str = "trunk_x"
-    """Frame (a joint's name) whose tilt from its pose at q = 0 is bounded."""
+    trunk_frame: str | None = None
+    """Frame (a joint's name) whose tilt from its pose at q = 0 is bounded; in a problem
+    file it defaults to ``"trunk_x"`` when the robot has that frame (else no bound)."""
     trunk_tilt_max: float | None = 0.1
     """Bound [rad] on the trunk's pitch and roll (each), ``None``: unbounded."""
     voltage_limit: float | None = None
@@ -1050,6 +1051,10 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
                    sha256=h.hexdigest(), overrides=_freeze(items))
 
 
+TRUNK_FRAME = "trunk_x"
+"""Default ``[task] trunk_frame`` (the reference humanoid's trunk body)."""
+
+
 def _task(tt: _Table, robot: Robot) -> Task:
     d = Task()
     kind = tt.str("kind", "halfstep", choices=("halfstep",))
@@ -1089,11 +1094,16 @@ def _task(tt: _Table, robot: Robot) -> Task:
         trunk_tilt = None
     if trunk_tilt is not None:
         trunk_tilt = _check_number(trunk_tilt, tt.err, "trunk_tilt_max", lo=0.0)
-    trunk_frame = tt.str("trunk_frame", d.trunk_frame)
     frames = [j.name for j in robot.joints]
-    if trunk_tilt is not None and trunk_frame not in frames:
-        raise tt.err("trunk_frame", f"unknown frame {trunk_frame!r}{_hint(trunk_frame, frames)}"
-                     " (set trunk_tilt_max = false to bound no trunk)")
+    if "trunk_frame" in tt.data:
+        trunk_frame = tt.str("trunk_frame", "")
+        if trunk_frame not in frames:
+            raise tt.err("trunk_frame", f"unknown frame {trunk_frame!r}"
+                         f"{_hint(trunk_frame, frames)}")
+    else:                 # default: the humanoid's trunk, if the robot has one
+        trunk_frame = TRUNK_FRAME if TRUNK_FRAME in frames else None
+    if trunk_frame is None:
+        trunk_tilt = None
     vlim = tt.raw("voltage_limit", d.voltage_limit)
     if vlim is not None:
         vlim = _check_number(vlim, tt.err, "voltage_limit", lo=0.0)

@@ -378,7 +378,9 @@ def test_task_weights_mapping_copy_replace():
     assert w["zmp"] == 1.0e3 and w["torque"] == 1.0e-4          # from the file
     assert w["velocity"] == 1.0e-3 and w["acceleration"] == 1.0e-4   # defaults
     assert dict(w) == {"zmp": 1.0e3, "torque": 1.0e-4, "velocity": 1.0e-3,
-                       "acceleration": 1.0e-4, "jerk": 1.0e-6}
+                       "acceleration": 1.0e-4, "jerk": 1.0e-6, "snap": 1.0e-9,
+                       "crackle": 1.0e-12, "zmp_rate": 1.0, "voltage": 1.0e-3,
+                       "voltage_rate": 1.0e-6, "posture": 10.0}
     with pytest.raises(KeyError):
         w["nope"]
     with pytest.raises(dataclasses.FrozenInstanceError):
@@ -390,6 +392,25 @@ def test_task_weights_mapping_copy_replace():
     with pytest.raises(TypeError):
         t3.weights["zmp"] = 0.0
     assert ft.Task().weights["zmp"] == 1.0e3
+
+
+def test_task_trunk_and_voltage_fields(tmp_path):
+    """trunk_frame defaults to the humanoid's trunk (and to no bound on a robot without
+    one); an unknown frame and a negative bound are errors naming the field."""
+    p = ft.load_problem(ROOT / "problems" / "halfstep13.toml")
+    assert p.task.trunk_frame == "trunk_x" and p.task.trunk_tilt_max == 0.1
+    assert p.task.voltage_limit is None
+    ok = ft.load_problem(PROBLEM_OK)                     # a robot without trunk_x
+    assert ok.task.trunk_frame is None and ok.task.trunk_tilt_max is None
+    q = ft.load_problem(ROOT / "problems" / "halfstep13.toml",
+                        overrides=["task.trunk_tilt_max=false", "task.voltage_limit=3.0"])
+    assert q.task.trunk_tilt_max is None and q.task.voltage_limit == 3.0
+    for ovr, field in (('task.trunk_frame="torso"', "trunk_frame"),
+                       ("task.trunk_tilt_max=-0.1", "trunk_tilt_max"),
+                       ("task.voltage_limit=-1.0", "voltage_limit")):
+        with pytest.raises(ft.ProblemError) as info:
+            ft.load_problem(ROOT / "problems" / "halfstep13.toml", overrides=[ovr])
+        assert info.value.field == field, (ovr, str(info.value))
 
 
 def test_override_errors_blame_the_right_file(tmp_path):

@@ -56,7 +56,8 @@ def _node_pieces(model: ElasticModel, task: Task):
     k = model.point_names.index(task.swing_point)
     swing = pts[:, k]
     up = _up(model, q, model.robot.point(task.swing_point).joint)
-    trunk = _up(model, q, task.trunk_frame) if task.trunk_tilt_max is not None else None
+    trunk = (_up(model, q, task.trunk_frame)
+             if task.trunk_tilt_max is not None and task.trunk_frame is not None else None)
     return q, v, a, P, w, swing, up, trunk
 
 
@@ -238,7 +239,7 @@ def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
     com = model.casadi["com"](q)
     g = [sw - ca.DM(target), upq[0:2], com[0:2] - ca.DM(task.zmp_target)]
     glo, ghi = [0.0] * 7, [0.0] * 7
-    if task.trunk_tilt_max is not None:
+    if task.trunk_tilt_max is not None and task.trunk_frame is not None:
         st = float(np.sin(task.trunk_tilt_max))
         g.append(trq[0:2])
         glo += [-st, -st]
