@@ -81,9 +81,9 @@ def markdown(results: dict) -> str:
             for kind, r in kinds.items():
                 lines.append(
                     f"| {name} | {N} | {kind} | {r['objective']:.5g} | {r['u_ref_peak']:.3f} "
-                    f"| {r['du_ref_max_per_ms']:.3f} | {1e3 * r['zmp_error_max']:.2f} / "
-                    f"{1e3 * r['zmp_error_rms']:.2f} | {1e3 * r['time_outside']:.0f} "
-                    f"| {1e3 * r['q_error_max']:.3f} | {r['build_time']:.1f} / "
+                    f"| {r['du_ref_max_per_ms']:.3g} | {1e3 * r['zmp_error_max']:.3g} / "
+                    f"{1e3 * r['zmp_error_rms']:.3g} | {1e3 * r['time_outside']:.0f} "
+                    f"| {1e3 * r['q_error_max']:.3g} | {r['build_time']:.1f} / "
                     f"{r['solve_time']:.1f} |")
     return "\n".join(lines)
 
