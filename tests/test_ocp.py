@@ -12,7 +12,10 @@
    load torque;
 4. rigid limit: elastic references with stiffness x 10, x 100, x 1000 approach the rigid one;
 5. derivatives: the NLP's structured jac_g, grad_f and hess_l against central finite
-   differences of its own f and g.
+   differences of its own f and g (also with extra per-point variables, a C³ link
+   motion, affine rows and a quadratic term: the elastic reference's structure);
+6. grid convergence: halfstep13's elastic reference on N and 2N intervals (peak u°,
+   closed-loop ZMP error within 10 %; the NLP's u° within 6 % of the exact motor pass).
 
 The half-step references are solved once per module (fixtures). The compiled per-point
 derivatives are cached on disk (flexitraj.compiled): the first run of a configuration
@@ -539,11 +542,42 @@ def arm_nlps():
         nlps[scheme + " scaled"] = plain.transcribe(
             Collocation(scheme=scheme, intervals=3, duration=0.6),
             scale={"q": np.array([0.3, 2.0]), "v": 5.0, "a": np.array([40.0, 0.02])})
+    # a node of (q, v, a, jerk, e) with two extra variables per point, a C³ link motion,
+    # affine linear rows with bounds and a quadratic objective term (the elastic
+    # reference's structure), on a graded scaled grid
+    j, e = ca.SX.sym("j", n), ca.SX.sym("e", 2)
+    node5 = ca.Function("arm_node5", [q, v, a, j, e],
+                        [L + e[0] * j[0] ** 2 + ca.cos(e[1]) * j[1],
+                         ca.vertcat(G, e - P[0:2] * q[1], j[0] * v[1])])
+    ng5 = ng + 3
+
+    def bounds5(colloc):
+        K, nb = colloc.n_points, colloc.N * len(colloc.interior_fractions())
+        return (-np.ones((ng5, K)), np.ones((ng5, K)),
+                -np.full((ng5, nb), np.inf), np.full((ng5, nb), np.inf))
+
+    def linear(colloc, Z):
+        E = Z["e"]
+        return [(E[0, 1:] - 0.5 * E[0, :-1] + 0.1, -1.0, 1.0, "extra step"),
+                (Z["a"][0, :] - 2 * E[1, :], 0.0, 0.0, "extra tie")]
+
+    def quadratic(colloc, Z):
+        return ca.sumsqr(Z["e"][0, :] - Z["v"][1, :]) + 0.5 * ca.sumsqr(Z["e"][1, :])
+
+    for scheme in ("hermite-simpson", "trapezoidal"):
+        ocp5 = MechanicalOCP(n=n, node=node5, bounds=bounds5, static_ends=True,
+                             jerk_weight=0.3, jerk_continuous=True, extra=2, linear=linear,
+                             quadratic=quadratic,
+                             fixed={("q", "start"): np.zeros(n), ("v", "start"): np.zeros(n)})
+        nlps[scheme + " extra"] = ocp5.transcribe(
+            Collocation(scheme=scheme, intervals=3, duration=0.6, knots=graded_knots(3, 0.6, 3.0)),
+            scale={"q": 0.5, "e": np.array([3.0, 0.1])})
     return nlps
 
 
 NLP_CASES = ["hermite-simpson", "trapezoidal", "hermite-simpson graded", "trapezoidal graded",
-             "hermite-simpson scaled", "trapezoidal scaled"]
+             "hermite-simpson scaled", "trapezoidal scaled", "hermite-simpson extra",
+             "trapezoidal extra"]
 
 
 def test_scaled_nlp_is_the_same_problem(arm_nlps):
@@ -650,3 +684,52 @@ def test_hess_l_matches_finite_differences(arm_nlps, scheme):
     H_fd = _fd(grad_lagrangian, z)
     err = np.abs(H - H_fd).max()
     assert err < 1e-6 * np.abs(H).max(), err
+
+
+# ===================================================================== 6. grid convergence
+@pytest.fixture(scope="module")
+def halfstep13_grids(problems, rigid13, elastic13):
+    """The elastic reference of halfstep13 on its default grid N (50) and on 2N,
+    simulated on the true elastic plant: peak |u°| (1 ms resampling), closed-loop max
+    ZMP error, and the gap between the NLP's own u° and the exact motor pass."""
+    from flexitraj.analysis import tracking_metrics
+    problem = problems["halfstep13"]
+    N = elastic13.intervals
+    rigid_2N = synthesize(problem, reference="rigid", intervals=2 * N)
+    elastic_2N = synthesize(problem, reference="elastic", intervals=2 * N, warm_start=rigid_2N)
+    out = {}
+    for n_, ref in ((N, elastic13), (2 * N, elastic_2N)):
+        run = ft.simulate(problem, ref)
+        u = ref.sample(grid(ref)).u
+        out[n_] = {"ref": ref, "u_peak": float(np.abs(u).max()),
+                   "metrics": tracking_metrics(ref, run)}
+    print("\nhalfstep13 elastic: " + "; ".join(
+        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max ZMP error "
+        f"{1e3 * r['metrics']['zmp_error_max']:.4f} mm, NLP - exact u° "
+        f"{r['ref'].stats['motor_side_gap']:.2e} V" for n_, r in out.items()))
+    return out
+
+
+@pytest.mark.slow
+def test_elastic_reference_holds_when_the_grid_is_refined(halfstep13_grids):
+    """Peak u° and the elastic reference's closed-loop max ZMP error at N and 2N within
+    10 % (before the C³ link motion and the motor side in the NLP both grew with N:
+    2.29 -> 4.03 -> 4.67 V and 2.64 -> 4.61 -> 11.4 mm at N = 25, 50, 100)."""
+    (N, a), (N2, b) = sorted(halfstep13_grids.items())
+    assert b["metrics"]["success"] and a["metrics"]["success"]
+    assert abs(b["u_peak"] - a["u_peak"]) <= 0.10 * b["u_peak"], (a["u_peak"], b["u_peak"])
+    za, zb = a["metrics"]["zmp_error_max"], b["metrics"]["zmp_error_max"]
+    assert abs(zb - za) <= 0.10 * zb, (za, zb)
+
+
+@pytest.mark.slow
+def test_nlp_motor_side_is_close_to_the_exact_pass(halfstep13_grids):
+    """u° of the NLP (deflections by exact steps, load rate from the spline of the load)
+    against the exact inverse dynamics through the springs over the same q°, at the
+    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.054, 0.027, 0.029 V
+    at N = 25, 50, 100, peak 0.53 V: it does not shrink further -- the gap sits near the
+    first interior knot, where the exact u° has a quasi-step the spline of the load does
+    not see; see the README, "Convergence".)"""
+    for n_, r in sorted(halfstep13_grids.items()):
+        gap = r["ref"].stats["motor_side_gap"]
+        assert gap < 0.06 * r["u_peak"], (n_, gap, r["u_peak"])
