@@ -558,14 +558,17 @@ def evaluate(problem, N: int, motions: dict) -> dict:
     q0, q1 = end_postures(problem, m)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     ocp = halfstep_ocp(m, task, problem.robot.foot, q_start=q0, q_end=q1, mid_index=mid,
-                       compile=False)
+                       compile=False, colloc=colloc)
     K = colloc.n_points
     Qj = colloc.jerk_quadratic()
     lb, ub, _, _ = ocp.bounds(colloc)
     out = {}
     for name, mo in motions.items():
         Q, V, A = mo["q"], mo["v"], mo["a"]
-        L, G = ocp.node.map(K)(Q, V, A)
+        # the node's extra variables are the ZMP at the points (its rows then hold); the
+        # jerk input is not used by the path cost or the rows
+        Z = np.array([np.asarray(m.zmp(Q[:, j], V[:, j], A[:, j])).ravel() for j in range(K)]).T
+        L, G = ocp.node.map(K)(Q, V, A, np.zeros_like(A), Z)
         L, G = np.asarray(L).ravel(), np.asarray(G)
         f_path = float(L @ colloc.weights)
         f_jerk = float(ocp.jerk_weight * np.sum((A @ Qj) * A))
