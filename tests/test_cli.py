@@ -325,12 +325,14 @@ def test_compare_folders(compare_run):
     assert len(csv) > 5 and "rigid" in csv[0] and "elastic" in csv[0]
     md = (compare_run / "metrics.md").read_text()
     assert md.startswith("| metric |") and "| rigid | elastic |" in md
-    # the seed's result: the rigid reference throws the ZMP of the elastic robot out of
-    # the foot, the elastic one keeps it (nearly) inside -- at this coarse grid too
+    # the seed's result: the rigid reference throws the ZMP of the elastic robot far from
+    # ZMP°, the elastic one keeps it close -- at this coarse grid too. (Since the half step
+    # bounds the trunk tilt and the ZMP° rate, the rigid reference's ZMP no longer leaves
+    # the foot of this robot; the elastic one's never does.)
     track = m["metrics"]
-    assert track["rigid"]["zmp_excursion_max"] > 5e-3
-    assert track["elastic"]["zmp_excursion_max"] < track["rigid"]["zmp_excursion_max"] / 5
-    assert track["elastic"]["zmp_error_max"] < track["rigid"]["zmp_error_max"] / 5
+    assert track["rigid"]["zmp_error_max"] > 0.02                     # m
+    assert track["elastic"]["zmp_excursion_max"] == 0.0
+    assert track["elastic"]["zmp_error_max"] < track["rigid"]["zmp_error_max"] / 20
     no_leftovers(parent)
 
 
