@@ -26,6 +26,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import casadi as ca
+import os
+
 import numpy as np
 import pytest
 
@@ -442,7 +444,14 @@ SCALES = (1, 10, 100, 1000)
 @pytest.fixture(scope="module")
 def rigid_limit(problems, rigid_soft, elastic_soft):
     """Elastic references of halfstep13_soft with every stiffness (LE and AE) times k
-    (dampings unchanged), compared with the rigid reference on the 1 ms grid."""
+    (dampings unchanged), compared with the rigid reference on the 1 ms grid.
+
+    Long: three more elastic solves of halfstep13_soft with its motor side (each over a
+    minute, the stiffest up to 300 iterations), so these three tests run only with
+    ``FLEXITRAJ_LONG_TESTS=1``; the model's own rigid limit is tested in CI
+    (tests/test_single_joint.py::test_rigid_limit)."""
+    if not os.environ.get("FLEXITRAJ_LONG_TESTS"):
+        pytest.skip("long OCP rigid-limit study: set FLEXITRAJ_LONG_TESTS=1")
     base = problems["halfstep13_soft"]
     t = grid(rigid_soft)
     q_rigid = rigid_soft.sample(t).q
