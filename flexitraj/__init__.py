@@ -10,7 +10,7 @@ from .dynamics import ElasticModel, ModelStructure, build_model
 from .errors import FlexitrajError, ProblemError, SolverError
 from .ocp import synthesize                      # before .reference (it imports the transcription)
 from .reference import Reference, ReferenceSample
-from .io import load, save
+from .results import load, save
 from .simulate import Push, Simulation, simulate
 from .control import Controller, sampling_margin
 from .urdf_import import load_urdf

@@ -83,9 +83,30 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("result", help="run folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
-    from . import sweep as _sweep
-    _sweep.add_parser(sub)
+    add_sweep_parser(sub)
     return p
+
+
+def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``flexitraj sweep SWEEP_FILE --out FOLDER [--scheduler ADDRESS] [--workers N]``."""
+    help_ = "run a parameter study (a sweep file) on Dask, resumable"
+    c = subparsers.add_parser("sweep", help=help_, description=help_ + ". " + (
+        "Results stream into FOLDER/results.csv; running again on the same folder computes "
+        "only the missing cases."))
+    c.add_argument("sweep_file", help="sweep file (TOML: base, [axes], [random], [options])")
+    c.add_argument("--out", required=True, metavar="FOLDER", help="sweep folder")
+    c.add_argument("--scheduler", metavar="ADDRESS",
+                   help="an existing Dask scheduler (default: an embedded LocalCluster)")
+    c.add_argument("--workers", type=int, metavar="N",
+                   help="LocalCluster worker processes (default: one per core; 0: in this "
+                        "process, without Dask)")
+    c.add_argument("--retry-failed", action="store_true", help="recompute failed cases")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
+    from .sweep.execute import run
+    c.set_defaults(func=run)
+    return c
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -56,8 +56,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Foot, Joint,
-                          Limits, Motor, Point, Robot, _IDENTIFIER, _Table, _frozen_array, _hint, _joint,
-                          _motor, _read_text, _rot_rpy)
+                          Limits, Motor, Point, Robot, _frozen_array)
+from .toml_tables import _IDENTIFIER, _Table, _hint, _read_text
+from .validate import _joint, _motor, _rot_rpy
 from .errors import ProblemError
 
 MOVING_TYPES = ("revolute", "continuous")

@@ -273,13 +273,14 @@ CHILD = textwrap.dedent("""
     import sys, time
     import flexitraj.ocp
     from flexitraj import io
+    from flexitraj.results import store
     src, dst, force = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
-    original = io._write_npz
+    original = store._write_npz
     def slow(path, arrays, schema):
         original(path, arrays, schema)
         print("WRITING", path, flush=True)
         time.sleep(120)
-    io._write_npz = slow
+    store._write_npz = slow
     io.save(io.load(src), dst, force=force)
     print("DONE", flush=True)
 """)

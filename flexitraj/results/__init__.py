@@ -1,0 +1,84 @@
+"""Saving and loading results (DESIGN §5): pickle-free, atomic run folders.
+
+The package, by concept:
+
+* :mod:`~flexitraj.results.store` -- the atomic folder store (names, JSON, fsynced
+  writers, publication by rename, :func:`is_complete`, :func:`clean_stale`);
+* :mod:`~flexitraj.results.schema` -- the array schemas and the conversion of a
+  reference or a simulation into arrays;
+* :mod:`~flexitraj.results.provenance` -- versions and the copy of the problem;
+* :mod:`~flexitraj.results.saved` -- the loaded reference and simulation;
+* :mod:`~flexitraj.results.run` -- the :class:`Run` bundle, :func:`save`, :func:`load`.
+
+``flexitraj.io`` is the same API under its former name.
+
+Layout of a run folder ``results/<problem>/<run>/``::
+
+    meta.json          JSON: status, problem (hash, name, a copy of its text),
+                       versions (flexitraj, casadi, IPOPT, numpy, python), solver
+                       status, timings, metrics, and the schema of every array
+    reference.npz      the reference (see REFERENCE_SCHEMA)
+    simulation.npz     the closed-loop simulation (see SIMULATION_SCHEMA)
+    figures/*.png
+    FAILED             present only when a part of the run failed (text: why)
+
+Safety. Arrays are written with :func:`numpy.savez` and read with
+``allow_pickle=False`` (string arrays are fixed-width unicode, never objects);
+metadata is JSON written with ``allow_nan=False`` (non-finite numbers are stored
+as the strings ``"NaN"``, ``"Infinity"``, ``"-Infinity"``). Opening a results folder
+from someone else never executes code.
+
+Atomicity. Everything is written into a hidden sibling ``.<run>.tmp-<pid>`` and
+renamed into place at the end (``meta.json`` is the last file written). A save that
+fails or is killed leaves at most that hidden folder (without ``meta.json`` if it was
+killed early), never a folder that looks complete; :func:`clean_stale` removes such
+leftovers. An existing run folder is not overwritten unless ``force=True``; then it
+is swapped atomically with the new one (``renameat2(RENAME_EXCHANGE)`` on Linux;
+elsewhere two renames, the old folder being parked as ``.<run>.old-<pid>`` in between).
+
+A run is *complete* when ``meta.json`` says ``"status": "complete"`` and there is no
+``FAILED`` marker (:func:`is_complete`). A failed run (any part with
+``success == False``) is saved with ``"status": "failed"`` and a ``FAILED`` file.
+
+Loaded references. :func:`load` returns a :class:`RunRecord` whose ``reference`` is
+a :class:`SavedReference` (no casadi work on load). What is exact:
+
+* the collocation arrays (``q, v, a``, and ``t_fine, xi_fine`` of the motor side)
+  are stored bit for bit, and the link side ``q, dq, ddq`` is evaluated at any time
+  through the scheme's own interpolants
+  (:meth:`flexitraj.ocp.transcription.Collocation.sample`);
+* ``sample(t)`` at times of the saved 1 ms grid returns the stored values of the
+  original reference (all quantities; a 1 ms closed-loop simulation samples
+  exactly there);
+* ``sample(t)`` at other times, when the problem text was saved
+  (``save(..., problem=...)``), rebuilds the original
+  :class:`flexitraj.reference.Reference` once (:meth:`SavedReference.exact`: the
+  problem re-loaded from its copy, its robot given the reference model's saved
+  types, C, Bxi, rest angles and motors, the model generated again) and evaluates
+  it: equal to the original at any time. ``load(folder, exact=True)`` returns that
+  Reference directly;
+* without a problem copy, off-grid motor-side values are linear interpolations of
+  the grid (approximate: the motor side of an elastic reference has kinks at the
+  collocation knots), with a RuntimeWarning. Frame and point positions
+  (``frame_positions``, ``point_positions``) are always interpolated (smooth).
+"""
+from __future__ import annotations
+
+from .store import (
+    FORMAT, FORMAT_VERSION, IncompleteRunError, clean_stale, figure_name, is_complete,
+    new_run_name, run_folder, _dumps, _fsync_dir, _jsonable, _publish, _read_npz,
+    _unjson, _write_npz, _write_text, _write_figure)
+from .schema import (
+    GRID_DT, REFERENCE_SCHEMA, SAMPLE_SCHEMA, SIMULATION_ARRAYS, SIMULATION_SCALARS,
+    SIMULATION_SCHEMA, reference_arrays, simulation_arrays)
+from .provenance import (ipopt_version, problem_from_record, versions, _problem_record)
+from .saved import (ModelParameters, SavedReference, SavedSimulation)
+from .run import (Run, RunRecord, load, save)
+
+__all__ = [
+    "FORMAT", "FORMAT_VERSION", "GRID_DT", "IncompleteRunError", "ModelParameters", "REFERENCE_SCHEMA",
+    "Run", "RunRecord", "SAMPLE_SCHEMA", "SIMULATION_ARRAYS", "SIMULATION_SCALARS", "SIMULATION_SCHEMA",
+    "SavedReference", "SavedSimulation", "clean_stale", "figure_name", "ipopt_version", "is_complete",
+    "load", "new_run_name", "problem_from_record", "reference_arrays", "run_folder", "save",
+    "simulation_arrays", "versions",
+]

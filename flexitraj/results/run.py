@@ -1,0 +1,311 @@
+"""A run: what :func:`save` writes and :func:`load` returns.
+
+Owns the :class:`Run` bundle (reference, simulation, figures, metrics, timings,
+info, problem), :func:`save` (the bundle into an atomic run folder, with the
+metrics and provenance of ``meta.json``), :class:`RunRecord` and :func:`load`.
+"""
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import json
+import os
+import re
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from . import store
+from .provenance import _SavedProblemRecord, _problem_record, problem_from_record, versions
+from .saved import SavedReference, SavedSimulation
+from .schema import REFERENCE_SCHEMA, SIMULATION_SCHEMA, _file_entry, reference_arrays, simulation_arrays
+from .store import (FORMAT, FORMAT_VERSION, IncompleteRunError, _LOCK, _dumps, _fsync_dir,
+                    _publish, _read_npz, _write_figure, _write_text, figure_name)
+
+# =========================================================================== bundle
+@dataclass
+class Run:
+    """What :func:`save` writes: any subset of a reference, a simulation, figures.
+
+    Attributes
+    ----------
+    reference : Reference or SavedReference, optional
+    simulation : Simulation-like, optional
+        Anything with the attributes of :class:`flexitraj.simulate.Simulation`.
+    figures : dict name -> matplotlib Figure, PNG bytes or path of a PNG file
+    metrics : dict, optional
+        Stored in ``meta.json``; when empty, :func:`save` computes
+        ``tracking`` (reference + simulation) and ``reference`` (reference + problem)
+        metrics with :mod:`flexitraj.analysis`.
+    timings : dict, optional
+        Wall times [s]; solver and simulator timings are added automatically.
+    info : dict, optional
+        Free JSON data (e.g. the command line that made the run).
+    problem : Problem, optional
+    """
+
+    reference: Any = None
+    simulation: Any = None
+    figures: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+    problem: Any = None
+
+
+def _is_reference(obj) -> bool:
+    return hasattr(obj, "sample") and hasattr(obj, "intervals") and hasattr(obj, "scheme")
+
+
+def _is_simulation(obj) -> bool:
+    return (not _is_reference(obj)) and all(hasattr(obj, a) for a in ("t", "q", "zmp"))
+
+
+def _as_run(obj, problem) -> Run:
+    if isinstance(obj, Run):
+        run = dataclasses.replace(obj)
+    elif isinstance(obj, RunRecord):
+        run = Run(reference=obj.reference, simulation=obj.simulation,
+                  figures={k: Path(v) for k, v in obj.figures.items()},
+                  metrics=dict(obj.meta.get("metrics") or {}),
+                  timings=dict(obj.meta.get("timings") or {}),
+                  info=dict(obj.meta.get("info") or {}))
+        if obj.meta.get("problem") and problem is None:
+            run.problem = _SavedProblemRecord(obj.meta["problem"])
+    elif isinstance(obj, Mapping):
+        unknown = set(obj) - {f.name for f in dataclasses.fields(Run)}
+        if unknown:
+            raise TypeError(f"save: unknown keys {sorted(unknown)}; expected "
+                            f"{[f.name for f in dataclasses.fields(Run)]}")
+        run = Run(**obj)
+    elif _is_reference(obj):
+        run = Run(reference=obj)
+    elif _is_simulation(obj):
+        run = Run(simulation=obj)
+    else:
+        raise TypeError(f"save: cannot save a {type(obj).__name__}; expected a Reference, "
+                        "a Simulation, a Run (or a dict with its fields) or a RunRecord")
+    if problem is not None:
+        run.problem = problem
+    if run.problem is None and isinstance(run.reference, SavedReference) and \
+            run.reference.problem_record:
+        run.problem = _SavedProblemRecord(run.reference.problem_record)
+    return run
+
+
+# =========================================================================== save
+def save(obj, folder: str | os.PathLike, *, problem=None, force: bool = False) -> Path:
+    """Save a reference, a simulation, or a :class:`Run` bundle as a run folder.
+
+    Parameters
+    ----------
+    obj : Reference, SavedReference, Simulation-like, Run, dict of Run fields, or RunRecord
+    folder : path
+        The run folder, e.g. ``run_folder(problem.name, new_run_name("compare"))``.
+    problem : Problem, optional
+        Recorded in ``meta.json`` (name, file, hash, a copy of the text) so that the
+        reference can be rebuilt exactly on load.
+    force : bool
+        Replace an existing run folder (atomically). Without it an existing folder
+        raises ``FileExistsError`` and is left untouched.
+
+    Returns
+    -------
+    Path
+        The run folder. Its ``meta.json`` has ``"status": "failed"`` (and a
+        ``FAILED`` file exists) when any part of the run has ``success == False``.
+    """
+    folder = Path(folder)
+    run = _as_run(obj, problem)
+    name = folder.name
+    if not name or name.startswith(".") or name in ("..",):
+        raise ValueError(f"invalid run folder name {name!r}")
+    if folder.exists() and not force:
+        raise FileExistsError(f"run folder exists: {folder} (use force=True to replace it)")
+    parent = folder.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = parent / f".{name}.tmp-{os.getpid()}"
+    with _LOCK:
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        try:
+            meta = _write_run(run, tmp, name)
+            _fsync_dir(tmp)
+            _publish(tmp, folder, force)
+            _fsync_dir(parent)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    return folder
+
+
+def _write_run(run: Run, tmp: Path, name: str) -> dict:
+    from ..analysis import reference_metrics, tracking_metrics
+    failures: list[str] = []
+    meta: dict[str, Any] = {"format": FORMAT, "format_version": FORMAT_VERSION,
+                            "status": "failed", "run": name,
+                            "created": _dt.datetime.now(_dt.timezone.utc).isoformat(
+                                timespec="seconds"),
+                            "problem": _problem_record(run.problem), "versions": versions()}
+    files: dict[str, Any] = {}
+    timings = dict(run.timings or {})
+    solver: dict[str, Any] = {}
+    if run.reference is not None:
+        arrays, summary = reference_arrays(run.reference)
+        store._write_npz(tmp / "reference.npz", arrays, REFERENCE_SCHEMA)
+        files["reference.npz"] = _file_entry(tmp / "reference.npz", arrays, REFERENCE_SCHEMA)
+        meta["reference"] = summary
+        solver["reference"] = summary.get("status")
+        stats = summary.get("stats") or {}
+        for k in ("model_build_time", "nlp_build_time", "solve_time"):
+            if k in stats:
+                timings.setdefault(f"reference_{k}", stats[k])
+        if not summary.get("success", False):
+            failures.append(f"reference: solver status {summary.get('status')!r}")
+    if run.simulation is not None:
+        arrays, summary = simulation_arrays(run.simulation)
+        store._write_npz(tmp / "simulation.npz", arrays, SIMULATION_SCHEMA)
+        files["simulation.npz"] = _file_entry(tmp / "simulation.npz", arrays, SIMULATION_SCHEMA)
+        meta["simulation"] = summary
+        solver["simulation"] = summary.get("status")
+        if summary.get("wall_time") is not None:
+            timings.setdefault("simulation_wall_time", summary["wall_time"])
+        if summary.get("success") is False:
+            failures.append(f"simulation: {summary.get('status')!r} {summary.get('message') or ''}"
+                            .strip())
+    metrics = dict(run.metrics or {})
+    if not metrics:
+        metric_errors = {}
+        if run.reference is not None and run.simulation is not None:
+            try:
+                metrics["tracking"] = tracking_metrics(run.reference, run.simulation)
+            except Exception as exc:   # noqa: BLE001 -- recorded, never fatal for a save
+                metric_errors["tracking"] = f"{type(exc).__name__}: {exc}"
+        problem = run.problem
+        if run.reference is not None and problem is not None and \
+                not isinstance(problem, _SavedProblemRecord):
+            try:
+                metrics["reference"] = reference_metrics(run.reference, problem)
+            except Exception as exc:   # noqa: BLE001
+                metric_errors["reference"] = f"{type(exc).__name__}: {exc}"
+        if metric_errors:
+            metrics["errors"] = metric_errors
+    figures = []
+    if run.figures:
+        (tmp / "figures").mkdir()
+        for key, fig in run.figures.items():
+            fname = figure_name(key)
+            _write_figure(tmp / "figures" / fname, fig)
+            figures.append(fname)
+    status = "failed" if failures else "complete"
+    meta.update({"status": status, "failures": failures, "solver_status": solver,
+                 "timings": timings, "metrics": metrics, "files": files,
+                 "figures": figures, "info": run.info or {}})
+    if failures:
+        _write_text(tmp / "FAILED", "\n".join(failures) + "\n")
+    _write_text(tmp / "meta.json", _dumps(meta))   # last: its presence marks a finished write
+    return meta
+
+
+
+@dataclass
+class RunRecord:
+    """A loaded run folder.
+
+    Attributes
+    ----------
+    folder : Path
+    meta : dict
+        ``meta.json``.
+    reference : SavedReference or Reference or None
+    simulation : SavedSimulation or None
+    figures : dict name -> Path of the PNG
+    """
+
+    folder: Path
+    meta: dict
+    reference: Any = None
+    simulation: Any = None
+    figures: dict = field(default_factory=dict)
+
+    @property
+    def status(self) -> str:
+        return self.meta.get("status", "unknown")
+
+    @property
+    def complete(self) -> bool:
+        return self.status == "complete" and not (self.folder / "FAILED").exists()
+
+    @property
+    def metrics(self) -> dict:
+        return self.meta.get("metrics") or {}
+
+    @property
+    def problem(self):
+        """The problem re-loaded from the saved copy of its text."""
+        return problem_from_record(self.meta.get("problem") or {})
+
+    def to_run(self) -> Run:
+        """A :class:`Run` with this record's parts (figures as paths, metrics, timings,
+        info, problem copy), e.g. to add figures and save it again::
+
+            run = rec.to_run(); run.figures.update(new_figs); save(run, folder, force=True)
+        """
+        return _as_run(self, None)
+
+    def to_frame(self, which: str = "simulation"):
+        """pandas DataFrame of the simulation (default) or of the reference's 1 ms
+        resampling (``which="reference"``); needs pandas."""
+        obj = {"simulation": self.simulation, "reference": self.reference}[which]
+        if obj is None:
+            raise ValueError(f"this run has no {which}")
+        if not hasattr(obj, "to_frame"):
+            raise TypeError(f"the {which} has no to_frame()")
+        return obj.to_frame()
+
+
+def load(folder: str | os.PathLike, *, exact: bool = False) -> RunRecord:
+    """Load a run folder written by :func:`save`.
+
+    Parameters
+    ----------
+    folder : path
+    exact : bool
+        Rebuild the reference as a true :class:`flexitraj.reference.Reference`
+        (needs the problem copy; builds the model). Default: a
+        :class:`SavedReference` (no casadi work).
+
+    Raises
+    ------
+    IncompleteRunError
+        No ``meta.json`` (an interrupted save) or a temporary folder.
+    ValueError
+        ``meta.json`` is not a flexitraj run.
+    """
+    folder = Path(folder)
+    if re.match(r"^\..*\.(tmp|old)-\d+$", folder.name):
+        raise IncompleteRunError(f"{folder} is the temporary folder of an unfinished save")
+    meta_path = folder / "meta.json"
+    if not meta_path.is_file():
+        raise IncompleteRunError(f"{folder} is not a finished run (no meta.json)")
+    meta = json.loads(meta_path.read_text(encoding="utf-8"))
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{meta_path} is not a flexitraj run (format {meta.get('format')!r})")
+    if int(meta.get("format_version", 0)) > FORMAT_VERSION:
+        raise ValueError(f"{meta_path}: format version {meta.get('format_version')} is newer "
+                         f"than this flexitraj reads ({FORMAT_VERSION})")
+    rec = RunRecord(folder=folder, meta=meta)
+    if (folder / "reference.npz").is_file():
+        rec.reference = SavedReference(_read_npz(folder / "reference.npz"),
+                                       problem_record=meta.get("problem"),
+                                       summary=meta.get("reference"))
+        if exact:
+            rec.reference = rec.reference.exact()
+    if (folder / "simulation.npz").is_file():
+        rec.simulation = SavedSimulation(_read_npz(folder / "simulation.npz"))
+    figdir = folder / "figures"
+    if figdir.is_dir():
+        rec.figures = {p.stem: p for p in sorted(figdir.glob("*.png"))}
+    return rec

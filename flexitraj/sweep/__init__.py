@@ -1,0 +1,103 @@
+"""Parameter studies: many cases of one problem, on Dask distributed, resumable.
+
+A *sweep file* (TOML) names a base problem and the fields to vary::
+
+    base = "../problems/halfstep13.toml"      # relative to the sweep file (else to the cwd)
+    description = "optional text"
+
+    [axes]                                    # Cartesian product of these lists
+    "joints.r_knee.stiffness" = [1.0e4, 2.0e4] # any problem field (a TOML literal each)
+    "reference.elasticity_estimate" = [0.8, 1.0]
+    reference = ["rigid", "elastic"]          # special: the reference kind
+    stiffness_scale = [0.5, 1.0, 2.0]         # special: x the TRUE stiffness of every AE/LE joint
+    damping_scale = [1.0]                     # special: x the TRUE damping of every AE/LE joint
+
+    [random]                                  # optional: uniform samples (crossed with [axes])
+    n = 20
+    seed = 1
+    [random.ranges]
+    "reference.elasticity_estimate" = [0.6, 1.4]   # floats; two integers sample integers
+
+    [options]
+    intervals = 25                            # transcription.intervals of every case
+    scheme = "hermite-simpson"                # optional
+    reference = "elastic"                     # the kind when there is no `reference` axis
+    max_iter = 1000                           # IPOPT iterations
+
+Every case has a stable id, a hash of its values (:func:`case_id`). A case loads the
+base problem with its overrides, synthesizes its reference, simulates the true elastic
+robot and computes :func:`flexitraj.analysis.tracking_metrics`. Failures (invalid
+overrides, IPOPT, a diverged simulation, a lost worker) are recorded with their status
+and never stop the sweep.
+
+**Reuse.** The rigid reference depends on neither the stiffness, damping or elasticity
+estimate nor the controller (:func:`rigid_key`), so cases that differ only in those
+share one rigid solve, which is also the warm start of their elastic references (what
+:func:`flexitraj.synthesize` would solve first anyway). Nothing else is chained from
+case to case: a case's result never depends on which cases finished before it, so a
+sweep gives the same numbers on 1 or 16 workers and when one case is re-run alone
+(:func:`evaluate_case`). Successful rigid references are kept in ``FOLDER/rigid/``
+(npz, no pickle), so a resumed sweep does not solve them again. Each worker process
+builds a model once per robot configuration and reuses it (:func:`cached_model`).
+
+**Execution.** :func:`run_sweep` runs the cases on Dask distributed: an embedded
+``LocalCluster`` (one single-threaded worker process per core) or, with
+``scheduler=ADDRESS``, an existing cluster (its workers must see the problem files at
+the same paths and import the same flexitraj). ``workers=0`` runs them one after the
+other in this process (no Dask needed).
+
+**Results.** ``FOLDER/results.csv``: a row per finished case, appended and flushed as
+each case finishes (the header once). Running the sweep again on the same folder
+computes only the missing case ids (``retry_failed=True`` also recomputes failed
+ones); a longer grid adds its new cases. ``FOLDER/sweep.json`` records the base
+problem's hash and the options: a folder computed for another base problem or other
+options is refused. ``FOLDER/figures/``: :func:`summary_figures`.
+
+**Layout.** :mod:`~flexitraj.sweep.spec` (the sweep file, cases, case ids),
+:mod:`~flexitraj.sweep.cases` (one case on a worker: rigid reuse, model cache,
+metrics), :mod:`~flexitraj.sweep.table` (``results.csv``, progress),
+:mod:`~flexitraj.sweep.execute` (Dask execution, resumption, the command). Its
+figures are drawn by :func:`flexitraj.plots.sweep_summary_figures`, its arguments
+parsed by :func:`flexitraj.cli.add_sweep_parser`.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+from .spec import (
+    CONTEXT_FILE, Case, HEAD_COLUMNS, KINDS, METRICS, RESULTS_FILE, SCALE_AXES,
+    SPECIAL_AXES, Sweep, TAIL_COLUMNS, case_id, load_sweep, _canonical, _digest)
+from .cases import (
+    MODEL_STATS, cached_model, case_spec, evaluate_case, finish_case, rigid_key,
+    rigid_relevant, rigid_spec, robot_key, solve_rigid, _MODEL_CACHE, _MODEL_CACHE_SIZE,
+    _fingerprint, _load_case_problem, _rigid_reference)
+from .table import (
+    Progress, ResultsTable, columns_for, read_results)
+from .execute import (
+    EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, LOOPBACK, SweepResult,
+    local_cluster, run, run_sweep, _load_rigid, _rigid_path, _save_rigid)
+
+
+def summary_figures(rows: Sequence[Mapping], sweep: Sweep, *, metric: str = "zmp_error_max"
+                    ) -> dict:
+    """The summary figures of a sweep: :func:`flexitraj.plots.sweep_summary_figures`."""
+    from ..plots import sweep_summary_figures
+    return sweep_summary_figures(rows, sweep, metric=metric)
+
+
+def add_parser(subparsers) -> Any:
+    """Add the ``flexitraj sweep`` command: :func:`flexitraj.cli.add_sweep_parser`."""
+    from ..cli import add_sweep_parser
+    return add_sweep_parser(subparsers)
+
+
+__all__ = [
+    "CONTEXT_FILE", "Case", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERRUPTED",
+    "EXIT_OK", "HEAD_COLUMNS", "KINDS", "LOOPBACK", "METRICS",
+    "MODEL_STATS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
+    "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "add_parser",
+    "cached_model", "case_id", "case_spec", "columns_for", "evaluate_case",
+    "finish_case", "load_sweep", "local_cluster", "read_results", "rigid_key",
+    "rigid_relevant", "rigid_spec", "robot_key", "run", "run_sweep",
+    "solve_rigid", "summary_figures",
+]

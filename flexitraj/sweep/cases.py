@@ -1,0 +1,260 @@
+"""One case of a sweep, as a worker runs it.
+
+Owns the plain-data spec of a case (:func:`case_spec`), the reuse key of its
+rigid reference (:func:`rigid_key`), the per-process model cache
+(:func:`cached_model`, least recently used, :data:`MODEL_CACHE_SIZE` entries),
+:func:`solve_rigid` and :func:`finish_case` (reference, closed-loop simulation,
+tracking metrics; every failure becomes a row, never an exception) and
+:func:`evaluate_case` (one case alone, in this process).
+"""
+from __future__ import annotations
+
+import math
+import os
+import socket
+import time
+from collections import OrderedDict
+from dataclasses import fields, is_dataclass
+from datetime import datetime, timezone
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import ProblemError, SolverError, printable
+from .spec import METRICS, SPECIAL_AXES, Case, Sweep, _digest
+
+
+# =========================================================================== one case
+def rigid_relevant(key: str) -> bool:
+    """Whether an override can change the RIGID reference.
+
+    The rigid reference is the optimum for the rigid robot (AE as AR, LE as LR): it
+    does not depend on the stiffness or damping of any joint, on the elasticity
+    estimate, the reference kind, the controller or the simulation options.
+    """
+    if key in SPECIAL_AXES:
+        return False
+    parts = key.split(".")
+    if parts[0] in ("control", "simulation", "reference"):
+        return False
+    if parts[0] == "joints" and len(parts) == 3 and parts[2] in ("stiffness", "damping"):
+        return False
+    return True
+
+
+def case_spec(sweep: Sweep, case: Case) -> dict:
+    """What a worker needs to run ``case`` (plain data, small)."""
+    return {"id": case.id, "base": str(sweep.base), "base_overrides": sweep.base_overrides,
+            "overrides": case.overrides, "scales": case.scales, "kind": case.kind,
+            "max_iter": int(sweep.options.get("max_iter") or 1000)}
+
+
+def rigid_spec(spec: Mapping) -> dict:
+    """The part of a case spec its rigid reference depends on."""
+    return {"base": spec["base"], "base_overrides": dict(spec["base_overrides"]),
+            "overrides": {k: v for k, v in spec["overrides"].items() if rigid_relevant(k)},
+            "max_iter": spec["max_iter"]}
+
+
+def rigid_key(spec: Mapping) -> str:
+    """Cases with one rigid key share their rigid reference."""
+    return _digest(rigid_spec(spec), 16)
+
+
+# ---- per-process model cache (each Dask worker process has its own)
+_MODEL_CACHE: "OrderedDict[str, Any]" = OrderedDict()
+_MODEL_CACHE_SIZE = 16
+MODEL_STATS = {"built": 0, "reused": 0}
+
+
+def _fingerprint(obj: Any) -> Any:
+    if is_dataclass(obj) and not isinstance(obj, type):
+        skip = {"description", "file"}
+        if getattr(obj, "type", None) in ("AR", "LR") and hasattr(obj, "stiffness"):
+            skip |= {"stiffness", "damping"}          # a rigid joint's spring is unused
+        return {f.name: _fingerprint(getattr(obj, f.name)) for f in fields(obj)
+                if f.name not in skip}
+    if isinstance(obj, np.ndarray):
+        return [list(obj.shape), obj.astype(float).ravel().tolist()]
+    if isinstance(obj, (list, tuple)):
+        return [_fingerprint(v) for v in obj]
+    if isinstance(obj, Mapping):
+        return {str(k): _fingerprint(v) for k, v in sorted(obj.items())}
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return repr(obj)
+    if isinstance(obj, np.generic):
+        return _fingerprint(obj.item())
+    return obj
+
+
+def robot_key(robot) -> str:
+    """A hash of everything in a :class:`flexitraj.Robot` that the model depends on."""
+    return _digest(_fingerprint(robot), 24)
+
+
+def cached_model(robot):
+    """``build_model(robot)``, built once per process for each robot configuration
+    (:func:`robot_key`; the last 16 are kept)."""
+    from ..dynamics import build_model
+    key = robot_key(robot)
+    hit = _MODEL_CACHE.get(key)
+    if hit is not None:
+        _MODEL_CACHE.move_to_end(key)
+        MODEL_STATS["reused"] += 1
+        return hit
+    model = build_model(robot)
+    MODEL_STATS["built"] += 1
+    _MODEL_CACHE[key] = model
+    while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
+        _MODEL_CACHE.popitem(last=False)
+    return model
+
+
+def _load_case_problem(spec: Mapping):
+    from ..description import load_problem
+    overrides = {**spec["base_overrides"], **spec["overrides"]}
+    problem = load_problem(spec["base"], overrides=overrides)
+    scales = spec.get("scales") or {}
+    if scales:
+        extra = {}
+        for j in problem.robot.joints:
+            if j.type in ("AE", "LE"):
+                for attr, factor in scales.items():
+                    extra[f"joints.{j.name}.{attr}"] = float(getattr(j, attr)) * float(factor)
+        problem = load_problem(spec["base"], overrides={**overrides, **extra})
+    return problem
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+        return str(get_worker().name)
+    except Exception:                 # not in a Dask worker (or no Dask)
+        return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def _one_line(exc: BaseException, limit: int = 300) -> str:
+    s = printable(str(exc) or type(exc).__name__)
+    return s if len(s) <= limit else s[:limit - 3] + "..."
+
+
+def _failure(stage: str, exc: BaseException) -> dict:
+    if isinstance(exc, SolverError):
+        status = str(exc.status)
+    elif isinstance(exc, ProblemError):
+        status = "invalid"
+    else:
+        status = f"error: {type(exc).__name__}"
+    return {"ok": False, "stage": stage, "status": status, "message": _one_line(exc)}
+
+
+def solve_rigid(spec: Mapping) -> dict:
+    """Solve the rigid reference of a case (a rigid spec, :func:`rigid_spec`, or a case
+    spec); never raises. Returns a plain payload: ``ok``, ``status``, the collocation
+    values ``q, v, a`` over ``joint_names``, ``duration``, ``scheme``, ``intervals``,
+    ``stats`` and ``time`` [s]; or ``ok=False`` with ``stage``, ``status``, ``message``."""
+    from ..ocp import synthesize
+    spec = rigid_spec(spec) if "kind" in spec else spec
+    t0 = time.perf_counter()
+    try:
+        problem = _load_case_problem(spec)
+    except Exception as exc:
+        return {**_failure("load", exc), "time": time.perf_counter() - t0}
+    try:
+        plant = cached_model(problem.robot)
+        rigid = cached_model(problem.robot.rigid())
+        ref = synthesize(problem, reference="rigid", model=plant, rigid_model=rigid,
+                         max_iter=spec["max_iter"], verbose=False)
+    except Exception as exc:
+        return {**_failure("rigid", exc), "time": time.perf_counter() - t0}
+    st = ref.stats
+    return {"ok": True, "status": ref.status, "q": np.asarray(ref.q), "v": np.asarray(ref.v),
+            "a": np.asarray(ref.a), "duration": float(ref.duration), "scheme": ref.scheme,
+            "intervals": int(ref.intervals), "knots": np.asarray(ref.colloc.knot_times),
+            "joint_names": list(ref.joint_names),
+            "stats": {"iterations": int(st.get("iterations") or 0),
+                      "objective": float(st.get("objective", math.nan)),
+                      "solve_time": float(st.get("solve_time", math.nan)),
+                      "nlp_build_time": float(st.get("nlp_build_time", math.nan)),
+                      "message": str(st.get("message", ""))},
+            "time": time.perf_counter() - t0}
+
+
+def _rigid_reference(payload: Mapping, model):
+    from ..reference import Reference
+    if tuple(payload["joint_names"]) != tuple(model.joint_names):
+        raise ValueError(f"the shared rigid reference is over {payload['joint_names']}, "
+                         f"the case's robot over {list(model.joint_names)}")
+    return Reference(kind="rigid", status=payload["status"], success=True,
+                     duration=float(payload["duration"]), scheme=payload["scheme"],
+                     intervals=int(payload["intervals"]), model=model,
+                     q=np.array(payload["q"], float), v=np.array(payload["v"], float),
+                     a=np.array(payload["a"], float), stats=dict(payload["stats"]),
+                     elasticity_estimate=np.inf, knots=np.array(payload["knots"], float))
+
+
+def finish_case(spec: Mapping, rigid: Mapping) -> dict:
+    """Run one case given its rigid reference's payload (:func:`solve_rigid`); never
+    raises. Returns the case's result row (plain values, see :data:`TAIL_COLUMNS`)."""
+    from ..analysis import tracking_metrics
+    from ..ocp import synthesize
+    from ..simulate import simulate
+    t0 = time.perf_counter()
+    row: dict[str, Any] = {"case_id": spec["id"], "reference": spec["kind"],
+                           "rigid_iterations": (rigid.get("stats") or {}).get("iterations"),
+                           "time_rigid": rigid.get("time"), "rigid_key": rigid_key(spec),
+                           "worker": _worker_name()}
+
+    def done(**kw):
+        row.update(kw)
+        row["time_case"] = time.perf_counter() - t0
+        row["finished"] = datetime.now(timezone.utc).isoformat(timespec="microseconds")
+        return row
+
+    try:
+        problem = _load_case_problem(spec)
+    except Exception as exc:
+        return done(**_failure("load", exc))
+    if not rigid.get("ok"):
+        fail = {k: rigid[k] for k in ("stage", "status", "message")}
+        fail["message"] = f"rigid reference: {fail['message']}"
+        if fail["stage"] == "load":
+            fail["stage"] = "rigid"
+        return done(ok=False, **fail)
+    stage = "rigid"
+    try:
+        plant = cached_model(problem.robot)
+        ref = _rigid_reference(rigid, plant)
+        if spec["kind"] == "elastic":
+            stage = "elastic"
+            t1 = time.perf_counter()
+            est = cached_model(problem.robot.scaled_elasticity(
+                problem.reference.elasticity_estimate))
+            ref = synthesize(problem, reference="elastic", warm_start=ref, model=est,
+                             max_iter=spec["max_iter"], verbose=False)
+            row["time_reference"] = time.perf_counter() - t1
+        else:
+            row["time_reference"] = 0.0
+        row["ref_iterations"] = ref.stats.get("iterations")
+        row["ref_objective"] = ref.stats.get("objective")
+        stage = "simulate"
+        t2 = time.perf_counter()
+        sim = simulate(problem, ref, model=plant)
+        met = tracking_metrics(ref, sim, foot=problem.robot.foot)
+        row["time_simulate"] = time.perf_counter() - t2
+    except Exception as exc:
+        return done(**_failure(stage, exc))
+    row.update({k: met.get(k) for k in METRICS})
+    if not sim.success:
+        t_fail = getattr(sim, "t_fail", None)
+        at = f" at t = {t_fail:.4f} s" if t_fail is not None else ""
+        return done(ok=False, stage="simulate", status=str(sim.status),
+                    message=_one_line(f"simulation {sim.status}{at}: {sim.message}"))
+    return done(ok=True, stage="done", status="ok", message="")
+
+
+def evaluate_case(sweep: Sweep, case: Case) -> dict:
+    """One case alone, in this process: its own rigid solve, then :func:`finish_case`
+    (the code a sweep's workers run, without Dask and without sharing)."""
+    spec = case_spec(sweep, case)
+    return finish_case(spec, solve_rigid(rigid_spec(spec)))

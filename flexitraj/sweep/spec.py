@@ -1,0 +1,373 @@
+"""The sweep file and its cases: format, validation, case ids.
+
+Owns the vocabulary of a sweep (the special axes, the metric and column names of
+the results table), :class:`Case` and :class:`Sweep`, :func:`load_sweep` (the
+TOML sweep file validated: one line naming the file and the field on error),
+the stable case ids (:func:`case_id`, a hash of the case's values) and the
+Cartesian product / random samples of the cases.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from ..errors import ProblemError
+
+
+KINDS = ("rigid", "elastic")
+#: special axes: the reference kind, and factors on the TRUE spring parameters
+SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
+SPECIAL_AXES = ("reference", *SCALE_AXES)
+RESULTS_FILE = "results.csv"
+CONTEXT_FILE = "sweep.json"
+
+#: scalar tracking metrics recorded per case (see flexitraj.analysis.tracking_metrics)
+METRICS = ("zmp_error_max", "zmp_error_rms", "zmp_excursion_max", "q_error_max",
+           "q_error_rms", "theta_error_max", "theta_error_rms", "time_outside",
+           "fraction_outside", "first_exit_time", "xi_max", "u_peak", "t_end")
+#: leading and trailing columns of results.csv (axis columns go in between)
+HEAD_COLUMNS = ("case_id", "ok", "stage", "status", "message", "reference")
+TAIL_COLUMNS = (*METRICS, "ref_iterations", "ref_objective", "rigid_iterations",
+                "rigid_key", "time_rigid", "time_reference", "time_simulate", "time_case",
+                "worker", "finished")
+
+_SWEEP_KEYS = ("base", "description", "axes", "random", "options")
+_RANDOM_KEYS = ("n", "seed", "ranges")
+_OPTION_KEYS = ("intervals", "scheme", "reference", "max_iter")
+
+
+
+
+# =========================================================================== sweep file
+@dataclass(frozen=True)
+class Case:
+    """One case of a sweep.
+
+    Attributes
+    ----------
+    id : str
+        :func:`case_id` of ``values``.
+    values : dict
+        ``{axis: value}``: problem fields (dotted keys), ``reference`` (the kind) and
+        the scale axes, as given in the sweep file (or sampled).
+    """
+
+    id: str
+    values: Mapping[str, Any]
+
+    @property
+    def kind(self) -> str:
+        return self.values["reference"]
+
+    @property
+    def overrides(self) -> dict:
+        """The problem-field overrides (the special axes removed)."""
+        return {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+
+    @property
+    def scales(self) -> dict:
+        """``{"stiffness": factor, "damping": factor}`` for the scale axes present."""
+        return {SCALE_AXES[k]: v for k, v in self.values.items() if k in SCALE_AXES}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep file (:func:`load_sweep`).
+
+    ``axes`` and ``ranges`` keep the file's order; ``cases`` is the Cartesian product of
+    the axes (first axis outermost), crossed with the random samples when there are
+    any; ``base_overrides`` are the options applied to every case
+    (``transcription.intervals``, ``transcription.scheme``).
+    """
+
+    file: str
+    base: Path
+    axes: tuple[tuple[str, tuple], ...]
+    random_n: int
+    random_seed: int
+    ranges: tuple[tuple[str, Any, Any], ...]
+    options: Mapping[str, Any]
+    cases: tuple[Case, ...]
+    description: str = ""
+    text: str = ""
+
+    @property
+    def base_overrides(self) -> dict:
+        out = {}
+        if self.options.get("intervals") is not None:
+            out["transcription.intervals"] = self.options["intervals"]
+        if self.options.get("scheme") is not None:
+            out["transcription.scheme"] = self.options["scheme"]
+        return out
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        """Every varied name: the axes, then the random fields (``reference`` included
+        only when it is an axis)."""
+        return tuple(k for k, _ in self.axes) + tuple(k for k, _, _ in self.ranges)
+
+    @property
+    def numeric_fields(self) -> tuple[str, ...]:
+        """Varied names whose values are all real numbers (for plots)."""
+        out = []
+        for k, vals in self.axes:
+            if k != "reference" and all(_is_number(v) for v in vals):
+                out.append(k)
+        out.extend(k for k, _, _ in self.ranges)
+        return tuple(out)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _canonical(value: Any) -> Any:
+    """JSON-ready, order-independent form of a TOML value (tables sorted)."""
+    if isinstance(value, Mapping):
+        return {str(k): _canonical(v) for k, v in sorted(value.items())}
+    if isinstance(value, (list, tuple)):
+        return [_canonical(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if hasattr(value, "isoformat"):                 # TOML dates and times
+        return value.isoformat()
+    return value
+
+
+def _digest(obj: Any, n: int = 12) -> str:
+    text = json.dumps(_canonical(obj), sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:n]
+
+
+def case_id(values: Mapping[str, Any]) -> str:
+    """The stable id of a case: 12 hex digits of the SHA-256 of its sorted values.
+
+    ``1e4`` and ``10000.0`` give one id; an integer ``10000`` another (TOML types are kept).
+    """
+    return _digest(sorted(_canonical(dict(values)).items()))
+
+
+def _flatten(table: Mapping, prefix: str = "") -> dict:
+    """``{"joints": {"r_knee": {"stiffness": [..]}}}`` -> ``{"joints.r_knee.stiffness": [..]}``
+    (so that unquoted dotted keys work as well as quoted ones); leaves are non-tables."""
+    out = {}
+    for k, v in table.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _resolve_base(raw: str, sweep_path: Path) -> Path | None:
+    p = Path(raw).expanduser()
+    if p.is_absolute():
+        return p if p.is_file() else None
+    for root in (sweep_path.parent, Path.cwd()):
+        if (root / p).is_file():
+            return (root / p).resolve()
+    return None
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read and validate a sweep file.
+
+    Every axis field is checked by loading the base problem with each of its values in
+    turn (so a misspelt field or an invalid value is reported before anything runs);
+    combinations are checked when their case runs.
+
+    Raises
+    ------
+    ProblemError
+        Naming the sweep file, the table and the field.
+    """
+    path = Path(path)
+    file = str(path)
+
+    def err(table, fld, msg):
+        return ProblemError(msg, file=file, table=table, field=fld)
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemError("no such sweep file", file=file) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"cannot read the sweep file: {exc}", file=file) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"invalid TOML: {exc}", file=file) from None
+    for k in data:
+        if k not in _SWEEP_KEYS:
+            raise err(None, k, f"unknown key; allowed: {', '.join(_SWEEP_KEYS)}")
+    raw_base = data.get("base")
+    if not isinstance(raw_base, str) or not raw_base:
+        raise err(None, "base", "expected the base problem file as a string, "
+                                "e.g. base = \"problems/halfstep13.toml\"")
+    base = _resolve_base(raw_base, path)
+    if base is None:
+        raise err(None, "base", f"no such problem file {raw_base!r} (looked next to the sweep "
+                                "file and in the current folder)")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise err(None, "description", "expected a string")
+
+    # ---- options
+    opts_raw = data.get("options", {})
+    if not isinstance(opts_raw, Mapping):
+        raise err(None, "options", "expected a table")
+    options: dict[str, Any] = {"intervals": None, "scheme": None, "reference": "elastic",
+                               "max_iter": 1000}
+    for k, v in opts_raw.items():
+        if k not in _OPTION_KEYS:
+            raise err("options", k, f"unknown key; allowed: {', '.join(_OPTION_KEYS)}")
+        if k in ("intervals", "max_iter"):
+            if not isinstance(v, int) or isinstance(v, bool) or v < (2 if k == "intervals" else 1):
+                raise err("options", k, f"expected an integer >= {2 if k == 'intervals' else 1}, "
+                                        f"got {v!r}")
+        elif k == "scheme":
+            if v not in ("hermite-simpson", "trapezoidal"):
+                raise err("options", k, f"expected 'hermite-simpson' or 'trapezoidal', got {v!r}")
+        elif k == "reference" and v not in KINDS:
+            raise err("options", k, f"expected 'rigid' or 'elastic', got {v!r}")
+        options[k] = v
+
+    # ---- axes
+    axes_raw = data.get("axes", {})
+    if not isinstance(axes_raw, Mapping):
+        raise err(None, "axes", "expected a table of lists")
+    axes = []
+    for k, vals in _flatten(axes_raw).items():
+        if not isinstance(vals, list) or not vals:
+            raise err("axes", _quote(k), f"expected a non-empty list of values, got {vals!r}")
+        canon = [json.dumps(_canonical(v), sort_keys=True) for v in vals]
+        if len(set(canon)) != len(canon):
+            raise err("axes", _quote(k), "a value is listed twice")
+        if k == "reference":
+            bad = [v for v in vals if v not in KINDS]
+            if bad:
+                raise err("axes", _quote(k), f"expected 'rigid' and/or 'elastic', got {bad[0]!r}")
+        elif k in SCALE_AXES:
+            bad = [v for v in vals if not _is_number(v) or v <= 0]
+            if bad:
+                raise err("axes", _quote(k), f"expected numbers > 0, got {bad[0]!r}")
+        axes.append((k, tuple(vals)))
+
+    # ---- random samples
+    rnd = data.get("random")
+    n, seed, ranges = 0, 0, []
+    if rnd is not None:
+        if not isinstance(rnd, Mapping):
+            raise err(None, "random", "expected a table with n, seed and [random.ranges]")
+        for k in rnd:
+            if k not in _RANDOM_KEYS:
+                raise err("random", k, f"unknown key; allowed: {', '.join(_RANDOM_KEYS)}")
+        n = rnd.get("n")
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise err("random", "n", f"expected the number of samples, an integer >= 1, got {n!r}")
+        seed = rnd.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise err("random", "seed", f"expected an integer >= 0, got {seed!r}")
+        rr = rnd.get("ranges")
+        if not isinstance(rr, Mapping) or not rr:
+            raise err("random", "ranges", "expected a table of [lo, hi] pairs, "
+                                          "e.g. \"reference.elasticity_estimate\" = [0.6, 1.4]")
+        axis_names = {k for k, _ in axes}
+        for k, lohi in _flatten(rr).items():
+            where = "random.ranges"
+            if k == "reference":
+                raise err(where, _quote(k), "the reference kind is not a number: make it an [axes] list")
+            if k in axis_names:
+                raise err(where, _quote(k), "is also an axis; vary a field in one place only")
+            if (not isinstance(lohi, list) or len(lohi) != 2
+                    or not all(_is_number(v) for v in lohi) or lohi[0] > lohi[1]):
+                raise err(where, _quote(k), f"expected [lo, hi] with finite numbers lo <= hi, got {lohi!r}")
+            if k in SCALE_AXES and lohi[0] <= 0:
+                raise err(where, _quote(k), f"expected a factor > 0, got {lohi[0]!r}")
+            ranges.append((k, lohi[0], lohi[1]))
+    if not axes and not ranges:
+        raise err(None, "axes", "the sweep varies nothing: give an [axes] table or [random] samples")
+
+    sweep = Sweep(file=file, base=base, axes=tuple(axes), random_n=int(n), random_seed=int(seed),
+                  ranges=tuple(ranges), options=options, cases=(), description=description,
+                  text=text)
+    _check_fields(sweep)
+    return _with_cases(sweep)
+
+
+def _check_fields(sweep: Sweep) -> None:
+    """Load the base problem with each axis value (and each range end) alone."""
+    from ..description import load_problem
+    base = sweep.base_overrides
+    try:
+        load_problem(sweep.base, overrides=base)
+    except ProblemError as exc:
+        given = [k for k in ("intervals", "scheme") if sweep.options.get(k) is not None]
+        raise ProblemError(f"the base problem {sweep.base.name} is invalid with these options: "
+                           f"{exc.reason}", file=sweep.file, table="options" if given else None,
+                           field=given[0] if given else "base") from None
+    checks = [("axes", k, v) for k, vals in sweep.axes if k not in SPECIAL_AXES for v in vals]
+    checks += [("random.ranges", k, v) for k, lo, hi in sweep.ranges if k not in SPECIAL_AXES
+               for v in (lo, hi)]
+    for table, k, v in checks:
+        try:
+            load_problem(sweep.base, overrides={**base, k: v})
+        except ProblemError as exc:
+            reason = exc.reason
+            if exc.table or exc.field:
+                reason = f"{'.'.join(x for x in (exc.table, exc.field) if x)}: {reason}"
+            raise ProblemError(f"value {_show(v)} of {sweep.base.name}: {reason}",
+                               file=sweep.file, table=table, field=_quote(k)) from None
+
+
+def _quote(key: str) -> str:
+    return f'"{key}"' if "." in key else key
+
+
+def _show(v: Any) -> str:
+    s = json.dumps(_canonical(v)) if not isinstance(v, str) else repr(v)
+    return s if len(s) < 60 else s[:57] + "..."
+
+
+def _samples(sweep: Sweep) -> list[dict]:
+    if not sweep.ranges:
+        return [{}]
+    rng = np.random.default_rng(sweep.random_seed)
+    out = []
+    for _ in range(sweep.random_n):
+        s = {}
+        for k, lo, hi in sweep.ranges:
+            if isinstance(lo, int) and isinstance(hi, int):
+                s[k] = int(rng.integers(lo, hi + 1))
+            else:
+                s[k] = float(rng.uniform(lo, hi))
+        out.append(s)
+    return out
+
+
+def _with_cases(sweep: Sweep) -> Sweep:
+    names = [k for k, _ in sweep.axes]
+    grids = [vals for _, vals in sweep.axes]
+    cases, seen = [], set()
+    for combo in itertools.product(*grids):
+        for sample in _samples(sweep):
+            values = dict(zip(names, combo))
+            values.update(sample)
+            values.setdefault("reference", sweep.options["reference"])
+            cid = case_id(values)
+            if cid in seen:
+                continue
+            seen.add(cid)
+            cases.append(Case(id=cid, values=values))
+    return Sweep(**{f.name: getattr(sweep, f.name) for f in fields(sweep) if f.name != "cases"},
+                 cases=tuple(cases))

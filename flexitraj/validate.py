@@ -1,0 +1,503 @@
+"""Validating a description: checked TOML tables -> :class:`Robot`, :class:`Problem`.
+
+Owns the meaning of every field of a robot and a problem file (DESIGN §2): joints
+and their overrides, motors, inertias, limits, points, the foot, the task, the
+transcription, the reference and simulation options; and the two entry points
+:func:`load_robot` and :func:`load_problem` (both also importable from
+:mod:`flexitraj.description`). Reading the files is :mod:`flexitraj.toml_tables`'s;
+the dataclasses are :mod:`flexitraj.description`'s.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Control, Foot, Joint,
+                          Limits, Motor, Point, Problem, ReferenceOptions, Robot,
+                          SimulationOptions, Task, Transcription, Weights, _frozen_array)
+from .errors import ProblemError
+from .toml_tables import (_Table, _check_number, _check_override_key, _freeze, _from_override,
+                          _hint, _identifier, _parse_override, _parse_toml, _read_text,
+                          _read_toml, _set_dotted, _show)
+
+
+def _rot_rpy(r: float, p: float, y: float) -> np.ndarray:
+    """R = Rz(y) Ry(p) Rx(r): roll-pitch-yaw about fixed axes X, then Y, then Z."""
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+    ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+    rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def _limits(t: _Table | None) -> Limits:
+    if t is None:
+        return Limits()
+    out = {}
+    for key in ("q", "dq", "u"):
+        v = t.vec(key, 2, default=None)
+        if v is not None:
+            if not v[0] < v[1]:
+                raise t.err(key, f"expected [lo, hi] with lo < hi, got {v.tolist()}")
+            out[key] = (float(v[0]), float(v[1]))
+    t.finish()
+    return Limits(**out)
+
+
+def _motor(t: _Table | None, default: Motor) -> Motor:
+    if t is None:
+        return default
+    m = Motor(I=t.num("I", default.I, lo=0.0, lo_open=True),
+              B=t.num("B", default.B, lo=0.0),
+              S=t.num("S", default.S, lo=0.0, lo_open=True))
+    t.finish()
+    return m
+
+
+def _inertia(t: _Table, mass: float) -> np.ndarray:
+    v = t.vec("inertia", 6, default=[0.0] * 6)
+    ixx, iyy, izz, ixy, ixz, iyz = v
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    eig = np.linalg.eigvalsh(inertia)
+    scale = max(1e-12, float(np.max(np.abs(eig))))
+    if mass == 0.0:
+        if np.any(np.abs(v) > 0):
+            raise t.err("inertia", "a massless link must have zero inertia")
+        return _frozen_array(inertia)
+    if eig[0] <= 1e-12 * scale:
+        raise t.err("inertia", f"expected a positive definite inertia, eigenvalues {[round(float(e), 12) for e in eig]}")
+    a, b, c = eig
+    if a + b < c * (1 - 1e-9):
+        raise t.err("inertia", "principal moments violate the triangle inequality "
+                    f"({a:.6g} + {b:.6g} < {c:.6g}): not a physical body")
+    return _frozen_array(inertia)
+
+
+def _path_base(name: str | None) -> str | None:
+    """``"q[1]"`` -> ``"q"`` (the element of a list field belongs to the field)."""
+    return name.split("[", 1)[0] if name else name
+
+
+@dataclass(frozen=True)
+class _JointOverride:
+    """Which fields of one joint a problem's ``[joints.NAME]`` table overrides.
+
+    ``fields`` maps a joint field to ``None`` (the value was replaced) or to the
+    keys merged into the robot's own table (``motor``, ``limits``).
+    """
+
+    file: str
+    name: str
+    fields: Mapping[str, frozenset | None]
+
+    def covers(self, path: str) -> bool:
+        """Whether the problem file set ``path`` (``"stiffness"``, ``"limits.q"``)."""
+        top, _, sub = path.partition(".")
+        if top not in self.fields:
+            return False
+        keys = self.fields[top]
+        return keys is None or (bool(sub) and sub in keys)
+
+    def blame(self, exc: ProblemError, joint_table: str, also: Sequence[str] = ()) -> ProblemError:
+        """``exc`` moved to the problem file, table ``joints.NAME``, if it concerns an
+        overridden field (or one of ``also``, the other fields of a cross-field check)."""
+        table = exc.table or ""
+        if table == joint_table:
+            rest, path = "", _path_base(exc.field) or ""
+        elif table.startswith(joint_table + "."):
+            rest = table[len(joint_table) + 1:]
+            path = rest if exc.field is None else f"{rest}.{_path_base(exc.field)}"
+        else:
+            return exc
+        if not (self.covers(path) or any(self.covers(a) for a in also)):
+            return exc
+        where = f"joints.{self.name}" + (f".{rest}" if rest else "")
+        return ProblemError(exc.reason, file=self.file, table=where, field=exc.field)
+
+
+def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = None) -> Joint:
+    """Validate one ``[[robot.joints]]`` table (already merged with its override).
+
+    Errors in fields that ``override`` says come from the problem's
+    ``[joints.NAME]`` table are reported there; the others in the robot file.
+    """
+    def fail(exc: ProblemError, also: Sequence[str] = ()) -> ProblemError:
+        return exc if override is None else override.blame(exc, t.name, also)
+
+    try:
+        name = _identifier(t, "name")
+        parent = t.str("parent")
+        jtype = t.str("type", choices=JOINT_TYPES)
+        dh_t = t.sub("dh")
+        if dh_t is None:
+            dh = DH()
+        else:
+            dh = DH(alpha=dh_t.num("alpha", 0.0), l=dh_t.num("l", 0.0),
+                    d=dh_t.num("d", 0.0), theta0=dh_t.num("theta0", 0.0))
+            dh_t.finish()
+        o_t = t.sub("origin")
+        origin = np.eye(4)
+        if o_t is not None:
+            xyz = o_t.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+            rpy = o_t.vec("rpy", 3, default=[0.0, 0.0, 0.0])
+            o_t.finish()
+            origin[:3, :3] = _rot_rpy(*rpy)
+            origin[:3, 3] = xyz
+        stiffness = t.num("stiffness", None, lo=0.0)
+        damping = t.num("damping", 0.0, lo=0.0)
+        q_locked = t.num("q_locked", 0.0)
+        motor = _motor(t.sub("motor"), default_motor)
+        limits = _limits(t.sub("limits"))
+        mass = t.num("mass", 0.0, lo=0.0)
+        com = t.vec("com", 3, default=[0.0, 0.0, 0.0])
+        inertia = _inertia(t, mass)
+        t.finish()
+    except ProblemError as exc:
+        raise fail(exc) from None
+    if jtype in ("AE", "LE"):
+        if stiffness is None:
+            raise fail(t.err("stiffness", f"an {jtype} joint needs a stiffness (N m/rad)"),
+                       also=("type",))
+        if stiffness <= 0.0:
+            raise fail(t.err("stiffness", f"an {jtype} joint needs a positive stiffness, "
+                                          f"got {stiffness!r}"), also=("type",))
+    if limits.q is not None and jtype == "LR" and not (limits.q[0] <= q_locked <= limits.q[1]):
+        raise fail(t.err("q_locked", f"locked angle {q_locked} outside limits.q {list(limits.q)}"),
+                   also=("type", "limits.q"))
+    return Joint(name=name, parent=parent, type=jtype, dh=dh, origin=_frozen_array(origin),
+                 stiffness=float(stiffness or 0.0), damping=damping, q_locked=q_locked,
+                 motor=motor, limits=limits, mass=mass, com=com, inertia=inertia)
+
+
+def _apply_joint_overrides(joints_raw: list, overrides: _Table,
+                           robot_file: str) -> tuple[list, dict[int, _JointOverride]]:
+    """Merge ``[joints.NAME]`` tables of a problem file into the robot's joint dicts.
+
+    Returns the joint dicts and, per index of an overridden joint, which of its
+    fields the problem file set (so that their errors are reported there).
+    """
+    allowed = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
+    by_name: dict[str, int] = {}
+    for i, j in enumerate(joints_raw):
+        if isinstance(j, dict) and isinstance(j.get("name"), str):
+            by_name[j["name"]] = i
+    blamed: dict[int, _JointOverride] = {}
+    for name in list(overrides.data):
+        overrides.used.add(name)
+        if name not in by_name:
+            raise overrides.err(name, f"override of an unknown joint{_hint(name, by_name)} "
+                                      f"of robot {robot_file}")
+        sub = overrides.sub(name)
+        target = joints_raw[by_name[name]]
+        set_fields: dict[str, frozenset | None] = {}
+        for key in sub.data:
+            if key not in allowed:
+                raise sub.err(key, f"cannot override this field{_hint(key, allowed)}; "
+                                   f"allowed: {', '.join(allowed)}")
+            val = sub.data[key]
+            if isinstance(val, dict) and isinstance(target.get(key), dict):
+                merged = dict(target[key])
+                merged.update(val)
+                set_fields[key] = frozenset(val)
+                val = merged
+            else:
+                set_fields[key] = None
+            target[key] = val
+        blamed[by_name[name]] = _JointOverride(file=overrides.file, name=name, fields=set_fields)
+    return joints_raw, blamed
+
+
+def _robot(data: dict, file: str, table: str = "robot",
+           overrides: _Table | None = None, robot_file_for_msgs: str | None = None) -> Robot:
+    """Validate a ``[robot]`` table of ``file``.
+
+    ``overrides`` is the ``[joints]`` table of a problem file: its
+    ``[joints.NAME]`` tables are merged into the joints first, and errors in the
+    fields they set are reported in the problem file (``overrides.file``).
+    """
+    t = _Table(data, file, table)
+    name = _identifier(t, "name")
+    description = t.str("description", "")
+    gravity = t.vec("gravity", 3, default=DEFAULT_GRAVITY)
+    mt = t.sub("motor")
+    default_motor = _motor(mt, Motor(**DEFAULT_MOTOR))
+    joints_raw = t.raw("joints")
+    if not isinstance(joints_raw, list) or not joints_raw:
+        raise t.err("joints", "expected a non-empty array of tables [[robot.joints]]")
+    blamed: dict[int, _JointOverride] = {}
+    if overrides is not None:
+        joints_raw, blamed = _apply_joint_overrides(joints_raw, overrides,
+                                                    robot_file_for_msgs or file)
+    joints = []
+    seen: dict[str, int] = {}
+    for i, jd in enumerate(joints_raw):
+        jt = _Table(jd, file, f"{table}.joints[{i}]")
+        j = _joint(jt, default_motor, blamed.get(i))
+        if j.name == "ground":
+            raise jt.err("name", "'ground' is reserved for the immobile platform")
+        if j.name in seen:
+            raise jt.err("name", f"duplicate joint name {j.name!r} (also joints[{seen[j.name]}])")
+        seen[j.name] = i
+        joints.append(j)
+    names = set(seen)
+    for i, j in enumerate(joints):
+        if j.parent != "ground" and j.parent not in names:
+            extra = _hint(j.parent, sorted(names | {"ground"}))
+            raise ProblemError(f"unknown parent {j.parent!r}{extra}", file=file,
+                               table=f"{table}.joints[{i}]", field="parent")
+    parent_of = {j.name: j.parent for j in joints}
+    for i, j in enumerate(joints):
+        chain, cur = [j.name], j.parent
+        while cur != "ground":
+            if cur in chain:
+                raise ProblemError(f"the joint tree has a cycle: {' -> '.join(chain + [cur])}",
+                                   file=file, table=f"{table}.joints[{i}]", field="parent")
+            chain.append(cur)
+            cur = parent_of[cur]
+    points = []
+    pts = t.raw("points", [])
+    if not isinstance(pts, list):
+        raise t.err("points", "expected an array of tables [[robot.points]]")
+    pseen: set[str] = set()
+    for i, pd in enumerate(pts):
+        pt = _Table(pd, file, f"{table}.points[{i}]")
+        pname = _identifier(pt, "name")
+        pj = pt.str("joint")
+        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+        pt.finish()
+        if pj != "ground" and pj not in names:
+            raise pt.err("joint", f"point on an unknown joint {pj!r}{_hint(pj, sorted(names))}")
+        if pname in pseen:
+            raise pt.err("name", f"duplicate point name {pname!r}")
+        pseen.add(pname)
+        points.append(Point(name=pname, joint=pj, xyz=xyz))
+    ft_ = t.sub("foot")
+    if ft_ is None:
+        foot = Foot(center=_frozen_array([0.0, 0.0]), size=_frozen_array([0.30, 0.15]))
+    else:
+        center = ft_.vec("center", 2, default=[0.0, 0.0])
+        size = ft_.vec("size", 2, default=[0.30, 0.15])
+        for k in range(2):
+            if size[k] <= 0.0:
+                raise ft_.err("size", f"expected a positive foot size, got {size.tolist()}")
+        ft_.finish()
+        foot = Foot(center=center, size=size)
+    t.finish()
+    if sum(j.mass for j in joints) <= 0.0:
+        raise t.err("joints", "the robot has no mass")
+    return Robot(name=name, gravity=gravity, joints=tuple(joints), points=tuple(points),
+                 foot=foot, description=description, file=file)
+
+
+def load_robot(path: str | Path) -> Robot:
+    """Load and validate a robot file (a TOML file with a ``[robot]`` table).
+
+    A ``[robot]`` table with ``urdf = ...`` reads that URDF (:mod:`flexitraj.urdf_import`;
+    its joints then take their types from ``default_type``: a problem file's ``[joints]``
+    table sets them per joint).
+    """
+    path = Path(path)
+    data, _ = _read_toml(path)
+    t = _Table(data, str(path), "")
+    rt = t.raw("robot")
+    if rt is None:
+        raise ProblemError("missing table [robot]", file=str(path), table="robot")
+    t.finish()
+    if isinstance(rt, dict) and "urdf" in rt:          # a URDF robot (flexitraj.urdf_import)
+        from .urdf_import import robot_from_table
+        return robot_from_table(rt, str(path), joints=None)[0]
+    return _robot(rt, str(path))
+
+
+
+def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Problem:
+    """Load and validate a problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML problem file: it holds a ``[robot]`` table or names a robot file
+        with ``robot = "robots/NAME.toml"`` (relative to the problem file). A
+        ``[robot]`` table with ``urdf = ...`` reads a URDF (:mod:`flexitraj.urdf_import`);
+        ``[joints.NAME]`` then names URDF joints.
+    overrides : sequence of "key=value" strings, or mapping, optional
+        Field overrides applied before validation, e.g.
+        ``["reference.elasticity_estimate=0.8", "joints.r_knee.stiffness=1e4"]``.
+        Values are TOML literals (never evaluated as code).
+
+    Returns
+    -------
+    Problem
+        Frozen, validated.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file, table and field of the first problem found. Errors of
+        an override name the problem file and the override (``--set KEY``).
+    """
+    path = Path(path)
+    file = str(path)
+    data, text = _read_toml(path)
+    if isinstance(overrides, Mapping):
+        label = "override"
+        items = [(_check_override_key(k, file, label), copy.deepcopy(v))
+                 for k, v in overrides.items()]
+    else:
+        label = "--set"
+        if isinstance(overrides, str):          # a single "key=value"
+            overrides = [overrides]
+        items = [_parse_override(s, file) for s in overrides]
+    data = copy.deepcopy(data)
+    for k, v in items:
+        _set_dotted(data, k, v, file, label)
+    try:
+        return _problem(path, data, text, items)
+    except ProblemError as exc:
+        raise _from_override(exc, file, [k for k, _ in items], label) from None
+
+
+def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
+    file = str(path)
+    t = _Table(data, file, "")
+    robot_ref = t.raw("robot")
+    joint_ovr = t.sub("joints")
+    robot_text = ""
+    robot_hashed = ""               # the URDF of a [robot] urdf = ... table (hash only)
+    if isinstance(robot_ref, str):
+        rpath = (path.parent / robot_ref)
+        try:
+            robot_text = _read_text(rpath)
+        except ProblemError as exc:         # reported where the file is named
+            raise t.err("robot", f"cannot load robot file {robot_ref!r}: {exc.reason}") from None
+        rdata = _parse_toml(robot_text, rpath)   # syntax errors: in the robot file
+        rt = _Table(rdata, str(rpath), "")
+        inner = rt.raw("robot")
+        if inner is None:
+            raise ProblemError("missing table [robot]", file=str(rpath), table="robot")
+        rt.finish()
+        # robot-level overrides from --set robot.xxx are not supported when the robot is a file
+        if isinstance(inner, dict) and "urdf" in inner:
+            from .urdf_import import robot_from_table
+            robot, robot_hashed = robot_from_table(inner, str(rpath), joints=joint_ovr)
+        else:
+            robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
+                           robot_file_for_msgs=str(rpath))
+            if joint_ovr is not None:
+                joint_ovr.finish()
+    elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
+        from .urdf_import import robot_from_table      # the URDF reader imports this module
+        robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)
+        robot_hashed = urdf_text
+    elif isinstance(robot_ref, dict):
+        robot = _robot(robot_ref, file, overrides=joint_ovr)
+        if joint_ovr is not None:
+            joint_ovr.finish()
+    elif robot_ref is None:
+        raise t.err("robot", "missing: a [robot] table or robot = \"robots/NAME.toml\"")
+    else:
+        raise t.err("robot", f"expected a table or a file name, got {_show(robot_ref)}")
+    description = t.str("description", "")
+    n_motors = len(robot.motor_names)
+
+    ct = t.sub("control")
+    ct = ct if ct is not None else _Table({}, file, "control")
+    dt = ct.num("dt", 0.001, lo=0.0, lo_open=True)
+    gains = {}
+    for key, default in (("kp", 300.0), ("kv", 35.0)):
+        v = ct.raw(key, default)
+        if isinstance(v, list):
+            arr = ct.vec(key, n_motors, lo=0.0)
+        else:
+            arr = _frozen_array(np.full(n_motors, _check_number(v, ct.err, key, lo=0.0)))
+        gains[key] = arr
+    ct.finish()
+    control = Control(dt=dt, kp=gains["kp"], kv=gains["kv"])
+
+    task = None
+    tt = t.sub("task")
+    if tt is not None:
+        task = _task(tt, robot)
+        if dt >= task.duration:
+            raise ProblemError(f"control period dt = {dt} must be shorter than the task duration "
+                               f"{task.duration}", file=file, table="control", field="dt")
+
+    tr = t.sub("transcription")
+    tr = tr if tr is not None else _Table({}, file, "transcription")
+    transcription = Transcription(
+        scheme=tr.str("scheme", "hermite-simpson", choices=("hermite-simpson", "trapezoidal")),
+        intervals=int(tr.num("intervals", 25, lo=2, integer=True)),
+        end_refinement=tr.num("end_refinement", 1.0, lo=1.0, hi=100.0))
+    tr.finish()
+
+    rf = t.sub("reference")
+    rf = rf if rf is not None else _Table({}, file, "reference")
+    reference = ReferenceOptions(
+        elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True))
+    rf.finish()
+
+    st = t.sub("simulation")
+    st = st if st is not None else _Table({}, file, "simulation")
+    simulation = SimulationOptions(
+        initial_state=st.str("initial_state", "equilibrium", choices=("equilibrium", "reference")),
+        dtheta0=st.vec("dtheta0", n_motors, default=None),
+        ddtheta0=st.vec("ddtheta0", n_motors, default=None))
+    st.finish()
+    t.finish()
+
+    h = hashlib.sha256(text.encode())
+    h.update(robot_text.encode())
+    if robot_hashed:
+        h.update(robot_hashed.encode())
+    h.update(repr(items).encode())
+    return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
+                   transcription=transcription, reference=reference, simulation=simulation,
+                   description=description, text=text + ("\n" + robot_text if robot_text else ""),
+                   sha256=h.hexdigest(), overrides=_freeze(items))
+
+
+def _task(tt: _Table, robot: Robot) -> Task:
+    d = Task()
+    kind = tt.str("kind", "halfstep", choices=("halfstep",))
+    duration = tt.num("duration", d.duration, lo=0.0, lo_open=True)
+    swing_point = tt.str("swing_point", d.swing_point)
+    if swing_point not in {p.name for p in robot.points}:
+        names = [p.name for p in robot.points]
+        raise tt.err("swing_point", f"unknown point {swing_point!r}{_hint(swing_point, names)}")
+    start = tt.vec("start", 3, default=d.start)
+    end = tt.vec("end", 3, default=d.end)
+    clearance = tt.num("clearance", d.clearance, lo=0.0)
+    lane = tt.raw("lane_y_min", d.lane_y_min)
+    if lane is not None:
+        lane = _check_number(lane, tt.err, "lane_y_min")
+    tilt = tt.raw("swing_tilt_max", d.swing_tilt_max)
+    if tilt is not None:
+        tilt = _check_number(tilt, tt.err, "swing_tilt_max", lo=0.0)
+    zmp_target = tt.vec("zmp_target", 2, default=d.zmp_target)
+    zmp_margin = tt.num("zmp_margin", d.zmp_margin, lo=0.0)
+    lo, hi = robot.foot.bounds(zmp_margin)
+    if np.any(hi - lo <= 0.0):
+        raise tt.err("zmp_margin", f"margin {zmp_margin} leaves no support area in the "
+                     f"{robot.foot.size.tolist()} m foot")
+    torque_limit = tt.num("torque_limit", d.torque_limit, lo=0.0, lo_open=True)
+    wt = tt.sub("weights")
+    weights = dict(d.weights)
+    if wt is not None:
+        for k in list(weights):
+            weights[k] = wt.num(k, weights[k], lo=0.0)
+        wt.finish()
+    weights = Weights(**weights)
+    n = len(robot.joint_names)
+    q_start = tt.vec("q_start", n, default=None)
+    q_end = tt.vec("q_end", n, default=None)
+    tt.finish()
+    return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
+                clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
+                zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
+                weights=weights, q_start=q_start, q_end=q_end)
+
