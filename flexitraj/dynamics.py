@@ -195,8 +195,22 @@ def _wrench_on_platform(f_root):
 
 
 def zmp_from_wrench(w):
-    """ZMP (2,) on the sole plane z = 0 from the platform wrench (F, M) about the origin."""
-    return ca.vertcat(-w[4] / w[2], w[3] / w[2])
+    """The zero-moment point on the sole plane z = 0 from the platform wrench: the one
+    home of the formula ``zmp = (-My / Fz, Mx / Fz)``.
+
+    Parameters
+    ----------
+    w : casadi expression (6,) or ndarray (..., 6)
+        ``(Fx, Fy, Fz, Mx, My, Mz)`` [N, N m], ground frame, moment about the origin.
+
+    Returns
+    -------
+    casadi column (2,) or ndarray (..., 2) [m]
+    """
+    if isinstance(w, (ca.SX, ca.MX, ca.DM)):
+        return ca.vertcat(-w[4] / w[2], w[3] / w[2])
+    w = np.asarray(w, float)
+    return np.stack([-w[..., 4] / w[..., 2], w[..., 3] / w[..., 2]], axis=-1)
 
 
 def _vector_outputs(f: ca.Function) -> list[bool]:

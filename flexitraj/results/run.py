@@ -18,7 +18,7 @@ from typing import Any, Mapping
 
 from . import store
 from .provenance import _SavedProblemRecord, _problem_record, problem_from_record, versions
-from .saved import SavedReference, SavedSimulation
+from .saved import SavedSimulation, load_reference
 from .schema import REFERENCE_SCHEMA, SIMULATION_SCHEMA, _file_entry, reference_arrays, simulation_arrays
 from .store import (FORMAT, FORMAT_VERSION, IncompleteRunError, _LOCK, _dumps, _fsync_dir,
                     _publish, _read_npz, _write_figure, _write_text, figure_name)
@@ -30,7 +30,7 @@ class Run:
 
     Attributes
     ----------
-    reference : Reference or SavedReference, optional
+    reference : Reference, optional
     simulation : Simulation-like, optional
         Anything with the attributes of :class:`flexitraj.simulate.Simulation`.
     figures : dict name -> matplotlib Figure, PNG bytes or path of a PNG file
@@ -88,8 +88,7 @@ def _as_run(obj, problem) -> Run:
                         "a Simulation, a Run (or a dict with its fields) or a RunRecord")
     if problem is not None:
         run.problem = problem
-    if run.problem is None and isinstance(run.reference, SavedReference) and \
-            run.reference.problem_record:
+    if run.problem is None and getattr(run.reference, "problem_record", None):
         run.problem = _SavedProblemRecord(run.reference.problem_record)
     return run
 
@@ -100,7 +99,7 @@ def save(obj, folder: str | os.PathLike, *, problem=None, force: bool = False) -
 
     Parameters
     ----------
-    obj : Reference, SavedReference, Simulation-like, Run, dict of Run fields, or RunRecord
+    obj : Reference (synthesized or loaded), Simulation-like, Run, dict of Run fields, or RunRecord
     folder : path
         The run folder, e.g. ``run_folder(problem.name, new_run_name("compare"))``.
     problem : Problem, optional
@@ -219,7 +218,7 @@ class RunRecord:
     folder : Path
     meta : dict
         ``meta.json``.
-    reference : SavedReference or Reference or None
+    reference : Reference or None
     simulation : SavedSimulation or None
     figures : dict name -> Path of the PNG
     """
@@ -273,9 +272,10 @@ def load(folder: str | os.PathLike, *, exact: bool = False) -> RunRecord:
     ----------
     folder : path
     exact : bool
-        Rebuild the reference as a true :class:`flexitraj.reference.Reference`
-        (needs the problem copy; builds the model). Default: a
-        :class:`SavedReference` (no casadi work).
+        Rebuild the reference's model now (needs the problem copy; takes as long as
+        :func:`flexitraj.build_model`). Either way the reference is a
+        :class:`flexitraj.Reference` (:meth:`flexitraj.Reference.from_saved`); without
+        ``exact`` its model is rebuilt only when a time off the saved grid needs it.
 
     Raises
     ------
@@ -298,7 +298,7 @@ def load(folder: str | os.PathLike, *, exact: bool = False) -> RunRecord:
                          f"than this flexitraj reads ({FORMAT_VERSION})")
     rec = RunRecord(folder=folder, meta=meta)
     if (folder / "reference.npz").is_file():
-        rec.reference = SavedReference(_read_npz(folder / "reference.npz"),
+        rec.reference = load_reference(_read_npz(folder / "reference.npz"),
                                        problem_record=meta.get("problem"),
                                        summary=meta.get("reference"))
         if exact:

@@ -15,27 +15,11 @@ from typing import Mapping
 import numpy as np
 
 from ..analysis import model_positions, uniform_grid
+from ..reference import SAMPLE_SCHEMA
 from .store import _SAFE, _dumps, _str_array
 
 GRID_DT = 1.0e-3
 """Spacing [s] of the resampling stored with every reference."""
-
-# name -> (unit, description); arrays are time-first
-SAMPLE_SCHEMA: dict[str, tuple[str, str]] = {
-    "t": ("s", "time"),
-    "q": ("rad", "link angles over joint_names"),
-    "dq": ("rad/s", "link velocities over joint_names"),
-    "ddq": ("rad/s^2", "link accelerations over joint_names"),
-    "xi": ("rad", "deflections over joint_names (0 on AR joints)"),
-    "theta": ("rad", "motor angles over motor_names (theta = q on AR joints)"),
-    "dtheta": ("rad/s", "motor velocities over motor_names"),
-    "ddtheta": ("rad/s^2", "motor accelerations over motor_names"),
-    "u": ("V", "motor input over motor_names"),
-    "load": ("N m", "load torque P over joint_names"),
-    "wrench": ("N, N m", "wrench on the platform (Fx, Fy, Fz, Mx, My, Mz), ground frame, "
-               "about the ground origin"),
-    "zmp": ("m", "zero-moment point (x, y) on the sole plane"),
-}
 
 REFERENCE_SCHEMA: dict[str, tuple[str, str]] = {
     "kind": ("", "'rigid' or 'elastic'"),
@@ -121,10 +105,8 @@ def _frame_geometry(robot) -> dict:
 
 def reference_arrays(ref) -> tuple[dict, dict]:
     """The arrays of ``reference.npz`` and a JSON summary for ``meta.json``."""
-    from .saved import SavedReference
-    if isinstance(ref, SavedReference):
-        arrays = dict(ref.arrays)
-        return arrays, ref.summary()
+    if getattr(ref, "arrays", None) is not None:      # a loaded reference: as it was saved
+        return dict(ref.arrays), ref.summary()
     model = ref.model
     robot = model.robot
     arrays: dict[str, np.ndarray] = {
