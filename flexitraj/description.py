@@ -225,16 +225,52 @@ class Robot:
             if j.elastic else j for j in self.joints])
 
 
+#: the control laws of ``[control] law`` (see :mod:`flexitraj.control`)
+CONTROL_LAWS = ("pd", "pd+torque", "tvlqr", "pd+zmp")
+
+
 @dataclass(frozen=True)
 class Control:
-    """Sampled joint-level controller of DESIGN §1 (seed eqs. 18–19).
+    """Sampled joint-level controller of DESIGN §1 (seed eqs. 18–19) and its variants.
 
-    ``kp`` [V/rad] and ``kv`` [V s/rad] are arrays over ``motor_names``.
+    Attributes
+    ----------
+    dt : float
+        Sampling period [s] (zero-order hold).
+    kp, kv : ndarray, shape (nu,)
+        Position [V/rad] and velocity [V s/rad] gains over ``motor_names``.
+    law : {"pd", "pd+torque", "tvlqr", "pd+zmp"}
+        The control law (:mod:`flexitraj.control`); ``"pd"`` is seed eqs. 18–19.
+    kt : ndarray, shape (nu,)
+        ``pd+torque``: spring-torque gain Kτ [V/(N m)] (0 on AR motors: no spring);
+        default -0.2 (scalar or a list per motor).
+    lqr_q : ndarray, shape (4,)
+        ``tvlqr``: diagonal state weights on ``(q, dq, theta_AE, dtheta_AE)`` errors
+        [1/rad², s²/rad², 1/rad², s²/rad²].
+    lqr_r : float
+        ``tvlqr``: input weight [1/V²] on every motor.
+    lqr_zmp : float
+        ``tvlqr``: weight [1/m²] on the sampled ZMP error (0: none).
+        Defaults ``lqr_q = [3e4, 1e-2, 1e5, 0.1]``, ``lqr_r = 1``, ``lqr_zmp = 1e3``
+        (see :mod:`flexitraj.tvlqr`).
+    zmp_gain : float
+        ``pd+zmp``: dimensionless fraction of the measured ZMP error that the held
+        correction of the stance-ankle motor references removes quasi-statically.
+    zmp_joints : tuple of str
+        ``pd+zmp``: the stance-ankle motor joints (default: the two motors nearest the
+        ground).
     """
 
     dt: float
     kp: np.ndarray
     kv: np.ndarray
+    law: str = "pd"
+    kt: np.ndarray | None = None
+    lqr_q: tuple = (3.0e4, 1.0e-2, 1.0e5, 0.1)
+    lqr_r: float = 1.0
+    lqr_zmp: float = 1.0e3
+    zmp_gain: float = 0.1
+    zmp_joints: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -320,6 +356,8 @@ class SimulationOptions:
     initial_state: str = "equilibrium"
     dtheta0: np.ndarray | None = None
     ddtheta0: np.ndarray | None = None
+    friction: float = 1.0
+    """Sliding friction coefficient of the soles on the floor (``plant="mujoco-floor"``)."""
 
 
 @dataclass(frozen=True, eq=False)

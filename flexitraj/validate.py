@@ -17,7 +17,8 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Control, Foot, Joint,
+from .description import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Control,
+                          Foot, Joint,
                           Limits, Motor, Point, Problem, ReferenceOptions, Robot,
                           SimulationOptions, Task, Transcription, Weights, _frozen_array)
 from .errors import ProblemError
@@ -362,6 +363,39 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
         raise _from_override(exc, file, [k for k, _ in items], label) from None
 
 
+def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
+    """The law fields of ``[control]`` (``law``, ``kt``, ``lqr_q``, ``lqr_r``,
+    ``zmp_gain``, ``zmp_joints``); see :class:`Control` for units and defaults."""
+    n_motors = len(robot.motor_names)
+    law = ct.str("law", "pd", choices=CONTROL_LAWS)
+    v = ct.raw("kt", -0.2)
+    if isinstance(v, list):
+        kt = np.array(ct.vec("kt", n_motors), float)
+    else:
+        kt = np.full(n_motors, _check_number(v, ct.err, "kt"))
+    types = {j.name: j.type for j in robot.joints}
+    kt[[types[nm] != "AE" for nm in robot.motor_names]] = 0.0     # no spring, no torque
+    lqr_q = ct.vec("lqr_q", 4, default=(3.0e4, 1.0e-2, 1.0e5, 0.1), lo=0.0)
+    lqr_r = ct.num("lqr_r", 1.0, lo=0.0, lo_open=True)
+    lqr_zmp = ct.num("lqr_zmp", 1.0e3, lo=0.0)
+    zmp_gain = ct.num("zmp_gain", 0.1, lo=0.0)
+    zj = ct.raw("zmp_joints", None)
+    if zj is None:
+        zmp_joints = ()
+    else:
+        if not (isinstance(zj, list) and all(isinstance(x, str) for x in zj) and zj):
+            raise ct.err("zmp_joints", f"expected a list of motor joint names, got {_show(zj)}")
+        for nm in zj:
+            if nm not in robot.motor_names:
+                raise ct.err("zmp_joints", f"{nm!r} is not a motor joint (AE or AR)"
+                                           f"{_hint(nm, robot.motor_names)}")
+        zmp_joints = tuple(zj)
+    return Control(dt=dt, kp=gains["kp"], kv=gains["kv"], law=law, kt=_frozen_array(kt),
+                   lqr_q=tuple(float(x) for x in lqr_q), lqr_r=float(lqr_r),
+                   lqr_zmp=float(lqr_zmp),
+                   zmp_gain=float(zmp_gain), zmp_joints=zmp_joints)
+
+
 def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
     file = str(path)
     t = _Table(data, file, "")
@@ -416,8 +450,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
         else:
             arr = _frozen_array(np.full(n_motors, _check_number(v, ct.err, key, lo=0.0)))
         gains[key] = arr
+    control = _control_law(ct, robot, dt, gains)
     ct.finish()
-    control = Control(dt=dt, kp=gains["kp"], kv=gains["kv"])
 
     task = None
     tt = t.sub("task")
@@ -446,7 +480,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
     simulation = SimulationOptions(
         initial_state=st.str("initial_state", "equilibrium", choices=("equilibrium", "reference")),
         dtheta0=st.vec("dtheta0", n_motors, default=None),
-        ddtheta0=st.vec("ddtheta0", n_motors, default=None))
+        ddtheta0=st.vec("ddtheta0", n_motors, default=None),
+        friction=st.num("friction", 1.0, lo=0.0))
     st.finish()
     t.finish()
 

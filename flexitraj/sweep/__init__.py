@@ -11,6 +11,8 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
     reference = ["rigid", "elastic"]          # special: the reference kind
     stiffness_scale = [0.5, 1.0, 2.0]         # special: x the TRUE stiffness of every AE/LE joint
     damping_scale = [1.0]                     # special: x the TRUE damping of every AE/LE joint
+    push = ["none", { point = "pelvis", force = [40.0, 0.0, 0.0], start = 0.2, stop = 0.3 }]
+                                              # special: an external push (N, N m, s)
 
     [random]                                  # optional: uniform samples (crossed with [axes])
     n = 20
@@ -66,7 +68,7 @@ from typing import Any, Mapping, Sequence
 
 from .spec import (
     CONTEXT_FILE, Case, HEAD_COLUMNS, KINDS, METRICS, RESULTS_FILE, SCALE_AXES,
-    SPECIAL_AXES, Sweep, TAIL_COLUMNS, case_id, load_sweep, _canonical, _digest)
+    SPECIAL_AXES, PUSH_KEYS, Sweep, TAIL_COLUMNS, case_id, load_sweep, push_of, _canonical, _digest)
 from .cases import (
     MODEL_STATS, cached_model, case_spec, evaluate_case, finish_case, rigid_key,
     rigid_relevant, rigid_spec, robot_key, solve_rigid, _MODEL_CACHE, _MODEL_CACHE_SIZE,
@@ -94,10 +96,10 @@ def add_parser(subparsers) -> Any:
 __all__ = [
     "CONTEXT_FILE", "Case", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERRUPTED",
     "EXIT_OK", "HEAD_COLUMNS", "KINDS", "LOOPBACK", "METRICS",
-    "MODEL_STATS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
+    "MODEL_STATS", "PUSH_KEYS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
     "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "add_parser",
     "cached_model", "case_id", "case_spec", "columns_for", "evaluate_case",
-    "finish_case", "load_sweep", "local_cluster", "read_results", "rigid_key",
+    "finish_case", "load_sweep", "push_of", "local_cluster", "read_results", "rigid_key",
     "rigid_relevant", "rigid_spec", "robot_key", "run", "run_sweep",
     "solve_rigid", "summary_figures",
 ]

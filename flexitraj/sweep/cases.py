@@ -21,7 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..errors import ProblemError, SolverError, printable
-from .spec import METRICS, SPECIAL_AXES, Case, Sweep, _digest
+from .spec import METRICS, SPECIAL_AXES, Case, Sweep, _digest, push_of
 
 
 # =========================================================================== one case
@@ -46,6 +46,7 @@ def case_spec(sweep: Sweep, case: Case) -> dict:
     """What a worker needs to run ``case`` (plain data, small)."""
     return {"id": case.id, "base": str(sweep.base), "base_overrides": sweep.base_overrides,
             "overrides": case.overrides, "scales": case.scales, "kind": case.kind,
+            "push": case.push,
             "max_iter": int(sweep.options.get("max_iter") or 1000)}
 
 
@@ -92,17 +93,17 @@ def robot_key(robot) -> str:
     return _digest(_fingerprint(robot), 24)
 
 
-def cached_model(robot):
-    """``build_model(robot)``, built once per process for each robot configuration
-    (:func:`robot_key`; the last 16 are kept)."""
+def cached_model(robot, force_point=None):
+    """``build_model(robot, force_point=...)``, built once per process for each robot
+    configuration (:func:`robot_key`) and force point; the last 16 are kept."""
     from ..dynamics import build_model
-    key = robot_key(robot)
+    key = robot_key(robot) + ("" if force_point is None else f"@{force_point}")
     hit = _MODEL_CACHE.get(key)
     if hit is not None:
         _MODEL_CACHE.move_to_end(key)
         MODEL_STATS["reused"] += 1
         return hit
-    model = build_model(robot)
+    model = build_model(robot, force_point=force_point)
     MODEL_STATS["built"] += 1
     _MODEL_CACHE[key] = model
     while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
@@ -239,7 +240,12 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
         row["ref_objective"] = ref.stats.get("objective")
         stage = "simulate"
         t2 = time.perf_counter()
-        sim = simulate(problem, ref, model=plant)
+        push = push_of(spec.get("push"))
+        if push is None:
+            sim = simulate(problem, ref, model=plant)
+        else:
+            sim = simulate(problem, ref, push=push,
+                           model=cached_model(problem.robot, force_point=push.point))
         met = tracking_metrics(ref, sim, foot=problem.robot.foot)
         row["time_simulate"] = time.perf_counter() - t2
     except Exception as exc:

@@ -26,7 +26,9 @@ from ..errors import ProblemError
 KINDS = ("rigid", "elastic")
 #: special axes: the reference kind, and factors on the TRUE spring parameters
 SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
-SPECIAL_AXES = ("reference", *SCALE_AXES)
+SPECIAL_AXES = ("reference", "push", *SCALE_AXES)
+#: keys of a ``push`` axis value (a table; or the string "none")
+PUSH_KEYS = ("point", "force", "moment", "start", "stop")
 RESULTS_FILE = "results.csv"
 CONTEXT_FILE = "sweep.json"
 
@@ -72,6 +74,12 @@ class Case:
     def overrides(self) -> dict:
         """The problem-field overrides (the special axes removed)."""
         return {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+
+    @property
+    def push(self):
+        """The ``push`` axis value: ``None`` or a table (see :func:`push_of`)."""
+        v = self.values.get("push")
+        return None if v in (None, "none") else v
 
     @property
     def scales(self) -> dict:
@@ -257,6 +265,12 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             bad = [v for v in vals if v not in KINDS]
             if bad:
                 raise err("axes", _quote(k), f"expected 'rigid' and/or 'elastic', got {bad[0]!r}")
+        elif k == "push":
+            for v in vals:
+                try:
+                    push_of(v)
+                except (ValueError, TypeError) as exc:
+                    raise err("axes", k, str(exc)) from None
         elif k in SCALE_AXES:
             bad = [v for v in vals if not _is_number(v) or v <= 0]
             if bad:
@@ -303,6 +317,32 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                   text=text)
     _check_fields(sweep)
     return _with_cases(sweep)
+
+
+def push_of(value):
+    """A :class:`flexitraj.Push` from a ``push`` axis value: ``"none"`` (None) or a table
+    ``{point, force = [fx, fy, fz] (N), moment = [mx, my, mz] (N m, optional), start,
+    stop (s)}`` (the wrench the environment applies, ground frame). Raises ValueError."""
+    from ..simulate import Push
+    if value in (None, "none"):
+        return None
+    if not isinstance(value, Mapping):
+        raise ValueError(f"expected \"none\" or a table {{point, force, moment, start, "
+                         f"stop}}, got {value!r}")
+    unknown = [k for k in value if k not in PUSH_KEYS]
+    if unknown:
+        raise ValueError(f"unknown key {unknown[0]!r}; allowed: {', '.join(PUSH_KEYS)}")
+    point = value.get("point")
+    if not isinstance(point, str) or not point:
+        raise ValueError("point: expected the name of a point or joint")
+    vec = lambda k: [float(x) for x in value.get(k, [0.0, 0.0, 0.0])]   # noqa: E731
+    force, moment = vec("force"), vec("moment")
+    if len(force) != 3 or len(moment) != 3:
+        raise ValueError("force, moment: expected 3 numbers each")
+    if "start" not in value or "stop" not in value:
+        raise ValueError("start, stop: expected the times [s] the push is on")
+    return Push(point=point, wrench=np.r_[force, moment], start=float(value["start"]),
+                stop=float(value["stop"]))
 
 
 def _check_fields(sweep: Sweep) -> None:
