@@ -311,8 +311,7 @@ def compare(args) -> int:
     if getattr(args, "laws", None) is not None:
         from .laws import command
         return command(args)
-    from . import plots
-    from .analysis import comparison_table, to_csv, to_markdown, tracking_metrics
+    from .io import run_folder
     problem = _problem(args)
     if args.run and not args.force:
         _check_free(*(_run_folder(args, problem, "compare", sfx)
@@ -328,13 +327,41 @@ def compare(args) -> int:
     for ref in refs.values():
         print(_reference_summary(ref, problem))
     name = args.run or _run_folder(args, problem, "compare").name
-    sims, metrics, runs = {}, {}, {}
+    folder = run_folder(problem.name, name, root=args.results)
+    runs = {kind: run_folder(problem.name, f"{name}-{kind}", root=args.results) for kind in refs}
+    if not args.force:
+        for f in (*runs.values(), folder):
+            if f.exists():
+                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    # the three folders are staged together and published together, the comparison's own
+    # folder last (its presence marks a finished comparison; its meta.json lists the runs)
+    stage = _stage(folder)
+    try:
+        return _compare_staged(args, problem, refs, stage, folder, runs, t0)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
+    """Rename a finished, staged run folder into place (swapped with an existing one on
+    --force)."""
+    from . import io
+    io._fsync_dir(inner)
+    io._publish(inner, folder, force)
+    io._fsync_dir(folder.parent)
+
+
+def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
+    """The simulations, tables and figures of :func:`compare`, written into ``stage``
+    and published at the end."""
+    from . import io, plots
+    from .analysis import comparison_table, to_csv, to_markdown
+    from .io import Run, _write_text
+    sims, metrics = {}, {}
     for kind, ref in refs.items():
         sims[kind] = _simulate(problem, ref, args)
         metrics[kind] = _metrics(ref, sims[kind], problem)
-        from .io import run_folder
-        runs[kind] = _save_run(run_folder(problem.name, f"{name}-{kind}", root=args.results),
-                               problem, args, reference=ref, simulation=sims[kind])
+        _save_run(stage / runs[kind].name, problem, args, reference=ref, simulation=sims[kind])
     rows = comparison_table(metrics)
     table = to_markdown(rows)
     overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
@@ -348,8 +375,6 @@ def compare(args) -> int:
         figures["floor_stick"] = plots.plot_floor_stick(
             {f"{k} reference": s for k, s in sims.items()},
             title=f"{problem.name} on the floor, seen from the front (later: darker)")
-    from .io import Run, _write_text, run_folder
-    folder = run_folder(problem.name, name, root=args.results)
     failed = [k for k, s in sims.items() if not s.success]
     notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
     run = Run(figures=figures, metrics=metrics, problem=problem,
@@ -366,7 +391,12 @@ def compare(args) -> int:
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
-    path = _save_with_files(run, folder, problem=problem, force=args.force, write_extra=tables)
+    inner = io.save(run, stage / folder.name, problem=problem)
+    tables(inner)
+    for kind in refs:
+        _publish_staged(stage / runs[kind].name, runs[kind], args.force)
+    _publish_staged(inner, folder, args.force)
+    path = folder
     print(table)
     print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {path} "
           f"(and {', '.join(str(v) for v in runs.values())})"

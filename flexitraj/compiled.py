@@ -24,12 +24,15 @@ from pathlib import Path
 
 import casadi as ca
 
+from .caches import LRUCache
+
 FAST_FLAGS = (("-O3", "-march=native", "-fPIC", "-shared"), ("-O2", "-fPIC", "-shared"))
 """Flag sets tried in turn for small, hot functions (the simulator's step)."""
 LARGE_FLAGS = (("-O1", "-fPIC", "-shared"),)
 """For large generated functions (Hessians): -O1 compiles several times faster."""
 
-_LIBRARIES: dict[str, dict[str, ca.Function]] = {}
+#: loaded libraries by source hash: bounded (flexitraj.caches)
+_LIBRARIES: LRUCache = LRUCache(32)
 
 
 def _compiler() -> str | None:

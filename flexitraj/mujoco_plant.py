@@ -35,7 +35,8 @@ import numpy as np
 
 from .control import Controller, sampling_margin
 from .description import Problem
-from .dynamics import ElasticModel, build_model
+from .analysis import outside_foot
+from .dynamics import ElasticModel, build_model, zmp_from_wrench
 from .errors import SolverError
 from .mjcf import to_mjcf
 from .simulate import Simulation, _frozen, _initial_state, _reference_at
@@ -560,10 +561,9 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             P[:, i] = (U[:, k_m] - motor_I[k_m] * ddq_all[:, i]
                        - motor_B[k_m] * dq[:, i]) / motor_S[k_m]
     with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = np.stack([-W[:, 4] / W[:, 2], W[:, 3] / W[:, 2]], axis=1)
-    outside = ~problem.robot.foot.contains(zmp)
-    zmp_exit = float(t[np.flatnonzero(outside)[0]]) if np.any(outside) else None
-    frac = float(np.mean(outside)) if m_good else 0.0
+        zmp = zmp_from_wrench(W)
+    out = outside_foot(t[:m_good], zmp, problem.robot.foot)
+    zmp_exit, frac = out["first_exit_time"], out["fraction_outside"]
     timings["post"] = time.perf_counter() - t1
     wall = time.perf_counter() - wall0
     extra = {}

@@ -60,11 +60,13 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from .caches import LRUCache
 from .compiled import FAST_FLAGS, compile_functions
 from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
                       torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
-from .dynamics import ElasticModel, build_model
+from .analysis import outside_foot
+from .dynamics import ElasticModel, build_model, zmp_from_wrench
 from .errors import ProblemError, SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
@@ -158,7 +160,8 @@ class Simulation:
     zmp_exit_time : float or None
         First instant at which the ZMP is outside ``problem.robot.foot``.
     fraction_outside : float
-        Fraction of the samples with the ZMP outside the foot.
+        Fraction of the time with the ZMP outside the foot (time-weighted, the one
+        definition: :func:`flexitraj.analysis.outside_foot`).
     joint_names, motor_names : tuple of str
     kind : str
         The reference's kind ("rigid" / "elastic").
@@ -416,7 +419,8 @@ class ClosedLoop:
         return np.array(ddq).T, np.array(P).T, np.array(w).T
 
 
-_CLOSED_LOOPS: dict = {}
+#: compiled closed loops per (model, dt, substeps, law): bounded (flexitraj.caches)
+_CLOSED_LOOPS = LRUCache(8)
 
 
 def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
@@ -434,7 +438,7 @@ def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool 
 
 
 # --------------------------------------------------------------- linearization tools
-_LIN: dict = {}
+_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
 
 
 def _linearization(model: ElasticModel) -> ca.Function:
@@ -862,11 +866,9 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
     with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]], axis=1)
-    inside = problem.robot.foot.contains(zmp)
-    outside = ~inside
-    zmp_exit = float(t[np.flatnonzero(outside)[0]]) if np.any(outside) else None
-    frac = float(np.mean(outside)) if m_good else 0.0
+        zmp = zmp_from_wrench(w)
+    out = outside_foot(t[:m_good], zmp, problem.robot.foot)
+    zmp_exit, frac = out["first_exit_time"], out["fraction_outside"]
     timings["post"] = time.perf_counter() - t1
     wall = time.perf_counter() - wall0
     sim = Simulation(
@@ -888,5 +890,5 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         print(f"  {message}")
         if zmp_exit is not None:
             print(f"  ZMP leaves the foot at t = {zmp_exit:.4g} s "
-                  f"({frac:.1%} of the samples outside)")
+                  f"({frac:.1%} of the time outside)")
     return sim

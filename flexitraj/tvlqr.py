@@ -47,7 +47,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .dynamics import ElasticModel, build_model
+from .caches import LRUCache
+from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
 
 
@@ -211,21 +212,11 @@ def design_model(problem, reference) -> tuple[ElasticModel, float]:
     rm = getattr(reference, "model", None)
     if rm is not None and getattr(reference, "kind", "") == "elastic":
         return rm, est                       # the model its motor side was computed with
-    from .sweep import robot_key
-    robot = problem.robot.scaled_elasticity(est)
-    key = robot_key(robot)
-    hit = _DESIGN_MODELS.get(key)
-    if hit is None:
-        hit = _DESIGN_MODELS[key] = build_model(robot)
-        while len(_DESIGN_MODELS) > 8:
-            _DESIGN_MODELS.pop(next(iter(_DESIGN_MODELS)))
-    return hit, est
+    from .caches import cached_model
+    return cached_model(problem.robot.scaled_elasticity(est)), est
 
 
-_DESIGN_MODELS: dict = {}
-
-
-_LIN: dict = {}
+_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
 
 
 def _jacobians(model: ElasticModel) -> ca.Function:
@@ -241,7 +232,7 @@ def _jacobians(model: ElasticModel) -> ca.Function:
     dx = f(x, u, ca.DM.zeros(6)) if has_F else f(x, u)
     args = (x[:n], x[n:2 * n], dx[n:2 * n])
     _, w = lw(*args, ca.DM.zeros(6)) if has_F else lw(*args)
-    zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+    zmp = zmp_from_wrench(w)
     fn = ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u),
                                                    ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
     _LIN[id(model)] = (model, fn)

@@ -336,8 +336,9 @@ def test_compare_folders(compare_run):
 
 def test_compare_tables_written_before_publishing(capsys, tmp_path, monkeypatch, compare_run):
     """metrics.csv / metrics.md are part of the comparison folder when it appears: a failure
-    while writing them leaves no comparison folder that looks complete. (The solves and
-    simulations are replaced by the saved ones of the compare fixture.)"""
+    while writing them leaves no comparison folder that looks complete, and none of its two
+    run folders either (published together). (The solves and simulations are replaced by
+    the saved ones of the compare fixture.)"""
     from flexitraj import analysis, commands
     parent = compare_run.parent
     refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
@@ -353,8 +354,8 @@ def test_compare_tables_written_before_publishing(capsys, tmp_path, monkeypatch,
         cli.main(["compare", str(P13), "--quiet", "--results", str(tmp_path), "--run", "c"])
     capsys.readouterr()
     folder = tmp_path / NAME
-    assert sorted(p.name for p in folder.iterdir()) == ["c-elastic", "c-rigid"]
-    assert io.is_complete(folder / "c-rigid") and io.is_complete(folder / "c-elastic")
+    # the three folders are published together, at the end: none of them appeared
+    assert not folder.exists() or sorted(p.name for p in folder.iterdir()) == []
 
 
 def test_plot_redraws_atomically(capsys, tmp_path, rigid_run, compare_run):

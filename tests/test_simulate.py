@@ -371,6 +371,11 @@ def test_result_layout(problem, model, runs):
     # the rigid run leaves the foot: exit time and fraction are consistent
     rigid = runs["rigid"]
     out = ~problem.robot.foot.contains(rigid.zmp)
-    assert rigid.fraction_outside == pytest.approx(out.mean())
+    # time-weighted (each sample stands for half of each neighbouring step): within one
+    # sample of the count of samples outside
+    dt = np.diff(rigid.t)
+    weights = np.r_[dt, 0.0] / 2 + np.r_[0.0, dt] / 2
+    assert rigid.fraction_outside == pytest.approx(weights[out].sum() / (rigid.t[-1] - rigid.t[0]))
+    assert abs(rigid.fraction_outside - out.mean()) <= 1.0 / out.size
     if out.any():
         assert rigid.zmp_exit_time == pytest.approx(rigid.t[np.argmax(out)])

@@ -13,13 +13,13 @@ import math
 import os
 import socket
 import time
-from collections import OrderedDict
-from dataclasses import fields, is_dataclass
+
 from datetime import datetime, timezone
 from typing import Any, Mapping
 
 import numpy as np
 
+from ..caches import MODEL_STATS, MODELS, _fingerprint, cached_model, robot_key  # noqa: F401
 from ..errors import ProblemError, SolverError, printable
 from .spec import METRICS, SPECIAL_AXES, Case, Sweep, _digest, push_of
 
@@ -62,53 +62,9 @@ def rigid_key(spec: Mapping) -> str:
     return _digest(rigid_spec(spec), 16)
 
 
-# ---- per-process model cache (each Dask worker process has its own)
-_MODEL_CACHE: "OrderedDict[str, Any]" = OrderedDict()
-_MODEL_CACHE_SIZE = 16
-MODEL_STATS = {"built": 0, "reused": 0}
-
-
-def _fingerprint(obj: Any) -> Any:
-    if is_dataclass(obj) and not isinstance(obj, type):
-        skip = {"description", "file"}
-        if getattr(obj, "type", None) in ("AR", "LR") and hasattr(obj, "stiffness"):
-            skip |= {"stiffness", "damping"}          # a rigid joint's spring is unused
-        return {f.name: _fingerprint(getattr(obj, f.name)) for f in fields(obj)
-                if f.name not in skip}
-    if isinstance(obj, np.ndarray):
-        return [list(obj.shape), obj.astype(float).ravel().tolist()]
-    if isinstance(obj, (list, tuple)):
-        return [_fingerprint(v) for v in obj]
-    if isinstance(obj, Mapping):
-        return {str(k): _fingerprint(v) for k, v in sorted(obj.items())}
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return repr(obj)
-    if isinstance(obj, np.generic):
-        return _fingerprint(obj.item())
-    return obj
-
-
-def robot_key(robot) -> str:
-    """A hash of everything in a :class:`flexitraj.Robot` that the model depends on."""
-    return _digest(_fingerprint(robot), 24)
-
-
-def cached_model(robot, force_point=None):
-    """``build_model(robot, force_point=...)``, built once per process for each robot
-    configuration (:func:`robot_key`) and force point; the last 16 are kept."""
-    from ..dynamics import build_model
-    key = robot_key(robot) + ("" if force_point is None else f"@{force_point}")
-    hit = _MODEL_CACHE.get(key)
-    if hit is not None:
-        _MODEL_CACHE.move_to_end(key)
-        MODEL_STATS["reused"] += 1
-        return hit
-    model = build_model(robot, force_point=force_point)
-    MODEL_STATS["built"] += 1
-    _MODEL_CACHE[key] = model
-    while len(_MODEL_CACHE) > _MODEL_CACHE_SIZE:
-        _MODEL_CACHE.popitem(last=False)
-    return model
+# ---- per-process model cache (each Dask worker process has its own): flexitraj.caches
+_MODEL_CACHE = MODELS
+_MODEL_CACHE_SIZE = MODELS.maxsize
 
 
 def _load_case_problem(spec: Mapping):

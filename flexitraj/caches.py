@@ -1,0 +1,113 @@
+"""Bounded in-process caches: the one home of what flexitraj keeps between calls.
+
+Every cache is a :class:`LRUCache` of a documented size (the least recently used
+entry goes first), so a long session (a sweep worker, a notebook trying many
+robots) holds at most that many models or compiled functions:
+
+================================  =====  ==============================================
+cache                             size   entries
+================================  =====  ==============================================
+:data:`MODELS`                    16     :func:`cached_model`: an ElasticModel per robot
+                                         configuration (:func:`robot_key`) and force point
+``compiled._LIBRARIES``           32     loaded C libraries of generated functions
+``simulate._CLOSED_LOOPS``        8      compiled closed loops per (model, dt, substeps, law)
+``simulate._LIN``, ``tvlqr._LIN`` 8      linearizations per model
+================================  =====  ==============================================
+
+The sizes are class constants of the caches (``cache.maxsize``), chosen so that a
+sweep over a few robot configurations never rebuilds and a session never grows
+without bound (a 25-DOF model with its compiled functions is ~100 MB).
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from collections import OrderedDict
+from collections.abc import Mapping
+from dataclasses import fields, is_dataclass
+from typing import Any
+
+import numpy as np
+
+
+class LRUCache(OrderedDict):
+    """A dict that keeps at most ``maxsize`` entries, dropping the least recently used.
+
+    ``get`` and ``cache[key]`` lookups through :meth:`get` count as a use; assigning
+    an entry makes it the most recent one and evicts the oldest beyond ``maxsize``.
+
+    Parameters
+    ----------
+    maxsize : int
+        The number of entries kept (>= 1).
+    """
+
+    def __init__(self, maxsize: int, *args, **kwargs):
+        if int(maxsize) < 1:
+            raise ValueError(f"maxsize must be >= 1, got {maxsize}")
+        self.maxsize = int(maxsize)
+        super().__init__(*args, **kwargs)
+
+    def get(self, key, default=None):
+        if key in self:
+            self.move_to_end(key)
+            return super().__getitem__(key)
+        return default
+
+    def __setitem__(self, key, value):
+        super().__setitem__(key, value)
+        self.move_to_end(key)
+        while len(self) > self.maxsize:
+            self.popitem(last=False)
+
+
+# --------------------------------------------------------------------------- models
+#: the per-process model cache of :func:`cached_model` (each Dask worker has its own)
+MODELS = LRUCache(16)
+#: how often :func:`cached_model` built a model and reused one (this process)
+MODEL_STATS = {"built": 0, "reused": 0}
+
+
+def _fingerprint(obj: Any) -> Any:
+    """Plain JSON data of everything in a robot description that a model depends on."""
+    if is_dataclass(obj) and not isinstance(obj, type):
+        skip = {"description", "file"}
+        if getattr(obj, "type", None) in ("AR", "LR") and hasattr(obj, "stiffness"):
+            skip |= {"stiffness", "damping"}          # a rigid joint's spring is unused
+        return {f.name: _fingerprint(getattr(obj, f.name)) for f in fields(obj)
+                if f.name not in skip}
+    if isinstance(obj, np.ndarray):
+        return [list(obj.shape), obj.astype(float).ravel().tolist()]
+    if isinstance(obj, (list, tuple)):
+        return [_fingerprint(v) for v in obj]
+    if isinstance(obj, Mapping):
+        return {str(k): _fingerprint(v) for k, v in sorted(obj.items())}
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return repr(obj)
+    if isinstance(obj, np.generic):
+        return _fingerprint(obj.item())
+    return obj
+
+
+def robot_key(robot) -> str:
+    """A hash (24 hex digits) of everything in a :class:`flexitraj.Robot` that the
+    model depends on."""
+    text = json.dumps(_fingerprint(robot), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def cached_model(robot, force_point: str | None = None):
+    """``build_model(robot, force_point=...)``, built once per process for each robot
+    configuration (:func:`robot_key`) and force point (:data:`MODELS`, the last 16)."""
+    from .dynamics import build_model
+    key = robot_key(robot) + ("" if force_point is None else f"@{force_point}")
+    hit = MODELS.get(key)
+    if hit is not None:
+        MODEL_STATS["reused"] += 1
+        return hit
+    model = build_model(robot, force_point=force_point)
+    MODEL_STATS["built"] += 1
+    MODELS[key] = model
+    return model
