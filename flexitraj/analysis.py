@@ -4,9 +4,8 @@ Nothing here solves, simulates or plots. Inputs are duck-typed:
 
 * a *reference* has ``sample(t)`` (a :class:`flexitraj.reference.ReferenceSample`),
   ``duration``, ``kind``, ``joint_names``, ``motor_names`` and either a ``model``
-  (:class:`flexitraj.ElasticModel`) or, for a saved one
-  (:class:`flexitraj.io.SavedReference`), ``parameters`` and the saved frame and
-  point positions;
+  (:class:`flexitraj.ElasticModel`) or, for a loaded :class:`flexitraj.Reference`,
+  ``parameters`` and the saved frame and point positions;
 * a *simulation* has time-first arrays ``t`` (m,), ``q, xi`` (m, n) over
   ``joint_names``, ``theta, u`` (m, nu) over ``motor_names`` and ``zmp`` (m, 2).
 

@@ -4,19 +4,15 @@ Every cache is a :class:`LRUCache` of a documented size (the least recently used
 entry goes first), so a long session (a sweep worker, a notebook trying many
 robots) holds at most that many models or compiled functions:
 
-================================  =====  ==============================================
-cache                             size   entries
-================================  =====  ==============================================
-:data:`MODELS`                    16     :func:`cached_model`: an ElasticModel per robot
-                                         configuration (:func:`robot_key`) and force point
-``compiled._LIBRARIES``           32     loaded C libraries of generated functions
-``simulate._CLOSED_LOOPS``        8      compiled closed loops per (model, dt, substeps, law)
-``simulate._LIN``, ``tvlqr._LIN`` 8      linearizations per model
-================================  =====  ==============================================
+* :data:`MODELS` (16): :func:`cached_model`, an ElasticModel per robot configuration
+  (:func:`robot_key`) and force point -- the sweep workers and the tvlqr design models;
+* ``compiled._LIBRARIES`` (32): loaded C libraries of generated functions;
+* ``closed_loop._CLOSED_LOOPS`` (8): compiled closed loops per (model, dt, substeps, law);
+* ``closed_loop._LIN``, ``tvlqr._LIN`` (8 each): linearizations per model.
 
-The sizes are class constants of the caches (``cache.maxsize``), chosen so that a
-sweep over a few robot configurations never rebuilds and a session never grows
-without bound (a 25-DOF model with its compiled functions is ~100 MB).
+The size of each is its ``maxsize``, chosen so that a sweep over a few robot
+configurations never rebuilds and a session never grows without bound (each model
+holds its casadi functions and, once simulated, compiled libraries).
 """
 from __future__ import annotations
 

@@ -6,8 +6,8 @@ through ``pyplot``: nothing depends on a display or on the global backend, nothi
 is shown, and figures are garbage-collected like any object. In a notebook, a
 returned Figure displays itself; :func:`save_figures` writes PNGs.
 
-Every function takes a reference (:class:`flexitraj.reference.Reference` or a saved
-one, :class:`flexitraj.io.SavedReference`) and, optionally, a simulation (anything
+Every function takes a reference (:class:`flexitraj.reference.Reference`, synthesized
+or loaded) and, optionally, a simulation (anything
 with the attributes of :class:`flexitraj.simulate.Simulation`), and returns a
 Figure. Reference curves are dashed and marked ``°``; simulated curves are solid.
 """

@@ -153,56 +153,57 @@ def test_module_caches_are_bounded():
 
 
 # --------------------------------------------------------------------------- import layers
-#: a module of a lower layer never imports one of these at module level
-UPPER = {
-    "description": {"dynamics", "ocp", "reference", "simulate", "results", "sweep", "plots",
-                    "commands", "cli", "analysis"},
-    "dynamics": {"ocp", "reference", "simulate", "results", "sweep", "plots", "commands", "cli"},
-    "reference": {"simulate", "results", "sweep", "plots", "commands", "cli"},
-    "ocp": {"simulate", "results", "sweep", "plots", "commands", "cli"},
-    "simulate": {"results", "sweep", "plots", "commands", "cli"},
-    "results": {"sweep", "plots", "commands", "cli", "simulate"},
-    "analysis": {"results", "sweep", "plots", "commands", "cli", "simulate", "ocp"},
-}
-LAYER_OF = {
-    "description": "description", "toml_tables": "description", "validate": "description",
-    "urdf_import": "description", "errors": "description",
-    "dynamics": "dynamics", "spatial": "dynamics", "kinematics": "dynamics", "motor": "dynamics",
-    "hermite": "dynamics", "caches": "dynamics", "compiled": "dynamics",
-    "reference": "reference", "ocp": "ocp", "simulate": "simulate", "control": "simulate",
-    "results": "results", "analysis": "analysis",
-}
+#: docs/ARCHITECTURE.md: a module imports (at module level) only from its own layer or lower
+LAYERS = [
+    {"errors", "toml_tables", "description", "validate", "urdf_import", "urdf", "mjcf"},
+    {"spatial", "kinematics", "dynamics", "motor", "hermite", "caches", "compiled"},
+    {"ocp", "reference", "analysis"},
+    {"control", "tvlqr", "closed_loop", "simulate", "mujoco_plant"},
+    {"results", "io"},
+    {"plots", "sweep", "laws", "report", "commands", "cli", "__init__"},
+]
+LAYER = {m: k for k, layer in enumerate(LAYERS) for m in layer}
 
 
 def _module_level_imports(path: Path) -> set[str]:
     """flexitraj submodules imported at the top of a file (first name after the package)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    rel = path.relative_to(PACKAGE).with_suffix("")
-    depth = len(rel.parts) - (1 if rel.name != "__init__" else 0)
+    package = list(path.relative_to(PACKAGE).parts[:-1])     # the package holding the file
     out = set()
     for node in tree.body:
         if isinstance(node, ast.ImportFrom) and node.level:
-            parts = (list(rel.parts[:depth - node.level + 1]) if node.level <= depth else [])
-            target = parts + (node.module.split(".") if node.module else [])
+            up = node.level - 1
+            base = package[:len(package) - up] if up <= len(package) else []
+            target = base + (node.module.split(".") if node.module else [])
             if target:
                 out.add(target[0])
             else:                               # from . import x, y
                 out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("flexitraj."):
             out.add(node.module.split(".")[1])
+        elif isinstance(node, ast.Import):
+            out.update(a.name.split(".")[1] for a in node.names
+                       if a.name.startswith("flexitraj."))
     return out
 
 
+def test_every_module_has_a_layer():
+    tops = {p.relative_to(PACKAGE).parts[0].removesuffix(".py") for p in PACKAGE.rglob("*.py")}
+    assert tops - set(LAYER) == set()
+
+
 def test_lower_layers_do_not_import_upper_ones():
+    # the parser sees the imports (so that this test can fail)
+    assert {"closed_loop", "analysis", "dynamics"} <= _module_level_imports(PACKAGE / "simulate.py")
+    assert {"results", "analysis", "reference"} <= _module_level_imports(
+        PACKAGE / "results" / "schema.py")
     bad = []
     for path in sorted(PACKAGE.rglob("*.py")):
         rel = path.relative_to(PACKAGE)
         top = rel.parts[0].removesuffix(".py")
-        layer = LAYER_OF.get(top)
-        if layer is None:
-            continue
-        imported = _module_level_imports(path) - {top}
-        bad += [f"{rel} imports {m}" for m in sorted(imported & UPPER[layer])]
+        for m in sorted(_module_level_imports(path) - {top}):
+            if LAYER.get(m, -1) > LAYER[top]:
+                bad.append(f"{rel} (layer {LAYER[top] + 1}) imports {m} (layer {LAYER[m] + 1})")
     assert bad == []
 
 

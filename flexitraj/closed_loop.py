@@ -1,0 +1,402 @@
+"""The compiled closed loop: plant + sampled controller over one control period.
+
+Owns :class:`ClosedLoop` (one casadi Function for a control period -- the controller,
+then ``substeps`` RK4 steps of the plant's ``state_derivative`` -- generated as C,
+compiled once and run over all periods by ``Function.mapaccum``), its bounded cache
+(:func:`closed_loop`), the linearization tools that choose the substeps
+(:func:`spectral_radius`, :func:`choose_substeps`) and the closed-loop static
+:func:`equilibrium`. :func:`flexitraj.simulate.simulate` drives it.
+
+Integration
+-----------
+Between two samples the plant is integrated by ``substeps`` fixed steps of the classical
+Runge–Kutta scheme (RK4), ``u`` held. The springs of the AE joints (``C = 2e4``,
+``Bxi = 30``) on light links make the plant stiff: on ``problems/halfstep13.toml`` the
+linearization has real eigenvalues down to ``-1.18e4 1/s`` (the swing foot relaxing on
+its ankle springs), then ``-2.9e3``, ``-870``, ``-710``, and lightly damped spring modes
+up to ``|lambda| = 145 1/s``. RK4 is stable for ``|lambda h| < 2.79`` on the negative
+real axis; the number of substeps is chosen from the spectral radius ``rho`` of the
+linearization (at the initial state and along the reference) so that ``rho h <=``
+:data:`RHO_H` ``= 1.5``: 8 substeps of 125 µs for the seed's robot at 1 ms.
+Measured against scipy's Radau (``rtol 1e-10``, ``atol 1e-12``, restarted at every
+sample with the held ``u``) over the first 0.1 s of the synthesized half step, the worst
+component (always the swing foot's ``dq``) is off by 4.8e-7 rad/s with 8 substeps
+(angles: 2e-10 rad); 6 substeps: 1.7e-6; 12: 8.6e-8; 5 (``rho h = 2.4``, still stable):
+2.2e-5; 4 (``rho h = 2.95``) diverge. Steps of the input (the ZOH itself, or a push)
+excite the stiff modes: a 36 N push gives 5e-6 rad/s at 8 substeps, 1e-6 needs 16.
+An implicit scheme (Radau IIA or implicit midpoint by a casadi rootfinder, or cvodes)
+would lift the stability bound, but every step needs the 32×32 Jacobian (about 18
+evaluations of the dynamics' cost by casadi's AD) and a factorization, and the 1e-6
+accuracy wanted here keeps the steps small anyway for the 145 1/s spring modes: RK4 at
+32 evaluations per millisecond was the cheapest accurate choice.
+
+The whole stepping loop runs in compiled code: one casadi Function for a control period
+(the controller, then the RK4 substeps, each calling the model's ``state_derivative``)
+is generated as C, compiled once with the system C compiler and cached on disk (keyed by
+a hash of the generated source, so a second run of the same configuration starts at
+once), then ``Function.mapaccum`` runs it over all control periods. Without a C
+compiler the same Function runs in casadi's virtual machine (about 30× slower; a warning
+says so).
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .caches import LRUCache
+from .compiled import FAST_FLAGS, compile_functions
+from .control import Controller, motor_state, spring_torque
+from .description import CONTROL_LAWS
+from .dynamics import ElasticModel
+from .errors import SolverError
+
+#: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
+#: negative real axis; 1.5 is for accuracy (see the module docstring).
+RHO_H = 1.5
+#: the control laws (``[control] law``, :data:`flexitraj.description.CONTROL_LAWS`)
+LAWS = CONTROL_LAWS
+
+
+class ClosedLoop:
+    """The compiled closed-loop step of one plant model and one substep count.
+
+    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act) -> (x_next, u)``: the
+    controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
+    (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
+    ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    """
+
+    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                 law: str = "pd"):
+        if law not in LAWS:
+            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
+        self.model = model
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.law = law
+        self.build_time = 0.0
+        self.compiled = False
+        t0 = time.perf_counter()
+        step, post = self._symbolic()
+        if law != "pd":
+            step = self._law_step()
+        funcs = None
+        if compile:
+            stem = f"flexitraj_closed_loop_{model.robot.name}"
+            if law != "pd":       # pd keeps its library (and its cache entry) as it was
+                stem += "_" + law.replace("+", "_")
+            funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
+        if funcs is not None:
+            self.step, self.post = funcs[step.name()], funcs[post.name()]
+            self.compiled = True
+        else:
+            self.step, self.post = step.expand(), post.expand()
+        self.build_time = time.perf_counter() - t0
+        self._acc: dict[int, ca.Function] = {}
+        self._post_map: dict[int, ca.Function] = {}
+
+    def _symbolic(self):
+        m = self.model
+        f = m.casadi["state_derivative"]
+        has_F = m.force_point is not None
+        nx, nu, ns = m.nx, m.nu, self.substeps
+        h = self.dt / ns
+        x = ca.MX.sym("x", nx)
+        u = ca.MX.sym("u", nu)
+        F = ca.MX.sym("F", 6)
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF) if has_F else f(xx, uu)
+
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        th, dth = motor_state(m, x)
+        uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act], [xn, uc],
+                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"],
+                           ["x_next", "u"])
+        n = m.n
+        dx = rhs(x, u, F)
+        ddq = dx[n:2 * n]
+        lw = m.casadi["load_and_wrench"]
+        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        post = ca.Function("flexitraj_cl_post", [x, u, F], [ddq, P, w],
+                           ["x", "u", "F"], ["ddq", "P", "wrench"])
+        return step, post
+
+    def _law_step(self) -> ca.Function:
+        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
+        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
+        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
+        m = self.model
+        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
+        f = m.casadi["state_derivative"]
+        has_F = m.force_point is not None
+        h = self.dt / ns
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF) if has_F else f(xx, uu)
+
+        x = ca.MX.sym("x", nx)
+        u = ca.MX.sym("u", nu)
+        F = ca.MX.sym("F", 6)
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        head = [thr, dthr, ur, kp, kv, F, act]
+        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
+        if self.law == "pd+zmp":
+            z = ca.MX.sym("z", nx + nu)
+            x, u_prev = z[:nx], z[nx:]
+        else:
+            z = ca.MX.sym("x", nx)
+            x = z
+        th, dth = motor_state(m, x)
+        if self.law == "pd+torque":
+            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
+            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
+            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
+        elif self.law == "tvlqr":
+            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
+            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
+            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
+        else:                                                  # pd+zmp
+            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
+            Fm = act[0] * F
+            dx = rhs(x, u_prev, Fm)
+            lw = m.casadi["load_and_wrench"]
+            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
+                lw(x[:n], x[n:2 * n], dx[n:2 * n])
+            zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
+            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
+            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F)
+        if self.law == "pd+zmp":
+            xn = ca.vertcat(xn, uc)
+        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
+        return ca.Function(name, [z, *head, *extra], [xn, uc],
+                           ["x", *head_names, *extra_names], ["x_next", "u"])
+
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
+        """Run ``K = len(theta_ref)`` control periods from ``x0``.
+
+        ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
+        (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
+        ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
+        ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
+
+        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
+        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
+        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
+        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
+        (the input held before ``t_0``, for the first ZMP reading).
+        """
+        K = int(np.shape(theta_ref)[0])
+        if K == 0:
+            return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
+        if K not in self._acc:
+            self._acc[K] = self.step.mapaccum("flexitraj_cl_run", K)
+        if F is None:
+            F = np.zeros((K, 6))
+            act = np.zeros((K, self.substeps))
+        if self.law == "pd":
+            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
+                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
+                                np.asarray(kp, float), np.asarray(kv, float),
+                                np.asarray(F, float).T, np.asarray(act, float).T)
+            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
+            return X, np.array(U).T
+        d = law_data or {}
+        z0 = np.asarray(x0, float)
+        if self.law == "pd+torque":
+            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
+        elif self.law == "tvlqr":
+            Kg = np.asarray(d["K"], float)
+            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
+            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
+        else:                                                  # pd+zmp
+            extra = [np.asarray(d["zmp_ref"], float).T,
+                     np.asarray(d["G"], float).T.reshape(-1)]
+            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
+        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
+                            np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
+                            np.asarray(kp, float), np.asarray(kv, float),
+                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
+        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
+        return X, np.array(U).T
+
+    def evaluate_post(self, X, U, F=None):
+        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu)."""
+        N = X.shape[0]
+        if N not in self._post_map:
+            self._post_map[N] = self.post.map(N, "serial")
+        if F is None:
+            F = np.zeros((N, 6))
+        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T)
+        return np.array(ddq).T, np.array(P).T, np.array(w).T
+
+
+#: compiled closed loops per (model, dt, substeps, law): bounded (flexitraj.caches)
+_CLOSED_LOOPS = LRUCache(8)
+
+
+def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                law: str = "pd") -> ClosedLoop:
+    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
+    key = (id(model), float(dt), int(substeps), bool(compile))
+    if law != "pd":
+        key = key + (law,)
+    hit = _CLOSED_LOOPS.get(key)
+    if hit is not None and hit.model is model:
+        return hit
+    cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
+    _CLOSED_LOOPS[key] = cl
+    return cl
+
+
+# --------------------------------------------------------------- linearization tools
+_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
+
+
+def _linearization(model: ElasticModel) -> ca.Function:
+    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
+    hit = _LIN.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    f = model.casadi["state_derivative"]
+    x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
+    dx = f(x, u, F) if model.force_point is not None else f(x, u)
+    lin = ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+    _LIN[id(model)] = (model, lin)
+    return lin
+
+
+def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
+    """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
+    (inputs (m, nu), held), i.e. of the plant's linearization."""
+    lin = _linearization(model)
+    states = np.atleast_2d(states)
+    inputs = np.atleast_2d(inputs)
+    F = np.zeros((states.shape[0], 6)) if F is None else np.atleast_2d(F)
+    rho = 0.0
+    for x, u, w in zip(states, inputs, F):
+        A = np.array(lin(x, u, w)[1])
+        if not np.all(np.isfinite(A)):
+            continue
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return rho
+
+
+def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
+    """RK4 substeps per control period so that ``rho * dt / substeps <= rho_h``."""
+    return max(1, int(np.ceil(rho * dt / rho_h - 1e-9)))
+
+
+def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
+                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
+                affine=None) -> np.ndarray:
+    """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
+    the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
+    accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
+    (and the robot-on-environment wrench ``F``), the motors hold them.
+
+    Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
+    reference's motor angles on motor joints, rest angles on LE joints).
+
+    ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
+    (nu, nx)): the static equilibrium under another law that is affine in the state
+    (``tvlqr``, ``pd+torque``).
+
+    Raises
+    ------
+    SolverError
+        Newton did not converge.
+    """
+    m = model
+    n, e, nu = m.n, m.n_theta, m.nu
+    u_ref = np.asarray(u_ref, float)
+    theta_ref = np.asarray(theta_ref, float)
+    dtheta_ref = np.zeros(nu) if dtheta_ref is None else np.asarray(dtheta_ref, float)
+    F = np.zeros(6) if F is None else np.asarray(F, float)
+    lin = _linearization(m)
+    if q_guess is None:
+        q = np.array(m.q_rest, dtype=float)
+        q[m.index_motor] = theta_ref
+    else:
+        q = np.array(q_guess, dtype=float)
+    theta = theta_ref[m.motor_is_AE].copy()
+    # d(theta_motor)/dz, z = (q, theta_AE)
+    Tm = np.zeros((nu, n + e))
+    ia = 0
+    for k, is_ae in enumerate(m.motor_is_AE):
+        if is_ae:
+            Tm[k, n + ia] = 1.0
+            ia += 1
+        else:
+            Tm[k, m.index_motor[k]] = 1.0
+    rows = np.r_[np.arange(n, 2 * n), np.arange(2 * n + e, 2 * n + 2 * e)]
+    cols = np.r_[np.arange(n), np.arange(2 * n, 2 * n + e)]
+    z = np.r_[q, theta]
+    kp, kv = controller.kp, controller.kv
+    res_norm = np.inf
+
+    def residual(zz):
+        xx = np.zeros(m.nx)
+        xx[cols] = zz
+        if affine is not None:
+            return xx, affine[0] - affine[1] @ xx
+        uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
+        return xx, uu
+
+    for _ in range(max_iter):
+        x, u = residual(z)
+        dx, A, B = (np.array(v) for v in lin(x, u, F))
+        r = dx.ravel()[rows]
+        res_norm = float(np.max(np.abs(r)))
+        if not np.isfinite(res_norm):
+            break
+        if res_norm < tol:
+            return x
+        if affine is not None:
+            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
+        else:
+            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+        step = np.linalg.solve(J, r)
+        # damped Newton: halve the step until the residual decreases
+        lam, improved = 1.0, False
+        for _ in range(30):
+            rt = np.array(lin(*residual(z - lam * step), F)[0]).ravel()[rows]
+            if np.all(np.isfinite(rt)) and np.max(np.abs(rt)) < res_norm:
+                improved = True
+                break
+            lam /= 2
+        if not improved:
+            if res_norm < 1e2 * tol:     # stagnating at round-off
+                return x
+            break
+        z = z - lam * step
+    raise SolverError(f"no static equilibrium of the closed loop found "
+                      f"(residual {res_norm:.3g} rad/s² after {max_iter} Newton steps)",
+                      status="equilibrium_failed")
+
+
