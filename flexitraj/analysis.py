@@ -226,22 +226,24 @@ def dynamics_residuals(reference, sample) -> dict[str, np.ndarray]:
     return out
 
 
+def _positions(reference, t, which: int) -> np.ndarray:
+    """Frame origins (``which = 0``) or named points (1) of a reference at times ``t``:
+    its own method when it has one, else from its model."""
+    t = np.atleast_1d(np.asarray(t, float))
+    own = getattr(reference, ("frame_positions", "point_positions")[which], None)
+    if own is not None:
+        return np.asarray(own(t))
+    return model_positions(reference.model, reference.sample(t).q)[which]
+
+
 def frame_positions(reference, t) -> np.ndarray:
     """Origins of every joint frame (m, n_frames, 3) [m] of a reference at times ``t``."""
-    t = np.atleast_1d(np.asarray(t, float))
-    if hasattr(reference, "frame_positions"):
-        return np.asarray(reference.frame_positions(t))
-    q = reference.sample(t).q
-    return model_positions(reference.model, q)[0]
+    return _positions(reference, t, 0)
 
 
 def point_positions(reference, t) -> np.ndarray:
     """Named points (m, n_points, 3) [m] of a reference at times ``t``."""
-    t = np.atleast_1d(np.asarray(t, float))
-    if hasattr(reference, "point_positions"):
-        return np.asarray(reference.point_positions(t))
-    q = reference.sample(t).q
-    return model_positions(reference.model, q)[1]
+    return _positions(reference, t, 1)
 
 
 def skeleton(reference) -> dict:

@@ -58,6 +58,17 @@ class LRUCache(OrderedDict):
             self.popitem(last=False)
 
 
+def per_model(cache: LRUCache, model, build):
+    """``build()`` cached in ``cache`` for this very ``model`` object (keyed by its id,
+    checked by identity: a new model at a recycled id is built again)."""
+    hit = cache.get(id(model))
+    if hit is not None and hit[0] is model:
+        return hit[1]
+    value = build()
+    cache[id(model)] = (model, value)
+    return value
+
+
 # --------------------------------------------------------------------------- models
 #: the per-process model cache of :func:`cached_model` (each Dask worker has its own)
 MODELS = LRUCache(16)

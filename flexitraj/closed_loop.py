@@ -45,7 +45,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .caches import LRUCache
+from .caches import LRUCache, per_model
 from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, spring_torque
 from .description import CONTROL_LAWS
@@ -97,14 +97,15 @@ class ClosedLoop:
         self._acc: dict[int, ca.Function] = {}
         self._post_map: dict[int, ca.Function] = {}
 
-    def _symbolic(self):
+    def _rk4(self):
+        """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its
+        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point)."""
         m = self.model
         f = m.casadi["state_derivative"]
         has_F = m.force_point is not None
-        nx, nu, ns = m.nx, m.nu, self.substeps
-        h = self.dt / ns
-        x = ca.MX.sym("x", nx)
-        u = ca.MX.sym("u", nu)
+        h = self.dt / self.substeps
+        x = ca.MX.sym("x", m.nx)
+        u = ca.MX.sym("u", m.nu)
         F = ca.MX.sym("F", 6)
 
         def rhs(xx, uu, FF):
@@ -115,6 +116,13 @@ class ClosedLoop:
         k3 = rhs(x + (h / 2) * k2, u, F)
         k4 = rhs(x + h * k3, u, F)
         rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        return x, u, F, rk4, rhs
+
+    def _symbolic(self):
+        m = self.model
+        has_F = m.force_point is not None
+        nu, ns = m.nu, self.substeps
+        x, u, F, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -141,21 +149,8 @@ class ClosedLoop:
         then the law's data (see :meth:`run`); outputs ``x_next, u``."""
         m = self.model
         nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
-        f = m.casadi["state_derivative"]
         has_F = m.force_point is not None
-        h = self.dt / ns
-
-        def rhs(xx, uu, FF):
-            return f(xx, uu, FF) if has_F else f(xx, uu)
-
-        x = ca.MX.sym("x", nx)
-        u = ca.MX.sym("u", nu)
-        F = ca.MX.sym("F", 6)
-        k1 = rhs(x, u, F)
-        k2 = rhs(x + (h / 2) * k1, u, F)
-        k3 = rhs(x + (h / 2) * k2, u, F)
-        k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        x, u, F, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -280,15 +275,12 @@ _LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
 
 def _linearization(model: ElasticModel) -> ca.Function:
     """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
-    hit = _LIN.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    f = model.casadi["state_derivative"]
-    x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
-    dx = f(x, u, F) if model.force_point is not None else f(x, u)
-    lin = ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
-    _LIN[id(model)] = (model, lin)
-    return lin
+    def build():
+        f = model.casadi["state_derivative"]
+        x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
+        dx = f(x, u, F) if model.force_point is not None else f(x, u)
+        return ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+    return per_model(_LIN, model, build)
 
 
 def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:

@@ -35,36 +35,28 @@ def model(args) -> int:
 def export_urdf(args) -> int:
     from .urdf import to_urdf
     problem = _problem(args)
-    text = to_urdf(problem.robot, mujoco=args.mujoco)
-    if args.output:
-        out = Path(args.output)
-        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-        try:
-            tmp.write_text(text)
-            tmp.replace(out)
-        except OSError as exc:   # e.g. a missing folder: the user's path, exit 2
-            tmp.unlink(missing_ok=True)
-            raise ProblemError(f"cannot write the URDF: {exc.strerror or exc}",
-                               file=str(out), field="--output") from None
-        print(f"wrote {out}")
-    else:
-        sys.stdout.write(text)
-    return EXIT_OK
+    return _write_output(to_urdf(problem.robot, mujoco=args.mujoco), args.output, "URDF")
 
 
 def export_mjcf(args) -> int:
     from .mjcf import to_mjcf
     problem = _problem(args)
-    text = to_mjcf(problem, floor=args.floor)
-    if args.output:
-        out = Path(args.output)
+    return _write_output(to_mjcf(problem, floor=args.floor), args.output, "MJCF")
+
+
+def _write_output(text: str, output: str | None, what: str) -> int:
+    """``text`` into the file ``output`` (atomically: a hidden temporary renamed into
+    place), or to stdout without one; a path that cannot be written is the user's error
+    (exit 2)."""
+    if output:
+        out = Path(output)
         tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
         try:
             tmp.write_text(text)
             tmp.replace(out)
         except OSError as exc:   # e.g. a missing folder: the user's path, exit 2
             tmp.unlink(missing_ok=True)
-            raise ProblemError(f"cannot write the MJCF: {exc.strerror or exc}",
+            raise ProblemError(f"cannot write the {what}: {exc.strerror or exc}",
                                file=str(out), field="--output") from None
         print(f"wrote {out}")
     else:

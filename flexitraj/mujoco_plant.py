@@ -35,11 +35,10 @@ import numpy as np
 
 from .control import Controller, sampling_margin
 from .description import Problem
-from .analysis import outside_foot
-from .dynamics import ElasticModel, build_model, zmp_from_wrench
+from .dynamics import ElasticModel
 from .errors import SolverError
 from .mjcf import to_mjcf
-from .simulate import Simulation, _frozen, _initial_state, _reference_at
+from .simulate import Simulation, _control_grid, _frozen, _initial_state, _zmp_outside, plant_model
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
@@ -393,30 +392,15 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     mj = _mujoco()
     wall0 = time.perf_counter()
     timings = {}
-    if model is None:
-        model = build_model(problem.robot, force_point=push.point if push is not None else None)
-    elif push is not None and model.force_point != push.point:
-        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
-                         f"force_point={model.force_point!r}")
+    model = plant_model(problem, reference, model, push)
     timings["model"] = time.perf_counter() - wall0
-    rm = getattr(reference, "model", None)
-    if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
-                           or tuple(rm.motor_names) != tuple(model.motor_names)):
-        raise ValueError("the reference and the plant have different joints: "
-                         f"{rm.joint_names} / {model.joint_names}")
     controller = Controller.from_control(problem.control, gains)
     sampling_margin(model, controller)
     opts = problem.simulation
     initial_state = opts.initial_state if initial_state is None else initial_state
     dtheta0 = opts.dtheta0 if dtheta0 is None else dtheta0
     ddtheta0 = opts.ddtheta0 if ddtheta0 is None else ddtheta0
-    dt = controller.dt
-    T = float(reference.duration if duration is None else duration)
-    K = int(np.floor(T / dt + 1e-9))
-    t = np.arange(K + 1) * dt
-    t1 = time.perf_counter()
-    s, dtheta_ref = _reference_at(reference, t)
-    timings["reference"] = time.perf_counter() - t1
+    dt, T, K, t, s, dtheta_ref = _control_grid(reference, controller, duration, timings)
     t1 = time.perf_counter()
     F0 = None
     if model.force_point is not None:
@@ -560,10 +544,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         if types[i] == "AR":
             P[:, i] = (U[:, k_m] - motor_I[k_m] * ddq_all[:, i]
                        - motor_B[k_m] * dq[:, i]) / motor_S[k_m]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = zmp_from_wrench(W)
-    out = outside_foot(t[:m_good], zmp, problem.robot.foot)
-    zmp_exit, frac = out["first_exit_time"], out["fraction_outside"]
+    zmp, zmp_exit, frac = _zmp_outside(W, t, problem.robot.foot)
     timings["post"] = time.perf_counter() - t1
     wall = time.perf_counter() - wall0
     extra = {}

@@ -198,6 +198,31 @@ def _reference_at(reference, t: np.ndarray):
     return s, dtheta
 
 
+def _control_grid(reference, controller, duration, timings: dict):
+    """``dt, T, K, t, s, dtheta_ref``: the control period [s], the duration [s], the
+    number of periods, the control instants ``t_k = k dt`` (K + 1,) [s] and the
+    reference sampled there
+    (:func:`_reference_at`; its time goes to ``timings["reference"]``)."""
+    dt = controller.dt
+    T = float(reference.duration if duration is None else duration)
+    K = int(np.floor(T / dt + 1e-9))
+    t = np.arange(K + 1) * dt
+    t1 = time.perf_counter()
+    s, dtheta_ref = _reference_at(reference, t)
+    timings["reference"] = time.perf_counter() - t1
+    return dt, T, K, t, s, dtheta_ref
+
+
+def _zmp_outside(wrench: np.ndarray, t: np.ndarray, foot):
+    """``zmp`` (m, 2) [m] of the platform wrenches (m, 6), the first time [s] it is
+    outside ``foot`` (or None) and the fraction of the time it is
+    (:func:`flexitraj.analysis.outside_foot`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = zmp_from_wrench(wrench)
+    out = outside_foot(t[:len(zmp)], zmp, foot)
+    return zmp, out["first_exit_time"], out["fraction_outside"]
+
+
 def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
                    affine=None):
     n, e = model.n, model.n_theta
@@ -305,6 +330,25 @@ def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
     return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
 
 
+def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -> ElasticModel:
+    """The plant's model: ``model``, or ``build_model(problem.robot)`` with the push's
+    point as its force point; raises ValueError when it does not fit the push or the
+    reference's joints (both plants, :func:`simulate` and
+    :func:`flexitraj.mujoco_plant.simulate_mujoco`)."""
+    if model is None:
+        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    elif push is not None and model.force_point != push.point:
+        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
+                         f"force_point={model.force_point!r}; use "
+                         f"build_model(problem.robot, force_point={push.point!r})")
+    joints = tuple(getattr(reference, "joint_names", model.joint_names))
+    motors = tuple(getattr(reference, "motor_names", model.motor_names))
+    if joints != tuple(model.joint_names) or motors != tuple(model.motor_names):
+        raise ValueError("the reference and the plant have different joints: "
+                         f"{joints} / {model.joint_names}")
+    return model
+
+
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
@@ -371,18 +415,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
                                verbose=verbose)
     wall0 = time.perf_counter()
     timings = {}
-    if model is None:
-        model = build_model(problem.robot, force_point=push.point if push is not None else None)
-    elif push is not None and model.force_point != push.point:
-        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
-                         f"force_point={model.force_point!r}; use "
-                         f"build_model(problem.robot, force_point={push.point!r})")
+    model = plant_model(problem, reference, model, push)
     timings["model"] = time.perf_counter() - wall0
-    rm = getattr(reference, "model", None)
-    if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
-                           or tuple(rm.motor_names) != tuple(model.motor_names)):
-        raise ValueError("the reference and the plant have different joints: "
-                         f"{rm.joint_names} / {model.joint_names}")
     controller = Controller.from_control(problem.control, gains)
     if controller.nu != model.nu:
         raise ValueError(f"the controller has {controller.nu} channels, the plant {model.nu} motors")
@@ -394,14 +428,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         dtheta0 = opts.dtheta0
     if ddtheta0 is None:
         ddtheta0 = opts.ddtheta0
-    dt = controller.dt
-    T = float(reference.duration if duration is None else duration)
-    K = int(np.floor(T / dt + 1e-9))
-    t = np.arange(K + 1) * dt
-
-    t1 = time.perf_counter()
-    s, dtheta_ref = _reference_at(reference, t)
-    timings["reference"] = time.perf_counter() - t1
+    dt, T, K, t, s, dtheta_ref = _control_grid(reference, controller, duration, timings)
 
     # the environment wrench on the plant's F input (robot on environment = -push)
     F_samples = None
@@ -488,10 +515,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = zmp_from_wrench(w)
-    out = outside_foot(t[:m_good], zmp, problem.robot.foot)
-    zmp_exit, frac = out["first_exit_time"], out["fraction_outside"]
+    zmp, zmp_exit, frac = _zmp_outside(w, t, problem.robot.foot)
     timings["post"] = time.perf_counter() - t1
     wall = time.perf_counter() - wall0
     sim = Simulation(

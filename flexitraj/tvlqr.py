@@ -47,7 +47,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .caches import LRUCache
+from .caches import LRUCache, per_model
 from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
 
@@ -221,9 +221,10 @@ _LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
 
 def _jacobians(model: ElasticModel) -> ca.Function:
     """``(x, u) -> (df/dx, df/du, dzmp/dx, dzmp/du)``."""
-    hit = _LIN.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
+    return per_model(_LIN, model, lambda: _build_jacobians(model))
+
+
+def _build_jacobians(model: ElasticModel) -> ca.Function:
     f = model.casadi["state_derivative"]
     lw = model.casadi["load_and_wrench"]
     n = model.n
@@ -233,10 +234,8 @@ def _jacobians(model: ElasticModel) -> ca.Function:
     args = (x[:n], x[n:2 * n], dx[n:2 * n])
     _, w = lw(*args, ca.DM.zeros(6)) if has_F else lw(*args)
     zmp = zmp_from_wrench(w)
-    fn = ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u),
-                                                   ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
-    _LIN[id(model)] = (model, fn)
-    return fn
+    return ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u),
+                                                     ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
 
 
 def reference_states(model: ElasticModel, reference, t: np.ndarray):

@@ -55,10 +55,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Foot, Joint,
-                          Limits, Motor, Point, Robot, _frozen_array)
+from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Joint, Limits, Motor,
+                          Point, Robot, _frozen_array)
 from .toml_tables import _IDENTIFIER, _Table, _hint, _read_text
-from .validate import _joint, _motor, _rot_rpy
+from .validate import _foot, _joint, _motor, _rot_rpy
 from .errors import ProblemError
 
 MOVING_TYPES = ("revolute", "continuous")
@@ -480,16 +480,7 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
     description = t.str("description", "")
     rname = t.str("name", None)
     default_motor = _motor(t.sub("motor"), Motor(**DEFAULT_MOTOR))
-    ft_ = t.sub("foot")
-    if ft_ is None:
-        foot = Foot(center=_frozen_array([0.0, 0.0]), size=_frozen_array([0.30, 0.15]))
-    else:
-        center = ft_.vec("center", 2, default=[0.0, 0.0])
-        size = ft_.vec("size", 2, default=[0.30, 0.15])
-        if np.any(size <= 0.0):
-            raise ft_.err("size", f"expected a positive foot size, got {size.tolist()}")
-        ft_.finish()
-        foot = Foot(center=center, size=size)
+    foot = _foot(t.sub("foot"))
     pts_raw = t.raw("points", [])
     t.raw("urdf")
     t.finish()

@@ -36,6 +36,18 @@ def _rot_rpy(r: float, p: float, y: float) -> np.ndarray:
     return rz @ ry @ rx
 
 
+def _foot(t: _Table | None) -> Foot:
+    """The ``[robot.foot]`` rectangle (default: centre (0, 0), size 0.30 x 0.15 m)."""
+    if t is None:
+        return Foot(center=_frozen_array([0.0, 0.0]), size=_frozen_array([0.30, 0.15]))
+    center = t.vec("center", 2, default=[0.0, 0.0])
+    size = t.vec("size", 2, default=[0.30, 0.15])
+    if np.any(size <= 0.0):
+        raise t.err("size", f"expected a positive foot size, got {size.tolist()}")
+    t.finish()
+    return Foot(center=center, size=size)
+
+
 def _limits(t: _Table | None) -> Limits:
     if t is None:
         return Limits()
@@ -277,17 +289,7 @@ def _robot(data: dict, file: str, table: str = "robot",
             raise pt.err("name", f"duplicate point name {pname!r}")
         pseen.add(pname)
         points.append(Point(name=pname, joint=pj, xyz=xyz))
-    ft_ = t.sub("foot")
-    if ft_ is None:
-        foot = Foot(center=_frozen_array([0.0, 0.0]), size=_frozen_array([0.30, 0.15]))
-    else:
-        center = ft_.vec("center", 2, default=[0.0, 0.0])
-        size = ft_.vec("size", 2, default=[0.30, 0.15])
-        for k in range(2):
-            if size[k] <= 0.0:
-                raise ft_.err("size", f"expected a positive foot size, got {size.tolist()}")
-        ft_.finish()
-        foot = Foot(center=center, size=size)
+    foot = _foot(t.sub("foot"))
     t.finish()
     if sum(j.mass for j in joints) <= 0.0:
         raise t.err("joints", "the robot has no mass")

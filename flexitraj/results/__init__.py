@@ -10,7 +10,7 @@ The package, by concept:
 * :mod:`~flexitraj.results.saved` -- the loaded reference and simulation;
 * :mod:`~flexitraj.results.run` -- the :class:`Run` bundle, :func:`save`, :func:`load`.
 
-``flexitraj.io`` is the same API under its former name.
+``flexitraj.io`` is this package under its former name.
 
 Layout of a run folder ``results/<problem>/<run>/``::
 
@@ -28,20 +28,16 @@ metadata is JSON written with ``allow_nan=False`` (non-finite numbers are stored
 as the strings ``"NaN"``, ``"Infinity"``, ``"-Infinity"``). Opening a results folder
 from someone else never executes code.
 
-Atomicity. Everything is written into a hidden sibling ``.<run>.tmp-<pid>`` and
-renamed into place at the end (``meta.json`` is the last file written). A save that
-fails or is killed leaves at most that hidden folder (without ``meta.json`` if it was
-killed early), never a folder that looks complete; :func:`clean_stale` removes such
-leftovers. An existing run folder is not overwritten unless ``force=True``; then it
-is swapped atomically with the new one (``renameat2(RENAME_EXCHANGE)`` on Linux;
-elsewhere two renames, the old folder being parked as ``.<run>.old-<pid>`` in between).
+Atomicity: see :mod:`~flexitraj.results.store` (a hidden temporary folder renamed
+into place, ``meta.json`` written last, an existing run replaced only with ``force``).
 
 A run is *complete* when ``meta.json`` says ``"status": "complete"`` and there is no
 ``FAILED`` marker (:func:`is_complete`). A failed run (any part with
 ``success == False``) is saved with ``"status": "failed"`` and a ``FAILED`` file.
 
 Loaded references. :func:`load` returns a :class:`RunRecord` whose ``reference`` is
-a :class:`SavedReference` (no casadi work on load). What is exact:
+a :class:`flexitraj.Reference`, the class of a synthesized one (no casadi work on
+load; :meth:`flexitraj.Reference.from_saved`). What is exact:
 
 * the collocation arrays (``q, v, a``, and ``t_fine, xi_fine`` of the motor side)
   are stored bit for bit, and the link side ``q, dq, ddq`` is evaluated at any time
@@ -51,12 +47,11 @@ a :class:`SavedReference` (no casadi work on load). What is exact:
   original reference (all quantities; a 1 ms closed-loop simulation samples
   exactly there);
 * ``sample(t)`` at other times, when the problem text was saved
-  (``save(..., problem=...)``), rebuilds the original
-  :class:`flexitraj.reference.Reference` once (:meth:`SavedReference.exact`: the
-  problem re-loaded from its copy, its robot given the reference model's saved
-  types, C, Bxi, rest angles and motors, the model generated again) and evaluates
-  it: equal to the original at any time. ``load(folder, exact=True)`` returns that
-  Reference directly;
+  (``save(..., problem=...)``), evaluates the reference's model, rebuilt once
+  (:func:`~flexitraj.results.saved.rebuild_model`: the problem re-loaded from its
+  copy, its robot given the reference model's saved types, C, Bxi, rest angles and
+  motors, the model generated again): equal to the original at any time.
+  ``load(folder, exact=True)`` rebuilds it at once;
 * without a problem copy, off-grid motor-side values are linear interpolations of
   the grid (approximate: the motor side of an elastic reference has kinks at the
   collocation knots), with a RuntimeWarning. Frame and point positions

@@ -140,6 +140,21 @@ def save(obj, folder: str | os.PathLike, *, problem=None, force: bool = False) -
     return folder
 
 
+_PARTS = {"reference": (reference_arrays, REFERENCE_SCHEMA),
+          "simulation": (simulation_arrays, SIMULATION_SCHEMA)}
+
+
+def _write_part(tmp: Path, part: str, obj, files: dict) -> dict:
+    """``<part>.npz`` of a reference or a simulation into ``tmp``, its entry in
+    ``files``; returns its JSON summary."""
+    to_arrays, schema = _PARTS[part]
+    arrays, summary = to_arrays(obj)
+    path = tmp / f"{part}.npz"
+    store._write_npz(path, arrays, schema)
+    files[path.name] = _file_entry(path, arrays, schema)
+    return summary
+
+
 def _write_run(run: Run, tmp: Path, name: str) -> dict:
     from ..analysis import reference_metrics, tracking_metrics
     failures: list[str] = []
@@ -152,10 +167,7 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
     timings = dict(run.timings or {})
     solver: dict[str, Any] = {}
     if run.reference is not None:
-        arrays, summary = reference_arrays(run.reference)
-        store._write_npz(tmp / "reference.npz", arrays, REFERENCE_SCHEMA)
-        files["reference.npz"] = _file_entry(tmp / "reference.npz", arrays, REFERENCE_SCHEMA)
-        meta["reference"] = summary
+        summary = meta["reference"] = _write_part(tmp, "reference", run.reference, files)
         solver["reference"] = summary.get("status")
         stats = summary.get("stats") or {}
         for k in ("model_build_time", "nlp_build_time", "solve_time"):
@@ -164,10 +176,7 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
         if not summary.get("success", False):
             failures.append(f"reference: solver status {summary.get('status')!r}")
     if run.simulation is not None:
-        arrays, summary = simulation_arrays(run.simulation)
-        store._write_npz(tmp / "simulation.npz", arrays, SIMULATION_SCHEMA)
-        files["simulation.npz"] = _file_entry(tmp / "simulation.npz", arrays, SIMULATION_SCHEMA)
-        meta["simulation"] = summary
+        summary = meta["simulation"] = _write_part(tmp, "simulation", run.simulation, files)
         solver["simulation"] = summary.get("status")
         if summary.get("wall_time") is not None:
             timings.setdefault("simulation_wall_time", summary["wall_time"])

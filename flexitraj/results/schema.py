@@ -62,29 +62,7 @@ REFERENCE_SCHEMA: dict[str, tuple[str, str]] = {
     "foot_size": ("m", "support rectangle size (x, y)"),
 }
 
-SIMULATION_SCHEMA: dict[str, tuple[str, str]] = {
-    "t": ("s", "time"),
-    "q": ("rad", "link angles over joint_names"),
-    "dq": ("rad/s", "link velocities over joint_names"),
-    "xi": ("rad", "deflections over joint_names"),
-    "load": ("N m", "load torque P over joint_names"),
-    "theta": ("rad", "motor angles over motor_names"),
-    "dtheta": ("rad/s", "motor velocities over motor_names"),
-    "u": ("V", "motor input over motor_names"),
-    "wrench": ("N, N m", "wrench on the platform (Fx, Fy, Fz, Mx, My, Mz)"),
-    "zmp": ("m", "zero-moment point (x, y)"),
-    "x": ("rad, rad/s", "full plant state (q, dq, theta_AE, dtheta_AE)"),
-    "q_ref": ("rad", "reference q° at the same instants"),
-    "theta_ref": ("rad", "reference theta° at the same instants"),
-    "dtheta_ref": ("rad/s", "reference dtheta° at the same instants"),
-    "u_ref": ("V", "reference u° at the same instants"),
-    "zmp_ref": ("m", "reference ZMP° at the same instants"),
-    "joint_names": ("", "order of q, dq, xi, load"),
-    "motor_names": ("", "order of theta, dtheta, u"),
-    "info_json": ("", "scalar results (JSON text): success, status, message, t_fail, "
-                  "zmp_exit_time, fraction_outside, kind, wall_time, dt, substeps, "
-                  "spectral_radius, initial_state, push, timings"),
-}
+#: the time-first arrays of a simulation (their units and meaning: SAMPLE_SCHEMA's)
 SIMULATION_ARRAYS = ("t", "q", "dq", "xi", "load", "theta", "dtheta", "u", "wrench", "zmp")
 SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",
                       "fraction_outside", "kind", "wall_time", "dt", "substeps",
@@ -92,7 +70,15 @@ SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",
                       # the MuJoCo plants (flexitraj.mujoco_plant)
                       "plant", "liftoff_time", "fell", "fall_time", "settle_time", "settle_residual",
                       "put_down_lift")
-
+SIMULATION_SCHEMA: dict[str, tuple[str, str]] = {
+    **{k: SAMPLE_SCHEMA[k] for k in SIMULATION_ARRAYS},
+    "x": ("rad, rad/s", "full plant state (q, dq, theta_AE, dtheta_AE)"),
+    **{f"{k}_ref": (SAMPLE_SCHEMA[k][0], f"the reference's {k} at the same instants")
+       for k in ("q", "theta", "dtheta", "u", "zmp")},
+    "joint_names": ("", "order of q, dq, xi, load"),
+    "motor_names": ("", "order of theta, dtheta, u"),
+    "info_json": ("", "scalar results (JSON text): " + ", ".join(SIMULATION_SCALARS)),
+}
 
 
 # =========================================================================== arrays

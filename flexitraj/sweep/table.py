@@ -96,19 +96,26 @@ class ResultsTable:
         merged = list(header) + [c for c in columns if c not in header]
         if not header:
             merged = list(columns)
-        if dirty or merged != header:
-            tmp = self.path.with_name(self.path.name + ".tmp")
-            with open(tmp, "w", newline="", encoding="utf-8") as f:
-                w = csv.DictWriter(f, fieldnames=merged, lineterminator="\n")
-                w.writeheader()
-                w.writerows(rows)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, self.path)
         self.columns = merged
+        if dirty or merged != header:
+            self._rewrite(rows)
         self.rows = rows
+        self._open()
+
+    def _rewrite(self, rows: list[dict]) -> None:
+        """Replace the file by ``rows`` under :attr:`columns`, atomically."""
+        tmp = self.path.with_name(self.path.name + ".tmp")
+        with open(tmp, "w", newline="", encoding="utf-8") as f:
+            w = csv.DictWriter(f, fieldnames=self.columns, lineterminator="\n")
+            w.writeheader()
+            w.writerows(rows)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def _open(self) -> None:
         self._f = open(self.path, "a", newline="", encoding="utf-8")
-        self._w = csv.DictWriter(self._f, fieldnames=merged, lineterminator="\n",
+        self._w = csv.DictWriter(self._f, fieldnames=self.columns, lineterminator="\n",
                                  extrasaction="ignore")
 
     def done_ids(self, *, include_failed: bool = True) -> set[str]:
@@ -121,18 +128,9 @@ class ResultsTable:
             return
         self._f.close()
         keep = [r for r in self.rows if r["case_id"] not in ids]
-        tmp = self.path.with_name(self.path.name + ".tmp")
-        with open(tmp, "w", newline="", encoding="utf-8") as f:
-            w = csv.DictWriter(f, fieldnames=self.columns, lineterminator="\n")
-            w.writeheader()
-            w.writerows(keep)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
+        self._rewrite(keep)
         self.rows = keep
-        self._f = open(self.path, "a", newline="", encoding="utf-8")
-        self._w = csv.DictWriter(self._f, fieldnames=self.columns, lineterminator="\n",
-                                 extrasaction="ignore")
+        self._open()
 
     def append(self, row: Mapping[str, Any]) -> None:
         rec = {c: _cell(row.get(c)) for c in self.columns}
