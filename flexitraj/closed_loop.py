@@ -49,7 +49,7 @@ from .caches import LRUCache, per_model
 from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, spring_torque
 from .description import CONTROL_LAWS
-from .dynamics import ElasticModel
+from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
@@ -179,7 +179,7 @@ class ClosedLoop:
             lw = m.casadi["load_and_wrench"]
             _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
                 lw(x[:n], x[n:2 * n], dx[n:2 * n])
-            zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
+            zmp = zmp_from_wrench(w)
             thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
             uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
             extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]

@@ -287,6 +287,19 @@ class Weights(abc.Mapping):
     velocity: float = 1.0e-3
     acceleration: float = 1.0e-4
     jerk: float = 1.0e-6
+    snap: float = 1.0e-9
+    """∫|snap|² of the C³ link motion [rad² / s⁷]: a smooth jerk, hence a smooth u°."""
+    crackle: float = 1.0e-12
+    """Σ (Δsnap)² / h at the knots [rad² / s⁹]: a continuous snap in the limit (the AE
+    motor voltage follows the link's snap over the spring's time constant)."""
+    zmp_rate: float = 1.0
+    """∫|dZMP°/dt|² [m²/s]: no jump of ZMP° where the motion starts and stops."""
+    voltage: float = 1.0e-3
+    """∫|u°|² [V² s] over the motors (elastic reference: the motor side is in the NLP)."""
+    voltage_rate: float = 1.0e-6
+    """∫|du°/dt|² [V²/s] (elastic reference)."""
+    posture: float = 10.0
+    """Trunk tilt ``|up_xy|²`` in the objective of the static start and end postures."""
 
     def __getitem__(self, key: str) -> float:
         if key in self._names():
@@ -325,6 +338,13 @@ class Task:
     weights: Weights = field(default_factory=Weights)
     q_start: np.ndarray | None = None
     q_end: np.ndarray | None = None
+    trunk_frame: str | None = None
+    """Frame (a joint's name) whose tilt from its pose at q = 0 is bounded; in a problem
+    file it defaults to ``"trunk_x"`` when the robot has that frame (else no bound)."""
+    trunk_tilt_max: float | None = 0.1
+    """Bound [rad] on the trunk's pitch and roll (each), ``None``: unbounded."""
+    voltage_limit: float | None = None
+    """Bound [V] on ``|u°|`` of every motor in the elastic NLP, ``None``: unbounded."""
 
     def __post_init__(self):
         if not isinstance(self.weights, Weights):

@@ -498,6 +498,10 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
                    sha256=h.hexdigest(), overrides=_freeze(items))
 
 
+TRUNK_FRAME = "trunk_x"
+"""Default ``[task] trunk_frame`` (the reference humanoid's trunk body)."""
+
+
 def _task(tt: _Table, robot: Robot) -> Task:
     d = Task()
     kind = tt.str("kind", "halfstep", choices=("halfstep",))
@@ -532,9 +536,28 @@ def _task(tt: _Table, robot: Robot) -> Task:
     n = len(robot.joint_names)
     q_start = tt.vec("q_start", n, default=None)
     q_end = tt.vec("q_end", n, default=None)
+    trunk_tilt = tt.raw("trunk_tilt_max", d.trunk_tilt_max)
+    if trunk_tilt is False:                   # TOML has no null: false switches it off
+        trunk_tilt = None
+    if trunk_tilt is not None:
+        trunk_tilt = _check_number(trunk_tilt, tt.err, "trunk_tilt_max", lo=0.0)
+    frames = [j.name for j in robot.joints]
+    if "trunk_frame" in tt.data:
+        trunk_frame = tt.str("trunk_frame", "")
+        if trunk_frame not in frames:
+            raise tt.err("trunk_frame", f"unknown frame {trunk_frame!r}"
+                         f"{_hint(trunk_frame, frames)}")
+    else:                 # default: the humanoid's trunk, if the robot has one
+        trunk_frame = TRUNK_FRAME if TRUNK_FRAME in frames else None
+    if trunk_frame is None:
+        trunk_tilt = None
+    vlim = tt.raw("voltage_limit", d.voltage_limit)
+    if vlim is not None:
+        vlim = _check_number(vlim, tt.err, "voltage_limit", lo=0.0)
     tt.finish()
     return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
                 clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
                 zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
-                weights=weights, q_start=q_start, q_end=q_end)
+                weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
+                trunk_tilt_max=trunk_tilt, voltage_limit=vlim)
 

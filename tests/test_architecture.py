@@ -226,3 +226,18 @@ def test_old_import_paths_keep_working():
     from flexitraj.sweep import Sweep, load_sweep, read_results, run_sweep  # noqa: F401
     assert sweep.summary_figures.__module__ == "flexitraj.sweep"
     assert io.save is ft.save and io.load is ft.load
+
+
+def test_synthesize_model_argument_is_deprecated(arm):
+    """``model=`` meant the plant for a rigid reference and the estimate for an elastic
+    one: it still works, with a DeprecationWarning (here before the missing task stops
+    the call)."""
+    from dataclasses import replace
+    problem, model = arm
+    with pytest.warns(DeprecationWarning, match="plant_model"):
+        with pytest.raises(ft.ProblemError, match="task"):
+            ft.synthesize(replace(problem, task=None), reference="rigid", model=model)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", DeprecationWarning)
+        with pytest.raises(ft.ProblemError, match="task"):
+            ft.synthesize(replace(problem, task=None), reference="rigid", plant_model=model)

@@ -120,7 +120,7 @@ def solve_rigid(spec: Mapping) -> dict:
     try:
         plant = cached_model(problem.robot)
         rigid = cached_model(problem.robot.rigid())
-        ref = synthesize(problem, reference="rigid", model=plant, rigid_model=rigid,
+        ref = synthesize(problem, reference="rigid", plant_model=plant, rigid_model=rigid,
                          max_iter=spec["max_iter"], verbose=False)
     except Exception as exc:
         return {**_failure("rigid", exc), "time": time.perf_counter() - t0}
@@ -187,7 +187,7 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
             t1 = time.perf_counter()
             est = cached_model(problem.robot.scaled_elasticity(
                 problem.reference.elasticity_estimate))
-            ref = synthesize(problem, reference="elastic", warm_start=ref, model=est,
+            ref = synthesize(problem, reference="elastic", warm_start=ref, estimate_model=est,
                              max_iter=spec["max_iter"], verbose=False)
             row["time_reference"] = time.perf_counter() - t1
         else:
