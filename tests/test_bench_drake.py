@@ -50,7 +50,7 @@ def test_knot_rows_equal_flexitraj_node_rows(drake_program):
     task = problem.task
     qg, vg, ag = minimum_jerk(colloc, d.q0, d.q1)
     ocp = halfstep_ocp(m, task, problem.robot.foot, q_start=d.q0, q_end=d.q1,
-                       mid_index=colloc.n_points // 2, compile=False)
+                       mid_index=colloc.n_points // 2, compile=False, colloc=colloc)
     names = list(ocp.row_names)
     for j in (colloc.knots[1], colloc.knots[2]):
         q, v, a = qg[:, j], vg[:, j], ag[:, j]
@@ -61,7 +61,9 @@ def test_knot_rows_equal_flexitraj_node_rows(drake_program):
         ad = np.zeros(n)
         ad[d.perm] = a
         rows = d._knot_rows(np.concatenate([x, P[d.motor_index], ad, zmp]))
-        _, G = ocp.node(q, v, a)
+        # the node's inputs (q, v, a, jerk, extra = the ZMP variables of a rigid NLP): the
+        # rows compared here depend on q, v, a only
+        _, G = ocp.node(*(q, v, a, np.zeros(n), zmp)[:ocp.node.n_in()])
         G = np.asarray(G).ravel()
         assert np.abs(rows[:n]).max() < 1e-8          # a = FD(x, RNEA(q, v, a))
         assert np.abs(rows[n:n + 2]).max() < 1e-10    # the same ZMP
