@@ -342,6 +342,12 @@ class Reference(_Frames):
         return self
 
     @property
+    def _exact(self) -> "Reference | None":
+        """The former cache of the rebuilt reference: ``None`` while a loaded
+        reference's model has not been rebuilt, else this reference."""
+        return None if self._model is None else self
+
+    @property
     def foot(self):
         """The support rectangle (:class:`flexitraj.Foot`) of the reference's robot."""
         return self._foot if self._foot is not None else self.model.robot.foot
