@@ -48,12 +48,12 @@ def measure(problem, N: int, *, models: dict) -> dict:
     """Both references of ``problem`` on ``N`` intervals, simulated; a dict per kind."""
     out = {}
     t0 = time.perf_counter()
-    rigid = ft.synthesize(problem, reference="rigid", intervals=N, model=models["true"],
+    rigid = ft.synthesize(problem, reference="rigid", intervals=N, plant_model=models["true"],
                           rigid_model=models["rigid"])
     t_rigid = time.perf_counter() - t0
     t0 = time.perf_counter()
     elastic = ft.synthesize(problem, reference="elastic", intervals=N, warm_start=rigid,
-                            model=models["estimate"], rigid_model=models["rigid"])
+                            estimate_model=models["estimate"], rigid_model=models["rigid"])
     t_elastic = time.perf_counter() - t0
     for kind, ref, wall in (("rigid", rigid, t_rigid), ("elastic", elastic, t_elastic)):
         run = ft.simulate(problem, ref, model=models["true"])

@@ -230,7 +230,8 @@ def command(args) -> int:
     when every
     case ran (a diverged law is a finding, recorded with ``success = False``), 2 for
     invalid input, 3 when every case failed."""
-    from .description import _parse_override, load_problem
+    from .description import load_problem
+    from .toml_tables import _parse_override
     t0 = time.perf_counter()
     laws = parse_laws(args.laws)
     estimates = parse_estimates(args.estimates or "1.0")

@@ -13,36 +13,8 @@ tvlqr gains, ZMP references) are per-period inputs of the same ``mapaccum``. Wit
 ``pd+torque`` with ``Kt != 0``) start from the static equilibrium under themselves,
 ``pd`` and ``pd+zmp`` from that of ``pd``.
 
-Integration
------------
-Between two samples the plant is integrated by ``substeps`` fixed steps of the classical
-Runge–Kutta scheme (RK4), ``u`` held. The springs of the AE joints (``C = 2e4``,
-``Bxi = 30``) on light links make the plant stiff: on ``problems/halfstep13.toml`` the
-linearization has real eigenvalues down to ``-1.18e4 1/s`` (the swing foot relaxing on
-its ankle springs), then ``-2.9e3``, ``-870``, ``-710``, and lightly damped spring modes
-up to ``|lambda| = 145 1/s``. RK4 is stable for ``|lambda h| < 2.79`` on the negative
-real axis; the number of substeps is chosen from the spectral radius ``rho`` of the
-linearization (at the initial state and along the reference) so that ``rho h <=``
-:data:`RHO_H` ``= 1.5``: 8 substeps of 125 µs for the seed's robot at 1 ms.
-Measured against scipy's Radau (``rtol 1e-10``, ``atol 1e-12``, restarted at every
-sample with the held ``u``) over the first 0.1 s of the synthesized half step, the worst
-component (always the swing foot's ``dq``) is off by 4.8e-7 rad/s with 8 substeps
-(angles: 2e-10 rad); 6 substeps: 1.7e-6; 12: 8.6e-8; 5 (``rho h = 2.4``, still stable):
-2.2e-5; 4 (``rho h = 2.95``) diverge. Steps of the input (the ZOH itself, or a push)
-excite the stiff modes: a 36 N push gives 5e-6 rad/s at 8 substeps, 1e-6 needs 16.
-An implicit scheme (Radau IIA or implicit midpoint by a casadi rootfinder, or cvodes)
-would lift the stability bound, but every step needs the 32×32 Jacobian (about 18
-evaluations of the dynamics' cost by casadi's AD) and a factorization, and the 1e-6
-accuracy wanted here keeps the steps small anyway for the 145 1/s spring modes: RK4 at
-32 evaluations per millisecond was the cheapest accurate choice.
-
-The whole stepping loop runs in compiled code: one casadi Function for a control period
-(the controller, then the RK4 substeps, each calling the model's ``state_derivative``)
-is generated as C, compiled once with the system C compiler and cached on disk (keyed by
-a hash of the generated source, so a second run of the same configuration starts at
-once), then ``Function.mapaccum`` runs it over all control periods. Without a C
-compiler the same Function runs in casadi's virtual machine (about 30× slower; a warning
-says so).
+The compiled closed loop (the RK4 substeps, the stiffness, the generated C) is
+:mod:`flexitraj.closed_loop`'s.
 
 External push
 -------------
@@ -57,29 +29,23 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
-from .compiled import FAST_FLAGS, compile_functions
+from .analysis import outside_foot
+from .closed_loop import (LAWS, RHO_H, ClosedLoop, _CLOSED_LOOPS, _LIN,  # noqa: F401
+                          _linearization, choose_substeps, closed_loop, equilibrium,
+                          spectral_radius)
 from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
                       torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
-from .dynamics import ElasticModel, build_model
-from .errors import ProblemError, SolverError
+from .dynamics import ElasticModel, build_model, zmp_from_wrench
+from .errors import ProblemError
 
-#: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
-#: negative real axis; 1.5 is for accuracy (see the module docstring).
-RHO_H = 1.5
-#: the control laws (``[control] law``), see :mod:`flexitraj.control`
-LAWS = ("pd", "pd+torque", "tvlqr", "pd+zmp")
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
 #: The plants :func:`simulate` can run (``plant=``).
 PLANTS = ("flexitraj", "mujoco", "mujoco-floor")
-#: C compiler flags for the generated closed-loop code (the first set that compiles is
-#: used; ``-march=native`` gained about 10 %, and the cache key names the CPU).
-
 
 # ----------------------------------------------------------------------------- data
 @dataclass(frozen=True)
@@ -158,7 +124,8 @@ class Simulation:
     zmp_exit_time : float or None
         First instant at which the ZMP is outside ``problem.robot.foot``.
     fraction_outside : float
-        Fraction of the samples with the ZMP outside the foot.
+        Fraction of the time with the ZMP outside the foot (time-weighted, the one
+        definition: :func:`flexitraj.analysis.outside_foot`).
     joint_names, motor_names : tuple of str
     kind : str
         The reference's kind ("rigid" / "elastic").
@@ -219,346 +186,6 @@ class Simulation:
                 f"zmp_exit_time={self.zmp_exit_time}, wall_time={self.wall_time:.3g} s)")
 
 
-class ClosedLoop:
-    """The compiled closed-loop step of one plant model and one substep count.
-
-    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act) -> (x_next, u)``: the
-    controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
-    (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
-    ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
-    """
-
-    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
-                 law: str = "pd"):
-        if law not in LAWS:
-            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
-        self.model = model
-        self.dt = float(dt)
-        self.substeps = int(substeps)
-        self.law = law
-        self.build_time = 0.0
-        self.compiled = False
-        t0 = time.perf_counter()
-        step, post = self._symbolic()
-        if law != "pd":
-            step = self._law_step()
-        funcs = None
-        if compile:
-            stem = f"flexitraj_closed_loop_{model.robot.name}"
-            if law != "pd":       # pd keeps its library (and its cache entry) as it was
-                stem += "_" + law.replace("+", "_")
-            funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
-        if funcs is not None:
-            self.step, self.post = funcs[step.name()], funcs[post.name()]
-            self.compiled = True
-        else:
-            self.step, self.post = step.expand(), post.expand()
-        self.build_time = time.perf_counter() - t0
-        self._acc: dict[int, ca.Function] = {}
-        self._post_map: dict[int, ca.Function] = {}
-
-    def _symbolic(self):
-        m = self.model
-        f = m.casadi["state_derivative"]
-        has_F = m.force_point is not None
-        nx, nu, ns = m.nx, m.nu, self.substeps
-        h = self.dt / ns
-        x = ca.MX.sym("x", nx)
-        u = ca.MX.sym("u", nu)
-        F = ca.MX.sym("F", 6)
-
-        def rhs(xx, uu, FF):
-            return f(xx, uu, FF) if has_F else f(xx, uu)
-
-        k1 = rhs(x, u, F)
-        k2 = rhs(x + (h / 2) * k1, u, F)
-        k3 = rhs(x + (h / 2) * k2, u, F)
-        k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
-        thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
-        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
-        act = ca.MX.sym("act", ns)
-        th, dth = motor_state(m, x)
-        uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-        xn = x
-        for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
-        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act], [xn, uc],
-                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"],
-                           ["x_next", "u"])
-        n = m.n
-        dx = rhs(x, u, F)
-        ddq = dx[n:2 * n]
-        lw = m.casadi["load_and_wrench"]
-        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
-        post = ca.Function("flexitraj_cl_post", [x, u, F], [ddq, P, w],
-                           ["x", "u", "F"], ["ddq", "P", "wrench"])
-        return step, post
-
-    def _law_step(self) -> ca.Function:
-        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
-        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
-        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
-        m = self.model
-        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
-        f = m.casadi["state_derivative"]
-        has_F = m.force_point is not None
-        h = self.dt / ns
-
-        def rhs(xx, uu, FF):
-            return f(xx, uu, FF) if has_F else f(xx, uu)
-
-        x = ca.MX.sym("x", nx)
-        u = ca.MX.sym("u", nu)
-        F = ca.MX.sym("F", 6)
-        k1 = rhs(x, u, F)
-        k2 = rhs(x + (h / 2) * k1, u, F)
-        k3 = rhs(x + (h / 2) * k2, u, F)
-        k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
-        thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
-        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
-        act = ca.MX.sym("act", ns)
-        head = [thr, dthr, ur, kp, kv, F, act]
-        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
-        if self.law == "pd+zmp":
-            z = ca.MX.sym("z", nx + nu)
-            x, u_prev = z[:nx], z[nx:]
-        else:
-            z = ca.MX.sym("x", nx)
-            x = z
-        th, dth = motor_state(m, x)
-        if self.law == "pd+torque":
-            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
-            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
-            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
-        elif self.law == "tvlqr":
-            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
-            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
-            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
-        else:                                                  # pd+zmp
-            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
-            Fm = act[0] * F
-            dx = rhs(x, u_prev, Fm)
-            lw = m.casadi["load_and_wrench"]
-            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
-                lw(x[:n], x[n:2 * n], dx[n:2 * n])
-            zmp = ca.vertcat(-w[4] / w[2], w[3] / w[2])
-            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
-            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
-            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
-        xn = x
-        for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
-        if self.law == "pd+zmp":
-            xn = ca.vertcat(xn, uc)
-        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
-        return ca.Function(name, [z, *head, *extra], [xn, uc],
-                           ["x", *head_names, *extra_names], ["x_next", "u"])
-
-    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
-        """Run ``K = len(theta_ref)`` control periods from ``x0``.
-
-        ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
-        (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
-        ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
-        ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
-
-        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
-        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
-        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
-        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
-        (the input held before ``t_0``, for the first ZMP reading).
-        """
-        K = int(np.shape(theta_ref)[0])
-        if K == 0:
-            return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
-        if K not in self._acc:
-            self._acc[K] = self.step.mapaccum("flexitraj_cl_run", K)
-        if F is None:
-            F = np.zeros((K, 6))
-            act = np.zeros((K, self.substeps))
-        if self.law == "pd":
-            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
-                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                                np.asarray(kp, float), np.asarray(kv, float),
-                                np.asarray(F, float).T, np.asarray(act, float).T)
-            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
-            return X, np.array(U).T
-        d = law_data or {}
-        z0 = np.asarray(x0, float)
-        if self.law == "pd+torque":
-            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
-        elif self.law == "tvlqr":
-            Kg = np.asarray(d["K"], float)
-            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
-            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
-        else:                                                  # pd+zmp
-            extra = [np.asarray(d["zmp_ref"], float).T,
-                     np.asarray(d["G"], float).T.reshape(-1)]
-            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
-        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
-                            np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                            np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
-        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
-        return X, np.array(U).T
-
-    def evaluate_post(self, X, U, F=None):
-        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu)."""
-        N = X.shape[0]
-        if N not in self._post_map:
-            self._post_map[N] = self.post.map(N, "serial")
-        if F is None:
-            F = np.zeros((N, 6))
-        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T)
-        return np.array(ddq).T, np.array(P).T, np.array(w).T
-
-
-_CLOSED_LOOPS: dict = {}
-
-
-def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
-                law: str = "pd") -> ClosedLoop:
-    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
-    key = (id(model), float(dt), int(substeps), bool(compile))
-    if law != "pd":
-        key = key + (law,)
-    hit = _CLOSED_LOOPS.get(key)
-    if hit is not None and hit.model is model:
-        return hit
-    cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
-    _CLOSED_LOOPS[key] = cl
-    return cl
-
-
-# --------------------------------------------------------------- linearization tools
-_LIN: dict = {}
-
-
-def _linearization(model: ElasticModel) -> ca.Function:
-    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
-    hit = _LIN.get(id(model))
-    if hit is not None and hit[0] is model:
-        return hit[1]
-    f = model.casadi["state_derivative"]
-    x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
-    dx = f(x, u, F) if model.force_point is not None else f(x, u)
-    lin = ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
-    _LIN[id(model)] = (model, lin)
-    return lin
-
-
-def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
-    """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
-    (inputs (m, nu), held), i.e. of the plant's linearization."""
-    lin = _linearization(model)
-    states = np.atleast_2d(states)
-    inputs = np.atleast_2d(inputs)
-    F = np.zeros((states.shape[0], 6)) if F is None else np.atleast_2d(F)
-    rho = 0.0
-    for x, u, w in zip(states, inputs, F):
-        A = np.array(lin(x, u, w)[1])
-        if not np.all(np.isfinite(A)):
-            continue
-        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))))
-    return rho
-
-
-def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
-    """RK4 substeps per control period so that ``rho * dt / substeps <= rho_h``."""
-    return max(1, int(np.ceil(rho * dt / rho_h - 1e-9)))
-
-
-def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
-                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
-                affine=None) -> np.ndarray:
-    """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
-    the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
-    accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
-    (and the robot-on-environment wrench ``F``), the motors hold them.
-
-    Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
-    reference's motor angles on motor joints, rest angles on LE joints).
-
-    ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
-    (nu, nx)): the static equilibrium under another law that is affine in the state
-    (``tvlqr``, ``pd+torque``).
-
-    Raises
-    ------
-    SolverError
-        Newton did not converge.
-    """
-    m = model
-    n, e, nu = m.n, m.n_theta, m.nu
-    u_ref = np.asarray(u_ref, float)
-    theta_ref = np.asarray(theta_ref, float)
-    dtheta_ref = np.zeros(nu) if dtheta_ref is None else np.asarray(dtheta_ref, float)
-    F = np.zeros(6) if F is None else np.asarray(F, float)
-    lin = _linearization(m)
-    if q_guess is None:
-        q = np.array(m.q_rest, dtype=float)
-        q[m.index_motor] = theta_ref
-    else:
-        q = np.array(q_guess, dtype=float)
-    theta = theta_ref[m.motor_is_AE].copy()
-    # d(theta_motor)/dz, z = (q, theta_AE)
-    Tm = np.zeros((nu, n + e))
-    ia = 0
-    for k, is_ae in enumerate(m.motor_is_AE):
-        if is_ae:
-            Tm[k, n + ia] = 1.0
-            ia += 1
-        else:
-            Tm[k, m.index_motor[k]] = 1.0
-    rows = np.r_[np.arange(n, 2 * n), np.arange(2 * n + e, 2 * n + 2 * e)]
-    cols = np.r_[np.arange(n), np.arange(2 * n, 2 * n + e)]
-    z = np.r_[q, theta]
-    kp, kv = controller.kp, controller.kv
-    res_norm = np.inf
-
-    def residual(zz):
-        xx = np.zeros(m.nx)
-        xx[cols] = zz
-        if affine is not None:
-            return xx, affine[0] - affine[1] @ xx
-        uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
-        return xx, uu
-
-    for _ in range(max_iter):
-        x, u = residual(z)
-        dx, A, B = (np.array(v) for v in lin(x, u, F))
-        r = dx.ravel()[rows]
-        res_norm = float(np.max(np.abs(r)))
-        if not np.isfinite(res_norm):
-            break
-        if res_norm < tol:
-            return x
-        if affine is not None:
-            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
-        else:
-            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
-        step = np.linalg.solve(J, r)
-        # damped Newton: halve the step until the residual decreases
-        lam, improved = 1.0, False
-        for _ in range(30):
-            rt = np.array(lin(*residual(z - lam * step), F)[0]).ravel()[rows]
-            if np.all(np.isfinite(rt)) and np.max(np.abs(rt)) < res_norm:
-                improved = True
-                break
-            lam /= 2
-        if not improved:
-            if res_norm < 1e2 * tol:     # stagnating at round-off
-                return x
-            break
-        z = z - lam * step
-    raise SolverError(f"no static equilibrium of the closed loop found "
-                      f"(residual {res_norm:.3g} rad/s² after {max_iter} Newton steps)",
-                      status="equilibrium_failed")
-
-
 # ------------------------------------------------------------------------- simulate
 def _reference_at(reference, t: np.ndarray):
     """The reference at ``t``; beyond its duration it is held at its end, at rest."""
@@ -569,6 +196,31 @@ def _reference_at(reference, t: np.ndarray):
     if np.any(beyond):
         dtheta[beyond] = 0.0
     return s, dtheta
+
+
+def _control_grid(reference, controller, duration, timings: dict):
+    """``dt, T, K, t, s, dtheta_ref``: the control period [s], the duration [s], the
+    number of periods, the control instants ``t_k = k dt`` (K + 1,) [s] and the
+    reference sampled there
+    (:func:`_reference_at`; its time goes to ``timings["reference"]``)."""
+    dt = controller.dt
+    T = float(reference.duration if duration is None else duration)
+    K = int(np.floor(T / dt + 1e-9))
+    t = np.arange(K + 1) * dt
+    t1 = time.perf_counter()
+    s, dtheta_ref = _reference_at(reference, t)
+    timings["reference"] = time.perf_counter() - t1
+    return dt, T, K, t, s, dtheta_ref
+
+
+def _zmp_outside(wrench: np.ndarray, t: np.ndarray, foot):
+    """``zmp`` (m, 2) [m] of the platform wrenches (m, 6), the first time [s] it is
+    outside ``foot`` (or None) and the fraction of the time it is
+    (:func:`flexitraj.analysis.outside_foot`)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        zmp = zmp_from_wrench(wrench)
+    out = outside_foot(t[:len(zmp)], zmp, foot)
+    return zmp, out["first_exit_time"], out["fraction_outside"]
 
 
 def _initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
@@ -678,6 +330,25 @@ def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
     return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
 
 
+def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -> ElasticModel:
+    """The plant's model: ``model``, or ``build_model(problem.robot)`` with the push's
+    point as its force point; raises ValueError when it does not fit the push or the
+    reference's joints (both plants, :func:`simulate` and
+    :func:`flexitraj.mujoco_plant.simulate_mujoco`)."""
+    if model is None:
+        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    elif push is not None and model.force_point != push.point:
+        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
+                         f"force_point={model.force_point!r}; use "
+                         f"build_model(problem.robot, force_point={push.point!r})")
+    joints = tuple(getattr(reference, "joint_names", model.joint_names))
+    motors = tuple(getattr(reference, "motor_names", model.motor_names))
+    if joints != tuple(model.joint_names) or motors != tuple(model.motor_names):
+        raise ValueError("the reference and the plant have different joints: "
+                         f"{joints} / {model.joint_names}")
+    return model
+
+
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
@@ -744,18 +415,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
                                verbose=verbose)
     wall0 = time.perf_counter()
     timings = {}
-    if model is None:
-        model = build_model(problem.robot, force_point=push.point if push is not None else None)
-    elif push is not None and model.force_point != push.point:
-        raise ValueError(f"the push acts at {push.point!r} but the model was built with "
-                         f"force_point={model.force_point!r}; use "
-                         f"build_model(problem.robot, force_point={push.point!r})")
+    model = plant_model(problem, reference, model, push)
     timings["model"] = time.perf_counter() - wall0
-    rm = getattr(reference, "model", None)
-    if rm is not None and (tuple(rm.joint_names) != tuple(model.joint_names)
-                           or tuple(rm.motor_names) != tuple(model.motor_names)):
-        raise ValueError("the reference and the plant have different joints: "
-                         f"{rm.joint_names} / {model.joint_names}")
     controller = Controller.from_control(problem.control, gains)
     if controller.nu != model.nu:
         raise ValueError(f"the controller has {controller.nu} channels, the plant {model.nu} motors")
@@ -767,14 +428,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         dtheta0 = opts.dtheta0
     if ddtheta0 is None:
         ddtheta0 = opts.ddtheta0
-    dt = controller.dt
-    T = float(reference.duration if duration is None else duration)
-    K = int(np.floor(T / dt + 1e-9))
-    t = np.arange(K + 1) * dt
-
-    t1 = time.perf_counter()
-    s, dtheta_ref = _reference_at(reference, t)
-    timings["reference"] = time.perf_counter() - t1
+    dt, T, K, t, s, dtheta_ref = _control_grid(reference, controller, duration, timings)
 
     # the environment wrench on the plant's F input (robot on environment = -push)
     F_samples = None
@@ -861,12 +515,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]], axis=1)
-    inside = problem.robot.foot.contains(zmp)
-    outside = ~inside
-    zmp_exit = float(t[np.flatnonzero(outside)[0]]) if np.any(outside) else None
-    frac = float(np.mean(outside)) if m_good else 0.0
+    zmp, zmp_exit, frac = _zmp_outside(w, t, problem.robot.foot)
     timings["post"] = time.perf_counter() - t1
     wall = time.perf_counter() - wall0
     sim = Simulation(
@@ -888,5 +537,5 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         print(f"  {message}")
         if zmp_exit is not None:
             print(f"  ZMP leaves the foot at t = {zmp_exit:.4g} s "
-                  f"({frac:.1%} of the samples outside)")
+                  f"({frac:.1%} of the time outside)")
     return sim

@@ -31,7 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..description import Foot, Task
-from ..dynamics import ElasticModel
+from ..dynamics import ElasticModel, zmp_from_wrench
 from ..errors import SolverError
 from .motorside import MotorSide
 from .nlp import MechanicalOCP
@@ -97,7 +97,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     W = task.weights
     mot = model.index_motor
     Fz, Mx, My = w[2], w[3], w[4]
-    zmp = ca.vertcat(-My / Fz, Mx / Fz)
+    zmp = zmp_from_wrench(w)
     target = ca.DM(task.zmp_target)
     L = (W["zmp"] * ca.sumsqr(zmp - target) + W["torque"] * ca.sumsqr(P[mot])
          + W["velocity"] * ca.sumsqr(v) + W["acceleration"] * ca.sumsqr(a))

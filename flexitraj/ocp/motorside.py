@@ -28,6 +28,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..hermite import basis
+
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(200)
 _GL_X = (_GL_X + 1) / 2
 _GL_W = _GL_W / 2
@@ -52,8 +54,8 @@ def etd_weights(lam: np.ndarray, h: float) -> np.ndarray:
     lam = np.atleast_1d(np.asarray(lam, float))
     s = _GL_X
     kern = np.exp(np.outer(lam * h, 1.0 - s))                 # e^{lam (h - sigma h)}
-    H = np.stack([2 * s ** 3 - 3 * s ** 2 + 1, h * (s ** 3 - 2 * s ** 2 + s),
-                  -2 * s ** 3 + 3 * s ** 2, h * (s ** 3 - s ** 2)])   # (4, m)
+    h00, h10, h01, h11 = basis(s)
+    H = np.stack([h00, h * h10, h01, h * h11])                 # (4, m)
     w = h * (kern * _GL_W) @ H.T                               # (k, 4)
     return np.column_stack([np.exp(lam * h), w])
 

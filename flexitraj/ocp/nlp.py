@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..compiled import LARGE_FLAGS, compile_functions
+from ..hermite import basis, integral_basis
 from .transcription import Collocation, Layout
 
 
@@ -449,14 +450,12 @@ def _node_map(colloc: Collocation, layout: Layout, n: int, inputs=("q", "v", "a"
 def _interp_weights(colloc: Collocation, s: float, h: float) -> dict:
     """Weights of the scheme's interpolants at fraction ``s`` of an interval of width ``h``."""
     if colloc.hs:
-        h00, h10 = 2 * s ** 3 - 3 * s ** 2 + 1, s ** 3 - 2 * s ** 2 + s
-        h01, h11 = -2 * s ** 3 + 3 * s ** 2, s ** 3 - s ** 2
+        h00, h10, h01, h11 = basis(s)
         c0 = 1 - 3 * s + 2 * s ** 2
         cm = 4 * s - 4 * s ** 2
         c1 = -s + 2 * s ** 2
         # q = q_k + ∫ v (the integral of v's cubic Hermite), see transcription.py
-        H00, H10 = s ** 4 / 2 - s ** 3 + s, s ** 4 / 4 - 2 * s ** 3 / 3 + s ** 2 / 2
-        H01, H11 = -s ** 4 / 2 + s ** 3, s ** 4 / 4 - s ** 3 / 3
+        H00, H10, H01, H11 = integral_basis(s)
         return {"q": {("q", "k0"): 1.0, ("v", "k0"): h * H00, ("a", "k0"): h * h * H10,
                       ("v", "k1"): h * H01, ("a", "k1"): h * h * H11},
                 "v": {("v", "k0"): h00, ("a", "k0"): h10 * h, ("v", "k1"): h01, ("a", "k1"): h11 * h},

@@ -16,11 +16,12 @@ Both link motions are C³ splines (Hermite–Simpson with a continuous jerk).
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
 from ..description import Problem
-from ..dynamics import ElasticModel, build_model
+from ..dynamics import ElasticModel, build_model, zmp_from_wrench
 from ..errors import ProblemError, SolverError
 from ..reference import Reference
 from .halfstep import default_guess, halfstep_ocp, static_pose
@@ -46,8 +47,11 @@ def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.nd
 def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
                scheme: str | None = None, warm_start: Reference | None = None,
                end_refinement: float | None = None,
-               verbose: bool = False, max_iter: int = 1000, model: ElasticModel | None = None,
-               rigid_model: ElasticModel | None = None) -> Reference:
+               verbose: bool = False, max_iter: int = 1000,
+               plant_model: ElasticModel | None = None,
+               estimate_model: ElasticModel | None = None,
+               rigid_model: ElasticModel | None = None,
+               model: ElasticModel | None = None) -> Reference:
     """Synthesize a reference trajectory for ``problem.task``.
 
     Parameters
@@ -65,9 +69,20 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         barrier parameter, so that it stays near the warm start).
     verbose : bool
         Print IPOPT's iteration lines and a summary.
-    model, rigid_model : ElasticModel, optional
-        Pre-built models of the reference's robot (elastic estimate / rigid), to
-        reuse across calls.
+    plant_model : ElasticModel, optional
+        ``build_model(problem.robot)``: the robot as described (its true elasticity).
+        A rigid reference is expressed over its joints (LE joints at rest).
+    estimate_model : ElasticModel, optional
+        ``build_model(problem.robot.scaled_elasticity(problem.reference.elasticity_estimate))``:
+        the model an elastic reference is optimized and its motor side computed on.
+    rigid_model : ElasticModel, optional
+        ``build_model(problem.robot.rigid())``: the model of a rigid reference's NLP.
+    model : ElasticModel, optional
+        Deprecated (a DeprecationWarning): the plant model for a rigid reference, the
+        estimate model for an elastic one. Use ``plant_model`` / ``estimate_model``.
+
+    The three models are pre-built ones to reuse across calls; each is built when not
+    given.
 
     Returns
     -------
@@ -83,6 +98,14 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     """
     if reference not in ("rigid", "elastic"):
         raise ProblemError(f"expected 'rigid' or 'elastic', got {reference!r}", field="reference")
+    if model is not None:
+        warnings.warn("synthesize(model=...) is deprecated: it meant the plant model for a rigid "
+                      "reference and the estimate model for an elastic one; pass plant_model= "
+                      "or estimate_model=", DeprecationWarning, stacklevel=2)
+        if reference == "rigid":
+            plant_model = plant_model or model
+        else:
+            estimate_model = estimate_model or model
     task = problem.task
     if task is None:
         raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
@@ -98,9 +121,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         m_nlp = rigid_model or build_model(robot.rigid())
         # the reference is expressed over the problem's joints (LE at rest), with the
         # problem's structure; P and wrench depend only on the kinematics and masses
-        m_ref = model or build_model(robot)
+        m_ref = plant_model or build_model(robot)
     else:
-        m_nlp = model or build_model(robot.scaled_elasticity(est))
+        m_nlp = estimate_model or build_model(robot.scaled_elasticity(est))
         m_ref = m_nlp
         if warm_start is None:
             if verbose:
@@ -148,7 +171,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     qg, vg, ag = guess["q"].T, guess["v"].T, guess["a"].T
     P, w = m_nlp.evaluate("load_and_wrench", qg, vg, ag)
     P, w = np.atleast_2d(P), np.atleast_2d(w)
-    zmp = np.stack([-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]])
+    zmp = zmp_from_wrench(w).T
     e_guess, e_scale = [zmp], [np.maximum(np.abs(zmp).max(axis=1), 0.01)]
     ms = ocp.motor_side
     if ms is not None:

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ..hermite import hermite as _hermite, hermite_integral as _hermite_integral
+
 SCHEMES = ("hermite-simpson", "trapezoidal")
 
 
@@ -337,19 +339,3 @@ def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -
     return float(duration) * (s - alpha / (2 * np.pi) * np.sin(2 * np.pi * s))
 
 
-def _hermite(y0, d0, y1, d1, h, s):
-    """Cubic Hermite interpolant on [0, h] at fraction s (arrays or casadi)."""
-    h00 = 2 * s ** 3 - 3 * s ** 2 + 1
-    h10 = s ** 3 - 2 * s ** 2 + s
-    h01 = -2 * s ** 3 + 3 * s ** 2
-    h11 = s ** 3 - s ** 2
-    return h00 * y0 + h10 * h * d0 + h01 * y1 + h11 * h * d1
-
-
-def _hermite_integral(y0, d0, y1, d1, h, s):
-    """``∫_0^{s h}`` of the cubic Hermite interpolant of ``(y0, d0), (y1, d1)`` on [0, h]."""
-    H00 = s ** 4 / 2 - s ** 3 + s
-    H10 = s ** 4 / 4 - 2 * s ** 3 / 3 + s ** 2 / 2
-    H01 = -s ** 4 / 2 + s ** 3
-    H11 = s ** 4 / 4 - s ** 3 / 3
-    return h * (H00 * y0 + H10 * h * d0 + H01 * y1 + H11 * h * d1)

@@ -1,0 +1,115 @@
+"""Saved objects: a reference and a simulation as loaded from a run folder.
+
+Owns :func:`load_reference` (a :class:`flexitraj.Reference` from ``reference.npz``:
+the same class as a synthesized one, see :meth:`flexitraj.Reference.from_saved`),
+:func:`rebuild_model` (its model generated again from the problem copy) and
+:class:`SavedSimulation` (the attributes of a :class:`flexitraj.Simulation`).
+"""
+from __future__ import annotations
+
+import json
+from typing import Mapping
+
+import numpy as np
+
+from ..reference import ModelParameters, Reference, _Frames, _names
+from .provenance import problem_from_record
+from .schema import SIMULATION_SCALARS, SIMULATION_SCHEMA
+from .store import _num, _unjson
+
+__all__ = ["ModelParameters", "SavedReference", "SavedSimulation", "load_reference",
+           "rebuild_model"]
+
+#: the former name of a loaded reference: one class, :class:`flexitraj.Reference`
+SavedReference = Reference
+
+
+def rebuild_model(ref: Reference):
+    """The :class:`flexitraj.ElasticModel` of a loaded reference, generated again.
+
+    The robot of the saved problem text gets the saved model parameters (joint
+    types, C, Bxi, rest angles, motors: the reference's model, e.g. the *estimated*
+    elasticity). Raises ValueError without a problem copy or when the joints differ.
+    """
+    from dataclasses import replace as _replace
+
+    from ..description import Motor
+    from ..dynamics import build_model
+    robot = problem_from_record(ref.problem_record or {}).robot
+    a = ref.arrays
+    p = ref.parameters
+    frames = list(p.frame_names)
+    if [j.name for j in robot.joints] != frames:
+        raise ValueError("the saved problem's robot has other joints than the reference")
+    ftypes = _names(a["frame_types"])
+    fq = np.asarray(a["frame_q_locked"], float)
+    jpos = {nm: i for i, nm in enumerate(p.joint_names)}
+    mpos = {nm: i for i, nm in enumerate(p.motor_names)}
+    joints = []
+    for k, j in enumerate(robot.joints):
+        kw = {"type": ftypes[k], "q_locked": float(fq[k])}
+        if j.name in jpos:
+            i = jpos[j.name]
+            kw.update(stiffness=float(p.stiffness[i]), damping=float(p.damping[i]))
+        if j.name in mpos:
+            i = mpos[j.name]
+            kw["motor"] = Motor(I=float(p.motor_I[i]), B=float(p.motor_B[i]), S=float(p.motor_S[i]))
+        joints.append(_replace(j, **kw))
+    model = build_model(robot.with_joints(joints), force_point=p.force_point)
+    if tuple(model.joint_names) != p.joint_names or tuple(model.motor_names) != p.motor_names:
+        raise ValueError("the rebuilt model's joints differ from the saved reference's")
+    return model
+
+
+def load_reference(arrays: Mapping[str, np.ndarray], *, problem_record: Mapping | None = None,
+                   summary: Mapping | None = None) -> Reference:
+    """The :class:`flexitraj.Reference` of the arrays of a ``reference.npz``
+    (:meth:`flexitraj.Reference.from_saved`; its model is rebuilt on demand by
+    :func:`rebuild_model`)."""
+    stats = _unjson(json.loads(str(arrays["stats_json"]))) if "stats_json" in arrays else {}
+    return Reference.from_saved(arrays, stats=stats, problem_record=problem_record,
+                                summary=summary, rebuild=rebuild_model)
+
+
+class SavedSimulation(_Frames):
+    """A simulation loaded from ``simulation.npz``: the attributes of
+    :class:`flexitraj.simulate.Simulation` (time-first arrays ``t, q, dq, xi, load``
+    over ``joint_names``, ``theta, dtheta, u`` over ``motor_names``, ``wrench``,
+    ``zmp``; scalars ``success, status, message, t_fail, zmp_exit_time,
+    fraction_outside, kind, wall_time``) and ``arrays`` (everything in the file)."""
+
+    _schema = SIMULATION_SCHEMA
+
+    def __init__(self, arrays: Mapping[str, np.ndarray]):
+        self.arrays = dict(arrays)
+        a = self.arrays
+        info = json.loads(str(a["info_json"])) if "info_json" in a else {}
+        for k in ("t_fail", "zmp_exit_time", "fraction_outside", "wall_time"):
+            if isinstance(info.get(k), str):
+                info[k] = _num(info[k])
+        self.info = info = _unjson(info)
+        for k in SIMULATION_SCALARS:
+            setattr(self, k, info.get(k))
+        for k, v in a.items():
+            if k in ("info_json", "schema", "joint_names", "motor_names"):
+                continue
+            setattr(self, k, v)
+        self.joint_names = _names(a.get("joint_names"))
+        self.motor_names = _names(a.get("motor_names"))
+
+    def summary(self) -> dict:
+        out = dict(self.info)
+        if getattr(self, "t", None) is not None and np.size(self.t):
+            out["t_end"] = float(self.t[-1])
+            out["samples"] = int(np.size(self.t))
+        return out
+
+    def to_dict(self) -> dict[str, np.ndarray]:
+        """Flat columns (``q.<joint>``, ``theta.<motor>``, ``wrench.Fz``, ``zmp.x``...)."""
+        names = {k: self.joint_names for k in ("q", "dq", "xi", "load")}
+        names.update({k: self.motor_names for k in ("theta", "dtheta", "u")})
+        return self._columns(self.arrays, SIMULATION_SCHEMA, names)
+
+    def __repr__(self) -> str:
+        n = np.size(getattr(self, "t", ()))
+        return f"SavedSimulation({self.kind!r}, status={self.status!r}, samples={n})"
