@@ -156,7 +156,8 @@ def test_module_caches_are_bounded():
 #: docs/ARCHITECTURE.md: a module imports (at module level) only from its own layer or lower
 LAYERS = [
     {"errors", "toml_tables", "description", "validate", "urdf_import", "urdf", "mjcf"},
-    {"spatial", "kinematics", "dynamics", "motor", "hermite", "caches", "compiled"},
+    {"spatial", "kinematics", "algorithms", "dynamics", "motor", "hermite", "caches",
+     "compiled"},
     {"ocp", "reference", "analysis"},
     {"control", "tvlqr", "closed_loop", "simulate", "mujoco_plant"},
     {"results", "io"},
