@@ -17,10 +17,19 @@
     The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
     ``liftoff_time`` and ``fell`` (:class:`FloorSimulation`).
 
-Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``, computed
-per control instant by :func:`control_law`), MuJoCo's ``RK4`` integrator with the
-timestep ``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's
-robot), and return a :class:`flexitraj.simulate.Simulation`.
+Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``), under
+every control law of ``[control] law`` (``pd``, ``pd+torque``, ``tvlqr``, ``pd+zmp``):
+the law's per-period data are :func:`flexitraj.simulate._law_data`'s, its output at each
+control instant :func:`flexitraj.simulate.law_input`'s (the numpy form of the compiled
+step's law), its initial state that of flexitraj's plant (the static equilibrium under
+the law itself for ``tvlqr`` and ``pd+torque``, under ``pd`` for ``pd`` and ``pd+zmp``;
+on the floor the settling holds the robot under the same law at ``t = 0``). The
+``pd+zmp`` law reads the ZMP of MuJoCo's own wrench (the weld's, or the floor's contact
+forces) at ``t_k`` under the input held over the previous period, as flexitraj's plant
+reads its own; at an instant when the floor carries no load (no contact: no ZMP) it keeps
+the last reading, and the run's message says how often. MuJoCo's ``RK4`` integrator runs with the timestep ``dt / substeps`` of
+flexitraj's spectral-radius rule (8 × 125 µs on the seed's robot); the result is a
+:class:`flexitraj.simulate.Simulation`.
 
 A MuJoCo warning (bad accelerations, too many contacts or constraints...) or a diverged
 state is a failed simulation: ``success=False``, ``status="mujoco_warning"`` or
@@ -35,10 +44,11 @@ import numpy as np
 
 from .control import Controller, sampling_margin
 from .description import Problem
-from .dynamics import ElasticModel
+from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
 from .mjcf import to_mjcf
-from .simulate import Simulation, _control_grid, _frozen, _initial_state, _zmp_outside, plant_model
+from .simulate import (Simulation, _affine_law, _control_grid, _frozen, _initial_state,
+                       _law_data, _zmp_outside, law_input, plant_model)
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
@@ -69,12 +79,6 @@ def _mujoco():
         raise ImportError("the MuJoCo plants need the mujoco package: "
                           "pip install 'flexitraj[mujoco]'") from exc
     return mujoco
-
-
-def control_law(controller: Controller, u_ref, theta_ref, dtheta_ref, theta, dtheta) -> np.ndarray:
-    """The voltage ``u`` (nu,) [V] at one control instant (PD plus feed-forward,
-    DESIGN §1): ``u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``."""
-    return controller(u_ref, theta_ref, dtheta_ref, theta, dtheta)
 
 
 @dataclass(frozen=True, eq=False)
@@ -401,12 +405,24 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     dtheta0 = opts.dtheta0 if dtheta0 is None else dtheta0
     ddtheta0 = opts.ddtheta0 if ddtheta0 is None else ddtheta0
     dt, T, K, t, s, dtheta_ref = _control_grid(reference, controller, duration, timings)
+    law = getattr(problem.control, "law", "pd")
+    t1 = time.perf_counter()
+    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law != "pd":
+        timings["law_design"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
     x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0)
+                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
+                                                                controller, s, dtheta_ref))
+    # the law that holds the robot before t0 (and settles it on the floor): the law
+    # itself where the initial state is its own equilibrium, else pd
+    hold_law = law if law in ("tvlqr", "pd+torque") else "pd"
+
+    def hold(x):
+        return law_input(hold_law, law_data, controller, model, 0, x, s, dtheta_ref)
     timings["initial_state"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     ns, rho = _substeps(model, problem, controller, x0, s, K, substeps)
@@ -433,8 +449,6 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         put_down_lift = -plant.lowest_sole_point()
         d.qpos[plant.free_pos + 2] += put_down_lift
         mj.mj_forward(m, d)
-        theta_hold = s.theta[0]
-        u0 = s.u[0]
         nsettle = int(round(SETTLE_TIME / dt))
         free = slice(plant.free_vel, plant.free_vel + 6)
         damping0 = np.array(m.dof_damping[free])
@@ -443,10 +457,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         for drag in (SETTLE_DRAG, None):
             m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
             for _ in range(nsettle):
-                xs = plant.get_state()
-                th, dth = plant.motor_state(xs)
-                d.ctrl[plant.act] = control_law(controller, u0, theta_hold, dtheta_ref[0],
-                                                th, dth)
+                d.ctrl[plant.act] = hold(plant.get_state())
                 for _ in range(ns):
                     mj.mj_step(m, d)
                 steps += 1
@@ -483,6 +494,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     link_p = np.zeros((K + 1, len(problem.robot.joints), 3))
     status, message, t_fail, m_good = "ok", "", None, K + 1
     dof_q = plant.q_vel
+    d.ctrl[plant.act] = hold(x0)        # the input held before t0 (pd+zmp's first reading)
+    zmp_held, no_reading = s.zmp[0], 0   # pd+zmp: the last finite ZMP reading [m]
     for k in range(K + 1):
         x = plant.get_state()
         if _bad(x, n, e):
@@ -490,11 +503,20 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             message = (f"diverged at t = {t[k]:.4g} s (NaN, |angle| > {MAX_ANGLE:g} rad or "
                        f"|velocity| > {MAX_VELOCITY:g} rad/s)")
             break
-        th, dth = plant.motor_state(x)
-        u = control_law(controller, s.u[k], s.theta[k], dtheta_ref[k], th, dth)
-        d.ctrl[plant.act] = u
         if push is not None:
             plant.apply_push(push, t[k], None)
+        zmp_k = None
+        if law == "pd+zmp":     # the reading at t_k under the input of the last period
+            mj.mj_forward(m, d)
+            mj.mj_rnePostConstraint(m, d)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zmp_k = zmp_from_wrench(plant.wrench_on_world())
+            if np.all(np.isfinite(zmp_k)):
+                zmp_held = zmp_k
+            else:               # no load on the floor: no ZMP, the last reading is kept
+                zmp_k, no_reading = zmp_held, no_reading + 1
+        u = law_input(law, law_data, controller, model, k, x, s, dtheta_ref, zmp_k)
+        d.ctrl[plant.act] = u
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
         X[k], U[k] = x, u
@@ -528,6 +550,11 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     if success:
         message = (f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms "
                    f"(MuJoCo {mj.__version__}, {integrator}, {ns} steps of {dt / ns * 1e6:.4g} µs)")
+        if law != "pd":
+            message += f" under the {law} law"
+        if no_reading:
+            message += (f"; the floor carried no load at {no_reading} control instants "
+                        "(no ZMP reading: the last one was kept)")
 
     t1 = time.perf_counter()
     sl = slice(0, m_good)

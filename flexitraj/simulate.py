@@ -39,7 +39,6 @@ from .control import (Controller, motor_state, sampling_margin, spring_torque, s
                       torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
 from .dynamics import ElasticModel, build_model, zmp_from_wrench
-from .errors import ProblemError
 
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
@@ -314,20 +313,37 @@ def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
             "zmp_ref_all": np.asarray(s.zmp, float), "joints": joints}
 
 
+def law_input(law, d, controller, model, k, x, s, dtheta_ref, zmp=None) -> np.ndarray:
+    """What ``law`` outputs at the control instant ``t_k`` from the plant state ``x``
+    (nx,): the numpy form of the compiled step's law (the laws of :mod:`flexitraj.control`).
+
+    ``d`` is the law's data (:func:`_law_data`; None for ``pd``), ``s`` and
+    ``dtheta_ref`` the reference at the control instants; ``zmp`` (2,) [m] is the ZMP
+    measured at ``t_k`` under the input held over the previous period (``pd+zmp`` only).
+    Used for the last sample of :func:`simulate` and at every instant of the MuJoCo
+    plants (:mod:`flexitraj.mujoco_plant`). Returns ``u`` (nu,) [V].
+    """
+    th, dth = motor_state(model, x)
+    if law == "tvlqr":
+        return s.u[k] - d["K_all"][k] @ (x - d["x_ref_all"][k])
+    theta_ref = s.theta[k]
+    if law == "pd+zmp":
+        theta_ref = theta_ref + d["G"] @ (np.asarray(zmp, float) - d["zmp_ref_all"][k])
+    u = controller(s.u[k], theta_ref, dtheta_ref[k], th, dth)
+    if law == "pd+torque":
+        return u + d["kt"] * (d["tau_ref_all"][k] - spring_torque(model, x))
+    return u
+
+
 def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
     """What ``law`` would output at the last sample ``t_K`` (numpy)."""
-    x = X[K]
-    th, dth = motor_state(model, x)
-    if law == "pd+torque":
-        u = controller(s.u[K], s.theta[K], dtheta_ref[K], th, dth)
-        return u + d["kt"] * (d["tau_ref_all"][K] - spring_torque(model, x))
-    if law == "tvlqr":
-        return s.u[K] - d["K_all"][K] @ (x - d["x_ref_all"][K])
-    u_prev = U[K - 1] if K > 0 else d["u_prev"]
-    _, _, w = cl.evaluate_post(x[None, :], u_prev[None, :], None if F_K is None else F_K[None, :])
-    zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
-    theta_ref = s.theta[K] + d["G"] @ (zmp - d["zmp_ref_all"][K])
-    return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
+    zmp = None
+    if law == "pd+zmp":
+        u_prev = U[K - 1] if K > 0 else d["u_prev"]
+        _, _, w = cl.evaluate_post(X[K][None, :], u_prev[None, :],
+                                   None if F_K is None else F_K[None, :])
+        zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
+    return law_input(law, d, controller, model, K, X[K], s, dtheta_ref, zmp)
 
 
 def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -> ElasticModel:
@@ -403,11 +419,6 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     if plant != "flexitraj":
         if plant not in PLANTS:
             raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
-        law = getattr(problem.control, "law", "pd")
-        if law != "pd":
-            raise ProblemError(f"the {plant} plant runs the pd law only, got {law!r} (use "
-                               "plant='flexitraj' for the other laws)", file=problem.file,
-                               table="control", field="law")
         from .mujoco_plant import simulate_mujoco
         return simulate_mujoco(problem, reference, floor=plant == "mujoco-floor", model=model,
                                initial_state=initial_state, dtheta0=dtheta0, ddtheta0=ddtheta0,

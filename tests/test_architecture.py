@@ -217,7 +217,7 @@ def test_only_plots_imports_matplotlib():
                      [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             if any(n.split(".")[0] == "matplotlib" for n in names):
                 users.append(str(path.relative_to(PACKAGE)))
-    assert set(users) == {"plots.py"}
+    assert users and {Path(u).parts[0] for u in users} == {"plots"}     # the plots/ package
 
 
 def test_old_import_paths_keep_working():

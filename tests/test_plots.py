@@ -1,5 +1,6 @@
 """Figures: each plot function returns a Figure with the expected axes and saves a
-non-empty PNG; the stick-figure GIF is written; only flexitraj.plots imports matplotlib."""
+non-empty PNG; the stick-figure GIF is written; only the flexitraj.plots package imports
+matplotlib."""
 from __future__ import annotations
 
 import re
@@ -120,10 +121,14 @@ def test_gif(setup, tmp_path):
 
 def test_only_plots_imports_matplotlib():
     pkg = ROOT / "flexitraj"
+    plotting = sorted((pkg / "plots").glob("*.py"))
     offenders = [p.relative_to(ROOT).as_posix() for p in pkg.rglob("*.py")
-                 if p.name != "plots.py"
+                 if p not in plotting
                  and re.search(r"^\s*(import|from)\s+matplotlib", p.read_text(), re.M)]
     assert offenders == []
-    src = (pkg / "plots.py").read_text()
-    assert not re.search(r"^\s*(import|from)\s+matplotlib\.pyplot|import pyplot", src, re.M)
-    assert ".show(" not in src
+    assert any(re.search(r"^\s*(import|from)\s+matplotlib", p.read_text(), re.M)
+               for p in plotting)
+    for p in plotting:
+        src = p.read_text()
+        assert not re.search(r"^\s*(import|from)\s+matplotlib\.pyplot|import pyplot", src, re.M)
+        assert ".show(" not in src

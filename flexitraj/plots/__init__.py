@@ -1,0 +1,32 @@
+"""Figures of references and simulations (the seed's Figs. 7–13 and more).
+
+The only package of flexitraj that imports matplotlib. Figures are built with the
+object-oriented API (:class:`matplotlib.figure.Figure` on an Agg canvas), never
+through ``pyplot``: nothing depends on a display or on the global backend, nothing
+is shown, and figures are garbage-collected like any object. In a notebook, a
+returned Figure displays itself; :func:`save_figures` writes PNGs.
+
+One module per kind of figure, every function importable from ``flexitraj.plots``:
+
+* :mod:`~flexitraj.plots.base`: the canvas (:func:`new_figure`), styles, :func:`save_figures`;
+* :mod:`~flexitraj.plots.run`: one run, a reference and optionally its simulation
+  (Figs. 7–13, the link error, ZMP paths of several runs, :func:`standard_figures`);
+* :mod:`~flexitraj.plots.stick`: stick figures and the GIF of a reference;
+* :mod:`~flexitraj.plots.floor`: floor runs (``plant="mujoco-floor"``);
+* :mod:`~flexitraj.plots.sweeps`: many runs, a sweep's summary and the control laws' bars.
+"""
+from __future__ import annotations
+
+from .base import REF_STYLE, SIM_STYLE, WRENCH, new_figure, save_figures
+from .floor import plot_floor, plot_floor_stick
+from .run import (plot_deflections, plot_link_error, plot_load_torques, plot_motor_angles,
+                  plot_motor_error, plot_wrench, plot_zmp_path, plot_zmp_paths, plot_zmp_time,
+                  standard_figures)
+from .stick import animate_stick_figure, plot_stick_figure
+from .sweeps import plot_laws, sweep_summary_figures
+
+__all__ = ["REF_STYLE", "SIM_STYLE", "WRENCH", "animate_stick_figure", "new_figure",
+           "plot_deflections", "plot_floor", "plot_floor_stick", "plot_laws",
+           "plot_link_error", "plot_load_torques", "plot_motor_angles", "plot_motor_error",
+           "plot_stick_figure", "plot_wrench", "plot_zmp_path", "plot_zmp_paths",
+           "plot_zmp_time", "save_figures", "standard_figures", "sweep_summary_figures"]

@@ -1,0 +1,281 @@
+"""The figures of one run: a reference and, optionally, its simulation (the seed's
+Figs. 7–13, the link error, the ZMP path overlay of several runs) and
+:func:`standard_figures`, the set a run folder holds.
+
+Every function takes a reference (:class:`flexitraj.reference.Reference`, synthesized or
+loaded) and, optionally, a simulation (anything with the attributes of
+:class:`flexitraj.simulate.Simulation`), and returns a Figure. Reference curves are
+dashed and marked ``°``; simulated curves are solid.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+from matplotlib.figure import Figure
+from matplotlib.patches import Rectangle
+
+from ..analysis import foot_of
+from .base import (REF_STYLE, SIM_STYLE, WRENCH, _cols, _finish, _grid, _legend_once,
+                   _ref_grid, _ref_label, _sim_label, _sim_names, new_figure)
+from .stick import plot_stick_figure
+
+# --------------------------------------------------------------------------- Fig. 7
+def plot_motor_angles(reference, simulation=None, *, motors: Sequence[str] | None = None,
+                      label: str | None = None) -> Figure:
+    """Fig. 7: motor angles ``theta°`` and ``theta`` [rad], one panel per motor."""
+    motors = tuple(motors or reference.motor_names)
+    t = _ref_grid(reference)
+    s = reference.sample(t)
+    th = _cols(s.theta, reference.motor_names, motors)
+    fig, axes = _grid(len(motors))
+    if simulation is not None:
+        sth = _cols(simulation.theta, _sim_names(simulation, "motor_names", reference.motor_names),
+                    motors)
+    for k, (ax, nm) in enumerate(zip(axes, motors)):
+        ax.plot(t, th[:, k], color="C0", label=_ref_label(reference), **REF_STYLE)
+        if simulation is not None:
+            ax.plot(simulation.t, sth[:, k], color="C1", label=_sim_label(simulation, label),
+                    **SIM_STYLE)
+        ax.set_title(nm, fontsize=10)
+        ax.set_ylabel("θ [rad]")
+    for ax in axes[-min(len(axes), 3):]:
+        ax.set_xlabel("t [s]")
+    _legend_once(axes)
+    return _finish(fig, "Motor angles θ° (reference) and θ (simulated) [rad]")
+
+
+# --------------------------------------------------------------------------- Fig. 8
+def _tracking_error(reference, simulation, attr: str, names_attr: str, symbol: str,
+                    what: str, label: str | None) -> Figure:
+    """``attr°(t) − attr(t)`` [mrad] per named column, over the simulation's times."""
+    ref_names = getattr(reference, names_attr)
+    names = _sim_names(simulation, names_attr, ref_names)
+    s = reference.sample(np.asarray(simulation.t, float))
+    e = (_cols(getattr(s, attr), ref_names, names) - np.asarray(getattr(simulation, attr))) * 1e3
+    fig = new_figure(8.0, 4.2)
+    ax = fig.subplots()
+    for k, nm in enumerate(names):
+        ax.plot(simulation.t, e[:, k], lw=1.1, label=nm)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(f"{symbol}° − {symbol} [mrad]")
+    ax.grid(True, alpha=0.35)
+    ax.legend(fontsize=8, ncols=2 if len(names) > 5 else 1, loc="best")
+    return _finish(fig, f"{what} {symbol}° − {symbol} [mrad], {_sim_label(simulation, label)}")
+
+
+def plot_motor_error(reference, simulation, *, label: str | None = None) -> Figure:
+    """Fig. 8: motor tracking error ``theta° − theta`` [mrad] of every motor."""
+    return _tracking_error(reference, simulation, "theta", "motor_names", "θ",
+                           "Motor tracking error", label)
+
+
+def plot_link_error(reference, simulation, *, label: str | None = None) -> Figure:
+    """Link tracking error ``q° − q`` [mrad] of every joint (DESIGN §10: the measure
+    that discriminates rigid from elastic references)."""
+    return _tracking_error(reference, simulation, "q", "joint_names", "q",
+                           "Link tracking error", label)
+
+
+# --------------------------------------------------------------------------- Fig. 9
+def plot_load_torques(reference, simulation=None, *, joints: Sequence[str] | None = None,
+                      label: str | None = None) -> Figure:
+    """Fig. 9: load torques ``P°`` and ``P`` [N m], one panel per joint."""
+    joints = tuple(joints or reference.joint_names)
+    t = _ref_grid(reference)
+    P = _cols(reference.sample(t).load, reference.joint_names, joints)
+    fig, axes = _grid(len(joints))
+    has_sim = simulation is not None and getattr(simulation, "load", None) is not None
+    if has_sim:
+        sP = _cols(simulation.load, _sim_names(simulation, "joint_names", reference.joint_names),
+                   joints)
+    for k, (ax, nm) in enumerate(zip(axes, joints)):
+        ax.plot(t, P[:, k], color="C0", label="P° " + _ref_label(reference), **REF_STYLE)
+        if has_sim:
+            ax.plot(simulation.t, sP[:, k], color="C1", label="P " + _sim_label(simulation, label),
+                    **SIM_STYLE)
+        ax.set_title(nm, fontsize=10)
+        ax.set_ylabel("P [N m]")
+    for ax in axes[-min(len(axes), 3):]:
+        ax.set_xlabel("t [s]")
+    _legend_once(axes)
+    return _finish(fig, "Load torques P° (reference) and P (simulated) [N m]")
+
+
+# --------------------------------------------------------------------------- Fig. 10
+def _elastic_joints(reference) -> tuple[str, ...]:
+    from ..analysis import model_parameters
+    m = model_parameters(reference)
+    return tuple(nm for nm, ty in zip(m.joint_names, m.types) if ty in ("AE", "LE"))
+
+
+def plot_deflections(reference, simulation=None, *, joints: Sequence[str] | None = None,
+                     label: str | None = None) -> Figure:
+    """Fig. 10: deflections ``xi°`` and ``xi`` [mrad] of the elastic (AE, LE) joints."""
+    joints = tuple(joints or _elastic_joints(reference))
+    if not joints:
+        fig = new_figure(6.0, 3.0)
+        ax = fig.subplots()
+        ax.text(0.5, 0.5, "no elastic joints (AE/LE) in this configuration",
+                ha="center", va="center", transform=ax.transAxes)
+        ax.set_axis_off()
+        return _finish(fig, "Deflections ξ [mrad]")
+    t = _ref_grid(reference)
+    xi = _cols(reference.sample(t).xi, reference.joint_names, joints) * 1e3
+    fig, axes = _grid(len(joints))
+    has_sim = simulation is not None and getattr(simulation, "xi", None) is not None
+    if has_sim:
+        sxi = _cols(simulation.xi, _sim_names(simulation, "joint_names", reference.joint_names),
+                    joints) * 1e3
+    for k, (ax, nm) in enumerate(zip(axes, joints)):
+        ax.plot(t, xi[:, k], color="C0", label="ξ° " + _ref_label(reference), **REF_STYLE)
+        if has_sim:
+            ax.plot(simulation.t, sxi[:, k], color="C1",
+                    label="ξ " + _sim_label(simulation, label), **SIM_STYLE)
+        ax.set_title(nm, fontsize=10)
+        ax.set_ylabel("ξ [mrad]")
+    for ax in axes[-min(len(axes), 3):]:
+        ax.set_xlabel("t [s]")
+    _legend_once(axes)
+    return _finish(fig, "Deflections ξ° (reference) and ξ (simulated) of the elastic joints [mrad]")
+
+
+# --------------------------------------------------------------------------- Fig. 11
+def plot_wrench(reference, simulation=None, *, label: str | None = None) -> Figure:
+    """Fig. 11: ground wrench ``F°/M°`` and ``F/M`` in all six directions."""
+    t = _ref_grid(reference)
+    w = np.asarray(reference.sample(t).wrench)
+    fig, axes = _grid(6, ncols=3, cell=(3.4, 2.5))
+    for k, (ax, (name, unit)) in enumerate(zip(axes, WRENCH)):
+        ax.plot(t, w[:, k], color="C0", label=_ref_label(reference), **REF_STYLE)
+        if simulation is not None:
+            ax.plot(simulation.t, np.asarray(simulation.wrench)[:, k], color="C1",
+                    label=_sim_label(simulation, label), **SIM_STYLE)
+        ax.set_title(f"${name}$ [{unit}]", fontsize=10)
+        ax.set_ylabel(f"[{unit}]")
+    for ax in axes[3:]:
+        ax.set_xlabel("t [s]")
+    _legend_once(axes)
+    return _finish(fig, "Wrench on the platform: force F [N] and moment M [N m] about the "
+                   "ground origin")
+
+
+# --------------------------------------------------------------------------- Fig. 12
+def plot_zmp_time(reference, simulation=None, *, foot=None, label: str | None = None) -> Figure:
+    """Fig. 12: ``ZMP°`` and ``ZMP`` in x and y over time [m], foot limits shaded."""
+    foot = foot if foot is not None else foot_of(reference, simulation)
+    lo, hi = foot.bounds()
+    t = _ref_grid(reference)
+    z = np.asarray(reference.sample(t).zmp)
+    fig = new_figure(8.0, 5.2)
+    axes = fig.subplots(2, 1, sharex=True)
+    for k, (ax, axis) in enumerate(zip(axes, "xy")):
+        ax.axhspan(lo[k], hi[k], color="0.85", alpha=0.6, lw=0, label="foot")
+        ax.plot(t, z[:, k], color="C0", label=_ref_label(reference), **REF_STYLE)
+        if simulation is not None:
+            ax.plot(simulation.t, np.asarray(simulation.zmp)[:, k], color="C1",
+                    label=_sim_label(simulation, label), **SIM_STYLE)
+        ax.set_ylabel(f"ZMP {axis} [m]")
+        ax.grid(True, alpha=0.35)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, loc="best")
+    return _finish(fig, "Zero-moment point ZMP° (reference) and ZMP (simulated) [m]; "
+                   "grey: the foot")
+
+
+# --------------------------------------------------------------------------- Fig. 13
+def _foot_patch(ax, foot, **kw):
+    lo, hi = foot.bounds()
+    style = dict(facecolor="0.85", edgecolor="0.4", lw=1.0, alpha=0.7, label="foot")
+    style.update(kw)
+    ax.add_patch(Rectangle(tuple(lo), *(hi - lo), **style))
+
+
+def _path_of(obj, grid_dt=1.0e-3) -> np.ndarray:
+    if isinstance(obj, np.ndarray) or isinstance(obj, (list, tuple)):
+        return np.atleast_2d(np.asarray(obj, float))
+    if hasattr(obj, "sample") and hasattr(obj, "duration"):
+        return np.asarray(obj.sample(_ref_grid(obj, grid_dt)).zmp)
+    return np.asarray(obj.zmp, float)
+
+
+def _zmp_axes(ax, foot, paths):
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.08)
+    ax.autoscale_view()
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.35)
+
+
+def plot_zmp_path(reference, simulation=None, *, foot=None, label: str | None = None) -> Figure:
+    """Fig. 13: the ZMP path in the x–y plane [m] with the foot rectangle shaded."""
+    foot = foot if foot is not None else foot_of(reference, simulation)
+    zr = _path_of(reference)
+    fig = new_figure(6.5, 5.0)
+    ax = fig.subplots()
+    _foot_patch(ax, foot)
+    ax.plot(zr[:, 0], zr[:, 1], color="C0", label=_ref_label(reference), **REF_STYLE)
+    paths = [zr]
+    if simulation is not None:
+        zs = np.asarray(simulation.zmp, float)
+        ax.plot(zs[:, 0], zs[:, 1], color="C1", label=_sim_label(simulation, label), **SIM_STYLE)
+        ax.plot(*zs[0], "o", color="C1", ms=5, label="start")
+        ax.plot(*zs[-1], "s", color="C1", ms=5, label="end")
+        paths.append(zs)
+    else:
+        ax.plot(*zr[0], "o", color="C0", ms=5, label="start")
+        ax.plot(*zr[-1], "s", color="C0", ms=5, label="end")
+    _zmp_axes(ax, foot, paths)
+    ax.legend(fontsize=8, loc="best")
+    return _finish(fig, "ZMP path on the sole plane [m]")
+
+
+def plot_zmp_paths(paths: Mapping[str, Any], *, foot, title: str | None = None) -> Figure:
+    """Overlay of several ZMP paths on the foot (e.g. rigid vs elastic reference).
+
+    ``paths`` maps a label to a simulation (``.zmp``), a reference (sampled at
+    1 ms), a :class:`flexitraj.reference.ReferenceSample` or an (m, 2) array [m].
+    """
+    fig = new_figure(6.5, 5.0)
+    ax = fig.subplots()
+    _foot_patch(ax, foot)
+    arrays = []
+    for k, (lab, obj) in enumerate(paths.items()):
+        z = _path_of(obj)
+        arrays.append(z)
+        is_ref = hasattr(obj, "sample")
+        ax.plot(z[:, 0], z[:, 1], color=f"C{k}", label=lab, **(REF_STYLE if is_ref else SIM_STYLE))
+        ax.plot(*z[-1], "s", color=f"C{k}", ms=4)
+    _zmp_axes(ax, foot, arrays)
+    ax.legend(fontsize=8, loc="best")
+    return _finish(fig, title or "ZMP paths on the foot [m] (■: end)")
+
+
+def standard_figures(reference, simulation=None, *, problem=None, foot=None,
+                     label: str | None = None) -> dict[str, Figure]:
+    """The seed's Figs. 7–13 (and the link error and stick figure) for one run.
+
+    Keys are file stems for :func:`save_figures`: ``fig07_motor_angles``,
+    ``fig08_motor_error``, ``link_error``, ``fig09_load_torques``,
+    ``fig10_deflections``, ``fig11_wrench``, ``fig12_zmp_time``, ``fig13_zmp_path``,
+    ``stick_figure`` (those needing a simulation only when one is given).
+    """
+    if foot is None and problem is not None:
+        foot = problem.robot.foot
+    trace = ()
+    task = getattr(problem, "task", None)
+    if task is not None:
+        trace = (task.swing_point,)
+    figs: dict[str, Figure] = {}
+    figs["fig07_motor_angles"] = plot_motor_angles(reference, simulation, label=label)
+    if simulation is not None:
+        figs["fig08_motor_error"] = plot_motor_error(reference, simulation, label=label)
+        figs["link_error"] = plot_link_error(reference, simulation, label=label)
+    figs["fig09_load_torques"] = plot_load_torques(reference, simulation, label=label)
+    figs["fig10_deflections"] = plot_deflections(reference, simulation, label=label)
+    figs["fig11_wrench"] = plot_wrench(reference, simulation, label=label)
+    figs["fig12_zmp_time"] = plot_zmp_time(reference, simulation, foot=foot, label=label)
+    figs["fig13_zmp_path"] = plot_zmp_path(reference, simulation, foot=foot, label=label)
+    figs["stick_figure"] = plot_stick_figure(reference, trace=trace, foot=foot)
+    return figs
