@@ -1,4 +1,4 @@
-"""Read a URDF as a flexitraj robot, re-rooted at a link (the stance sole).
+"""The flexitraj robot of a parsed URDF, re-rooted at a link (the stance sole).
 
 A URDF describes a tree of links joined by joints, rooted at one link (usually the
 pelvis). flexitraj's robots are rooted at the immobile ground, which is the frame of the
@@ -36,32 +36,30 @@ then ``multiplier * q_locked(master) + offset`` (a gripper's fingers); a moving 
 joint is refused. ``<mimic>`` on a fixed joint is ignored (the
 joint does not move).
 
-``package://PKG/rest`` resolves the ROS way (:func:`resolve_uri`): the folders of
-``FLEXITRAJ_PACKAGE_PATH``, then ``ROS_PACKAGE_PATH`` (``os.pathsep``-separated), are
-searched for ``PKG`` (a folder ``D/PKG``, or ``D`` itself when it is named ``PKG``), then
-the robot folder of the installed ``example-robot-data`` distribution.
+Owns the joint types flexitraj accepts, the tree and its traversal from the root, the
+rigid bodies of fixed joints and their inertials, the ``[joints.NAME]`` fields of a URDF
+joint (:data:`JOINT_FIELDS`), the named points, :func:`load_urdf` and the problem file's
+``[robot] urdf = ...`` table (:func:`robot_from_table`).
 
-Every error is a :class:`flexitraj.ProblemError` naming the URDF file and the element
-(``joint[NAME].origin.xyz``, ``link[NAME].inertial``), or the problem file and field.
+Every error is a :class:`flexitraj.ProblemError` naming the URDF file and the element,
+or the problem file and field.
 """
 from __future__ import annotations
 
 import math
-import os
-import xml.etree.ElementTree as ET
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Joint, Limits, Motor,
-                          Point, Robot, _frozen_array)
-from .toml_tables import _IDENTIFIER, _Table, _hint, _read_text
-from .validate import _foot, _joint, _motor, _rot_rpy
-from .errors import ProblemError
+from ..description import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES, Joint, Limits,
+                           Motor, Point, Robot, _frozen_array)
+from ..errors import ProblemError
+from ..toml_tables import _IDENTIFIER, _Table, _hint
+from ..validate import _foot, _joint, _motor
+from .parse import MOVING_TYPES, Urdf, UrdfJoint, parse_urdf, resolve_uri
 
-MOVING_TYPES = ("revolute", "continuous")
 REFUSED_TYPES = {
     "prismatic": "prismatic joints are not supported (flexitraj's joints are revolute: "
                  "make it fixed in the URDF)",
@@ -74,249 +72,6 @@ JOINT_FIELDS = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
 ROBOT_FIELDS = ("urdf", "root", "name", "description", "default_type", "gravity", "foot",
                 "motor", "points")
 """Fields of a problem file's ``[robot]`` table that names a URDF."""
-
-
-# --------------------------------------------------------------------------- packages
-def _erd_robots() -> list[Path]:
-    """Folders of the installed example-robot-data distribution (robots, share)."""
-    try:
-        from importlib import metadata
-        dist = metadata.distribution("example-robot-data")
-    except Exception:                   # not installed (or unreadable metadata)
-        return []
-    share = Path(dist.locate_file("cmeel.prefix/share/example-robot-data"))
-    return [share / "robots", share.parent] if share.is_dir() else []
-
-
-def package_path() -> list[Path]:
-    """The folders searched for ``package://PKG``, in order (see the module docstring)."""
-    out: list[Path] = []
-    for var in ("FLEXITRAJ_PACKAGE_PATH", "ROS_PACKAGE_PATH"):
-        out += [Path(p) for p in os.environ.get(var, "").split(os.pathsep) if p]
-    return out + _erd_robots()
-
-
-def resolve_uri(uri: str, *, base: Path) -> Path:
-    """The file named by ``uri``: ``package://PKG/rest``, ``file://PATH`` or a path
-    (relative to the folder ``base``).
-
-    Raises
-    ------
-    ProblemError
-        (without a file: the caller names it) when the package is not found.
-    """
-    if uri.startswith("package://"):
-        rest = uri[len("package://"):]
-        pkg, _, sub = rest.partition("/")
-        if not pkg or not sub:
-            raise ProblemError(f"expected package://PACKAGE/PATH, got {uri!r}")
-        search = package_path()
-        for d in search:
-            for cand in (d / pkg, d if d.name == pkg else None):
-                if cand is not None and cand.is_dir():
-                    return cand / sub
-        where = ", ".join(str(d) for d in search) or "(empty)"
-        raise ProblemError(f"package {pkg!r} not found in FLEXITRAJ_PACKAGE_PATH, "
-                           f"ROS_PACKAGE_PATH or example-robot-data (searched: {where})")
-    if uri.startswith("file://"):
-        return Path(uri[len("file://"):])
-    p = Path(uri)
-    return p if p.is_absolute() else base / p
-
-
-# --------------------------------------------------------------------------- parsing
-@dataclass(frozen=True)
-class UrdfLink:
-    """A URDF link: mass [kg], CoM (3,) [m] and inertia (3, 3) [kg m^2] about the CoM,
-    both in the link frame (``has_inertial``: whether it has an ``<inertial>``)."""
-
-    name: str
-    mass: float
-    com: np.ndarray
-    inertia: np.ndarray
-    has_inertial: bool
-
-
-@dataclass(frozen=True)
-class UrdfJoint:
-    """A URDF joint: ``origin`` (4, 4) parent link -> joint frame, unit ``axis`` (3,)
-    in the joint frame, ``limits`` ``(lower, upper)`` [rad] or None, ``velocity`` [rad/s]
-    or None."""
-
-    name: str
-    type: str
-    parent: str
-    child: str
-    origin: np.ndarray
-    axis: np.ndarray
-    limits: tuple[float, float] | None
-    velocity: float | None
-    mimic: tuple[str, float, float] | None = None
-    """``(master joint, multiplier, offset)`` of a ``<mimic>`` element."""
-
-
-@dataclass(frozen=True)
-class Urdf:
-    """A parsed URDF (links and joints in document order)."""
-
-    name: str
-    file: str
-    links: dict[str, UrdfLink]
-    joints: tuple[UrdfJoint, ...]
-    text: str
-
-
-def _floats(text: str | None, n: int, default: Sequence[float] | None, err) -> np.ndarray:
-    if text is None:
-        if default is None:
-            raise err("missing attribute")
-        return np.array(default, dtype=float)
-    parts = text.split()
-    what = "a number" if n == 1 else f"{n} numbers"
-    try:
-        vals = [float(p) for p in parts]
-    except ValueError:
-        raise err(f"expected {what}, got {text!r}") from None
-    if len(vals) != n:
-        raise err(f"expected {what}, got {text!r}")
-    if not all(math.isfinite(v) for v in vals):
-        raise err(f"expected finite numbers, got {text!r}")
-    return np.array(vals, dtype=float)
-
-
-def _origin(el, err_for) -> np.ndarray:
-    M = np.eye(4)
-    o = el.find("origin")
-    if o is not None:
-        xyz = _floats(o.get("xyz"), 3, (0.0, 0.0, 0.0), err_for("origin.xyz"))
-        rpy = _floats(o.get("rpy"), 3, (0.0, 0.0, 0.0), err_for("origin.rpy"))
-        M[:3, :3] = _rot_rpy(*rpy)
-        M[:3, 3] = xyz
-    return M
-
-
-def parse_urdf(path: str | Path) -> Urdf:
-    """Read and check a URDF file (structure only: no re-rooting).
-
-    Raises
-    ------
-    ProblemError
-        Naming the file and the element: malformed XML, a missing or duplicate name, a
-        joint whose parent or child link does not exist, a non-finite or malformed number.
-    """
-    path = Path(path)
-    file = str(path)
-    text = _read_text(path)
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ProblemError(f"malformed XML ({exc})", file=file) from None
-    if root.tag != "robot":
-        raise ProblemError(f"expected a <robot> root element, got <{root.tag}>", file=file)
-
-    def err_at(table: str):
-        def make(field: str | None):
-            return lambda msg: ProblemError(msg, file=file, table=table, field=field)
-        return make
-
-    links: dict[str, UrdfLink] = {}
-    for i, el in enumerate(root.findall("link")):
-        name = el.get("name")
-        if not name:
-            raise ProblemError("missing attribute name", file=file, table=f"link #{i + 1}")
-        if name in links:
-            raise ProblemError("duplicate link name", file=file, table=f"link[{name}]")
-        e = err_at(f"link[{name}]")
-        inert = el.find("inertial")
-        if inert is None:
-            links[name] = UrdfLink(name, 0.0, np.zeros(3), np.zeros((3, 3)), False)
-            continue
-        Mi = _origin(inert, lambda f: e(f"inertial.{f}"))
-        m_el = inert.find("mass")
-        if m_el is None:
-            raise e("inertial.mass")("missing <mass>")
-        mass = float(_floats(m_el.get("value"), 1, None, e("inertial.mass.value"))[0])
-        if mass < 0.0:
-            raise e("inertial.mass.value")(f"expected a mass >= 0, got {mass!r}")
-        i_el = inert.find("inertia")
-        keys = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-        if i_el is None:
-            vals = dict.fromkeys(keys, 0.0)
-        else:
-            vals = {k: float(_floats(i_el.get(k), 1, (0.0,), e(f"inertial.inertia.{k}"))[0])
-                    for k in keys}
-        I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
-                      [vals["ixy"], vals["iyy"], vals["iyz"]],
-                      [vals["ixz"], vals["iyz"], vals["izz"]]])
-        eig = np.linalg.eigvalsh(I)
-        scale = float(np.max(np.abs(eig)))
-        if mass == 0.0 and scale > 0.0:
-            raise e("inertial.inertia")("a link of zero mass must have zero inertia")
-        if eig[0] < -1e-12 * scale or eig[0] + eig[1] < eig[2] - 1e-9 * scale:
-            raise e("inertial.inertia")(
-                f"not the inertia of a body: principal moments {[float(x) for x in eig]} "
-                "must be >= 0 and satisfy the triangle inequality")
-        R = Mi[:3, :3]
-        links[name] = UrdfLink(name, mass, Mi[:3, 3].copy(), R @ I @ R.T, True)
-
-    joints: list[UrdfJoint] = []
-    seen: set[str] = set()
-    for i, el in enumerate(root.findall("joint")):
-        name = el.get("name")
-        if not name:
-            raise ProblemError("missing attribute name", file=file, table=f"joint #{i + 1}")
-        if name in seen:
-            raise ProblemError("duplicate joint name", file=file, table=f"joint[{name}]")
-        seen.add(name)
-        e = err_at(f"joint[{name}]")
-        jtype = el.get("type")
-        if jtype is None:
-            raise e("type")("missing attribute type")
-        ends = {}
-        for tag in ("parent", "child"):
-            sub = el.find(tag)
-            link = sub.get("link") if sub is not None else None
-            if not link:
-                raise e(tag)(f"missing <{tag} link=...>")
-            if link not in links:
-                raise e(tag)(f"unknown link {link!r}{_hint(link, links)}")
-            ends[tag] = link
-        origin = _origin(el, e)
-        ax = el.find("axis")
-        axis = _floats(ax.get("xyz") if ax is not None else None, 3, (1.0, 0.0, 0.0),
-                       e("axis.xyz"))
-        norm = float(np.linalg.norm(axis))
-        if jtype in MOVING_TYPES and norm < 1e-12:
-            raise e("axis.xyz")("the axis of a moving joint must be a non-zero vector")
-        axis = axis / norm if norm > 0 else axis
-        lim = el.find("limit")
-        limits = velocity = None
-        if lim is not None and jtype == "revolute":
-            lo = float(_floats(lim.get("lower"), 1, (0.0,), e("limit.lower"))[0])
-            hi = float(_floats(lim.get("upper"), 1, (0.0,), e("limit.upper"))[0])
-            if lo < hi:
-                limits = (lo, hi)
-            elif lo > hi:
-                raise e("limit")(f"lower {lo} > upper {hi}")
-        if lim is not None and lim.get("velocity") is not None:
-            v = float(_floats(lim.get("velocity"), 1, None, e("limit.velocity"))[0])
-            velocity = v if v > 0.0 else None
-        joints.append(UrdfJoint(name=name, type=jtype, parent=ends["parent"],
-                                child=ends["child"], origin=origin, axis=axis, limits=limits,
-                                velocity=velocity, mimic=_mimic(el.find("mimic"), e)))
-    return Urdf(name=root.get("name") or path.stem, file=file, links=links,
-                joints=tuple(joints), text=text)
-
-
-def _mimic(el, e) -> tuple[str, float, float] | None:
-    if el is None:
-        return None
-    master = el.get("joint")
-    if not master:
-        raise e("mimic.joint")("missing attribute joint")
-    mult = float(_floats(el.get("multiplier"), 1, (1.0,), e("mimic.multiplier"))[0])
-    off = float(_floats(el.get("offset"), 1, (0.0,), e("mimic.offset"))[0])
-    return master, mult, off
 
 
 # --------------------------------------------------------------------------- geometry
@@ -489,7 +244,28 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
     elif not _IDENTIFIER.fullmatch(rname):
         raise t.err("name", f"expected a name of letters, digits and '_', got {rname!r}")
 
-    # ---- joint types
+    _check_types(urdf)
+    jnames = {j.name for j in urdf.joints}
+    if root not in urdf.links:
+        if root in jnames:
+            raise t.err("root", f"{root!r} is a joint of {file}, not a link: the root must be "
+                                "a link (the stance sole)")
+        raise t.err("root", f"unknown link {root!r} in {file}{_hint(root, urdf.links)}")
+
+    adj = _tree(urdf)
+    _check_joint_table(jt, urdf)
+    body_of, X, made = _traverse(urdf, root, adj)
+    inertials = _inertials(urdf, body_of, X)
+    out = _joints(urdf, t, jt, root, made, inertials, default_type, default_motor)
+    _check_masses(out, file)
+    points = _points(pts_raw, t, urdf, body_of, X, made)
+    return Robot(name=rname, gravity=gravity, joints=tuple(out), points=tuple(points),
+                 foot=foot, description=description, file=file)
+
+
+def _check_types(urdf: Urdf) -> None:
+    """Refuse joint types flexitraj has not, and mimic joints of no moving master."""
+    file = urdf.file
     for j in urdf.joints:
         if j.type in REFUSED_TYPES:
             raise ProblemError(REFUSED_TYPES[j.type], file=file, table=f"joint[{j.name}]",
@@ -507,15 +283,10 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
                                    "without <mimic>", file=file, table=f"joint[{j.name}]",
                                    field="mimic")
 
-    # ---- root
-    jnames = {j.name for j in urdf.joints}
-    if root not in urdf.links:
-        if root in jnames:
-            raise t.err("root", f"{root!r} is a joint of {file}, not a link: the root must be "
-                                "a link (the stance sole)")
-        raise t.err("root", f"unknown link {root!r} in {file}{_hint(root, urdf.links)}")
 
-    # ---- the tree (undirected), loops
+def _tree(urdf: Urdf) -> dict[str, list[_Edge]]:
+    """The undirected tree: the edges at every link; refuses loops."""
+    file = urdf.file
     child_of: dict[str, str] = {}
     adj: dict[str, list[_Edge]] = {n: [] for n in urdf.links}
     for j in urdf.joints:
@@ -529,8 +300,13 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         child_of[j.child] = j.name
         adj[j.parent].append(_Edge(j, j.child, True))
         adj[j.child].append(_Edge(j, j.parent, False))
+    return adj
 
-    # ---- joint parameters from [joints]
+
+def _check_joint_table(jt: _Table, urdf: Urdf) -> None:
+    """Every ``[joints.NAME]`` names a moving URDF joint and sets only JOINT_FIELDS."""
+    file = urdf.file
+    jnames = {j.name for j in urdf.joints}
     for nm in list(jt.data):
         jt.used.add(nm)
         if nm not in jnames:
@@ -546,7 +322,13 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
                                    f"{_hint(key, JOINT_FIELDS)}; allowed: "
                                    f"{', '.join(JOINT_FIELDS)}")
 
-    # ---- traverse from root: rigid bodies and internal joints
+
+def _traverse(urdf: Urdf, root: str, adj: dict[str, list[_Edge]]):
+    """From ``root``, breadth first: ``body_of`` (link -> index of its internal joint in
+    ``made``, -1 for the ground), ``X`` (link -> its frame in its rigid body's frame,
+    (4, 4)) and ``made`` (the internal joints, in traversal order: ``urdf`` joint,
+    ``parent`` index, ``origin``, ``link`` (4, 4) and ``child_link``)."""
+    file = urdf.file
     body_of: dict[str, int] = {root: -1}           # link -> internal joint index (-1 ground)
     X: dict[str, np.ndarray] = {root: np.eye(4)}   # body frame -> link frame
     made: list[dict] = []                          # internal joints (in traversal order)
@@ -586,8 +368,11 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         if ln not in body_of:
             raise ProblemError(f"link is not connected to the root link {root!r}", file=file,
                                table=f"link[{ln}]")
+    return body_of, X, made
 
-    # ---- masses per rigid body
+
+def _inertials(urdf: Urdf, body_of: dict, X: dict) -> dict:
+    """Mass, CoM and inertia of every rigid body (index of ``made``; -1: the ground)."""
     parts: dict[int, list] = {}
     for ln, L in urdf.links.items():
         if L.mass == 0.0 and not np.any(L.inertia):
@@ -596,9 +381,15 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         R = M[:3, :3]
         parts.setdefault(body_of[ln], []).append(
             (L.mass, M[:3, :3] @ L.com + M[:3, 3], R @ L.inertia @ R.T))
-    inertials = {k: _combine(v) for k, v in parts.items()}
+    return {k: _combine(v) for k, v in parts.items()}
 
-    # ---- the flexitraj joints
+
+def _joints(urdf: Urdf, t: _Table, jt: _Table, root: str, made: list, inertials: dict,
+            default_type: str, default_motor: Motor) -> list[Joint]:
+    """The flexitraj joints: the root body's LR joint (when it has mass), then the
+    internal joints in URDF order with their ``[joints.NAME]`` fields."""
+    file = urdf.file
+    jnames = {j.name for j in urdf.joints}
     urdf_index = {j.name: i for i, j in enumerate(urdf.joints)}
     ordered = sorted(range(len(made)), key=lambda k: urdf_index[made[k]["urdf"].name])
     out: list[Joint] = []
@@ -657,8 +448,11 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
             d["origin"]), mass=float(m), com=_frozen_array(c), inertia=_frozen_array(I),
             body_to_link=_frozen_array(d["link"]), urdf_link=d["child_link"]))
     jt.finish()
+    return out
 
-    # ---- a moving body must carry mass (else H is singular)
+
+def _check_masses(out: Sequence[Joint], file: str) -> None:
+    """A moving body must carry mass (else H is singular), and so must the robot."""
     sub_mass = {j.name: j.mass for j in out}
     for j in reversed(_topo(out)):
         if j.parent != "ground" and j.parent in sub_mass:
@@ -671,7 +465,11 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
     if sum(j.mass for j in out) <= 0.0:
         raise ProblemError("the robot has no mass", file=file)
 
-    # ---- points
+
+def _points(pts_raw, t: _Table, urdf: Urdf, body_of: dict, X: dict, made: list) -> list[Point]:
+    """The ``[[robot.points]]``: named points fixed to URDF links, moved to the frame of
+    the joint that carries their link."""
+    file = urdf.file
     points = []
     if not isinstance(pts_raw, list):
         raise t.err("points", "expected an array of tables {name, link, xyz}")
@@ -697,8 +495,7 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
         else:
             owner = made[kb]["urdf"].name
         points.append(Point(name=pname, joint=owner, xyz=_frozen_array(p)))
-    return Robot(name=rname, gravity=gravity, joints=tuple(out), points=tuple(points),
-                 foot=foot, description=description, file=file)
+    return points
 
 
 def _mimic_locked(uj: UrdfJoint, user, jt: _Table, default_type: str, file: str,
