@@ -98,6 +98,7 @@ except ImportError:          # main() says what to install
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
+from benchmarks.common import cpu_name  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
@@ -580,17 +581,6 @@ def evaluate(problem, N: int, motions: dict) -> dict:
         out[name] = {"objective": f_path + f_jerk, "path": f_path, "jerk": f_jerk,
                      "violation": float(viol.max()), "worst": ocp.row_names[r], "zmp": zmp}
     return out
-
-
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "?"
 
 
 def main() -> None:

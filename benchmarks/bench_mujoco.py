@@ -35,16 +35,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
+from benchmarks.common import best_of  # noqa: E402
 from flexitraj.mujoco_plant import simulate_mujoco  # noqa: E402
-
-
-def best_of(fn, repeat):
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 def main(argv=None) -> int:

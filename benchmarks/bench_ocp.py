@@ -42,6 +42,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
+from benchmarks.common import cpu_name  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp import synthesize  # noqa: E402
 from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
@@ -50,17 +51,6 @@ from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk 
 
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
 SOFT = ROOT / "problems" / "halfstep13_soft.toml"
-
-
-def cpu_name() -> str:
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "?"
 
 
 def ipopt_version() -> str:

@@ -44,6 +44,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 import flexitraj as ft  # noqa: E402
+from benchmarks.common import best_of  # noqa: E402
 import flexitraj.ocp  # noqa: E402,F401  (before flexitraj.reference: import order)
 from flexitraj.control import motor_state  # noqa: E402
 from flexitraj.reference import ReferenceSample  # noqa: E402
@@ -56,15 +57,6 @@ def row(what: str, seconds: float | None, note: str = "") -> None:
     ROWS.append((what, seconds, note))
     val = "n/a" if seconds is None else (f"{seconds * 1e3:10.2f} ms")
     print(f"  {what:<60} {val:>13}  {note}", flush=True)
-
-
-def best_of(fn, repeat: int) -> tuple[float, object]:
-    best, out = float("inf"), None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
 
 
 class SmoothReference:

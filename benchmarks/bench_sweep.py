@@ -31,6 +31,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from benchmarks.common import cpu_name, load_average  # noqa: E402
 
 SWEEP = """
 base = "{base}"
@@ -42,23 +43,6 @@ reference = ["elastic"]
 [options]
 intervals = {intervals}
 """
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "?"
-
-
-def _load() -> str:
-    try:
-        return " ".join(f"{x:.2f}" for x in os.getloadavg())
-    except OSError:
-        return "?"
 
 
 def _stat():
@@ -96,7 +80,7 @@ def main(argv=None) -> int:
     print(f"flexitraj {flexitraj.__version__}, casadi {casadi.__version__}, dask {dask.__version__}, "
           f"distributed {distributed.__version__}, numpy {np.__version__}, "
           f"Python {platform.python_version()}")
-    print(f"CPU: {_cpu()}, {os.cpu_count()} cpus; load average {_load()}")
+    print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average {load_average(2)}")
 
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         tmp = Path(tmp)

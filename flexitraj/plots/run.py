@@ -20,29 +20,42 @@ from .base import (REF_STYLE, SIM_STYLE, WRENCH, _cols, _finish, _grid, _legend_
                    _ref_grid, _ref_label, _sim_label, _sim_names, new_figure)
 from .stick import plot_stick_figure
 
+def _panels(reference, simulation, names, attr: str, names_attr: str, *, ylabel: str,
+            title: str, label: str | None, symbol: str = "", scale: float = 1.0) -> Figure:
+    """One panel per name in ``names``: the reference's ``attr`` over its duration
+    (dashed) and, when the simulation has it, the simulation's (solid), times ``scale``;
+    columns picked by name from ``names_attr``; legend labels start with ``symbol°``
+    and ``symbol``."""
+    t = _ref_grid(reference)
+    ref_names = getattr(reference, names_attr)
+    ref = _cols(getattr(reference.sample(t), attr), ref_names, names) * scale
+    sim = None
+    if simulation is not None and getattr(simulation, attr, None) is not None:
+        sim = _cols(getattr(simulation, attr), _sim_names(simulation, names_attr, ref_names),
+                    names) * scale
+    fig, axes = _grid(len(names))
+    ref_label = f"{symbol}° {_ref_label(reference)}" if symbol else _ref_label(reference)
+    for k, (ax, nm) in enumerate(zip(axes, names)):
+        ax.plot(t, ref[:, k], color="C0", label=ref_label, **REF_STYLE)
+        if sim is not None:
+            sim_label = _sim_label(simulation, label)
+            ax.plot(simulation.t, sim[:, k], color="C1",
+                    label=f"{symbol} {sim_label}" if symbol else sim_label, **SIM_STYLE)
+        ax.set_title(nm, fontsize=10)
+        ax.set_ylabel(ylabel)
+    for ax in axes[-min(len(axes), 3):]:
+        ax.set_xlabel("t [s]")
+    _legend_once(axes)
+    return _finish(fig, title)
+
+
 # --------------------------------------------------------------------------- Fig. 7
 def plot_motor_angles(reference, simulation=None, *, motors: Sequence[str] | None = None,
                       label: str | None = None) -> Figure:
     """Fig. 7: motor angles ``theta°`` and ``theta`` [rad], one panel per motor."""
-    motors = tuple(motors or reference.motor_names)
-    t = _ref_grid(reference)
-    s = reference.sample(t)
-    th = _cols(s.theta, reference.motor_names, motors)
-    fig, axes = _grid(len(motors))
-    if simulation is not None:
-        sth = _cols(simulation.theta, _sim_names(simulation, "motor_names", reference.motor_names),
-                    motors)
-    for k, (ax, nm) in enumerate(zip(axes, motors)):
-        ax.plot(t, th[:, k], color="C0", label=_ref_label(reference), **REF_STYLE)
-        if simulation is not None:
-            ax.plot(simulation.t, sth[:, k], color="C1", label=_sim_label(simulation, label),
-                    **SIM_STYLE)
-        ax.set_title(nm, fontsize=10)
-        ax.set_ylabel("θ [rad]")
-    for ax in axes[-min(len(axes), 3):]:
-        ax.set_xlabel("t [s]")
-    _legend_once(axes)
-    return _finish(fig, "Motor angles θ° (reference) and θ (simulated) [rad]")
+    return _panels(reference, simulation, tuple(motors or reference.motor_names), "theta",
+                   "motor_names", ylabel="θ [rad]", label=label,
+                   title="Motor angles θ° (reference) and θ (simulated) [rad]")
 
 
 # --------------------------------------------------------------------------- Fig. 8
@@ -81,25 +94,9 @@ def plot_link_error(reference, simulation, *, label: str | None = None) -> Figur
 def plot_load_torques(reference, simulation=None, *, joints: Sequence[str] | None = None,
                       label: str | None = None) -> Figure:
     """Fig. 9: load torques ``P°`` and ``P`` [N m], one panel per joint."""
-    joints = tuple(joints or reference.joint_names)
-    t = _ref_grid(reference)
-    P = _cols(reference.sample(t).load, reference.joint_names, joints)
-    fig, axes = _grid(len(joints))
-    has_sim = simulation is not None and getattr(simulation, "load", None) is not None
-    if has_sim:
-        sP = _cols(simulation.load, _sim_names(simulation, "joint_names", reference.joint_names),
-                   joints)
-    for k, (ax, nm) in enumerate(zip(axes, joints)):
-        ax.plot(t, P[:, k], color="C0", label="P° " + _ref_label(reference), **REF_STYLE)
-        if has_sim:
-            ax.plot(simulation.t, sP[:, k], color="C1", label="P " + _sim_label(simulation, label),
-                    **SIM_STYLE)
-        ax.set_title(nm, fontsize=10)
-        ax.set_ylabel("P [N m]")
-    for ax in axes[-min(len(axes), 3):]:
-        ax.set_xlabel("t [s]")
-    _legend_once(axes)
-    return _finish(fig, "Load torques P° (reference) and P (simulated) [N m]")
+    return _panels(reference, simulation, tuple(joints or reference.joint_names), "load",
+                   "joint_names", ylabel="P [N m]", label=label, symbol="P",
+                   title="Load torques P° (reference) and P (simulated) [N m]")
 
 
 # --------------------------------------------------------------------------- Fig. 10
@@ -120,24 +117,10 @@ def plot_deflections(reference, simulation=None, *, joints: Sequence[str] | None
                 ha="center", va="center", transform=ax.transAxes)
         ax.set_axis_off()
         return _finish(fig, "Deflections ξ [mrad]")
-    t = _ref_grid(reference)
-    xi = _cols(reference.sample(t).xi, reference.joint_names, joints) * 1e3
-    fig, axes = _grid(len(joints))
-    has_sim = simulation is not None and getattr(simulation, "xi", None) is not None
-    if has_sim:
-        sxi = _cols(simulation.xi, _sim_names(simulation, "joint_names", reference.joint_names),
-                    joints) * 1e3
-    for k, (ax, nm) in enumerate(zip(axes, joints)):
-        ax.plot(t, xi[:, k], color="C0", label="ξ° " + _ref_label(reference), **REF_STYLE)
-        if has_sim:
-            ax.plot(simulation.t, sxi[:, k], color="C1",
-                    label="ξ " + _sim_label(simulation, label), **SIM_STYLE)
-        ax.set_title(nm, fontsize=10)
-        ax.set_ylabel("ξ [mrad]")
-    for ax in axes[-min(len(axes), 3):]:
-        ax.set_xlabel("t [s]")
-    _legend_once(axes)
-    return _finish(fig, "Deflections ξ° (reference) and ξ (simulated) of the elastic joints [mrad]")
+    return _panels(reference, simulation, joints, "xi", "joint_names", ylabel="ξ [mrad]",
+                   label=label, symbol="ξ", scale=1e3,
+                   title="Deflections ξ° (reference) and ξ (simulated) of the elastic joints "
+                         "[mrad]")
 
 
 # --------------------------------------------------------------------------- Fig. 11
