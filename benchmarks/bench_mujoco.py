@@ -1,6 +1,6 @@
 """MuJoCo plants benchmark (see benchmarks/README.md, "bench_mujoco.py").
 
-    python benchmarks/bench_mujoco.py [--quick] [--problem problems/halfstep13.toml]
+    python benchmarks/bench_mujoco.py [--quick] [--laws] [--problem problems/halfstep13.toml]
 
 One 0.75 s closed-loop run of the problem's elastic reference (synthesized first, with
 ``synthesize(problem, reference="rigid")`` then ``"elastic"``), measured in the same run
@@ -14,7 +14,10 @@ on:
   per ms, with their error against flexitraj's plant at 64 substeps (a converged
   solution: RK4 at 8 substeps is within 1e-11 rad of it);
 * ``plant="mujoco-floor"`` (free stance foot on the floor): the whole call (including
-  the settling of the initial state) and the stepping loop of the 0.75 s.
+  the settling of the initial state) and the stepping loop of the 0.75 s;
+* with ``--laws``, every control law (``pd+torque``, ``tvlqr``, ``pd+zmp``) on the three
+  plants: the whole call (the tvlqr design included) and the stepping loop, and the
+  welded plant's max |q - q_flexitraj| under the same law.
 
 Every figure is the best of ``--repeat`` runs (``time.perf_counter``); the ratios of
 whole calls are against flexitraj's whole warm call, those of stepping loops against
@@ -44,6 +47,8 @@ def main(argv=None) -> int:
     ap.add_argument("--problem", default=str(ROOT / "problems" / "halfstep13.toml"))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--quick", action="store_true", help="one repeat, no integrator study")
+    ap.add_argument("--laws", action="store_true",
+                    help="also time pd+torque, tvlqr and pd+zmp on the three plants")
     args = ap.parse_args(argv)
     repeat = 1 if args.quick else args.repeat
     import casadi
@@ -93,6 +98,24 @@ def main(argv=None) -> int:
     show("mujoco-floor, RK4 x 8 (whole call, settling included)", t_fl,
          f"settled in {f.settle_time:.3g} s of simulated time")
     show("  of which the stepping loop of the 0.75 s", f.timings["integrate"], loop=True)
+    if args.laws:
+        import dataclasses
+        for law in ("pd+torque", "tvlqr", "pd+zmp"):
+            p = dataclasses.replace(problem, control=dataclasses.replace(problem.control,
+                                                                         law=law))
+            ft.simulate(p, ref)                                # compile the law's step once
+            t, a = best_of(lambda: ft.simulate(p, ref), repeat)
+            show(f"{law}: flexitraj (whole call)", t)
+            show(f"{law}:   of which integration", a.timings["integrate"], loop=True)
+            t, b = best_of(lambda: ft.simulate(p, ref, plant="mujoco"), repeat)
+            show(f"{law}: mujoco, welded (whole call)", t,
+                 f"max|q - q_flexitraj| {np.max(np.abs(b.q - a.q)):.1e} rad")
+            show(f"{law}:   of which the stepping loop", b.timings["integrate"], loop=True)
+            t, c = best_of(lambda: ft.simulate(p, ref, plant="mujoco-floor"), repeat)
+            show(f"{law}: mujoco-floor (whole call, settling included)", t,
+                 f"{c.status}; max tilt {np.max(c.foot_tilt) * 1e3:.3g} mrad, "
+                 f"lift-off {c.liftoff_time}")
+            show(f"{law}:   of which the stepping loop", c.timings["integrate"], loop=True)
     return 0
 
 
