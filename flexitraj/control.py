@@ -10,7 +10,7 @@ joint; ``u`` is then held constant until the next sample (zero-order hold).
 
 The same law is available on numpy arrays (:meth:`Controller.__call__`) and as a casadi
 expression (:meth:`Controller.expression`, used inside the compiled closed-loop step of
-:mod:`flexitraj.simulate`, where the gains are inputs so one compiled step serves every
+:mod:`flexitraj.closed_loop`, where the gains are inputs so one compiled step serves every
 gain setting).
 
 :func:`sampling_margin` checks DESIGN §10's stability limit of the discrete velocity
@@ -19,8 +19,9 @@ loop, ``dt < 2 I / (Kv + B)``.
 Control laws (``[control] law``)
 --------------------------------
 Every law is sampled every ``dt`` with zero-order hold and runs inside the compiled
-closed-loop step of :mod:`flexitraj.simulate` (its time-varying data enter as
-per-period inputs of ``mapaccum``: no Python per step).
+closed-loop step of :mod:`flexitraj.closed_loop` (its time-varying data enter as
+per-period inputs of ``mapaccum``: no Python per step); the MuJoCo plants apply the same
+law once per period in numpy (:func:`flexitraj.simulate.law_input`).
 
 ``pd`` (default; seed eqs. 18–19; sensors: motor encoders)
     ``u = u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``.

@@ -115,8 +115,8 @@ class Simulation:
     x : (m, nx) the full plant state ``(q, dq, theta_AE, dtheta_AE)``
     q_ref, theta_ref, dtheta_ref, u_ref, zmp_ref : the reference at the same instants
     success : bool
-        False when the simulation diverged.
-    status : {"ok", "diverged"}
+        False when the simulation diverged (or, on a MuJoCo plant, MuJoCo warned).
+    status : {"ok", "diverged", "mujoco_warning"}
     message : str
     t_fail : float or None
         First control instant with a NaN, ``|q| > 10 rad`` or ``|dq| > 1e3 rad/s``.
@@ -130,7 +130,7 @@ class Simulation:
         The reference's kind ("rigid" / "elastic").
     dt : float
     substeps : int
-        RK4 substeps per control period.
+        RK4 substeps per control period (MuJoCo steps on the MuJoCo plants).
     spectral_radius : float
         ``rho`` [1/s] of the plant's linearization used to choose ``substeps``
         (NaN when ``substeps`` was given).
@@ -408,7 +408,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     plant : {"flexitraj", "mujoco", "mujoco-floor"}
         "flexitraj": flexitraj's compiled RK4 plant (this module); "mujoco": the MJCF of
         :func:`flexitraj.mjcf.to_mjcf` in MuJoCo, stance sole welded; "mujoco-floor":
-        the stance foot free on a floor (:mod:`flexitraj.mujoco_plant`).
+        the stance foot free on a floor (:mod:`flexitraj.mujoco_plant`). Every
+        ``[control] law`` runs on every plant.
 
     Returns
     -------

@@ -37,7 +37,7 @@ Riccati
     past the end of the horizon) is the infinite-horizon LQR gain of the final posture.
 Law
     ``u_k = u°_k - K_k (x_k - x°_k)``; the gains enter the compiled closed loop as a
-    per-period input of ``mapaccum`` (:mod:`flexitraj.simulate`).
+    per-period input of ``mapaccum`` (:mod:`flexitraj.closed_loop`).
 """
 from __future__ import annotations
 
