@@ -83,7 +83,8 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid")
     c.add_argument("--warm-start", metavar="RESULT", help="a saved reference run folder")
     solver_opts(c)
-    c = problem_cmd("simulate", "simulate the true elastic robot under u° + Kp Δθ + Kv Δθ̇")
+    c = problem_cmd("simulate", "simulate the true elastic robot under the problem's "
+                                "[control] law (pd: u° + Kp Δθ + Kv Δθ̇)")
     c.add_argument("--reference", choices=("rigid", "elastic"), default="elastic")
     c.add_argument("--reference-result", metavar="R", help="a saved reference run folder")
     solver_opts(c)

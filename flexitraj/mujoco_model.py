@@ -41,7 +41,7 @@ class MujocoPlant:
     timestep : float
         [s] MuJoCo's step.
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
-        MuJoCo's integrator (RK4 by default: see the module docstring).
+        MuJoCo's integrator (RK4 by default: see :mod:`flexitraj.mujoco_plant`).
     """
 
     def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float,
