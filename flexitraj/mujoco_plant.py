@@ -10,8 +10,9 @@
     The stance foot is a free body with a box sole resting on a floor plane (unilateral,
     frictional contact; the swing foot has a box sole too). The initial state is the
     SETTLED static equilibrium: flexitraj's welded closed-loop equilibrium put on the
-    floor (its lowest sole corner at z = 0), then held by the controller at
-    ``u°(0), theta°(0)``, first with a viscous drag on the free foot
+    floor (its lowest sole corner at z = 0), then held at ``t = 0`` by the law whose
+    equilibrium it is (``pd`` at ``u°(0), theta°(0)``, or ``tvlqr`` / ``pd+torque``
+    themselves), first with a viscous drag on the free foot
     (:data:`SETTLE_DRAG`), then without, each phase until every speed is below
     :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is reset to 0 there.
     The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
@@ -23,13 +24,13 @@ the law's per-period data are :func:`flexitraj.simulate._law_data`'s, its output
 control instant :func:`flexitraj.simulate.law_input`'s (the numpy form of the compiled
 step's law), its initial state that of flexitraj's plant (the static equilibrium under
 the law itself for ``tvlqr`` and ``pd+torque``, under ``pd`` for ``pd`` and ``pd+zmp``;
-on the floor the settling holds the robot under the same law at ``t = 0``). The
-``pd+zmp`` law reads the ZMP of MuJoCo's own wrench (the weld's, or the floor's contact
-forces) at ``t_k`` under the input held over the previous period, as flexitraj's plant
-reads its own; at an instant when the floor carries no load (no contact: no ZMP) it keeps
-the last reading, and the run's message says how often. MuJoCo's ``RK4`` integrator runs with the timestep ``dt / substeps`` of
-flexitraj's spectral-radius rule (8 × 125 µs on the seed's robot); the result is a
-:class:`flexitraj.simulate.Simulation`.
+on the floor the settling holds the robot under that same law). The ``pd+zmp`` law reads
+the ZMP of MuJoCo's own wrench (the weld's, or the floor's contact forces) at ``t_k``
+under the input held over the previous period, as flexitraj's plant reads its own; at an
+instant when the floor carries no load (no contact: no ZMP) it keeps the last reading,
+and the run's message says how often. MuJoCo's ``RK4`` integrator runs with the timestep
+``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's robot);
+the result is a :class:`flexitraj.simulate.Simulation`.
 
 The compiled MuJoCo model, its state maps and its measurements are
 :class:`flexitraj.mujoco_model.MujocoPlant`'s (importable from here too); this module
