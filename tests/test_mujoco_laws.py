@@ -95,3 +95,20 @@ def test_floor_runs_pd_torque_end_to_end(halfstep):
     u = Controller.from_control(p.control)(s.u, s.theta, s.dtheta, th, dth) \
         + kt * (tau_ref - spring_torque(model, sim.x))
     np.testing.assert_allclose(sim.u, u, rtol=0, atol=1e-9)
+
+
+def test_cli_simulate_runs_a_law_on_mujoco(halfstep, tmp_path, capsys):
+    """`flexitraj simulate P --plant mujoco --set control.law=...` (an input error, exit 2,
+    before the MuJoCo plants ran every law): exit 0 and the law's run saved."""
+    from flexitraj import cli
+    problem, _, rigid, _ = halfstep
+    saved = ft.save(rigid, tmp_path / "ref", problem=problem)
+    rc = cli.main(["simulate", str(HALFSTEP), "--set", "transcription.intervals=12",
+                   "--set", 'control.law="pd+torque"', "--reference-result", str(saved),
+                   "--plant", "mujoco", "--results", str(tmp_path / "res"), "--run", "torque",
+                   "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    run = ft.load(tmp_path / "res" / "halfstep13" / "torque")
+    assert run.simulation.plant == "mujoco" and run.simulation.success
+    assert "under the pd+torque law" in run.simulation.message
