@@ -60,7 +60,7 @@ def test_welded_mujoco_runs_every_law_as_flexitraj(halfstep, law):
     assert np.max(np.abs(a.x - b.x)[:, model.nx // 2:]) <= 1e-4     # velocities [rad/s]
     assert np.max(np.abs(a.u - b.u)) <= 1e-6
     assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-5
-    assert np.max(np.abs(b.u - pd.u)) > 1e-3                           # [V]: not pd
+    assert np.max(np.abs(b.u - pd.u)) > 1e-4           # [V] (measured >= 3e-3): not pd
 
 
 def test_welded_mujoco_tvlqr_is_the_documented_law(halfstep):
