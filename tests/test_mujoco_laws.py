@@ -112,3 +112,16 @@ def test_cli_simulate_runs_a_law_on_mujoco(halfstep, tmp_path, capsys):
     run = ft.load(tmp_path / "res" / "halfstep13" / "torque")
     assert run.simulation.plant == "mujoco" and run.simulation.success
     assert "under the pd+torque law" in run.simulation.message
+
+
+def test_floor_pd_zmp_without_a_zmp_reading_runs_on(halfstep):
+    """The rigid reference starts in double support and its soles bounce: at a few
+    instants the floor carries no load and has no ZMP. ``pd+zmp`` keeps its last reading
+    there (it used to feed NaN to the motors: a MuJoCo BADCTRL warning at 0.18 s) and
+    the run says so."""
+    problem, model, rigid, _ = halfstep
+    sim = ft.simulate(with_law(problem, "pd+zmp"), rigid, model=model, duration=DURATION,
+                      plant="mujoco-floor")
+    assert sim.success, sim.message
+    assert "the floor carried no load at" in sim.message
+    assert np.all(np.isfinite(sim.u)) and sim.t[-1] == pytest.approx(DURATION)
