@@ -164,6 +164,45 @@ def _bad(x: np.ndarray, n: int, e: int) -> bool:
         bool(np.any(vel > MAX_VELOCITY))
 
 
+def _settle(plant: MujocoPlant, hold, dt: float, ns: int) -> tuple[float, float, float]:
+    """Put the robot of ``plant`` (its welded state set) on the floor and let it settle
+    under the control ``hold(x)`` (held over each period ``dt`` of ``ns`` steps): first
+    with :data:`SETTLE_DRAG` on the free stance foot, then without, each phase until every
+    speed is below :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is then
+    reset to 0. Returns the settling time [s], the max ``|qvel|`` at its end and how far
+    the state was lifted [m] so that no sole starts inside the floor."""
+    mj, m, d = plant.mj, plant.m, plant.d
+    mj.mj_forward(m, d)
+    # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
+    # equilibrium of a rigid reference sags the swing sole below the stance sole)
+    put_down_lift = -plant.lowest_sole_point()
+    d.qpos[plant.free_pos + 2] += put_down_lift
+    mj.mj_forward(m, d)
+    nsettle = int(round(SETTLE_TIME / dt))
+    free = slice(plant.free_vel, plant.free_vel + 6)
+    damping0 = np.array(m.dof_damping[free])
+    steps, settle_res = 0, 0.0
+    # first with a viscous drag on the free stance foot (a gentle put-down), then free
+    for drag in (SETTLE_DRAG, None):
+        m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
+        for _ in range(nsettle):
+            d.ctrl[plant.act] = hold(plant.get_state())
+            for _ in range(ns):
+                mj.mj_step(m, d)
+            steps += 1
+            settle_res = float(np.max(np.abs(d.qvel)))
+            if plant.warnings():
+                m.dof_damping[free] = damping0
+                raise SolverError(f"the floor plant did not settle: MuJoCo warning "
+                                  f"{', '.join(plant.warnings())}", status="mujoco_warning")
+            if settle_res < SETTLE_SPEED:
+                break
+    m.dof_damping[free] = damping0
+    d.time = 0.0
+    mj.mj_forward(m, d)
+    return steps * dt, settle_res, put_down_lift
+
+
 def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                     model: ElasticModel | None = None, initial_state=None, dtheta0=None,
                     ddtheta0=None, push=None, gains=None, duration: float | None = None,
@@ -239,35 +278,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     settle_time, settle_res, put_down_lift = 0.0, 0.0, 0.0
     z_com0 = None
     if floor:
-        mj.mj_forward(m, d)
-        # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
-        # equilibrium of a rigid reference sags the swing sole below the stance sole)
-        put_down_lift = -plant.lowest_sole_point()
-        d.qpos[plant.free_pos + 2] += put_down_lift
-        mj.mj_forward(m, d)
-        nsettle = int(round(SETTLE_TIME / dt))
-        free = slice(plant.free_vel, plant.free_vel + 6)
-        damping0 = np.array(m.dof_damping[free])
-        steps = 0
-        # first with a viscous drag on the free stance foot (a gentle put-down), then free
-        for drag in (SETTLE_DRAG, None):
-            m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
-            for _ in range(nsettle):
-                d.ctrl[plant.act] = hold(plant.get_state())
-                for _ in range(ns):
-                    mj.mj_step(m, d)
-                steps += 1
-                settle_res = float(np.max(np.abs(d.qvel)))
-                if plant.warnings():
-                    m.dof_damping[free] = damping0
-                    raise SolverError(f"the floor plant did not settle: MuJoCo warning "
-                                      f"{', '.join(plant.warnings())}", status="mujoco_warning")
-                if settle_res < SETTLE_SPEED:
-                    break
-        m.dof_damping[free] = damping0
-        settle_time = steps * dt
-        d.time = 0.0
-        mj.mj_forward(m, d)
+        settle_time, settle_res, put_down_lift = _settle(plant, hold, dt, ns)
         z_com0 = float(d.subtree_com[plant.sole_body][2])
         x0 = plant.get_state()
         label = label + " (settled on the floor)"
