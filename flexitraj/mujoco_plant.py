@@ -10,17 +10,31 @@
     The stance foot is a free body with a box sole resting on a floor plane (unilateral,
     frictional contact; the swing foot has a box sole too). The initial state is the
     SETTLED static equilibrium: flexitraj's welded closed-loop equilibrium put on the
-    floor (its lowest sole corner at z = 0), then held by the controller at
-    ``u°(0), theta°(0)``, first with a viscous drag on the free foot
+    floor (its lowest sole corner at z = 0), then held at ``t = 0`` by the law whose
+    equilibrium it is (``pd`` at ``u°(0), theta°(0)``, or ``tvlqr`` / ``pd+torque``
+    themselves), first with a viscous drag on the free foot
     (:data:`SETTLE_DRAG`), then without, each phase until every speed is below
     :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is reset to 0 there.
     The result also holds ``cop``, ``foot_tilt``, ``foot_slip``,
     ``liftoff_time`` and ``fell`` (:class:`FloorSimulation`).
 
-Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``, computed
-per control instant by :func:`control_law`), MuJoCo's ``RK4`` integrator with the
-timestep ``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's
-robot), and return a :class:`flexitraj.simulate.Simulation`.
+Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``), under
+every control law of ``[control] law`` (``pd``, ``pd+torque``, ``tvlqr``, ``pd+zmp``):
+the law's per-period data are :func:`flexitraj.simulate._law_data`'s, its output at each
+control instant :func:`flexitraj.simulate.law_input`'s (the numpy form of the compiled
+step's law), its initial state that of flexitraj's plant (the static equilibrium under
+the law itself for ``tvlqr`` and ``pd+torque``, under ``pd`` for ``pd`` and ``pd+zmp``;
+on the floor the settling holds the robot under that same law). The ``pd+zmp`` law reads
+the ZMP of MuJoCo's own wrench (the weld's, or the floor's contact forces) at ``t_k``
+under the input held over the previous period, as flexitraj's plant reads its own; at an
+instant when the floor carries no load (no contact: no ZMP) it keeps the last reading,
+and the run's message says how often. MuJoCo's ``RK4`` integrator runs with the timestep
+``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's robot);
+the result is a :class:`flexitraj.simulate.Simulation`.
+
+The compiled MuJoCo model, its state maps and its measurements are
+:class:`flexitraj.mujoco_model.MujocoPlant`'s (importable from here too); this module
+owns the time loop, the settling and the :class:`FloorSimulation` result.
 
 A MuJoCo warning (bad accelerations, too many contacts or constraints...) or a diverged
 state is a failed simulation: ``success=False``, ``status="mujoco_warning"`` or
@@ -35,10 +49,11 @@ import numpy as np
 
 from .control import Controller, sampling_margin
 from .description import Problem
-from .dynamics import ElasticModel
+from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
-from .mjcf import to_mjcf
-from .simulate import Simulation, _control_grid, _frozen, _initial_state, _zmp_outside, plant_model
+from .mujoco_model import INTEGRATORS, MujocoPlant, _mujoco  # noqa: F401  (re-exported)
+from .simulate import (Simulation, _affine_law, _control_grid, _frozen, _initial_state,
+                       _law_data, _zmp_outside, law_input, plant_model)
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
@@ -54,27 +69,9 @@ LIFTOFF_HEIGHT = 1.0e-5
 #: mass drops more than FALL_DROP [m] below its settled height.
 FALL_TILT = 0.2
 FALL_DROP = 0.1
-#: MuJoCo integrators by name.
-INTEGRATORS = {"RK4": "mjINT_RK4", "Euler": "mjINT_EULER", "implicit": "mjINT_IMPLICIT",
-               "implicitfast": "mjINT_IMPLICITFAST"}
 #: Divergence thresholds, as flexitraj's simulator: |angle| [rad], |velocity| [rad/s].
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
-
-
-def _mujoco():
-    try:
-        import mujoco
-    except ImportError as exc:     # pragma: no cover - depends on the installation
-        raise ImportError("the MuJoCo plants need the mujoco package: "
-                          "pip install 'flexitraj[mujoco]'") from exc
-    return mujoco
-
-
-def control_law(controller: Controller, u_ref, theta_ref, dtheta_ref, theta, dtheta) -> np.ndarray:
-    """The voltage ``u`` (nu,) [V] at one control instant (PD plus feed-forward,
-    DESIGN §1): ``u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``."""
-    return controller(u_ref, theta_ref, dtheta_ref, theta, dtheta)
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,203 +140,6 @@ class FloorSimulation(Simulation):
     put_down_lift: float = 0.0
 
 
-class MujocoPlant:
-    """A compiled MuJoCo model of ``problem``'s robot and the map between flexitraj's
-    state ``x = (q, dq, theta_AE, dtheta_AE)`` and MuJoCo's ``qpos, qvel``.
-
-    Parameters
-    ----------
-    problem : Problem
-    model : ElasticModel
-        flexitraj's model of the same robot (for names and orders only).
-    floor : bool
-    timestep : float
-        [s] MuJoCo's step.
-    integrator : {"RK4", "Euler", "implicit", "implicitfast"}
-        MuJoCo's integrator (RK4 by default: see the module docstring).
-    """
-
-    def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float,
-                 integrator: str = "RK4"):
-        mj = _mujoco()
-        self.mj = mj
-        self.floor = bool(floor)
-        self.xml = to_mjcf(problem, floor=floor, timestep=timestep)
-        self.m = mj.MjModel.from_xml_string(self.xml)
-        if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator: expected one of {', '.join(INTEGRATORS)}, "
-                             f"got {integrator!r}")
-        self.m.opt.integrator = getattr(mj.mjtIntegrator, INTEGRATORS[integrator])
-        self.integrator = integrator
-        self.d = mj.MjData(self.m)
-        m = self.m
-        types = dict(zip(model.joint_names, model.types))
-        def jid(nm):
-            return mj.mj_name2id(m, mj.mjtObj.mjOBJ_JOINT, nm)
-
-        def jadr(nm):
-            return int(m.jnt_qposadr[jid(nm)])
-
-        def vadr(nm):
-            return int(m.jnt_dofadr[jid(nm)])
-        # q_i = sum of qpos over qa[i]; theta_AE_k = qpos[th[k]]
-        self.q_pos, self.q_vel = [], []
-        self.th_pos, self.th_vel = [], []
-        for nm in model.joint_names:
-            if types[nm] == "AE":
-                self.q_pos.append((jadr(nm + "_theta"), jadr(nm + "_xi")))
-                self.q_vel.append((vadr(nm + "_theta"), vadr(nm + "_xi")))
-            else:
-                self.q_pos.append((jadr(nm),))
-                self.q_vel.append((vadr(nm),))
-        for nm in model.elastic_motor_names:
-            self.th_pos.append(jadr(nm + "_theta"))
-            self.th_vel.append(vadr(nm + "_theta"))
-        self.model = model
-        self.n, self.e = model.n, model.n_theta
-        self.act = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_ACTUATOR, nm)
-                             for nm in model.motor_names], int)
-        if np.any(self.act < 0):
-            raise RuntimeError("MJCF without an actuator per motor")
-        self.top_bodies = [b for b in range(1, m.nbody) if m.body_parentid[b] == 0]
-        if floor:
-            self.sole_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "stance_sole")
-            self.sole_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "stance_sole")
-            self.floor_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "floor")
-            self.swing_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "swing_sole")
-            self.free_pos = jadr("stance_sole")
-            self.free_vel = vadr("stance_sole")
-            self.sole_size = np.array(m.geom_size[self.sole_geom])
-            self.sole_pos = np.array(m.geom_pos[self.sole_geom])
-        self._force6 = np.zeros(6)
-        names = [j.name for j in problem.robot.joints]
-        self.link_sites = np.array([mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, nm) for nm in names])
-        self.link_parents = tuple(names.index(j.parent) if j.parent in names else -1
-                                  for j in problem.robot.joints)
-
-    # -------------------------------------------------------------- state maps
-    def set_state(self, x: np.ndarray) -> None:
-        """Put flexitraj's state ``x`` (nx,) into ``qpos, qvel`` (free body untouched)."""
-        q, dq, th, dth = self.model.split_state(np.asarray(x, float))
-        qpos, qvel = self.d.qpos, self.d.qvel
-        ia = 0
-        for i, (pa, va) in enumerate(zip(self.q_pos, self.q_vel)):
-            if len(pa) == 2:                       # AE: theta, xi = q - theta
-                qpos[pa[0]], qpos[pa[1]] = th[ia], q[i] - th[ia]
-                qvel[va[0]], qvel[va[1]] = dth[ia], dq[i] - dth[ia]
-                ia += 1
-            else:
-                qpos[pa[0]], qvel[va[0]] = q[i], dq[i]
-
-    def get_state(self) -> np.ndarray:
-        """flexitraj's state ``x`` (nx,) from ``qpos, qvel``."""
-        qpos, qvel = self.d.qpos, self.d.qvel
-        q = np.array([sum(qpos[a] for a in pa) for pa in self.q_pos])
-        dq = np.array([sum(qvel[a] for a in va) for va in self.q_vel])
-        return np.concatenate([q, dq, qpos[self.th_pos], qvel[self.th_vel]])
-
-    def motor_state(self, x: np.ndarray):
-        q, dq, th, dth = self.model.split_state(x)
-        return self.model.motor_angles(q, th), self.model.motor_angles(dq, dth)
-
-    # -------------------------------------------------------------- measurements
-    def wrench_on_world(self) -> np.ndarray:
-        """(6,) force [N] and moment [N m] about the world origin that the robot exerts on
-        what holds it: the weld (``cfrc_int`` of the bodies hanging from the world) or,
-        on the floor, the contact forces. Needs ``mj_forward`` + ``mj_rnePostConstraint``."""
-        d = self.d
-        F, M = np.zeros(3), np.zeros(3)
-        if not self.floor:
-            for b in self.top_bodies:
-                c = d.subtree_com[self.m.body_rootid[b]]
-                tau, f = d.cfrc_int[b, :3], d.cfrc_int[b, 3:]
-                F += f
-                M += tau + np.cross(c, f)
-            return -np.r_[F, M]
-        for i in range(d.ncon):
-            f, p = self.contact_force(i)
-            F += f
-            M += np.cross(p, f)
-        return -np.r_[F, M]
-
-    def contact_force(self, i: int):
-        """World force (3,) the floor exerts on the sole of contact ``i``, and its point."""
-        mj, d = self.mj, self.d
-        con = d.contact[i]
-        mj.mj_contactForce(self.m, d, i, self._force6)
-        frame = np.asarray(con.frame).reshape(3, 3)    # rows: normal, tangents
-        f = frame.T @ self._force6[:3]                 # geom1 (floor) on geom2 (sole)
-        if con.geom1 != self.floor_geom:               # the pair's order is fixed, but be safe
-            f = -f
-        return f, np.array(con.pos)
-
-    def cop(self) -> tuple[np.ndarray, float]:
-        """CoP (2,) of the stance sole's contacts on the floor and their normal load [N]."""
-        d = self.d
-        num, fz = np.zeros(2), 0.0
-        for i in range(d.ncon):
-            con = d.contact[i]
-            if self.sole_geom not in (con.geom1, con.geom2):
-                continue
-            f, p = self.contact_force(i)
-            num += p[:2] * f[2]
-            fz += f[2]
-        return (num / fz if fz > 0 else np.full(2, np.nan)), fz
-
-    def sole_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """World position (3,) and rotation (3, 3) of the stance sole body."""
-        b = self.sole_body
-        return np.array(self.d.xpos[b]), np.array(self.d.xmat[b]).reshape(3, 3)
-
-    def sole_corners(self) -> np.ndarray:
-        """World positions (4, 3) of the stance sole's bottom corners."""
-        p, R = self.sole_pose()
-        sx, sy, sz = self.sole_size
-        loc = np.array([[a * sx, b * sy, -sz] for a in (-1, 1) for b in (-1, 1)]) + self.sole_pos
-        return p + loc @ R.T
-
-    def lowest_sole_point(self) -> float:
-        """[m] height of the lowest corner of the stance and swing soles."""
-        z = []
-        for g in (self.sole_geom, self.swing_geom):
-            if g < 0:
-                continue
-            p, R = np.array(self.d.geom_xpos[g]), np.array(self.d.geom_xmat[g]).reshape(3, 3)
-            h = self.m.geom_size[g]
-            loc = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
-            z.append(np.min((p + loc @ R.T)[:, 2]))
-        return float(min(z))
-
-    def apply_push(self, push, t0: float, h: float | None) -> None:
-        """Set ``xfrc_applied`` for the step ``[t0, t0 + h)``: the push's wrench (force,
-        moment about its point, world frame) moved to the CoM of the point's body and
-        weighted by the fraction of the step it covers (``h=None``: the push at the
-        instant ``t0``, for the measurements at a sample)."""
-        mj, m, d = self.mj, self.m, self.d
-        site = mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, push.point)
-        if site < 0:
-            raise ValueError(f"push: no point or joint frame {push.point!r} in the MJCF")
-        body = int(m.site_bodyid[site])
-        frac = float(push.active(t0)) if h is None else float(push.coverage(t0, t0 + h))
-        if frac <= 0.0:
-            d.xfrc_applied[body] = 0.0
-            return
-        mj.mj_kinematics(m, d)
-        mj.mj_comPos(m, d)
-        F, M = push.wrench[:3], push.wrench[3:]
-        lever = np.array(d.site_xpos[site]) - np.array(d.xipos[body])
-        d.xfrc_applied[body, :3] = frac * F
-        d.xfrc_applied[body, 3:] = frac * (M + np.cross(lever, F))
-
-    def warnings(self) -> list[str]:
-        """Names of the MuJoCo warnings raised so far."""
-        out = []
-        for name, w in self.mj.mjtWarning.__members__.items():
-            if name != "mjNWARNING" and self.d.warning[int(w)].number > 0:
-                out.append(name)
-        return out
-
-
 def _substeps(model, problem, controller, x0, s, K, substeps):
     from .simulate import choose_substeps, spectral_radius
     dt = controller.dt
@@ -362,6 +162,45 @@ def _bad(x: np.ndarray, n: int, e: int) -> bool:
     vel = np.abs(np.r_[x[n:2 * n], x[2 * n + e:]])
     return (not np.all(np.isfinite(x))) or bool(np.any(ang > MAX_ANGLE)) or \
         bool(np.any(vel > MAX_VELOCITY))
+
+
+def _settle(plant: MujocoPlant, hold, dt: float, ns: int) -> tuple[float, float, float]:
+    """Put the robot of ``plant`` (its welded state set) on the floor and let it settle
+    under the control ``hold(x)`` (held over each period ``dt`` of ``ns`` steps): first
+    with :data:`SETTLE_DRAG` on the free stance foot, then without, each phase until every
+    speed is below :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is then
+    reset to 0. Returns the settling time [s], the max ``|qvel|`` at its end and how far
+    the state was lifted [m] so that no sole starts inside the floor."""
+    mj, m, d = plant.mj, plant.m, plant.d
+    mj.mj_forward(m, d)
+    # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
+    # equilibrium of a rigid reference sags the swing sole below the stance sole)
+    put_down_lift = -plant.lowest_sole_point()
+    d.qpos[plant.free_pos + 2] += put_down_lift
+    mj.mj_forward(m, d)
+    nsettle = int(round(SETTLE_TIME / dt))
+    free = slice(plant.free_vel, plant.free_vel + 6)
+    damping0 = np.array(m.dof_damping[free])
+    steps, settle_res = 0, 0.0
+    # first with a viscous drag on the free stance foot (a gentle put-down), then free
+    for drag in (SETTLE_DRAG, None):
+        m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
+        for _ in range(nsettle):
+            d.ctrl[plant.act] = hold(plant.get_state())
+            for _ in range(ns):
+                mj.mj_step(m, d)
+            steps += 1
+            settle_res = float(np.max(np.abs(d.qvel)))
+            if plant.warnings():
+                m.dof_damping[free] = damping0
+                raise SolverError(f"the floor plant did not settle: MuJoCo warning "
+                                  f"{', '.join(plant.warnings())}", status="mujoco_warning")
+            if settle_res < SETTLE_SPEED:
+                break
+    m.dof_damping[free] = damping0
+    d.time = 0.0
+    mj.mj_forward(m, d)
+    return steps * dt, settle_res, put_down_lift
 
 
 def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
@@ -401,12 +240,24 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     dtheta0 = opts.dtheta0 if dtheta0 is None else dtheta0
     ddtheta0 = opts.ddtheta0 if ddtheta0 is None else ddtheta0
     dt, T, K, t, s, dtheta_ref = _control_grid(reference, controller, duration, timings)
+    law = getattr(problem.control, "law", "pd")
+    t1 = time.perf_counter()
+    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law != "pd":
+        timings["law_design"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
     x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0)
+                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
+                                                                controller, s, dtheta_ref))
+    # the law that holds the robot before t0 (and settles it on the floor): the law
+    # itself where the initial state is its own equilibrium, else pd
+    hold_law = law if law in ("tvlqr", "pd+torque") else "pd"
+
+    def hold(x):
+        return law_input(hold_law, law_data, controller, model, 0, x, s, dtheta_ref)
     timings["initial_state"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     ns, rho = _substeps(model, problem, controller, x0, s, K, substeps)
@@ -427,40 +278,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     settle_time, settle_res, put_down_lift = 0.0, 0.0, 0.0
     z_com0 = None
     if floor:
-        mj.mj_forward(m, d)
-        # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
-        # equilibrium of a rigid reference sags the swing sole below the stance sole)
-        put_down_lift = -plant.lowest_sole_point()
-        d.qpos[plant.free_pos + 2] += put_down_lift
-        mj.mj_forward(m, d)
-        theta_hold = s.theta[0]
-        u0 = s.u[0]
-        nsettle = int(round(SETTLE_TIME / dt))
-        free = slice(plant.free_vel, plant.free_vel + 6)
-        damping0 = np.array(m.dof_damping[free])
-        steps = 0
-        # first with a viscous drag on the free stance foot (a gentle put-down), then free
-        for drag in (SETTLE_DRAG, None):
-            m.dof_damping[free] = damping0 if drag is None else np.repeat(drag, 3)
-            for _ in range(nsettle):
-                xs = plant.get_state()
-                th, dth = plant.motor_state(xs)
-                d.ctrl[plant.act] = control_law(controller, u0, theta_hold, dtheta_ref[0],
-                                                th, dth)
-                for _ in range(ns):
-                    mj.mj_step(m, d)
-                steps += 1
-                settle_res = float(np.max(np.abs(d.qvel)))
-                if plant.warnings():
-                    m.dof_damping[free] = damping0
-                    raise SolverError(f"the floor plant did not settle: MuJoCo warning "
-                                      f"{', '.join(plant.warnings())}", status="mujoco_warning")
-                if settle_res < SETTLE_SPEED:
-                    break
-        m.dof_damping[free] = damping0
-        settle_time = steps * dt
-        d.time = 0.0
-        mj.mj_forward(m, d)
+        settle_time, settle_res, put_down_lift = _settle(plant, hold, dt, ns)
         z_com0 = float(d.subtree_com[plant.sole_body][2])
         x0 = plant.get_state()
         label = label + " (settled on the floor)"
@@ -483,6 +301,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     link_p = np.zeros((K + 1, len(problem.robot.joints), 3))
     status, message, t_fail, m_good = "ok", "", None, K + 1
     dof_q = plant.q_vel
+    d.ctrl[plant.act] = hold(x0)        # the input held before t0 (pd+zmp's first reading)
+    zmp_held, no_reading = s.zmp[0], 0   # pd+zmp: the last finite ZMP reading [m]
     for k in range(K + 1):
         x = plant.get_state()
         if _bad(x, n, e):
@@ -490,11 +310,20 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             message = (f"diverged at t = {t[k]:.4g} s (NaN, |angle| > {MAX_ANGLE:g} rad or "
                        f"|velocity| > {MAX_VELOCITY:g} rad/s)")
             break
-        th, dth = plant.motor_state(x)
-        u = control_law(controller, s.u[k], s.theta[k], dtheta_ref[k], th, dth)
-        d.ctrl[plant.act] = u
         if push is not None:
             plant.apply_push(push, t[k], None)
+        zmp_k = None
+        if law == "pd+zmp":     # the reading at t_k under the input of the last period
+            mj.mj_forward(m, d)
+            mj.mj_rnePostConstraint(m, d)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                zmp_k = zmp_from_wrench(plant.wrench_on_world())
+            if np.all(np.isfinite(zmp_k)):
+                zmp_held = zmp_k
+            else:               # no load on the floor: no ZMP, the last reading is kept
+                zmp_k, no_reading = zmp_held, no_reading + 1
+        u = law_input(law, law_data, controller, model, k, x, s, dtheta_ref, zmp_k)
+        d.ctrl[plant.act] = u
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
         X[k], U[k] = x, u
@@ -528,6 +357,11 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     if success:
         message = (f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms "
                    f"(MuJoCo {mj.__version__}, {integrator}, {ns} steps of {dt / ns * 1e6:.4g} µs)")
+        if law != "pd":
+            message += f" under the {law} law"
+        if no_reading:
+            message += (f"; the floor carried no load at {no_reading} control instants "
+                        "(no ZMP reading: the last one was kept)")
 
     t1 = time.perf_counter()
     sl = slice(0, m_good)
