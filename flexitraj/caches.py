@@ -5,10 +5,14 @@ entry goes first), so a long session (a sweep worker, a notebook trying many
 robots) holds at most that many models or compiled functions:
 
 * :data:`MODELS` (16): :func:`cached_model`, an ElasticModel per robot configuration
-  (:func:`robot_key`) and force point -- the sweep workers and the tvlqr design models;
+  (:func:`robot_key`) and force point -- :func:`flexitraj.simulate`, ``synthesize``,
+  the sweep workers and the tvlqr design models;
+* :data:`STRUCTURES` (8): one built model per structure (:func:`structure_key`), whose
+  functions a robot with other stiffness, damping or motor numbers reuses;
 * ``compiled._LIBRARIES`` (32): loaded C libraries of generated functions;
-* ``closed_loop._CLOSED_LOOPS`` (8): compiled closed loops per (model, dt, substeps, law);
-* ``closed_loop._LIN``, ``tvlqr._LIN`` (8 each): linearizations per model.
+* ``closed_loop._CLOSED_LOOPS`` (8): compiled closed loops per (structure, dt, substeps, law);
+* ``closed_loop._LIN``, ``tvlqr._LIN`` (8 each): linearizations per structure (the
+  model's parameters are an input).
 
 The size of each is its ``maxsize``, chosen so that a sweep over a few robot
 configurations never rebuilds and a session never grows without bound (each model
@@ -72,8 +76,9 @@ def per_model(cache: LRUCache, model, build):
 # --------------------------------------------------------------------------- models
 #: the per-process model cache of :func:`cached_model` (each Dask worker has its own)
 MODELS = LRUCache(16)
-#: how often :func:`cached_model` built a model and reused one (this process)
-MODEL_STATS = {"built": 0, "reused": 0}
+#: how often :func:`cached_model` built a model, reused one and rebound a structure's
+#: functions to new parameters (this process)
+MODEL_STATS = {"built": 0, "reused": 0, "rebound": 0}
 
 
 def _fingerprint(obj: Any) -> Any:
@@ -100,21 +105,64 @@ def _fingerprint(obj: Any) -> Any:
 def robot_key(robot) -> str:
     """A hash (24 hex digits) of everything in a :class:`flexitraj.Robot` that the
     model depends on."""
-    text = json.dumps(_fingerprint(robot), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False)
+    return _hash(_fingerprint(robot))
+
+
+def _hash(data) -> str:
+    text = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+#: the numbers of a joint that are runtime parameters of the model (ElasticModel.parameters)
+#: or not in the model at all (limits): not part of its structure
+_PARAMETER_FIELDS = ("stiffness", "damping", "motor", "limits")
+
+
+def structure_key(robot, force_point: str | None = None) -> str:
+    """A hash (24 hex digits) of what the casadi expressions of ``build_model(robot,
+    force_point=...)`` depend on: the tree, the geometry and masses, gravity, the
+    named points, the joint types and the angles of the LR joints -- not the stiffness,
+    damping, rest angles (LE), motor constants, limits, foot or names of the robot and
+    its files, which are numbers of :attr:`ElasticModel.parameters` or not in the
+    model. Models with the same key share their functions and compiled code."""
+    data = _fingerprint(robot)
+    data.pop("name", None)
+    data.pop("foot", None)
+    for j in data["joints"]:
+        for f in _PARAMETER_FIELDS:
+            j.pop(f, None)
+        if j["type"] != "LR":
+            j.pop("q_locked", None)
+    return _hash([data, force_point])
+
+
+#: structural models (the symbolic build) by :func:`structure_key`: bounded
+STRUCTURES = LRUCache(8)
 
 
 def cached_model(robot, force_point: str | None = None):
     """``build_model(robot, force_point=...)``, built once per process for each robot
-    configuration (:func:`robot_key`) and force point (:data:`MODELS`, the last 16)."""
+    configuration (:func:`robot_key`) and force point (:data:`MODELS`, the last 16).
+
+    A robot that differs from a cached one only in numbers that are parameters of
+    the model (stiffness, damping, rest angles, motor constants; see
+    :func:`structure_key`) is not built again: it is that model's
+    :meth:`~flexitraj.ElasticModel.with_robot` (:data:`STRUCTURES`, the last 8
+    structures); ``MODEL_STATS["rebound"]`` counts those."""
     from .dynamics import build_model
     key = robot_key(robot) + ("" if force_point is None else f"@{force_point}")
     hit = MODELS.get(key)
     if hit is not None:
         MODEL_STATS["reused"] += 1
         return hit
-    model = build_model(robot, force_point=force_point)
-    MODEL_STATS["built"] += 1
+    skey = structure_key(robot, force_point)
+    base = STRUCTURES.get(skey)
+    if base is not None:
+        model = base.with_robot(robot)
+        MODEL_STATS["rebound"] += 1
+    else:
+        model = build_model(robot, force_point=force_point)
+        STRUCTURES[skey] = model
+        MODEL_STATS["built"] += 1
     MODELS[key] = model
     return model

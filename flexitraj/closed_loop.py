@@ -49,7 +49,7 @@ from .caches import LRUCache, per_model
 from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, spring_torque
 from .description import CONTROL_LAWS
-from .dynamics import ElasticModel, zmp_from_wrench
+from .dynamics import ElasticModel, bind_parameters, zmp_from_wrench
 from .errors import SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
@@ -62,10 +62,14 @@ LAWS = CONTROL_LAWS
 class ClosedLoop:
     """The compiled closed-loop step of one plant model and one substep count.
 
-    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act) -> (x_next, u)``: the
+    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act, p) -> (x_next, u)``: the
     controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
     (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
-    ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    ``post(x, u, F, p) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    ``p`` is the plant's :attr:`~flexitraj.ElasticModel.parameters` (stiffness,
+    damping, rest angles, motor constants): one compiled closed loop serves every
+    model of the same structure (:attr:`~flexitraj.ElasticModel.structure_key`);
+    :meth:`run` and :meth:`evaluate_post` take the parameters of the plant they run.
     """
 
     def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
@@ -99,30 +103,33 @@ class ClosedLoop:
 
     def _rk4(self):
         """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its
-        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point)."""
+        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point), and the
+        parameter symbol ``p``."""
         m = self.model
-        f = m.casadi["state_derivative"]
+        f = m.parametric["state_derivative"]
         has_F = m.force_point is not None
         h = self.dt / self.substeps
         x = ca.MX.sym("x", m.nx)
         u = ca.MX.sym("u", m.nu)
         F = ca.MX.sym("F", 6)
+        p = ca.MX.sym("p", m.parameters.size)
 
         def rhs(xx, uu, FF):
-            return f(xx, uu, FF) if has_F else f(xx, uu)
+            return f(xx, uu, FF, p) if has_F else f(xx, uu, p)
 
         k1 = rhs(x, u, F)
         k2 = rhs(x + (h / 2) * k1, u, F)
         k3 = rhs(x + (h / 2) * k2, u, F)
         k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
-        return x, u, F, rk4, rhs
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F, p],
+                          [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        return x, u, F, p, rk4, rhs
 
     def _symbolic(self):
         m = self.model
         has_F = m.force_point is not None
         nu, ns = m.nu, self.substeps
-        x, u, F, rk4, rhs = self._rk4()
+        x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -130,27 +137,27 @@ class ClosedLoop:
         uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
-        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act], [xn, uc],
-                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"],
-                           ["x_next", "u"])
+            xn = rk4(xn, uc, act[j] * F, p)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, p], [xn, uc],
+                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act",
+                            "p"], ["x_next", "u"])
         n = m.n
         dx = rhs(x, u, F)
         ddq = dx[n:2 * n]
         lw = m.casadi["load_and_wrench"]
         P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
-        post = ca.Function("flexitraj_cl_post", [x, u, F], [ddq, P, w],
-                           ["x", "u", "F"], ["ddq", "P", "wrench"])
+        post = ca.Function("flexitraj_cl_post", [x, u, F, p], [ddq, P, w],
+                           ["x", "u", "F", "p"], ["ddq", "P", "wrench"])
         return step, post
 
     def _law_step(self) -> ca.Function:
         """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
         first one, the accumulated state, augmented by the held input for ``pd+zmp``),
-        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
+        then the law's data (see :meth:`run`), then ``p``; outputs ``x_next, u``."""
         m = self.model
         nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
         has_F = m.force_point is not None
-        x, u, F, rk4, rhs = self._rk4()
+        x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -166,7 +173,9 @@ class ClosedLoop:
         if self.law == "pd+torque":
             tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
             u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
+            n_ = m.n
+            tau_s = spring_torque(m, x, stiffness=p[0:n_], damping=p[n_:2 * n_])
+            uc = Controller.torque_expression(u_pd, tau_ref, tau_s, kt)
             extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
         elif self.law == "tvlqr":
             x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
@@ -185,14 +194,15 @@ class ClosedLoop:
             extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
+            xn = rk4(xn, uc, act[j] * F, p)
         if self.law == "pd+zmp":
             xn = ca.vertcat(xn, uc)
         name = "flexitraj_cl_step_" + self.law.replace("+", "_")
-        return ca.Function(name, [z, *head, *extra], [xn, uc],
-                           ["x", *head_names, *extra_names], ["x_next", "u"])
+        return ca.Function(name, [z, *head, *extra, p], [xn, uc],
+                           ["x", *head_names, *extra_names, "p"], ["x_next", "u"])
 
-    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
+            parameters=None):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
@@ -205,7 +215,11 @@ class ClosedLoop:
         ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
         ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
         (the input held before ``t_0``, for the first ZMP reading).
+
+        ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
+        (default: those of the model the loop was built for).
         """
+        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
         K = int(np.shape(theta_ref)[0])
         if K == 0:
             return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
@@ -218,7 +232,7 @@ class ClosedLoop:
             X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
                                 np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
                                 np.asarray(kp, float), np.asarray(kv, float),
-                                np.asarray(F, float).T, np.asarray(act, float).T)
+                                np.asarray(F, float).T, np.asarray(act, float).T, p)
             X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
             return X, np.array(U).T
         d = law_data or {}
@@ -236,51 +250,64 @@ class ClosedLoop:
         X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
                             np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
                             np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
+                            np.asarray(F, float).T, np.asarray(act, float).T, *extra, p)
         X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
         return X, np.array(U).T
 
-    def evaluate_post(self, X, U, F=None):
-        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu)."""
+    def evaluate_post(self, X, U, F=None, *, parameters=None):
+        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
+        plant ``parameters`` (np,) (default: the loop's model's)."""
+        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
         N = X.shape[0]
         if N not in self._post_map:
             self._post_map[N] = self.post.map(N, "serial")
         if F is None:
             F = np.zeros((N, 6))
-        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T)
+        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T, p)
         return np.array(ddq).T, np.array(P).T, np.array(w).T
 
 
-#: compiled closed loops per (model, dt, substeps, law): bounded (flexitraj.caches)
+#: compiled closed loops per (structure, dt, substeps, law): bounded (flexitraj.caches)
 _CLOSED_LOOPS = LRUCache(8)
+#: how many :class:`ClosedLoop` objects :func:`closed_loop` built (this process)
+CLOSED_LOOP_STATS = {"built": 0, "reused": 0}
 
 
 def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
                 law: str = "pd") -> ClosedLoop:
-    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
-    key = (id(model), float(dt), int(substeps), bool(compile))
-    if law != "pd":
-        key = key + (law,)
+    """The (cached) :class:`ClosedLoop` of ``model``'s structure for ``dt``, ``substeps``
+    and ``law``: a model with other parameters (stiffness, damping, motor constants)
+    but the same :attr:`~flexitraj.ElasticModel.structure_key` gets the same loop
+    (pass its ``parameters`` to :meth:`ClosedLoop.run`)."""
+    key = (model.structure_key, float(dt), int(substeps), bool(compile), law)
     hit = _CLOSED_LOOPS.get(key)
-    if hit is not None and hit.model is model:
+    if hit is not None:
+        CLOSED_LOOP_STATS["reused"] += 1
         return hit
     cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
+    CLOSED_LOOP_STATS["built"] += 1
     _CLOSED_LOOPS[key] = cl
     return cl
 
 
 # --------------------------------------------------------------- linearization tools
-_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
+_LIN = LRUCache(8)          # linearizations per structure (flexitraj.caches)
+_LIN_BOUND = LRUCache(8)    # ... bound to a model's parameters
 
 
 def _linearization(model: ElasticModel) -> ca.Function:
-    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
-    def build():
-        f = model.casadi["state_derivative"]
+    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call): the
+    linearization of the model's structure (:data:`_LIN`, built once per structure with
+    ``p`` an input) bound to its parameters."""
+    lin = _LIN.get(model.structure_key)
+    if lin is None:
+        f = model.parametric["state_derivative"]
         x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
-        dx = f(x, u, F) if model.force_point is not None else f(x, u)
-        return ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
-    return per_model(_LIN, model, build)
+        p = ca.SX.sym("p", model.parameters.size)
+        dx = f(x, u, F, p) if model.force_point is not None else f(x, u, p)
+        lin = ca.Function("lin_p", [x, u, F, p], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+        _LIN[model.structure_key] = lin
+    return per_model(_LIN_BOUND, model, lambda: bind_parameters(lin, model.parameters))
 
 
 def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:

@@ -208,17 +208,19 @@ def motor_state(model, x):
     return model.motor_angles(q, th), model.motor_angles(dq, dth)
 
 
-def spring_torque(model, x):
+def spring_torque(model, x, *, stiffness=None, damping=None):
     """``tau_s = C xi + Bxi dxi`` [N m] of the series elastic element of each motor
     (``motor_names`` order; 0 on AR motors) with ``model``'s ``C``, ``Bxi``.
 
     ``x`` may be a casadi expression (returns a casadi column) or a numpy array
-    (..., nx) (returns (..., nu)).
+    (..., nx) (returns (..., nu)). ``stiffness``, ``damping`` (n,) over
+    ``joint_names`` replace the model's (casadi symbols too, e.g. the slices of the
+    parameter input ``p`` of a compiled closed loop).
     """
     n, e = model.n, model.n_theta
     ae = [int(i) for i in model.index_AE]
-    C = np.asarray(model.stiffness, float)[ae]
-    Bx = np.asarray(model.damping, float)[ae]
+    C = np.asarray(model.stiffness, float)[ae] if stiffness is None else stiffness[ae]
+    Bx = np.asarray(model.damping, float)[ae] if damping is None else damping[ae]
     if isinstance(x, (ca.SX, ca.MX, ca.DM)):
         out, ia = [], 0
         for is_ae in model.motor_is_AE:

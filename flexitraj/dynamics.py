@@ -22,13 +22,14 @@ from __future__ import annotations
 import time
 import types
 from dataclasses import dataclass
-from typing import Mapping
+from collections.abc import Mapping
 
 import casadi as ca
 import numpy as np
 
 from . import spatial
 from .description import Robot
+from .caches import structure_key
 from .algorithms import _body_inertias, _joint_transforms, _wrench_on_platform, aba, crba, rnea
 from .kinematics import Tree, body_frames, point_jacobian
 
@@ -52,6 +53,16 @@ def zmp_from_wrench(w):
     return np.stack([-w[..., 4] / w[..., 2], w[..., 3] / w[..., 2]], axis=-1)
 
 
+def bind_parameters(f: ca.Function, p) -> ca.Function:
+    """``f`` with its last input (a parameter vector such as
+    :attr:`ElasticModel.parameters`) fixed to the numbers ``p``: an MX wrapper around
+    ``f`` (no symbolic work, so binding costs microseconds; ``f`` may be compiled).
+    The name loses a trailing ``_p``."""
+    ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    return ca.Function(f.name().removesuffix("_p"), ins, f.call(ins + [ca.DM(p)]),
+                       f.name_in()[:-1], f.name_out())
+
+
 def _vector_outputs(f: ca.Function) -> list[bool]:
     """Which outputs of ``f`` are vectors (returned as 1-D arrays): column outputs of
     functions that are not matrix-valued by nature (H, Jacobians, points, frames)."""
@@ -59,6 +70,37 @@ def _vector_outputs(f: ca.Function) -> list[bool]:
     matrix = name in ("mass_matrix", "points", "gravity_jacobian", "frames") or \
         name.startswith("jacobian_")
     return [(not matrix) and f.size2_out(i) == 1 for i in range(f.n_out())]
+
+
+class _BoundFunctions(Mapping):
+    """Read-only mapping of a model's casadi functions: the parameter-free ones as they
+    are, the parametric ones with the numeric ``p`` bound (an SX function built at its
+    first access: the same expressions, with the same constants, as a function that
+    had the numbers built in)."""
+
+    def __init__(self, plain: Mapping[str, ca.Function], parametric: Mapping[str, ca.Function],
+                 p: np.ndarray):
+        self._plain, self._par, self._p = plain, parametric, p
+        self._bound: dict[str, ca.Function] = {}
+
+    def __getitem__(self, name: str) -> ca.Function:
+        if name in self._plain:
+            return self._plain[name]
+        if name not in self._par:
+            raise KeyError(name)
+        if name not in self._bound:
+            f = self._par[name]
+            ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+            outs = f.call(ins + [ca.DM(self._p)])
+            self._bound[name] = ca.Function(name, ins, outs, f.name_in()[:-1], f.name_out())
+        return self._bound[name]
+
+    def __iter__(self):
+        yield from self._plain
+        yield from self._par
+
+    def __len__(self) -> int:
+        return len(self._plain) + len(self._par)
 
 
 # ------------------------------------------------------------------------ the model
@@ -102,12 +144,21 @@ class ElasticModel:
     """
 
     def __init__(self, robot: Robot, functions: Mapping[str, ca.Function],
-                 structure: ModelStructure, force_point: str | None, build_time: float):
+                 structure: ModelStructure, force_point: str | None, build_time: float, *,
+                 parametric: Mapping[str, ca.Function], key: str = ""):
         self.robot = robot
         self.structure = structure
         self.force_point = force_point
         self.build_time = build_time
-        self.casadi = types.MappingProxyType(dict(functions))
+        self.structure_key = key
+        """Hash of what the casadi expressions depend on (:func:`flexitraj.caches.structure_key`):
+        models with the same key share their :attr:`parametric` functions and their
+        compiled code."""
+        self.parametric = types.MappingProxyType(dict(parametric))
+        """The functions that depend on the numbers of :attr:`parameters`, with ``p``
+        (np,) as their last input: ``state_derivative(x, u[, F], p) -> dx`` and
+        ``energy(x, p) -> (kinetic, potential)``."""
+        self._rigid = dict(functions)
         s = structure
         self.joint_names = s.joint_names
         self.motor_names = s.motor_names
@@ -128,10 +179,30 @@ class ElasticModel:
         self.motor_I = np.array([joints[nm].motor.I for nm in s.motor_names])
         self.motor_B = np.array([joints[nm].motor.B for nm in s.motor_names])
         self.motor_S = np.array([joints[nm].motor.S for nm in s.motor_names])
+        self.parameters = np.concatenate([self.stiffness, self.damping, self.q_rest,
+                                          self.motor_I, self.motor_B, self.motor_S])
+        """The runtime input ``p`` (np,) of the :attr:`parametric` functions, blocks in
+        this order: ``stiffness`` C [N m/rad], ``damping`` Bxi [N m s/rad], ``q_rest``
+        [rad] over :attr:`joint_names` (n each; read on AE/LE, resp. LE rows only), then
+        ``motor_I`` [V s²/rad], ``motor_B`` [V s/rad], ``motor_S`` [V/(N m)] over
+        :attr:`motor_names` (nu each): np = 3 n + 3 nu. :attr:`parameter_names` names
+        each entry (``"stiffness:r_knee"``)."""
+        self.parameter_names = tuple(
+            f"{blk}:{nm}" for blk, names in (("stiffness", s.joint_names),
+                                              ("damping", s.joint_names),
+                                              ("q_rest", s.joint_names),
+                                              ("motor_I", s.motor_names),
+                                              ("motor_B", s.motor_names),
+                                              ("motor_S", s.motor_names)) for nm in names)
         for a in (self.stiffness, self.damping, self.q_rest, self.motor_I, self.motor_B,
                   self.motor_S, self.index_AE, self.index_LE, self.index_AR, self.index_motor,
-                  self.motor_is_AE):
+                  self.motor_is_AE, self.parameters):
             a.setflags(write=False)
+        self.casadi = _BoundFunctions(self._rigid, self.parametric, self.parameters)
+        """Every casadi Function of the model, by name (read-only): the parameter-free
+        ones (kinematics, RNEA, CRBA, ZMP, ...) and the :attr:`parametric` ones with
+        this model's :attr:`parameters` bound (``state_derivative(x, u[, F])``,
+        ``energy(x)``; SX, built at the first access)."""
         self.frame_names = tuple(j.name for j in robot.joints)
         self.point_names = tuple(p.name for p in robot.points)
         self._mapped: dict = {}
@@ -325,6 +396,25 @@ class ElasticModel:
         from .urdf import to_urdf
         return to_urdf(self.robot, **kwargs)
 
+    def with_robot(self, robot: Robot) -> "ElasticModel":
+        """The model of ``robot``, which must have this model's structure (the same
+        :attr:`structure_key`: tree, masses, geometry, joint types; any stiffness,
+        damping, rest angle and motor constants): it shares every casadi function and
+        binds ``robot``'s :attr:`parameters`, with no symbolic work (about 1 ms instead
+        of a build).
+
+        Raises
+        ------
+        ValueError
+            ``robot`` has another structure.
+        """
+        key = structure_key(robot, self.force_point)
+        if key != self.structure_key:
+            raise ValueError(f"robot {robot.name!r} does not have the structure of this model "
+                             "(tree, masses, geometry or joint types differ): build_model it")
+        return ElasticModel(robot, self._rigid, self.structure, self.force_point, 0.0,
+                            parametric=self.parametric, key=key)
+
     def __repr__(self) -> str:
         s = self.structure
         return (f"ElasticModel({self.robot.name!r}: n={s.n} (AE {s.eo}, LE {s.ne}, AR {s.nr}; "
@@ -461,50 +551,58 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
     fns["zmp_masses"] = ca.Function("zmp_masses", [q, dq, ddq], [zmp_from_wrench(wm)],
                                     ["q", "dq", "ddq"], ["zmp"])
 
-    # elastic forward dynamics
-    joints = {j.name: j for j in robot.joints}
+    # elastic forward dynamics and energy: the numbers of the springs and motors are the
+    # runtime input p (ElasticModel.parameters), so that one compiled function serves
+    # every stiffness, damping, rest angle and motor constant
     ne_ = structure.eo
+    nu = structure.nu
+    p = ca.SX.sym("p", 3 * n + 3 * nu)
+    Cp, Bxp, qr = p[0:n], p[n:2 * n], p[2 * n:3 * n]
+    Ip, Bp, Sp = p[3 * n:3 * n + nu], p[3 * n + nu:3 * n + 2 * nu], p[3 * n + 2 * nu:]
     th = ca.SX.sym("theta", ne_)
     dth = ca.SX.sym("dtheta", ne_)
-    u = ca.SX.sym("u", structure.nu)
+    u = ca.SX.sym("u", nu)
     x = ca.vertcat(q, dq, th, dth)
     tau_j = [None] * n
     arm = [0.0] * n
     ddth = [None] * ne_
     ae_i = 0
     mot = {nm: i for i, nm in enumerate(motors)}
-    for i, (nm, ty) in enumerate(zip(names, types)):
-        j = joints[nm]
+    for i, ty in enumerate(types):
         if ty == "LE":
-            tau_j[i] = -(j.stiffness * (q[i] - j.q_locked) + j.damping * dq[i])
+            tau_j[i] = -(Cp[i] * (q[i] - qr[i]) + Bxp[i] * dq[i])
         elif ty == "AE":
-            spring = j.stiffness * (q[i] - th[ae_i]) + j.damping * (dq[i] - dth[ae_i])
+            k = mot[names[i]]
+            spring = Cp[i] * (q[i] - th[ae_i]) + Bxp[i] * (dq[i] - dth[ae_i])
             tau_j[i] = -spring
-            m = j.motor
-            ddth[ae_i] = (u[mot[nm]] - m.B * dth[ae_i] + m.S * spring) / m.I
+            ddth[ae_i] = (u[k] - Bp[k] * dth[ae_i] + Sp[k] * spring) / Ip[k]
             ae_i += 1
         else:  # AR
-            m = j.motor
-            tau_j[i] = (u[mot[nm]] - m.B * dq[i]) / m.S
-            arm[i] = m.I / m.S
+            k = mot[names[i]]
+            tau_j[i] = (u[k] - Bp[k] * dq[i]) / Sp[k]
+            arm[i] = Ip[k] / Sp[k]
     ddq_fd = aba(robot, tree, X, Ib, q, dq, ca.vertcat(*tau_j), arm, fext)
     dx = ca.vertcat(dq, ddq_fd, dth, ca.vertcat(*ddth) if ne_ else ca.SX.zeros(0))
-    fns["state_derivative"] = ca.Function("state_derivative", [x, u] + fin, [dx],
-                                          ["x", "u"] + fnames, ["dx"])
+    par: dict[str, ca.Function] = {}
+    par["state_derivative"] = ca.Function("state_derivative_p", [x, u] + fin + [p], [dx],
+                                          ["x", "u"] + fnames + ["p"], ["dx"])
 
     # energy (for conservation checks)
     kin = 0.5 * ca.dot(dq, H @ dq)
     pot = -sum((j.mass * ca.dot(g, c) for j, c in zip(robot.joints, coms)), ca.SX(0))
     ae_i = 0
-    for i, (nm, ty) in enumerate(zip(names, types)):
-        j = joints[nm]
+    for i, ty in enumerate(types):
         if ty == "LE":
-            pot += 0.5 * j.stiffness * (q[i] - j.q_locked) ** 2
+            pot += 0.5 * Cp[i] * (q[i] - qr[i]) ** 2
         elif ty == "AE":
-            pot += 0.5 * j.stiffness * (q[i] - th[ae_i]) ** 2
-            kin += 0.5 * j.motor.I / j.motor.S * dth[ae_i] ** 2
+            k = mot[names[i]]
+            pot += 0.5 * Cp[i] * (q[i] - th[ae_i]) ** 2
+            kin += 0.5 * Ip[k] / Sp[k] * dth[ae_i] ** 2
             ae_i += 1
         else:
-            kin += 0.5 * j.motor.I / j.motor.S * dq[i] ** 2
-    fns["energy"] = ca.Function("energy", [x], [kin, pot], ["x"], ["kinetic", "potential"])
-    return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0)
+            k = mot[names[i]]
+            kin += 0.5 * Ip[k] / Sp[k] * dq[i] ** 2
+    par["energy"] = ca.Function("energy_p", [x, p], [kin, pot], ["x", "p"],
+                                ["kinetic", "potential"])
+    return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0,
+                        parametric=par, key=structure_key(robot, force_point))

@@ -324,7 +324,8 @@ def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
     if law == "tvlqr":
         return s.u[K] - d["K_all"][K] @ (x - d["x_ref_all"][K])
     u_prev = U[K - 1] if K > 0 else d["u_prev"]
-    _, _, w = cl.evaluate_post(x[None, :], u_prev[None, :], None if F_K is None else F_K[None, :])
+    _, _, w = cl.evaluate_post(x[None, :], u_prev[None, :], None if F_K is None else F_K[None, :],
+                               parameters=model.parameters)
     zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
     theta_ref = s.theta[K] + d["G"] @ (zmp - d["zmp_ref_all"][K])
     return controller(s.u[K], theta_ref, dtheta_ref[K], th, dth)
@@ -482,7 +483,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Fk, act = None, None
     t1 = time.perf_counter()
     X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
-                  Fk, act, law_data=law_data)
+                  Fk, act, law_data=law_data, parameters=model.parameters)
     timings["integrate"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -512,7 +513,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
             Uall[K] = _last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U,
                                   K, None if F_samples is None else F_samples[K])
     if m_good:
-        _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
+        _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good],
+                                   parameters=model.parameters)
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
     zmp, zmp_exit, frac = _zmp_outside(w, t, problem.robot.foot)

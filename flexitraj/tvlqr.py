@@ -48,7 +48,7 @@ import casadi as ca
 import numpy as np
 
 from .caches import LRUCache, per_model
-from .dynamics import ElasticModel, zmp_from_wrench
+from .dynamics import ElasticModel, bind_parameters, zmp_from_wrench
 from .errors import SolverError
 
 
@@ -216,26 +216,34 @@ def design_model(problem, reference) -> tuple[ElasticModel, float]:
     return cached_model(problem.robot.scaled_elasticity(est)), est
 
 
-_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
+_LIN = LRUCache(8)          # linearizations per structure (flexitraj.caches)
+_LIN_BOUND = LRUCache(8)    # ... bound to a model's parameters
 
 
 def _jacobians(model: ElasticModel) -> ca.Function:
-    """``(x, u) -> (df/dx, df/du, dzmp/dx, dzmp/du)``."""
-    return per_model(_LIN, model, lambda: _build_jacobians(model))
+    """``(x, u) -> (df/dx, df/du, dzmp/dx, dzmp/du)``: built once per structure
+    (:attr:`~flexitraj.ElasticModel.structure_key`, the parameters an input), bound to
+    ``model``'s parameters."""
+    f = _LIN.get(model.structure_key)
+    if f is None:
+        f = _LIN[model.structure_key] = _build_jacobians(model)
+    return per_model(_LIN_BOUND, model, lambda: bind_parameters(f, model.parameters))
 
 
 def _build_jacobians(model: ElasticModel) -> ca.Function:
-    f = model.casadi["state_derivative"]
+    f = model.parametric["state_derivative"]
     lw = model.casadi["load_and_wrench"]
     n = model.n
     x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.parameters.size)
     has_F = model.force_point is not None
-    dx = f(x, u, ca.DM.zeros(6)) if has_F else f(x, u)
+    dx = f(x, u, ca.DM.zeros(6), p) if has_F else f(x, u, p)
     args = (x[:n], x[n:2 * n], dx[n:2 * n])
     _, w = lw(*args, ca.DM.zeros(6)) if has_F else lw(*args)
     zmp = zmp_from_wrench(w)
-    return ca.Function("flexitraj_lqr_lin", [x, u], [ca.jacobian(dx, x), ca.jacobian(dx, u),
-                                                     ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
+    return ca.Function("flexitraj_lqr_lin_p", [x, u, p],
+                       [ca.jacobian(dx, x), ca.jacobian(dx, u),
+                        ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
 
 
 def reference_states(model: ElasticModel, reference, t: np.ndarray):
