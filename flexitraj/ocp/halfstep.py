@@ -35,6 +35,7 @@ from ..dynamics import ElasticModel, zmp_from_wrench
 from ..errors import SolverError
 from .motorside import MotorSide
 from .nlp import MechanicalOCP
+from .points import NodeParameters
 
 
 def _up(model: ElasticModel, q, frame: str):
@@ -98,10 +99,11 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     mot = model.index_motor
     Fz, Mx, My = w[2], w[3], w[4]
     zmp = zmp_from_wrench(w)
-    target = ca.DM(task.zmp_target)
-    L = (W["zmp"] * ca.sumsqr(zmp - target) + W["torque"] * ca.sumsqr(P[mot])
-         + W["velocity"] * ca.sumsqr(v) + W["acceleration"] * ca.sumsqr(a))
-    lo, hi = foot.bounds(task.zmp_margin)
+    par = NodeParameters()          # the numbers in the node: runtime inputs of its compiled C
+    target = par(task.zmp_target)
+    L = (par(W["zmp"]) * ca.sumsqr(zmp - target) + par(W["torque"]) * ca.sumsqr(P[mot])
+         + par(W["velocity"]) * ca.sumsqr(v) + par(W["acceleration"]) * ca.sumsqr(a))
+    lo, hi = (par(b) for b in foot.bounds(task.zmp_margin))
     mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
     inf = np.inf
     # rows: (expression, lb, ub, enforced between points, name)
@@ -128,8 +130,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     le = model.index_LE
     for i in le:
         # eq. 14 divided by C: a deflection balance [rad], well scaled for any stiffness
-        C = model.stiffness[i]
-        rows.append(((P[i] + model.damping[i] * v[i]) / C + (q[i] - model.q_rest[i]),
+        C, Bxi, q_rest = (par(x[i]) for x in (model.stiffness, model.damping, model.q_rest))
+        rows.append(((P[i] + Bxi * v[i]) / C + (q[i] - q_rest),
                      0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
     clear_row = len(rows)
     rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
@@ -143,10 +145,11 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     rows.append(((e[1] * Fz - Mx) / mg, 0.0, 0.0, False, "ZMP y variable"))
     if ms is not None:
         ep = e[2 + ms.nA:2 + ms.nA + ms.nu]
+        tl_p = par(tl)
         for k_, i in enumerate(mot):
-            rows.append(((ep[k_] - P[i]) / tl, 0.0, 0.0, False,
+            rows.append(((ep[k_] - P[i]) / tl_p, 0.0, 0.0, False,
                          f"motor load torque {model.joint_names[i]}"))
-    node = ca.Function("halfstep_node", [q, v, a, j, e],
+    node = ca.Function("halfstep_node", [q, v, a, j, e, par.symbol],
                        [L, ca.vertcat(*[r[0] for r in rows])])
     lb = np.array([r[1] for r in rows], float)
     ub = np.array([r[2] for r in rows], float)
@@ -185,7 +188,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
                          driven_frequency=tuple(_le_frequencies(model, q_start, q_end)),
                          jerk_continuous=True, snap_weight=W["snap"],
-                         crackle_weight=W["crackle"], **extra)
+                         crackle_weight=W["crackle"], parameters=par.values, **extra)
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:

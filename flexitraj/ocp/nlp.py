@@ -27,8 +27,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ..compiled import LARGE_FLAGS, compile_functions
-from ..hermite import basis, integral_basis
+from .points import node_map, point_functions
 from .transcription import Collocation, Layout
 
 
@@ -130,6 +129,10 @@ class MechanicalOCP:
     quadratic: object = None
     motor_side: object = None
     """The :class:`~flexitraj.ocp.motorside.MotorSide` of ``e``, if any (bookkeeping)."""
+    parameters: object = None
+    """Numeric values (np,) of the node's last input ``p`` (``None``: the node has none):
+    the numbers of the task and the model, which the compiled per-point functions take
+    at run time (:class:`~flexitraj.ocp.points.NodeParameters`)."""
 
     def __post_init__(self):
         bad = [i for i in self.driven if not 0 <= int(i) < self.n]
@@ -137,7 +140,7 @@ class MechanicalOCP:
             raise ValueError(f"driven coordinates {bad} out of range 0..{self.n - 1}")
         if self.driven_frequency and len(self.driven_frequency) != len(self.driven):
             raise ValueError("driven_frequency needs one value per driven coordinate")
-        n_in = self.node.n_in()
+        n_in = self.node.n_in() - (self.parameters is not None)
         if (self.extra and n_in != 5) or (not self.extra and n_in not in (3, 4)):
             raise ValueError(f"a node of {n_in} inputs does not match extra = {self.extra}: "
                              "expected (q, v, a[, jerk]) or, with extra > 0, "
@@ -146,7 +149,12 @@ class MechanicalOCP:
     @property
     def node_inputs(self) -> tuple:
         """Names of the node's inputs: ``("q", "v", "a"[, "j"[, "e"]])``."""
-        return ("q", "v", "a", "j", "e")[:self.node.n_in()]
+        return ("q", "v", "a", "j", "e")[:self.node.n_in() - (self.parameters is not None)]
+
+    @property
+    def n_parameters(self) -> int:
+        """Length of the node's parameter input ``p`` (0 without one)."""
+        return 0 if self.parameters is None else int(np.size(self.parameters))
 
     @property
     def node_width(self) -> int:
@@ -248,45 +256,28 @@ class MechanicalOCP:
         lin_lb, lin_ub = lin_lb - d0, lin_ub - d0
         D = _to_dm(_from_dm(ca.DM(D)) @ Sd)          # over z / s
         # ---- node inputs W = M z
-        M, n_between = _node_map(colloc, layout, n, self.node_inputs, self.extra)
+        M, n_between = node_map(colloc, layout, n, self.node_inputs, self.extra)
         Kt = K + n_between
         Mdm = _to_dm(M @ Sd)
         weights = np.concatenate([colloc.weights, np.zeros(n_between)])
-        # ---- compiled per-node functions
+        # ---- compiled per-point functions (the numbers of the task and the model enter
+        # as the runtime input p: one compiled library per structure)
         nw = self.node_width
-        W = ca.SX.sym("w", nw)
-        parts, at = [], 0
-        for key in self.node_inputs:
-            width = self.extra if key == "e" else n
-            parts.append(W[at:at + width])
-            at += width
-        L, G = self.node(*parts)
-        sig = ca.SX.sym("sigma")
-        lam = ca.SX.sym("lam", ng)
-        lag = sig * L + ca.dot(lam, G)
-        f_val = ca.Function("node_val", [W], [L, G])
-        f_jac = ca.Function("node_jac", [W], [L, ca.gradient(L, W), G, ca.jacobian(G, W)])
-        f_hess = ca.Function("node_hess", [W, sig, lam], [ca.hessian(lag, W)[0]])
-        t1 = time.perf_counter()
-        # f and g stay SX (casadi may differentiate them internally); the
-        # derivatives IPOPT asks for every iteration are compiled
-        if self.compile:
-            lib = compile_functions([f_jac, f_hess], "flexitraj_nlp_node", flags=LARGE_FLAGS,
-                                    folder="ocp", verbose=verbose)
-            if lib is not None:
-                f_jac, f_hess = lib["node_jac"], lib["node_hess"]
-        compile_time = time.perf_counter() - t1
+        f_val, f_jac, f_hess, compile_time = point_functions(
+            self.node, self.node_inputs, n, self.extra, np_=self.n_parameters,
+            compile=self.compile, verbose=verbose)
+        pv = [] if self.parameters is None else [ca.DM(np.asarray(self.parameters, float))]
         # ---- NLP functions over z
         x = ca.MX.sym("x", nz)
         p = ca.MX.sym("p", 0)
         Wm = ca.reshape(ca.mtimes(Mdm, x), nw, Kt)
-        Lr, Gm = f_val.map(Kt)(Wm)
+        Lr, Gm = f_val.map(Kt)(Wm, *pv)
         c = ca.DM(weights)
         Qz = _to_dm(Sd @ (_from_dm(self._jerk_matrix(colloc, layout))
                           + self._quadratic_matrix(colloc, layout)) @ Sd)
         f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
         g = ca.vertcat(ca.mtimes(D, x) + ca.DM(d0), ca.vec(Gm))
-        Lj, gL, Gj, JG = f_jac.map(Kt)(Wm)
+        Lj, gL, Gj, JG = f_jac.map(Kt)(Wm, *pv)
         grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, nw, 1)))
         grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
                                                 grad + 2 * ca.mtimes(Qz, x)],
@@ -298,7 +289,7 @@ class MechanicalOCP:
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", g.shape[0])
         lam_nodes = ca.reshape(lam_g[D.shape[0]:], ng, Kt)
-        Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes)
+        Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes, *pv)
         B = ca.diagcat(*ca.horzsplit(Hn, nw))
         Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm)) + 2 * lam_f * Qz
         hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
@@ -373,97 +364,6 @@ class MechanicalOCP:
                     hi[rows, col] = val[rows]
             lb[key], ub[key] = lo, hi
         return layout.pack(lb, -np.inf), layout.pack(ub, np.inf)
-
-
-def _node_map(colloc: Collocation, layout: Layout, n: int, inputs=("q", "v", "a"),
-              extra: int = 0):
-    """Sparse M with ``W = M z``: node inputs (``inputs`` among q, v, a, j, e, stacked) at
-    the collocation points, then at the interior points (interpolated), column by column.
-    ``j`` is the jerk of the acceleration interpolant, ``e`` the extra variables
-    (interpolated linearly between the points)."""
-    K = colloc.n_points
-    off = {b[0]: b[1] for b in layout.blocks}
-    widths = {k: (extra if k == "e" else n) for k in inputs}
-    pos, at = {}, 0
-    for k in inputs:
-        pos[k] = at
-        at += widths[k]
-    nw = at
-    rows, cols, vals = [], [], []
-
-    def put(r, name, point, weight):
-        m = widths.get(name, n) if name == "e" else n
-        for i in range(m):
-            rows.append(r + i)
-            cols.append(off[name] + point * m + i)
-            vals.append(weight)
-
-    s = colloc.stride
-    for k in range(K):
-        base = nw * k
-        for name in inputs:
-            if name != "j":
-                put(base + pos[name], name, k, 1.0)
-        if "j" in pos:
-            j = min(k // s, colloc.N - 1)            # the interval that starts at k (the last at T)
-            h = float(colloc.widths[j])
-            k0 = s * j
-            if colloc.hs:
-                frac = (k - k0) / 2.0
-                for point, wt in ((k0, -3 + 4 * frac), (k0 + 1, 4 - 8 * frac), (k0 + 2, -1 + 4 * frac)):
-                    put(base + pos["j"], "a", point, wt / h)
-            else:
-                put(base + pos["j"], "a", k0, -1.0 / h)
-                put(base + pos["j"], "a", k0 + 1, 1.0 / h)
-    fracs = colloc.interior_fractions()
-    col = K
-    for frac in fracs:
-        for j in range(colloc.N):
-            k0, k1 = s * j, s * j + s
-            base = nw * col
-            h = float(colloc.widths[j])
-            w = _interp_weights(colloc, float(frac), h)
-            for name, terms in (("q", w["q"]), ("v", w["v"]), ("a", w["a"])):
-                if name not in pos:
-                    continue
-                for (src, which), wt in terms.items():
-                    point = {"k0": k0, "k1": k1, "m": k0 + 1}[which]
-                    put(base + pos[name], src, point, wt)
-            if "j" in pos:
-                if colloc.hs:
-                    f = float(frac)
-                    for point, wt in ((k0, -3 + 4 * f), (k0 + 1, 4 - 8 * f), (k0 + 2, -1 + 4 * f)):
-                        put(base + pos["j"], "a", point, wt / h)
-                else:
-                    put(base + pos["j"], "a", k0, -1.0 / h)
-                    put(base + pos["j"], "a", k1, 1.0 / h)
-            if "e" in pos:
-                put(base + pos["e"], "e", k0, 1.0 - float(frac))
-                put(base + pos["e"], "e", k1, float(frac))
-            col += 1
-    n_between = len(fracs) * colloc.N
-    M = sp.csc_matrix((vals, (rows, cols)), shape=(nw * (K + n_between), layout.size))
-    M.sum_duplicates()
-    return M, n_between
-
-
-def _interp_weights(colloc: Collocation, s: float, h: float) -> dict:
-    """Weights of the scheme's interpolants at fraction ``s`` of an interval of width ``h``."""
-    if colloc.hs:
-        h00, h10, h01, h11 = basis(s)
-        c0 = 1 - 3 * s + 2 * s ** 2
-        cm = 4 * s - 4 * s ** 2
-        c1 = -s + 2 * s ** 2
-        # q = q_k + ∫ v (the integral of v's cubic Hermite), see transcription.py
-        H00, H10, H01, H11 = integral_basis(s)
-        return {"q": {("q", "k0"): 1.0, ("v", "k0"): h * H00, ("a", "k0"): h * h * H10,
-                      ("v", "k1"): h * H01, ("a", "k1"): h * h * H11},
-                "v": {("v", "k0"): h00, ("a", "k0"): h10 * h, ("v", "k1"): h01, ("a", "k1"): h11 * h},
-                "a": {("a", "k0"): c0, ("a", "m"): cm, ("a", "k1"): c1}}
-    tau = s * h
-    return {"q": {("q", "k0"): 1.0, ("v", "k0"): tau - tau ** 2 / (2 * h), ("v", "k1"): tau ** 2 / (2 * h)},
-            "v": {("v", "k0"): 1 - s, ("v", "k1"): s},
-            "a": {("a", "k0"): 1 - s, ("a", "k1"): s}}
 
 
 def _from_dm(D: ca.DM) -> sp.csc_matrix:
