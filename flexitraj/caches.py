@@ -11,6 +11,7 @@ robots) holds at most that many models or compiled functions:
   functions a robot with other stiffness, damping or motor numbers reuses;
 * ``compiled._LIBRARIES`` (32): loaded C libraries of generated functions;
 * ``closed_loop._CLOSED_LOOPS`` (8): compiled closed loops per (structure, dt, substeps, law);
+* ``ocp.points._POINT_FUNCTIONS`` (8): the NLP's per-point functions per node graph;
 * ``closed_loop._LIN``, ``tvlqr._LIN`` (8 each): linearizations per structure (the
   model's parameters are an input).
 
@@ -73,6 +74,31 @@ def per_model(cache: LRUCache, model, build):
     return value
 
 
+def content_hash(*parts) -> str:
+    """A hash of ``parts``: strings, numbers, None and arrays (by shape and bytes)."""
+    h = hashlib.sha256()
+    for x in parts:
+        if isinstance(x, np.ndarray) or (isinstance(x, (list, tuple)) and x and
+                                          not isinstance(x[0], str)):
+            a = np.ascontiguousarray(x, float)
+            h.update(repr(a.shape).encode())
+            h.update(a.tobytes())
+        else:
+            h.update(repr(x).encode())
+        h.update(b"|")
+    return h.hexdigest()
+
+
+def memoized(cache: LRUCache, key: str, compute):
+    """``compute()``, kept in ``cache`` under ``key`` (e.g. a :func:`content_hash` of
+    every input of a pure function); arrays come back as copies."""
+    hit = cache.get(key)
+    if hit is None:
+        hit = compute()
+        cache[key] = hit
+    return np.array(hit) if isinstance(hit, np.ndarray) else hit
+
+
 # --------------------------------------------------------------------------- models
 #: the per-process model cache of :func:`cached_model` (each Dask worker has its own)
 MODELS = LRUCache(16)
@@ -102,10 +128,19 @@ def _fingerprint(obj: Any) -> Any:
     return obj
 
 
+#: robot_key by robot object (a Robot is immutable: frozen, read-only arrays)
+_ROBOT_KEYS = LRUCache(64)
+
+
 def robot_key(robot) -> str:
     """A hash (24 hex digits) of everything in a :class:`flexitraj.Robot` that the
-    model depends on."""
-    return _hash(_fingerprint(robot))
+    model depends on (kept per robot object: about 1.5 ms for the 13-DOF robot)."""
+    hit = _ROBOT_KEYS.get(id(robot))
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    key = _hash(_fingerprint(robot))
+    _ROBOT_KEYS[id(robot)] = (robot, key)
+    return key
 
 
 def _hash(data) -> str:

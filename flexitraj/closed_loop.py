@@ -45,7 +45,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from .caches import LRUCache, per_model
+from .caches import LRUCache, content_hash, memoized, per_model
 from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, spring_torque
 from .description import CONTROL_LAWS
@@ -228,31 +228,20 @@ class ClosedLoop:
         if F is None:
             F = np.zeros((K, 6))
             act = np.zeros((K, self.substeps))
-        if self.law == "pd":
-            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
-                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                                np.asarray(kp, float), np.asarray(kv, float),
-                                np.asarray(F, float).T, np.asarray(act, float).T, p)
-            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
-            return X, np.array(U).T
         d = law_data or {}
         z0 = np.asarray(x0, float)
+        extra = []
         if self.law == "pd+torque":
-            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
+            extra = [d["tau_ref"], d["kt"]]
         elif self.law == "tvlqr":
-            Kg = np.asarray(d["K"], float)
             # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
-            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
-        else:                                                  # pd+zmp
-            extra = [np.asarray(d["zmp_ref"], float).T,
-                     np.asarray(d["G"], float).T.reshape(-1)]
+            extra = [d["x_ref"], np.asarray(d["K"], float).transpose(0, 2, 1).reshape(K, -1)]
+        elif self.law == "pd+zmp":
+            extra = [d["zmp_ref"], np.asarray(d["G"], float).T.reshape(-1)]
             z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
-        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
-                            np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                            np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T, *extra, p)
-        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
-        return X, np.array(U).T
+        X, U = call_buffered(self._acc[K], [z0, theta_ref, dtheta_ref, u_ref, kp, kv, F, act,
+                                            *extra, p])
+        return np.vstack([z0[None, :], X])[:, :self.model.nx], U
 
     def evaluate_post(self, X, U, F=None, *, parameters=None):
         """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
@@ -263,8 +252,44 @@ class ClosedLoop:
             self._post_map[N] = self.post.map(N, "serial")
         if F is None:
             F = np.zeros((N, 6))
-        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T, p)
-        return np.array(ddq).T, np.array(P).T, np.array(w).T
+        ddq, P, w = call_buffered(self._post_map[N], [X, U, F, p])
+        return ddq, P, w
+
+
+def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate the dense casadi Function ``f`` on numpy arrays without converting them to
+    DM (``Function.buffer``: casadi reads and writes the arrays' memory).
+
+    Each argument is given *time first*: a C-ordered ``(c, r)`` array is casadi's ``(r,
+    c)`` matrix (the same bytes, column-major); an argument of ``r`` values where ``f``
+    expects ``(r, c)`` is repeated over the ``c`` columns (the inputs a ``map`` or
+    ``mapaccum`` holds constant). Returns the outputs the same way, ``(c, r)`` arrays
+    (1-D for a column). On the closed loop of halfstep13 this saves about a fifth of
+    the call (the DM conversions of 750 × 42 states, the references and the inputs).
+    """
+    buf, trigger = f.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        r, c = f.size1_in(i), f.size2_in(i)
+        a = np.asarray(a, float)
+        if a.size == r and c > 1:
+            a = np.tile(a.ravel(), (c, 1))
+        a = np.ascontiguousarray(a)
+        if a.size != r * c:
+            raise ValueError(f"{f.name()}: input {f.name_in(i)} expects {r} x {c} values, "
+                             f"got shape {a.shape}")
+        keep.append(a)
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    out = []
+    for i in range(f.n_out()):
+        r, c = f.size1_out(i), f.size2_out(i)
+        o = np.empty((c, r) if c > 1 else (r,))
+        buf.set_res(i, memoryview(o.reshape(-1)))
+        out.append(o)
+    trigger()
+    if buf.ret():
+        raise RuntimeError(f"{f.name()}: evaluation failed (casadi status {buf.ret()})")
+    return out
 
 
 #: compiled closed loops per (structure, dt, substeps, law): bounded (flexitraj.caches)
@@ -310,9 +335,19 @@ def _linearization(model: ElasticModel) -> ca.Function:
     return per_model(_LIN_BOUND, model, lambda: bind_parameters(lin, model.parameters))
 
 
+#: results of spectral_radius and equilibrium by a hash of all their inputs (pure
+#: functions of them): a warm simulate() of the same case does not redo them
+_RESULTS = LRUCache(32)
+
+
 def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
     """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
     (inputs (m, nu), held), i.e. of the plant's linearization."""
+    key = content_hash("rho", model.structure_key, model.parameters, states, inputs, F)
+    return memoized(_RESULTS, key, lambda: _spectral_radius(model, states, inputs, F))
+
+
+def _spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
     lin = _linearization(model)
     states = np.atleast_2d(states)
     inputs = np.atleast_2d(inputs)
@@ -351,6 +386,17 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
     SolverError
         Newton did not converge.
     """
+    key = content_hash("equilibrium", model.structure_key, model.parameters, controller.kp,
+                       controller.kv, u_ref, theta_ref, dtheta_ref, F, q_guess, tol, max_iter,
+                       None if affine is None else affine[0],
+                       None if affine is None else affine[1])
+    return memoized(_RESULTS, key, lambda: _equilibrium(
+        model, controller, u_ref, theta_ref, dtheta_ref, F=F, q_guess=q_guess, tol=tol,
+        max_iter=max_iter, affine=affine))
+
+
+def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None,
+                 q_guess=None, tol=1e-10, max_iter=50, affine=None) -> np.ndarray:
     m = model
     n, e, nu = m.n, m.n_theta, m.nu
     u_ref = np.asarray(u_ref, float)

@@ -26,20 +26,23 @@ of the substep it covers (exact when ``start`` and ``stop`` lie on the substep g
 """
 from __future__ import annotations
 
+import hashlib
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .analysis import outside_foot
+from .caches import LRUCache, cached_model
 from .closed_loop import (LAWS, RHO_H, ClosedLoop, _CLOSED_LOOPS, _LIN,  # noqa: F401
                           _linearization, choose_substeps, closed_loop, equilibrium,
                           spectral_radius)
 from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
                       torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
-from .dynamics import ElasticModel, build_model, zmp_from_wrench
+from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import ProblemError
+from .reference import Reference
 
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
@@ -198,17 +201,51 @@ def _reference_at(reference, t: np.ndarray):
     return s, dtheta
 
 
+#: references sampled on a control grid (:func:`_control_grid`): bounded
+_SAMPLES = LRUCache(8)
+
+
+def _content(reference) -> str | None:
+    """A hash of what :meth:`Reference.sample` reads (its arrays, kind, duration, model
+    and saved grid), or None for a reference of another class (not cached)."""
+    if not isinstance(reference, Reference):
+        return None
+    h = hashlib.sha256(repr((reference.kind, float(reference.duration), reference.scheme,
+                             reference.intervals, id(reference._model), id(reference.grid),
+                             reference.loaded)).encode())
+    for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
+              reference.xi_fine):
+        if a is not None:
+            h.update(np.ascontiguousarray(a, float).tobytes())
+    return h.hexdigest()
+
+
 def _control_grid(reference, controller, duration, timings: dict):
     """``dt, T, K, t, s, dtheta_ref``: the control period [s], the duration [s], the
     number of periods, the control instants ``t_k = k dt`` (K + 1,) [s] and the
     reference sampled there
-    (:func:`_reference_at`; its time goes to ``timings["reference"]``)."""
+    (:func:`_reference_at`; its time goes to ``timings["reference"]``).
+
+    A :class:`~flexitraj.reference.Reference` is sampled once per control grid: the
+    sample (read-only arrays) is kept in :data:`_SAMPLES` under the reference's
+    content hash (:func:`_content`, ~0.3 ms), ``dt`` and ``T``."""
     dt = controller.dt
     T = float(reference.duration if duration is None else duration)
     K = int(np.floor(T / dt + 1e-9))
     t = np.arange(K + 1) * dt
     t1 = time.perf_counter()
-    s, dtheta_ref = _reference_at(reference, t)
+    content = _content(reference)
+    key = None if content is None else (id(reference), content, float(dt), K)
+    hit = None if key is None else _SAMPLES.get(key)
+    if hit is not None and hit[0] is reference:
+        s, dtheta_ref = hit[1]
+    else:
+        s, dtheta_ref = _reference_at(reference, t)
+        if key is not None:
+            for a in (*vars(s).values(), dtheta_ref):
+                if isinstance(a, np.ndarray):
+                    a.setflags(write=False)
+            _SAMPLES[key] = (reference, (s, dtheta_ref))
     timings["reference"] = time.perf_counter() - t1
     return dt, T, K, t, s, dtheta_ref
 
@@ -333,11 +370,12 @@ def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
 
 def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -> ElasticModel:
     """The plant's model: ``model``, or ``build_model(problem.robot)`` with the push's
-    point as its force point; raises ValueError when it does not fit the push or the
+    point as its force point (:func:`flexitraj.caches.cached_model`: built once per
+    robot content, rebound for other stiffness or motor numbers); raises ValueError when it does not fit the push or the
     reference's joints (both plants, :func:`simulate` and
     :func:`flexitraj.mujoco_plant.simulate_mujoco`)."""
-    if model is None:
-        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    if model is None:      # built once per robot content and force point (flexitraj.caches)
+        model = cached_model(problem.robot, force_point=push.point if push is not None else None)
     elif push is not None and model.force_point != push.point:
         raise ValueError(f"the push acts at {push.point!r} but the model was built with "
                          f"force_point={model.force_point!r}; use "

@@ -17,15 +17,21 @@ masses, geometry, joint types, which rows and costs the task has) compiles again
 """
 from __future__ import annotations
 
+import hashlib
 import time
 
 import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
+from ..caches import LRUCache
 from ..compiled import LARGE_FLAGS, compile_functions
 from ..hermite import basis, integral_basis
 from .transcription import Collocation, Layout
+
+
+#: per-point functions by node expression graph (:func:`point_functions`): bounded
+_POINT_FUNCTIONS = LRUCache(8)
 
 
 class NodeParameters:
@@ -79,11 +85,22 @@ def point_functions(node: ca.Function, inputs: tuple, n: int, extra: int, *, np_
         ``f_val(w[, p]) -> (L, G)`` (SX), ``f_jac(w[, p]) -> (L, dL/dw, G, dG/dw)`` and
         ``f_hess(w, sigma, lam[, p]) -> d²(sigma L + lam·G)/dw²`` (compiled), and the
         seconds spent compiling (or loading) them.
+
+    The functions are kept per node expression graph (:data:`_POINT_FUNCTIONS`, keyed
+    by a hash of ``node.serialize()``, which holds no parameter value): a second
+    transcription of the same structure -- another stiffness, estimate or weight --
+    skips the symbolic derivatives and the code generation (about 3 s on
+    halfstep13_soft's elastic node) as well as the compiler.
     """
+    key = (hashlib.sha256(node.serialize().encode()).hexdigest(), tuple(inputs), n, extra,
+           np_, bool(compile))
+    hit = _POINT_FUNCTIONS.get(key)
+    if hit is not None:
+        return (*hit, 0.0)
     W = ca.SX.sym("w", sum(extra if k == "e" else n for k in inputs))
     parts, at = [], 0
-    for key in inputs:
-        width = extra if key == "e" else n
+    for name in inputs:
+        width = extra if name == "e" else n
         parts.append(W[at:at + width])
         at += width
     P = [ca.SX.sym("p", np_)] if np_ else []
@@ -102,6 +119,7 @@ def point_functions(node: ca.Function, inputs: tuple, n: int, extra: int, *, np_
                                 folder="ocp", verbose=verbose)
         if lib is not None:
             f_jac, f_hess = lib["node_jac"], lib["node_hess"]
+    _POINT_FUNCTIONS[key] = (f_val, f_jac, f_hess)
     return f_val, f_jac, f_hess, time.perf_counter() - t1
 
 

@@ -21,7 +21,8 @@ import warnings
 import numpy as np
 
 from ..description import Problem
-from ..dynamics import ElasticModel, build_model, zmp_from_wrench
+from ..caches import cached_model
+from ..dynamics import ElasticModel, zmp_from_wrench
 from ..errors import ProblemError, SolverError
 from ..reference import Reference
 from .halfstep import default_guess, halfstep_ocp, static_pose
@@ -118,12 +119,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     est = problem.reference.elasticity_estimate
     t0 = time.perf_counter()
     if reference == "rigid":
-        m_nlp = rigid_model or build_model(robot.rigid())
+        m_nlp = rigid_model or cached_model(robot.rigid())
         # the reference is expressed over the problem's joints (LE at rest), with the
         # problem's structure; P and wrench depend only on the kinematics and masses
-        m_ref = plant_model or build_model(robot)
+        m_ref = plant_model or cached_model(robot)
     else:
-        m_nlp = estimate_model or build_model(robot.scaled_elasticity(est))
+        m_nlp = estimate_model or cached_model(robot.scaled_elasticity(est))
         m_ref = m_nlp
         if warm_start is None:
             if verbose:
