@@ -263,8 +263,7 @@ def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
     Each argument is given *time first*: a C-ordered ``(c, r)`` array is casadi's ``(r,
     c)`` matrix (the same bytes, column-major); an argument of ``r`` values where ``f``
     expects ``(r, c)`` is repeated over the ``c`` columns (the inputs a ``map`` or
-    ``mapaccum`` holds constant). Returns the outputs the same way, ``(c, r)`` arrays
-    (1-D for a column). On the closed loop of halfstep13 this saves about a fifth of
+    ``mapaccum`` holds constant). Returns the outputs the same way, ``(c, r)`` arrays. On the closed loop of halfstep13 this saves about a fifth of
     the call (the DM conversions of 750 × 42 states, the references and the inputs).
     """
     buf, trigger = f.buffer()
@@ -283,7 +282,7 @@ def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
     out = []
     for i in range(f.n_out()):
         r, c = f.size1_out(i), f.size2_out(i)
-        o = np.empty((c, r) if c > 1 else (r,))
+        o = np.empty((c, r))
         buf.set_res(i, memoryview(o.reshape(-1)))
         out.append(o)
     trigger()
