@@ -17,6 +17,12 @@ One 0.75 s closed-loop simulation of the 13-DOF elastic humanoid
 * (c) every control law of ``[control] law`` (pd, pd+torque, tvlqr, pd+zmp) on the
   same reference in the same run: the whole ``simulate()`` call, its integration and the
   law's design time (tvlqr: linearization, matrix exponentials, Riccati recursion);
+* (d) ``simulate(problem, ref)`` as a user calls it (no ``model=``) on the synthesized
+  elastic reference (default N): the former per-call path (every in-process cache
+  cleared before the call) against the warm call (the model cached by the robot's
+  content, the reference sampled once per control grid, the closed loop, equilibrium
+  and substeps reused), and a first call with new stiffness (model rebound, same
+  compiled closed loop);
 * (b) MuJoCo (``mujoco``, RK4 integrator) on the same rigid tree from
   ``flexitraj.urdf.to_urdf(robot, mujoco=True)``, armature ``I/S``, damping ``B/S``,
   the controller in Python every 1 ms, at the same 125 µs step (and at 1 ms).
@@ -31,6 +37,7 @@ not depend on the motion.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import sys
@@ -229,6 +236,59 @@ def mujoco_loops(problem, model, xr0_q, s, K, ns, repeat):
     return out, mujoco.__version__
 
 
+def clear_in_process_caches() -> None:
+    """Empty every in-process cache a ``simulate()`` call uses (models, structures,
+    reference samples, closed loops, linearizations, equilibria and substeps), keeping
+    the loaded C libraries: what each call paid before these caches (it built the model,
+    sampled the reference, generated the closed loop's C and found its library loaded)."""
+    import flexitraj.caches as fcache
+    import flexitraj.closed_loop as fcl
+    import flexitraj.tvlqr as ftv
+    fs = sys.modules["flexitraj.simulate"]
+    for c in (fcache.MODELS, fcache.STRUCTURES, fcache._ROBOT_KEYS, fs._SAMPLES,
+              fcl._CLOSED_LOOPS, fcl._LIN, fcl._LIN_BOUND, fcl._RESULTS, ftv._LIN,
+              ftv._LIN_BOUND):
+        c.clear()
+
+
+def warm_path(problem, ref, repeat: int) -> dict:
+    """(d) ``simulate(problem, ref)`` as a user calls it (no ``model=``), the same run:
+    the former per-call path (:func:`clear_in_process_caches` before each call), the
+    warm call, and a first call with new stiffness (every elastic joint's C and Bxi
+    times a new factor: the model rebound, the same closed loop)."""
+    print("\n(d) simulate(problem, ref) without model= (the user's call), "
+          f"{ref.kind} reference, N = {ref.intervals}")
+    former = []
+    for _ in range(max(2, repeat // 2)):
+        clear_in_process_caches()
+        t0 = time.perf_counter()
+        simulate(problem, ref)
+        former.append(time.perf_counter() - t0)
+    simulate(problem, ref)
+    warm, best = [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        r = simulate(problem, ref)
+        warm.append(time.perf_counter() - t0)
+        if best is None or r.wall_time <= best.wall_time:
+            best = r
+    new = []
+    for k in range(max(2, repeat // 2)):
+        pk = dataclasses.replace(problem, robot=problem.robot.scaled_elasticity(1.05 + 0.05 * k))
+        t0 = time.perf_counter()
+        simulate(pk, ref)
+        new.append(time.perf_counter() - t0)
+    row("simulate(problem, ref): former path (caches cleared each call)", min(former),
+        "model built, reference sampled, closed loop and linearization rebuilt")
+    row("simulate(problem, ref): warm", min(warm),
+        f"target <= 20 ms; {min(former) / min(warm):.0f}x faster than the former path")
+    for k, v in best.timings.items():
+        print(f"      {k:<20} {v * 1e3:8.2f} ms")
+    row("simulate(problem', ref): first call with new C, Bxi (x 1.05 ..)", min(new),
+        "model rebound (no build), same compiled closed loop, new equilibrium")
+    return {"former": min(former), "warm": min(warm), "new_stiffness": min(new)}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
@@ -305,7 +365,6 @@ def main(argv=None) -> int:
     assert np.abs(vm.x - warm.x).max() < 1e-9
 
     # --- (c) every control law, same run, same reference (pd above is unchanged)
-    import dataclasses
     print("\ncontrol laws ([control] law), warm: whole simulate() call / integration / "
           "law design (tvlqr: linearize, expm, Riccati)")
     law_rows = {}
@@ -358,6 +417,15 @@ def main(argv=None) -> int:
         print(f"  mujoco not available ({exc})")
         t_mj = t_mj1 = None
 
+    # --- (d) the user's call: cached models, samples, loops (an optimizer's reference)
+    if not args.synthesize:
+        from flexitraj.ocp import synthesize
+        t0 = time.perf_counter()
+        ref = synthesize(problem, reference="elastic")
+        print(f"\n  synthesized the elastic reference (N = {ref.intervals}) in "
+              f"{time.perf_counter() - t0:.1f} s")
+    wp = warm_path(problem, ref, repeat)
+
     # --- ratios
     base = min(integ)
     whole = min(walls)
@@ -367,6 +435,9 @@ def main(argv=None) -> int:
         if t is not None:
             print(f"  {what:<28} / flexitraj integration {t / base:8.1f}   "
                   f"/ flexitraj simulate() {t / whole:8.1f}")
+    print(f"  {'former simulate() path':<28} / warm simulate(problem, ref) "
+          f"{wp['former'] / wp['warm']:8.1f}   (new stiffness, first call: "
+          f"{wp['former'] / wp['new_stiffness']:.1f})")
     return 0
 
 

@@ -82,8 +82,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         Deprecated (a DeprecationWarning): the plant model for a rigid reference, the
         estimate model for an elastic one. Use ``plant_model`` / ``estimate_model``.
 
-    The three models are pre-built ones to reuse across calls; each is built when not
-    given.
+    The three models are pre-built ones to reuse across calls; when not given, each is
+    :func:`~flexitraj.caches.cached_model`'s (built once per robot structure; another
+    stiffness, damping, estimate or motor constant rebinds it). The numbers of the
+    robot and the task are runtime inputs of the compiled per-point functions
+    (:mod:`flexitraj.ocp.points`): a second call that differs only in them compiles
+    nothing.
 
     Returns
     -------
