@@ -1,6 +1,6 @@
 """Closed-loop simulation benchmark (see benchmarks/README.md, "bench_simulate.py").
 
-    python benchmarks/bench_simulate.py [--quick] [--synthesize]
+    python benchmarks/bench_simulate.py [--quick] [--synthesize] [--user-call]
 
 One 0.75 s closed-loop simulation of the 13-DOF elastic humanoid
 (problems/halfstep13.toml: 10 link coordinates, 6 AE joints, 10 motors) at 1 ms control
@@ -241,10 +241,9 @@ def clear_in_process_caches() -> None:
     reference samples, closed loops, linearizations, equilibria and substeps), keeping
     the loaded C libraries: what each call paid before these caches (it built the model,
     sampled the reference, generated the closed loop's C and found its library loaded)."""
-    import flexitraj.caches as fcache
-    import flexitraj.closed_loop as fcl
-    import flexitraj.tvlqr as ftv
-    fs = sys.modules["flexitraj.simulate"]
+    import importlib
+    fcache, fcl, ftv, fs = (importlib.import_module(f"flexitraj.{m}")   # the modules, not
+                            for m in ("caches", "closed_loop", "tvlqr", "simulate"))  # functions
     for c in (fcache.MODELS, fcache.STRUCTURES, fcache._ROBOT_KEYS, fs._SAMPLES,
               fcl._CLOSED_LOOPS, fcl._LIN, fcl._LIN_BOUND, fcl._RESULTS, ftv._LIN,
               ftv._LIN_BOUND):
@@ -294,6 +293,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--synthesize", action="store_true",
                     help="use the synthesized elastic reference (slower to prepare)")
+    ap.add_argument("--user-call", action="store_true",
+                    help="only (d): simulate(problem, ref) warm vs the former per-call path")
     args = ap.parse_args(argv)
     repeat = 2 if args.quick else 7
     import casadi as ca
@@ -316,6 +317,16 @@ def main(argv=None) -> int:
         ref = SmoothReference(model, T, q0)
     print(f"problem {problem.name}: {model}, {K} control periods of {dt * 1e3:g} ms; "
           f"reference: {'synthesized elastic' if args.synthesize else 'smooth synthetic'}")
+
+    if args.user_call:
+        if not args.synthesize:
+            from flexitraj.ocp import synthesize
+            ref = synthesize(problem, reference="elastic")
+        wp = warm_path(problem, ref, repeat)
+        print(f"\nratio: former simulate() path / warm simulate(problem, ref) "
+              f"{wp['former'] / wp['warm']:.1f}; / first call with new stiffness "
+              f"{wp['former'] / wp['new_stiffness']:.1f}")
+        return 0
 
     # --- flexitraj: cold (empty cache), warm, integration alone, SX VM
     with tempfile.TemporaryDirectory() as cache:

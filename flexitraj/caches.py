@@ -193,7 +193,7 @@ def cached_model(robot, force_point: str | None = None):
     skey = structure_key(robot, force_point)
     base = STRUCTURES.get(skey)
     if base is not None:
-        model = base.with_robot(robot)
+        model = base._rebind(robot)              # the same structure key: checked here
         MODEL_STATS["rebound"] += 1
     else:
         model = build_model(robot, force_point=force_point)

@@ -408,12 +408,15 @@ class ElasticModel:
         ValueError
             ``robot`` has another structure.
         """
-        key = structure_key(robot, self.force_point)
-        if key != self.structure_key:
+        if structure_key(robot, self.force_point) != self.structure_key:
             raise ValueError(f"robot {robot.name!r} does not have the structure of this model "
                              "(tree, masses, geometry or joint types differ): build_model it")
+        return self._rebind(robot)
+
+    def _rebind(self, robot: Robot) -> "ElasticModel":
+        """:meth:`with_robot` for a robot whose structure key the caller checked."""
         return ElasticModel(robot, self._rigid, self.structure, self.force_point, 0.0,
-                            parametric=self.parametric, key=key)
+                            parametric=self.parametric, key=self.structure_key)
 
     def __repr__(self) -> str:
         s = self.structure

@@ -210,7 +210,7 @@ def _content(reference) -> str | None:
     and saved grid), or None for a reference of another class (not cached)."""
     if not isinstance(reference, Reference):
         return None
-    h = hashlib.sha256(repr((reference.kind, float(reference.duration), reference.scheme,
+    h = hashlib.blake2b(repr((reference.kind, float(reference.duration), reference.scheme,
                              reference.intervals, id(reference._model), id(reference.grid),
                              reference.loaded)).encode())
     for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
@@ -228,7 +228,7 @@ def _control_grid(reference, controller, duration, timings: dict):
 
     A :class:`~flexitraj.reference.Reference` is sampled once per control grid: the
     sample (read-only arrays) is kept in :data:`_SAMPLES` under the reference's
-    content hash (:func:`_content`, ~0.3 ms), ``dt`` and ``T``."""
+    content hash (:func:`_content`, under 1 ms), ``dt`` and ``T``."""
     dt = controller.dt
     T = float(reference.duration if duration is None else duration)
     K = int(np.floor(T / dt + 1e-9))
