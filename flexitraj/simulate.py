@@ -27,13 +27,14 @@ of the substep it covers (exact when ``start`` and ``stop`` lie on the substep g
 from __future__ import annotations
 
 import hashlib
+import json
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .analysis import outside_foot
-from .caches import LRUCache, cached_model
+from .caches import LRUCache, _fingerprint, cached_model, content_hash, memoized, robot_key
 from .closed_loop import (LAWS, RHO_H, ClosedLoop, _CLOSED_LOOPS, _LIN,  # noqa: F401
                           _linearization, choose_substeps, closed_loop, equilibrium,
                           spectral_radius)
@@ -212,7 +213,7 @@ def _content(reference) -> str | None:
         return None
     h = hashlib.blake2b(repr((reference.kind, float(reference.duration), reference.scheme,
                              reference.intervals, id(reference._model), id(reference.grid),
-                             reference.loaded)).encode())
+                             reference.loaded, reference.elasticity_estimate)).encode())
     for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
               reference.xi_fine):
         if a is not None:
@@ -326,6 +327,25 @@ def _affine_law(law, d, model, controller, s, dtheta_ref):
     return None
 
 
+#: tvlqr designs by the content of what they depend on (:func:`_tvlqr_design`): bounded
+_DESIGNS = LRUCache(8)
+
+
+def _tvlqr_design(problem, reference):
+    """``tvlqr(problem, reference)``, kept for a :class:`~flexitraj.reference.Reference`
+    under a hash of its content, the robot, ``[control]`` and ``[reference]`` (the design
+    -- 751 linearizations, matrix exponentials, the Riccati recursion -- takes about 2 s
+    on halfstep13; a warm call of the same case reuses it)."""
+    from .tvlqr import tvlqr
+    content = _content(reference)
+    if content is None:
+        return tvlqr(problem, reference)
+    key = content_hash("tvlqr", content, robot_key(problem.robot),
+                       json.dumps(_fingerprint([problem.control, problem.reference]),
+                                  sort_keys=True))
+    return memoized(_DESIGNS, key, lambda: tvlqr(problem, reference))
+
+
 def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
     """The per-period data of ``law`` for :meth:`ClosedLoop.run` (None for ``pd``)."""
     if law == "pd":
@@ -339,9 +359,11 @@ def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
         tau_ref[:, ae] = -np.asarray(s.load, float)[:, model.index_motor][:, ae]
         return {"tau_ref": tau_ref[:K], "kt": kt, "tau_ref_all": tau_ref}
     if law == "tvlqr":
-        from .tvlqr import reference_states, tvlqr
-        lq = tvlqr(problem, reference)
-        x_ref, _ = reference_states(model, reference, t)
+        lq = _tvlqr_design(problem, reference)
+        # tvlqr.reference_states, from the sample at hand (dq and dtheta 0 beyond T)
+        dq = np.where((t > float(reference.duration) + 1e-12)[:, None], 0.0, s.dq)
+        ae = model.motor_is_AE
+        x_ref = model.join_state(s.q, dq, s.theta[:, ae], dtheta_ref[:, ae])
         return {"x_ref": x_ref[:K], "K": lq.gains_at(np.arange(K)), "x_ref_all": x_ref,
                 "K_all": lq.gains_at(np.arange(K + 1)), "design": lq}
     # pd+zmp
