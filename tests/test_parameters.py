@@ -127,3 +127,20 @@ def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
     finally:
         rigid_soft.q = q
     assert sim_mod._content(object()) is None                    # other classes: not cached
+
+
+def test_tvlqr_design_reused_by_a_warm_call(rigid_soft):
+    import dataclasses
+    sim_mod = importlib.import_module("flexitraj.simulate")
+    a = _problem()
+    p = dataclasses.replace(a, control=dataclasses.replace(a.control, law="tvlqr"))
+    first = ft.simulate(p, rigid_soft, duration=0.1)
+    n = len(sim_mod._DESIGNS)
+    again = ft.simulate(p, rigid_soft, duration=0.1)
+    assert len(sim_mod._DESIGNS) == n                              # no second design
+    np.testing.assert_array_equal(first.x, again.x)
+    # another gain weight is another design
+    q = dataclasses.replace(p, control=dataclasses.replace(p.control, lqr_r=2.0))
+    other = ft.simulate(q, rigid_soft, duration=0.1)
+    assert len(sim_mod._DESIGNS) == min(n + 1, sim_mod._DESIGNS.maxsize)
+    assert np.abs(other.u - first.u).max() > 1e-9
