@@ -16,6 +16,14 @@ tvlqr gains, ZMP references) are per-period inputs of the same ``mapaccum``. Wit
 The compiled closed loop (the RK4 substeps, the stiffness, the generated C) is
 :mod:`flexitraj.closed_loop`'s.
 
+A warm call rebuilds nothing: the plant comes from :func:`flexitraj.caches.cached_model`
+(by the robot's content; a robot with other stiffness, damping or motor numbers rebinds
+the same functions), a :class:`~flexitraj.reference.Reference` is sampled once per
+control grid (:data:`_SAMPLES`, by a hash of its content), the equilibrium and the
+substeps are memoized on their inputs, the compiled closed loop is the structure's
+(the plant's parameters are its input) and a tvlqr design is kept per case
+(:data:`_DESIGNS`).
+
 External push
 -------------
 :class:`Push` is the wrench the ENVIRONMENT applies to the robot at a named point.
