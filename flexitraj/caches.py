@@ -13,7 +13,11 @@ robots) holds at most that many models or compiled functions:
 * ``closed_loop._CLOSED_LOOPS`` (8): compiled closed loops per (structure, dt, substeps, law);
 * ``ocp.points._POINT_FUNCTIONS`` (8): the NLP's per-point functions per node graph;
 * ``closed_loop._LIN``, ``tvlqr._LIN`` (8 each): linearizations per structure (the
-  model's parameters are an input).
+  model's parameters are an input), ``_LIN_BOUND`` (8 each) bound to a model's numbers;
+* ``closed_loop._RESULTS`` (32): equilibria and spectral radii by a hash of their inputs;
+* ``simulate._SAMPLES`` (8): references sampled on a control grid, by their content;
+  ``simulate._DESIGNS`` (8): tvlqr designs per reference content, robot and control;
+* ``_ROBOT_KEYS`` (64): :func:`robot_key` per robot object.
 
 The size of each is its ``maxsize``, chosen so that a sweep over a few robot
 configurations never rebuilds and a session never grows without bound (each model
