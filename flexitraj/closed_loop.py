@@ -98,8 +98,8 @@ class ClosedLoop:
         else:
             self.step, self.post = step.expand(), post.expand()
         self.build_time = time.perf_counter() - t0
-        self._acc: dict[int, ca.Function] = {}
-        self._post_map: dict[int, ca.Function] = {}
+        self._acc = LRUCache(4)          # mapaccum per number of periods: bounded
+        self._post_map = LRUCache(4)     # map per number of samples: bounded
 
     def _rk4(self):
         """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its

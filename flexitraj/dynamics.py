@@ -29,7 +29,7 @@ import numpy as np
 
 from . import spatial
 from .description import Robot
-from .caches import structure_key
+from .caches import LRUCache, structure_key
 from .algorithms import _body_inertias, _joint_transforms, _wrench_on_platform, aba, crba, rnea
 from .kinematics import Tree, body_frames, point_jacobian
 
@@ -205,7 +205,7 @@ class ElasticModel:
         ``energy(x)``; SX, built at the first access)."""
         self.frame_names = tuple(j.name for j in robot.joints)
         self.point_names = tuple(p.name for p in robot.points)
-        self._mapped: dict = {}
+        self._mapped = LRUCache(16)      # Function.map per (function, batch size): bounded
 
     # ----------------------------------------------------------------- sizes
     @property
