@@ -45,11 +45,11 @@ import time
 import casadi as ca
 import numpy as np
 
-from .caches import LRUCache, per_model
+from .caches import LRUCache, content_hash, memoized, per_model
 from .compiled import FAST_FLAGS, compile_functions
 from .control import Controller, motor_state, spring_torque
 from .description import CONTROL_LAWS
-from .dynamics import ElasticModel, zmp_from_wrench
+from .dynamics import ElasticModel, bind_parameters, zmp_from_wrench
 from .errors import SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
@@ -62,10 +62,14 @@ LAWS = CONTROL_LAWS
 class ClosedLoop:
     """The compiled closed-loop step of one plant model and one substep count.
 
-    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act) -> (x_next, u)``: the
+    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act, p) -> (x_next, u)``: the
     controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
     (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
-    ``post(x, u, F) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    ``post(x, u, F, p) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    ``p`` is the plant's :attr:`~flexitraj.ElasticModel.parameters` (stiffness,
+    damping, rest angles, motor constants): one compiled closed loop serves every
+    model of the same structure (:attr:`~flexitraj.ElasticModel.structure_key`);
+    :meth:`run` and :meth:`evaluate_post` take the parameters of the plant they run.
     """
 
     def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
@@ -94,35 +98,38 @@ class ClosedLoop:
         else:
             self.step, self.post = step.expand(), post.expand()
         self.build_time = time.perf_counter() - t0
-        self._acc: dict[int, ca.Function] = {}
-        self._post_map: dict[int, ca.Function] = {}
+        self._acc = LRUCache(4)          # mapaccum per number of periods: bounded
+        self._post_map = LRUCache(4)     # map per number of samples: bounded
 
     def _rk4(self):
         """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its
-        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point)."""
+        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point), and the
+        parameter symbol ``p``."""
         m = self.model
-        f = m.casadi["state_derivative"]
+        f = m.parametric["state_derivative"]
         has_F = m.force_point is not None
         h = self.dt / self.substeps
         x = ca.MX.sym("x", m.nx)
         u = ca.MX.sym("u", m.nu)
         F = ca.MX.sym("F", 6)
+        p = ca.MX.sym("p", m.parameters.size)
 
         def rhs(xx, uu, FF):
-            return f(xx, uu, FF) if has_F else f(xx, uu)
+            return f(xx, uu, FF, p) if has_F else f(xx, uu, p)
 
         k1 = rhs(x, u, F)
         k2 = rhs(x + (h / 2) * k1, u, F)
         k3 = rhs(x + (h / 2) * k2, u, F)
         k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F], [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
-        return x, u, F, rk4, rhs
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F, p],
+                          [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        return x, u, F, p, rk4, rhs
 
     def _symbolic(self):
         m = self.model
         has_F = m.force_point is not None
         nu, ns = m.nu, self.substeps
-        x, u, F, rk4, rhs = self._rk4()
+        x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -130,27 +137,27 @@ class ClosedLoop:
         uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
-        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act], [xn, uc],
-                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"],
-                           ["x_next", "u"])
+            xn = rk4(xn, uc, act[j] * F, p)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, p], [xn, uc],
+                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act",
+                            "p"], ["x_next", "u"])
         n = m.n
         dx = rhs(x, u, F)
         ddq = dx[n:2 * n]
         lw = m.casadi["load_and_wrench"]
         P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
-        post = ca.Function("flexitraj_cl_post", [x, u, F], [ddq, P, w],
-                           ["x", "u", "F"], ["ddq", "P", "wrench"])
+        post = ca.Function("flexitraj_cl_post", [x, u, F, p], [ddq, P, w],
+                           ["x", "u", "F", "p"], ["ddq", "P", "wrench"])
         return step, post
 
     def _law_step(self) -> ca.Function:
         """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
         first one, the accumulated state, augmented by the held input for ``pd+zmp``),
-        then the law's data (see :meth:`run`); outputs ``x_next, u``."""
+        then the law's data (see :meth:`run`), then ``p``; outputs ``x_next, u``."""
         m = self.model
         nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
         has_F = m.force_point is not None
-        x, u, F, rk4, rhs = self._rk4()
+        x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
@@ -166,7 +173,9 @@ class ClosedLoop:
         if self.law == "pd+torque":
             tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
             u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-            uc = Controller.torque_expression(u_pd, tau_ref, spring_torque(m, x), kt)
+            n_ = m.n
+            tau_s = spring_torque(m, x, stiffness=p[0:n_], damping=p[n_:2 * n_])
+            uc = Controller.torque_expression(u_pd, tau_ref, tau_s, kt)
             extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
         elif self.law == "tvlqr":
             x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
@@ -185,14 +194,15 @@ class ClosedLoop:
             extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F)
+            xn = rk4(xn, uc, act[j] * F, p)
         if self.law == "pd+zmp":
             xn = ca.vertcat(xn, uc)
         name = "flexitraj_cl_step_" + self.law.replace("+", "_")
-        return ca.Function(name, [z, *head, *extra], [xn, uc],
-                           ["x", *head_names, *extra_names], ["x_next", "u"])
+        return ca.Function(name, [z, *head, *extra, p], [xn, uc],
+                           ["x", *head_names, *extra_names, "p"], ["x_next", "u"])
 
-    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None):
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
+            parameters=None):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
@@ -205,7 +215,11 @@ class ClosedLoop:
         ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
         ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
         (the input held before ``t_0``, for the first ZMP reading).
+
+        ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
+        (default: those of the model the loop was built for).
         """
+        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
         K = int(np.shape(theta_ref)[0])
         if K == 0:
             return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
@@ -214,78 +228,125 @@ class ClosedLoop:
         if F is None:
             F = np.zeros((K, 6))
             act = np.zeros((K, self.substeps))
-        if self.law == "pd":
-            X, U = self._acc[K](np.asarray(x0, float), np.asarray(theta_ref, float).T,
-                                np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                                np.asarray(kp, float), np.asarray(kv, float),
-                                np.asarray(F, float).T, np.asarray(act, float).T)
-            X = np.vstack([np.asarray(x0, float)[None, :], np.array(X).T])
-            return X, np.array(U).T
         d = law_data or {}
         z0 = np.asarray(x0, float)
+        extra = []
         if self.law == "pd+torque":
-            extra = [np.asarray(d["tau_ref"], float).T, np.asarray(d["kt"], float)]
+            extra = [d["tau_ref"], d["kt"]]
         elif self.law == "tvlqr":
-            Kg = np.asarray(d["K"], float)
             # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
-            extra = [np.asarray(d["x_ref"], float).T, Kg.transpose(0, 2, 1).reshape(K, -1).T]
-        else:                                                  # pd+zmp
-            extra = [np.asarray(d["zmp_ref"], float).T,
-                     np.asarray(d["G"], float).T.reshape(-1)]
+            extra = [d["x_ref"], np.asarray(d["K"], float).transpose(0, 2, 1).reshape(K, -1)]
+        elif self.law == "pd+zmp":
+            extra = [d["zmp_ref"], np.asarray(d["G"], float).T.reshape(-1)]
             z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
-        X, U = self._acc[K](z0, np.asarray(theta_ref, float).T,
-                            np.asarray(dtheta_ref, float).T, np.asarray(u_ref, float).T,
-                            np.asarray(kp, float), np.asarray(kv, float),
-                            np.asarray(F, float).T, np.asarray(act, float).T, *extra)
-        X = np.vstack([z0[None, :], np.array(X).T])[:, :self.model.nx]
-        return X, np.array(U).T
+        X, U = call_buffered(self._acc[K], [z0, theta_ref, dtheta_ref, u_ref, kp, kv, F, act,
+                                            *extra, p])
+        return np.vstack([z0[None, :], X])[:, :self.model.nx], U
 
-    def evaluate_post(self, X, U, F=None):
-        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu)."""
+    def evaluate_post(self, X, U, F=None, *, parameters=None):
+        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
+        plant ``parameters`` (np,) (default: the loop's model's)."""
+        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
         N = X.shape[0]
         if N not in self._post_map:
             self._post_map[N] = self.post.map(N, "serial")
         if F is None:
             F = np.zeros((N, 6))
-        ddq, P, w = self._post_map[N](X.T, U.T, np.asarray(F, float).T)
-        return np.array(ddq).T, np.array(P).T, np.array(w).T
+        ddq, P, w = call_buffered(self._post_map[N], [X, U, F, p])
+        return ddq, P, w
 
 
-#: compiled closed loops per (model, dt, substeps, law): bounded (flexitraj.caches)
+def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate the dense casadi Function ``f`` on numpy arrays without converting them to
+    DM (``Function.buffer``: casadi reads and writes the arrays' memory).
+
+    Each argument is given *time first*: a C-ordered ``(c, r)`` array is casadi's ``(r,
+    c)`` matrix (the same bytes, column-major); an argument of ``r`` values where ``f``
+    expects ``(r, c)`` is repeated over the ``c`` columns (the inputs a ``map`` or
+    ``mapaccum`` holds constant). Returns the outputs the same way, ``(c, r)`` arrays. On the closed loop of halfstep13 this saves about a fifth of
+    the call (the DM conversions of 750 × 42 states, the references and the inputs).
+    """
+    buf, trigger = f.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        r, c = f.size1_in(i), f.size2_in(i)
+        a = np.asarray(a, float)
+        if a.size == r and c > 1:
+            a = np.tile(a.ravel(), (c, 1))
+        a = np.ascontiguousarray(a)
+        if a.size != r * c:
+            raise ValueError(f"{f.name()}: input {f.name_in(i)} expects {r} x {c} values, "
+                             f"got shape {a.shape}")
+        keep.append(a)
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    out = []
+    for i in range(f.n_out()):
+        r, c = f.size1_out(i), f.size2_out(i)
+        o = np.empty((c, r))
+        buf.set_res(i, memoryview(o.reshape(-1)))
+        out.append(o)
+    trigger()
+    if buf.ret():
+        raise RuntimeError(f"{f.name()}: evaluation failed (casadi status {buf.ret()})")
+    return out
+
+
+#: compiled closed loops per (structure, dt, substeps, law): bounded (flexitraj.caches)
 _CLOSED_LOOPS = LRUCache(8)
+#: how many :class:`ClosedLoop` objects :func:`closed_loop` built (this process)
+CLOSED_LOOP_STATS = {"built": 0, "reused": 0}
 
 
 def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
                 law: str = "pd") -> ClosedLoop:
-    """The (cached) :class:`ClosedLoop` of ``model`` for ``dt``, ``substeps`` and ``law``."""
-    key = (id(model), float(dt), int(substeps), bool(compile))
-    if law != "pd":
-        key = key + (law,)
+    """The (cached) :class:`ClosedLoop` of ``model``'s structure for ``dt``, ``substeps``
+    and ``law``: a model with other parameters (stiffness, damping, motor constants)
+    but the same :attr:`~flexitraj.ElasticModel.structure_key` gets the same loop
+    (pass its ``parameters`` to :meth:`ClosedLoop.run`)."""
+    key = (model.structure_key, float(dt), int(substeps), bool(compile), law)
     hit = _CLOSED_LOOPS.get(key)
-    if hit is not None and hit.model is model:
+    if hit is not None:
+        CLOSED_LOOP_STATS["reused"] += 1
         return hit
     cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
+    CLOSED_LOOP_STATS["built"] += 1
     _CLOSED_LOOPS[key] = cl
     return cl
 
 
 # --------------------------------------------------------------- linearization tools
-_LIN = LRUCache(8)          # linearizations per model (flexitraj.caches)
+_LIN = LRUCache(8)          # linearizations per structure (flexitraj.caches)
+_LIN_BOUND = LRUCache(8)    # ... bound to a model's parameters
 
 
 def _linearization(model: ElasticModel) -> ca.Function:
-    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call)."""
-    def build():
-        f = model.casadi["state_derivative"]
+    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call): the
+    linearization of the model's structure (:data:`_LIN`, built once per structure with
+    ``p`` an input) bound to its parameters."""
+    lin = _LIN.get(model.structure_key)
+    if lin is None:
+        f = model.parametric["state_derivative"]
         x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
-        dx = f(x, u, F) if model.force_point is not None else f(x, u)
-        return ca.Function("lin", [x, u, F], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
-    return per_model(_LIN, model, build)
+        p = ca.SX.sym("p", model.parameters.size)
+        dx = f(x, u, F, p) if model.force_point is not None else f(x, u, p)
+        lin = ca.Function("lin_p", [x, u, F, p], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+        _LIN[model.structure_key] = lin
+    return per_model(_LIN_BOUND, model, lambda: bind_parameters(lin, model.parameters))
+
+
+#: results of spectral_radius and equilibrium by a hash of all their inputs (pure
+#: functions of them): a warm simulate() of the same case does not redo them
+_RESULTS = LRUCache(32)
 
 
 def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
     """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
     (inputs (m, nu), held), i.e. of the plant's linearization."""
+    key = content_hash("rho", model.structure_key, model.parameters, states, inputs, F)
+    return memoized(_RESULTS, key, lambda: _spectral_radius(model, states, inputs, F))
+
+
+def _spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
     lin = _linearization(model)
     states = np.atleast_2d(states)
     inputs = np.atleast_2d(inputs)
@@ -324,6 +385,17 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
     SolverError
         Newton did not converge.
     """
+    key = content_hash("equilibrium", model.structure_key, model.parameters, controller.kp,
+                       controller.kv, u_ref, theta_ref, dtheta_ref, F, q_guess, tol, max_iter,
+                       None if affine is None else affine[0],
+                       None if affine is None else affine[1])
+    return memoized(_RESULTS, key, lambda: _equilibrium(
+        model, controller, u_ref, theta_ref, dtheta_ref, F=F, q_guess=q_guess, tol=tol,
+        max_iter=max_iter, affine=affine))
+
+
+def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None,
+                 q_guess=None, tol=1e-10, max_iter=50, affine=None) -> np.ndarray:
     m = model
     n, e, nu = m.n, m.n_theta, m.nu
     u_ref = np.asarray(u_ref, float)

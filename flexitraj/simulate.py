@@ -16,6 +16,14 @@ tvlqr gains, ZMP references) are per-period inputs of the same ``mapaccum``. Wit
 The compiled closed loop (the RK4 substeps, the stiffness, the generated C) is
 :mod:`flexitraj.closed_loop`'s.
 
+A warm call rebuilds nothing: the plant comes from :func:`flexitraj.caches.cached_model`
+(by the robot's content; a robot with other stiffness, damping or motor numbers rebinds
+the same functions), a :class:`~flexitraj.reference.Reference` is sampled once per
+control grid (:data:`_SAMPLES`, by a hash of its content), the equilibrium and the
+substeps are memoized on their inputs, the compiled closed loop is the structure's
+(the plant's parameters are its input) and a tvlqr design is kept per case
+(:data:`_DESIGNS`).
+
 External push
 -------------
 :class:`Push` is the wrench the ENVIRONMENT applies to the robot at a named point.
@@ -26,19 +34,23 @@ of the substep it covers (exact when ``start`` and ``stop`` lie on the substep g
 """
 from __future__ import annotations
 
+import hashlib
+import json
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .analysis import outside_foot
+from .caches import LRUCache, _fingerprint, cached_model, content_hash, memoized, robot_key
 from .closed_loop import (LAWS, RHO_H, ClosedLoop, _CLOSED_LOOPS, _LIN,  # noqa: F401
                           _linearization, choose_substeps, closed_loop, equilibrium,
                           spectral_radius)
 from .control import (Controller, motor_state, sampling_margin, spring_torque, stance_ankles,
                       torque_sampling_margin, zmp_gain_matrix)
 from .description import Problem
-from .dynamics import ElasticModel, build_model, zmp_from_wrench
+from .dynamics import ElasticModel, zmp_from_wrench
+from .reference import Reference
 
 #: Divergence thresholds: |angle| [rad] and |velocity| [rad/s].
 MAX_ANGLE = 10.0
@@ -197,17 +209,51 @@ def _reference_at(reference, t: np.ndarray):
     return s, dtheta
 
 
+#: references sampled on a control grid (:func:`_control_grid`): bounded
+_SAMPLES = LRUCache(8)
+
+
+def _content(reference) -> str | None:
+    """A hash of what :meth:`Reference.sample` reads (its arrays, kind, duration, model
+    and saved grid), or None for a reference of another class (not cached)."""
+    if not isinstance(reference, Reference):
+        return None
+    h = hashlib.blake2b(repr((reference.kind, float(reference.duration), reference.scheme,
+                             reference.intervals, id(reference._model), id(reference.grid),
+                             reference.loaded, reference.elasticity_estimate)).encode())
+    for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
+              reference.xi_fine):
+        if a is not None:
+            h.update(np.ascontiguousarray(a, float).tobytes())
+    return h.hexdigest()
+
+
 def _control_grid(reference, controller, duration, timings: dict):
     """``dt, T, K, t, s, dtheta_ref``: the control period [s], the duration [s], the
     number of periods, the control instants ``t_k = k dt`` (K + 1,) [s] and the
     reference sampled there
-    (:func:`_reference_at`; its time goes to ``timings["reference"]``)."""
+    (:func:`_reference_at`; its time goes to ``timings["reference"]``).
+
+    A :class:`~flexitraj.reference.Reference` is sampled once per control grid: the
+    sample (read-only arrays) is kept in :data:`_SAMPLES` under the reference's
+    content hash (:func:`_content`, under 1 ms), ``dt`` and ``T``."""
     dt = controller.dt
     T = float(reference.duration if duration is None else duration)
     K = int(np.floor(T / dt + 1e-9))
     t = np.arange(K + 1) * dt
     t1 = time.perf_counter()
-    s, dtheta_ref = _reference_at(reference, t)
+    content = _content(reference)
+    key = None if content is None else (id(reference), content, float(dt), K)
+    hit = None if key is None else _SAMPLES.get(key)
+    if hit is not None and hit[0] is reference:
+        s, dtheta_ref = hit[1]
+    else:
+        s, dtheta_ref = _reference_at(reference, t)
+        if key is not None:
+            for a in (*vars(s).values(), dtheta_ref):
+                if isinstance(a, np.ndarray):
+                    a.setflags(write=False)
+            _SAMPLES[key] = (reference, (s, dtheta_ref))
     timings["reference"] = time.perf_counter() - t1
     return dt, T, K, t, s, dtheta_ref
 
@@ -288,6 +334,25 @@ def _affine_law(law, d, model, controller, s, dtheta_ref):
     return None
 
 
+#: tvlqr designs by the content of what they depend on (:func:`_tvlqr_design`): bounded
+_DESIGNS = LRUCache(8)
+
+
+def _tvlqr_design(problem, reference):
+    """``tvlqr(problem, reference)``, kept for a :class:`~flexitraj.reference.Reference`
+    under a hash of its content, the robot, ``[control]`` and ``[reference]`` (the design
+    -- 751 linearizations, matrix exponentials, the Riccati recursion -- takes about 2 s
+    on halfstep13; a warm call of the same case reuses it)."""
+    from .tvlqr import tvlqr
+    content = _content(reference)
+    if content is None:
+        return tvlqr(problem, reference)
+    key = content_hash("tvlqr", content, robot_key(problem.robot),
+                       json.dumps(_fingerprint([problem.control, problem.reference]),
+                                  sort_keys=True))
+    return memoized(_DESIGNS, key, lambda: tvlqr(problem, reference))
+
+
 def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
     """The per-period data of ``law`` for :meth:`ClosedLoop.run` (None for ``pd``)."""
     if law == "pd":
@@ -301,9 +366,11 @@ def _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K):
         tau_ref[:, ae] = -np.asarray(s.load, float)[:, model.index_motor][:, ae]
         return {"tau_ref": tau_ref[:K], "kt": kt, "tau_ref_all": tau_ref}
     if law == "tvlqr":
-        from .tvlqr import reference_states, tvlqr
-        lq = tvlqr(problem, reference)
-        x_ref, _ = reference_states(model, reference, t)
+        lq = _tvlqr_design(problem, reference)
+        # tvlqr.reference_states, from the sample at hand (dq and dtheta 0 beyond T)
+        dq = np.where((t > float(reference.duration) + 1e-12)[:, None], 0.0, s.dq)
+        ae = model.motor_is_AE
+        x_ref = model.join_state(s.q, dq, s.theta[:, ae], dtheta_ref[:, ae])
         return {"x_ref": x_ref[:K], "K": lq.gains_at(np.arange(K)), "x_ref_all": x_ref,
                 "K_all": lq.gains_at(np.arange(K + 1)), "design": lq}
     # pd+zmp
@@ -341,18 +408,20 @@ def _last_input(law, d, cl, model, controller, s, dtheta_ref, X, U, K, F_K):
     if law == "pd+zmp":
         u_prev = U[K - 1] if K > 0 else d["u_prev"]
         _, _, w = cl.evaluate_post(X[K][None, :], u_prev[None, :],
-                                   None if F_K is None else F_K[None, :])
-        zmp = np.array([-w[0, 4] / w[0, 2], w[0, 3] / w[0, 2]])
+                                   None if F_K is None else F_K[None, :],
+                                   parameters=model.parameters)
+        zmp = zmp_from_wrench(w[0])
     return law_input(law, d, controller, model, K, X[K], s, dtheta_ref, zmp)
 
 
 def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -> ElasticModel:
     """The plant's model: ``model``, or ``build_model(problem.robot)`` with the push's
-    point as its force point; raises ValueError when it does not fit the push or the
+    point as its force point (:func:`flexitraj.caches.cached_model`: built once per
+    robot content, rebound for other stiffness or motor numbers); raises ValueError when it does not fit the push or the
     reference's joints (both plants, :func:`simulate` and
     :func:`flexitraj.mujoco_plant.simulate_mujoco`)."""
-    if model is None:
-        model = build_model(problem.robot, force_point=push.point if push is not None else None)
+    if model is None:      # built once per robot content and force point (flexitraj.caches)
+        model = cached_model(problem.robot, force_point=push.point if push is not None else None)
     elif push is not None and model.force_point != push.point:
         raise ValueError(f"the push acts at {push.point!r} but the model was built with "
                          f"force_point={model.force_point!r}; use "
@@ -494,7 +563,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Fk, act = None, None
     t1 = time.perf_counter()
     X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
-                  Fk, act, law_data=law_data)
+                  Fk, act, law_data=law_data, parameters=model.parameters)
     timings["integrate"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -524,7 +593,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
             Uall[K] = _last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U,
                                   K, None if F_samples is None else F_samples[K])
     if m_good:
-        _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good])
+        _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good],
+                                   parameters=model.parameters)
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
     zmp, zmp_exit, frac = _zmp_outside(w, t, problem.robot.foot)
