@@ -21,7 +21,9 @@ from ``problem.task`` and ``problem.robot`` (nothing of it is restated here):
   ``static_pose``, or ``task.q_start``/``task.q_end``), same joint limits, and at every
   knot: ZMP in the foot box shrunk by ``zmp_margin``, vertical force at most
   ``-0.05 m g``, swing point above the ground and in its lane (``lane_y_min``), swing
-  foot tilt at most ``swing_tilt_max``, ``|u| <= torque_limit``; all of these rows but the
+  foot tilt at most ``swing_tilt_max``, the swing sole's four corners above the lift-off
+  profile (``halfstep.lift_profile``; free at both ends), ``|u| <= torque_limit``; all
+  of these rows but the
   torque bound also at every interval midpoint (Drake's Hermite midpoint state, the
   input there linearly interpolated), the mid-swing clearance at flexitraj's point (a
   knot, or for odd N the midpoint of the middle interval). Costs: flexitraj's
@@ -99,7 +101,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
-from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
+from flexitraj.ocp.halfstep import (default_guess, halfstep_ocp, joint_bounds,  # noqa: E402
+                                    lift_profile, static_pose)
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
 from flexitraj.urdf import to_urdf  # noqa: E402
 
@@ -107,7 +110,7 @@ PROBLEM = ROOT / "problems" / "halfstep13_rigid.toml"
 
 KNOWN_TASK_FIELDS = {"kind", "duration", "swing_point", "start", "end", "clearance",
                      "lane_y_min", "swing_tilt_max", "zmp_target", "zmp_margin",
-                     "torque_limit", "weights", "q_start", "q_end"}
+                     "torque_limit", "weights", "q_start", "q_end", "swing_lift"}
 """Task fields the Drake program transcribes (or, for ``kind``, checks)."""
 KNOWN_WEIGHTS = {"zmp", "torque", "velocity", "acceleration", "jerk"}
 
@@ -212,6 +215,10 @@ class DrakeHalfStep:
                            object: self.plant_ad.GetFrameByName(foot_joint)}
         R0 = m.frame(np.zeros(n), foot_joint)[:3, :3]
         self.up_body = R0.T @ np.array([0.0, 0.0, 1.0])
+        # the swing sole's corners (flexitraj's lift-off rows), in the swing foot's frame
+        sx, sy = robot.foot.size / 2
+        self.corners_body = np.array([R0.T @ np.array([cx, cy, 0.0])
+                                      for cx in (-sx, sx) for cy in (-sy, sy)]).T
         mg = m.total_mass * float(np.linalg.norm(robot.gravity))
 
         # --- the program
@@ -254,7 +261,10 @@ class DrakeHalfStep:
         if self.tilt:
             rows_lb.append([np.cos(task.swing_tilt_max)])
             rows_ub.append([np.inf])
+        rows_lb.append(np.zeros(4))          # swing-sole corners above the lift profile
+        rows_ub.append(np.full(4, np.inf))
         lb, ub = np.concatenate(rows_lb), np.concatenate(rows_ub)
+        t_knot = colloc.t[colloc.knots]
         # knot k: z = (x, u, a, zmp); the plant sees (x, u)
         nz = 3 * n + m_u + 2
         S_knot = np.eye(nz)[:2 * n + m_u]
@@ -265,6 +275,7 @@ class DrakeHalfStep:
             lbk = np.concatenate([np.zeros(n), lb])
             if mid == 2 * k:
                 lbk[n + 3] = task.clearance
+            lbk[-4:] = lift_profile(task, t_knot[k]) if 0 < k < N else -np.inf
             prog.AddConstraint(
                 lambda z: self._rows(z, S_knot, D_knot, True), lbk,
                 np.concatenate([np.zeros(n), ub]),
@@ -288,6 +299,7 @@ class DrakeHalfStep:
             lbi = lb.copy()
             if mid == 2 * i + 1:
                 lbi[3] = task.clearance
+            lbi[-4:] = lift_profile(task, (t_knot[i] + t_knot[i + 1]) / 2)
             prog.AddConstraint(
                 lambda z, S=S, D=D: self._rows(z, S, D, False), lbi, ub,
                 np.concatenate([dc.state(i), dc.state(i + 1), dc.input(i), dc.input(i + 1),
@@ -357,7 +369,7 @@ class DrakeHalfStep:
         self.options.SetOption(self.solver.solver_id(), "print_level", 0)
         self.build_time = time.perf_counter() - t0
 
-    # -- one knot: a - f_v(x, u), zmp - ZMP(x, u), Fz, swing z, lane y, tilt
+    # -- one knot: a - f_v(x, u), zmp - ZMP(x, u), Fz, swing z, lane y, tilt, sole corners
     def _state(self, dtype, x, u):
         plant = self.plant if dtype is float else self.plant_ad
         ctx = self.ctx[dtype]
@@ -376,17 +388,18 @@ class DrakeHalfStep:
         p = plant.CalcPointsPositions(ctx, fr, self.swing_xyz.astype(dtype),
                                       plant.world_frame()).ravel()
         R = plant.CalcRelativeTransform(ctx, plant.world_frame(), fr).rotation().matrix()
-        return p, R @ self.up_body
+        return p, R @ self.up_body, p[2] + (R @ self.corners_body)[2]
 
     def _plant_rows(self, y, knot: bool):
         """The nonlinear part of the rows at the plant input ``y = (x, u)``: at a knot
-        ``-f_v(x, u)`` (n), then ``-ZMP``, ``Fz``, swing z, [lane y], [tilt]."""
+        ``-f_v(x, u)`` (n), then ``-ZMP``, ``Fz``, swing z, [lane y], [tilt], the heights of
+        the swing sole's four corners."""
         n = self.n
         dtype = float if y.dtype == float else object
         plant, ctx = self._state(dtype, y[:2 * n], y[2 * n:])
         w = self.wrench(plant, ctx)
         Fz, Mx, My = w[2], w[3], w[4]
-        p, up = self._swing(plant, ctx, dtype)
+        p, up, corners = self._swing(plant, ctx, dtype)
         rows = [-np.array([-My / Fz, Mx / Fz]), [Fz, p[2]]]
         if knot:
             rows.insert(0, -plant.EvalTimeDerivatives(ctx).CopyToVector()[n:])
@@ -394,6 +407,7 @@ class DrakeHalfStep:
             rows.append([p[1]])
         if self.tilt:
             rows.append([up[2]])
+        rows.append(corners)
         return np.concatenate(rows)
 
     def _rows(self, z, S, D, knot: bool):

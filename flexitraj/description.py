@@ -345,6 +345,11 @@ class Task:
     """Bound [rad] on the trunk's pitch and roll (each), ``None``: unbounded."""
     voltage_limit: float | None = None
     """Bound [V] on ``|u°|`` of every motor in the elastic NLP, ``None``: unbounded."""
+    swing_lift: float = 1.0
+    """Lift-off of the swing foot: every corner of its sole (a box of the foot's size
+    under the swing point, as on the MuJoCo floor) stays above
+    ``swing_lift * clearance * sin⁴(π t / duration)``, zero at the start and the end and
+    ``swing_lift * clearance`` at mid swing (0: the sole only above the floor)."""
 
     def __post_init__(self):
         if not isinstance(self.weights, Weights):

@@ -554,10 +554,11 @@ def _task(tt: _Table, robot: Robot) -> Task:
     vlim = tt.raw("voltage_limit", d.voltage_limit)
     if vlim is not None:
         vlim = _check_number(vlim, tt.err, "voltage_limit", lo=0.0)
+    swing_lift = tt.num("swing_lift", d.swing_lift, lo=0.0, hi=1.0)
     tt.finish()
     return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
                 clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
                 zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
                 weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
-                trunk_tilt_max=trunk_tilt, voltage_limit=vlim)
+                trunk_tilt_max=trunk_tilt, voltage_limit=vlim, swing_lift=swing_lift)
 

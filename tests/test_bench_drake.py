@@ -3,7 +3,7 @@
 Skipped without pydrake (``pip install drake``). Checks, at a few seconds' cost, that
 Drake's plant of flexitraj's URDF export has flexitraj's dynamics and platform wrench,
 and that the Drake program's knot rows (forward dynamics, ZMP, vertical force, swing
-point, lane, tilt) equal flexitraj's own node rows on flexitraj's initial guess.
+point, lane, tilt, swing-sole corners) equal flexitraj's own node rows on flexitraj's initial guess.
 """
 from __future__ import annotations
 
@@ -67,7 +67,9 @@ def test_knot_rows_equal_flexitraj_node_rows(drake_program):
         assert np.abs(rows[n:n + 2]).max() < 1e-10    # the same ZMP
         np.testing.assert_allclose(rows[n + 2], G[names.index("foot pressing on the ground")],
                                    rtol=1e-10)
+        corners = [G[names.index(f"swing-sole corner {c} above the lift profile")]
+                   for c in range(4)]
         np.testing.assert_allclose(rows[n + 3:], [G[names.index("swing point above the ground")],
                                                   G[names.index("swing-foot lane")],
-                                                  G[names.index("swing-foot tilt")]],
+                                                  G[names.index("swing-foot tilt")], *corners],
                                    rtol=1e-10, atol=1e-12)

@@ -177,13 +177,11 @@ def test_floor_elastic_reference_stands(halfstep13, floor_runs):
     assert np.max(sim.foot_tilt) <= 1e-2
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured on the current half step: its swing sole slides along the floor for the "
-    "first 0.2 s (height <= 0.5 mm while it moves 11 cm; the task bounds it only to z >= 0 "
-    "and the mid-swing clearance), scuffs on a real floor, and the stance foot tilts "
-    "3.4 mrad with a corner lifting at t = 0.216 s; it held (1.1e-5 rad) on the earlier "
-    "references. The task needs a lift-off profile of the swing foot."))
 def test_floor_elastic_reference_keeps_the_foot_flat(halfstep13, floor_runs):
+    """The elastic reference keeps the stance foot flat on the floor (tilt <= 1e-3 rad, no
+    lift-off, the CoP inside the sole). It needs the swing foot's lift-off
+    (``[task] swing_lift``): with the swing sole sliding along the floor (the task bounded
+    only the swing point to z >= 0), the stance foot tilted 3.4 mrad."""
     problem, refs = halfstep13
     sim = floor_runs["elastic"]
     assert sim.success, sim.message

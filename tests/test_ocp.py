@@ -320,6 +320,32 @@ def test_halfstep_swing_point_at_A_and_B(request, problems, name, problem):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("name, problem", CASES)
+def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
+    """Every corner of the swing sole (a foot-sized rectangle under the swing point, from
+    the model's frame in numpy, not the NLP's rows) stays above the lift-off profile
+    ``swing_lift * clearance * sin⁴(π t / T)`` at 1 ms, up to 0.05 mm between the
+    constrained points; it leaves the floor at once and never moves along it."""
+    from flexitraj.ocp.halfstep import lift_profile
+    ref = request.getfixturevalue(name)
+    prob = problems[problem]
+    task, m = prob.task, ref.model
+    assert task.swing_lift == 1.0
+    t = grid(ref)
+    q = ref.sample(t).q
+    frame = prob.robot.point(task.swing_point).joint
+    R0 = m.frame(np.zeros(m.n), frame)[:3, :3]
+    sx, sy = prob.robot.foot.size / 2
+    c = np.array([[a, b, 0.0] for a in (-sx, sx) for b in (-sy, sy)])
+    low = np.array([(m.point(qk, task.swing_point)
+                     + c @ (m.frame(qk, frame)[:3, :3] @ R0.T).T)[:, 2].min() for qk in q])
+    prof = lift_profile(task, t)
+    assert np.all(low >= prof - 5e-5), (t[np.argmin(low - prof)], np.min(low - prof))
+    assert np.all(low[(t > 0.1) & (t < ref.duration - 0.1)] > 1e-3)    # off the floor
+    assert np.max(prof) == pytest.approx(task.clearance, rel=1e-4)
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["rigid13", "elastic13", "elastic_soft"])
 def test_halfstep_dynamics_residual_actuated_rows(residuals, name):
     """Eqs. 14–17 on every AE row and every motor row (LE rows: next tests)."""

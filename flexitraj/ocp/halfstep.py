@@ -46,6 +46,29 @@ def _up(model: ElasticModel, q, frame: str):
     return R @ ca.DM(R0.T @ np.array([0.0, 0.0, 1.0]))
 
 
+def _sole_corner_heights(model: ElasticModel, q, task: Task, foot: Foot, swing):
+    """Heights (4,) [m] of the corners of the swing sole (SX): a rectangle of the foot's
+    size centred on the swing point, aligned with the ground axes at the standing pose
+    (q = 0) and moved with the swing foot (the swing box of the MuJoCo floor,
+    :mod:`flexitraj.mjcf`)."""
+    frame = model.robot.point(task.swing_point).joint
+    kj = model.frame_names.index(frame)
+    R = model.casadi["frames"](q)[2 * kj]
+    R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
+    row = (R @ ca.DM(R0.T))[2, :]                 # z row of the rotation from standing
+    sx, sy = float(foot.size[0]) / 2, float(foot.size[1]) / 2
+    return [swing[2] + row[0] * cx + row[1] * cy
+            for cx in (-sx, sx) for cy in (-sy, sy)]
+
+
+def lift_profile(task: Task, t) -> np.ndarray:
+    """Lower bound [m] on the swing sole's corners at times ``t`` [s]:
+    ``swing_lift * clearance * sin⁴(π t / duration)``. The fourth power: at the static
+    ends (v = a = jerk = 0) a height can grow only as ``t⁴``."""
+    s = np.sin(np.pi * np.asarray(t, float) / task.duration)
+    return task.swing_lift * task.clearance * s ** 4
+
+
 def _node_pieces(model: ElasticModel, task: Task):
     """SX expressions at one point: load torque P, wrench, swing point, foot up-z,
     trunk up-z (``None`` without a trunk bound)."""
@@ -114,6 +137,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         (Fz, -inf, -0.05 * mg, True, "foot pressing on the ground"),
         (swing[2], 0.0, inf, True, "swing point above the ground"),
     ]
+    # lift-off: the swing sole's corners above a profile in time (set in bounds())
+    corner_rows = range(len(rows), len(rows) + 4)
+    for k_, z in enumerate(_sole_corner_heights(model, q, task, foot, swing)):
+        rows.append((z, 0.0, inf, True, f"swing-sole corner {k_} above the lift profile"))
     if task.lane_y_min is not None:
         rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
     if task.swing_tilt_max is not None:
@@ -160,6 +187,15 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         lp[clear_row, mid_index] = task.clearance
         lbt = np.where(between[:, None], lb[:, None], -inf) * np.ones((1, nb))
         ubt = np.where(between[:, None], ub[:, None], inf) * np.ones((1, nb))
+        # the lift profile at the points (free at both ends, where q is fixed) and at the
+        # interior points (ordered fraction by fraction, interval by interval)
+        tk = colloc.knot_times
+        t_btw = np.concatenate([tk[:-1] + f * colloc.widths for f in colloc.interior_fractions()])
+        prof = lift_profile(task, colloc.t)
+        prof[[0, -1]] = -inf
+        for r in corner_rows:
+            lp[r] = prof
+            lbt[r] = lift_profile(task, t_btw)
         return lp, up_, lbt, ubt
 
     qlo, qhi = joint_bounds(model)
