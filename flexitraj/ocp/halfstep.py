@@ -4,7 +4,10 @@
 Single support on the stance foot (the model's root). The swing point moves from
 ``task.start`` (A) to ``task.end`` (B) in ``task.duration`` seconds, starting and
 ending at rest in a static posture, clearing the ground by ``task.clearance`` at
-mid swing and never going below it. The ZMP stays inside the foot rectangle
+mid swing and never going below it. The swing foot lifts off: the four corners of its
+sole (a foot-sized rectangle under the swing point) stay above
+``swing_lift * clearance * sin⁴(π t / T)`` (:func:`lift_profile`), so that it never
+slides along the floor. The ZMP stays inside the foot rectangle
 (shrunk by ``task.zmp_margin``) at every collocation point and between them.
 
 Objective (weights ``task.weights``)::
