@@ -289,9 +289,11 @@ class Weights(abc.Mapping):
     jerk: float = 1.0e-6
     snap: float = 1.0e-9
     """∫|snap|² of the C³ link motion [rad² / s⁷]: a smooth jerk, hence a smooth u°."""
-    crackle: float = 1.0e-12
-    """Σ (Δsnap)² / h at the knots [rad² / s⁹]: a continuous snap in the limit (the AE
-    motor voltage follows the link's snap over the spring's time constant)."""
+    crackle: float = 1.0e-10
+    """Σ (Δsnap)² / h at the interior knots [rad² / s⁹]: a continuous snap in the limit
+    (the AE motor voltage follows the link's snap over the spring's time constant). Not
+    at the ends: there the snap may jump from rest (a penalty on that jump grows as 1/h
+    and forced a snap layer one or two intervals wide at every grid)."""
     zmp_rate: float = 1.0
     """∫|dZMP°/dt|² [m²/s]: no jump of ZMP° where the motion starts and stops."""
     voltage: float = 1.0e-3
@@ -348,7 +350,7 @@ class Task:
     swing_lift: float = 1.0
     """Lift-off of the swing foot: every corner of its sole (a box of the foot's size
     under the swing point, as on the MuJoCo floor) stays above
-    ``swing_lift * clearance * sin⁴(π t / duration)``, zero at the start and the end and
+    ``swing_lift * clearance * sin⁶(π t / duration)``, zero at the start and the end and
     ``swing_lift * clearance`` at mid swing (0: the sole only above the floor)."""
 
     def __post_init__(self):

@@ -324,7 +324,7 @@ def test_halfstep_swing_point_at_A_and_B(request, problems, name, problem):
 def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
     """Every corner of the swing sole (a foot-sized rectangle under the swing point, from
     the model's frame in numpy, not the NLP's rows) stays above the lift-off profile
-    ``swing_lift * clearance * sin⁴(π t / T)`` at 1 ms, up to 0.05 mm between the
+    ``swing_lift * clearance * sin⁶(π t / T)`` at 1 ms, up to 0.05 mm between the
     constrained points; it leaves the floor at once and never moves along it."""
     from flexitraj.ocp.halfstep import lift_profile
     ref = request.getfixturevalue(name)

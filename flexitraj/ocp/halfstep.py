@@ -6,7 +6,7 @@ Single support on the stance foot (the model's root). The swing point moves from
 ending at rest in a static posture, clearing the ground by ``task.clearance`` at
 mid swing and never going below it. The swing foot lifts off: the four corners of its
 sole (a foot-sized rectangle under the swing point) stay above
-``swing_lift * clearance * sin⁴(π t / T)`` (:func:`lift_profile`), so that it never
+``swing_lift * clearance * sin⁶(π t / T)`` (:func:`lift_profile`), so that it never
 slides along the floor. The ZMP stays inside the foot rectangle
 (shrunk by ``task.zmp_margin``) at every collocation point and between them.
 
@@ -66,10 +66,13 @@ def _sole_corner_heights(model: ElasticModel, q, task: Task, foot: Foot, swing):
 
 def lift_profile(task: Task, t) -> np.ndarray:
     """Lower bound [m] on the swing sole's corners at times ``t`` [s]:
-    ``swing_lift * clearance * sin⁴(π t / duration)``. The fourth power: at the static
-    ends (v = a = jerk = 0) a height can grow only as ``t⁴``."""
+    ``swing_lift * clearance * sin⁶(π t / duration)``. At the static ends (v = a = jerk
+    = 0) a height grows as ``snap · t⁴ / 24``: a profile of order ``t⁴`` would bind there
+    and impose a snap layer at both ends (measured: the largest ``|Δu°|`` per ms of the
+    elastic reference 0.0194 -> 0.0109 V at N = 50 -> 100 with ``sin⁶``, 0.0182 -> 0.0178
+    V with ``sin⁶``)."""
     s = np.sin(np.pi * np.asarray(t, float) / task.duration)
-    return task.swing_lift * task.clearance * s ** 4
+    return task.swing_lift * task.clearance * s ** 6
 
 
 def _node_pieces(model: ElasticModel, task: Task):
@@ -224,7 +227,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
                          driven_frequency=tuple(_le_frequencies(model, q_start, q_end)),
                          jerk_continuous=True, snap_weight=W["snap"],
-                         crackle_weight=W["crackle"], **extra)
+                         crackle_weight=W["crackle"], crackle_ends=False, **extra)
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:

@@ -75,6 +75,9 @@ class MechanicalOCP:
         follows the link's *snap* over the spring's time constant ``Bxi / C``
         (``θ̈ ≈ q̈ - H q⁗ / C``): a snap that jumps at the knots gives ``u°`` a
         quasi-step there.
+    crackle_ends : bool
+        Also penalize the jumps of the snap from rest into the first and out of the last
+        interval (``Collocation.crackle_quadratic(ends=...)``).
     jerk_continuous : bool
         Hermite–Simpson only: also require the jerk (the derivative of the quadratic
         acceleration of each interval) to be continuous at every interior knot, on every
@@ -124,6 +127,7 @@ class MechanicalOCP:
     jerk_continuous: bool = False
     snap_weight: float = 0.0
     crackle_weight: float = 0.0
+    crackle_ends: bool = True
     extra: int = 0
     e_bounds: tuple | None = None
     linear: object = None
@@ -326,7 +330,7 @@ class MechanicalOCP:
         if self.snap_weight and colloc.hs:
             Qa = Qa + self.snap_weight * colloc.snap_quadratic()
         if self.crackle_weight and colloc.hs:
-            Qa = Qa + self.crackle_weight * colloc.crackle_quadratic()
+            Qa = Qa + self.crackle_weight * colloc.crackle_quadratic(ends=self.crackle_ends)
         Q = sp.kron(sp.csc_matrix(Qa), sp.identity(self.n))
         S = sp.csc_matrix((np.ones(Q.shape[0]), (np.arange(Q.shape[0]),
                                                  off + np.arange(Q.shape[0]))),

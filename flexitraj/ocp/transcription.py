@@ -211,12 +211,14 @@ class Collocation:
             Q[np.ix_(i, i)] += 4.0 * np.outer(c2, c2) / h ** 3
         return Q
 
-    def crackle_quadratic(self) -> np.ndarray:
+    def crackle_quadratic(self, *, ends: bool = True) -> np.ndarray:
         """Hermite–Simpson: ``Q`` with ``a^T Q a = Σ_k (s_k+1 - s_k)² / ((h_k + h_k+1) / 2)``
-        over the interior knots, plus ``s_0² / (h_0 / 2)`` and ``s_N-1² / (h_N-1 / 2)``
-        (from rest into the first and out of the last interval), ``s_k`` the constant
-        snap of interval k: ≈ ∫ of the squared derivative of the snap, which makes the
-        snap continuous (and zero at static ends) in the limit."""
+        over the interior knots, plus (``ends``) ``s_0² / (h_0 / 2)`` and
+        ``s_N-1² / (h_N-1 / 2)`` (from rest into the first and out of the last interval),
+        ``s_k`` the constant snap of interval k: ≈ ∫ of the squared derivative of the
+        snap, which makes the snap continuous (and, with ``ends``, zero at static ends)
+        in the limit. The end terms grow as ``1/h``: they force a boundary layer of the
+        snap one or two intervals wide at every grid."""
         if not self.hs:
             raise ValueError("the trapezoidal scheme has no snap")
         K = self.n_points
@@ -229,7 +231,7 @@ class Collocation:
             row[2 * k + 2:2 * k + 5] += 2 * c2 / h1 ** 2
             Q += np.outer(row, row) / ((h0 + h1) / 2)
         # and from rest (snap 0 before t0 and after T) into the first and last intervals
-        for k, i in ((0, 0), (self.N - 1, K - 3)):
+        for k, i in ((0, 0), (self.N - 1, K - 3)) if ends else ():
             h = self.widths[k]
             row = np.zeros(K)
             row[i:i + 3] = 2 * c2 / h ** 2
