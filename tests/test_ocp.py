@@ -737,9 +737,11 @@ def halfstep13_grids(problems, rigid13, elastic13):
         run = ft.simulate(problem, ref)
         u = ref.sample(grid(ref)).u
         out[n_] = {"ref": ref, "u_peak": float(np.abs(u).max()),
+                   "du_max": float(np.abs(np.diff(u, axis=0)).max()),
                    "metrics": tracking_metrics(ref, run)}
     print("\nhalfstep13 elastic: " + "; ".join(
-        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max ZMP error "
+        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max |Δu°| per ms {r['du_max']:.4f} V, "
+        f"max ZMP error "
         f"{1e3 * r['metrics']['zmp_error_max']:.4f} mm, NLP - exact u° "
         f"{r['ref'].stats['motor_side_gap']:.2e} V" for n_, r in out.items()))
     return out
@@ -755,6 +757,19 @@ def test_elastic_reference_holds_when_the_grid_is_refined(halfstep13_grids):
     assert abs(b["u_peak"] - a["u_peak"]) <= 0.10 * b["u_peak"], (a["u_peak"], b["u_peak"])
     za, zb = a["metrics"]["zmp_error_max"], b["metrics"]["zmp_error_max"]
     assert abs(zb - za) <= 0.10 * zb, (za, zb)
+
+
+@pytest.mark.slow
+def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
+    """The largest |Δu°| per ms of the elastic reference (1 ms resampling) at N and 2N
+    within 10 % (measured 0.0182 and 0.0178 V at N = 50 and 100). It is a quasi-step of
+    u°, ``I (H Δsnap) / C`` over the spring's time constant, where the snap of the link
+    motion jumps: it grew with N (0.036 -> 0.051 V) while the crackle term penalized the
+    snap's jump from rest at both ends, which forced a snap layer one or two intervals
+    wide on every grid (README, "Convergence")."""
+    (N, a), (N2, b) = sorted(halfstep13_grids.items())
+    assert abs(b["du_max"] - a["du_max"]) <= 0.10 * b["du_max"], (a["du_max"], b["du_max"])
+    assert b["du_max"] < 0.1 * b["u_peak"]
 
 
 @pytest.mark.slow
