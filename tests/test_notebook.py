@@ -133,8 +133,10 @@ def test_stiffness_sensitivity(summary):
     # The rigid reference's deviation grows as the stiffness falls. Measured over the
     # whole motion (RMS of |ZMP − ZMP°|, max |q° − q| ~ 1/C) it is monotone. The PEAK
     # |ZMP − ZMP°| was not while ZMP° jumped at the start and the end of the step (N = 12:
-    # 173, 193, 156 mm at s = 0.5, 1, 2); with the ZMP-rate term it is (152, 82, 32 mm),
-    # and only the softest robot's ZMP leaves the foot (by 55 mm; none at s = 1, 2).
+    # 173, 193, 156 mm at s = 0.5, 1, 2); with the ZMP-rate term it is (152, 82, 32 mm;
+    # on the current half step, with the swing foot's lift-off and the interior-only
+    # crackle term, 103, 40, 28 mm), and only the softest robot's ZMP leaves the foot (by
+    # 55 mm, now 16 mm; none at s = 1, 2).
     assert decreasing(_by_scale(rows, "rigid", "q_error_max"))
     assert decreasing(_by_scale(rows, "rigid", "zmp_error_rms"))
     exc = _by_scale(rows, "rigid", "zmp_excursion_max")

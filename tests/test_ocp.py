@@ -776,10 +776,10 @@ def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
 def test_nlp_motor_side_is_close_to_the_exact_pass(halfstep13_grids):
     """u° of the NLP (deflections by exact steps, load rate from the spline of the load)
     against the exact inverse dynamics through the springs over the same q°, at the
-    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.054, 0.027, 0.029 V
-    at N = 25, 50, 100, peak 0.53 V: it does not shrink further -- the gap sits near the
-    first interior knot, where the exact u° has a quasi-step the spline of the load does
-    not see; see the README, "Convergence".)"""
+    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.014 and 0.0087 V at
+    N = 50 and 100, peak 0.39 V; 0.027 and 0.029 V while the crackle term also penalized
+    the snap's jump from rest, which put a quasi-step of u° the spline of the load does
+    not see at the first interior knot; see the README, "Convergence".)"""
     for n_, r in sorted(halfstep13_grids.items()):
         gap = r["ref"].stats["motor_side_gap"]
         assert gap < 0.06 * r["u_peak"], (n_, gap, r["u_peak"])
