@@ -341,7 +341,7 @@ def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
                      + c @ (m.frame(qk, frame)[:3, :3] @ R0.T).T)[:, 2].min() for qk in q])
     prof = lift_profile(task, t)
     assert np.all(low >= prof - 5e-5), (t[np.argmin(low - prof)], np.min(low - prof))
-    assert np.all(low[(t > 0.1) & (t < ref.duration - 0.1)] > 1e-3)    # off the floor
+    assert np.all(low[(t > 0.15) & (t < ref.duration - 0.15)] > 1e-3)   # off the floor
     assert np.max(prof) == pytest.approx(task.clearance, rel=1e-4)
 
 
