@@ -141,6 +141,22 @@ def test_block_move_has_no_constraint_rows(block_move):
     assert res.success, res.status
 
 
+def test_crackle_quadratic_is_the_sum_of_snap_jumps():
+    """``crackle_quadratic``: Σ (s_k+1 − s_k)² / h̄ over the interior knots, plus, with
+    ``ends``, s_0² / (h_0 / 2) + s_N-1² / (h_N-1 / 2); the snap of each interval computed
+    here from the quadratic acceleration directly."""
+    colloc = Collocation(scheme="hermite-simpson", intervals=7, duration=0.75,
+                         knots=graded_knots(7, 0.75, 3.0))
+    a = np.random.default_rng(3).standard_normal(colloc.n_points)
+    h = colloc.widths
+    snap = np.array([np.polyfit([0.0, h[k] / 2, h[k]], a[2 * k:2 * k + 3], 2)[0] * 2
+                     for k in range(colloc.N)])
+    inner = np.sum(np.diff(snap) ** 2 / ((h[:-1] + h[1:]) / 2))
+    ends = snap[0] ** 2 / (h[0] / 2) + snap[-1] ** 2 / (h[-1] / 2)
+    assert a @ colloc.crackle_quadratic(ends=False) @ a == pytest.approx(inner, rel=1e-10)
+    assert a @ colloc.crackle_quadratic() @ a == pytest.approx(inner + ends, rel=1e-10)
+
+
 def test_graded_knots():
     np.testing.assert_allclose(graded_knots(8, 0.75, 1.0), np.linspace(0, 0.75, 9), atol=1e-15)
     k = graded_knots(40, 0.75, 6.0)
