@@ -68,9 +68,9 @@ def lift_profile(task: Task, t) -> np.ndarray:
     """Lower bound [m] on the swing sole's corners at times ``t`` [s]:
     ``swing_lift * clearance * sin⁶(π t / duration)``. At the static ends (v = a = jerk
     = 0) a height grows as ``snap · t⁴ / 24``: a profile of order ``t⁴`` would bind there
-    and impose a snap layer at both ends (measured: the largest ``|Δu°|`` per ms of the
-    elastic reference 0.0194 -> 0.0109 V at N = 50 -> 100 with ``sin⁶``, 0.0182 -> 0.0178
-    V with ``sin⁶``)."""
+    and impose a snap layer at both ends (measured on halfstep13: the largest ``|Δu°|``
+    per ms of the elastic reference 0.0194 -> 0.0162 V at N = 50 -> 100 with ``sin⁴``,
+    0.0182 -> 0.0178 V with ``sin⁶``)."""
     s = np.sin(np.pi * np.asarray(t, float) / task.duration)
     return task.swing_lift * task.clearance * s ** 6
 
