@@ -141,6 +141,22 @@ def test_block_move_has_no_constraint_rows(block_move):
     assert res.success, res.status
 
 
+def test_crackle_quadratic_is_the_sum_of_snap_jumps():
+    """``crackle_quadratic``: Σ (s_k+1 − s_k)² / h̄ over the interior knots, plus, with
+    ``ends``, s_0² / (h_0 / 2) + s_N-1² / (h_N-1 / 2); the snap of each interval computed
+    here from the quadratic acceleration directly."""
+    colloc = Collocation(scheme="hermite-simpson", intervals=7, duration=0.75,
+                         knots=graded_knots(7, 0.75, 3.0))
+    a = np.random.default_rng(3).standard_normal(colloc.n_points)
+    h = colloc.widths
+    snap = np.array([np.polyfit([0.0, h[k] / 2, h[k]], a[2 * k:2 * k + 3], 2)[0] * 2
+                     for k in range(colloc.N)])
+    inner = np.sum(np.diff(snap) ** 2 / ((h[:-1] + h[1:]) / 2))
+    ends = snap[0] ** 2 / (h[0] / 2) + snap[-1] ** 2 / (h[-1] / 2)
+    assert a @ colloc.crackle_quadratic(ends=False) @ a == pytest.approx(inner, rel=1e-10)
+    assert a @ colloc.crackle_quadratic() @ a == pytest.approx(inner + ends, rel=1e-10)
+
+
 def test_graded_knots():
     np.testing.assert_allclose(graded_knots(8, 0.75, 1.0), np.linspace(0, 0.75, 9), atol=1e-15)
     k = graded_knots(40, 0.75, 6.0)
@@ -317,6 +333,32 @@ def test_halfstep_swing_point_at_A_and_B(request, problems, name, problem):
     b = ref.model.point(s.q[1], task.swing_point)
     assert np.linalg.norm(a - np.asarray(task.start)) < 1e-3, a
     assert np.linalg.norm(b - np.asarray(task.end)) < 1e-3, b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name, problem", CASES)
+def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
+    """Every corner of the swing sole (a foot-sized rectangle under the swing point, from
+    the model's frame in numpy, not the NLP's rows) stays above the lift-off profile
+    ``swing_lift * clearance * sin⁶(π t / T)`` at 1 ms, up to 0.05 mm between the
+    constrained points; it leaves the floor at once and never moves along it."""
+    from flexitraj.ocp.halfstep import lift_profile
+    ref = request.getfixturevalue(name)
+    prob = problems[problem]
+    task, m = prob.task, ref.model
+    assert task.swing_lift == 1.0
+    t = grid(ref)
+    q = ref.sample(t).q
+    frame = prob.robot.point(task.swing_point).joint
+    R0 = m.frame(np.zeros(m.n), frame)[:3, :3]
+    sx, sy = prob.robot.foot.size / 2
+    c = np.array([[a, b, 0.0] for a in (-sx, sx) for b in (-sy, sy)])
+    low = np.array([(m.point(qk, task.swing_point)
+                     + c @ (m.frame(qk, frame)[:3, :3] @ R0.T).T)[:, 2].min() for qk in q])
+    prof = lift_profile(task, t)
+    assert np.all(low >= prof - 5e-5), (t[np.argmin(low - prof)], np.min(low - prof))
+    assert np.all(low[(t > 0.15) & (t < ref.duration - 0.15)] > 1e-3)   # off the floor
+    assert np.max(prof) == pytest.approx(task.clearance, rel=1e-4)
 
 
 @pytest.mark.slow
@@ -711,9 +753,11 @@ def halfstep13_grids(problems, rigid13, elastic13):
         run = ft.simulate(problem, ref)
         u = ref.sample(grid(ref)).u
         out[n_] = {"ref": ref, "u_peak": float(np.abs(u).max()),
+                   "du_max": float(np.abs(np.diff(u, axis=0)).max()),
                    "metrics": tracking_metrics(ref, run)}
     print("\nhalfstep13 elastic: " + "; ".join(
-        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max ZMP error "
+        f"N = {n_}: peak u° {r['u_peak']:.4f} V, max |Δu°| per ms {r['du_max']:.4f} V, "
+        f"max ZMP error "
         f"{1e3 * r['metrics']['zmp_error_max']:.4f} mm, NLP - exact u° "
         f"{r['ref'].stats['motor_side_gap']:.2e} V" for n_, r in out.items()))
     return out
@@ -732,13 +776,26 @@ def test_elastic_reference_holds_when_the_grid_is_refined(halfstep13_grids):
 
 
 @pytest.mark.slow
+def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
+    """The largest |Δu°| per ms of the elastic reference (1 ms resampling) at N and 2N
+    within 10 % (measured 0.0182 and 0.0178 V at N = 50 and 100). It is a quasi-step of
+    u°, ``I (H Δsnap) / C`` over the spring's time constant, where the snap of the link
+    motion jumps: it grew with N (0.036 -> 0.051 V) while the crackle term penalized the
+    snap's jump from rest at both ends, which forced a snap layer one or two intervals
+    wide on every grid (README, "Convergence")."""
+    (N, a), (N2, b) = sorted(halfstep13_grids.items())
+    assert abs(b["du_max"] - a["du_max"]) <= 0.10 * b["du_max"], (a["du_max"], b["du_max"])
+    assert b["du_max"] < 0.1 * b["u_peak"]
+
+
+@pytest.mark.slow
 def test_nlp_motor_side_is_close_to_the_exact_pass(halfstep13_grids):
     """u° of the NLP (deflections by exact steps, load rate from the spline of the load)
     against the exact inverse dynamics through the springs over the same q°, at the
-    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.054, 0.027, 0.029 V
-    at N = 25, 50, 100, peak 0.53 V: it does not shrink further -- the gap sits near the
-    first interior knot, where the exact u° has a quasi-step the spline of the load does
-    not see; see the README, "Convergence".)"""
+    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.014 and 0.0087 V at
+    N = 50 and 100, peak 0.39 V; 0.027 and 0.029 V while the crackle term also penalized
+    the snap's jump from rest, which put a quasi-step of u° the spline of the load does
+    not see at the first interior knot; see the README, "Convergence".)"""
     for n_, r in sorted(halfstep13_grids.items()):
         gap = r["ref"].stats["motor_side_gap"]
         assert gap < 0.06 * r["u_peak"], (n_, gap, r["u_peak"])
