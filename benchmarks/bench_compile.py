@@ -1,0 +1,166 @@
+"""Compile benchmark: cold and warm first runs of ``flexitraj optimize`` (issue 15, item 2).
+
+    python benchmarks/bench_compile.py [--intervals 25 50] [--baseline CHECKOUT]
+                                       [--levels -O0 -O1 [-O2]] [--vm]
+
+Measures, in one run on this machine, one process at a time:
+
+* **cold and warm CLI runs**: ``flexitraj optimize problems/halfstep13.toml --reference
+  rigid --intervals N`` in a child process, wall time, (a) *cold*: ``FLEXITRAJ_CACHE``
+  an empty temporary folder -- flexitraj compiles the per-point functions at -O0, one
+  translation unit per function in parallel, and leaves the -O1 build to a background
+  process started at exit; (b) *warm*: the same command again once that background
+  build has finished (the optimized library cached). The ratio cold / warm is the
+  target of issue 15 (<= 2). With ``--baseline CHECKOUT`` the same two runs with
+  another flexitraj checkout on ``PYTHONPATH`` (e.g. the former single-unit -O1
+  compile) in the same run;
+* with ``--levels``: gcc's time on the per-point Jacobian and Hessian functions of the
+  rigid halfstep13 NLP at each optimization level (one unit each, serially, and the two
+  units at once), and the ``synthesize`` solve time (IPOPT) on each library; with
+  ``--vm`` the same solve in casadi's virtual machine (no compile).
+
+Each child's own report gives the split into NLP build (model, C generation, gcc) and
+IPOPT solve; the rest of a CLI run is Python start-up, the checks and the saved figures.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+PROBLEM = ROOT / "problems" / "halfstep13.toml"
+_REPORT = re.compile(r"NLP build ([0-9.]+) s, solve ([0-9.]+) s")
+
+
+def cli_run(pythonpath: str, cache: str, n: int, results: str, *, quick: bool = True) -> dict:
+    """One ``flexitraj optimize`` in a child process: wall time [s], NLP build and solve."""
+    env = dict(os.environ, PYTHONPATH=pythonpath, FLEXITRAJ_CACHE=cache)
+    env.pop("FLEXITRAJ_NO_COMPILE", None)
+    if not quick:
+        env["FLEXITRAJ_QUICK_COMPILE"] = "0"
+    cmd = [sys.executable, "-m", "flexitraj.cli", "optimize", str(PROBLEM), "--reference",
+           "rigid", "--intervals", str(n), "--quiet", "--results", results, "--force",
+           "--run", "bench"]
+    t0 = time.perf_counter()
+    # cwd: the checkout itself (`python -m` puts the cwd first on sys.path)
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, cwd=pythonpath)
+    wall = time.perf_counter() - t0
+    if proc.returncode:
+        raise SystemExit(f"optimize failed ({proc.returncode}): {proc.stderr[-500:]}")
+    m = _REPORT.search(proc.stdout)
+    return {"wall": wall, "build": float(m.group(1)) if m else float("nan"),
+            "solve": float(m.group(2)) if m else float("nan")}
+
+
+def wait_for_background(cache: str, timeout: float = 900.0) -> float:
+    """Wait until no background compile holds a lock in ``cache``; the time waited [s]."""
+    t0 = time.perf_counter()
+    while any(Path(cache).rglob(".background-compile.lock")):
+        if time.perf_counter() - t0 > timeout:
+            raise SystemExit("the background compile did not finish")
+        time.sleep(0.5)
+    return time.perf_counter() - t0
+
+
+def cold_warm(label: str, pythonpath: str, n: int) -> tuple[dict, dict]:
+    with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as res:
+        cold = cli_run(pythonpath, cache, n, res)
+        waited = wait_for_background(cache)
+        warm = cli_run(pythonpath, cache, n, res)
+        wait_for_background(cache)
+    print(f"  {label:<28s} N = {n:3d}: cold {cold['wall']:6.1f} s (NLP build {cold['build']:5.1f}, "
+          f"solve {cold['solve']:5.1f}), warm {warm['wall']:6.1f} s (build {warm['build']:4.1f}, "
+          f"solve {warm['solve']:5.1f}); cold / warm = {cold['wall'] / warm['wall']:.2f}"
+          f"   [background build waited {waited:.0f} s]", flush=True)
+    return cold, warm
+
+
+def levels(args) -> None:
+    """gcc time per level on the node functions; the solve on each library; the VM."""
+    import casadi as ca
+    import flexitraj as ft
+    import flexitraj.ocp.nlp as nlpmod
+    from flexitraj.compiled import _compiler, build_library, generate_sources
+    problem = ft.load_problem(PROBLEM)
+    captured = {}
+    real = nlpmod.compile_functions
+
+    def capture(functions, stem, **kw):
+        captured["functions"], captured["stem"] = functions, stem
+        return captured.get("lib")
+
+    nlpmod.compile_functions = capture
+    try:
+        cc = _compiler()
+        ft.synthesize(problem, reference="rigid", intervals=args.intervals[0])  # VM, captures
+        funcs = captured["functions"]
+        print(f"\nper-point functions: " + ", ".join(
+            f"{f.name()} {f.n_instructions()} SX instructions" for f in funcs))
+        sources = generate_sources(funcs, "bench")
+        with tempfile.TemporaryDirectory() as tmp:
+            for lev in args.levels:
+                flags = (lev, "-fPIC", "-shared")
+                each = []
+                for (name, src), f in zip(sources, funcs):
+                    each.append(build_library([(name, src)], Path(tmp) / f"{f.name()}{lev}.so",
+                                              cc=cc, flags=flags, jobs=1))
+                lib = Path(tmp) / f"all{lev}.so"
+                both = build_library(sources, lib, cc=cc, flags=flags)
+                captured["lib"] = {f.name(): ca.external(f.name(), str(lib)) for f in funcs}
+                solves = [ft.synthesize(problem, reference="rigid", intervals=n).stats["solve_time"]
+                          for n in args.intervals]
+                print(f"  {lev}: gcc " + ", ".join(f"{f.name()} {t:.1f} s" for f, t in zip(funcs, each))
+                      + f"; both units at once {both:.1f} s; solve "
+                      + ", ".join(f"N = {n} {s:.2f} s" for n, s in zip(args.intervals, solves)),
+                      flush=True)
+            if args.vm:
+                captured["lib"] = None
+                solves = [ft.synthesize(problem, reference="rigid", intervals=n).stats["solve_time"]
+                          for n in args.intervals]
+                print("  casadi VM: no compile; solve "
+                      + ", ".join(f"N = {n} {s:.2f} s" for n, s in zip(args.intervals, solves)))
+    finally:
+        nlpmod.compile_functions = real
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--intervals", type=int, nargs="+", default=[25, 50])
+    ap.add_argument("--baseline", help="another flexitraj checkout, run the same way")
+    ap.add_argument("--levels", nargs="*", default=[], help="gcc levels to time, e.g. -O0 -O1")
+    ap.add_argument("--vm", action="store_true", help="also solve in casadi's VM")
+    ap.add_argument("--no-cli", action="store_true", help="skip the cold / warm CLI runs")
+    args = ap.parse_args(argv)
+    load = os.getloadavg()
+    print(f"compile benchmark, {os.cpu_count()} cores, load average {load[0]:.2f} at the "
+          f"start; problem {PROBLEM.name}, rigid reference")
+    if not args.no_cli:
+        print("\ncold (empty compile cache) and warm `flexitraj optimize` runs, wall time:")
+        rows = {}
+        for n in args.intervals:
+            rows[("now", n)] = cold_warm("flexitraj (this checkout)", str(ROOT), n)
+            if args.baseline:
+                rows[("base", n)] = cold_warm(f"baseline {Path(args.baseline).name}",
+                                              str(Path(args.baseline).resolve()), n)
+        if args.baseline:
+            for n in args.intervals:
+                c0, w0 = rows[("base", n)]
+                c1, w1 = rows[("now", n)]
+                print(f"  N = {n}: cold run {c0['wall']:.1f} -> {c1['wall']:.1f} s "
+                      f"(x {c0['wall'] / c1['wall']:.2f} faster); warm {w0['wall']:.1f} -> "
+                      f"{w1['wall']:.1f} s")
+    if args.levels or args.vm:
+        levels(args)
+    print(f"load average at the end {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
