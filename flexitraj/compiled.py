@@ -42,6 +42,7 @@ import subprocess
 import tempfile
 import time
 import warnings
+from collections import deque
 from pathlib import Path
 
 import casadi as ca
@@ -66,9 +67,17 @@ LOCK_FILE = ".background-compile.lock"
 #: optimized libraries to compile in the background when this process exits
 _PENDING: list[tuple[list, Path, str, tuple]] = []
 
-#: what this process compiled and how long it took: (stem, flags, seconds, "foreground" |
-#: "background"), for benchmarks and tests; "background" rows are launches (0 s)
-COMPILE_LOG: list[tuple[str, str, float, str]] = []
+#: the last calls of :func:`compile_functions` in this process: (stem, flags, seconds,
+#: outcome) with outcome "cached" (loaded), "quick" (-O0 now, -O1 deferred), "built",
+#: "failed"; and (library, flags, 0.0, "background") for a background build started
+COMPILE_LOG: deque = deque(maxlen=256)
+_TOTAL = [0.0]
+
+
+def compile_seconds() -> float:
+    """Wall time [s] this process has spent in :func:`compile_functions` (C generation,
+    hashing, gcc, loading): the difference over a piece of work is its compile time."""
+    return _TOTAL[0]
 
 
 def _compiler() -> str | None:
@@ -310,12 +319,25 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
     """
     if os.environ.get("FLEXITRAJ_NO_COMPILE"):
         return None
+    t0 = time.perf_counter()
+    try:
+        funcs, flags_used, outcome = _compile(functions, stem, flags=flags, folder=folder,
+                                              verbose=verbose, quick=quick)
+    finally:
+        spent = time.perf_counter() - t0
+        _TOTAL[0] += spent
+    COMPILE_LOG.append((stem, " ".join(flags_used), spent, outcome))
+    return funcs
+
+
+def _compile(functions, stem, *, flags, folder, verbose, quick):
+    """:func:`compile_functions`: (functions or None, the flags, the outcome)."""
     cc = _compiler()
     if cc is None:
         warnings.warn("no C compiler found (gcc, cc, clang or $CC): generated functions run "
                       "in casadi's virtual machine (several times slower)", RuntimeWarning,
-                      stacklevel=2)
-        return None
+                      stacklevel=3)
+        return None, (), "failed"
     if quick is None:
         quick = tuple(map(tuple, flags)) == LARGE_FLAGS
     quick = bool(quick) and quick_enabled()
@@ -327,17 +349,17 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
     unreadable = set()                   # cached files that do not load: built again
     for fl, key in keys:
         if key in _LIBRARIES:
-            return _LIBRARIES[key]
+            return _LIBRARIES[key], fl, "cached"
         lib = where / f"{stem}_{key}.so"
         if lib.exists():
             funcs = _load(functions, lib, key, errors)
             if funcs is not None:
-                return funcs
+                return funcs, fl, "cached"
             unreadable.add(key)
     if quick:
         qkey = library_key(sources, cc, QUICK_FLAGS)
         if qkey in _LIBRARIES:
-            return _LIBRARIES[qkey]
+            return _LIBRARIES[qkey], QUICK_FLAGS, "cached"
         qlib = where / f"{stem}_{qkey}.so"
         ok = qlib.exists()
         if not ok:
@@ -346,7 +368,6 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
                       "build follows in the background)", flush=True)
             try:
                 dt = build_library(sources, qlib, cc=cc, flags=QUICK_FLAGS)
-                COMPILE_LOG.append((stem, " ".join(QUICK_FLAGS), dt, "foreground"))
                 ok = True
                 if verbose:
                     print(f"compiled in {dt:.1f} s", flush=True)
@@ -358,7 +379,7 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
         if ok:
             funcs = _load(functions, qlib, qkey, errors)
             if funcs is not None:
-                return funcs
+                return funcs, QUICK_FLAGS, "quick"
     for fl, key in keys:
         lib = where / f"{stem}_{key}.so"
         if not lib.exists() or key in unreadable:
@@ -369,15 +390,14 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
             except (OSError, subprocess.SubprocessError) as exc:
                 errors.append(f"{' '.join(fl)}: {_reason(exc)}")
                 continue
-            COMPILE_LOG.append((stem, " ".join(fl), dt, "foreground"))
             if verbose:
                 print(f"compiled in {dt:.1f} s", flush=True)
         funcs = _load(functions, lib, key, errors)
         if funcs is not None:
-            return funcs
+            return funcs, fl, "built"
     warnings.warn("compiling generated functions failed (" + "; ".join(errors) + "); they run "
-                  "in casadi's virtual machine instead", RuntimeWarning, stacklevel=2)
-    return None
+                  "in casadi's virtual machine instead", RuntimeWarning, stacklevel=3)
+    return None, (), "failed"
 
 
 def _reason(exc: BaseException) -> str:

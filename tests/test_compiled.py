@@ -55,8 +55,11 @@ def test_quick_then_optimized_library(cache):
     """Large functions: a -O0 library now, the -O1 one built by the background process
     started at exit; the next process (here: a cleared in-memory cache) loads -O1."""
     funcs = _functions()
+    spent = fc.compile_seconds()
     lib = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     assert lib is not None
+    assert fc.COMPILE_LOG[-1][1::2] == ("-O0 -fPIC -shared", "quick")
+    assert fc.compile_seconds() - spent >= fc.COMPILE_LOG[-1][2] > 0
     _check(lib, funcs)
     srcs = fc.generate_sources(funcs, "tq")
     cc = fc._compiler()
@@ -70,6 +73,7 @@ def test_quick_then_optimized_library(cache):
     fc._LIBRARIES.clear()
     again = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     _check(again, funcs)
+    assert fc.COMPILE_LOG[-1][1::2] == ("-O1 -fPIC -shared", "cached")
     key = fc.library_key(srcs, cc, fc.LARGE_FLAGS[0])
     assert list(fc._LIBRARIES) == [key] and fc._LIBRARIES[key] is again   # the -O1 library
     assert fc._PENDING == []                                  # nothing left to build

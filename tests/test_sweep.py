@@ -255,6 +255,97 @@ reference = "rigid"
     assert len(res.computed) == 2
 
 
+@pytest.mark.slow
+def test_timing_columns_sum(four):
+    """Every row's wall time splits into compile, solve, simulate and other, which sum to
+    its total; the compile share counts a shared rigid solve once."""
+    sweep, res, _ = four
+    cols = set(sw.columns_for(sweep))
+    assert set(sw.TIMING_COLUMNS) <= cols
+    for r in res.rows:
+        parts = [r[k] for k in ("time_compile", "time_solve", "time_simulate", "time_other")]
+        assert all(p is not None and p >= 0 for p in parts), r
+        assert sum(parts) == pytest.approx(r["time_total"], rel=1e-9)
+        assert r["time_total"] == pytest.approx(r["time_rigid"] + r["time_case"], rel=1e-9)
+        assert r["time_solve"] > 0 and r["time_simulate"] > 0
+        # the rigid solve's IPOPT time is within its stage, the elastic one within the case
+        assert r["time_solve"] <= r["time_total"]
+    comp, total = sw.compile_share(res.rows)
+    rigid = res.rows[0]["time_rigid"]           # one rigid solve shared by the four
+    assert total == pytest.approx(sum(r["time_total"] for r in res.rows) - 3 * rigid, rel=1e-9)
+    assert 0 <= comp <= total
+    text = sw.timing_table(res.rows)
+    assert "compile" in text and f"{100 * comp / total:.0f} %" in text
+    assert len(text.splitlines()) == 2 + len(res.rows) + 1
+
+
+def test_random_types_reproducible_and_valid(tmp_path):
+    """sweeps/configurations.toml: 32 distinct assignments of the 13 joints, the same on
+    every load (seeded), each a valid problem whose joints have the drawn types."""
+    path = ROOT / "sweeps" / "configurations.toml"
+    a, b = sw.load_sweep(path), sw.load_sweep(path)
+    assert len(a.cases) == 32 and [c.id for c in a.cases] == [c.id for c in b.cases]
+    assert len(a.types_joints) == 13 and a.types_choices == ("AE", "AR", "LE", "LR")
+    base = ft.load_problem(BASE)
+    assert set(a.types_joints) == {j.name for j in base.robot.joints if j.name in a.types_joints}
+    draws = [c.values["types"] for c in a.cases]
+    assert len({tuple(d.values()) for d in draws}) == 32
+    counts = {t: sum(list(d.values()).count(t) for d in draws) for t in a.types_choices}
+    assert all(60 <= n <= 150 for n in counts.values()), counts       # 416 draws, ~104 each
+    for case in a.cases[:4]:
+        problem = sw._load_case_problem(sw.case_spec(a, case))
+        got = {j.name: j.type for j in problem.robot.joints}
+        assert {j: got[j] for j in a.types_joints} == case.values["types"]
+        assert got["trunk_z"] == "LR"                               # the locked ones stay
+    assert a.types_label(draws[0]) == " ".join(draws[0][j] for j in a.types_joints)
+    assert "types" in sw.columns_for(a)
+    # another seed, other assignments; a reproducible subset of the numpy stream
+    other = _write(tmp_path, path.read_text().replace("seed = 15", "seed = 16").replace(
+        'base = "../problems/halfstep13.toml"', f'base = "{BASE}"'), "other.toml")
+    assert {c.id for c in sw.load_sweep(other).cases}.isdisjoint({c.id for c in a.cases})
+
+
+@pytest.mark.slow
+def test_plant_axis_floor_columns(four, tmp_path):
+    """``plant`` as an axis: the welded MuJoCo plant and the floor, on the rigid reference
+    the 4-case sweep keeps on disk (no new solve); the floor metrics become columns and
+    agree with flexitraj.analysis.floor_metrics on the same run."""
+    pytest.importorskip("mujoco")
+    from flexitraj.analysis import floor_metrics
+    _, _, out0 = four
+    out = tmp_path / "out"
+    shutil.copytree(out0, out)
+    path = _write(tmp_path, f"""
+base = "{BASE}"
+[axes]
+"joints.r_knee.stiffness" = [2.0e4]
+reference = ["rigid"]
+plant = ["mujoco", "mujoco-floor"]
+[options]
+intervals = 10
+""")
+    sweep = sw.load_sweep(path)
+    assert sweep.plants == ("mujoco", "mujoco-floor")
+    cols = sw.columns_for(sweep)
+    assert "plant" in cols and set(sw.FLOOR_METRICS) <= set(cols)
+    res = sw.run_sweep(sweep, out, workers=0, progress=False, log=False, figures=False)
+    assert res.rigid_solves == 0 and len(res.rows) == 2
+    by = {r["plant"]: r for r in res.rows}
+    assert by["mujoco"]["ok"], by["mujoco"]
+    assert all(by["mujoco"].get(k) is None for k in sw.FLOOR_METRICS)
+    floor = by["mujoco-floor"]
+    assert floor["stage"] in ("done", "simulate"), floor
+    assert floor["foot_tilt_max"] is not None and floor["fell"] in (True, False)
+    # the same run through the public API gives the same floor metrics
+    problem = ft.load_problem(BASE, overrides={"transcription.intervals": 10})
+    rigid = sw._load_rigid(out, floor["rigid_key"])
+    ref = sw._rigid_reference(rigid, sw.cached_model(problem.robot))
+    met = floor_metrics(ref, simulate(problem, ref, plant="mujoco-floor"))
+    for k in ("foot_tilt_max", "foot_slip_max", "cop_error_max"):
+        np.testing.assert_allclose(floor[k], met[k], rtol=1e-9, err_msg=k)
+    assert floor["fell"] == met["fell"]
+
+
 # ----------------------------------------------------------------------------- 4
 BAD = [
     ('base = "nowhere.toml"\n[axes]\nreference = ["rigid"]', "base"),
@@ -275,6 +366,20 @@ BAD = [
     (f'base = "{BASE}"\n[random]\nn = 0\n[random.ranges]\n"task.duration" = [0.7, 0.8]',
      "random.n"),
     (f'base = "{BASE}"\n', "axes"),
+    (f'base = "{BASE}"\n[axes]\nplant = ["flexitraj", "bullet"]', "axes.plant"),
+    (f'base = "{BASE}"\n[axes]\ntypes = ["AE"]', "axes.types"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_kne"]', "random_types"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_knee", "r_knee"]',
+     "random_types.joints"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_knee"]\ntypes = ["AE", "XX"]',
+     "random_types.types"),
+    (f'base = "{BASE}"\n[random_types]\nn = 5\njoints = ["r_knee"]', "random_types.n"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\nseed = -1\njoints = ["r_knee"]',
+     "random_types.seed"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_knee"]\nmode = 1',
+     "random_types.mode"),
+    (f'base = "{BASE}"\n[axes]\n"joints.r_knee.type" = ["AE"]\n[random_types]\nn = 2\n'
+     'joints = ["r_knee"]', "random_types.joints"),
     (f'base = "{BASE}"\n[axes\n', "invalid TOML"),
 ]
 

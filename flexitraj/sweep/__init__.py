@@ -13,6 +13,8 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
     damping_scale = [1.0]                     # special: x the TRUE damping of every AE/LE joint
     push = ["none", { point = "pelvis", force = [40.0, 0.0, 0.0], start = 0.2, stop = 0.3 }]
                                               # special: an external push (N, N m, s)
+    plant = ["flexitraj", "mujoco-floor"]     # special: the simulated plant (ft.simulate);
+                                              # floor runs add the floor metrics' columns
 
     [random]                                  # optional: uniform samples (crossed with [axes])
     n = 20
@@ -20,13 +22,21 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
     [random.ranges]
     "reference.elasticity_estimate" = [0.6, 1.4]   # floats; two integers sample integers
 
+    [random_types]                            # optional: joint-type assignments (crossed too)
+    n = 32                                    # distinct assignments, each type uniform
+    seed = 15
+    joints = ["r_knee", "r_hip_y"]            # the joints whose types are drawn
+    types = ["AE", "AR", "LE", "LR"]          # drawn from (default: all four)
+
     [options]
     intervals = 25                            # transcription.intervals of every case
     scheme = "hermite-simpson"                # optional
     reference = "elastic"                     # the kind when there is no `reference` axis
     max_iter = 1000                           # IPOPT iterations
 
-Every case has a stable id, a hash of its values (:func:`case_id`). A case loads the
+Every case has a stable id, a hash of its values (:func:`case_id`; a drawn type
+assignment is one value, the column ``types`` of ``results.csv`` shows its types in
+the order of ``joints``). A case loads the
 base problem with its overrides, synthesizes its reference, simulates the true elastic
 robot and computes :func:`flexitraj.analysis.tracking_metrics`. Failures (invalid
 overrides, IPOPT, a diverged simulation, a lost worker) are recorded with their status
@@ -48,7 +58,9 @@ builds a model once per robot configuration and reuses it (:func:`cached_model`)
 the same paths and import the same flexitraj). ``workers=0`` runs them one after the
 other in this process (no Dask needed).
 
-**Results.** ``FOLDER/results.csv``: a row per finished case, appended and flushed as
+**Results.** ``FOLDER/results.csv``: a row per finished case, with its wall time
+split into compile, solve, simulate and other (:data:`TIMING_COLUMNS`; ``flexitraj
+sweep`` prints them and the compile share, :func:`timing_table`), appended and flushed as
 each case finishes (the header once). Running the sweep again on the same folder
 computes only the missing case ids (``retry_failed=True`` also recomputes failed
 ones); a longer grid adds its new cases. ``FOLDER/sweep.json`` records the base
@@ -67,8 +79,9 @@ from __future__ import annotations
 from typing import Any, Mapping, Sequence
 
 from .spec import (
-    CONTEXT_FILE, Case, HEAD_COLUMNS, KINDS, METRICS, RESULTS_FILE, SCALE_AXES,
-    SPECIAL_AXES, PUSH_KEYS, Sweep, TAIL_COLUMNS, case_id, load_sweep, push_of, _canonical, _digest)
+    CONTEXT_FILE, Case, FLOOR_METRICS, HEAD_COLUMNS, JOINT_TYPES, KINDS, METRICS, RESULTS_FILE,
+    SCALE_AXES, SPECIAL_AXES, PUSH_KEYS, Sweep, TAIL_COLUMNS, TIMING_COLUMNS, case_id, load_sweep,
+    push_of, type_assignments, _canonical, _digest)
 from .cases import (
     MODEL_STATS, cached_model, case_spec, evaluate_case, finish_case, rigid_key,
     rigid_relevant, rigid_spec, robot_key, solve_rigid, _MODEL_CACHE, _MODEL_CACHE_SIZE,
@@ -77,7 +90,8 @@ from .table import (
     Progress, ResultsTable, columns_for, read_results)
 from .execute import (
     EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, LOOPBACK, SweepResult,
-    local_cluster, run, run_sweep, _load_rigid, _rigid_path, _save_rigid)
+    compile_share, local_cluster, run, run_sweep, timing_table, _load_rigid, _rigid_path,
+    _save_rigid)
 
 
 def summary_figures(rows: Sequence[Mapping], sweep: Sweep, *, metric: str = "zmp_error_max"
@@ -95,11 +109,11 @@ def add_parser(subparsers) -> Any:
 
 __all__ = [
     "CONTEXT_FILE", "Case", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERRUPTED",
-    "EXIT_OK", "HEAD_COLUMNS", "KINDS", "LOOPBACK", "METRICS",
+    "EXIT_OK", "FLOOR_METRICS", "HEAD_COLUMNS", "JOINT_TYPES", "KINDS", "LOOPBACK", "METRICS",
     "MODEL_STATS", "PUSH_KEYS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
-    "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "add_parser",
-    "cached_model", "case_id", "case_spec", "columns_for", "evaluate_case",
+    "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "TIMING_COLUMNS", "add_parser",
+    "cached_model", "case_id", "case_spec", "columns_for", "compile_share", "evaluate_case",
     "finish_case", "load_sweep", "push_of", "local_cluster", "read_results", "rigid_key",
     "rigid_relevant", "rigid_spec", "robot_key", "run", "run_sweep",
-    "solve_rigid", "summary_figures",
+    "solve_rigid", "summary_figures", "timing_table", "type_assignments",
 ]

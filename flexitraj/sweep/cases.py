@@ -20,8 +20,9 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..caches import MODEL_STATS, MODELS, _fingerprint, cached_model, robot_key  # noqa: F401
+from ..compiled import compile_seconds
 from ..errors import ProblemError, SolverError, printable
-from .spec import METRICS, SPECIAL_AXES, Case, Sweep, _digest, push_of
+from .spec import FLOOR_METRICS, METRICS, SPECIAL_AXES, Case, Sweep, _digest, push_of
 
 
 # =========================================================================== one case
@@ -46,7 +47,7 @@ def case_spec(sweep: Sweep, case: Case) -> dict:
     """What a worker needs to run ``case`` (plain data, small)."""
     return {"id": case.id, "base": str(sweep.base), "base_overrides": sweep.base_overrides,
             "overrides": case.overrides, "scales": case.scales, "kind": case.kind,
-            "push": case.push,
+            "push": case.push, "plant": case.plant,
             "max_iter": int(sweep.options.get("max_iter") or 1000)}
 
 
@@ -105,6 +106,16 @@ def _failure(stage: str, exc: BaseException) -> dict:
     return {"ok": False, "stage": stage, "status": status, "message": _one_line(exc)}
 
 
+def _solve_time(exc: BaseException) -> float:
+    """IPOPT's time [s] in a failed synthesis (the partial reference's stats), else 0."""
+    stats = getattr(getattr(exc, "result", None), "stats", None) or {}
+    try:
+        value = float(stats.get("solve_time", 0.0))
+    except (TypeError, ValueError):
+        return 0.0
+    return value if math.isfinite(value) else 0.0
+
+
 def solve_rigid(spec: Mapping) -> dict:
     """Solve the rigid reference of a case (a rigid spec, :func:`rigid_spec`, or a case
     spec); never raises. Returns a plain payload: ``ok``, ``status``, the collocation
@@ -113,17 +124,20 @@ def solve_rigid(spec: Mapping) -> dict:
     from ..ocp import synthesize
     spec = rigid_spec(spec) if "kind" in spec else spec
     t0 = time.perf_counter()
+    c0 = compile_seconds()
     try:
         problem = _load_case_problem(spec)
     except Exception as exc:
-        return {**_failure("load", exc), "time": time.perf_counter() - t0}
+        return {**_failure("load", exc), "time": time.perf_counter() - t0, "compile_time": 0.0}
     try:
         plant = cached_model(problem.robot)
         rigid = cached_model(problem.robot.rigid())
         ref = synthesize(problem, reference="rigid", plant_model=plant, rigid_model=rigid,
                          max_iter=spec["max_iter"], verbose=False)
     except Exception as exc:
-        return {**_failure("rigid", exc), "time": time.perf_counter() - t0}
+        return {**_failure("rigid", exc), "time": time.perf_counter() - t0,
+                "compile_time": compile_seconds() - c0,
+                "stats": {"solve_time": _solve_time(exc)}}
     st = ref.stats
     return {"ok": True, "status": ref.status, "q": np.asarray(ref.q), "v": np.asarray(ref.v),
             "a": np.asarray(ref.a), "duration": float(ref.duration), "scheme": ref.scheme,
@@ -134,7 +148,7 @@ def solve_rigid(spec: Mapping) -> dict:
                       "solve_time": float(st.get("solve_time", math.nan)),
                       "nlp_build_time": float(st.get("nlp_build_time", math.nan)),
                       "message": str(st.get("message", ""))},
-            "time": time.perf_counter() - t0}
+            "time": time.perf_counter() - t0, "compile_time": compile_seconds() - c0}
 
 
 def _rigid_reference(payload: Mapping, model):
@@ -153,19 +167,29 @@ def _rigid_reference(payload: Mapping, model):
 def finish_case(spec: Mapping, rigid: Mapping) -> dict:
     """Run one case given its rigid reference's payload (:func:`solve_rigid`); never
     raises. Returns the case's result row (plain values, see :data:`TAIL_COLUMNS`)."""
-    from ..analysis import tracking_metrics
+    from ..analysis import floor_metrics, tracking_metrics
     from ..ocp import synthesize
     from ..simulate import simulate
     t0 = time.perf_counter()
+    c0 = compile_seconds()
     row: dict[str, Any] = {"case_id": spec["id"], "reference": spec["kind"],
                            "rigid_iterations": (rigid.get("stats") or {}).get("iterations"),
                            "time_rigid": rigid.get("time"), "rigid_key": rigid_key(spec),
+                           "time_rigid_compile": rigid.get("compile_time"),
                            "worker": _worker_name()}
+    # wall time split (spec.TIMING_COLUMNS): what this case spent, its rigid solve included
+    split = {"solve": _number((rigid.get("stats") or {}).get("solve_time")),
+             "simulate": 0.0, "simulate_compile": 0.0}
 
     def done(**kw):
         row.update(kw)
         row["time_case"] = time.perf_counter() - t0
         row["finished"] = datetime.now(timezone.utc).isoformat(timespec="microseconds")
+        total = _number(rigid.get("time")) + row["time_case"]
+        comp = _number(rigid.get("compile_time")) + compile_seconds() - c0
+        sim = max(split["simulate"] - split["simulate_compile"], 0.0)
+        row.update(time_compile=comp, time_solve=split["solve"], time_simulate=sim,
+                   time_other=total - comp - split["solve"] - sim, time_total=total)
         return row
 
     try:
@@ -187,32 +211,54 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
             t1 = time.perf_counter()
             est = cached_model(problem.robot.scaled_elasticity(
                 problem.reference.elasticity_estimate))
-            ref = synthesize(problem, reference="elastic", warm_start=ref, estimate_model=est,
-                             max_iter=spec["max_iter"], verbose=False)
+            try:
+                ref = synthesize(problem, reference="elastic", warm_start=ref,
+                                 estimate_model=est, max_iter=spec["max_iter"], verbose=False)
+            except Exception as exc:
+                split["solve"] += _solve_time(exc)
+                raise
+            split["solve"] += _number(ref.stats.get("solve_time"))
             row["time_reference"] = time.perf_counter() - t1
         else:
             row["time_reference"] = 0.0
         row["ref_iterations"] = ref.stats.get("iterations")
         row["ref_objective"] = ref.stats.get("objective")
         stage = "simulate"
-        t2 = time.perf_counter()
+        t2, cs = time.perf_counter(), compile_seconds()
         push = push_of(spec.get("push"))
-        if push is None:
-            sim = simulate(problem, ref, model=plant)
-        else:
-            sim = simulate(problem, ref, push=push,
-                           model=cached_model(problem.robot, force_point=push.point))
-        met = tracking_metrics(ref, sim, foot=problem.robot.foot)
-        row["time_simulate"] = time.perf_counter() - t2
+        which = spec.get("plant") or "flexitraj"
+        try:
+            if push is None:
+                sim = simulate(problem, ref, model=plant, plant=which)
+            else:
+                sim = simulate(problem, ref, push=push, plant=which,
+                               model=cached_model(problem.robot, force_point=push.point))
+            met = tracking_metrics(ref, sim, foot=problem.robot.foot)
+            if which == "mujoco-floor":
+                met.update(floor_metrics(ref, sim))
+        finally:
+            split["simulate"] = time.perf_counter() - t2
+            split["simulate_compile"] = compile_seconds() - cs
     except Exception as exc:
         return done(**_failure(stage, exc))
     row.update({k: met.get(k) for k in METRICS})
+    if which == "mujoco-floor":
+        row.update({k: met.get(k) for k in FLOOR_METRICS})
     if not sim.success:
         t_fail = getattr(sim, "t_fail", None)
         at = f" at t = {t_fail:.4f} s" if t_fail is not None else ""
         return done(ok=False, stage="simulate", status=str(sim.status),
                     message=_one_line(f"simulation {sim.status}{at}: {sim.message}"))
     return done(ok=True, stage="done", status="ok", message="")
+
+
+def _number(v) -> float:
+    """A recorded time as a float (missing or not finite: 0)."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return 0.0
+    return v if math.isfinite(v) else 0.0
 
 
 def evaluate_case(sweep: Sweep, case: Case) -> dict:

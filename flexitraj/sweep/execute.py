@@ -104,6 +104,7 @@ def _save_rigid(folder: Path, key: str, payload: Mapping) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {k: payload[k] for k in ("status", "duration", "scheme", "intervals",
                                     "joint_names", "stats", "time")}
+    meta["compile_time"] = float(payload.get("compile_time") or 0.0)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         np.savez(f, q=payload["q"], v=payload["v"], a=payload["a"], knots=payload["knots"],
@@ -232,6 +233,8 @@ def run_sweep(sweep: Sweep | str | os.PathLike, out: str | os.PathLike, *,
             full = dict(row)
             full.update({k: v for k, v in case.values.items() if k != "reference"})
             full["reference"] = case.kind
+            if "types" in case.values:
+                full["types"] = sweep.types_label(case.values["types"])
             table.append(full)
             result.computed.append(case.id)
             bar.update(bool(row.get("ok")))
@@ -358,6 +361,58 @@ def _run_distributed(groups, saved, specs, record, folder, result, *, scheduler,
 
 
 
+def _label_fields(rows) -> list[str]:
+    """The varied columns worth showing in the timing table (``types``, ``plant``)."""
+    return [k for k in ("types", "plant") if any(r.get(k) not in (None, "") for r in rows)]
+
+
+def compile_share(rows: Iterable[Mapping]) -> tuple[float, float]:
+    """``(compile seconds, total seconds)`` over ``rows`` (results.csv rows), each rigid
+    solve counted once: a rigid reference shared by several cases (one ``rigid_key``)
+    enters the total and the compile time of the first of them only."""
+    comp = total = 0.0
+    seen = set()
+    for r in rows:
+        c, t = r.get("time_compile"), r.get("time_total")
+        if c is None or t is None:
+            continue
+        if r.get("rigid_key") in seen:          # its rigid part already counted
+            comp += float(c) - float(r.get("time_rigid_compile") or 0.0)
+            total += float(t) - float(r.get("time_rigid") or 0.0)
+        else:
+            seen.add(r.get("rigid_key"))
+            comp += float(c)
+            total += float(t)
+    return comp, total
+
+
+def timing_table(rows: Iterable[Mapping], *, sweep_fields: Iterable[str] = ()) -> str:
+    """The per-case wall time split (compile, solve, simulate, other, total [s]) as a
+    text table, and the compile share of the whole."""
+    rows = list(rows)
+    fields = list(sweep_fields)
+    head = ["case", *fields, "status", "compile", "solve", "simulate", "other", "total"]
+    lines = []
+    for r in rows:
+        cells = [str(r.get("case_id", ""))[:8], *(str(r.get(f, "") or "") for f in fields),
+                 str(r.get("status", ""))[:24]]
+        for k in ("time_compile", "time_solve", "time_simulate", "time_other", "time_total"):
+            v = r.get(k)
+            cells.append("" if v is None else f"{float(v):.1f}")
+        lines.append(cells)
+    widths = [max(len(h), *(len(c[i]) for c in lines)) if lines else len(h)
+              for i, h in enumerate(head)]
+    fmt = lambda cells: "  ".join(c.ljust(w) if i <= len(fields) + 1 else c.rjust(w)  # noqa: E731
+                                  for i, (c, w) in enumerate(zip(cells, widths)))
+    out = ["wall time per case [s] (compile = C generation + gcc; solve = IPOPT):",
+           "  " + fmt(head)] + ["  " + fmt(c) for c in lines]
+    comp, total = compile_share(rows)
+    if total > 0:
+        out.append(f"  compile {comp:.1f} s of {total:.1f} s in all: {100 * comp / total:.0f} % "
+                   "(each shared rigid solve counted once)")
+    return "\n".join(out)
+
+
 def run(args) -> int:
     """``flexitraj sweep``: 0 when done (some cases may have failed), 2 for an invalid
     sweep file (one line naming the file and field), 3 if every case failed, 130 when
@@ -394,6 +449,7 @@ def run(args) -> int:
         if vals:
             print(f"  {kind} reference: max |ZMP - ZMP°| {1e3 * min(vals):.2f} .. "
                   f"{1e3 * max(vals):.2f} mm over {len(vals)} cases")
+    print(timing_table(res.rows, sweep_fields=_label_fields(res.rows)))
     for r in res.rows:
         if not r.get("ok"):
             print(f"  failed {r['case_id']} ({r.get('stage')}, {r.get('status')}): "

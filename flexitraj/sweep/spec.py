@@ -26,7 +26,10 @@ from ..errors import ProblemError
 KINDS = ("rigid", "elastic")
 #: special axes: the reference kind, and factors on the TRUE spring parameters
 SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
-SPECIAL_AXES = ("reference", "push", *SCALE_AXES)
+#: ``plant``: the simulated plant (flexitraj.simulate.PLANTS); ``types``: a joint-type
+#: assignment ``{joint: type}`` drawn by ``[random_types]``
+SPECIAL_AXES = ("reference", "push", *SCALE_AXES, "plant", "types")
+JOINT_TYPES = ("AE", "AR", "LE", "LR")
 #: keys of a ``push`` axis value (a table; or the string "none")
 PUSH_KEYS = ("point", "force", "moment", "start", "stop")
 RESULTS_FILE = "results.csv"
@@ -36,14 +39,25 @@ CONTEXT_FILE = "sweep.json"
 METRICS = ("zmp_error_max", "zmp_error_rms", "zmp_excursion_max", "q_error_max",
            "q_error_rms", "theta_error_max", "theta_error_rms", "time_outside",
            "fraction_outside", "first_exit_time", "xi_max", "u_peak", "t_end")
+#: what a run on the floor (plant "mujoco-floor") did with the stance foot
+#: (flexitraj.analysis.floor_metrics): columns of sweeps with a floor plant
+FLOOR_METRICS = ("foot_tilt_max", "liftoff_time", "foot_slip_max", "fell", "fall_time",
+                 "cop_error_max", "cop_error_rms")
+#: a case's wall time [s] split: compile (C generation + gcc, flexitraj.compiled), solve
+#: (IPOPT, rigid + elastic), simulate (closed loop + metrics, its compile excluded) and
+#: other (problem and model builds, NLP assembly, the motor-side pass); they sum to
+#: time_total = time_rigid + time_case (a rigid solve shared by several cases counts in
+#: each of them; time_rigid_compile is its compile part)
+TIMING_COLUMNS = ("time_compile", "time_solve", "time_simulate", "time_other", "time_total")
 #: leading and trailing columns of results.csv (axis columns go in between)
 HEAD_COLUMNS = ("case_id", "ok", "stage", "status", "message", "reference")
 TAIL_COLUMNS = (*METRICS, "ref_iterations", "ref_objective", "rigid_iterations",
-                "rigid_key", "time_rigid", "time_reference", "time_simulate", "time_case",
-                "worker", "finished")
+                "rigid_key", "time_rigid", "time_rigid_compile", "time_reference", "time_case",
+                *TIMING_COLUMNS, "worker", "finished")
 
-_SWEEP_KEYS = ("base", "description", "axes", "random", "options")
+_SWEEP_KEYS = ("base", "description", "axes", "random", "random_types", "options")
 _RANDOM_KEYS = ("n", "seed", "ranges")
+_TYPES_KEYS = ("n", "seed", "joints", "types")
 _OPTION_KEYS = ("intervals", "scheme", "reference", "max_iter")
 
 
@@ -72,8 +86,17 @@ class Case:
 
     @property
     def overrides(self) -> dict:
-        """The problem-field overrides (the special axes removed)."""
-        return {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+        """The problem-field overrides (the special axes removed; a ``types`` assignment
+        becomes ``joints.NAME.type`` overrides)."""
+        out = {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+        for joint, kind in (self.values.get("types") or {}).items():
+            out[f"joints.{joint}.type"] = kind
+        return out
+
+    @property
+    def plant(self) -> str:
+        """The simulated plant (the ``plant`` axis; default ``"flexitraj"``)."""
+        return self.values.get("plant", "flexitraj")
 
     @property
     def push(self):
@@ -107,6 +130,27 @@ class Sweep:
     cases: tuple[Case, ...]
     description: str = ""
     text: str = ""
+    types_n: int = 0
+    """``[random_types]``: the number of joint-type assignments drawn (0: none)."""
+    types_seed: int = 0
+    types_joints: tuple[str, ...] = ()
+    """The joints whose types are drawn, in the file's order."""
+    types_choices: tuple[str, ...] = JOINT_TYPES
+
+    @property
+    def plants(self) -> tuple[str, ...]:
+        """The plants the cases simulate."""
+        for k, vals in self.axes:
+            if k == "plant":
+                return tuple(vals)
+        return ("flexitraj",)
+
+    def types_label(self, types: Mapping[str, str] | None) -> str:
+        """A joint-type assignment as one short string: the types in the order of
+        ``types_joints`` (e.g. ``"LR LR AE AR ..."``)."""
+        if not types:
+            return ""
+        return " ".join(types[j] for j in self.types_joints)
 
     @property
     def base_overrides(self) -> dict:
@@ -119,16 +163,17 @@ class Sweep:
 
     @property
     def fields(self) -> tuple[str, ...]:
-        """Every varied name: the axes, then the random fields (``reference`` included
-        only when it is an axis)."""
-        return tuple(k for k, _ in self.axes) + tuple(k for k, _, _ in self.ranges)
+        """Every varied name: the axes, then the random fields, then ``types`` when
+        joint types are drawn (``reference`` included only when it is an axis)."""
+        return (tuple(k for k, _ in self.axes) + tuple(k for k, _, _ in self.ranges)
+                + (("types",) if self.types_n else ()))
 
     @property
     def numeric_fields(self) -> tuple[str, ...]:
         """Varied names whose values are all real numbers (for plots)."""
         out = []
         for k, vals in self.axes:
-            if k != "reference" and all(_is_number(v) for v in vals):
+            if k not in ("reference", "plant") and all(_is_number(v) for v in vals):
                 out.append(k)
         out.extend(k for k, _, _ in self.ranges)
         return tuple(out)
@@ -275,6 +320,15 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             bad = [v for v in vals if not _is_number(v) or v <= 0]
             if bad:
                 raise err("axes", _quote(k), f"expected numbers > 0, got {bad[0]!r}")
+        elif k == "plant":
+            from ..simulate import PLANTS
+            bad = [v for v in vals if v not in PLANTS]
+            if bad:
+                raise err("axes", k, f"expected plants among {', '.join(PLANTS)}, got {bad[0]!r}")
+        elif k == "types":
+            raise err("axes", k, "joint types are drawn by a [random_types] table "
+                                 "(n, seed, joints, types), or set one field "
+                                 "\"joints.NAME.type\" = [...] per joint")
         axes.append((k, tuple(vals)))
 
     # ---- random samples
@@ -309,14 +363,73 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             if k in SCALE_AXES and lohi[0] <= 0:
                 raise err(where, _quote(k), f"expected a factor > 0, got {lohi[0]!r}")
             ranges.append((k, lohi[0], lohi[1]))
-    if not axes and not ranges:
-        raise err(None, "axes", "the sweep varies nothing: give an [axes] table or [random] samples")
+    types = _random_types(data.get("random_types"), err, axes, ranges)
+    if not axes and not ranges and not types.get("types_n"):
+        raise err(None, "axes", "the sweep varies nothing: give an [axes] table, [random] "
+                                "samples or [random_types]")
 
     sweep = Sweep(file=file, base=base, axes=tuple(axes), random_n=int(n), random_seed=int(seed),
                   ranges=tuple(ranges), options=options, cases=(), description=description,
-                  text=text)
+                  text=text, **types)
     _check_fields(sweep)
     return _with_cases(sweep)
+
+
+def _random_types(rt, err, axes, ranges) -> dict:
+    """The ``[random_types]`` table, checked: ``n`` assignments (distinct), ``seed``, the
+    ``joints`` whose types are drawn and the ``types`` drawn from (uniformly)."""
+    if rt is None:
+        return {}
+    where = "random_types"
+    if not isinstance(rt, Mapping):
+        raise err(None, where, "expected a table with n, seed, joints and types")
+    for k in rt:
+        if k not in _TYPES_KEYS:
+            raise err(where, k, f"unknown key; allowed: {', '.join(_TYPES_KEYS)}")
+    n = rt.get("n")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise err(where, "n", f"expected the number of assignments, an integer >= 1, got {n!r}")
+    seed = rt.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise err(where, "seed", f"expected an integer >= 0, got {seed!r}")
+    joints = rt.get("joints")
+    if (not isinstance(joints, list) or not joints
+            or not all(isinstance(j, str) and j for j in joints)):
+        raise err(where, "joints", "expected a non-empty list of joint names")
+    if len(set(joints)) != len(joints):
+        raise err(where, "joints", "a joint is listed twice")
+    choices = rt.get("types", list(JOINT_TYPES))
+    if (not isinstance(choices, list) or not choices
+            or any(t not in JOINT_TYPES for t in choices) or len(set(choices)) != len(choices)):
+        raise err(where, "types", f"expected distinct types among {', '.join(JOINT_TYPES)}, "
+                                  f"got {choices!r}")
+    if n > len(choices) ** len(joints):
+        raise err(where, "n", f"only {len(choices) ** len(joints)} distinct assignments of "
+                              f"{len(joints)} joints to {len(choices)} types exist, asked for {n}")
+    varied = {k for k, _ in axes} | {k for k, _, _ in ranges}
+    for j in joints:
+        if f"joints.{j}.type" in varied:
+            raise err(where, "joints", f"the type of {j} is also an axis or a random range")
+    return {"types_n": int(n), "types_seed": int(seed), "types_joints": tuple(joints),
+            "types_choices": tuple(choices)}
+
+
+def type_assignments(sweep: Sweep) -> list[dict]:
+    """The ``[random_types]`` assignments: ``types_n`` distinct ``{joint: type}`` tables,
+    each type drawn uniformly from ``types_choices`` with ``numpy.random.default_rng(seed)``
+    (the same file gives the same assignments on every machine); ``[{}]`` without them."""
+    if not sweep.types_n:
+        return [{}]
+    rng = np.random.default_rng(sweep.types_seed)
+    out, seen = [], set()
+    while len(out) < sweep.types_n:
+        draw = tuple(sweep.types_choices[i]
+                     for i in rng.integers(0, len(sweep.types_choices), len(sweep.types_joints)))
+        if draw in seen:
+            continue
+        seen.add(draw)
+        out.append(dict(zip(sweep.types_joints, draw)))
+    return out
 
 
 def push_of(value):
@@ -359,6 +472,8 @@ def _check_fields(sweep: Sweep) -> None:
     checks = [("axes", k, v) for k, vals in sweep.axes if k not in SPECIAL_AXES for v in vals]
     checks += [("random.ranges", k, v) for k, lo, hi in sweep.ranges if k not in SPECIAL_AXES
                for v in (lo, hi)]
+    checks += [("random_types", f"joints.{j}.type", t) for j in sweep.types_joints
+               for t in sweep.types_choices]
     for table, k, v in checks:
         try:
             load_problem(sweep.base, overrides={**base, k: v})
@@ -399,15 +514,18 @@ def _with_cases(sweep: Sweep) -> Sweep:
     names = [k for k, _ in sweep.axes]
     grids = [vals for _, vals in sweep.axes]
     cases, seen = [], set()
-    for combo in itertools.product(*grids):
-        for sample in _samples(sweep):
-            values = dict(zip(names, combo))
-            values.update(sample)
-            values.setdefault("reference", sweep.options["reference"])
-            cid = case_id(values)
-            if cid in seen:
-                continue
-            seen.add(cid)
-            cases.append(Case(id=cid, values=values))
+    assignments = type_assignments(sweep)
+    for combo, sample, types in itertools.product(itertools.product(*grids), _samples(sweep),
+                                                  assignments):
+        values = dict(zip(names, combo))
+        values.update(sample)
+        if types:
+            values["types"] = types
+        values.setdefault("reference", sweep.options["reference"])
+        cid = case_id(values)
+        if cid in seen:
+            continue
+        seen.add(cid)
+        cases.append(Case(id=cid, values=values))
     return Sweep(**{f.name: getattr(sweep, f.name) for f in fields(sweep) if f.name != "cases"},
                  cases=tuple(cases))

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..errors import printable
-from .spec import HEAD_COLUMNS, RESULTS_FILE, TAIL_COLUMNS, Sweep, _canonical
+from .spec import FLOOR_METRICS, HEAD_COLUMNS, RESULTS_FILE, TAIL_COLUMNS, Sweep, _canonical
 
 
 # =========================================================================== results table
@@ -38,7 +38,8 @@ def _cell(v: Any) -> str:
 def _parse_cell(column: str, text: str) -> Any:
     if text == "":
         return None
-    if column in ("case_id", "stage", "status", "message", "reference", "worker", "finished"):
+    if column in ("case_id", "stage", "status", "message", "reference", "worker", "finished",
+                  "types", "plant"):
         return text
     if text in ("true", "false"):
         return text == "true"
@@ -51,9 +52,11 @@ def _parse_cell(column: str, text: str) -> Any:
 
 
 def columns_for(sweep: Sweep) -> list[str]:
-    """The columns of ``results.csv`` for ``sweep``."""
+    """The columns of ``results.csv`` for ``sweep`` (the floor metrics when a case runs
+    on the ``mujoco-floor`` plant)."""
     varied = [k for k in sweep.fields if k != "reference"]
-    return [*HEAD_COLUMNS, *varied, *TAIL_COLUMNS]
+    floor = list(FLOOR_METRICS) if "mujoco-floor" in sweep.plants else []
+    return [*HEAD_COLUMNS, *varied, *TAIL_COLUMNS[:-2], *floor, *TAIL_COLUMNS[-2:]]
 
 
 def read_results(folder: str | os.PathLike) -> list[dict]:
