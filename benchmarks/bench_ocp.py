@@ -199,6 +199,12 @@ def cold_builds(skip_soft: bool) -> dict:
         run = subprocess.run([sys.executable, __file__, "--cold-child"], env=env,
                              capture_output=True, text=True, timeout=3600)
         wall = time.perf_counter() - t0
+        # the child's cold builds are quick (-O0) ones, its -O1 builds left to a background
+        # process at exit (flexitraj.compiled): let it finish before the folder goes
+        from flexitraj.compiled import LOCK_FILE
+        end = time.monotonic() + 900
+        while any(Path(tmp).rglob(LOCK_FILE)) and time.monotonic() < end:
+            time.sleep(0.5)
     line = [ln for ln in run.stdout.splitlines() if ln.startswith("JSON")]
     if run.returncode or not line:
         print(run.stdout[-2000:], run.stderr[-2000:])
@@ -248,7 +254,7 @@ def main() -> None:
         if label.startswith("_"):
             continue
         print(f"  {label:<26} cold cache: {fmt(c['build']):>9}  (of which codegen + gcc "
-              f"{fmt(c['compile'])})", flush=True)
+              f"{fmt(c['compile'])}, the quick -O0 build)", flush=True)
     warm = {}
     for label, path, kind in (("rigid halfstep13", HALFSTEP, "rigid"),
                               ("elastic halfstep13", HALFSTEP, "elastic"),

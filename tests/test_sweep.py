@@ -281,17 +281,23 @@ def test_timing_columns_sum(four):
 
 def test_random_types_reproducible_and_valid(tmp_path):
     """sweeps/configurations.toml: 32 distinct assignments of the 13 joints, the same on
-    every load (seeded), each a valid problem whose joints have the drawn types."""
+    every load (seeded), each a valid problem whose joints have the drawn types; each
+    type about as often as a uniform draw gives."""
     path = ROOT / "sweeps" / "configurations.toml"
     a, b = sw.load_sweep(path), sw.load_sweep(path)
     assert len(a.cases) == 32 and [c.id for c in a.cases] == [c.id for c in b.cases]
-    assert len(a.types_joints) == 13 and a.types_choices == ("AE", "AR", "LE", "LR")
+    assert len(a.types_joints) == 13
+    assert a.types_choices[:3] == (("LE", "LR"),) * 3
+    assert a.types_choices[3:] == (("AE", "AR"),) * 10
     base = ft.load_problem(BASE)
-    assert set(a.types_joints) == {j.name for j in base.robot.joints if j.name in a.types_joints}
+    names = [j.name for j in base.robot.joints]
+    assert set(a.types_joints) <= set(names)
     draws = [c.values["types"] for c in a.cases]
     assert len({tuple(d.values()) for d in draws}) == 32
-    counts = {t: sum(list(d.values()).count(t) for d in draws) for t in a.types_choices}
-    assert all(60 <= n <= 150 for n in counts.values()), counts       # 416 draws, ~104 each
+    for j, ch in zip(a.types_joints, a.types_choices):
+        got = [d[j] for d in draws]
+        assert set(got) <= set(ch)
+        assert 6 <= got.count(ch[0]) <= 26, (j, got)       # binomial(32, 1/2): 16 +- 2.8
     for case in a.cases[:4]:
         problem = sw._load_case_problem(sw.case_spec(a, case))
         got = {j.name: j.type for j in problem.robot.joints}
@@ -299,10 +305,19 @@ def test_random_types_reproducible_and_valid(tmp_path):
         assert got["trunk_z"] == "LR"                               # the locked ones stay
     assert a.types_label(draws[0]) == " ".join(draws[0][j] for j in a.types_joints)
     assert "types" in sw.columns_for(a)
-    # another seed, other assignments; a reproducible subset of the numpy stream
-    other = _write(tmp_path, path.read_text().replace("seed = 15", "seed = 16").replace(
-        'base = "../problems/halfstep13.toml"', f'base = "{BASE}"'), "other.toml")
-    assert {c.id for c in sw.load_sweep(other).cases}.isdisjoint({c.id for c in a.cases})
+    # another seed, other assignments; one list of types for every joint works too
+    other = _write(tmp_path, f"""
+base = "{BASE}"
+[random_types]
+n = 5
+seed = 16
+joints = ["r_knee", "l_knee", "r_hip_y"]
+types = ["AE", "AR"]
+""", "other.toml")
+    o = sw.load_sweep(other)
+    assert len(o.cases) == 5 and o.types_choices == (("AE", "AR"),) * 3
+    assert {c.id for c in o.cases}.isdisjoint({c.id for c in a.cases})
+    assert sw.type_assignments(o) == [c.values["types"] for c in o.cases]
 
 
 @pytest.mark.slow
@@ -374,6 +389,10 @@ BAD = [
     (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_knee"]\ntypes = ["AE", "XX"]',
      "random_types.types"),
     (f'base = "{BASE}"\n[random_types]\nn = 5\njoints = ["r_knee"]', "random_types.n"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\n[random_types.joints]\nr_knee = ["AE", "QQ"]',
+     "random_types.joints.r_knee"),
+    (f'base = "{BASE}"\n[random_types]\nn = 2\ntypes = ["AE"]\n[random_types.joints]\n'
+     'r_knee = ["AE", "AR"]', "random_types.types"),
     (f'base = "{BASE}"\n[random_types]\nn = 2\nseed = -1\njoints = ["r_knee"]',
      "random_types.seed"),
     (f'base = "{BASE}"\n[random_types]\nn = 2\njoints = ["r_knee"]\nmode = 1',

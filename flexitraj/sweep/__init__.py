@@ -25,8 +25,9 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
     [random_types]                            # optional: joint-type assignments (crossed too)
     n = 32                                    # distinct assignments, each type uniform
     seed = 15
-    joints = ["r_knee", "r_hip_y"]            # the joints whose types are drawn
-    types = ["AE", "AR", "LE", "LR"]          # drawn from (default: all four)
+    joints = ["r_knee", "r_hip_y"]            # the joints whose types are drawn ...
+    types = ["AE", "AR", "LE", "LR"]          # ... from these (default: all four); or
+    # [random_types.joints] r_knee = ["AE", "AR"], sole_x = ["LE", "LR"]: per joint
 
     [options]
     intervals = 25                            # transcription.intervals of every case

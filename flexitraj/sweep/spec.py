@@ -135,7 +135,8 @@ class Sweep:
     types_seed: int = 0
     types_joints: tuple[str, ...] = ()
     """The joints whose types are drawn, in the file's order."""
-    types_choices: tuple[str, ...] = JOINT_TYPES
+    types_choices: tuple[tuple[str, ...], ...] = ()
+    """The types each of ``types_joints`` is drawn from."""
 
     @property
     def plants(self) -> tuple[str, ...]:
@@ -393,38 +394,57 @@ def _random_types(rt, err, axes, ranges) -> dict:
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise err(where, "seed", f"expected an integer >= 0, got {seed!r}")
     joints = rt.get("joints")
-    if (not isinstance(joints, list) or not joints
-            or not all(isinstance(j, str) and j for j in joints)):
-        raise err(where, "joints", "expected a non-empty list of joint names")
-    if len(set(joints)) != len(joints):
-        raise err(where, "joints", "a joint is listed twice")
-    choices = rt.get("types", list(JOINT_TYPES))
-    if (not isinstance(choices, list) or not choices
-            or any(t not in JOINT_TYPES for t in choices) or len(set(choices)) != len(choices)):
-        raise err(where, "types", f"expected distinct types among {', '.join(JOINT_TYPES)}, "
-                                  f"got {choices!r}")
-    if n > len(choices) ** len(joints):
-        raise err(where, "n", f"only {len(choices) ** len(joints)} distinct assignments of "
-                              f"{len(joints)} joints to {len(choices)} types exist, asked for {n}")
+    if isinstance(joints, Mapping):           # a table: joint -> the types it draws from
+        if "types" in rt:
+            raise err(where, "types", "give the types per joint in [random_types.joints] "
+                                      "or one list for every joint, not both")
+        if not joints:
+            raise err(where, "joints", "expected at least one joint")
+        per = []
+        for j, ch in joints.items():
+            if (not isinstance(ch, list) or not ch or len(set(map(str, ch))) != len(ch)
+                    or any(t not in JOINT_TYPES for t in ch)):
+                raise err(where, f"joints.{j}", f"expected distinct types among "
+                                                f"{', '.join(JOINT_TYPES)}, got {ch!r}")
+            per.append(tuple(ch))
+        joints = list(joints)
+    else:
+        if (not isinstance(joints, list) or not joints
+                or not all(isinstance(j, str) and j for j in joints)):
+            raise err(where, "joints", "expected a list of joint names (with types = [...]) "
+                                       "or a table joint = [types]")
+        if len(set(joints)) != len(joints):
+            raise err(where, "joints", "a joint is listed twice")
+        choices = rt.get("types", list(JOINT_TYPES))
+        if (not isinstance(choices, list) or not choices
+                or any(t not in JOINT_TYPES for t in choices)
+                or len(set(choices)) != len(choices)):
+            raise err(where, "types", f"expected distinct types among "
+                                      f"{', '.join(JOINT_TYPES)}, got {choices!r}")
+        per = [tuple(choices)] * len(joints)
+    possible = math.prod(len(ch) for ch in per)
+    if n > possible:
+        raise err(where, "n", f"only {possible} distinct assignments of these joints exist, "
+                              f"asked for {n}")
     varied = {k for k, _ in axes} | {k for k, _, _ in ranges}
     for j in joints:
         if f"joints.{j}.type" in varied:
             raise err(where, "joints", f"the type of {j} is also an axis or a random range")
     return {"types_n": int(n), "types_seed": int(seed), "types_joints": tuple(joints),
-            "types_choices": tuple(choices)}
+            "types_choices": tuple(per)}
 
 
 def type_assignments(sweep: Sweep) -> list[dict]:
     """The ``[random_types]`` assignments: ``types_n`` distinct ``{joint: type}`` tables,
-    each type drawn uniformly from ``types_choices`` with ``numpy.random.default_rng(seed)``
-    (the same file gives the same assignments on every machine); ``[{}]`` without them."""
+    each joint's type drawn uniformly from its ``types_choices`` with
+    ``numpy.random.default_rng(seed)`` (the same file gives the same assignments on every
+    machine; a repeated draw is drawn again); ``[{}]`` without them."""
     if not sweep.types_n:
         return [{}]
     rng = np.random.default_rng(sweep.types_seed)
     out, seen = [], set()
     while len(out) < sweep.types_n:
-        draw = tuple(sweep.types_choices[i]
-                     for i in rng.integers(0, len(sweep.types_choices), len(sweep.types_joints)))
+        draw = tuple(ch[int(rng.integers(0, len(ch)))] for ch in sweep.types_choices)
         if draw in seen:
             continue
         seen.add(draw)
@@ -472,8 +492,8 @@ def _check_fields(sweep: Sweep) -> None:
     checks = [("axes", k, v) for k, vals in sweep.axes if k not in SPECIAL_AXES for v in vals]
     checks += [("random.ranges", k, v) for k, lo, hi in sweep.ranges if k not in SPECIAL_AXES
                for v in (lo, hi)]
-    checks += [("random_types", f"joints.{j}.type", t) for j in sweep.types_joints
-               for t in sweep.types_choices]
+    checks += [("random_types", f"joints.{j}.type", t)
+               for j, ch in zip(sweep.types_joints, sweep.types_choices) for t in ch]
     for table, k, v in checks:
         try:
             load_problem(sweep.base, overrides={**base, k: v})
