@@ -13,11 +13,12 @@ core, then linked into one library.
 
 **Quick first runs** (large functions, :data:`LARGE_FLAGS`). gcc's time on the
 per-point Hessian of a 13-DOF robot grows steeply with the optimization level, its
-run time does not (measured on the rigid halfstep13 node functions, 2 cores, see
-``benchmarks/bench_compile.py``): -O0 compiles the Hessian about 3x faster than
--O1 and the solve is only some 20-30 % slower with it. So when no optimized
-library is cached, the functions are compiled at once with :data:`QUICK_FLAGS` and
-the caller runs on that library; when the process exits, the optimized library
+run time much less (measured on the rigid halfstep13 node functions, 2 cores, see
+``benchmarks/bench_compile.py``): -O0 compiles the Hessian about 3x faster than -O1,
+the Tiny C Compiler (``tcc``, when installed) some 30x faster, and the solve on either
+library is about 1.3-1.5x slower than on the -O1 one. So when no optimized library is
+cached, the functions are compiled at once by :func:`quick_builds` (tcc, else the C
+compiler at -O0) and the caller runs on that library; when the process exits, the optimized library
 (:data:`LARGE_FLAGS`) is compiled by one detached, low-priority background process
 (``nice``; started at exit so that it never competes with this process's solves), and
 the next process that asks for the same functions loads it instead. One background
@@ -55,8 +56,10 @@ LARGE_FLAGS = (("-O1", "-fPIC", "-shared"),)
 """For large generated functions (Hessians): -O1 compiles several times faster than -O2
 and runs as fast (measured; ``benchmarks/bench_compile.py``)."""
 QUICK_FLAGS = ("-O0", "-fPIC", "-shared")
-"""The first library of large functions, while the optimized one is compiled in the
-background (see the module docstring)."""
+"""The first library of large functions (with the C compiler), while the optimized one is
+compiled in the background (see the module docstring)."""
+TCC_FLAGS = ("-fPIC", "-shared")
+"""The first library with the Tiny C Compiler, when installed (:func:`quick_builds`)."""
 
 #: loaded libraries by source hash: bounded (flexitraj.caches)
 _LIBRARIES: LRUCache = LRUCache(32)
@@ -120,6 +123,20 @@ def _cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:                 # not on Linux
         return max(1, os.cpu_count() or 1)
+
+
+def quick_builds(cc: str) -> list[tuple[str, tuple]]:
+    """The (compiler, flags) pairs tried in turn for a quick library: ``$FLEXITRAJ_QUICK_CC``
+    if set (``tcc`` flags for a compiler named tcc*, else -O0), else the Tiny C Compiler
+    when it is on the PATH, then ``cc`` at -O0."""
+    out = []
+    env = os.environ.get("FLEXITRAJ_QUICK_CC", "").strip()
+    first = shutil.which(env) if env else shutil.which("tcc")
+    if first:
+        out.append((first, TCC_FLAGS if Path(first).name.startswith("tcc") else QUICK_FLAGS))
+    if not first or Path(first).name.startswith("tcc"):
+        out.append((cc, QUICK_FLAGS))
+    return out
 
 
 def quick_enabled() -> bool:
@@ -307,8 +324,8 @@ def compile_functions(functions: list[ca.Function], stem: str, *, flags=FAST_FLA
     verbose : bool
         Say when a library is compiled.
     quick : bool, optional
-        Without an optimized library in the cache, compile a quick one with
-        :data:`QUICK_FLAGS` now and the optimized one (``flags[0]``) in the background
+        Without an optimized library in the cache, compile a quick one
+        (:func:`quick_builds`) now and the optimized one (``flags[0]``) in the background
         (module docstring). Default: for ``flags=LARGE_FLAGS``, unless
         ``FLEXITRAJ_QUICK_COMPILE=0``.
 
@@ -357,29 +374,31 @@ def _compile(functions, stem, *, flags, folder, verbose, quick):
                 return funcs, fl, "cached"
             unreadable.add(key)
     if quick:
-        qkey = library_key(sources, cc, QUICK_FLAGS)
-        if qkey in _LIBRARIES:
-            return _LIBRARIES[qkey], QUICK_FLAGS, "cached"
-        qlib = where / f"{stem}_{qkey}.so"
-        ok = qlib.exists()
-        if not ok:
-            if verbose:
-                print(f"compiling {stem} to C, quick build (cached in {where}; the optimized "
-                      "build follows in the background)", flush=True)
-            try:
-                dt = build_library(sources, qlib, cc=cc, flags=QUICK_FLAGS)
-                ok = True
+        for qcc, qflags in quick_builds(cc):
+            qkey = library_key(sources, qcc, qflags)
+            if qkey in _LIBRARIES:
+                return _LIBRARIES[qkey], qflags, "cached"
+            qlib = where / f"{stem}_{qkey}.so"
+            ok = qlib.exists()
+            if not ok:
                 if verbose:
-                    print(f"compiled in {dt:.1f} s", flush=True)
-            except (OSError, subprocess.SubprocessError) as exc:
-                errors.append(f"{' '.join(QUICK_FLAGS)}: {_reason(exc)}")
-        fl, key = keys[0]
-        if len(_PENDING) < 4:                  # bounded: only one starts at exit anyway
-            _PENDING.append((sources, where / f"{stem}_{key}.so", cc, tuple(fl)))
-        if ok:
-            funcs = _load(functions, qlib, qkey, errors)
-            if funcs is not None:
-                return funcs, QUICK_FLAGS, "quick"
+                    print(f"compiling {stem} to C with {Path(qcc).name}, quick build (cached "
+                          f"in {where}; the optimized build follows in the background)",
+                          flush=True)
+                try:
+                    dt = build_library(sources, qlib, cc=qcc, flags=qflags)
+                    ok = True
+                    if verbose:
+                        print(f"compiled in {dt:.1f} s", flush=True)
+                except (OSError, subprocess.SubprocessError) as exc:
+                    errors.append(f"{Path(qcc).name} {' '.join(qflags)}: {_reason(exc)}")
+            if ok:
+                funcs = _load(functions, qlib, qkey, errors)
+                if funcs is not None:
+                    fl, key = keys[0]
+                    if len(_PENDING) < 4:          # bounded: only one starts at exit anyway
+                        _PENDING.append((sources, where / f"{stem}_{key}.so", cc, tuple(fl)))
+                    return funcs, (Path(qcc).name, *qflags), "quick"
     for fl, key in keys:
         lib = where / f"{stem}_{key}.so"
         if not lib.exists() or key in unreadable:

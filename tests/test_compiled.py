@@ -6,6 +6,8 @@ the results of each compiled library are checked against casadi's virtual machin
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -58,12 +60,13 @@ def test_quick_then_optimized_library(cache):
     spent = fc.compile_seconds()
     lib = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     assert lib is not None
-    assert fc.COMPILE_LOG[-1][1::2] == ("-O0 -fPIC -shared", "quick")
+    cc = fc._compiler()
+    qcc, qflags = fc.quick_builds(cc)[0]          # tcc when installed, else cc -O0
+    assert fc.COMPILE_LOG[-1][1::2] == (" ".join((Path(qcc).name, *qflags)), "quick")
     assert fc.compile_seconds() - spent >= fc.COMPILE_LOG[-1][2] > 0
     _check(lib, funcs)
     srcs = fc.generate_sources(funcs, "tq")
-    cc = fc._compiler()
-    quick = f"tq_{fc.library_key(srcs, cc, fc.QUICK_FLAGS)}.so"
+    quick = f"tq_{fc.library_key(srcs, qcc, qflags)}.so"
     optimized = f"tq_{fc.library_key(srcs, cc, fc.LARGE_FLAGS[0])}.so"
     assert _libs(cache / "t") == [quick]
     assert fc.launch_pending() == 1
@@ -77,6 +80,27 @@ def test_quick_then_optimized_library(cache):
     key = fc.library_key(srcs, cc, fc.LARGE_FLAGS[0])
     assert list(fc._LIBRARIES) == [key] and fc._LIBRARIES[key] is again   # the -O1 library
     assert fc._PENDING == []                                  # nothing left to build
+
+
+def test_quick_compilers(cache, monkeypatch):
+    """tcc first when installed (else the C compiler at -O0); FLEXITRAJ_QUICK_CC picks one;
+    the library of either computes what the virtual machine computes."""
+    cc = fc._compiler()
+    monkeypatch.setenv("FLEXITRAJ_QUICK_CC", Path(cc).name)
+    assert fc.quick_builds(cc) == [(cc, fc.QUICK_FLAGS)]
+    funcs = _functions(7.0)
+    _check(fc.compile_functions(funcs, "tg", flags=fc.LARGE_FLAGS, folder="g"), funcs)
+    assert fc.COMPILE_LOG[-1][1].endswith("-O0 -fPIC -shared")
+    monkeypatch.delenv("FLEXITRAJ_QUICK_CC")
+    import shutil
+    tcc = shutil.which("tcc")
+    got = fc.quick_builds(cc)
+    assert got == ([(tcc, fc.TCC_FLAGS), (cc, fc.QUICK_FLAGS)] if tcc else [(cc, fc.QUICK_FLAGS)])
+    if tcc:
+        fc._LIBRARIES.clear()
+        funcs = _functions(8.0)
+        _check(fc.compile_functions(funcs, "tt", flags=fc.LARGE_FLAGS, folder="g"), funcs)
+        assert fc.COMPILE_LOG[-1][1].startswith("tcc")
 
 
 def test_key_follows_the_source(cache):
