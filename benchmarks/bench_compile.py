@@ -7,9 +7,10 @@ Measures, in one run on this machine, one process at a time:
 
 * **cold and warm CLI runs**: ``flexitraj optimize problems/halfstep13.toml --reference
   rigid --intervals N`` in a child process, wall time, (a) *cold*: ``FLEXITRAJ_CACHE``
-  an empty temporary folder -- flexitraj compiles the per-point functions at -O0, one
-  translation unit per function in parallel, and leaves the -O1 build to a background
-  process started at exit; (b) *warm*: the same command again once that background
+  an empty temporary folder -- flexitraj compiles the per-point functions with a quick
+  build (the Tiny C Compiler when installed, else gcc -O0; one translation unit per
+  function, in parallel) and leaves the gcc -O1 build to a background process started
+  at exit; with ``--gcc-quick`` also with the gcc -O0 quick build where tcc is installed; (b) *warm*: the same command again once that background
   build has finished (the optimized library cached). The ratio cold / warm is the
   target of issue 15 (<= 2). With ``--baseline CHECKOUT`` the same two runs with
   another flexitraj checkout on ``PYTHONPATH`` (e.g. the former single-unit -O1
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -39,12 +41,10 @@ PROBLEM = ROOT / "problems" / "halfstep13.toml"
 _REPORT = re.compile(r"NLP build ([0-9.]+) s, solve ([0-9.]+) s")
 
 
-def cli_run(pythonpath: str, cache: str, n: int, results: str, *, quick: bool = True) -> dict:
+def cli_run(pythonpath: str, cache: str, n: int, results: str, *, env_extra=None) -> dict:
     """One ``flexitraj optimize`` in a child process: wall time [s], NLP build and solve."""
-    env = dict(os.environ, PYTHONPATH=pythonpath, FLEXITRAJ_CACHE=cache)
+    env = dict(os.environ, PYTHONPATH=pythonpath, FLEXITRAJ_CACHE=cache, **(env_extra or {}))
     env.pop("FLEXITRAJ_NO_COMPILE", None)
-    if not quick:
-        env["FLEXITRAJ_QUICK_COMPILE"] = "0"
     cmd = [sys.executable, "-m", "flexitraj.cli", "optimize", str(PROBLEM), "--reference",
            "rigid", "--intervals", str(n), "--quiet", "--results", results, "--force",
            "--run", "bench"]
@@ -69,13 +69,13 @@ def wait_for_background(cache: str, timeout: float = 900.0) -> float:
     return time.perf_counter() - t0
 
 
-def cold_warm(label: str, pythonpath: str, n: int) -> tuple[dict, dict]:
+def cold_warm(label: str, pythonpath: str, n: int, env_extra=None) -> tuple[dict, dict]:
     with tempfile.TemporaryDirectory() as cache, tempfile.TemporaryDirectory() as res:
-        cold = cli_run(pythonpath, cache, n, res)
+        cold = cli_run(pythonpath, cache, n, res, env_extra=env_extra)
         waited = wait_for_background(cache)
-        warm = cli_run(pythonpath, cache, n, res)
+        warm = cli_run(pythonpath, cache, n, res, env_extra=env_extra)
         wait_for_background(cache)
-    print(f"  {label:<28s} N = {n:3d}: cold {cold['wall']:6.1f} s (NLP build {cold['build']:5.1f}, "
+    print(f"  {label:<30s} N = {n:3d}: cold {cold['wall']:6.1f} s (NLP build {cold['build']:5.1f}, "
           f"solve {cold['solve']:5.1f}), warm {warm['wall']:6.1f} s (build {warm['build']:4.1f}, "
           f"solve {warm['solve']:5.1f}); cold / warm = {cold['wall'] / warm['wall']:.2f}"
           f"   [background build waited {waited:.0f} s]", flush=True)
@@ -137,6 +137,8 @@ def main(argv=None) -> int:
     ap.add_argument("--levels", nargs="*", default=[], help="gcc levels to time, e.g. -O0 -O1")
     ap.add_argument("--vm", action="store_true", help="also solve in casadi's VM")
     ap.add_argument("--no-cli", action="store_true", help="skip the cold / warm CLI runs")
+    ap.add_argument("--gcc-quick", action="store_true",
+                    help="also with the quick build by gcc -O0 (FLEXITRAJ_QUICK_CC=gcc)")
     args = ap.parse_args(argv)
     load = os.getloadavg()
     print(f"compile benchmark, {os.cpu_count()} cores, load average {load[0]:.2f} at the "
@@ -146,6 +148,9 @@ def main(argv=None) -> int:
         rows = {}
         for n in args.intervals:
             rows[("now", n)] = cold_warm("flexitraj (this checkout)", str(ROOT), n)
+            if args.gcc_quick and shutil.which("tcc"):
+                cold_warm("  quick build gcc -O0, no tcc", str(ROOT), n,
+                          env_extra={"FLEXITRAJ_QUICK_CC": "gcc"})
             if args.baseline:
                 rows[("base", n)] = cold_warm(f"baseline {Path(args.baseline).name}",
                                               str(Path(args.baseline).resolve()), n)
