@@ -1,7 +1,7 @@
 """Compile benchmark: cold and warm first runs of ``flexitraj optimize`` (issue 15, item 2).
 
     python benchmarks/bench_compile.py [--intervals 25 50] [--baseline CHECKOUT]
-                                       [--levels -O0 -O1 [-O2]] [--vm]
+                                       [--levels tcc O0 O1 [O2]] [--vm] [--gcc-quick]
 
 Measures, in one run on this machine, one process at a time:
 
@@ -87,7 +87,7 @@ def levels(args) -> None:
     import casadi as ca
     import flexitraj as ft
     import flexitraj.ocp.nlp as nlpmod
-    from flexitraj.compiled import _compiler, build_library, generate_sources
+    from flexitraj.compiled import TCC_FLAGS, _compiler, build_library, generate_sources
     problem = ft.load_problem(PROBLEM)
     captured = {}
     real = nlpmod.compile_functions
@@ -106,17 +106,23 @@ def levels(args) -> None:
         sources = generate_sources(funcs, "bench")
         with tempfile.TemporaryDirectory() as tmp:
             for lev in args.levels:
-                flags = (lev, "-fPIC", "-shared")
+                if lev == "tcc":
+                    comp, flags = shutil.which("tcc"), TCC_FLAGS
+                    if comp is None:
+                        print("  tcc: not installed")
+                        continue
+                else:
+                    comp, flags = cc, (f"-{lev.lstrip('-')}", "-fPIC", "-shared")
                 each = []
                 for (name, src), f in zip(sources, funcs):
                     each.append(build_library([(name, src)], Path(tmp) / f"{f.name()}{lev}.so",
-                                              cc=cc, flags=flags, jobs=1))
+                                              cc=comp, flags=flags, jobs=1))
                 lib = Path(tmp) / f"all{lev}.so"
-                both = build_library(sources, lib, cc=cc, flags=flags)
+                both = build_library(sources, lib, cc=comp, flags=flags)
                 captured["lib"] = {f.name(): ca.external(f.name(), str(lib)) for f in funcs}
                 solves = [ft.synthesize(problem, reference="rigid", intervals=n).stats["solve_time"]
                           for n in args.intervals]
-                print(f"  {lev}: gcc " + ", ".join(f"{f.name()} {t:.1f} s" for f, t in zip(funcs, each))
+                print(f"  {lev}: " + ", ".join(f"{f.name()} {t:.1f} s" for f, t in zip(funcs, each))
                       + f"; both units at once {both:.1f} s; solve "
                       + ", ".join(f"N = {n} {s:.2f} s" for n, s in zip(args.intervals, solves)),
                       flush=True)
@@ -134,7 +140,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--intervals", type=int, nargs="+", default=[25, 50])
     ap.add_argument("--baseline", help="another flexitraj checkout, run the same way")
-    ap.add_argument("--levels", nargs="*", default=[], help="gcc levels to time, e.g. -O0 -O1")
+    ap.add_argument("--levels", nargs="*", default=[],
+                    help="gcc levels to time (O0 O1 O2) and tcc (the Tiny C Compiler)")
     ap.add_argument("--vm", action="store_true", help="also solve in casadi's VM")
     ap.add_argument("--no-cli", action="store_true", help="skip the cold / warm CLI runs")
     ap.add_argument("--gcc-quick", action="store_true",

@@ -1,10 +1,11 @@
 """The sweep file and its cases: format, validation, case ids.
 
-Owns the vocabulary of a sweep (the special axes, the metric and column names of
-the results table), :class:`Case` and :class:`Sweep`, :func:`load_sweep` (the
-TOML sweep file validated: one line naming the file and the field on error),
-the stable case ids (:func:`case_id`, a hash of the case's values) and the
-Cartesian product / random samples of the cases.
+Owns the vocabulary of a sweep (the special axes -- ``reference``, ``push``, the
+scales, ``plant`` -- the metric, floor-metric and timing column names of the results
+table), :class:`Case` and :class:`Sweep`, :func:`load_sweep` (the TOML sweep file
+validated: one line naming the file and the field on error), the stable case ids
+(:func:`case_id`, a hash of the case's values) and the Cartesian product / random
+samples / random joint-type assignments (:func:`type_assignments`) of the cases.
 """
 from __future__ import annotations
 
