@@ -16,17 +16,18 @@ per-point Hessian of a 13-DOF robot grows steeply with the optimization level, i
 run time much less (measured on the rigid halfstep13 node functions, 2 cores, see
 ``benchmarks/bench_compile.py``): -O0 compiles the Hessian about 3x faster than -O1,
 the Tiny C Compiler (``tcc``, when installed) some 30x faster, and the solve on either
-library is about 1.3-1.5x slower than on the -O1 one. So when no optimized library is
+library is 1.2-2.4x slower than on the -O1 one. So when no optimized library is
 cached, the functions are compiled at once by :func:`quick_builds` (tcc, else the C
-compiler at -O0) and the caller runs on that library; when the process exits, the optimized library
-(:data:`LARGE_FLAGS`) is compiled by one detached, low-priority background process
-(``nice``; started at exit so that it never competes with this process's solves), and
-the next process that asks for the same functions loads it instead. One background
-compile at a time per cache folder (a lock file), so a test suite or a sweep never
-piles them up. ``FLEXITRAJ_QUICK_COMPILE=0`` turns this off (the optimized library is
-compiled in the foreground, as for small functions). casadi's virtual machine,
-the third option, was measured 4-5x slower than the -O1 library over a whole
-solve, slower than compiling at -O0 first.
+compiler at -O0; ``FLEXITRAJ_QUICK_CC`` names another) and the caller runs on that
+library; when the process exits, the optimized library (:data:`LARGE_FLAGS`) is
+compiled by one detached, low-priority background process (``nice``; started at exit
+so that it never competes with this process's solves), and the next process that asks
+for the same functions loads it instead. One background compile at a time per cache
+folder (a lock file), so a test suite or a sweep never piles them up.
+``FLEXITRAJ_QUICK_COMPILE=0`` turns this off (the optimized library is compiled in the
+foreground, as for small functions). casadi's virtual machine,
+the third option, was measured 2.4-4.8x slower than the -O1 library over a whole
+solve (N = 25, 50), slower than a quick build and its solve.
 
 Cache folder: ``$FLEXITRAJ_CACHE``, else ``$XDG_CACHE_HOME/flexitraj``, else
 ``~/.cache/flexitraj``. Without a working C compiler (or with
