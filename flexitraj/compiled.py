@@ -232,7 +232,6 @@ def _launch_background(sources, lib: Path, *, cc: str, flags) -> bool:
     """Start one detached, low-priority process that compiles ``lib``; False when another
     background compile holds this cache folder's lock (a later call starts it)."""
     lock = lib.parent / LOCK_FILE
-    lib.parent.mkdir(parents=True, exist_ok=True)
     try:
         if lock.exists() and time.time() - lock.stat().st_mtime > BACKGROUND_STALE:
             lock.unlink()
@@ -267,7 +266,7 @@ def launch_pending() -> int:
     started = 0
     while _PENDING:
         sources, lib, cc, flags = _PENDING.pop(0)
-        if lib.exists():
+        if lib.exists() or not lib.parent.is_dir():   # built, or its cache folder is gone
             continue
         if _launch_background(sources, lib, cc=cc, flags=flags):
             COMPILE_LOG.append((lib.name, " ".join(flags), 0.0, "background"))
