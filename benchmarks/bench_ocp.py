@@ -7,7 +7,9 @@ Measures, in one run on this machine:
 
 * the one-off cost of building the NLP of a configuration: cold (compile cache
   ``FLEXITRAJ_CACHE`` pointed at a fresh temporary folder, in a child process: C
-  generation + gcc of the per-point derivatives) and warm (library cached on disk);
+  generation + the quick build of the per-point derivatives, flexitraj.compiled) and
+  warm (library cached on disk; ``benchmarks/bench_compile.py`` times whole cold and
+  warm runs);
 * ``synthesize`` of the rigid and the elastic reference of problems/halfstep13.toml (and
   the elastic reference of problems/halfstep13_soft.toml, whose LE sole joints make the
   elastic NLP differ from the rigid one) at N = 25 (the default), 50, 100 and, if the
