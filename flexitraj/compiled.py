@@ -223,6 +223,7 @@ def build_library(sources: list[tuple[str, str]], lib: Path, *, cc: str, flags,
 _BACKGROUND_SCRIPT = r'''
 lock="$1"; lib="$2"; tmp="$3"; shift 3
 trap 'rm -rf "$tmp"; rm -f "$lock"' EXIT
+trap 'exit 1' HUP INT TERM
 cd "$tmp" || exit 1
 nice -n 19 "$@" -o lib.so -lm && mv -f lib.so "$lib"
 '''
