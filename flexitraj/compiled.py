@@ -16,17 +16,18 @@ per-point Hessian of a 13-DOF robot grows steeply with the optimization level, i
 run time much less (measured on the rigid halfstep13 node functions, 2 cores, see
 ``benchmarks/bench_compile.py``): -O0 compiles the Hessian about 3x faster than -O1,
 the Tiny C Compiler (``tcc``, when installed) some 30x faster, and the solve on either
-library is about 1.3-1.5x slower than on the -O1 one. So when no optimized library is
+library is 1.2-2.4x slower than on the -O1 one. So when no optimized library is
 cached, the functions are compiled at once by :func:`quick_builds` (tcc, else the C
-compiler at -O0) and the caller runs on that library; when the process exits, the optimized library
-(:data:`LARGE_FLAGS`) is compiled by one detached, low-priority background process
-(``nice``; started at exit so that it never competes with this process's solves), and
-the next process that asks for the same functions loads it instead. One background
-compile at a time per cache folder (a lock file), so a test suite or a sweep never
-piles them up. ``FLEXITRAJ_QUICK_COMPILE=0`` turns this off (the optimized library is
-compiled in the foreground, as for small functions). casadi's virtual machine,
-the third option, was measured 4-5x slower than the -O1 library over a whole
-solve, slower than compiling at -O0 first.
+compiler at -O0; ``FLEXITRAJ_QUICK_CC`` names another) and the caller runs on that
+library; when the process exits, the optimized library (:data:`LARGE_FLAGS`) is
+compiled by one detached, low-priority background process (``nice``; started at exit
+so that it never competes with this process's solves), and the next process that asks
+for the same functions loads it instead. One background compile at a time per cache
+folder (a lock file), so a test suite or a sweep never piles them up.
+``FLEXITRAJ_QUICK_COMPILE=0`` turns this off (the optimized library is compiled in the
+foreground, as for small functions). casadi's virtual machine,
+the third option, was measured 2.4-4.8x slower than the -O1 library over a whole
+solve (N = 25, 50), slower than a quick build and its solve.
 
 Cache folder: ``$FLEXITRAJ_CACHE``, else ``$XDG_CACHE_HOME/flexitraj``, else
 ``~/.cache/flexitraj``. Without a working C compiler (or with
@@ -222,6 +223,7 @@ def build_library(sources: list[tuple[str, str]], lib: Path, *, cc: str, flags,
 _BACKGROUND_SCRIPT = r'''
 lock="$1"; lib="$2"; tmp="$3"; shift 3
 trap 'rm -rf "$tmp"; rm -f "$lock"' EXIT
+trap 'exit 1' HUP INT TERM
 cd "$tmp" || exit 1
 nice -n 19 "$@" -o lib.so -lm && mv -f lib.so "$lib"
 '''
@@ -231,7 +233,6 @@ def _launch_background(sources, lib: Path, *, cc: str, flags) -> bool:
     """Start one detached, low-priority process that compiles ``lib``; False when another
     background compile holds this cache folder's lock (a later call starts it)."""
     lock = lib.parent / LOCK_FILE
-    lib.parent.mkdir(parents=True, exist_ok=True)
     try:
         if lock.exists() and time.time() - lock.stat().st_mtime > BACKGROUND_STALE:
             lock.unlink()
@@ -266,7 +267,7 @@ def launch_pending() -> int:
     started = 0
     while _PENDING:
         sources, lib, cc, flags = _PENDING.pop(0)
-        if lib.exists():
+        if lib.exists() or not lib.parent.is_dir():   # built, or its cache folder is gone
             continue
         if _launch_background(sources, lib, cc=cc, flags=flags):
             COMPILE_LOG.append((lib.name, " ".join(flags), 0.0, "background"))
