@@ -379,7 +379,7 @@ def test_task_weights_mapping_copy_replace():
     assert w["velocity"] == 1.0e-3 and w["acceleration"] == 1.0e-4   # defaults
     assert dict(w) == {"zmp": 1.0e3, "torque": 1.0e-4, "velocity": 1.0e-3,
                        "acceleration": 1.0e-4, "jerk": 1.0e-6, "snap": 1.0e-9,
-                       "crackle": 1.0e-12, "zmp_rate": 1.0, "voltage": 1.0e-3,
+                       "crackle": 1.0e-10, "zmp_rate": 1.0, "voltage": 1.0e-3,
                        "voltage_rate": 1.0e-6, "posture": 10.0}
     with pytest.raises(KeyError):
         w["nope"]
