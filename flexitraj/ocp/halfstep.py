@@ -50,17 +50,17 @@ def _up(model: ElasticModel, q, frame: str):
     return R @ ca.DM(R0.T @ np.array([0.0, 0.0, 1.0]))
 
 
-def _sole_corner_heights(model: ElasticModel, q, task: Task, foot: Foot, swing):
+def _sole_corner_heights(model: ElasticModel, q, task: Task, foot: Foot, swing, par):
     """Heights (4,) [m] of the corners of the swing sole (SX): a rectangle of the foot's
     size centred on the swing point, aligned with the ground axes at the standing pose
     (q = 0) and moved with the swing foot (the swing box of the MuJoCo floor,
-    :mod:`flexitraj.mjcf`)."""
+    :mod:`flexitraj.mjcf`); the sole's half sizes are runtime inputs (``par``)."""
     frame = model.robot.point(task.swing_point).joint
     kj = model.frame_names.index(frame)
     R = model.casadi["frames"](q)[2 * kj]
     R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
     row = (R @ ca.DM(R0.T))[2, :]                 # z row of the rotation from standing
-    sx, sy = float(foot.size[0]) / 2, float(foot.size[1]) / 2
+    sx, sy = par(float(foot.size[0]) / 2), par(float(foot.size[1]) / 2)
     return [swing[2] + row[0] * cx + row[1] * cy
             for cx in (-sx, sx) for cy in (-sy, sy)]
 
@@ -147,7 +147,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     ]
     # lift-off: the swing sole's corners above a profile in time (set in bounds())
     corner_rows = range(len(rows), len(rows) + 4)
-    for k_, z in enumerate(_sole_corner_heights(model, q, task, foot, swing)):
+    for k_, z in enumerate(_sole_corner_heights(model, q, task, foot, swing, par)):
         rows.append((z, 0.0, inf, True, f"swing-sole corner {k_} above the lift profile"))
     if task.lane_y_min is not None:
         rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
