@@ -583,7 +583,7 @@ def evaluate(problem, N: int, motions: dict) -> dict:
         # the node's extra variables are the ZMP at the points (its rows then hold); the
         # jerk input is not used by the path cost or the rows
         Z = np.array([np.asarray(m.zmp(Q[:, j], V[:, j], A[:, j])).ravel() for j in range(K)]).T
-        L, G = ocp.node.map(K)(Q, V, A, np.zeros_like(A), Z)
+        L, G = ocp.node.map(K)(Q, V, A, np.zeros_like(A), Z, ocp.parameters)
         L, G = np.asarray(L).ravel(), np.asarray(G)
         f_path = float(L @ colloc.weights)
         f_jerk = float(ocp.jerk_weight * np.sum((A @ Qj) * A))

@@ -61,7 +61,7 @@ def test_knot_rows_equal_flexitraj_node_rows(drake_program):
         ad = np.zeros(n)
         ad[d.perm] = a
         rows = d._knot_rows(np.concatenate([x, P[d.motor_index], ad, zmp]))
-        _, G = ocp.node(q, v, a, np.zeros(n), zmp)     # jerk unused by the rows; e = ZMP
+        _, G = ocp.node(q, v, a, np.zeros(n), zmp, ocp.parameters)  # jerk unused; e = ZMP
         G = np.asarray(G).ravel()
         assert np.abs(rows[:n]).max() < 1e-8          # a = FD(x, RNEA(q, v, a))
         assert np.abs(rows[n:n + 2]).max() < 1e-10    # the same ZMP

@@ -95,7 +95,10 @@ def test_distributed_equals_one_by_one(four, client):
         assert alone["ok"], alone
         got = rows[case.id]
         for k in COMPARED:
-            np.testing.assert_allclose(got[k], alone[k], rtol=1e-9, atol=1e-12, err_msg=k)
+            # the workers and this process may run different builds of the same generated
+            # code (the quick build or the optimized one, flexitraj.compiled): equal to
+            # round-off, which IPOPT carries to ~1e-8 relative in a closed-loop metric
+            np.testing.assert_allclose(got[k], alone[k], rtol=1e-6, atol=1e-12, err_msg=k)
     # and the public API, for a rigid case of the softer knee: the shared rigid reference
     # (solved for the representative case) is the one this problem's own solve gives
     case = next(c for c in sweep.cases if c.kind == "rigid"
