@@ -124,7 +124,13 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     Q, V, U = ca.MX.sym("q", n, K), ca.MX.sym("v", n, K), ca.MX.sym("u", n, K)
     dX = m.casadi["state_derivative"].map(K)(ca.vertcat(Q, V), U)
     A = dX[n:, :]
-    L, G = ocp.node.map(K)(Q, V, A)
+    ne = ocp.node.size1_in(4) if "e" in ocp.node_inputs else 0
+    E = ca.MX.sym("e", ne, K)       # the node's extra variables (ZMP at the points), free
+    pieces = {"q": Q, "v": V, "a": A, "j": ca.MX.zeros(n, K), "e": E}   # no jerk in this form
+    args = [pieces[k] for k in ocp.node_inputs]
+    if ocp.parameters is not None:
+        args.append(ca.repmat(ca.DM(ocp.parameters), 1, K))
+    L, G = ocp.node.map(K)(*args)
     Qj = ca.DM(colloc.jerk_quadratic())
     f = ca.mtimes(L, ca.DM(colloc.weights)) + ocp.jerk_weight * ca.sum1(
         ca.sum2(ca.mtimes(A, Qj) * A))
@@ -135,22 +141,22 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     g = ca.vertcat(*g, ca.vec(G))
     lbg = np.concatenate([np.zeros(n_eq), lb_pts.T.ravel()])
     ubg = np.concatenate([np.zeros(n_eq), ub_pts.T.ravel()])
-    x = ca.vertcat(ca.vec(Q), ca.vec(V), ca.vec(U))
+    x = ca.vertcat(ca.vec(Q), ca.vec(V), ca.vec(U), ca.vec(E))
     qlo, qhi = joint_bounds(m)
     lo = {"q": np.repeat(qlo[:, None], K, 1), "v": np.full((n, K), -np.inf),
-          "u": np.full((n, K), -np.inf)}
+          "u": np.full((n, K), -np.inf), "e": np.full((ne, K), -np.inf)}
     hi = {"q": np.repeat(qhi[:, None], K, 1), "v": np.full((n, K), np.inf),
-          "u": np.full((n, K), np.inf)}
+          "u": np.full((n, K), np.inf), "e": np.full((ne, K), np.inf)}
     for key, col, val in (("q", 0, q0), ("q", -1, q1), ("v", 0, 0.0), ("v", -1, 0.0)):
         lo[key][:, col] = val
         hi[key][:, col] = val
-    lbx = np.concatenate([lo[k].T.ravel() for k in "qvu"])
-    ubx = np.concatenate([hi[k].T.ravel() for k in "qvu"])
+    lbx = np.concatenate([lo[k].T.ravel() for k in "qvue"])
+    ubx = np.concatenate([hi[k].T.ravel() for k in "qvue"])
     # guess: minimum-jerk blend, u by inverse dynamics (u = I a + B v + S P)
     qg, vg, ag = minimum_jerk(colloc, q0, q1)
     P = np.atleast_2d(m.evaluate("load_torque", qg.T, vg.T, ag.T))
     ug = (m.motor_I * ag.T + m.motor_B * vg.T + m.motor_S * P).T
-    x0 = np.concatenate([qg.T.ravel(), vg.T.ravel(), ug.T.ravel()])
+    x0 = np.concatenate([qg.T.ravel(), vg.T.ravel(), ug.T.ravel(), np.zeros(ne * K)])
     opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": 1000, "ipopt.tol": 1e-8,
             "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
             "ipopt.mu_strategy": "adaptive", "expand": True, **MUMPS_OPTIONS}
