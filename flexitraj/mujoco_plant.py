@@ -20,8 +20,8 @@
 
 Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``), under
 every control law of ``[control] law`` (``pd``, ``pd+torque``, ``tvlqr``, ``pd+zmp``):
-the law's per-period data are :func:`flexitraj.simulate._law_data`'s, its output at each
-control instant :func:`flexitraj.simulate.law_input`'s (the numpy form of the compiled
+the law's per-period data are :func:`flexitraj.law_data._law_data`'s, its output at each
+control instant :func:`flexitraj.law_data.law_input`'s (the numpy form of the compiled
 step's law), its initial state that of flexitraj's plant (the static equilibrium under
 the law itself for ``tvlqr`` and ``pd+torque``, under ``pd`` for ``pd`` and ``pd+zmp``;
 on the floor the settling holds the robot under that same law). The ``pd+zmp`` law reads
@@ -52,8 +52,9 @@ from .description import Problem
 from .dynamics import ElasticModel, zmp_from_wrench
 from .errors import SolverError
 from .mujoco_model import INTEGRATORS, MujocoPlant, _mujoco  # noqa: F401  (re-exported)
-from .simulate import (Simulation, _affine_law, _control_grid, _frozen, _initial_state,
-                       _law_data, _zmp_outside, law_input, plant_model)
+from .law_data import _affine_law, _law_data, law_input
+from .simulate import (Simulation, _control_grid, _frozen, _initial_state, _zmp_outside,
+                       plant_model)
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].

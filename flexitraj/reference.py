@@ -19,6 +19,8 @@ For a rigid reference, LE joints stay at their rest angle and ``xi° = 0``.
 """
 from __future__ import annotations
 
+import hashlib
+
 import warnings
 from dataclasses import dataclass
 from typing import Callable, Mapping
@@ -576,3 +578,18 @@ class Reference(_Frames):
     @_P_fine.setter
     def _P_fine(self, value):
         self._P_fine_cache = value
+
+
+def content_key(reference) -> str | None:
+    """A hash of what :meth:`Reference.sample` reads (its arrays, kind, duration, model
+    and saved grid), or None for a reference of another class (not cached)."""
+    if not isinstance(reference, Reference):
+        return None
+    h = hashlib.blake2b(repr((reference.kind, float(reference.duration), reference.scheme,
+                             reference.intervals, id(reference._model), id(reference.grid),
+                             reference.loaded, reference.elasticity_estimate)).encode())
+    for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
+              reference.xi_fine):
+        if a is not None:
+            h.update(np.ascontiguousarray(a, float).tobytes())
+    return h.hexdigest()

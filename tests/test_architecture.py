@@ -159,7 +159,7 @@ LAYERS = [
     {"spatial", "kinematics", "algorithms", "dynamics", "motor", "hermite", "caches",
      "compiled"},
     {"ocp", "reference", "analysis"},
-    {"control", "tvlqr", "closed_loop", "simulate", "mujoco_model", "mujoco_plant"},
+    {"control", "tvlqr", "closed_loop", "law_data", "simulate", "mujoco_model", "mujoco_plant"},
     {"results", "io"},
     {"plots", "sweep", "laws", "report", "commands", "cli", "__init__"},
 ]

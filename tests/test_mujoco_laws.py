@@ -1,7 +1,7 @@
 """Every control law on the MuJoCo plants (flexitraj.mujoco_plant).
 
 The welded MuJoCo plant runs ``pd+torque``, ``tvlqr`` and ``pd+zmp`` with the numpy law
-of :func:`flexitraj.simulate.law_input` once per control period; flexitraj's plant runs
+of :func:`flexitraj.law_data.law_input` once per control period; flexitraj's plant runs
 the same law inside its compiled closed-loop step (casadi, generated C). The two
 engines agree on halfstep13 (rigid reference, N = 12) to 1e-6 rad, and the floor plant
 runs a non-pd law end to end, applying the documented law at every control instant.
