@@ -117,12 +117,16 @@ def pendulum():
     return problem, model, PendulumReference(model, 0.6)
 
 
+def _rigid_case(path):
+    """``(problem, plant model, rigid reference)`` of the problem file ``path``."""
+    problem = ft.load_problem(path)
+    model = ft.build_model(problem.robot)
+    return problem, model, synthesize(problem, reference="rigid", plant_model=model)
+
+
 @pytest.fixture(scope="module")
 def halfstep():
-    problem = ft.load_problem(HALFSTEP)
-    model = ft.build_model(problem.robot)
-    rigid = synthesize(problem, reference="rigid", model=model)
-    return problem, model, rigid
+    return _rigid_case(HALFSTEP)
 
 
 # --------------------------------------------------------------------------- 1. tvlqr
@@ -331,12 +335,12 @@ def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
     if intervals != problem.transcription.intervals:
         if intervals not in _RIGID:
             p_n = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": intervals})
-            _RIGID[intervals] = synthesize(p_n, reference="rigid", model=model)
+            _RIGID[intervals] = synthesize(p_n, reference="rigid", plant_model=model)
         rigid = _RIGID[intervals]
     p = ft.load_problem(HALFSTEP, overrides={"reference.elasticity_estimate": estimate,
                                              "transcription.intervals": intervals})
     est_model = ft.build_model(p.robot.scaled_elasticity(estimate))
-    ref = synthesize(p, reference="elastic", warm_start=rigid, model=est_model)
+    ref = synthesize(p, reference="elastic", warm_start=rigid, estimate_model=est_model)
     pd = ft.simulate(p, ref, model=model)
     lq = ft.simulate(with_law(p, "tvlqr"), ref, model=model)
     assert pd.success and lq.success
@@ -351,10 +355,7 @@ def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
 # ------------------------------------------------------------- 4. soft configuration
 @pytest.fixture(scope="module")
 def soft():
-    problem = ft.load_problem(SOFT)
-    model = ft.build_model(problem.robot)
-    rigid = synthesize(problem, reference="rigid", model=model)
-    return problem, model, rigid
+    return _rigid_case(SOFT)
 
 
 @pytest.mark.parametrize("law", ["pd", "pd+torque", "tvlqr", "pd+zmp"])

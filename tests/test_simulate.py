@@ -118,7 +118,7 @@ def model(problem):
 
 @pytest.fixture(scope="module")
 def rigid_ref(problem, model):
-    return synthesize(problem, reference="rigid", model=model)
+    return synthesize(problem, reference="rigid", plant_model=model)
 
 
 @pytest.fixture(scope="module")
