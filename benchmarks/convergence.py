@@ -44,8 +44,9 @@ def reference_figures(ref, *, dt: float = 1.0e-3) -> dict:
             "du_ref_max_per_ms": float(np.abs(np.diff(u, axis=0)).max())}
 
 
-def measure(problem, N: int, *, models: dict) -> dict:
-    """Both references of ``problem`` on ``N`` intervals, simulated; a dict per kind."""
+def measure(problem, N: int, *, models: dict, save: Path | None = None) -> dict:
+    """Both references of ``problem`` on ``N`` intervals, simulated; a dict per kind
+    (``save``: also save each reference as the run folder ``save/<problem>_<kind>_<N>``)."""
     out = {}
     t0 = time.perf_counter()
     rigid = ft.synthesize(problem, reference="rigid", intervals=N, plant_model=models["true"],
@@ -56,6 +57,8 @@ def measure(problem, N: int, *, models: dict) -> dict:
                             estimate_model=models["estimate"], rigid_model=models["rigid"])
     t_elastic = time.perf_counter() - t0
     for kind, ref, wall in (("rigid", rigid, t_rigid), ("elastic", elastic, t_elastic)):
+        if save is not None:
+            ft.save(ref, save / f"{problem.name}_{kind}_{N}", problem=problem, force=True)
         run = ft.simulate(problem, ref, model=models["true"])
         m = tracking_metrics(ref, run)
         row = {"N": N, "objective": float(ref.stats.get("objective", np.nan)),
@@ -96,6 +99,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
     ap.add_argument("--markdown", action="store_true", help="print the README table")
     ap.add_argument("--problem-dir", type=Path, default=ROOT / "problems")
+    ap.add_argument("--save", type=Path, default=None,
+                    help="also save every reference as a run folder in this directory")
     args = ap.parse_args(argv)
     results: dict = {}
     if args.out is not None and args.out.exists():
@@ -107,7 +112,7 @@ def main(argv=None) -> int:
                   "estimate": build_model(problem.robot.scaled_elasticity(est))}
         for N in args.grids:
             print(f"{name}, N = {N} ...", flush=True)
-            res = measure(problem, N, models=models)
+            res = measure(problem, N, models=models, save=args.save)
             results.setdefault(name, {})[str(N)] = res
             for kind, r in res.items():
                 print(f"  {kind}: " + ", ".join(f"{k} {r[k]:.4g}" for k in COLUMNS), flush=True)

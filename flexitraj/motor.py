@@ -22,12 +22,44 @@ import numpy as np
 
 
 def load_rate_function(model) -> ca.Function:
-    """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque."""
+    """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque.
+
+    On a model with LE joints the ``jerk`` rows of the LE coordinates are not used:
+    their jerk is the one the LE dynamics imply at ``(q, v, a)`` and the other
+    coordinates' jerk. Differentiating eq. 14, ``P_L + Bxi v_L + C (q_L - q_rest) = 0``,
+    along the motion gives ``dP_L/dt + Bxi a_L + C v_L = 0``, linear in the LE jerk
+    through ``dP/da = H``::
+
+        j_L = -H_LL^-1 (dP_L/dt|_{j_L = 0} + Bxi a_L + C v_L)
+
+    An LE coordinate is driven by its own dynamics rows, which the Hermite–Simpson
+    motion satisfies at the collocation points only: the derivative of its quadratic
+    acceleration jumps at every knot (by O(h²)), and through ``H`` so would ``dP/dt`` of
+    every motor joint, hence ``u°``. The jerk the dynamics imply is continuous
+    wherever ``q, v, a`` and the other coordinates' jerk are (the C³ link motion of
+    :attr:`~flexitraj.ocp.nlp.MechanicalOCP.jerk_continuous`), and it is the derivative
+    of the LE motion wherever that motion satisfies eq. 14 (README, "Convergence").
+    """
     n = model.n
     q, v, a, j = (ca.SX.sym(s, n) for s in ("q", "v", "a", "j"))
     P = model.casadi["load_torque"](q, v, a) if model.force_point is None else \
         model.casadi["load_torque"](q, v, a, ca.DM.zeros(6))
-    dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j)
+    le = [int(i) for i in np.asarray(model.index_LE, int)]
+    if le:
+        keep = ca.DM.ones(n)
+        keep[le] = 0
+        j0 = j * keep                                        # the LE jerk set to zero
+        dP0 = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j0)
+        H_LL = ca.jacobian(P[le], a)[:, le]
+        C = ca.DM(np.asarray(model.stiffness, float)[le])
+        Bxi = ca.DM(np.asarray(model.damping, float)[le])
+        jL = -ca.solve(H_LL, dP0[le] + Bxi * a[le] + C * v[le])
+        jz = ca.SX.zeros(n)
+        jz[le] = jL
+        jj = j0 + jz
+    else:
+        jj = j
+    dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, jj)
     return ca.Function("load_rate", [q, v, a, j], [dP], ["q", "v", "a", "jerk"], ["dP"])
 
 

@@ -12,6 +12,8 @@
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -144,3 +146,63 @@ def test_crackle_quadratic_sums_the_snap_jumps():
     assert a @ c.snap_quadratic() @ a == pytest.approx(4 * h0 + 64 * h1, rel=1e-12)
     assert a @ c.crackle_quadratic() @ a == pytest.approx((snap[1] - snap[0]) ** 2 / 0.5 + snap[0] ** 2 / 0.2 + snap[1] ** 2 / 0.3,
                                                           rel=1e-12)
+
+
+def test_load_rate_uses_the_jerk_the_le_dynamics_imply():
+    """``motor.load_rate_function`` on halfstep13_soft (LE sole x, y): along a motion in
+    which the LE coordinates obey eq. 14 exactly (integrated by scipy, rtol 1e-11, for a
+    prescribed smooth motion of the other coordinates) the load rate equals the central
+    difference of the load torque along it, whatever jerk is passed on the LE rows (here
+    garbage): the LE jerk is the one their dynamics imply, so the motor side does not
+    see the jumps of the Hermite–Simpson LE jerk at the knots."""
+    import flexitraj as ft
+    from flexitraj.motor import load_rate_function
+
+    problem = ft.load_problem(Path(__file__).resolve().parents[1] / "problems" / "halfstep13_soft.toml")
+    model = ft.build_model(problem.robot)
+    le = np.asarray(model.index_LE, int)
+    other = np.setdiff1d(np.arange(model.n), le)
+    assert le.size == 2
+    P = model.casadi["load_torque"]
+    C, Bxi, q_rest = (np.asarray(x, float)[le] for x in (model.stiffness, model.damping,
+                                                        model.q_rest))
+    rng = np.random.default_rng(3)
+    amp, w, ph = rng.uniform(0.05, 0.2, model.n), rng.uniform(2, 8, model.n), rng.uniform(0, 6, model.n)
+
+    def prescribed(t):
+        """q, v, a, jerk of the non-LE coordinates (sinusoids) at time t."""
+        s = amp * np.sin(w * t + ph)
+        c = amp * np.cos(w * t + ph)
+        return s, w * c, -w ** 2 * s, -w ** 3 * c
+
+    def load(q, v, a):
+        return np.array(P(q, v, a)).ravel()
+
+    def le_accel(t, y):
+        q, v, a, _ = prescribed(t)
+        q[le], v[le], a[le] = y[:2], y[2:], 0.0
+        base = load(q, v, a)
+        H = np.column_stack([load(q, v, np.eye(model.n)[i] + a) - base for i in le])
+        # eq. 14: P_L + Bxi v_L + C (q_L - q_rest) = 0, P affine in a
+        return np.linalg.solve(H[le], -(base[le] + Bxi * v[le] + C * (q[le] - q_rest)))
+
+    y0 = np.zeros(4)
+    sol = solve_ivp(lambda t, y: np.concatenate([y[2:], le_accel(t, y)]), (0.0, 0.2), y0,
+                    rtol=1e-11, atol=1e-12, dense_output=True, method="DOP853")
+
+    def state(t):
+        q, v, a, j = prescribed(t)
+        y = sol.sol(t)
+        q[le], v[le] = y[:2], y[2:]
+        a[le] = le_accel(t, y)
+        return q, v, a, j
+
+    rate = load_rate_function(model)
+    d = 1e-5
+    for t in (0.05, 0.1, 0.15):
+        q, v, a, j = state(t)
+        j[le] = rng.normal(size=le.size) * 1e3          # not the LE jerk: must not matter
+        dP = np.array(rate(q, v, a, j)).ravel()
+        fd = (load(*state(t + d)[:3]) - load(*state(t - d)[:3])) / (2 * d)
+        scale = np.abs(fd).max()
+        assert np.abs(dP - fd).max() < 1e-6 * scale, (t, np.abs(dP - fd).max(), scale)
