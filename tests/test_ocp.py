@@ -402,19 +402,65 @@ def test_halfstep_deflection_rate_is_derivative(request, residuals, name):
 
 
 @pytest.mark.slow
+def test_soft_voltage_is_continuous_at_the_knots(elastic_soft):
+    """halfstep13_soft's elastic reference (LE sole x, y): u° just after and just before
+    every interior knot (±0.1 µs) within 1e-4 of the peak |u°|. The LE coordinates keep
+    Hermite–Simpson's motion, whose jerk jumps at the knots; the motor side reads the
+    jerk their dynamics imply instead (flexitraj.motor.load_rate_function). Measured at
+    N = 50: jumps of 1.4e-6 V (peak 0.415 V); 0.010 V when the LE jerk was the
+    interpolant's (README, "Convergence")."""
+    knots = elastic_soft.colloc.knot_times[1:-1]
+    after = elastic_soft.sample(knots + 1e-7).u
+    before = elastic_soft.sample(knots - 1e-7).u
+    peak = np.abs(elastic_soft.sample(grid(elastic_soft)).u).max()
+    jump = np.abs(after - before).max()
+    print(f"\nhalfstep13_soft elastic: largest u° jump at a knot {jump:.2e} V, peak {peak:.3f} V")
+    assert jump < 1e-4 * peak, (jump, peak)
+
+
+def _interpolant_load_rate(model) -> ca.Function:
+    """``dP/dt`` along the link motion with the jerk as given on every row (the LE rows
+    too), by forward-mode AD of the load torque: what the motor side read before it took
+    the LE jerk from the LE dynamics."""
+    n = model.n
+    q, v, a, j = (ca.SX.sym(nm, n) for nm in ("q", "v", "a", "j"))
+    P = model.casadi["load_torque"](q, v, a)
+    return ca.Function("dP", [q, v, a, j],
+                       [ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j)])
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["rigid13", "elastic13", "elastic_soft"])
 def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
     """dq, dtheta, ddtheta of the sample are the time derivatives of its q, theta, dtheta
     (central differences, 10 µs step, off the knots): |dq - d/dt q| < 1e-3 of peak |dq|,
     and the motor rows recomputed with the differentiated rates, (I/S)|Δddtheta| +
-    (B/S)|Δdtheta|, < 1e-3 of the peak load torque."""
+    (B/S)|Δdtheta|, < 1e-3 of the peak load torque.
+
+    With LE joints (elastic_soft) the motor side reads the LE jerk that the LE dynamics
+    imply (flexitraj.motor.load_rate_function), not the derivative of the
+    Hermite–Simpson LE motion that the central differences follow: there ``ddtheta`` on
+    the AE motors is the differentiated ``dtheta`` plus exactly ``(dP_implied -
+    dP_interpolant) / Bxi`` (``ddxi = -(dP + C dxi) / Bxi``), which is what is checked."""
     ref = request.getfixturevalue(name)
     r = residuals(name)
     m, s = r["model"], r["sample"]
     off, sp, sm, d = _fd_samples(ref, s)
     dq_err = np.abs(s.dq[off] - (sp.q - sm.q) / d).max()
     dth = np.abs(s.dtheta[off] - (sp.theta - sm.theta) / d)
-    ddth = np.abs(s.ddtheta[off] - (sp.dtheta - sm.dtheta) / d)
+    ddth_fd = (sp.dtheta - sm.dtheta) / d
+    correction = np.zeros_like(ddth_fd)
+    if m.index_LE.size and ref.kind == "elastic":
+        from flexitraj.motor import load_rate_function
+        q, dq, ddq, jerk = ref.link_motion(s.t[off])
+        implied = np.array(load_rate_function(m).map(q.shape[0])(q.T, dq.T, ddq.T, jerk.T)).T
+        interp = np.array(_interpolant_load_rate(m).map(q.shape[0])(q.T, dq.T, ddq.T, jerk.T)).T
+        ae = m.index_AE
+        cols = [list(m.index_motor).index(i) for i in ae]
+        correction[:, cols] = (implied - interp)[:, ae] / m.damping[ae]
+        print(f"\n{name}: the LE jerk the LE dynamics imply moves ddtheta by up to "
+              f"{np.abs(correction).max():.2e} rad/s² from the interpolant's")
+    ddth = np.abs(s.ddtheta[off] - ddth_fd - correction)
     motor = (m.motor_I / m.motor_S * ddth + m.motor_B / m.motor_S * dth).max()
     peak_dq = np.abs(s.dq).max()
     print(f"\n{name}: |dq - d/dt q| {dq_err:.2e} rad/s ({dq_err / peak_dq:.1e} of peak |dq|), "
