@@ -30,7 +30,7 @@ import numpy as np
 from . import spatial
 from .description import Robot
 from .caches import LRUCache, structure_key
-from .algorithms import _body_inertias, _joint_transforms, _wrench_on_platform, aba, crba, rnea
+from .algorithms import _wrench_on_platform, aba, crba, joint_transforms, rigid_bodies, rnea
 from .kinematics import Tree, body_frames, point_jacobian
 
 
@@ -424,7 +424,8 @@ class ElasticModel:
                 f"LR {s.nc} locked), nx={s.nx}, nu={s.nu})")
 
 
-def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel:
+def build_model(robot: Robot, *, force_point: str | None = None,
+                reduce: bool = True) -> ElasticModel:
     """Generate the symbolic elastic model of ``robot`` for its joint types.
 
     Parameters
@@ -434,6 +435,11 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
     force_point : str, optional
         Named point (or joint frame) where an environment wrench ``F`` (6,) acts;
         when given, the load/wrench/dynamics functions take ``F`` as an extra input.
+    reduce : bool
+        Run the dynamics recursions over the reduced tree, the locked (LR) joints folded
+        into their moving ancestors (:func:`flexitraj.algorithms.rigid_bodies`; the
+        default); ``False``: over every body of the tree (the same equations with more
+        arithmetic, for checks). Kinematics always uses the full tree.
 
     Returns
     -------
@@ -454,8 +460,8 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
     q = ca.SX.sym("q", n)
     dq = ca.SX.sym("dq", n)
     ddq = ca.SX.sym("ddq", n)
-    X = _joint_transforms(robot, tree, q)
-    Ib = _body_inertias(robot)
+    bodies = rigid_bodies(robot, tree, reduce=reduce)
+    X = joint_transforms(bodies, q)
     B, T = body_frames(robot, tree, q)
 
     # named points & frames
@@ -494,7 +500,7 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
 
     # external wrench
     F = ca.SX.sym("F", 6) if force_point is not None else None
-    fext = None
+    fext, fext_ground = None, None
     if F is not None:
         if force_point in [p.name for p in robot.points]:
             i = [p.name for p in robot.points].index(force_point)
@@ -502,17 +508,23 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
         else:
             kf = [j.name for j in robot.joints].index(force_point)
             pf = T[kf][1]
-        fext = [None] * len(robot.joints)
-        Rb, pb = B[kf]
-        # the environment exerts -F on the robot at pf
-        fext[kf] = spatial.force_to_body(Rb, pb, -F[0:3], -F[3:6] + ca.cross(pf, -F[0:3]))
+        # the environment exerts -F on the robot at pf: a spatial force on the body that
+        # carries the point (the ground itself for a link fixed to it)
+        hf = bodies.host[kf] if kf >= 0 else -1
+        Rb, pb = (ca.DM.eye(3), ca.DM.zeros(3)) if hf < 0 else B[bodies.joint[hf]]
+        f_host = spatial.force_to_body(Rb, pb, -F[0:3], -F[3:6] + ca.cross(pf, -F[0:3]))
+        fext = [None] * len(bodies.parent)
+        if hf < 0:
+            fext_ground = f_host
+        else:
+            fext[hf] = f_host
     fin = [F] if F is not None else []
     fnames = ["F"] if F is not None else []
 
-    tau, f_root = rnea(robot, tree, X, Ib, q, dq, ddq, fext)
+    tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground)
     wrench = _wrench_on_platform(f_root)
-    H = crba(robot, tree, X, Ib)
-    h_tau, _ = rnea(robot, tree, X, Ib, q, dq, ca.SX.zeros(n), None)
+    H = crba(robot, bodies, X)
+    h_tau, _ = rnea(robot, bodies, X, q, dq, ca.SX.zeros(n))
     fns["mass_matrix"] = ca.Function("mass_matrix", [q], [H], ["q"], ["H"])
     fns["bias"] = ca.Function("bias", [q, dq], [h_tau], ["q", "dq"], ["h"])
     fns["load_torque"] = ca.Function("load_torque", [q, dq, ddq] + fin, [tau],
@@ -523,7 +535,7 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
                              ["q", "dq", "ddq"] + fnames, ["zmp"])
     fns["load_and_wrench"] = ca.Function("load_and_wrench", [q, dq, ddq] + fin, [tau, wrench],
                                          ["q", "dq", "ddq"] + fnames, ["P", "wrench"])
-    g_tau, _ = rnea(robot, tree, X, Ib, q, ca.SX.zeros(n), ca.SX.zeros(n), None)
+    g_tau, _ = rnea(robot, bodies, X, q, ca.SX.zeros(n), ca.SX.zeros(n))
     fns["gravity_jacobian"] = ca.Function("gravity_jacobian", [q], [ca.jacobian(g_tau, q)],
                                           ["q"], ["dg"])
 
@@ -584,7 +596,7 @@ def build_model(robot: Robot, *, force_point: str | None = None) -> ElasticModel
             k = mot[names[i]]
             tau_j[i] = (u[k] - Bp[k] * dq[i]) / Sp[k]
             arm[i] = Ip[k] / Sp[k]
-    ddq_fd = aba(robot, tree, X, Ib, q, dq, ca.vertcat(*tau_j), arm, fext)
+    ddq_fd = aba(robot, bodies, X, q, dq, ca.vertcat(*tau_j), arm, fext)
     dx = ca.vertcat(dq, ddq_fd, dth, ca.vertcat(*ddth) if ne_ else ca.SX.zeros(0))
     par: dict[str, ca.Function] = {}
     par["state_derivative"] = ca.Function("state_derivative_p", [x, u] + fin + [p], [dx],

@@ -32,6 +32,17 @@ def rot_z(c, s):
     return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
 
 
+def clean_constant(a, tol: float = 1e-14) -> np.ndarray:
+    """``a`` (any shape) with entries within ``tol`` of 0 or ±1 set to exactly 0 or ±1:
+    the round-off of ``cos(pi/2)`` and the like, which would otherwise turn every product
+    with a structural zero of a constant transform into an SX instruction."""
+    a = np.array(a, dtype=float)
+    a[np.abs(a) < tol] = 0.0
+    for one in (1.0, -1.0):
+        a[np.abs(a - one) < tol] = one
+    return a
+
+
 def link_transform(alpha: float, l: float, d: float) -> np.ndarray:
     """Constant part ``L = Tz(d) · Tx(l) · Rx(alpha)`` of a DH transform, (4, 4)."""
     ca_, sa = np.cos(alpha), np.sin(alpha)
@@ -107,14 +118,14 @@ def body_frames(robot: Robot, tree: Tree, q) -> tuple[list, list]:
         j = robot.joints[k]
         th = angles[k] + j.dh.theta0
         R_rot = rot_z(ca.cos(th), ca.sin(th))
-        Ro, po = ca.DM(j.origin[:3, :3]), ca.DM(j.origin[:3, 3])
+        Ro, po = ca.DM(clean_constant(j.origin[:3, :3])), ca.DM(clean_constant(j.origin[:3, 3]))
         if tree.parent[k] < 0:
             Rp, pp = ca.DM.eye(3), ca.DM.zeros(3)
         else:
             Rp, pp = T[tree.parent[k]]
         Rb = Rp @ Ro @ R_rot
         pb = pp + Rp @ po
-        L = j.link
+        L = clean_constant(j.link)
         B[k] = (Rb, pb)
         T[k] = (Rb @ ca.DM(L[:3, :3]), pb + Rb @ ca.DM(L[:3, 3]))
     return B, T
