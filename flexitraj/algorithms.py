@@ -200,12 +200,14 @@ class JointTransform:
     from the expressions.
     """
 
-    __slots__ = ("R", "r", "rx", "c", "s")
+    __slots__ = ("R", "r", "rx", "c", "s", "c2", "s2")
 
     def __init__(self, R: np.ndarray, r: np.ndarray, c=None, s=None):
         self.R, self.r = ca.DM(R), ca.DM(r)
         self.rx = _skew(self.r)
         self.c, self.s = c, s
+        if c is not None:                        # the double angle, for inertias
+            self.c2, self.s2 = c * c - s * s, 2 * c * s
 
     def _rz_t(self, x):                          # Rz.T x
         c, s = self.c, self.s
@@ -215,9 +217,28 @@ class JointTransform:
         c, s = self.c, self.s
         return ca.vertcat(c * x[0] - s * x[1], s * x[0] + c * x[1], x[2])
 
-    def _rz_block(self, B):                      # Rz B Rz.T
-        RB = ca.horzcat(*[self._rz(B[:, i]) for i in range(3)])
-        return ca.horzcat(*[self._rz(RB[i, :].T) for i in range(3)]).T
+    def _rz_block(self, B, symmetric: bool):
+        """``Rz B Rz.T`` for a 3×3 block: its xy part as a mean, a symmetric traceless
+        part that turns by the double angle and an antisymmetric part that does not."""
+        c2, s2 = self.c2, self.s2
+        m = 0.5 * (B[0, 0] + B[1, 1])
+        d = 0.5 * (B[0, 0] - B[1, 1])
+        o = B[0, 1] if symmetric else 0.5 * (B[0, 1] + B[1, 0])
+        t = c2 * d - s2 * o
+        u = s2 * d + c2 * o
+        z = self._rz(B[:, 2])
+        out = ca.SX(3, 3)
+        out[0, 0], out[1, 1], out[2, 2] = m + t, m - t, B[2, 2]
+        out[0, 2], out[1, 2] = z[0], z[1]
+        if symmetric:
+            out[0, 1] = out[1, 0] = u
+            out[2, 0], out[2, 1] = z[0], z[1]
+        else:
+            w = 0.5 * (B[0, 1] - B[1, 0])
+            out[0, 1], out[1, 0] = u + w, u - w
+            zr = self._rz(B[2, :].T)
+            out[2, 0], out[2, 1] = zr[0], zr[1]
+        return out
 
     def motion(self, m):
         """``X m`` for a motion vector ``m = [w; v]`` (6,) of the parent frame."""
@@ -240,9 +261,9 @@ class JointTransform:
         """``X.T I X`` for a symmetric spatial inertia ``I`` (6, 6) of the body frame."""
         A, B, M = _blocks(I)
         if self.c is not None:
-            A, B, M = self._rz_block(A), self._rz_block(B), self._rz_block(M)
+            A, B, M = self._rz_block(A, True), self._rz_block(B, False), self._rz_block(M, True)
         R = self.R
-        A, B, M = R @ A @ R.T, R @ B @ R.T, R @ M @ R.T
+        A, B, M = _sym(R @ A @ R.T), R @ B @ R.T, _sym(R @ M @ R.T)
         rx = self.rx
         P = B @ rx
         rM = rx @ M
@@ -260,6 +281,11 @@ def joint_transforms(bodies: Bodies, q) -> list[JointTransform]:
             out.append(JointTransform(bodies.rotation[k], bodies.offset[k],
                                       ca.cos(th), ca.sin(th)))
     return out
+
+
+def _is_zero(x) -> bool:
+    """``x`` is the number 0 (not an expression)."""
+    return isinstance(x, (int, float)) and x == 0
 
 
 def _ground_accel(robot: Robot):
@@ -374,6 +400,9 @@ def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
             uu[k] = tau[i] - pA[k][2]
             W = U[k] * Dinv[k]
             Ia = _sym(IA[k] - W @ U[k].T)
+            if _is_zero(armature[i]):            # then Ia S = U - U D / D = 0 exactly
+                Ia[2, :] = 0
+                Ia[:, 2] = 0
             pa = pA[k] + Ia @ c[k] + W * uu[k]
         else:
             Ia, pa = IA[k], pA[k]
