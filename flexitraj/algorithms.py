@@ -159,6 +159,29 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
 
 
 # --------------------------------------------------------- Plücker-structured algebra
+# Written once as small SX templates (casadi Functions) and called on the bodies'
+# numbers: calling an SX Function on SX arguments rebuilds its expression with the
+# arguments' constants folded in (0 and ±1 of R and r vanish), in one call from Python
+# instead of one per scalar operation (what keeps build_model fast).
+_UPPER = [(i, k) for i in range(6) for k in range(i, 6)]
+#: position in the packed 21-vector of each entry (i, k) of a symmetric 6×6 matrix
+_PACKED = {**{(i, k): m for m, (i, k) in enumerate(_UPPER)},
+           **{(k, i): m for m, (i, k) in enumerate(_UPPER)}}
+
+
+def pack(I) -> np.ndarray:
+    """The 21 upper-triangle entries (row by row) of a symmetric 6×6 ``I`` (numpy)."""
+    return np.array([I[i, k] for i, k in _UPPER], float)
+
+
+def _unpack(v):
+    return ca.vertcat(*[ca.horzcat(*[v[_PACKED[i, k]] for k in range(6)]) for i in range(6)])
+
+
+def _packed(M):
+    return ca.vertcat(*[M[i, k] for i, k in _UPPER])
+
+
 def _cross(a, b):
     return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                       a[0] * b[1] - a[1] * b[0])
@@ -169,25 +192,145 @@ def _skew(r):
                       ca.horzcat(-r[1], r[0], 0))
 
 
-def _sym(M):
-    """``M`` (n, n) with its lower triangle taken from the upper one (only the upper
-    entries' expressions enter a Function)."""
-    n = M.shape[0]
-    out = ca.SX(n, n)
-    for i in range(n):
-        for k in range(i, n):
-            out[i, k] = M[i, k]
-            if k != i:
-                out[k, i] = M[i, k]
-    return out
+def _rz_t(c, s, x):                              # Rz.T x
+    return ca.vertcat(c * x[0] + s * x[1], c * x[1] - s * x[0], x[2])
 
 
-def _blocks(I):
-    return I[0:3, 0:3], I[0:3, 3:6], I[3:6, 3:6]
+def _rz(c, s, x):                                # Rz x
+    return ca.vertcat(c * x[0] - s * x[1], s * x[0] + c * x[1], x[2])
 
 
-def _join(A, B, M):
-    return _sym(ca.vertcat(ca.horzcat(A, B), ca.horzcat(B.T, M)))
+def _rz_block(c, s, c2, s2, B, symmetric: bool):
+    """``Rz B Rz.T`` for a 3×3 block: its xy part as a mean, a symmetric traceless part
+    that turns by the double angle (cosine ``c2``, sine ``s2``) and an antisymmetric
+    part that does not."""
+    m = 0.5 * (B[0, 0] + B[1, 1])
+    d = 0.5 * (B[0, 0] - B[1, 1])
+    o = B[0, 1] if symmetric else 0.5 * (B[0, 1] + B[1, 0])
+    t = c2 * d - s2 * o
+    u = s2 * d + c2 * o
+    z = _rz(c, s, B[:, 2])
+    zr = z if symmetric else _rz(c, s, B[2, :].T)
+    w = 0 if symmetric else 0.5 * (B[0, 1] - B[1, 0])
+    return ca.vertcat(ca.horzcat(m + t, u + w, z[0]), ca.horzcat(u - w, m - t, z[1]),
+                      ca.horzcat(zr[0], zr[1], B[2, 2]))
+
+
+def _motion(R, r, cs, m):
+    """``X m`` (6,) for ``X = rot_z · xlt(R, r)`` (``cs``: cosine and sine, or None)."""
+    w, v = m[0:3], m[3:6]
+    w1, v1 = R.T @ w, R.T @ (v - _cross(r, w))
+    if cs is not None:
+        w1, v1 = _rz_t(*cs, w1), _rz_t(*cs, v1)
+    return ca.vertcat(w1, v1)
+
+
+def _force(R, r, cs, f):
+    """``X.T f`` (6,): a force of the body frame in the parent frame."""
+    n, fl = f[0:3], f[3:6]
+    if cs is not None:
+        n, fl = _rz(*cs, n), _rz(*cs, fl)
+    f0 = R @ fl
+    return ca.vertcat(R @ n + _cross(r, f0), f0)
+
+
+def _inertia(R, r, cs, I):
+    """``X.T I X`` (6, 6) for a symmetric ``I`` (6, 6)."""
+    A, B, M = I[0:3, 0:3], I[0:3, 3:6], I[3:6, 3:6]
+    if cs is not None:
+        c, s = cs
+        cs2 = (c, s, c * c - s * s, 2 * c * s)
+        A, B, M = _rz_block(*cs2, A, True), _rz_block(*cs2, B, False), _rz_block(*cs2, M, True)
+    A, B, M = _sym3(R @ A @ R.T), R @ B @ R.T, _sym3(R @ M @ R.T)
+    rx = _skew(r)
+    P = B @ rx
+    rM = rx @ M
+    A = A - P - P.T - rM @ rx
+    return ca.vertcat(ca.horzcat(A, B + rM), ca.horzcat((B + rM).T, M))
+
+
+def _sym3(M):
+    """The symmetric 3×3 matrix of the upper triangle of ``M`` (the lower entries'
+    expressions, equal in value, are not built into what follows)."""
+    return ca.vertcat(ca.horzcat(M[0, 0], M[0, 1], M[0, 2]), ca.horzcat(M[0, 1], M[1, 1], M[1, 2]),
+                      ca.horzcat(M[0, 2], M[1, 2], M[2, 2]))
+
+
+def _with_axis(m, x):
+    """``m + S x`` for the joint axis ``S = e_z`` (angular)."""
+    return ca.vertcat(m[0], m[1], m[2] + x, m[3], m[4], m[5])
+
+
+def _joint_velocity_product(v, dq):
+    """``v × (S dq)`` (6,) for the joint axis ``S = e_z`` (angular)."""
+    return ca.vertcat(v[1] * dq, -v[0] * dq, 0, v[4] * dq, -v[3] * dq, 0)
+
+
+def _cross_force(v, h):
+    """``v ×* h`` (6,): the force cross product of a motion ``v`` and a force ``h``."""
+    return ca.vertcat(_cross(v[0:3], h[0:3]) + _cross(v[3:6], h[3:6]), _cross(v[0:3], h[3:6]))
+
+
+_TEMPLATES: dict[str, ca.Function] = {}
+
+
+def _template(name: str) -> ca.Function:
+    """The SX template ``name`` (built at its first use). ``R`` (3, 3), ``r`` (3,), ``c``,
+    ``s``: a joint transform; ``I``: a packed symmetric inertia (21,)."""
+    if name in _TEMPLATES:
+        return _TEMPLATES[name]
+    sym = ca.SX.sym
+    R, r, c, s = sym("R", 3, 3), sym("r", 3), sym("c"), sym("s")
+    rot = name.endswith("_rot")
+    cs, Xin = ((c, s), [R, r, c, s]) if rot else (None, [R, r])
+    m6, f6, I, Ib = sym("m", 6), sym("f", 6), sym("I", 21), sym("Ib", 21)
+    vp, ap, cj, U = sym("vp", 6), sym("ap", 6), sym("cj", 6), sym("U", 6)
+    dq, ddq, tau, arm, uu, Dinv = (sym(nm) for nm in ("dq", "ddq", "tau", "arm", "uu", "Dinv"))
+    base = name.removesuffix("_rot").removesuffix("_const")
+    if base == "motion":
+        ins, outs = Xin + [m6], [_motion(R, r, cs, m6)]
+    elif base == "force":
+        ins, outs = Xin + [f6], [_force(R, r, cs, f6)]
+    elif base == "inertia":
+        ins, outs = Xin + [I], [_packed(_inertia(R, r, cs, _unpack(I)))]
+    elif base == "rnea":          # one body of the Newton–Euler forward pass: v, a, f
+        Ibm = _unpack(Ib)
+        v, a = _motion(R, r, cs, vp), _motion(R, r, cs, ap)
+        if rot:
+            v = _with_axis(v, dq)
+            a = _with_axis(a + _joint_velocity_product(v, dq), ddq)
+        ins = Xin + [vp, ap, Ib] + ([dq, ddq] if rot else [])
+        outs = [v, a, Ibm @ a + _cross_force(v, Ibm @ v)]
+    elif base == "velocity":      # one body of the ABA's first pass: v, c, pA
+        Ibm = _unpack(Ib)
+        v = _motion(R, r, cs, vp)
+        if rot:
+            v = _with_axis(v, dq)
+        cv = _joint_velocity_product(v, dq) if rot else ca.SX.zeros(6)
+        ins = Xin + [vp, Ib] + ([dq] if rot else [])
+        outs = [v, cv, _cross_force(v, Ibm @ v)]
+    elif base in ("articulate", "articulate0"):   # the ABA's second pass at a joint
+        IA = _unpack(I)
+        Uc = IA[:, 2]
+        D = Uc[2] + (arm if base == "articulate" else 0)
+        Di = 2 / (D + D)                           # (1 / D would be folded into x / D)
+        u_ = tau - f6[2]
+        W = Uc * Di
+        Ia = IA - W @ Uc.T
+        if base == "articulate0":                  # no armature: Ia S = U - U D / D = 0
+            Ia = ca.vertcat(*[ca.horzcat(*[0 if 2 in (i, k) else Ia[i, k] for k in range(6)])
+                              for i in range(6)])
+        Ia = _unpack(_packed(Ia))
+        ins = [I, f6, cj, tau] + ([arm] if base == "articulate" else [])
+        outs = [Uc, Di, u_, _packed(Ia), f6 + Ia @ cj + W * u_]
+    elif base == "accel":         # one body of the ABA's last pass: a, ddq
+        a = _motion(R, r, cs, ap) + cj
+        qdd = (uu - ca.dot(U, a)) * Dinv
+        ins, outs = Xin + [ap, cj, U, uu, Dinv], [_with_axis(a, qdd), qdd]
+    else:
+        raise KeyError(name)
+    _TEMPLATES[name] = f = ca.Function(name, ins, outs)
+    return f
 
 
 class JointTransform:
@@ -196,78 +339,33 @@ class JointTransform:
     moving joint, the rotation by ``theta`` about z (its cosine and sine, SX).
 
     ``motion(m) = X m``, ``force(f) = X.T f`` and ``inertia(I) = X.T I X`` (``I``
-    symmetric 6×6) work on 3×3 blocks; constants 0 and ±1 of ``R`` and ``r`` vanish
-    from the expressions.
+    symmetric, packed (21,)) work on 3×3 blocks, inertias turning about z by the double
+    angle; constants 0 and ±1 of ``R`` and ``r`` vanish from the expressions.
     """
 
-    __slots__ = ("R", "r", "rx", "c", "s", "c2", "s2")
+    __slots__ = ("R", "r", "c", "s", "kind", "args")
 
     def __init__(self, R: np.ndarray, r: np.ndarray, c=None, s=None):
         self.R, self.r = ca.DM(R), ca.DM(r)
-        self.rx = _skew(self.r)
         self.c, self.s = c, s
-        if c is not None:                        # the double angle, for inertias
-            self.c2, self.s2 = c * c - s * s, 2 * c * s
+        self.kind = "_const" if c is None else "_rot"
+        self.args = [self.R, self.r] + ([] if c is None else [c, s])
 
-    def _rz_t(self, x):                          # Rz.T x
-        c, s = self.c, self.s
-        return ca.vertcat(c * x[0] + s * x[1], c * x[1] - s * x[0], x[2])
-
-    def _rz(self, x):                            # Rz x
-        c, s = self.c, self.s
-        return ca.vertcat(c * x[0] - s * x[1], s * x[0] + c * x[1], x[2])
-
-    def _rz_block(self, B, symmetric: bool):
-        """``Rz B Rz.T`` for a 3×3 block: its xy part as a mean, a symmetric traceless
-        part that turns by the double angle and an antisymmetric part that does not."""
-        c2, s2 = self.c2, self.s2
-        m = 0.5 * (B[0, 0] + B[1, 1])
-        d = 0.5 * (B[0, 0] - B[1, 1])
-        o = B[0, 1] if symmetric else 0.5 * (B[0, 1] + B[1, 0])
-        t = c2 * d - s2 * o
-        u = s2 * d + c2 * o
-        z = self._rz(B[:, 2])
-        out = ca.SX(3, 3)
-        out[0, 0], out[1, 1], out[2, 2] = m + t, m - t, B[2, 2]
-        out[0, 2], out[1, 2] = z[0], z[1]
-        if symmetric:
-            out[0, 1] = out[1, 0] = u
-            out[2, 0], out[2, 1] = z[0], z[1]
-        else:
-            w = 0.5 * (B[0, 1] - B[1, 0])
-            out[0, 1], out[1, 0] = u + w, u - w
-            zr = self._rz(B[2, :].T)
-            out[2, 0], out[2, 1] = zr[0], zr[1]
-        return out
+    def call(self, name: str, *args):
+        """The template ``name`` of this transform's kind on ``args``."""
+        return _template(name + self.kind)(*self.args, *args)
 
     def motion(self, m):
         """``X m`` for a motion vector ``m = [w; v]`` (6,) of the parent frame."""
-        w, v = m[0:3], m[3:6]
-        Rt = self.R.T
-        w1, v1 = Rt @ w, Rt @ (v - self.rx @ w)
-        if self.c is not None:
-            w1, v1 = self._rz_t(w1), self._rz_t(v1)
-        return ca.vertcat(w1, v1)
+        return self.call("motion", m)
 
     def force(self, f):
         """``X.T f`` for a force ``f = [n; f]`` (6,) of the body frame (-> parent frame)."""
-        n, fl = f[0:3], f[3:6]
-        if self.c is not None:
-            n, fl = self._rz(n), self._rz(fl)
-        f0 = self.R @ fl
-        return ca.vertcat(self.R @ n + self.rx @ f0, f0)
+        return self.call("force", f)
 
     def inertia(self, I):
-        """``X.T I X`` for a symmetric spatial inertia ``I`` (6, 6) of the body frame."""
-        A, B, M = _blocks(I)
-        if self.c is not None:
-            A, B, M = self._rz_block(A, True), self._rz_block(B, False), self._rz_block(M, True)
-        R = self.R
-        A, B, M = _sym(R @ A @ R.T), R @ B @ R.T, _sym(R @ M @ R.T)
-        rx = self.rx
-        P = B @ rx
-        rM = rx @ M
-        return _join(A - P - P.T - rM @ rx, B + rM, M)
+        """``X.T I X`` for a symmetric spatial inertia, packed (21,), of the body frame."""
+        return self.call("inertia", I)
 
 
 def joint_transforms(bodies: Bodies, q) -> list[JointTransform]:
@@ -292,21 +390,6 @@ def _ground_accel(robot: Robot):
     return ca.vertcat(ca.DM.zeros(3), -ca.DM(robot.gravity))
 
 
-def _joint_velocity_product(v, dq):
-    """``v × (S dq)`` for the joint axis ``S = e_z`` of the angular part, (6,)."""
-    return ca.vertcat(v[1] * dq, -v[0] * dq, 0, v[4] * dq, -v[3] * dq, 0)
-
-
-def _cross_force(v, h):
-    """``v ×* h`` (6,): the force cross product of a motion ``v`` and a force ``h``."""
-    return ca.vertcat(_cross(v[0:3], h[0:3]) + _cross(v[3:6], h[3:6]), _cross(v[0:3], h[3:6]))
-
-
-def _with_axis(m, x):
-    """``m + S x`` for the joint axis ``S = e_z`` (angular)."""
-    return ca.vertcat(m[0], m[1], m[2] + x, m[3], m[4], m[5])
-
-
 def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=None):
     """Recursive Newton–Euler: joint torques (n,) and the spatial force that the
     ground transmits to the robot, ``[n; f]`` in the ground frame about its origin.
@@ -320,15 +403,11 @@ def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=Non
     a0 = _ground_accel(robot)
     for k in range(nb):
         p, i = bodies.parent[k], bodies.dof[k]
-        vp = ca.SX.zeros(6) if p < 0 else v[p]
+        vp = ca.DM.zeros(6) if p < 0 else v[p]
         ap = a0 if p < 0 else a[p]
-        if i < 0:
-            v[k], a[k] = X[k].motion(vp), X[k].motion(ap)
-        else:
-            v[k] = _with_axis(X[k].motion(vp), dq[i])
-            a[k] = _with_axis(X[k].motion(ap) + _joint_velocity_product(v[k], dq[i]), ddq[i])
-        I = ca.DM(bodies.inertia[k])
-        f[k] = I @ a[k] + _cross_force(v[k], I @ v[k])
+        Ib = ca.DM(pack(bodies.inertia[k]))
+        extra = [] if i < 0 else [dq[i], ddq[i]]
+        v[k], a[k], f[k] = X[k].call("rnea", vp, ap, Ib, *extra)
         if fext is not None and fext[k] is not None:
             f[k] = f[k] - fext[k]
     tau = [None] * bodies.n
@@ -349,27 +428,29 @@ def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=Non
 def crba(robot: Robot, bodies: Bodies, X):
     """Composite-rigid-body algorithm: the joint-space inertia matrix H (n×n)."""
     n, nb = bodies.n, len(bodies.parent)
-    Ic = [ca.SX(ca.DM(I)) for I in bodies.inertia]
+    Ic = [ca.SX(ca.DM(pack(I))) for I in bodies.inertia]
     for k in reversed(range(nb)):
         p = bodies.parent[k]
         if p >= 0:
             Ic[p] = Ic[p] + X[k].inertia(Ic[k])
-    H = ca.SX.zeros(n, n)
+    col2 = [_PACKED[i, 2] for i in range(6)]
+    entries = {}
     for k in range(nb):
         i = bodies.dof[k]
         if i < 0:
             continue
-        F = Ic[k][:, 2]
-        H[i, i] = F[2]
+        F = Ic[k][col2]
+        entries[i, i] = F[2]
         j = k
         while bodies.parent[j] >= 0:
             F = X[j].force(F)
             j = bodies.parent[j]
             jj = bodies.dof[j]
             if jj >= 0:
-                H[i, jj] = F[2]
-                H[jj, i] = F[2]
-    return H
+                entries[i, jj] = entries[jj, i] = F[2]
+    zero = ca.SX(0)
+    return ca.vertcat(*[ca.horzcat(*[entries.get((i, k), zero) for k in range(n)])
+                        for i in range(n)])
 
 
 def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
@@ -379,32 +460,22 @@ def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
     v, c, IA, pA = [None] * nb, [None] * nb, [None] * nb, [None] * nb
     for k in range(nb):
         p, i = bodies.parent[k], bodies.dof[k]
-        vp = ca.SX.zeros(6) if p < 0 else v[p]
-        if i < 0:
-            v[k] = X[k].motion(vp)
-            c[k] = ca.SX.zeros(6)
-        else:
-            v[k] = _with_axis(X[k].motion(vp), dq[i])
-            c[k] = _joint_velocity_product(v[k], dq[i])
-        I = ca.DM(bodies.inertia[k])
-        IA[k] = ca.SX(I)
-        pA[k] = _cross_force(v[k], I @ v[k])
+        vp = ca.DM.zeros(6) if p < 0 else v[p]
+        Ib = ca.DM(pack(bodies.inertia[k]))
+        v[k], c[k], pA[k] = X[k].call("velocity", vp, Ib, *([] if i < 0 else [dq[i]]))
+        IA[k] = ca.SX(Ib)
         if fext is not None and fext[k] is not None:
             pA[k] = pA[k] - fext[k]
     U, Dinv, uu = [None] * nb, [None] * nb, [None] * nb
     for k in reversed(range(nb)):
         i = bodies.dof[k]
         if i >= 0:
-            U[k] = IA[k][:, 2]
-            D = U[k][2] + armature[i]
-            Dinv[k] = 2 / (D + D)                # (1 / D would be folded into x / D)
-            uu[k] = tau[i] - pA[k][2]
-            W = U[k] * Dinv[k]
-            Ia = _sym(IA[k] - W @ U[k].T)
-            if _is_zero(armature[i]):            # then Ia S = U - U D / D = 0 exactly
-                Ia[2, :] = 0
-                Ia[:, 2] = 0
-            pa = pA[k] + Ia @ c[k] + W * uu[k]
+            if _is_zero(armature[i]):
+                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate0")(IA[k], pA[k], c[k],
+                                                                        tau[i])
+            else:
+                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate")(IA[k], pA[k], c[k],
+                                                                       tau[i], armature[i])
         else:
             Ia, pa = IA[k], pA[k]
         p = bodies.parent[k]
@@ -415,13 +486,12 @@ def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
     ddq = [None] * n
     a0 = _ground_accel(robot)
     for k in range(nb):
-        p = bodies.parent[k]
+        p, i = bodies.parent[k], bodies.dof[k]
         ap = a0 if p < 0 else a[p]
-        a[k] = X[k].motion(ap) + c[k]
-        i = bodies.dof[k]
         if i >= 0:
-            ddq[i] = (uu[k] - ca.dot(U[k], a[k])) * Dinv[k]
-            a[k] = _with_axis(a[k], ddq[i])
+            a[k], ddq[i] = X[k].call("accel", ap, c[k], U[k], uu[k], Dinv[k])
+        else:
+            a[k] = X[k].motion(ap) + c[k]
     return ca.vertcat(*ddq)
 
 
