@@ -26,8 +26,11 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from . import spatial
 from .description import Robot
 from .kinematics import Tree, clean_constant
+from .spatial import (PACKED, cross_force, force, joint_velocity_product, motion, pack,
+                      packed, transform_inertia, unpack, with_axis)
 
 
 # ------------------------------------------------------------------ the tree of bodies
@@ -88,23 +91,11 @@ def _rz4(th: float) -> np.ndarray:
     return T
 
 
-def _xlt_np(T: np.ndarray) -> np.ndarray:
-    """Plücker motion transform (6, 6) from a frame to the frame of pose ``T`` (4, 4) in it."""
-    E, p = T[:3, :3].T, T[:3, 3]
-    px = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
-    X = np.zeros((6, 6))
-    X[:3, :3] = E
-    X[3:, 3:] = E
-    X[3:, :3] = -E @ px
-    return X
-
-
 def _link_inertia(joint) -> np.ndarray:
     """Spatial inertia (6, 6) of a joint's link in its body frame ``B_k``."""
-    from .spatial import inertia
     L = joint.link
     RL, pL = L[:3, :3], L[:3, 3]
-    return inertia(joint.mass, RL @ joint.com + pL, RL @ joint.inertia @ RL.T)
+    return spatial.inertia(joint.mass, RL @ joint.com + pL, RL @ joint.inertia @ RL.T)
 
 
 def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
@@ -146,7 +137,7 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
             off.append(clean_constant(C[:3, 3]))
             th0.append(0.0 if locked else float(j.dh.theta0))
             inertia.append(np.zeros((6, 6)))
-        X = _xlt_np(pose[k])
+        X = spatial.xlt_pose(pose[k])
         Ik = X.T @ _link_inertia(j) @ X
         if host[k] < 0:
             ground += Ik
@@ -163,114 +154,6 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
 # numbers: calling an SX Function on SX arguments rebuilds its expression with the
 # arguments' constants folded in (0 and ±1 of R and r vanish), in one call from Python
 # instead of one per scalar operation (what keeps build_model fast).
-_UPPER = [(i, k) for i in range(6) for k in range(i, 6)]
-#: position in the packed 21-vector of each entry (i, k) of a symmetric 6×6 matrix
-_PACKED = {**{(i, k): m for m, (i, k) in enumerate(_UPPER)},
-           **{(k, i): m for m, (i, k) in enumerate(_UPPER)}}
-
-
-def pack(I) -> np.ndarray:
-    """The 21 upper-triangle entries (row by row) of a symmetric 6×6 ``I`` (numpy)."""
-    return np.array([I[i, k] for i, k in _UPPER], float)
-
-
-def _unpack(v):
-    return ca.vertcat(*[ca.horzcat(*[v[_PACKED[i, k]] for k in range(6)]) for i in range(6)])
-
-
-def _packed(M):
-    return ca.vertcat(*[M[i, k] for i, k in _UPPER])
-
-
-def _cross(a, b):
-    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                      a[0] * b[1] - a[1] * b[0])
-
-
-def _skew(r):
-    return ca.vertcat(ca.horzcat(0, -r[2], r[1]), ca.horzcat(r[2], 0, -r[0]),
-                      ca.horzcat(-r[1], r[0], 0))
-
-
-def _rz_t(c, s, x):                              # Rz.T x
-    return ca.vertcat(c * x[0] + s * x[1], c * x[1] - s * x[0], x[2])
-
-
-def _rz(c, s, x):                                # Rz x
-    return ca.vertcat(c * x[0] - s * x[1], s * x[0] + c * x[1], x[2])
-
-
-def _rz_block(c, s, c2, s2, B, symmetric: bool):
-    """``Rz B Rz.T`` for a 3×3 block: its xy part as a mean, a symmetric traceless part
-    that turns by the double angle (cosine ``c2``, sine ``s2``) and an antisymmetric
-    part that does not."""
-    m = 0.5 * (B[0, 0] + B[1, 1])
-    d = 0.5 * (B[0, 0] - B[1, 1])
-    o = B[0, 1] if symmetric else 0.5 * (B[0, 1] + B[1, 0])
-    t = c2 * d - s2 * o
-    u = s2 * d + c2 * o
-    z = _rz(c, s, B[:, 2])
-    zr = z if symmetric else _rz(c, s, B[2, :].T)
-    w = 0 if symmetric else 0.5 * (B[0, 1] - B[1, 0])
-    return ca.vertcat(ca.horzcat(m + t, u + w, z[0]), ca.horzcat(u - w, m - t, z[1]),
-                      ca.horzcat(zr[0], zr[1], B[2, 2]))
-
-
-def _motion(R, r, cs, m):
-    """``X m`` (6,) for ``X = rot_z · xlt(R, r)`` (``cs``: cosine and sine, or None)."""
-    w, v = m[0:3], m[3:6]
-    w1, v1 = R.T @ w, R.T @ (v - _cross(r, w))
-    if cs is not None:
-        w1, v1 = _rz_t(*cs, w1), _rz_t(*cs, v1)
-    return ca.vertcat(w1, v1)
-
-
-def _force(R, r, cs, f):
-    """``X.T f`` (6,): a force of the body frame in the parent frame."""
-    n, fl = f[0:3], f[3:6]
-    if cs is not None:
-        n, fl = _rz(*cs, n), _rz(*cs, fl)
-    f0 = R @ fl
-    return ca.vertcat(R @ n + _cross(r, f0), f0)
-
-
-def _inertia(R, r, cs, I):
-    """``X.T I X`` (6, 6) for a symmetric ``I`` (6, 6)."""
-    A, B, M = I[0:3, 0:3], I[0:3, 3:6], I[3:6, 3:6]
-    if cs is not None:
-        c, s = cs
-        cs2 = (c, s, c * c - s * s, 2 * c * s)
-        A, B, M = _rz_block(*cs2, A, True), _rz_block(*cs2, B, False), _rz_block(*cs2, M, True)
-    A, B, M = _sym3(R @ A @ R.T), R @ B @ R.T, _sym3(R @ M @ R.T)
-    rx = _skew(r)
-    P = B @ rx
-    rM = rx @ M
-    A = A - P - P.T - rM @ rx
-    return ca.vertcat(ca.horzcat(A, B + rM), ca.horzcat((B + rM).T, M))
-
-
-def _sym3(M):
-    """The symmetric 3×3 matrix of the upper triangle of ``M`` (the lower entries'
-    expressions, equal in value, are not built into what follows)."""
-    return ca.vertcat(ca.horzcat(M[0, 0], M[0, 1], M[0, 2]), ca.horzcat(M[0, 1], M[1, 1], M[1, 2]),
-                      ca.horzcat(M[0, 2], M[1, 2], M[2, 2]))
-
-
-def _with_axis(m, x):
-    """``m + S x`` for the joint axis ``S = e_z`` (angular)."""
-    return ca.vertcat(m[0], m[1], m[2] + x, m[3], m[4], m[5])
-
-
-def _joint_velocity_product(v, dq):
-    """``v × (S dq)`` (6,) for the joint axis ``S = e_z`` (angular)."""
-    return ca.vertcat(v[1] * dq, -v[0] * dq, 0, v[4] * dq, -v[3] * dq, 0)
-
-
-def _cross_force(v, h):
-    """``v ×* h`` (6,): the force cross product of a motion ``v`` and a force ``h``."""
-    return ca.vertcat(_cross(v[0:3], h[0:3]) + _cross(v[3:6], h[3:6]), _cross(v[0:3], h[3:6]))
-
-
 _TEMPLATES: dict[str, ca.Function] = {}
 
 
@@ -288,29 +171,29 @@ def _template(name: str) -> ca.Function:
     dq, ddq, tau, arm, uu, Dinv = (sym(nm) for nm in ("dq", "ddq", "tau", "arm", "uu", "Dinv"))
     base = name.removesuffix("_rot").removesuffix("_const")
     if base == "motion":
-        ins, outs = Xin + [m6], [_motion(R, r, cs, m6)]
+        ins, outs = Xin + [m6], [motion(R, r, cs, m6)]
     elif base == "force":
-        ins, outs = Xin + [f6], [_force(R, r, cs, f6)]
+        ins, outs = Xin + [f6], [force(R, r, cs, f6)]
     elif base == "inertia":
-        ins, outs = Xin + [I], [_packed(_inertia(R, r, cs, _unpack(I)))]
+        ins, outs = Xin + [I], [packed(transform_inertia(R, r, cs, unpack(I)))]
     elif base == "rnea":          # one body of the Newton–Euler forward pass: v, a, f
-        Ibm = _unpack(Ib)
-        v, a = _motion(R, r, cs, vp), _motion(R, r, cs, ap)
+        Ibm = unpack(Ib)
+        v, a = motion(R, r, cs, vp), motion(R, r, cs, ap)
         if rot:
-            v = _with_axis(v, dq)
-            a = _with_axis(a + _joint_velocity_product(v, dq), ddq)
+            v = with_axis(v, dq)
+            a = with_axis(a + joint_velocity_product(v, dq), ddq)
         ins = Xin + [vp, ap, Ib] + ([dq, ddq] if rot else [])
-        outs = [v, a, Ibm @ a + _cross_force(v, Ibm @ v)]
+        outs = [v, a, Ibm @ a + cross_force(v, Ibm @ v)]
     elif base == "velocity":      # one body of the ABA's first pass: v, c, pA
-        Ibm = _unpack(Ib)
-        v = _motion(R, r, cs, vp)
+        Ibm = unpack(Ib)
+        v = motion(R, r, cs, vp)
         if rot:
-            v = _with_axis(v, dq)
-        cv = _joint_velocity_product(v, dq) if rot else ca.SX.zeros(6)
+            v = with_axis(v, dq)
+        cv = joint_velocity_product(v, dq) if rot else ca.SX.zeros(6)
         ins = Xin + [vp, Ib] + ([dq] if rot else [])
-        outs = [v, cv, _cross_force(v, Ibm @ v)]
+        outs = [v, cv, cross_force(v, Ibm @ v)]
     elif base in ("articulate", "articulate0"):   # the ABA's second pass at a joint
-        IA = _unpack(I)
+        IA = unpack(I)
         Uc = IA[:, 2]
         D = Uc[2] + (arm if base == "articulate" else 0)
         Di = 2 / (D + D)                           # (1 / D would be folded into x / D)
@@ -320,13 +203,13 @@ def _template(name: str) -> ca.Function:
         if base == "articulate0":                  # no armature: Ia S = U - U D / D = 0
             Ia = ca.vertcat(*[ca.horzcat(*[0 if 2 in (i, k) else Ia[i, k] for k in range(6)])
                               for i in range(6)])
-        Ia = _unpack(_packed(Ia))
+        Ia = unpack(packed(Ia))
         ins = [I, f6, cj, tau] + ([arm] if base == "articulate" else [])
-        outs = [Uc, Di, u_, _packed(Ia), f6 + Ia @ cj + W * u_]
+        outs = [Uc, Di, u_, packed(Ia), f6 + Ia @ cj + W * u_]
     elif base == "accel":         # one body of the ABA's last pass: a, ddq
-        a = _motion(R, r, cs, ap) + cj
+        a = motion(R, r, cs, ap) + cj
         qdd = (uu - ca.dot(U, a)) * Dinv
-        ins, outs = Xin + [ap, cj, U, uu, Dinv], [_with_axis(a, qdd), qdd]
+        ins, outs = Xin + [ap, cj, U, uu, Dinv], [with_axis(a, qdd), qdd]
     else:
         raise KeyError(name)
     _TEMPLATES[name] = f = ca.Function(name, ins, outs)
@@ -433,7 +316,7 @@ def crba(robot: Robot, bodies: Bodies, X):
         p = bodies.parent[k]
         if p >= 0:
             Ic[p] = Ic[p] + X[k].inertia(Ic[k])
-    col2 = [_PACKED[i, 2] for i in range(6)]
+    col2 = [PACKED[i, 2] for i in range(6)]
     entries = {}
     for k in range(nb):
         i = bodies.dof[k]

@@ -128,3 +128,29 @@ def test_reduction_pays(robots):
              for nm in ("state_derivative", "load_and_wrench")}
     assert count["state_derivative"][0] < 0.9 * count["state_derivative"][1], count
     assert count["load_and_wrench"][0] < 0.75 * count["load_and_wrench"][1], count
+
+
+def test_structured_transforms_equal_dense():
+    """The 3×3-block products of :mod:`flexitraj.spatial` against the dense 6×6 Plücker
+    transform ``X = xlt(Rc Rz(theta), r)`` (numpy): ``X m``, ``X.T f``, ``X.T I X``."""
+    import casadi as ca
+    from scipy.spatial.transform import Rotation
+    from flexitraj import spatial
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        Rc = Rotation.random(random_state=rng).as_matrix()
+        r, th = rng.normal(size=3), rng.uniform(-np.pi, np.pi)
+        T = np.eye(4)
+        T[:3, :3] = Rc @ Rotation.from_euler("z", th).as_matrix()
+        T[:3, 3] = r
+        X = spatial.xlt_pose(T)
+        m, f = rng.normal(size=6), rng.normal(size=6)
+        A = rng.normal(size=(6, 6))
+        I = A @ A.T
+        cs = (ca.DM(np.cos(th)), ca.DM(np.sin(th)))
+        R_, r_ = ca.DM(Rc), ca.DM(r)
+        got = [np.array(spatial.motion(R_, r_, cs, ca.DM(m))).ravel(),
+               np.array(spatial.force(R_, r_, cs, ca.DM(f))).ravel(),
+               np.array(spatial.transform_inertia(R_, r_, cs, ca.DM(I)))]
+        for g, want in zip(got, [X @ m, X.T @ f, X.T @ I @ X]):
+            assert np.allclose(g, want, rtol=1e-13, atol=1e-13)
