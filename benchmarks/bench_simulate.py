@@ -1,6 +1,7 @@
 """Closed-loop simulation benchmark (see benchmarks/README.md, "bench_simulate.py").
 
     python benchmarks/bench_simulate.py [--quick] [--synthesize] [--user-call]
+    python benchmarks/bench_simulate.py --user-call --baseline CHECKOUT [--rounds 3]
 
 One 0.75 s closed-loop simulation of the 13-DOF elastic humanoid
 (problems/halfstep13.toml: 10 link coordinates, 6 AE joints, 10 motors) at 1 ms control
@@ -50,6 +51,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
+if "--package" in sys.argv[:-1]:          # measure the flexitraj of another checkout
+    sys.path.insert(0, str(Path(sys.argv[sys.argv.index("--package") + 1]).resolve()))
 import flexitraj as ft  # noqa: E402
 from benchmarks.common import best_of  # noqa: E402
 import flexitraj.ocp  # noqa: E402,F401  (before flexitraj.reference: import order)
@@ -257,7 +260,7 @@ def warm_path(problem, ref, repeat: int) -> dict:
         former.append(time.perf_counter() - t0)
     simulate(problem, ref)
     warm, best = [], None
-    for _ in range(repeat):
+    for _ in range(4 * repeat):         # short calls: more of them, for the best of
         t0 = time.perf_counter()
         r = simulate(problem, ref)
         warm.append(time.perf_counter() - t0)
@@ -277,7 +280,34 @@ def warm_path(problem, ref, repeat: int) -> dict:
         print(f"      {k:<20} {v * 1e3:8.2f} ms")
     row("simulate(problem', ref): first call with new C, Bxi (x 1.05 ..)", min(new),
         "model rebound (no build), same compiled closed loop, new equilibrium")
-    return {"former": min(former), "warm": min(warm), "new_stiffness": min(new)}
+    return {"former": min(former), "warm": min(warm), "new_stiffness": min(new),
+            **{k: float(v) for k, v in best.timings.items()}}
+
+
+def against_baseline(baseline: str, rounds: int, quick: bool) -> int:
+    """(d) for this checkout and ``baseline`` (another checkout of flexitraj), each in its
+    own process, alternating for ``rounds`` rounds in the same run; prints the best of
+    each figure and the ratios baseline / this checkout."""
+    import json
+    import subprocess
+    res = {"baseline": [], "this checkout": []}
+    for k in range(rounds):
+        for label, pkg in (("baseline", baseline), ("this checkout", str(ROOT))):
+            with tempfile.NamedTemporaryFile(suffix=".json") as out:
+                cmd = [sys.executable, str(Path(__file__).resolve()), "--user-call",
+                       "--package", pkg, "--json", out.name] + (["--quick"] if quick else [])
+                subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+                res[label].append(json.loads(Path(out.name).read_text()))
+            print(f"  round {k + 1}, {label}: warm {res[label][-1]['warm'] * 1e3:.2f} ms "
+                  f"(load average {os.getloadavg()[0]:.2f})", flush=True)
+    keys = [k for k in res["baseline"][0] if k in res["this checkout"][0]]
+    print(f"\n(d) best of {rounds} rounds: baseline {baseline} / this checkout {ROOT}")
+    for key in keys:
+        b = min(r[key] for r in res["baseline"])
+        t = min(r[key] for r in res["this checkout"])
+        ratio = f"{b / t:8.2f}" if t > 0 else "     n/a"
+        print(f"  {key:<16} {b * 1e3:10.2f} ms {t * 1e3:10.2f} ms   ratio {ratio}")
+    return 0
 
 
 def main(argv=None) -> int:
@@ -285,14 +315,23 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--synthesize", action="store_true",
                     help="use the synthesized elastic reference (slower to prepare)")
+    ap.add_argument("--baseline", metavar="CHECKOUT",
+                    help="with --user-call: the same measurement of another checkout, "
+                         "alternating, in separate processes; prints both and the ratios")
+    ap.add_argument("--rounds", type=int, default=3, help="rounds of --baseline [3]")
+    ap.add_argument("--package", metavar="CHECKOUT", help=argparse.SUPPRESS)
+    ap.add_argument("--json", metavar="FILE", help="with --user-call: write (d)'s figures")
     ap.add_argument("--user-call", action="store_true",
                     help="only (d): simulate(problem, ref) warm vs the former per-call path")
     args = ap.parse_args(argv)
     repeat = 2 if args.quick else 7
+    if args.baseline:
+        return against_baseline(args.baseline, args.rounds, args.quick)
     import casadi as ca
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, numpy {np.__version__}, "
           f"Python {platform.python_version()}, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cpus")
+          f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}; "
+          f"flexitraj from {Path(ft.__file__).parent.parent}")
     problem = ft.load_problem(ROOT / "problems" / "halfstep13.toml")
     model = ft.build_model(problem.robot)
     T = 0.75
@@ -315,6 +354,9 @@ def main(argv=None) -> int:
             from flexitraj.ocp import synthesize
             ref = synthesize(problem, reference="elastic")
         wp = warm_path(problem, ref, repeat)
+        if args.json:
+            import json
+            Path(args.json).write_text(json.dumps(wp))
         print(f"\nratio: former simulate() path / warm simulate(problem, ref) "
               f"{wp['former'] / wp['warm']:.1f}; / first call with new stiffness "
               f"{wp['former'] / wp['new_stiffness']:.1f}")
