@@ -439,7 +439,8 @@ def build_model(robot: Robot, *, force_point: str | None = None,
         Run the dynamics recursions over the reduced tree, the locked (LR) joints folded
         into their moving ancestors (:func:`flexitraj.algorithms.rigid_bodies`; the
         default); ``False``: over every body of the tree (the same equations with more
-        arithmetic, for checks). Kinematics always uses the full tree.
+        arithmetic, for checks; the same :attr:`~ElasticModel.structure_key`: both give
+        the same dynamics to round-off). Kinematics always uses the full tree.
 
     Returns
     -------
