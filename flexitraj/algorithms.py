@@ -264,6 +264,26 @@ def joint_transforms(bodies: Bodies, q) -> list[JointTransform]:
     return out
 
 
+def push_on_bodies(bodies: Bodies, B: list, k: int, point, F):
+    """The environment's push for :func:`rnea` and :func:`aba`: ``(fext, fext_ground)``.
+
+    The robot exerts the wrench ``F`` (6,: force [N], moment about ``point`` [N m];
+    ground frame) on the environment at ``point`` (3, world coordinates) of joint ``k``'s
+    link (``-1``: the ground); the environment's ``-F`` is a spatial force on the body
+    that carries that link, in its body frame (``B``: the world poses of the body frames
+    ``B_k`` by file index, :func:`flexitraj.kinematics.body_frames`), or on the links
+    fixed to the ground (``fext_ground``, ground frame).
+    """
+    host = bodies.host[k] if k >= 0 else -1
+    Rb, pb = (ca.DM.eye(3), ca.DM.zeros(3)) if host < 0 else B[bodies.joint[host]]
+    f = spatial.force_to_body(Rb, pb, -F[0:3], -F[3:6] + ca.cross(point, -F[0:3]))
+    fext = [None] * len(bodies.parent)
+    if host < 0:
+        return fext, f
+    fext[host] = f
+    return fext, None
+
+
 def _is_zero(x) -> bool:
     """``x`` is the number 0 (not an expression)."""
     return isinstance(x, (int, float)) and x == 0

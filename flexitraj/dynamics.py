@@ -27,10 +27,10 @@ from collections.abc import Mapping
 import casadi as ca
 import numpy as np
 
-from . import spatial
 from .description import Robot
 from .caches import LRUCache, structure_key
-from .algorithms import _wrench_on_platform, aba, crba, joint_transforms, rigid_bodies, rnea
+from .algorithms import (_wrench_on_platform, aba, crba, joint_transforms, push_on_bodies,
+                         rigid_bodies, rnea)
 from .kinematics import Tree, body_frames, point_jacobian
 
 
@@ -424,8 +424,7 @@ class ElasticModel:
                 f"LR {s.nc} locked), nx={s.nx}, nu={s.nu})")
 
 
-def build_model(robot: Robot, *, force_point: str | None = None,
-                reduce: bool = True) -> ElasticModel:
+def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = True) -> ElasticModel:
     """Generate the symbolic elastic model of ``robot`` for its joint types.
 
     Parameters
@@ -436,11 +435,8 @@ def build_model(robot: Robot, *, force_point: str | None = None,
         Named point (or joint frame) where an environment wrench ``F`` (6,) acts;
         when given, the load/wrench/dynamics functions take ``F`` as an extra input.
     reduce : bool
-        Run the dynamics recursions over the reduced tree, the locked (LR) joints folded
-        into their moving ancestors (:func:`flexitraj.algorithms.rigid_bodies`; the
-        default); ``False``: over every body of the tree (the same equations with more
-        arithmetic, for checks; the same :attr:`~ElasticModel.structure_key`: both give
-        the same dynamics to round-off). Kinematics always uses the full tree.
+        Recursions over the reduced tree (:func:`flexitraj.algorithms.rigid_bodies`) or every
+        body (``False``: the same dynamics to round-off, for checks).
 
     Returns
     -------
@@ -501,7 +497,7 @@ def build_model(robot: Robot, *, force_point: str | None = None,
 
     # external wrench
     F = ca.SX.sym("F", 6) if force_point is not None else None
-    fext, fext_ground = None, None
+    fext = fext_ground = None
     if F is not None:
         if force_point in [p.name for p in robot.points]:
             i = [p.name for p in robot.points].index(force_point)
@@ -509,16 +505,7 @@ def build_model(robot: Robot, *, force_point: str | None = None,
         else:
             kf = [j.name for j in robot.joints].index(force_point)
             pf = T[kf][1]
-        # the environment exerts -F on the robot at pf: a spatial force on the body that
-        # carries the point (the ground itself for a link fixed to it)
-        hf = bodies.host[kf] if kf >= 0 else -1
-        Rb, pb = (ca.DM.eye(3), ca.DM.zeros(3)) if hf < 0 else B[bodies.joint[hf]]
-        f_host = spatial.force_to_body(Rb, pb, -F[0:3], -F[3:6] + ca.cross(pf, -F[0:3]))
-        fext = [None] * len(bodies.parent)
-        if hf < 0:
-            fext_ground = f_host
-        else:
-            fext[hf] = f_host
+        fext, fext_ground = push_on_bodies(bodies, B, kf, pf, F)
     fin = [F] if F is not None else []
     fnames = ["F"] if F is not None else []
 
