@@ -250,6 +250,9 @@ def main(argv=None) -> int:
     nx, nu = f.size1_in(0), f.size1_in(1)
     print(f"state_derivative of halfstep13: x ({nx}), u ({nu}) -> dx ({nx}); "
           f"{f.n_instructions()} SX instructions")
+    full = ft.build_model(r13, reduce=False).casadi["state_derivative"]
+    print(f"  the same over the full tree (build_model(robot, reduce=False), every locked "
+          f"body kept): {full.n_instructions()} SX instructions")
     n = m13.n
     X = np.zeros((nx, N_BATCH))
     X[:n] = rng.uniform(-0.3, 0.3, (n, N_BATCH))
