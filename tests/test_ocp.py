@@ -587,8 +587,9 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 @pytest.mark.slow
 def test_rigid_limit_approaches_rigid_reference(rigid_soft, rigid_limit):
     """max|q° - q°_rigid| and the objective gap to the rigid optimum fall monotonically as
-    the stiffness grows. (Slowly: measured 1.75e-2, 1.22e-2, 8.7e-3, 2.8e-3 rad for
-    k = 1, 10, 100, 1000; objective gap 0.21, 0.090, 0.050, 0.013. Up to k = 100 the
+    the stiffness grows. (Measured on the current formulation: 4.4e-2, 4.0e-2, 1.8e-3,
+    1.7e-4 rad for k = 1, 10, 100, 1000; before the motor side entered the elastic NLP
+    1.75e-2, 1.22e-2, 8.7e-3, 2.8e-3 rad, objective gap 0.21, 0.090, 0.050, 0.013. Up to k = 100 the
     sole's zero-jerk end rows hold, and with them the continuous motion's sole layer at
     the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves
     omega and the rows are dropped, see MechanicalOCP.driven_frequency.)"""

@@ -89,16 +89,19 @@ def test_distributed_equals_one_by_one(four, client):
     # per-worker model cache: models were reused, not rebuilt per case
     stats = client.run(lambda: dict(__import__("flexitraj.sweep").sweep.MODEL_STATS))
     assert sum(s["reused"] for s in stats.values()) >= 2
-    # one by one, in this process, without Dask (each case solves its own rigid reference)
+    # one by one, without the sweep (each case solves its own rigid reference), on the
+    # worker that computed it: a process keeps the library it loaded for a structure, and
+    # two processes may hold different builds of the same generated code (the quick one
+    # or the optimized one, flexitraj.compiled), equal only to round-off, which IPOPT
+    # carries to ~1e-8 relative in a closed-loop metric
+    address = {str(w["name"]): a for a, w in client.scheduler_info()["workers"].items()}
     for case in sweep.cases:
-        alone = sw.evaluate_case(sweep, case)
-        assert alone["ok"], alone
         got = rows[case.id]
+        alone = client.submit(sw.evaluate_case, sweep, case, workers=[address[str(got["worker"])]],
+                              allow_other_workers=False, pure=False).result()
+        assert alone["ok"], alone
         for k in COMPARED:
-            # the workers and this process may run different builds of the same generated
-            # code (the quick build or the optimized one, flexitraj.compiled): equal to
-            # round-off, which IPOPT carries to ~1e-8 relative in a closed-loop metric
-            np.testing.assert_allclose(got[k], alone[k], rtol=1e-6, atol=1e-12, err_msg=k)
+            np.testing.assert_allclose(got[k], alone[k], rtol=1e-9, atol=1e-12, err_msg=k)
     # and the public API, for a rigid case of the softer knee: the shared rigid reference
     # (solved for the representative case) is the one this problem's own solve gives
     case = next(c for c in sweep.cases if c.kind == "rigid"
