@@ -22,8 +22,10 @@ compiler at -O0; ``FLEXITRAJ_QUICK_CC`` names another) and the caller runs on th
 library; when the process exits, the optimized library (:data:`LARGE_FLAGS`) is
 compiled by one detached, low-priority background process (``nice``; started at exit
 so that it never competes with this process's solves), and the next process that asks
-for the same functions loads it instead. One background compile at a time per cache
-folder (a lock file), so a test suite or a sweep never piles them up.
+for the same functions loads it instead; a process keeps the build it loaded first (one
+build of a function per process: its results do not move at round-off level from one
+call to the next). One background compile at a time per cache folder (a lock file), so a
+test suite or a sweep never piles them up.
 ``FLEXITRAJ_QUICK_COMPILE=0`` turns this off (the optimized library is compiled in the
 foreground, as for small functions). casadi's virtual machine,
 the third option, was measured 2.4-4.8x slower than the -O1 library over a whole
@@ -364,10 +366,17 @@ def _compile(functions, stem, *, flags, folder, verbose, quick):
     errors: list[str] = []
     # an optimized library compiled from exactly these sources: load it
     keys = [(fl, library_key(sources, cc, fl)) for fl in flags]
-    unreadable = set()                   # cached files that do not load: built again
-    for fl, key in keys:
+    # a build of these sources this process already loaded, quick or optimized, before
+    # anything on disk: one process runs one build of a function throughout (an optimized
+    # library finished in the background meanwhile is for the next process), so that its
+    # results do not change at round-off level from one call to the next
+    loaded = list(keys) + ([(qflags, library_key(sources, qcc, qflags))
+                            for qcc, qflags in quick_builds(cc)] if quick else [])
+    for fl, key in loaded:
         if key in _LIBRARIES:
             return _LIBRARIES[key], fl, "cached"
+    unreadable = set()                   # cached files that do not load: built again
+    for fl, key in keys:
         lib = where / f"{stem}_{key}.so"
         if lib.exists():
             funcs = _load(functions, lib, key, errors)
@@ -377,8 +386,6 @@ def _compile(functions, stem, *, flags, folder, verbose, quick):
     if quick:
         for qcc, qflags in quick_builds(cc):
             qkey = library_key(sources, qcc, qflags)
-            if qkey in _LIBRARIES:
-                return _LIBRARIES[qkey], qflags, "cached"
             qlib = where / f"{stem}_{qkey}.so"
             ok = qlib.exists()
             if not ok:

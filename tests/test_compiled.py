@@ -55,7 +55,8 @@ def _libs(folder):
 
 def test_quick_then_optimized_library(cache):
     """Large functions: a -O0 library now, the -O1 one built by the background process
-    started at exit; the next process (here: a cleared in-memory cache) loads -O1."""
+    started at exit; this process keeps its quick library, the next process (here: a
+    cleared in-memory cache) loads -O1."""
     funcs = _functions()
     spent = fc.compile_seconds()
     lib = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
@@ -73,6 +74,10 @@ def test_quick_then_optimized_library(cache):
     assert fc.wait_background("t", timeout=120)
     assert sorted(_libs(cache / "t")) == sorted([quick, optimized])
     assert not list((cache / "t").glob(".bg-*"))             # the build folder is removed
+    # this process keeps the build it loaded: one build of a function per process
+    same = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
+    assert same is lib
+    assert fc.COMPILE_LOG[-1][1::2] == (" ".join(qflags), "cached")
     fc._LIBRARIES.clear()
     again = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     _check(again, funcs)

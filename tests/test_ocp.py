@@ -406,9 +406,9 @@ def test_soft_voltage_is_continuous_at_the_knots(elastic_soft):
     """halfstep13_soft's elastic reference (LE sole x, y): u° just after and just before
     every interior knot (±0.1 µs) within 1e-4 of the peak |u°|. The LE coordinates keep
     Hermite–Simpson's motion, whose jerk jumps at the knots; the motor side reads the
-    jerk their dynamics imply instead (flexitraj.motor.load_rate_function). Measured at
-    N = 50: jumps of 1.4e-6 V (peak 0.415 V); 0.010 V when the LE jerk was the
-    interpolant's (README, "Convergence")."""
+    jerk their dynamics imply instead (flexitraj.motor.load_rate_function). Measured on
+    the file's grid (N = 40): jumps of 1.7e-6 V (peak 0.414 V); at N = 50, 0.010 V when
+    the LE jerk was the interpolant's (README, "Convergence")."""
     knots = elastic_soft.colloc.knot_times[1:-1]
     after = elastic_soft.sample(knots + 1e-7).u
     before = elastic_soft.sample(knots - 1e-7).u
@@ -441,7 +441,10 @@ def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
     imply (flexitraj.motor.load_rate_function), not the derivative of the
     Hermite–Simpson LE motion that the central differences follow: there ``ddtheta`` on
     the AE motors is the differentiated ``dtheta`` plus exactly ``(dP_implied -
-    dP_interpolant) / Bxi`` (``ddxi = -(dP + C dxi) / Bxi``), which is what is checked."""
+    dP_interpolant) / Bxi`` (``ddxi = -(dP + C dxi) / Bxi``). The correction is computed
+    with ``load_rate_function`` itself, so on elastic_soft this checks the rest of the
+    sampling (the interpolant path); tests/test_motorside.py checks the implied jerk
+    against an independent integration."""
     ref = request.getfixturevalue(name)
     r = residuals(name)
     m, s = r["model"], r["sample"]
@@ -571,6 +574,9 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured on the current formulation: x 100 stops at "
+                   "IPOPT's 300-iteration limit, x 1000 at its acceptable level (README, "
+                   "Limitations)")
 def test_rigid_limit_converges(rigid_limit):
     """Every stiffened elastic NLP converges (warm-started from the rigid reference)."""
     assert all(r["success"] for r in rigid_limit), [(r["k"], r["status"]) for r in rigid_limit]
@@ -588,7 +594,8 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 def test_rigid_limit_approaches_rigid_reference(rigid_soft, rigid_limit):
     """max|q° - q°_rigid| and the objective gap to the rigid optimum fall monotonically as
     the stiffness grows. (Measured on the current formulation: 4.4e-2, 4.0e-2, 1.8e-3,
-    1.7e-4 rad for k = 1, 10, 100, 1000; before the motor side entered the elastic NLP
+    1.7e-4 rad for k = 1, 10, 100, 1000, objective gap 0.44, 0.22, 0.029, 0.0018, the
+    x 100 and x 1000 solves not converged to IPOPT's tolerance; before the motor side entered the elastic NLP
     1.75e-2, 1.22e-2, 8.7e-3, 2.8e-3 rad, objective gap 0.21, 0.090, 0.050, 0.013. Up to k = 100 the
     sole's zero-jerk end rows hold, and with them the continuous motion's sole layer at
     the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves

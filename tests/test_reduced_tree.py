@@ -120,8 +120,8 @@ def test_reduced_equals_full_tree(name, point, robots):
 
 def test_reduction_pays(robots):
     """The reduced tree needs fewer instructions (halfstep13: 15 of 25 joints locked;
-    measured 2384 against 2800 for the forward dynamics, 1005 against 1552 for the
-    load torques and wrench)."""
+    measured 2242 against 2661 for the forward dynamics, 1001 against 1545 for the
+    load torques and wrench, with the numbers bound)."""
     robot = robots["halfstep13"]
     red, full = ft.build_model(robot), ft.build_model(robot, reduce=False)
     count = {nm: (red.casadi[nm].n_instructions(), full.casadi[nm].n_instructions())

@@ -50,6 +50,13 @@ COMPARED = ("zmp_error_max", "zmp_error_rms", "zmp_excursion_max", "q_error_max"
             "theta_error_max", "time_outside", "xi_max", "u_peak", "ref_objective")
 
 
+def _clear_model_caches() -> None:
+    """Forget this process's built models and model structures (flexitraj.caches)."""
+    from flexitraj import caches
+    caches.MODELS.clear()
+    caches.STRUCTURES.clear()
+
+
 def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
     p = tmp_path / name
     p.write_text(text)
@@ -97,6 +104,8 @@ def test_distributed_equals_one_by_one(four, client):
     address = {str(w["name"]): a for a, w in client.scheduler_info()["workers"].items()}
     for case in sweep.cases:
         got = rows[case.id]
+        # the models built anew (not the sweep's cached ones); the loaded libraries kept
+        client.run(_clear_model_caches, workers=[address[str(got["worker"])]])
         alone = client.submit(sw.evaluate_case, sweep, case, workers=[address[str(got["worker"])]],
                               allow_other_workers=False, pure=False).result()
         assert alone["ok"], alone
