@@ -50,16 +50,13 @@ def load_rate_function(model) -> ca.Function:
         keep[le] = 0
         j0 = j * keep                                        # the LE jerk set to zero
         dP0 = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j0)
-        H_LL = ca.jacobian(P[le], a)[:, le]
+        H_L = ca.jacobian(P, a)[:, le]                      # dP/da on the LE columns (n, nL)
         C = ca.DM(np.asarray(model.stiffness, float)[le])
         Bxi = ca.DM(np.asarray(model.damping, float)[le])
-        jL = -ca.solve(H_LL, dP0[le] + Bxi * a[le] + C * v[le])
-        jz = ca.SX.zeros(n)
-        jz[le] = jL
-        jj = j0 + jz
+        jL = -ca.solve(H_L[le, :], dP0[le] + Bxi * a[le] + C * v[le])
+        dP = dP0 + ca.mtimes(H_L, jL)
     else:
-        jj = j
-    dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, jj)
+        dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j)
     return ca.Function("load_rate", [q, v, a, j], [dP], ["q", "v", "a", "jerk"], ["dP"])
 
 
