@@ -37,6 +37,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from benchmarks.common import wait_for_background  # noqa: E402
+
 PROBLEM = ROOT / "problems" / "halfstep13.toml"
 _REPORT = re.compile(r"NLP build ([0-9.]+) s, solve ([0-9.]+) s")
 
@@ -57,16 +59,6 @@ def cli_run(pythonpath: str, cache: str, n: int, results: str, *, env_extra=None
     m = _REPORT.search(proc.stdout)
     return {"wall": wall, "build": float(m.group(1)) if m else float("nan"),
             "solve": float(m.group(2)) if m else float("nan")}
-
-
-def wait_for_background(cache: str, timeout: float = 900.0) -> float:
-    """Wait until no background compile holds a lock in ``cache``; the time waited [s]."""
-    t0 = time.perf_counter()
-    while any(Path(cache).rglob(".background-compile.lock")):
-        if time.perf_counter() - t0 > timeout:
-            raise SystemExit("the background compile did not finish")
-        time.sleep(0.5)
-    return time.perf_counter() - t0
 
 
 def cold_warm(label: str, pythonpath: str, n: int, env_extra=None) -> tuple[dict, dict]:

@@ -100,7 +100,7 @@ except ImportError:          # main() says what to install
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
-from benchmarks.common import cpu_name  # noqa: E402
+from benchmarks.common import cpu_name, load_average  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp.halfstep import (default_guess, halfstep_ocp, joint_bounds,  # noqa: E402
                                     lift_profile, static_pose)
@@ -621,7 +621,7 @@ def main() -> None:
     print(f"flexitraj {ft.__version__}, drake {drake_version}, casadi "
           f"{ca.__version__}, numpy {np.__version__}, Python {platform.python_version()}")
     print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average "
-          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+          f"{load_average(1)}")
     print(f"problem: {args.problem}; ", end="")
     left = untranscribed(problem.task)
     print("not transcribed for Drake: " + ("; ".join(left) if left else "none besides "
@@ -672,7 +672,7 @@ def main() -> None:
             w = r["warm"]["total"]
             print(f"goal flexitraj <= 0.1 x Drake warm at N = 50 (build + solve): {w:.3f} -> "
                   f"{'met' if w <= 0.1 else 'NOT met'}")
-    print(f"load average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"load average at the end: {load_average(1)}")
     if failed:
         print("solver failures: " + "; ".join(failed))
         raise SystemExit(3)

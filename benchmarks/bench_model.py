@@ -35,6 +35,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
+from benchmarks.common import cpu_name  # noqa: E402
 
 N_BATCH = 10_000
 ROWS: list[tuple[str, str, str]] = []          # (what, value, note)
@@ -212,14 +213,7 @@ def main(argv=None) -> int:
     rng = np.random.default_rng(0)
 
     import pinocchio as pin
-    cpu = ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_name()
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, pinocchio {pin.__version__}, "
           f"numpy {np.__version__}, python {platform.python_version()}")
     print(f"machine: {cpu or platform.processor()} ({os.cpu_count()} cpus), {platform.system()}")

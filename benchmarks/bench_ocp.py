@@ -44,7 +44,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
-from benchmarks.common import cpu_name  # noqa: E402
+from benchmarks.common import cpu_name, load_average, wait_for_background  # noqa: E402
 from flexitraj.dynamics import build_model  # noqa: E402
 from flexitraj.ocp import synthesize  # noqa: E402
 from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
@@ -124,7 +124,7 @@ def forward_form(problem, N: int, *, verbose: bool = False) -> dict:
     Q, V, U = ca.MX.sym("q", n, K), ca.MX.sym("v", n, K), ca.MX.sym("u", n, K)
     dX = m.casadi["state_derivative"].map(K)(ca.vertcat(Q, V), U)
     A = dX[n:, :]
-    ne = ocp.node.size1_in(4) if "e" in ocp.node_inputs else 0
+    ne = ocp.extra
     E = ca.MX.sym("e", ne, K)       # the node's extra variables (ZMP at the points), free
     pieces = {"q": Q, "v": V, "a": A, "j": ca.MX.zeros(n, K), "e": E}   # no jerk in this form
     args = [pieces[k] for k in ocp.node_inputs]
@@ -199,10 +199,7 @@ def cold_builds(skip_soft: bool) -> dict:
         wall = time.perf_counter() - t0
         # the child's cold builds are quick (-O0) ones, its -O1 builds left to a background
         # process at exit (flexitraj.compiled): let it finish before the folder goes
-        from flexitraj.compiled import LOCK_FILE
-        end = time.monotonic() + 900
-        while any(Path(tmp).rglob(LOCK_FILE)) and time.monotonic() < end:
-            time.sleep(0.5)
+        wait_for_background(tmp, 900.0)
     line = [ln for ln in run.stdout.splitlines() if ln.startswith("JSON")]
     if run.returncode or not line:
         print(run.stdout[-2000:], run.stderr[-2000:])
@@ -242,7 +239,7 @@ def main() -> None:
     print(f"flexitraj {ft.__version__}, casadi {ca.__version__}, IPOPT {ipopt_version()} "
           f"(MUMPS), numpy {np.__version__}, Python {platform.python_version()}")
     print(f"CPU: {cpu_name()}, {os.cpu_count()} cpus; load average "
-          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}\n", flush=True)
+          f"{load_average(1)}\n", flush=True)
 
     # ---- 1. one-off build cost: cold vs warm (N = 25)
     print("NLP build at N = 25 (transcription + per-point derivative functions)", flush=True)
@@ -452,7 +449,7 @@ def main() -> None:
             print(f"  time per iteration, {case}: " + ", ".join(
                 f"N={int(n)}: {1e3 * p:.1f} ms ({1e3 * p / n:.2f} ms/interval)" for n, p in pts)
                 + f"; fitted exponent {slope:.2f} (1 = linear)")
-    print(f"\nload average at the end: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"\nload average at the end: {load_average(1)}")
 
 
 if __name__ == "__main__":

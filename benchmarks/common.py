@@ -32,6 +32,18 @@ def load_average(digits: int = 1) -> str:
         return "?"
 
 
+def wait_for_background(cache, timeout: float = 900.0) -> float:
+    """Wait until no background compile (:mod:`flexitraj.compiled`) holds a lock in the
+    compile cache folder ``cache``; the time waited [s]. SystemExit after ``timeout``."""
+    from flexitraj.compiled import LOCK_FILE
+    t0 = time.perf_counter()
+    while any(Path(cache).rglob(LOCK_FILE)):
+        if time.perf_counter() - t0 > timeout:
+            raise SystemExit("the background compile did not finish")
+        time.sleep(0.5)
+    return time.perf_counter() - t0
+
+
 def best_of(fn: Callable[[], Any], repeat: int) -> tuple[float, Any]:
     """``(seconds, result)``: the shortest wall time of ``repeat`` calls of ``fn`` and
     the last call's result."""

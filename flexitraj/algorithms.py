@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from . import spatial
-from .description import Robot
+from .description import Robot, rz4
 from .kinematics import Tree, clean_constant
 from .spatial import (PACKED, cross_force, force, joint_velocity_product, motion, pack,
                       packed, transform_inertia, unpack, with_axis)
@@ -59,9 +59,6 @@ class Bodies:
         body's link plus every locked link rigidly attached to it.
     host : tuple of int
         Per file joint: the body that carries its link (``-1``: the ground).
-    host_pose : tuple of ndarray
-        Per file joint: the constant pose (4, 4) of its body frame ``B_k`` in its host's
-        body frame (the identity for a joint that is itself a body).
     ground_inertia : ndarray
         Composite spatial inertia (6, 6) of the links fixed to the ground, in the ground
         frame about its origin.
@@ -75,20 +72,12 @@ class Bodies:
     theta0: tuple[float, ...]
     inertia: tuple[np.ndarray, ...]
     host: tuple[int, ...]
-    host_pose: tuple[np.ndarray, ...]
     ground_inertia: np.ndarray
 
     @property
     def n(self) -> int:
         """Number of joint coordinates."""
         return sum(1 for d in self.dof if d >= 0)
-
-
-def _rz4(th: float) -> np.ndarray:
-    c, s = np.cos(th), np.sin(th)
-    T = np.eye(4)
-    T[:2, :2] = [[c, -s], [s, c]]
-    return T
 
 
 def _link_inertia(joint) -> np.ndarray:
@@ -125,10 +114,10 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
         C = Gp @ Lp @ j.origin                    # joint frame (before Rz) in the host's frame
         locked = tree.dof[k] < 0
         if locked and reduce:
-            host[k], pose[k] = hp, C @ _rz4(j.q_locked + j.dh.theta0)
+            host[k], pose[k] = hp, C @ rz4(j.q_locked + j.dh.theta0)
         else:
             if locked:
-                C = C @ _rz4(j.q_locked + j.dh.theta0)
+                C = C @ rz4(j.q_locked + j.dh.theta0)
             host[k], pose[k] = len(parent), np.eye(4)
             parent.append(hp)
             dof.append(tree.dof[k])
@@ -146,7 +135,7 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
     inertia = [clean_constant(0.5 * (I + I.T)) for I in inertia]
     return Bodies(parent=tuple(parent), dof=tuple(dof), joint=tuple(joint), rotation=tuple(rot),
                   offset=tuple(off), theta0=tuple(th0), inertia=tuple(inertia),
-                  host=tuple(host), host_pose=tuple(pose), ground_inertia=ground)
+                  host=tuple(host), ground_inertia=ground)
 
 
 # --------------------------------------------------------- Plücker-structured algebra

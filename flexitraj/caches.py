@@ -139,12 +139,7 @@ _ROBOT_KEYS = LRUCache(64)
 def robot_key(robot) -> str:
     """A hash (24 hex digits) of everything in a :class:`flexitraj.Robot` that the
     model depends on (kept per robot object: about 1.5 ms for the 13-DOF robot)."""
-    hit = _ROBOT_KEYS.get(id(robot))
-    if hit is not None and hit[0] is robot:
-        return hit[1]
-    key = _hash(_fingerprint(robot))
-    _ROBOT_KEYS[id(robot)] = (robot, key)
-    return key
+    return per_model(_ROBOT_KEYS, robot, lambda: _hash(_fingerprint(robot)))
 
 
 def _hash(data) -> str:

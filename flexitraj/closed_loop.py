@@ -173,8 +173,7 @@ class ClosedLoop:
         if self.law == "pd+torque":
             tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
             u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-            n_ = m.n
-            tau_s = spring_torque(m, x, stiffness=p[0:n_], damping=p[n_:2 * n_])
+            tau_s = spring_torque(m, x, stiffness=p[0:n], damping=p[n:2 * n])
             uc = Controller.torque_expression(u_pd, tau_ref, tau_s, kt)
             extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
         elif self.law == "tvlqr":
@@ -202,7 +201,7 @@ class ClosedLoop:
                            ["x", *head_names, *extra_names, "p"], ["x_next", "u"])
 
     def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
-            parameters=None):
+            parameters):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
@@ -217,9 +216,9 @@ class ClosedLoop:
         (the input held before ``t_0``, for the first ZMP reading).
 
         ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
-        (default: those of the model the loop was built for).
+        (required: the loop is shared by every model of its structure).
         """
-        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
+        p = np.asarray(parameters, float)
         K = int(np.shape(theta_ref)[0])
         if K == 0:
             return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
@@ -243,10 +242,10 @@ class ClosedLoop:
                                             *extra, p])
         return np.vstack([z0[None, :], X])[:, :self.model.nx], U
 
-    def evaluate_post(self, X, U, F=None, *, parameters=None):
+    def evaluate_post(self, X, U, F=None, *, parameters):
         """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
-        plant ``parameters`` (np,) (default: the loop's model's)."""
-        p = np.asarray(self.model.parameters if parameters is None else parameters, float)
+        plant ``parameters`` (np,) (required: the loop is shared by its structure)."""
+        p = np.asarray(parameters, float)
         N = X.shape[0]
         if N not in self._post_map:
             self._post_map[N] = self.post.map(N, "serial")

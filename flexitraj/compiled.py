@@ -370,8 +370,9 @@ def _compile(functions, stem, *, flags, folder, verbose, quick):
     # anything on disk: one process runs one build of a function throughout (an optimized
     # library finished in the background meanwhile is for the next process), so that its
     # results do not change at round-off level from one call to the next
-    loaded = list(keys) + ([(qflags, library_key(sources, qcc, qflags))
-                            for qcc, qflags in quick_builds(cc)] if quick else [])
+    qbuilds = [(qcc, qflags, library_key(sources, qcc, qflags))
+               for qcc, qflags in quick_builds(cc)] if quick else []
+    loaded = keys + [((Path(qcc).name, *qflags), qkey) for qcc, qflags, qkey in qbuilds]
     for fl, key in loaded:
         if key in _LIBRARIES:
             return _LIBRARIES[key], fl, "cached"
@@ -384,8 +385,7 @@ def _compile(functions, stem, *, flags, folder, verbose, quick):
                 return funcs, fl, "cached"
             unreadable.add(key)
     if quick:
-        for qcc, qflags in quick_builds(cc):
-            qkey = library_key(sources, qcc, qflags)
+        for qcc, qflags, qkey in qbuilds:
             qlib = where / f"{stem}_{qkey}.so"
             ok = qlib.exists()
             if not ok:

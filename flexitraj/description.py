@@ -19,6 +19,15 @@ DEFAULT_MOTOR = {"I": 0.0229, "B": 0.0328, "S": 0.0022}
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 
+def rz4(angle: float) -> np.ndarray:
+    """Homogeneous transform (4, 4) of a rotation by ``angle`` [rad] about z: a revolute
+    joint's motion in its frame (used wherever a joint is placed at a given angle)."""
+    c, s = np.cos(angle), np.sin(angle)
+    T = np.eye(4)
+    T[:2, :2] = [[c, -s], [s, c]]
+    return T
+
+
 # --------------------------------------------------------------------------- data
 @dataclass(frozen=True)
 class Motor:

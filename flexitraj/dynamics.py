@@ -53,12 +53,13 @@ def zmp_from_wrench(w):
     return np.stack([-w[..., 4] / w[..., 2], w[..., 3] / w[..., 2]], axis=-1)
 
 
-def bind_parameters(f: ca.Function, p) -> ca.Function:
+def bind_parameters(f: ca.Function, p, sym=ca.MX.sym) -> ca.Function:
     """``f`` with its last input (a parameter vector such as
-    :attr:`ElasticModel.parameters`) fixed to the numbers ``p``: an MX wrapper around
-    ``f`` (no symbolic work, so binding costs microseconds; ``f`` may be compiled).
-    The name loses a trailing ``_p``."""
-    ins = [ca.MX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    :attr:`ElasticModel.parameters`) fixed to the numbers ``p``: by default an MX
+    wrapper around ``f`` (no symbolic work, so binding costs microseconds; ``f`` may be
+    compiled); with ``sym=ca.SX.sym`` an SX function of the same expressions with the
+    numbers as constants (``f`` an SX function). The name loses a trailing ``_p``."""
+    ins = [sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
     return ca.Function(f.name().removesuffix("_p"), ins, f.call(ins + [ca.DM(p)]),
                        f.name_in()[:-1], f.name_out())
 
@@ -89,10 +90,7 @@ class _BoundFunctions(Mapping):
         if name not in self._par:
             raise KeyError(name)
         if name not in self._bound:
-            f = self._par[name]
-            ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
-            outs = f.call(ins + [ca.DM(self._p)])
-            self._bound[name] = ca.Function(name, ins, outs, f.name_in()[:-1], f.name_out())
+            self._bound[name] = bind_parameters(self._par[name], self._p, ca.SX.sym)
         return self._bound[name]
 
     def __iter__(self):
@@ -608,4 +606,5 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     par["energy"] = ca.Function("energy_p", [x, p], [kin, pot], ["x", "p"],
                                 ["kinetic", "potential"])
     return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0,
-                        parametric=par, key=structure_key(robot, force_point))
+                        parametric=par,
+                        key=structure_key(robot, force_point) + ("" if reduce else ":full"))

@@ -92,9 +92,9 @@ def law_input(law, d, controller, model, k, x, s, dtheta_ref, zmp=None) -> np.nd
     Used for the last sample of :func:`flexitraj.simulate.simulate` and at every instant of the MuJoCo
     plants (:mod:`flexitraj.mujoco_plant`). Returns ``u`` (nu,) [V].
     """
-    th, dth = motor_state(model, x)
     if law == "tvlqr":
         return s.u[k] - d["K_all"][k] @ (x - d["x_ref_all"][k])
+    th, dth = motor_state(model, x)
     theta_ref = s.theta[k]
     if law == "pd+zmp":
         theta_ref = theta_ref + d["G"] @ (np.asarray(zmp, float) - d["zmp_ref_all"][k])

@@ -57,7 +57,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from .description import Problem
+from .description import Problem, rz4
 from .errors import ProblemError
 
 MIN_MASS = 1.0e-10
@@ -91,13 +91,6 @@ def _num(x: float) -> str:
 
 def _vec(v) -> str:
     return " ".join(_num(x) for x in np.ravel(v))
-
-
-def _rz(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    M = np.eye(4)
-    M[:2, :2] = [[c, -s], [s, c]]
-    return M
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -179,7 +172,7 @@ def _standing_frames(problem: Problem) -> dict:
         for c in children[parent]:
             j = joints[c]
             q = j.q_locked if j.type in ("LR", "LE") else 0.0
-            out[c] = out[parent] @ np.asarray(j.origin, float) @ _rz(q + j.dh.theta0) @ j.link
+            out[c] = out[parent] @ np.asarray(j.origin, float) @ rz4(q + j.dh.theta0) @ j.link
             stack.append(c)
     return out
 
@@ -244,11 +237,11 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         origin = np.asarray(j.origin, float)
         link = np.asarray(j.link, float)
         if j.type == "LR":
-            M = parent_link @ origin @ _rz(j.q_locked + j.dh.theta0)
+            M = parent_link @ origin @ rz4(j.q_locked + j.dh.theta0)
             out.append(f"{indent}<body name={quoteattr(name)} {_pose(M)}>")
             inner = indent + "  "
         else:
-            M = parent_link @ origin @ _rz(j.dh.theta0)
+            M = parent_link @ origin @ rz4(j.dh.theta0)
             I_arm = j.motor.I / j.motor.S
             B_m = j.motor.B / j.motor.S
             if j.type == "AE":

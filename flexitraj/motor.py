@@ -45,18 +45,16 @@ def load_rate_function(model) -> ca.Function:
     P = model.casadi["load_torque"](q, v, a) if model.force_point is None else \
         model.casadi["load_torque"](q, v, a, ca.DM.zeros(6))
     le = [int(i) for i in np.asarray(model.index_LE, int)]
+    keep = ca.DM.ones(n)
+    keep[le] = 0
+    j0 = j * keep                                            # the LE jerk set to zero
+    dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j0)
     if le:
-        keep = ca.DM.ones(n)
-        keep[le] = 0
-        j0 = j * keep                                        # the LE jerk set to zero
-        dP0 = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j0)
         H_L = ca.jacobian(P, a)[:, le]                      # dP/da on the LE columns (n, nL)
         C = ca.DM(np.asarray(model.stiffness, float)[le])
         Bxi = ca.DM(np.asarray(model.damping, float)[le])
-        jL = -ca.solve(H_L[le, :], dP0[le] + Bxi * a[le] + C * v[le])
-        dP = dP0 + ca.mtimes(H_L, jL)
-    else:
-        dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j)
+        jL = -ca.solve(H_L[le, :], dP[le] + Bxi * a[le] + C * v[le])
+        dP = dP + ca.mtimes(H_L, jL)
     return ca.Function("load_rate", [q, v, a, j], [dP], ["q", "v", "a", "jerk"], ["dP"])
 
 

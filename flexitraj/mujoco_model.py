@@ -123,10 +123,6 @@ class MujocoPlant:
         dq = np.array([sum(qvel[a] for a in va) for va in self.q_vel])
         return np.concatenate([q, dq, qpos[self.th_pos], qvel[self.th_vel]])
 
-    def motor_state(self, x: np.ndarray):
-        q, dq, th, dth = self.model.split_state(x)
-        return self.model.motor_angles(q, th), self.model.motor_angles(dq, dth)
-
     # -------------------------------------------------------------- measurements
     def wrench_on_world(self) -> np.ndarray:
         """(6,) force [N] and moment [N m] about the world origin that the robot exerts on

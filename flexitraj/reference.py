@@ -19,14 +19,13 @@ For a rigid reference, LE joints stay at their rest angle and ``xi° = 0``.
 """
 from __future__ import annotations
 
-import hashlib
-
 import warnings
 from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import numpy as np
 
+from .caches import content_hash
 from .dynamics import ElasticModel, zmp_from_wrench
 from .hermite import hermite
 from .motor import integrate_deflection, load_rate_function
@@ -585,11 +584,8 @@ def content_key(reference) -> str | None:
     and saved grid), or None for a reference of another class (not cached)."""
     if not isinstance(reference, Reference):
         return None
-    h = hashlib.blake2b(repr((reference.kind, float(reference.duration), reference.scheme,
-                             reference.intervals, id(reference._model), id(reference.grid),
-                             reference.loaded, reference.elasticity_estimate)).encode())
-    for a in (reference.q, reference.v, reference.a, reference.knots, reference.t_fine,
-              reference.xi_fine):
-        if a is not None:
-            h.update(np.ascontiguousarray(a, float).tobytes())
-    return h.hexdigest()
+    r = reference
+    return content_hash("reference", r.kind, float(r.duration), r.scheme, r.intervals,
+                        id(r._model), id(r.grid), r.loaded, r.elasticity_estimate,
+                        *(np.asarray(a, float) if a is not None else None
+                          for a in (r.q, r.v, r.a, r.knots, r.t_fine, r.xi_fine)))

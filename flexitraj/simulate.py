@@ -212,9 +212,6 @@ def _reference_at(reference, t: np.ndarray):
 _SAMPLES = LRUCache(8)
 
 
-_content = content_key   # the reference's content hash (flexitraj.reference)
-
-
 def _control_grid(reference, controller, duration, timings: dict):
     """``dt, T, K, t, s, dtheta_ref``: the control period [s], the duration [s], the
     number of periods, the control instants ``t_k = k dt`` (K + 1,) [s] and the
@@ -223,13 +220,13 @@ def _control_grid(reference, controller, duration, timings: dict):
 
     A :class:`~flexitraj.reference.Reference` is sampled once per control grid: the
     sample (read-only arrays) is kept in :data:`_SAMPLES` under the reference's
-    content hash (:func:`_content`, under 1 ms), ``dt`` and ``T``."""
+    content hash (:func:`flexitraj.reference.content_key`, under 1 ms), ``dt`` and ``T``."""
     dt = controller.dt
     T = float(reference.duration if duration is None else duration)
     K = int(np.floor(T / dt + 1e-9))
     t = np.arange(K + 1) * dt
     t1 = time.perf_counter()
-    content = _content(reference)
+    content = content_key(reference)
     key = None if content is None else (id(reference), content, float(dt), K)
     hit = None if key is None else _SAMPLES.get(key)
     if hit is not None and hit[0] is reference:

@@ -38,12 +38,6 @@ def packed(M):
     return ca.vertcat(*[M[i, k] for i, k in UPPER])
 
 
-def cross(a, b):
-    """``a × b`` (3,), written out (SX or DM)."""
-    return ca.vertcat(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                      a[0] * b[1] - a[1] * b[0])
-
-
 def skew(r):
     """The 3×3 cross-product matrix of a 3-vector (SX or DM)."""
     return ca.vertcat(ca.horzcat(0, -r[2], r[1]), ca.horzcat(r[2], 0, -r[0]),
@@ -79,7 +73,7 @@ def rz_block(c, s, c2, s2, B, symmetric: bool):
 def motion(R, r, cs, m):
     """``X m`` (6,) for ``X = rot_z · xlt(R, r)`` (``cs``: cosine and sine, or None)."""
     w, v = m[0:3], m[3:6]
-    w1, v1 = R.T @ w, R.T @ (v - cross(r, w))
+    w1, v1 = R.T @ w, R.T @ (v - ca.cross(r, w))
     if cs is not None:
         w1, v1 = rz_t(*cs, w1), rz_t(*cs, v1)
     return ca.vertcat(w1, v1)
@@ -91,7 +85,7 @@ def force(R, r, cs, f):
     if cs is not None:
         n, fl = rz(*cs, n), rz(*cs, fl)
     f0 = R @ fl
-    return ca.vertcat(R @ n + cross(r, f0), f0)
+    return ca.vertcat(R @ n + ca.cross(r, f0), f0)
 
 
 def transform_inertia(R, r, cs, I):
@@ -128,7 +122,8 @@ def joint_velocity_product(v, dq):
 
 def cross_force(v, h):
     """``v ×* h`` (6,): the force cross product of a motion ``v`` and a force ``h``."""
-    return ca.vertcat(cross(v[0:3], h[0:3]) + cross(v[3:6], h[3:6]), cross(v[0:3], h[3:6]))
+    return ca.vertcat(ca.cross(v[0:3], h[0:3]) + ca.cross(v[3:6], h[3:6]),
+                      ca.cross(v[0:3], h[3:6]))
 
 
 def xlt_pose(T: np.ndarray) -> np.ndarray:

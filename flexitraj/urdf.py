@@ -43,7 +43,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from .description import Robot
+from .description import Robot, rz4
 
 BODY_SUFFIX = "__rz"
 DH_SUFFIX = "__dh"
@@ -99,13 +99,6 @@ def _origin(M: np.ndarray) -> str:
     return f'<origin xyz="{_vec(M[:3, 3])}" rpy="{_vec((r, p, y))}"/>'
 
 
-def _rz(t: float) -> np.ndarray:
-    c, s = math.cos(t), math.sin(t)
-    M = np.eye(4)
-    M[:2, :2] = [[c, -s], [s, c]]
-    return M
-
-
 def mujoco_robot(robot: Robot) -> Robot:
     """The robot that ``to_urdf(robot, mujoco=True)`` describes exactly: ``robot`` with
     the tiny inertial of MuJoCo's massless moving links (see the module docstring)."""
@@ -159,11 +152,11 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
         origin = np.asarray(j.origin, float)
         jn = quoteattr(j.name)
         if j.type == "LR":
-            M = origin @ _rz(j.q_locked + j.dh.theta0)
+            M = origin @ rz4(j.q_locked + j.dh.theta0)
             out.append(f'  <joint name={jn} type="fixed">')
             out.append(f"    {_origin(M)}")
         else:
-            M = origin @ _rz(j.dh.theta0)
+            M = origin @ rz4(j.dh.theta0)
             out.append(f'  <joint name={jn} type="revolute">')
             out.append(f"    {_origin(M)}")
             out.append('    <axis xyz="0 0 1"/>')

@@ -77,7 +77,7 @@ def test_quick_then_optimized_library(cache):
     # this process keeps the build it loaded: one build of a function per process
     same = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     assert same is lib
-    assert fc.COMPILE_LOG[-1][1::2] == (" ".join(qflags), "cached")
+    assert fc.COMPILE_LOG[-1][1::2] == (" ".join((Path(qcc).name, *qflags)), "cached")
     fc._LIBRARIES.clear()
     again = fc.compile_functions(funcs, "tq", flags=fc.LARGE_FLAGS, folder="t")
     _check(again, funcs)

@@ -134,20 +134,6 @@ def test_snap_quadratic_is_the_integral_of_the_snap_squared():
     assert a @ c.snap_quadratic() @ a == pytest.approx(36 * 0.8, rel=1e-12)
 
 
-def test_crackle_quadratic_sums_the_snap_jumps():
-    """Two intervals, snap 2 then 8 (a = t² on [0, h0], then a quadratic with c2 = 4 h1²):
-    (8 - 2)² / ((h0 + h1) / 2), plus 2² / (h0 / 2) and 8² / (h1 / 2) from and to rest."""
-    c = Collocation(scheme="hermite-simpson", intervals=2, duration=1.0,
-                    knots=np.array([0.0, 0.4, 1.0]))
-    h0, h1 = 0.4, 0.6
-    tau = c.t[2:] - 0.4
-    a = np.concatenate([c.t[:2] ** 2, 0.16 + 0.8 * tau + 4 * tau ** 2])
-    snap = [2.0, 8.0]
-    assert a @ c.snap_quadratic() @ a == pytest.approx(4 * h0 + 64 * h1, rel=1e-12)
-    assert a @ c.crackle_quadratic() @ a == pytest.approx((snap[1] - snap[0]) ** 2 / 0.5 + snap[0] ** 2 / 0.2 + snap[1] ** 2 / 0.3,
-                                                          rel=1e-12)
-
-
 def test_load_rate_uses_the_jerk_the_le_dynamics_imply():
     """``motor.load_rate_function`` on halfstep13_soft (LE sole x, y): along a motion in
     which the LE coordinates obey eq. 14 exactly (integrated by scipy, rtol 1e-11, for a

@@ -342,7 +342,6 @@ def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
     the model's frame in numpy, not the NLP's rows) stays above the lift-off profile
     ``swing_lift * clearance * sin⁶(π t / T)`` at 1 ms, up to 0.05 mm between the
     constrained points; it leaves the floor at once and never moves along it."""
-    from flexitraj.ocp.halfstep import lift_profile
     ref = request.getfixturevalue(name)
     prob = problems[problem]
     task, m = prob.task, ref.model
@@ -355,7 +354,8 @@ def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
     c = np.array([[a, b, 0.0] for a in (-sx, sx) for b in (-sy, sy)])
     low = np.array([(m.point(qk, task.swing_point)
                      + c @ (m.frame(qk, frame)[:3, :3] @ R0.T).T)[:, 2].min() for qk in q])
-    prof = lift_profile(task, t)
+    # the profile the task states ([task] swing_lift, clearance), written out here
+    prof = task.swing_lift * task.clearance * np.sin(np.pi * t / task.duration) ** 6
     assert np.all(low >= prof - 5e-5), (t[np.argmin(low - prof)], np.min(low - prof))
     assert np.all(low[(t > 0.15) & (t < ref.duration - 0.15)] > 1e-3)   # off the floor
     assert np.max(prof) == pytest.approx(task.clearance, rel=1e-4)

@@ -118,15 +118,15 @@ def test_two_simulate_calls_with_different_stiffness_build_one_closed_loop(rigid
 
 def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
     sim_mod = importlib.import_module("flexitraj.simulate")   # (ft.simulate is the function)
-    key = sim_mod._content(rigid_soft)
-    assert key == sim_mod._content(rigid_soft)
+    key = sim_mod.content_key(rigid_soft)
+    assert key == sim_mod.content_key(rigid_soft)
     q = rigid_soft.q
     try:
         rigid_soft.q = q + 1e-6
-        assert sim_mod._content(rigid_soft) != key
+        assert sim_mod.content_key(rigid_soft) != key
     finally:
         rigid_soft.q = q
-    assert sim_mod._content(object()) is None                    # other classes: not cached
+    assert sim_mod.content_key(object()) is None                    # other classes: not cached
 
 
 def test_tvlqr_design_reused_by_a_warm_call(rigid_soft):

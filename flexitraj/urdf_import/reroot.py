@@ -394,19 +394,17 @@ def _joints(urdf: Urdf, t: _Table, jt: _Table, root: str, made: list, inertials:
     ordered = sorted(range(len(made)), key=lambda k: urdf_index[made[k]["urdf"].name])
     out: list[Joint] = []
     root_mass = inertials.get(-1, (0.0, None, None))[0]
-    root_joint = None
     if root_mass > 0.0:
         _identifier_or_fail(root, file, f"link[{root}]")
         if root in jnames:
             raise ProblemError(f"the root body's LR joint would be named {root!r}, which is "
                                "also a joint name", file=file, table=f"link[{root}]")
         m, c, I = inertials[-1]
-        root_joint = Joint(name=root, parent="ground", type="LR", dh=DH(),
-                           origin=_frozen_array(np.eye(4)), stiffness=0.0, damping=0.0,
-                           q_locked=0.0, motor=default_motor, limits=Limits(),
-                           mass=float(m), com=_frozen_array(c), inertia=_frozen_array(I),
-                           body_to_link=_frozen_array(np.eye(4)), urdf_link=root)
-        out.append(root_joint)
+        out.append(Joint(name=root, parent="ground", type="LR", dh=DH(),
+                         origin=_frozen_array(np.eye(4)), stiffness=0.0, damping=0.0,
+                         q_locked=0.0, motor=default_motor, limits=Limits(),
+                         mass=float(m), com=_frozen_array(c), inertia=_frozen_array(I),
+                         body_to_link=_frozen_array(np.eye(4)), urdf_link=root))
 
     def parent_name(k: int) -> str:
         return "ground" if k < 0 else made[k]["urdf"].name
