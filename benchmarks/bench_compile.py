@@ -47,7 +47,7 @@ def cli_run(pythonpath: str, cache: str, n: int, results: str, *, env_extra=None
     """One ``flexitraj optimize`` in a child process: wall time [s], NLP build and solve."""
     env = dict(os.environ, PYTHONPATH=pythonpath, FLEXITRAJ_CACHE=cache, **(env_extra or {}))
     env.pop("FLEXITRAJ_NO_COMPILE", None)
-    cmd = [sys.executable, "-m", "flexitraj.cli", "optimize", str(PROBLEM), "--reference",
+    cmd = [sys.executable, "-m", "flexitraj.cli.parser", "optimize", str(PROBLEM), "--reference",
            "rigid", "--intervals", str(n), "--quiet", "--results", results, "--force",
            "--run", "bench"]
     t0 = time.perf_counter()
@@ -79,7 +79,7 @@ def levels(args) -> None:
     import casadi as ca
     import flexitraj as ft
     import flexitraj.ocp.nlp as nlpmod
-    from flexitraj.compiled import TCC_FLAGS, _compiler, build_library, generate_sources
+    from flexitraj.common.compiled import TCC_FLAGS, _compiler, build_library, generate_sources
     problem = ft.load_problem(PROBLEM)
     captured = {}
     real = nlpmod.compile_functions

@@ -13,7 +13,7 @@ from ``problem.task`` and ``problem.robot`` (nothing of it is restated here):
 
 * **flexitraj**: ``ft.synthesize(problem, reference="rigid", intervals=N)``.
 * **Drake**: ``pydrake.planning.DirectCollocation`` on a ``MultibodyPlant`` parsed from
-  flexitraj's own URDF export (``flexitraj.urdf.to_urdf(robot.rigid())``), its root link
+  flexitraj's own URDF export (``flexitraj.export.urdf.to_urdf(robot.rigid())``), its root link
   ``ground`` (the stance sole's platform) welded to the world, gravity
   ``robot.gravity``, one joint actuator per motor joint (the input ``u`` is the joint
   torque, flexitraj's load torque ``P``). Same knots (the graded grid of
@@ -101,11 +101,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
 from benchmarks.common import cpu_name, load_average  # noqa: E402
-from flexitraj.dynamics import build_model  # noqa: E402
-from flexitraj.ocp.halfstep import (default_guess, halfstep_ocp, joint_bounds,  # noqa: E402
-                                    lift_profile, static_pose)
+from flexitraj.model.dynamics import build_model  # noqa: E402
+from flexitraj.ocp.tasks.halfstep import (default_guess, halfstep_ocp, joint_bounds,
+    lift_profile, static_pose)
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
-from flexitraj.urdf import to_urdf  # noqa: E402
+from flexitraj.export.urdf import to_urdf  # noqa: E402
 
 PROBLEM = ROOT / "problems" / "halfstep13_rigid.toml"
 

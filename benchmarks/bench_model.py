@@ -102,7 +102,7 @@ def pinocchio_model(robot: ft.Robot):
         except Exception as exc:                              # fall through
             print(f"  (tests/pinocchio_ref.py failed: {exc!r})")
     try:
-        from flexitraj import urdf as ft_urdf
+        from flexitraj.export import urdf as ft_urdf
         with tempfile.TemporaryDirectory() as d:
             p = Path(d) / "robot.urdf"
             text = ft_urdf.to_urdf(robot) if hasattr(ft_urdf, "to_urdf") else None

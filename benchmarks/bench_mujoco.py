@@ -39,7 +39,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
 from benchmarks.common import best_of  # noqa: E402
-from flexitraj.mujoco_plant import simulate_mujoco  # noqa: E402
+from flexitraj.simulation.mujoco_loop import simulate_mujoco  # noqa: E402
 
 
 def main(argv=None) -> int:

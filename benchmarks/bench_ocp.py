@@ -7,7 +7,7 @@ Measures, in one run on this machine:
 
 * the one-off cost of building the NLP of a configuration: cold (compile cache
   ``FLEXITRAJ_CACHE`` pointed at a fresh temporary folder, in a child process: C
-  generation + the quick build of the per-point derivatives, flexitraj.compiled) and
+  generation + the quick build of the per-point derivatives, flexitraj.common.compiled) and
   warm (library cached on disk; ``benchmarks/bench_compile.py`` times whole cold and
   warm runs);
 * ``synthesize`` of the rigid and the elastic reference of problems/halfstep13.toml (and
@@ -45,9 +45,9 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
 from benchmarks.common import cpu_name, load_average, wait_for_background  # noqa: E402
-from flexitraj.dynamics import build_model  # noqa: E402
-from flexitraj.ocp import synthesize  # noqa: E402
-from flexitraj.ocp.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
+from flexitraj.model.dynamics import build_model  # noqa: E402
+from flexitraj.ocp.synthesis import synthesize  # noqa: E402
+from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, joint_bounds, static_pose  # noqa: E402
 from flexitraj.ocp.nlp import MUMPS_OPTIONS, solve_nlp  # noqa: E402
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk  # noqa: E402
 
@@ -198,7 +198,7 @@ def cold_builds(skip_soft: bool) -> dict:
                              capture_output=True, text=True, timeout=3600)
         wall = time.perf_counter() - t0
         # the child's cold builds are quick (-O0) ones, its -O1 builds left to a background
-        # process at exit (flexitraj.compiled): let it finish before the folder goes
+        # process at exit (flexitraj.common.compiled): let it finish before the folder goes
         wait_for_background(tmp, 900.0)
     line = [ln for ln in run.stdout.splitlines() if ln.startswith("JSON")]
     if run.returncode or not line:

@@ -25,7 +25,7 @@ One 0.75 s closed-loop simulation of the 13-DOF elastic humanoid
   and substeps reused), and a first call with new stiffness (model rebound, same
   compiled closed loop);
 * (b) MuJoCo (``mujoco``, RK4 integrator) on the same rigid tree from
-  ``flexitraj.urdf.to_urdf(robot, mujoco=True)``, armature ``I/S``, damping ``B/S``,
+  ``flexitraj.export.urdf.to_urdf(robot, mujoco=True)``, armature ``I/S``, damping ``B/S``,
   the controller in Python every 1 ms, at the same 125 µs step (and at 1 ms).
 
 The reference is a smooth synthetic motion (every joint leaves the closed-loop
@@ -55,10 +55,9 @@ if "--package" in sys.argv[:-1]:          # measure the flexitraj of another che
     sys.path.insert(0, str(Path(sys.argv[sys.argv.index("--package") + 1]).resolve()))
 import flexitraj as ft  # noqa: E402
 from benchmarks.common import best_of  # noqa: E402
-import flexitraj.ocp  # noqa: E402,F401  (before flexitraj.reference: import order)
-from flexitraj.control import motor_state  # noqa: E402
-from flexitraj.reference import ReferenceSample  # noqa: E402
-from flexitraj.simulate import simulate  # noqa: E402
+from flexitraj.control.controller import motor_state  # noqa: E402
+from flexitraj.reference.trajectory import ReferenceSample  # noqa: E402
+from flexitraj.simulation.simulator import simulate  # noqa: E402
 
 ROWS: list[tuple[str, float | None, str]] = []
 
@@ -189,7 +188,7 @@ def pinocchio_loops(problem, model, x0, s, K, ns, repeat):
 def mujoco_loops(problem, model, xr0_q, s, K, ns, repeat):
     import mujoco
 
-    from flexitraj.urdf import to_urdf
+    from flexitraj.export.urdf import to_urdf
 
     robot = problem.robot.rigid()
     rigid = ft.build_model(robot)
@@ -237,8 +236,8 @@ def clear_in_process_caches() -> None:
     the loaded C libraries: what each call paid before these caches (it built the model,
     sampled the reference, generated the closed loop's C and found its library loaded)."""
     import importlib
-    fcache, fcl, ftv, fs = (importlib.import_module(f"flexitraj.{m}")   # the modules, not
-                            for m in ("caches", "closed_loop", "tvlqr", "simulate"))  # functions
+    fcache, fcl, ftv, fs = (importlib.import_module(f"flexitraj.{m}") for m in (
+        "model.cache", "simulation.closed_loop", "control.lqr", "simulation.simulator"))
     for c in (fcache.MODELS, fcache.STRUCTURES, fcache._ROBOT_KEYS, fs._SAMPLES,
               fcl._CLOSED_LOOPS, fcl._LIN, fcl._LIN_BOUND, fcl._RESULTS, ftv._LIN,
               ftv._LIN_BOUND):
@@ -338,7 +337,7 @@ def main(argv=None) -> int:
     dt = problem.control.dt
     K = int(round(T / dt))
     if args.synthesize:
-        from flexitraj.ocp import synthesize
+        from flexitraj.ocp.synthesis import synthesize
         t0 = time.perf_counter()
         ref = synthesize(problem, reference="elastic")
         print(f"  synthesized the elastic reference in {time.perf_counter() - t0:.1f} s")
@@ -351,7 +350,7 @@ def main(argv=None) -> int:
 
     if args.user_call:
         if not args.synthesize:
-            from flexitraj.ocp import synthesize
+            from flexitraj.ocp.synthesis import synthesize
             ref = synthesize(problem, reference="elastic")
         wp = warm_path(problem, ref, repeat)
         if args.json:
@@ -366,8 +365,8 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as cache:
         old = os.environ.get("FLEXITRAJ_CACHE")
         os.environ["FLEXITRAJ_CACHE"] = cache
-        import flexitraj.compiled as fc
-        fs = sys.modules["flexitraj.simulate"]      # (ft.simulate is the function)
+        import flexitraj.common.compiled as fc
+        import flexitraj.simulation.simulator as fs
         saved = dict(fc._LIBRARIES), dict(fs._CLOSED_LOOPS)
         fc._LIBRARIES.clear()
         fs._CLOSED_LOOPS.clear()
@@ -464,7 +463,7 @@ def main(argv=None) -> int:
 
     # --- (d) the user's call: cached models, samples, loops (an optimizer's reference)
     if not args.synthesize:
-        from flexitraj.ocp import synthesize
+        from flexitraj.ocp.synthesis import synthesize
         t0 = time.perf_counter()
         ref = synthesize(problem, reference="elastic")
         print(f"\n  synthesized the elastic reference (N = {ref.intervals}) in "

@@ -33,9 +33,9 @@ def load_average(digits: int = 1) -> str:
 
 
 def wait_for_background(cache, timeout: float = 900.0) -> float:
-    """Wait until no background compile (:mod:`flexitraj.compiled`) holds a lock in the
+    """Wait until no background compile (:mod:`flexitraj.common.compiled`) holds a lock in the
     compile cache folder ``cache``; the time waited [s]. SystemExit after ``timeout``."""
-    from flexitraj.compiled import LOCK_FILE
+    from flexitraj.common.compiled import LOCK_FILE
     t0 = time.perf_counter()
     while any(Path(cache).rglob(LOCK_FILE)):
         if time.perf_counter() - t0 > timeout:

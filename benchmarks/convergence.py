@@ -29,8 +29,8 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 import flexitraj as ft  # noqa: E402
-from flexitraj.analysis import tracking_metrics  # noqa: E402
-from flexitraj.dynamics import build_model  # noqa: E402
+from flexitraj.analysis.metrics import tracking_metrics  # noqa: E402
+from flexitraj.model.dynamics import build_model  # noqa: E402
 
 COLUMNS = ("objective", "u_ref_peak", "du_ref_max_per_ms", "zmp_error_max", "zmp_error_rms",
            "time_outside", "q_error_max", "u_sim_peak", "build_time", "solve_time")

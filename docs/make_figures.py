@@ -63,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--intervals", type=int, help="collocation intervals (default: the problem's)")
     args = p.parse_args(argv)
 
-    from flexitraj import cli, load_problem
+    from flexitraj.cli import parser as cli
+    from flexitraj import load_problem
 
     problem = Path(args.problem)
     if not problem.is_absolute() and not problem.exists():

@@ -41,7 +41,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="skip the welded agreement table")
     args = p.parse_args(argv)
 
-    from flexitraj import cli, load_problem
+    from flexitraj.cli import parser as cli
+    from flexitraj import load_problem
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -1,23 +1,37 @@
 """flexitraj: elastic multibody models, reference trajectories and closed-loop
 validation for humanoid and legged robots whose joints may be elastic.
 
-Data flows one way: description -> model -> optimal control problem ->
-reference -> simulation -> analysis.
-"""
-from .description import (Control, DH, Foot, Joint, Limits, Motor, Point, Problem, Robot,
-                          Task, load_problem, load_robot)
-from .dynamics import ElasticModel, ModelStructure, build_model
-from .errors import FlexitrajError, ProblemError, SolverError
-from .ocp import synthesize                      # before .reference (it imports the transcription)
-from .reference import Reference, ReferenceSample
-from .results import load, save
-from .simulate import Push, Simulation, simulate
-from .control import Controller, sampling_margin
-from .mjcf import to_mjcf
-from .urdf_import import load_urdf
-from .tvlqr import TVLQR, tvlqr
+Data flows one way, and the subpackages show it::
 
-__version__ = "0.1.0"
+    description -> model -> ocp -> reference -> control, simulation -> analysis
+                                                  results, plots, sweep, cli
+
+* :mod:`flexitraj.description`: robot and problem files (TOML, URDF) read and checked;
+* :mod:`flexitraj.model`: spatial algebra, kinematics, recursions, the elastic model;
+* :mod:`flexitraj.ocp`: the optimal control problem, its transcription and solve;
+* :mod:`flexitraj.reference`: the reference trajectory ``q°, θ°, ξ°, u°``;
+* :mod:`flexitraj.control`: the control laws, one class each, and their registry;
+* :mod:`flexitraj.simulation`: the closed loop on the true robot (own plant, MuJoCo);
+* :mod:`flexitraj.export`: URDF and MJCF out;
+* :mod:`flexitraj.analysis`: metrics and tables;
+* :mod:`flexitraj.results`, :mod:`flexitraj.plots`, :mod:`flexitraj.sweep`,
+  :mod:`flexitraj.cli`: run folders, figures, many cases, the command line.
+"""
+from flexitraj.errors import FlexitrajError, ProblemError, SolverError
+from flexitraj.description.types import (Control, DH, Foot, Joint, Limits, Motor, Point,
+                                         Problem, Robot, Task)
+from flexitraj.description.validate import load_problem, load_robot
+from flexitraj.description.urdf_robot import load_urdf
+from flexitraj.model.dynamics import ElasticModel, ModelStructure, build_model
+from flexitraj.ocp.synthesis import synthesize
+from flexitraj.reference.trajectory import Reference, ReferenceSample
+from flexitraj.control.controller import Controller, sampling_margin
+from flexitraj.control.lqr import TVLQR, tvlqr
+from flexitraj.simulation.simulator import Push, Simulation, simulate
+from flexitraj.export.mjcf import to_mjcf
+from flexitraj.results.run import load, save
+
+from flexitraj.version import __version__
 
 __all__ = [
     "Control", "DH", "ElasticModel", "FlexitrajError", "Foot", "Joint", "Limits",

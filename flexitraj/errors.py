@@ -89,3 +89,9 @@ class SolverError(FlexitrajError, RuntimeError):
         self.status = status
         self.result = result
         super().__init__(f"{message} (status: {status})")
+
+
+#: exit codes of the ``flexitraj`` command (DESIGN §4): done; bad input (one line naming
+#: the file and field, nothing written); a solver or simulation failure (with its
+#: status); interrupted (Ctrl-C)
+EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130

@@ -56,7 +56,7 @@ reference built from a wrong estimate of the elasticity.
 
 * `problem`, `model` — the problem and the generated model of the true robot;
 * `refs`, `sims`, `metrics` — dicts keyed `"rigid"`, `"elastic"`: the references, their
-  closed-loop simulations on the true robot and `flexitraj.analysis.tracking_metrics`;
+  closed-loop simulations on the true robot and `flexitraj.analysis.metrics.tracking_metrics`;
 * `table` — pandas DataFrame of the comparison: index `metric` (the key of
   `tracking_metrics`), columns `label`, `unit`, `rigid`, `elastic` (SI units);
 * `sensitivity` — DataFrame, one row per (stiffness scale, reference kind): columns
@@ -95,8 +95,8 @@ from IPython.display import Markdown, display
 
 import flexitraj as ft
 from flexitraj import plots
-from flexitraj.analysis import comparison_table, to_markdown, tracking_metrics
-from flexitraj.report import structure_text
+from flexitraj.analysis.metrics import comparison_table, to_markdown, tracking_metrics
+from flexitraj.model.report import structure_text
 from flexitraj.simulate import simulate
 
 %matplotlib inline
@@ -382,7 +382,7 @@ except ImportError:
     mujoco = None
     print("mujoco is not installed: pip install -e '.[mujoco]'")
 if mujoco is not None:
-    from flexitraj.analysis import floor_metrics
+    from flexitraj.analysis.metrics import floor_metrics
     t0 = time.perf_counter()
     floor = {k: simulate(problem, r, plant="mujoco-floor") for k, r in refs.items()}
     compliant = ft.load_problem(ROOT / "problems" / "halfstep13_compliant.toml")
@@ -411,7 +411,7 @@ the sweep engine). Grouped bars: max |ZMP − ZMP°| on a log scale.
 """)
 
 code(r"""
-from flexitraj.laws import markdown as laws_markdown
+from flexitraj.sweep.law_comparison import markdown as laws_markdown
 
 LAWS = (_env("FLEXITRAJ_NB_LAWS") or "pd,pd+torque,tvlqr,pd+zmp").split(",")
 t0 = time.perf_counter()

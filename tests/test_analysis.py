@@ -9,10 +9,9 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
-from flexitraj import analysis as an
-from flexitraj.description import Foot
-from flexitraj.reference import Reference, ReferenceSample
+from flexitraj.analysis import metrics as an
+from flexitraj.description.types import Foot
+from flexitraj.reference.trajectory import Reference, ReferenceSample
 
 ROOT = Path(__file__).resolve().parents[1]
 FOOT = Foot(center=np.array([0.0, 0.0]), size=np.array([0.30, 0.15]))

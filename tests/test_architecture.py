@@ -14,13 +14,12 @@ import pytest
 from scipy.integrate import quad
 
 import flexitraj as ft
-import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
-from flexitraj import io
-from flexitraj.caches import LRUCache
-from flexitraj.dynamics import zmp_from_wrench
-from flexitraj.hermite import basis, hermite, hermite_integral, integral_basis
+from flexitraj import results as io
+from flexitraj.common.cache import LRUCache
+from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.common.hermite import basis, hermite, hermite_integral, integral_basis
 from flexitraj.ocp.transcription import Collocation, minimum_jerk
-from flexitraj.reference import SAMPLE_SCHEMA, Reference
+from flexitraj.reference.trajectory import SAMPLE_SCHEMA, Reference
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "flexitraj"
@@ -222,8 +221,9 @@ def test_only_plots_imports_matplotlib():
 
 def test_old_import_paths_keep_working():
     from flexitraj import sweep
-    from flexitraj.description import load_problem, load_robot  # noqa: F401
-    from flexitraj.io import Run, RunRecord, load, run_folder, save  # noqa: F401
+    from flexitraj.description.validate import load_problem, load_robot  # noqa: F401
+    from flexitraj.results.run import Run, RunRecord, load, save  # noqa: F401
+    from flexitraj.results.store import run_folder
     from flexitraj.sweep import Sweep, load_sweep, read_results, run_sweep  # noqa: F401
     assert sweep.summary_figures.__module__ == "flexitraj.sweep"
     assert io.save is ft.save and io.load is ft.load

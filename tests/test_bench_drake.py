@@ -16,7 +16,7 @@ import pytest
 pytest.importorskip("pydrake")
 
 import flexitraj as ft  # noqa: E402
-from flexitraj.ocp.halfstep import halfstep_ocp  # noqa: E402
+from flexitraj.ocp.tasks.halfstep import halfstep_ocp  # noqa: E402
 from flexitraj.ocp.transcription import minimum_jerk  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

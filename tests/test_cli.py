@@ -1,5 +1,5 @@
 """The command line end to end (DESIGN §4-§5): every command through
-``flexitraj.cli.main([...])`` (and the installed ``flexitraj`` script), exit codes
+``flexitraj.cli.parser.main([...])`` (and the installed ``flexitraj`` script), exit codes
 0 / 2 / 3, the layout and the atomicity of the results folders, determinism, and
 a run killed with SIGKILL.
 
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
-from flexitraj import cli, io
+from flexitraj.cli import parser as cli
+from flexitraj import results as io
 from flexitraj.errors import ProblemError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -341,7 +341,8 @@ def test_compare_tables_written_before_publishing(capsys, tmp_path, monkeypatch,
     while writing them leaves no comparison folder that looks complete, and none of its two
     run folders either (published together). (The solves and simulations are replaced by
     the saved ones of the compare fixture.)"""
-    from flexitraj import analysis, commands
+    from flexitraj.analysis import metrics as analysis
+    from flexitraj.cli.parser import commands
     parent = compare_run.parent
     refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
     sims = {k: io.load(parent / f"cmp-{k}").simulation for k in ("rigid", "elastic")}
@@ -547,7 +548,7 @@ def test_ipopt_infeasible_exit_3(capsys, results):
 
 def test_ipopt_max_iter_exit_3(capsys, results, monkeypatch):
     """IPOPT stopped by its iteration limit: a failure, never a reference."""
-    import flexitraj.ocp as ocp
+    import flexitraj.ocp.synthesis as ocp
     monkeypatch.setattr(ocp, "synthesize", functools.partial(ocp.synthesize, max_iter=3))
     rc, out, err = run_cli(capsys, "optimize", P13, "--intervals", N_FAIL, "--quiet",
                            "--results", results, "--run", "maxiter")
@@ -590,7 +591,7 @@ def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatc
     """compare whose simulations diverge (dt = 2 ms): exit 3, the time of failure printed,
     the two runs *and* the comparison folder marked failed. (The saved references of the
     compare fixture stand in for the solves.)"""
-    from flexitraj import commands
+    from flexitraj.cli.parser import commands
     parent = compare_run.parent
     refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
     monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: refs[kind])
@@ -617,7 +618,7 @@ def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatc
 def test_existing_run_not_overwritten(capsys, results, rigid_run, simulate_run, compare_run,
                                       elastic_run, monkeypatch):
     """An existing run folder: exit 2, one line, *before* any work; untouched."""
-    import flexitraj.ocp as ocp
+    import flexitraj.ocp.synthesis as ocp
 
     def no_solve(*a, **k):
         raise AssertionError("the optimizer ran although the run folder exists")
@@ -646,7 +647,7 @@ def test_existing_run_not_overwritten(capsys, results, rigid_run, simulate_run, 
 
 def test_file_exists_race_is_a_user_error(capsys, tmp_path, monkeypatch, rigid_run):
     """If the folder appears between the check and the save, still exit 2, one line."""
-    import flexitraj.ocp as ocp
+    import flexitraj.ocp.synthesis as ocp
     ref = io.load(rigid_run, exact=True).reference
     folder = tmp_path / NAME / "race"
 

@@ -1,4 +1,4 @@
-"""The compile cache (flexitraj.compiled): quick first libraries, the background upgrade,
+"""The compile cache (flexitraj.common.compiled): quick first libraries, the background upgrade,
 parallel translation units and a key that matches the source.
 
 Every test uses its own empty cache folder and small functions (a few ms of gcc each);
@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-import flexitraj.compiled as fc
+import flexitraj.common.compiled as fc
 
 pytestmark = pytest.mark.skipif(fc._compiler() is None, reason="no C compiler")
 

@@ -1,4 +1,4 @@
-"""Control laws for elastic joints (flexitraj.control, flexitraj.tvlqr, flexitraj.laws).
+"""Control laws for elastic joints (flexitraj.control.controller, flexitraj.control.lqr, flexitraj.sweep.law_comparison).
 
 1. tvlqr on the one-AE-joint pendulum: the gain at and past the horizon equals the
    infinite-horizon gain of scipy.linalg.solve_discrete_are on an independently built
@@ -24,11 +24,12 @@ import pytest
 from scipy.linalg import expm, solve_discrete_are
 
 import flexitraj as ft
-from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
-from flexitraj.analysis import tracking_metrics
-from flexitraj.control import Controller, motor_state, spring_torque, zmp_sensitivity
-from flexitraj.reference import ReferenceSample
-from flexitraj.tvlqr import dare, discretize, tvlqr
+from flexitraj.ocp.synthesis import synthesize  # (imported before flexitraj.reference.trajectory)
+from flexitraj.analysis.metrics import tracking_metrics
+from flexitraj.control.controller import (Controller, motor_state, spring_torque,
+    zmp_sensitivity)
+from flexitraj.reference.trajectory import ReferenceSample
+from flexitraj.control.lqr import dare, discretize, tvlqr
 
 ROOT = Path(__file__).resolve().parents[1]
 PENDULUM = ROOT / "problems" / "pendulum1.toml"
@@ -175,7 +176,7 @@ def test_tvlqr_gain_past_horizon_is_scipy_dare(pendulum, zmp_weight):
 
 
 def test_expm_stack_matches_scipy():
-    from flexitraj.tvlqr import expm_stack
+    from flexitraj.control.lqr import expm_stack
     rng = np.random.default_rng(1)
     R = rng.normal(size=(7, 7, 7))
     M = np.array([*(a * r for a, r in zip((1e-3, 0.1, 1.0, 5.0), R)),
@@ -203,7 +204,7 @@ def test_tvlqr_closed_loop_eigenvalues_inside_unit_circle(pendulum):
     problem, model, ref = pendulum
     lq = tvlqr(problem, ref)
     # the design model's ZOH linearization at every control instant
-    from flexitraj.tvlqr import _jacobians
+    from flexitraj.control.lqr import _jacobians
     jac = _jacobians(model)
     # frozen-time closed loops over the resting second half of the horizon (the static
     # end posture: there the LQR guarantee holds) and the final gain
@@ -230,7 +231,7 @@ def test_tvlqr_plant_returns_to_reference(pendulum):
     assert err[0] == pytest.approx(0.02)
     assert err[-1] < 0.005 * err[0] and err[-200:].max() < 0.02 * err[0]
     # the compiled loop applies u° - K (x - x°) (the reference held past T)
-    from flexitraj.tvlqr import reference_states
+    from flexitraj.control.lqr import reference_states
     lq = tvlqr(p, ref)
     xr, ur = reference_states(model, ref, sim.t)
     u = ur - np.einsum("kij,kj->ki", lq.gains_at(np.arange(len(sim.t))), sim.x - xr)
@@ -266,7 +267,7 @@ def test_pd_torque_applies_the_documented_law(halfstep):
 
 def test_torque_sampling_limit(halfstep):
     problem, model, rigid = halfstep
-    from flexitraj.control import torque_sampling_margin
+    from flexitraj.control.controller import torque_sampling_margin
     ae = model.motor_is_AE
     m0 = torque_sampling_margin(model, problem.control, np.zeros(model.nu), warn=False)
     np.testing.assert_allclose(m0, ft.sampling_margin(model, problem.control, warn=False))
@@ -297,7 +298,7 @@ def test_pd_zmp_applies_the_documented_law(halfstep):
     p = with_law(problem, "pd+zmp", zmp_gain=0.1)
     sim = ft.simulate(p, rigid, model=model)
     assert sim.success
-    from flexitraj.control import stance_ankles, zmp_gain_matrix
+    from flexitraj.control.controller import stance_ankles, zmp_gain_matrix
     joints = stance_ankles(model)
     assert joints == ("r_ankle_x", "r_ankle_y")
     s = rigid.sample(sim.t)
@@ -370,7 +371,7 @@ def test_every_law_on_soft_stays_finite(soft, law):
 
 # ------------------------------------------------------------- 5. the comparison command
 def test_compare_laws_command(tmp_path, halfstep):
-    from flexitraj.cli import main
+    from flexitraj.cli.parser import main
     out = tmp_path / "laws"
     code = main(["compare", str(HALFSTEP), "--laws", "pd,pd+torque", "--estimates", "1.0",
                  "--push", "pelvis:40,0,0:0.2:0.3", "--out", str(out), "--workers", "0",
@@ -405,7 +406,7 @@ def test_compare_laws_command(tmp_path, halfstep):
 
 
 def test_invalid_law_is_an_input_error(tmp_path):
-    from flexitraj.cli import main
+    from flexitraj.cli.parser import main
     assert main(["compare", str(HALFSTEP), "--laws", "pd,lqr", "--out", str(tmp_path)]) == 2
     assert main(["compare", str(HALFSTEP), "--laws", "pd", "--push", "nowhere:1,0,0:0:1",
                  "--out", str(tmp_path)]) == 2

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
-from flexitraj import io
+from flexitraj import results as io
+from flexitraj.results import provenance
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
-from flexitraj.reference import Reference
+from flexitraj.reference.trajectory import Reference
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEM = ROOT / "problems" / "arm2.toml"
@@ -271,16 +271,16 @@ def test_no_overwrite_without_force(tmp_path, model):
 
 CHILD = textwrap.dedent("""
     import sys, time
-    import flexitraj.ocp
+    import flexitraj.ocp.synthesis
     from flexitraj import io
     from flexitraj.results import store
     src, dst, force = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
-    original = store._write_npz
+    original = store.write_npz
     def slow(path, arrays, schema):
         original(path, arrays, schema)
         print("WRITING", path, flush=True)
         time.sleep(120)
-    store._write_npz = slow
+    store.write_npz = slow
     io.save(io.load(src), dst, force=force)
     print("DONE", flush=True)
 """)
@@ -367,14 +367,14 @@ def test_names():
 
 
 def test_problem_copy_rebuilds(problem):
-    rec = io._problem_record(problem)
+    rec = provenance.record_problem(problem)
     assert rec["robot_file"] == "robots/arm2.toml"
     assert rec["problem_text"] + "\n" + rec["robot_text"] == problem.text
     p2 = io.problem_from_record(json.loads(json.dumps(rec)))
     assert p2.sha256 == problem.sha256
     assert p2.robot.joint("elbow").type == "AE"
     inline = ft.load_problem(ROOT / "problems" / "toytree.toml")
-    rec = io._problem_record(inline)
+    rec = provenance.record_problem(inline)
     assert io.problem_from_record(rec).sha256 == inline.sha256
 
 

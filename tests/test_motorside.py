@@ -1,4 +1,4 @@
-"""The C³ link motion and the motor side inside the elastic NLP (flexitraj.ocp.motorside).
+"""The C³ link motion and the motor side inside the elastic NLP (flexitraj.ocp.motor_rows).
 
 1. the exact deflection step (exponential time differencing with a cubic Hermite load)
    against scipy's stiff integrator, for the stiffest AE joint of the half step;
@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flexitraj.ocp.motorside import etd_weights
+from flexitraj.ocp.motor_rows import etd_weights
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
 from flexitraj.ocp.transcription import Collocation, graded_knots
 
@@ -104,7 +104,7 @@ class _Model:
 
 
 def test_voltage_map_is_eq16():
-    from flexitraj.ocp.motorside import MotorSide
+    from flexitraj.ocp.motor_rows import MotorSide
     ms = MotorSide(_Model())
     rng = np.random.default_rng(1)
     K = 5
@@ -142,7 +142,7 @@ def test_load_rate_uses_the_jerk_the_le_dynamics_imply():
     garbage): the LE jerk is the one their dynamics imply, so the motor side does not
     see the jumps of the Hermite–Simpson LE jerk at the knots."""
     import flexitraj as ft
-    from flexitraj.motor import load_rate_function
+    from flexitraj.model.spring_inverse import load_rate_function
 
     problem = ft.load_problem(Path(__file__).resolve().parents[1] / "problems" / "halfstep13_soft.toml")
     model = ft.build_model(problem.robot)

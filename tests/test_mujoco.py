@@ -1,4 +1,4 @@
-"""The true robot in MuJoCo (flexitraj.mjcf, flexitraj.mujoco_plant).
+"""The true robot in MuJoCo (flexitraj.export.mjcf, flexitraj.simulation.mujoco_loop).
 
 MuJoCo is an independent engine: its equations of motion are compared with flexitraj's
 (seed eqs. 14–17) at random states, its closed loop with flexitraj's simulator, and its
@@ -16,8 +16,9 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 import flexitraj as ft                          # noqa: E402
-from flexitraj.mjcf import to_mjcf              # noqa: E402
-from flexitraj.mujoco_plant import SETTLE_SPEED, MujocoPlant  # noqa: E402
+from flexitraj.export.mjcf import to_mjcf  # noqa: E402
+from flexitraj.simulation.mujoco_loop import SETTLE_SPEED  # noqa: E402
+from flexitraj.simulation.mujoco_plant import MujocoPlant
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEMS = ROOT / "problems"
@@ -85,13 +86,13 @@ def test_mjcf_names_and_parameters():
 
 def test_export_mjcf_cli(tmp_path):
     out = tmp_path / "h13.xml"
-    r = subprocess.run([sys.executable, "-m", "flexitraj.cli", "export-mjcf",
+    r = subprocess.run([sys.executable, "-m", "flexitraj.cli.parser", "export-mjcf",
                         str(PROBLEMS / "halfstep13.toml"), "--floor", "-o", str(out)],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     m = mujoco.MjModel.from_xml_path(str(out))
     assert m.joint("stance_sole").type[0] == mujoco.mjtJoint.mjJNT_FREE
-    r = subprocess.run([sys.executable, "-m", "flexitraj.cli", "export-mjcf",
+    r = subprocess.run([sys.executable, "-m", "flexitraj.cli.parser", "export-mjcf",
                         str(PROBLEMS / "halfstep13.toml"), "-o", str(tmp_path / "no" / "x.xml")],
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 2 and "--output" in r.stderr and r.stderr.count("\n") == 1
@@ -249,7 +250,7 @@ def test_bad_plant_and_friction_are_input_errors():
 
 def test_unstable_mujoco_run_is_a_failure(halfstep13, tmp_path, monkeypatch):
     """RK4 at 1 ms cannot hold the stiff spring modes: never a good-looking result."""
-    from flexitraj.mujoco_plant import simulate_mujoco
+    from flexitraj.simulation.mujoco_loop import simulate_mujoco
     monkeypatch.chdir(tmp_path)               # MuJoCo logs its warnings to MUJOCO_LOG.TXT
     problem, refs = halfstep13
     bad = simulate_mujoco(problem, refs["elastic"], substeps=1)
@@ -291,7 +292,7 @@ def test_floor_figures(halfstep13, floor_runs):
 def test_cli_simulate_on_the_floor(halfstep13, tmp_path, capsys):
     """`flexitraj simulate P --reference-result R --plant mujoco-floor`: exit 0, the floor
     rows in the table, the floor arrays in simulation.npz."""
-    from flexitraj import cli
+    from flexitraj.cli import parser as cli
     problem, refs = halfstep13
     saved = ft.save(refs["elastic"], tmp_path / "ref", problem=problem)
     rc = cli.main(["simulate", str(PROBLEMS / "halfstep13.toml"), "--reference-result",

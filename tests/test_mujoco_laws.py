@@ -1,7 +1,7 @@
-"""Every control law on the MuJoCo plants (flexitraj.mujoco_plant).
+"""Every control law on the MuJoCo plants (flexitraj.simulation.mujoco_loop).
 
 The welded MuJoCo plant runs ``pd+torque``, ``tvlqr`` and ``pd+zmp`` with the numpy law
-of :func:`flexitraj.law_data.law_input` once per control period; flexitraj's plant runs
+of :func:`flexitraj.control.law_data.law_input` once per control period; flexitraj's plant runs
 the same law inside its compiled closed-loop step (casadi, generated C). The two
 engines agree on halfstep13 (rigid reference, N = 12) to 1e-6 rad, and the floor plant
 runs a non-pd law end to end, applying the documented law at every control instant.
@@ -17,9 +17,9 @@ import pytest
 mujoco = pytest.importorskip("mujoco")
 
 import flexitraj as ft                                     # noqa: E402
-from flexitraj.ocp import synthesize                       # noqa: E402  (before reference)
-from flexitraj.control import Controller, motor_state, spring_torque  # noqa: E402
-from flexitraj.tvlqr import reference_states, tvlqr        # noqa: E402
+from flexitraj.ocp.synthesis import synthesize  # noqa: E402  (before reference)
+from flexitraj.control.controller import Controller, motor_state, spring_torque  # noqa: E402
+from flexitraj.control.lqr import reference_states, tvlqr  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
@@ -100,7 +100,7 @@ def test_floor_runs_pd_torque_end_to_end(halfstep):
 def test_cli_simulate_runs_a_law_on_mujoco(halfstep, tmp_path, capsys):
     """`flexitraj simulate P --plant mujoco --set control.law=...` (an input error, exit 2,
     before the MuJoCo plants ran every law): exit 0 and the law's run saved."""
-    from flexitraj import cli
+    from flexitraj.cli import parser as cli
     problem, _, rigid, _ = halfstep
     saved = ft.save(rigid, tmp_path / "ref", problem=problem)
     rc = cli.main(["simulate", str(HALFSTEP), "--set", "transcription.intervals=12",

@@ -1,4 +1,4 @@
-"""Optimal control (flexitraj.ocp): transcription accuracy, half-step references, derivatives.
+"""Optimal control (flexitraj.ocp.synthesis): transcription accuracy, half-step references, derivatives.
 
 1. analytic block move ``x'' = u``, x: 0 -> 1 in 1 s, rest to rest, min ∫u²: the
    Hermite–Simpson transcription is exact (J* = 12, u = 6 - 12 t), with a node that has
@@ -18,7 +18,7 @@
    closed-loop ZMP error within 10 %; the NLP's u° within 6 % of the exact motor pass).
 
 The half-step references are solved once per module (fixtures). The compiled per-point
-derivatives are cached on disk (flexitraj.compiled): the first run of a configuration
+derivatives are cached on disk (flexitraj.common.compiled): the first run of a configuration
 compiles it (≈ 30–45 s each, see the report in tests 3–4), later runs start at once.
 """
 from __future__ import annotations
@@ -32,7 +32,7 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
+from flexitraj.ocp.synthesis import synthesize  # (imported before flexitraj.reference.trajectory)
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
 from flexitraj.ocp.transcription import Collocation, graded_knots
 
@@ -406,7 +406,7 @@ def test_soft_voltage_is_continuous_at_the_knots(elastic_soft):
     """halfstep13_soft's elastic reference (LE sole x, y): u° just after and just before
     every interior knot (±0.1 µs) within 1e-4 of the peak |u°|. The LE coordinates keep
     Hermite–Simpson's motion, whose jerk jumps at the knots; the motor side reads the
-    jerk their dynamics imply instead (flexitraj.motor.load_rate_function). Measured on
+    jerk their dynamics imply instead (flexitraj.model.spring_inverse.load_rate_function). Measured on
     the file's grid (N = 40): jumps of 1.7e-6 V (peak 0.414 V); at N = 50, 0.010 V when
     the LE jerk was the interpolant's (README, "Convergence")."""
     knots = elastic_soft.colloc.knot_times[1:-1]
@@ -438,7 +438,7 @@ def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
     (B/S)|Δdtheta|, < 1e-3 of the peak load torque.
 
     With LE joints (elastic_soft) the motor side reads the LE jerk that the LE dynamics
-    imply (flexitraj.motor.load_rate_function), not the derivative of the
+    imply (flexitraj.model.spring_inverse.load_rate_function), not the derivative of the
     Hermite–Simpson LE motion that the central differences follow: there ``ddtheta`` on
     the AE motors is the differentiated ``dtheta`` plus exactly ``(dP_implied -
     dP_interpolant) / Bxi`` (``ddxi = -(dP + C dxi) / Bxi``). The correction is computed
@@ -454,7 +454,7 @@ def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
     ddth_fd = (sp.dtheta - sm.dtheta) / d
     correction = np.zeros_like(ddth_fd)
     if m.index_LE.size and ref.kind == "elastic":
-        from flexitraj.motor import load_rate_function
+        from flexitraj.model.spring_inverse import load_rate_function
         q, dq, ddq, jerk = ref.link_motion(s.t[off])
         implied = np.array(load_rate_function(m).map(q.shape[0])(q.T, dq.T, ddq.T, jerk.T)).T
         interp = np.array(_interpolant_load_rate(m).map(q.shape[0])(q.T, dq.T, ddq.T, jerk.T)).T
@@ -515,8 +515,8 @@ def test_soft_elastic_reference_is_tracked_in_closed_loop(problems, rigid_soft, 
     max |ZMP - ZMP°| 0.07 mm (rigid reference: 95 mm). With the sole's zero-jerk end rows
     dropped it was 2.6 mm: the reference then starts the sole with a jump the plant
     cannot follow."""
-    from flexitraj.analysis import tracking_metrics
-    from flexitraj.simulate import simulate
+    from flexitraj.analysis.metrics import tracking_metrics
+    from flexitraj.simulation.simulator import simulate
     problem = problems["halfstep13_soft"]
     err = {}
     for name, ref in (("rigid", rigid_soft), ("elastic", elastic_soft)):
@@ -797,7 +797,7 @@ def halfstep13_grids(problems, rigid13, elastic13):
     """The elastic reference of halfstep13 on its default grid N (50) and on 2N,
     simulated on the true elastic plant: peak |u°| (1 ms resampling), closed-loop max
     ZMP error, and the gap between the NLP's own u° and the exact motor pass."""
-    from flexitraj.analysis import tracking_metrics
+    from flexitraj.analysis.metrics import tracking_metrics
     problem = problems["halfstep13"]
     N = elastic13.intervals
     rigid_2N = synthesize(problem, reference="rigid", intervals=2 * N)

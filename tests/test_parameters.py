@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-import flexitraj.compiled as fc
+import flexitraj.common.compiled as fc
 import flexitraj.ocp.points as points
-from flexitraj import caches
-from flexitraj.closed_loop import CLOSED_LOOP_STATS
+from flexitraj.model import cache as caches
+from flexitraj.simulation.closed_loop import CLOSED_LOOP_STATS
 from flexitraj.errors import SolverError
-from flexitraj.ocp import synthesize
+from flexitraj.ocp.synthesis import synthesize
 
 SOFT = Path(__file__).resolve().parents[1] / "problems" / "halfstep13_soft.toml"
 
@@ -117,7 +117,7 @@ def test_two_simulate_calls_with_different_stiffness_build_one_closed_loop(rigid
 
 
 def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
-    sim_mod = importlib.import_module("flexitraj.simulate")   # (ft.simulate is the function)
+    sim_mod = importlib.import_module("flexitraj.simulation.simulator")
     key = sim_mod.content_key(rigid_soft)
     assert key == sim_mod.content_key(rigid_soft)
     q = rigid_soft.q
@@ -131,7 +131,7 @@ def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
 
 def test_tvlqr_design_reused_by_a_warm_call(rigid_soft):
     import dataclasses
-    sim_mod = importlib.import_module("flexitraj.simulate")
+    sim_mod = importlib.import_module("flexitraj.simulation.simulator")
     a = _problem()
     p = dataclasses.replace(a, control=dataclasses.replace(a.control, law="tvlqr"))
     first = ft.simulate(p, rigid_soft, duration=0.1)

@@ -11,9 +11,8 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-import flexitraj.ocp  # noqa: F401  (flexitraj.reference needs flexitraj.ocp imported first)
-from flexitraj import io, plots
-from flexitraj.reference import Reference
+from flexitraj import results as io, plots
+from flexitraj.reference.trajectory import Reference
 
 matplotlib = pytest.importorskip("matplotlib")
 from matplotlib.figure import Figure  # noqa: E402

@@ -1,5 +1,5 @@
 """The reduced tree (locked joints folded into their moving ancestors,
-:func:`flexitraj.algorithms.rigid_bodies`) against the full tree (``reduce=False``: one
+:func:`flexitraj.model.algorithms.rigid_bodies`) against the full tree (``reduce=False``: one
 body per joint, the locked ones with their constant transforms).
 
 Both run the same Newton–Euler, composite-body and articulated-body equations; the
@@ -22,9 +22,9 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-from flexitraj.algorithms import rigid_bodies
-from flexitraj.kinematics import Tree
-from flexitraj.validate import load_robot
+from flexitraj.model.algorithms import rigid_bodies
+from flexitraj.model.kinematics import Tree
+from flexitraj.description.validate import load_robot
 
 RTOL = 1e-10
 
@@ -131,11 +131,11 @@ def test_reduction_pays(robots):
 
 
 def test_structured_transforms_equal_dense():
-    """The 3×3-block products of :mod:`flexitraj.spatial` against the dense 6×6 Plücker
+    """The 3×3-block products of :mod:`flexitraj.model.spatial` against the dense 6×6 Plücker
     transform ``X = xlt(Rc Rz(theta), r)`` (numpy): ``X m``, ``X.T f``, ``X.T I X``."""
     import casadi as ca
     from scipy.spatial.transform import Rotation
-    from flexitraj import spatial
+    from flexitraj.model import spatial
     rng = np.random.default_rng(3)
     for _ in range(5):
         Rc = Rotation.random(random_state=rng).as_matrix()

@@ -1,4 +1,4 @@
-"""Closed-loop simulation (flexitraj.simulate, flexitraj.control).
+"""Closed-loop simulation (flexitraj.simulate, flexitraj.control.controller).
 
 1. the compiled RK4 closed loop against an independent integrator: the same ZOH
    controller and reference, the plant integrated by scipy's Radau (rtol 1e-10,
@@ -22,10 +22,12 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import flexitraj as ft
-from flexitraj.ocp import synthesize          # (imported before flexitraj.reference)
-from flexitraj.control import Controller, motor_state, sampling_limit, sampling_margin
-from flexitraj.reference import ReferenceSample
-from flexitraj.simulate import Push, Simulation, equilibrium, simulate
+from flexitraj.ocp.synthesis import synthesize  # (imported before flexitraj.reference.trajectory)
+from flexitraj.control.controller import (Controller, motor_state, sampling_limit,
+    sampling_margin)
+from flexitraj.reference.trajectory import ReferenceSample
+from flexitraj.simulation.simulator import Push, Simulation, simulate
+from flexitraj.simulation.closed_loop import equilibrium
 
 ROOT = Path(__file__).resolve().parents[1]
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
@@ -36,7 +38,7 @@ class SmoothReference:
     """A cheap rigid-kind reference: every joint moves smoothly away from ``q0``,
     ``q° = q0 + a (1 - cos w t)^2 / 4`` (at rest with zero acceleration at t = 0), with
     the rigid feed-forward ``u° = I ddq + B dq + S P(q, dq, ddq)`` on every motor,
-    ``theta° = q°``, ``xi° = 0``. Same interface as :class:`flexitraj.reference.Reference`.
+    ``theta° = q°``, ``xi° = 0``. Same interface as :class:`flexitraj.reference.trajectory.Reference`.
     """
 
     kind = "rigid"

@@ -29,9 +29,11 @@ pytest.importorskip("dask")
 distributed = pytest.importorskip("distributed")
 
 import flexitraj as ft                                   # noqa: E402
-from flexitraj import sweep as sw                        # noqa: E402
-from flexitraj.analysis import tracking_metrics          # noqa: E402
-from flexitraj.simulate import simulate                  # noqa: E402
+from flexitraj import sweep as sw  # noqa: E402
+from flexitraj.sweep import execute as sw_execute  # noqa: E402
+from flexitraj.model import cache as caches  # noqa: E402
+from flexitraj.analysis.metrics import tracking_metrics  # noqa: E402
+from flexitraj.simulation.simulator import simulate  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 BASE = ROOT / "problems" / "halfstep13.toml"
@@ -51,8 +53,8 @@ COMPARED = ("zmp_error_max", "zmp_error_rms", "zmp_excursion_max", "q_error_max"
 
 
 def _clear_model_caches() -> None:
-    """Forget this process's built models and model structures (flexitraj.caches)."""
-    from flexitraj import caches
+    """Forget this process's built models and model structures (flexitraj.common.cache)."""
+    from flexitraj.model import cache as caches
     caches.MODELS.clear()
     caches.STRUCTURES.clear()
 
@@ -94,12 +96,12 @@ def test_distributed_equals_one_by_one(four, client):
     assert len({r["rigid_key"] for r in rows.values()}) == 1
     assert res.rigid_solves == 1
     # per-worker model cache: models were reused, not rebuilt per case
-    stats = client.run(lambda: dict(__import__("flexitraj.sweep").sweep.MODEL_STATS))
+    stats = client.run(lambda: dict(__import__("flexitraj.model.cache").model.cache.MODEL_STATS))
     assert sum(s["reused"] for s in stats.values()) >= 2
     # one by one, without the sweep (each case solves its own rigid reference), on the
     # worker that computed it: a process keeps the library it loaded for a structure, and
     # two processes may hold different builds of the same generated code (the quick one
-    # or the optimized one, flexitraj.compiled), equal only to round-off, which IPOPT
+    # or the optimized one, flexitraj.common.compiled), equal only to round-off, which IPOPT
     # carries to ~1e-8 relative in a closed-loop metric
     address = {str(w["name"]): a for a, w in client.scheduler_info()["workers"].items()}
     for case in sweep.cases:
@@ -229,18 +231,18 @@ def test_rigid_payload_keeps_a_graded_grid(tmp_path):
     assert rigid["ok"], rigid
     h = np.diff(rigid["knots"])
     assert h.max() / h.min() > 3.0
-    sw._save_rigid(tmp_path, "k", rigid)
-    back = sw._load_rigid(tmp_path, "k")
+    sw_execute._save_rigid(tmp_path, "k", rigid)
+    back = sw_execute._load_rigid(tmp_path, "k")
     np.testing.assert_array_equal(back["knots"], rigid["knots"])
     model = ft.build_model(ft.load_problem(BASE).robot)
-    ref = sw._rigid_reference(back, model)
+    ref = sw.rigid_reference(back, model)
     np.testing.assert_array_equal(ref.colloc.knot_times, rigid["knots"])
     t = np.linspace(0.0, ref.duration, 31)
     assert np.isfinite(ref.sample(t).q).all()
-    path = sw._rigid_path(tmp_path, "old")
-    with np.load(sw._rigid_path(tmp_path, "k")) as z:
+    path = sw_execute._rigid_path(tmp_path, "old")
+    with np.load(sw_execute._rigid_path(tmp_path, "k")) as z:
         np.savez(path, q=z["q"], v=z["v"], a=z["a"], meta=z["meta"])
-    assert sw._load_rigid(tmp_path, "old") is None
+    assert sw_execute._load_rigid(tmp_path, "old") is None
 
 
 def _args(sweep_file, out, workers=0):
@@ -314,7 +316,7 @@ def test_random_types_reproducible_and_valid(tmp_path):
         assert set(got) <= set(ch)
         assert 6 <= got.count(ch[0]) <= 26, (j, got)       # binomial(32, 1/2): 16 +- 2.8
     for case in a.cases[:4]:
-        problem = sw._load_case_problem(sw.case_spec(a, case))
+        problem = sw.load_case_problem(sw.case_spec(a, case))
         got = {j.name: j.type for j in problem.robot.joints}
         assert {j: got[j] for j in a.types_joints} == case.values["types"]
         assert got["trunk_z"] == "LR"                               # the locked ones stay
@@ -339,9 +341,9 @@ types = ["AE", "AR"]
 def test_plant_axis_floor_columns(four, tmp_path):
     """``plant`` as an axis: the welded MuJoCo plant and the floor, on the rigid reference
     the 4-case sweep keeps on disk (no new solve); the floor metrics become columns and
-    agree with flexitraj.analysis.floor_metrics on the same run."""
+    agree with flexitraj.analysis.metrics.floor_metrics on the same run."""
     pytest.importorskip("mujoco")
-    from flexitraj.analysis import floor_metrics
+    from flexitraj.analysis.metrics import floor_metrics
     _, _, out0 = four
     out = tmp_path / "out"
     shutil.copytree(out0, out)
@@ -368,8 +370,8 @@ intervals = 10
     assert floor["foot_tilt_max"] is not None and floor["fell"] in (True, False)
     # the same run through the public API gives the same floor metrics
     problem = ft.load_problem(BASE, overrides={"transcription.intervals": 10})
-    rigid = sw._load_rigid(out, floor["rigid_key"])
-    ref = sw._rigid_reference(rigid, sw.cached_model(problem.robot))
+    rigid = sw_execute._load_rigid(out, floor["rigid_key"])
+    ref = sw.rigid_reference(rigid, caches.cached_model(problem.robot))
     met = floor_metrics(ref, simulate(problem, ref, plant="mujoco-floor"))
     for k in ("foot_tilt_max", "foot_slip_max", "cop_error_max"):
         np.testing.assert_allclose(floor[k], met[k], rtol=1e-9, err_msg=k)
@@ -468,7 +470,7 @@ intervals = 10
     keys = {sw.rigid_key(sw.case_spec(b, x)) for x in b.cases}
     assert len(keys) == 1
     # the stiffness scale multiplies the TRUE stiffness of every elastic joint
-    p = sw._load_case_problem(sw.case_spec(b, c))
+    p = sw.load_case_problem(sw.case_spec(b, c))
     p0 = ft.load_problem(BASE)
     for j, j0 in zip(p.robot.joints, p0.robot.joints):
         want = j0.stiffness * (2.0 if j0.type in ("AE", "LE") else 1.0)

@@ -1,4 +1,4 @@
-"""URDF export (``flexitraj.urdf.to_urdf``) read back by Pinocchio and MuJoCo.
+"""URDF export (``flexitraj.export.urdf.to_urdf``) read back by Pinocchio and MuJoCo.
 
 Both readers parse the XML themselves, so this checks the exported kinematics and
 inertials against flexitraj's own model: mass matrix (1e-9 relative), bias forces,
@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-from flexitraj import urdf
+from flexitraj.export import urdf
 
 try:
     from . import pinocchio_ref as pr

@@ -1,4 +1,4 @@
-"""URDF import (flexitraj.urdf_import) against Pinocchio loading the same URDF.
+"""URDF import (flexitraj.description.urdf_robot) against Pinocchio loading the same URDF.
 
 Real robots no one here wrote (example-robot-data): Talos (talos_reduced.urdf) and
 Unitree G1 (g1_29dof_rev_1_0.urdf), re-rooted at a sole, legs and torso moving (some AE,
@@ -25,8 +25,9 @@ import numpy as np
 import pytest
 
 import flexitraj as ft
-from flexitraj import urdf as urdf_export
-from flexitraj.urdf_import import load_urdf, resolve_uri, z_to
+from flexitraj.export import urdf as urdf_export
+from flexitraj.description.urdf_robot import load_urdf, z_to
+from flexitraj.description.urdf_parse import resolve_uri
 
 pin = pytest.importorskip("pinocchio")
 
@@ -578,13 +579,13 @@ def test_export_of_an_imported_robot(built):
 def test_cli_model_and_record_of_a_urdf_problem(capsys):
     """``flexitraj model`` on the Talos problem; a saved run's problem record rebuilds the
     same problem (same hash: the URDF read again through package://)."""
-    from flexitraj import cli
-    from flexitraj.io import _problem_record, problem_from_record
+    from flexitraj.cli import parser as cli
+    from flexitraj.results.provenance import record_problem, problem_from_record
     assert cli.main(["model", str(TALOS_PROBLEM)]) == 0
     out = capsys.readouterr().out
     assert "AE (active, elastic)  eo =  8" in out and "leg_right_4_joint" in out
     problem = ft.load_problem(TALOS_PROBLEM, overrides=["joints.torso_1_joint.type=\"LR\""])
-    again = problem_from_record(_problem_record(problem))
+    again = problem_from_record(record_problem(problem))
     assert again.sha256 == problem.sha256
     assert again.robot.joint_names == problem.robot.joint_names
 

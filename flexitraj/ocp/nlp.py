@@ -14,7 +14,7 @@ the collocation defects are linear. So the gradient, the constraint Jacobian
 and the Hessian of the Lagrangian are assembled from the node's own gradient,
 Jacobian and Hessian (``M^T blockdiag(∇²ℓ_k) M``), which are generated once as
 SX, compiled to C (cached on disk by a hash of the expressions; see
-:mod:`flexitraj.compiled`) and ``map``-ped over the points. IPOPT (MUMPS)
+:mod:`flexitraj.common.compiled`) and ``map``-ped over the points. IPOPT (MUMPS)
 gets these exact derivatives through casadi's ``grad_f``/``jac_g``/``hess_lag``.
 """
 from __future__ import annotations
@@ -27,8 +27,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from .points import node_map, point_functions
-from .transcription import Collocation, Layout
+from flexitraj.ocp.points import node_map, point_functions
+from flexitraj.ocp.transcription import Collocation, Layout
 
 
 @dataclass
@@ -132,7 +132,7 @@ class MechanicalOCP:
     linear: object = None
     quadratic: object = None
     motor_side: object = None
-    """The :class:`~flexitraj.ocp.motorside.MotorSide` of ``e``, if any (bookkeeping)."""
+    """The :class:`~flexitraj.ocp.motor_rows.MotorSide` of ``e``, if any (bookkeeping)."""
     parameters: object = None
     """Numeric values (np,) of the node's last input ``p`` (``None``: the node has none):
     the numbers of the task and the model, which the compiled per-point functions take

@@ -6,7 +6,7 @@ Every nonlinear term of the NLP is the node function ``node(q, v, a[, j[, e]][, 
 -> (L, G)`` at some point; :func:`point_functions` generates its value, gradient,
 Jacobian and Lagrangian Hessian over the stacked input ``w`` as SX and compiles the
 derivatives IPOPT asks for every iteration to C (cached on disk by a hash of the
-generated source, :mod:`flexitraj.compiled`).
+generated source, :mod:`flexitraj.common.compiled`).
 
 Numbers are parameters, structure is code: the task's weights, targets, bounds inside
 expressions and the model's spring numbers (e.g. an LE joint's stiffness) are the
@@ -24,10 +24,10 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ..caches import LRUCache
-from ..compiled import LARGE_FLAGS, compile_functions
-from ..hermite import basis, integral_basis
-from .transcription import Collocation, Layout
+from flexitraj.common.cache import LRUCache
+from flexitraj.common.compiled import LARGE_FLAGS, compile_functions
+from flexitraj.common.hermite import basis, integral_basis
+from flexitraj.ocp.transcription import Collocation, Layout
 
 
 #: per-point functions by node expression graph (:func:`point_functions`): bounded

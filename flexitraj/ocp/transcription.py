@@ -33,7 +33,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ..hermite import hermite as _hermite, hermite_integral as _hermite_integral
+from flexitraj.common.hermite import hermite as _hermite, hermite_integral as _hermite_integral
 
 SCHEMES = ("hermite-simpson", "trapezoidal")
 

@@ -17,13 +17,13 @@ One module per kind of figure, every function importable from ``flexitraj.plots`
 """
 from __future__ import annotations
 
-from .base import REF_STYLE, SIM_STYLE, WRENCH, new_figure, save_figures
-from .floor import plot_floor, plot_floor_stick
-from .run import (plot_deflections, plot_link_error, plot_load_torques, plot_motor_angles,
-                  plot_motor_error, plot_wrench, plot_zmp_path, plot_zmp_paths, plot_zmp_time,
-                  standard_figures)
-from .stick import animate_stick_figure, plot_stick_figure
-from .sweeps import plot_laws, sweep_summary_figures
+from flexitraj.plots.base import REF_STYLE, SIM_STYLE, WRENCH, new_figure, save_figures
+from flexitraj.plots.floor import plot_floor, plot_floor_stick
+from flexitraj.plots.run import (plot_deflections, plot_link_error, plot_load_torques,
+    plot_motor_angles, plot_motor_error, plot_wrench, plot_zmp_path, plot_zmp_paths,
+    plot_zmp_time, standard_figures)
+from flexitraj.plots.stick import animate_stick_figure, plot_stick_figure
+from flexitraj.plots.sweeps import plot_laws, sweep_summary_figures
 
 __all__ = ["REF_STYLE", "SIM_STYLE", "WRENCH", "animate_stick_figure", "new_figure",
            "plot_deflections", "plot_floor", "plot_floor_stick", "plot_laws",

@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..analysis import uniform_grid
+from flexitraj.analysis.metrics import uniform_grid
 
 REF_STYLE = dict(ls="--", lw=1.4)
 SIM_STYLE = dict(ls="-", lw=1.1)

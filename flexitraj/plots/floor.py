@@ -9,7 +9,7 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from .base import SIM_STYLE, _finish, new_figure
+from flexitraj.plots.base import SIM_STYLE, _finish, new_figure
 
 def plot_floor(runs: Mapping[str, Any], *, foot, title: str | None = None) -> Figure:
     """The stance foot on the floor (``plant="mujoco-floor"`` runs) over time.

@@ -2,9 +2,9 @@
 Figs. 7–13, the link error, the ZMP path overlay of several runs) and
 :func:`standard_figures`, the set a run folder holds.
 
-Every function takes a reference (:class:`flexitraj.reference.Reference`, synthesized or
+Every function takes a reference (:class:`flexitraj.reference.trajectory.Reference`, synthesized or
 loaded) and, optionally, a simulation (anything with the attributes of
-:class:`flexitraj.simulate.Simulation`), and returns a Figure. Reference curves are
+:class:`flexitraj.simulation.simulator.Simulation`), and returns a Figure. Reference curves are
 dashed and marked ``°``; simulated curves are solid.
 """
 from __future__ import annotations
@@ -15,10 +15,10 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from ..analysis import foot_of
-from .base import (REF_STYLE, SIM_STYLE, WRENCH, _cols, _finish, _grid, _legend_once,
-                   _ref_grid, _ref_label, _sim_label, _sim_names, new_figure)
-from .stick import plot_stick_figure
+from flexitraj.analysis.metrics import foot_of
+from flexitraj.plots.base import (REF_STYLE, SIM_STYLE, WRENCH, _cols, _finish, _grid,
+    _legend_once, _ref_grid, _ref_label, _sim_label, _sim_names, new_figure)
+from flexitraj.plots.stick import plot_stick_figure
 
 def _panels(reference, simulation, names, attr: str, names_attr: str, *, ylabel: str,
             title: str, label: str | None, symbol: str = "", scale: float = 1.0) -> Figure:
@@ -101,7 +101,7 @@ def plot_load_torques(reference, simulation=None, *, joints: Sequence[str] | Non
 
 # --------------------------------------------------------------------------- Fig. 10
 def _elastic_joints(reference) -> tuple[str, ...]:
-    from ..analysis import model_parameters
+    from flexitraj.analysis.metrics import model_parameters
     m = model_parameters(reference)
     return tuple(nm for nm, ty in zip(m.joint_names, m.types) if ty in ("AE", "LE"))
 
@@ -218,7 +218,7 @@ def plot_zmp_paths(paths: Mapping[str, Any], *, foot, title: str | None = None) 
     """Overlay of several ZMP paths on the foot (e.g. rigid vs elastic reference).
 
     ``paths`` maps a label to a simulation (``.zmp``), a reference (sampled at
-    1 ms), a :class:`flexitraj.reference.ReferenceSample` or an (m, 2) array [m].
+    1 ms), a :class:`flexitraj.reference.trajectory.ReferenceSample` or an (m, 2) array [m].
     """
     fig = new_figure(6.5, 5.0)
     ax = fig.subplots()

@@ -13,8 +13,8 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 
-from ..analysis import foot_of, frame_positions, point_positions, skeleton
-from .base import _finish, _ref_grid, new_figure
+from flexitraj.analysis.metrics import foot_of, frame_positions, point_positions, skeleton
+from flexitraj.plots.base import _finish, _ref_grid, new_figure
 
 # --------------------------------------------------------------------------- stick figures
 def _segments(sk) -> list[tuple[int, int]]:

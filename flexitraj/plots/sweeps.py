@@ -8,7 +8,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .base import _finish, new_figure
+from flexitraj.plots.base import _finish, new_figure
 
 def _sweep_label(key: str) -> str:
     return key.replace("joints.", "").replace("reference.", "")
@@ -36,8 +36,9 @@ def sweep_summary_figures(rows: Sequence[Mapping], sweep, *, metric: str = "zmp_
     """
     from collections import OrderedDict
 
-    from ..analysis import METRIC_INFO
-    from ..sweep.spec import KINDS, _is_number
+    from flexitraj.analysis.metrics import METRIC_INFO
+    from flexitraj.analysis.metrics import is_number
+    from flexitraj.description.types import REFERENCE_KINDS as KINDS
     figs = {}
     num = sweep.numeric_fields
     if not num or not rows:
@@ -82,10 +83,10 @@ def sweep_summary_figures(rows: Sequence[Mapping], sweep, *, metric: str = "zmp_
         ax.plot(failed_x, [0.0] * len(failed_x), "x", color="tab:red", ms=8, mew=2,
                 label=f"failed ({len(failed_x)})", clip_on=False,
                 transform=ax.get_xaxis_transform())
-    xs = [r[x] for r in rows if _is_number(r.get(x))]
+    xs = [r[x] for r in rows if is_number(r.get(x))]
     if xs and min(xs) > 0 and max(xs) / min(xs) >= 20:
         ax.set_xscale("log")
-    ys = [scale * r[metric] for r in rows if r.get("ok") and _is_number(r.get(metric))]
+    ys = [scale * r[metric] for r in rows if r.get("ok") and is_number(r.get(metric))]
     if ys and min(ys) > 0 and max(ys) / min(ys) >= 30:
         ax.set_yscale("log")          # e.g. rigid vs elastic references: decades apart
     elif ys:
@@ -152,7 +153,7 @@ def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[
               path=None, *, title: str = "control laws", dpi: int = 120):
     """Grouped bars of the closed-loop max |ZMP − ZMP°| [mm] (log scale) per stiffness
     estimate, one bar per control law, one panel per reference kind (rows of
-    :func:`flexitraj.laws.laws_rows`). Failed cases are hatched at their last value.
+    :func:`flexitraj.sweep.law_comparison.laws_rows`). Failed cases are hatched at their last value.
 
     Returns the Figure, or the path written when ``path`` is given.
     """

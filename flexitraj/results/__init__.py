@@ -10,7 +10,7 @@ The package, by concept:
 * :mod:`~flexitraj.results.saved` -- the loaded reference and simulation;
 * :mod:`~flexitraj.results.run` -- the :class:`Run` bundle, :func:`save`, :func:`load`.
 
-``flexitraj.io`` is this package under its former name.
+``flexitraj.results`` is this package under its former name.
 
 Layout of a run folder ``results/<problem>/<run>/``::
 
@@ -59,16 +59,14 @@ load; :meth:`flexitraj.Reference.from_saved`). What is exact:
 """
 from __future__ import annotations
 
-from .store import (
-    FORMAT, FORMAT_VERSION, IncompleteRunError, clean_stale, figure_name, is_complete,
-    new_run_name, run_folder, _dumps, _fsync_dir, _jsonable, _publish, _read_npz,
-    _unjson, _write_npz, _write_text, _write_figure)
-from .schema import (
-    GRID_DT, REFERENCE_SCHEMA, SAMPLE_SCHEMA, SIMULATION_ARRAYS, SIMULATION_SCALARS,
-    SIMULATION_SCHEMA, reference_arrays, simulation_arrays)
-from .provenance import (ipopt_version, problem_from_record, versions, _problem_record)
-from .saved import (ModelParameters, SavedReference, SavedSimulation)
-from .run import (Run, RunRecord, load, save)
+from flexitraj.results.store import (FORMAT, FORMAT_VERSION, IncompleteRunError, clean_stale,
+    figure_name, is_complete, new_run_name, run_folder)
+from flexitraj.results.schema import (GRID_DT, REFERENCE_SCHEMA, SAMPLE_SCHEMA,
+    SIMULATION_ARRAYS, SIMULATION_SCALARS, SIMULATION_SCHEMA, reference_arrays,
+    simulation_arrays)
+from flexitraj.results.provenance import (ipopt_version, problem_from_record, versions)
+from flexitraj.results.saved import ModelParameters, SavedReference, SavedSimulation
+from flexitraj.results.run import Run, RunRecord, load, save
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "GRID_DT", "IncompleteRunError", "ModelParameters", "REFERENCE_SCHEMA",

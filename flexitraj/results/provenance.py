@@ -20,7 +20,7 @@ from typing import Mapping
 
 import numpy as np
 
-from .store import _SAFE
+from flexitraj.results.store import SAFE_NAME
 
 # =========================================================================== versions
 _IPOPT_VERSION: list[str] = []
@@ -64,7 +64,7 @@ def ipopt_version() -> str:
 
 def versions() -> dict:
     """Versions of flexitraj, casadi, IPOPT, numpy, Python and the platform."""
-    from .. import __version__
+    from flexitraj.version import __version__
     try:
         import casadi
         casadi_version = casadi.__version__
@@ -78,7 +78,7 @@ def versions() -> dict:
 
 # =========================================================================== problem copy
 @dataclass
-class _SavedProblemRecord:
+class SavedProblemRecord:
     """The ``meta["problem"]`` of a loaded run, passed on when re-saving it."""
 
     record: dict
@@ -118,10 +118,10 @@ def _split_problem_text(problem) -> tuple[str, str, str]:
     return text, "", ""
 
 
-def _problem_record(problem) -> dict | None:
+def record_problem(problem) -> dict | None:
     if problem is None:
         return None
-    if isinstance(problem, _SavedProblemRecord):
+    if isinstance(problem, SavedProblemRecord):
         return problem.record
     ptext, ref, rtext = _split_problem_text(problem)
     return {"name": problem.name, "file": problem.file, "sha256": problem.sha256,
@@ -162,11 +162,11 @@ def problem_from_record(record: Mapping):
     when the record cannot be rebuilt (no copy of the text, an absolute robot path,
     or a hash that differs from the saved one).
     """
-    from ..description import load_problem
+    from flexitraj.description.validate import load_problem
     if not record or not record.get("problem_text"):
         raise ValueError("the run holds no copy of the problem file")
     name = str(record.get("name") or "problem")
-    if not _SAFE.match(name):
+    if not SAFE_NAME.match(name):
         name = "problem"
     ref = record.get("robot_file") or ""
     with tempfile.TemporaryDirectory(prefix="flexitraj-problem-") as tmp:

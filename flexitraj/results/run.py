@@ -16,12 +16,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from . import store
-from .provenance import _SavedProblemRecord, _problem_record, problem_from_record, versions
-from .saved import SavedSimulation, load_reference
-from .schema import REFERENCE_SCHEMA, SIMULATION_SCHEMA, _file_entry, reference_arrays, simulation_arrays
-from .store import (FORMAT, FORMAT_VERSION, IncompleteRunError, _LOCK, _dumps, _fsync_dir,
-                    _publish, _read_npz, _write_figure, _write_text, figure_name)
+from flexitraj.results import store
+from flexitraj.results.provenance import (SavedProblemRecord, record_problem,
+    problem_from_record, versions)
+from flexitraj.results.saved import SavedSimulation, load_reference
+from flexitraj.results.schema import (REFERENCE_SCHEMA, SIMULATION_SCHEMA, file_entry,
+    reference_arrays, simulation_arrays)
+from flexitraj.results.store import (FORMAT, FORMAT_VERSION, IncompleteRunError, LOCK,
+    dumps, fsync_dir, publish, read_npz, write_figure, write_text, figure_name)
 
 # =========================================================================== bundle
 @dataclass
@@ -32,12 +34,12 @@ class Run:
     ----------
     reference : Reference, optional
     simulation : Simulation-like, optional
-        Anything with the attributes of :class:`flexitraj.simulate.Simulation`.
+        Anything with the attributes of :class:`flexitraj.simulation.simulator.Simulation`.
     figures : dict name -> matplotlib Figure, PNG bytes or path of a PNG file
     metrics : dict, optional
         Stored in ``meta.json``; when empty, :func:`save` computes
         ``tracking`` (reference + simulation) and ``reference`` (reference + problem)
-        metrics with :mod:`flexitraj.analysis`.
+        metrics with :mod:`flexitraj.analysis.metrics`.
     timings : dict, optional
         Wall times [s]; solver and simulator timings are added automatically.
     info : dict, optional
@@ -72,7 +74,7 @@ def _as_run(obj, problem) -> Run:
                   timings=dict(obj.meta.get("timings") or {}),
                   info=dict(obj.meta.get("info") or {}))
         if obj.meta.get("problem") and problem is None:
-            run.problem = _SavedProblemRecord(obj.meta["problem"])
+            run.problem = SavedProblemRecord(obj.meta["problem"])
     elif isinstance(obj, Mapping):
         unknown = set(obj) - {f.name for f in dataclasses.fields(Run)}
         if unknown:
@@ -89,7 +91,7 @@ def _as_run(obj, problem) -> Run:
     if problem is not None:
         run.problem = problem
     if run.problem is None and getattr(run.reference, "problem_record", None):
-        run.problem = _SavedProblemRecord(run.reference.problem_record)
+        run.problem = SavedProblemRecord(run.reference.problem_record)
     return run
 
 
@@ -125,15 +127,15 @@ def save(obj, folder: str | os.PathLike, *, problem=None, force: bool = False) -
     parent = folder.parent
     parent.mkdir(parents=True, exist_ok=True)
     tmp = parent / f".{name}.tmp-{os.getpid()}"
-    with _LOCK:
+    with LOCK:
         if tmp.exists():
             shutil.rmtree(tmp)
         tmp.mkdir()
         try:
             meta = _write_run(run, tmp, name)
-            _fsync_dir(tmp)
-            _publish(tmp, folder, force)
-            _fsync_dir(parent)
+            fsync_dir(tmp)
+            publish(tmp, folder, force)
+            fsync_dir(parent)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -150,19 +152,19 @@ def _write_part(tmp: Path, part: str, obj, files: dict) -> dict:
     to_arrays, schema = _PARTS[part]
     arrays, summary = to_arrays(obj)
     path = tmp / f"{part}.npz"
-    store._write_npz(path, arrays, schema)
-    files[path.name] = _file_entry(path, arrays, schema)
+    store.write_npz(path, arrays, schema)
+    files[path.name] = file_entry(path, arrays, schema)
     return summary
 
 
 def _write_run(run: Run, tmp: Path, name: str) -> dict:
-    from ..analysis import reference_metrics, tracking_metrics
+    from flexitraj.analysis.metrics import reference_metrics, tracking_metrics
     failures: list[str] = []
     meta: dict[str, Any] = {"format": FORMAT, "format_version": FORMAT_VERSION,
                             "status": "failed", "run": name,
                             "created": _dt.datetime.now(_dt.timezone.utc).isoformat(
                                 timespec="seconds"),
-                            "problem": _problem_record(run.problem), "versions": versions()}
+                            "problem": record_problem(run.problem), "versions": versions()}
     files: dict[str, Any] = {}
     timings = dict(run.timings or {})
     solver: dict[str, Any] = {}
@@ -193,7 +195,7 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
                 metric_errors["tracking"] = f"{type(exc).__name__}: {exc}"
         problem = run.problem
         if run.reference is not None and problem is not None and \
-                not isinstance(problem, _SavedProblemRecord):
+                not isinstance(problem, SavedProblemRecord):
             try:
                 metrics["reference"] = reference_metrics(run.reference, problem)
             except Exception as exc:   # noqa: BLE001
@@ -205,15 +207,15 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
         (tmp / "figures").mkdir()
         for key, fig in run.figures.items():
             fname = figure_name(key)
-            _write_figure(tmp / "figures" / fname, fig)
+            write_figure(tmp / "figures" / fname, fig)
             figures.append(fname)
     status = "failed" if failures else "complete"
     meta.update({"status": status, "failures": failures, "solver_status": solver,
                  "timings": timings, "metrics": metrics, "files": files,
                  "figures": figures, "info": run.info or {}})
     if failures:
-        _write_text(tmp / "FAILED", "\n".join(failures) + "\n")
-    _write_text(tmp / "meta.json", _dumps(meta))   # last: its presence marks a finished write
+        write_text(tmp / "FAILED", "\n".join(failures) + "\n")
+    write_text(tmp / "meta.json", dumps(meta))   # last: its presence marks a finished write
     return meta
 
 
@@ -307,13 +309,13 @@ def load(folder: str | os.PathLike, *, exact: bool = False) -> RunRecord:
                          f"than this flexitraj reads ({FORMAT_VERSION})")
     rec = RunRecord(folder=folder, meta=meta)
     if (folder / "reference.npz").is_file():
-        rec.reference = load_reference(_read_npz(folder / "reference.npz"),
+        rec.reference = load_reference(read_npz(folder / "reference.npz"),
                                        problem_record=meta.get("problem"),
                                        summary=meta.get("reference"))
         if exact:
             rec.reference = rec.reference.exact()
     if (folder / "simulation.npz").is_file():
-        rec.simulation = SavedSimulation(_read_npz(folder / "simulation.npz"))
+        rec.simulation = SavedSimulation(read_npz(folder / "simulation.npz"))
     figdir = folder / "figures"
     if figdir.is_dir():
         rec.figures = {p.stem: p for p in sorted(figdir.glob("*.png"))}

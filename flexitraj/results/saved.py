@@ -12,10 +12,10 @@ from typing import Mapping
 
 import numpy as np
 
-from ..reference import ModelParameters, Reference, _Frames, _names
-from .provenance import problem_from_record
-from .schema import SIMULATION_SCALARS, SIMULATION_SCHEMA
-from .store import _num, _unjson
+from flexitraj.reference.trajectory import ModelParameters, Reference, Frames, decode_names
+from flexitraj.results.provenance import problem_from_record
+from flexitraj.results.schema import SIMULATION_SCALARS, SIMULATION_SCHEMA
+from flexitraj.results.store import num, unjson
 
 __all__ = ["ModelParameters", "SavedReference", "SavedSimulation", "load_reference",
            "rebuild_model"]
@@ -33,15 +33,15 @@ def rebuild_model(ref: Reference):
     """
     from dataclasses import replace as _replace
 
-    from ..description import Motor
-    from ..dynamics import build_model
+    from flexitraj.description.types import Motor
+    from flexitraj.model.dynamics import build_model
     robot = problem_from_record(ref.problem_record or {}).robot
     a = ref.arrays
     p = ref.parameters
     frames = list(p.frame_names)
     if [j.name for j in robot.joints] != frames:
         raise ValueError("the saved problem's robot has other joints than the reference")
-    ftypes = _names(a["frame_types"])
+    ftypes = decode_names(a["frame_types"])
     fq = np.asarray(a["frame_q_locked"], float)
     jpos = {nm: i for i, nm in enumerate(p.joint_names)}
     mpos = {nm: i for i, nm in enumerate(p.motor_names)}
@@ -66,19 +66,24 @@ def load_reference(arrays: Mapping[str, np.ndarray], *, problem_record: Mapping 
     """The :class:`flexitraj.Reference` of the arrays of a ``reference.npz``
     (:meth:`flexitraj.Reference.from_saved`; its model is rebuilt on demand by
     :func:`rebuild_model`)."""
-    stats = _unjson(json.loads(str(arrays["stats_json"]))) if "stats_json" in arrays else {}
+    stats = unjson(json.loads(str(arrays["stats_json"]))) if "stats_json" in arrays else {}
     return Reference.from_saved(arrays, stats=stats, problem_record=problem_record,
-                                summary=summary, rebuild=rebuild_model)
+                                summary=summary, rebuild=rebuild_model,
+                                load_problem=problem_from_record)
 
 
-class SavedSimulation(_Frames):
+class SavedSimulation(Frames):
     """A simulation loaded from ``simulation.npz``: the attributes of
-    :class:`flexitraj.simulate.Simulation` (time-first arrays ``t, q, dq, xi, load``
+    :class:`flexitraj.simulation.simulator.Simulation` (time-first arrays ``t, q, dq, xi, load``
     over ``joint_names``, ``theta, dtheta, u`` over ``motor_names``, ``wrench``,
     ``zmp``; scalars ``success, status, message, t_fail, zmp_exit_time,
     fraction_outside, kind, wall_time``) and ``arrays`` (everything in the file)."""
 
     _schema = SIMULATION_SCHEMA
+
+    def saved_arrays(self) -> tuple[dict, dict]:
+        """The arrays of ``simulation.npz`` and the JSON summary, as they were loaded."""
+        return dict(self.arrays), self.summary()
 
     def __init__(self, arrays: Mapping[str, np.ndarray]):
         self.arrays = dict(arrays)
@@ -86,16 +91,16 @@ class SavedSimulation(_Frames):
         info = json.loads(str(a["info_json"])) if "info_json" in a else {}
         for k in ("t_fail", "zmp_exit_time", "fraction_outside", "wall_time"):
             if isinstance(info.get(k), str):
-                info[k] = _num(info[k])
-        self.info = info = _unjson(info)
+                info[k] = num(info[k])
+        self.info = info = unjson(info)
         for k in SIMULATION_SCALARS:
             setattr(self, k, info.get(k))
         for k, v in a.items():
             if k in ("info_json", "schema", "joint_names", "motor_names"):
                 continue
             setattr(self, k, v)
-        self.joint_names = _names(a.get("joint_names"))
-        self.motor_names = _names(a.get("motor_names"))
+        self.joint_names = decode_names(a.get("joint_names"))
+        self.motor_names = decode_names(a.get("motor_names"))
 
     def summary(self) -> dict:
         out = dict(self.info)

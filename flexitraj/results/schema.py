@@ -14,9 +14,9 @@ from typing import Mapping
 
 import numpy as np
 
-from ..analysis import model_positions, uniform_grid
-from ..reference import SAMPLE_SCHEMA
-from .store import _SAFE, _dumps, _str_array
+from flexitraj.analysis.metrics import model_positions, uniform_grid
+from flexitraj.reference.trajectory import SAMPLE_SCHEMA
+from flexitraj.results.store import SAFE_NAME, dumps, str_array
 
 GRID_DT = 1.0e-3
 """Spacing [s] of the resampling stored with every reference."""
@@ -67,7 +67,7 @@ SIMULATION_ARRAYS = ("t", "q", "dq", "xi", "load", "theta", "dtheta", "u", "wren
 SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",
                       "fraction_outside", "kind", "wall_time", "dt", "substeps",
                       "spectral_radius", "initial_state", "push", "timings",
-                      # the MuJoCo plants (flexitraj.mujoco_plant)
+                      # the MuJoCo plants (flexitraj.simulation.mujoco_loop)
                       "plant", "liftoff_time", "fell", "fall_time", "settle_time", "settle_residual",
                       "put_down_lift")
 SIMULATION_SCHEMA: dict[str, tuple[str, str]] = {
@@ -88,8 +88,8 @@ def _frame_geometry(robot) -> dict:
     parents = np.array([pos.get(j.parent, -1) for j in robot.joints], dtype=np.int64)
     pnames = [p.name for p in robot.points]
     pjoints = np.array([pos[p.joint] for p in robot.points], dtype=np.int64)
-    return {"frame_names": _str_array(names), "frame_parents": parents,
-            "point_names": _str_array(pnames), "point_joints": pjoints}
+    return {"frame_names": str_array(names), "frame_parents": parents,
+            "point_names": str_array(pnames), "point_joints": pjoints}
 
 
 def reference_arrays(ref) -> tuple[dict, dict]:
@@ -103,15 +103,15 @@ def reference_arrays(ref) -> tuple[dict, dict]:
         "success": np.array(bool(ref.success)), "duration": np.array(float(ref.duration)),
         "scheme": np.array(str(ref.scheme)), "intervals": np.array(int(ref.intervals)),
         "elasticity_estimate": np.array(float(ref.elasticity_estimate)),
-        "stats_json": np.array(_dumps(ref.stats or {})),
+        "stats_json": np.array(dumps(ref.stats or {})),
         "colloc_t": np.asarray(ref.t, float),
         "colloc_q": np.asarray(ref.q, float), "colloc_v": np.asarray(ref.v, float),
         "colloc_a": np.asarray(ref.a, float),
         "fine_t": np.asarray(ref.t_fine, float), "fine_xi": np.asarray(ref.xi_fine, float),
-        "joint_names": _str_array(model.joint_names), "motor_names": _str_array(model.motor_names),
-        "joint_types": _str_array(model.types),
+        "joint_names": str_array(model.joint_names), "motor_names": str_array(model.motor_names),
+        "joint_types": str_array(model.types),
         **_frame_geometry(robot),
-        "frame_types": _str_array(
+        "frame_types": str_array(
             [j.type if j.name in model.joint_names else "LR" for j in robot.joints]),
         "frame_q_locked": np.array([j.q_locked for j in robot.joints], float),
         "model_stiffness": np.array(model.stiffness, float),
@@ -144,9 +144,8 @@ def reference_arrays(ref) -> tuple[dict, dict]:
 
 def simulation_arrays(sim) -> tuple[dict, dict]:
     """The arrays of ``simulation.npz`` and a JSON summary for ``meta.json``."""
-    from .saved import SavedSimulation
-    if isinstance(sim, SavedSimulation):
-        return dict(sim.arrays), sim.summary()
+    if hasattr(sim, "saved_arrays"):                  # a loaded simulation: as it was saved
+        return sim.saved_arrays()
     arrays: dict[str, np.ndarray] = {}
     for k in SIMULATION_ARRAYS:
         v = getattr(sim, k, None)
@@ -156,14 +155,14 @@ def simulation_arrays(sim) -> tuple[dict, dict]:
     attrs = vars(sim) if hasattr(sim, "__dict__") else {}
     for k, v in attrs.items():
         if (k not in arrays and not k.startswith("_") and isinstance(v, np.ndarray)
-                and v.dtype.kind in "biuf" and _SAFE.match(k)):
+                and v.dtype.kind in "biuf" and SAFE_NAME.match(k)):
             arrays[k] = np.asarray(v)
     for k in ("joint_names", "motor_names"):
         v = getattr(sim, k, None)
         if v is not None:
-            arrays[k] = _str_array(v)
+            arrays[k] = str_array(v)
     info = {k: getattr(sim, k) for k in SIMULATION_SCALARS if hasattr(sim, k)}
-    arrays["info_json"] = np.array(_dumps(info))
+    arrays["info_json"] = np.array(dumps(info))
     summary = dict(info)
     if "t" in arrays and arrays["t"].size:
         summary["t_end"] = float(arrays["t"][-1])
@@ -171,7 +170,7 @@ def simulation_arrays(sim) -> tuple[dict, dict]:
     return arrays, summary
 
 
-def _file_entry(path: Path, arrays: Mapping, schema: Mapping) -> dict:
+def file_entry(path: Path, arrays: Mapping, schema: Mapping) -> dict:
     h = hashlib.sha256(path.read_bytes()).hexdigest()
     out = {}
     for k, v in arrays.items():

@@ -39,7 +39,7 @@ import numpy as np
 FORMAT = "flexitraj-run"
 FORMAT_VERSION = 1
 
-_LOCK = threading.Lock()
+LOCK = threading.Lock()
 _COUNTER_LOCK = threading.Lock()
 _COUNTER = [0]
 
@@ -50,16 +50,16 @@ class IncompleteRunError(FileNotFoundError):
 
 
 # =========================================================================== JSON
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
     """Plain JSON data: numpy to Python, non-finite floats to strings."""
     if isinstance(x, Mapping):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, np.generic):
-        return _jsonable(x.item())
+        return jsonable(x.item())
     if isinstance(x, bool) or x is None or isinstance(x, (int, str)):
         return x
     if isinstance(x, float):
@@ -71,12 +71,12 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, Path):
         return str(x)
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return _jsonable({f.name: getattr(x, f.name) for f in dataclasses.fields(x)})
+        return jsonable({f.name: getattr(x, f.name) for f in dataclasses.fields(x)})
     return str(x)
 
 
-def _num(x: Any) -> float | None:
-    """Inverse of :func:`_jsonable` for one number (``None`` stays ``None``)."""
+def num(x: Any) -> float | None:
+    """Inverse of :func:`jsonable` for one number (``None`` stays ``None``)."""
     if x is None:
         return None
     if isinstance(x, str):
@@ -87,29 +87,29 @@ def _num(x: Any) -> float | None:
 _SPECIAL = {"NaN": math.nan, "Infinity": math.inf, "-Infinity": -math.inf}
 
 
-def _unjson(x: Any) -> Any:
-    """Undo :func:`_jsonable` on numbers: ``"NaN"``, ``"Infinity"``, ``"-Infinity"``
+def unjson(x: Any) -> Any:
+    """Undo :func:`jsonable` on numbers: ``"NaN"``, ``"Infinity"``, ``"-Infinity"``
     become floats again (recursively)."""
     if isinstance(x, dict):
-        return {k: _unjson(v) for k, v in x.items()}
+        return {k: unjson(v) for k, v in x.items()}
     if isinstance(x, list):
-        return [_unjson(v) for v in x]
+        return [unjson(v) for v in x]
     if isinstance(x, str) and x in _SPECIAL:
         return _SPECIAL[x]
     return x
 
 
-def _dumps(data: Mapping) -> str:
-    return json.dumps(_jsonable(data), indent=1, allow_nan=False, ensure_ascii=False) + "\n"
+def dumps(data: Mapping) -> str:
+    return json.dumps(jsonable(data), indent=1, allow_nan=False, ensure_ascii=False) + "\n"
 
 
 # =========================================================================== names
-_SAFE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+=-]*$")
+SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.+=-]*$")
 
 
 def _check_component(name: str, what: str) -> str:
     name = str(name)
-    if not _SAFE.match(name) or name in (".", "..") or len(name) > 200:
+    if not SAFE_NAME.match(name) or name in (".", "..") or len(name) > 200:
         raise ValueError(f"{what} must be a plain folder name (letters, digits, _ . + = -, "
                          f"not starting with '.' or '-'), got {name!r}")
     return name
@@ -140,7 +140,7 @@ def new_run_name(prefix: str = "run") -> str:
 
 
 # =========================================================================== files
-def _str_array(values) -> np.ndarray:
+def str_array(values) -> np.ndarray:
     values = [str(v) for v in values]
     return np.array(values, dtype=f"<U{max([1] + [len(v) for v in values])}")
 
@@ -148,10 +148,10 @@ def _str_array(values) -> np.ndarray:
 def _schema_array(schema: Mapping[str, tuple[str, str]], keys) -> np.ndarray:
     rows = [[k, schema.get(k, ("", "extra array"))[0], schema.get(k, ("", "extra array"))[1]]
             for k in keys]
-    return _str_array(np.ravel(rows)).reshape(-1, 3) if rows else np.zeros((0, 3), "<U1")
+    return str_array(np.ravel(rows)).reshape(-1, 3) if rows else np.zeros((0, 3), "<U1")
 
 
-def _write_npz(path: Path, arrays: Mapping[str, np.ndarray], schema: Mapping) -> None:
+def write_npz(path: Path, arrays: Mapping[str, np.ndarray], schema: Mapping) -> None:
     data = {k: np.asarray(v) for k, v in arrays.items() if k != "schema"}
     for k, v in data.items():
         if v.dtype.kind == "O":
@@ -163,14 +163,14 @@ def _write_npz(path: Path, arrays: Mapping[str, np.ndarray], schema: Mapping) ->
         os.fsync(fh.fileno())
 
 
-def _write_text(path: Path, text: str) -> None:
+def write_text(path: Path, text: str) -> None:
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
         fh.flush()
         os.fsync(fh.fileno())
 
 
-def _write_figure(path: Path, fig) -> None:
+def write_figure(path: Path, fig) -> None:
     if isinstance(fig, (bytes, bytearray)):
         data = bytes(fig)
         with open(path, "wb") as fh:
@@ -189,7 +189,7 @@ def _write_figure(path: Path, fig) -> None:
                         f"got {type(fig).__name__}")
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
     with contextlib.suppress(OSError, AttributeError):
         fd = os.open(path, os.O_RDONLY)
         try:
@@ -224,7 +224,7 @@ def _exchange(a: Path, b: Path) -> bool:
     return rc == 0
 
 
-def _publish(tmp: Path, folder: Path, force: bool) -> None:
+def publish(tmp: Path, folder: Path, force: bool) -> None:
     if not folder.exists():
         try:
             os.rename(tmp, folder)   # fails if someone else published a non-empty folder
@@ -246,7 +246,7 @@ def _publish(tmp: Path, folder: Path, force: bool) -> None:
 
 
 # =========================================================================== load
-def _read_npz(path: Path) -> dict:
+def read_npz(path: Path) -> dict:
     with np.load(path, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
 

@@ -39,7 +39,7 @@ Every case has a stable id, a hash of its values (:func:`case_id`; a drawn type
 assignment is one value, the column ``types`` of ``results.csv`` shows its types in
 the order of ``joints``). A case loads the
 base problem with its overrides, synthesizes its reference, simulates the true elastic
-robot and computes :func:`flexitraj.analysis.tracking_metrics`. Failures (invalid
+robot and computes :func:`flexitraj.analysis.metrics.tracking_metrics`. Failures (invalid
 overrides, IPOPT, a diverged simulation, a lost worker) are recorded with their status
 and never stop the sweep.
 
@@ -73,48 +73,35 @@ options is refused. ``FOLDER/figures/``: :func:`summary_figures`.
 metrics), :mod:`~flexitraj.sweep.table` (``results.csv``, progress),
 :mod:`~flexitraj.sweep.execute` (Dask execution, resumption, the command). Its
 figures are drawn by :func:`flexitraj.plots.sweep_summary_figures`, its arguments
-parsed by :func:`flexitraj.cli.add_sweep_parser`.
+parsed by :func:`flexitraj.cli.parser.add_sweep_parser`.
 """
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
-from .spec import (
-    CONTEXT_FILE, Case, FLOOR_METRICS, HEAD_COLUMNS, JOINT_TYPES, KINDS, METRICS, RESULTS_FILE,
-    SCALE_AXES, SPECIAL_AXES, PUSH_KEYS, Sweep, TAIL_COLUMNS, TIMING_COLUMNS, case_id, load_sweep,
-    push_of, type_assignments, _canonical, _digest)
-from .cases import (
-    MODEL_STATS, cached_model, case_spec, evaluate_case, finish_case, rigid_key,
-    rigid_relevant, rigid_spec, robot_key, solve_rigid, _MODEL_CACHE, _MODEL_CACHE_SIZE,
-    _fingerprint, _load_case_problem, _rigid_reference)
-from .table import (
-    Progress, ResultsTable, columns_for, read_results)
-from .execute import (
-    EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, LOOPBACK, SweepResult,
-    compile_share, local_cluster, run, run_sweep, timing_table, _load_rigid, _rigid_path,
-    _save_rigid)
+from flexitraj.sweep.spec import (CONTEXT_FILE, Case, FLOOR_METRICS, HEAD_COLUMNS,
+    JOINT_TYPES, KINDS, METRICS, RESULTS_FILE, SCALE_AXES, SPECIAL_AXES, PUSH_KEYS, Sweep,
+    TAIL_COLUMNS, TIMING_COLUMNS, case_id, load_sweep, push_of, type_assignments)
+from flexitraj.sweep.cases import (case_spec, evaluate_case,
+    finish_case, rigid_key, rigid_relevant, rigid_spec, solve_rigid,
+    load_case_problem, rigid_reference)
+from flexitraj.sweep.table import Progress, ResultsTable, columns_for, read_results
+from flexitraj.sweep.execute import (LOOPBACK, SweepResult, compile_share, local_cluster, run_sweep, timing_table)
 
 
 def summary_figures(rows: Sequence[Mapping], sweep: Sweep, *, metric: str = "zmp_error_max"
                     ) -> dict:
     """The summary figures of a sweep: :func:`flexitraj.plots.sweep_summary_figures`."""
-    from ..plots import sweep_summary_figures
+    from flexitraj.plots import sweep_summary_figures
     return sweep_summary_figures(rows, sweep, metric=metric)
 
 
-def add_parser(subparsers) -> Any:
-    """Add the ``flexitraj sweep`` command: :func:`flexitraj.cli.add_sweep_parser`."""
-    from ..cli import add_sweep_parser
-    return add_sweep_parser(subparsers)
-
-
 __all__ = [
-    "CONTEXT_FILE", "Case", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERRUPTED",
-    "EXIT_OK", "FLOOR_METRICS", "HEAD_COLUMNS", "JOINT_TYPES", "KINDS", "LOOPBACK", "METRICS",
-    "MODEL_STATS", "PUSH_KEYS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
-    "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "TIMING_COLUMNS", "add_parser",
-    "cached_model", "case_id", "case_spec", "columns_for", "compile_share", "evaluate_case",
+    "CONTEXT_FILE", "Case", "FLOOR_METRICS", "HEAD_COLUMNS", "JOINT_TYPES", "KINDS", "LOOPBACK", "METRICS",
+    "PUSH_KEYS", "Progress", "RESULTS_FILE", "ResultsTable", "SCALE_AXES",
+    "SPECIAL_AXES", "Sweep", "SweepResult", "TAIL_COLUMNS", "TIMING_COLUMNS",
+    "case_id", "case_spec", "columns_for", "compile_share", "evaluate_case",
     "finish_case", "load_sweep", "push_of", "local_cluster", "read_results", "rigid_key",
-    "rigid_relevant", "rigid_spec", "robot_key", "run", "run_sweep",
+    "load_case_problem", "rigid_reference", "rigid_relevant", "rigid_spec", "run_sweep",
     "solve_rigid", "summary_figures", "timing_table", "type_assignments",
 ]

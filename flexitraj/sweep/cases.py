@@ -19,10 +19,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..caches import MODEL_STATS, MODELS, _fingerprint, cached_model, robot_key  # noqa: F401
-from ..compiled import compile_seconds
-from ..errors import ProblemError, SolverError, printable
-from .spec import FLOOR_METRICS, METRICS, SPECIAL_AXES, Case, Sweep, _digest, push_of
+from flexitraj.model.cache import cached_model
+from flexitraj.common.compiled import compile_seconds
+from flexitraj.errors import ProblemError, SolverError, printable
+from flexitraj.sweep.spec import (FLOOR_METRICS, METRICS, SPECIAL_AXES, Case, Sweep, _digest,
+    push_of)
 
 
 # =========================================================================== one case
@@ -63,13 +64,8 @@ def rigid_key(spec: Mapping) -> str:
     return _digest(rigid_spec(spec), 16)
 
 
-# ---- per-process model cache (each Dask worker process has its own): flexitraj.caches
-_MODEL_CACHE = MODELS
-_MODEL_CACHE_SIZE = MODELS.maxsize
-
-
-def _load_case_problem(spec: Mapping):
-    from ..description import load_problem
+def load_case_problem(spec: Mapping):
+    from flexitraj.description.validate import load_problem
     overrides = {**spec["base_overrides"], **spec["overrides"]}
     problem = load_problem(spec["base"], overrides=overrides)
     scales = spec.get("scales") or {}
@@ -121,12 +117,12 @@ def solve_rigid(spec: Mapping) -> dict:
     spec); never raises. Returns a plain payload: ``ok``, ``status``, the collocation
     values ``q, v, a`` over ``joint_names``, ``duration``, ``scheme``, ``intervals``,
     ``stats`` and ``time`` [s]; or ``ok=False`` with ``stage``, ``status``, ``message``."""
-    from ..ocp import synthesize
+    from flexitraj.ocp.synthesis import synthesize
     spec = rigid_spec(spec) if "kind" in spec else spec
     t0 = time.perf_counter()
     c0 = compile_seconds()
     try:
-        problem = _load_case_problem(spec)
+        problem = load_case_problem(spec)
     except Exception as exc:
         return {**_failure("load", exc), "time": time.perf_counter() - t0, "compile_time": 0.0}
     try:
@@ -151,8 +147,8 @@ def solve_rigid(spec: Mapping) -> dict:
             "time": time.perf_counter() - t0, "compile_time": compile_seconds() - c0}
 
 
-def _rigid_reference(payload: Mapping, model):
-    from ..reference import Reference
+def rigid_reference(payload: Mapping, model):
+    from flexitraj.reference.trajectory import Reference
     if tuple(payload["joint_names"]) != tuple(model.joint_names):
         raise ValueError(f"the shared rigid reference is over {payload['joint_names']}, "
                          f"the case's robot over {list(model.joint_names)}")
@@ -167,9 +163,9 @@ def _rigid_reference(payload: Mapping, model):
 def finish_case(spec: Mapping, rigid: Mapping) -> dict:
     """Run one case given its rigid reference's payload (:func:`solve_rigid`); never
     raises. Returns the case's result row (plain values, see :data:`TAIL_COLUMNS`)."""
-    from ..analysis import floor_metrics, tracking_metrics
-    from ..ocp import synthesize
-    from ..simulate import simulate
+    from flexitraj.analysis.metrics import floor_metrics, tracking_metrics
+    from flexitraj.ocp.synthesis import synthesize
+    from flexitraj.simulation.simulator import simulate
     t0 = time.perf_counter()
     c0 = compile_seconds()
     row: dict[str, Any] = {"case_id": spec["id"], "reference": spec["kind"],
@@ -193,7 +189,7 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
         return row
 
     try:
-        problem = _load_case_problem(spec)
+        problem = load_case_problem(spec)
     except Exception as exc:
         return done(**_failure("load", exc))
     if not rigid.get("ok"):
@@ -205,7 +201,7 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
     stage = "rigid"
     try:
         plant = cached_model(problem.robot)
-        ref = _rigid_reference(rigid, plant)
+        ref = rigid_reference(rigid, plant)
         if spec["kind"] == "elastic":
             stage = "elastic"
             t1 = time.perf_counter()

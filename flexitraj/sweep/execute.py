@@ -5,7 +5,7 @@ Owns :func:`run_sweep` (the cases on Dask distributed, or in this process with
 ``FOLDER/rigid/``; ``FOLDER/sweep.json`` guards against mixing sweeps),
 :func:`local_cluster` (every socket, dashboard included, on 127.0.0.1),
 :class:`SweepResult` and :func:`run`, the ``flexitraj sweep`` command (its
-arguments are parsed in :mod:`flexitraj.cli`).
+arguments are parsed in :mod:`flexitraj.cli.parser`).
 """
 from __future__ import annotations
 
@@ -21,12 +21,13 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
-from ..errors import ProblemError, SolverError
-from .cases import _one_line, case_spec, finish_case, rigid_key, rigid_spec, solve_rigid
-from .spec import _OPTION_KEYS, CONTEXT_FILE, KINDS, RESULTS_FILE, Case, Sweep, load_sweep
-from .table import Progress, ResultsTable, columns_for, read_results
+from flexitraj.errors import ProblemError, SolverError
+from flexitraj.sweep.cases import (_one_line, case_spec, finish_case, rigid_key, rigid_spec,
+    solve_rigid)
+from flexitraj.sweep.spec import (_OPTION_KEYS, CONTEXT_FILE, RESULTS_FILE, Case,
+    Sweep, load_sweep)
+from flexitraj.sweep.table import Progress, ResultsTable, columns_for, read_results
 
-EXIT_OK, EXIT_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 0, 2, 3, 130
 
 
 # =========================================================================== run
@@ -60,7 +61,7 @@ class SweepResult:
 
 
 def _context(sweep: Sweep) -> dict:
-    from ..description import load_problem
+    from flexitraj.description.validate import load_problem
     problem = load_problem(sweep.base, overrides=sweep.base_overrides)
     return {"base": str(sweep.base), "base_sha256": problem.sha256,
             "options": {k: sweep.options.get(k) for k in _OPTION_KEYS}}
@@ -265,7 +266,7 @@ def run_sweep(sweep: Sweep | str | os.PathLike, out: str | os.PathLike, *,
     result.rows = rows
     result.failed = [r["case_id"] for r in rows if not r.get("ok")]
     if figures and rows:
-        from ..plots import save_figures, sweep_summary_figures
+        from flexitraj.plots import save_figures, sweep_summary_figures
         figs = sweep_summary_figures(rows, sweep)
         result.figures = save_figures(figs, folder / "figures")
     result.wall_time = time.perf_counter() - t_start
@@ -361,7 +362,7 @@ def _run_distributed(groups, saved, specs, record, folder, result, *, scheduler,
 
 
 
-def _label_fields(rows) -> list[str]:
+def label_fields(rows) -> list[str]:
     """The varied columns worth showing in the timing table (``types``, ``plant``)."""
     return [k for k in ("types", "plant") if any(r.get(k) not in (None, "") for r in rows)]
 
@@ -411,52 +412,3 @@ def timing_table(rows: Iterable[Mapping], *, sweep_fields: Iterable[str] = ()) -
         out.append(f"  compile {comp:.1f} s of {total:.1f} s in all: {100 * comp / total:.0f} % "
                    "(each shared rigid solve counted once)")
     return "\n".join(out)
-
-
-def run(args) -> int:
-    """``flexitraj sweep``: 0 when done (some cases may have failed), 2 for an invalid
-    sweep file (one line naming the file and field), 3 if every case failed, 130 when
-    interrupted (finished rows kept)."""
-    debug = bool(getattr(args, "debug", False))
-    if args.workers is not None and args.workers < 0:
-        print("flexitraj: error: --workers: expected an integer >= 0", file=sys.stderr)
-        return EXIT_INPUT
-    try:
-        res = run_sweep(args.sweep_file, args.out, scheduler=args.scheduler,
-                        workers=args.workers, retry_failed=getattr(args, "retry_failed", False),
-                        progress=not getattr(args, "no_progress", False))
-    except ProblemError as exc:
-        if debug:
-            raise
-        print(f"flexitraj: error: {exc}", file=sys.stderr)
-        return EXIT_INPUT
-    except SolverError as exc:                 # the cluster did not start
-        if debug:
-            raise
-        print(f"flexitraj: failed: {exc}", file=sys.stderr)
-        return EXIT_FAILED
-    except KeyboardInterrupt:
-        print(f"flexitraj: interrupted; finished cases are kept in "
-              f"{Path(args.out) / RESULTS_FILE}", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    n, nf = len(res.rows), len(res.failed)
-    print(f"{n} cases: {n - nf} ok, {nf} failed ({len(res.computed)} computed now, "
-          f"{len(res.skipped)} already done) in {res.wall_time:.1f} s; "
-          f"results in {res.folder / RESULTS_FILE}")
-    for kind in KINDS:
-        vals = [r["zmp_error_max"] for r in res.rows
-                if r.get("ok") and r.get("reference") == kind and r.get("zmp_error_max") is not None]
-        if vals:
-            print(f"  {kind} reference: max |ZMP - ZMP°| {1e3 * min(vals):.2f} .. "
-                  f"{1e3 * max(vals):.2f} mm over {len(vals)} cases")
-    print(timing_table(res.rows, sweep_fields=_label_fields(res.rows)))
-    for r in res.rows:
-        if not r.get("ok"):
-            print(f"  failed {r['case_id']} ({r.get('stage')}, {r.get('status')}): "
-                  f"{r.get('message')}", file=sys.stderr)
-    if res.figures:
-        print(f"figures in {res.folder / 'figures'}")
-    if res.all_failed:
-        print("flexitraj: failed: every case of the sweep failed", file=sys.stderr)
-        return EXIT_FAILED
-    return EXIT_OK

@@ -21,13 +21,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ProblemError
+from flexitraj.analysis.metrics import is_number
+from flexitraj.description.types import REFERENCE_KINDS
+from flexitraj.errors import ProblemError
 
 
-KINDS = ("rigid", "elastic")
+KINDS = REFERENCE_KINDS
 #: special axes: the reference kind, and factors on the TRUE spring parameters
 SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
-#: ``plant``: the simulated plant (flexitraj.simulate.PLANTS); ``types``: a joint-type
+#: ``plant``: the simulated plant (flexitraj.simulation.simulator.PLANTS); ``types``: a joint-type
 #: assignment ``{joint: type}`` drawn by ``[random_types]``
 SPECIAL_AXES = ("reference", "push", *SCALE_AXES, "plant", "types")
 JOINT_TYPES = ("AE", "AR", "LE", "LR")
@@ -36,15 +38,15 @@ PUSH_KEYS = ("point", "force", "moment", "start", "stop")
 RESULTS_FILE = "results.csv"
 CONTEXT_FILE = "sweep.json"
 
-#: scalar tracking metrics recorded per case (see flexitraj.analysis.tracking_metrics)
+#: scalar tracking metrics recorded per case (see flexitraj.analysis.metrics.tracking_metrics)
 METRICS = ("zmp_error_max", "zmp_error_rms", "zmp_excursion_max", "q_error_max",
            "q_error_rms", "theta_error_max", "theta_error_rms", "time_outside",
            "fraction_outside", "first_exit_time", "xi_max", "u_peak", "t_end")
 #: what a run on the floor (plant "mujoco-floor") did with the stance foot
-#: (flexitraj.analysis.floor_metrics): columns of sweeps with a floor plant
+#: (flexitraj.analysis.metrics.floor_metrics): columns of sweeps with a floor plant
 FLOOR_METRICS = ("foot_tilt_max", "liftoff_time", "foot_slip_max", "fell", "fall_time",
                  "cop_error_max", "cop_error_rms")
-#: a case's wall time [s] split: compile (C generation + gcc, flexitraj.compiled), solve
+#: a case's wall time [s] split: compile (C generation + gcc, flexitraj.common.compiled), solve
 #: (IPOPT, rigid + elastic), simulate (closed loop + metrics, its compile excluded) and
 #: other (problem and model builds, NLP assembly, the motor-side pass); they sum to
 #: time_total = time_rigid + time_case (a rigid solve shared by several cases counts in
@@ -175,14 +177,10 @@ class Sweep:
         """Varied names whose values are all real numbers (for plots)."""
         out = []
         for k, vals in self.axes:
-            if k not in ("reference", "plant") and all(_is_number(v) for v in vals):
+            if k not in ("reference", "plant") and all(is_number(v) for v in vals):
                 out.append(k)
         out.extend(k for k, _, _ in self.ranges)
         return tuple(out)
-
-
-def _is_number(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 def _canonical(value: Any) -> Any:
@@ -319,11 +317,11 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                 except (ValueError, TypeError) as exc:
                     raise err("axes", k, str(exc)) from None
         elif k in SCALE_AXES:
-            bad = [v for v in vals if not _is_number(v) or v <= 0]
+            bad = [v for v in vals if not is_number(v) or v <= 0]
             if bad:
                 raise err("axes", _quote(k), f"expected numbers > 0, got {bad[0]!r}")
         elif k == "plant":
-            from ..simulate import PLANTS
+            from flexitraj.simulation.simulator import PLANTS
             bad = [v for v in vals if v not in PLANTS]
             if bad:
                 raise err("axes", k, f"expected plants among {', '.join(PLANTS)}, got {bad[0]!r}")
@@ -360,7 +358,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             if k in axis_names:
                 raise err(where, _quote(k), "is also an axis; vary a field in one place only")
             if (not isinstance(lohi, list) or len(lohi) != 2
-                    or not all(_is_number(v) for v in lohi) or lohi[0] > lohi[1]):
+                    or not all(is_number(v) for v in lohi) or lohi[0] > lohi[1]):
                 raise err(where, _quote(k), f"expected [lo, hi] with finite numbers lo <= hi, got {lohi!r}")
             if k in SCALE_AXES and lohi[0] <= 0:
                 raise err(where, _quote(k), f"expected a factor > 0, got {lohi[0]!r}")
@@ -457,7 +455,7 @@ def push_of(value):
     """A :class:`flexitraj.Push` from a ``push`` axis value: ``"none"`` (None) or a table
     ``{point, force = [fx, fy, fz] (N), moment = [mx, my, mz] (N m, optional), start,
     stop (s)}`` (the wrench the environment applies, ground frame). Raises ValueError."""
-    from ..simulate import Push
+    from flexitraj.simulation.simulator import Push
     if value in (None, "none"):
         return None
     if not isinstance(value, Mapping):
@@ -481,7 +479,7 @@ def push_of(value):
 
 def _check_fields(sweep: Sweep) -> None:
     """Load the base problem with each axis value (and each range end) alone."""
-    from ..description import load_problem
+    from flexitraj.description.validate import load_problem
     base = sweep.base_overrides
     try:
         load_problem(sweep.base, overrides=base)

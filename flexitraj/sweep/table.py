@@ -18,8 +18,9 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..errors import printable
-from .spec import FLOOR_METRICS, HEAD_COLUMNS, RESULTS_FILE, TAIL_COLUMNS, Sweep, _canonical
+from flexitraj.errors import printable
+from flexitraj.sweep.spec import (FLOOR_METRICS, HEAD_COLUMNS, RESULTS_FILE, TAIL_COLUMNS,
+    Sweep, _canonical)
 
 
 # =========================================================================== results table

@@ -1,0 +1,520 @@
+"""The work behind each command-line command (the CLI module only parses)."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import sys
+import time
+import zipfile
+from pathlib import Path
+
+from flexitraj.description.validate import load_problem
+from flexitraj.model.dynamics import build_model
+from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, ProblemError,
+                              SolverError)
+
+
+
+def _problem(args):
+    return load_problem(args.problem, overrides=args.overrides)
+
+
+def model(args) -> int:
+    from flexitraj.model.report import structure_markdown, structure_text
+    problem = _problem(args)
+    m = build_model(problem.robot)
+    if args.markdown or args.latex:
+        print(structure_markdown(m, latex=args.latex))
+    else:
+        print(structure_text(m))
+    return EXIT_OK
+
+
+def export_urdf(args) -> int:
+    from flexitraj.export.urdf import to_urdf
+    problem = _problem(args)
+    return _write_output(to_urdf(problem.robot, mujoco=args.mujoco), args.output, "URDF")
+
+
+def export_mjcf(args) -> int:
+    from flexitraj.export.mjcf import to_mjcf
+    problem = _problem(args)
+    return _write_output(to_mjcf(problem, floor=args.floor), args.output, "MJCF")
+
+
+def _write_output(text: str, output: str | None, what: str) -> int:
+    """``text`` into the file ``output`` (atomically: a hidden temporary renamed into
+    place), or to stdout without one; a path that cannot be written is the user's error
+    (exit 2)."""
+    if output:
+        out = Path(output)
+        tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+        try:
+            tmp.write_text(text)
+            tmp.replace(out)
+        except OSError as exc:   # e.g. a missing folder: the user's path, exit 2
+            tmp.unlink(missing_ok=True)
+            raise ProblemError(f"cannot write the {what}: {exc.strerror or exc}",
+                               file=str(out), field="--output") from None
+        print(f"wrote {out}")
+    else:
+        sys.stdout.write(text)
+    return EXIT_OK
+
+
+def _metrics(ref, sim, problem) -> dict:
+    """Tracking metrics, and the floor's (foot tilt, lift-off, slip, fall, CoP error)."""
+    from flexitraj.analysis.metrics import floor_metrics, tracking_metrics
+    return {**tracking_metrics(ref, sim, foot=problem.robot.foot), **floor_metrics(ref, sim)}
+
+
+def _run_folder(args, problem, kind, suffix=""):
+    from flexitraj.results.store import new_run_name, run_folder
+    name = (args.run + suffix) if args.run else new_run_name(kind)
+    try:
+        return run_folder(problem.name, name, root=args.results)
+    except ValueError as exc:   # e.g. --run ../x
+        raise ProblemError(str(exc), field="--run") from None
+
+
+def _check_free(*folders):
+    """Refuse (exit 2) *before* any work when a run folder exists and --force is not given."""
+    for folder in folders:
+        if folder.exists():
+            raise ProblemError("run folder exists; use --force to replace it (or another --run)",
+                               file=str(folder))
+
+
+def _load_run(path, option, *, need_reference=True):
+    """A saved run given on the command line; a missing, unfinished or foreign folder is
+    the user's error (exit 2), not a traceback."""
+    from flexitraj.results.run import load
+    try:
+        rec = load(path)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise ProblemError(f"cannot load the run: {exc}", field=option) from None
+    if need_reference and rec.reference is None:
+        raise ProblemError(f"{path} holds no reference", field=option)
+    return rec
+
+
+def _stage(folder: Path) -> Path:
+    """A hidden staging folder next to ``folder`` (``.<run>.stage.tmp-<pid>``: refused by
+    ``io.load``, removed by ``io.clean_stale`` when this process is dead)."""
+    stage = folder.parent / f".{folder.name}.stage.tmp-{os.getpid()}"
+    if stage.exists():
+        shutil.rmtree(stage)
+    stage.mkdir(parents=True)
+    return stage
+
+
+def _save_with_files(run, folder, *, problem, force, write_extra):
+    """``io.save`` plus extra files (``write_extra(path)`` writes them into the run), all
+    published at once: the run is saved inside a hidden staging folder, completed, and
+    only then renamed into place (swapped atomically with an existing one on --force)."""
+    from flexitraj import results as io
+    folder = Path(folder)
+    if folder.exists() and not force:
+        raise FileExistsError(f"run folder exists: {folder} (use --force to replace it)")
+    stage = _stage(folder)
+    try:
+        inner = io.save(run, stage / folder.name, problem=problem)
+        write_extra(inner)
+        io.fsync_dir(inner)
+        io.publish(inner, folder, force)
+        io.fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return folder
+
+
+def _mark_failed(path: Path, notes) -> None:
+    """Mark a (staged, unpublished) run folder failed: ``notes`` added to its failures,
+    ``FAILED`` written, ``meta.json`` (status failed) rewritten last."""
+    from flexitraj.results.store import dumps, write_text
+    meta = json.loads((path / "meta.json").read_text(encoding="utf-8"))
+    failures = list(meta.get("failures") or [])
+    failures += [n for n in notes if n not in failures]
+    meta.update(status="failed", failures=failures)
+    write_text(path / "FAILED", "\n".join(failures) + "\n")
+    write_text(path / "meta.json", dumps(meta))
+
+
+def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
+    """A failure without a partial result (e.g. no static posture reaches A or B): a run
+    folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
+    problem copy, versions) and the ``FAILED`` marker."""
+    import datetime as dt
+    from flexitraj import results as io
+    if folder.exists() and not args.force:
+        raise FileExistsError(f"run folder exists: {folder}")
+    failures = [f"{kind} reference: {exc}"]
+    meta = {"format": io.FORMAT, "format_version": io.FORMAT_VERSION, "status": "failed",
+            "run": folder.name,
+            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
+            "problem": io.record_problem(problem), "versions": io.versions(),
+            "failures": failures, "solver_status": {"reference": exc.status},
+            "timings": {}, "metrics": {}, "files": {}, "figures": [],
+            "info": {"error": str(exc), "status": exc.status, "command": _command(args)}}
+    stage = _stage(folder)
+    try:
+        inner = stage / folder.name
+        inner.mkdir()
+        io.write_text(inner / "FAILED", "\n".join(failures) + "\n")
+        io.write_text(inner / "meta.json", io.dumps(meta))
+        io.fsync_dir(inner)
+        io.publish(inner, folder, args.force)
+        io.fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _command(args) -> str:
+    return " ".join(getattr(args, "argv", None) or sys.argv)
+
+
+def _reference_summary(ref, problem) -> str:
+    from flexitraj.analysis.metrics import reference_metrics
+    met = reference_metrics(ref, problem)
+    st = ref.stats
+    return "\n".join([
+        f"{ref.kind} reference: {ref.status}, {st.get('iterations')} iterations, "
+        f"NLP build {st.get('nlp_build_time', 0):.2f} s, solve {st.get('solve_time', 0):.2f} s, "
+        f"objective {st.get('objective', float('nan')):.6g}",
+        f"  max ZMP excursion from the foot {1e3 * met['zmp_excursion_max']:.3f} mm, "
+        f"swing point error at A / B {1e3 * met.get('swing_error_A', 0):.3f} / "
+        f"{1e3 * met.get('swing_error_B', 0):.3f} mm, "
+        f"max residual of eqs. 14-17 {met['residual_max']:.2e} of the peak load torque"])
+
+
+def _synthesize(problem, args, kind, warm=None):
+    from flexitraj.ocp.synthesis import synthesize
+    return synthesize(problem, reference=kind, intervals=args.intervals, scheme=args.scheme,
+                      end_refinement=getattr(args, "end_refinement", None),
+                      verbose=not args.quiet, warm_start=warm)
+
+
+def _save_failed(exc: SolverError, args, problem, kind):
+    """Keep the diagnostics of a failed solve (the last iterate) in a folder marked failed."""
+    from flexitraj.results.run import Run, save
+    try:
+        folder = _run_folder(args, problem, f"{kind}-failed")
+        if exc.result is None:
+            _save_failure_note(exc, folder, problem, args, kind)
+            print(f"diagnostics (error and status, marked failed) in {folder}", file=sys.stderr)
+            return
+        save(Run(reference=exc.result, info={"error": str(exc), "status": exc.status,
+                                             "command": _command(args)}, problem=problem),
+             folder, problem=problem, force=args.force)
+        print(f"diagnostics (last iterate, marked failed) in {folder}", file=sys.stderr)
+    except Exception as err:  # never hide the solver failure behind a saving problem
+        print(f"could not save diagnostics: {err}", file=sys.stderr)
+
+
+def _save_run(folder, problem, args, *, reference=None, simulation=None, figures=None,
+              metrics=None, info=None):
+    from flexitraj import plots
+    from flexitraj.results.run import Run, save
+    figs = figures if figures is not None else plots.standard_figures(
+        reference, simulation, problem=problem)
+    run = Run(reference=reference, simulation=simulation, figures=figs, metrics=metrics or {},
+              info=dict(info or {}, command=_command(args)), problem=problem)
+    path = save(run, folder, problem=problem, force=args.force)
+    return path
+
+
+def optimize(args) -> int:
+    problem = _problem(args)
+    warm = _load_run(args.warm_start, "--warm-start").reference if args.warm_start else None
+    folder = _run_folder(args, problem, args.reference)
+    if args.run and not args.force:
+        _check_free(folder)
+    try:
+        ref = _synthesize(problem, args, args.reference, warm)
+    except SolverError as exc:
+        _save_failed(exc, args, problem, args.reference)
+        raise
+    print(_reference_summary(ref, problem))
+    print(f"saved {_save_run(folder, problem, args, reference=ref)}")
+    return EXIT_OK
+
+
+def _simulate(problem, ref, args):
+    """Simulate; a failure before the first step (e.g. no closed-loop equilibrium) keeps
+    the reference as diagnostics in a folder marked failed."""
+    from flexitraj.simulation.simulator import simulate as run_sim
+    try:
+        return run_sim(problem, ref, verbose=not args.quiet,
+                       plant=getattr(args, "plant", None) or "flexitraj")
+    except SolverError as exc:
+        _save_failed(SolverError(f"simulation: {exc}", status=exc.status, result=ref), args,
+                     problem, f"simulate-{ref.kind}")
+        raise
+    except ValueError as exc:       # a reference of another configuration
+        raise ProblemError(f"the reference does not fit this problem ({exc})",
+                           file=problem.file, field="--reference-result") from None
+
+
+def _sim_failure(sim) -> str:
+    head = f"simulation {sim.status}"
+    if sim.t_fail is not None:
+        head += f" at t = {sim.t_fail:.4f} s"
+    detail = str(sim.message or "")
+    # the simulator's message usually starts with the status and the time again
+    m = re.match(rf"{re.escape(str(sim.status))} at t = [0-9.eE+-]+ s\s*", detail)
+    if m:
+        detail = detail[m.end():]
+    if not detail:
+        return head
+    return f"{head} {detail}" if detail.startswith("(") else f"{head}: {detail}"
+
+
+def simulate(args) -> int:
+    from flexitraj.analysis.metrics import comparison_table, to_markdown
+    problem = _problem(args)
+    if args.run and not args.force:
+        _check_free(_run_folder(args, problem, "simulate"))
+    if args.reference_result:
+        ref = _load_run(args.reference_result, "--reference-result").reference
+    else:
+        try:
+            ref = _synthesize(problem, args, args.reference)
+        except SolverError as exc:
+            _save_failed(exc, args, problem, args.reference)
+            raise
+        print(_reference_summary(ref, problem))
+    sim = _simulate(problem, ref, args)
+    met = _metrics(ref, sim, problem)
+    folder = _run_folder(args, problem, f"simulate-{ref.kind}")
+    print(to_markdown(comparison_table({ref.kind: met})))
+    path = _save_run(folder, problem, args, reference=ref, simulation=sim)
+    print(f"saved {path}" + ("" if sim.success else " (marked failed)"))
+    if not sim.success:
+        print(f"flexitraj: failed: {_sim_failure(sim)}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def compare(args) -> int:
+    """Both references, both simulated on the true elastic robot; figures and a table.
+    With ``--laws``: the control-law comparison of :mod:`flexitraj.sweep.law_comparison`."""
+    if getattr(args, "laws", None) is not None:
+        return laws(args)
+    from flexitraj.results.store import run_folder
+    problem = _problem(args)
+    if args.run and not args.force:
+        _check_free(*(_run_folder(args, problem, "compare", sfx)
+                      for sfx in ("", "-rigid", "-elastic")))
+    t0 = time.perf_counter()
+    refs = {}
+    try:
+        refs["rigid"] = _synthesize(problem, args, "rigid")
+        refs["elastic"] = _synthesize(problem, args, "elastic", refs["rigid"])
+    except SolverError as exc:
+        _save_failed(exc, args, problem, "compare")
+        raise
+    for ref in refs.values():
+        print(_reference_summary(ref, problem))
+    name = args.run or _run_folder(args, problem, "compare").name
+    folder = run_folder(problem.name, name, root=args.results)
+    runs = {kind: run_folder(problem.name, f"{name}-{kind}", root=args.results) for kind in refs}
+    if not args.force:
+        for f in (*runs.values(), folder):
+            if f.exists():
+                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    # the three folders are staged together and published together, the comparison's own
+    # folder last (its presence marks a finished comparison; its meta.json lists the runs)
+    stage = _stage(folder)
+    try:
+        return _compare_staged(args, problem, refs, stage, folder, runs, t0)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+
+
+def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
+    """Rename a finished, staged run folder into place (swapped with an existing one on
+    --force)."""
+    from flexitraj import results as io
+    io.fsync_dir(inner)
+    io.publish(inner, folder, force)
+    io.fsync_dir(folder.parent)
+
+
+def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
+    """The simulations, tables and figures of :func:`compare`, written into ``stage``
+    and published at the end."""
+    from flexitraj import results as io, plots
+    from flexitraj.analysis.metrics import comparison_table, to_csv, to_markdown
+    from flexitraj.results.run import Run
+    from flexitraj.results.store import write_text
+    sims, metrics = {}, {}
+    for kind, ref in refs.items():
+        sims[kind] = _simulate(problem, ref, args)
+        metrics[kind] = _metrics(ref, sims[kind], problem)
+        _save_run(stage / runs[kind].name, problem, args, reference=ref, simulation=sims[kind])
+    rows = comparison_table(metrics)
+    table = to_markdown(rows)
+    overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
+                                   foot=problem.robot.foot,
+                                   title=f"{problem.name}: ZMP of the elastic robot")
+    figures = {"zmp_overlay": overlay}
+    if all(getattr(s, "cop", None) is not None for s in sims.values()):
+        figures["floor"] = plots.plot_floor(
+            {f"{k} reference": s for k, s in sims.items()}, foot=problem.robot.foot,
+            title=f"{problem.name} on the floor: stance-foot tilt and centre of pressure")
+        figures["floor_stick"] = plots.plot_floor_stick(
+            {f"{k} reference": s for k, s in sims.items()},
+            title=f"{problem.name} on the floor, seen from the front (later: darker)")
+    failed = [k for k, s in sims.items() if not s.success]
+    notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
+    run = Run(figures=figures, metrics=metrics, problem=problem,
+              info={"runs": {k: str(v) for k, v in runs.items()}, "table_markdown": table,
+                    "command": _command(args)})
+
+    def tables(path):   # written before the folder is published, never after
+        to_csv(rows, path / "metrics.csv")
+        write_text(path / "metrics.md", table + "\n")
+        (path / "figures").mkdir(exist_ok=True)
+        trace = (problem.task.swing_point,) if problem.task is not None else ()
+        plots.animate_stick_figure(refs["elastic"], path / "figures" / "halfstep.gif",
+                                   trace=trace, foot=problem.robot.foot)
+        if notes:   # a comparison of a failed simulation is not a complete result either
+            _mark_failed(path, notes)
+
+    inner = io.save(run, stage / folder.name, problem=problem)
+    tables(inner)
+    for kind in refs:
+        _publish_staged(stage / runs[kind].name, runs[kind], args.force)
+    _publish_staged(inner, folder, args.force)
+    path = folder
+    print(table)
+    print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {path} "
+          f"(and {', '.join(str(v) for v in runs.values())})"
+          + (f"; marked failed: {', '.join(failed)} simulation" if failed else ""))
+    if failed:
+        for note in notes:
+            print(f"flexitraj: failed: {note}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+_SAVED_BY_IO = {"meta.json", "reference.npz", "simulation.npz", "FAILED"}
+
+
+def plot(args) -> int:
+    from flexitraj import plots
+    rec = _load_run(args.result, "RESULT", need_reference=False)
+    run = rec.to_run()   # keeps the saved problem record (file, hash, text) as it was
+    if run.reference is not None:
+        try:
+            problem = rec.problem        # re-loaded from the saved copy, for the figures
+        except ValueError:               # no usable copy: figures without the problem
+            problem = None
+        run.figures.update(plots.standard_figures(run.reference, run.simulation,
+                                                  problem=problem))
+    folder = Path(args.result)
+    # files io.save does not know (a comparison's metrics.csv / metrics.md) are carried over
+    extra = {p.name: p.read_bytes() for p in folder.iterdir()
+             if p.is_file() and p.name not in _SAVED_BY_IO}
+
+    # a failed run stays failed (io.save only knows the failures of a reference or a
+    # simulation; a comparison or a failure note has neither)
+    failures = [] if rec.complete else (list(rec.meta.get("failures") or [])
+                                        or [f"run was marked failed ({rec.status})"])
+
+    def copy_extra(path):
+        for name, data in extra.items():
+            with open(path / name, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+        if failures:
+            _mark_failed(path, failures)
+
+    # problem=None: a re-loaded problem would record its temporary copy as the file
+    _save_with_files(run, folder, problem=None, force=True, write_extra=copy_extra)
+    print(f"wrote {len(run.figures)} figures to {folder / 'figures'}")
+    return EXIT_OK
+
+
+def laws(args) -> int:
+    """``flexitraj compare P --laws ... [--estimates ...] [--push ...] --out DIR``: exit 0
+    when every
+    case ran (a diverged law is a finding, recorded with ``success = False``), 2 for
+    invalid input, 3 when every case failed."""
+    from flexitraj.sweep.law_comparison import (parse_estimates, parse_laws, parse_push,
+                                                run_laws)
+    from flexitraj.description.tables import parse_override
+    t0 = time.perf_counter()
+    laws = parse_laws(args.laws)
+    estimates = parse_estimates(args.estimates or "1.0")
+    if not args.out:
+        raise ProblemError("compare --laws needs --out DIR", field="--out")
+    problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
+    pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
+    overrides = dict(parse_override(s, args.problem) for s in args.overrides)
+    res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,
+                   intervals=args.intervals, scheme=args.scheme,
+                   workers=getattr(args, "workers", None),
+                   progress=not getattr(args, "quiet", False), pushes=pushes)
+    print(res["markdown"])
+    n = len(res["rows"])
+    nf = sum(not r["success"] for r in res["rows"])
+    print(f"{n} cases ({nf} failed) in {time.perf_counter() - t0:.1f} s; "
+          f"{Path(args.out) / 'laws.csv'}, {Path(args.out) / 'laws.md'}, {res['figure']}")
+    if n and nf == n:
+        print("flexitraj: failed: every case of the comparison failed", file=sys.stderr)
+        return 3
+    return 0
+
+
+def sweep(args) -> int:
+    """``flexitraj sweep``: 0 when done (some cases may have failed), 2 for an invalid
+    sweep file (one line naming the file and field), 3 if every case failed, 130 when
+    interrupted (finished rows kept)."""
+    from flexitraj.sweep.execute import KINDS, RESULTS_FILE, label_fields, run_sweep, timing_table
+    debug = bool(getattr(args, "debug", False))
+    if args.workers is not None and args.workers < 0:
+        print("flexitraj: error: --workers: expected an integer >= 0", file=sys.stderr)
+        return EXIT_INPUT
+    try:
+        res = run_sweep(args.sweep_file, args.out, scheduler=args.scheduler,
+                        workers=args.workers, retry_failed=getattr(args, "retry_failed", False),
+                        progress=not getattr(args, "no_progress", False))
+    except ProblemError as exc:
+        if debug:
+            raise
+        print(f"flexitraj: error: {exc}", file=sys.stderr)
+        return EXIT_INPUT
+    except SolverError as exc:                 # the cluster did not start
+        if debug:
+            raise
+        print(f"flexitraj: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f"flexitraj: interrupted; finished cases are kept in "
+              f"{Path(args.out) / RESULTS_FILE}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    n, nf = len(res.rows), len(res.failed)
+    print(f"{n} cases: {n - nf} ok, {nf} failed ({len(res.computed)} computed now, "
+          f"{len(res.skipped)} already done) in {res.wall_time:.1f} s; "
+          f"results in {res.folder / RESULTS_FILE}")
+    for kind in KINDS:
+        vals = [r["zmp_error_max"] for r in res.rows
+                if r.get("ok") and r.get("reference") == kind and r.get("zmp_error_max") is not None]
+        if vals:
+            print(f"  {kind} reference: max |ZMP - ZMP°| {1e3 * min(vals):.2f} .. "
+                  f"{1e3 * max(vals):.2f} mm over {len(vals)} cases")
+    print(timing_table(res.rows, sweep_fields=label_fields(res.rows)))
+    for r in res.rows:
+        if not r.get("ok"):
+            print(f"  failed {r['case_id']} ({r.get('stage')}, {r.get('status')}): "
+                  f"{r.get('message')}", file=sys.stderr)
+    if res.figures:
+        print(f"figures in {res.folder / 'figures'}")
+    if res.all_failed:
+        print("flexitraj: failed: every case of the sweep failed", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK

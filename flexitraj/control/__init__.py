@@ -1,0 +1,7 @@
+"""Control laws of the closed loop on the motor side.
+
+* :mod:`~flexitraj.control.controller`: gains, the motor state, spring torques, ZMP
+  sensitivities, sampling margins;
+* :mod:`~flexitraj.control.lqr`: the time-varying LQR design;
+* :mod:`~flexitraj.control.law_data`: each law's per-period data and its output.
+"""

@@ -1,0 +1,404 @@
+"""Validating a description: checked TOML tables -> :class:`Robot`, :class:`Problem`.
+
+Owns the meaning of every field of a robot and a problem file (DESIGN §2): joints
+and their overrides, motors, inertias, limits, points, the foot, the task, the
+transcription, the reference and simulation options; and the two entry points
+:func:`load_robot` and :func:`load_problem` (both also importable from
+:mod:`flexitraj.description`). Reading the files is :mod:`flexitraj.description.tables`'s;
+the dataclasses are :mod:`flexitraj.description`'s.
+"""
+from __future__ import annotations
+
+import copy
+import hashlib
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from flexitraj.description.types import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, Control, Motor, Point, Problem, ReferenceOptions, Robot,
+    SimulationOptions, Task, Transcription, Weights)
+from flexitraj.description.tables import _frozen_array
+from flexitraj.errors import ProblemError
+from flexitraj.description.fields import (_foot, _motor, _JointOverride, _joint)
+from flexitraj.description.tables import (_Table, _check_number, _check_override_key, _freeze,
+    _from_override, _hint, _identifier, parse_override, _parse_toml, _read_text, _read_toml,
+    _set_dotted, _show)
+
+
+
+def _apply_joint_overrides(joints_raw: list, overrides: _Table,
+                           robot_file: str) -> tuple[list, dict[int, _JointOverride]]:
+    """Merge ``[joints.NAME]`` tables of a problem file into the robot's joint dicts.
+
+    Returns the joint dicts and, per index of an overridden joint, which of its
+    fields the problem file set (so that their errors are reported there).
+    """
+    allowed = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
+    by_name: dict[str, int] = {}
+    for i, j in enumerate(joints_raw):
+        if isinstance(j, dict) and isinstance(j.get("name"), str):
+            by_name[j["name"]] = i
+    blamed: dict[int, _JointOverride] = {}
+    for name in list(overrides.data):
+        overrides.used.add(name)
+        if name not in by_name:
+            raise overrides.err(name, f"override of an unknown joint{_hint(name, by_name)} "
+                                      f"of robot {robot_file}")
+        sub = overrides.sub(name)
+        target = joints_raw[by_name[name]]
+        set_fields: dict[str, frozenset | None] = {}
+        for key in sub.data:
+            if key not in allowed:
+                raise sub.err(key, f"cannot override this field{_hint(key, allowed)}; "
+                                   f"allowed: {', '.join(allowed)}")
+            val = sub.data[key]
+            if isinstance(val, dict) and isinstance(target.get(key), dict):
+                merged = dict(target[key])
+                merged.update(val)
+                set_fields[key] = frozenset(val)
+                val = merged
+            else:
+                set_fields[key] = None
+            target[key] = val
+        blamed[by_name[name]] = _JointOverride(file=overrides.file, name=name, fields=set_fields)
+    return joints_raw, blamed
+
+
+def _robot(data: dict, file: str, table: str = "robot",
+           overrides: _Table | None = None, robot_file_for_msgs: str | None = None) -> Robot:
+    """Validate a ``[robot]`` table of ``file``.
+
+    ``overrides`` is the ``[joints]`` table of a problem file: its
+    ``[joints.NAME]`` tables are merged into the joints first, and errors in the
+    fields they set are reported in the problem file (``overrides.file``).
+    """
+    t = _Table(data, file, table)
+    name = _identifier(t, "name")
+    description = t.str("description", "")
+    gravity = t.vec("gravity", 3, default=DEFAULT_GRAVITY)
+    mt = t.sub("motor")
+    default_motor = _motor(mt, Motor(**DEFAULT_MOTOR))
+    joints_raw = t.raw("joints")
+    if not isinstance(joints_raw, list) or not joints_raw:
+        raise t.err("joints", "expected a non-empty array of tables [[robot.joints]]")
+    blamed: dict[int, _JointOverride] = {}
+    if overrides is not None:
+        joints_raw, blamed = _apply_joint_overrides(joints_raw, overrides,
+                                                    robot_file_for_msgs or file)
+    joints = []
+    seen: dict[str, int] = {}
+    for i, jd in enumerate(joints_raw):
+        jt = _Table(jd, file, f"{table}.joints[{i}]")
+        j = _joint(jt, default_motor, blamed.get(i))
+        if j.name == "ground":
+            raise jt.err("name", "'ground' is reserved for the immobile platform")
+        if j.name in seen:
+            raise jt.err("name", f"duplicate joint name {j.name!r} (also joints[{seen[j.name]}])")
+        seen[j.name] = i
+        joints.append(j)
+    names = set(seen)
+    for i, j in enumerate(joints):
+        if j.parent != "ground" and j.parent not in names:
+            extra = _hint(j.parent, sorted(names | {"ground"}))
+            raise ProblemError(f"unknown parent {j.parent!r}{extra}", file=file,
+                               table=f"{table}.joints[{i}]", field="parent")
+    parent_of = {j.name: j.parent for j in joints}
+    for i, j in enumerate(joints):
+        chain, cur = [j.name], j.parent
+        while cur != "ground":
+            if cur in chain:
+                raise ProblemError(f"the joint tree has a cycle: {' -> '.join(chain + [cur])}",
+                                   file=file, table=f"{table}.joints[{i}]", field="parent")
+            chain.append(cur)
+            cur = parent_of[cur]
+    points = []
+    pts = t.raw("points", [])
+    if not isinstance(pts, list):
+        raise t.err("points", "expected an array of tables [[robot.points]]")
+    pseen: set[str] = set()
+    for i, pd in enumerate(pts):
+        pt = _Table(pd, file, f"{table}.points[{i}]")
+        pname = _identifier(pt, "name")
+        pj = pt.str("joint")
+        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+        pt.finish()
+        if pj != "ground" and pj not in names:
+            raise pt.err("joint", f"point on an unknown joint {pj!r}{_hint(pj, sorted(names))}")
+        if pname in pseen:
+            raise pt.err("name", f"duplicate point name {pname!r}")
+        pseen.add(pname)
+        points.append(Point(name=pname, joint=pj, xyz=xyz))
+    foot = _foot(t.sub("foot"))
+    t.finish()
+    if sum(j.mass for j in joints) <= 0.0:
+        raise t.err("joints", "the robot has no mass")
+    return Robot(name=name, gravity=gravity, joints=tuple(joints), points=tuple(points),
+                 foot=foot, description=description, file=file)
+
+
+def load_robot(path: str | Path) -> Robot:
+    """Load and validate a robot file (a TOML file with a ``[robot]`` table).
+
+    A ``[robot]`` table with ``urdf = ...`` reads that URDF (:mod:`flexitraj.description.urdf_robot`;
+    its joints then take their types from ``default_type``: a problem file's ``[joints]``
+    table sets them per joint).
+    """
+    path = Path(path)
+    data, _ = _read_toml(path)
+    t = _Table(data, str(path), "")
+    rt = t.raw("robot")
+    if rt is None:
+        raise ProblemError("missing table [robot]", file=str(path), table="robot")
+    t.finish()
+    if isinstance(rt, dict) and "urdf" in rt:          # a URDF robot (flexitraj.description.urdf_robot)
+        from flexitraj.description.urdf_robot import robot_from_table
+        return robot_from_table(rt, str(path), joints=None)[0]
+    return _robot(rt, str(path))
+
+
+
+def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, Any] = ()) -> Problem:
+    """Load and validate a problem file.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML problem file: it holds a ``[robot]`` table or names a robot file
+        with ``robot = "robots/NAME.toml"`` (relative to the problem file). A
+        ``[robot]`` table with ``urdf = ...`` reads a URDF (:mod:`flexitraj.description.urdf_robot`);
+        ``[joints.NAME]`` then names URDF joints.
+    overrides : sequence of "key=value" strings, or mapping, optional
+        Field overrides applied before validation, e.g.
+        ``["reference.elasticity_estimate=0.8", "joints.r_knee.stiffness=1e4"]``.
+        Values are TOML literals (never evaluated as code).
+
+    Returns
+    -------
+    Problem
+        Frozen, validated.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file, table and field of the first problem found. Errors of
+        an override name the problem file and the override (``--set KEY``).
+    """
+    path = Path(path)
+    file = str(path)
+    data, text = _read_toml(path)
+    if isinstance(overrides, Mapping):
+        label = "override"
+        items = [(_check_override_key(k, file, label), copy.deepcopy(v))
+                 for k, v in overrides.items()]
+    else:
+        label = "--set"
+        if isinstance(overrides, str):          # a single "key=value"
+            overrides = [overrides]
+        items = [parse_override(s, file) for s in overrides]
+    data = copy.deepcopy(data)
+    for k, v in items:
+        _set_dotted(data, k, v, file, label)
+    try:
+        return _problem(path, data, text, items)
+    except ProblemError as exc:
+        raise _from_override(exc, file, [k for k, _ in items], label) from None
+
+
+def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
+    """The law fields of ``[control]`` (``law``, ``kt``, ``lqr_q``, ``lqr_r``,
+    ``zmp_gain``, ``zmp_joints``); see :class:`Control` for units and defaults."""
+    n_motors = len(robot.motor_names)
+    law = ct.str("law", "pd", choices=CONTROL_LAWS)
+    v = ct.raw("kt", -0.2)
+    if isinstance(v, list):
+        kt = np.array(ct.vec("kt", n_motors), float)
+    else:
+        kt = np.full(n_motors, _check_number(v, ct.err, "kt"))
+    types = {j.name: j.type for j in robot.joints}
+    kt[[types[nm] != "AE" for nm in robot.motor_names]] = 0.0     # no spring, no torque
+    lqr_q = ct.vec("lqr_q", 4, default=(3.0e4, 1.0e-2, 1.0e5, 0.1), lo=0.0)
+    lqr_r = ct.num("lqr_r", 1.0, lo=0.0, lo_open=True)
+    lqr_zmp = ct.num("lqr_zmp", 1.0e3, lo=0.0)
+    zmp_gain = ct.num("zmp_gain", 0.1, lo=0.0)
+    zj = ct.raw("zmp_joints", None)
+    if zj is None:
+        zmp_joints = ()
+    else:
+        if not (isinstance(zj, list) and all(isinstance(x, str) for x in zj) and zj):
+            raise ct.err("zmp_joints", f"expected a list of motor joint names, got {_show(zj)}")
+        for nm in zj:
+            if nm not in robot.motor_names:
+                raise ct.err("zmp_joints", f"{nm!r} is not a motor joint (AE or AR)"
+                                           f"{_hint(nm, robot.motor_names)}")
+        zmp_joints = tuple(zj)
+    return Control(dt=dt, kp=gains["kp"], kv=gains["kv"], law=law, kt=_frozen_array(kt),
+                   lqr_q=tuple(float(x) for x in lqr_q), lqr_r=float(lqr_r),
+                   lqr_zmp=float(lqr_zmp),
+                   zmp_gain=float(zmp_gain), zmp_joints=zmp_joints)
+
+
+def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
+    file = str(path)
+    t = _Table(data, file, "")
+    robot_ref = t.raw("robot")
+    joint_ovr = t.sub("joints")
+    robot_text = ""
+    robot_hashed = ""               # the URDF of a [robot] urdf = ... table (hash only)
+    if isinstance(robot_ref, str):
+        rpath = (path.parent / robot_ref)
+        try:
+            robot_text = _read_text(rpath)
+        except ProblemError as exc:         # reported where the file is named
+            raise t.err("robot", f"cannot load robot file {robot_ref!r}: {exc.reason}") from None
+        rdata = _parse_toml(robot_text, rpath)   # syntax errors: in the robot file
+        rt = _Table(rdata, str(rpath), "")
+        inner = rt.raw("robot")
+        if inner is None:
+            raise ProblemError("missing table [robot]", file=str(rpath), table="robot")
+        rt.finish()
+        # robot-level overrides from --set robot.xxx are not supported when the robot is a file
+        if isinstance(inner, dict) and "urdf" in inner:
+            from flexitraj.description.urdf_robot import robot_from_table
+            robot, robot_hashed = robot_from_table(inner, str(rpath), joints=joint_ovr)
+        else:
+            robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
+                           robot_file_for_msgs=str(rpath))
+            if joint_ovr is not None:
+                joint_ovr.finish()
+    elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
+        from flexitraj.description.urdf_robot import robot_from_table  # the URDF reader imports this module
+        robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)
+        robot_hashed = urdf_text
+    elif isinstance(robot_ref, dict):
+        robot = _robot(robot_ref, file, overrides=joint_ovr)
+        if joint_ovr is not None:
+            joint_ovr.finish()
+    elif robot_ref is None:
+        raise t.err("robot", "missing: a [robot] table or robot = \"robots/NAME.toml\"")
+    else:
+        raise t.err("robot", f"expected a table or a file name, got {_show(robot_ref)}")
+    description = t.str("description", "")
+    n_motors = len(robot.motor_names)
+
+    ct = t.sub("control")
+    ct = ct if ct is not None else _Table({}, file, "control")
+    dt = ct.num("dt", 0.001, lo=0.0, lo_open=True)
+    gains = {}
+    for key, default in (("kp", 300.0), ("kv", 35.0)):
+        v = ct.raw(key, default)
+        if isinstance(v, list):
+            arr = ct.vec(key, n_motors, lo=0.0)
+        else:
+            arr = _frozen_array(np.full(n_motors, _check_number(v, ct.err, key, lo=0.0)))
+        gains[key] = arr
+    control = _control_law(ct, robot, dt, gains)
+    ct.finish()
+
+    task = None
+    tt = t.sub("task")
+    if tt is not None:
+        task = _task(tt, robot)
+        if dt >= task.duration:
+            raise ProblemError(f"control period dt = {dt} must be shorter than the task duration "
+                               f"{task.duration}", file=file, table="control", field="dt")
+
+    tr = t.sub("transcription")
+    tr = tr if tr is not None else _Table({}, file, "transcription")
+    transcription = Transcription(
+        scheme=tr.str("scheme", "hermite-simpson", choices=("hermite-simpson", "trapezoidal")),
+        intervals=int(tr.num("intervals", 25, lo=2, integer=True)),
+        end_refinement=tr.num("end_refinement", 1.0, lo=1.0, hi=100.0))
+    tr.finish()
+
+    rf = t.sub("reference")
+    rf = rf if rf is not None else _Table({}, file, "reference")
+    reference = ReferenceOptions(
+        elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True))
+    rf.finish()
+
+    st = t.sub("simulation")
+    st = st if st is not None else _Table({}, file, "simulation")
+    simulation = SimulationOptions(
+        initial_state=st.str("initial_state", "equilibrium", choices=("equilibrium", "reference")),
+        dtheta0=st.vec("dtheta0", n_motors, default=None),
+        ddtheta0=st.vec("ddtheta0", n_motors, default=None),
+        friction=st.num("friction", 1.0, lo=0.0))
+    st.finish()
+    t.finish()
+
+    h = hashlib.sha256(text.encode())
+    h.update(robot_text.encode())
+    if robot_hashed:
+        h.update(robot_hashed.encode())
+    h.update(repr(items).encode())
+    return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
+                   transcription=transcription, reference=reference, simulation=simulation,
+                   description=description, text=text + ("\n" + robot_text if robot_text else ""),
+                   sha256=h.hexdigest(), overrides=_freeze(items))
+
+
+TRUNK_FRAME = "trunk_x"
+"""Default ``[task] trunk_frame`` (the reference humanoid's trunk body)."""
+
+
+def _task(tt: _Table, robot: Robot) -> Task:
+    d = Task()
+    kind = tt.str("kind", "halfstep", choices=("halfstep",))
+    duration = tt.num("duration", d.duration, lo=0.0, lo_open=True)
+    swing_point = tt.str("swing_point", d.swing_point)
+    if swing_point not in {p.name for p in robot.points}:
+        names = [p.name for p in robot.points]
+        raise tt.err("swing_point", f"unknown point {swing_point!r}{_hint(swing_point, names)}")
+    start = tt.vec("start", 3, default=d.start)
+    end = tt.vec("end", 3, default=d.end)
+    clearance = tt.num("clearance", d.clearance, lo=0.0)
+    lane = tt.raw("lane_y_min", d.lane_y_min)
+    if lane is not None:
+        lane = _check_number(lane, tt.err, "lane_y_min")
+    tilt = tt.raw("swing_tilt_max", d.swing_tilt_max)
+    if tilt is not None:
+        tilt = _check_number(tilt, tt.err, "swing_tilt_max", lo=0.0)
+    zmp_target = tt.vec("zmp_target", 2, default=d.zmp_target)
+    zmp_margin = tt.num("zmp_margin", d.zmp_margin, lo=0.0)
+    lo, hi = robot.foot.bounds(zmp_margin)
+    if np.any(hi - lo <= 0.0):
+        raise tt.err("zmp_margin", f"margin {zmp_margin} leaves no support area in the "
+                     f"{robot.foot.size.tolist()} m foot")
+    torque_limit = tt.num("torque_limit", d.torque_limit, lo=0.0, lo_open=True)
+    wt = tt.sub("weights")
+    weights = dict(d.weights)
+    if wt is not None:
+        for k in list(weights):
+            weights[k] = wt.num(k, weights[k], lo=0.0)
+        wt.finish()
+    weights = Weights(**weights)
+    n = len(robot.joint_names)
+    q_start = tt.vec("q_start", n, default=None)
+    q_end = tt.vec("q_end", n, default=None)
+    trunk_tilt = tt.raw("trunk_tilt_max", d.trunk_tilt_max)
+    if trunk_tilt is False:                   # TOML has no null: false switches it off
+        trunk_tilt = None
+    if trunk_tilt is not None:
+        trunk_tilt = _check_number(trunk_tilt, tt.err, "trunk_tilt_max", lo=0.0)
+    frames = [j.name for j in robot.joints]
+    if "trunk_frame" in tt.data:
+        trunk_frame = tt.str("trunk_frame", "")
+        if trunk_frame not in frames:
+            raise tt.err("trunk_frame", f"unknown frame {trunk_frame!r}"
+                         f"{_hint(trunk_frame, frames)}")
+    else:                 # default: the humanoid's trunk, if the robot has one
+        trunk_frame = TRUNK_FRAME if TRUNK_FRAME in frames else None
+    if trunk_frame is None:
+        trunk_tilt = None
+    vlim = tt.raw("voltage_limit", d.voltage_limit)
+    if vlim is not None:
+        vlim = _check_number(vlim, tt.err, "voltage_limit", lo=0.0)
+    swing_lift = tt.num("swing_lift", d.swing_lift, lo=0.0, hi=1.0)
+    tt.finish()
+    return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
+                clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
+                zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
+                weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
+                trunk_tilt_max=trunk_tilt, voltage_limit=vlim, swing_lift=swing_lift)
+

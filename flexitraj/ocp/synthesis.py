@@ -1,0 +1,231 @@
+"""Reference synthesis: problem -> half-step NLP -> IPOPT -> :class:`Reference`.
+
+* ``reference="rigid"``: the rigid robot of the same configuration (AE as AR,
+  LE as LR at its rest angle); ``theta° = q°``, ``xi° = 0``, ``u° = tau_r°``.
+* ``reference="elastic"``: the robot with its elasticity scaled by
+  ``problem.reference.elasticity_estimate``; its NLP is always solved (warm-started
+  from the rigid solution, the C -> ∞ limit): the link motion with the LE springs'
+  dynamics and the motor side (AE deflections and ``u°`` at the points, eqs. 15–16,
+  :mod:`flexitraj.ocp.motor_rows`) with the motor effort in the objective. The
+  reference then samples ``xi°, theta°, u° = tau_i°`` from the exact inverse dynamics
+  through the springs over its ``q°`` (:mod:`flexitraj.model.spring_inverse`); ``stats`` keeps the
+  NLP's own peak ``u°`` and its largest gap to the exact pass at the points.
+
+Both link motions are C³ splines (Hermite–Simpson with a continuous jerk).
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+
+from flexitraj.description.types import Problem
+from flexitraj.model.cache import cached_model
+from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.errors import ProblemError, SolverError
+from flexitraj.reference.trajectory import Reference
+from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
+from flexitraj.ocp.nlp import solve_nlp
+from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
+
+
+WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
+"""IPOPT options of a warm-started solve."""
+
+
+def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
+    """Rows of ``values`` (over ``src.joint_names``) placed into ``dst``'s joint order;
+    joints absent from ``src`` take ``fill`` (dst order)."""
+    out = np.repeat(np.asarray(fill, float)[:, None], values.shape[1], axis=1)
+    pos = {nm: i for i, nm in enumerate(src.joint_names)}
+    for k, nm in enumerate(dst.joint_names):
+        if nm in pos:
+            out[k] = values[pos[nm]]
+    return out
+
+
+def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
+               scheme: str | None = None, warm_start: Reference | None = None,
+               end_refinement: float | None = None,
+               verbose: bool = False, max_iter: int = 1000,
+               plant_model: ElasticModel | None = None,
+               estimate_model: ElasticModel | None = None,
+               rigid_model: ElasticModel | None = None,
+               model: ElasticModel | None = None) -> Reference:
+    """Synthesize a reference trajectory for ``problem.task``.
+
+    Parameters
+    ----------
+    problem : Problem
+        Must have a ``[task]``.
+    reference : {"rigid", "elastic"}
+    intervals, scheme, end_refinement : optional
+        Override ``problem.transcription`` (``end_refinement``: ratio of the middle to
+        the end interval widths, see :func:`~flexitraj.ocp.transcription.graded_knots`).
+    warm_start : Reference, optional
+        Initial guess (e.g. a rigid reference for an elastic solve), sampled on this
+        grid. For an elastic reference without one, the rigid reference is solved
+        first. On the same grid IPOPT starts with :data:`WARM_START_OPTIONS` (a small
+        barrier parameter, so that it stays near the warm start).
+    verbose : bool
+        Print IPOPT's iteration lines and a summary.
+    plant_model : ElasticModel, optional
+        ``build_model(problem.robot)``: the robot as described (its true elasticity).
+        A rigid reference is expressed over its joints (LE joints at rest).
+    estimate_model : ElasticModel, optional
+        ``build_model(problem.robot.scaled_elasticity(problem.reference.elasticity_estimate))``:
+        the model an elastic reference is optimized and its motor side computed on.
+    rigid_model : ElasticModel, optional
+        ``build_model(problem.robot.rigid())``: the model of a rigid reference's NLP.
+    model : ElasticModel, optional
+        Deprecated (a DeprecationWarning): the plant model for a rigid reference, the
+        estimate model for an elastic one. Use ``plant_model`` / ``estimate_model``.
+
+    The three models are pre-built ones to reuse across calls; when not given, each is
+    :func:`~flexitraj.model.cache.cached_model`'s (built once per robot structure; another
+    stiffness, damping, estimate or motor constant rebinds it). The numbers of the
+    robot and the task are runtime inputs of the compiled per-point functions
+    (:mod:`flexitraj.ocp.points`): a second call that differs only in them compiles
+    nothing.
+
+    Returns
+    -------
+    Reference
+
+    Raises
+    ------
+    ProblemError
+        The problem has no task, or asks for an unknown reference kind.
+    SolverError
+        IPOPT did not converge (``status`` is IPOPT's), or no static posture
+        reaches A or B. The partial :class:`Reference` is in ``error.result``.
+    """
+    if reference not in ("rigid", "elastic"):
+        raise ProblemError(f"expected 'rigid' or 'elastic', got {reference!r}", field="reference")
+    if model is not None:
+        warnings.warn("synthesize(model=...) is deprecated: it meant the plant model for a rigid "
+                      "reference and the estimate model for an elastic one; pass plant_model= "
+                      "or estimate_model=", DeprecationWarning, stacklevel=2)
+        if reference == "rigid":
+            plant_model = plant_model or model
+        else:
+            estimate_model = estimate_model or model
+    task = problem.task
+    if task is None:
+        raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
+    N = int(intervals or problem.transcription.intervals)
+    refine = float(problem.transcription.end_refinement if end_refinement is None
+                   else end_refinement)
+    colloc = Collocation(scheme=scheme or problem.transcription.scheme, intervals=N,
+                         duration=task.duration, knots=graded_knots(N, task.duration, refine))
+    robot = problem.robot
+    est = problem.reference.elasticity_estimate
+    t0 = time.perf_counter()
+    if reference == "rigid":
+        m_nlp = rigid_model or cached_model(robot.rigid())
+        # the reference is expressed over the problem's joints (LE at rest), with the
+        # problem's structure; P and wrench depend only on the kinematics and masses
+        m_ref = plant_model or cached_model(robot)
+    else:
+        m_nlp = estimate_model or cached_model(robot.scaled_elasticity(est))
+        m_ref = m_nlp
+        if warm_start is None:
+            if verbose:
+                print("elastic reference: solving the rigid reference first (warm start)")
+            warm_start = synthesize(problem, reference="rigid", intervals=colloc.N,
+                                    scheme=colloc.scheme, end_refinement=refine,
+                                    verbose=verbose, max_iter=max_iter,
+                                    rigid_model=rigid_model)
+    build_models = time.perf_counter() - t0
+
+    def pose(target, given):
+        if given is None:
+            return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp))
+        # a given posture is over the problem's joints; the rigid NLP lacks the LE ones
+        names = robot.joint_names
+        return np.array([given[names.index(nm)] for nm in m_nlp.joint_names], float)
+
+    same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
+                 and warm_start.intervals == colloc.N
+                 and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
+    q_start = pose(task.start, task.q_start)
+    q_end = pose(task.end, task.q_end)
+    mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
+    elastic = reference == "elastic"
+    ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid,
+                       motor_side=elastic, colloc=colloc)
+    if warm_start is not None:
+        ws = warm_start
+        src = ws.model
+        Q, V, A = ws.link_motion(colloc.t)[:3]
+        Q, V, A = Q.T, V.T, A.T
+        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
+        # joints the warm start lacks follow the static blend
+        idx = {nm: i for i, nm in enumerate(src.joint_names)}
+        guess = {"q": qs.copy(), "v": vs.copy(), "a": as_.copy()}
+        for k, nm in enumerate(m_nlp.joint_names):
+            if nm in idx and m_nlp.types[k] != "LE":
+                guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
+    else:
+        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
+        guess = {"q": qs, "v": vs, "a": as_}
+    # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
+    scale = ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"])
+    # the extra variables at the points: ZMP, then (elastic) the motor side
+    qg, vg, ag = guess["q"].T, guess["v"].T, guess["a"].T
+    P, w = m_nlp.evaluate("load_and_wrench", qg, vg, ag)
+    P, w = np.atleast_2d(P), np.atleast_2d(w)
+    zmp = zmp_from_wrench(w).T
+    e_guess, e_scale = [zmp], [np.maximum(np.abs(zmp).max(axis=1), 0.01)]
+    ms = ocp.motor_side
+    if ms is not None:
+        e_ms = ms.guess(colloc.t, P)
+        xi, p, pd = (x[:, :] for x in ms.split(np.vstack([zmp, e_ms])))
+        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
+        e_guess.append(e_ms)
+        e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
+                    np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+    guess["e"] = np.vstack(e_guess)
+    scale["e"] = np.concatenate(e_scale)
+    nlp = ocp.transcribe(colloc, verbose=verbose, scale=scale)
+    label = f"[{reference}] "
+    # From a warm start on the same grid, a small initial barrier parameter and the
+    # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
+    # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
+    # walks far away)
+    options = WARM_START_OPTIONS if same_grid else None
+    res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"],
+                                         guess.get("e")),
+                    verbose=verbose, max_iter=max_iter, options=options, label=label)
+    vals = res.values
+    fill = m_ref.q_rest.copy()
+    Q = _embed(vals["q"], m_nlp, m_ref, fill)
+    V = _embed(vals["v"], m_nlp, m_ref, np.zeros(m_ref.n))
+    A = _embed(vals["a"], m_nlp, m_ref, np.zeros(m_ref.n))
+    stats = {"iterations": res.iterations, "objective": res.objective,
+             "nlp_build_time": res.build_time, "solve_time": res.solve_time,
+             "model_build_time": build_models, "max_violation": res.max_violation,
+             "worst_constraint": res.worst_constraint, "variables": nlp.layout.size,
+             "constraints": int(nlp.g.shape[0]), "message": res.message,
+             "problem_sha256": problem.sha256}
+    ref = Reference(kind=reference, status=res.status, success=res.success,
+                    duration=colloc.T, scheme=colloc.scheme, intervals=colloc.N, model=m_ref,
+                    q=Q, v=V, a=A, stats=stats,
+                    elasticity_estimate=est if reference == "elastic" else np.inf,
+                    knots=colloc.knot_times)
+    if not res.success:
+        raise SolverError(f"the {reference} reference did not converge; most violated: "
+                          f"{res.worst_constraint} ({res.max_violation:.3g})",
+                          status=res.status, result=ref)
+    if ms is not None:
+        ref.compute_motor_side()
+        # u° of the NLP (at the points) against the exact motor pass over the same q°
+        u_nlp = ms.voltage(vals["e"], vals["v"], vals["a"])
+        u_exact = ref.sample(colloc.t).u.T
+        stats["u_nlp_peak"] = float(np.abs(u_nlp).max())
+        stats["motor_side_gap"] = float(np.abs(u_nlp - u_exact).max())
+    if verbose:
+        print(f"{label}{res.message}: objective {res.objective:.6g}, "
+              f"NLP build {res.build_time:.2f} s, solve {res.solve_time:.2f} s")
+    return ref

@@ -1,0 +1,12 @@
+"""Closed-loop simulation of the true elastic robot tracking a reference.
+
+* :mod:`~flexitraj.simulation.simulator`: :func:`~flexitraj.simulate`,
+  :class:`~flexitraj.Simulation`, :class:`~flexitraj.Push`, the plant dispatch and
+  flexitraj's own plant;
+* :mod:`~flexitraj.simulation.closed_loop`: the compiled RK4 closed loop, substeps,
+  equilibrium;
+* :mod:`~flexitraj.simulation.mujoco_plant`: :class:`MujocoPlant`, the compiled MJCF,
+  state maps, measurements;
+* :mod:`~flexitraj.simulation.mujoco_loop`: the MuJoCo time loop (welded or on the
+  floor), settling, ``FloorSimulation``.
+"""

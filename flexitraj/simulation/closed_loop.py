@@ -1,0 +1,465 @@
+"""The compiled closed loop: plant + sampled controller over one control period.
+
+Owns :class:`ClosedLoop` (one casadi Function for a control period -- the controller,
+then ``substeps`` RK4 steps of the plant's ``state_derivative`` -- generated as C,
+compiled once and run over all periods by ``Function.mapaccum``), its bounded cache
+(:func:`closed_loop`), the linearization tools that choose the substeps
+(:func:`spectral_radius`, :func:`choose_substeps`) and the closed-loop static
+:func:`equilibrium`. :func:`flexitraj.simulation.simulator.simulate` drives it.
+
+Integration
+-----------
+Between two samples the plant is integrated by ``substeps`` fixed steps of the classical
+Runge–Kutta scheme (RK4), ``u`` held. The springs of the AE joints (``C = 2e4``,
+``Bxi = 30``) on light links make the plant stiff: on ``problems/halfstep13.toml`` the
+linearization has real eigenvalues down to ``-1.18e4 1/s`` (the swing foot relaxing on
+its ankle springs), then ``-2.9e3``, ``-870``, ``-710``, and lightly damped spring modes
+up to ``|lambda| = 145 1/s``. RK4 is stable for ``|lambda h| < 2.79`` on the negative
+real axis; the number of substeps is chosen from the spectral radius ``rho`` of the
+linearization (at the initial state and along the reference) so that ``rho h <=``
+:data:`RHO_H` ``= 1.5``: 8 substeps of 125 µs for the seed's robot at 1 ms.
+Measured against scipy's Radau (``rtol 1e-10``, ``atol 1e-12``, restarted at every
+sample with the held ``u``) over the first 0.1 s of the synthesized half step, the worst
+component (always the swing foot's ``dq``) is off by 4.8e-7 rad/s with 8 substeps
+(angles: 2e-10 rad); 6 substeps: 1.7e-6; 12: 8.6e-8; 5 (``rho h = 2.4``, still stable):
+2.2e-5; 4 (``rho h = 2.95``) diverge. Steps of the input (the ZOH itself, or a push)
+excite the stiff modes: a 36 N push gives 5e-6 rad/s at 8 substeps, 1e-6 needs 16.
+An implicit scheme (Radau IIA or implicit midpoint by a casadi rootfinder, or cvodes)
+would lift the stability bound, but every step needs the 32×32 Jacobian (about 18
+evaluations of the dynamics' cost by casadi's AD) and a factorization, and the 1e-6
+accuracy wanted here keeps the steps small anyway for the 145 1/s spring modes: RK4 at
+32 evaluations per millisecond was the cheapest accurate choice.
+
+The whole stepping loop runs in compiled code: one casadi Function for a control period
+(the controller, then the RK4 substeps, each calling the model's ``state_derivative``)
+is generated as C, compiled once with the system C compiler and cached on disk (keyed by
+a hash of the generated source, so a second run of the same configuration starts at
+once), then ``Function.mapaccum`` runs it over all control periods. Without a C
+compiler the same Function runs in casadi's virtual machine (about 30× slower; a warning
+says so).
+"""
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from flexitraj.common.cache import LRUCache, content_hash, memoized, per_model
+from flexitraj.common.compiled import FAST_FLAGS, compile_functions
+from flexitraj.control.controller import Controller, motor_state, spring_torque
+from flexitraj.description.types import CONTROL_LAWS
+from flexitraj.model.dynamics import ElasticModel, bind_parameters, zmp_from_wrench
+from flexitraj.errors import SolverError
+
+#: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
+#: negative real axis; 1.5 is for accuracy (see the module docstring).
+RHO_H = 1.5
+#: the control laws (``[control] law``, :data:`flexitraj.description.types.CONTROL_LAWS`)
+LAWS = CONTROL_LAWS
+
+
+class ClosedLoop:
+    """The compiled closed-loop step of one plant model and one substep count.
+
+    ``step(x, theta_ref, dtheta_ref, u_ref, kp, kv, F, act, p) -> (x_next, u)``: the
+    controller at the sample, then ``substeps`` RK4 steps of the plant with ``u`` held
+    (and the environment wrench ``F`` weighted per substep by ``act`` (substeps,)).
+    ``post(x, u, F, p) -> (ddq, P, wrench)``: accelerations and loads at a sample.
+    ``p`` is the plant's :attr:`~flexitraj.ElasticModel.parameters` (stiffness,
+    damping, rest angles, motor constants): one compiled closed loop serves every
+    model of the same structure (:attr:`~flexitraj.ElasticModel.structure_key`);
+    :meth:`run` and :meth:`evaluate_post` take the parameters of the plant they run.
+    """
+
+    def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                 law: str = "pd"):
+        if law not in LAWS:
+            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
+        self.model = model
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.law = law
+        self.build_time = 0.0
+        self.compiled = False
+        t0 = time.perf_counter()
+        step, post = self._symbolic()
+        if law != "pd":
+            step = self._law_step()
+        funcs = None
+        if compile:
+            stem = f"flexitraj_closed_loop_{model.robot.name}"
+            if law != "pd":       # pd keeps its library (and its cache entry) as it was
+                stem += "_" + law.replace("+", "_")
+            funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
+        if funcs is not None:
+            self.step, self.post = funcs[step.name()], funcs[post.name()]
+            self.compiled = True
+        else:
+            self.step, self.post = step.expand(), post.expand()
+        self.build_time = time.perf_counter() - t0
+        self._acc = LRUCache(4)          # mapaccum per number of periods: bounded
+        self._post_map = LRUCache(4)     # map per number of samples: bounded
+
+    def _rk4(self):
+        """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its
+        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point), and the
+        parameter symbol ``p``."""
+        m = self.model
+        f = m.parametric["state_derivative"]
+        has_F = m.force_point is not None
+        h = self.dt / self.substeps
+        x = ca.MX.sym("x", m.nx)
+        u = ca.MX.sym("u", m.nu)
+        F = ca.MX.sym("F", 6)
+        p = ca.MX.sym("p", m.parameters.size)
+
+        def rhs(xx, uu, FF):
+            return f(xx, uu, FF, p) if has_F else f(xx, uu, p)
+
+        k1 = rhs(x, u, F)
+        k2 = rhs(x + (h / 2) * k1, u, F)
+        k3 = rhs(x + (h / 2) * k2, u, F)
+        k4 = rhs(x + h * k3, u, F)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F, p],
+                          [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
+        return x, u, F, p, rk4, rhs
+
+    def _symbolic(self):
+        m = self.model
+        has_F = m.force_point is not None
+        nu, ns = m.nu, self.substeps
+        x, u, F, p, rk4, rhs = self._rk4()
+        thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        th, dth = motor_state(m, x)
+        uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F, p)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, p], [xn, uc],
+                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act",
+                            "p"], ["x_next", "u"])
+        n = m.n
+        dx = rhs(x, u, F)
+        ddq = dx[n:2 * n]
+        lw = m.casadi["load_and_wrench"]
+        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        post = ca.Function("flexitraj_cl_post", [x, u, F, p], [ddq, P, w],
+                           ["x", "u", "F", "p"], ["ddq", "P", "wrench"])
+        return step, post
+
+    def _law_step(self) -> ca.Function:
+        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
+        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
+        then the law's data (see :meth:`run`), then ``p``; outputs ``x_next, u``."""
+        m = self.model
+        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
+        has_F = m.force_point is not None
+        x, u, F, p, rk4, rhs = self._rk4()
+        thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
+        kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
+        act = ca.MX.sym("act", ns)
+        head = [thr, dthr, ur, kp, kv, F, act]
+        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
+        if self.law == "pd+zmp":
+            z = ca.MX.sym("z", nx + nu)
+            x, u_prev = z[:nx], z[nx:]
+        else:
+            z = ca.MX.sym("x", nx)
+            x = z
+        th, dth = motor_state(m, x)
+        if self.law == "pd+torque":
+            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
+            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
+            tau_s = spring_torque(m, x, stiffness=p[0:n], damping=p[n:2 * n])
+            uc = Controller.torque_expression(u_pd, tau_ref, tau_s, kt)
+            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
+        elif self.law == "tvlqr":
+            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
+            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
+            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
+        else:                                                  # pd+zmp
+            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
+            Fm = act[0] * F
+            dx = rhs(x, u_prev, Fm)
+            lw = m.casadi["load_and_wrench"]
+            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
+                lw(x[:n], x[n:2 * n], dx[n:2 * n])
+            zmp = zmp_from_wrench(w)
+            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
+            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
+            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
+        xn = x
+        for j in range(ns):
+            xn = rk4(xn, uc, act[j] * F, p)
+        if self.law == "pd+zmp":
+            xn = ca.vertcat(xn, uc)
+        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
+        return ca.Function(name, [z, *head, *extra, p], [xn, uc],
+                           ["x", *head_names, *extra_names, "p"], ["x_next", "u"])
+
+    def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
+            parameters):
+        """Run ``K = len(theta_ref)`` control periods from ``x0``.
+
+        ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
+        (nu,); ``F``: (K, 6) robot-on-environment wrench per period (or None);
+        ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
+        ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
+
+        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
+        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
+        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
+        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
+        (the input held before ``t_0``, for the first ZMP reading).
+
+        ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
+        (required: the loop is shared by every model of its structure).
+        """
+        p = np.asarray(parameters, float)
+        K = int(np.shape(theta_ref)[0])
+        if K == 0:
+            return np.asarray(x0, float)[None, :], np.zeros((0, self.model.nu))
+        if K not in self._acc:
+            self._acc[K] = self.step.mapaccum("flexitraj_cl_run", K)
+        if F is None:
+            F = np.zeros((K, 6))
+            act = np.zeros((K, self.substeps))
+        d = law_data or {}
+        z0 = np.asarray(x0, float)
+        extra = []
+        if self.law == "pd+torque":
+            extra = [d["tau_ref"], d["kt"]]
+        elif self.law == "tvlqr":
+            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
+            extra = [d["x_ref"], np.asarray(d["K"], float).transpose(0, 2, 1).reshape(K, -1)]
+        elif self.law == "pd+zmp":
+            extra = [d["zmp_ref"], np.asarray(d["G"], float).T.reshape(-1)]
+            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
+        X, U = call_buffered(self._acc[K], [z0, theta_ref, dtheta_ref, u_ref, kp, kv, F, act,
+                                            *extra, p])
+        return np.vstack([z0[None, :], X])[:, :self.model.nx], U
+
+    def evaluate_post(self, X, U, F=None, *, parameters):
+        """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
+        plant ``parameters`` (np,) (required: the loop is shared by its structure)."""
+        p = np.asarray(parameters, float)
+        N = X.shape[0]
+        if N not in self._post_map:
+            self._post_map[N] = self.post.map(N, "serial")
+        if F is None:
+            F = np.zeros((N, 6))
+        ddq, P, w = call_buffered(self._post_map[N], [X, U, F, p])
+        return ddq, P, w
+
+
+def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
+    """Evaluate the dense casadi Function ``f`` on numpy arrays without converting them to
+    DM (``Function.buffer``: casadi reads and writes the arrays' memory).
+
+    Each argument is given *time first*: a C-ordered ``(c, r)`` array is casadi's ``(r,
+    c)`` matrix (the same bytes, column-major); an argument of ``r`` values where ``f``
+    expects ``(r, c)`` is repeated over the ``c`` columns (the inputs a ``map`` or
+    ``mapaccum`` holds constant). Returns the outputs the same way, ``(c, r)`` arrays. On the closed loop of halfstep13 this saves about a fifth of
+    the call (the DM conversions of 750 × 42 states, the references and the inputs).
+    """
+    buf, trigger = f.buffer()
+    keep = []
+    for i, a in enumerate(args):
+        r, c = f.size1_in(i), f.size2_in(i)
+        a = np.asarray(a, float)
+        if a.size == r and c > 1:
+            a = np.tile(a.ravel(), (c, 1))
+        a = np.ascontiguousarray(a)
+        if a.size != r * c:
+            raise ValueError(f"{f.name()}: input {f.name_in(i)} expects {r} x {c} values, "
+                             f"got shape {a.shape}")
+        keep.append(a)
+        buf.set_arg(i, memoryview(a.reshape(-1)))
+    out = []
+    for i in range(f.n_out()):
+        r, c = f.size1_out(i), f.size2_out(i)
+        o = np.empty((c, r))
+        buf.set_res(i, memoryview(o.reshape(-1)))
+        out.append(o)
+    trigger()
+    if buf.ret():
+        raise RuntimeError(f"{f.name()}: evaluation failed (casadi status {buf.ret()})")
+    return out
+
+
+#: compiled closed loops per (structure, dt, substeps, law): bounded (flexitraj.common.cache)
+_CLOSED_LOOPS = LRUCache(8)
+#: how many :class:`ClosedLoop` objects :func:`closed_loop` built (this process)
+CLOSED_LOOP_STATS = {"built": 0, "reused": 0}
+
+
+def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
+                law: str = "pd") -> ClosedLoop:
+    """The (cached) :class:`ClosedLoop` of ``model``'s structure for ``dt``, ``substeps``
+    and ``law``: a model with other parameters (stiffness, damping, motor constants)
+    but the same :attr:`~flexitraj.ElasticModel.structure_key` gets the same loop
+    (pass its ``parameters`` to :meth:`ClosedLoop.run`)."""
+    key = (model.structure_key, float(dt), int(substeps), bool(compile), law)
+    hit = _CLOSED_LOOPS.get(key)
+    if hit is not None:
+        CLOSED_LOOP_STATS["reused"] += 1
+        return hit
+    cl = ClosedLoop(model, dt, substeps, compile=compile, law=law)
+    CLOSED_LOOP_STATS["built"] += 1
+    _CLOSED_LOOPS[key] = cl
+    return cl
+
+
+# --------------------------------------------------------------- linearization tools
+_LIN = LRUCache(8)          # linearizations per structure (flexitraj.common.cache)
+_LIN_BOUND = LRUCache(8)    # ... bound to a model's parameters
+
+
+def _linearization(model: ElasticModel) -> ca.Function:
+    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call): the
+    linearization of the model's structure (:data:`_LIN`, built once per structure with
+    ``p`` an input) bound to its parameters."""
+    lin = _LIN.get(model.structure_key)
+    if lin is None:
+        f = model.parametric["state_derivative"]
+        x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
+        p = ca.SX.sym("p", model.parameters.size)
+        dx = f(x, u, F, p) if model.force_point is not None else f(x, u, p)
+        lin = ca.Function("lin_p", [x, u, F, p], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+        _LIN[model.structure_key] = lin
+    return per_model(_LIN_BOUND, model, lambda: bind_parameters(lin, model.parameters))
+
+
+#: results of spectral_radius and equilibrium by a hash of all their inputs (pure
+#: functions of them): a warm simulate() of the same case does not redo them
+_RESULTS = LRUCache(32)
+
+
+def spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
+    """Largest ``|lambda|`` [1/s] of ``df/dx`` over the rows of ``states`` (m, nx)
+    (inputs (m, nu), held), i.e. of the plant's linearization."""
+    key = content_hash("rho", model.structure_key, model.parameters, states, inputs, F)
+    return memoized(_RESULTS, key, lambda: _spectral_radius(model, states, inputs, F))
+
+
+def _spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
+    lin = _linearization(model)
+    states = np.atleast_2d(states)
+    inputs = np.atleast_2d(inputs)
+    F = np.zeros((states.shape[0], 6)) if F is None else np.atleast_2d(F)
+    rho = 0.0
+    for x, u, w in zip(states, inputs, F):
+        A = np.array(lin(x, u, w)[1])
+        if not np.all(np.isfinite(A)):
+            continue
+        rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return rho
+
+
+def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
+    """RK4 substeps per control period so that ``rho * dt / substeps <= rho_h``."""
+    return max(1, int(np.ceil(rho * dt / rho_h - 1e-9)))
+
+
+def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
+                *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
+                affine=None) -> np.ndarray:
+    """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
+    the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
+    accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
+    (and the robot-on-environment wrench ``F``), the motors hold them.
+
+    Solved by Newton's method on ``(q, theta_AE)`` from ``q_guess`` (default: the
+    reference's motor angles on motor joints, rest angles on LE joints).
+
+    ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
+    (nu, nx)): the static equilibrium under another law that is affine in the state
+    (``tvlqr``, ``pd+torque``).
+
+    Raises
+    ------
+    SolverError
+        Newton did not converge.
+    """
+    key = content_hash("equilibrium", model.structure_key, model.parameters, controller.kp,
+                       controller.kv, u_ref, theta_ref, dtheta_ref, F, q_guess, tol, max_iter,
+                       None if affine is None else affine[0],
+                       None if affine is None else affine[1])
+    return memoized(_RESULTS, key, lambda: _equilibrium(
+        model, controller, u_ref, theta_ref, dtheta_ref, F=F, q_guess=q_guess, tol=tol,
+        max_iter=max_iter, affine=affine))
+
+
+def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None,
+                 q_guess=None, tol=1e-10, max_iter=50, affine=None) -> np.ndarray:
+    m = model
+    n, e, nu = m.n, m.n_theta, m.nu
+    u_ref = np.asarray(u_ref, float)
+    theta_ref = np.asarray(theta_ref, float)
+    dtheta_ref = np.zeros(nu) if dtheta_ref is None else np.asarray(dtheta_ref, float)
+    F = np.zeros(6) if F is None else np.asarray(F, float)
+    lin = _linearization(m)
+    if q_guess is None:
+        q = np.array(m.q_rest, dtype=float)
+        q[m.index_motor] = theta_ref
+    else:
+        q = np.array(q_guess, dtype=float)
+    theta = theta_ref[m.motor_is_AE].copy()
+    # d(theta_motor)/dz, z = (q, theta_AE)
+    Tm = np.zeros((nu, n + e))
+    ia = 0
+    for k, is_ae in enumerate(m.motor_is_AE):
+        if is_ae:
+            Tm[k, n + ia] = 1.0
+            ia += 1
+        else:
+            Tm[k, m.index_motor[k]] = 1.0
+    rows = np.r_[np.arange(n, 2 * n), np.arange(2 * n + e, 2 * n + 2 * e)]
+    cols = np.r_[np.arange(n), np.arange(2 * n, 2 * n + e)]
+    z = np.r_[q, theta]
+    kp, kv = controller.kp, controller.kv
+    res_norm = np.inf
+
+    def residual(zz):
+        xx = np.zeros(m.nx)
+        xx[cols] = zz
+        if affine is not None:
+            return xx, affine[0] - affine[1] @ xx
+        uu = u_ref + kp * (theta_ref - Tm @ zz) + kv * dtheta_ref
+        return xx, uu
+
+    for _ in range(max_iter):
+        x, u = residual(z)
+        dx, A, B = (np.array(v) for v in lin(x, u, F))
+        r = dx.ravel()[rows]
+        res_norm = float(np.max(np.abs(r)))
+        if not np.isfinite(res_norm):
+            break
+        if res_norm < tol:
+            return x
+        if affine is not None:
+            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
+        else:
+            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+        step = np.linalg.solve(J, r)
+        # damped Newton: halve the step until the residual decreases
+        lam, improved = 1.0, False
+        for _ in range(30):
+            rt = np.array(lin(*residual(z - lam * step), F)[0]).ravel()[rows]
+            if np.all(np.isfinite(rt)) and np.max(np.abs(rt)) < res_norm:
+                improved = True
+                break
+            lam /= 2
+        if not improved:
+            if res_norm < 1e2 * tol:     # stagnating at round-off
+                return x
+            break
+        z = z - lam * step
+    raise SolverError(f"no static equilibrium of the closed loop found "
+                      f"(residual {res_norm:.3g} rad/s² after {max_iter} Newton steps)",
+                      status="equilibrium_failed")
+
+

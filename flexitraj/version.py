@@ -1,0 +1,2 @@
+"""The version of flexitraj."""
+__version__ = "0.1.0"
