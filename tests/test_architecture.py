@@ -5,6 +5,7 @@ docs/ARCHITECTURE.md describes what these tests hold true.
 from __future__ import annotations
 
 import ast
+import textwrap
 import warnings
 from pathlib import Path
 
@@ -144,66 +145,202 @@ def test_lru_cache_is_bounded_and_keeps_the_recent():
 
 def test_module_caches_are_bounded():
     import importlib
-    caches, compiled, simulate, tvlqr = (importlib.import_module(f"flexitraj.{m}")
-                                         for m in ("caches", "compiled", "simulate", "tvlqr"))
-    for cache in (caches.MODELS, compiled._LIBRARIES, simulate._CLOSED_LOOPS, simulate._LIN,
-                  tvlqr._LIN):
+    caches, compiled, closed, lqr, tvlqr_law = (importlib.import_module(f"flexitraj.{m}") for m in (
+        "model.cache", "common.compiled", "simulation.closed_loop", "control.lqr",
+        "control.laws.tvlqr"))
+    for cache in (caches.MODELS, caches.STRUCTURES, compiled._LIBRARIES, closed._CLOSED_LOOPS,
+                  closed._LIN, lqr._LIN, tvlqr_law.DESIGNS):
         assert isinstance(cache, LRUCache) and cache.maxsize <= 32
 
 
-# --------------------------------------------------------------------------- import layers
-#: docs/ARCHITECTURE.md: a module imports (at module level) only from its own layer or lower
-LAYERS = [
-    {"errors", "toml_tables", "description", "validate", "urdf_import", "urdf", "mjcf"},
-    {"spatial", "kinematics", "algorithms", "dynamics", "motor", "hermite", "caches",
-     "compiled"},
-    {"ocp", "reference", "analysis"},
-    {"control", "tvlqr", "closed_loop", "law_data", "simulate", "mujoco_model", "mujoco_plant"},
-    {"results", "io"},
-    {"plots", "sweep", "laws", "report", "commands", "cli", "__init__"},
-]
-LAYER = {m: k for k, layer in enumerate(LAYERS) for m in layer}
+# --------------------------------------------------------------------------- import graph
+def _module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _module_level_imports(path: Path) -> set[str]:
-    """flexitraj submodules imported at the top of a file (first name after the package)."""
-    tree = ast.parse(path.read_text(encoding="utf-8"))
-    package = list(path.relative_to(PACKAGE).parts[:-1])     # the package holding the file
-    out = set()
-    for node in tree.body:
-        if isinstance(node, ast.ImportFrom) and node.level:
-            up = node.level - 1
-            base = package[:len(package) - up] if up <= len(package) else []
-            target = base + (node.module.split(".") if node.module else [])
-            if target:
-                out.add(target[0])
-            else:                               # from . import x, y
-                out.update(a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("flexitraj."):
-            out.add(node.module.split(".")[1])
-        elif isinstance(node, ast.Import):
-            out.update(a.name.split(".")[1] for a in node.names
-                       if a.name.startswith("flexitraj."))
+def import_graph(root: Path, package: str = "flexitraj") -> dict[str, set[str]]:
+    """Module -> the modules of ``package`` it imports, found from the code: every import
+    statement (at module level, inside functions, under ``if``), relative or absolute.
+    ``from P import x`` imports ``P`` and, when ``x`` is a module, ``P.x``; importing
+    ``P.Q.m`` from outside ``P.Q`` also runs ``P.Q``'s ``__init__`` (an edge to it; not to
+    the root package, which every import runs first)."""
+    mods = {_module_name(p, root): p for p in (root / package).rglob("*.py")}
+    graph = {}
+    for m, path in mods.items():
+        is_pkg = path.name == "__init__.py"
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Import):
+                targets = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = m.split(".") if is_pkg else m.split(".")[:-1]
+                    base = base[:len(base) - (node.level - 1)]
+                    mod = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    mod = node.module or ""
+                subs = [f"{mod}.{a.name}" for a in node.names]
+                own = m == mod or m.startswith(mod + ".")       # a package m is in
+                targets = subs if own and all(t in mods for t in subs) else [mod, *subs]
+            else:
+                continue
+            for t in targets:
+                if t not in mods:
+                    continue
+                edges.add(t)
+                parts = t.split(".")
+                for i in range(2, len(parts)):                # the packages it runs
+                    parent = ".".join(parts[:i])
+                    if not (m == parent or m.startswith(parent + ".")):
+                        edges.add(parent)
+        edges.discard(m)
+        graph[m] = edges
+    return graph
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan)."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
     return out
 
 
-def test_every_module_has_a_layer():
-    tops = {p.relative_to(PACKAGE).parts[0].removesuffix(".py") for p in PACKAGE.rglob("*.py")}
-    assert tops - set(LAYER) == set()
+def test_no_import_cycle():
+    graph = import_graph(ROOT)
+    # the parser sees imports inside functions and through __init__ (so that it can fail)
+    assert "flexitraj.simulation.mujoco_loop" in graph["flexitraj.simulation.simulator"]
+    assert "flexitraj.model.dynamics" in graph["flexitraj.model.cache"]
+    assert import_cycles(graph) == []
 
 
-def test_lower_layers_do_not_import_upper_ones():
-    # the parser sees the imports (so that this test can fail)
-    assert {"closed_loop", "analysis", "dynamics"} <= _module_level_imports(PACKAGE / "simulate.py")
-    assert {"results", "analysis", "reference"} <= _module_level_imports(
-        PACKAGE / "results" / "schema.py")
+def _plant(tmp_path, files):
+    for rel, text in files.items():
+        f = tmp_path / "pkg" / rel
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(textwrap.dedent(text))
+    return import_graph(tmp_path, "pkg")
+
+
+def test_import_cycle_finder_finds_planted_cycles(tmp_path):
+    # through an import inside a function
+    g = _plant(tmp_path / "a", {"__init__.py": "", "x.py": "from pkg.y import f\n",
+                                "y.py": "def f():\n    from pkg import x\n"})
+    assert import_cycles(g) == [["pkg.x", "pkg.y"]]
+    # through a package __init__ (relative imports)
+    g = _plant(tmp_path / "b", {"__init__.py": "", "ocp/__init__.py": "from .solve import s\n",
+                                "ocp/solve.py": "from ..ref import R\n",
+                                "ocp/scheme.py": "S = 1\n",
+                                "ref.py": "from .ocp.scheme import S\n"})
+    assert import_cycles(g) == [["pkg.ocp", "pkg.ocp.solve", "pkg.ref"]]
+    # none
+    g = _plant(tmp_path / "c", {"__init__.py": "from .x import a\n", "x.py": "a = 1\n",
+                                "y.py": "from . import x\n"})
+    assert import_cycles(g) == []
+
+
+def _imported_names(path: Path):
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("flexitraj"):
+            for a in node.names:
+                yield node.module, a.name
+
+
+def test_no_private_name_crosses_a_package_boundary():
+    """``_name`` is private to its subpackage (``flexitraj.X``): what another needs is public."""
     bad = []
     for path in sorted(PACKAGE.rglob("*.py")):
-        rel = path.relative_to(PACKAGE)
-        top = rel.parts[0].removesuffix(".py")
-        for m in sorted(_module_level_imports(path) - {top}):
-            if LAYER.get(m, -1) > LAYER[top]:
-                bad.append(f"{rel} (layer {LAYER[top] + 1}) imports {m} (layer {LAYER[m] + 1})")
+        here = ".".join(_module_name(path, ROOT).split(".")[:2])
+        for module, name in _imported_names(path):
+            if name.startswith("_") and not name.startswith("__") \
+                    and ".".join(module.split(".")[:2]) != here:
+                bad.append(f"{path.relative_to(ROOT)}: {module}.{name}")
+    assert bad == []
+
+
+def test_no_law_is_chosen_by_its_name_outside_the_registry():
+    """Control laws are objects (flexitraj.control.laws): no module compares a law name."""
+    from flexitraj.control.laws import REGISTRY
+    names = set(REGISTRY)
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.parent.name == "laws":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Compare):
+                consts = [c.value for c in [node.left, *node.comparators]
+                          if isinstance(c, ast.Constant)]
+                consts += [e.value for c in node.comparators if isinstance(c, (ast.Tuple, ast.List, ast.Set))
+                           for e in c.elts if isinstance(e, ast.Constant)]
+                if names & {c for c in consts if isinstance(c, str)}:
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert bad == []
+
+
+def test_the_registry_holds_every_law_a_problem_may_name():
+    from flexitraj.control.laws import REGISTRY, ControlLaw, law
+    from flexitraj.description.types import CONTROL_LAWS
+    assert tuple(REGISTRY) == CONTROL_LAWS
+    for name, cls in REGISTRY.items():
+        assert issubclass(cls, ControlLaw) and cls.name == name
+        assert law(name).name == name
+    with pytest.raises(ValueError, match="expected one of"):
+        law("pid")
+
+
+def test_no_argparse_namespace_reaches_library_code():
+    """Only the CLI parses arguments: no module outside flexitraj.cli imports argparse or
+    reads ``args.``."""
+    bad = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        if path.parent.name == "cli":
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import) and any(a.name == "argparse" for a in node.names):
+                bad.append(f"{path.relative_to(ROOT)}: import argparse")
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                    and node.value.id == "args":
+                bad.append(f"{path.relative_to(ROOT)}:{node.lineno}: args.{node.attr}")
+    assert bad == []
+
+
+def test_no_module_shadows_a_function_of_its_package():
+    """``flexitraj.simulate`` is the function; no module is named like a name its package
+    exports (the former ``flexitraj.simulate`` module was shadowed by the function)."""
+    import importlib
+    import pkgutil
+    bad = []
+    for info in pkgutil.walk_packages(ft.__path__, "flexitraj."):
+        parent, _, leaf = info.name.rpartition(".")
+        pkg = importlib.import_module(parent)
+        value = getattr(pkg, leaf, None)
+        if value is not None and not isinstance(value, type(ft)):
+            bad.append(info.name)
     assert bad == []
 
 
@@ -217,16 +354,6 @@ def test_only_plots_imports_matplotlib():
             if any(n.split(".")[0] == "matplotlib" for n in names):
                 users.append(str(path.relative_to(PACKAGE)))
     assert users and {Path(u).parts[0] for u in users} == {"plots"}     # the plots/ package
-
-
-def test_old_import_paths_keep_working():
-    from flexitraj import sweep
-    from flexitraj.description.validate import load_problem, load_robot  # noqa: F401
-    from flexitraj.results.run import Run, RunRecord, load, save  # noqa: F401
-    from flexitraj.results.store import run_folder
-    from flexitraj.sweep import Sweep, load_sweep, read_results, run_sweep  # noqa: F401
-    assert sweep.summary_figures.__module__ == "flexitraj.sweep"
-    assert io.save is ft.save and io.load is ft.load
 
 
 def test_synthesize_model_argument_is_deprecated(arm):

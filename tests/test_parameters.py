@@ -131,16 +131,16 @@ def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
 
 def test_tvlqr_design_reused_by_a_warm_call(rigid_soft):
     import dataclasses
-    sim_mod = importlib.import_module("flexitraj.simulation.simulator")
+    tv_mod = importlib.import_module("flexitraj.control.laws.tvlqr")
     a = _problem()
     p = dataclasses.replace(a, control=dataclasses.replace(a.control, law="tvlqr"))
     first = ft.simulate(p, rigid_soft, duration=0.1)
-    n = len(sim_mod._DESIGNS)
+    n = len(tv_mod.DESIGNS)
     again = ft.simulate(p, rigid_soft, duration=0.1)
-    assert len(sim_mod._DESIGNS) == n                              # no second design
+    assert len(tv_mod.DESIGNS) == n                              # no second design
     np.testing.assert_array_equal(first.x, again.x)
     # another gain weight is another design
     q = dataclasses.replace(p, control=dataclasses.replace(p.control, lqr_r=2.0))
     other = ft.simulate(q, rigid_soft, duration=0.1)
-    assert len(sim_mod._DESIGNS) == min(n + 1, sim_mod._DESIGNS.maxsize)
+    assert len(tv_mod.DESIGNS) == min(n + 1, tv_mod.DESIGNS.maxsize)
     assert np.abs(other.u - first.u).max() > 1e-9

@@ -47,16 +47,14 @@ import numpy as np
 
 from flexitraj.common.cache import LRUCache, content_hash, memoized, per_model
 from flexitraj.common.compiled import FAST_FLAGS, compile_functions
-from flexitraj.control.controller import Controller, motor_state, spring_torque
-from flexitraj.description.types import CONTROL_LAWS
+from flexitraj.control.controller import Controller, motor_state
+from flexitraj.control.laws import ControlLaw, LawContext, law as get_law
 from flexitraj.model.dynamics import ElasticModel, bind_parameters, zmp_from_wrench
 from flexitraj.errors import SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
 #: negative real axis; 1.5 is for accuracy (see the module docstring).
 RHO_H = 1.5
-#: the control laws (``[control] law``, :data:`flexitraj.description.types.CONTROL_LAWS`)
-LAWS = CONTROL_LAWS
 
 
 class ClosedLoop:
@@ -73,9 +71,8 @@ class ClosedLoop:
     """
 
     def __init__(self, model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
-                 law: str = "pd"):
-        if law not in LAWS:
-            raise ValueError(f"law: expected one of {', '.join(LAWS)}, got {law!r}")
+                 law: str | ControlLaw = "pd"):
+        law = get_law(law)
         self.model = model
         self.dt = float(dt)
         self.substeps = int(substeps)
@@ -84,13 +81,14 @@ class ClosedLoop:
         self.compiled = False
         t0 = time.perf_counter()
         step, post = self._symbolic()
-        if law != "pd":
+        own_step = law.symbols(model) or law.carries_input   # pd: the plain step above
+        if own_step:
             step = self._law_step()
         funcs = None
         if compile:
             stem = f"flexitraj_closed_loop_{model.robot.name}"
-            if law != "pd":       # pd keeps its library (and its cache entry) as it was
-                stem += "_" + law.replace("+", "_")
+            if own_step:          # pd keeps its library (and its cache entry) as it was
+                stem += "_" + law.name.replace("+", "_")
             funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
         if funcs is not None:
             self.step, self.post = funcs[step.name()], funcs[post.name()]
@@ -151,10 +149,11 @@ class ClosedLoop:
         return step, post
 
     def _law_step(self) -> ca.Function:
-        """The step of a law other than ``pd``: inputs those of the ``pd`` step (the
-        first one, the accumulated state, augmented by the held input for ``pd+zmp``),
-        then the law's data (see :meth:`run`), then ``p``; outputs ``x_next, u``."""
-        m = self.model
+        """The step of a law with its own inputs: those of the ``pd`` step (the first one,
+        the accumulated state, augmented by the held input for a law that
+        ``carries_input``), then the law's :meth:`~ControlLaw.symbols`, then ``p``;
+        outputs ``x_next, u``."""
+        m, law = self.model, self.law
         nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
         has_F = m.force_point is not None
         x, u, F, p, rk4, rhs = self._rk4()
@@ -163,42 +162,34 @@ class ClosedLoop:
         act = ca.MX.sym("act", ns)
         head = [thr, dthr, ur, kp, kv, F, act]
         head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
-        if self.law == "pd+zmp":
+        if law.carries_input:
             z = ca.MX.sym("z", nx + nu)
             x, u_prev = z[:nx], z[nx:]
         else:
             z = ca.MX.sym("x", nx)
-            x = z
-        th, dth = motor_state(m, x)
-        if self.law == "pd+torque":
-            tau_ref, kt = ca.MX.sym("tau_ref", nu), ca.MX.sym("kt", nu)
-            u_pd = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
-            tau_s = spring_torque(m, x, stiffness=p[0:n], damping=p[n:2 * n])
-            uc = Controller.torque_expression(u_pd, tau_ref, tau_s, kt)
-            extra, extra_names = [tau_ref, kt], ["tau_ref", "kt"]
-        elif self.law == "tvlqr":
-            x_ref, Kf = ca.MX.sym("x_ref", nx), ca.MX.sym("K", nu * nx)
-            uc = Controller.lqr_expression(ur, x_ref, x, ca.reshape(Kf, nu, nx))
-            extra, extra_names = [x_ref, Kf], ["x_ref", "K"]
-        else:                                                  # pd+zmp
-            zmp_ref, Gf = ca.MX.sym("zmp_ref", 2), ca.MX.sym("G", nu * 2)
+            x, u_prev = z, None
+
+        def zmp(u_held):
+            """The ZMP at the sample under ``u_held`` (the first substep's push)."""
             Fm = act[0] * F
-            dx = rhs(x, u_prev, Fm)
+            dx = rhs(x, u_held, Fm)
             lw = m.casadi["load_and_wrench"]
             _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
                 lw(x[:n], x[n:2 * n], dx[n:2 * n])
-            zmp = zmp_from_wrench(w)
-            thr_c = thr + ca.mtimes(ca.reshape(Gf, nu, 2), zmp - zmp_ref)
-            uc = Controller.expression(ur, thr_c, dthr, th, dth, kp, kv)
-            extra, extra_names = [zmp_ref, Gf], ["zmp_ref", "G"]
+            return zmp_from_wrench(w)
+
+        own = law.symbols(m)
+        ctx = LawContext(model=m, x=x, theta_ref=thr, dtheta_ref=dthr, u_ref=ur, kp=kp, kv=kv,
+                         p=p, u_prev=u_prev, zmp=zmp if law.measures_zmp else None)
+        uc = law.expression(ctx, dict(own))
         xn = x
         for j in range(ns):
             xn = rk4(xn, uc, act[j] * F, p)
-        if self.law == "pd+zmp":
+        if law.carries_input:
             xn = ca.vertcat(xn, uc)
-        name = "flexitraj_cl_step_" + self.law.replace("+", "_")
-        return ca.Function(name, [z, *head, *extra, p], [xn, uc],
-                           ["x", *head_names, *extra_names, "p"], ["x_next", "u"])
+        name = "flexitraj_cl_step_" + law.name.replace("+", "_")
+        return ca.Function(name, [z, *head, *(sym for _, sym in own), p], [xn, uc],
+                           ["x", *head_names, *(nm for nm, _ in own), "p"], ["x_next", "u"])
 
     def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
             parameters):
@@ -209,11 +200,10 @@ class ClosedLoop:
         ``act``: (K, substeps) its weight per substep. Returns ``x`` (K+1, nx) at
         ``t_0 .. t_K`` and ``u`` (K, nu) held over each period.
 
-        ``law_data`` (dict) carries the per-period data of the laws other than ``pd``:
-        ``pd+torque``: ``tau_ref`` (K, nu) [N m], ``kt`` (nu,) [V/(N m)];
-        ``tvlqr``: ``x_ref`` (K, nx), ``K`` (K, nu, nx);
-        ``pd+zmp``: ``zmp_ref`` (K, 2) [m], ``G`` (nu, 2) [rad/m], ``u_prev`` (nu,) [V]
-        (the input held before ``t_0``, for the first ZMP reading).
+        ``law_data`` is the law's per-period data (:meth:`ControlLaw.data`; None for
+        ``pd``), turned into the step's inputs by :meth:`ControlLaw.inputs`; a law that
+        ``carries_input`` starts from the input held before ``t_0`` (its data's
+        ``u_prev``).
 
         ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
         (required: the loop is shared by every model of its structure).
@@ -227,17 +217,10 @@ class ClosedLoop:
         if F is None:
             F = np.zeros((K, 6))
             act = np.zeros((K, self.substeps))
-        d = law_data or {}
         z0 = np.asarray(x0, float)
-        extra = []
-        if self.law == "pd+torque":
-            extra = [d["tau_ref"], d["kt"]]
-        elif self.law == "tvlqr":
-            # column-major flattening of each (nu, nx) gain, as casadi's reshape reads it
-            extra = [d["x_ref"], np.asarray(d["K"], float).transpose(0, 2, 1).reshape(K, -1)]
-        elif self.law == "pd+zmp":
-            extra = [d["zmp_ref"], np.asarray(d["G"], float).T.reshape(-1)]
-            z0 = np.r_[z0, np.asarray(d["u_prev"], float)]
+        extra = self.law.inputs(law_data, K) if law_data is not None else []
+        if self.law.carries_input:
+            z0 = np.r_[z0, np.asarray(law_data.u_prev, float)]
         X, U = call_buffered(self._acc[K], [z0, theta_ref, dtheta_ref, u_ref, kp, kv, F, act,
                                             *extra, p])
         return np.vstack([z0[None, :], X])[:, :self.model.nx], U
@@ -297,12 +280,13 @@ CLOSED_LOOP_STATS = {"built": 0, "reused": 0}
 
 
 def closed_loop(model: ElasticModel, dt: float, substeps: int, *, compile: bool = True,
-                law: str = "pd") -> ClosedLoop:
+                law: str | ControlLaw = "pd") -> ClosedLoop:
     """The (cached) :class:`ClosedLoop` of ``model``'s structure for ``dt``, ``substeps``
     and ``law``: a model with other parameters (stiffness, damping, motor constants)
     but the same :attr:`~flexitraj.ElasticModel.structure_key` gets the same loop
     (pass its ``parameters`` to :meth:`ClosedLoop.run`)."""
-    key = (model.structure_key, float(dt), int(substeps), bool(compile), law)
+    law = get_law(law)
+    key = (model.structure_key, float(dt), int(substeps), bool(compile), law.name)
     hit = _CLOSED_LOOPS.get(key)
     if hit is not None:
         CLOSED_LOOP_STATS["reused"] += 1

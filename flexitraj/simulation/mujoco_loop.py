@@ -20,8 +20,8 @@
 
 Both use the same sampled controller as flexitraj's simulator (ZOH at ``dt``), under
 every control law of ``[control] law`` (``pd``, ``pd+torque``, ``tvlqr``, ``pd+zmp``):
-the law's per-period data are :func:`flexitraj.control.law_data._law_data`'s, its output at each
-control instant :func:`flexitraj.control.law_data.law_input`'s (the numpy form of the compiled
+the law's per-period data are :meth:`ControlLaw.data`'s, its output at each
+control instant :meth:`ControlLaw.output`'s (the numpy form of the compiled
 step's law), its initial state that of flexitraj's plant (the static equilibrium under
 the law itself for ``tvlqr`` and ``pd+torque``, under ``pd`` for ``pd`` and ``pd+zmp``;
 on the floor the settling holds the robot under that same law). The ``pd+zmp`` law reads
@@ -52,7 +52,7 @@ from flexitraj.description.types import Problem
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.errors import SolverError
 from flexitraj.simulation.mujoco_plant import INTEGRATORS, MujocoPlant, _mujoco  # noqa: F401  (re-exported)
-from flexitraj.control.law_data import _affine_law, _law_data, law_input
+from flexitraj.control.laws import law as get_law
 from flexitraj.simulation.result import Simulation, frozen
 from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, diverged, plant_model,
                                         substeps_for, zmp_outside)
@@ -215,24 +215,24 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     dtheta0 = opts.dtheta0 if dtheta0 is None else dtheta0
     ddtheta0 = opts.ddtheta0 if ddtheta0 is None else ddtheta0
     dt, T, K, t, s, dtheta_ref = control_grid(reference, controller, duration, timings)
-    law = getattr(problem.control, "law", "pd")
+    law = get_law(getattr(problem.control, "law", "pd"))
     t1 = time.perf_counter()
-    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
-    if law != "pd":
+    law_data = law.data(problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law_data is not None:
         timings["law_design"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
     x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
-                                                                controller, s, dtheta_ref))
+                               ddtheta0, F0, affine=None if law_data is None else
+                               law.affine(law_data, model, controller, s, dtheta_ref))
     # the law that holds the robot before t0 (and settles it on the floor): the law
     # itself where the initial state is its own equilibrium, else pd
-    hold_law = law if law in ("tvlqr", "pd+torque") else "pd"
+    hold_law = law if law.holds_itself else get_law("pd")
 
     def hold(x):
-        return law_input(hold_law, law_data, controller, model, 0, x, s, dtheta_ref)
+        return hold_law.output(law_data, controller, model, 0, x, s, dtheta_ref)
     timings["initial_state"] = time.perf_counter() - t1
     t1 = time.perf_counter()
     ns, rho = substeps_for(model, controller.dt, K, x0, s, substeps)
@@ -288,7 +288,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         if push is not None:
             plant.apply_push(push, t[k], None)
         zmp_k = None
-        if law == "pd+zmp":     # the reading at t_k under the input of the last period
+        if law.measures_zmp:    # the reading at t_k under the input of the last period
             mj.mj_forward(m, d)
             mj.mj_rnePostConstraint(m, d)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -297,7 +297,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
                 zmp_held = zmp_k
             else:               # no load on the floor: no ZMP, the last reading is kept
                 zmp_k, no_reading = zmp_held, no_reading + 1
-        u = law_input(law, law_data, controller, model, k, x, s, dtheta_ref, zmp_k)
+        u = law.output(law_data, controller, model, k, x, s, dtheta_ref, zmp_k)
         d.ctrl[plant.act] = u
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
@@ -332,8 +332,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     if success:
         message = (f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms "
                    f"(MuJoCo {mj.__version__}, {integrator}, {ns} steps of {dt / ns * 1e6:.4g} µs)")
-        if law != "pd":
-            message += f" under the {law} law"
+        if law_data is not None:
+            message += f" under the {law.name} law"
         if no_reading:
             message += (f"; the floor carried no load at {no_reading} control instants "
                         "(no ZMP reading: the last one was kept)")

@@ -41,14 +41,27 @@ import numpy as np
 from flexitraj.simulation.closed_loop import (closed_loop)
 from flexitraj.control.controller import Controller, motor_state, sampling_margin
 from flexitraj.description.types import Problem
-from flexitraj.model.dynamics import ElasticModel
-from flexitraj.control.law_data import (_affine_law, _last_input, _law_data)
+from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.control.laws import law as get_law
 from flexitraj.simulation.result import Push, Simulation, frozen
 from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, first_bad, plant_model,
                                         substeps_for, zmp_outside)
 
 #: The plants :func:`simulate` can run (``plant=``).
 PLANTS = ("flexitraj", "mujoco", "mujoco-floor")
+
+def last_input(law, data, cl, model, controller, s, dtheta_ref, X, U, K, F_K) -> np.ndarray:
+    """What ``law`` would output at the last sample ``t_K`` (numpy), reading the ZMP
+    under the input held over the last period for a law that ``measures_zmp``."""
+    zmp = None
+    if law.measures_zmp:
+        u_prev = U[K - 1] if K > 0 else data.u_prev
+        _, _, w = cl.evaluate_post(X[K][None, :], u_prev[None, :],
+                                   None if F_K is None else F_K[None, :],
+                                   parameters=model.parameters)
+        zmp = zmp_from_wrench(w[0])
+    return law.output(data, controller, model, K, X[K], s, dtheta_ref, zmp)
+
 
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
@@ -135,18 +148,17 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         F_samples = np.zeros((K + 1, 6))
     F0 = None if F_samples is None else F_samples[0]
 
+    law = get_law(getattr(problem.control, "law", "pd"))
     t1 = time.perf_counter()
-    law = getattr(problem.control, "law", "pd")
-    t1 = time.perf_counter()
-    law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
-    if law != "pd":
+    law_data = law.data(problem, reference, model, controller, s, dtheta_ref, t, K)
+    if law_data is not None:
         timings["law_design"] = time.perf_counter() - t1
+    affine = None if law_data is None else law.affine(law_data, model, controller, s, dtheta_ref)
     x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0, affine=_affine_law(law, law_data, model,
-                                                                controller, s, dtheta_ref))
-    if law == "pd+zmp":     # the input that held the robot still before t0
+                               ddtheta0, F0, affine=affine)
+    if law.carries_input:     # the input that held the robot still before t0
         th0, dth0 = motor_state(model, x0)
-        law_data["u_prev"] = controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0)
+        law.start(law_data, controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0))
     timings["initial_state"] = time.perf_counter() - t1
 
     # substeps from the spectral radius at the start and along the reference
@@ -175,8 +187,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         m_good = K + 1
         status, success, t_fail = "ok", True, None
         message = f"simulated {T:.4g} s in {K} control periods of {dt * 1e3:.4g} ms"
-        if law != "pd":
-            message += f" under the {law} law"
+        if law_data is not None:
+            message += f" under the {law.name} law"
     else:
         m_good = kb
         status, success, t_fail = "diverged", False, float(t[kb])
@@ -191,10 +203,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     n_held = min(m_good, K)
     Uall[:n_held] = U[:n_held]
     if m_good == K + 1:
-        Uall[K] = controller(s.u[K], s.theta[K], dtheta_ref[K], theta[K], dtheta[K])
-        if law != "pd":
-            Uall[K] = _last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U,
-                                  K, None if F_samples is None else F_samples[K])
+        Uall[K] = last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U, K,
+                             None if F_samples is None else F_samples[K])
     if m_good:
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good],
                                    parameters=model.parameters)
