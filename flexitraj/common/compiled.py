@@ -121,7 +121,8 @@ def _cpu_id() -> str:
     return platform.machine() + hashlib.sha256(info.encode()).hexdigest()[:16]
 
 
-def _cores() -> int:
+def cores() -> int:
+    """The cores this process may run on (its CPU affinity on Linux)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:                 # not on Linux
@@ -188,7 +189,7 @@ def build_library(sources: list[tuple[str, str]], lib: Path, *, cc: str, flags,
         The compiler failed (its message in the exception).
     """
     t0 = time.perf_counter()
-    jobs = max(1, int(jobs or _cores()))
+    jobs = max(1, int(jobs or cores()))
     compile_flags = [f for f in flags if f != "-shared"]
     lib.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=lib.parent) as tmp:

@@ -14,7 +14,7 @@ from flexitraj.description.types import (DH,
     JOINT_TYPES, Foot, Joint, Limits, Motor)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
-from flexitraj.description.tables import (_Table, _identifier)
+from flexitraj.description.tables import (_Table, _hint, _identifier)
 
 
 
@@ -179,3 +179,23 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
                  motor=motor, limits=limits, mass=mass, com=com, inertia=inertia)
 
 
+def read_points(pts, t: _Table, table: str, where: str, known) -> list[tuple[str, str, np.ndarray]]:
+    """The ``[[robot.points]]`` tables as ``(name, place, xyz)``: a unique identifier, the
+    ``where`` field (``"joint"`` in a robot file, ``"link"`` for a URDF robot) naming one
+    of ``known`` (or ``"ground"`` for a joint), and ``xyz`` (3,) [m] (default 0)."""
+    if not isinstance(pts, list):
+        raise t.err("points", f"expected an array of tables {{name, {where}, xyz}}")
+    out, seen = [], set()
+    for i, pd in enumerate(pts):
+        pt = _Table(pd, t.file, f"{table}.points[{i}]")
+        name = _identifier(pt, "name")
+        place = pt.str(where)
+        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
+        pt.finish()
+        if place not in known and not (where == "joint" and place == "ground"):
+            raise pt.err(where, f"point on an unknown {where} {place!r}{_hint(place, sorted(known))}")
+        if name in seen:
+            raise pt.err("name", f"duplicate point name {name!r}")
+        seen.add(name)
+        out.append((name, place, xyz))
+    return out

@@ -58,7 +58,7 @@ from flexitraj.description.types import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOI
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
 from flexitraj.description.tables import _IDENTIFIER, _Table, _hint
-from flexitraj.description.fields import _foot, _joint, _motor
+from flexitraj.description.fields import _foot, _joint, _motor, read_points
 from flexitraj.description.urdf_parse import (MOVING_TYPES, Urdf, UrdfJoint, parse_urdf,
     resolve_uri)
 
@@ -469,24 +469,8 @@ def _check_masses(out: Sequence[Joint], file: str) -> None:
 def _points(pts_raw, t: _Table, urdf: Urdf, body_of: dict, X: dict, made: list) -> list[Point]:
     """The ``[[robot.points]]``: named points fixed to URDF links, moved to the frame of
     the joint that carries their link."""
-    file = urdf.file
     points = []
-    if not isinstance(pts_raw, list):
-        raise t.err("points", "expected an array of tables {name, link, xyz}")
-    pseen: set[str] = set()
-    for i, pd in enumerate(pts_raw):
-        pt = _Table(pd, t.file, f"robot.points[{i}]")
-        pname = pt.str("name")
-        if not _IDENTIFIER.fullmatch(pname):
-            raise pt.err("name", f"expected a name of letters, digits and '_', got {pname!r}")
-        link = pt.str("link")
-        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
-        pt.finish()
-        if link not in urdf.links:
-            raise pt.err("link", f"unknown link {link!r} in {file}{_hint(link, urdf.links)}")
-        if pname in pseen:
-            raise pt.err("name", f"duplicate point name {pname!r}")
-        pseen.add(pname)
+    for pname, link, xyz in read_points(pts_raw, t, "robot", "link", urdf.links):
         kb = body_of[link]
         M = X[link]
         p = M[:3, :3] @ np.asarray(xyz) + M[:3, 3]

@@ -20,7 +20,7 @@ from flexitraj.description.types import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_
     SimulationOptions, Task, Transcription, Weights)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
-from flexitraj.description.fields import (_foot, _motor, _JointOverride, _joint)
+from flexitraj.description.fields import (_foot, _motor, _JointOverride, _joint, read_points)
 from flexitraj.description.tables import (_Table, _check_number, _check_override_key, _freeze,
     _from_override, _hint, _identifier, parse_override, _parse_toml, _read_text, _read_toml,
     _set_dotted, _show)
@@ -112,23 +112,8 @@ def _robot(data: dict, file: str, table: str = "robot",
                                    file=file, table=f"{table}.joints[{i}]", field="parent")
             chain.append(cur)
             cur = parent_of[cur]
-    points = []
-    pts = t.raw("points", [])
-    if not isinstance(pts, list):
-        raise t.err("points", "expected an array of tables [[robot.points]]")
-    pseen: set[str] = set()
-    for i, pd in enumerate(pts):
-        pt = _Table(pd, file, f"{table}.points[{i}]")
-        pname = _identifier(pt, "name")
-        pj = pt.str("joint")
-        xyz = pt.vec("xyz", 3, default=[0.0, 0.0, 0.0])
-        pt.finish()
-        if pj != "ground" and pj not in names:
-            raise pt.err("joint", f"point on an unknown joint {pj!r}{_hint(pj, sorted(names))}")
-        if pname in pseen:
-            raise pt.err("name", f"duplicate point name {pname!r}")
-        pseen.add(pname)
-        points.append(Point(name=pname, joint=pj, xyz=xyz))
+    points = [Point(name=pname, joint=pj, xyz=xyz)
+              for pname, pj, xyz in read_points(t.raw("points", []), t, table, "joint", names)]
     foot = _foot(t.sub("foot"))
     t.finish()
     if sum(j.mass for j in joints) <= 0.0:

@@ -59,6 +59,7 @@ import numpy as np
 
 from flexitraj.description.types import Problem, rz4
 from flexitraj.errors import ProblemError
+from flexitraj.export.urdf import xml_number
 
 MIN_MASS = 1.0e-10
 """kg: the mass given to massless moving bodies (rotors and massless link frames)."""
@@ -84,13 +85,8 @@ needs a mass (a plate of a few mm of rubber); with LR sole joints the plate is t
 foot itself and nothing is added."""
 
 
-def _num(x: float) -> str:
-    x = float(x)
-    return "0" if x == 0.0 else repr(x)
-
-
 def _vec(v) -> str:
-    return " ".join(_num(x) for x in np.ravel(v))
+    return " ".join(xml_number(x) for x in np.ravel(v))
 
 
 def _quat(R: np.ndarray) -> np.ndarray:
@@ -122,7 +118,7 @@ def _inertial(mass: float, com, inertia, link: np.ndarray, moving: bool) -> str 
     if mass <= 0.0:
         if not moving:
             return None
-        return (f'<inertial pos="0 0 0" mass="{_num(MIN_MASS)}" '
+        return (f'<inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
                 f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>')
     R = link[:3, :3]
     c = R @ np.asarray(com, float) + link[:3, 3]
@@ -131,7 +127,7 @@ def _inertial(mass: float, com, inertia, link: np.ndarray, moving: bool) -> str 
     if moving and np.min(np.linalg.eigvalsh(I)) < MIN_INERTIA:
         I = I + MIN_INERTIA * np.eye(3)
     full = [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
-    return f'<inertial pos="{_vec(c)}" mass="{_num(mass)}" fullinertia="{_vec(full)}"/>'
+    return f'<inertial pos="{_vec(c)}" mass="{xml_number(mass)}" fullinertia="{_vec(full)}"/>'
 
 
 def swing_link(problem: Problem) -> str | None:
@@ -224,7 +220,7 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
            " -->",
            '  <compiler angle="radian" autolimits="true" inertiafromgeom="false" '
            'balanceinertia="false" boundmass="0" boundinertia="0"/>',
-           f'  <option timestep="{_num(h)}" integrator="RK4" gravity="{_vec(robot.gravity)}" '
+           f'  <option timestep="{xml_number(h)}" integrator="RK4" gravity="{_vec(robot.gravity)}" '
            f'cone="elliptic"/>',
            '  <size memory="8M"/>',
            '  <default><geom contype="0" conaffinity="0"/></default>',
@@ -246,24 +242,24 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
             B_m = j.motor.B / j.motor.S
             if j.type == "AE":
                 out.append(f"{indent}<body name={quoteattr(name + '_rotor')} {_pose(M)}>")
-                out.append(f'{indent}  <inertial pos="0 0 0" mass="{_num(MIN_MASS)}" '
+                out.append(f'{indent}  <inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
                            f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>')
                 out.append(f'{indent}  <joint name={quoteattr(name + "_theta")} type="hinge" '
-                           f'axis="0 0 1" armature="{_num(I_arm)}" damping="{_num(B_m)}"/>')
+                           f'axis="0 0 1" armature="{xml_number(I_arm)}" damping="{xml_number(B_m)}"/>')
                 out.append(f"{indent}  <body name={quoteattr(name)} pos=\"0 0 0\">")
                 out.append(f'{indent}    <joint name={quoteattr(name + "_xi")} type="hinge" '
-                           f'axis="0 0 1" stiffness="{_num(j.stiffness)}" '
-                           f'damping="{_num(j.damping)}"/>')
+                           f'axis="0 0 1" stiffness="{xml_number(j.stiffness)}" '
+                           f'damping="{xml_number(j.damping)}"/>')
                 inner = indent + "    "
             else:
                 out.append(f"{indent}<body name={quoteattr(name)} {_pose(M)}>")
                 if j.type == "AR":
                     out.append(f'{indent}  <joint name={quoteattr(name)} type="hinge" '
-                               f'axis="0 0 1" armature="{_num(I_arm)}" damping="{_num(B_m)}"/>')
+                               f'axis="0 0 1" armature="{xml_number(I_arm)}" damping="{xml_number(B_m)}"/>')
                 else:   # LE
                     out.append(f'{indent}  <joint name={quoteattr(name)} type="hinge" '
-                               f'axis="0 0 1" stiffness="{_num(j.stiffness)}" '
-                               f'damping="{_num(j.damping)}" springref="{_num(j.q_locked)}" '
+                               f'axis="0 0 1" stiffness="{xml_number(j.stiffness)}" '
+                               f'damping="{xml_number(j.damping)}" springref="{xml_number(j.q_locked)}" '
                                f'ref="0"/>')
                 inner = indent + "  "
         iner = _inertial(j.mass, j.com, j.inertia, link, moving=True)
@@ -304,7 +300,7 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
             a, b, c = foot.size[0], foot.size[1], SOLE_THICKNESS
             box = [m * (b * b + c * c) / 12, m * (a * a + c * c) / 12, m * (a * a + b * b) / 12]
             out.append(f'      <inertial pos="{_vec([foot.center[0], foot.center[1], hz])}" '
-                       f'mass="{_num(m)}" diaginertia="{_vec(box)}"/>')
+                       f'mass="{xml_number(m)}" diaginertia="{_vec(box)}"/>')
         out.append(f'      <geom name="stance_sole" type="box" '
                    f'pos="{_vec([foot.center[0], foot.center[1], hz])}" '
                    f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" '
@@ -322,14 +318,14 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         pair_geoms = ["stance_sole"] + (["swing_sole"] if swing is not None else [])
         for g in pair_geoms:
             out.append(f'    <pair name="{g}_floor" geom1="floor" geom2="{g}" condim="3" '
-                       f'friction="{_num(mu)} {_num(mu)} 0.005 0.0001 0.0001" {sr}/>')
+                       f'friction="{xml_number(mu)} {xml_number(mu)} 0.005 0.0001 0.0001" {sr}/>')
         out.append("  </contact>")
     out.append("  <actuator>")
     for j in robot.joints:
         if j.type in ("AE", "AR"):
             target = j.name + "_theta" if j.type == "AE" else j.name
             out.append(f'    <motor name={quoteattr(j.name)} joint={quoteattr(target)} '
-                       f'gear="{_num(1.0 / j.motor.S)}"/>')
+                       f'gear="{xml_number(1.0 / j.motor.S)}"/>')
     out.append("  </actuator>")
     out.append("</mujoco>")
     return "\n".join(out) + "\n"

@@ -58,15 +58,14 @@ MUJOCO_MIN_INERTIA = 1.0e-12
 massless moving links."""
 
 
-def _num(x: float) -> str:
+def xml_number(x: float) -> str:
+    """A number as URDF and MJCF attributes write it: exact (``repr``), ``0`` for zero."""
     x = float(x)
-    if x == 0.0:
-        return "0"
-    return repr(x)
+    return "0" if x == 0.0 else repr(x)
 
 
 def _vec(v) -> str:
-    return " ".join(_num(x) for x in v)
+    return " ".join(xml_number(x) for x in v)
 
 
 def rpy_from_matrix(R: np.ndarray) -> tuple[float, float, float]:
@@ -156,8 +155,8 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
             vel = max(abs(v) for v in j.limits.dq) if j.limits.dq is not None else WIDE_RATE
             eff = (max(abs(v) for v in j.limits.u) / j.motor.S if j.limits.u is not None
                    else WIDE_RATE)
-            out.append(f'    <limit lower="{_num(lo)}" upper="{_num(hi)}" '
-                       f'effort="{_num(eff)}" velocity="{_num(vel)}"/>')
+            out.append(f'    <limit lower="{xml_number(lo)}" upper="{xml_number(hi)}" '
+                       f'effort="{xml_number(eff)}" velocity="{xml_number(vel)}"/>')
         out.append(f"    <parent link={quoteattr(parent_link)}/>")
         out.append(f"    <child link={quoteattr(body)}/>")
         out.append("  </joint>")
@@ -173,10 +172,10 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
             out.append(f"  <link name={jn}>")
             out.append("    <inertial>")
             out.append(f'      <origin xyz="{_vec(j.com)}" rpy="0 0 0"/>')
-            out.append(f'      <mass value="{_num(j.mass)}"/>')
-            out.append(f'      <inertia ixx="{_num(I[0, 0])}" ixy="{_num(I[0, 1])}" '
-                       f'ixz="{_num(I[0, 2])}" iyy="{_num(I[1, 1])}" iyz="{_num(I[1, 2])}" '
-                       f'izz="{_num(I[2, 2])}"/>')
+            out.append(f'      <mass value="{xml_number(j.mass)}"/>')
+            out.append(f'      <inertia ixx="{xml_number(I[0, 0])}" ixy="{xml_number(I[0, 1])}" '
+                       f'ixz="{xml_number(I[0, 2])}" iyy="{xml_number(I[1, 1])}" iyz="{xml_number(I[1, 2])}" '
+                       f'izz="{xml_number(I[2, 2])}"/>')
             out.append("    </inertial>")
             out.append("  </link>")
         else:

@@ -43,15 +43,6 @@ def clean_constant(a, tol: float = 1e-14) -> np.ndarray:
     return a
 
 
-def link_transform(alpha: float, l: float, d: float) -> np.ndarray:
-    """Constant part ``L = Tz(d) · Tx(l) · Rx(alpha)`` of a DH transform, (4, 4)."""
-    ca_, sa = np.cos(alpha), np.sin(alpha)
-    return np.array([[1.0, 0.0, 0.0, l],
-                     [0.0, ca_, -sa, 0.0],
-                     [0.0, sa, ca_, d],
-                     [0.0, 0.0, 0.0, 1.0]])
-
-
 @dataclass(frozen=True)
 class Tree:
     """Topology of a robot tree, in an order where parents precede children.

@@ -21,6 +21,7 @@ from typing import Iterable, Mapping
 
 import numpy as np
 
+from flexitraj.common.compiled import cores
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.sweep.cases import (_one_line, case_spec, finish_case, rigid_key, rigid_spec,
     solve_rigid)
@@ -151,10 +152,7 @@ def local_cluster(n: int, *, dashboard: bool = True):
 
 
 def _default_workers() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:                 # not on Linux
-        return max(1, os.cpu_count() or 1)
+    return cores()
 
 
 def run_sweep(sweep: Sweep | str | os.PathLike, out: str | os.PathLike, *,

@@ -22,7 +22,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from flexitraj.analysis.metrics import is_number
-from flexitraj.description.types import REFERENCE_KINDS
+from flexitraj.description.types import JOINT_TYPES, REFERENCE_KINDS
 from flexitraj.errors import ProblemError
 
 
@@ -32,7 +32,6 @@ SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
 #: ``plant``: the simulated plant (flexitraj.simulation.simulator.PLANTS); ``types``: a joint-type
 #: assignment ``{joint: type}`` drawn by ``[random_types]``
 SPECIAL_AXES = ("reference", "push", *SCALE_AXES, "plant", "types")
-JOINT_TYPES = ("AE", "AR", "LE", "LR")
 #: keys of a ``push`` axis value (a table; or the string "none")
 PUSH_KEYS = ("point", "force", "moment", "start", "stop")
 RESULTS_FILE = "results.csv"
