@@ -236,9 +236,10 @@ def clear_in_process_caches() -> None:
     the loaded C libraries: what each call paid before these caches (it built the model,
     sampled the reference, generated the closed loop's C and found its library loaded)."""
     import importlib
-    fcache, fcl, ftv, fs = (importlib.import_module(f"flexitraj.{m}") for m in (
-        "model.cache", "simulation.closed_loop", "control.lqr", "simulation.simulator"))
-    for c in (fcache.MODELS, fcache.STRUCTURES, fcache._ROBOT_KEYS, fs._SAMPLES,
+    fcache, fkeys, fcl, ftv, fs = (importlib.import_module(f"flexitraj.{m}") for m in (
+        "model.cache", "model.keys", "simulation.closed_loop", "control.lqr",
+        "simulation.setup"))
+    for c in (fcache.MODELS, fcache.STRUCTURES, fkeys._ROBOT_KEYS, fs.SAMPLES,
               fcl._CLOSED_LOOPS, fcl._LIN, fcl._LIN_BOUND, fcl._RESULTS, ftv._LIN,
               ftv._LIN_BOUND):
         c.clear()
@@ -366,7 +367,7 @@ def main(argv=None) -> int:
         old = os.environ.get("FLEXITRAJ_CACHE")
         os.environ["FLEXITRAJ_CACHE"] = cache
         import flexitraj.common.compiled as fc
-        import flexitraj.simulation.simulator as fs
+        import flexitraj.simulation.closed_loop as fs
         saved = dict(fc._LIBRARIES), dict(fs._CLOSED_LOOPS)
         fc._LIBRARIES.clear()
         fs._CLOSED_LOOPS.clear()

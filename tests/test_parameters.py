@@ -117,7 +117,7 @@ def test_two_simulate_calls_with_different_stiffness_build_one_closed_loop(rigid
 
 
 def test_reference_sample_reused_only_for_the_same_content(rigid_soft):
-    sim_mod = importlib.import_module("flexitraj.simulation.simulator")
+    sim_mod = importlib.import_module("flexitraj.reference.trajectory")
     key = sim_mod.content_key(rigid_soft)
     assert key == sim_mod.content_key(rigid_soft)
     q = rigid_soft.q

@@ -16,7 +16,7 @@ robots) holds at most that many models or compiled functions:
   model's parameters are an input), ``_LIN_BOUND`` (8 each) bound to a model's numbers;
 * ``closed_loop._RESULTS`` (32): equilibria and spectral radii by a hash of their inputs;
 * ``simulate._SAMPLES`` (8): references sampled on a control grid, by their content;
-  ``law_data._DESIGNS`` (8): tvlqr designs per reference content, robot and control;
+  ``control.laws.tvlqr.DESIGNS`` (8): tvlqr designs per reference content, robot and control;
 * ``_ROBOT_KEYS`` (64): :func:`robot_key` per robot object.
 
 The size of each is its ``maxsize``, chosen so that a sweep over a few robot

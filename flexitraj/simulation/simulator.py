@@ -22,7 +22,7 @@ the same functions), a :class:`~flexitraj.reference.trajectory.Reference` is sam
 control grid (:data:`_SAMPLES`, by a hash of its content), the equilibrium and the
 substeps are memoized on their inputs, the compiled closed loop is the structure's
 (the plant's parameters are its input) and a tvlqr design is kept per case
-(:data:`_DESIGNS`).
+(:data:`flexitraj.control.laws.tvlqr.DESIGNS`).
 
 External push
 -------------
