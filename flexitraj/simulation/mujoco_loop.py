@@ -54,7 +54,8 @@ from flexitraj.errors import SolverError
 from flexitraj.simulation.mujoco_plant import INTEGRATORS, MujocoPlant, _mujoco  # noqa: F401  (re-exported)
 from flexitraj.control.laws import law as get_law
 from flexitraj.simulation.result import Simulation, frozen
-from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, diverged, plant_model,
+from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, diverged,
+                                        plant_model, starting_state,
                                         substeps_for, zmp_outside)
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
@@ -224,7 +225,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
-    x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+    x0, label = starting_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
                                ddtheta0, F0, affine=None if law_data is None else
                                law.affine(law_data, model, controller, s, dtheta_ref))
     # the law that holds the robot before t0 (and settles it on the floor): the law

@@ -78,7 +78,7 @@ def zmp_outside(wrench: np.ndarray, t: np.ndarray, foot):
     return zmp, out["first_exit_time"], out["fraction_outside"]
 
 
-def initial_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
+def starting_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
                    affine=None):
     n, e = model.n, model.n_theta
     if isinstance(option, str):

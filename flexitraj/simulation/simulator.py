@@ -44,7 +44,8 @@ from flexitraj.description.types import Problem
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.control.laws import law as get_law
 from flexitraj.simulation.result import Push, Simulation, frozen
-from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, first_bad, plant_model,
+from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, first_bad,
+                                        plant_model, starting_state,
                                         substeps_for, zmp_outside)
 
 #: The plants :func:`simulate` can run (``plant=``).
@@ -154,7 +155,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     if law_data is not None:
         timings["law_design"] = time.perf_counter() - t1
     affine = None if law_data is None else law.affine(law_data, model, controller, s, dtheta_ref)
-    x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+    x0, label = starting_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
                                ddtheta0, F0, affine=affine)
     if law.carries_input:     # the input that held the robot still before t0
         th0, dth0 = motor_state(model, x0)
