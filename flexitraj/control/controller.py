@@ -50,8 +50,7 @@ law once per period in numpy (:func:`flexitraj.control.law_data.law_input`).
     time-varying LQR gains of :func:`flexitraj.control.lqr.tvlqr` (design model: the
     reference's estimated elastic model; ZOH-exact discretization; backward Riccati
     from the DARE of the final posture).
-``pd+zmp`` (sensors: motor encoders and the ground reaction, i.e. a force plate or
-the stance foot's force/torque sensor)
+``pd+zmp`` (sensors: motor encoders and the ground reaction, i.e. a force plate or the stance foot's force/torque sensor)
     ``pd`` with the stance-ankle motor references corrected in proportion to the
     measured ZMP error: ``theta°_a <- theta°_a + G (zmp - zmp°)``, with
     ``G = -k pinv(S)``, ``S = d zmp / d theta°_a`` the instantaneous sensitivity of the

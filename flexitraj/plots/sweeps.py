@@ -151,7 +151,7 @@ def _sweep_safe(key: str) -> str:
 # --------------------------------------------------------------------------- control laws
 def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[float],
               path=None, *, title: str = "control laws", dpi: int = 120):
-    """Grouped bars of the closed-loop max |ZMP − ZMP°| [mm] (log scale) per stiffness
+    """Grouped bars of the closed-loop max ``|ZMP − ZMP°|`` [mm] (log scale) per stiffness
     estimate, one bar per control law, one panel per reference kind (rows of
     :func:`flexitraj.sweep.law_comparison.laws_rows`). Failed cases are hatched at their last value.
 

@@ -18,7 +18,7 @@ from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.reference.trajectory import content_key
 from flexitraj.simulation.closed_loop import choose_substeps, equilibrium, spectral_radius
 
-#: Divergence thresholds: |angle| [rad] and |velocity| [rad/s] (both plants).
+#: Divergence thresholds: ``|angle|`` [rad] and ``|velocity|`` [rad/s] (both plants).
 MAX_ANGLE = 10.0
 MAX_VELOCITY = 1.0e3
 

@@ -1,4 +1,4 @@
-"""The control-law comparison: ``flexitraj compare P --laws ... --estimates ... --out DIR``.
+"""The control-law comparison: ``flexitraj compare P --laws LIST --estimates LIST --out DIR``.
 
 Every control law × reference kind (rigid, elastic) × stiffness estimate runs as one
 case of a sweep (:mod:`flexitraj.sweep`, Dask): the sweep file is written to
@@ -145,7 +145,7 @@ def _fmt(v, scale=1.0, digits=4) -> str:
 
 
 def markdown(rows, laws, estimates) -> str:
-    """One line per law × push × reference: max |ZMP − ZMP°| [mm] at each estimate, then the
+    """One line per law × push × reference: max ``|ZMP − ZMP°|`` [mm] at each estimate, then the
     worst RMS [mm], time outside the foot [s], max link error [mrad], peak u [V] and
     the mean simulation time [s] over the estimates."""
     pushes = list(dict.fromkeys(r["push"] for r in rows)) or ["none"]
