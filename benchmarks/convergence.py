@@ -1,9 +1,9 @@
-"""Grid convergence of the rigid and the elastic reference (README, ``## Convergence``).
+"""Grid convergence of the rigid and the elastic reference (docs/optimal-control.md, ``## Convergence``).
 
     python benchmarks/convergence.py [--problems halfstep13 halfstep13_soft]
                                      [--grids 25 50 100] [--out FILE.json] [--markdown]
 
-The README table: ``--problems halfstep13 --grids 25 50 100 --out c.json``, then
+The table of docs/optimal-control.md: ``--problems halfstep13 --grids 25 50 100 --out c.json``, then
 ``--problems halfstep13_soft --grids 25 50 100 40 --out c.json --markdown``.
 
 For each problem and grid: ``synthesize`` the rigid reference, then the elastic one
@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     ap.add_argument("--grids", nargs="*", type=int, default=[25, 50, 100],
                     help="intervals (none: only print the table of --out)")
     ap.add_argument("--out", type=Path, default=None, help="write the figures as JSON")
-    ap.add_argument("--markdown", action="store_true", help="print the README table")
+    ap.add_argument("--markdown", action="store_true", help="print the Markdown table")
     ap.add_argument("--problem-dir", type=Path, default=ROOT / "problems")
     ap.add_argument("--save", type=Path, default=None,
                     help="also save every reference as a run folder in this directory")

@@ -1,11 +1,11 @@
-"""Regenerate the README figures in docs/figures/ from `flexitraj compare`.
+"""Regenerate the figures of the README and docs/optimal-control.md in docs/figures/ from `flexitraj compare`.
 
     python docs/make_figures.py [--problem problems/halfstep13.toml] [--out docs/figures]
                                 [--results FOLDER] [--intervals N]
 
 Runs ``flexitraj compare PROBLEM`` (the command of the README, ≈ 30 s; ≈ 1 min the first
 time, when the C code is compiled) into a temporary results folder (or ``--results``,
-to keep it), copies the figures the README shows into ``--out`` and prints the metrics
+to keep it), copies the figures the docs show into ``--out`` and prints the metrics
 table (Markdown) for the README. PNGs are drawn at 100 dpi and re-encoded with a
 256-colour palette when that is smaller; each must stay under 150 kB.
 """

@@ -1,4 +1,4 @@
-"""Regenerate the figures and tables of the README section "The true robot in MuJoCo".
+"""Regenerate the figures and tables of docs/mujoco.md, "The true robot in MuJoCo".
 
     python docs/make_floor_figures.py [--problem problems/halfstep13.toml ...]
                                       [--out docs/figures] [--results FOLDER]

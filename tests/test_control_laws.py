@@ -325,7 +325,7 @@ _RIGID = {}
 @pytest.mark.parametrize("intervals", [25, 12], ids=["N25", "N12"])
 @pytest.mark.parametrize("estimate", ESTIMATES)
 def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
-    """A claim about the law, so checked on two references (N = 25 and N = 12; the README
+    """A claim about the law, so checked on two references (N = 25 and N = 12; docs/control-laws.md
     reports the problem's grid, N = 50). tvlqr beats pd for estimates 0.6-1.0. With a
     design model too stiff it does not on the current references (the half step with the
     swing foot's lift-off and the smooth snap): at 1.2 and 1.4 measured 7.06 vs 6.69 mm and

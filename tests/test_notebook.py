@@ -105,7 +105,7 @@ def test_table(summary):
     # the elastic reference keeps the ZMP inside the foot and follows its ZMP° closely.
     # (The seed's exit of the rigid reference from the foot held for the earlier, more
     # violent half step; the human-like one -- trunk within 0.1 rad, no ZMP° jumps at the
-    # ends -- keeps it inside on halfstep13: README, "Convergence".)
+    # ends -- keeps it inside on halfstep13: docs/optimal-control.md, "Convergence".)
     assert rows["zmp_excursion_max"]["rigid"] >= rows["zmp_excursion_max"]["elastic"]
     assert rows["zmp_excursion_max"]["elastic"] == 0.0
     assert rows["zmp_error_max"]["elastic"] < 0.1 * rows["zmp_error_max"]["rigid"]

@@ -408,7 +408,7 @@ def test_soft_voltage_is_continuous_at_the_knots(elastic_soft):
     Hermite–Simpson's motion, whose jerk jumps at the knots; the motor side reads the
     jerk their dynamics imply instead (flexitraj.model.spring_inverse.load_rate_function). Measured on
     the file's grid (N = 40): jumps of 1.7e-6 V (peak 0.414 V); at N = 50, 0.010 V when
-    the LE jerk was the interpolant's (README, "Convergence")."""
+    the LE jerk was the interpolant's (docs/optimal-control.md, "Convergence")."""
     knots = elastic_soft.colloc.knot_times[1:-1]
     after = elastic_soft.sample(knots + 1e-7).u
     before = elastic_soft.sample(knots - 1e-7).u
@@ -575,8 +575,8 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="measured on the current formulation: x 100 stops at "
-                   "IPOPT's 300-iteration limit, x 1000 at its acceptable level (README, "
-                   "Limitations)")
+                   "IPOPT's 300-iteration limit, x 1000 at its acceptable level (docs/"
+                   "optimal-control.md, the rigid limit)")
 def test_rigid_limit_converges(rigid_limit):
     """Every stiffened elastic NLP converges (warm-started from the rigid reference)."""
     assert all(r["success"] for r in rigid_limit), [(r["k"], r["status"]) for r in rigid_limit]
@@ -836,7 +836,7 @@ def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
     u°, ``I (H Δsnap) / C`` over the spring's time constant, where the snap of the link
     motion jumps: it grew with N (0.036 -> 0.051 V) while the crackle term penalized the
     snap's jump from rest at both ends, which forced a snap layer one or two intervals
-    wide on every grid (README, "Convergence")."""
+    wide on every grid (docs/optimal-control.md, "Convergence")."""
     (N, a), (N2, b) = sorted(halfstep13_grids.items())
     assert abs(b["du_max"] - a["du_max"]) <= 0.10 * b["du_max"], (a["du_max"], b["du_max"])
     assert b["du_max"] < 0.1 * b["u_peak"]
@@ -849,7 +849,7 @@ def test_nlp_motor_side_is_close_to_the_exact_pass(halfstep13_grids):
     points: within 6 % of the peak voltage on N and 2N. (Measured: 0.014 and 0.0087 V at
     N = 50 and 100, peak 0.39 V; 0.027 and 0.029 V while the crackle term also penalized
     the snap's jump from rest, which put a quasi-step of u° the spline of the load does
-    not see at the first interior knot; see the README, "Convergence".)"""
+    not see at the first interior knot; see docs/optimal-control.md, "Convergence".)"""
     for n_, r in sorted(halfstep13_grids.items()):
         gap = r["ref"].stats["motor_side_gap"]
         assert gap < 0.06 * r["u_peak"], (n_, gap, r["u_peak"])
