@@ -369,3 +369,35 @@ def test_synthesize_model_argument_is_deprecated(arm):
         warnings.simplefilter("error", DeprecationWarning)
         with pytest.raises(ft.ProblemError, match="task"):
             ft.synthesize(replace(problem, task=None), reference="rigid", plant_model=model)
+
+
+# --------------------------------------------------------------------------- the design document
+def _project_files():
+    import subprocess
+    out = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True).stdout
+    files = [ROOT / f for f in out.split()] if out else list(ROOT.rglob("*"))
+    return [f for f in files if f.is_file() and f.suffix in (".py", ".md", ".toml", ".ipynb",
+                                                               ".rst", ".txt", ".cfg")]
+
+
+def test_every_design_reference_resolves_into_docs_design():
+    import re
+    design = (ROOT / "docs" / "design.md").read_text(encoding="utf-8")
+    sections = set(re.findall(r"^##+ (\d+(?:\.\d+)?)[. ]", design, flags=re.M))
+    assert {"1", "2", "5", "8", "9", "10"} <= sections
+    refs, missing = 0, []
+    for f in _project_files():
+        for m in re.finditer(r"DESIGN §(\d+(?:\.\d+)?)", f.read_text(encoding="utf-8",
+                                                                       errors="replace")):
+            refs += 1
+            if m.group(1).rstrip(".") not in sections:
+                missing.append(f"{f.relative_to(ROOT)}: DESIGN §{m.group(1)}")
+    assert refs > 50 and missing == []
+
+
+def test_nothing_points_outside_the_repository():
+    bad = [str(f.relative_to(ROOT)) for f in _project_files()
+           if f.relative_to(ROOT).parts[0] != ".ci"
+           and any(s in f.read_text(encoding="utf-8", errors="replace")
+                   for s in ("../" + "shared", "shared/" + "DESIGN"))]
+    assert bad == []
