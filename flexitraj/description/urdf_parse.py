@@ -5,6 +5,18 @@ URDF (:class:`Urdf`, :class:`UrdfLink`, :class:`UrdfJoint`) and :func:`parse_urd
 checks the XML element by element: names (present, unique), the links a joint joins,
 numbers (well formed, finite), masses and inertias (those of a body), axes and limits.
 
+Inertias are checked up to round-off: a tensor whose principal moments are negative, or
+break the triangle inequality ``A + B >= C``, by at most :data:`INERTIA_ROUNDOFF` of the
+link's scale (its largest moment, or ``mass × L²`` with ``L`` the distance of its CoM
+from the link origin, at least :data:`INERTIA_LENGTH`) is projected onto the nearest
+physical one (moments clipped at 0, the largest lowered to the sum of the others): a
+link written with a zero inertia and round-off off-diagonal terms is a point mass.
+Beyond round-off the URDF is refused, unless ``balance_inertia``: then, after MuJoCo's
+``<compiler balanceinertia="true">``, the three principal moments are replaced by their
+mean (the trace is kept: ``I' = tr(I)/3 · 1``; MuJoCo refuses negative moments, flexitraj
+balances them too when their sum is positive), and a massless link's inertia by zero,
+each repair reported in :attr:`Urdf.notes` (link, before -> after).
+
 ``package://PKG/rest`` resolves the ROS way: the folders of ``FLEXITRAJ_PACKAGE_PATH``,
 then ``ROS_PACKAGE_PATH`` (``os.pathsep``-separated), are searched for ``PKG`` (a folder
 ``D/PKG``, or ``D`` itself when it is named ``PKG``), then the robot folder of the
@@ -30,6 +42,14 @@ from flexitraj.description.fields import rot_rpy
 
 MOVING_TYPES = ("revolute", "continuous")
 """URDF joint types with one angle (the others are ``fixed`` or refused)."""
+INERTIA_ROUNDOFF = 1e-9
+"""Relative tolerance of the inertia checks (of the link's scale, see the module
+docstring): below it a non-physical inertia is round-off and projected silently."""
+INERTIA_LENGTH = 1e-3
+"""m: the smallest length of a link's inertia scale ``mass × L²``."""
+BALANCE_HINT = ("set balance_inertia = true in [robot] to replace the principal moments "
+                "by their mean (MuJoCo's balanceinertia)")
+"""How a refused inertia names the option that repairs it."""
 
 
 # --------------------------------------------------------------------------- packages
@@ -120,6 +140,8 @@ class Urdf:
     links: dict[str, UrdfLink]
     joints: tuple[UrdfJoint, ...]
     text: str
+    notes: tuple[str, ...] = ()
+    """One line per repair of ``balance_inertia`` (file, link, before -> after)."""
 
 
 def _floats(text: str | None, n: int, default: Sequence[float] | None, err) -> np.ndarray:
@@ -165,14 +187,18 @@ def _named(root, tag: str, file: str) -> Iterator[tuple[str, ET.Element]]:
         yield name, el
 
 
-def parse_urdf(path: str | Path) -> Urdf:
+def parse_urdf(path: str | Path, *, balance_inertia: bool = False) -> Urdf:
     """Read and check a URDF file (structure only: no re-rooting).
+
+    ``balance_inertia``: repair non-physical inertias (see the module docstring) instead
+    of refusing them; each repair is a line of :attr:`Urdf.notes`.
 
     Raises
     ------
     ProblemError
         Naming the file and the element: malformed XML, a missing or duplicate name, a
-        joint whose parent or child link does not exist, a non-finite or malformed number.
+        joint whose parent or child link does not exist, a non-finite or malformed number,
+        a non-physical inertia (naming ``balance_inertia``).
     """
     path = Path(path)
     file = str(path)
@@ -189,16 +215,64 @@ def parse_urdf(path: str | Path) -> Urdf:
             return lambda msg: ProblemError(msg, file=file, table=table, field=field)
         return make
 
-    links = {name: _link(name, el, err_at(f"link[{name}]"))
+    notes: list[str] = []
+
+    def note(table: str, msg: str) -> None:
+        notes.append(f"{file}: {table}: {msg}")
+
+    links = {name: _link(name, el, err_at(f"link[{name}]"),
+                         (lambda msg, t=f"link[{name}].inertial.inertia": note(t, msg))
+                         if balance_inertia else None)
              for name, el in _named(root, "link", file)}
     joints = tuple(_joint(name, el, err_at(f"joint[{name}]"), links)
                    for name, el in _named(root, "joint", file))
     return Urdf(name=root.get("name") or path.stem, file=file, links=links, joints=joints,
-                text=text)
+                text=text, notes=tuple(notes))
 
 
-def _link(name: str, el, e) -> UrdfLink:
-    """The ``<link>`` element ``el``; ``e(field)(message)`` makes its errors."""
+def _moments(v) -> str:
+    return "[" + ", ".join(f"{float(x):.6g}" for x in v) + "]"
+
+
+def _physical_inertia(I: np.ndarray, mass: float, com: np.ndarray, e, balance) -> np.ndarray:
+    """``I`` (3, 3) about the CoM checked (and projected or repaired) as the inertia of a
+    body of ``mass``; ``e(field)(message)`` makes the errors, ``balance(message)`` (or
+    None: refuse) reports a repair."""
+    eig, V = np.linalg.eigh(I)
+    big = float(np.max(np.abs(eig)))
+    if mass == 0.0:
+        if big == 0.0:
+            return I
+        if balance is None:
+            raise e("inertia")(f"a link of zero mass must have zero inertia, got principal "
+                               f"moments {_moments(eig)}; {BALANCE_HINT} (a massless "
+                               "link's inertia is then dropped)")
+        balance(f"massless link: inertia dropped, principal moments {_moments(eig)} -> "
+                "[0, 0, 0] kg m^2")
+        return np.zeros((3, 3))
+    length = max(float(np.linalg.norm(com)), INERTIA_LENGTH)
+    tol = INERTIA_ROUNDOFF * max(big, mass * length * length)
+    a, b, c = (float(x) for x in eig)
+    if a >= 0.0 and a + b >= c:
+        return I
+    if a >= -tol and a + b >= c - tol:          # round-off: the nearest physical tensor
+        p = np.clip(eig, 0.0, None)
+        p[2] = min(p[2], p[0] + p[1])
+        return (V * p) @ V.T
+    if balance is None or a + b + c < 0.0:
+        raise e("inertia")(
+            f"not the inertia of a body: principal moments {_moments(eig)} kg m^2 must be "
+            f">= 0 and satisfy the triangle inequality A + B >= C"
+            + (f"; {BALANCE_HINT}" if a + b + c >= 0.0 else ""))
+    mean = (a + b + c) / 3.0
+    balance(f"balanced (balance_inertia): principal moments {_moments(eig)} -> "
+            f"{_moments([mean] * 3)} kg m^2")
+    return mean * np.eye(3)
+
+
+def _link(name: str, el, e, balance=None) -> UrdfLink:
+    """The ``<link>`` element ``el``; ``e(field)(message)`` makes its errors; ``balance``
+    (a function of a message, or None) repairs non-physical inertias and reports it."""
     inert = el.find("inertial")
     if inert is None:
         return UrdfLink(name, 0.0, np.zeros(3), np.zeros((3, 3)), False)
@@ -219,14 +293,7 @@ def _link(name: str, el, e) -> UrdfLink:
     I = np.array([[vals["ixx"], vals["ixy"], vals["ixz"]],
                   [vals["ixy"], vals["iyy"], vals["iyz"]],
                   [vals["ixz"], vals["iyz"], vals["izz"]]])
-    eig = np.linalg.eigvalsh(I)
-    scale = float(np.max(np.abs(eig)))
-    if mass == 0.0 and scale > 0.0:
-        raise e("inertial.inertia")("a link of zero mass must have zero inertia")
-    if eig[0] < -1e-12 * scale or eig[0] + eig[1] < eig[2] - 1e-9 * scale:
-        raise e("inertial.inertia")(
-            f"not the inertia of a body: principal moments {[float(x) for x in eig]} "
-            "must be >= 0 and satisfy the triangle inequality")
+    I = _physical_inertia(I, mass, Mi[:3, 3], lambda f: e(f"inertial.{f}"), balance)
     R = Mi[:3, :3]
     return UrdfLink(name, mass, Mi[:3, 3].copy(), R @ I @ R.T, True)
 
@@ -279,3 +346,41 @@ def _mimic(el, e) -> tuple[str, float, float] | None:
     mult = float(_floats(el.get("multiplier"), 1, (1.0,), e("mimic.multiplier"))[0])
     off = float(_floats(el.get("offset"), 1, (0.0,), e("mimic.offset"))[0])
     return master, mult, off
+
+
+# --------------------------------------------------------------------------- SRDF
+def srdf_group_state(path: str | Path, name: str) -> dict[str, float]:
+    """The joint angles ``{joint: value}`` [rad] of the ``<group_state name=NAME>`` of an
+    SRDF file (e.g. example-robot-data's ``half_sitting``). Entries of several values
+    (a free-flyer ``root_joint``) are left out.
+
+    Raises
+    ------
+    ProblemError
+        Naming the SRDF file: malformed XML, no such group state (the known ones listed),
+        a malformed value.
+    """
+    path = Path(path)
+    file = str(path)
+    text = _read_text(path)
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ProblemError(f"malformed XML ({exc})", file=file) from None
+    states = {el.get("name"): el for el in root.findall("group_state")}
+    if name not in states:
+        known = ", ".join(repr(k) for k in states if k) or "none"
+        raise ProblemError(f"no group_state named {name!r}{_hint(name, list(states))} "
+                           f"(group states: {known})", file=file, table="group_state")
+    out: dict[str, float] = {}
+    for i, el in enumerate(states[name].findall("joint")):
+        jname = el.get("name")
+        where = f"group_state[{name}].joint[{jname or i + 1}]"
+        if not jname:
+            raise ProblemError("missing attribute name", file=file, table=where)
+        parts = (el.get("value") or "").split()
+        if len(parts) != 1:
+            continue                    # a multi-dof joint (the free flyer): not a URDF angle
+        err = lambda msg: ProblemError(msg, file=file, table=where, field="value")  # noqa: E731
+        out[jname] = float(_floats(parts[0], 1, None, err)[0])
+    return out

@@ -47,6 +47,7 @@ or the problem file and field.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -57,10 +58,10 @@ from flexitraj.description.types import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOI
     Joint, Limits, Motor, Point, Robot)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
-from flexitraj.description.tables import _IDENTIFIER, _Table, _hint
+from flexitraj.description.tables import _IDENTIFIER, _Table, _hint, _read_text
 from flexitraj.description.fields import _foot, _joint, _motor
 from flexitraj.description.urdf_parse import (MOVING_TYPES, Urdf, UrdfJoint, parse_urdf,
-    resolve_uri)
+    resolve_uri, srdf_group_state)
 
 REFUSED_TYPES = {
     "prismatic": "prismatic joints are not supported (flexitraj's joints are revolute: "
@@ -72,7 +73,7 @@ REFUSED_TYPES = {
 JOINT_FIELDS = ("type", "stiffness", "damping", "motor", "q_locked", "limits")
 """Fields of a problem file's ``[joints.NAME]`` table for a URDF robot."""
 ROBOT_FIELDS = ("urdf", "root", "name", "description", "default_type", "gravity", "foot",
-                "motor", "points")
+                "motor", "points", "balance_inertia", "posture", "srdf")
 """Fields of a problem file's ``[robot]`` table that names a URDF."""
 
 
@@ -143,7 +144,10 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
               motor: Mapping[str, float] | None = None,
               gravity: Sequence[float] = DEFAULT_GRAVITY,
               points: Sequence[Mapping[str, Any]] = (),
-              name: str | None = None, description: str = "") -> Robot:
+              name: str | None = None, description: str = "",
+              balance_inertia: bool = False,
+              posture: Mapping[str, float] | str | None = None,
+              srdf: str | Path | None = None) -> Robot:
     """A :class:`flexitraj.Robot` from a URDF file, re-rooted at the link ``root``.
 
     Parameters
@@ -172,6 +176,19 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
     name : str, optional
         The robot's name (default: the URDF's ``<robot name>``).
     description : str
+    balance_inertia : bool
+        Repair the non-physical inertias of the URDF (principal moments breaking the
+        triangle inequality: replaced by their mean, MuJoCo's ``balanceinertia``; a
+        massless link's inertia: dropped) instead of refusing them; each repair is a
+        warning (:class:`UserWarning`) naming the link, before -> after.
+    posture : mapping or str, optional
+        The default angles [rad] of the LR joints (locked angle) and LE joints (rest
+        angle) that ``joints`` gives no ``q_locked``: ``{URDF joint name: angle}``, or the
+        name of a ``<group_state>`` of ``srdf`` (e.g. ``"half_sitting"``). A joint it
+        leaves out is locked at 0, or at the nearest limit when 0 is outside its limits
+        (a warning says so); so is an SRDF angle outside the URDF's limits.
+    srdf : str or Path, optional
+        An SRDF file (or ``package://`` URI) whose group state ``posture`` names.
 
     Returns
     -------
@@ -185,17 +202,21 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
     """
     t = _Table({"urdf": str(path), "root": root, "default_type": default_type,
                 "gravity": list(gravity), "points": [dict(p) for p in points],
-                "description": description,
+                "description": description, "balance_inertia": balance_inertia,
                 **({"foot": dict(foot)} if foot is not None else {}),
                 **({"motor": dict(motor)} if motor is not None else {}),
-                **({"name": name} if name is not None else {})}, "", "robot")
+                **({"name": name} if name is not None else {}),
+                **({"posture": posture if isinstance(posture, str) else dict(posture)}
+                   if posture is not None else {}),
+                **({"srdf": str(srdf)} if srdf is not None else {})}, "", "robot")
     jt = _Table({k: dict(v) for k, v in (joints or {}).items()}, "", "joints")
     if isinstance(path, str) and path.startswith(("package://", "file://")):
         try:
             path = resolve_uri(path, base=Path.cwd())
         except ProblemError as exc:
             raise ProblemError(exc.reason, table="urdf") from None
-    return _build(parse_urdf(path), t, jt)
+    balance = _flag(t, "balance_inertia")
+    return _build(parse_urdf(path, balance_inertia=balance), t, jt, Path.cwd())[0]
 
 
 def robot_from_table(data: Mapping[str, Any], file: str, *,
@@ -214,7 +235,8 @@ def robot_from_table(data: Mapping[str, Any], file: str, *,
     Returns
     -------
     (Robot, str)
-        The robot and the URDF's text (for the problem's hash).
+        The robot and the URDF's text, followed by the SRDF's if one is named (for the
+        problem's hash).
     """
     t = _Table(dict(data), file, "robot")
     uri = t.str("urdf")
@@ -224,12 +246,117 @@ def robot_from_table(data: Mapping[str, Any], file: str, *,
         raise t.err("urdf", exc.reason) from None
     if not upath.is_file():
         raise t.err("urdf", f"URDF file not found: {str(upath)!r}")
-    urdf = parse_urdf(upath)
+    urdf = parse_urdf(upath, balance_inertia=_flag(t, "balance_inertia"))
     jt = joints if joints is not None else _Table({}, file, "joints")
-    return _build(urdf, t, jt), urdf.text
+    robot, srdf_text = _build(urdf, t, jt, Path(file).parent)
+    return robot, urdf.text + srdf_text
 
 
-def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
+def _flag(t: _Table, key: str) -> bool:
+    """The boolean field ``key`` of ``t`` (default false)."""
+    v = t.raw(key, False)
+    if not isinstance(v, bool):
+        raise t.err(key, f"expected true or false, got {v!r}")
+    return v
+
+
+def _posture(t: _Table, urdf: Urdf, base: Path) -> tuple[dict[str, float], str, str]:
+    """The ``posture`` (and ``srdf``) fields: ``({joint: angle}, source, SRDF text)``;
+    ``source`` is ``"table"``, the SRDF file or ``""`` (no posture)."""
+    raw = t.raw("posture", None)
+    srdf = t.str("srdf", None)
+    moving = {j.name: j for j in urdf.joints if j.type in MOVING_TYPES}
+    if raw is None:
+        if srdf is not None:
+            raise t.err("srdf", "an SRDF needs posture = \"NAME\", the name of one of its "
+                                "group states (e.g. \"half_sitting\")")
+        return {}, "", ""
+    if isinstance(raw, dict):
+        if srdf is not None:
+            raise t.err("srdf", "posture is a table of angles: an SRDF is not read (give "
+                                "posture = \"NAME\" of a group state, or no srdf)")
+        pt = _Table(raw, t.file, f"{t.name}.posture")
+        out = {}
+        for nm in raw:
+            if nm not in moving:
+                kind = next((j.type for j in urdf.joints if j.name == nm), None)
+                why = (f"{nm!r} is a {kind} joint of {urdf.file}" if kind else
+                       f"no moving joint of this name in {urdf.file}"
+                       f"{_hint(nm, sorted(moving))}")
+                raise pt.err(nm, why)
+            if moving[nm].mimic is not None:
+                raise pt.err(nm, f"the angle of a mimic joint follows {moving[nm].mimic[0]!r}: "
+                                 "set it there")
+            out[nm] = float(pt.num(nm))
+        return out, "table", ""
+    if not isinstance(raw, str):
+        raise t.err("posture", "expected a table {joint = angle} or the name of an SRDF "
+                               f"group state, got {raw!r}")
+    if srdf is None:
+        raise t.err("posture", f"posture = {raw!r} names a group state: give the SRDF "
+                               "file in srdf = \"...\"")
+    try:
+        spath = resolve_uri(srdf, base=base)
+    except ProblemError as exc:
+        raise t.err("srdf", exc.reason) from None
+    if not spath.is_file():
+        raise t.err("srdf", f"SRDF file not found: {str(spath)!r}")
+    text = _read_text(spath)
+    angles = srdf_group_state(spath, raw)
+    out = {nm: q for nm, q in angles.items() if nm in moving and moving[nm].mimic is None}
+    if not out:
+        raise t.err("posture", f"group state {raw!r} of {str(spath)} sets no moving joint "
+                               f"of {urdf.file}")
+    return out, str(spath), text
+
+
+def _locked_angles(urdf: Urdf, t: _Table, jt: _Table, default_type: str,
+                   posture: dict[str, float], source: str, notes: list[str]) -> dict:
+    """The default ``q_locked`` of every moving URDF joint without a ``<mimic>``: its
+    own ``[joints.NAME] q_locked``, else (LR and LE joints) the posture's angle, else 0;
+    an LR joint's default outside its limits is moved to the nearest limit (noted), or
+    refused when the posture table gave it."""
+    out: dict[str, float] = {}
+    for uj in urdf.joints:
+        if uj.type not in MOVING_TYPES or uj.mimic is not None:
+            continue
+        user = jt.data.get(uj.name)
+        user = user if isinstance(user, dict) else {}
+        q = user.get("q_locked")
+        if q is not None:
+            ok = isinstance(q, (int, float)) and not isinstance(q, bool) and math.isfinite(q)
+            out[uj.name] = float(q) if ok else 0.0    # (_joint reports a bad value)
+            continue
+        jtype = user.get("type", default_type)
+        q = posture.get(uj.name, 0.0) if jtype in ("LR", "LE") else 0.0
+        lims = uj.limits
+        ulim = user.get("limits")
+        if isinstance(ulim, dict) and isinstance(ulim.get("q"), list) and len(ulim["q"]) == 2 \
+                and all(isinstance(x, (int, float)) for x in ulim["q"]):
+            lims = (float(ulim["q"][0]), float(ulim["q"][1]))
+        if jtype == "LR" and lims is not None and not lims[0] <= q <= lims[1]:
+            if uj.name in posture and source == "table":
+                raise ProblemError(f"posture angle {q} outside the limits "
+                                   f"[{lims[0]:.6g}, {lims[1]:.6g}] of joint {uj.name!r}",
+                                   file=t.file, table=f"{t.name}.posture", field=uj.name)
+            clipped = min(max(q, lims[0]), lims[1])
+            if uj.name in posture:
+                where = f"{source}: posture {t.raw('posture')!r}, joint {uj.name}"
+            else:
+                where = f"{urdf.file}: joint[{uj.name}]"
+            notes.append(f"{where}: locked at {clipped:.6g} rad, its nearest limit "
+                         f"({q:.6g} rad is outside its limits [{lims[0]:.6g}, {lims[1]:.6g}]; "
+                         f"set q_locked in [joints.{uj.name}] or an angle in [robot] posture)")
+            q = clipped
+        out[uj.name] = float(q)
+    return out
+
+
+def _build(urdf: Urdf, t: _Table, jt: _Table, base: Path) -> tuple[Robot, str]:
+    """The robot of the parsed ``urdf`` and the fields of ``t`` (``[robot]``) and ``jt``
+    (``[joints]``); relative SRDF paths are relative to ``base``. Returns the robot and
+    the SRDF's text ("" without one). Emits a warning per repair (inertias balanced,
+    locked angles moved into their limits)."""
     file = urdf.file
     root = t.str("root")
     default_type = t.str("default_type", "LR", choices=JOINT_TYPES)
@@ -240,6 +367,8 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
     foot = _foot(t.sub("foot"))
     pts_raw = t.raw("points", [])
     t.raw("urdf")
+    _flag(t, "balance_inertia")
+    posture, source, srdf_text = _posture(t, urdf, base)
     t.finish()
     if rname is None:
         rname = urdf.name if _IDENTIFIER.fullmatch(urdf.name or "") else "robot"
@@ -256,13 +385,17 @@ def _build(urdf: Urdf, t: _Table, jt: _Table) -> Robot:
 
     adj = _tree(urdf)
     _check_joint_table(jt, urdf)
+    notes = list(urdf.notes)
+    locked = _locked_angles(urdf, t, jt, default_type, posture, source, notes)
     body_of, X, made = _traverse(urdf, root, adj)
     inertials = _inertials(urdf, body_of, X)
-    out = _joints(urdf, t, jt, root, made, inertials, default_type, default_motor)
+    out = _joints(urdf, t, jt, root, made, inertials, default_type, default_motor, locked)
     _check_masses(out, file)
     points = _points(pts_raw, t, urdf, body_of, X, made)
+    for note in notes:
+        warnings.warn(note, UserWarning, stacklevel=3)
     return Robot(name=rname, gravity=gravity, joints=tuple(out), points=tuple(points),
-                 foot=foot, description=description, file=file)
+                 foot=foot, description=description, file=file), srdf_text
 
 
 def _check_types(urdf: Urdf) -> None:
@@ -387,9 +520,10 @@ def _inertials(urdf: Urdf, body_of: dict, X: dict) -> dict:
 
 
 def _joints(urdf: Urdf, t: _Table, jt: _Table, root: str, made: list, inertials: dict,
-            default_type: str, default_motor: Motor) -> list[Joint]:
+            default_type: str, default_motor: Motor, locked: dict) -> list[Joint]:
     """The flexitraj joints: the root body's LR joint (when it has mass), then the
-    internal joints in URDF order with their ``[joints.NAME]`` fields."""
+    internal joints in URDF order with their ``[joints.NAME]`` fields (``locked``: the
+    default ``q_locked`` of each, :func:`_locked_angles`)."""
     file = urdf.file
     jnames = {j.name for j in urdf.joints}
     urdf_index = {j.name: i for i, j in enumerate(urdf.joints)}
@@ -422,7 +556,9 @@ def _joints(urdf: Urdf, t: _Table, jt: _Table, root: str, made: list, inertials:
             raw.setdefault("limits", {})["dq"] = [-uj.velocity, uj.velocity]
         user = jt.data.get(uj.name)
         if uj.mimic is not None:
-            _mimic_locked(uj, user, jt, default_type, file, raw)
+            _mimic_locked(uj, user, jt, default_type, file, raw, locked)
+        elif uj.name in locked:
+            raw["q_locked"] = locked[uj.name]
         if user is not None:
             for key, val in user.items():
                 if key == "limits" and isinstance(val, dict):
@@ -460,7 +596,8 @@ def _check_masses(out: Sequence[Joint], file: str) -> None:
     for j in out:
         if j.type != "LR" and sub_mass[j.name] <= 0.0:
             raise ProblemError(f"link moved by joint {j.name!r} has no <inertial> and carries "
-                               "no mass: its joint would have zero inertia (singular H)",
+                               f"no mass: its joint would have zero inertia (singular H); lock it "
+                               f"([joints.{j.name}] type = \"LR\")",
                                file=file, table=f"link[{j.urdf_link}]", field="inertial")
     if sum(j.mass for j in out) <= 0.0:
         raise ProblemError("the robot has no mass", file=file)
@@ -499,9 +636,10 @@ def _points(pts_raw, t: _Table, urdf: Urdf, body_of: dict, X: dict, made: list) 
 
 
 def _mimic_locked(uj: UrdfJoint, user, jt: _Table, default_type: str, file: str,
-                  raw: dict) -> None:
-    """Set ``raw["q_locked"]`` of the mimic joint ``uj`` from its master's locked angle;
-    refuse a moving mimic joint, a moving master, or a q_locked of its own."""
+                  raw: dict, locked: dict) -> None:
+    """Set ``raw["q_locked"]`` of the mimic joint ``uj`` from its master's locked angle
+    (``locked[master]``); refuse a moving mimic joint, a moving master, or a q_locked of
+    its own."""
     master, mult, off = uj.mimic
     mine = (user or {}).get("type", default_type)
     theirs = jt.data.get(master, {}) if isinstance(jt.data.get(master), dict) else {}
@@ -513,10 +651,7 @@ def _mimic_locked(uj: UrdfJoint, user, jt: _Table, default_type: str, file: str,
         raise ProblemError(f"the locked angle of a mimic joint follows {master!r} "
                            f"(multiplier {mult}, offset {off}): set q_locked there",
                            file=jt.file, table=f"joints.{uj.name}", field="q_locked")
-    qm = theirs.get("q_locked", 0.0)
-    if isinstance(qm, bool) or not isinstance(qm, (int, float)) or not math.isfinite(qm):
-        qm = 0.0                        # the master's own validation reports it
-    raw["q_locked"] = mult * float(qm) + off
+    raw["q_locked"] = mult * float(locked.get(master, 0.0)) + off
 
 
 def _topo(joints: Sequence[Joint]) -> list[Joint]:
