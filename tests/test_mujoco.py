@@ -306,3 +306,74 @@ def test_cli_simulate_on_the_floor(halfstep13, tmp_path, capsys):
     tilt = run.simulation.foot_tilt
     assert tilt.shape == run.simulation.t.shape and np.all(np.isfinite(tilt))
     assert np.max(tilt) <= 1e-2 and not run.simulation.fell
+    # the floor run's own figures: the stance foot's tilt and CoP, the stick figures
+    figs = tmp_path / "res" / "halfstep13" / "floor" / "figures"
+    assert (figs / "floor.png").is_file() and (figs / "floor_stick.png").is_file()
+    assert (figs / "fig13_zmp_path.png").is_file()
+
+
+# ------------------------------------------------------------------ visual geoms
+def _link_bodies(m, problem):
+    """MuJoCo body ids of the link bodies of the robot's moving joints."""
+    return [m.body(j.name).id for j in problem.robot.joints if j.type != "LR"]
+
+
+@pytest.mark.parametrize("name", ["halfstep13", "halfstep13_soft", "talos_halfstep",
+                                  "toytree"])
+@pytest.mark.parametrize("floor", [False, True])
+def test_mjcf_visual_geoms(name, floor):
+    """Every link body has visual geoms (capsules along its segments; boxes for the
+    feet), out of contact (contype = conaffinity = 0, group 2), and they change no mass,
+    inertia or CoM (compared with the MJCF without them)."""
+    problem = ft.load_problem(PROBLEMS / f"{name}.toml")
+    if floor and problem.task is None:
+        pytest.skip("no swing foot")
+    bare = mujoco.MjModel.from_xml_string(to_mjcf(problem, floor=floor, visuals=False))
+    xml = to_mjcf(problem, floor=floor)
+    m = mujoco.MjModel.from_xml_string(xml)
+    visual = np.flatnonzero(m.geom_group == 2)
+    assert np.all(m.geom_contype[visual] == 0) and np.all(m.geom_conaffinity[visual] == 0)
+    assert np.all(m.geom_group[np.flatnonzero(bare.geom_group == 2)] == 2)
+    assert bare.ngeom == m.ngeom - len(visual) and not np.any(bare.geom_group == 2)
+    for b in [m.body(j.name).id for j in problem.robot.joints]:   # LR bodies too
+        assert np.any(m.geom_bodyid[visual] == b), m.body(b).name
+    moving = _link_bodies(m, problem)
+    assert len(visual) >= len(moving)
+    for attr in ("body_mass", "body_inertia", "body_ipos", "body_iquat", "body_subtreemass"):
+        np.testing.assert_array_equal(getattr(m, attr), getattr(bare, attr), err_msg=attr)
+    # the feet: a box on the stance sole and one at the swing point
+    boxes = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) for g in range(m.ngeom)
+             if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX]
+    want = {"stance_sole", "swing_sole"} if floor else {"stance_sole_visual"}
+    if problem.task is not None and not floor:
+        want.add("swing_sole_visual")
+    assert want <= set(boxes)
+    # contact pairs only between the floor and the soles
+    if floor:
+        assert m.npair == 2 and {m.geom(int(g)).name for g in m.pair_geom2} == {
+            "stance_sole", "swing_sole"}
+    print(f"\n{name} ({'floor' if floor else 'welded'}): {len(visual)} visual geoms on "
+          f"{m.nbody - 1} bodies ({len(moving)} moving link bodies), MJCF "
+          f"{len(xml)} characters")
+
+
+def test_visual_geoms_change_no_run(halfstep13, monkeypatch):
+    """A short welded run and a short floor run give the same results with and without
+    the visual geoms (to round-off)."""
+    import functools
+    import flexitraj.simulation.mujoco_plant as plant_module
+    problem, refs = halfstep13
+    runs = {}
+    for visuals in (True, False):
+        monkeypatch.setattr(plant_module, "to_mjcf",
+                            functools.partial(to_mjcf, visuals=visuals))
+        runs[visuals] = [ft.simulate(problem, refs["elastic"], plant=plant, duration=0.05)
+                         for plant in ("mujoco", "mujoco-floor")]
+    for a, b in zip(runs[True], runs[False]):
+        assert a.success and b.success, (a.message, b.message)
+        for attr in ("q", "theta", "u", "wrench", "zmp"):
+            np.testing.assert_allclose(getattr(a, attr), getattr(b, attr), rtol=0,
+                                       atol=1e-12, err_msg=attr)
+    a, b = runs[True][1], runs[False][1]
+    np.testing.assert_allclose(a.cop, b.cop, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a.foot_tilt, b.foot_tilt, rtol=0, atol=1e-12)

@@ -58,7 +58,7 @@ from flexitraj.description.types import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOI
     Joint, Limits, Motor, Point, Robot)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
-from flexitraj.description.tables import _IDENTIFIER, _Table, _hint, _read_text
+from flexitraj.description.tables import _IDENTIFIER, _Table, _hint, _read_text, _show
 from flexitraj.description.fields import _foot, _joint, _motor
 from flexitraj.description.urdf_parse import (MOVING_TYPES, Urdf, UrdfJoint, parse_urdf,
     resolve_uri, srdf_group_state)
@@ -256,7 +256,7 @@ def _flag(t: _Table, key: str) -> bool:
     """The boolean field ``key`` of ``t`` (default false)."""
     v = t.raw(key, False)
     if not isinstance(v, bool):
-        raise t.err(key, f"expected true or false, got {v!r}")
+        raise t.err(key, f"expected true or false, got {_show(v)}")
     return v
 
 
@@ -291,7 +291,7 @@ def _posture(t: _Table, urdf: Urdf, base: Path) -> tuple[dict[str, float], str, 
         return out, "table", ""
     if not isinstance(raw, str):
         raise t.err("posture", "expected a table {joint = angle} or the name of an SRDF "
-                               f"group state, got {raw!r}")
+                               f"group state, got {_show(raw)}")
     if srdf is None:
         raise t.err("posture", f"posture = {raw!r} names a group state: give the SRDF "
                                "file in srdf = \"...\"")

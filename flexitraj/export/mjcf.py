@@ -47,6 +47,16 @@ underside is the sole plane ``z = 0`` of the ground frame; the swing foot (the l
 plane ``floor`` at ``z = 0`` through explicit contact pairs (no other collisions). See
 :data:`FLOOR_SOLREF` and :data:`FLOOR_SOLIMP` for the contact model.
 
+``visuals=True`` (the default): every link body gets visual geoms of class ``visual``
+(group :data:`VISUAL_GROUP`, ``contype = conaffinity = 0``, ``mass = 0``; with
+``inertiafromgeom="false"`` the bodies' ``<inertial>`` alone gives their mass and
+inertia, so the geoms change neither the dynamics nor the contacts): a capsule from the
+body's origin (on its joint axis) to each child body's origin and to each named point
+(a leaf's, a hand or a head, out to twice its CoM), coloured by the joint's type, and
+boxes of the foot's size on the stance sole and at the swing point (with ``floor``, the
+contact boxes themselves).
+URDF meshes are not exported.
+
 Integrator ``RK4`` and timestep ``dt / substeps`` (:func:`to_mjcf` argument; the MuJoCo
 plant sets it from the same spectral-radius rule as flexitraj's own simulator).
 """
@@ -82,6 +92,21 @@ the ground through LR joints (e.g. elastic LE sole joints): flexitraj's sole pla
 the massless ground, but a free body between the floor contact and the sole springs
 needs a mass (a plate of a few mm of rubber); with LR sole joints the plate is the
 foot itself and nothing is added."""
+
+
+VISUAL_GROUP = 2
+"""MuJoCo geom group of the visual geoms (shown by the viewer, never in contact)."""
+VISUAL_RGBA = {"AE": "0.85 0.55 0.25 1", "AR": "0.45 0.55 0.75 1",
+               "LE": "0.45 0.7 0.45 1", "LR": "0.7 0.7 0.7 1"}
+"""Colour of a link body's visual geoms, by the type of its joint."""
+FOOT_RGBA = "0.8 0.4 0.3 0.6"
+"""Colour of the visual foot boxes (welded: no contact boxes)."""
+
+
+def visual_radius(length: float) -> float:
+    """[m] radius of the capsule of a link segment of ``length`` [m]: a tenth of it,
+    between 5 mm and 30 mm."""
+    return min(0.03, max(0.005, 0.1 * float(length)))
 
 
 def _num(x: float) -> str:
@@ -177,8 +202,33 @@ def _standing_frames(problem: Problem) -> dict:
     return out
 
 
+def _link_visuals(j, link: np.ndarray, child_pos: list, point_pos: list) -> list[str]:
+    """The visual geoms (XML) of the link body of joint ``j`` in its body frame: capsules
+    from the body's origin to ``child_pos`` and ``point_pos`` (positions (3,) in the body
+    frame), or a sphere at the CoM."""
+    rgba = VISUAL_RGBA.get(j.type, VISUAL_RGBA["LR"])
+    out = []
+    for p in list(child_pos) + list(point_pos):
+        p = np.asarray(p, float)
+        length = float(np.linalg.norm(p))
+        if length < 1e-3:
+            continue
+        out.append(f'<geom class="visual" type="capsule" fromto="0 0 0 {_vec(p)}" '
+                   f'size="{_num(visual_radius(length))}" rgba="{rgba}"/>')
+    if not out:         # a leaf (a hand, a head): out to twice its CoM, or a ball there
+        c = link[:3, :3] @ np.asarray(j.com, float) + link[:3, 3]
+        length = 2.0 * float(np.linalg.norm(c))
+        if length >= 1e-3:
+            out.append(f'<geom class="visual" type="capsule" fromto="0 0 0 {_vec(2.0 * c)}" '
+                       f'size="{_num(visual_radius(length))}" rgba="{rgba}"/>')
+        else:
+            out.append(f'<geom class="visual" type="sphere" pos="{_vec(c)}" '
+                       f'size="{_num(visual_radius(0.1))}" rgba="{rgba}"/>')
+    return out
+
+
 def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = None,
-            friction: float | None = None) -> str:
+            friction: float | None = None, visuals: bool = True) -> str:
     """The MJCF (XML text) of ``problem``'s elastic robot.
 
     Parameters
@@ -194,6 +244,9 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
     friction : float, optional
         Sliding friction coefficient of the sole–floor contacts; default
         ``problem.simulation.friction``.
+    visuals : bool
+        Visual geoms for every link body and the feet (see the module docstring): they
+        change neither masses, inertias nor contacts.
 
     Returns
     -------
@@ -212,8 +265,8 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
     dt = float(problem.control.dt)
     h = dt / 8 if timestep is None else float(timestep)
     mu = float(getattr(problem.simulation, "friction", 1.0) if friction is None else friction)
-    swing = swing_link(problem) if floor else None
-    frames = _standing_frames(problem) if floor else None
+    swing = swing_link(problem) if (floor or visuals) else None
+    frames = _standing_frames(problem) if swing is not None else None
     foot = robot.foot
     hz = SOLE_THICKNESS / 2
 
@@ -227,10 +280,19 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
            f'  <option timestep="{_num(h)}" integrator="RK4" gravity="{_vec(robot.gravity)}" '
            f'cone="elliptic"/>',
            '  <size memory="8M"/>',
-           '  <default><geom contype="0" conaffinity="0"/></default>',
+           '  <default>',
+           '    <geom contype="0" conaffinity="0"/>',
+           f'    <default class="visual"><geom contype="0" conaffinity="0" '
+           f'group="{VISUAL_GROUP}" mass="0"/></default>',
+           '  </default>',
            "  <worldbody>"]
     if floor:
         out.append('    <geom name="floor" type="plane" size="0 0 1" pos="0 0 0"/>')
+    elif visuals:       # the stance sole, welded: a visual box on the sole plane
+        out.append(f'    <geom name="stance_sole_visual" class="visual" type="box" '
+                   f'pos="{_vec([foot.center[0], foot.center[1], hz])}" '
+                   f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" '
+                   f'rgba="{FOOT_RGBA}"/>')
 
     def emit(name: str, parent_link: np.ndarray, indent: str):
         j = joints[name]
@@ -273,7 +335,7 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         for p in points.get(name, ()):
             xyz = link[:3, :3] @ np.asarray(p.xyz, float) + link[:3, 3]
             out.append(f'{inner}<site name={quoteattr(p.name)} pos="{_vec(xyz)}" size="0.005"/>')
-        if floor and name == swing:
+        if name == swing:
             # box under the swing sole point, world-aligned at the standing pose
             pt = next((p for p in points.get(name, ()) if p.name == problem.task.swing_point),
                       None)
@@ -286,9 +348,18 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
             Mb[:3, :3] = Rl.T
             Mb[:3, 3] = c_link
             B = link @ Mb
-            out.append(f'{inner}<geom name="swing_sole" type="box" {_pose(B)} '
-                       f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" '
-                       f'rgba="0.3 0.5 0.8 1"/>')
+            size = f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}"'
+            if floor:
+                out.append(f'{inner}<geom name="swing_sole" type="box" {_pose(B)} {size} '
+                           f'rgba="0.3 0.5 0.8 1"/>')
+            else:
+                out.append(f'{inner}<geom name="swing_sole_visual" class="visual" type="box" '
+                           f'{_pose(B)} {size} rgba="{FOOT_RGBA}"/>')
+        if visuals:
+            kids = [(link @ np.asarray(joints[c].origin, float))[:3, 3] for c in children[name]]
+            pts = [link[:3, :3] @ np.asarray(p.xyz, float) + link[:3, 3]
+                   for p in points.get(name, ())]
+            out.extend(inner + g for g in _link_visuals(j, link, kids, pts))
         for c in children[name]:
             emit(c, link, inner)
         if j.type == "AE":

@@ -242,7 +242,10 @@ def standard_figures(reference, simulation=None, *, problem=None, foot=None,
     Keys are file stems for :func:`save_figures`: ``fig07_motor_angles``,
     ``fig08_motor_error``, ``link_error``, ``fig09_load_torques``,
     ``fig10_deflections``, ``fig11_wrench``, ``fig12_zmp_time``, ``fig13_zmp_path``,
-    ``stick_figure`` (those needing a simulation only when one is given).
+    ``stick_figure`` (those needing a simulation only when one is given); for a floor
+    run (``plant="mujoco-floor"``: a simulation with ``cop`` and ``foot_tilt``) also
+    ``floor`` (the stance foot's tilt and CoP, :func:`flexitraj.plots.plot_floor`) and
+    ``floor_stick`` (:func:`flexitraj.plots.plot_floor_stick`).
     """
     if foot is None and problem is not None:
         foot = problem.robot.foot
@@ -261,4 +264,11 @@ def standard_figures(reference, simulation=None, *, problem=None, foot=None,
     figs["fig12_zmp_time"] = plot_zmp_time(reference, simulation, foot=foot, label=label)
     figs["fig13_zmp_path"] = plot_zmp_path(reference, simulation, foot=foot, label=label)
     figs["stick_figure"] = plot_stick_figure(reference, trace=trace, foot=foot)
+    if simulation is not None and foot is not None and all(
+            getattr(simulation, k, None) is not None for k in ("cop", "foot_tilt")):
+        from flexitraj.plots.floor import plot_floor, plot_floor_stick
+        lab = label or "simulation"
+        figs["floor"] = plot_floor({lab: simulation}, foot=foot)
+        if getattr(simulation, "link_positions", None) is not None:
+            figs["floor_stick"] = plot_floor_stick({lab: simulation})
     return figs
