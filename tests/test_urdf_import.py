@@ -633,3 +633,286 @@ def test_urdf_robot_file_named_by_a_problem(tmp_path):
     with pytest.raises(ft.ProblemError) as info:
         ft.load_problem(tmp_path / "q.toml")
     assert info.value.file == str(tmp_path / "q.toml") and info.value.field == "ankle"
+
+
+# ------------------------------------------------------------------ example-robot-data's humanoids
+ERD_HUMANOIDS = {
+    # name: (URDF URI, the sole or foot link rooted at, inertias to balance)
+    "talos_full_v2": ("package://talos_data/robots/talos_full_v2.urdf", "right_sole_link", 0),
+    "talos_full_v2_box": ("package://talos_data/robots/talos_full_v2_box.urdf",
+                          "left_sole_link", 0),
+    "talos_reduced": (TALOS, "right_sole_link", 0),
+    "talos_reduced_box": ("package://talos_data/robots/talos_reduced_box.urdf",
+                          "right_sole_link", 0),
+    "talos_reduced_corrected": ("package://talos_data/robots/talos_reduced_corrected.urdf",
+                                "left_sole_link", 0),
+    "romeo": ("package://romeo_description/urdf/romeo.urdf", "r_sole", 0),
+    "romeo_small": ("package://romeo_description/urdf/romeo_small.urdf", "r_sole", 2),
+    "romeo_laas_small": ("package://romeo_description/urdf/romeo_laas_small.urdf",
+                         "l_sole", 5),
+    "icub": ("package://icub_description/robots/icub.urdf", "r_sole", 0),
+    "icub_reduced": ("package://icub_description/robots/icub_reduced.urdf", "l_sole", 0),
+    "g1_29dof": (G1, "left_ankle_roll_link", 0),
+    "g1_29dof_with_hand": ("package://g1_description/urdf/g1_29dof_with_hand_rev_1_0.urdf",
+                           "right_ankle_roll_link", 0),
+    "alexander_lower_body": ("package://alexander_description/urdf/"
+                             "alexander_v1.lowerBodyOnly.urdf", "RIGHT_FOOT", 0),
+    "bolt": ("package://bolt_description/robots/bolt.urdf", "FR_FOOT", 2),
+    "simple_humanoid": ("package://simple_humanoid_description/urdf/simple_humanoid.urdf",
+                        "r_ankle", 0),
+    "simple_humanoid_classical": ("package://simple_humanoid_description/urdf/"
+                                  "simple_humanoid_classical.urdf", "l_ankle", 0),
+    "human": ("package://human_description/robots/human.urdf", "right_foot", 0),
+}
+#: moving joints whose links carry no mass (locked, else H is singular)
+MASSLESS_JOINTS = {"romeo_laas_small": ("l_gripper_joint", "r_gripper_joint")}
+
+
+def _locked_mimics(path) -> dict:
+    """LR for every mimic joint and its master (flexitraj locks mimic joints only)."""
+    import xml.etree.ElementTree as ET
+    out = {}
+    for el in ET.parse(path).getroot().findall("joint"):
+        m = el.find("mimic")
+        if m is not None and el.get("type") != "fixed":
+            out[el.get("name")] = out[m.get("joint")] = {"type": "LR"}
+    return out
+
+
+@pytest.mark.parametrize("name", list(ERD_HUMANOIDS))
+def test_every_humanoid_of_example_robot_data(name):
+    """Every biped URDF example-robot-data ships loads rooted at a sole or foot link,
+    every joint moving (AR) but mimic joints and massless ones, and builds its model:
+    mass, CoM and link frames equal Pinocchio's (H and h too where no inertia had to be
+    balanced: balancing changes only rotational inertias)."""
+    import time
+    import warnings
+    uri, root, n_balanced = ERD_HUMANOIDS[name]
+    path = resolve_uri(uri, base=ROOT)
+    joints = _locked_mimics(path)
+    for nm in MASSLESS_JOINTS.get(name, ()):
+        joints[nm] = {"type": "LR"}
+    if n_balanced:
+        with pytest.raises(ft.ProblemError) as info:
+            load_urdf(path, root=root, default_type="AR", joints=joints)
+        msg = str(info.value)
+        assert "balance_inertia" in msg and len(msg.splitlines()) == 1, msg
+        assert info.value.file == str(path) and info.value.table.startswith("link[")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_urdf(path, root=root, default_type="AR", joints=joints,
+                          balance_inertia=bool(n_balanced))
+    notes = [str(w.message) for w in caught if "balance" in str(w.message)
+             or "massless link" in str(w.message)]
+    assert len(notes) == n_balanced, notes
+    t0 = time.perf_counter()
+    model = ft.build_model(robot)
+    build = time.perf_counter() - t0
+    locked = {j.name: j.q_locked for j in robot.joints if j.type == "LR" and j.name != root}
+    ref = PinSoleFixed(path, root, locked, model.joint_names)
+    m_ref = pin.computeTotalMass(ref.model)
+    assert abs(robot.total_mass - m_ref) <= RTOL * m_ref
+    worst = {}
+    for q, dq in _states(model.n, 8, count=2):
+        qp = ref.frames(q)
+        errs = {"com": rel(model.com(q), pin.centerOfMass(ref.model, ref.data, qp))}
+        errs["frames"] = max(
+            float(np.abs(model.frame(q, j.name)
+                         - ref.data.oMf[ref.model.getFrameId(j.urdf_link)].homogeneous).max())
+            for j in robot.joints)
+        if not n_balanced:
+            H_ref, h_ref = ref.dynamics(q, dq)
+            errs["H"] = rel(model.mass_matrix(q), H_ref)
+            errs["h"] = rel(model.bias(q, dq), h_ref)
+        for k, v in errs.items():
+            worst[k] = max(worst.get(k, 0.0), v)
+    print(f"\n{name}: rooted at {root}, n = {model.n} moving of {len(robot.joints)} joints, "
+          f"{robot.total_mass:.2f} kg, build_model {build:.2f} s, "
+          + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+          + "".join(f"\n  {n.split(': ', 1)[1]}" for n in notes))
+    assert model.n >= 6
+    assert max(worst.values()) <= RTOL, worst
+
+
+# ------------------------------------------------------------------ inertias, locked angles
+def _tiny_with(tmp_path, link: str, inertial: str):
+    """The corpus' tiny URDF with the ``<inertial>`` of ``link`` replaced."""
+    text = _OK_URDF
+    start = text.index(f'<link name="{link}">')
+    a = text.index("<inertial>", start)
+    b = text.index("</inertial>", a) + len("</inertial>")
+    path = tmp_path / "tiny.urdf"
+    path.write_text(text[:a] + inertial + text[b:], encoding="utf-8")
+    return path
+
+
+def _inertial(mass, ixx, iyy, izz, ixz=0.0, xyz="0 0 0.2"):
+    return (f'<inertial><origin xyz="{xyz}" rpy="0 0 0"/><mass value="{mass!r}"/>'
+            f'<inertia ixx="{ixx!r}" ixy="0" ixz="{ixz!r}" iyy="{iyy!r}" iyz="0" '
+            f'izz="{izz!r}"/></inertial>')
+
+
+def test_inertia_checks_up_to_round_off(tmp_path):
+    """A zero inertia up to round-off (iCub's head: principal moments [-2.4e-35, 0,
+    2.4e-35]) is a point mass, not a refused body; beyond round-off it is refused."""
+    from flexitraj.description.urdf_parse import parse_urdf
+    icub = parse_urdf(resolve_uri("package://icub_description/robots/icub.urdf", base=ROOT))
+    head = icub.links["head"]
+    assert head.mass == pytest.approx(1.33687) and not np.any(head.inertia)
+    path = _tiny_with(tmp_path, "thigh", _inertial(6.0, 0.0, 0.0, 0.0, ixz=2.40741e-35))
+    robot = load_urdf(path, root="foot", default_type="AR")
+    assert parse_urdf(path).links["thigh"].inertia.tolist() == np.zeros((3, 3)).tolist()
+    assert robot.total_mass == pytest.approx(10.5)
+    for bad in (_inertial(6.0, 0.0, 0.0, 0.0, ixz=1e-6),          # moments -1e-6, 0, 1e-6
+                _inertial(6.0, 0.06, 0.06, 0.12 + 1e-6)):          # A + B < C by 1e-6
+        path = _tiny_with(tmp_path, "thigh", bad)
+        with pytest.raises(ft.ProblemError, match="not the inertia of a body") as info:
+            load_urdf(path, root="foot", default_type="AR")
+        assert info.value.table == "link[thigh]" and info.value.field == "inertial.inertia"
+    # on the triangle's edge (a thin rod, A + B = C) up to round-off: accepted
+    path = _tiny_with(tmp_path, "thigh", _inertial(6.0, 0.06, 0.06, 0.12 * (1 + 1e-12)))
+    load_urdf(path, root="foot", default_type="AR")
+
+
+def test_balance_inertia(tmp_path):
+    """A non-physical inertia is refused naming the option that repairs it;
+    ``balance_inertia`` replaces its principal moments by their mean (MuJoCo's
+    balanceinertia: the trace is kept) and says so; a massless link's inertia is dropped."""
+    from flexitraj.description.urdf_parse import parse_urdf
+    path = _tiny_with(tmp_path, "thigh", _inertial(6.0, 0.001, 0.001, 0.01))
+    with pytest.raises(ft.ProblemError) as info:
+        load_urdf(path, root="foot", default_type="AR")
+    msg = str(info.value)
+    assert len(msg.splitlines()) == 1 and msg.startswith(f"{path}: link[thigh].inertial.inertia:")
+    assert "triangle inequality" in msg and "balance_inertia = true" in msg
+    with pytest.warns(UserWarning, match=r"link\[thigh\].*\[0.001, 0.001, 0.01\] -> "
+                                         r"\[0.004, 0.004, 0.004\]"):
+        robot = load_urdf(path, root="foot", default_type="AR", balance_inertia=True)
+    assert np.abs(parse_urdf(path, balance_inertia=True).links["thigh"].inertia
+                  - 0.004 * np.eye(3)).max() < 1e-18
+    assert robot.total_mass == pytest.approx(10.5)
+    # Romeo's right shoulder (romeo_small.urdf): 0.00066 + 0.00068 < 0.0066
+    romeo = resolve_uri("package://romeo_description/urdf/romeo_small.urdf", base=ROOT)
+    raw = parse_urdf(romeo, balance_inertia=True)
+    I = raw.links["RShoulderYawLink"].inertia        # ixx, iyy, izz as written: the trace
+    assert np.allclose(np.linalg.eigvalsh(I), (0.000742356 + 0.00649989 + 0.000664209) / 3,
+                       rtol=1e-12, atol=0)
+    assert [n.split(": ")[1] for n in raw.notes] == ["link[RShoulderYawLink].inertial.inertia",
+                                                     "link[RElbowYawLink].inertial.inertia"]
+    # a massless link with an inertia (Bolt's feet)
+    path = _tiny_with(tmp_path, "tip", _inertial(0.0, 5.7e-7, 8.4e-7, 5.3e-7))
+    with pytest.raises(ft.ProblemError, match="zero mass must have zero inertia.*"
+                                              "balance_inertia"):
+        load_urdf(path, root="foot", default_type="AR")
+    with pytest.warns(UserWarning, match=r"link\[tip\].*massless link: inertia dropped"):
+        load_urdf(path, root="foot", default_type="AR", joints={"hip": {"type": "LR"}},
+                  balance_inertia=True)
+
+
+def test_balance_inertia_in_a_problem_file(tmp_path):
+    """``[robot] balance_inertia = true``; a value that is not a boolean is refused on one
+    line naming the problem file and the field."""
+    base = ('[robot]\nurdf = "package://romeo_description/urdf/romeo_small.urdf"\n'
+            'root = "r_sole"\ndefault_type = "AR"\n')
+    (tmp_path / "p.toml").write_text(base, encoding="utf-8")
+    with pytest.raises(ft.ProblemError, match="RShoulderYawLink.*balance_inertia"):
+        ft.load_problem(tmp_path / "p.toml")
+    (tmp_path / "p.toml").write_text(base + "balance_inertia = true\n", encoding="utf-8")
+    with pytest.warns(UserWarning) as caught:
+        p = ft.load_problem(tmp_path / "p.toml")
+    assert [str(w.message).split(": ")[1] for w in caught] == [
+        "link[RShoulderYawLink].inertial.inertia", "link[RElbowYawLink].inertial.inertia"]
+    assert p.robot.total_mass == pytest.approx(40.52937)
+    (tmp_path / "p.toml").write_text(base + 'balance_inertia = "yes"\n', encoding="utf-8")
+    with pytest.raises(ft.ProblemError) as info:
+        ft.load_problem(tmp_path / "p.toml")
+    assert str(info.value) == (f"{tmp_path / 'p.toml'}: robot.balance_inertia: expected "
+                               "true or false, got 'yes'")
+
+
+TALOS_FULL = "package://talos_data/robots/talos_full_v2.urdf"
+TALOS_SRDF = "package://talos_data/srdf/talos.srdf"
+
+
+def test_locked_angle_outside_limits_is_moved_into_them():
+    """Talos full, every other joint locked: 0 is outside arm_*_2_joint's limits; the
+    joint is locked at its nearest limit and a warning says so."""
+    import warnings
+    path = resolve_uri(TALOS_FULL, base=ROOT)
+    limits = _urdf_joint_limits(path)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_urdf(path, root="right_sole_link", default_type="LR",
+                          joints={"leg_right_4_joint": {"type": "AR"}})
+    notes = sorted(str(w.message) for w in caught)
+    assert len(notes) == 2 and all(n.startswith(f"{path}: joint[arm_") for n in notes), notes
+    assert "joint[arm_left_2_joint]: locked at 0.00872665 rad" in notes[0]
+    assert robot.joint("arm_left_2_joint").q_locked == limits["arm_left_2_joint"][0]
+    assert robot.joint("arm_right_2_joint").q_locked == limits["arm_right_2_joint"][1]
+    assert robot.joint("arm_left_1_joint").q_locked == 0.0
+    ft.build_model(robot)
+    # an explicit q_locked outside the limits is still an error
+    with pytest.raises(ft.ProblemError, match="outside limits.q"):
+        load_urdf(path, root="right_sole_link",
+                  joints={"arm_left_2_joint": {"type": "LR", "q_locked": 0.0}})
+
+
+def test_posture_from_an_srdf_and_a_table(tmp_path):
+    """``posture`` = an SRDF group state (``srdf`` = its file) or a table of angles: the
+    default locked angles; ``[joints] q_locked`` wins; errors name the field."""
+    import warnings
+    from flexitraj.description.urdf_parse import srdf_group_state
+    path = resolve_uri(TALOS_FULL, base=ROOT)
+    srdf = resolve_uri(TALOS_SRDF, base=ROOT)
+    half = srdf_group_state(srdf, "half_sitting")
+    assert "root_joint" not in half and half["arm_left_2_joint"] == 0.173046
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = load_urdf(TALOS_FULL, root="right_sole_link", srdf=TALOS_SRDF,
+                          posture="half_sitting",
+                          joints={"torso_1_joint": {"type": "LR", "q_locked": 0.1}})
+    assert not caught, [str(w.message) for w in caught]
+    for j in robot.joints:
+        if j.name in half and j.name != "torso_1_joint":
+            assert j.q_locked == half[j.name], j.name
+    assert robot.joint("torso_1_joint").q_locked == 0.1
+    assert robot.joint("leg_left_4_joint").q_locked > 0.5                  # knees bent
+    with pytest.warns(UserWarning, match=r"joint\[arm_right_2_joint\]"):
+        r2 = load_urdf(TALOS_FULL, root="right_sole_link",
+                       posture={"arm_left_2_joint": 0.5, "leg_left_4_joint": 0.3})
+    assert (r2.joint("arm_left_2_joint").q_locked, r2.joint("leg_left_4_joint").q_locked) == (
+        0.5, 0.3)
+    # the problem file: srdf relative to it (or package://), its text in the hash
+    (tmp_path / "talos.srdf").write_text(srdf.read_text(encoding="utf-8"), encoding="utf-8")
+    base = ('[robot]\nurdf = "package://talos_data/robots/talos_full_v2.urdf"\n'
+            'root = "right_sole_link"\n')
+    (tmp_path / "p.toml").write_text(base + 'srdf = "talos.srdf"\nposture = "half_sitting"\n',
+                                     encoding="utf-8")
+    a = ft.load_problem(tmp_path / "p.toml")
+    assert a.robot.joint("arm_left_4_joint").q_locked == half["arm_left_4_joint"]
+    (tmp_path / "talos.srdf").write_text(srdf.read_text(encoding="utf-8").replace(
+        '"arm_left_4_joint" value="-0.525366"', '"arm_left_4_joint" value="-0.5"'),
+        encoding="utf-8")
+    b = ft.load_problem(tmp_path / "p.toml")
+    assert b.robot.joint("arm_left_4_joint").q_locked == -0.5 and a.sha256 != b.sha256
+    cases = {
+        'posture = { arm_left_2_joint = 3.0 }': ("robot.posture", "arm_left_2_joint",
+                                                 "outside the limits"),
+        'posture = { arm_left_9_joint = 0.0 }': ("robot.posture", "arm_left_9_joint",
+                                                 "no moving joint"),
+        'posture = "half_sitting"': ("robot", "posture", "give the SRDF"),
+        'srdf = "talos.srdf"\nposture = "sitting"': (None, None, "half_sitting"),
+        'srdf = "talos.srdf"': ("robot", "srdf", "needs posture"),
+        'posture = 1.0': ("robot", "posture", "expected a table"),
+    }
+    for extra, (table, field, fragment) in cases.items():
+        (tmp_path / "p.toml").write_text(base + extra + "\n", encoding="utf-8")
+        with pytest.raises(ft.ProblemError) as info:
+            ft.load_problem(tmp_path / "p.toml")
+        msg = str(info.value)
+        assert fragment in msg and len(msg.splitlines()) == 1, msg
+        if table is not None:
+            assert (info.value.table, info.value.field) == (table, field), msg
+            assert info.value.file == str(tmp_path / "p.toml")
+        else:
+            assert info.value.file == str(tmp_path / "talos.srdf"), msg
