@@ -14,6 +14,7 @@ import pytest
 
 import flexitraj as ft
 from flexitraj.export import urdf
+from flexitraj.description.fields import rot_rpy
 
 try:
     from . import pinocchio_ref as pr
@@ -82,8 +83,8 @@ def test_rpy_round_trip():
                for s in (-1, 1)]
     angles += [np.array([-np.pi, -np.pi / 2, 0.0]), np.zeros(3), np.array([np.pi, 0, np.pi])]
     for a in angles:
-        R = urdf._rot_rpy(*a)
-        assert np.abs(urdf._rot_rpy(*urdf.rpy_from_matrix(R)) - R).max() < 1e-14
+        R = rot_rpy(*a)
+        assert np.abs(rot_rpy(*urdf.rpy_from_matrix(R)) - R).max() < 1e-14
 
 
 # ------------------------------------------------------------------------ Pinocchio
