@@ -726,9 +726,22 @@ def test_every_humanoid_of_example_robot_data(name):
             errs["h"] = rel(model.bias(q, dq), h_ref)
         for k, v in errs.items():
             worst[k] = max(worst.get(k, 0.0), v)
+    # its MJCF: MuJoCo compiles it (balanced inertias included), the same mass, a visual
+    # geom on every link body
+    mujoco = pytest.importorskip("mujoco")
+    import dataclasses
+    from flexitraj.export.mjcf import to_mjcf
+    problem = dataclasses.replace(ft.load_problem(ROOT / "problems" / "pendulum1.toml"),
+                                  robot=robot, task=None)
+    xml = to_mjcf(problem)
+    mm = mujoco.MjModel.from_xml_string(xml)
+    assert abs(float(np.sum(mm.body_mass)) - robot.total_mass) <= 1e-8 * robot.total_mass
+    visual = np.flatnonzero(mm.geom_group == 2)
+    assert set(mm.geom_bodyid[visual]) >= {mm.body(j.name).id for j in robot.joints}
     print(f"\n{name}: rooted at {root}, n = {model.n} moving of {len(robot.joints)} joints, "
           f"{robot.total_mass:.2f} kg, build_model {build:.2f} s, "
           + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+          + f"; MJCF {len(visual)} visual geoms, {len(xml)} characters"
           + "".join(f"\n  {n.split(': ', 1)[1]}" for n in notes))
     assert model.n >= 6
     assert max(worst.values()) <= RTOL, worst
