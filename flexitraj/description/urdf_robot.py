@@ -36,6 +36,14 @@ then ``multiplier * q_locked(master) + offset`` (a gripper's fingers); a moving 
 joint is refused. ``<mimic>`` on a fixed joint is ignored (the
 joint does not move).
 
+**Locked angles.** An LR joint is locked at its ``[joints.NAME] q_locked``, else at the
+angle of the ``[robot] posture`` (a table ``{joint = angle}``, or the name of a
+``<group_state>`` of the SRDF ``[robot] srdf``, e.g. example-robot-data's
+``half_sitting``; LE joints take their rest angle from it too), else at 0. An angle that
+did not come from the user (0, an SRDF's) outside the joint's limits is moved to the
+nearest limit, with a warning; ``[robot] balance_inertia = true`` repairs non-physical
+URDF inertias, also with a warning (:mod:`flexitraj.description.urdf_parse`).
+
 Owns the joint types flexitraj accepts, the tree and its traversal from the root, the
 rigid bodies of fixed joints and their inertials, the ``[joints.NAME]`` fields of a URDF
 joint (:data:`JOINT_FIELDS`), the named points, :func:`load_urdf` and the problem file's
