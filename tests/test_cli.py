@@ -342,7 +342,7 @@ def test_compare_tables_written_before_publishing(capsys, tmp_path, monkeypatch,
     run folders either (published together). (The solves and simulations are replaced by
     the saved ones of the compare fixture.)"""
     from flexitraj.analysis import metrics as analysis
-    from flexitraj.cli.parser import commands
+    from flexitraj.cli import commands
     parent = compare_run.parent
     refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
     sims = {k: io.load(parent / f"cmp-{k}").simulation for k in ("rigid", "elastic")}
@@ -591,7 +591,7 @@ def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatc
     """compare whose simulations diverge (dt = 2 ms): exit 3, the time of failure printed,
     the two runs *and* the comparison folder marked failed. (The saved references of the
     compare fixture stand in for the solves.)"""
-    from flexitraj.cli.parser import commands
+    from flexitraj.cli import commands
     parent = compare_run.parent
     refs = {k: io.load(parent / f"cmp-{k}", exact=True).reference for k in ("rigid", "elastic")}
     monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: refs[kind])

@@ -1,0 +1,6 @@
+"""``python -m flexitraj.cli``: the ``flexitraj`` command."""
+import sys
+
+from flexitraj.cli.parser import main
+
+sys.exit(main())
