@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from flexitraj.control.controller import spring_torque, torque_sampling_margin
+from flexitraj.control.controller import motor_state, spring_torque, torque_sampling_margin
 from flexitraj.control.laws.base import ControlLaw
 
 
@@ -46,7 +46,6 @@ class PDTorque(ControlLaw):
     def affine(self, data, model, controller, s, dtheta_ref):
         if not np.any(data.kt != 0):          # Kt = 0: pd, started as pd
             return None
-        from flexitraj.control.controller import motor_state
         eye = np.eye(model.nx)
         Th, Tdh = (a.T for a in motor_state(model, eye))        # (nu, nx) each
         Ts = spring_torque(model, eye).T

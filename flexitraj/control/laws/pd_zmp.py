@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from flexitraj.control.controller import stance_ankles, zmp_gain_matrix
+from flexitraj.control.controller import motor_state, stance_ankles, zmp_gain_matrix
 from flexitraj.control.laws.base import ControlLaw
 
 
@@ -57,7 +57,6 @@ class PDZMP(ControlLaw):
         return [data.zmp_ref[:K], np.asarray(data.G, float).T.reshape(-1)]
 
     def output(self, data, controller, model, k, x, s, dtheta_ref, zmp=None):
-        from flexitraj.control.controller import motor_state
         th, dth = motor_state(model, x)
         theta_ref = s.theta[k] + data.G @ (np.asarray(zmp, float) - data.zmp_ref[k])
         return controller(s.u[k], theta_ref, dtheta_ref[k], th, dth)
