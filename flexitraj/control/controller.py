@@ -163,17 +163,6 @@ class Controller:
         (inputs of a compiled function) or numbers."""
         return u_ref + kp * (theta_ref - theta) + kv * (dtheta_ref - dtheta)
 
-    @staticmethod
-    def torque_expression(u_pd, tau_ref, tau, kt):
-        """``pd+torque``: the ``pd`` output ``u_pd`` plus ``Kt (tau_s° - tau_s)``, added
-        last so that ``Kt = 0`` returns ``u_pd`` bitwise."""
-        return u_pd + kt * (tau_ref - tau)
-
-    @staticmethod
-    def lqr_expression(u_ref, x_ref, x, K):
-        """``tvlqr``: ``u° - K (x - x°)``; ``K`` (nu, nx)."""
-        return u_ref - ca.mtimes(K, x - x_ref)
-
     def casadi(self, u_ref, theta_ref, dtheta_ref, theta, dtheta):
         """The control law with this controller's gains, as a casadi expression."""
         return self.expression(u_ref, theta_ref, dtheta_ref, theta, dtheta,
