@@ -272,7 +272,7 @@ def test_no_overwrite_without_force(tmp_path, model):
 CHILD = textwrap.dedent("""
     import sys, time
     import flexitraj.ocp.synthesis
-    from flexitraj import io
+    from flexitraj import results as io
     from flexitraj.results import store
     src, dst, force = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
     original = store.write_npz

@@ -31,6 +31,8 @@ distributed = pytest.importorskip("distributed")
 import flexitraj as ft                                   # noqa: E402
 from flexitraj import sweep as sw  # noqa: E402
 from flexitraj.sweep import execute as sw_execute  # noqa: E402
+from flexitraj.cli import commands as cli_commands  # noqa: E402
+from flexitraj.cli.parser import add_sweep_parser  # noqa: E402
 from flexitraj.model import cache as caches  # noqa: E402
 from flexitraj.analysis.metrics import tracking_metrics  # noqa: E402
 from flexitraj.simulation.simulator import simulate  # noqa: E402
@@ -259,11 +261,11 @@ base = "{BASE}"
 intervals = 10
 reference = "rigid"
 """)
-    assert sw.run(_args(path, tmp_path / "out")) == 3
+    assert cli_commands.sweep(_args(path, tmp_path / "out")) == 3
     err = capsys.readouterr().err
     assert "every case of the sweep failed" in err and "Infeasible_Problem_Detected" in err
     # recorded, so a second run computes nothing (and still reports the failure)
-    assert sw.run(_args(path, tmp_path / "out")) == 3
+    assert cli_commands.sweep(_args(path, tmp_path / "out")) == 3
     res = sw.run_sweep(path, tmp_path / "out", workers=0, progress=False, log=False)
     assert res.computed == [] and res.all_failed
     # --retry-failed computes them again
@@ -426,7 +428,7 @@ def test_invalid_sweep_file(tmp_path, capsys, text, where):
     with pytest.raises(ft.ProblemError) as info:
         sw.load_sweep(path)
     assert str(path) in str(info.value) and where in str(info.value)
-    assert sw.run(_args(path, tmp_path / "out")) == 2
+    assert cli_commands.sweep(_args(path, tmp_path / "out")) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and err.startswith("flexitraj: error: ") and where in err
     assert not (tmp_path / "out" / "results.csv").exists()
@@ -438,7 +440,7 @@ def test_folder_of_another_sweep_is_refused(four, tmp_path, capsys):
     out = tmp_path / "out"
     shutil.copytree(out0, out)
     other = _write(tmp_path, FOUR.replace("intervals = 10", "intervals = 12"))
-    assert sw.run(_args(other, out)) == 2
+    assert cli_commands.sweep(_args(other, out)) == 2
     err = capsys.readouterr().err
     assert "options.intervals" in err and "another --out" in err
 
@@ -524,9 +526,10 @@ reference = ["rigid", "elastic"]
 def test_cli_parser():
     p = argparse.ArgumentParser(prog="flexitraj")
     sub = p.add_subparsers(dest="command")
-    sw.add_parser(sub)
+    add_sweep_parser(sub)
     a = p.parse_args(["sweep", "sweeps/example.toml", "--out", "o", "--workers", "3"])
-    assert a.command == "sweep" and a.func is sw.run and a.workers == 3 and a.scheduler is None
+    assert a.command == "sweep" and a.workers == 3 and a.scheduler is None
+    assert callable(getattr(cli_commands, a.command))           # what the CLI dispatches to
     a = p.parse_args(["sweep", "x.toml", "--out", "o", "--scheduler", "tcp://h:8786"])
     assert a.scheduler == "tcp://h:8786" and a.workers is None
     ex = sw.load_sweep(ROOT / "sweeps" / "example.toml")

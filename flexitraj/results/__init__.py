@@ -60,18 +60,20 @@ load; :meth:`flexitraj.Reference.from_saved`). What is exact:
 from __future__ import annotations
 
 from flexitraj.results.store import (FORMAT, FORMAT_VERSION, IncompleteRunError, clean_stale,
+    dumps, fsync_dir, publish, write_text,
     figure_name, is_complete, new_run_name, run_folder)
 from flexitraj.results.schema import (GRID_DT, REFERENCE_SCHEMA, SAMPLE_SCHEMA,
     SIMULATION_ARRAYS, SIMULATION_SCALARS, SIMULATION_SCHEMA, reference_arrays,
     simulation_arrays)
-from flexitraj.results.provenance import (ipopt_version, problem_from_record, versions)
+from flexitraj.results.provenance import (ipopt_version, problem_from_record, record_problem,
+    versions)
 from flexitraj.results.saved import ModelParameters, SavedReference, SavedSimulation
 from flexitraj.results.run import Run, RunRecord, load, save
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "GRID_DT", "IncompleteRunError", "ModelParameters", "REFERENCE_SCHEMA",
     "Run", "RunRecord", "SAMPLE_SCHEMA", "SIMULATION_ARRAYS", "SIMULATION_SCALARS", "SIMULATION_SCHEMA",
-    "SavedReference", "SavedSimulation", "clean_stale", "figure_name", "ipopt_version", "is_complete",
-    "load", "new_run_name", "problem_from_record", "reference_arrays", "run_folder", "save",
-    "simulation_arrays", "versions",
+    "SavedReference", "SavedSimulation", "clean_stale", "dumps", "figure_name", "fsync_dir", "ipopt_version", "is_complete",
+    "load", "new_run_name", "problem_from_record", "publish", "record_problem", "reference_arrays", "run_folder", "save",
+    "simulation_arrays", "versions", "write_text",
 ]
