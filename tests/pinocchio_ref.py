@@ -173,7 +173,7 @@ def build(robot) -> PinRef:
 
 
 # --------------------------------------------------------------------------- test robots
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS  # noqa: E402  (tests/ is on sys.path: conftest.py, benchmarks/)
 ROBOTS = ("halfstep13", "humanoid25", "humanoid25_AR", "toytree", "randomtree")
 
 
@@ -189,13 +189,13 @@ def load(name: str):
     import flexitraj as ft
 
     if name == "halfstep13":
-        return ft.load_problem(ROOT / "problems" / "halfstep13.toml").robot
+        return ft.load_problem(PROBLEMS / "halfstep13.toml").robot
     if name == "humanoid25":
-        return ft.load_robot(ROOT / "problems" / "robots" / "humanoid25.toml")
+        return ft.load_robot(PROBLEMS / "robots" / "humanoid25.toml")
     if name == "humanoid25_AR":
         return all_ar(load("humanoid25"))
     if name == "toytree":
-        return ft.load_problem(ROOT / "problems" / "toytree.toml").robot
+        return ft.load_problem(PROBLEMS / "toytree.toml").robot
     if name == "randomtree":
         return random_tree(0)
     raise KeyError(name)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import csv
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -13,7 +12,7 @@ from flexitraj.analysis import metrics as an
 from flexitraj.description.types import Foot
 from flexitraj.reference.trajectory import Reference, ReferenceSample
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS, ROOT
 FOOT = Foot(center=np.array([0.0, 0.0]), size=np.array([0.30, 0.15]))
 
 
@@ -179,7 +178,7 @@ def test_dynamics_residuals_hand_made():
 
 @pytest.fixture(scope="module")
 def arm():
-    problem = ft.load_problem(ROOT / "problems" / "arm2.toml",
+    problem = ft.load_problem(PROBLEMS / "arm2.toml",
                               overrides=['joints.elbow.type="AE"'])
     return problem, ft.build_model(problem.robot)
 

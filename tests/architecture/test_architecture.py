@@ -22,7 +22,7 @@ from flexitraj.common.hermite import basis, hermite, hermite_integral, integral_
 from flexitraj.ocp.transcription import Collocation, minimum_jerk
 from flexitraj.reference.trajectory import SAMPLE_SCHEMA, Reference
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS, ROOT
 PACKAGE = ROOT / "flexitraj"
 KEYS = [k for k in SAMPLE_SCHEMA if k != "t"]
 
@@ -30,7 +30,7 @@ KEYS = [k for k in SAMPLE_SCHEMA if k != "t"]
 # --------------------------------------------------------------------------- one Reference
 @pytest.fixture(scope="module")
 def arm():
-    problem = ft.load_problem(ROOT / "problems" / "arm2.toml", overrides=['joints.elbow.type="AE"'])
+    problem = ft.load_problem(PROBLEMS / "arm2.toml", overrides=['joints.elbow.type="AE"'])
     return problem, ft.build_model(problem.robot)
 
 

@@ -28,11 +28,9 @@ from flexitraj.cli import parser as cli
 from flexitraj import results as io
 from flexitraj.errors import ProblemError
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import BAD, PROBLEMS, ROOT
 P13 = PROBLEMS / "halfstep13.toml"
 P13_SOFT = PROBLEMS / "halfstep13_soft.toml"
-BAD = Path(__file__).resolve().parent / "data" / "bad"
 N = "12"                       # collocation intervals of the good runs
 N_FAIL = "10"                  # ... of the runs made to fail
 NAME = "halfstep13"            # problem.name -> results/<problem>/<run>

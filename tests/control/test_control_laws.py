@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -31,10 +30,10 @@ from flexitraj.control.controller import (Controller, motor_state, spring_torque
 from flexitraj.reference.trajectory import ReferenceSample
 from flexitraj.control.lqr import dare, discretize, tvlqr
 
-ROOT = Path(__file__).resolve().parents[1]
-PENDULUM = ROOT / "problems" / "pendulum1.toml"
-HALFSTEP = ROOT / "problems" / "halfstep13.toml"
-SOFT = ROOT / "problems" / "halfstep13_soft.toml"
+from paths import PROBLEMS, ROOT
+PENDULUM = PROBLEMS / "pendulum1.toml"
+HALFSTEP = PROBLEMS / "halfstep13.toml"
+SOFT = PROBLEMS / "halfstep13_soft.toml"
 ESTIMATES = (0.6, 0.8, 1.0, 1.2, 1.4)
 
 

@@ -29,9 +29,7 @@ from hypothesis import strategies as st
 import flexitraj as ft
 from flexitraj.errors import printable
 
-ROOT = Path(__file__).resolve().parents[1]
-BAD = ROOT / "tests" / "data" / "bad"
-PROBLEMS = ROOT / "problems"
+from paths import BAD, PROBLEMS, ROOT
 HALFSTEP13 = PROBLEMS / "halfstep13.toml"
 ROBOT_OK = BAD / "_robot_ok.toml"
 PROBLEM_OK = BAD / "_problem_ok.toml"
@@ -397,19 +395,19 @@ def test_task_weights_mapping_copy_replace():
 def test_task_trunk_and_voltage_fields(tmp_path):
     """trunk_frame defaults to the humanoid's trunk (and to no bound on a robot without
     one); an unknown frame and a negative bound are errors naming the field."""
-    p = ft.load_problem(ROOT / "problems" / "halfstep13.toml")
+    p = ft.load_problem(PROBLEMS / "halfstep13.toml")
     assert p.task.trunk_frame == "trunk_x" and p.task.trunk_tilt_max == 0.1
     assert p.task.voltage_limit is None
     ok = ft.load_problem(PROBLEM_OK)                     # a robot without trunk_x
     assert ok.task.trunk_frame is None and ok.task.trunk_tilt_max is None
-    q = ft.load_problem(ROOT / "problems" / "halfstep13.toml",
+    q = ft.load_problem(PROBLEMS / "halfstep13.toml",
                         overrides=["task.trunk_tilt_max=false", "task.voltage_limit=3.0"])
     assert q.task.trunk_tilt_max is None and q.task.voltage_limit == 3.0
     for ovr, field in (('task.trunk_frame="torso"', "trunk_frame"),
                        ("task.trunk_tilt_max=-0.1", "trunk_tilt_max"),
                        ("task.voltage_limit=-1.0", "voltage_limit")):
         with pytest.raises(ft.ProblemError) as info:
-            ft.load_problem(ROOT / "problems" / "halfstep13.toml", overrides=[ovr])
+            ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=[ovr])
         assert info.value.field == field, (ovr, str(info.value))
 
 

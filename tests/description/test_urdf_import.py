@@ -19,7 +19,6 @@ moving joints, which is what flexitraj computes with the sole as the ground.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,7 +32,7 @@ pin = pytest.importorskip("pinocchio")
 
 N_STATES = 20
 RTOL = 1e-9
-ROOT = Path(__file__).resolve().parents[1]
+from paths import BAD, PROBLEMS, ROOT
 
 TALOS = "package://talos_data/robots/talos_reduced.urdf"
 G1 = "package://g1_description/urdf/g1_29dof_rev_1_0.urdf"
@@ -379,7 +378,7 @@ def test_z_to_takes_z_onto_the_axis():
 # ------------------------------------------------------------------ round trip
 def test_export_import_round_trip_humanoid25(tmp_path):
     """flexitraj export-urdf -> import: the same H, h and ground wrench (≤ 1e-12)."""
-    robot = ft.load_problem(ROOT / "problems" / "halfstep13.toml").robot
+    robot = ft.load_problem(PROBLEMS / "halfstep13.toml").robot
     path = tmp_path / "h25.urdf"
     path.write_text(urdf_export.to_urdf(robot), encoding="utf-8")
     joints = {j.name: {"type": j.type, "stiffness": j.stiffness, "damping": j.damping}
@@ -403,8 +402,7 @@ def test_export_import_round_trip_humanoid25(tmp_path):
 
 
 # ------------------------------------------------------------------ problem files
-BAD = ROOT / "tests" / "data" / "bad"
-TALOS_PROBLEM = ROOT / "problems" / "talos_halfstep.toml"
+TALOS_PROBLEM = PROBLEMS / "talos_halfstep.toml"
 
 
 def test_talos_problem_file():

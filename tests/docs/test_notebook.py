@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -22,7 +21,7 @@ nbclient = pytest.importorskip("nbclient")
 pytest.importorskip("ipykernel")
 pytest.importorskip("pandas")
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS, ROOT
 NOTEBOOK = ROOT / "notebooks" / "rigid_vs_elastic.ipynb"
 
 SCALES = [0.5, 1.0, 2.0]
@@ -42,7 +41,7 @@ def summary(tmp_path_factory):
         "display_name": "Python 3", "language": "python"}))
     out = tmp / "summary.json"
     env = {"JUPYTER_PATH": str(tmp / "jupyter"),
-           "FLEXITRAJ_NB_PROBLEM": str(ROOT / "problems" / "halfstep13.toml"),
+           "FLEXITRAJ_NB_PROBLEM": str(PROBLEMS / "halfstep13.toml"),
            "FLEXITRAJ_NB_INTERVALS": "12",
            "FLEXITRAJ_NB_SCALES": ",".join(map(str, SCALES)),
            "FLEXITRAJ_NB_ESTIMATES": ",".join(map(str, ESTIMATES)),

@@ -15,7 +15,6 @@ where ``P = load_torque(q, 0, 0)`` is the gravity load, itself checked against
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -23,8 +22,7 @@ from hypothesis import strategies as st
 
 import flexitraj as ft
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import PROBLEMS, ROOT
 
 THIRTEEN = ("sole_z", "sole_x", "sole_y", "r_ankle_x", "r_ankle_y", "r_knee", "r_hip_y",
             "r_hip_x", "l_hip_x", "l_hip_y", "l_knee", "l_ankle_y", "l_ankle_x")

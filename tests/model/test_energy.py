@@ -15,7 +15,6 @@ test keeps the description's dampings (Bxi 10..100 N m s/rad, motor B = 0.0328 V
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -24,8 +23,7 @@ from scipy.integrate import solve_ivp
 
 import flexitraj as ft
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import PROBLEMS, ROOT
 C_AE, C_LE = 1.0e3, 2.0e3
 
 

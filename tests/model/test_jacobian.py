@@ -9,7 +9,6 @@ link the point is fixed to), to 1e-6 relative.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,8 +16,7 @@ from scipy.spatial.transform import Rotation
 
 import flexitraj as ft
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import PROBLEMS, ROOT
 H_FD = 1e-6
 REL = 1e-6
 

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import importlib
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -25,7 +24,9 @@ from flexitraj.simulation.closed_loop import CLOSED_LOOP_STATS
 from flexitraj.errors import SolverError
 from flexitraj.ocp.synthesis import synthesize
 
-SOFT = Path(__file__).resolve().parents[1] / "problems" / "halfstep13_soft.toml"
+from paths import PROBLEMS
+
+SOFT = PROBLEMS / "halfstep13_soft.toml"
 
 
 def _problem(**stiffness):

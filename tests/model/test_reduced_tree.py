@@ -25,6 +25,7 @@ import flexitraj as ft
 from flexitraj.model.algorithms import rigid_bodies
 from flexitraj.model.kinematics import Tree
 from flexitraj.description.validate import load_robot
+from paths import PROBLEMS
 
 RTOL = 1e-10
 
@@ -32,7 +33,7 @@ RTOL = 1e-10
 def _humanoid25_locked():
     """robots/humanoid25 with a knee, a hip, the trunk roll and an elbow locked at
     non-zero angles (locked joints between moving ones in every limb)."""
-    robot = load_robot("problems/robots/humanoid25.toml")
+    robot = load_robot(PROBLEMS / "robots" / "humanoid25.toml")
     lock = {"r_knee": 0.3, "l_hip_y": -0.2, "trunk_x": 0.1, "l_elbow": 0.5, "r_shoulder_x": 0.2}
     return robot.with_joints([replace(j, type="LR", q_locked=lock[j.name])
                               if j.name in lock else j for j in robot.joints])
@@ -54,7 +55,7 @@ CASES = [("halfstep13", "pelvis"), ("halfstep13", "head"), ("halfstep13", "r_sol
 
 @pytest.fixture(scope="module")
 def robots():
-    return {"halfstep13": ft.load_problem("problems/halfstep13.toml").robot,
+    return {"halfstep13": ft.load_problem(PROBLEMS / "halfstep13.toml").robot,
             "humanoid25": _humanoid25_locked()}
 
 

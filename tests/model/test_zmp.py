@@ -3,15 +3,13 @@ at rest vs the CoM, vs finite differences of the CoM, and the cart-table relatio
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import flexitraj as ft
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import PROBLEMS, ROOT
 G = 9.81
 
 _CACHE = {}

@@ -8,7 +8,6 @@ point, lane, tilt, swing-sole corners) equal flexitraj's own node rows on flexit
 from __future__ import annotations
 
 import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,7 +18,7 @@ import flexitraj as ft  # noqa: E402
 from flexitraj.ocp.tasks.halfstep import halfstep_ocp  # noqa: E402
 from flexitraj.ocp.transcription import minimum_jerk  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS, ROOT
 
 
 @pytest.fixture(scope="module")
@@ -33,7 +32,7 @@ def bench():
 
 @pytest.fixture(scope="module")
 def drake_program(bench):
-    problem = ft.load_problem(ROOT / "problems" / "halfstep13_rigid.toml")
+    problem = ft.load_problem(PROBLEMS / "halfstep13_rigid.toml")
     return problem, bench.DrakeHalfStep(problem, 4)
 
 

@@ -12,7 +12,7 @@
 """
 from __future__ import annotations
 
-from pathlib import Path
+from paths import PROBLEMS
 
 import casadi as ca
 import numpy as np
@@ -144,7 +144,7 @@ def test_load_rate_uses_the_jerk_the_le_dynamics_imply():
     import flexitraj as ft
     from flexitraj.model.spring_inverse import load_rate_function
 
-    problem = ft.load_problem(Path(__file__).resolve().parents[1] / "problems" / "halfstep13_soft.toml")
+    problem = ft.load_problem(PROBLEMS / "halfstep13_soft.toml")
     model = ft.build_model(problem.robot)
     le = np.asarray(model.index_LE, int)
     other = np.setdiff1d(np.arange(model.n), le)

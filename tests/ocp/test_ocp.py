@@ -23,7 +23,6 @@ compiles it (≈ 30–45 s each, see the report in tests 3–4), later runs star
 """
 from __future__ import annotations
 
-from pathlib import Path
 
 import casadi as ca
 import os
@@ -36,10 +35,10 @@ from flexitraj.ocp.synthesis import synthesize  # (imported before flexitraj.ref
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
 from flexitraj.ocp.transcription import Collocation, graded_knots
 
-ROOT = Path(__file__).resolve().parents[1]
-HALFSTEP = ROOT / "problems" / "halfstep13.toml"
-SOFT = ROOT / "problems" / "halfstep13_soft.toml"
-ARM2 = ROOT / "problems" / "arm2.toml"
+from paths import PROBLEMS, ROOT
+HALFSTEP = PROBLEMS / "halfstep13.toml"
+SOFT = PROBLEMS / "halfstep13_soft.toml"
+ARM2 = PROBLEMS / "arm2.toml"
 DT = 1.0e-3                      # resampling step [s]
 RESIDUAL_BOUND = 1.0e-3          # of the peak load torque
 

@@ -4,7 +4,6 @@ matplotlib."""
 from __future__ import annotations
 
 import re
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -17,13 +16,13 @@ from flexitraj.reference.trajectory import Reference
 matplotlib = pytest.importorskip("matplotlib")
 from matplotlib.figure import Figure  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+from paths import PROBLEMS, ROOT
 PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
 def setup():
-    problem = ft.load_problem(ROOT / "problems" / "arm2.toml",
+    problem = ft.load_problem(PROBLEMS / "arm2.toml",
                               overrides=['joints.elbow.type="AE"'])
     model = ft.build_model(problem.robot)
     from flexitraj.ocp.transcription import Collocation, minimum_jerk
@@ -76,7 +75,7 @@ def test_each_plot(setup, tmp_path):
 
 
 def test_deflections_without_elastic_joints(tmp_path):
-    problem = ft.load_problem(ROOT / "problems" / "arm2.toml")
+    problem = ft.load_problem(PROBLEMS / "arm2.toml")
     model = ft.build_model(problem.robot)
     q = np.zeros((2, 3))
     ref = Reference(kind="rigid", status="x", success=True, duration=0.1, scheme="trapezoidal",

@@ -20,8 +20,8 @@ from flexitraj.results import provenance
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
 from flexitraj.reference.trajectory import Reference
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEM = ROOT / "problems" / "arm2.toml"
+from paths import PROBLEMS, ROOT
+PROBLEM = PROBLEMS / "arm2.toml"
 OVERRIDES = ['joints.elbow.type="AE"']
 SAMPLE_KEYS = ("q", "dq", "ddq", "xi", "theta", "dtheta", "ddtheta", "u", "load", "wrench", "zmp")
 
@@ -373,7 +373,7 @@ def test_problem_copy_rebuilds(problem):
     p2 = io.problem_from_record(json.loads(json.dumps(rec)))
     assert p2.sha256 == problem.sha256
     assert p2.robot.joint("elbow").type == "AE"
-    inline = ft.load_problem(ROOT / "problems" / "toytree.toml")
+    inline = ft.load_problem(PROBLEMS / "toytree.toml")
     rec = provenance.record_problem(inline)
     assert io.problem_from_record(rec).sha256 == inline.sha256
 

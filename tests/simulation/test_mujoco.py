@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,8 +19,7 @@ from flexitraj.export.mjcf import to_mjcf  # noqa: E402
 from flexitraj.simulation.mujoco_loop import SETTLE_SPEED  # noqa: E402
 from flexitraj.simulation.mujoco_plant import MujocoPlant
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEMS = ROOT / "problems"
+from paths import PROBLEMS, ROOT
 
 
 def _mj_derivative(plant, x, u):

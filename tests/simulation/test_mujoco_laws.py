@@ -9,7 +9,6 @@ runs a non-pd law end to end, applying the documented law at every control insta
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +20,8 @@ from flexitraj.ocp.synthesis import synthesize  # noqa: E402  (before reference)
 from flexitraj.control.controller import Controller, motor_state, spring_torque  # noqa: E402
 from flexitraj.control.lqr import reference_states, tvlqr  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+from paths import PROBLEMS, ROOT
+HALFSTEP = PROBLEMS / "halfstep13.toml"
 DURATION = 0.3
 
 

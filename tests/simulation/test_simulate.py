@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import warnings
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -29,8 +28,8 @@ from flexitraj.reference.trajectory import ReferenceSample
 from flexitraj.simulation.simulator import Push, Simulation, simulate
 from flexitraj.simulation.closed_loop import equilibrium
 
-ROOT = Path(__file__).resolve().parents[1]
-HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+from paths import PROBLEMS, ROOT
+HALFSTEP = PROBLEMS / "halfstep13.toml"
 
 
 # ----------------------------------------------------------------------------- helpers

@@ -35,8 +35,8 @@ from flexitraj.model import cache as caches  # noqa: E402
 from flexitraj.analysis.metrics import tracking_metrics  # noqa: E402
 from flexitraj.simulation.simulator import simulate  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-BASE = ROOT / "problems" / "halfstep13.toml"
+from paths import PROBLEMS, ROOT
+BASE = PROBLEMS / "halfstep13.toml"
 
 FOUR = f"""
 base = "{BASE}"
