@@ -6,7 +6,7 @@ plain Python: edit the cells here, then run
     python notebooks/make_notebook.py
 
 and commit both files. The notebook is executed headless by
-``tests/test_notebook.py`` (coarse grid, parameters from environment variables).
+``tests/docs/test_notebook.py`` (coarse grid, parameters from environment variables).
 """
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Independent reference: a Pinocchio model built directly from ``robot.joints``.
 
-Used by ``tests/test_pinocchio.py`` (and ``tests/test_urdf.py``). Nothing here uses
+Used by ``tests/model/test_pinocchio.py`` (and ``tests/export/test_urdf.py``). Nothing here uses
 flexitraj's kinematics or dynamics code, nor the URDF exporter: the tree is built from
 the description's raw data (DH parameters, origins, inertials) with ``pin.SE3`` and
 ``pin.Inertia`` only, following DESIGN §1::

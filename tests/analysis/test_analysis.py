@@ -176,11 +176,7 @@ def test_dynamics_residuals_hand_made():
     assert r["LE"].shape == (m, 0) and r["AE_motor"].shape == (m, 0)
 
 
-@pytest.fixture(scope="module")
-def arm():
-    problem = ft.load_problem(PROBLEMS / "arm2.toml",
-                              overrides=['joints.elbow.type="AE"'])
-    return problem, ft.build_model(problem.robot)
+# arm: (arm2 with an AE elbow, its model), shared (tests/conftest.py)
 
 
 def _reference(model, kind):

@@ -28,10 +28,7 @@ KEYS = [k for k in SAMPLE_SCHEMA if k != "t"]
 
 
 # --------------------------------------------------------------------------- one Reference
-@pytest.fixture(scope="module")
-def arm():
-    problem = ft.load_problem(PROBLEMS / "arm2.toml", overrides=['joints.elbow.type="AE"'])
-    return problem, ft.build_model(problem.robot)
+# arm: (arm2 with an AE elbow, its model), shared (tests/conftest.py)
 
 
 def _reference(model, T=0.4, N=8):

@@ -117,16 +117,13 @@ def pendulum():
     return problem, model, PendulumReference(model, 0.6)
 
 
-def _rigid_case(path):
-    """``(problem, plant model, rigid reference)`` of the problem file ``path``."""
-    problem = ft.load_problem(path)
-    model = ft.build_model(problem.robot)
-    return problem, model, synthesize(problem, reference="rigid", plant_model=model)
-
-
+# ``(problem, plant model, rigid reference)`` of halfstep13 and halfstep13_soft:
+# ft.load_problem(path), ft.build_model(problem.robot) and
+# synthesize(problem, reference="rigid", plant_model=model), shared with the ocp and
+# simulation tests, each solved once per run (tests/conftest.py)
 @pytest.fixture(scope="module")
-def halfstep():
-    return _rigid_case(HALFSTEP)
+def halfstep(halfstep13_problem, halfstep13_model, halfstep13_rigid):
+    return halfstep13_problem, halfstep13_model, halfstep13_rigid
 
 
 # --------------------------------------------------------------------------- 1. tvlqr
@@ -318,12 +315,9 @@ def test_pd_zmp_applies_the_documented_law(halfstep):
 
 
 # ------------------------------------------------------------- 3. tvlqr beats pd
-_RIGID = {}
-
-
 @pytest.mark.parametrize("intervals", [25, 12], ids=["N25", "N12"])
 @pytest.mark.parametrize("estimate", ESTIMATES)
-def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
+def test_tvlqr_beats_pd_on_halfstep13(halfstep, halfstep13_rigid_on, estimate, intervals):
     """A claim about the law, so checked on two references (N = 25 and N = 12; the README
     reports the problem's grid, N = 50). tvlqr beats pd for estimates 0.6-1.0. With a
     design model too stiff it does not on the current references (the half step with the
@@ -333,10 +327,9 @@ def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
     jerk-discontinuous ones at none), so there the test holds it within 1.5 x pd."""
     problem, model, rigid = halfstep
     if intervals != problem.transcription.intervals:
-        if intervals not in _RIGID:
-            p_n = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": intervals})
-            _RIGID[intervals] = synthesize(p_n, reference="rigid", plant_model=model)
-        rigid = _RIGID[intervals]
+        # synthesize(ft.load_problem(HALFSTEP, overrides={"transcription.intervals": intervals}),
+        # reference="rigid", plant_model=model), once per run (tests/conftest.py)
+        rigid = halfstep13_rigid_on(intervals)
     p = ft.load_problem(HALFSTEP, overrides={"reference.elasticity_estimate": estimate,
                                              "transcription.intervals": intervals})
     est_model = ft.build_model(p.robot.scaled_elasticity(estimate))
@@ -354,8 +347,8 @@ def test_tvlqr_beats_pd_on_halfstep13(halfstep, estimate, intervals):
 
 # ------------------------------------------------------------- 4. soft configuration
 @pytest.fixture(scope="module")
-def soft():
-    return _rigid_case(SOFT)
+def soft(soft_problem, soft_model, soft_rigid):
+    return soft_problem, soft_model, soft_rigid
 
 
 @pytest.mark.parametrize("law", ["pd", "pd+torque", "tvlqr", "pd+zmp"])

@@ -12,7 +12,7 @@ Cases: halfstep13 (15 locked joints: at the root under the stance foot, between 
 hips, the trunk, head and arms) pushed at the pelvis (a locked link between moving
 ones), the head (the end of a locked chain) and the stance sole (a link fixed to the
 ground); the 25-joint humanoid with locked joints in the middle of both legs and arms.
-The recursions themselves are checked against Pinocchio in ``tests/test_pinocchio.py``.
+The recursions themselves are checked against Pinocchio in ``tests/model/test_pinocchio.py``.
 """
 from __future__ import annotations
 

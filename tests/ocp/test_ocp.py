@@ -17,7 +17,7 @@
 6. grid convergence: halfstep13's elastic reference on N and 2N intervals (peak u°,
    closed-loop ZMP error within 10 %; the NLP's u° within 6 % of the exact motor pass).
 
-The half-step references are solved once per module (fixtures). The compiled per-point
+The half-step references are solved once per run (fixtures, tests/conftest.py). The compiled per-point
 derivatives are cached on disk (flexitraj.common.compiled): the first run of a configuration
 compiles it (≈ 30–45 s each, see the report in tests 3–4), later runs start at once.
 """
@@ -254,29 +254,36 @@ def test_objective_converges_at_scheme_order(pendulum, scheme, order, refine):
 
 
 # ===================================================================== 3. half step
+# The problems and their references are solved once per run, shared with the simulation
+# and control tests (tests/conftest.py).
 @pytest.fixture(scope="module")
-def problems():
-    return {"halfstep13": ft.load_problem(HALFSTEP), "halfstep13_soft": ft.load_problem(SOFT)}
-
-
-@pytest.fixture(scope="module")
-def rigid13(problems):
-    return synthesize(problems["halfstep13"], reference="rigid")
+def problems(halfstep13_problem, soft_problem):
+    """ft.load_problem(HALFSTEP), ft.load_problem(SOFT)."""
+    return {"halfstep13": halfstep13_problem, "halfstep13_soft": soft_problem}
 
 
 @pytest.fixture(scope="module")
-def elastic13(problems, rigid13):
-    return synthesize(problems["halfstep13"], reference="elastic", warm_start=rigid13)
+def rigid13(halfstep13_rigid):
+    """synthesize(problems["halfstep13"], reference="rigid")."""
+    return halfstep13_rigid
 
 
 @pytest.fixture(scope="module")
-def rigid_soft(problems):
-    return synthesize(problems["halfstep13_soft"], reference="rigid")
+def elastic13(halfstep13_elastic):
+    """synthesize(problems["halfstep13"], reference="elastic", warm_start=rigid13)."""
+    return halfstep13_elastic
 
 
 @pytest.fixture(scope="module")
-def elastic_soft(problems, rigid_soft):
-    return synthesize(problems["halfstep13_soft"], reference="elastic", warm_start=rigid_soft)
+def rigid_soft(soft_rigid):
+    """synthesize(problems["halfstep13_soft"], reference="rigid")."""
+    return soft_rigid
+
+
+@pytest.fixture(scope="module")
+def elastic_soft(soft_elastic):
+    """synthesize(problems["halfstep13_soft"], reference="elastic", warm_start=rigid_soft)."""
+    return soft_elastic
 
 
 CASES = [("rigid13", "halfstep13"), ("elastic13", "halfstep13"),
@@ -442,7 +449,7 @@ def test_halfstep_sampled_rates_are_derivatives(request, residuals, name):
     the AE motors is the differentiated ``dtheta`` plus exactly ``(dP_implied -
     dP_interpolant) / Bxi`` (``ddxi = -(dP + C dxi) / Bxi``). The correction is computed
     with ``load_rate_function`` itself, so on elastic_soft this checks the rest of the
-    sampling (the interpolant path); tests/test_motorside.py checks the implied jerk
+    sampling (the interpolant path); tests/ocp/test_motorside.py checks the implied jerk
     against an independent integration."""
     ref = request.getfixturevalue(name)
     r = residuals(name)
@@ -539,7 +546,7 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
     Long: three more elastic solves of halfstep13_soft with its motor side (each over a
     minute, the stiffest up to 300 iterations), so these three tests run only with
     ``FLEXITRAJ_LONG_TESTS=1``; the model's own rigid limit is tested in CI
-    (tests/test_single_joint.py::test_rigid_limit)."""
+    (tests/model/test_single_joint.py::test_rigid_limit)."""
     if not os.environ.get("FLEXITRAJ_LONG_TESTS"):
         pytest.skip("long OCP rigid-limit study: set FLEXITRAJ_LONG_TESTS=1")
     base = problems["halfstep13_soft"]

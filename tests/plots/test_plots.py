@@ -21,10 +21,8 @@ PNG = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def setup():
-    problem = ft.load_problem(PROBLEMS / "arm2.toml",
-                              overrides=['joints.elbow.type="AE"'])
-    model = ft.build_model(problem.robot)
+def setup(arm):
+    problem, model = arm            # arm2 with an AE elbow and its model (tests/conftest.py)
     from flexitraj.ocp.transcription import Collocation, minimum_jerk
     T, N = 0.4, 8
     c = Collocation(scheme="hermite-simpson", intervals=N, duration=T)

@@ -35,13 +35,15 @@ def _motion(T, N, scheme="hermite-simpson", knots=None):
 
 
 @pytest.fixture(scope="module")
-def problem():
-    return ft.load_problem(PROBLEM, overrides=OVERRIDES)
+def problem(arm):
+    """ft.load_problem(PROBLEM, overrides=OVERRIDES), shared (tests/conftest.py: arm)."""
+    return arm[0]
 
 
 @pytest.fixture(scope="module")
-def model(problem):
-    return ft.build_model(problem.robot)
+def model(arm):
+    """ft.build_model(problem.robot), shared (tests/conftest.py: arm)."""
+    return arm[1]
 
 
 def make_reference(model, kind="elastic", success=True, motor_side=True, T=0.4, N=8,

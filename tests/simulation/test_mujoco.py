@@ -110,9 +110,16 @@ def _references(name):
     return _REFS[name]
 
 
+# _references("halfstep13") and _references("halfstep13_soft"): the same problems and
+# solves as the ocp tests', shared, each solved once per run (tests/conftest.py)
 @pytest.fixture(scope="module")
-def halfstep13():
-    return _references("halfstep13")
+def halfstep13(halfstep13_problem, halfstep13_rigid, halfstep13_elastic):
+    return halfstep13_problem, {"rigid": halfstep13_rigid, "elastic": halfstep13_elastic}
+
+
+@pytest.fixture(scope="module")
+def halfstep13_soft(soft_problem, soft_rigid, soft_elastic):
+    return soft_problem, {"rigid": soft_rigid, "elastic": soft_elastic}
 
 
 def _agreement(problem, ref):
@@ -149,9 +156,9 @@ def test_welded_mujoco_agrees_with_a_push(halfstep13):
 
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
-def test_welded_mujoco_agrees_halfstep13_soft(kind):
+def test_welded_mujoco_agrees_halfstep13_soft(halfstep13_soft, kind):
     """LE sole joints and ten AE joints."""
-    problem, refs = _references("halfstep13_soft")
+    problem, refs = halfstep13_soft
     _agreement(problem, refs[kind])
 
 

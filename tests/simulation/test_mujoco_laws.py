@@ -31,12 +31,13 @@ def with_law(problem, law, **fields):
 
 
 @pytest.fixture(scope="module")
-def halfstep():
-    """halfstep13's rigid reference on N = 12 (as tests/test_control_laws.py solves it)
-    and the pd run of the welded MuJoCo plant."""
+def halfstep(halfstep13_model, halfstep13_rigid_on):
+    """halfstep13's rigid reference on N = 12 (as tests/control/test_control_laws.py solves
+    it: the same solve, once per run, tests/conftest.py) and the pd run of the welded
+    MuJoCo plant."""
     problem = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": 12})
-    model = ft.build_model(problem.robot)
-    rigid = synthesize(problem, reference="rigid", plant_model=model)
+    model = halfstep13_model                # ft.build_model(problem.robot)
+    rigid = halfstep13_rigid_on(12)         # synthesize(problem, reference="rigid", plant_model=model)
     assert rigid.success, rigid.status
     pd = ft.simulate(problem, rigid, model=model, duration=DURATION, plant="mujoco")
     assert pd.success, pd.message

@@ -107,25 +107,31 @@ def energy(model, X):
 
 
 # ----------------------------------------------------------------------------- fixtures
+# problem, model and the two references are shared with the ocp and control tests, each
+# solved once per run (tests/conftest.py)
 @pytest.fixture(scope="module")
-def problem():
-    return ft.load_problem(HALFSTEP)
-
-
-@pytest.fixture(scope="module")
-def model(problem):
-    return ft.build_model(problem.robot)
+def problem(halfstep13_problem):
+    """ft.load_problem(HALFSTEP)."""
+    return halfstep13_problem
 
 
 @pytest.fixture(scope="module")
-def rigid_ref(problem, model):
-    return synthesize(problem, reference="rigid", plant_model=model)
+def model(halfstep13_model):
+    """ft.build_model(problem.robot)."""
+    return halfstep13_model
 
 
 @pytest.fixture(scope="module")
-def elastic_ref(problem, rigid_ref):
+def rigid_ref(halfstep13_rigid):
+    """synthesize(problem, reference="rigid", plant_model=model)."""
+    return halfstep13_rigid
+
+
+@pytest.fixture(scope="module")
+def elastic_ref(problem, halfstep13_elastic):
+    """synthesize(problem, reference="elastic", warm_start=rigid_ref)."""
     assert problem.reference.elasticity_estimate == 1.0
-    return synthesize(problem, reference="elastic", warm_start=rigid_ref)
+    return halfstep13_elastic
 
 
 @pytest.fixture(scope="module")
