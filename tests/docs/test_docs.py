@@ -19,7 +19,7 @@ pytest.importorskip("sphinx")
 
 import flexitraj  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 API = ROOT / "docs" / "api"
 
 

@@ -20,8 +20,8 @@ from flexitraj.results import provenance
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
 from flexitraj.reference.trajectory import Reference
 
-ROOT = Path(__file__).resolve().parents[1]
-PROBLEM = ROOT / "problems" / "arm2.toml"
+from paths import PROBLEMS, ROOT
+PROBLEM = PROBLEMS / "arm2.toml"
 OVERRIDES = ['joints.elbow.type="AE"']
 SAMPLE_KEYS = ("q", "dq", "ddq", "xi", "theta", "dtheta", "ddtheta", "u", "load", "wrench", "zmp")
 
@@ -35,13 +35,15 @@ def _motion(T, N, scheme="hermite-simpson", knots=None):
 
 
 @pytest.fixture(scope="module")
-def problem():
-    return ft.load_problem(PROBLEM, overrides=OVERRIDES)
+def problem(arm):
+    """ft.load_problem(PROBLEM, overrides=OVERRIDES), shared (tests/conftest.py: arm)."""
+    return arm[0]
 
 
 @pytest.fixture(scope="module")
-def model(problem):
-    return ft.build_model(problem.robot)
+def model(arm):
+    """ft.build_model(problem.robot), shared (tests/conftest.py: arm)."""
+    return arm[1]
 
 
 def make_reference(model, kind="elastic", success=True, motor_side=True, T=0.4, N=8,
@@ -373,7 +375,7 @@ def test_problem_copy_rebuilds(problem):
     p2 = io.problem_from_record(json.loads(json.dumps(rec)))
     assert p2.sha256 == problem.sha256
     assert p2.robot.joint("elbow").type == "AE"
-    inline = ft.load_problem(ROOT / "problems" / "toytree.toml")
+    inline = ft.load_problem(PROBLEMS / "toytree.toml")
     rec = provenance.record_problem(inline)
     assert io.problem_from_record(rec).sha256 == inline.sha256
 

@@ -9,7 +9,6 @@ runs a non-pd law end to end, applying the documented law at every control insta
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,8 +20,8 @@ from flexitraj.ocp.synthesis import synthesize  # noqa: E402  (before reference)
 from flexitraj.control.controller import Controller, motor_state, spring_torque  # noqa: E402
 from flexitraj.control.lqr import reference_states, tvlqr  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
-HALFSTEP = ROOT / "problems" / "halfstep13.toml"
+from paths import PROBLEMS, ROOT
+HALFSTEP = PROBLEMS / "halfstep13.toml"
 DURATION = 0.3
 
 
@@ -32,12 +31,13 @@ def with_law(problem, law, **fields):
 
 
 @pytest.fixture(scope="module")
-def halfstep():
-    """halfstep13's rigid reference on N = 12 (as tests/test_control_laws.py solves it)
-    and the pd run of the welded MuJoCo plant."""
+def halfstep(halfstep13_model, halfstep13_rigid_on):
+    """halfstep13's rigid reference on N = 12 (as tests/control/test_control_laws.py solves
+    it: the same solve, once per run, tests/conftest.py) and the pd run of the welded
+    MuJoCo plant."""
     problem = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": 12})
-    model = ft.build_model(problem.robot)
-    rigid = synthesize(problem, reference="rigid", plant_model=model)
+    model = halfstep13_model                # ft.build_model(problem.robot)
+    rigid = halfstep13_rigid_on(12)         # synthesize(problem, reference="rigid", plant_model=model)
     assert rigid.success, rigid.status
     pd = ft.simulate(problem, rigid, model=model, duration=DURATION, plant="mujoco")
     assert pd.success, pd.message
