@@ -97,7 +97,7 @@ import flexitraj as ft
 from flexitraj import plots
 from flexitraj.analysis.metrics import comparison_table, to_markdown, tracking_metrics
 from flexitraj.model.report import structure_text
-from flexitraj.simulate import simulate
+from flexitraj.simulation.simulator import simulate
 
 %matplotlib inline
 

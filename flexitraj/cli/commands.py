@@ -474,7 +474,8 @@ def sweep(args) -> int:
     """``flexitraj sweep``: 0 when done (some cases may have failed), 2 for an invalid
     sweep file (one line naming the file and field), 3 if every case failed, 130 when
     interrupted (finished rows kept)."""
-    from flexitraj.sweep.execute import KINDS, RESULTS_FILE, label_fields, run_sweep, timing_table
+    from flexitraj.sweep.execute import label_fields, run_sweep, timing_table
+    from flexitraj.sweep.spec import KINDS, RESULTS_FILE
     debug = bool(getattr(args, "debug", False))
     if args.workers is not None and args.workers < 0:
         print("flexitraj: error: --workers: expected an integer >= 0", file=sys.stderr)

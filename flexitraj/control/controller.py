@@ -21,7 +21,7 @@ Control laws (``[control] law``)
 Every law is sampled every ``dt`` with zero-order hold and runs inside the compiled
 closed-loop step of :mod:`flexitraj.simulation.closed_loop` (its time-varying data enter as
 per-period inputs of ``mapaccum``: no Python per step); the MuJoCo plants apply the same
-law once per period in numpy (:func:`flexitraj.control.law_data.law_input`).
+law once per period in numpy (:meth:`flexitraj.control.laws.base.ControlLaw.output`).
 
 ``pd`` (default; seed eqs. 18–19; sensors: motor encoders)
     ``u = u° + Kp (theta° - theta) + Kv (dtheta° - dtheta)``.

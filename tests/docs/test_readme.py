@@ -130,7 +130,8 @@ def test_readme_pipeline_runs(tmp_path):
 
 
 # --------------------------------------------------------------------------- the docs pages
-DOC_BLOCKS = [(p, b) for p in DOCS for b in blocks(p, "python")]
+#: runnable examples of the docs pages (docs/design.md lists API signatures: contracts, not examples)
+DOC_BLOCKS = [(p, b) for p in DOCS if p.name != "design.md" for b in blocks(p, "python")]
 
 
 def test_docs_have_python_examples():

@@ -1,7 +1,7 @@
 """Every control law on the MuJoCo plants (flexitraj.simulation.mujoco_loop).
 
 The welded MuJoCo plant runs ``pd+torque``, ``tvlqr`` and ``pd+zmp`` with the numpy law
-of :func:`flexitraj.control.law_data.law_input` once per control period; flexitraj's plant runs
+of the law's :meth:`~flexitraj.control.laws.base.ControlLaw.output` once per control period; flexitraj's plant runs
 the same law inside its compiled closed-loop step (casadi, generated C). The two
 engines agree on halfstep13 (rigid reference, N = 12) to 1e-6 rad, and the floor plant
 runs a non-pd law end to end, applying the documented law at every control instant.
