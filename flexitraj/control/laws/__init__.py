@@ -1,13 +1,11 @@
 """The control laws, one class per module, and their registry.
 
-=============  =====================================  ==========================================
-name           class                                  reads
-=============  =====================================  ==========================================
-``pd``         :class:`~flexitraj.control.laws.pd.PD`                 motor encoders
-``pd+torque``  :class:`~flexitraj.control.laws.pd_torque.PDTorque`    motor encoders, spring torque
-``tvlqr``      :class:`~flexitraj.control.laws.tvlqr.TVLQRLaw`        the full state
-``pd+zmp``     :class:`~flexitraj.control.laws.pd_zmp.PDZMP`          motor encoders, ground reaction
-=============  =====================================  ==========================================
+* ``pd``: :class:`~flexitraj.control.laws.pd.PD` (motor encoders);
+* ``pd+torque``: :class:`~flexitraj.control.laws.pd_torque.PDTorque` (motor encoders,
+  spring torque);
+* ``tvlqr``: :class:`~flexitraj.control.laws.tvlqr.TVLQRLaw` (the full state);
+* ``pd+zmp``: :class:`~flexitraj.control.laws.pd_zmp.PDZMP` (motor encoders, ground
+  reaction).
 
 :func:`law` returns the law of a name; no other module tests a law's name.
 """
