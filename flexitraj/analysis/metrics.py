@@ -281,6 +281,43 @@ def model_positions(model, q) -> tuple[np.ndarray, np.ndarray]:
     return origins, pts
 
 
+AIR_HEIGHT = 1.0e-3
+"""m: the swing point is in the air while it is higher than this above the ground
+(:func:`swing_path_metrics`)."""
+
+
+def lateral_offset(points, start, end) -> np.ndarray:
+    """Horizontal distance [m] of points (m, 3) from the straight line through ``start``
+    (A) and ``end`` (B) in the ground's x-y plane (from A when A and B coincide
+    horizontally, within 1 mm)."""
+    p = np.atleast_2d(np.asarray(points, float))[:, :2] - np.asarray(start, float)[:2]
+    d = np.asarray(end, float)[:2] - np.asarray(start, float)[:2]
+    L = float(np.linalg.norm(d))
+    if L < 1e-3:
+        return np.linalg.norm(p, axis=1)
+    return np.abs(p @ np.array([-d[1], d[0]]) / L)
+
+
+def swing_path_metrics(t, points, start, end) -> dict:
+    """The path of the swing point (samples ``points`` (m, 3) [m] at times ``t`` [s]).
+
+    Returns
+    -------
+    dict
+        ``swing_lateral_max_m`` [m]: largest horizontal distance from the straight line
+        A -> B (:func:`lateral_offset`); ``swing_clearance_max_m`` [m]: largest height
+        above the ground (z = 0); ``swing_air_time_s`` [s]: time with the swing point
+        higher than :data:`AIR_HEIGHT` (each sample standing for half of each
+        neighbouring interval, :func:`sample_weights`).
+    """
+    t = np.asarray(t, float)
+    p = np.atleast_2d(np.asarray(points, float))
+    air = p[:, 2] > AIR_HEIGHT
+    return {"swing_lateral_max_m": float(lateral_offset(p, start, end).max()),
+            "swing_clearance_max_m": float(p[:, 2].max()),
+            "swing_air_time_s": float(np.sum(sample_weights(t)[air]))}
+
+
 def reference_metrics(reference, problem, *, dt: float = 1.0e-3) -> dict:
     """Quality of a reference on a ``dt`` resampling of ``[0, T]``.
 
@@ -290,6 +327,8 @@ def reference_metrics(reference, problem, *, dt: float = 1.0e-3) -> dict:
         ``zmp_excursion_max`` [m]: largest distance of ``ZMP°`` beyond the foot (0 if
         inside); ``zmp_abs_max`` [m] (x, y); ``swing_error_A``, ``swing_error_B`` [m]:
         distance of the swing point from the task's A at 0 and B at T;
+        ``swing_lateral_max_m``, ``swing_clearance_max_m`` [m], ``swing_air_time_s``
+        [s]: the swing point's path (:func:`swing_path_metrics`);
         ``residual_max`` and ``residual_LE``, ``residual_AE``, ``residual_AR``,
         ``residual_AE_motor`` (None for an empty block): max ``|residual|`` of eqs.
         14–17 (:func:`dynamics_residuals`) relative to ``load_peak``, the peak
@@ -309,9 +348,10 @@ def reference_metrics(reference, problem, *, dt: float = 1.0e-3) -> dict:
     if task is not None:
         sk = skeleton(reference)
         k = sk["point_names"].index(task.swing_point)
-        pts = point_positions(reference, np.array([0.0, T]))[:, k]
+        pts = point_positions(reference, t)[:, k]
         out["swing_error_A"] = float(np.linalg.norm(pts[0] - np.asarray(task.start, float)))
-        out["swing_error_B"] = float(np.linalg.norm(pts[1] - np.asarray(task.end, float)))
+        out["swing_error_B"] = float(np.linalg.norm(pts[-1] - np.asarray(task.end, float)))
+        out.update(swing_path_metrics(t, pts, task.start, task.end))
     P = np.asarray(s.load, float)
     peak = float(np.max(np.abs(P))) if P.size else 0.0
     out["load_peak"] = peak
@@ -350,6 +390,9 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "u_peak": ("peak |u|", "V"),
     "swing_error_A": ("swing point error at A", "m"),
     "swing_error_B": ("swing point error at B", "m"),
+    "swing_lateral_max_m": ("max swing point distance from the line A–B", "m"),
+    "swing_clearance_max_m": ("max swing point height", "m"),
+    "swing_air_time_s": (f"swing point time above {AIR_HEIGHT * 1e3:g} mm", "s"),
     "residual_max": ("max residual of eqs. 14–17 / peak |P°|", ""),
     "residual_LE": ("max residual LE rows / peak |P°|", ""),
     "residual_AE": ("max residual AE rows / peak |P°|", ""),

@@ -344,6 +344,18 @@ class Task:
     end: np.ndarray = field(default_factory=lambda: _frozen_array([0.25, 0.2, 0.0]))
     clearance: float = 0.04
     lane_y_min: float | None = 0.15
+    """Lower bound [m] on the swing point's y (keeps the swing foot off the stance
+    foot), ``None``: unbounded."""
+    lane_half_width: float | None = 0.03
+    """Half width [m] of the swing foot's lane: the swing point stays within this
+    horizontal distance of the straight line through ``start`` (A) and ``end`` (B), at
+    every collocation point and between them (about A when A and B coincide
+    horizontally: ``|x - x_A|``, ``|y - y_A|`` each). ``None`` (``false`` in a problem
+    file): unbounded. The default, 3 cm, is the few centimetres a person's swing foot
+    strays from its line; halfstep13 without it swung the foot 18 cm outwards at mid
+    swing, a circumduction that costs a person some 50 % more metabolic energy, with the
+    cost growing as the square of the amplitude (Shorter, Wu & Kuo, Gait & Posture, 2017;
+    see docs/swing-lane.md)."""
     swing_tilt_max: float | None = 0.05
     zmp_target: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0]))
     zmp_margin: float = 0.0

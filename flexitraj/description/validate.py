@@ -356,6 +356,11 @@ def _task(tt: _Table, robot: Robot) -> Task:
     lane = tt.raw("lane_y_min", d.lane_y_min)
     if lane is not None:
         lane = _check_number(lane, tt.err, "lane_y_min")
+    half_width = tt.raw("lane_half_width", d.lane_half_width)
+    if half_width is False:                   # TOML has no null: false switches it off
+        half_width = None
+    if half_width is not None:
+        half_width = _check_number(half_width, tt.err, "lane_half_width", lo=0.0, lo_open=True)
     tilt = tt.raw("swing_tilt_max", d.swing_tilt_max)
     if tilt is not None:
         tilt = _check_number(tilt, tt.err, "swing_tilt_max", lo=0.0)
@@ -397,7 +402,8 @@ def _task(tt: _Table, robot: Robot) -> Task:
     swing_lift = tt.num("swing_lift", d.swing_lift, lo=0.0, hi=1.0)
     tt.finish()
     return Task(kind=kind, duration=duration, swing_point=swing_point, start=start, end=end,
-                clearance=clearance, lane_y_min=lane, swing_tilt_max=tilt,
+                clearance=clearance, lane_y_min=lane, lane_half_width=half_width,
+                swing_tilt_max=tilt,
                 zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
                 weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
                 trunk_tilt_max=trunk_tilt, voltage_limit=vlim, swing_lift=swing_lift)

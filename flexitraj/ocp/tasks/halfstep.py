@@ -17,10 +17,13 @@ Objective (weights ``task.weights``)::
 
 Additions that make the task well-posed (DESIGN §9): a swing-foot lane
 (``swing y >= lane_y_min``), a nearly flat swing foot (tilt <= ``swing_tilt_max``)
-and the velocity/acceleration regularisation. Static ends (v = a = 0 and zero
-jerk at t0 and T) let an elastic robot start from equilibrium (DESIGN §10). On LE
-joints only q and v are fixed at the ends (``MechanicalOCP.driven``): their rows
-then give a = 0 there, since the end postures are static equilibria; their zero-jerk
+and the velocity/acceleration regularisation. A human-like swing: the swing point stays
+within ``lane_half_width`` of the straight line A -> B in the ground's x-y plane
+(:func:`lane_axes`), at every collocation point and between them (without it
+halfstep13's swing foot went 18 cm outwards at mid swing; docs/swing-lane.md).
+Static ends (v = a = 0 and zero jerk at t0 and T) let an elastic robot start from
+equilibrium (DESIGN §10). On LE joints only q and v are fixed at the ends
+(``MechanicalOCP.driven``): their rows then give a = 0 there, since the end postures are static equilibria; their zero-jerk
 rows are kept where the end interval resolves the spring's mode.
 
 LE joints (passive springs) are coordinates of the model, and their rows of the
@@ -63,6 +66,33 @@ def _sole_corner_heights(model: ElasticModel, q, task: Task, foot: Foot, swing, 
     sx, sy = par(float(foot.size[0]) / 2), par(float(foot.size[1]) / 2)
     return [swing[2] + row[0] * cx + row[1] * cy
             for cx in (-sx, sx) for cy in (-sy, sy)]
+
+
+def lane_axes(task: Task) -> np.ndarray:
+    """The horizontal unit vectors (k, 2) along which the swing point's offset from A is
+    bounded by ``task.lane_half_width``: the normal of the line A -> B in the ground's x-y
+    plane, or x and y when A and B coincide horizontally (within 1 mm). Empty (0, 2)
+    without a lane (``lane_half_width = None``)."""
+    if task.lane_half_width is None:
+        return np.zeros((0, 2))
+    d = np.asarray(task.end, float)[:2] - np.asarray(task.start, float)[:2]
+    L = float(np.linalg.norm(d))
+    if L < 1e-3:
+        return np.eye(2)
+    return np.array([[-d[1] / L, d[0] / L]])
+
+
+def lane_offsets(task: Task, swing, par: NodeParameters):
+    """The swing point's signed horizontal offsets from the line A -> B (SX, with the
+    axes of :func:`lane_axes`), and their row names; the axes and A are runtime inputs
+    (``par``) of the compiled node."""
+    a = np.asarray(task.start, float)[:2]
+    out = []
+    for k, nrm in enumerate(lane_axes(task)):
+        c = par(np.array([nrm[0], nrm[1], float(nrm @ a)]))
+        out.append((c[0] * swing[0] + c[1] * swing[1] - c[2],
+                    f"swing-foot lane: offset {k} from the line A-B"))
+    return out
 
 
 def lift_profile(task: Task, t) -> np.ndarray:
@@ -151,6 +181,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         rows.append((z, 0.0, inf, True, f"swing-sole corner {k_} above the lift profile"))
     if task.lane_y_min is not None:
         rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
+    for off, name in lane_offsets(task, swing, par):
+        rows.append((off, -task.lane_half_width, task.lane_half_width, True, name))
     if task.swing_tilt_max is not None:
         rows.append((up[2], float(np.cos(task.swing_tilt_max)), inf, True, "swing-foot tilt"))
     if trunk is not None:
