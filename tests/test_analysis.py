@@ -224,6 +224,32 @@ def test_reference_metrics_on_a_real_reference(arm):
         assert an.reference_metrics(ref, prob)["zmp_excursion_max"] == pytest.approx(expected)
 
 
+def test_swing_path_metrics_known_path():
+    """A swing point that goes from A to B on a half sine outwards (amplitude 0.05 m
+    across the line) and up (0.04 m), on a line A -> B at 45 degrees: the lateral max,
+    the height max and the time above AIR_HEIGHT (1 mm) are those of the formulas."""
+    T, dt = 0.8, 1.0e-3
+    t = an.uniform_grid(T, dt)
+    s = t / T
+    A, B = np.array([0.1, 0.2, 0.0]), np.array([0.4, 0.5, 0.0])
+    along = (B - A)[:2] / np.linalg.norm((B - A)[:2])
+    normal = np.array([-along[1], along[0]])
+    p = np.zeros((t.size, 3))
+    p[:, :2] = A[:2] + np.outer(s, (B - A)[:2]) + np.outer(0.05 * np.sin(np.pi * s), normal)
+    p[:, 2] = 0.04 * np.sin(np.pi * s) ** 2
+    m = an.swing_path_metrics(t, p, A, B)
+    assert m["swing_lateral_max_m"] == pytest.approx(0.05, abs=1e-9)
+    assert m["swing_clearance_max_m"] == pytest.approx(0.04, abs=1e-9)
+    # z > 1 mm while sin²(pi s) > 1/40
+    s0 = np.arcsin(np.sqrt(an.AIR_HEIGHT / 0.04)) / np.pi
+    assert m["swing_air_time_s"] == pytest.approx(T * (1 - 2 * s0), abs=2 * dt)
+    # on the other side of the line: the same distance; A = B: the distance from A
+    q = p.copy()
+    q[:, :2] = A[:2] - np.outer(0.05 * np.sin(np.pi * s), normal) + np.outer(s, (B - A)[:2])
+    assert an.lateral_offset(q, A, B).max() == pytest.approx(0.05, abs=1e-9)
+    assert an.lateral_offset(q, A, A).max() == pytest.approx(np.hypot(*(q[:, :2] - A[:2]).T).max())
+
+
 def test_reference_metrics_see_a_broken_motor_side(arm):
     problem, model = arm
     ref = _reference(model, "elastic")

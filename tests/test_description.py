@@ -413,6 +413,26 @@ def test_task_trunk_and_voltage_fields(tmp_path):
         assert info.value.field == field, (ovr, str(info.value))
 
 
+def test_task_lane_half_width(tmp_path):
+    """[task] lane_half_width defaults to 0.03 m for every problem file that does not set
+    it; false switches it off; zero, a negative number, a string or true is an error
+    naming the file and the field."""
+    assert ft.Task().lane_half_width == 0.03
+    for name in ("halfstep13", "halfstep13_rigid", "halfstep13_soft",
+                 "halfstep13_compliant", "talos_halfstep"):
+        assert ft.load_problem(PROBLEMS / f"{name}.toml").task.lane_half_width == 0.03, name
+    p13 = PROBLEMS / "halfstep13.toml"
+    off = ft.load_problem(p13, overrides=["task.lane_half_width=false"])
+    assert off.task.lane_half_width is None
+    assert ft.load_problem(p13, overrides=["task.lane_half_width=1"]).task.lane_half_width == 1.0
+    for value in ("0", "-0.01", '"wide"', "true", "inf"):
+        with pytest.raises(ft.ProblemError) as info:
+            ft.load_problem(p13, overrides=[f"task.lane_half_width={value}"])
+        msg = str(info.value)
+        assert info.value.field == "lane_half_width", (value, msg)
+        assert "halfstep13.toml" in msg and "task.lane_half_width" in msg and "\n" not in msg
+
+
 def test_override_errors_blame_the_right_file(tmp_path):
     """[joints.NAME] errors are in the problem file; the robot's own errors stay there."""
     robot = ROBOT_OK.read_text(encoding="utf-8").replace(

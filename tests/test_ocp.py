@@ -35,6 +35,7 @@ import flexitraj as ft
 from flexitraj.ocp.synthesis import synthesize  # (imported before flexitraj.reference.trajectory)
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
 from flexitraj.ocp.transcription import Collocation, graded_knots
+from flexitraj.analysis.metrics import reference_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 HALFSTEP = ROOT / "problems" / "halfstep13.toml"
@@ -359,6 +360,58 @@ def test_halfstep_swing_sole_lifts_off(request, problems, name, problem):
     assert np.all(low >= prof - 5e-5), (t[np.argmin(low - prof)], np.min(low - prof))
     assert np.all(low[(t > 0.15) & (t < ref.duration - 0.15)] > 1e-3)   # off the floor
     assert np.max(prof) == pytest.approx(task.clearance, rel=1e-4)
+
+
+LANE_INTERVALS = 16              # a coarse grid: ~5 s a solve once compiled
+
+
+@pytest.fixture(scope="module")
+def lane_refs(problems):
+    """halfstep13 on 16 intervals with its lane (the default [task] lane_half_width,
+    rigid and elastic) and with a lane too wide to bind (1 m: the same NLP rows)."""
+    wide = ft.load_problem(HALFSTEP, overrides=["task.lane_half_width=1.0"])
+    rigid = synthesize(problems["halfstep13"], reference="rigid", intervals=LANE_INTERVALS)
+    return {"rigid": (problems["halfstep13"], rigid),
+            "elastic": (problems["halfstep13"],
+                        synthesize(problems["halfstep13"], reference="elastic",
+                                   intervals=LANE_INTERVALS, warm_start=rigid)),
+            "rigid, 1 m lane": (wide, synthesize(wide, reference="rigid",
+                                                 intervals=LANE_INTERVALS))}
+
+
+def _lateral_at_1ms(problem, ref) -> np.ndarray:
+    """Horizontal distance [m] of the swing point from the line A -> B at 1 ms, from the
+    model's kinematics in numpy (not the NLP's rows)."""
+    task = problem.task
+    pts = np.array([ref.model.point(q, task.swing_point) for q in ref.sample(grid(ref)).q])
+    d = (task.end - task.start)[:2] / np.linalg.norm((task.end - task.start)[:2])
+    return np.abs((pts[:, :2] - task.start[:2]) @ np.array([-d[1], d[0]]))
+
+
+@pytest.mark.slow
+def test_halfstep_swing_foot_stays_in_its_lane(lane_refs):
+    """The swing point stays within [task] lane_half_width (0.03 m) of the line A -> B
+    on the 1 ms resampling, not only at the constrained points (up to 0.05 mm between
+    them; measured 0.02 mm at 16 intervals), rigid and elastic; the reference metric
+    says the same. With a 1 m lane the optimum swings the foot far outwards (measured
+    0.177 m at 16 intervals, 0.178 m at 50): the bound is what keeps it in."""
+    for label, (problem, ref) in lane_refs.items():
+        assert ref.success, (label, ref.status)
+        lat = _lateral_at_1ms(problem, ref)
+        m = reference_metrics(ref, problem)
+        print(f"\n{label}: max distance from the line A-B {1e3 * lat.max():.3f} mm, "
+              f"max height {1e3 * m['swing_clearance_max_m']:.2f} mm, "
+              f"{m['swing_air_time_s']:.3f} s above 1 mm, {ref.stats['iterations']} "
+              f"iterations, objective {ref.stats['objective']:.5g}")
+        assert m["swing_lateral_max_m"] == pytest.approx(lat.max(), abs=1e-9)
+        assert m["swing_clearance_max_m"] >= problem.task.clearance - 1e-6
+        hw = problem.task.lane_half_width
+        if hw < 1.0:
+            assert hw == 0.03
+            assert lat.max() <= hw + 5e-5, (label, lat.max(), grid(ref)[np.argmax(lat)])
+        else:
+            assert lat.max() > 3 * 0.03, lat.max()
+            assert ref.stats["objective"] < lane_refs["rigid"][1].stats["objective"]
 
 
 @pytest.mark.slow
