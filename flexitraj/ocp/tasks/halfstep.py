@@ -23,8 +23,9 @@ within ``lane_half_width`` of the straight line A -> B in the ground's x-y plane
 halfstep13's swing foot went 18 cm outwards at mid swing; docs/swing-lane.md).
 Static ends (v = a = 0 and zero jerk at t0 and T) let an elastic robot start from
 equilibrium (DESIGN §10). On LE joints only q and v are fixed at the ends
-(``MechanicalOCP.driven``): their rows then give a = 0 there, since the end postures are static equilibria; their zero-jerk
-rows are kept where the end interval resolves the spring's mode.
+(``MechanicalOCP.driven``): their rows then give a = 0 there, since the end postures
+are static equilibria; their zero-jerk rows are kept where the end interval resolves
+the spring's mode.
 
 LE joints (passive springs) are coordinates of the model, and their rows of the
 dynamics ``0 = P + C xi + Bxi dxi`` are path constraints: the NLP supplies the
