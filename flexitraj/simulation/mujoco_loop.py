@@ -56,6 +56,7 @@ from flexitraj.control.law_data import _affine_law, _law_data, law_input
 from flexitraj.simulation.result import Simulation, frozen
 from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, diverged, plant_model,
                                         substeps_for, zmp_outside)
+from flexitraj.simulation.setup import initial_state as _initial_state
 
 #: Settling of the floor plant's initial state [s] (at most) and its rest test:
 #: every joint speed below SETTLE_SPEED [rad/s or m/s].
@@ -224,7 +225,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
-    x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+    x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
                                ddtheta0, F0, affine=_affine_law(law, law_data, model,
                                                                 controller, s, dtheta_ref))
     # the law that holds the robot before t0 (and settles it on the floor): the law

@@ -46,6 +46,7 @@ from flexitraj.control.law_data import (_affine_law, _last_input, _law_data)
 from flexitraj.simulation.result import Push, Simulation, frozen
 from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, first_bad, plant_model,
                                         substeps_for, zmp_outside)
+from flexitraj.simulation.setup import initial_state as _initial_state
 
 #: The plants :func:`simulate` can run (``plant=``).
 PLANTS = ("flexitraj", "mujoco", "mujoco-floor")
@@ -141,7 +142,7 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     law_data = _law_data(law, problem, reference, model, controller, s, dtheta_ref, t, K)
     if law != "pd":
         timings["law_design"] = time.perf_counter() - t1
-    x0, label = initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
+    x0, label = _initial_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
                                ddtheta0, F0, affine=_affine_law(law, law_data, model,
                                                                 controller, s, dtheta_ref))
     if law == "pd+zmp":     # the input that held the robot still before t0
