@@ -102,7 +102,7 @@ def _load_run(path, option, *, need_reference=True):
 
 def _stage(folder: Path) -> Path:
     """A hidden staging folder next to ``folder`` (``.<run>.stage.tmp-<pid>``: refused by
-    ``io.load``, removed by ``io.clean_stale`` when this process is dead)."""
+    ``results.load``, removed by ``results.clean_stale`` when this process is dead)."""
     stage = folder.parent / f".{folder.name}.stage.tmp-{os.getpid()}"
     if stage.exists():
         shutil.rmtree(stage)
@@ -111,20 +111,21 @@ def _stage(folder: Path) -> Path:
 
 
 def _save_with_files(run, folder, *, problem, force, write_extra):
-    """``io.save`` plus extra files (``write_extra(path)`` writes them into the run), all
+    """``results.save`` plus extra files (``write_extra(path)`` writes them into the run), all
     published at once: the run is saved inside a hidden staging folder, completed, and
     only then renamed into place (swapped atomically with an existing one on --force)."""
-    from flexitraj import results as io
+    from flexitraj.results import store
+    from flexitraj.results.run import save
     folder = Path(folder)
     if folder.exists() and not force:
         raise FileExistsError(f"run folder exists: {folder} (use --force to replace it)")
     stage = _stage(folder)
     try:
-        inner = io.save(run, stage / folder.name, problem=problem)
+        inner = save(run, stage / folder.name, problem=problem)
         write_extra(inner)
-        io.fsync_dir(inner)
-        io.publish(inner, folder, force)
-        io.fsync_dir(folder.parent)
+        store.fsync_dir(inner)
+        store.publish(inner, folder, force)
+        store.fsync_dir(folder.parent)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     return folder
@@ -147,14 +148,15 @@ def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
     folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
     problem copy, versions) and the ``FAILED`` marker."""
     import datetime as dt
-    from flexitraj import results as io
+    from flexitraj.results import store
+    from flexitraj.results.provenance import record_problem, versions
     if folder.exists() and not args.force:
         raise FileExistsError(f"run folder exists: {folder}")
     failures = [f"{kind} reference: {exc}"]
-    meta = {"format": io.FORMAT, "format_version": io.FORMAT_VERSION, "status": "failed",
+    meta = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION, "status": "failed",
             "run": folder.name,
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "problem": io.record_problem(problem), "versions": io.versions(),
+            "problem": record_problem(problem), "versions": versions(),
             "failures": failures, "solver_status": {"reference": exc.status},
             "timings": {}, "metrics": {}, "files": {}, "figures": [],
             "info": {"error": str(exc), "status": exc.status, "command": _command(args)}}
@@ -162,11 +164,11 @@ def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
     try:
         inner = stage / folder.name
         inner.mkdir()
-        io.write_text(inner / "FAILED", "\n".join(failures) + "\n")
-        io.write_text(inner / "meta.json", io.dumps(meta))
-        io.fsync_dir(inner)
-        io.publish(inner, folder, args.force)
-        io.fsync_dir(folder.parent)
+        store.write_text(inner / "FAILED", "\n".join(failures) + "\n")
+        store.write_text(inner / "meta.json", store.dumps(meta))
+        store.fsync_dir(inner)
+        store.publish(inner, folder, args.force)
+        store.fsync_dir(folder.parent)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
@@ -336,16 +338,17 @@ def compare(args) -> int:
 def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
     """Rename a finished, staged run folder into place (swapped with an existing one on
     --force)."""
-    from flexitraj import results as io
-    io.fsync_dir(inner)
-    io.publish(inner, folder, force)
-    io.fsync_dir(folder.parent)
+    from flexitraj.results import store
+    store.fsync_dir(inner)
+    store.publish(inner, folder, force)
+    store.fsync_dir(folder.parent)
 
 
 def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
     """The simulations, tables and figures of :func:`compare`, written into ``stage``
     and published at the end."""
-    from flexitraj import results as io, plots
+    from flexitraj import plots
+    from flexitraj.results.run import save
     from flexitraj.analysis.metrics import comparison_table, to_csv, to_markdown
     from flexitraj.results.run import Run
     from flexitraj.results.store import write_text
@@ -383,7 +386,7 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
-    inner = io.save(run, stage / folder.name, problem=problem)
+    inner = save(run, stage / folder.name, problem=problem)
     tables(inner)
     for kind in refs:
         _publish_staged(stage / runs[kind].name, runs[kind], args.force)
@@ -415,11 +418,11 @@ def plot(args) -> int:
         run.figures.update(plots.standard_figures(run.reference, run.simulation,
                                                   problem=problem))
     folder = Path(args.result)
-    # files io.save does not know (a comparison's metrics.csv / metrics.md) are carried over
+    # files results.save does not know (a comparison's metrics.csv / metrics.md) are carried over
     extra = {p.name: p.read_bytes() for p in folder.iterdir()
              if p.is_file() and p.name not in _SAVED_BY_IO}
 
-    # a failed run stays failed (io.save only knows the failures of a reference or a
+    # a failed run stays failed (results.save only knows the failures of a reference or a
     # simulation; a comparison or a failure note has neither)
     failures = [] if rec.complete else (list(rec.meta.get("failures") or [])
                                         or [f"run was marked failed ({rec.status})"])
