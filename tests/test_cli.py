@@ -389,6 +389,67 @@ def test_plot_redraws_atomically(capsys, tmp_path, rigid_run, compare_run):
     no_leftovers(cmp_copy.parent)
 
 
+def _files_and_figures(folder: Path) -> tuple[set, list]:
+    return ({str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()},
+            list(meta(folder).get("figures") or []))
+
+
+def test_plot_keeps_every_file_of_every_kind(capsys, tmp_path, rigid_run, elastic_run,
+                                             simulate_run, compare_run):
+    """``plot`` on each kind of run folder (optimize rigid / elastic, simulate, compare and
+    its two runs, a failure note) removes no file and no ``meta.json`` figure entry, and
+    draws again what that kind makes: a comparison's GIF too."""
+    parent = tmp_path / NAME
+    parent.mkdir()
+    kinds = {"rigid": rigid_run, "elastic": elastic_run, "sim": simulate_run,
+             "cmp": compare_run, "cmp-rigid": compare_run.parent / "cmp-rigid",
+             "cmp-elastic": compare_run.parent / "cmp-elastic"}
+    for name, src in kinds.items():
+        shutil.copytree(src, parent / name)
+    # the copied comparison names its own runs (info.runs: the fixture's folders)
+    assert (compare_run / "figures" / "halfstep.gif").is_file()
+    assert "halfstep.gif" in meta(compare_run)["figures"]
+    # a failure note: meta.json and FAILED only
+    note = parent / "note"
+    note.mkdir()
+    (note / "FAILED").write_text("rigid reference: out of reach\n")
+    m = dict(meta(rigid_run), status="failed", failures=["rigid reference: out of reach"],
+             figures=[], files={})
+    m.pop("reference", None)
+    (note / "meta.json").write_text(json.dumps(m))
+    made = {"rigid": FIGURES_OF_A_REFERENCE, "elastic": FIGURES_OF_A_REFERENCE,
+            "sim": FIGURES_OF_A_REFERENCE | {"fig08_motor_error.png", "link_error.png"},
+            "cmp-rigid": FIGURES_OF_A_REFERENCE, "cmp-elastic": FIGURES_OF_A_REFERENCE,
+            "cmp": {"zmp_overlay.png", "halfstep.gif"}, "note": set()}
+    for name, figures in made.items():
+        folder = parent / name
+        # something plot did not make is kept too
+        (folder / "figures").mkdir(exist_ok=True)
+        (folder / "figures" / "mine.png").write_bytes(b"\x89PNG\r\n\x1a\nmine")
+        (folder / "notes.txt").write_text("my notes")
+        m = meta(folder)
+        m["figures"] = list(m.get("figures") or []) + ["mine.png"]
+        (folder / "meta.json").write_text(json.dumps(m))
+        for f in figures:                   # drawn again: a stale copy is replaced
+            (folder / "figures" / f).write_bytes(b"stale")
+        files, entries = _files_and_figures(folder)
+        rc, out, err = run_cli(capsys, "plot", folder)
+        assert rc == 0, (name, err)
+        assert "Traceback" not in err
+        files_after, entries_after = _files_and_figures(folder)
+        assert files <= files_after, (name, files - files_after)
+        assert entries_after[:len(entries)] == entries, name
+        assert figures <= set(entries_after), (name, entries_after)
+        for f in figures:
+            data = (folder / "figures" / f).read_bytes()
+            assert data != b"stale", (name, f)
+            assert data[:4] in (b"\x89PNG", b"GIF8"), (name, f)
+        assert (folder / "figures" / "mine.png").read_bytes().endswith(b"mine")
+        assert (folder / "notes.txt").read_text() == "my notes"
+        assert meta(folder)["status"] == meta(kinds.get(name, note))["status"]
+    no_leftovers(parent)
+
+
 def test_console_script(tmp_path):
     """The installed ``flexitraj`` script: success, and exit 2 with one line."""
     r = run_script("model", P13, timeout=120)

@@ -110,27 +110,6 @@ def _stage(folder: Path) -> Path:
     return stage
 
 
-def _save_with_files(run, folder, *, problem, force, write_extra):
-    """``results.save`` plus extra files (``write_extra(path)`` writes them into the run), all
-    published at once: the run is saved inside a hidden staging folder, completed, and
-    only then renamed into place (swapped atomically with an existing one on --force)."""
-    from flexitraj.results import store
-    from flexitraj.results.run import save
-    folder = Path(folder)
-    if folder.exists() and not force:
-        raise FileExistsError(f"run folder exists: {folder} (use --force to replace it)")
-    stage = _stage(folder)
-    try:
-        inner = save(run, stage / folder.name, problem=problem)
-        write_extra(inner)
-        store.fsync_dir(inner)
-        store.publish(inner, folder, force)
-        store.fsync_dir(folder.parent)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return folder
-
-
 def _mark_failed(path: Path, notes) -> None:
     """Mark a (staged, unpublished) run folder failed: ``notes`` added to its failures,
     ``FAILED`` written, ``meta.json`` (status failed) rewritten last."""
@@ -344,10 +323,48 @@ def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
     store.fsync_dir(folder.parent)
 
 
+#: the stick-figure animation of a comparison's elastic reference (``figures/``)
+COMPARE_GIF = "halfstep.gif"
+
+
+def _compare_figures(name: str, foot, sims: dict) -> dict:
+    """The figures of a comparison folder from its simulations (``{kind: simulation}``):
+    the ZMP overlay and, for floor runs (with a centre of pressure), the floor figures."""
+    from flexitraj import plots
+    runs = {f"{k} reference": s for k, s in sims.items()}
+    figures = {"zmp_overlay": plots.plot_zmp_paths(
+        runs, foot=foot, title=f"{name}: ZMP of the elastic robot")}
+    if sims and all(getattr(s, "cop", None) is not None for s in sims.values()):
+        figures["floor"] = plots.plot_floor(
+            runs, foot=foot,
+            title=f"{name} on the floor: stance-foot tilt and centre of pressure")
+        figures["floor_stick"] = plots.plot_floor_stick(
+            runs, title=f"{name} on the floor, seen from the front (later: darker)")
+    return figures
+
+
+def _stick_gif(reference, path: Path, problem) -> None:
+    """The animated stick figure of ``reference`` (the swing point traced)."""
+    from flexitraj import plots
+    task = getattr(problem, "task", None)
+    trace = (task.swing_point,) if task is not None else ()
+    foot = problem.robot.foot if problem is not None else None
+    plots.animate_stick_figure(reference, path, trace=trace, foot=foot)
+
+
+def _add_figure_entries(path: Path, names) -> None:
+    """Add ``names`` (files of ``path/figures``) to the ``figures`` of ``path/meta.json``
+    (those it lists are kept, in their order)."""
+    from flexitraj.results.store import dumps, write_text
+    meta = json.loads((path / "meta.json").read_text(encoding="utf-8"))
+    listed = list(meta.get("figures") or [])
+    meta["figures"] = listed + [n for n in names if n not in listed]
+    write_text(path / "meta.json", dumps(meta))
+
+
 def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
     """The simulations, tables and figures of :func:`compare`, written into ``stage``
     and published at the end."""
-    from flexitraj import plots
     from flexitraj.results.run import save
     from flexitraj.analysis.metrics import comparison_table, to_csv, to_markdown
     from flexitraj.results.run import Run
@@ -359,17 +376,7 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         _save_run(stage / runs[kind].name, problem, args, reference=ref, simulation=sims[kind])
     rows = comparison_table(metrics)
     table = to_markdown(rows)
-    overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
-                                   foot=problem.robot.foot,
-                                   title=f"{problem.name}: ZMP of the elastic robot")
-    figures = {"zmp_overlay": overlay}
-    if all(getattr(s, "cop", None) is not None for s in sims.values()):
-        figures["floor"] = plots.plot_floor(
-            {f"{k} reference": s for k, s in sims.items()}, foot=problem.robot.foot,
-            title=f"{problem.name} on the floor: stance-foot tilt and centre of pressure")
-        figures["floor_stick"] = plots.plot_floor_stick(
-            {f"{k} reference": s for k, s in sims.items()},
-            title=f"{problem.name} on the floor, seen from the front (later: darker)")
+    figures = _compare_figures(problem.name, problem.robot.foot, sims)
     failed = [k for k, s in sims.items() if not s.success]
     notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
     run = Run(figures=figures, metrics=metrics, problem=problem,
@@ -380,9 +387,8 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         to_csv(rows, path / "metrics.csv")
         write_text(path / "metrics.md", table + "\n")
         (path / "figures").mkdir(exist_ok=True)
-        trace = (problem.task.swing_point,) if problem.task is not None else ()
-        plots.animate_stick_figure(refs["elastic"], path / "figures" / "halfstep.gif",
-                                   trace=trace, foot=problem.robot.foot)
+        _stick_gif(refs["elastic"], path / "figures" / COMPARE_GIF, problem)
+        _add_figure_entries(path, [COMPARE_GIF])
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
@@ -403,42 +409,103 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
     return EXIT_OK
 
 
-_SAVED_BY_IO = {"meta.json", "reference.npz", "simulation.npz", "FAILED"}
+def _saved_problem(rec):
+    """The problem re-loaded from a run's saved copy (None without a usable copy)."""
+    try:
+        return rec.problem
+    except ValueError:
+        return None
+
+
+def _compare_runs(rec) -> dict:
+    """``{kind: RunRecord}`` of the runs a comparison folder lists (``info.runs``); a run
+    not found where it was saved is looked up next to the comparison (the folders moved
+    together); one that cannot be loaded is left out."""
+    from flexitraj.results.run import load
+    out = {}
+    for kind, where in (rec.meta.get("info") or {}).get("runs", {}).items():
+        for cand in (Path(where), rec.folder.parent / Path(where).name):
+            try:
+                out[kind] = load(cand)
+                break
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                continue
+    return out
+
+
+def _foot_of(runs: dict):
+    """The foot of the first of ``runs`` (RunRecords) whose reference or simulation knows
+    it, else None."""
+    from flexitraj.analysis.metrics import foot_of
+    for r in runs.values():
+        try:
+            return foot_of(r.reference, r.simulation)
+        except (ValueError, AttributeError):
+            continue
+    return None
+
+
+def _redraw(rec) -> tuple[dict, dict, list[str]]:
+    """What the kind of run ``rec`` is made with, drawn again: ``(figures, files, notes)``
+    with ``figures`` {key: Figure} (PNGs), ``files`` {file name: writer(path)} (the GIF of
+    a comparison) and ``notes`` on what could not be redrawn (its files are kept)."""
+    from flexitraj import plots
+    problem = _saved_problem(rec)
+    figures, files, notes = {}, {}, []
+    if rec.reference is not None:         # optimize, simulate, a failed solve's last iterate
+        figures.update(plots.standard_figures(rec.reference, rec.simulation,
+                                              problem=problem))
+    elif "runs" in (rec.meta.get("info") or {}):                          # compare
+        runs = _compare_runs(rec)
+        missing = sorted(set(rec.meta["info"]["runs"]) - set(runs))
+        if missing:
+            notes.append(f"run(s) {', '.join(missing)} of the comparison not found: "
+                         "the figures made from them are kept as they were")
+        sims = {k: r.simulation for k, r in runs.items() if r.simulation is not None}
+        if not missing and len(sims) == len(runs):
+            foot = problem.robot.foot if problem is not None else _foot_of(runs)
+            if foot is not None:
+                figures.update(_compare_figures(rec.meta.get("problem", {}).get("name")
+                                                or rec.folder.parent.name, foot, sims))
+        elastic = runs.get("elastic")
+        if elastic is not None and elastic.reference is not None:
+            files[COMPARE_GIF] = lambda path, ref=elastic.reference: _stick_gif(ref, path,
+                                                                                problem)
+    return figures, files, notes
 
 
 def plot(args) -> int:
-    from flexitraj import plots
-    rec = _load_run(args.result, "RESULT", need_reference=False)
-    run = rec.to_run()   # keeps the saved problem record (file, hash, text) as it was
-    if run.reference is not None:
-        try:
-            problem = rec.problem        # re-loaded from the saved copy, for the figures
-        except ValueError:               # no usable copy: figures without the problem
-            problem = None
-        run.figures.update(plots.standard_figures(run.reference, run.simulation,
-                                                  problem=problem))
+    """Draw again the figures of a run folder: those its kind makes (the standard figures of
+    a reference and its simulation; a comparison's ZMP overlay, floor figures and GIF).
+    Nothing else of the folder changes: every file and every ``meta.json`` entry is kept
+    (a figure that cannot be drawn again stays as it was); the folder is replaced at once."""
+    from flexitraj.results.store import figure_name, publish, fsync_dir, write_figure
     folder = Path(args.result)
-    # files results.save does not know (a comparison's metrics.csv / metrics.md) are carried over
-    extra = {p.name: p.read_bytes() for p in folder.iterdir()
-             if p.is_file() and p.name not in _SAVED_BY_IO}
-
-    # a failed run stays failed (results.save only knows the failures of a reference or a
-    # simulation; a comparison or a failure note has neither)
-    failures = [] if rec.complete else (list(rec.meta.get("failures") or [])
-                                        or [f"run was marked failed ({rec.status})"])
-
-    def copy_extra(path):
-        for name, data in extra.items():
-            with open(path / name, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-        if failures:
-            _mark_failed(path, failures)
-
-    # problem=None: a re-loaded problem would record its temporary copy as the file
-    _save_with_files(run, folder, problem=None, force=True, write_extra=copy_extra)
-    print(f"wrote {len(run.figures)} figures to {folder / 'figures'}")
+    rec = _load_run(folder, "RESULT", need_reference=False)
+    figures, files, notes = _redraw(rec)
+    stage = _stage(folder)
+    try:
+        inner = stage / folder.name
+        shutil.copytree(folder, inner, symlinks=True)
+        (inner / "figures").mkdir(exist_ok=True)
+        drawn = []
+        for key, fig in figures.items():
+            name = figure_name(key)
+            write_figure(inner / "figures" / name, fig)
+            drawn.append(name)
+        for name, write in files.items():
+            write(inner / "figures" / name)
+            drawn.append(name)
+        _add_figure_entries(inner, drawn)     # meta.json last
+        fsync_dir(inner / "figures")
+        fsync_dir(inner)
+        publish(inner, folder, True)
+        fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    for note in notes:
+        print(f"flexitraj: note: {note}", file=sys.stderr)
+    print(f"redrew {len(drawn)} figures in {folder / 'figures'}")
     return EXIT_OK
 
 
