@@ -450,6 +450,27 @@ def test_plot_keeps_every_file_of_every_kind(capsys, tmp_path, rigid_run, elasti
     no_leftovers(parent)
 
 
+def test_plot_laws_and_sweep_folders(capsys, tmp_path):
+    """``plot`` on a control-law comparison (``compare --laws --out``) and on its sweep
+    folder: the figures drawn again from the tables, no file removed."""
+    out = tmp_path / "laws"
+    rc, _, err = run_cli(capsys, "compare", P13, "--laws", "pd", "--estimates", "1.0",
+                         "--workers", "0", "--intervals", "8", "--quiet", "--out", out)
+    assert rc == 0, err
+    laws_png = out / "figures" / "laws.png"
+    laws_png.write_bytes(b"stale")
+    for folder in (out, out / "sweep"):
+        before = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+        rc, stdout, err = run_cli(capsys, "plot", folder)
+        assert rc == 0, err
+        assert "Traceback" not in err and "redrew" in stdout
+        after = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+        assert before <= after, before - after
+    assert laws_png.read_bytes()[:4] == b"\x89PNG"
+    assert list((out / "sweep" / "figures").glob("*.png"))
+    assert not [p for p in out.rglob(".*")]
+
+
 def test_console_script(tmp_path):
     """The installed ``flexitraj`` script: success, and exit 2 with one line."""
     r = run_script("model", P13, timeout=120)

@@ -481,6 +481,9 @@ def plot(args) -> int:
     (a figure that cannot be drawn again stays as it was); the folder is replaced at once."""
     from flexitraj.results.store import figure_name, publish, fsync_dir, write_figure
     folder = Path(args.result)
+    if not (folder / "meta.json").exists() and (
+            (folder / "laws_sweep.toml").is_file() or (folder / "sweep.json").is_file()):
+        return _plot_table_folder(folder)
     rec = _load_run(folder, "RESULT", need_reference=False)
     figures, files, notes = _redraw(rec)
     stage = _stage(folder)
@@ -506,6 +509,42 @@ def plot(args) -> int:
     for note in notes:
         print(f"flexitraj: note: {note}", file=sys.stderr)
     print(f"redrew {len(drawn)} figures in {folder / 'figures'}")
+    return EXIT_OK
+
+
+def _plot_table_folder(folder: Path) -> int:
+    """``plot`` on the folder of a control-law comparison (``compare --laws --out``: its
+    ``figures/laws*.png``) or of a sweep (``sweep --out``: its summary figures), drawn
+    again from the results table; other files are left as they are."""
+    if (folder / "laws_sweep.toml").is_file():
+        from flexitraj.sweep.law_comparison import laws_figures, read_comparison
+        c = read_comparison(folder)
+        figs = laws_figures(c["rows"], c["laws"], c["estimates"], c["pushes"],
+                            name=c["name"]) if c["rows"] else {}
+    else:
+        from flexitraj.plots import sweep_summary_figures
+        from flexitraj.sweep import load_sweep, read_results
+        path = folder / "sweep.json"
+        try:
+            sweep_file = json.loads(path.read_text(encoding="utf-8"))["sweep_file"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ProblemError(f"unreadable sweep record ({exc})", file=str(path)) from None
+        sweep = load_sweep(sweep_file)
+        order = {c.id: i for i, c in enumerate(sweep.cases)}
+        rows = sorted((r for r in read_results(folder) if r["case_id"] in order),
+                      key=lambda r: order[r["case_id"]])
+        figs = sweep_summary_figures(rows, sweep) if rows else {}
+    figdir = folder / "figures"
+    figdir.mkdir(exist_ok=True)
+    for key, fig in figs.items():       # each file replaced at once
+        out = figdir / f"{key}.png"
+        tmp = figdir / f".{key}.png.tmp-{os.getpid()}"
+        try:
+            fig.savefig(tmp, dpi=120, format="png")
+            tmp.replace(out)
+        finally:
+            tmp.unlink(missing_ok=True)
+    print(f"redrew {len(figs)} figures in {figdir}")
     return EXIT_OK
 
 

@@ -194,7 +194,6 @@ def run_laws(problem_file, laws, estimates, out, *, overrides=None, intervals=No
              scheme=None, workers=None, progress=True, pushes=()) -> dict:
     """Run the comparison into ``out`` (see the module docstring); returns
     ``{"rows", "markdown", "figure", "sweep"}``."""
-    from flexitraj import plots
     from flexitraj.sweep import run_sweep
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -203,21 +202,63 @@ def run_laws(problem_file, laws, estimates, out, *, overrides=None, intervals=No
                                      intervals=intervals, scheme=scheme, pushes=pushes))
     res = run_sweep(sweep_file, out / "sweep", workers=workers, progress=progress,
                     figures=False)
-    rows = laws_rows(res.rows)
-    order = {law: i for i, law in enumerate(laws)}
-    labels = ["none", *(push_label(p) for p in pushes)]
-    rows.sort(key=lambda r: (order.get(r["law"], 99), labels.index(r["push"])
-                             if r["push"] in labels else 99, r["reference"] != "rigid",
-                             float(r["estimate"] or 0)))
+    rows = sorted_rows(laws_rows(res.rows), laws, pushes)
     write_csv(rows, out / "laws.csv")
     table = markdown(rows, laws, estimates)
     (out / "laws.md").write_text(table + "\n")
     (out / "figures").mkdir(exist_ok=True)
-    name = Path(problem_file).stem
-    fig = plots.plot_laws([r for r in rows if r["push"] == "none"], laws, estimates,
-                          out / "figures" / "laws.png", title=f"{name}: control laws")
-    for i, lab in enumerate(labels[1:], 1):
-        plots.plot_laws([r for r in rows if r["push"] == lab], laws, estimates,
-                        out / "figures" / f"laws_push{i}.png",
-                        title=f"{name}: control laws, push {lab}")
-    return {"rows": rows, "markdown": table, "figure": fig, "sweep": res}
+    figs = laws_figures(rows, laws, estimates, pushes, name=Path(problem_file).stem)
+    for key, fig in figs.items():
+        fig.savefig(out / "figures" / f"{key}.png", dpi=120)
+    return {"rows": rows, "markdown": table, "figure": out / "figures" / "laws.png",
+            "sweep": res}
+
+
+def sorted_rows(rows, laws, pushes=()) -> list[dict]:
+    """laws.csv rows in the order of the table: by law (as given), push (none first, then
+    as given), reference (rigid first), estimate."""
+    order = {law: i for i, law in enumerate(laws)}
+    labels = ["none", *(push_label(p) for p in pushes)]
+    return sorted(rows, key=lambda r: (order.get(r["law"], 99), labels.index(r["push"])
+                                       if r["push"] in labels else 99,
+                                       r["reference"] != "rigid", float(r["estimate"] or 0)))
+
+
+def laws_figures(rows, laws, estimates, pushes=(), *, name: str) -> dict:
+    """``{"laws": Figure, "laws_push1": ...}``: :func:`flexitraj.plots.plot_laws` of the
+    unpushed cases, then of the cases of each push."""
+    from flexitraj import plots
+    labels = [push_label(p) for p in pushes]
+    figs = {"laws": plots.plot_laws([r for r in rows if r["push"] == "none"], laws, estimates,
+                                    title=f"{name}: control laws")}
+    for i, lab in enumerate(labels, 1):
+        figs[f"laws_push{i}"] = plots.plot_laws([r for r in rows if r["push"] == lab], laws,
+                                                estimates,
+                                                title=f"{name}: control laws, push {lab}")
+    return figs
+
+
+def read_comparison(out) -> dict:
+    """A comparison folder written by :func:`run_laws`, read back: ``{"rows", "laws",
+    "estimates", "pushes", "name"}`` from ``laws_sweep.toml`` and the sweep's results.
+
+    Raises
+    ------
+    ProblemError
+        ``out`` holds no readable comparison.
+    """
+    import tomllib
+    from flexitraj.sweep.table import read_results
+    out = Path(out)
+    path = out / "laws_sweep.toml"
+    try:
+        spec = tomllib.loads(path.read_text(encoding="utf-8"))
+        axes = spec["axes"]
+        laws = [str(x) for x in axes["control.law"]]
+        estimates = [float(x) for x in axes["reference.elasticity_estimate"]]
+        pushes = [p for p in axes.get("push", []) if p != "none"]
+        name = Path(spec["base"]).stem
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ProblemError(f"not a control-law comparison ({exc})", file=str(path)) from None
+    rows = sorted_rows(laws_rows(read_results(out / "sweep")), laws, pushes)
+    return {"rows": rows, "laws": laws, "estimates": estimates, "pushes": pushes, "name": name}
