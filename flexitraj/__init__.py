@@ -17,7 +17,7 @@ Data flows one way, and the subpackages show it::
 * :mod:`flexitraj.results`, :mod:`flexitraj.plots`, :mod:`flexitraj.sweep`,
   :mod:`flexitraj.cli`: run folders, figures, many cases, the command line.
 """
-from flexitraj.errors import FlexitrajError, ProblemError, SolverError
+from flexitraj.errors import FlexitrajError, ProblemError, ProblemWarning, SolverError
 from flexitraj.description.types import (Control, DH, Foot, Joint, Limits, Motor, Point,
                                          Problem, Robot, Task)
 from flexitraj.description.validate import load_problem, load_robot
@@ -35,7 +35,8 @@ from flexitraj.version import __version__
 
 __all__ = [
     "Control", "DH", "ElasticModel", "FlexitrajError", "Foot", "Joint", "Limits",
-    "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "Robot", "SolverError",
+    "ModelStructure", "Motor", "Point", "Problem", "ProblemError", "ProblemWarning", "Robot",
+    "SolverError",
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
     "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
     "to_mjcf", "load_urdf", "TVLQR", "tvlqr", "__version__",

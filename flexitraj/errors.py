@@ -72,6 +72,12 @@ class ProblemError(FlexitrajError, ValueError):
         return ProblemError(self.reason, file=file, table=self.table, field=self.field)
 
 
+class ProblemWarning(UserWarning):
+    """A valid but suspicious description (e.g. a spring given to a rigid joint): the
+    message is ``FILE: table.field: reason``, as a :class:`ProblemError`'s. The command
+    line prints it on one line (``flexitraj: warning: ...``) and goes on."""
+
+
 class SolverError(FlexitrajError, RuntimeError):
     """A numerical procedure failed.
 

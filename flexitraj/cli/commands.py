@@ -10,7 +10,7 @@ import time
 import zipfile
 from pathlib import Path
 
-from flexitraj.description.validate import load_problem
+from flexitraj.description.validate import check_elastic_reference, load_problem
 from flexitraj.model.dynamics import build_model
 from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, ProblemError,
                               SolverError)
@@ -170,11 +170,22 @@ def _reference_summary(ref, problem) -> str:
         f"max residual of eqs. 14-17 {met['residual_max']:.2e} of the peak load torque"])
 
 
+_T0 = time.perf_counter()
+
+
+def _say(args, line: str) -> None:
+    """A progress line on stderr (the time since the command started), unless --quiet."""
+    if not getattr(args, "quiet", False):
+        t = time.perf_counter() - getattr(args, "t_start", _T0)
+        print(f"flexitraj: {t:6.1f} s  {line}", file=sys.stderr, flush=True)
+
+
 def _synthesize(problem, args, kind, warm=None):
     from flexitraj.ocp.synthesis import synthesize
     return synthesize(problem, reference=kind, intervals=args.intervals, scheme=args.scheme,
                       end_refinement=getattr(args, "end_refinement", None),
-                      verbose=not args.quiet, warm_start=warm)
+                      verbose=not args.quiet, warm_start=warm,
+                      progress=lambda line: _say(args, line))
 
 
 def _save_failed(exc: SolverError, args, problem, kind):
@@ -208,6 +219,8 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
 
 def optimize(args) -> int:
     problem = _problem(args)
+    if args.reference == "elastic":
+        check_elastic_reference(problem)
     warm = _load_run(args.warm_start, "--warm-start").reference if args.warm_start else None
     folder = _run_folder(args, problem, args.reference)
     if args.run and not args.force:
@@ -226,9 +239,11 @@ def _simulate(problem, ref, args):
     """Simulate; a failure before the first step (e.g. no closed-loop equilibrium) keeps
     the reference as diagnostics in a folder marked failed."""
     from flexitraj.simulation.simulator import simulate as run_sim
+    plant = getattr(args, "plant", None) or "flexitraj"
+    _say(args, f"simulating the {ref.kind} reference on the {plant} plant under the "
+               f"{problem.control.law} law")
     try:
-        return run_sim(problem, ref, verbose=not args.quiet,
-                       plant=getattr(args, "plant", None) or "flexitraj")
+        return run_sim(problem, ref, verbose=not args.quiet, plant=plant)
     except SolverError as exc:
         _save_failed(SolverError(f"simulation: {exc}", status=exc.status, result=ref), args,
                      problem, f"simulate-{ref.kind}")
@@ -260,6 +275,10 @@ def simulate(args) -> int:
     if args.reference_result:
         ref = _load_run(args.reference_result, "--reference-result").reference
     else:
+        if args.reference == "elastic":
+            check_elastic_reference(problem)
+        _say(args, f"no --reference-result: solving the {args.reference} reference first "
+                   f"(as optimize --reference {args.reference} does)")
         try:
             ref = _synthesize(problem, args, args.reference)
         except SolverError as exc:
@@ -285,6 +304,7 @@ def compare(args) -> int:
         return laws(args)
     from flexitraj.results.store import run_folder
     problem = _problem(args)
+    check_elastic_reference(problem)
     if args.run and not args.force:
         _check_free(*(_run_folder(args, problem, "compare", sfx)
                       for sfx in ("", "-rigid", "-elastic")))
@@ -562,6 +582,7 @@ def laws(args) -> int:
     if not args.out:
         raise ProblemError("compare --laws needs --out DIR", field="--out")
     problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
+    check_elastic_reference(problem)           # every law runs on an elastic reference too
     pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
     overrides = dict(parse_override(s, args.problem) for s in args.overrides)
     res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,

@@ -6,9 +6,13 @@ Exit codes: 0 success, 2 invalid input (one line naming file, table, field),
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import time
+import warnings
 
-from flexitraj.errors import EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, ProblemError, SolverError
+from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, ProblemError,
+                              ProblemWarning, SolverError)
 
 
 
@@ -32,6 +36,16 @@ def _refinement(text: str) -> float:
     return r
 
 
+def _override(text: str) -> str:
+    """A ``--set`` argument: ``KEY=VALUE`` in one word (``--set a b`` is a mistake)."""
+    key = text.split("=", 1)[0].strip()
+    if "=" not in text or not key:
+        raise argparse.ArgumentTypeError(
+            f"expected KEY=VALUE in one word (no space around '='), got {text!r}; "
+            f"usage: --set KEY=VALUE, e.g. --set task.duration=0.8")
+    return text
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="flexitraj",
@@ -40,27 +54,35 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def problem_cmd(name, help_):
-        c = sub.add_parser(name, help=help_, description=help_)
+    def problem_cmd(name, help_, example="task.duration=0.8", description=None):
+        c = sub.add_parser(name, help=help_, description=description or help_)
         c.add_argument("problem", help="problem file (TOML)")
-        c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a problem field; VALUE is a TOML literal "
-                            "(e.g. --set reference.elasticity_estimate=0.8)")
+        c.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", type=_override,
+                       help="override a field of the problem file, repeatable; VALUE is a "
+                            f"TOML literal or a bare word (e.g. --set {example})")
         # SUPPRESS: a subcommand's default must not reset a global `flexitraj --debug CMD`
         c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                        help=argparse.SUPPRESS)
         return c
 
     def solver_opts(c):
-        c.add_argument("--intervals", type=_intervals, help="collocation intervals N (>= 2)")
-        c.add_argument("--scheme", choices=("hermite-simpson", "trapezoidal"))
+        c.add_argument("--intervals", type=_intervals, metavar="N",
+                       help="collocation intervals N (>= 2; default: the problem's "
+                            "[transcription] intervals)")
+        c.add_argument("--scheme", choices=("hermite-simpson", "trapezoidal"),
+                       help="collocation scheme (default: the problem's [transcription] "
+                            "scheme)")
         c.add_argument("--end-refinement", type=_refinement, metavar="R",
                        help="middle / end interval width ratio of the grid (1 = uniform; "
                             "default: the problem's [transcription] end_refinement)")
-        c.add_argument("--results", default="results", help="results root folder [results]")
-        c.add_argument("--run", help="run name (default: kind + timestamp)")
-        c.add_argument("--force", action="store_true", help="replace an existing run folder")
-        c.add_argument("--quiet", action="store_true", help="no IPOPT iteration lines")
+        c.add_argument("--results", default="results", metavar="DIR",
+                       help="results root folder; runs go to DIR/<problem>/<run> [results]")
+        c.add_argument("--run", help="run name (default: the kind and a timestamp)")
+        c.add_argument("--force", action="store_true",
+                       help="replace an existing run folder (default: refuse)")
+        c.add_argument("--quiet", action="store_true",
+                       help="no progress lines, no IPOPT iteration lines")
 
     def plant_opt(c):
         c.add_argument("--plant", choices=("flexitraj", "mujoco", "mujoco-floor"),
@@ -68,27 +90,42 @@ def _parser() -> argparse.ArgumentParser:
                        help="the simulated robot: flexitraj's plant, MuJoCo welded, or MuJoCo "
                             "standing on a floor [flexitraj]")
 
-    c = problem_cmd("model", "print the structure of the generated model")
+    c = problem_cmd("model", "print the structure of the generated model",
+                    example="joints.l_knee.type=AE")
     c.add_argument("--markdown", action="store_true", help="the equations as Markdown")
     c.add_argument("--latex", action="store_true", help="the equations as LaTeX")
-    c = problem_cmd("export-urdf", "write the rigid-body tree as URDF")
+    c = problem_cmd("export-urdf", "write the rigid-body tree as URDF",
+                    example="joints.l_knee.type=AE")
     c.add_argument("-o", "--output", help="output file (default: stdout)")
     c.add_argument("--mujoco", action="store_true", help="MuJoCo-loadable (tiny masses on massless links)")
-    c = problem_cmd("export-mjcf", "write the elastic robot as MuJoCo MJCF")
+    c = problem_cmd("export-mjcf", "write the elastic robot as MuJoCo MJCF",
+                    example="joints.r_knee.stiffness=1e4")
     c.add_argument("-o", "--output", help="output file (default: stdout)")
     c.add_argument("--floor", action="store_true",
                    help="the stance foot free on a floor (default: welded to the world)")
-    c = problem_cmd("optimize", "synthesize a reference trajectory (IPOPT)")
-    c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid")
-    c.add_argument("--warm-start", metavar="RESULT", help="a saved reference run folder")
+    c = problem_cmd("optimize", "synthesize a reference trajectory (IPOPT)",
+                    example="reference.elasticity_estimate=0.8")
+    c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid",
+                   help="the reference to synthesize: rigid (the springs ignored) or elastic "
+                        "(the springs modelled; the rigid one is solved first as its warm "
+                        "start) [rigid; note: simulate's default is elastic]")
+    c.add_argument("--warm-start", metavar="RESULT",
+                   help="a saved reference run folder, the initial guess (default: a "
+                        "minimum-jerk blend; for elastic, the rigid reference)")
     solver_opts(c)
     c = problem_cmd("simulate", "simulate the true elastic robot under the problem's "
-                                "[control] law (pd: u° + Kp Δθ + Kv Δθ̇)")
-    c.add_argument("--reference", choices=("rigid", "elastic"), default="elastic")
-    c.add_argument("--reference-result", metavar="R", help="a saved reference run folder")
+                                "[control] law (pd: u° + Kp Δθ + Kv Δθ̇)",
+                    example="control.kp=400.0")
+    c.add_argument("--reference", choices=("rigid", "elastic"), default="elastic",
+                   help="the reference to solve and track when no --reference-result is "
+                        "given [elastic; note: optimize's default is rigid]")
+    c.add_argument("--reference-result", metavar="R",
+                   help="a saved reference run folder to track (default: solve the "
+                        "--reference first, as optimize does)")
     solver_opts(c)
     plant_opt(c)
-    c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot")
+    c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot",
+                    example="control.kv=50.0")
     solver_opts(c)
     plant_opt(c)
     g = c.add_argument_group("control laws (flexitraj.sweep.law_comparison: every law x reference x estimate "
@@ -103,8 +140,15 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
     g.add_argument("--workers", type=int, metavar="N",
                    help="sweep worker processes (default: one per core; 0: in this process)")
-    c = sub.add_parser("plot", help="(re)draw the figures of a saved run")
-    c.add_argument("result", help="run folder")
+    help_ = "(re)draw the figures of a saved run"
+    c = sub.add_parser("plot", help=help_, description=help_ + (
+        ": the figures the folder's kind makes (optimize and simulate: Figs. 7-13, the "
+        "link error and the stick figure; compare: the ZMP overlay, the floor figures and "
+        "the GIF; compare --laws and sweep folders: their summary figures), drawn again "
+        "from the saved data. Nothing else of the folder is removed or changed."))
+    c.add_argument("result", metavar="RESULT",
+                   help="a run folder (results/<problem>/<run>), a compare --laws --out "
+                        "folder or a sweep --out folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
     add_sweep_parser(sub)
@@ -131,13 +175,47 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     return c
 
 
+#: exit code after a closed output pipe (``flexitraj model P | head``): 128 + SIGPIPE, as a
+#: process the signal ended
+EXIT_BROKEN_PIPE = 141
+
+
+def _show_warning(original):
+    """``warnings.showwarning`` that prints a :class:`ProblemWarning` on one line
+    (``flexitraj: warning: FILE: table.field: reason``), other warnings as before."""
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, ProblemWarning):
+            print(f"flexitraj: warning: {message}", file=sys.stderr, flush=True)
+        else:
+            original(message, category, filename, lineno, file, line)
+    return show
+
+
+def _quiet_stdout() -> None:
+    """After EPIPE on stdout: point it at /dev/null, so that the interpreter's last
+    flush does not fail again (and print a traceback of its own)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError, AttributeError):   # no real file descriptor (tests)
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     # the command line as given (recorded in meta.json; sys.argv is wrong when main([...])
     # is called from Python)
     args.argv = ["flexitraj", *(sys.argv[1:] if argv is None else argv)]
+    args.t_start = time.perf_counter()
+    original = warnings.showwarning
+    warnings.showwarning = _show_warning(original)
     try:
-        return _dispatch(args)
+        rc = _dispatch(args)
+        sys.stdout.flush()              # a closed pipe shows here, not at exit
+        return rc
+    except BrokenPipeError:             # the reader went away (| head): not an error
+        _quiet_stdout()
+        return EXIT_BROKEN_PIPE
     except (ProblemError, FileExistsError) as exc:
         # FileExistsError: a run folder appeared between the check and the save (a user
         # error like the check itself: use --force or another --run)
@@ -153,6 +231,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("flexitraj: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    finally:
+        warnings.showwarning = original
 
 
 def _dispatch(args) -> int:

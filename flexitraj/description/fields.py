@@ -125,11 +125,23 @@ class _JointOverride:
         return ProblemError(exc.reason, file=self.file, table=where, field=exc.field)
 
 
-def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = None) -> Joint:
+#: why an AE joint without damping is accepted by the model but not by an elastic reference
+UNDAMPED_REASON = ("an elastic reference needs damping > 0 on every AE joint (its motor side "
+                   "integrates Bxi dxi + C xi = -P°), got {damping}; the model, a rigid "
+                   "reference and the simulation accept an undamped spring")
+
+
+def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = None,
+           notes: list | None = None) -> Joint:
     """Validate one ``[[robot.joints]]`` table (already merged with its override).
 
     Errors in fields that ``override`` says come from the problem's
     ``[joints.NAME]`` table are reported there; the others in the robot file.
+    ``notes`` (a list) receives ``("undamped", name, error)`` for an AE joint without
+    damping (an error only for an elastic reference) and ``("unused", name, error)`` for a
+    stiffness or
+    damping that ``override`` gives to a rigid (AR, LR) joint (a warning), both located
+    like the errors.
     """
     def fail(exc: ProblemError, also: Sequence[str] = ()) -> ProblemError:
         return exc if override is None else override.blame(exc, t.name, also)
@@ -171,6 +183,16 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
         if stiffness <= 0.0:
             raise fail(t.err("stiffness", f"an {jtype} joint needs a positive stiffness, "
                                           f"got {stiffness!r}"), also=("type",))
+    if notes is not None and jtype == "AE" and not damping > 0.0:
+        given = repr(damping) if t.has("damping") else "none (0 by default)"
+        notes.append(("undamped", name, fail(t.err("damping", UNDAMPED_REASON.format(
+            damping=given)), also=("type",))))
+    if notes is not None and override is not None and jtype in ("AR", "LR"):
+        for key in ("stiffness", "damping"):
+            if override.covers(key):
+                notes.append(("unused", name, override.blame(t.err(
+                    key, f"unused: {name!r} is an {jtype} (rigid) joint, which has no spring "
+                         "(make it AE or LE to use it)"), t.name)))
     if limits.q is not None and jtype == "LR" and not (limits.q[0] <= q_locked <= limits.q[1]):
         raise fail(t.err("q_locked", f"locked angle {q_locked} outside limits.q {list(limits.q)}"),
                    also=("type", "limits.q"))

@@ -415,6 +415,11 @@ class Problem:
     overrides : tuple of (str, object)
         The applied overrides ``(key, value)``, in order, for the record. Values
         are immutable: lists become tuples, tables tuples of ``(key, value)`` pairs.
+    undamped : tuple of (str, str, str, str, str)
+        ``(joint, reason, file, table, field)`` of each AE joint without damping, where
+        its damping (or type) is set: valid for the model, a rigid reference and the
+        simulation, refused for an elastic reference
+        (:func:`flexitraj.description.validate.check_elastic_reference`).
     """
 
     name: str
@@ -429,4 +434,6 @@ class Problem:
     text: str = ""
     sha256: str = ""
     overrides: tuple[tuple[str, Any], ...] = ()
+    undamped: tuple[tuple[str, str, str | None, str | None, str | None], ...] = field(
+        default=(), repr=False)
 

@@ -319,9 +319,11 @@ def _check_joint_table(jt: _Table, urdf: Urdf) -> None:
                              "(revolute, continuous) joints take a type")
         sub = jt.sub(nm)
         for key in sub.data:
-            if key not in JOINT_FIELDS:
-                raise sub.err(key, f"cannot set this field for a URDF joint"
-                                   f"{_hint(key, JOINT_FIELDS)}; allowed: "
+            if key in ("name", "parent", "dh", "origin", "mass", "com", "inertia"):
+                raise sub.err(key, f"cannot set this field for a URDF joint (the URDF gives "
+                                   f"it); allowed: {', '.join(JOINT_FIELDS)}")
+            if key not in JOINT_FIELDS:     # a typo: said as for a file's unknown key
+                raise sub.err(key, f"unknown key{_hint(key, JOINT_FIELDS)}; allowed: "
                                    f"{', '.join(JOINT_FIELDS)}")
 
 

@@ -10,7 +10,9 @@ the dataclasses are :mod:`flexitraj.description`'s.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
+import warnings
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -19,12 +21,16 @@ import numpy as np
 from flexitraj.description.types import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, Control, Motor, Point, Problem, ReferenceOptions, Robot,
     SimulationOptions, Task, Transcription, Weights)
 from flexitraj.description.tables import _frozen_array
-from flexitraj.errors import ProblemError
+from flexitraj.errors import ProblemError, ProblemWarning
 from flexitraj.description.fields import (_foot, _motor, _JointOverride, _joint)
 from flexitraj.description.tables import (_Table, _check_number, _check_override_key, _freeze,
     _from_override, _hint, _identifier, parse_override, _parse_toml, _read_text, _read_toml,
     _set_dotted, _show)
 
+
+
+#: the fields of ``[[robot.joints]]`` that a problem's ``[joints.NAME]`` cannot override
+ROBOT_ONLY_FIELDS = ("name", "parent", "dh", "origin", "mass", "com", "inertia")
 
 
 def _apply_joint_overrides(joints_raw: list, overrides: _Table,
@@ -49,9 +55,13 @@ def _apply_joint_overrides(joints_raw: list, overrides: _Table,
         target = joints_raw[by_name[name]]
         set_fields: dict[str, frozenset | None] = {}
         for key in sub.data:
-            if key not in allowed:
-                raise sub.err(key, f"cannot override this field{_hint(key, allowed)}; "
-                                   f"allowed: {', '.join(allowed)}")
+            if key in ROBOT_ONLY_FIELDS:    # a field of the joint, not of a problem
+                raise sub.err(key, f"cannot override this field: it is the robot's (set it "
+                                   f"in [[robot.joints]]); a problem sets only "
+                                   f"{', '.join(allowed)}")
+            if key not in allowed:          # a typo: said as for a file's unknown key
+                raise sub.err(key, f"unknown key{_hint(key, allowed)}; allowed: "
+                                   f"{', '.join(allowed)}")
             val = sub.data[key]
             if isinstance(val, dict) and isinstance(target.get(key), dict):
                 merged = dict(target[key])
@@ -66,12 +76,14 @@ def _apply_joint_overrides(joints_raw: list, overrides: _Table,
 
 
 def _robot(data: dict, file: str, table: str = "robot",
-           overrides: _Table | None = None, robot_file_for_msgs: str | None = None) -> Robot:
+           overrides: _Table | None = None, robot_file_for_msgs: str | None = None,
+           notes: list | None = None) -> Robot:
     """Validate a ``[robot]`` table of ``file``.
 
     ``overrides`` is the ``[joints]`` table of a problem file: its
     ``[joints.NAME]`` tables are merged into the joints first, and errors in the
-    fields they set are reported in the problem file (``overrides.file``).
+    fields they set are reported in the problem file (``overrides.file``). ``notes``
+    receives the joints' notes (see :func:`~flexitraj.description.fields._joint`).
     """
     t = _Table(data, file, table)
     name = _identifier(t, "name")
@@ -90,7 +102,7 @@ def _robot(data: dict, file: str, table: str = "robot",
     seen: dict[str, int] = {}
     for i, jd in enumerate(joints_raw):
         jt = _Table(jd, file, f"{table}.joints[{i}]")
-        j = _joint(jt, default_motor, blamed.get(i))
+        j = _joint(jt, default_motor, blamed.get(i), notes)
         if j.name == "ground":
             raise jt.err("name", "'ground' is reserved for the immobile platform")
         if j.name in seen:
@@ -199,10 +211,48 @@ def load_problem(path: str | Path, *, overrides: Sequence[str] | Mapping[str, An
     data = copy.deepcopy(data)
     for k, v in items:
         _set_dotted(data, k, v, file, label)
+    keys = [k for k, _ in items]
+    notes: list = []
     try:
-        return _problem(path, data, text, items)
+        problem = _problem(path, data, text, items, notes)
     except ProblemError as exc:
-        raise _from_override(exc, file, [k for k, _ in items], label) from None
+        raise _from_override(exc, file, keys, label) from None
+    undamped = []
+    for kind, name, err in notes:
+        err = _from_override(err, file, keys, label)
+        if kind == "unused":
+            warnings.warn(str(err), ProblemWarning, stacklevel=2)
+        else:
+            undamped.append((name, err.reason, err.file, err.table, err.field))
+    if undamped:
+        problem = dataclasses.replace(problem, undamped=tuple(undamped))
+    return problem
+
+
+def check_elastic_reference(problem: Problem) -> None:
+    """Refuse an elastic reference of ``problem`` when an AE joint has no damping.
+
+    The model, a rigid reference and the simulation are defined for an undamped spring
+    (``Bxi = 0``); an elastic reference is not: its motor side integrates
+    ``Bxi dxi + C xi = -P°``. Called by :func:`flexitraj.synthesize` (and the command
+    line, before any work) for ``reference="elastic"``.
+
+    Raises
+    ------
+    ProblemError
+        Naming the file and the field where the joint's damping (or type) is set.
+    """
+    from flexitraj.description.fields import UNDAMPED_REASON
+    bad = [j for j in problem.robot.joints if j.type == "AE" and not j.damping > 0.0]
+    if not bad:
+        return
+    where = {row[0]: row[1:] for row in problem.undamped}
+    j = bad[0]
+    if j.name in where:
+        reason, file, table, field = where[j.name]
+        raise ProblemError(reason, file=file, table=table, field=field)
+    raise ProblemError(UNDAMPED_REASON.format(damping=repr(j.damping)),
+                       file=problem.file or None, table=f"joints.{j.name}", field="damping")
 
 
 def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
@@ -238,7 +288,8 @@ def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
                    zmp_gain=float(zmp_gain), zmp_joints=zmp_joints)
 
 
-def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) -> Problem:
+def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
+             notes: list | None = None) -> Problem:
     file = str(path)
     t = _Table(data, file, "")
     robot_ref = t.raw("robot")
@@ -263,7 +314,7 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
             robot, robot_hashed = robot_from_table(inner, str(rpath), joints=joint_ovr)
         else:
             robot = _robot(copy.deepcopy(inner), str(rpath), overrides=joint_ovr,
-                           robot_file_for_msgs=str(rpath))
+                           robot_file_for_msgs=str(rpath), notes=notes)
             if joint_ovr is not None:
                 joint_ovr.finish()
     elif isinstance(robot_ref, dict) and "urdf" in robot_ref:
@@ -271,7 +322,7 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]]) ->
         robot, urdf_text = robot_from_table(robot_ref, file, joints=joint_ovr)
         robot_hashed = urdf_text
     elif isinstance(robot_ref, dict):
-        robot = _robot(robot_ref, file, overrides=joint_ovr)
+        robot = _robot(robot_ref, file, overrides=joint_ovr, notes=notes)
         if joint_ovr is not None:
             joint_ovr.finish()
     elif robot_ref is None:

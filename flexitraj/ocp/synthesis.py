@@ -21,6 +21,7 @@ import warnings
 import numpy as np
 
 from flexitraj.description.types import Problem
+from flexitraj.description.validate import check_elastic_reference
 from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.errors import ProblemError, SolverError
@@ -52,7 +53,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                plant_model: ElasticModel | None = None,
                estimate_model: ElasticModel | None = None,
                rigid_model: ElasticModel | None = None,
-               model: ElasticModel | None = None) -> Reference:
+               model: ElasticModel | None = None,
+               progress=None) -> Reference:
     """Synthesize a reference trajectory for ``problem.task``.
 
     Parameters
@@ -81,6 +83,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     model : ElasticModel, optional
         Deprecated (a DeprecationWarning): the plant model for a rigid reference, the
         estimate model for an elastic one. Use ``plant_model`` / ``estimate_model``.
+    progress : callable, optional
+        ``progress(line)`` is called with a short line at each stage (the models, the
+        postures at A and B, the NLP and its compiled functions, IPOPT, done); default:
+        nothing (the command line prints them on stderr).
 
     The three models are pre-built ones to reuse across calls; when not given, each is
     :func:`~flexitraj.model.cache.cached_model`'s (built once per robot structure; another
@@ -96,7 +102,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     Raises
     ------
     ProblemError
-        The problem has no task, or asks for an unknown reference kind.
+        The problem has no task, or asks for an unknown reference kind, or for an elastic
+        reference with an AE joint without damping
+        (:func:`~flexitraj.description.validate.check_elastic_reference`).
     SolverError
         IPOPT did not converge (``status`` is IPOPT's), or no static posture
         reaches A or B. The partial :class:`Reference` is in ``error.result``.
@@ -114,6 +122,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     task = problem.task
     if task is None:
         raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
+    if reference == "elastic":      # before any work: an AE joint without damping
+        check_elastic_reference(problem)
     N = int(intervals or problem.transcription.intervals)
     refine = float(problem.transcription.end_refinement if end_refinement is None
                    else end_refinement)
@@ -121,6 +131,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                          duration=task.duration, knots=graded_knots(N, task.duration, refine))
     robot = problem.robot
     est = problem.reference.elasticity_estimate
+    label = f"[{reference}] "
+    say = progress or (lambda line: None)
+    say(f"{label}models of {robot.name} ({'rigid' if reference == 'rigid' else 'elastic'}; "
+        "built once per robot structure, then reused)")
     t0 = time.perf_counter()
     if reference == "rigid":
         m_nlp = rigid_model or cached_model(robot.rigid())
@@ -133,11 +147,13 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         if warm_start is None:
             if verbose:
                 print("elastic reference: solving the rigid reference first (warm start)")
+            say(f"{label}solving the rigid reference first (its warm start)")
             warm_start = synthesize(problem, reference="rigid", intervals=colloc.N,
                                     scheme=colloc.scheme, end_refinement=refine,
                                     verbose=verbose, max_iter=max_iter,
-                                    rigid_model=rigid_model)
+                                    rigid_model=rigid_model, progress=progress)
     build_models = time.perf_counter() - t0
+    say(f"{label}static postures at A and B")
 
     def pose(target, given):
         if given is None:
@@ -188,8 +204,13 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                     np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
     guess["e"] = np.vstack(e_guess)
     scale["e"] = np.concatenate(e_scale)
+    say(f"{label}NLP on {colloc.N} intervals ({colloc.scheme}): transcribing, compiling its "
+        "functions (once per robot structure, then cached on disk)")
+    t_nlp = time.perf_counter()
     nlp = ocp.transcribe(colloc, verbose=verbose, scale=scale)
-    label = f"[{reference}] "
+    say(f"{label}IPOPT: solving {nlp.layout.size} variables, {int(nlp.g.shape[0])} "
+        f"constraints (NLP ready in {time.perf_counter() - t_nlp:.1f} s, compile "
+        f"{nlp.compile_time:.1f} s)")
     # From a warm start on the same grid, a small initial barrier parameter and the
     # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
     # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
@@ -214,6 +235,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                     q=Q, v=V, a=A, stats=stats,
                     elasticity_estimate=est if reference == "elastic" else np.inf,
                     knots=colloc.knot_times)
+    say(f"{label}{res.message} in {res.solve_time:.1f} s")
     if not res.success:
         raise SolverError(f"the {reference} reference did not converge; most violated: "
                           f"{res.worst_constraint} ({res.max_violation:.3g})",
