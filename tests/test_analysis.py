@@ -290,3 +290,15 @@ def test_comparison_table_markdown_csv(tmp_path):
     assert nested[1]["label"].endswith("(tracking)")
     picked = an.comparison_table(results, metrics=["zmp_error_max"])
     assert len(picked) == 1 and picked[0]["elastic"] == 0.003
+
+
+def test_success_row_says_it_is_not_a_zmp_or_fall_check():
+    """A floor run may have the ZMP outside the foot, or fall, and still 'succeed' (the
+    simulation ran to the end): the table says what its success row means."""
+    rows = an.comparison_table({"rigid": {"time_outside": 0.37, "fell": True, "success": True}})
+    label = next(r["label"] for r in rows if r["metric"] == "success")
+    assert label != "success" and "diverge" in label
+    md = an.to_markdown(rows)
+    assert "| success |" not in md and "| ran to the end (did not diverge) |  | yes |" in md
+    nested = an.comparison_table({"x": {"reference": {"success": True}}})
+    assert "converged" in nested[0]["label"] and "diverge" not in nested[0]["label"]

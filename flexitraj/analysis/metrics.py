@@ -140,7 +140,8 @@ def tracking_metrics(reference, simulation, *, foot=None) -> dict:
         ``xi_max`` [rad]: max ``|xi|`` (simulated) over joints; ``u_peak`` [V]: max
         ``|u|`` over motors; ``per_motor`` {name: {theta_error_max, theta_error_rms,
         u_peak}}, ``per_joint`` {name: {q_error_max, q_error_rms, xi_max}};
-        ``samples``, ``t_end`` [s], ``success`` (of the simulation).
+        ``samples``, ``t_end`` [s], ``success`` (the simulation ran to the end without
+        diverging: a ZMP outside the foot or a fall does not make it False).
     """
     sim = simulation
     t = np.asarray(sim.t, float)
@@ -367,7 +368,9 @@ METRIC_INFO: dict[str, tuple[str, str]] = {
     "cop_error_rms": ("RMS |CoP − ZMP°| (floor)", "m"),
     "t_end": ("simulated time", "s"),
     "samples": ("samples", ""),
-    "success": ("success", ""),
+    # the simulation's own success: it ran to the end without diverging (a ZMP outside
+    # the foot or a fall on the floor is in the rows above, not here)
+    "success": ("ran to the end (did not diverge)", ""),
     "status": ("status", ""),
     "kind": ("reference", ""),
 }
@@ -460,6 +463,8 @@ def comparison_table(results: Mapping[str, Mapping], *, metrics: Iterable[str] |
     for k in keys:
         head, _, last = k.rpartition(".")
         label, unit = METRIC_INFO.get(last, (last, ""))
+        if last == "success" and head.rpartition(".")[2] == "reference":
+            label = "IPOPT converged"        # reference_metrics: the solve's success
         if head:
             label = f"{label} ({head})"
         row = {"metric": k, "label": label, "unit": unit}
