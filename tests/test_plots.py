@@ -131,3 +131,63 @@ def test_only_plots_imports_matplotlib():
         src = p.read_text()
         assert not re.search(r"^\s*(import|from)\s+matplotlib\.pyplot|import pyplot", src, re.M)
         assert ".show(" not in src
+
+
+def _fake_run(problem):
+    """A reference (minimum-jerk link motion, no solve) and a simulation-like copy of it
+    on ``problem``'s robot."""
+    from flexitraj.ocp.transcription import Collocation, minimum_jerk
+    model = ft.build_model(problem.robot)
+    T, N = 0.4, 6
+    c = Collocation(scheme="hermite-simpson", intervals=N, duration=T)
+    n = model.n
+    q, v, a = minimum_jerk(c, np.zeros(n), 0.05 * np.ones(n))
+    ref = Reference(kind="elastic", status="Solve_Succeeded", success=True, duration=T,
+                    scheme="hermite-simpson", intervals=N, model=model, q=q, v=v, a=a)
+    ref.compute_motor_side()
+    t = np.arange(401) * 1e-3
+    sm = ref.sample(t)
+    sim = SimpleNamespace(t=t, q=sm.q, dq=sm.dq, xi=sm.xi, load=sm.load, theta=sm.theta,
+                          dtheta=sm.dtheta, u=sm.u, wrench=sm.wrench, zmp=sm.zmp,
+                          joint_names=ref.joint_names, motor_names=ref.motor_names,
+                          kind="elastic", success=True)
+    return ref, sim
+
+
+def _bottoms_without_tick_labels(fig) -> list[str]:
+    """Titles of the panels that are the lowest of their column but show no x tick
+    label (panels of a grid only: colour bars and hidden axes are left out)."""
+    fig.canvas.draw()
+    panels = [ax for ax in fig.axes if ax.get_subplotspec() is not None and ax.axison
+              and ax.get_label() != "<colorbar>"]
+    bad = []
+    for ax in panels:
+        spec = ax.get_subplotspec()
+        below = [o for o in panels if o is not ax
+                 and o.get_subplotspec().get_gridspec() is spec.get_gridspec()
+                 and o.get_subplotspec().colspan.start <= spec.colspan.start
+                 < o.get_subplotspec().colspan.stop
+                 and o.get_subplotspec().rowspan.start >= spec.rowspan.stop]
+        if below:
+            continue
+        labels = [t for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
+        if not labels:
+            bad.append(ax.get_title() or repr(ax))
+    return bad
+
+
+def test_every_bottom_panel_has_x_tick_labels():
+    """Shared x axes hide the tick labels of all but a grid's last row: the lowest panel
+    of every column keeps them, also when the last row is not full (Fig. 7 of the 13-DOF
+    half step: 10 motors in 4 x 3)."""
+    problem = ft.load_problem(ROOT / "problems" / "halfstep13.toml")
+    ref, sim = _fake_run(problem)
+    figs = dict(plots.standard_figures(ref, sim, problem=problem))
+    for k in range(1, len(ref.motor_names) + 1):           # every fill of the last row
+        figs[f"fig07 of {k} motors"] = plots.plot_motor_angles(
+            ref, sim, motors=ref.motor_names[:k])
+    figs["zmp_overlay"] = plots.plot_zmp_paths({"elastic reference": sim},
+                                               foot=problem.robot.foot)
+    assert len(figs["fig07_motor_angles"].axes) == 10
+    bad = {name: b for name, fig in figs.items() if (b := _bottoms_without_tick_labels(fig))}
+    assert bad == {}

@@ -40,7 +40,22 @@ def _grid(n: int, *, ncols: int | None = None, cell=(3.3, 2.3), sharex=True):
         fig.delaxes(ax)
     for ax in axes[:n]:
         ax.grid(True, alpha=0.35)
+    # shared x axes label only the grid's last row: a column whose last cells were
+    # removed needs the tick labels on its lowest panel
+    for ax in column_bottoms(axes[:n]):
+        ax.xaxis.set_tick_params(which="both", labelbottom=True)
     return fig, list(axes[:n])
+
+
+def column_bottoms(axes) -> list:
+    """The lowest of ``axes`` (subplots of one grid) in each column, left to right."""
+    lowest: dict[int, tuple[int, object]] = {}
+    for ax in axes:
+        spec = ax.get_subplotspec()
+        col, row = spec.colspan.start, spec.rowspan.stop
+        if col not in lowest or row > lowest[col][0]:
+            lowest[col] = (row, ax)
+    return [lowest[c][1] for c in sorted(lowest)]
 
 
 def _ref_grid(reference, dt: float = 1.0e-3) -> np.ndarray:

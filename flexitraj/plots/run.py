@@ -17,7 +17,7 @@ from matplotlib.patches import Rectangle
 
 from flexitraj.analysis.metrics import foot_of
 from flexitraj.plots.base import (REF_STYLE, SIM_STYLE, WRENCH, _cols, _finish, _grid,
-    _legend_once, _ref_grid, _ref_label, _sim_label, _sim_names, new_figure)
+    _legend_once, _ref_grid, _ref_label, _sim_label, _sim_names, column_bottoms, new_figure)
 from flexitraj.plots.stick import plot_stick_figure
 
 def _panels(reference, simulation, names, attr: str, names_attr: str, *, ylabel: str,
@@ -43,7 +43,7 @@ def _panels(reference, simulation, names, attr: str, names_attr: str, *, ylabel:
                     label=f"{symbol} {sim_label}" if symbol else sim_label, **SIM_STYLE)
         ax.set_title(nm, fontsize=10)
         ax.set_ylabel(ylabel)
-    for ax in axes[-min(len(axes), 3):]:
+    for ax in column_bottoms(axes):
         ax.set_xlabel("t [s]")
     _legend_once(axes)
     return _finish(fig, title)
@@ -136,7 +136,7 @@ def plot_wrench(reference, simulation=None, *, label: str | None = None) -> Figu
                     label=_sim_label(simulation, label), **SIM_STYLE)
         ax.set_title(f"${name}$ [{unit}]", fontsize=10)
         ax.set_ylabel(f"[{unit}]")
-    for ax in axes[3:]:
+    for ax in column_bottoms(axes):
         ax.set_xlabel("t [s]")
     _legend_once(axes)
     return _finish(fig, "Wrench on the platform: force F [N] and moment M [N m] about the "
