@@ -18,6 +18,7 @@ import json
 import math
 import os
 import tomllib
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -27,6 +28,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import flexitraj as ft
+from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import printable
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,8 +86,9 @@ def test_corpus_is_complete():
         f"files without an EXPECTED entry: {sorted(set(files) - set(EXPECTED))}; "
         f"entries without a file: {sorted(set(EXPECTED) - set(files))}")
     for name, entry in EXPECTED.items():
-        assert set(entry) <= {"fragment", "field", "loader", "file"}, name
+        assert set(entry) <= {"fragment", "field", "loader", "file", "check", "warning"}, name
         assert entry["fragment"], name
+        assert entry.get("check", "elastic_reference") == "elastic_reference", name
 
 
 def test_corpus_helpers_are_valid():
@@ -93,13 +96,35 @@ def test_corpus_helpers_are_valid():
     ft.load_problem(PROBLEM_OK)
 
 
+def _warning_of(path: Path, entry: dict) -> str:
+    """A file that loads with a ProblemWarning: its one message."""
+    load = _loader_for(path, entry)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        load(path)
+    msgs = [str(w.message) for w in caught if issubclass(w.category, ft.ProblemWarning)]
+    assert len(msgs) == 1, msgs
+    assert len(msgs[0].splitlines()) == 1 and msgs[0].isprintable(), msgs
+    return msgs[0]
+
+
 @pytest.mark.parametrize("name", _corpus())
 def test_bad_file(name):
     entry = EXPECTED[name]
     path = BAD / name
     load = _loader_for(path, entry)
-    with pytest.raises(ft.ProblemError) as info:
-        load(path)
+    if entry.get("warning"):
+        msg = _warning_of(path, entry)
+        assert entry.get("file", name) in msg and entry["field"] in msg, msg
+        assert entry["fragment"] in msg, f"{entry['fragment']!r} not in {msg!r}"
+        return
+    if entry.get("check"):          # loads; refused for an elastic reference
+        problem = load(path)
+        with pytest.raises(ft.ProblemError) as info:
+            check_elastic_reference(problem)
+    else:
+        with pytest.raises(ft.ProblemError) as info:
+            load(path)
     err = info.value
     msg = _check_format(err)
     want_file = entry.get("file", name)
@@ -113,6 +138,7 @@ def test_bad_file(name):
     assert entry["fragment"] in msg, f"{entry['fragment']!r} not in {msg!r}"
 
 
+@pytest.mark.filterwarnings("ignore::flexitraj.errors.ProblemWarning")
 def test_messages_print_plain_numbers():
     bad = []
     for name in _corpus():
@@ -691,7 +717,7 @@ def _mutate(draw, robot: dict, problem: dict, kind: str) -> str:
             name = draw(st.sampled_from(names + ["nope"]))
             tab = ovr.setdefault(name, {})
             if isinstance(tab, dict):
-                key = draw(st.sampled_from(OVERRIDABLE + ("mass", "parent")))
+                key = draw(st.sampled_from(OVERRIDABLE + ("mass", "parent", "dampin")))
                 tab[key] = draw(st.one_of(retyped, st.sampled_from(["AE", "LE", "AR", "LR"]),
                                           st.fixed_dictionaries({"I": bad_numbers}),
                                           st.fixed_dictionaries({"q": st.lists(bad_numbers, max_size=3)})))
@@ -703,9 +729,10 @@ def _mutate(draw, robot: dict, problem: dict, kind: str) -> str:
     elif kind == "set":
         key = draw(st.sampled_from([
             "task.duration", "control.dt", "control.kp", "transcription.intervals",
-            "joints.knee.stiffness", "joints.toe.type", "reference.elasticity_estimate",
+            "joints.knee.stiffness", "joints.toe.type", "joints.hip.damping",
+            "joints.toe.damping", "joints.knee.dampin", "reference.elasticity_estimate",
             "simulation.initial_state", "task.zmp_margin", "robot", "task.weights.zmp"]))
-        value = draw(st.one_of(st.sampled_from(["1e4", "-1", "nan", "inf", "[1, 2]", "\"AE\"",
+        value = draw(st.one_of(st.sampled_from(["1e4", "-1", "nan", "inf", "[1, 2]", "\"AE\"", "1e-12",
                                                 "{ I = 0.1 }", "true", "__import__('os')", "",
                                                 "'a'", "[", "0.0005", "3"]),
                                text))
@@ -731,12 +758,27 @@ def _fuzz_once(data, tmp, outcomes):
     for label, call in (("robot", lambda: ft.load_robot(tmp / "_robot_ok.toml")),
                         ("problem", lambda: ft.load_problem(tmp / "problem.toml", overrides=sets))):
         try:
-            obj = call()
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always", ft.ProblemWarning)
+                obj = call()
         except ft.ProblemError as err:
             _check_format(err)
             assert err.reason
             outcomes[f"{label}: ProblemError"] += 1
         else:
+            for w in caught:
+                if issubclass(w.category, ft.ProblemWarning):
+                    msg = str(w.message)
+                    assert len(msg.splitlines()) == 1 and msg.isprintable(), msg
+                    outcomes[f"{label}: ProblemWarning"] += 1
+            if label == "problem":      # an elastic reference: refused or accepted, cleanly
+                try:
+                    check_elastic_reference(obj)
+                except ft.ProblemError as err:
+                    _check_format(err)
+                    outcomes["problem: no elastic reference"] += 1
+                if obj.task is not None:
+                    assert obj.task.duration / obj.control.dt <= 1e6
             rob = obj if label == "robot" else obj.robot
             for j in rob.joints:
                 for a in (j.origin, j.com, j.inertia):

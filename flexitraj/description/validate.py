@@ -255,6 +255,10 @@ def check_elastic_reference(problem: Problem) -> None:
                        file=problem.file or None, table=f"joints.{j.name}", field="damping")
 
 
+#: at most this many control periods over a task (a simulation stores every sample)
+MAX_CONTROL_PERIODS = 1.0e6
+
+
 def _control_law(ct: "_Table", robot, dt: float, gains: dict) -> Control:
     """The law fields of ``[control]`` (``law``, ``kt``, ``lqr_q``, ``lqr_r``,
     ``zmp_gain``, ``zmp_joints``); see :class:`Control` for units and defaults."""
@@ -353,6 +357,12 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
         if dt >= task.duration:
             raise ProblemError(f"control period dt = {dt} must be shorter than the task duration "
                                f"{task.duration}", file=file, table="control", field="dt")
+        if task.duration / dt > MAX_CONTROL_PERIODS:     # the simulation holds every sample
+            raise ProblemError(
+                f"control period dt = {dt:g} s gives {task.duration / dt:.3g} control periods "
+                f"over the {task.duration:g} s task; at most {MAX_CONTROL_PERIODS:.0e} "
+                f"(dt >= {task.duration / MAX_CONTROL_PERIODS:.3g} s)",
+                file=file, table="control", field="dt")
 
     tr = t.sub("transcription")
     tr = tr if tr is not None else _Table({}, file, "transcription")
