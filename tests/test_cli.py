@@ -18,6 +18,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -694,6 +695,133 @@ def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatc
     assert rc == 0, err
     assert assert_failed_run(folder / "c")["failures"] == failures
     no_leftovers(folder)
+
+
+def test_undamped_ae_joint_refused_for_an_elastic_reference(capsys, tmp_path, monkeypatch):
+    """``--set joints.r_knee.damping=0``: the model (and a rigid reference) accept the
+    undamped spring; every command that solves an elastic reference refuses it at once,
+    exit 2, one line naming the file and the field (no solve, nothing written)."""
+    import flexitraj.ocp.synthesis as ocp
+
+    def no_solve(*a, **k):
+        raise AssertionError("the optimizer ran")
+
+    monkeypatch.setattr(ocp, "synthesize", no_solve)
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_knee.damping=0")
+    assert rc == 0 and "Traceback" not in err, err
+    for argv in (["optimize", P13, "--reference", "elastic"], ["simulate", P13],
+                 ["compare", P13],
+                 ["compare", P13, "--laws", "pd", "--workers", "0", "--out", tmp_path / "l"]):
+        rc, out, err = run_cli(capsys, *argv, "--set", "joints.r_knee.damping=0",
+                               "--quiet", "--results", tmp_path / "res")
+        assert rc == 2, (argv, err)
+        line = one_error_line(err)
+        assert "halfstep13.toml: joints.r_knee.damping: an elastic reference needs damping " \
+               "> 0" in line, line
+        assert "undamped spring" in line        # why the model accepts it
+    assert not (tmp_path / "res").exists() and not (tmp_path / "l").exists()
+
+
+def test_spring_on_a_rigid_joint_is_a_warning(capsys):
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_ankle_x.stiffness=5e3")
+    assert rc == 0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("flexitraj: warning: "), err
+    assert "halfstep13.toml: joints.r_ankle_x.stiffness: unused: 'r_ankle_x' is an AR " \
+           "(rigid) joint" in lines[0]
+    # the robot file's own springs on its AR joints (kept for re-typing) warn of nothing
+    rc, out, err = run_cli(capsys, "model", P13)
+    assert rc == 0 and err.strip() == ""
+
+
+def test_set_typo_says_did_you_mean(capsys):
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_knee.dampin=3")
+    assert rc == 2
+    line = one_error_line(err)
+    assert "joints.r_knee.dampin: unknown key (did you mean 'damping'?)" in line, line
+    assert "cannot override" not in line
+
+
+def test_set_with_a_space_gives_the_set_usage(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["model", str(P13), "--set", "task.duration", "0.8"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: flexitraj model" in err and "Traceback" not in err
+    assert "argument --set: expected KEY=VALUE" in err and "--set KEY=VALUE, e.g." in err
+
+
+def test_closed_pipe_ends_quietly():
+    """``flexitraj model P | head``: the reader goes away; no BrokenPipeError traceback."""
+    code = "import sys; from flexitraj.cli.parser import main; sys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", code, "model", str(P13), "--latex"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=dict(env(), PYTHONPATH=str(ROOT)))
+    proc.stdout.close()                     # before anything is written
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.wait(timeout=120) in (0, 141), err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def _options(parser):
+    import argparse
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from ((f"{name} {o}", a) for o, a in _options(sub))
+        elif action.help != argparse.SUPPRESS:
+            yield "/".join(action.option_strings) or action.dest, action
+
+
+def test_every_option_has_help_and_says_its_default():
+    import argparse
+    p = cli._parser()
+    missing = [name for name, a in _options(p) if not a.help]
+    assert missing == []
+    subs = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name, sub in subs.items():
+        assert sub.description, name
+    assert "draw" in subs["plot"].description and "removed" in subs["plot"].description
+    ref = {n: next(a for a in subs[n]._actions if "--reference" in a.option_strings)
+           for n in ("optimize", "simulate")}
+    assert ref["optimize"].default == "rigid" and "[rigid" in ref["optimize"].help
+    assert ref["simulate"].default == "elastic" and "[elastic" in ref["simulate"].help
+    assert "elastic" in ref["optimize"].help.split("[")[-1]     # says simulate's differs
+    mjcf_set = next(a for a in subs["export-mjcf"]._actions if "--set" in a.option_strings)
+    assert "elasticity_estimate" not in mjcf_set.help and "stiffness" in mjcf_set.help
+
+
+def test_simulate_says_it_solves_the_reference(capsys, tmp_path, monkeypatch, compare_run):
+    """simulate without --reference-result solves the reference itself, and says so on
+    stderr (not with --quiet). (The saved compare runs stand in for the solve and the
+    simulation.)"""
+    from flexitraj.cli.parser import commands
+    ref = io.load(compare_run.parent / "cmp-elastic", exact=True).reference
+    sim = io.load(compare_run.parent / "cmp-elastic").simulation
+    monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: ref)
+    monkeypatch.setattr(commands, "_simulate", lambda problem, r, args: sim)
+    for quiet in (False, True):
+        rc, out, err = run_cli(capsys, "simulate", P13, *(["--quiet"] if quiet else []),
+                               "--results", tmp_path, "--run", f"s{quiet}")
+        assert rc == 0, err
+        said = "no --reference-result: solving the elastic reference first" in err
+        assert said is not quiet, err
+
+
+def test_optimize_prints_progress(capsys, tmp_path):
+    """Without --quiet: a line (on stderr) before the models, the NLP and its compiled
+    functions, and IPOPT, and when the solve ends."""
+    rc, out, err = run_cli(capsys, "optimize", P13, "--intervals", N, "--results", tmp_path,
+                           "--run", "progress")
+    assert rc == 0, err
+    progress = [ln for ln in err.splitlines() if ln.startswith("flexitraj: ")]
+    for stage in ("[rigid] models of humanoid25", "[rigid] static postures",
+                  "[rigid] NLP on 12 intervals", "compiling", "[rigid] IPOPT: solving",
+                  "[rigid] IPOPT: Solve_Succeeded"):
+        assert any(stage in ln for ln in progress), (stage, progress)
+    times = [float(re.match(r"flexitraj:\s+([0-9.]+) s", ln).group(1)) for ln in progress]
+    assert times == sorted(times)
 
 
 # =========================================================================== 3. no overwrite
