@@ -536,6 +536,8 @@ def test_bad_set_exit_2(capsys, tmp_path, setting, field, fragment):
     ["optimize", str(P13), "--scheme", "euler"],
     ["optimize", str(P13), "--end-refinement", "0.5"],
     ["optimize", str(P13), "--end-refinement", "fine"],
+    ["compare", str(P13), "--laws", "pd", "--workers", "-1", "--out", "x"],
+    ["sweep", "x.toml", "--out", "x", "--workers", "-2"],
     [],
 ])
 def test_usage_errors_exit_2(capsys, argv):
@@ -562,6 +564,20 @@ def test_bad_paths_exit_2(capsys, tmp_path, argv, option):
     assert rc == 2
     assert option in one_error_line(err)
     assert not (tmp_path / "res").exists() or not any((tmp_path / "res").rglob("meta.json"))
+
+
+def test_results_folder_that_cannot_be_made_exit_2(capsys, tmp_path, monkeypatch):
+    """``--results`` under a file: refused before any work, nothing created."""
+    import flexitraj.ocp.synthesis as ocp
+    monkeypatch.setattr(ocp, "synthesize", lambda *a, **k: pytest.fail("the optimizer ran"))
+    (tmp_path / "afile").write_text("x")
+    for command in ("optimize", "simulate", "compare"):
+        rc, out, err = run_cli(capsys, command, P13, "--quiet", "--results",
+                               tmp_path / "afile" / "res")
+        assert rc == 2, (command, err)
+        line = one_error_line(err)
+        assert "--results" in line and "is a file" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
 def test_warm_start_from_a_folder_without_reference(capsys, tmp_path, compare_run):

@@ -70,6 +70,21 @@ def _metrics(ref, sim, problem) -> dict:
     return {**tracking_metrics(ref, sim, foot=problem.robot.foot), **floor_metrics(ref, sim)}
 
 
+def _check_results_root(args) -> None:
+    """Refuse (exit 2) before any work a ``--results`` folder that cannot be made or
+    written (under a file, or without permission); nothing is created here."""
+    root = Path(args.results)
+    p = root
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise ProblemError(f"cannot make the results folder: {str(p)!r} is a file",
+                           file=str(root), field="--results")
+    if p.exists() and not os.access(p, os.W_OK | os.X_OK):
+        raise ProblemError(f"cannot write in {str(p)!r} (permission denied)",
+                           file=str(root), field="--results")
+
+
 def _run_folder(args, problem, kind, suffix=""):
     from flexitraj.results.store import new_run_name, run_folder
     name = (args.run + suffix) if args.run else new_run_name(kind)
@@ -219,6 +234,7 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
 
 def optimize(args) -> int:
     problem = _problem(args)
+    _check_results_root(args)
     if args.reference == "elastic":
         check_elastic_reference(problem)
     warm = _load_run(args.warm_start, "--warm-start").reference if args.warm_start else None
@@ -270,6 +286,7 @@ def _sim_failure(sim) -> str:
 def simulate(args) -> int:
     from flexitraj.analysis.metrics import comparison_table, to_markdown
     problem = _problem(args)
+    _check_results_root(args)
     if args.run and not args.force:
         _check_free(_run_folder(args, problem, "simulate"))
     if args.reference_result:
@@ -305,6 +322,7 @@ def compare(args) -> int:
     from flexitraj.results.store import run_folder
     problem = _problem(args)
     check_elastic_reference(problem)
+    _check_results_root(args)
     if args.run and not args.force:
         _check_free(*(_run_folder(args, problem, "compare", sfx)
                       for sfx in ("", "-rigid", "-elastic")))

@@ -1,7 +1,9 @@
 """Command line: argument parsing and dispatch only.
 
 Exit codes: 0 success, 2 invalid input (one line naming file, table, field),
-3 the optimizer or the simulation failed (status printed, diagnostics kept).
+3 the optimizer or the simulation failed (status printed, diagnostics kept), 141 the
+output pipe was closed (``flexitraj model P | head``: no traceback). A
+:class:`~flexitraj.errors.ProblemWarning` is printed on one line and the command goes on.
 """
 from __future__ import annotations
 
@@ -23,6 +25,16 @@ def _intervals(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
     if n < 2:   # 0 must not silently mean "the problem's default"
         raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {n}")
+    return n
+
+
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
     return n
 
 
@@ -138,7 +150,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="also run every case under this push (N, s; repeatable), e.g. "
                         "pelvis:40,0,0:0.2:0.3")
     g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
-    g.add_argument("--workers", type=int, metavar="N",
+    g.add_argument("--workers", type=_workers, metavar="N",
                    help="sweep worker processes (default: one per core; 0: in this process)")
     help_ = "(re)draw the figures of a saved run"
     c = sub.add_parser("plot", help=help_, description=help_ + (
@@ -165,7 +177,7 @@ def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--out", required=True, metavar="FOLDER", help="sweep folder")
     c.add_argument("--scheduler", metavar="ADDRESS",
                    help="an existing Dask scheduler (default: an embedded LocalCluster)")
-    c.add_argument("--workers", type=int, metavar="N",
+    c.add_argument("--workers", type=_workers, metavar="N",
                    help="LocalCluster worker processes (default: one per core; 0: in this "
                         "process, without Dask)")
     c.add_argument("--retry-failed", action="store_true", help="recompute failed cases")
