@@ -13,6 +13,7 @@ import sys
 import time
 import warnings
 
+from flexitraj.cli import commands   # the work of each command (flexitraj.cli.parser.commands)
 from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, ProblemError,
                               ProblemWarning, SolverError)
 
@@ -248,7 +249,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
-    from flexitraj.cli import commands
     return getattr(commands, args.command.replace("-", "_"))(args)
 
 
