@@ -448,9 +448,14 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
 
 
 def _saved_problem(rec):
-    """The problem re-loaded from a run's saved copy (None without a usable copy)."""
+    """The problem re-loaded from a run's saved copy (None without a usable copy); its
+    warnings were the run's, not this command's."""
+    import warnings
+    from flexitraj.errors import ProblemWarning
     try:
-        return rec.problem
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ProblemWarning)
+            return rec.problem
     except ValueError:
         return None
 
@@ -503,8 +508,8 @@ def _redraw(rec) -> tuple[dict, dict, list[str]]:
         if not missing and len(sims) == len(runs):
             foot = problem.robot.foot if problem is not None else _foot_of(runs)
             if foot is not None:
-                figures.update(_compare_figures(rec.meta.get("problem", {}).get("name")
-                                                or rec.folder.parent.name, foot, sims))
+                name = (rec.meta.get("problem") or {}).get("name") or rec.folder.parent.name
+                figures.update(_compare_figures(name, foot, sims))
         elastic = runs.get("elastic")
         if elastic is not None and elastic.reference is not None:
             files[COMPARE_GIF] = lambda path, ref=elastic.reference: _stick_gif(ref, path,
