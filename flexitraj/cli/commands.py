@@ -10,7 +10,7 @@ import time
 import zipfile
 from pathlib import Path
 
-from flexitraj.description.validate import load_problem
+from flexitraj.description.validate import check_elastic_reference, load_problem
 from flexitraj.model.dynamics import build_model
 from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, ProblemError,
                               SolverError)
@@ -70,6 +70,21 @@ def _metrics(ref, sim, problem) -> dict:
     return {**tracking_metrics(ref, sim, foot=problem.robot.foot), **floor_metrics(ref, sim)}
 
 
+def _check_results_root(args) -> None:
+    """Refuse (exit 2) before any work a ``--results`` folder that cannot be made or
+    written (under a file, or without permission); nothing is created here."""
+    root = Path(args.results)
+    p = root
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        raise ProblemError(f"cannot make the results folder: {str(p)!r} is a file",
+                           file=str(root), field="--results")
+    if p.exists() and not os.access(p, os.W_OK | os.X_OK):
+        raise ProblemError(f"cannot write in {str(p)!r} (permission denied)",
+                           file=str(root), field="--results")
+
+
 def _run_folder(args, problem, kind, suffix=""):
     from flexitraj.results.store import new_run_name, run_folder
     name = (args.run + suffix) if args.run else new_run_name(kind)
@@ -102,32 +117,12 @@ def _load_run(path, option, *, need_reference=True):
 
 def _stage(folder: Path) -> Path:
     """A hidden staging folder next to ``folder`` (``.<run>.stage.tmp-<pid>``: refused by
-    ``io.load``, removed by ``io.clean_stale`` when this process is dead)."""
+    ``results.load``, removed by ``results.clean_stale`` when this process is dead)."""
     stage = folder.parent / f".{folder.name}.stage.tmp-{os.getpid()}"
     if stage.exists():
         shutil.rmtree(stage)
     stage.mkdir(parents=True)
     return stage
-
-
-def _save_with_files(run, folder, *, problem, force, write_extra):
-    """``io.save`` plus extra files (``write_extra(path)`` writes them into the run), all
-    published at once: the run is saved inside a hidden staging folder, completed, and
-    only then renamed into place (swapped atomically with an existing one on --force)."""
-    from flexitraj import results as io
-    folder = Path(folder)
-    if folder.exists() and not force:
-        raise FileExistsError(f"run folder exists: {folder} (use --force to replace it)")
-    stage = _stage(folder)
-    try:
-        inner = io.save(run, stage / folder.name, problem=problem)
-        write_extra(inner)
-        io.fsync_dir(inner)
-        io.publish(inner, folder, force)
-        io.fsync_dir(folder.parent)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-    return folder
 
 
 def _mark_failed(path: Path, notes) -> None:
@@ -147,14 +142,15 @@ def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
     folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
     problem copy, versions) and the ``FAILED`` marker."""
     import datetime as dt
-    from flexitraj import results as io
+    from flexitraj.results import store
+    from flexitraj.results.provenance import record_problem, versions
     if folder.exists() and not args.force:
         raise FileExistsError(f"run folder exists: {folder}")
     failures = [f"{kind} reference: {exc}"]
-    meta = {"format": io.FORMAT, "format_version": io.FORMAT_VERSION, "status": "failed",
+    meta = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION, "status": "failed",
             "run": folder.name,
             "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "problem": io.record_problem(problem), "versions": io.versions(),
+            "problem": record_problem(problem), "versions": versions(),
             "failures": failures, "solver_status": {"reference": exc.status},
             "timings": {}, "metrics": {}, "files": {}, "figures": [],
             "info": {"error": str(exc), "status": exc.status, "command": _command(args)}}
@@ -162,11 +158,11 @@ def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
     try:
         inner = stage / folder.name
         inner.mkdir()
-        io.write_text(inner / "FAILED", "\n".join(failures) + "\n")
-        io.write_text(inner / "meta.json", io.dumps(meta))
-        io.fsync_dir(inner)
-        io.publish(inner, folder, args.force)
-        io.fsync_dir(folder.parent)
+        store.write_text(inner / "FAILED", "\n".join(failures) + "\n")
+        store.write_text(inner / "meta.json", store.dumps(meta))
+        store.fsync_dir(inner)
+        store.publish(inner, folder, args.force)
+        store.fsync_dir(folder.parent)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
 
@@ -189,11 +185,22 @@ def _reference_summary(ref, problem) -> str:
         f"max residual of eqs. 14-17 {met['residual_max']:.2e} of the peak load torque"])
 
 
+_T0 = time.perf_counter()
+
+
+def _say(args, line: str) -> None:
+    """A progress line on stderr (the time since the command started), unless --quiet."""
+    if not getattr(args, "quiet", False):
+        t = time.perf_counter() - getattr(args, "t_start", _T0)
+        print(f"flexitraj: {t:6.1f} s  {line}", file=sys.stderr, flush=True)
+
+
 def _synthesize(problem, args, kind, warm=None):
     from flexitraj.ocp.synthesis import synthesize
     return synthesize(problem, reference=kind, intervals=args.intervals, scheme=args.scheme,
                       end_refinement=getattr(args, "end_refinement", None),
-                      verbose=not args.quiet, warm_start=warm)
+                      verbose=not args.quiet, warm_start=warm,
+                      progress=lambda line: _say(args, line))
 
 
 def _save_failed(exc: SolverError, args, problem, kind):
@@ -227,6 +234,9 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
 
 def optimize(args) -> int:
     problem = _problem(args)
+    _check_results_root(args)
+    if args.reference == "elastic":
+        check_elastic_reference(problem)
     warm = _load_run(args.warm_start, "--warm-start").reference if args.warm_start else None
     folder = _run_folder(args, problem, args.reference)
     if args.run and not args.force:
@@ -245,9 +255,11 @@ def _simulate(problem, ref, args):
     """Simulate; a failure before the first step (e.g. no closed-loop equilibrium) keeps
     the reference as diagnostics in a folder marked failed."""
     from flexitraj.simulation.simulator import simulate as run_sim
+    plant = getattr(args, "plant", None) or "flexitraj"
+    _say(args, f"simulating the {ref.kind} reference on the {plant} plant under the "
+               f"{problem.control.law} law")
     try:
-        return run_sim(problem, ref, verbose=not args.quiet,
-                       plant=getattr(args, "plant", None) or "flexitraj")
+        return run_sim(problem, ref, verbose=not args.quiet, plant=plant)
     except SolverError as exc:
         _save_failed(SolverError(f"simulation: {exc}", status=exc.status, result=ref), args,
                      problem, f"simulate-{ref.kind}")
@@ -274,11 +286,16 @@ def _sim_failure(sim) -> str:
 def simulate(args) -> int:
     from flexitraj.analysis.metrics import comparison_table, to_markdown
     problem = _problem(args)
+    _check_results_root(args)
     if args.run and not args.force:
         _check_free(_run_folder(args, problem, "simulate"))
     if args.reference_result:
         ref = _load_run(args.reference_result, "--reference-result").reference
     else:
+        if args.reference == "elastic":
+            check_elastic_reference(problem)
+        _say(args, f"no --reference-result: solving the {args.reference} reference first "
+                   f"(as optimize --reference {args.reference} does)")
         try:
             ref = _synthesize(problem, args, args.reference)
         except SolverError as exc:
@@ -304,6 +321,8 @@ def compare(args) -> int:
         return laws(args)
     from flexitraj.results.store import run_folder
     problem = _problem(args)
+    check_elastic_reference(problem)
+    _check_results_root(args)
     if args.run and not args.force:
         _check_free(*(_run_folder(args, problem, "compare", sfx)
                       for sfx in ("", "-rigid", "-elastic")))
@@ -336,16 +355,55 @@ def compare(args) -> int:
 def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
     """Rename a finished, staged run folder into place (swapped with an existing one on
     --force)."""
-    from flexitraj import results as io
-    io.fsync_dir(inner)
-    io.publish(inner, folder, force)
-    io.fsync_dir(folder.parent)
+    from flexitraj.results import store
+    store.fsync_dir(inner)
+    store.publish(inner, folder, force)
+    store.fsync_dir(folder.parent)
+
+
+#: the stick-figure animation of a comparison's elastic reference (``figures/``)
+COMPARE_GIF = "halfstep.gif"
+
+
+def _compare_figures(name: str, foot, sims: dict) -> dict:
+    """The figures of a comparison folder from its simulations (``{kind: simulation}``):
+    the ZMP overlay and, for floor runs (with a centre of pressure), the floor figures."""
+    from flexitraj import plots
+    runs = {f"{k} reference": s for k, s in sims.items()}
+    figures = {"zmp_overlay": plots.plot_zmp_paths(
+        runs, foot=foot, title=f"{name}: ZMP of the elastic robot")}
+    if sims and all(getattr(s, "cop", None) is not None for s in sims.values()):
+        figures["floor"] = plots.plot_floor(
+            runs, foot=foot,
+            title=f"{name} on the floor: stance-foot tilt and centre of pressure")
+        figures["floor_stick"] = plots.plot_floor_stick(
+            runs, title=f"{name} on the floor, seen from the front (later: darker)")
+    return figures
+
+
+def _stick_gif(reference, path: Path, problem) -> None:
+    """The animated stick figure of ``reference`` (the swing point traced)."""
+    from flexitraj import plots
+    task = getattr(problem, "task", None)
+    trace = (task.swing_point,) if task is not None else ()
+    foot = problem.robot.foot if problem is not None else None
+    plots.animate_stick_figure(reference, path, trace=trace, foot=foot)
+
+
+def _add_figure_entries(path: Path, names) -> None:
+    """Add ``names`` (files of ``path/figures``) to the ``figures`` of ``path/meta.json``
+    (those it lists are kept, in their order)."""
+    from flexitraj.results.store import dumps, write_text
+    meta = json.loads((path / "meta.json").read_text(encoding="utf-8"))
+    listed = list(meta.get("figures") or [])
+    meta["figures"] = listed + [n for n in names if n not in listed]
+    write_text(path / "meta.json", dumps(meta))
 
 
 def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
     """The simulations, tables and figures of :func:`compare`, written into ``stage``
     and published at the end."""
-    from flexitraj import results as io, plots
+    from flexitraj.results.run import save
     from flexitraj.analysis.metrics import comparison_table, to_csv, to_markdown
     from flexitraj.results.run import Run
     from flexitraj.results.store import write_text
@@ -356,17 +414,7 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         _save_run(stage / runs[kind].name, problem, args, reference=ref, simulation=sims[kind])
     rows = comparison_table(metrics)
     table = to_markdown(rows)
-    overlay = plots.plot_zmp_paths({f"{k} reference": s for k, s in sims.items()},
-                                   foot=problem.robot.foot,
-                                   title=f"{problem.name}: ZMP of the elastic robot")
-    figures = {"zmp_overlay": overlay}
-    if all(getattr(s, "cop", None) is not None for s in sims.values()):
-        figures["floor"] = plots.plot_floor(
-            {f"{k} reference": s for k, s in sims.items()}, foot=problem.robot.foot,
-            title=f"{problem.name} on the floor: stance-foot tilt and centre of pressure")
-        figures["floor_stick"] = plots.plot_floor_stick(
-            {f"{k} reference": s for k, s in sims.items()},
-            title=f"{problem.name} on the floor, seen from the front (later: darker)")
+    figures = _compare_figures(problem.name, problem.robot.foot, sims)
     failed = [k for k, s in sims.items() if not s.success]
     notes = [f"{k} reference: {_sim_failure(sims[k])}" for k in failed]
     run = Run(figures=figures, metrics=metrics, problem=problem,
@@ -377,13 +425,12 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         to_csv(rows, path / "metrics.csv")
         write_text(path / "metrics.md", table + "\n")
         (path / "figures").mkdir(exist_ok=True)
-        trace = (problem.task.swing_point,) if problem.task is not None else ()
-        plots.animate_stick_figure(refs["elastic"], path / "figures" / "halfstep.gif",
-                                   trace=trace, foot=problem.robot.foot)
+        _stick_gif(refs["elastic"], path / "figures" / COMPARE_GIF, problem)
+        _add_figure_entries(path, [COMPARE_GIF])
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
-    inner = io.save(run, stage / folder.name, problem=problem)
+    inner = save(run, stage / folder.name, problem=problem)
     tables(inner)
     for kind in refs:
         _publish_staged(stage / runs[kind].name, runs[kind], args.force)
@@ -400,42 +447,147 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
     return EXIT_OK
 
 
-_SAVED_BY_IO = {"meta.json", "reference.npz", "simulation.npz", "FAILED"}
+def _saved_problem(rec):
+    """The problem re-loaded from a run's saved copy (None without a usable copy); its
+    warnings were the run's, not this command's."""
+    import warnings
+    from flexitraj.errors import ProblemWarning
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ProblemWarning)
+            return rec.problem
+    except ValueError:
+        return None
+
+
+def _compare_runs(rec) -> dict:
+    """``{kind: RunRecord}`` of the runs a comparison folder lists (``info.runs``); a run
+    not found where it was saved is looked up next to the comparison (the folders moved
+    together); one that cannot be loaded is left out."""
+    from flexitraj.results.run import load
+    out = {}
+    for kind, where in (rec.meta.get("info") or {}).get("runs", {}).items():
+        for cand in (Path(where), rec.folder.parent / Path(where).name):
+            try:
+                out[kind] = load(cand)
+                break
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile):
+                continue
+    return out
+
+
+def _foot_of(runs: dict):
+    """The foot of the first of ``runs`` (RunRecords) whose reference or simulation knows
+    it, else None."""
+    from flexitraj.analysis.metrics import foot_of
+    for r in runs.values():
+        try:
+            return foot_of(r.reference, r.simulation)
+        except (ValueError, AttributeError):
+            continue
+    return None
+
+
+def _redraw(rec) -> tuple[dict, dict, list[str]]:
+    """What the kind of run ``rec`` is made with, drawn again: ``(figures, files, notes)``
+    with ``figures`` {key: Figure} (PNGs), ``files`` {file name: writer(path)} (the GIF of
+    a comparison) and ``notes`` on what could not be redrawn (its files are kept)."""
+    from flexitraj import plots
+    problem = _saved_problem(rec)
+    figures, files, notes = {}, {}, []
+    if rec.reference is not None:         # optimize, simulate, a failed solve's last iterate
+        figures.update(plots.standard_figures(rec.reference, rec.simulation,
+                                              problem=problem))
+    elif "runs" in (rec.meta.get("info") or {}):                          # compare
+        runs = _compare_runs(rec)
+        missing = sorted(set(rec.meta["info"]["runs"]) - set(runs))
+        if missing:
+            notes.append(f"run(s) {', '.join(missing)} of the comparison not found: "
+                         "the figures made from them are kept as they were")
+        sims = {k: r.simulation for k, r in runs.items() if r.simulation is not None}
+        if not missing and len(sims) == len(runs):
+            foot = problem.robot.foot if problem is not None else _foot_of(runs)
+            if foot is not None:
+                name = (rec.meta.get("problem") or {}).get("name") or rec.folder.parent.name
+                figures.update(_compare_figures(name, foot, sims))
+        elastic = runs.get("elastic")
+        if elastic is not None and elastic.reference is not None:
+            files[COMPARE_GIF] = lambda path, ref=elastic.reference: _stick_gif(ref, path,
+                                                                                problem)
+    return figures, files, notes
 
 
 def plot(args) -> int:
-    from flexitraj import plots
-    rec = _load_run(args.result, "RESULT", need_reference=False)
-    run = rec.to_run()   # keeps the saved problem record (file, hash, text) as it was
-    if run.reference is not None:
-        try:
-            problem = rec.problem        # re-loaded from the saved copy, for the figures
-        except ValueError:               # no usable copy: figures without the problem
-            problem = None
-        run.figures.update(plots.standard_figures(run.reference, run.simulation,
-                                                  problem=problem))
+    """Draw again the figures of a run folder: those its kind makes (the standard figures of
+    a reference and its simulation; a comparison's ZMP overlay, floor figures and GIF).
+    Nothing else of the folder changes: every file and every ``meta.json`` entry is kept
+    (a figure that cannot be drawn again stays as it was); the folder is replaced at once."""
+    from flexitraj.results.store import figure_name, publish, fsync_dir, write_figure
     folder = Path(args.result)
-    # files io.save does not know (a comparison's metrics.csv / metrics.md) are carried over
-    extra = {p.name: p.read_bytes() for p in folder.iterdir()
-             if p.is_file() and p.name not in _SAVED_BY_IO}
+    if not (folder / "meta.json").exists() and (
+            (folder / "laws_sweep.toml").is_file() or (folder / "sweep.json").is_file()):
+        return _plot_table_folder(folder)
+    rec = _load_run(folder, "RESULT", need_reference=False)
+    figures, files, notes = _redraw(rec)
+    stage = _stage(folder)
+    try:
+        inner = stage / folder.name
+        shutil.copytree(folder, inner, symlinks=True)
+        (inner / "figures").mkdir(exist_ok=True)
+        drawn = []
+        for key, fig in figures.items():
+            name = figure_name(key)
+            write_figure(inner / "figures" / name, fig)
+            drawn.append(name)
+        for name, write in files.items():
+            write(inner / "figures" / name)
+            drawn.append(name)
+        _add_figure_entries(inner, drawn)     # meta.json last
+        fsync_dir(inner / "figures")
+        fsync_dir(inner)
+        publish(inner, folder, True)
+        fsync_dir(folder.parent)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    for note in notes:
+        print(f"flexitraj: note: {note}", file=sys.stderr)
+    print(f"redrew {len(drawn)} figures in {folder / 'figures'}")
+    return EXIT_OK
 
-    # a failed run stays failed (io.save only knows the failures of a reference or a
-    # simulation; a comparison or a failure note has neither)
-    failures = [] if rec.complete else (list(rec.meta.get("failures") or [])
-                                        or [f"run was marked failed ({rec.status})"])
 
-    def copy_extra(path):
-        for name, data in extra.items():
-            with open(path / name, "wb") as fh:
-                fh.write(data)
-                fh.flush()
-                os.fsync(fh.fileno())
-        if failures:
-            _mark_failed(path, failures)
-
-    # problem=None: a re-loaded problem would record its temporary copy as the file
-    _save_with_files(run, folder, problem=None, force=True, write_extra=copy_extra)
-    print(f"wrote {len(run.figures)} figures to {folder / 'figures'}")
+def _plot_table_folder(folder: Path) -> int:
+    """``plot`` on the folder of a control-law comparison (``compare --laws --out``: its
+    ``figures/laws*.png``) or of a sweep (``sweep --out``: its summary figures), drawn
+    again from the results table; other files are left as they are."""
+    if (folder / "laws_sweep.toml").is_file():
+        from flexitraj.sweep.law_comparison import laws_figures, read_comparison
+        c = read_comparison(folder)
+        figs = laws_figures(c["rows"], c["laws"], c["estimates"], c["pushes"],
+                            name=c["name"]) if c["rows"] else {}
+    else:
+        from flexitraj.plots import sweep_summary_figures
+        from flexitraj.sweep import load_sweep, read_results
+        path = folder / "sweep.json"
+        try:
+            sweep_file = json.loads(path.read_text(encoding="utf-8"))["sweep_file"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise ProblemError(f"unreadable sweep record ({exc})", file=str(path)) from None
+        sweep = load_sweep(sweep_file)
+        order = {c.id: i for i, c in enumerate(sweep.cases)}
+        rows = sorted((r for r in read_results(folder) if r["case_id"] in order),
+                      key=lambda r: order[r["case_id"]])
+        figs = sweep_summary_figures(rows, sweep) if rows else {}
+    figdir = folder / "figures"
+    figdir.mkdir(exist_ok=True)
+    for key, fig in figs.items():       # each file replaced at once
+        out = figdir / f"{key}.png"
+        tmp = figdir / f".{key}.png.tmp-{os.getpid()}"
+        try:
+            fig.savefig(tmp, dpi=120, format="png")
+            tmp.replace(out)
+        finally:
+            tmp.unlink(missing_ok=True)
+    print(f"redrew {len(figs)} figures in {figdir}")
     return EXIT_OK
 
 
@@ -453,6 +605,7 @@ def laws(args) -> int:
     if not args.out:
         raise ProblemError("compare --laws needs --out DIR", field="--out")
     problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
+    check_elastic_reference(problem)           # every law runs on an elastic reference too
     pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
     overrides = dict(parse_override(s, args.problem) for s in args.overrides)
     res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,

@@ -18,6 +18,7 @@ import re
 import shutil
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -387,6 +388,88 @@ def test_plot_redraws_atomically(capsys, tmp_path, rigid_run, compare_run):
     no_leftovers(cmp_copy.parent)
 
 
+def _files_and_figures(folder: Path) -> tuple[set, list]:
+    return ({str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()},
+            list(meta(folder).get("figures") or []))
+
+
+def test_plot_keeps_every_file_of_every_kind(capsys, tmp_path, rigid_run, elastic_run,
+                                             simulate_run, compare_run):
+    """``plot`` on each kind of run folder (optimize rigid / elastic, simulate, compare and
+    its two runs, a failure note) removes no file and no ``meta.json`` figure entry, and
+    draws again what that kind makes: a comparison's GIF too."""
+    parent = tmp_path / NAME
+    parent.mkdir()
+    kinds = {"rigid": rigid_run, "elastic": elastic_run, "sim": simulate_run,
+             "cmp": compare_run, "cmp-rigid": compare_run.parent / "cmp-rigid",
+             "cmp-elastic": compare_run.parent / "cmp-elastic"}
+    for name, src in kinds.items():
+        shutil.copytree(src, parent / name)
+    # the copied comparison names its own runs (info.runs: the fixture's folders)
+    assert (compare_run / "figures" / "halfstep.gif").is_file()
+    assert "halfstep.gif" in meta(compare_run)["figures"]
+    # a failure note: meta.json and FAILED only
+    note = parent / "note"
+    note.mkdir()
+    (note / "FAILED").write_text("rigid reference: out of reach\n")
+    m = dict(meta(rigid_run), status="failed", failures=["rigid reference: out of reach"],
+             figures=[], files={})
+    m.pop("reference", None)
+    (note / "meta.json").write_text(json.dumps(m))
+    made = {"rigid": FIGURES_OF_A_REFERENCE, "elastic": FIGURES_OF_A_REFERENCE,
+            "sim": FIGURES_OF_A_REFERENCE | {"fig08_motor_error.png", "link_error.png"},
+            "cmp-rigid": FIGURES_OF_A_REFERENCE, "cmp-elastic": FIGURES_OF_A_REFERENCE,
+            "cmp": {"zmp_overlay.png", "halfstep.gif"}, "note": set()}
+    for name, figures in made.items():
+        folder = parent / name
+        # something plot did not make is kept too
+        (folder / "figures").mkdir(exist_ok=True)
+        (folder / "figures" / "mine.png").write_bytes(b"\x89PNG\r\n\x1a\nmine")
+        (folder / "notes.txt").write_text("my notes")
+        m = meta(folder)
+        m["figures"] = list(m.get("figures") or []) + ["mine.png"]
+        (folder / "meta.json").write_text(json.dumps(m))
+        for f in figures:                   # drawn again: a stale copy is replaced
+            (folder / "figures" / f).write_bytes(b"stale")
+        files, entries = _files_and_figures(folder)
+        rc, out, err = run_cli(capsys, "plot", folder)
+        assert rc == 0, (name, err)
+        assert "Traceback" not in err
+        files_after, entries_after = _files_and_figures(folder)
+        assert files <= files_after, (name, files - files_after)
+        assert entries_after[:len(entries)] == entries, name
+        assert figures <= set(entries_after), (name, entries_after)
+        for f in figures:
+            data = (folder / "figures" / f).read_bytes()
+            assert data != b"stale", (name, f)
+            assert data[:4] in (b"\x89PNG", b"GIF8"), (name, f)
+        assert (folder / "figures" / "mine.png").read_bytes().endswith(b"mine")
+        assert (folder / "notes.txt").read_text() == "my notes"
+        assert meta(folder)["status"] == meta(kinds.get(name, note))["status"]
+    no_leftovers(parent)
+
+
+def test_plot_laws_and_sweep_folders(capsys, tmp_path):
+    """``plot`` on a control-law comparison (``compare --laws --out``) and on its sweep
+    folder: the figures drawn again from the tables, no file removed."""
+    out = tmp_path / "laws"
+    rc, _, err = run_cli(capsys, "compare", P13, "--laws", "pd", "--estimates", "1.0",
+                         "--workers", "0", "--intervals", "8", "--quiet", "--out", out)
+    assert rc == 0, err
+    laws_png = out / "figures" / "laws.png"
+    laws_png.write_bytes(b"stale")
+    for folder in (out, out / "sweep"):
+        before = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+        rc, stdout, err = run_cli(capsys, "plot", folder)
+        assert rc == 0, err
+        assert "Traceback" not in err and "redrew" in stdout
+        after = {str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file()}
+        assert before <= after, before - after
+    assert laws_png.read_bytes()[:4] == b"\x89PNG"
+    assert list((out / "sweep" / "figures").glob("*.png"))
+    assert not [p for p in out.rglob(".*")]
+
+
 def test_console_script(tmp_path):
     """The installed ``flexitraj`` script: success, and exit 2 with one line."""
     r = run_script("model", P13, timeout=120)
@@ -451,6 +534,8 @@ def test_bad_set_exit_2(capsys, tmp_path, setting, field, fragment):
     ["optimize", str(P13), "--scheme", "euler"],
     ["optimize", str(P13), "--end-refinement", "0.5"],
     ["optimize", str(P13), "--end-refinement", "fine"],
+    ["compare", str(P13), "--laws", "pd", "--workers", "-1", "--out", "x"],
+    ["sweep", "x.toml", "--out", "x", "--workers", "-2"],
     [],
 ])
 def test_usage_errors_exit_2(capsys, argv):
@@ -477,6 +562,20 @@ def test_bad_paths_exit_2(capsys, tmp_path, argv, option):
     assert rc == 2
     assert option in one_error_line(err)
     assert not (tmp_path / "res").exists() or not any((tmp_path / "res").rglob("meta.json"))
+
+
+def test_results_folder_that_cannot_be_made_exit_2(capsys, tmp_path, monkeypatch):
+    """``--results`` under a file: refused before any work, nothing created."""
+    import flexitraj.ocp.synthesis as ocp
+    monkeypatch.setattr(ocp, "synthesize", lambda *a, **k: pytest.fail("the optimizer ran"))
+    (tmp_path / "afile").write_text("x")
+    for command in ("optimize", "simulate", "compare"):
+        rc, out, err = run_cli(capsys, command, P13, "--quiet", "--results",
+                               tmp_path / "afile" / "res")
+        assert rc == 2, (command, err)
+        line = one_error_line(err)
+        assert "--results" in line and "is a file" in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
 def test_warm_start_from_a_folder_without_reference(capsys, tmp_path, compare_run):
@@ -610,6 +709,133 @@ def test_compare_with_a_diverging_simulation_exit_3(capsys, tmp_path, monkeypatc
     assert rc == 0, err
     assert assert_failed_run(folder / "c")["failures"] == failures
     no_leftovers(folder)
+
+
+def test_undamped_ae_joint_refused_for_an_elastic_reference(capsys, tmp_path, monkeypatch):
+    """``--set joints.r_knee.damping=0``: the model (and a rigid reference) accept the
+    undamped spring; every command that solves an elastic reference refuses it at once,
+    exit 2, one line naming the file and the field (no solve, nothing written)."""
+    import flexitraj.ocp.synthesis as ocp
+
+    def no_solve(*a, **k):
+        raise AssertionError("the optimizer ran")
+
+    monkeypatch.setattr(ocp, "synthesize", no_solve)
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_knee.damping=0")
+    assert rc == 0 and "Traceback" not in err, err
+    for argv in (["optimize", P13, "--reference", "elastic"], ["simulate", P13],
+                 ["compare", P13],
+                 ["compare", P13, "--laws", "pd", "--workers", "0", "--out", tmp_path / "l"]):
+        rc, out, err = run_cli(capsys, *argv, "--set", "joints.r_knee.damping=0",
+                               "--quiet", "--results", tmp_path / "res")
+        assert rc == 2, (argv, err)
+        line = one_error_line(err)
+        assert "halfstep13.toml: joints.r_knee.damping: an elastic reference needs damping " \
+               "> 0" in line, line
+        assert "undamped spring" in line        # why the model accepts it
+    assert not (tmp_path / "res").exists() and not (tmp_path / "l").exists()
+
+
+def test_spring_on_a_rigid_joint_is_a_warning(capsys):
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_ankle_x.stiffness=5e3")
+    assert rc == 0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("flexitraj: warning: "), err
+    assert "halfstep13.toml: joints.r_ankle_x.stiffness: unused: 'r_ankle_x' is an AR " \
+           "(rigid) joint" in lines[0]
+    # the robot file's own springs on its AR joints (kept for re-typing) warn of nothing
+    rc, out, err = run_cli(capsys, "model", P13)
+    assert rc == 0 and err.strip() == ""
+
+
+def test_set_typo_says_did_you_mean(capsys):
+    rc, out, err = run_cli(capsys, "model", P13, "--set", "joints.r_knee.dampin=3")
+    assert rc == 2
+    line = one_error_line(err)
+    assert "joints.r_knee.dampin: unknown key (did you mean 'damping'?)" in line, line
+    assert "cannot override" not in line
+
+
+def test_set_with_a_space_gives_the_set_usage(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["model", str(P13), "--set", "task.duration", "0.8"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "usage: flexitraj model" in err and "Traceback" not in err
+    assert "argument --set: expected KEY=VALUE" in err and "--set KEY=VALUE, e.g." in err
+
+
+def test_closed_pipe_ends_quietly():
+    """``flexitraj model P | head``: the reader goes away; no BrokenPipeError traceback."""
+    code = "import sys; from flexitraj.cli.parser import main; sys.exit(main())"
+    proc = subprocess.Popen([sys.executable, "-c", code, "model", str(P13), "--latex"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=dict(env(), PYTHONPATH=str(ROOT)))
+    proc.stdout.close()                     # before anything is written
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.wait(timeout=120) in (0, 141), err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+
+
+def _options(parser):
+    import argparse
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from ((f"{name} {o}", a) for o, a in _options(sub))
+        elif action.help != argparse.SUPPRESS:
+            yield "/".join(action.option_strings) or action.dest, action
+
+
+def test_every_option_has_help_and_says_its_default():
+    import argparse
+    p = cli._parser()
+    missing = [name for name, a in _options(p) if not a.help]
+    assert missing == []
+    subs = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name, sub in subs.items():
+        assert sub.description, name
+    assert "draw" in subs["plot"].description and "removed" in subs["plot"].description
+    ref = {n: next(a for a in subs[n]._actions if "--reference" in a.option_strings)
+           for n in ("optimize", "simulate")}
+    assert ref["optimize"].default == "rigid" and "[rigid" in ref["optimize"].help
+    assert ref["simulate"].default == "elastic" and "[elastic" in ref["simulate"].help
+    assert "elastic" in ref["optimize"].help.split("[")[-1]     # says simulate's differs
+    mjcf_set = next(a for a in subs["export-mjcf"]._actions if "--set" in a.option_strings)
+    assert "elasticity_estimate" not in mjcf_set.help and "stiffness" in mjcf_set.help
+
+
+def test_simulate_says_it_solves_the_reference(capsys, tmp_path, monkeypatch, compare_run):
+    """simulate without --reference-result solves the reference itself, and says so on
+    stderr (not with --quiet). (The saved compare runs stand in for the solve and the
+    simulation.)"""
+    from flexitraj.cli.parser import commands
+    ref = io.load(compare_run.parent / "cmp-elastic", exact=True).reference
+    sim = io.load(compare_run.parent / "cmp-elastic").simulation
+    monkeypatch.setattr(commands, "_synthesize", lambda problem, args, kind, warm=None: ref)
+    monkeypatch.setattr(commands, "_simulate", lambda problem, r, args: sim)
+    for quiet in (False, True):
+        rc, out, err = run_cli(capsys, "simulate", P13, *(["--quiet"] if quiet else []),
+                               "--results", tmp_path, "--run", f"s{quiet}")
+        assert rc == 0, err
+        said = "no --reference-result: solving the elastic reference first" in err
+        assert said is not quiet, err
+
+
+def test_optimize_prints_progress(capsys, tmp_path):
+    """Without --quiet: a line (on stderr) before the models, the NLP and its compiled
+    functions, and IPOPT, and when the solve ends."""
+    rc, out, err = run_cli(capsys, "optimize", P13, "--intervals", N, "--results", tmp_path,
+                           "--run", "progress")
+    assert rc == 0, err
+    progress = [ln for ln in err.splitlines() if ln.startswith("flexitraj: ")]
+    for stage in ("[rigid] models of humanoid25", "[rigid] static postures",
+                  "[rigid] NLP on 12 intervals", "compiling", "[rigid] IPOPT: solving",
+                  "[rigid] IPOPT: Solve_Succeeded"):
+        assert any(stage in ln for ln in progress), (stage, progress)
+    times = [float(re.match(r"flexitraj:\s+([0-9.]+) s", ln).group(1)) for ln in progress]
+    assert times == sorted(times)
 
 
 # =========================================================================== 3. no overwrite
