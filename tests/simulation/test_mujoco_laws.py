@@ -119,8 +119,14 @@ def test_floor_pd_zmp_without_a_zmp_reading_runs_on(halfstep):
     instants the floor carries no load and has no ZMP. ``pd+zmp`` keeps its last reading
     there (it used to feed NaN to the motors: a MuJoCo BADCTRL warning at 0.18 s) and
     the run says so."""
-    problem, model, rigid, _ = halfstep
-    sim = ft.simulate(with_law(problem, "pd+zmp"), rigid, model=model, duration=DURATION,
+    problem, model, _, _ = halfstep
+    # the half step without the swing-lane bound (its swing foot circles 18 cm outward):
+    # the one whose soles bounce; in its lane the floor stays loaded on this grid
+    free = ft.load_problem(HALFSTEP, overrides={"transcription.intervals": 12,
+                                                "task.lane_half_width": False})
+    rigid = ft.synthesize(free, reference="rigid", plant_model=model)
+    assert rigid.success, rigid.status
+    sim = ft.simulate(with_law(free, "pd+zmp"), rigid, model=model, duration=DURATION,
                       plant="mujoco-floor")
     assert sim.success, sim.message
     assert "the floor carried no load at" in sim.message
