@@ -619,8 +619,8 @@ def laws(args) -> int:
           f"{Path(args.out) / 'laws.csv'}, {Path(args.out) / 'laws.md'}, {res['figure']}")
     if n and nf == n:
         print("flexitraj: failed: every case of the comparison failed", file=sys.stderr)
-        return 3
-    return 0
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def sweep(args) -> int:

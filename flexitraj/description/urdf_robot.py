@@ -65,7 +65,7 @@ import numpy as np
 from flexitraj.description.types import (DEFAULT_GRAVITY, DEFAULT_MOTOR, DH, JOINT_TYPES,
     Joint, Limits, Motor, Point, Robot)
 from flexitraj.description.tables import _frozen_array
-from flexitraj.errors import ProblemError
+from flexitraj.errors import ProblemError, ProblemWarning
 from flexitraj.description.tables import _IDENTIFIER, _Table, _hint, _read_text, _show
 from flexitraj.description.fields import _foot, _joint, _motor, read_points
 from flexitraj.description.urdf_parse import (MOVING_TYPES, Urdf, UrdfJoint, parse_urdf,
@@ -188,7 +188,7 @@ def load_urdf(path: str | Path, *, root: str, default_type: str = "LR",
         Repair the non-physical inertias of the URDF (principal moments breaking the
         triangle inequality: replaced by their mean, MuJoCo's ``balanceinertia``; a
         massless link's inertia: dropped) instead of refusing them; each repair is a
-        warning (:class:`UserWarning`) naming the link, before -> after.
+        warning (:class:`~flexitraj.ProblemWarning`) naming the link, before -> after.
     posture : mapping or str, optional
         The default angles [rad] of the LR joints (locked angle) and LE joints (rest
         angle) that ``joints`` gives no ``q_locked``: ``{URDF joint name: angle}``, or the
@@ -401,7 +401,7 @@ def _build(urdf: Urdf, t: _Table, jt: _Table, base: Path) -> tuple[Robot, str]:
     _check_masses(out, file)
     points = _points(pts_raw, t, urdf, body_of, X, made)
     for note in notes:
-        warnings.warn(note, UserWarning, stacklevel=3)
+        warnings.warn(note, ProblemWarning, stacklevel=3)
     return Robot(name=rname, gravity=gravity, joints=tuple(out), points=tuple(points),
                  foot=foot, description=description, file=file), srdf_text
 

@@ -3,9 +3,8 @@
 Owns the meaning of every field of a robot and a problem file (DESIGN §2): joints
 and their overrides, motors, inertias, limits, points, the foot, the task, the
 transcription, the reference and simulation options; and the two entry points
-:func:`load_robot` and :func:`load_problem` (both also importable from
-:mod:`flexitraj.description`). Reading the files is :mod:`flexitraj.description.tables`'s;
-the dataclasses are :mod:`flexitraj.description`'s.
+:func:`load_robot` and :func:`load_problem` (``ft.load_robot``, ``ft.load_problem``). Reading the files is :mod:`flexitraj.description.tables`'s;
+the dataclasses are :mod:`flexitraj.description.types`'s.
 """
 from __future__ import annotations
 

@@ -10,7 +10,6 @@ The package, by concept:
 * :mod:`~flexitraj.results.saved` -- the loaded reference and simulation;
 * :mod:`~flexitraj.results.run` -- the :class:`Run` bundle, :func:`save`, :func:`load`.
 
-``flexitraj.results`` is this package under its former name.
 
 Layout of a run folder ``results/<problem>/<run>/``::
 

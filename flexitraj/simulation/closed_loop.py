@@ -81,7 +81,7 @@ class ClosedLoop:
         self.compiled = False
         t0 = time.perf_counter()
         step, post = self._symbolic()
-        own_step = law.symbols(model) or law.carries_input   # pd: the plain step above
+        own_step = not law.uses_pd_step     # pd: the plain step above
         if own_step:
             step = self._law_step()
         funcs = None

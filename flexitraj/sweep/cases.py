@@ -2,7 +2,7 @@
 
 Owns the plain-data spec of a case (:func:`case_spec`), the reuse key of its
 rigid reference (:func:`rigid_key`), the per-process model cache
-(:func:`cached_model`, least recently used, :data:`MODEL_CACHE_SIZE` entries),
+(:func:`cached_model`, least recently used, :data:`flexitraj.model.cache.MODELS`),
 :func:`solve_rigid` and :func:`finish_case` (reference, closed-loop simulation,
 tracking metrics; every failure becomes a row, never an exception) and
 :func:`evaluate_case` (one case alone, in this process).

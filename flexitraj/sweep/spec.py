@@ -26,6 +26,9 @@ from flexitraj.description.types import JOINT_TYPES, REFERENCE_KINDS
 from flexitraj.errors import ProblemError
 
 
+#: the joint types ``[random_types]`` draws from when a table gives none, in the order
+#: its seeded draws index (kept: the same seed gives the same assignments)
+DRAW_ORDER = ("AE", "AR", "LE", "LR")
 KINDS = REFERENCE_KINDS
 #: special axes: the reference kind, and factors on the TRUE spring parameters
 SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
@@ -413,7 +416,7 @@ def _random_types(rt, err, axes, ranges) -> dict:
                                        "or a table joint = [types]")
         if len(set(joints)) != len(joints):
             raise err(where, "joints", "a joint is listed twice")
-        choices = rt.get("types", list(JOINT_TYPES))
+        choices = rt.get("types", list(DRAW_ORDER))
         if (not isinstance(choices, list) or not choices
                 or any(t not in JOINT_TYPES for t in choices)
                 or len(set(choices)) != len(choices)):

@@ -596,3 +596,20 @@ def test_embedded_cluster_listens_on_loopback_only():
     assert listening, "the cluster opened no listening socket"
     assert {a.ip for a in listening} == {"127.0.0.1"}, listening
     assert ports <= {a.port for a in listening}     # scheduler and worker among them
+
+
+def test_random_type_draws_are_pinned(tmp_path):
+    """The seeded draws of ``[random_types]`` without ``types`` index DRAW_ORDER: the
+    same seed gives the same assignments on every machine and after every release."""
+    path = _write(tmp_path, f"""
+base = "{BASE}"
+[random_types]
+n = 3
+seed = 0
+joints = ["r_knee", "l_knee", "r_hip_y", "l_hip_y", "r_ankle_y", "l_ankle_y"]
+""", "draws.toml")
+    s = sw.load_sweep(path)
+    assert s.types_choices[0] == ("AE", "AR", "LE", "LR")
+    # the draws of the release before the package layout moved (seed 0)
+    assert sw.type_assignments(s)[0] == {"r_knee": "LR", "l_knee": "LE", "r_hip_y": "LE",
+                                         "l_hip_y": "AR", "r_ankle_y": "AR", "l_ankle_y": "AE"}

@@ -87,10 +87,15 @@ class ControlLaw:
         state of the ``mapaccum`` is ``(x, u)``).
     measures_zmp : bool
         The law reads the ZMP at each control instant.
+    uses_pd_step : bool
+        The compiled closed loop runs the plain ``pd`` step (only :class:`PD`); every
+        other law gets a step of its own built from :meth:`expression`.
     """
 
     name: ClassVar[str] = ""
     sensors: ClassVar[str] = "motor encoders"
+    #: the law is the closed loop's plain ``pd`` step (its library and cache key)
+    uses_pd_step: ClassVar[bool] = False
     holds_itself: ClassVar[bool] = False
     carries_input: ClassVar[bool] = False
     measures_zmp: ClassVar[bool] = False

@@ -12,6 +12,7 @@ class PD(ControlLaw):
     """Motor-position PD plus the reference's feed-forward voltage."""
 
     name = "pd"
+    uses_pd_step = True
 
     def expression(self, ctx, extra):
         return ctx.pd()

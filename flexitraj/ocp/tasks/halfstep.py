@@ -182,6 +182,7 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         rows.append((z, 0.0, inf, True, f"swing-sole corner {k_} above the lift profile"))
     if task.lane_y_min is not None:
         rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
+    lane_rows = range(len(rows), len(rows) + len(lane_offsets(task, swing, par)))
     for off, name in lane_offsets(task, swing, par):
         rows.append((off, -task.lane_half_width, task.lane_half_width, True, name))
     if task.swing_tilt_max is not None:
@@ -238,6 +239,9 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         for r in corner_rows:
             lp[r] = prof
             lbt[r] = lift_profile(task, t_btw)
+        for r in lane_rows:          # free where q is fixed (a given posture may be off it)
+            lp[r, [0, -1]] = -inf
+            up_[r, [0, -1]] = inf
         return lp, up_, lbt, ubt
 
     qlo, qhi = joint_bounds(model)
