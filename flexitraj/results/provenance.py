@@ -119,6 +119,8 @@ def _split_problem_text(problem) -> tuple[str, str, str]:
 
 
 def record_problem(problem) -> dict | None:
+    """The copy of a problem that ``meta.json`` keeps (name, file, hash, text, overrides,
+    and the problem and robot texts that rebuild it), or None."""
     if problem is None:
         return None
     if isinstance(problem, SavedProblemRecord):

@@ -100,6 +100,7 @@ def unjson(x: Any) -> Any:
 
 
 def dumps(data: Mapping) -> str:
+    """``data`` as the JSON text of ``meta.json`` (non-finite numbers as strings, no NaN)."""
     return json.dumps(jsonable(data), indent=1, allow_nan=False, ensure_ascii=False) + "\n"
 
 
@@ -164,6 +165,7 @@ def write_npz(path: Path, arrays: Mapping[str, np.ndarray], schema: Mapping) -> 
 
 
 def write_text(path: Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` and fsync it."""
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(text)
         fh.flush()
@@ -190,6 +192,7 @@ def write_figure(path: Path, fig) -> None:
 
 
 def fsync_dir(path: Path) -> None:
+    """Flush the folder ``path`` itself (its entries) to disk, where the system allows."""
     with contextlib.suppress(OSError, AttributeError):
         fd = os.open(path, os.O_RDONLY)
         try:
@@ -225,6 +228,9 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 def publish(tmp: Path, folder: Path, force: bool) -> None:
+    """Move the staged run ``tmp`` into place as ``folder`` by rename: at once if there is
+    none, else (``force``) by an atomic exchange where the system has one; FileExistsError
+    without ``force``."""
     if not folder.exists():
         try:
             os.rename(tmp, folder)   # fails if someone else published a non-empty folder

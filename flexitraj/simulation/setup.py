@@ -80,6 +80,9 @@ def zmp_outside(wrench: np.ndarray, t: np.ndarray, foot):
 
 def starting_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
                    affine=None):
+    """``(x0, label)``: the plant state at ``t = 0`` for ``option`` ("equilibrium" under the
+    law, or its ``affine`` form; "reference"; or a state array), with the motor velocity
+    and acceleration offsets ``dtheta0``, ``ddtheta0`` (nu,) added."""
     n, e = model.n, model.n_theta
     if isinstance(option, str):
         if option == "equilibrium":
@@ -119,6 +122,7 @@ def starting_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddt
 
 
 def first_bad(x: np.ndarray, model: ElasticModel) -> int | None:
+    """The first row of the states ``x`` that :func:`diverged`, or None."""
     idx = np.flatnonzero(diverged(x, model.n, model.n_theta))
     return int(idx[0]) if idx.size else None
 
