@@ -287,16 +287,25 @@ AIR_HEIGHT = 1.0e-3
 (:func:`swing_path_metrics`)."""
 
 
-def lateral_offset(points, start, end) -> np.ndarray:
-    """Horizontal distance [m] of points (m, 3) from the straight line through ``start``
-    (A) and ``end`` (B) in the ground's x-y plane (from A when A and B coincide
-    horizontally, within 1 mm)."""
-    p = np.atleast_2d(np.asarray(points, float))[:, :2] - np.asarray(start, float)[:2]
+def lane_normals(start, end) -> np.ndarray:
+    """The horizontal unit vectors (k, 2) across the lane from ``start`` (A) to ``end``
+    (B): the normal of the line A -> B in the ground's x-y plane, or x and y when A and
+    B coincide horizontally (within 1 mm). The half step bounds the swing point's offset
+    along each (``[task] lane_half_width``); :func:`lateral_offset` measures it."""
     d = np.asarray(end, float)[:2] - np.asarray(start, float)[:2]
     L = float(np.linalg.norm(d))
     if L < 1e-3:
-        return np.linalg.norm(p, axis=1)
-    return np.abs(p @ np.array([-d[1], d[0]]) / L)
+        return np.eye(2)
+    return np.array([[-d[1] / L, d[0] / L]])
+
+
+def lateral_offset(points, start, end) -> np.ndarray:
+    """Offset [m] of points (m, 3) from the lane A -> B: the horizontal distance from the
+    straight line through ``start`` (A) and ``end`` (B), or, when A and B coincide
+    horizontally, the larger of ``|x - x_A|``, ``|y - y_A|`` (:func:`lane_normals`: what
+    the lane bound limits)."""
+    p = np.atleast_2d(np.asarray(points, float))[:, :2] - np.asarray(start, float)[:2]
+    return np.max(np.abs(p @ lane_normals(start, end).T), axis=1)
 
 
 def swing_path_metrics(t, points, start, end) -> dict:

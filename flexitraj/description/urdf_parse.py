@@ -187,6 +187,17 @@ def _named(root, tag: str, file: str) -> Iterator[tuple[str, ET.Element]]:
         yield name, el
 
 
+def _read_xml(path) -> tuple[str, str, ET.Element]:
+    """``(file, text, root)`` of an XML file; ProblemError naming the file when it is
+    malformed."""
+    file = str(Path(path))
+    text = _read_text(Path(path))
+    try:
+        return file, text, ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise ProblemError(f"malformed XML ({exc})", file=file) from None
+
+
 def parse_urdf(path: str | Path, *, balance_inertia: bool = False) -> Urdf:
     """Read and check a URDF file (structure only: no re-rooting).
 
@@ -200,13 +211,7 @@ def parse_urdf(path: str | Path, *, balance_inertia: bool = False) -> Urdf:
         joint whose parent or child link does not exist, a non-finite or malformed number,
         a non-physical inertia (naming ``balance_inertia``).
     """
-    path = Path(path)
-    file = str(path)
-    text = _read_text(path)
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ProblemError(f"malformed XML ({exc})", file=file) from None
+    file, text, root = _read_xml(path)
     if root.tag != "robot":
         raise ProblemError(f"expected a <robot> root element, got <{root.tag}>", file=file)
 
@@ -226,7 +231,7 @@ def parse_urdf(path: str | Path, *, balance_inertia: bool = False) -> Urdf:
              for name, el in _named(root, "link", file)}
     joints = tuple(_joint(name, el, err_at(f"joint[{name}]"), links)
                    for name, el in _named(root, "joint", file))
-    return Urdf(name=root.get("name") or path.stem, file=file, links=links, joints=joints,
+    return Urdf(name=root.get("name") or Path(path).stem, file=file, links=links, joints=joints,
                 text=text, notes=tuple(notes))
 
 
@@ -360,13 +365,7 @@ def srdf_group_state(path: str | Path, name: str) -> dict[str, float]:
         Naming the SRDF file: malformed XML, no such group state (the known ones listed),
         a malformed value.
     """
-    path = Path(path)
-    file = str(path)
-    text = _read_text(path)
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise ProblemError(f"malformed XML ({exc})", file=file) from None
+    file, text, root = _read_xml(path)
     states = {el.get("name"): el for el in root.findall("group_state")}
     if name not in states:
         known = ", ".join(repr(k) for k in states if k) or "none"

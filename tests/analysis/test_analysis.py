@@ -242,7 +242,8 @@ def test_swing_path_metrics_known_path():
     q = p.copy()
     q[:, :2] = A[:2] - np.outer(0.05 * np.sin(np.pi * s), normal) + np.outer(s, (B - A)[:2])
     assert an.lateral_offset(q, A, B).max() == pytest.approx(0.05, abs=1e-9)
-    assert an.lateral_offset(q, A, A).max() == pytest.approx(np.hypot(*(q[:, :2] - A[:2]).T).max())
+    # A = B: the larger of |x - x_A|, |y - y_A|, the square the lane bound keeps it in
+    assert an.lateral_offset(q, A, A).max() == pytest.approx(np.abs(q[:, :2] - A[:2]).max())
 
 
 def test_reference_metrics_see_a_broken_motor_side(arm):

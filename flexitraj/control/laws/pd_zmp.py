@@ -19,13 +19,12 @@ from flexitraj.control.laws.base import ControlLaw
 
 @dataclass
 class ZMPData:
-    """``zmp_ref`` (K + 1, 2) [m]: ZMP° at the control instants; ``G`` (nu, 2) [rad/m];
-    ``joints``: the corrected motors; ``u_prev`` (nu,) [V]: the input held before
+    """``zmp_ref`` (K + 1, 2) [m]: ZMP° at the control instants; ``G`` (nu, 2) [rad/m],
+    nonzero on the corrected motors' rows; ``u_prev`` (nu,) [V]: the input held before
     ``t_0`` (set by :meth:`PDZMP.start`)."""
 
     zmp_ref: np.ndarray
     G: np.ndarray
-    joints: tuple
     u_prev: np.ndarray | None = None
 
 
@@ -41,7 +40,7 @@ class PDZMP(ControlLaw):
         c = problem.control
         joints = tuple(c.zmp_joints) or stance_ankles(model)
         G = zmp_gain_matrix(model, s.q[0], joints, c.zmp_gain, controller.kp)
-        return ZMPData(zmp_ref=np.asarray(s.zmp, float), G=G, joints=joints)
+        return ZMPData(zmp_ref=np.asarray(s.zmp, float), G=G)
 
     def start(self, data, u_prev):
         data.u_prev = np.asarray(u_prev, float)

@@ -39,11 +39,10 @@ def design(problem, reference):
 @dataclass
 class LQRData:
     """``x_ref`` (K + 1, nx): the reference state at the control instants; ``gains``
-    (K + 1, nu, nx); ``design``: the :class:`~flexitraj.TVLQR`."""
+    (K + 1, nu, nx)."""
 
     x_ref: np.ndarray
     gains: np.ndarray
-    design: object
 
 
 class TVLQRLaw(ControlLaw):
@@ -59,7 +58,7 @@ class TVLQRLaw(ControlLaw):
         dq = np.where((t > float(reference.duration) + 1e-12)[:, None], 0.0, s.dq)
         ae = model.motor_is_AE
         x_ref = model.join_state(s.q, dq, s.theta[:, ae], dtheta_ref[:, ae])
-        return LQRData(x_ref=x_ref, gains=lq.gains_at(np.arange(K + 1)), design=lq)
+        return LQRData(x_ref=x_ref, gains=lq.gains_at(np.arange(K + 1)))
 
     def affine(self, data, model, controller, s, dtheta_ref):
         K0 = data.gains[0]

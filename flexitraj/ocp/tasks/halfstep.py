@@ -37,6 +37,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from flexitraj.analysis.metrics import lane_normals
 from flexitraj.description.types import Foot, Task
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.errors import SolverError
@@ -76,11 +77,7 @@ def lane_axes(task: Task) -> np.ndarray:
     without a lane (``lane_half_width = None``)."""
     if task.lane_half_width is None:
         return np.zeros((0, 2))
-    d = np.asarray(task.end, float)[:2] - np.asarray(task.start, float)[:2]
-    L = float(np.linalg.norm(d))
-    if L < 1e-3:
-        return np.eye(2)
-    return np.array([[-d[1] / L, d[0] / L]])
+    return lane_normals(task.start, task.end)
 
 
 def lane_offsets(task: Task, swing, par: NodeParameters):
