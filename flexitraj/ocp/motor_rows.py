@@ -161,18 +161,18 @@ class MotorSide:
             return out
         return rows
 
-    def quadratic(self, t, weights, voltage_weight: float, rate_weight: float):
-        """``quadratic(colloc, Z)``: ``voltage_weight ∫|u°|²`` (quadrature ``weights``) +
-        ``rate_weight Σ |Δu°|² / Δt`` (≈ ∫|du°/dt|²) over the points ``t``."""
-        w = ca.DM(np.asarray(weights, float)).T
-        dt = ca.DM(1.0 / np.diff(np.asarray(t, float))).T
+    def squares(self, t, weights, voltage_weight: float, rate_weight: float):
+        """``squares(colloc, Z)`` (``MechanicalOCP.squares``): ``voltage_weight ∫|u°|²``
+        (quadrature ``weights``) and ``rate_weight Σ |Δu°|² / Δt`` (≈ ∫|du°/dt|²) over the
+        points ``t``, as weighted squares of ``u°`` and of its steps."""
+        w = np.asarray(weights, float)
+        dt = 1.0 / np.diff(np.asarray(t, float))
 
-        def quad(colloc, Z):
+        def sq(colloc, Z):
             u = self.voltage(Z["e"], Z["v"], Z["a"])
-            out = voltage_weight * ca.sum2(w * ca.sum1(u * u))
-            du = u[:, 1:] - u[:, :-1]
-            return out + rate_weight * ca.sum2(dt * ca.sum1(du * du))
-        return quad
+            return [(u, voltage_weight * np.tile(w, (self.nu, 1))),
+                    (u[:, 1:] - u[:, :-1], rate_weight * np.tile(dt, (self.nu, 1)))]
+        return sq
 
     @staticmethod
     def spline_slopes(t, y):

@@ -96,6 +96,11 @@ class MechanicalOCP:
         ``linear(colloc, Z) -> [(rows, lb, ub, name), ...]`` with ``Z`` the unpacked
         (physical) decision blocks: extra constraint rows, linear (affine) in ``z``,
         ``lb <= rows <= ub`` (scalars or arrays).
+    squares : callable, optional
+        ``squares(colloc, Z) -> [(rows, weights), ...]``: weighted squares
+        ``Σ weights · rows²`` (rows linear in ``z``; weights ≥ 0, of the rows' shape or
+        broadcast to them) added to
+        the objective; each row stays whole in one stage of a stage-wise transcription.
     quadratic : callable, optional
         ``quadratic(colloc, Z) -> scalar``, a quadratic form of ``z`` (no linear or
         constant part) added to the objective.
@@ -131,6 +136,7 @@ class MechanicalOCP:
     e_bounds: tuple | None = None
     linear: object = None
     quadratic: object = None
+    squares: object = None
     motor_side: object = None
     """The :class:`~flexitraj.ocp.motor_rows.MotorSide` of ``e``, if any (bookkeeping)."""
     parameters: object = None
@@ -198,26 +204,16 @@ class MechanicalOCP:
             out[key] = np.maximum(np.abs(np.asarray(x, float)).max(axis=1), lo)
         return out
 
-    def transcribe(self, colloc: Collocation, *, verbose: bool = False,
-                   scale: dict | None = None) -> "NLP":
-        """The NLP of this problem on ``colloc``.
-
-        ``scale`` (``{"q" | "v" | "a": (n,) or scalar}``, e.g. from :meth:`scale_from`)
-        makes IPOPT work on ``z / s``: every decision variable divided by its scale
-        (default 1). :class:`NLP` and :func:`solve_nlp` take and return physical values.
-        """
+    def pieces(self, colloc: Collocation, *, verbose: bool = False) -> "Pieces":
+        """The NLP of this problem on ``colloc`` as physical sparse parts (no scaling):
+        affine rows, the node map, the quadratic objective term, row and variable
+        bounds and the compiled per-point functions. :meth:`transcribe` assembles them
+        over the flat vector ``z``; :func:`~flexitraj.ocp.stagewise.transcribe_stagewise`
+        over a stage-wise one."""
         t0 = time.perf_counter()
-        n, K, ng = self.n, colloc.n_points, self.ng
+        n, K = self.n, colloc.n_points
         layout = self.layout(colloc)
         nz = layout.size
-        s_full = {k: np.repeat(np.broadcast_to(np.asarray(v, float),
-                                               (self.extra if k == "e" else n,))[:, None],
-                               K, axis=1)
-                  for k, v in (scale or {}).items()}
-        svec = layout.pack(s_full, 1.0)
-        if not np.all(np.isfinite(svec) & (svec > 0)):
-            raise ValueError("variable scales must be finite and > 0")
-        Sd = sp.diags(svec)
         # ---- linear parts: defects and static ends, as a constant sparse matrix
         zs = ca.MX.sym("z", nz)
         Z = layout.unpack(zs)
@@ -242,7 +238,7 @@ class MechanicalOCP:
                     left = (a[:, i] - 4 * a[:, i + 1] + 3 * a[:, i + 2]) / h[k]
                     right = (-3 * a[:, i + 2] + 4 * a[:, i + 3] - a[:, i + 4]) / h[k + 1]
                     lin.append((left - right) * h[k + 1])
-                lin_names += ["jerk continuity"] * (len(rows) * (colloc.N - 1))
+                lin_names += [JERK_CONTINUITY] * (len(rows) * (colloc.N - 1))
         n_eq = sum(int(r.shape[0]) for r in lin)
         lin_lb, lin_ub = [np.zeros(n_eq)], [np.zeros(n_eq)]
         for expr, lo_, hi_, nm in (self.linear(colloc, Z) if self.linear else []):
@@ -257,59 +253,66 @@ class MechanicalOCP:
         lin_f = ca.Function("D", [zs], [ca.jacobian(lin, zs), lin])
         D, d0 = lin_f(np.zeros(nz))
         d0 = np.array(ca.densify(d0)).ravel()           # affine rows: D z + d0
-        lin_lb, lin_ub = lin_lb - d0, lin_ub - d0
-        D = _to_dm(_from_dm(ca.DM(D)) @ Sd)          # over z / s
         # ---- node inputs W = M z
         M, n_between = node_map(colloc, layout, n, self.node_inputs, self.extra)
-        Kt = K + n_between
-        Mdm = _to_dm(M @ Sd)
         weights = np.concatenate([colloc.weights, np.zeros(n_between)])
         # ---- compiled per-point functions (the numbers of the task and the model enter
         # as the runtime input p: one compiled library per structure)
-        nw = self.node_width
         f_val, f_jac, f_hess, compile_time = point_functions(
             self.node, self.node_inputs, n, self.extra, np_=self.n_parameters,
             compile=self.compile, verbose=verbose)
-        pv = [] if self.parameters is None else [ca.DM(np.asarray(self.parameters, float))]
-        # ---- NLP functions over z
-        x = ca.MX.sym("x", nz)
-        p = ca.MX.sym("p", 0)
-        Wm = ca.reshape(ca.mtimes(Mdm, x), nw, Kt)
-        Lr, Gm = f_val.map(Kt)(Wm, *pv)
-        c = ca.DM(weights)
-        Qz = _to_dm(Sd @ (_from_dm(self._jerk_matrix(colloc, layout))
-                          + self._quadratic_matrix(colloc, layout)) @ Sd)
-        f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
-        g = ca.vertcat(ca.mtimes(D, x) + ca.DM(d0), ca.vec(Gm))
-        Lj, gL, Gj, JG = f_jac.map(Kt)(Wm, *pv)
-        grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, nw, 1)))
-        grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
-                                                grad + 2 * ca.mtimes(Qz, x)],
-                             ["x", "p"], ["f", "grad_f_x"])
-        blocks = ca.diagcat(*ca.horzsplit(JG, nw))
-        jac = ca.vertcat(ca.sparsify(D), ca.mtimes(blocks, Mdm))
-        jac_g = ca.Function("jac_g", [x, p], [ca.vertcat(ca.mtimes(D, x) + ca.DM(d0), ca.vec(Gj)), jac],
-                            ["x", "p"], ["g", "jac_g_x"])
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", g.shape[0])
-        lam_nodes = ca.reshape(lam_g[D.shape[0]:], ng, Kt)
-        Hn = f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes, *pv)
-        B = ca.diagcat(*ca.horzsplit(Hn, nw))
-        Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm)) + 2 * lam_f * Qz
-        hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
-                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
-        # ---- bounds
+        R, w = self._square_rows(colloc, layout)
+        Q_rest = self._quadratic_matrix(colloc, layout)
+        Q = _from_dm(self._jerk_matrix(colloc, layout)) + Q_rest
+        if self.squares is not None:
+            Rs, ws = self._square_rows(colloc, layout, penalties=False)
+            Q = Q + Rs.T @ sp.diags(ws) @ Rs
         lb_pts, ub_pts, lb_btw, ub_btw = self.bounds(colloc)
-        lbg = np.concatenate([lin_lb, np.column_stack([lb_pts, lb_btw]).T.ravel()])
-        ubg = np.concatenate([lin_ub, np.column_stack([ub_pts, ub_btw]).T.ravel()])
-        rn = list(self.row_names) or [f"row {i}" for i in range(ng)]
-        gnames = lin_names + [rn[i] + ("" if k < K else " (between points)")
-                              for k in range(Kt) for i in range(ng)]
+        rn = list(self.row_names) or [f"row {i}" for i in range(self.ng)]
+        Kt = K + n_between
+        node_names = tuple(rn[i] + ("" if k < K else " (between points)")
+                           for k in range(Kt) for i in range(self.ng))
         lbz, ubz = self._variable_bounds(colloc, layout)
-        return NLP(x=x, p=p, f=f, g=g, grad_f=grad_f, jac_g=jac_g, hess_l=hess,
-                   lbz=lbz, ubz=ubz, lbg=lbg, ubg=ubg, layout=layout, colloc=colloc,
-                   gnames=tuple(gnames), build_time=time.perf_counter() - t0,
-                   compile_time=compile_time, scale=svec)
+        return Pieces(layout=layout, colloc=colloc, D=_from_dm(ca.DM(D)), d0=d0,
+                      R=R, w=w, Q_rest=sp.csc_matrix(Q_rest),
+                      lin_lb=lin_lb - d0, lin_ub=lin_ub - d0, lin_names=tuple(lin_names),
+                      M=M, n_between=n_between, weights=weights, Q=sp.csc_matrix(Q),
+                      node_lb=np.column_stack([lb_pts, lb_btw]),
+                      node_ub=np.column_stack([ub_pts, ub_btw]), node_names=node_names,
+                      lbz=lbz, ubz=ubz, f_val=f_val, f_jac=f_jac, f_hess=f_hess,
+                      node_width=self.node_width, ng=self.ng,
+                      parameters=(None if self.parameters is None
+                                  else np.asarray(self.parameters, float)),
+                      compile_time=compile_time, build_time=time.perf_counter() - t0)
+
+    def transcribe(self, colloc: Collocation, *, verbose: bool = False,
+                   scale: dict | None = None) -> "NLP":
+        """The NLP of this problem on ``colloc``, over the flat vector ``z`` (points in
+        time order, block by block: :meth:`layout`).
+
+        ``scale`` (``{"q" | "v" | "a": (n,) or scalar}``, e.g. from :meth:`scale_from`)
+        makes IPOPT work on ``z / s``: every decision variable divided by its scale
+        (default 1). :class:`NLP` and :func:`solve_nlp` take and return physical values.
+        """
+        t0 = time.perf_counter()
+        pc = self.pieces(colloc, verbose=verbose)
+        n, K = self.n, colloc.n_points
+        layout = pc.layout
+        s_full = {k: np.repeat(np.broadcast_to(np.asarray(v, float),
+                                               (self.extra if k == "e" else n,))[:, None],
+                               K, axis=1)
+                  for k, v in (scale or {}).items()}
+        svec = layout.pack(s_full, 1.0)
+        if not np.all(np.isfinite(svec) & (svec > 0)):
+            raise ValueError("variable scales must be finite and > 0")
+        Sd = sp.diags(svec)
+        nlp = assemble(pc, D=pc.D @ Sd, d0=pc.d0, M=pc.M @ Sd, Q=Sd @ pc.Q @ Sd,
+                       lbg=np.concatenate([pc.lin_lb, pc.node_lb.T.ravel()]),
+                       ubg=np.concatenate([pc.lin_ub, pc.node_ub.T.ravel()]),
+                       gnames=pc.lin_names + pc.node_names, order=None)
+        nlp.lbz, nlp.ubz, nlp.scale = pc.lbz, pc.ubz, svec
+        nlp.build_time = time.perf_counter() - t0
+        return nlp
 
     def _jerk_matrix(self, colloc, layout) -> ca.DM:
         """Sparse ``Qz`` with ``z^T Qz z = jerk_weight ∫|jerk|²`` over all coordinates."""
@@ -327,6 +330,42 @@ class MechanicalOCP:
                                                  off + np.arange(Q.shape[0]))),
                           shape=(Q.shape[0], nz))
         return _to_dm(S.T @ Q @ S)
+
+    def _square_rows(self, colloc, layout, *, penalties: bool = True):
+        """The weighted squares of the objective: ``R`` (m × nz, physical z) and ``w``
+        (m,): the jerk, snap and crackle penalties (``penalties``) on every coordinate and
+        the ``squares`` of the task."""
+        nz = layout.size
+        off = {b[0]: b[1] for b in layout.blocks}
+        Rs, ws = [sp.csr_matrix((0, nz))], [np.zeros(0)]
+        if penalties:
+            Ra, wa = colloc.penalty_rows(jerk=self.jerk_weight,
+                                         snap=self.snap_weight if colloc.hs else 0.0,
+                                         crackle=self.crackle_weight if colloc.hs else 0.0,
+                                         crackle_ends=self.crackle_ends)
+            if Ra.shape[0]:
+                Rk = sp.kron(sp.csr_matrix(Ra), sp.identity(self.n))
+                S = sp.csr_matrix((np.ones(Rk.shape[1]), (np.arange(Rk.shape[1]),
+                                                          off["a"] + np.arange(Rk.shape[1]))),
+                                  shape=(Rk.shape[1], nz))
+                Rs.append(sp.csr_matrix(Rk @ S))
+                ws.append(np.repeat(wa, self.n))
+        if self.squares is not None:
+            zs = ca.MX.sym("z", nz)
+            for expr, wt in self.squares(colloc, layout.unpack(zs)):
+                expr = ca.vec(expr)
+                J = ca.Function("R", [zs], [ca.jacobian(expr, zs), expr])(np.zeros(nz))
+                if np.abs(np.array(ca.densify(J[1]))).max(initial=0.0) > 0:
+                    raise ValueError("a squared row of the objective must be linear in z")
+                m = int(expr.shape[0])
+                wt = np.asarray(wt, float)
+                wt = (wt.ravel(order="F") if wt.ndim == 2     # as casadi's vec: by column
+                      else np.broadcast_to(wt, (m,)).ravel())
+                if np.any(wt < 0):
+                    raise ValueError("the weights of squared rows must be >= 0")
+                Rs.append(sp.csr_matrix(_from_dm(ca.DM(J[0]))))
+                ws.append(wt)
+        return sp.vstack(Rs).tocsr(), np.concatenate(ws)
 
     def _quadratic_matrix(self, colloc, layout) -> sp.csc_matrix:
         """Sparse ``Q`` with ``z^T Q z`` = the ``quadratic`` objective term (physical z)."""
@@ -384,14 +423,123 @@ def _to_dm(M: sp.spmatrix) -> ca.DM:
     return ca.DM(sparsity, M.data.tolist())
 
 
+JERK_CONTINUITY = "jerk continuity"
+"""Name of the rows that make the jerk continuous at the interior knots."""
+
+
+@dataclass
+class Pieces:
+    """A transcribed :class:`MechanicalOCP` as physical parts (:meth:`MechanicalOCP.pieces`).
+
+    The affine rows are ``lin_lb <= D z <= lin_ub`` (their constant already moved into the
+    bounds; ``d0`` kept for the value of ``g``), the node inputs ``W = M z`` (``node_width``
+    rows per point, the collocation points then the ``n_between`` points between them),
+    the node rows bounded by ``node_lb``/``node_ub`` (ng × points), the objective
+    ``Σ weights L(W) + z^T Q z``, where ``Q = R^T diag(w) R + Q_rest``: the weighted
+    squares (the penalties and the task's ``squares``) and the rest (its ``quadratic``).
+    """
+
+    layout: Layout
+    colloc: Collocation
+    D: sp.csc_matrix
+    d0: np.ndarray
+    R: sp.csr_matrix
+    w: np.ndarray
+    Q_rest: sp.csc_matrix
+    lin_lb: np.ndarray
+    lin_ub: np.ndarray
+    lin_names: tuple
+    M: sp.csc_matrix
+    n_between: int
+    weights: np.ndarray
+    Q: sp.csc_matrix
+    node_lb: np.ndarray
+    node_ub: np.ndarray
+    node_names: tuple
+    lbz: np.ndarray
+    ubz: np.ndarray
+    f_val: ca.Function
+    f_jac: ca.Function
+    f_hess: ca.Function
+    node_width: int
+    ng: int
+    parameters: np.ndarray | None
+    compile_time: float
+    build_time: float
+
+    @property
+    def n_nodes(self) -> int:
+        """Points where the node is evaluated (collocation points and between them)."""
+        return self.colloc.n_points + self.n_between
+
+
+def assemble(pc: Pieces, *, D: sp.spmatrix, d0: np.ndarray, M: sp.spmatrix, Q: sp.spmatrix,
+             lbg: np.ndarray, ubg: np.ndarray, gnames: tuple, order: np.ndarray | None,
+             node_weights: np.ndarray | None = None) -> "NLP":
+    """The NLP over a solver vector ``x`` (``D.shape[1]``) from the parts of ``pc``:
+    affine rows ``D x + d0``, node inputs ``W = M x``, objective ``Σ c L(W) + x^T Q x``
+    with exact structured derivatives; the rows are ``[affine; node rows point by point]``,
+    permuted by ``order`` (``g = rows[order]``; ``None``: as they are). ``lbg``, ``ubg``
+    and ``gnames`` are in the permuted order."""
+    nx, Kt, nw, ng = D.shape[1], pc.n_nodes, pc.node_width, pc.ng
+    Ddm, Mdm, Qz = _to_dm(D), _to_dm(M), _to_dm(sp.csc_matrix(Q))
+    pv = [] if pc.parameters is None else [ca.DM(pc.parameters)]
+    c = ca.DM(pc.weights if node_weights is None else node_weights)
+    x = ca.MX.sym("x", nx)
+    p = ca.MX.sym("p", 0)
+    Wm = ca.reshape(ca.mtimes(Mdm, x), nw, Kt)
+    Lr, Gm = pc.f_val.map(Kt)(Wm, *pv)
+    lin = ca.mtimes(Ddm, x) + ca.DM(d0)
+
+    def rows(node_rows):
+        g = ca.vertcat(lin, ca.vec(node_rows))
+        return g if order is None else g[order.tolist()]
+
+    f = ca.mtimes(Lr, c) + ca.bilin(Qz, x, x)
+    g = rows(Gm)
+    Lj, gL, Gj, JG = pc.f_jac.map(Kt)(Wm, *pv)
+    grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, nw, 1)))
+    grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
+                                            grad + 2 * ca.mtimes(Qz, x)],
+                         ["x", "p"], ["f", "grad_f_x"])
+    blocks = ca.diagcat(*ca.horzsplit(JG, nw))
+    jac = ca.vertcat(ca.sparsify(Ddm), ca.mtimes(blocks, Mdm))
+    if order is not None:
+        jac = jac[order.tolist(), :]
+    jac_g = ca.Function("jac_g", [x, p], [rows(Gj), jac], ["x", "p"], ["g", "jac_g_x"])
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", g.shape[0])
+    n_lin = D.shape[0]
+    if order is None:
+        lam_all = lam_g
+    else:                                  # back to [affine; node rows]
+        inv = np.empty_like(order)
+        inv[order] = np.arange(order.size)
+        lam_all = lam_g[inv.tolist()]
+    lam_nodes = ca.reshape(lam_all[n_lin:], ng, Kt)
+    Hn = pc.f_hess.map(Kt)(Wm, lam_f * c.T, lam_nodes, *pv)
+    B = ca.diagcat(*ca.horzsplit(Hn, nw))
+    Hz = ca.mtimes(Mdm.T, ca.mtimes(B, Mdm)) + 2 * lam_f * Qz
+    hess = ca.Function("hess_l", [x, p, lam_f, lam_g], [ca.triu(Hz)],
+                       ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return NLP(x=x, p=p, f=f, g=g, grad_f=grad_f, jac_g=jac_g, hess_l=hess,
+               lbz=pc.lbz, ubz=pc.ubz, lbg=np.asarray(lbg, float), ubg=np.asarray(ubg, float),
+               layout=pc.layout, colloc=pc.colloc, gnames=tuple(gnames),
+               compile_time=pc.compile_time)
+
+
 @dataclass
 class NLP:
-    """The transcribed nonlinear program ``min f(z) s.t. lbg <= g(z) <= ubg, lbz <= z <= ubz``
-    with its structured exact derivatives.
+    """The transcribed nonlinear program ``min f(x) s.t. lbg <= g(x) <= ubg`` over the
+    solver's vector ``x``, with its structured exact derivatives.
 
-    ``x`` and every function (``f``, ``g``, ``grad_f``, ``jac_g``, ``hess_l``,
-    :meth:`functions`) are over the *scaled* vector ``x = z / scale``; ``lbz``, ``ubz``
-    and :attr:`layout` are physical. :meth:`scaled` and :meth:`physical` convert.
+    Over the flat vector (:meth:`MechanicalOCP.transcribe`) ``x = z / scale``, the
+    physical decision vector ``z`` of :attr:`layout` divided by its scales, and the
+    bounds are ``lbz <= z <= ubz`` (physical). A stage-wise NLP
+    (:func:`~flexitraj.ocp.stagewise.transcribe_stagewise`) has its own ``x``: then
+    ``lift`` maps it to ``z = lift @ x``, ``to_solver`` a physical ``z`` back to an
+    ``x`` (a guess), and ``lbx``/``ubx`` bound ``x``. :meth:`scaled` and
+    :meth:`physical` convert either way.
     """
 
     x: ca.MX
@@ -412,32 +560,65 @@ class NLP:
     compile_time: float = 0.0
     scale: np.ndarray | None = None
     """Scale of every decision variable (nz,); ``None``: all 1."""
+    lift: sp.spmatrix | None = None
+    """``z = lift @ x`` for a stage-wise ``x``; ``None``: ``z = x * scale``."""
+    to_solver: object = None
+    """Physical ``z`` -> a stage-wise ``x`` (a guess); ``None``: ``x = z / scale``."""
+    lbx: np.ndarray | None = None
+    ubx: np.ndarray | None = None
+    structure: dict | None = None
+    """The stage structure of a stage-wise NLP: ``{"N", "nx", "nu", "ng"}``."""
+
+    @property
+    def size(self) -> int:
+        """Length of the solver's vector ``x``."""
+        return int(self.x.shape[0])
 
     def scaled(self, z) -> np.ndarray:
-        """Physical ``z`` -> the solver's ``x = z / scale``."""
+        """Physical ``z`` -> the solver's ``x``."""
         z = np.asarray(z, float)
+        if self.to_solver is not None:
+            return self.to_solver(z)
         return z if self.scale is None else z / self.scale
 
     def physical(self, x) -> np.ndarray:
         """The solver's ``x`` -> physical ``z``."""
         x = np.asarray(x, float)
+        if self.lift is not None:
+            return self.lift @ x
         return x if self.scale is None else x * self.scale
 
+    def bounds_x(self) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the solver's ``x``."""
+        if self.lbx is not None:
+            return self.lbx, self.ubx
+        return self.scaled(self.lbz), self.scaled(self.ubz)
+
     def functions(self) -> tuple[ca.Function, ca.Function]:
-        """``f(x)`` and ``g(x)`` as casadi Functions, over the scaled ``x = z / scale``
+        """``f(x)`` and ``g(x)`` as casadi Functions, over the solver's ``x``
         (evaluate them at :meth:`scaled` ``(z)``)."""
         return (ca.Function("f", [self.x], [self.f]), ca.Function("g", [self.x], [self.g]))
 
-    def violation(self, zval) -> tuple[float, str]:
-        """Largest constraint violation at the physical ``zval`` and the name of its
+    def violation_x(self, x) -> tuple[float, str]:
+        """Largest constraint violation at the solver's ``x`` and the name of its
         constraint."""
-        gv = np.array(self.functions()[1](self.scaled(zval))).ravel()
+        x = np.asarray(x, float)
+        gv = np.array(self.functions()[1](x)).ravel()
         viol = np.maximum(self.lbg - gv, 0) + np.maximum(gv - self.ubg, 0)
-        zv = np.maximum(self.lbz - zval, 0) + np.maximum(zval - self.ubz, 0)
+        if self.lbx is not None:
+            lo, hi, v = self.lbx, self.ubx, x
+        else:
+            lo, hi, v = self.lbz, self.ubz, self.physical(x)
+        zv = np.maximum(lo - v, 0) + np.maximum(v - hi, 0)
         if viol.size and viol.max() >= (zv.max() if zv.size else 0):
             i = int(np.argmax(viol))
             return float(viol[i]), self.gnames[i]
         return (float(zv.max()) if zv.size else 0.0), "variable bounds"
+
+    def violation(self, zval) -> tuple[float, str]:
+        """Largest constraint violation at the physical ``zval`` and the name of its
+        constraint."""
+        return self.violation_x(self.scaled(zval))
 
 
 @dataclass
@@ -467,38 +648,93 @@ N = 100 36-46 s (129 it, acceptable level only) -> 6.8 s (50 it, solved), N = 20
 explained: fewer rejected steps as well as cheaper factorizations.)"""
 
 
+SOLVERS = ("ipopt", "fatrop")
+"""The NLP solvers: IPOPT (MUMPS, any NLP) and FATROP (a stage-wise NLP only)."""
+
+FATROP_OPTIONS = {"mu_init": 1e-1, "bound_push": 1e-2, "bound_frac": 1e-2}
+"""FATROP settings of every flexitraj solve (IPOPT's defaults for the barrier start)."""
+
+
 def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
               max_iter: int = 1000, tol: float = 1e-8, options: dict | None = None,
-              label: str = "") -> NLPResult:
-    """Solve an :class:`NLP` with IPOPT (MUMPS, exact Hessian).
+              label: str = "", solver: str = "ipopt") -> NLPResult:
+    """Solve an :class:`NLP` with IPOPT (MUMPS, exact Hessian) or FATROP (a stage-wise
+    NLP, :func:`~flexitraj.ocp.stagewise.transcribe_stagewise`; exact Hessian, Riccati
+    factorization stage by stage).
 
-    ``guess`` and the result's ``z``/``values`` are physical (IPOPT works on the scaled
-    variables). Progress (one line per IPOPT iteration) is printed when ``verbose``.
+    ``guess`` and the result's ``z``/``values`` are physical (the solver works on its own
+    ``x``). Progress (one line per iteration) is printed when ``verbose``. ``options``
+    are IPOPT's (``"ipopt.<name>"``) or FATROP's (``"fatrop.<name>"``); the other
+    solver's are ignored.
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
     t0 = time.perf_counter()
-    opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter), "ipopt.tol": tol,
-            "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes", "print_time": False,
-            "ipopt.mu_strategy": "adaptive", "grad_f": nlp.grad_f, "jac_g": nlp.jac_g,
-            "hess_lag": nlp.hess_l, **MUMPS_OPTIONS}
-    if options:
-        opts.update(options)
-    solver = ca.nlpsol("solver", "ipopt", {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
+    own = {k: v for k, v in (options or {}).items() if k.startswith(solver + ".")}
+    if solver == "ipopt":
+        opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter),
+                "ipopt.tol": tol, "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes",
+                "print_time": False, "ipopt.mu_strategy": "adaptive", **MUMPS_OPTIONS}
+    else:
+        if nlp.structure is None:
+            raise ValueError("FATROP needs a stage-wise NLP (transcribe_stagewise)")
+        st = nlp.structure
+        opts = {"structure_detection": "manual", "N": st["N"], "nx": st["nx"],
+                "nu": st["nu"], "ng": st["ng"], "print_time": False,
+                "fatrop.max_iter": int(max_iter), "fatrop.tol": tol,
+                "fatrop.print_level": 5 if verbose else 0,
+                **{"fatrop." + k: v for k, v in FATROP_OPTIONS.items()}}
+    if solver == "ipopt":
+        opts.update({"grad_f": nlp.grad_f, "jac_g": nlp.jac_g, "hess_lag": nlp.hess_l})
+    else:            # FATROP takes the same derivatives through the function cache
+        opts["cache"] = _fatrop_functions(nlp)
+    opts.update(own)
+    fat = {k[len("fatrop."):]: opts.pop(k) for k in list(opts) if k.startswith("fatrop.")}
+    if fat:
+        opts["fatrop"] = fat
+    sol_f = ca.nlpsol("solver", solver, {"x": nlp.x, "p": nlp.p, "f": nlp.f, "g": nlp.g}, opts)
     build = time.perf_counter() - t0 + nlp.build_time
     if verbose:
-        print(f"{label}NLP: {nlp.layout.size} variables, {nlp.g.shape[0]} constraints, "
+        print(f"{label}NLP: {nlp.size} variables, {nlp.g.shape[0]} constraints, "
               f"built in {build:.2f} s (compile {nlp.compile_time:.2f} s)", flush=True)
+    lbx, ubx = nlp.bounds_x()
     t1 = time.perf_counter()
-    sol = solver(x0=nlp.scaled(guess), lbx=nlp.scaled(nlp.lbz), ubx=nlp.scaled(nlp.ubz),
-                 lbg=nlp.lbg, ubg=nlp.ubg)
+    sol = sol_f(x0=nlp.scaled(guess), lbx=lbx, ubx=ubx, lbg=nlp.lbg, ubg=nlp.ubg)
     solve_time = time.perf_counter() - t1
     sys.stdout.flush()
-    stats = solver.stats()
-    z = nlp.physical(np.array(sol["x"]).ravel())
-    status = stats.get("return_status", "unknown")
+    stats = sol_f.stats()
+    x = np.array(sol["x"]).ravel()
+    z = nlp.physical(x)
+    status = str(stats.get("return_status", stats.get("unified_return_status", "unknown")))
     success = bool(stats.get("success", False))
-    viol, worst = nlp.violation(z)
+    iters = int(stats.get("iter_count", stats.get("iterations_count", -1)))
+    if solver == "fatrop" and iters < 0:
+        iters = int(stats.get("fatrop", {}).get("iterations_count", -1))
+    viol, worst = nlp.violation_x(x)
+    name = "IPOPT" if solver == "ipopt" else "FATROP"
     return NLPResult(success=success, status=status,
-                     message=f"IPOPT: {status} after {stats.get('iter_count', -1)} iterations",
+                     message=f"{name}: {status} after {iters} iterations",
                      z=z, values=nlp.layout.unpack(z), objective=float(sol["f"]),
-                     iterations=int(stats.get("iter_count", -1)), solve_time=solve_time,
+                     iterations=iters, solve_time=solve_time,
                      build_time=build, max_violation=viol, worst_constraint=worst)
+
+
+def _fatrop_functions(nlp: NLP) -> dict:
+    """The structured derivatives of ``nlp`` under the names and signatures FATROP's
+    casadi interface asks its oracle for (``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``
+    with the full symmetric Hessian)."""
+    x = ca.MX.sym("x", nlp.size)
+    p = ca.MX.sym("p", 0)
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", nlp.g.shape[0])
+    _, grad = nlp.grad_f(x, p)
+    g, jac = nlp.jac_g(x, p)
+    upper = nlp.hess_l(x, p, lam_f, lam_g)
+    full = upper + upper.T - ca.diag(ca.diag(upper))
+    return {"nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [grad], ["x", "p"], ["grad_f_x"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"],
+                                     ["g", "jac_g_x"]),
+            "nlp_hess_l": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g],
+                                      [lam_f * grad + ca.mtimes(jac.T, lam_g), full],
+                                      ["x", "p", "lam_f", "lam_g"],
+                                      ["grad_gamma_x", "hess_gamma_x_x"])}

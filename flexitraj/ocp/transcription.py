@@ -238,6 +238,49 @@ class Collocation:
             Q += np.outer(row, row) / (h / 2)
         return Q
 
+    def penalty_rows(self, *, jerk: float = 0.0, snap: float = 0.0, crackle: float = 0.0,
+                     crackle_ends: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """The penalties of :meth:`jerk_quadratic`, :meth:`snap_quadratic` and
+        :meth:`crackle_quadratic` (with these weights) as weighted squares:
+        ``R`` (m × n_points) and ``w`` (m,) with ``R^T diag(w) R`` equal to their sum, each
+        row local to one interval (jerk, snap) or one knot (crackle)."""
+        K = self.n_points
+        rows, wts = [], []
+
+        def row(idx, coef, weight):
+            r = np.zeros(K)
+            r[idx] = coef
+            rows.append(r)
+            wts.append(weight)
+
+        c1 = np.array([-3.0, 4.0, -1.0])
+        c2 = np.array([2.0, -4.0, 2.0])
+        for k, h in enumerate(self.widths):
+            if jerk:
+                if self.hs:
+                    i = [2 * k, 2 * k + 1, 2 * k + 2]
+                    # ∫ jerk² = ((J0 + J1)²/4 + (J1 - J0)²/12) / h, J = h·jerk at the ends
+                    row(i, c1 + c2, jerk / h)
+                    row(i, c2 / np.sqrt(3.0), jerk / h)
+                else:
+                    row([k, k + 1], [-1.0, 1.0], jerk / h)
+            if snap and self.hs:
+                row([2 * k, 2 * k + 1, 2 * k + 2], c2, 4.0 * snap / h ** 3)
+        if crackle and self.hs:
+            for k in range(self.N - 1):
+                h0, h1 = self.widths[k], self.widths[k + 1]
+                r = np.zeros(K)
+                r[2 * k:2 * k + 3] -= 2 * c2 / h0 ** 2
+                r[2 * k + 2:2 * k + 5] += 2 * c2 / h1 ** 2
+                rows.append(r)
+                wts.append(crackle / ((h0 + h1) / 2))
+            for k, i in ((0, 0), (self.N - 1, K - 3)) if crackle_ends else ():
+                h = self.widths[k]
+                row(list(range(i, i + 3)), 2 * c2 / h ** 2, crackle / (h / 2))
+        if not rows:
+            return np.zeros((0, K)), np.zeros(0)
+        return np.array(rows), np.array(wts)
+
     # ------------------------------------------------------------- interpolation
     def interval_of(self, t):
         """Interval index k (0..N-1) and local time ``tau = t - t_k`` for times ``t``."""

@@ -247,15 +247,15 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
              ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
     dt_inv = ca.DM(1.0 / np.diff(colloc.t)).T
     zr = W["zmp_rate"]
-    ms_quad = (ms.quadratic(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
-               if ms is not None else None)
+    ms_squares = (ms.squares(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
+                  if ms is not None else None)
 
-    def quadratic(c, Z):
+    def squares(c, Z):
         dz = Z["e"][0:2, 1:] - Z["e"][0:2, :-1]          # ∫|dZMP/dt|² over the points
-        out = zr * ca.sum2(dt_inv * ca.sum1(dz * dz))
-        return out + ms_quad(c, Z) if ms_quad is not None else out
+        out = [(dz, zr * ca.repmat(dt_inv, 2, 1))]
+        return out + ms_squares(c, Z) if ms_squares is not None else out
 
-    extra = dict(extra=int(e.shape[0]), quadratic=quadratic, motor_side=ms)
+    extra = dict(extra=int(e.shape[0]), squares=squares, motor_side=ms)
     if ms is not None:
         extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit)
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
