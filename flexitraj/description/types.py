@@ -392,6 +392,27 @@ class Transcription:
     (1 = uniform grid); see :func:`flexitraj.ocp.transcription.graded_knots`."""
 
 
+SOLVER_NAMES = ("ipopt", "fatrop")
+"""The NLP solvers of ``[solver] name``."""
+
+INITIAL_GUESSES = ("coarse", "blend")
+"""The initial guesses of a rigid reference, ``[solver] initial_guess``."""
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Which NLP solver synthesizes the references (``[solver]``)."""
+
+    name: str = "ipopt"
+    """``"ipopt"`` (IPOPT with MUMPS on the flat transcription) or ``"fatrop"`` (FATROP
+    on the stage-wise transcription, :mod:`flexitraj.ocp.stagewise`; Hermite–Simpson
+    only)."""
+    initial_guess: str = "coarse"
+    """``"coarse"``: a rigid reference starts from the same reference solved on a quarter
+    of the intervals (at least 8), interpolated; ``"blend"``: from the minimum-jerk blend
+    of the static postures at A and B."""
+
+
 @dataclass(frozen=True)
 class ReferenceOptions:
     """How the elastic reference is built (``elasticity_estimate`` scales C, Bxi)."""
@@ -448,4 +469,5 @@ class Problem:
     overrides: tuple[tuple[str, Any], ...] = ()
     undamped: tuple[tuple[str, str, str | None, str | None, str | None], ...] = field(
         default=(), repr=False)
+    solver: SolverOptions = field(default_factory=SolverOptions)
 

@@ -18,7 +18,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from flexitraj.description.types import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, Control, Motor, Point, Problem, ReferenceOptions, Robot,
-    SimulationOptions, Task, Transcription, Weights)
+    SimulationOptions, INITIAL_GUESSES, SOLVER_NAMES, SolverOptions, Task, Transcription, Weights)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError, ProblemWarning
 from flexitraj.description.fields import (_foot, _motor, _JointOverride, _joint, read_points)
@@ -356,6 +356,16 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
         end_refinement=tr.num("end_refinement", 1.0, lo=1.0, hi=100.0))
     tr.finish()
 
+    sv = t.sub("solver")
+    sv = sv if sv is not None else _Table({}, file, "solver")
+    solver = SolverOptions(name=sv.str("name", "ipopt", choices=SOLVER_NAMES),
+                           initial_guess=sv.str("initial_guess", "coarse",
+                                                choices=INITIAL_GUESSES))
+    sv.finish()
+    if solver.name == "fatrop" and transcription.scheme != "hermite-simpson":
+        raise ProblemError("FATROP needs the stage-wise transcription, which exists for the "
+                           "hermite-simpson scheme only", file=file, table="solver", field="name")
+
     rf = t.sub("reference")
     rf = rf if rf is not None else _Table({}, file, "reference")
     reference = ReferenceOptions(
@@ -380,7 +390,7 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
     return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
                    transcription=transcription, reference=reference, simulation=simulation,
                    description=description, text=text + ("\n" + robot_text if robot_text else ""),
-                   sha256=h.hexdigest(), overrides=_freeze(items))
+                   sha256=h.hexdigest(), overrides=_freeze(items), solver=solver)
 
 
 TRUNK_FRAME = "trunk_x"

@@ -284,9 +284,9 @@ def transcribe_stagewise(ocp: MechanicalOCP, colloc: Collocation, *, verbose: bo
     aff_d0 = pc.d0[~drop]
     aff_names = list(names[~drop])
     if drop.any():                  # they hold on any motion of the chain
-        y = _chain_sample(V, gap_matrix(nb), N, np.random.default_rng(0))
-        res = DP[np.flatnonzero(drop)] @ y
-        ref = np.abs(DP[np.flatnonzero(drop)]).multiply(np.abs(y)).sum(axis=1)
+        y = _chain_sample(V, gap_matrix(len(V)), N, np.random.default_rng(0))
+        res = DP[np.flatnonzero(drop)] @ y[:nb]
+        ref = np.abs(DP[np.flatnonzero(drop)]).multiply(np.abs(y[:nb])).sum(axis=1)
         if np.any(np.abs(res) > 1e-9 * np.maximum(np.asarray(ref).ravel(), 1e-300)):
             raise AssertionError("the integrator chain does not satisfy the collocation rows")
     # ---- bounds of the z entries that are not variables any more: affine rows
