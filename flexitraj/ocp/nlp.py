@@ -636,6 +636,12 @@ class NLPResult:
     build_time: float
     max_violation: float
     worst_constraint: str
+    timing: dict = field(default_factory=dict)
+    """Where the solve time went [s]: ``functions`` (the NLP's function and derivative
+    evaluations), ``linear`` (the KKT solves: FATROP's search directions; for IPOPT only
+    when its timing statistics are written, see ``benchmarks/bench_solver.py``) and
+    ``solver`` (the rest of the solver's own work, the KKT solves included where
+    ``linear`` is absent)."""
 
 
 MUMPS_OPTIONS = {"ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
@@ -712,11 +718,18 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
         iters = int(stats.get("fatrop", {}).get("iterations_count", -1))
     viol, worst = nlp.violation_x(x)
     name = "IPOPT" if solver == "ipopt" else "FATROP"
+    functions = sum(float(v) for k, v in stats.items()
+                    if k.startswith("t_wall_nlp_") and isinstance(v, (int, float)))
+    timing = {"functions": functions, "solver": max(solve_time - functions, 0.0)}
+    if solver == "fatrop" and "fatrop" in stats:
+        timing["linear"] = float(stats["fatrop"].get("compute_sd_time", 0.0))
+        timing["solver"] = max(timing["solver"] - timing["linear"], 0.0)
     return NLPResult(success=success, status=status,
                      message=f"{name}: {status} after {iters} iterations",
                      z=z, values=nlp.layout.unpack(z), objective=float(sol["f"]),
                      iterations=iters, solve_time=solve_time,
-                     build_time=build, max_violation=viol, worst_constraint=worst)
+                     build_time=build, max_violation=viol, worst_constraint=worst,
+                     timing=timing)
 
 
 def _fatrop_functions(nlp: NLP) -> dict:
@@ -731,10 +744,12 @@ def _fatrop_functions(nlp: NLP) -> dict:
     g, jac = nlp.jac_g(x, p)
     upper = nlp.hess_l(x, p, lam_f, lam_g)
     full = upper + upper.T - ca.diag(ca.diag(upper))
-    return {"nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [grad], ["x", "p"], ["grad_f_x"]),
-            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"],
+    # (dense vectors: the interface reads the gradients as dense arrays)
+    return {"nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [ca.densify(grad)], ["x", "p"],
+                                      ["grad_f_x"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [ca.densify(g), jac], ["x", "p"],
                                      ["g", "jac_g_x"]),
             "nlp_hess_l": ca.Function("nlp_hess_l", [x, p, lam_f, lam_g],
-                                      [lam_f * grad + ca.mtimes(jac.T, lam_g), full],
+                                      [ca.densify(lam_f * grad + ca.mtimes(jac.T, lam_g)), full],
                                       ["x", "p", "lam_f", "lam_g"],
                                       ["grad_gamma_x", "hess_gamma_x_x"])}

@@ -87,7 +87,7 @@ def _row_stages(R: sp.csr_matrix, stage: np.ndarray):
 
 
 def transcribe_stagewise(ocp: MechanicalOCP, colloc: Collocation, *, verbose: bool = False,
-                         scale: dict | None = None) -> NLP:
+                         scale: dict | None = None, guess: np.ndarray | None = None) -> NLP:
     """The NLP of ``ocp`` on ``colloc`` in stage-wise form (see module).
 
     Parameters
@@ -98,7 +98,10 @@ def transcribe_stagewise(ocp: MechanicalOCP, colloc: Collocation, *, verbose: bo
         ``v``: no integrator chain).
     scale : dict, optional
         ``{"q" | "v" | "a" | "e": (rows,)}`` as for :meth:`MechanicalOCP.transcribe`; the
-        jerk, snap and carried values take theirs from them.
+        jerk, snap and carried values take theirs from them, or from ``guess``.
+    guess : ndarray, shape (nz,), optional
+        A physical ``z`` (the initial guess): the jerk, its jumps and the snap are then
+        scaled by their magnitude in it (per coordinate, at least the default).
 
     Returns
     -------
@@ -365,6 +368,16 @@ def transcribe_stagewise(ocp: MechanicalOCP, colloc: Collocation, *, verbose: bo
     Perm = sp.csr_matrix((np.ones(size), (np.arange(size), pos)), shape=(size, size))
     # ---- scales of the variables (physical y = sigma * x)
     sig = _scales(V, size, scale or {}, n, ne, T)
+    guess_of = _guesser(V, X, carries, colloc, n, ne, jumps, pc, zi)
+    if guess is not None:          # the chain's own variables by their size in the guess
+        yg = np.abs(guess_of(np.asarray(guess, float)))
+        lab = np.array([lb.split(":")[-1] for lb in V.label], dtype=object)
+        idx = np.asarray(V.index)
+        for name in ("j", "dj", "s"):
+            for i in range(n):
+                sel = (lab == name) & (idx == i)
+                if sel.any():
+                    sig[sel] = max(float(sig[sel][0]), float(yg[sel].max()))
     Sg = sp.diags(sig[order_v])
     # x[pos[v]] = y[v] / sig[v]: y = Perm @ Sg @ x
     Pl = widen(P) @ Perm @ Sg                   # z = Pl x
@@ -408,7 +421,6 @@ def transcribe_stagewise(ocp: MechanicalOCP, colloc: Collocation, *, verbose: bo
     nlp.structure = {"N": N, "nx": nx, "nu": nu, "ng": ng}
     nlp.lift = sp.csr_matrix(Pl)
     nlp.lbx, nlp.ubx = lbx, ubx
-    guess_of = _guesser(V, X, carries, colloc, n, ne, jumps, pc, zi)
     nlp.to_solver = lambda z: guess_of(np.asarray(z, float))[order_v] / sig[order_v]
     nlp.scale = None
     nlp.build_time = time.perf_counter() - t0

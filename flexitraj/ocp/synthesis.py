@@ -64,7 +64,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                estimate_model: ElasticModel | None = None,
                rigid_model: ElasticModel | None = None,
                model: ElasticModel | None = None,
-               progress=None) -> Reference:
+               progress=None, solver_options: dict | None = None) -> Reference:
     """Synthesize a reference trajectory for ``problem.task``.
 
     Parameters
@@ -94,6 +94,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     model : ElasticModel, optional
         Deprecated (a DeprecationWarning): the plant model for a rigid reference, the
         estimate model for an elastic one. Use ``plant_model`` / ``estimate_model``.
+    solver_options : dict, optional
+        Options of the NLP solver, ``{"ipopt.<name>": value}`` or
+        ``{"fatrop.<name>": value}`` (the other solver's are ignored), over flexitraj's
+        own (:data:`~flexitraj.ocp.nlp.MUMPS_OPTIONS`, :data:`WARM_START_OPTIONS`).
     progress : callable, optional
         ``progress(line)`` is called with a short line at each stage (the models, the
         postures at A and B, the NLP and its compiled functions, IPOPT, done); default:
@@ -162,7 +166,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             warm_start = synthesize(problem, reference="rigid", intervals=colloc.N,
                                     scheme=colloc.scheme, end_refinement=refine,
                                     verbose=verbose, max_iter=max_iter,
-                                    rigid_model=rigid_model, progress=progress)
+                                    rigid_model=rigid_model, progress=progress,
+                                    solver_options=solver_options)
     coarse = None
     if (warm_start is None and problem.solver.initial_guess == "coarse"
             and colloc.N >= 2 * coarse_intervals(colloc.N)):
@@ -172,7 +177,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             coarse = synthesize(problem, reference="rigid", intervals=Nc, scheme=colloc.scheme,
                                 end_refinement=refine, verbose=verbose, max_iter=max_iter,
                                 plant_model=plant_model, rigid_model=rigid_model,
-                                progress=progress)
+                                progress=progress, solver_options=solver_options)
             warm_start = coarse
         except SolverError as exc:
             say(f"{label}the coarse solve failed ({exc.status}): starting from the blend")
@@ -233,7 +238,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     t_nlp = time.perf_counter()
     solver = problem.solver.name
     if solver == "fatrop":
-        nlp = transcribe_stagewise(ocp, colloc, verbose=verbose, scale=scale)
+        nlp = transcribe_stagewise(ocp, colloc, verbose=verbose, scale=scale,
+                                   guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"],
+                                                   guess.get("e")))
     else:
         nlp = ocp.transcribe(colloc, verbose=verbose, scale=scale)
     say(f"{label}{solver.upper()}: solving {nlp.size} variables, {int(nlp.g.shape[0])} "
@@ -243,7 +250,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
     # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
     # walks far away)
-    options = WARM_START_OPTIONS if same_grid else None
+    options = dict(WARM_START_OPTIONS if same_grid else {}, **(solver_options or {}))
     res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"],
                                          guess.get("e")),
                     verbose=verbose, max_iter=max_iter, options=options, label=label,
@@ -258,6 +265,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
              "model_build_time": build_models, "max_violation": res.max_violation,
              "worst_constraint": res.worst_constraint, "variables": nlp.size,
              "constraints": int(nlp.g.shape[0]), "message": res.message, "solver": solver,
+             "timing": res.timing,
              "problem_sha256": problem.sha256}
     if coarse is not None:
         stats["coarse_intervals"] = coarse.intervals
