@@ -96,7 +96,8 @@ def main(argv=None) -> int:
                      f"max|q - q_64| {err:.1e} rad, max|ZMP - ZMP_64| {zerr * 1e3:.3g} mm")
     t_fl, f = best_of(lambda: ft.simulate(problem, ref, plant="mujoco-floor"), repeat)
     show("mujoco-floor, RK4 x 8 (whole call, settling included)", t_fl,
-         f"settled in {f.settle_time:.3g} s of simulated time")
+         f"settled in {f.settle_time:.3g} s of simulated time; max tilt "
+         f"{np.max(f.foot_tilt) * 1e3:.3g} mrad, lift-off {f.liftoff_time}")
     show("  of which the stepping loop of the 0.75 s", f.timings["integrate"], loop=True)
     if args.laws:
         import dataclasses
