@@ -11,7 +11,8 @@ For each problem and grid: ``synthesize`` the rigid reference, then the elastic 
 (``simulate``, the problem's controller and initial state) and report, per reference,
 the objective, the peak ``|u°|`` and the largest ``|Δu°|`` per millisecond of the
 reference (resampled at 1 ms), the closed-loop max and RMS ZMP error, the time with the
-ZMP outside the foot, the max link error ``|q° − q|``, and the build and solve times.
+ZMP outside the foot, the max link error ``|q° − q|``, the build and solve times, and in
+the JSON also the IPOPT iterations and ``stats["motor_side_gap"]`` (elastic).
 The grid is the problem's (scheme, ``end_refinement``) with ``intervals`` replaced.
 Uses only the public API, so the same script measures any version of flexitraj.
 """
@@ -68,7 +69,8 @@ def measure(problem, N: int, *, models: dict, save: Path | None = None) -> dict:
                "u_sim_peak": m["u_peak"],
                "build_time": float(ref.stats.get("nlp_build_time", np.nan)),
                "solve_time": float(ref.stats.get("solve_time", np.nan)),
-               "iterations": int(ref.stats.get("iterations", -1)), "wall_time": wall}
+               "iterations": int(ref.stats.get("iterations", -1)), "wall_time": wall,
+               "motor_side_gap": float(ref.stats.get("motor_side_gap", np.nan))}
         out[kind] = row
     return out
 
