@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     names = a.problems
     if names is None:
         names = sorted(p.stem for p in (ROOT / "problems").glob("*.toml")
-                       if "[task]" in p.read_text())
+                       if ft.load_problem(p).task is not None)
     results = {"problems": {}, "grid": {}}
     for name in names:
         base = ft.load_problem(ROOT / "problems" / f"{name}.toml")

@@ -283,7 +283,7 @@ for s in STIFFNESS_SCALES:
         true_s.reference, elasticity_estimate=1.0))          # the exact elasticity
     plant = ft.build_model(true_s.robot)
     ref_s = ft.synthesize(true_s, reference="elastic", intervals=N, warm_start=refs["rigid"],
-                          model=plant)
+                          estimate_model=plant)
     for kind, ref in (("rigid", refs["rigid"]), ("elastic", ref_s)):
         sim = simulate(true_s, ref, model=plant)
         rows.append({"scale": float(s), "kind": kind, **_row(ref, sim, problem.robot.foot)})

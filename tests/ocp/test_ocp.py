@@ -652,12 +652,11 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 @pytest.mark.slow
 def test_rigid_limit_approaches_rigid_reference(rigid_soft, rigid_limit):
     """max|q° - q°_rigid| and the objective gap to the rigid optimum fall monotonically as
-    the stiffness grows. (Measured on the current formulation: 4.4e-2, 4.0e-2, 1.8e-3,
-    1.7e-4 rad for k = 1, 10, 100, 1000, objective gap 0.44, 0.22, 0.029, 0.0018, the
-    x 100 and x 1000 solves not converged to IPOPT's tolerance; before the motor side entered the elastic NLP
-    1.75e-2, 1.22e-2, 8.7e-3, 2.8e-3 rad, objective gap 0.21, 0.090, 0.050, 0.013. Up to k = 100 the
-    sole's zero-jerk end rows hold, and with them the continuous motion's sole layer at
-    the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves
+    the stiffness grows. (Measured on the half step in its lane, N = 40 graded: 8.7e-2,
+    7.7e-2, 1.0e-3, 3.0e-5 rad for k = 1, 10, 100, 1000, objective gap 0.56, 0.33, 0.025,
+    0.0018, the x 100 and x 1000 solves not converged to IPOPT's tolerance. Up to k = 100
+    the sole's zero-jerk end rows hold, and with them the continuous motion's sole layer
+    at the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves
     omega and the rows are dropped, see MechanicalOCP.driven_frequency.)"""
     dq = np.array([r["dq"] for r in rigid_limit])
     gap = np.array([r["objective"] for r in rigid_limit]) - rigid_soft.stats["objective"]
