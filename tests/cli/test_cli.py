@@ -36,7 +36,7 @@ N = "12"                       # collocation intervals of the good runs
 N_FAIL = "10"                  # ... of the runs made to fail
 NAME = "halfstep13"            # problem.name -> results/<problem>/<run>
 # wall-time keys of a reference's stats (they differ between two identical solves)
-TIME_KEYS = {"nlp_build_time", "solve_time", "model_build_time"}
+TIME_KEYS = {"nlp_build_time", "solve_time", "model_build_time", "timing", "coarse_solve_time"}
 FIGURES_OF_A_REFERENCE = {"fig07_motor_angles.png", "fig13_zmp_path.png", "stick_figure.png"}
 
 
