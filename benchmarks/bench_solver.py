@@ -19,8 +19,8 @@ time, iterations, time per iteration, and its split between
 * the function and derivative evaluations (casadi's ``t_wall_nlp_*``),
 * the rest of the solver's work (line search, filter, bookkeeping);
 
-with a coarse guess, the coarse solve's iterations and time are reported and included
-in the totals.
+with a coarse guess, the coarse solve's iterations and time are reported beside the fine
+solve's (``solve_time`` and the time per iteration are the fine solve's).
 
 Part 2, the rigid half step of ``problems/halfstep13.toml`` against the grid (``--grids``):
 time per iteration of each solver (``--grid-solvers``), from the coarse guess, and the

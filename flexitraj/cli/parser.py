@@ -116,7 +116,7 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("-o", "--output", help="output file (default: stdout)")
     c.add_argument("--floor", action="store_true",
                    help="the stance foot free on a floor (default: welded to the world)")
-    c = problem_cmd("optimize", "synthesize a reference trajectory (IPOPT)",
+    c = problem_cmd("optimize", "synthesize a reference trajectory ([solver]: IPOPT by default)",
                     example="reference.elasticity_estimate=0.8")
     c.add_argument("--reference", choices=("rigid", "elastic"), default="rigid",
                    help="the reference to synthesize: rigid (the springs ignored) or elastic "

@@ -409,8 +409,9 @@ class SolverOptions:
     only)."""
     initial_guess: str = "coarse"
     """``"coarse"``: a rigid reference starts from the same reference solved on a quarter
-    of the intervals (at least 8), interpolated; ``"blend"``: from the minimum-jerk blend
-    of the static postures at A and B."""
+    of the intervals (at least 8, itself from the blend), interpolated; on fewer than 16
+    intervals, and with ``"blend"``, from the minimum-jerk blend of the static postures at
+    A and B."""
 
 
 @dataclass(frozen=True)

@@ -98,8 +98,8 @@ class MechanicalOCP:
         ``lb <= rows <= ub`` (scalars or arrays).
     squares : callable, optional
         ``squares(colloc, Z) -> [(rows, weights), ...]``: weighted squares
-        ``Σ weights · rows²`` (rows linear in ``z``; weights ≥ 0, of the rows' shape or
-        broadcast to them) added to
+        ``Σ weights · rows²`` (rows a matrix linear in ``z``; weights ≥ 0, of the rows'
+        shape or broadcast to it by numpy's rules) added to
         the objective; each row stays whole in one stage of a stage-wise transcription.
     quadratic : callable, optional
         ``quadratic(colloc, Z) -> scalar``, a quadratic form of ``z`` (no linear or
@@ -353,14 +353,17 @@ class MechanicalOCP:
         if self.squares is not None:
             zs = ca.MX.sym("z", nz)
             for expr, wt in self.squares(colloc, layout.unpack(zs)):
+                shape = (int(expr.shape[0]), int(expr.shape[1]))
                 expr = ca.vec(expr)
-                J = ca.Function("R", [zs], [ca.jacobian(expr, zs), expr])(np.zeros(nz))
-                if np.abs(np.array(ca.densify(J[1]))).max(initial=0.0) > 0:
-                    raise ValueError("a squared row of the objective must be linear in z")
+                jac = ca.jacobian(expr, zs)
+                J = ca.Function("R", [zs], [jac, expr])(np.zeros(nz))
+                if (ca.depends_on(jac, zs)
+                        or np.abs(np.array(ca.densify(J[1]))).max(initial=0.0) > 0):
+                    raise ValueError("a squared row of the objective must be linear in z "
+                                     "(no constant part)")
                 m = int(expr.shape[0])
-                wt = np.asarray(wt, float)
-                wt = (wt.ravel(order="F") if wt.ndim == 2     # as casadi's vec: by column
-                      else np.broadcast_to(wt, (m,)).ravel())
+                # the rows' shape (or broadcast to it), ordered as casadi's vec: by column
+                wt = np.broadcast_to(np.asarray(wt, float), shape).ravel(order="F")
                 if np.any(wt < 0):
                     raise ValueError("the weights of squared rows must be >= 0")
                 Rs.append(sp.csr_matrix(_from_dm(ca.DM(J[0]))))
@@ -474,17 +477,39 @@ class Pieces:
 
 
 def assemble(pc: Pieces, *, D: sp.spmatrix, d0: np.ndarray, M: sp.spmatrix, Q: sp.spmatrix,
-             lbg: np.ndarray, ubg: np.ndarray, gnames: tuple, order: np.ndarray | None,
-             node_weights: np.ndarray | None = None) -> "NLP":
-    """The NLP over a solver vector ``x`` (``D.shape[1]``) from the parts of ``pc``:
-    affine rows ``D x + d0``, node inputs ``W = M x``, objective ``Σ c L(W) + x^T Q x``
-    with exact structured derivatives; the rows are ``[affine; node rows point by point]``,
-    permuted by ``order`` (``g = rows[order]``; ``None``: as they are). ``lbg``, ``ubg``
-    and ``gnames`` are in the permuted order."""
+             lbg: np.ndarray, ubg: np.ndarray, gnames: tuple,
+             order: np.ndarray | None) -> "NLP":
+    """The NLP over a solver vector ``x`` from the node functions of ``pc``, with exact
+    structured derivatives (the Hessian ``M^T blockdiag(∇²ℓ_k) M + 2 Q``).
+
+    Parameters
+    ----------
+    pc : Pieces
+        Its node functions, parameters, quadrature weights ``c`` and node count ``Kt``.
+    D : sparse, shape (m, nx)
+        Affine rows ``D x + d0`` over the solver's ``x``.
+    d0 : ndarray, shape (m,)
+    M : sparse, shape (node_width · Kt, nx)
+        Node inputs ``W = M x``, node by node.
+    Q : sparse, shape (nx, nx)
+        Symmetric quadratic objective term ``x^T Q x`` (added to ``Σ c L(W)``).
+    lbg, ubg : ndarray, shape (m + ng · Kt,)
+        Row bounds, in the order of ``g``.
+    gnames : tuple of str, length m + ng · Kt
+        Row names, in the order of ``g``.
+    order : ndarray of int, shape (m + ng · Kt,), or None
+        ``g = rows[order]`` with ``rows = [affine; node rows point by point]`` (``None``:
+        as they are).
+
+    Returns
+    -------
+    NLP
+        Without scales, lift or structure (the caller sets them).
+    """
     nx, Kt, nw, ng = D.shape[1], pc.n_nodes, pc.node_width, pc.ng
     Ddm, Mdm, Qz = _to_dm(D), _to_dm(M), _to_dm(sp.csc_matrix(Q))
     pv = [] if pc.parameters is None else [ca.DM(pc.parameters)]
-    c = ca.DM(pc.weights if node_weights is None else node_weights)
+    c = ca.DM(pc.weights)
     x = ca.MX.sym("x", nx)
     p = ca.MX.sym("p", 0)
     Wm = ca.reshape(ca.mtimes(Mdm, x), nw, Kt)
@@ -638,10 +663,9 @@ class NLPResult:
     worst_constraint: str
     timing: dict = field(default_factory=dict)
     """Where the solve time went [s]: ``functions`` (the NLP's function and derivative
-    evaluations), ``linear`` (the KKT solves: FATROP's search directions; for IPOPT only
-    when its timing statistics are written, see ``benchmarks/bench_solver.py``) and
-    ``solver`` (the rest of the solver's own work, the KKT solves included where
-    ``linear`` is absent)."""
+    evaluations, casadi's ``t_wall_nlp_*``), ``solver`` (the rest: the solver's own work)
+    and, for FATROP, ``linear`` (its search directions, then not in ``solver``). IPOPT's
+    KKT share is in its timing statistics (``benchmarks/bench_solver.py`` reads them)."""
 
 
 MUMPS_OPTIONS = {"ipopt.mumps_pivot_order": 0, "ipopt.mumps_scaling": 0,
@@ -670,13 +694,15 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
 
     ``guess`` and the result's ``z``/``values`` are physical (the solver works on its own
     ``x``). Progress (one line per iteration) is printed when ``verbose``. ``options``
-    are IPOPT's (``"ipopt.<name>"``) or FATROP's (``"fatrop.<name>"``); the other
-    solver's are ignored.
+    are IPOPT's (``"ipopt.<name>"``), FATROP's (``"fatrop.<name>"``) or casadi's
+    ``nlpsol`` options (no prefix); the other solver's are ignored.
     """
     if solver not in SOLVERS:
         raise ValueError(f"unknown solver {solver!r}; expected one of {SOLVERS}")
     t0 = time.perf_counter()
-    own = {k: v for k, v in (options or {}).items() if k.startswith(solver + ".")}
+    other = "fatrop." if solver == "ipopt" else "ipopt."
+    # the solver's own options and casadi's (unprefixed); the other solver's are ignored
+    own = {k: v for k, v in (options or {}).items() if not k.startswith(other)}
     if solver == "ipopt":
         opts = {"ipopt.linear_solver": "mumps", "ipopt.max_iter": int(max_iter),
                 "ipopt.tol": tol, "ipopt.print_level": 5 if verbose else 0, "ipopt.sb": "yes",
@@ -711,8 +737,11 @@ def solve_nlp(nlp: NLP, *, guess: np.ndarray, verbose: bool = True,
     stats = sol_f.stats()
     x = np.array(sol["x"]).ravel()
     z = nlp.physical(x)
-    status = str(stats.get("return_status", stats.get("unified_return_status", "unknown")))
     success = bool(stats.get("success", False))
+    status = stats.get("return_status", "unknown")
+    if solver == "fatrop":          # FATROP's return code: 0 is success
+        status = "Solve_Succeeded" if success else f"FATROP_return_code_{status}"
+    status = str(status)
     iters = int(stats.get("iter_count", stats.get("iterations_count", -1)))
     if solver == "fatrop" and iters < 0:
         iters = int(stats.get("fatrop", {}).get("iterations_count", -1))

@@ -15,6 +15,8 @@ Both link motions are C³ splines (Hermite–Simpson with a continuous jerk).
 """
 from __future__ import annotations
 
+import dataclasses
+
 import time
 import warnings
 
@@ -34,7 +36,7 @@ from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
 
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone",
                       "fatrop.mu_init": 1.0e-4}
-"""IPOPT options of a warm-started solve."""
+"""Solver options of a warm-started solve (IPOPT's and FATROP's)."""
 
 
 def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
@@ -50,7 +52,9 @@ def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.nd
 
 def coarse_intervals(intervals: int) -> int:
     """Intervals of the coarse solve that starts a rigid reference on ``intervals``
-    (``[solver] initial_guess = "coarse"``): a quarter of them, at least 8. Measured on
+    (``[solver] initial_guess = "coarse"``): a quarter of them, at least 8; a grid of
+    fewer than twice that (N < 16) starts from the blend. The coarse solve itself starts
+    from the blend (one level). Measured on
     halfstep13 at N = 50: 50 IPOPT iterations (6.5 s) from the minimum-jerk blend; 14
     (2.0 s) from the solution on 12 intervals (43 iterations, 0.7 s), the same optimum."""
     return max(8, int(intervals) // 4)
@@ -79,8 +83,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         Initial guess (e.g. a rigid reference for an elastic solve), sampled on this
         grid. For an elastic reference without one, the rigid reference is solved
         first; for a rigid one, with ``[solver] initial_guess = "coarse"`` (the
-        default), the same reference on :func:`coarse_intervals` intervals. On the same grid IPOPT starts with :data:`WARM_START_OPTIONS` (a small
-        barrier parameter, so that it stays near the warm start).
+        default), the same reference on :func:`coarse_intervals` intervals. On the
+        same grid the solver starts with :data:`WARM_START_OPTIONS` (a small barrier
+        parameter, so that it stays near the warm start).
     verbose : bool
         Print IPOPT's iteration lines and a summary.
     plant_model : ElasticModel, optional
@@ -168,20 +173,27 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                                     verbose=verbose, max_iter=max_iter,
                                     rigid_model=rigid_model, progress=progress,
                                     solver_options=solver_options)
+    if problem.solver.name == "fatrop" and colloc.scheme != "hermite-simpson":
+        raise ProblemError("FATROP needs the stage-wise transcription, which exists for the "
+                           f"hermite-simpson scheme only, not {colloc.scheme!r}",
+                           file=problem.file, table="solver", field="name")
+    build_models = time.perf_counter() - t0
     coarse = None
     if (warm_start is None and problem.solver.initial_guess == "coarse"
             and colloc.N >= 2 * coarse_intervals(colloc.N)):
         Nc = coarse_intervals(colloc.N)
         say(f"{label}its initial guess: the same reference on {Nc} intervals")
+        # one level: the coarse reference starts from the blend
+        blend = dataclasses.replace(problem, solver=dataclasses.replace(
+            problem.solver, initial_guess="blend"))
         try:
-            coarse = synthesize(problem, reference="rigid", intervals=Nc, scheme=colloc.scheme,
+            coarse = synthesize(blend, reference="rigid", intervals=Nc, scheme=colloc.scheme,
                                 end_refinement=refine, verbose=verbose, max_iter=max_iter,
                                 plant_model=plant_model, rigid_model=rigid_model,
                                 progress=progress, solver_options=solver_options)
             warm_start = coarse
         except SolverError as exc:
             say(f"{label}the coarse solve failed ({exc.status}): starting from the blend")
-    build_models = time.perf_counter() - t0
     say(f"{label}static postures at A and B")
 
     def pose(target, given):

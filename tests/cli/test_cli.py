@@ -525,6 +525,20 @@ def test_bad_set_exit_2(capsys, tmp_path, setting, field, fragment):
     assert list(tmp_path.iterdir()) == []          # nothing written
 
 
+@pytest.mark.parametrize("extra, field", [
+    (["--set", "solver.name=snopt"], "solver.name"),
+    (["--set", "solver.name=fatrop", "--scheme", "trapezoidal"], "solver.name"),
+])
+def test_bad_solver_exit_2(capsys, tmp_path, extra, field):
+    """A solver the scheme cannot take is refused, also when --scheme asks for it."""
+    rc, out, err = run_cli(capsys, "optimize", P13, *extra, "--intervals", N, "--quiet",
+                           "--results", tmp_path)
+    assert rc == 2
+    line = one_error_line(err)
+    assert "halfstep13.toml" in line and field in line, line
+    assert list(tmp_path.iterdir()) == []          # nothing written
+
+
 @pytest.mark.parametrize("argv", [
     ["frobnicate", str(P13)],
     ["model", str(P13), "--bogus"],

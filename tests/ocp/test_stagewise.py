@@ -92,9 +92,17 @@ def test_stagewise_nlp_equals_the_flat_one():
             assert name not in set(st.gnames)
             continue
         vs = np.sort(g_s[names_s == name])
-        if vs.size == vf.size:
-            np.testing.assert_allclose(vs, vf, rtol=1e-8, atol=1e-8 * (1 + np.abs(vf).max()),
-                                       err_msg=name)
+        assert vs.size == vf.size, name
+        np.testing.assert_allclose(vs, vf, rtol=1e-8, atol=1e-8 * (1 + np.abs(vf).max()),
+                                   err_msg=name)
+    # the bounds of the points that are no longer variables (the midpoints): rows with
+    # the value and the bounds of those entries of z
+    mid = np.array([nm.endswith("bounds (at a midpoint)") for nm in st.gnames])
+    at = _midpoint_bounded(flat, colloc)
+    assert mid.sum() == at.size > 0
+    np.testing.assert_allclose(np.sort(g_s[mid]), np.sort(z[at]), rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(np.sort(st.lbg[mid]), np.sort(flat.lbz[at]))
+    np.testing.assert_array_equal(np.sort(st.ubg[mid]), np.sort(flat.ubz[at]))
     # the stage structure: gap rows +1 on the next state, other rows on one stage
     J = np.array(ca.densify(jac_f(x, [])[1]))
     col0 = np.concatenate([[0], np.cumsum(np.array(S["nx"]) + np.array(S["nu"]))])
@@ -111,6 +119,46 @@ def test_stagewise_nlp_equals_the_flat_one():
         assert not np.delete(path, np.r_[col0[k]:col0[k + 1]], axis=1).any()
         row += S["ng"][k]
     assert row == J.shape[0]
+
+
+def _midpoint_bounded(flat, colloc):
+    """Indices of z at the midpoints with a finite bound."""
+    bounded = np.isfinite(flat.lbz) | np.isfinite(flat.ubz)
+    idx = []
+    for name, off, rows, cols in flat.layout.blocks:
+        for k in range(1, cols, 2):
+            for i in range(rows):
+                j = off + k * rows + i
+                if bounded[j]:
+                    idx.append(j)
+    return np.array(idx, int)
+
+
+def test_squares_weights_broadcast_and_linearity():
+    """Weights broadcast to the rows' shape by numpy's rules (column-major as casadi's
+    vec); a nonlinear squared row is refused."""
+    q, v, a = (ca.SX.sym(nm, 2) for nm in "qva")
+    node = ca.Function("node", [q, v, a], [ca.sumsqr(a), ca.SX(0, 1)])
+
+    def bounds(c):
+        K, nb = c.n_points, c.N * 2
+        return np.zeros((0, K)), np.zeros((0, K)), np.zeros((0, nb)), np.zeros((0, nb))
+    colloc = Collocation(scheme="hermite-simpson", intervals=3, duration=1.0)
+    w_col = np.array([[1.0], [3.0]])             # per coordinate, broadcast over points
+    quads = {}
+    for label, sq in (("broadcast", lambda c, Z: [(Z["q"], w_col)]),
+                      ("full", lambda c, Z: [(Z["q"], np.repeat(w_col, c.n_points, 1))]),
+                      ("quadratic", None)):
+        ocp = MechanicalOCP(n=2, node=node, bounds=bounds, squares=sq, compile=False,
+                            quadratic=(None if sq else (lambda c, Z: ca.sum2(
+                                Z["q"][0, :] ** 2) + 3 * ca.sum2(Z["q"][1, :] ** 2))))
+        quads[label] = ocp.pieces(colloc).Q.toarray()
+    np.testing.assert_allclose(quads["broadcast"], quads["full"], rtol=1e-14)
+    np.testing.assert_allclose(quads["broadcast"], quads["quadratic"], rtol=1e-12)
+    bad = MechanicalOCP(n=2, node=node, bounds=bounds, compile=False,
+                        squares=lambda c, Z: [(Z["q"] ** 2, 1.0)])
+    with pytest.raises(ValueError, match="linear"):
+        bad.pieces(colloc)
 
 
 def _pendulum_ocp():
