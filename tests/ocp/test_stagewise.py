@@ -174,7 +174,11 @@ def _pendulum_ocp():
                          fixed={("q", "start"): zero, ("q", "end"): np.ones(1),
                                 ("v", "start"): zero, ("v", "end"): zero},
                          jerk_continuous=True, snap_weight=1e-6, crackle_weight=1e-7,
-                         crackle_ends=False, static_ends=True)
+                         crackle_ends=False, static_ends=True,
+                         # casadi's VM: after the 42 small OCPs of test_ocp.py in the same
+                         # process, IPOPT met an invalid number at iteration 0 on the
+                         # compiled per-point functions of this node (not reproduced alone)
+                         compile=False)
 
 
 def test_fatrop_reaches_the_flat_optimum():
