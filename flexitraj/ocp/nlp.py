@@ -261,11 +261,14 @@ class MechanicalOCP:
         f_val, f_jac, f_hess, compile_time = point_functions(
             self.node, self.node_inputs, n, self.extra, np_=self.n_parameters,
             compile=self.compile, verbose=verbose)
-        R, w = self._square_rows(colloc, layout)
+        # the objective's squares: the penalties (also in Q as their matrices) and the
+        # task's, each built once
+        Rp, wp = self._square_rows(colloc, layout, penalties=True, task=False)
+        Rs, ws = self._square_rows(colloc, layout, penalties=False, task=True)
+        R, w = sp.vstack([Rp, Rs]).tocsr(), np.concatenate([wp, ws])
         Q_rest = self._quadratic_matrix(colloc, layout)
         Q = _from_dm(self._jerk_matrix(colloc, layout)) + Q_rest
-        if self.squares is not None:
-            Rs, ws = self._square_rows(colloc, layout, penalties=False)
+        if Rs.shape[0]:
             Q = Q + Rs.T @ sp.diags(ws) @ Rs
         lb_pts, ub_pts, lb_btw, ub_btw = self.bounds(colloc)
         rn = list(self.row_names) or [f"row {i}" for i in range(self.ng)]
@@ -331,10 +334,10 @@ class MechanicalOCP:
                           shape=(Q.shape[0], nz))
         return _to_dm(S.T @ Q @ S)
 
-    def _square_rows(self, colloc, layout, *, penalties: bool = True):
+    def _square_rows(self, colloc, layout, *, penalties: bool, task: bool):
         """The weighted squares of the objective: ``R`` (m × nz, physical z) and ``w``
-        (m,): the jerk, snap and crackle penalties (``penalties``) on every coordinate and
-        the ``squares`` of the task."""
+        (m,): the jerk, snap and crackle penalties on every coordinate (``penalties``)
+        and the ``squares`` of the task (``task``)."""
         nz = layout.size
         off = {b[0]: b[1] for b in layout.blocks}
         Rs, ws = [sp.csr_matrix((0, nz))], [np.zeros(0)]
@@ -350,7 +353,7 @@ class MechanicalOCP:
                                   shape=(Rk.shape[1], nz))
                 Rs.append(sp.csr_matrix(Rk @ S))
                 ws.append(np.repeat(wa, self.n))
-        if self.squares is not None:
+        if task and self.squares is not None:
             zs = ca.MX.sym("z", nz)
             for expr, wt in self.squares(colloc, layout.unpack(zs)):
                 shape = (int(expr.shape[0]), int(expr.shape[1]))
