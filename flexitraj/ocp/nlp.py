@@ -424,7 +424,7 @@ def _from_dm(D: ca.DM) -> sp.csc_matrix:
 
 def _to_dm(M: sp.spmatrix) -> ca.DM:
     M = sp.csc_matrix(M, copy=True)
-    M.sort_indices()                     # casadi wants sorted row indices per column
+    M.sum_duplicates()                   # casadi wants sorted unique row indices per column
     sparsity = ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist())
     return ca.DM(sparsity, M.data.tolist())
 
@@ -527,14 +527,16 @@ def assemble(pc: Pieces, *, D: sp.spmatrix, d0: np.ndarray, M: sp.spmatrix, Q: s
     g = rows(Gm)
     Lj, gL, Gj, JG = pc.f_jac.map(Kt)(Wm, *pv)
     grad = ca.mtimes(Mdm.T, ca.vec(gL * ca.repmat(c.T, nw, 1)))
+    # (dense outputs: the solvers read the gradient and the rows as dense arrays; a
+    # variable absent from the objective would leave a structural zero unwritten)
     grad_f = ca.Function("grad_f", [x, p], [ca.mtimes(Lj, c) + ca.bilin(Qz, x, x),
-                                            grad + 2 * ca.mtimes(Qz, x)],
+                                            ca.densify(grad + 2 * ca.mtimes(Qz, x))],
                          ["x", "p"], ["f", "grad_f_x"])
     blocks = ca.diagcat(*ca.horzsplit(JG, nw))
     jac = ca.vertcat(ca.sparsify(Ddm), ca.mtimes(blocks, Mdm))
     if order is not None:
         jac = jac[order.tolist(), :]
-    jac_g = ca.Function("jac_g", [x, p], [rows(Gj), jac], ["x", "p"], ["g", "jac_g_x"])
+    jac_g = ca.Function("jac_g", [x, p], [ca.densify(rows(Gj)), jac], ["x", "p"], ["g", "jac_g_x"])
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", g.shape[0])
     n_lin = D.shape[0]

@@ -174,11 +174,7 @@ def _pendulum_ocp():
                          fixed={("q", "start"): zero, ("q", "end"): np.ones(1),
                                 ("v", "start"): zero, ("v", "end"): zero},
                          jerk_continuous=True, snap_weight=1e-6, crackle_weight=1e-7,
-                         crackle_ends=False, static_ends=True,
-                         # casadi's VM: after the 42 small OCPs of test_ocp.py in the same
-                         # process, IPOPT met an invalid number at iteration 0 on the
-                         # compiled per-point functions of this node (not reproduced alone)
-                         compile=False)
+                         crackle_ends=False, static_ends=True)
 
 
 def test_fatrop_reaches_the_flat_optimum():
@@ -223,3 +219,20 @@ def test_fatrop_needs_hermite_simpson():
                         overrides=["solver.name=fatrop", "transcription.scheme=trapezoidal"])
     p = ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=["solver.name=fatrop"])
     assert p.solver.name == "fatrop" and p.solver.initial_guess == "coarse"
+
+
+def test_gradient_and_rows_are_dense_outputs():
+    """The solvers read the objective's gradient and the rows as dense arrays: a sparse
+    output (a variable absent from the objective) would leave an entry unwritten, read
+    from whatever the memory held (IPOPT met invalid numbers at iteration 0)."""
+    ocp = _pendulum_ocp()
+    colloc = Collocation(scheme="hermite-simpson", intervals=20, duration=1.0,
+                         knots=graded_knots(20, 1.0, 2.0))
+    for nlp in (ocp.transcribe(colloc), transcribe_stagewise(ocp, colloc)):
+        for fun, out in ((nlp.grad_f, "grad_f_x"), (nlp.jac_g, "g")):
+            assert fun.sparsity_out(out).is_dense(), (fun.name(), out)
+    # the stage-wise NLP has variables outside the objective (what made it sparse)
+    st = transcribe_stagewise(ocp, colloc)
+    fx = ca.Function("f", [st.x], [st.f]).expand()
+    xs = ca.SX.sym("x", st.size)
+    assert ca.jacobian(fx(xs), xs).nnz() < st.size
