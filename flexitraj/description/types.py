@@ -331,6 +331,51 @@ class Weights(abc.Mapping):
 
 
 @dataclass(frozen=True)
+class Walk:
+    """The walk of ``[task] kind = "walk"`` (see ``flexitraj.ocp.tasks.walk``).
+
+    Footsteps are the soles' positions on the ground [m], in the frame of the robot's root
+    sole at the start (its ground frame). The walk starts and ends at rest in double
+    support; step ``k`` is a single support on one foot while the other swings to its
+    footstep, then a double support on both.
+    """
+
+    steps: int = 4
+    step_length: float = 0.3
+    """[m]: each swing foot lands this far ahead of the stance foot."""
+    step_width: float | None = None
+    """Lateral distance [m] between the soles; ``None``: the standing pose's (q = 0)."""
+    footsteps: np.ndarray | None = None
+    """(steps, 2) [m]: where each step's swing sole lands (overrides the two above)."""
+    first_swing: str = "left"
+    single_support: float = 0.7
+    """[s] per step."""
+    double_support: float = 0.15
+    """[s] between two steps; 0 (one step only): no double support at all, the half step."""
+    start_double_support: float = 0.6
+    """[s] before the first step: the weight shift onto the first stance foot."""
+    end_double_support: float = 0.6
+    """[s] after the last step, coming to rest."""
+    left_sole: str = "l_sole"
+    right_sole: str = "r_sole"
+    """Points of the robot at the soles' centres (the root's sole is one of them)."""
+    friction: float = 0.7
+    """Coefficient of the friction pyramid of each foot in double support."""
+    min_normal_force: float = 0.05
+    """Fraction of the weight each foot presses with in double support, away from its
+    lift-off or touch-down (where its wrench goes to zero)."""
+    wrench_rate: float = 1.0e-6
+    """Weight of ∫|dF/dt|² of the second foot's wrench in double support [1/N² s]."""
+    periodic: bool = False
+    """One step and its double support whose end is its start relabelled left <-> right
+    (``pairs``, ``flip``) and advanced by one step."""
+    pairs: tuple = ()
+    """``((left joint, right joint), ...)``: the relabelling of a periodic gait."""
+    flip: tuple = ()
+    """Joints whose angle changes sign under the relabelling (roll and yaw)."""
+
+
+@dataclass(frozen=True)
 class Task:
     """The half-step task (see ``flexitraj.ocp.synthesis``).
 
@@ -370,6 +415,8 @@ class Task:
     """Bound [rad] on the trunk's pitch and roll (each), ``None``: unbounded."""
     voltage_limit: float | None = None
     """Bound [V] on ``|u°|`` of every motor in the elastic NLP, ``None``: unbounded."""
+    walk: Walk | None = None
+    """The walk (``kind = "walk"``); ``None`` for a half step."""
     swing_lift: float = 1.0
     """Lift-off of the swing foot: every corner of its sole (a box of the foot's size
     under the swing point, as on the MuJoCo floor) stays above

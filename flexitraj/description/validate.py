@@ -17,7 +17,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from flexitraj.description.types import (CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, Control, Motor, Point, Problem, ReferenceOptions, Robot,
+from flexitraj.description.types import (Walk, CONTROL_LAWS, DEFAULT_GRAVITY, DEFAULT_MOTOR, Control, Motor, Point, Problem, ReferenceOptions, Robot,
     SimulationOptions, INITIAL_GUESSES, SOLVER_NAMES, SolverOptions, Task, Transcription, Weights)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError, ProblemWarning
@@ -397,16 +397,140 @@ TRUNK_FRAME = "trunk_x"
 """Default ``[task] trunk_frame`` (the reference humanoid's trunk body)."""
 
 
+TASK_KINDS = ("halfstep", "walk")
+
+
+def _point_name(tt: _Table, robot: Robot, key: str, default: str) -> str:
+    name = tt.str(key, default)
+    names = [p.name for p in robot.points]
+    if name not in names:
+        raise tt.err(key, f"unknown point {name!r}{_hint(name, names)}")
+    return name
+
+
+_SIDES = (("l_", "r_"), ("left_", "right_"), ("_left_", "_right_"), ("_l_", "_r_"))
+
+
+def derived_pairs(names: Sequence[str]) -> tuple[tuple[str, str], ...]:
+    """Left/right joint pairs by name: ``l_X``/``r_X``, ``left_X``/``right_X`` or
+    ``X_left_Y``/``X_right_Y``."""
+    out, have = [], set(names)
+    for nm in names:
+        for lft, rgt in _SIDES:
+            infix = lft.startswith("_")
+            if (infix and lft in nm) or nm.startswith(lft):
+                other = nm.replace(lft, rgt, 1)
+                if other in have:
+                    out.append((nm, other))
+                    break
+    return tuple(out)
+
+
+def _walk(tt: _Table, robot: Robot) -> Walk:
+    d = Walk()
+    steps = tt.num("steps", d.steps, lo=1)
+    if steps != int(steps):
+        raise tt.err("steps", f"expected a whole number of steps, got {steps}")
+    steps = int(steps)
+    length = tt.num("step_length", d.step_length)
+    width = tt.raw("step_width", None)
+    if width is not None:
+        width = _check_number(width, tt.err, "step_width", lo=0.0, lo_open=True)
+    footsteps = tt.raw("footsteps", None)
+    if footsteps is not None:
+        ok = (isinstance(footsteps, list) and len(footsteps) == steps and all(
+            isinstance(f, list) and len(f) == 2 and all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) for x in f)
+            for f in footsteps))
+        if not ok:
+            raise tt.err("footsteps", f"expected {steps} footsteps [x, y] (one per step), "
+                         f"got {_show(footsteps)}")
+        footsteps = _frozen_array(np.array(footsteps, float))
+    first = tt.str("first_swing", d.first_swing, choices=("left", "right"))
+    ss = tt.num("single_support", d.single_support, lo=0.0, lo_open=True)
+    ds = tt.num("double_support", d.double_support, lo=0.0)
+    ds0 = tt.num("start_double_support", d.start_double_support, lo=0.0, lo_open=True)
+    ds1 = tt.num("end_double_support", d.end_double_support, lo=0.0, lo_open=True)
+    if ds == 0.0 and steps > 1:
+        raise tt.err("double_support", "a walk of more than one step needs a double support "
+                     "> 0 (the swing foot lands at rest on the ground)")
+    left = _point_name(tt, robot, "left_sole", d.left_sole)
+    right = _point_name(tt, robot, "right_sole", d.right_sole)
+    if left == right:
+        raise tt.err("right_sole", f"the two soles are the same point {left!r}")
+    mu = tt.num("friction", d.friction, lo=0.0, lo_open=True)
+    fmin = tt.num("min_normal_force", d.min_normal_force, lo=0.0, hi=0.5)
+    wrate = tt.num("wrench_rate", d.wrench_rate, lo=0.0)
+    periodic = tt.raw("periodic", d.periodic)
+    if not isinstance(periodic, bool):
+        raise tt.err("periodic", f"expected true or false, got {_show(periodic)}")
+    moving = robot.joint_names
+    pairs_raw = tt.raw("pairs", None)
+    if pairs_raw is None:
+        pairs = derived_pairs(moving)
+    else:
+        if not (isinstance(pairs_raw, list) and all(
+                isinstance(pr, list) and len(pr) == 2 and all(isinstance(x, str) for x in pr)
+                for pr in pairs_raw)):
+            raise tt.err("pairs", f"expected [[left joint, right joint], ...], got "
+                         f"{_show(pairs_raw)}")
+        pairs = tuple((a, b) for a, b in pairs_raw)
+    flip_raw = tt.raw("flip", None)
+    if flip_raw is None:        # DH humanoids: the axis is the name's suffix (x roll, z yaw)
+        flip = tuple(nm for nm in moving if nm.endswith(("_x", "_z")))
+    else:
+        if not (isinstance(flip_raw, list) and all(isinstance(x, str) for x in flip_raw)):
+            raise tt.err("flip", f"expected a list of joint names, got {_show(flip_raw)}")
+        flip = tuple(flip_raw)
+    if periodic:
+        seen = set()
+        for a, b in pairs:
+            for nm in (a, b):
+                if nm not in moving:
+                    raise tt.err("pairs", f"{nm!r} is not a moving joint of the robot"
+                                 f"{_hint(nm, moving)}")
+                if nm in seen:
+                    raise tt.err("pairs", f"{nm!r} is in two pairs")
+                seen.add(nm)
+            if a == b:
+                raise tt.err("pairs", f"{a!r} is paired with itself")
+        for nm in flip:
+            if nm not in moving:
+                raise tt.err("flip", f"{nm!r} is not a moving joint of the robot"
+                             f"{_hint(nm, moving)}")
+        for a, b in pairs:
+            if (a in flip) != (b in flip):
+                raise tt.err("flip", f"the pair ({a!r}, {b!r}) has one joint flipped and not "
+                             "the other")
+        if steps != 1:
+            raise tt.err("steps", "a periodic gait is one step (and its double support): "
+                         f"set steps = 1, got {steps}")
+    return Walk(steps=steps, step_length=length, step_width=width, footsteps=footsteps,
+                first_swing=first, single_support=ss, double_support=ds,
+                start_double_support=ds0, end_double_support=ds1, left_sole=left,
+                right_sole=right, friction=mu, min_normal_force=fmin, wrench_rate=wrate,
+                periodic=periodic, pairs=pairs, flip=flip)
+
+
 def _task(tt: _Table, robot: Robot) -> Task:
     d = Task()
-    kind = tt.str("kind", "halfstep", choices=("halfstep",))
-    duration = tt.num("duration", d.duration, lo=0.0, lo_open=True)
-    swing_point = tt.str("swing_point", d.swing_point)
-    if swing_point not in {p.name for p in robot.points}:
-        names = [p.name for p in robot.points]
-        raise tt.err("swing_point", f"unknown point {swing_point!r}{_hint(swing_point, names)}")
-    start = tt.vec("start", 3, default=d.start)
-    end = tt.vec("end", 3, default=d.end)
+    kind = tt.str("kind", "halfstep", choices=TASK_KINDS)
+    walk = None
+    if kind == "walk":
+        walk = _walk(tt, robot)
+        if walk.periodic:
+            duration = walk.single_support + walk.double_support
+        elif walk.double_support == 0.0:
+            duration = walk.single_support
+        else:
+            duration = (walk.steps * walk.single_support + (walk.steps - 1) * walk.double_support
+                        + walk.start_double_support + walk.end_double_support)
+        swing_point, start, end = d.swing_point, d.start, d.end
+    else:
+        duration = tt.num("duration", d.duration, lo=0.0, lo_open=True)
+        swing_point = _point_name(tt, robot, "swing_point", d.swing_point)
+        start = tt.vec("start", 3, default=d.start)
+        end = tt.vec("end", 3, default=d.end)
     clearance = tt.num("clearance", d.clearance, lo=0.0)
     lane = tt.raw("lane_y_min", d.lane_y_min)
     if lane is not None:
@@ -461,5 +585,6 @@ def _task(tt: _Table, robot: Robot) -> Task:
                 swing_tilt_max=tilt,
                 zmp_target=zmp_target, zmp_margin=zmp_margin, torque_limit=torque_limit,
                 weights=weights, q_start=q_start, q_end=q_end, trunk_frame=trunk_frame,
-                trunk_tilt_max=trunk_tilt, voltage_limit=vlim, swing_lift=swing_lift)
+                trunk_tilt_max=trunk_tilt, voltage_limit=vlim, swing_lift=swing_lift,
+                walk=walk)
 

@@ -122,10 +122,13 @@ class MotorSide:
             dth, ddth = va - ca.mtimes(ca.DM(sel), dxi), aa - ca.mtimes(ca.DM(sel), ddxi)
         return mul(self.I, ddth) + mul(self.B, dth) + mul(self.S, p)
 
-    def linear_rows(self, t, torque_scale: float, voltage_limit: float | None = None):
+    def linear_rows(self, t, torque_scale: float, voltage_limit: float | None = None,
+                    static: tuple = ("start", "end")):
         """``linear(colloc, Z)`` rows for :class:`~flexitraj.ocp.nlp.MechanicalOCP`: the
         exact deflection steps between consecutive points ``t`` (K,), static deflections
-        at both ends (``dxi = 0``), and ``|u°| <= voltage_limit``."""
+        (``dxi = 0``) and a zero load rate at the ends named in ``static`` (a phase of a
+        walk joins its neighbours at the others: the caller ties ``xi``, ``p`` and ``pd``
+        across), and ``|u°| <= voltage_limit``."""
         t = np.asarray(t, float)
         steps = np.array([etd_weights(self.lam, float(h)) for h in np.diff(t)])  # (K-1, nA, 5)
         coef = [ca.DM(steps[:, :, c].T) for c in range(5)]          # each nA × (K-1)
@@ -140,8 +143,13 @@ class MotorSide:
                     - coef[3] * f[:, 1:] - coef[4] * fd[:, 1:])
             # pd: the slopes of the C² cubic spline through the load p at the points,
             # clamped to 0 at the static ends
-            out = [(self._mul(1.0 / self.pd_scale, pd[:, 0]), 0.0, 0.0, "AE load rate at t0"),
-                   (self._mul(1.0 / self.pd_scale, pd[:, -1]), 0.0, 0.0, "AE load rate at T")]
+            out = []
+            if "start" in static:
+                out.append((self._mul(1.0 / self.pd_scale, pd[:, 0]), 0.0, 0.0,
+                            "AE load rate at t0"))
+            if "end" in static:
+                out.append((self._mul(1.0 / self.pd_scale, pd[:, -1]), 0.0, 0.0,
+                            "AE load rate at T"))
             if t.size > 2:
                 h0 = ca.repmat(ca.DM(np.diff(t)[:-1]).T, self.nA, 1)
                 h1 = ca.repmat(ca.DM(np.diff(t)[1:]).T, self.nA, 1)
@@ -150,11 +158,13 @@ class MotorSide:
                                  + (pA[:, 2:] - pA[:, 1:-1]) / (h1 * h1)))
                 out.append((spline * (float(np.diff(t).min()) / torque_scale), 0.0, 0.0,
                             "AE load rate (C² spline of the load)"))
-            out += [(self._mul(Cs, step), 0.0, 0.0, "AE deflection step (eq. 15, exact)"),
-                   ((pA[:, 0] + self._mul(self.C, xi[:, 0])) / torque_scale, 0.0, 0.0,
-                    "AE static start (dxi = 0)"),
-                   ((pA[:, -1] + self._mul(self.C, xi[:, -1])) / torque_scale, 0.0, 0.0,
-                    "AE static end (dxi = 0)")]
+            out.append((self._mul(Cs, step), 0.0, 0.0, "AE deflection step (eq. 15, exact)"))
+            if "start" in static:
+                out.append(((pA[:, 0] + self._mul(self.C, xi[:, 0])) / torque_scale, 0.0, 0.0,
+                            "AE static start (dxi = 0)"))
+            if "end" in static:
+                out.append(((pA[:, -1] + self._mul(self.C, xi[:, -1])) / torque_scale, 0.0,
+                            0.0, "AE static end (dxi = 0)"))
             if voltage_limit is not None:
                 u = self.voltage(Z["e"], Z["v"], Z["a"])
                 out.append((u, -voltage_limit, voltage_limit, "voltage limit |u°|"))

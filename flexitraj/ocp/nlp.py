@@ -51,8 +51,10 @@ class MechanicalOCP:
     q_bounds, v_bounds, a_bounds : (lb, ub) pairs of (n,) arrays, optional
     fixed : dict
         ``{("q" | "v" | "a", "start" | "end"): (n,) values}``.
-    static_ends : bool
-        Also require zero jerk at both ends (Hermite–Simpson only).
+    static_ends : bool or tuple of {"start", "end"}
+        Also require zero jerk at both ends (``True``) or at the ends named
+        (Hermite–Simpson only; a phase of a walk is static only where the walk starts or
+        ends).
     jerk_weight : float
         Adds ``jerk_weight * ∫|jerk|²`` (jerk of the acceleration interpolant) to
         the objective: smooth accelerations make the motor side of an elastic
@@ -157,6 +159,13 @@ class MechanicalOCP:
                              "(q, v, a, jerk, e)")
 
     @property
+    def static_at(self) -> tuple:
+        """The ends where the motion is static (``static_ends``)."""
+        if self.static_ends is True:
+            return ("start", "end")
+        return tuple(self.static_ends or ())
+
+    @property
     def node_inputs(self) -> tuple:
         """Names of the node's inputs: ``("q", "v", "a"[, "j"[, "e"]])``."""
         return ("q", "v", "a", "j", "e")[:self.node.n_in() - (self.parameters is not None)]
@@ -223,6 +232,9 @@ class MechanicalOCP:
             a = Z["a"]
             for width, col, nm in ((colloc.widths[0], 1, "static start (zero jerk)"),
                                    (colloc.widths[-1], -2, "static end (zero jerk)")):
+                if (col == 1 and "start" not in self.static_at) or (
+                        col == -2 and "end" not in self.static_at):
+                    continue
                 free = set(self.unresolved_driven(float(width)))
                 rows = [i for i in range(n) if i not in free]
                 step = 1 if col == 1 else -1          # a_m - a_end_neighbour / 4

@@ -142,6 +142,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     task = problem.task
     if task is None:
         raise ProblemError("the problem has no [task] table", file=problem.file, table="task")
+    if task.walk is not None:
+        raise ProblemError("the task is a walk: synthesize it with "
+                           "flexitraj.ocp.walking.synthesize_walk", file=problem.file,
+                           table="task", field="kind")
     if reference == "elastic":      # before any work: an AE joint without damping
         check_elastic_reference(problem)
     N = int(intervals or problem.transcription.intervals)

@@ -119,9 +119,10 @@ def _node_pieces(model: ElasticModel, task: Task):
     return q, v, a, P, w, swing, up, trunk
 
 
-def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray,
-                 q_end: np.ndarray, mid_index: int, compile: bool = True,
-                 motor_side: bool = False, colloc=None) -> MechanicalOCP:
+def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray | None,
+                 q_end: np.ndarray | None, mid_index: int, compile: bool = True,
+                 motor_side: bool = False, colloc=None, side: float = 1.0,
+                 postures: tuple = ()) -> MechanicalOCP:
     """Build the half-step problem for ``model`` (rigid or elastic configuration).
 
     Parameters
@@ -131,8 +132,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     task : Task
     foot : Foot
         Support rectangle of the stance foot.
-    q_start, q_end : ndarray, shape (n,)
-        Static postures at t0 and T (see :func:`static_pose`).
+    q_start, q_end : ndarray, shape (n,), or None
+        Static postures at t0 and T (see :func:`static_pose`). ``None``: that end is free
+        and not at rest (a single-support phase of a walk, joined to its neighbours by
+        :mod:`flexitraj.ocp.tasks.walk`); the lift profile and the lane then hold there too.
     mid_index : int
         Collocation point at mid swing (clearance constraint).
     compile : bool
@@ -144,6 +147,12 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         task.voltage_limit`` (:mod:`flexitraj.ocp.motor_rows`). Needs ``colloc``.
     colloc : Collocation, optional
         The grid (for the motor side's exact steps).
+    side : {1.0, -1.0}
+        The swing foot's side: ``lane_y_min`` bounds ``side * y`` of the swing point
+        (-1: a right foot swinging beside a left stance foot).
+    postures : tuple of ndarray
+        Postures for the LE joints' natural frequencies when an end is free (default
+        the given ends).
 
     The link motion is a C³ spline (``MechanicalOCP.jerk_continuous``) in both cases,
     except on LE joints (``driven``): their rows, at every collocation point, determine
@@ -173,12 +182,13 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         (Fz, -inf, -0.05 * mg, True, "foot pressing on the ground"),
         (swing[2], 0.0, inf, True, "swing point above the ground"),
     ]
+    ground_row = len(rows) - 1
     # lift-off: the swing sole's corners above a profile in time (set in bounds())
     corner_rows = range(len(rows), len(rows) + 4)
     for k_, z in enumerate(_sole_corner_heights(model, q, task, foot, swing, par)):
         rows.append((z, 0.0, inf, True, f"swing-sole corner {k_} above the lift profile"))
     if task.lane_y_min is not None:
-        rows.append((swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
+        rows.append((side * swing[1], task.lane_y_min, inf, True, "swing-foot lane"))
     lane_rows = range(len(rows), len(rows) + len(lane_offsets(task, swing, par)))
     for off, name in lane_offsets(task, swing, par):
         rows.append((off, -task.lane_half_width, task.lane_half_width, True, name))
@@ -232,19 +242,27 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         tk = colloc.knot_times
         t_btw = np.concatenate([tk[:-1] + f * colloc.widths for f in colloc.interior_fractions()])
         prof = lift_profile(task, colloc.t)
+        # free at both ends: where q is fixed, or where a double support holds the sole
+        # on the ground (the rows would repeat its closed chain)
         prof[[0, -1]] = -inf
+        for c_ in free_cols:
+            lp[ground_row, c_] = -inf
         for r in corner_rows:
             lp[r] = prof
             lbt[r] = lift_profile(task, t_btw)
         for r in lane_rows:          # free where q is fixed (a given posture may be off it)
-            lp[r, [0, -1]] = -inf
-            up_[r, [0, -1]] = inf
+            lp[r, fixed_cols] = -inf
+            up_[r, fixed_cols] = inf
         return lp, up_, lbt, ubt
 
     qlo, qhi = joint_bounds(model)
-    fixed = {("q", "start"): q_start, ("q", "end"): q_end,
-             ("v", "start"): np.zeros(n), ("v", "end"): np.zeros(n),
-             ("a", "start"): np.zeros(n), ("a", "end"): np.zeros(n)}
+    fixed = {}
+    static = tuple(end for end, qe in (("start", q_start), ("end", q_end)) if qe is not None)
+    fixed_cols = [c for c, qe in ((0, q_start), (-1, q_end)) if qe is not None]
+    free_cols = [c for c, qe in ((0, q_start), (-1, q_end)) if qe is None]
+    for end, qe in (("start", q_start), ("end", q_end)):
+        if qe is not None:
+            fixed.update({("q", end): qe, ("v", end): np.zeros(n), ("a", end): np.zeros(n)})
     dt_inv = ca.DM(1.0 / np.diff(colloc.t)).T
     zr = W["zmp_rate"]
     ms_squares = (ms.squares(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
@@ -257,12 +275,14 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
 
     extra = dict(extra=int(e.shape[0]), squares=squares, motor_side=ms)
     if ms is not None:
-        extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit)
+        extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit, static=static)
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
-                         q_bounds=(qlo, qhi), fixed=fixed, static_ends=True,
+                         q_bounds=(qlo, qhi), fixed=fixed, static_ends=static,
                          names=model.joint_names, compile=compile,
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
-                         driven_frequency=tuple(_le_frequencies(model, q_start, q_end)),
+                         driven_frequency=tuple(_le_frequencies(
+                             model, *(postures or [x for x in (q_start, q_end)
+                                                   if x is not None]))),
                          jerk_continuous=True, snap_weight=W["snap"],
                          crackle_weight=W["crackle"], crackle_ends=False,
                          parameters=par.values, **extra)

@@ -1,0 +1,351 @@
+"""Walk synthesis: problem -> phases -> one multi-phase NLP -> IPOPT -> :class:`WalkReference`.
+
+The phases of :mod:`flexitraj.ocp.tasks.walk` are transcribed each on its own grid
+(``[transcription] intervals`` per single support; a double support gets the same density,
+at least 2 intervals), stacked and joined (:func:`flexitraj.ocp.phases.stack`) and solved
+at once. As for the half step (:mod:`flexitraj.ocp.synthesis`):
+
+* ``reference="rigid"``: the rigid robot of the same configuration (AE as AR, LE as LR);
+* ``reference="elastic"``: the robot with its elasticity scaled by
+  ``problem.reference.elasticity_estimate``, the motor side in the NLP, warm-started from
+  the rigid walk on the same grids.
+
+The initial guess: static double-support postures at every switch (the centre of mass over
+the sole that carries the weight next), joined by minimum-jerk blends.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from flexitraj.description.types import Problem
+from flexitraj.description.validate import check_elastic_reference
+from flexitraj.errors import ProblemError, SolverError
+from flexitraj.model.cache import cached_model
+from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.model.stance import carrier, reroot
+from flexitraj.ocp.nlp import solve_nlp
+from flexitraj.ocp.phases import stack
+from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
+from flexitraj.ocp.tasks.walk import (SIDES, double_support_ocp, double_support_pose, other_side,
+                                      phase_task, plan, relabel_matrix, root_side, sole_name,
+                                      walk_links)
+from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
+from flexitraj.reference.walk import PhaseSolution, WalkReference
+
+WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
+
+WALK_OPTIONS = {"ipopt.acceptable_tol": 1.0e-6, "ipopt.acceptable_iter": 10}
+"""IPOPT settings of every walk: stop at an acceptable point (tolerance 1e-6, 10 iterations
+running) when the strict one (1e-8) is not met. Measured on a double support of walk13
+(a 6 cm weight shift in 0.6 s, 24 intervals): the constraint violation reaches 1e-8 in 30
+iterations, then IPOPT creeps for 340 more (steps cut to 1/32 by its line search) to the
+same point."""
+
+
+class _Stances:
+    """The robot (rigid or estimate) rooted at either sole, and the models of the phases."""
+
+    def __init__(self, robot, task):
+        self.task = task
+        base = cached_model(robot)
+        self.root = root_side(base, task)
+        tf = task.trunk_frame
+        self.robots = {self.root: robot}
+        self.robots[other_side(self.root)] = reroot(
+            robot, sole=sole_name(task, other_side(self.root)),
+            root_sole=sole_name(task, self.root),
+            frames=(tf,) if tf is not None else ())
+        self.base = base
+
+    def trunk(self, side):
+        tf = self.task.trunk_frame
+        return None if tf is None else carrier(self.robots[side], tf)
+
+    def model(self, phase):
+        rob = self.robots[phase.stance]
+        if phase.kind == "single":
+            return cached_model(rob)
+        return cached_model(rob, force_point=sole_name(self.task, phase.other))
+
+
+def _start_positions(st: _Stances, task) -> dict:
+    w = task.walk
+    q0 = np.zeros(st.base.n)
+    other = other_side(st.root)
+    p_other = st.base.point(q0, sole_name(task, other))[:2].copy()
+    if w.step_width is not None:
+        p_other[1] = np.sign(p_other[1] or 1.0) * w.step_width
+    p_other[0] = 0.0
+    return {st.root: np.zeros(2), other: p_other}
+
+
+def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: int | None = None,
+                    verbose: bool = False, max_iter: int = 1000,
+                    warm_start: WalkReference | None = None, progress=None,
+                    compile: bool = True, solver_options: dict | None = None) -> WalkReference:
+    """Synthesize a walk's reference for ``problem.task`` (``kind = "walk"``).
+
+    Parameters
+    ----------
+    problem : Problem
+    reference : {"rigid", "elastic"}
+    intervals : int, optional
+        Per single support (default ``problem.transcription.intervals``).
+    warm_start : WalkReference, optional
+        Initial guess on the same phases and grids (an elastic walk without one solves
+        the rigid walk first).
+    compile : bool
+        Compile the phases' per-point functions to C (cached on disk).
+    progress : callable, optional
+        ``progress(line)`` at each stage.
+
+    Returns
+    -------
+    WalkReference
+
+    Raises
+    ------
+    ProblemError
+        Not a walk, or FATROP asked for (walks use IPOPT).
+    SolverError
+        IPOPT did not converge (the partial reference is ``error.result``), or a static
+        posture does not exist.
+    """
+    task = problem.task
+    if task is None or task.walk is None:
+        raise ProblemError("the problem's task is not a walk", file=problem.file, table="task",
+                           field="kind")
+    if reference not in ("rigid", "elastic"):
+        raise ProblemError(f"expected 'rigid' or 'elastic', got {reference!r}", field="reference")
+    if problem.solver.name != "ipopt":
+        raise ProblemError("a walk is solved with IPOPT (its phases are not one stage-wise "
+                           f"NLP), not {problem.solver.name!r}", file=problem.file,
+                           table="solver", field="name")
+    if reference == "elastic":
+        check_elastic_reference(problem)
+    say = progress or (lambda line: None)
+    label = f"[{reference} walk] "
+    w = task.walk
+    N = int(intervals or problem.transcription.intervals)
+    est = problem.reference.elasticity_estimate
+    robot = problem.robot.rigid() if reference == "rigid" else problem.robot.scaled_elasticity(est)
+    if reference == "elastic" and warm_start is None:
+        say(f"{label}solving the rigid walk first (its warm start)")
+        warm_start = synthesize_walk(problem, reference="rigid", intervals=N, verbose=verbose,
+                                     max_iter=max_iter, progress=progress, compile=compile,
+                                     solver_options=solver_options)
+    t0 = time.perf_counter()
+    say(f"{label}models of {robot.name} on either sole")
+    st = _Stances(robot, task)
+    start = _start_positions(st, task)
+    phases = plan(task, start)
+    elastic = reference == "elastic"
+    if w.periodic:
+        _check_periodic(problem, st)
+    say(f"{label}{len(phases)} phases; static postures at the switches")
+    poses = _switch_postures(st, task, phases, problem)
+    ss_T = w.single_support
+    collocs, ocps, guesses, scales = [], [], [], []
+    for k, ph in enumerate(phases):
+        Nk = N if ph.kind == "single" else ds_intervals(N, ph, ss_T, st)
+        refine = (problem.transcription.end_refinement
+                  if ph.static_start and ph.static_end else 1.0)
+        c = Collocation(scheme="hermite-simpson", intervals=Nk, duration=ph.duration,
+                        knots=graded_knots(Nk, ph.duration, refine))
+        model = st.model(ph)
+        q0, q1 = poses[k]
+        qs = q0 if ph.static_start else None
+        qe = q1 if ph.static_end else None
+        if ph.kind == "single":
+            pt = phase_task(task, ph)
+            pt = _trunked(pt, st, ph)
+            mid = int(np.argmin(np.abs(c.t - c.T / 2)))
+            ocp = halfstep_ocp(model, pt, problem.robot.foot, q_start=qs, q_end=qe,
+                               mid_index=mid, compile=compile, motor_side=elastic, colloc=c,
+                               side=1.0 if ph.other == "left" else -1.0, postures=(q0, q1))
+        else:
+            pt = _trunked(task, st, ph)
+            ocp = double_support_ocp(model, pt, problem.robot.foot, ph,
+                                     sole=sole_name(task, ph.other), colloc=c, q_start=qs,
+                                     q_end=qe, compile=compile, motor_side=elastic,
+                                     postures=(q0, q1))
+        guess = _phase_guess(ocp, c, model, ph, q0, q1, k, warm_start)
+        collocs.append(c)
+        ocps.append(ocp)
+        guesses.append(guess)
+    say(f"{label}NLP: {len(phases)} phases, {sum(c.N for c in collocs)} intervals; "
+        "transcribing and compiling (once per robot structure, then cached on disk)")
+    nlps = []
+    for ocp, c, g in zip(ocps, collocs, guesses):
+        scale = ocp.scale_from(c, g["q"], g["v"], g["a"])
+        scale["e"] = g["e_scale"]
+        nlps.append(ocp.transcribe(c, verbose=verbose, scale=scale))
+    names = [f"phase {k} ({ph.kind} support, {ph.stance})" for k, ph in enumerate(phases)]
+    nlp0 = stack(nlps, names=names, links=[])
+    S = (relabel_matrix(st.base.joint_names, w.pairs, w.flip) if w.periodic else None)
+    links = walk_links(nlp0.layout, phases, ocps, collocs, n=st.base.n, relabel=S,
+                       motor_side=elastic)
+    nlp = stack(nlps, names=names, links=links)
+    z0 = np.concatenate([ocp.guess(c, g["q"], g["v"], g["a"], g["e"])
+                         for ocp, c, g in zip(ocps, collocs, guesses)])
+    build = time.perf_counter() - t0
+    say(f"{label}IPOPT: {nlp.size} variables, {int(nlp.g.shape[0])} constraints "
+        f"(ready in {build:.1f} s, compile {nlp.compile_time:.1f} s)")
+    options = dict(WALK_OPTIONS, **(WARM_START_OPTIONS if warm_start is not None else {}),
+                   **(solver_options or {}))
+    res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
+                    label=label)
+    parts = nlp.layout.split(res.z)
+    sols = [PhaseSolution(phase=ph, colloc=c, values=v, model=st.model(ph),
+                          other_sole=sole_name(task, ph.other))
+            for ph, c, v in zip(phases, collocs, parts)]
+    stats = {"iterations": res.iterations, "objective": res.objective,
+             "solve_time": res.solve_time, "nlp_build_time": res.build_time + build,
+             "max_violation": res.max_violation, "worst_constraint": res.worst_constraint,
+             "variables": nlp.size, "constraints": int(nlp.g.shape[0]),
+             "message": res.message, "timing": res.timing,
+             "intervals": [c.N for c in collocs], "steps": w.steps,
+             "soles": {"left": w.left_sole, "right": w.right_sole},
+             "problem_sha256": problem.sha256}
+    if warm_start is not None:
+        stats["warm_start"] = warm_start.kind
+    ref = WalkReference(kind=reference, status=res.status, success=res.success, phases=sols,
+                        joint_names=st.base.joint_names, stats=stats,
+                        elasticity_estimate=est if elastic else np.inf)
+    say(f"{label}{res.message} in {res.solve_time:.1f} s")
+    if not res.success:
+        raise SolverError(f"the {reference} walk did not converge; most violated: "
+                          f"{res.worst_constraint} ({res.max_violation:.3g})",
+                          status=res.status, result=ref)
+    return ref
+
+
+def ds_intervals(N: int, ph, ss_T: float, st) -> int:
+    """Intervals of a double support: the single supports' density, and enough for its
+    closed chain. The motion is a C³ spline, one degree of freedom per coordinate and
+    interval (its snap); the chain's closure at each knot takes ``c`` of the ``n`` (5 of 10
+    on the 13-DOF humanoid), and a static end takes ``4 n`` (q, v, a and the jerk), so a
+    phase with ``s`` static ends needs ``N (n - c) > 4 n s``: at least that plus 4."""
+    n = st.base.n
+    c = 6 if n >= 12 else 5
+    s = int(ph.static_start) + int(ph.static_end)
+    need = int(np.ceil(4 * n * s / max(n - c, 1))) + 4 if s else 2
+    return max(2, int(round(N * ph.duration / ss_T)), need)
+
+
+def _trunked(task, st, ph):
+    from dataclasses import replace
+    tf = st.trunk(ph.stance)
+    return task if tf is None else replace(task, trunk_frame=tf)
+
+
+def _check_periodic(problem, st):
+    w = problem.task.walk
+    types = dict(zip(st.base.joint_names, st.base.types))
+    for a, b in w.pairs:
+        if types[a] != types[b]:
+            raise ProblemError(f"the pair ({a!r}, {b!r}) has types {types[a]} and {types[b]}: "
+                               "a periodic gait needs left and right alike",
+                               file=problem.file, table="task", field="pairs")
+
+
+def _switch_postures(st: _Stances, task, phases, problem) -> list:
+    """``(q at the start, q at the end)`` of every phase: static double-support postures
+    at the switches (the walk's ends given by ``task.q_start`` / ``q_end`` if set)."""
+    w = task.walk
+    ds = [k for k, ph in enumerate(phases) if ph.kind == "double"]
+    out = [[None, None] for _ in phases]
+    guess = default_guess(st.base)
+    names = st.base.joint_names
+    if not ds:              # one step, no double support: the half step's postures
+        ph = phases[0]
+        model = st.model(ph)
+        pt = _trunked(phase_task(task, ph), st, ph)
+        q0 = static_pose(model, pt, target=pt.start, q_guess=guess)
+        q1 = static_pose(model, pt, target=pt.end, q_guess=guess)
+        out[0] = [q0, q1]
+        return out
+    prev = guess
+    for k in ds:
+        ph = phases[k]
+        model = st.model(ph)
+        pt = _trunked(task, st, ph)
+        at = np.append(ph.other_to - ph.root_at, 0.0)
+        centre = {"root": np.zeros(2), "other": at[:2], "mid": at[:2] / 2}
+        first = "mid" if ph.static_start else ("root" if ph.landed else "mid")
+        last = "mid" if ph.static_end else ("other" if ph.lifts == "root" else "root")
+        q0 = double_support_pose(model, pt, sole=sole_name(task, ph.other), at=at,
+                                 com=centre[first] + np.asarray(task.zmp_target),
+                                 q_guess=prev)
+        q1 = double_support_pose(model, pt, sole=sole_name(task, ph.other), at=at,
+                                 com=centre[last] + np.asarray(task.zmp_target), q_guess=q0)
+        if ph.static_start and task.q_start is not None:
+            q0 = np.asarray(task.q_start, float)
+        if ph.static_end and task.q_end is not None:
+            q1 = np.asarray(task.q_end, float)
+        out[k] = [q0, q1]
+        prev = q1
+    if w.periodic:        # the step starts as the double support ends, relabelled
+        S = relabel_matrix(names, w.pairs, w.flip)
+        for k, ph in enumerate(phases):
+            if ph.kind == "single":
+                out[k] = [S @ out[ds[-1]][1], out[k + 1][0]]
+        return out
+    for k, ph in enumerate(phases):
+        if ph.kind == "single":
+            out[k] = [out[k - 1][1], out[k + 1][0]]
+    return out
+
+
+def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
+    """The phase's initial guess (q, v, a, e over its points) and the scales of ``e``."""
+    if warm is not None:
+        ws = warm.phases[k]
+        if ws.colloc.N != c.N or not np.allclose(ws.colloc.t, c.t):
+            raise ValueError("the warm start is on other grids")
+        q, v, a = (ws.values[key].copy() for key in ("q", "v", "a"))
+        e_prev = ws.values["e"]
+    else:
+        q, v, a = minimum_jerk(c, q0, q1)
+        e_prev = None
+    ne = 2 if ph.kind == "single" else 8
+    qg, vg, ag = q.T, v.T, a.T
+    mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
+    if ph.kind == "double":
+        if e_prev is not None:
+            Fb = e_prev[2:8]
+        else:
+            s = c.t / c.T
+            lam = {"lift": 0.5 * (1 - s), "land": s, "final": 0.5 * s}
+            key = "lift" if ph.lifts == "other" else ("land" if ph.lifts == "root" else "final")
+            Fb = np.zeros((6, c.n_points))
+            Fb[2] = -mg * lam[key]
+        P, wa = model.evaluate("load_and_wrench", qg, vg, ag, Fb.T)
+        pb = np.append(ph.other_to - ph.root_at, 0.0)
+        wt = np.atleast_2d(wa).copy()
+        wt[:, 0:3] += Fb.T[:, 0:3]
+        wt[:, 3:6] += Fb.T[:, 3:6] + np.cross(pb, Fb.T[:, 0:3])
+    else:
+        P, wt = model.evaluate("load_and_wrench", qg, vg, ag)
+        Fb = np.zeros((0, c.n_points))
+    P, wt = np.atleast_2d(P), np.atleast_2d(wt)
+    zmp = zmp_from_wrench(wt).T
+    e = [zmp, Fb]
+    e_scale = [np.maximum(np.abs(zmp).max(axis=1), 0.01)]
+    if ph.kind == "double":
+        e_scale.append(np.array([0.2 * mg] * 3 + [0.05 * mg] * 3))
+    ms = ocp.motor_side
+    if ms is not None:
+        e_ms = ms.guess(c.t, P)
+        xi, p, pd = ms.split(np.vstack([np.zeros((ms.offset, c.n_points)), e_ms]))
+        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
+        e.append(e_ms)
+        e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
+                    np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+    return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale),
+            "ne": ne}
+
+
+__all__ = ["synthesize_walk", "SIDES"]

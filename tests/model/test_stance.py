@@ -1,0 +1,93 @@
+"""The robot re-rooted at its other sole (flexitraj.model.stance.reroot), checked against
+the robot as described: the same joints and types, the same relative kinematics, and the
+gravity torques of the re-rooted tree equal to the gradient of the potential energy
+computed with the original tree's kinematics (an independent route: no recursion of the
+re-rooted model enters it)."""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import flexitraj as ft
+from flexitraj.errors import ProblemError
+from flexitraj.model.dynamics import build_model
+from flexitraj.model.stance import carrier, reroot, sole_joints
+
+from paths import PROBLEMS
+
+
+@pytest.fixture(scope="module")
+def robots():
+    robot = ft.load_problem(PROBLEMS / "walk13.toml").robot
+    return robot, reroot(robot, sole="l_sole", frames=("trunk_x",))
+
+
+def test_same_joints_types_springs(robots):
+    R, L = robots
+    assert L.joint_names == R.joint_names
+    for nm in R.joint_names:
+        a, b = R.joint(nm), L.joint(nm)
+        assert (a.type, a.stiffness, a.damping, a.limits, a.motor) == \
+            (b.type, b.stiffness, b.damping, b.limits, b.motor)
+    assert abs(L.total_mass - R.total_mass) < 1e-12
+    assert sole_joints(R, "r_sole") == ("sole_z", "sole_x", "sole_y")
+
+
+def _sole_frame(model, q, point):
+    """World pose (R, p) of the sole frame at ``point`` (aligned with the ground at q = 0)."""
+    frame = model.robot.point(point).joint
+    kj = model.frame_names.index(frame)
+    R = model.casadi["frames"](q)[2 * kj]
+    R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
+    p = model.casadi["points"](q)[:, model.point_names.index(point)]
+    return R @ ca.DM(R0.T), p
+
+
+def test_relative_kinematics(robots):
+    """Every point seen from the left sole is the same in both trees."""
+    R, L = robots
+    mR, mL = build_model(R), build_model(L)
+    q = ca.SX.sym("q", mR.n)
+    Rl, pl = _sole_frame(mR, q, "l_sole")
+    pts_R = mR.casadi["points"](q)
+    rel = ca.Function("rel", [q], [Rl.T @ (pts_R - ca.repmat(pl, 1, pts_R.shape[1]))])
+    rng = np.random.default_rng(3)
+    names = [n for n in mR.point_names]
+    for _ in range(4):
+        qv = rng.uniform(-0.5, 0.5, mR.n)
+        a = np.array(rel(qv))
+        b = np.array(mL.casadi["points"](qv))[:, [mL.point_names.index(n) for n in names]]
+        np.testing.assert_allclose(b, a, atol=1e-12)
+    # the left sole is the ground origin of the re-rooted tree, flat at q = 0
+    np.testing.assert_allclose(mL.point(np.zeros(mL.n), "l_sole"), 0.0, atol=1e-14)
+    # the trunk frame is tracked onto the body that carries it
+    assert carrier(L, "trunk_x") in L.joint_names
+
+
+def test_gravity_torques_are_the_potential_gradient(robots):
+    """g(q) of the re-rooted model = dV/dq with V = m g · (CoM height above the left sole),
+    the CoM and the sole frame from the original tree."""
+    R, L = robots
+    mR, mL = build_model(R), build_model(L)
+    q = ca.SX.sym("q", mR.n)
+    Rl, pl = _sole_frame(mR, q, "l_sole")
+    com = mR.casadi["com"](q)
+    g = float(np.linalg.norm(R.gravity))
+    V = R.total_mass * g * (Rl.T @ (com - pl))[2]
+    dV = ca.Function("dV", [q], [ca.gradient(V, q)])
+    rng = np.random.default_rng(5)
+    z = np.zeros(mL.n)
+    for _ in range(4):
+        qv = rng.uniform(-0.4, 0.4, mL.n)
+        P = np.array(mL.casadi["load_torque"](qv, z, z)).ravel()
+        np.testing.assert_allclose(P, np.array(dV(qv)).ravel(), rtol=1e-10, atol=1e-9)
+
+
+def test_refused():
+    robot = ft.load_problem(PROBLEMS / "walk13.toml").robot
+    with pytest.raises(ProblemError, match="unknown point"):
+        reroot(robot, sole="l_foot")
+    soft = ft.load_problem(PROBLEMS / "walk13.toml", overrides=["joints.sole_x.type=LE"]).robot
+    with pytest.raises(ProblemError, match="must be LR"):
+        reroot(soft, sole="l_sole", root_sole="r_sole")

@@ -1,0 +1,144 @@
+"""The walking task: its table, its phases, the multi-phase NLP and the one-step walk.
+
+* a pendulum's OCP cut into two phases joined by the continuity links of a walk reaches
+  the optimum of the uncut OCP on the same knots (the links are exact);
+* a walk of one step without double support is the half step with the same footsteps:
+  the same reference (an independent build of the same NLP through the walk's phases).
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import flexitraj as ft
+from flexitraj.errors import ProblemError
+from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
+from flexitraj.ocp.phases import stack
+from flexitraj.ocp.tasks.walk import Phase, plan, relabel_matrix, walk_links
+from flexitraj.ocp.transcription import Collocation
+
+from paths import PROBLEMS
+
+WALK = PROBLEMS / "walk13.toml"
+
+
+def test_walk_table():
+    task = ft.load_problem(WALK).task
+    w = task.walk
+    assert task.kind == "walk" and w.steps == 4 and w.first_swing == "left"
+    assert task.duration == pytest.approx(4 * 0.7 + 3 * 0.15 + 0.6 + 0.6)
+    assert ("l_knee", "r_knee") in w.pairs and "l_hip_x" in w.flip and "l_knee" not in w.flip
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("task.first_swing=middle", "task.first_swing"),
+    ("task.footsteps=[[0.3, 0.2]]", "task.footsteps"),
+    ("task.double_support=0.0", "task.double_support"),
+    ("task.left_sole=l_toe", "task.left_sole"),
+    ("task.start=[0.0, 0.2, 0.0]", "task.start"),
+    ("task.steps=2.5", "task.steps"),
+    ("task.pairs=[[\"l_knee\", \"r_kne\"]]", None),
+])
+def test_walk_table_errors(override, needle):
+    over = [override] + (["task.periodic=true", "task.steps=1"] if "pairs" in override else [])
+    with pytest.raises(ProblemError) as err:
+        ft.load_problem(WALK, overrides=over)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert (needle or "task.pairs") in msg
+
+
+def test_plan_of_walk13():
+    task = ft.load_problem(WALK).task
+    ph = plan(task, {"right": np.zeros(2), "left": np.array([0.0, 0.2])})
+    assert [p.kind for p in ph] == ["double", "single"] * 4 + ["double"]
+    assert [p.stance for p in ph if p.kind == "single"] == ["right", "left", "right", "left"]
+    lands = [p.other_to[0] for p in ph if p.kind == "single"]
+    np.testing.assert_allclose(lands, [0.3, 0.6, 0.9, 1.2])
+    assert ph[0].static_start and ph[-1].static_end and not any(
+        p.static_start or p.static_end for p in ph[1:-1])
+    # the phases tile the walk
+    np.testing.assert_allclose([p.t0 for p in ph[1:]], [p.t1 for p in ph[:-1]])
+    assert ph[-1].t1 == pytest.approx(task.duration)
+    # double supports: the landed foot starts free of load, the root lifts at the end
+    assert [p.lifts for p in ph if p.kind == "double"] == ["other", "root", "root", "root", None]
+    assert [p.landed for p in ph if p.kind == "double"] == [False, True, True, True, True]
+
+
+def test_relabel_is_an_involution():
+    task = ft.load_problem(WALK).task
+    names = ft.load_problem(WALK).robot.joint_names
+    S = relabel_matrix(names, task.walk.pairs, task.walk.flip)
+    np.testing.assert_array_equal(S @ S, np.eye(len(names)))
+    i, k = names.index("l_hip_x"), names.index("r_hip_x")
+    assert S[i, k] == -1.0 and S[names.index("l_knee"), names.index("r_knee")] == 1.0
+
+
+def _pendulum(fixed):
+    q, v, a = (ca.SX.sym(nm) for nm in "qva")
+    node = ca.Function("node", [q, v, a], [(a + 9.81 * ca.sin(q)) ** 2 + 0.01 * a ** 2, q])
+
+    def bounds(c):
+        K, nb = c.n_points, c.N * 2
+        return (-2 * np.ones((1, K)), 2 * np.ones((1, K)), -2 * np.ones((1, nb)),
+                2 * np.ones((1, nb)))
+    ends = tuple(end for (_, end) in fixed if _ == "q")
+    return MechanicalOCP(n=1, node=node, bounds=bounds, fixed=fixed, jerk_weight=1e-4,
+                         jerk_continuous=True, snap_weight=1e-6, crackle_weight=0.0,
+                         static_ends=ends, compile=False)
+
+
+def test_two_phases_reach_the_one_phase_optimum():
+    z1 = np.zeros(1)
+    start = {("q", "start"): z1, ("v", "start"): z1, ("a", "start"): z1}
+    end = {("q", "end"): np.ones(1), ("v", "end"): z1, ("a", "end"): z1}
+    whole = _pendulum({**start, **end})
+    knots = np.array([0.0, 0.2, 0.4, 0.55, 0.7, 0.85, 1.0])
+    cw = Collocation(scheme="hermite-simpson", intervals=6, duration=1.0, knots=knots)
+    ref = solve_nlp(whole.transcribe(cw), guess=np.zeros(whole.layout(cw).size), verbose=False)
+    assert ref.success
+    c1 = Collocation(scheme="hermite-simpson", intervals=2, duration=0.4, knots=knots[:3])
+    c2 = Collocation(scheme="hermite-simpson", intervals=4, duration=0.6,
+                     knots=knots[2:] - 0.4)
+    p1, p2 = _pendulum(start), _pendulum(end)
+    nlps = [p1.transcribe(c1), p2.transcribe(c2)]
+    phases = [Phase("single", "right", 0.0, 0.4, np.zeros(2), np.zeros(2), np.zeros(2)),
+              Phase("single", "right", 0.4, 0.6, np.zeros(2), np.zeros(2), np.zeros(2))]
+    lay = stack(nlps, names=["a", "b"], links=[]).layout
+    links = walk_links(lay, phases, [p1, p2], [c1, c2], n=1)
+    nlp = stack(nlps, names=["a", "b"], links=links)
+    res = solve_nlp(nlp, guess=np.zeros(nlp.layout.size), verbose=False)
+    assert res.success
+    assert res.objective == pytest.approx(ref.objective, rel=1e-8)
+    va, vb = nlp.layout.split(res.z)
+    q_two = np.concatenate([va["q"][0], vb["q"][0, 1:]])
+    np.testing.assert_allclose(q_two, ref.values["q"][0], atol=1e-7)
+
+
+def test_one_step_walk_is_the_half_step():
+    """steps = 1, double_support = 0: the walk's single phase is the half step from the
+    left sole's place to 0.3 m ahead (the same NLP built through the walk's phases)."""
+    from flexitraj.ocp.synthesis import synthesize
+    from flexitraj.ocp.walking import synthesize_walk
+    walk = ft.load_problem(WALK, overrides=["task.steps=1", "task.double_support=0.0",
+                                            "transcription.intervals=10",
+                                            "transcription.end_refinement=1.0"])
+    ref_w = synthesize_walk(walk, reference="rigid")
+    half = ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=[
+        "task.start=[0.0, 0.2, 0.0]", "task.end=[0.3, 0.2, 0.0]", "task.duration=0.7",
+        "transcription.intervals=10", "transcription.end_refinement=1.0",
+        "solver.initial_guess=blend",
+        *[f"joints.{j}.type={t}" for j, t in (("r_knee", "AE"), ("r_hip_y", "AE"),
+                                             ("r_hip_x", "AE"), ("l_hip_x", "AE"),
+                                             ("l_hip_y", "AE"), ("l_knee", "AE"),
+                                             ("l_ankle_y", "AR"), ("l_ankle_x", "AR"))]])
+    ref_h = synthesize(half, reference="rigid")
+    assert len(ref_w.phases) == 1
+    t = np.linspace(0.0, 0.7, 141)
+    qw = ref_w.sample(t)["q"]
+    qh = ref_h.sample(t).q
+    names = list(ref_h.model.joint_names)
+    cols = [names.index(nm) for nm in ref_w.joint_names]
+    np.testing.assert_allclose(qw, qh[:, cols], atol=1e-6)
+    assert ref_w.stats["objective"] == pytest.approx(ref_h.stats["objective"], rel=1e-6)
