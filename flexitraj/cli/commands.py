@@ -195,6 +195,15 @@ def _say(args, line: str) -> None:
         print(f"flexitraj: {t:6.1f} s  {line}", file=sys.stderr, flush=True)
 
 
+def _no_walk(problem) -> None:
+    """Walks are synthesized from Python for now (``synthesize_walk``): their saved runs
+    and closed loops are not in the commands yet."""
+    if problem.task is not None and problem.task.walk is not None:
+        raise ProblemError("a walk is synthesized from Python for now "
+                           "(flexitraj.ocp.walking.synthesize_walk); this command runs half "
+                           "steps", file=problem.file, table="task", field="kind")
+
+
 def _synthesize(problem, args, kind, warm=None):
     from flexitraj.ocp.synthesis import synthesize
     return synthesize(problem, reference=kind, intervals=args.intervals, scheme=args.scheme,
@@ -234,6 +243,7 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
 
 def optimize(args) -> int:
     problem = _problem(args)
+    _no_walk(problem)
     _check_results_root(args)
     if args.reference == "elastic":
         check_elastic_reference(problem)
@@ -286,6 +296,7 @@ def _sim_failure(sim) -> str:
 def simulate(args) -> int:
     from flexitraj.analysis.metrics import comparison_table, to_markdown
     problem = _problem(args)
+    _no_walk(problem)
     _check_results_root(args)
     if args.run and not args.force:
         _check_free(_run_folder(args, problem, "simulate"))
@@ -321,6 +332,7 @@ def compare(args) -> int:
         return laws(args)
     from flexitraj.results.store import run_folder
     problem = _problem(args)
+    _no_walk(problem)
     check_elastic_reference(problem)
     _check_results_root(args)
     if args.run and not args.force:

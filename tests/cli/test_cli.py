@@ -539,6 +539,18 @@ def test_bad_solver_exit_2(capsys, tmp_path, extra, field):
     assert list(tmp_path.iterdir()) == []          # nothing written
 
 
+@pytest.mark.parametrize("command", ["optimize", "compare"])
+def test_walk_not_on_the_command_line_yet(capsys, tmp_path, command):
+    """A walk is refused by the commands that do not run walks yet, with one line naming
+    the file and the field, and nothing written."""
+    rc, out, err = run_cli(capsys, command, PROBLEMS / "walk13.toml", "--quiet",
+                           "--results", tmp_path)
+    assert rc == 2
+    line = one_error_line(err)
+    assert "walk13.toml" in line and "task.kind" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("argv", [
     ["frobnicate", str(P13)],
     ["model", str(P13), "--bogus"],
