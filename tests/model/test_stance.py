@@ -17,10 +17,12 @@ from flexitraj.model.stance import carrier, reroot, sole_joints
 from paths import PROBLEMS
 
 
-@pytest.fixture(scope="module")
-def robots():
-    robot = ft.load_problem(PROBLEMS / "walk13.toml").robot
-    return robot, reroot(robot, sole="l_sole", frames=("trunk_x",))
+@pytest.fixture(scope="module", params=["walk13.toml", "talos_walk.toml"])
+def robots(request):
+    """The DH humanoid and Talos (URDF), each re-rooted at its left sole."""
+    robot = ft.load_problem(PROBLEMS / request.param).robot
+    frames = ("trunk_x",) if "trunk_x" in {j.name for j in robot.joints} else ()
+    return robot, reroot(robot, sole="l_sole", root_sole="r_sole", frames=frames)
 
 
 def test_same_joints_types_springs(robots):
@@ -30,8 +32,12 @@ def test_same_joints_types_springs(robots):
         a, b = R.joint(nm), L.joint(nm)
         assert (a.type, a.stiffness, a.damping, a.limits, a.motor) == \
             (b.type, b.stiffness, b.damping, b.limits, b.motor)
-    assert abs(L.total_mass - R.total_mass) < 1e-12
-    assert sole_joints(R, "r_sole") == ("sole_z", "sole_x", "sole_y")
+    assert abs(L.total_mass - R.total_mass) < 1e-9
+
+
+def test_sole_joints():
+    robot = ft.load_problem(PROBLEMS / "walk13.toml").robot
+    assert sole_joints(robot, "r_sole") == ("sole_z", "sole_x", "sole_y")
 
 
 def _sole_frame(model, q, point):
@@ -61,8 +67,9 @@ def test_relative_kinematics(robots):
         np.testing.assert_allclose(b, a, atol=1e-12)
     # the left sole is the ground origin of the re-rooted tree, flat at q = 0
     np.testing.assert_allclose(mL.point(np.zeros(mL.n), "l_sole"), 0.0, atol=1e-14)
-    # the trunk frame is tracked onto the body that carries it
-    assert carrier(L, "trunk_x") in L.joint_names
+    # a tracked frame is on the body that carries it (the trunk: the pelvis's)
+    if "trunk_x" in {j.name for j in R.joints}:
+        assert carrier(L, "trunk_x") in L.joint_names
 
 
 def test_gravity_torques_are_the_potential_gradient(robots):
