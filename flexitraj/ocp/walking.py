@@ -147,7 +147,7 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     say(f"{label}{len(phases)} phases; static postures at the switches")
     poses = _switch_postures(st, task, phases, problem)
     ss_T = w.single_support
-    collocs, ocps, guesses, scales = [], [], [], []
+    collocs, ocps, guesses = [], [], []
     for k, ph in enumerate(phases):
         Nk = N if ph.kind == "single" else ds_intervals(N, ph, ss_T, st)
         refine = (problem.transcription.end_refinement

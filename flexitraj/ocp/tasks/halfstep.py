@@ -199,14 +199,8 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         rows.append((trunk[0], -st, st, True, "trunk pitch"))
         rows.append((trunk[1], -st, st, True, "trunk roll"))
     tl = task.torque_limit
-    for i in mot:
-        rows.append((P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}"))
     le = model.index_LE
-    for i in le:
-        # eq. 14 divided by C: a deflection balance [rad], well scaled for any stiffness
-        C, Bxi, q_rest = (par(x[i]) for x in (model.stiffness, model.damping, model.q_rest))
-        rows.append(((P[i] + Bxi * v[i]) / C + (q[i] - q_rest),
-                     0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
+    rows += joint_rows(model, q, v, P, par, tl)
     clear_row = len(rows)
     rows.append((swing[2], -inf, inf, False, "mid-swing clearance"))
     if colloc is None:
@@ -215,19 +209,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     # points: no second derivatives of a ZMP rate in the node), then the motor side
     ms = MotorSide(model, offset=2) if motor_side else None
     e = ca.SX.sym("e", 2 + (ms.size if ms else 0))
-    rows.append(((e[0] * Fz + My) / mg, 0.0, 0.0, False, "ZMP x variable"))
-    rows.append(((e[1] * Fz - Mx) / mg, 0.0, 0.0, False, "ZMP y variable"))
-    if ms is not None:
-        ep = e[2 + ms.nA:2 + ms.nA + ms.nu]
-        tl_p = par(tl)
-        for k_, i in enumerate(mot):
-            rows.append(((ep[k_] - P[i]) / tl_p, 0.0, 0.0, False,
-                         f"motor load torque {model.joint_names[i]}"))
+    rows += zmp_and_motor_rows(model, e, w, P, par, tl, mg, ms)
     node = ca.Function("halfstep_node", [q, v, a, j, e, par.symbol],
                        [L, ca.vertcat(*[r[0] for r in rows])])
-    lb = np.array([r[1] for r in rows], float)
-    ub = np.array([r[2] for r in rows], float)
-    between = np.array([r[3] for r in rows], bool)
+    lb, ub, between = row_bounds(rows)
 
     def bounds(colloc):
         K = colloc.n_points
@@ -256,13 +241,9 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         return lp, up_, lbt, ubt
 
     qlo, qhi = joint_bounds(model)
-    fixed = {}
-    static = tuple(end for end, qe in (("start", q_start), ("end", q_end)) if qe is not None)
+    fixed, static = rest_ends(n, q_start, q_end)
     fixed_cols = [c for c, qe in ((0, q_start), (-1, q_end)) if qe is not None]
     free_cols = [c for c, qe in ((0, q_start), (-1, q_end)) if qe is None]
-    for end, qe in (("start", q_start), ("end", q_end)):
-        if qe is not None:
-            fixed.update({("q", end): qe, ("v", end): np.zeros(n), ("a", end): np.zeros(n)})
     dt_inv = ca.DM(1.0 / np.diff(colloc.t)).T
     zr = W["zmp_rate"]
     ms_squares = (ms.squares(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
@@ -286,6 +267,55 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
                          jerk_continuous=True, snap_weight=W["snap"],
                          crackle_weight=W["crackle"], crackle_ends=False,
                          parameters=par.values, **extra)
+
+
+def joint_rows(model: ElasticModel, q, v, P, par: NodeParameters, torque_limit: float) -> list:
+    """Node rows ``(expr, lb, ub, between, name)`` of every support phase: the motor
+    joints' torque limits and the LE joints' dynamics (eq. 14 divided by C: a deflection
+    balance [rad], well scaled for any stiffness)."""
+    tl = torque_limit
+    rows = [(P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}")
+            for i in model.index_motor]
+    for i in model.index_LE:
+        C, Bxi, q_rest = (par(x[i]) for x in (model.stiffness, model.damping, model.q_rest))
+        rows.append(((P[i] + Bxi * v[i]) / C + (q[i] - q_rest),
+                     0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
+    return rows
+
+
+def zmp_and_motor_rows(model: ElasticModel, e, w, P, par: NodeParameters,
+                       torque_limit: float, mg: float, ms: MotorSide | None) -> list:
+    """Node rows tying the extra variables at a point to the motion: ``e[0:2]`` the ZMP
+    of the wrench ``w`` on the ground (moments about the origin), and with the motor side
+    ``ms`` its load torques ``p`` (at ``e[ms.offset + nA:]``) to ``P``."""
+    Fz, Mx, My = w[2], w[3], w[4]
+    rows = [((e[0] * Fz + My) / mg, 0.0, 0.0, False, "ZMP x variable"),
+            ((e[1] * Fz - Mx) / mg, 0.0, 0.0, False, "ZMP y variable")]
+    if ms is not None:
+        o = ms.offset + ms.nA
+        ep = e[o:o + ms.nu]
+        tl_p = par(torque_limit)
+        for k_, i in enumerate(model.index_motor):
+            rows.append(((ep[k_] - P[i]) / tl_p, 0.0, 0.0, False,
+                         f"motor load torque {model.joint_names[i]}"))
+    return rows
+
+
+def rest_ends(n: int, q_start, q_end) -> tuple[dict, tuple]:
+    """``MechanicalOCP.fixed`` and ``static_ends`` of a phase at rest at the ends whose
+    posture is given (``None``: a free end)."""
+    fixed = {}
+    for end, qe in (("start", q_start), ("end", q_end)):
+        if qe is not None:
+            fixed.update({("q", end): qe, ("v", end): np.zeros(n), ("a", end): np.zeros(n)})
+    return fixed, tuple(end for end, qe in (("start", q_start), ("end", q_end))
+                        if qe is not None)
+
+
+def row_bounds(rows) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(lb, ub, between)`` arrays of node rows ``(expr, lb, ub, between, name)``."""
+    return (np.array([r[1] for r in rows], float), np.array([r[2] for r in rows], float),
+            np.array([r[3] for r in rows], bool))
 
 
 def _le_frequencies(model: ElasticModel, *postures: np.ndarray) -> np.ndarray:

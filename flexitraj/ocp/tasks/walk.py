@@ -36,17 +36,21 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from flexitraj.description.types import Foot, Robot, Task
+from flexitraj.description.types import Foot, Task
 from flexitraj.errors import ProblemError, SolverError
-from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.model.dynamics import ElasticModel
 from flexitraj.ocp.motor_rows import MotorSide
 from flexitraj.ocp.nlp import MechanicalOCP
 from flexitraj.ocp.phases import Link, PhasedLayout
 from flexitraj.ocp.points import NodeParameters
-from flexitraj.ocp.tasks.halfstep import (_le_frequencies, _node_pieces, _up, default_guess,
-                                          joint_bounds)
+from flexitraj.ocp.tasks.halfstep import (_le_frequencies, _up, default_guess, joint_bounds,
+                                          joint_rows, rest_ends, row_bounds,
+                                          zmp_and_motor_rows)
 
 SIDES = ("left", "right")
+
+ROOT_BETWEEN = True
+"""Enforce the root foot's CoP, friction and pressing rows between the points too."""
 
 
 def other_side(side: str) -> str:
@@ -253,7 +257,7 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     # the other foot's rows are linear in its wrench, which is interpolated linearly
     # between the points: they hold there where they hold at the points (the CoP of two
     # wrenches pressing alike lies between theirs), so they are not repeated there
-    for label, wr, btw in (("root foot", wa, True), ("other foot", Fb, False)):
+    for label, wr, btw in (("root foot", wa, ROOT_BETWEEN), ("other foot", Fb, False)):
         start_ = len(rows)
         rows += foot_rows(wr, label, btw)
         press[label] = len(rows)
@@ -279,26 +283,11 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
         rows.append((trunk[0], -st, st, True, "trunk pitch"))
         rows.append((trunk[1], -st, st, True, "trunk roll"))
     tl = task.torque_limit
-    for i in mot:
-        rows.append((P[i], -tl, tl, False, f"torque limit {model.joint_names[i]}"))
-    for i in model.index_LE:
-        C, Bxi, q_rest = (par(x[i]) for x in (model.stiffness, model.damping, model.q_rest))
-        rows.append(((P[i] + Bxi * v[i]) / C + (q[i] - q_rest),
-                     0.0, 0.0, False, f"LE dynamics (eq. 14, / C) {model.joint_names[i]}"))
-    Fz, Mx, My = wt[2], wt[3], wt[4]
-    rows.append(((e[0] * Fz + My) / mg, 0.0, 0.0, False, "ZMP x variable"))
-    rows.append(((e[1] * Fz - Mx) / mg, 0.0, 0.0, False, "ZMP y variable"))
-    if ms is not None:
-        ep = e[8 + ms.nA:8 + ms.nA + ms.nu]
-        tl_p = par(tl)
-        for k_, i in enumerate(mot):
-            rows.append(((ep[k_] - P[i]) / tl_p, 0.0, 0.0, False,
-                         f"motor load torque {model.joint_names[i]}"))
+    rows += joint_rows(model, q, v, P, par, tl)
+    rows += zmp_and_motor_rows(model, e, wt, P, par, tl, mg, ms)
     node = ca.Function("double_support_node", [q, v, a, j, e, par.symbol],
                        [L, ca.vertcat(*[r[0] for r in rows])])
-    lb = np.array([r[1] for r in rows], float)
-    ub = np.array([r[2] for r in rows], float)
-    between = np.array([r[3] for r in rows], bool)
+    lb, ub, between = row_bounds(rows)
     fmin = w_.min_normal_force
     fixed_cols = [c for c, qe in ((0, q_start), (-1, q_end)) if qe is not None]
 
@@ -346,11 +335,7 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
         return lp, up_, lbt, ubt
 
     qlo, qhi = joint_bounds(model)
-    fixed = {}
-    static = tuple(end for end, qe in (("start", q_start), ("end", q_end)) if qe is not None)
-    for end, qe in (("start", q_start), ("end", q_end)):
-        if qe is not None:
-            fixed.update({("q", end): qe, ("v", end): np.zeros(n), ("a", end): np.zeros(n)})
+    fixed, static = rest_ends(n, q_start, q_end)
     dt_inv = ca.DM(1.0 / np.diff(colloc.t)).T
     zr, wr_ = W["zmp_rate"], w_.wrench_rate
     ms_squares = (ms.squares(colloc.t, colloc.weights, W["voltage"], W["voltage_rate"])
