@@ -142,3 +142,53 @@ def test_one_step_walk_is_the_half_step():
     cols = [names.index(nm) for nm in ref_w.joint_names]
     np.testing.assert_allclose(qw, qh[:, cols], atol=1e-6)
     assert ref_w.stats["objective"] == pytest.approx(ref_h.stats["objective"], rel=1e-6)
+
+
+def test_double_support_standing_still():
+    """A double support from a static posture back to it: the two feet's wrenches add up
+    to the wrench of the motion of all link masses (Vukobratović's route: momentum rates
+    and weights, no recursion, no contact model), each CoP is in its sole, each foot
+    presses, and the chain stays closed (at 10 ms samples, between the knots too)."""
+    from flexitraj.model.cache import cached_model
+    from flexitraj.ocp.tasks.walk import double_support_ocp, double_support_pose
+    from flexitraj.reference.walk import PhaseSolution, WalkReference
+    problem = ft.load_problem(WALK)
+    task, robot = problem.task, problem.robot.rigid()
+    model = cached_model(robot, force_point="l_sole")
+    ph = Phase("double", "right", 0.0, 0.6, np.zeros(2), np.array([0.0, 0.2]),
+               np.array([0.0, 0.2]), static_start=True, static_end=True)
+    at = np.array([0.0, 0.2, 0.0])
+    q0 = double_support_pose(model, task, sole="l_sole", at=at, com=np.array([0.0, 0.1]))
+    c = Collocation(scheme="hermite-simpson", intervals=6, duration=0.6)
+    ocp = double_support_ocp(model, task, problem.robot.foot, ph, sole="l_sole", colloc=c,
+                             q_start=q0, q_end=q0, compile=False, postures=(q0, q0))
+    K = c.n_points
+    mg = robot.total_mass * 9.81
+    e = np.zeros((8, K))
+    e[1] = 0.1
+    e[4] = -mg / 2
+    Q = np.repeat(q0[:, None], K, axis=1)
+    Z = np.zeros_like(Q)
+    nlp = ocp.transcribe(c)
+    res = solve_nlp(nlp, guess=ocp.guess(c, Q, Z, Z, e), verbose=False)
+    assert res.success, res.status
+    ref = WalkReference(kind="rigid", status=res.status, success=True, joint_names=model.joint_names,
+                        phases=[PhaseSolution(phase=ph, colloc=c, values=res.values, model=model,
+                                              other_sole="l_sole")],
+                        stats={"soles": {"left": "l_sole", "right": "r_sole"}})
+    t = np.linspace(0.0, 0.6, 61)
+    ct = ref.contacts(t)
+    s = ref.sample(t)
+    wm = np.atleast_2d(model.evaluate("wrench_masses", s["q"], s["v"], s["a"]))
+    wl, wr = ct["left"]["wrench"], ct["right"]["wrench"]
+    total = wr + wl
+    total[:, 3:6] += np.cross(at, wl[:, 0:3])       # the left moment about the origin
+    np.testing.assert_allclose(total, wm, atol=1e-6 * mg)
+    np.testing.assert_allclose(ct["zmp"], model.evaluate("zmp_masses", s["q"], s["v"], s["a"]),
+                               atol=1e-8)
+    lo, hi = problem.robot.foot.bounds()
+    for side, at_ in (("right", np.zeros(2)), ("left", at[:2])):
+        assert np.all(ct[side]["cop"] >= at_ + lo - 1e-9) and np.all(ct[side]["cop"] <= at_ + hi + 1e-9)
+        assert np.all(ct[side]["wrench"][:, 2] <= 1e-9)
+    np.testing.assert_allclose(ref.sole_positions(t, "left")[:, :2], np.repeat(at[None, :2], t.size, 0),
+                               atol=1e-9)

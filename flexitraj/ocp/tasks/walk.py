@@ -49,9 +49,6 @@ from flexitraj.ocp.tasks.halfstep import (_le_frequencies, _up, default_guess, j
 
 SIDES = ("left", "right")
 
-ROOT_BETWEEN = True
-"""Enforce the root foot's CoP, friction and pressing rows between the points too."""
-
 
 def other_side(side: str) -> str:
     return "right" if side == "left" else "left"
@@ -257,7 +254,7 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     # the other foot's rows are linear in its wrench, which is interpolated linearly
     # between the points: they hold there where they hold at the points (the CoP of two
     # wrenches pressing alike lies between theirs), so they are not repeated there
-    for label, wr, btw in (("root foot", wa, ROOT_BETWEEN), ("other foot", Fb, False)):
+    for label, wr, btw in (("root foot", wa, True), ("other foot", Fb, False)):
         start_ = len(rows)
         rows += foot_rows(wr, label, btw)
         press[label] = len(rows)
