@@ -505,6 +505,12 @@ def _walk(tt: _Table, robot: Robot) -> Walk:
         if steps != 1:
             raise tt.err("steps", "a periodic gait is one step (and its double support): "
                          f"set steps = 1, got {steps}")
+        if ds == 0.0:
+            raise tt.err("double_support", "a periodic gait needs a double support > 0 (the "
+                         "swing foot lands in it)")
+        if flip_raw is None and not flip:
+            raise tt.err("flip", "no joint name ends in _x or _z: list the roll and yaw joints "
+                         "whose angle changes sign under the left <-> right relabelling")
     return Walk(steps=steps, step_length=length, step_width=width, footsteps=footsteps,
                 first_swing=first, single_support=ss, double_support=ds,
                 start_double_support=ds0, end_double_support=ds1, left_sole=left,

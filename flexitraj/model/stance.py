@@ -112,13 +112,14 @@ def reroot(robot: Robot, *, sole: str, root_sole: str | None = None,
     """
     names = [p.name for p in robot.points]
     if sole not in names:
-        raise ProblemError(f"unknown point {sole!r} (the robot has {names})", field="sole")
+        raise ProblemError(f"unknown point {sole!r} (the robot has {names})", file=robot.file,
+                           field="sole")
     contact = ([j for j in sole_joints(robot, root_sole) if robot.joint(j).type != "LR"]
                if root_sole is not None else [])
     if contact:
         raise ProblemError(f"the joints {contact} model the contact of the root's foot: "
                            "they must be LR for the robot to stand on another sole",
-                           field="type")
+                           file=robot.file, table="joints", field=f"{contact[0]}.type")
     pt = robot.point(sole)
     if pt.joint == "ground":
         raise ProblemError(f"the point {sole!r} is on the ground, not on a foot", field="sole")

@@ -163,6 +163,8 @@ class MechanicalOCP:
         """The ends where the motion is static (``static_ends``)."""
         if self.static_ends is True:
             return ("start", "end")
+        if isinstance(self.static_ends, str):
+            return (self.static_ends,)
         return tuple(self.static_ends or ())
 
     @property

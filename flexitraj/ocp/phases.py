@@ -45,6 +45,8 @@ class PhasedLayout(Layout):
             if name == block:
                 if not 0 <= row < r:
                     raise IndexError(f"row {row} of block {block!r} ({r} rows)")
+                if not -c <= col < c:
+                    raise IndexError(f"column {col} of block {block!r} ({c} columns)")
                 return off + o + (col % c) * r + row
         raise KeyError(block)
 
@@ -57,6 +59,17 @@ class Link:
     lb: np.ndarray
     ub: np.ndarray
     name: str
+
+
+def phased_layout(nlps: list[NLP], names: list[str]) -> PhasedLayout:
+    """The :class:`PhasedLayout` of the phases' physical vectors end to end."""
+    blocks, phases, off = [], [], 0
+    for nm, nlp in zip(names, nlps):
+        for b, bo, r, c in nlp.layout.blocks:
+            blocks.append((f"{nm}.{b}", off + bo, r, c))
+        phases.append((nm, off, nlp.layout))
+        off += nlp.layout.size
+    return PhasedLayout(blocks=tuple(blocks), phases=tuple(phases))
 
 
 def _f_g(nlp: NLP) -> ca.Function:
@@ -91,12 +104,7 @@ def stack(nlps: list[NLP], *, names: list[str], links: list[Link]) -> NLP:
     parts = ca.vertsplit(x, offs.tolist())
     scale = np.concatenate([nlp.scale if nlp.scale is not None else np.ones(nlp.size)
                             for nlp in nlps])
-    blocks, phases = [], []
-    for nm, o, nlp in zip(names, offs, nlps):
-        for b, bo, r, c in nlp.layout.blocks:
-            blocks.append((f"{nm}.{b}", int(o) + bo, r, c))
-        phases.append((nm, int(o), nlp.layout))
-    layout = PhasedLayout(blocks=tuple(blocks), phases=tuple(phases))
+    layout = phased_layout(nlps, names)
     # link rows over the solver's x: A z = A diag(scale) x
     if links:
         A = sp.vstack([sp.csr_matrix(lk.A) for lk in links]).tocsr()

@@ -26,9 +26,9 @@ from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import zmp_from_wrench
 from flexitraj.model.stance import carrier, reroot
 from flexitraj.ocp.nlp import solve_nlp
-from flexitraj.ocp.phases import stack
+from flexitraj.ocp.phases import phased_layout, stack
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
-from flexitraj.ocp.tasks.walk import (SIDES, double_support_ocp, double_support_pose, other_side,
+from flexitraj.ocp.tasks.walk import (SIDES, closure_rows, double_support_ocp, double_support_pose, other_side,
                                       phase_task, plan, relabel_matrix, root_side, sole_name,
                                       walk_links)
 from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
@@ -123,6 +123,10 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         raise ProblemError("a walk is solved with IPOPT (its phases are not one stage-wise "
                            f"NLP), not {problem.solver.name!r}", file=problem.file,
                            table="solver", field="name")
+    if problem.transcription.scheme != "hermite-simpson":
+        raise ProblemError("a walk is transcribed with hermite-simpson (its phases join with "
+                           f"a continuous jerk), not {problem.transcription.scheme!r}",
+                           file=problem.file, table="transcription", field="scheme")
     if reference == "elastic":
         check_elastic_reference(problem)
     say = progress or (lambda line: None)
@@ -138,7 +142,11 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
                                      solver_options=solver_options)
     t0 = time.perf_counter()
     say(f"{label}models of {robot.name} on either sole")
-    st = _Stances(robot, task)
+    try:
+        st = _Stances(robot, task)
+    except ProblemError as exc:          # located in the problem file
+        raise ProblemError(exc.reason, file=problem.file, table=exc.table or "task",
+                           field=exc.field) from None
     start = _start_positions(st, task)
     phases = plan(task, start)
     elastic = reference == "elastic"
@@ -146,10 +154,11 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         _check_periodic(problem, st)
     say(f"{label}{len(phases)} phases; static postures at the switches")
     poses = _switch_postures(st, task, phases, problem)
+    dims = _closure_dims(problem, task, phases)
     ss_T = w.single_support
     collocs, ocps, guesses = [], [], []
     for k, ph in enumerate(phases):
-        Nk = N if ph.kind == "single" else ds_intervals(N, ph, ss_T, st)
+        Nk = N if ph.kind == "single" else ds_intervals(N, ph, ss_T, *dims)
         refine = (problem.transcription.end_refinement
                   if ph.static_start and ph.static_end else 1.0)
         c = Collocation(scheme="hermite-simpson", intervals=Nk, duration=ph.duration,
@@ -183,10 +192,9 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         scale["e"] = g["e_scale"]
         nlps.append(ocp.transcribe(c, verbose=verbose, scale=scale))
     names = [f"phase {k} ({ph.kind} support, {ph.stance})" for k, ph in enumerate(phases)]
-    nlp0 = stack(nlps, names=names, links=[])
     S = (relabel_matrix(st.base.joint_names, w.pairs, w.flip) if w.periodic else None)
-    links = walk_links(nlp0.layout, phases, ocps, collocs, n=st.base.n, relabel=S,
-                       motor_side=elastic)
+    links = walk_links(phased_layout(nlps, names), phases, ocps, collocs, n=st.base.n,
+                       relabel=S, motor_side=elastic, torque_scale=task.torque_limit)
     nlp = stack(nlps, names=names, links=links)
     z0 = np.concatenate([ocp.guess(c, g["q"], g["v"], g["a"], g["e"])
                          for ocp, c, g in zip(ocps, collocs, guesses)])
@@ -222,17 +230,33 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     return ref
 
 
-def ds_intervals(N: int, ph, ss_T: float, st) -> int:
+def ds_intervals(N: int, ph, ss_T: float, n: int, c: int) -> int:
     """Intervals of a double support: the single supports' density, and enough for its
     closed chain. The motion is a C³ spline, one degree of freedom per coordinate and
     interval (its snap); the chain's closure at each knot takes ``c`` of the ``n`` (5 of 10
     on the 13-DOF humanoid), and a static end takes ``4 n`` (q, v, a and the jerk), so a
-    phase with ``s`` static ends needs ``N (n - c) > 4 n s``: at least that plus 4."""
-    n = st.base.n
-    c = 6 if n >= 12 else 5
+    phase with ``s`` static ends needs ``N (n - c) > 4 n s``: at least that plus 4 (``n``,
+    ``c`` of the robot as described, so that a rigid and an elastic walk share their grids)."""
     s = int(ph.static_start) + int(ph.static_end)
     need = int(np.ceil(4 * n * s / max(n - c, 1))) + 4 if s else 2
     return max(2, int(round(N * ph.duration / ss_T)), need)
+
+
+def _closure_dims(problem, task, phases) -> tuple[int, int]:
+    """``(n, c)`` of the robot as described: its coordinates and the closure rows of its
+    first double support (at the standing pose)."""
+    import casadi as ca
+    model = cached_model(problem.robot)
+    ds = [ph for ph in phases if ph.kind == "double"]
+    if not ds:
+        return model.n, 0
+    ph = ds[0]
+    at = np.append(ph.other_to - ph.root_at, 0.0)
+    q = ca.SX.sym("q", model.n)
+    side = root_side(model, task)
+    sole = sole_name(task, other_side(side))
+    rows, _, _ = closure_rows(model, q, sole, at)
+    return model.n, len(rows)
 
 
 def _trunked(task, st, ph):
@@ -243,12 +267,17 @@ def _trunked(task, st, ph):
 
 def _check_periodic(problem, st):
     w = problem.task.walk
-    types = dict(zip(st.base.joint_names, st.base.types))
+    rob = problem.robot
     for a, b in w.pairs:
-        if types[a] != types[b]:
-            raise ProblemError(f"the pair ({a!r}, {b!r}) has types {types[a]} and {types[b]}: "
-                               "a periodic gait needs left and right alike",
-                               file=problem.file, table="task", field="pairs")
+        ja, jb = rob.joint(a), rob.joint(b)
+        for what, va, vb in (("types", ja.type, jb.type), ("stiffnesses", ja.stiffness,
+                                                           jb.stiffness),
+                             ("dampings", ja.damping, jb.damping),
+                             ("motors", ja.motor, jb.motor)):
+            if va != vb:
+                raise ProblemError(f"the pair ({a!r}, {b!r}) has {what} {va} and {vb}: a "
+                                   "periodic gait needs left and right alike",
+                                   file=problem.file, table="task", field="pairs")
 
 
 def _switch_postures(st: _Stances, task, phases, problem) -> list:
@@ -305,12 +334,17 @@ def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
         ws = warm.phases[k]
         if ws.colloc.N != c.N or not np.allclose(ws.colloc.t, c.t):
             raise ValueError("the warm start is on other grids")
-        q, v, a = (ws.values[key].copy() for key in ("q", "v", "a"))
+        # by joint name: the rigid walk lacks the LE joints (they follow the blend)
+        q, v, a = minimum_jerk(c, q0, q1)
+        idx = {nm: i for i, nm in enumerate(ws.model.joint_names)}
+        for r, nm in enumerate(model.joint_names):
+            if nm in idx:
+                for out, key in ((q, "q"), (v, "v"), (a, "a")):
+                    out[r] = ws.values[key][idx[nm]]
         e_prev = ws.values["e"]
     else:
         q, v, a = minimum_jerk(c, q0, q1)
         e_prev = None
-    ne = 2 if ph.kind == "single" else 8
     qg, vg, ag = q.T, v.T, a.T
     mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
     if ph.kind == "double":
@@ -344,8 +378,7 @@ def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
         e.append(e_ms)
         e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
                     np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
-    return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale),
-            "ne": ne}
+    return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale)}
 
 
 __all__ = ["synthesize_walk", "SIDES"]

@@ -135,7 +135,9 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     q_start, q_end : ndarray, shape (n,), or None
         Static postures at t0 and T (see :func:`static_pose`). ``None``: that end is free
         and not at rest (a single-support phase of a walk, joined to its neighbours by
-        :mod:`flexitraj.ocp.tasks.walk`); the lift profile and the lane then hold there too.
+        :mod:`flexitraj.ocp.tasks.walk`); the lane then holds there too (the lift profile
+        and the swing point's height are left to the double support that holds the sole
+        on the ground there).
     mid_index : int
         Collocation point at mid swing (clearance constraint).
     compile : bool

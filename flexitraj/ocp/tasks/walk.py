@@ -99,10 +99,6 @@ class Phase:
     def t1(self) -> float:
         return self.t0 + self.duration
 
-    @property
-    def name(self) -> str:
-        return f"{'SS' if self.kind == 'single' else 'DS'}@{self.t0:.3f}s"
-
 
 def sole_name(task: Task, side: str) -> str:
     return task.walk.left_sole if side == "left" else task.walk.right_sole
@@ -431,7 +427,7 @@ def relabel_matrix(names: tuple, pairs: tuple, flip: tuple) -> np.ndarray:
 
 def walk_links(layout: PhasedLayout, phases: list[Phase], ocps: list[MechanicalOCP],
                collocs: list, *, n: int, relabel: np.ndarray | None = None,
-               motor_side: bool = False) -> list[Link]:
+               motor_side: bool = False, torque_scale: float = 300.0) -> list[Link]:
     """The rows that join consecutive phases: ``q, v, a`` and the jerk (off the LE joints)
     at their common instants; with the motor side, the AE deflections, the load rates and
     the C² spline of the load across the switch. With ``relabel`` (a periodic gait), the
@@ -507,7 +503,7 @@ def walk_links(layout: PhasedLayout, phases: list[Phase], ocps: list[MechanicalO
                     if SA[r, c] != 0.0:
                         ent += [(layout.offset(i, "e", pd_i[c], -2), SA[r, c] / g0),
                                 (layout.offset(i, "e", pA_i[c], -2), 3.0 * SA[r, c] / g0 ** 2)]
-                sp_rows.append(row(ent) * (scale / 300.0))
+                sp_rows.append(row(ent) * (scale / torque_scale))
             out.append(Link(sp.vstack(sp_rows), 0.0, 0.0,
                             "phase switch: AE load rate (C² spline of the load)"))
     return out
