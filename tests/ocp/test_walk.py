@@ -39,9 +39,12 @@ def test_walk_table():
     ("task.start=[0.0, 0.2, 0.0]", "task.start"),
     ("task.steps=2.5", "task.steps"),
     ("task.pairs=[[\"l_knee\", \"r_kne\"]]", None),
+    ("task.periodic=true", "task.double_support"),
 ])
 def test_walk_table_errors(override, needle):
     over = [override] + (["task.periodic=true", "task.steps=1"] if "pairs" in override else [])
+    if override == "task.periodic=true":
+        over += ["task.steps=1", "task.double_support=0.0"]
     with pytest.raises(ProblemError) as err:
         ft.load_problem(WALK, overrides=over)
     msg = str(err.value)
