@@ -54,6 +54,30 @@ def zmp_from_wrench(w):
     return np.stack([-w[..., 4] / w[..., 2], w[..., 3] / w[..., 2]], axis=-1)
 
 
+def total_wrench(w_root, F, point):
+    """The wrench of two contacts on the ground, moments about the origin: ``w_root``
+    (about the origin) plus ``F`` (6,: force, moment about ``point`` (3,), world)
+    moved to the origin (``m + point × f``). The one home of that transfer.
+
+    Parameters
+    ----------
+    w_root, F : casadi expression (6,) or ndarray (..., 6)
+    point : array_like (3,)
+
+    Returns
+    -------
+    casadi column (6,) or ndarray (..., 6)
+    """
+    if isinstance(w_root, (ca.SX, ca.MX, ca.DM)):
+        p = ca.DM(np.asarray(point, float))
+        return ca.vertcat(w_root[0:3] + F[0:3], w_root[3:6] + F[3:6] + ca.cross(p, F[0:3]))
+    w = np.array(w_root, float, copy=True)
+    F = np.asarray(F, float)
+    w[..., 0:3] += F[..., 0:3]
+    w[..., 3:6] += F[..., 3:6] + np.cross(np.asarray(point, float), F[..., 0:3])
+    return w
+
+
 def bind_parameters(f: ca.Function, p, sym=ca.MX.sym) -> ca.Function:
     """``f`` with its last input (a parameter vector such as
     :attr:`ElasticModel.parameters`) fixed to the numbers ``p``: by default an MX

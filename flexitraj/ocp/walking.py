@@ -16,14 +16,16 @@ the sole that carries the weight next), joined by minimum-jerk blends.
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 
 from flexitraj.description.types import Problem
 from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.model.cache import cached_model
-from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 from flexitraj.model.stance import carrier, reroot
 from flexitraj.ocp.nlp import solve_nlp
 from flexitraj.ocp.phases import phased_layout, stack
@@ -245,7 +247,6 @@ def ds_intervals(N: int, ph, ss_T: float, n: int, c: int) -> int:
 def _closure_dims(problem, task, phases) -> tuple[int, int]:
     """``(n, c)`` of the robot as described: its coordinates and the closure rows of its
     first double support (at the standing pose)."""
-    import casadi as ca
     model = cached_model(problem.robot)
     ds = [ph for ph in phases if ph.kind == "double"]
     if not ds:
@@ -260,7 +261,6 @@ def _closure_dims(problem, task, phases) -> tuple[int, int]:
 
 
 def _trunked(task, st, ph):
-    from dataclasses import replace
     tf = st.trunk(ph.stance)
     return task if tf is None else replace(task, trunk_frame=tf)
 
@@ -357,10 +357,7 @@ def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
             Fb = np.zeros((6, c.n_points))
             Fb[2] = -mg * lam[key]
         P, wa = model.evaluate("load_and_wrench", qg, vg, ag, Fb.T)
-        pb = np.append(ph.other_to - ph.root_at, 0.0)
-        wt = np.atleast_2d(wa).copy()
-        wt[:, 0:3] += Fb.T[:, 0:3]
-        wt[:, 3:6] += Fb.T[:, 3:6] + np.cross(pb, Fb.T[:, 0:3])
+        wt = total_wrench(np.atleast_2d(wa), Fb.T, np.append(ph.other_to - ph.root_at, 0.0))
     else:
         P, wt = model.evaluate("load_and_wrench", qg, vg, ag)
         Fb = np.zeros((0, c.n_points))

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 
 
 @dataclass
@@ -102,9 +102,7 @@ class WalkReference:
                                for r in range(6)], axis=1)
                 _, wa = ps.model.evaluate("load_and_wrench", q, v, a, Fb)
                 pb = np.append(ph.other_to - ph.root_at, 0.0)
-                wt = np.array(wa, float).reshape(-1, 6).copy()
-                wt[:, 0:3] += Fb[:, 0:3]
-                wt[:, 3:6] += Fb[:, 3:6] + np.cross(pb, Fb[:, 0:3])
+                wt = total_wrench(np.array(wa, float).reshape(-1, 6), Fb, pb)
                 feet = ((ph.stance, np.array(wa, float).reshape(-1, 6), np.zeros(3)),
                         (ph.other, Fb, pb))
             else:

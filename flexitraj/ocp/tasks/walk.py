@@ -38,7 +38,7 @@ import scipy.sparse as sp
 
 from flexitraj.description.types import Foot, Task
 from flexitraj.errors import ProblemError, SolverError
-from flexitraj.model.dynamics import ElasticModel
+from flexitraj.model.dynamics import ElasticModel, total_wrench
 from flexitraj.ocp.motor_rows import MotorSide
 from flexitraj.ocp.nlp import MechanicalOCP
 from flexitraj.ocp.phases import Link, PhasedLayout
@@ -222,9 +222,7 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     Fb = e[2:8]
     P, wa = model.casadi["load_and_wrench"](q, v, a, Fb)
     at = np.append(phase.other_to - phase.root_at, 0.0)
-    pb = ca.DM(at)
-    # the total wrench on the ground, moments about the root's origin
-    wt = ca.vertcat(wa[0:3] + Fb[0:3], wa[3:6] + Fb[3:6] + ca.cross(pb, Fb[0:3]))
+    wt = total_wrench(wa, Fb, at)        # both feet, moments about the root's origin
     par = NodeParameters()
     W = task.weights
     mot = model.index_motor
