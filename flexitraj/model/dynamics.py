@@ -62,7 +62,7 @@ def total_wrench(w_root, F, point):
     Parameters
     ----------
     w_root, F : casadi expression (6,) or ndarray (..., 6)
-    point : array_like (3,)
+    point : array_like (3,), or (..., 3) with numpy arrays
 
     Returns
     -------

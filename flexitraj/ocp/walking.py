@@ -30,10 +30,10 @@ from flexitraj.model.stance import carrier, reroot
 from flexitraj.ocp.nlp import solve_nlp
 from flexitraj.ocp.phases import phased_layout, stack
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
-from flexitraj.ocp.tasks.walk import (SIDES, closure_rows, double_support_ocp, double_support_pose, other_side,
-                                      phase_task, plan, relabel_matrix, root_side, sole_name,
-                                      walk_links)
-from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
+from flexitraj.ocp.tasks.walk import (SIDES, closure_rows, double_support_ocp,
+                                      double_support_pose, foot_of, other_side, phase_task,
+                                      plan, relabel_matrix, root_side, sole_name, walk_links)
+from flexitraj.ocp.transcription import Collocation, graded_knots
 from flexitraj.reference.walk import PhaseSolution, WalkReference
 
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
@@ -158,6 +158,7 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     poses = _switch_postures(st, task, phases, problem)
     dims = _closure_dims(problem, task, phases)
     ss_T = w.single_support
+    path = _guess_path(phases, poses)
     collocs, ocps, guesses = [], [], []
     for k, ph in enumerate(phases):
         Nk = N if ph.kind == "single" else ds_intervals(N, ph, ss_T, *dims)
@@ -173,16 +174,18 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
             pt = phase_task(task, ph)
             pt = _trunked(pt, st, ph)
             mid = int(np.argmin(np.abs(c.t - c.T / 2)))
-            ocp = halfstep_ocp(model, pt, problem.robot.foot, q_start=qs, q_end=qe,
+            ocp = halfstep_ocp(model, pt, foot_of(problem.robot.foot, ph.stance, st.root),
+                               q_start=qs, q_end=qe,
                                mid_index=mid, compile=compile, motor_side=elastic, colloc=c,
                                side=1.0 if ph.other == "left" else -1.0, postures=(q0, q1))
         else:
             pt = _trunked(task, st, ph)
-            ocp = double_support_ocp(model, pt, problem.robot.foot, ph,
-                                     sole=sole_name(task, ph.other), colloc=c, q_start=qs,
-                                     q_end=qe, compile=compile, motor_side=elastic,
-                                     postures=(q0, q1))
-        guess = _phase_guess(ocp, c, model, ph, q0, q1, k, warm_start)
+            ocp = double_support_ocp(model, pt, foot_of(problem.robot.foot, ph.stance, st.root),
+                                     ph, sole=sole_name(task, ph.other), colloc=c,
+                                     q_start=qs, q_end=qe, compile=compile,
+                                     motor_side=elastic, postures=(q0, q1),
+                                     other_foot=foot_of(problem.robot.foot, ph.other, st.root))
+        guess = _phase_guess(ocp, c, model, ph, path, k, warm_start)
         collocs.append(c)
         ocps.append(ocp)
         guesses.append(guess)
@@ -217,7 +220,9 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
              "variables": nlp.size, "constraints": int(nlp.g.shape[0]),
              "message": res.message, "timing": res.timing,
              "intervals": [c.N for c in collocs], "steps": w.steps,
-             "soles": {"left": w.left_sole, "right": w.right_sole},
+             "soles": {"left": w.left_sole, "right": w.right_sole}, "root_side": st.root,
+             "tree": {"parents": {j.name: (j.parent or None) for j in robot.joints},
+                      "points": {p_.name: p_.joint for p_ in robot.points}},
              "problem_sha256": problem.sha256}
     if warm_start is not None:
         stats["warm_start"] = warm_start.kind
@@ -234,13 +239,14 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
 
 def ds_intervals(N: int, ph, ss_T: float, n: int, c: int) -> int:
     """Intervals of a double support: the single supports' density, and enough for its
-    closed chain. The motion is a C³ spline, one degree of freedom per coordinate and
-    interval (its snap); the chain's closure at each knot takes ``c`` of the ``n`` (5 of 10
-    on the 13-DOF humanoid), and a static end takes ``4 n`` (q, v, a and the jerk), so a
-    phase with ``s`` static ends needs ``N (n - c) > 4 n s``: at least that plus 4 (``n``,
-    ``c`` of the robot as described, so that a rigid and an elastic walk share their grids)."""
+    closed chain. The motion of a double support is a C² quartic spline, ``2 N + 3``
+    coefficients per coordinate; the chain's closure at each knot takes ``c`` of the ``n``
+    coordinates (5 of 10 on the 13-DOF humanoid) and a static end ``4 n`` (q, v, a and the
+    jerk), so a phase with ``s`` static ends needs ``(2 N + 3) n > c (N + 1) + 4 n s``
+    (``n``, ``c`` of the robot as described, so that a rigid and an elastic walk share
+    their grids); at least 2 intervals."""
     s = int(ph.static_start) + int(ph.static_end)
-    need = int(np.ceil(4 * n * s / max(n - c, 1))) + 4 if s else 2
+    need = int(np.floor((4 * n * s + c - 3 * n) / max(2 * n - c, 1))) + 1
     return max(2, int(round(N * ph.duration / ss_T)), need)
 
 
@@ -270,11 +276,13 @@ def _check_periodic(problem, st):
     rob = problem.robot
     for a, b in w.pairs:
         ja, jb = rob.joint(a), rob.joint(b)
-        for what, va, vb in (("types", ja.type, jb.type), ("stiffnesses", ja.stiffness,
-                                                           jb.stiffness),
-                             ("dampings", ja.damping, jb.damping),
-                             ("motors", ja.motor, jb.motor)):
-            if va != vb:
+        # springs matter on elastic joints only, motors on active ones
+        elastic, active = ja.type in ("AE", "LE"), ja.type in ("AE", "AR")
+        for what, va, vb, used in (("types", ja.type, jb.type, True),
+                                   ("stiffnesses", ja.stiffness, jb.stiffness, elastic),
+                                   ("dampings", ja.damping, jb.damping, elastic),
+                                   ("motors", ja.motor, jb.motor, active)):
+            if used and va != vb:
                 raise ProblemError(f"the pair ({a!r}, {b!r}) has {what} {va} and {vb}: a "
                                    "periodic gait needs left and right alike",
                                    file=problem.file, table="task", field="pairs")
@@ -302,9 +310,15 @@ def _switch_postures(st: _Stances, task, phases, problem) -> list:
         model = st.model(ph)
         pt = _trunked(task, st, ph)
         at = np.append(ph.other_to - ph.root_at, 0.0)
-        centre = {"root": np.zeros(2), "other": at[:2], "mid": at[:2] / 2}
-        first = "mid" if ph.static_start else ("root" if ph.landed else "mid")
-        last = "mid" if ph.static_end else ("other" if ph.lifts == "root" else "root")
+        # the centre of mass along the way from the root sole to the other one: at rest
+        # midway; between steps moving on at the walk's mean speed (a double support of
+        # duration ds in a step of ss + ds covers ds / (ss + ds) of the step), so that
+        # the guess's motion has no standstill at the switches
+        f = 0.5 * w.double_support / (w.single_support + w.double_support)
+        frac = {"root": 0.0, "mid": 0.5, "landed": 0.5 - f, "lifting": 0.5 + f}
+        first = "mid" if ph.static_start else ("landed" if ph.landed else "mid")
+        last = ("mid" if ph.static_end else ("lifting" if ph.lifts == "root" else "root"))
+        centre = {key: at[:2] * x for key, x in frac.items()}
         q0 = double_support_pose(model, pt, sole=sole_name(task, ph.other), at=at,
                                  com=centre[first] + np.asarray(task.zmp_target),
                                  q_guess=prev)
@@ -328,14 +342,29 @@ def _switch_postures(st: _Stances, task, phases, problem) -> list:
     return out
 
 
-def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
+def _guess_path(phases, poses):
+    """The initial guess of the link motion: the C² cubic spline through the postures at
+    the switches, at rest where the walk starts and ends; ``path(t) -> (q, v, a)``
+    (each (n, m)) at walk times ``t``."""
+    from scipy.interpolate import CubicSpline
+    t = np.array([ph.t0 for ph in phases] + [phases[-1].t1])
+    y = np.array([p[0] for p in poses] + [poses[-1][1]])
+    spl = CubicSpline(t, y, axis=0, bc_type="clamped")
+
+    def path(tt):
+        tt = np.asarray(tt, float)
+        return spl(tt).T, spl(tt, 1).T, spl(tt, 2).T
+    return path
+
+
+def _phase_guess(ocp, c, model, ph, path, k, warm) -> dict:
     """The phase's initial guess (q, v, a, e over its points) and the scales of ``e``."""
+    q, v, a = path(ph.t0 + c.t)
     if warm is not None:
         ws = warm.phases[k]
         if ws.colloc.N != c.N or not np.allclose(ws.colloc.t, c.t):
             raise ValueError("the warm start is on other grids")
-        # by joint name: the rigid walk lacks the LE joints (they follow the blend)
-        q, v, a = minimum_jerk(c, q0, q1)
+        # by joint name: the rigid walk lacks the LE joints (they follow the guess path)
         idx = {nm: i for i, nm in enumerate(ws.model.joint_names)}
         for r, nm in enumerate(model.joint_names):
             if nm in idx:
@@ -343,7 +372,6 @@ def _phase_guess(ocp, c, model, ph, q0, q1, k, warm) -> dict:
                     out[r] = ws.values[key][idx[nm]]
         e_prev = ws.values["e"]
     else:
-        q, v, a = minimum_jerk(c, q0, q1)
         e_prev = None
     qg, vg, ag = q.T, v.T, a.T
     mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))

@@ -78,6 +78,93 @@ class WalkReference:
         out["phase"] = k
         return out
 
+    def motor(self, t) -> dict:
+        """The motor side at the instants ``t``: ``{"xi", "load": (m, n) over
+        joint_names; "theta", "dtheta", "ddtheta", "u": (m, nu) over motor_names}``.
+
+        Rigid: ``theta = q``, ``u = I a + B v + S P`` with the load ``P`` of the phase's
+        model (in double support with the other sole's wrench interpolated). Elastic: the
+        NLP's motor side (deflections ``xi`` and loads ``p``, ``pd`` of the AE joints at the
+        collocation points) as cubic Hermite interpolants: ``xi`` through its slope
+        ``dxi = -(p + C xi) / Bxi`` (eq. 15), ``p`` through ``pd``; then eq. 16. Every
+        quantity is continuous through the switches (the links of the walk's NLP)."""
+        t = np.atleast_1d(np.asarray(t, float))
+        k = self.phase_index(t)
+        out = None
+        for i in np.unique(k):
+            sel = k == i
+            ph = self.phases[i].phase
+            part = self.local(int(i), t[sel] - ph.t0, motor=True)
+            if out is None:
+                out = {key: np.zeros((t.size,) + val.shape[1:]) for key, val in part.items()}
+            for key, val in part.items():
+                out[key][sel] = val
+        return out
+
+    def local(self, i: int, tl, *, motor: bool = False) -> dict:
+        """Phase ``i`` alone at its local times ``tl`` [s] (``0 .. T_i``; at a switch
+        each side's own value): ``q, v, a, jerk`` (m, n), with ``motor`` also the
+        quantities of :meth:`motor`."""
+        from flexitraj.common.hermite import hermite
+        from flexitraj.ocp.motor_rows import MotorSide
+        ps = self.phases[i]
+        model, ph = ps.model, ps.phase
+        tl = np.clip(np.atleast_1d(np.asarray(tl, float)), 0.0, ps.colloc.T)
+        q, v, a, j = ps.colloc.sample(ps.values["q"], ps.values["v"], ps.values["a"], tl)
+        out = {"q": q, "v": v, "a": a, "jerk": j}
+        if not motor:
+            return out
+        n, mot = len(self.joint_names), np.asarray(model.index_motor, int)
+        if ph.kind == "double":
+            Fb = np.stack([np.interp(tl, ps.colloc.t, ps.values["e"][2 + r])
+                           for r in range(6)], axis=1)
+            P, _ = model.evaluate("load_and_wrench", q, v, a, Fb)
+        else:
+            P, _ = model.evaluate("load_and_wrench", q, v, a)
+        P = np.atleast_2d(np.asarray(P, float)).reshape(-1, n)
+        xi, dxi, ddxi = (np.zeros_like(q) for _ in range(3))
+        le = np.asarray(model.index_LE, int)
+        xi[:, le] = q[:, le] - np.asarray(model.q_rest, float)[le]
+        dxi[:, le], ddxi[:, le] = v[:, le], a[:, le]
+        if self.kind == "elastic" and np.asarray(model.index_AE).size:
+            ms = MotorSide(model, offset=8 if ph.kind == "double" else 2)
+            X, Pp, Pd = ms.split(ps.values["e"])
+            pA = Pp[ms.ae_in_mot]
+            C, B = ms.C, ms.Bxi
+            tk = ps.colloc.t
+            k = np.clip(np.searchsorted(tk, tl, side="right") - 1, 0, tk.size - 2)
+            h = (tk[k + 1] - tk[k])[:, None]
+            f = ((tl - tk[k]) / h[:, 0])[:, None]
+            dX = -(pA + C[:, None] * X) / B[:, None]
+            x_t = hermite(X[:, k].T, dX[:, k].T, X[:, k + 1].T, dX[:, k + 1].T, h, f)
+            y0, d0, y1, d1 = pA[:, k].T, Pd[:, k].T, pA[:, k + 1].T, Pd[:, k + 1].T
+            p_t = hermite(y0, d0, y1, d1, h, f)
+            # the slope of p's Hermite interpolant
+            pd_t = ((6 * f ** 2 - 6 * f) * (y0 - y1) / h
+                    + (3 * f ** 2 - 4 * f + 1) * d0 + (3 * f ** 2 - 2 * f) * d1)
+            ae = ms.ae
+            xi[:, ae] = x_t
+            dxi[:, ae] = -(p_t + C * x_t) / B
+            ddxi[:, ae] = -(pd_t + C * dxi[:, ae]) / B
+            P[:, ae] = p_t
+        th, dth, ddth = q[:, mot] - xi[:, mot], v[:, mot] - dxi[:, mot], a[:, mot] - ddxi[:, mot]
+        I_, B_, S_ = (np.asarray(x, float) for x in (model.motor_I, model.motor_B,
+                                                      model.motor_S))
+        out.update(xi=xi, load=P, theta=th, dtheta=dth, ddtheta=ddth,
+                   u=I_ * ddth + B_ * dth + S_ * P[:, mot])
+        return out
+
+    def switch_jumps(self) -> dict:
+        """The largest jump of each quantity of :meth:`local` (with the motor side) over
+        the switches: ``{name: max |x(t_s+) - x(t_s-)|}`` (units of the quantity)."""
+        out = {}
+        for i in range(len(self.phases) - 1):
+            end = self.local(i, self.phases[i].colloc.T, motor=True)
+            start = self.local(i + 1, 0.0, motor=True)
+            for key in end:
+                out[key] = max(out.get(key, 0.0), float(np.max(np.abs(end[key] - start[key]))))
+        return out
+
     def contacts(self, t) -> dict:
         """The feet and ZMP° at the instants ``t`` (world frame, the walk's start root sole
         at the origin): ``{"left" | "right": {"wrench": (m, 6), "cop": (m, 2), "at": (m, 2),
@@ -101,14 +188,16 @@ class WalkReference:
                 Fb = np.stack([np.interp(tl, ps.colloc.t, ps.values["e"][2 + r])
                                for r in range(6)], axis=1)
                 _, wa = ps.model.evaluate("load_and_wrench", q, v, a, Fb)
-                pb = np.append(ph.other_to - ph.root_at, 0.0)
+                # the other sole where it is (on its footstep at the knots, within the
+                # transcription's error between them)
+                pb = np.asarray(ps.model.point(q, ps.other_sole), float).reshape(-1, 3)
                 wt = total_wrench(np.array(wa, float).reshape(-1, 6), Fb, pb)
-                feet = ((ph.stance, np.array(wa, float).reshape(-1, 6), np.zeros(3)),
+                feet = ((ph.stance, np.array(wa, float).reshape(-1, 6), np.zeros_like(pb)),
                         (ph.other, Fb, pb))
             else:
                 _, wa = ps.model.evaluate("load_and_wrench", q, v, a)
                 wt = np.array(wa, float).reshape(-1, 6)
-                feet = ((ph.stance, wt, np.zeros(3)),)
+                feet = ((ph.stance, wt, np.zeros((q.shape[0], 3))),)
             zmp[sel] = zmp_from_wrench(wt) + o[:2]
             for side, w, p in feet:
                 wr = np.asarray(w, float).reshape(-1, 6)
@@ -117,8 +206,8 @@ class WalkReference:
                 with np.errstate(divide="ignore", invalid="ignore"):
                     cop = np.stack([-wr[:, 4] / wr[:, 2], wr[:, 3] / wr[:, 2]], axis=1)
                 # the moment is about the sole point p (root: the origin)
-                rec["cop"][sel] = cop + p[:2] + o[:2]
-                rec["at"][sel] = p[:2] + o[:2]
+                rec["cop"][sel] = cop + p[:, :2] + o[:2]
+                rec["at"][sel] = p[:, :2] + o[:2]
                 rec["loaded"][sel] = wr[:, 2] < 0.0
         out["zmp"] = zmp
         out["phase"] = s["phase"]
@@ -136,6 +225,90 @@ class WalkReference:
             name = self.stats["soles"][side]
             p = np.atleast_2d(ps.model.point(s["q"][sel], name))
             out[sel] = p.reshape(-1, 3) + np.append(ph.root_at, 0.0)
+        return out
+
+    def stick_nodes(self) -> tuple[tuple, np.ndarray]:
+        """The stick figure of the walk: ``(names, segments)``: the movable joints' frames
+        and the named points (every phase's model has them), and the (k, 2) index pairs of
+        the lines joining each to its nearest movable ancestor in the robot as described
+        (a point on a locked link: to that link's carrier; the root chain: to the root's
+        sole point)."""
+        ps0 = self.phases[0]
+        base = self.stats.get("tree") or {}
+        joints = list(self.joint_names)
+        points = list(ps0.model.point_names)
+        points = [p for p in points if all(p in ps.model.point_names for ps in self.phases)]
+        names = tuple(joints + points)
+        parent = dict(base.get("parents", {}))
+        carrier = dict(base.get("points", {}))
+
+        def movable(j):
+            while j is not None and j not in joints:
+                j = parent.get(j)
+            return j
+
+        root_sole = self.stats["soles"][self.stats.get("root_side", "right")]
+        seg = []
+        for j in joints:
+            a = movable(parent.get(j))
+            seg.append((names.index(a) if a is not None else names.index(root_sole),
+                        names.index(j)))
+        for p in points:
+            a = movable(carrier.get(p))
+            if a is not None:
+                seg.append((names.index(a), names.index(p)))
+        return names, np.array(seg, int).reshape(-1, 2)
+
+    def grid(self, dt: float = 1.0e-3) -> dict:
+        """The walk on a uniform grid of spacing ``dt`` [s], world frame, time-first:
+        ``t`` (m,), ``phase`` (m,), ``q, dq, ddq, xi, load`` (m, n), ``theta, dtheta, u``
+        (m, nu), ``zmp`` (m, 2), per side ``{side}_wrench`` (m, 6), ``{side}_cop``,
+        ``{side}_at`` (m, 2), ``{side}_loaded`` (m,), ``{side}_sole`` (m, 3),
+        ``{side}_tilt`` (m,) [rad] (the sole's angle from flat), ``stick_p`` (m, k, 3)
+        (the nodes of :meth:`stick_nodes`)."""
+        T = self.duration
+        m = int(round(T / dt))
+        t = np.linspace(0.0, T, m + 1) if abs(m * dt - T) < 1e-9 else np.append(
+            np.arange(0.0, T, dt), T)
+        s = self.sample(t)
+        mo = self.motor(t)
+        c = self.contacts(t)
+        out = {"t": t, "phase": s["phase"], "q": s["q"], "dq": s["v"], "ddq": s["a"],
+               "xi": mo["xi"], "load": mo["load"], "theta": mo["theta"],
+               "dtheta": mo["dtheta"], "u": mo["u"], "zmp": c["zmp"]}
+        names, _ = self.stick_nodes()
+        nodes = np.zeros((t.size, len(names), 3))
+        for side in ("left", "right"):
+            for key in ("wrench", "cop", "at", "loaded"):
+                out[f"{side}_{key}"] = c[side][key]
+            out[f"{side}_sole"] = np.zeros((t.size, 3))
+            out[f"{side}_tilt"] = np.zeros(t.size)
+        nj = len(self.joint_names)
+        for i in np.unique(s["phase"]):
+            sel = s["phase"] == i
+            ps = self.phases[i]
+            model, o = ps.model, np.append(ps.phase.root_at, 0.0)
+            q = s["q"][sel]
+            P = np.asarray(model.evaluate("points", q), float).reshape(q.shape[0], 3, -1)
+            F = model.evaluate("frames", q)
+            for k, nm in enumerate(names):
+                if k < nj:
+                    kj = model.frame_names.index(nm)
+                    nodes[sel, k] = np.asarray(F[2 * kj + 1], float).reshape(-1, 3) + o
+                else:
+                    nodes[sel, k] = P[:, :, model.point_names.index(nm)] + o
+            q0 = np.zeros(model.n)
+            F0 = model.evaluate("frames", q0)
+            for side in ("left", "right"):
+                sole = self.stats["soles"][side]
+                out[f"{side}_sole"][sel] = P[:, :, model.point_names.index(sole)] + o
+                carrier_ = model.robot.point(sole).joint
+                kj = model.frame_names.index(carrier_)
+                R = np.asarray(F[2 * kj], float).reshape(-1, 3, 3)
+                R0 = np.asarray(F0[2 * kj], float).reshape(3, 3)
+                Rr = R @ R0.T
+                out[f"{side}_tilt"][sel] = np.arccos(np.clip(Rr[:, 2, 2], -1.0, 1.0))
+        out["stick_p"] = nodes
         return out
 
     def summary(self) -> str:

@@ -147,22 +147,17 @@ def test_one_step_walk_is_the_half_step():
     assert ref_w.stats["objective"] == pytest.approx(ref_h.stats["objective"], rel=1e-6)
 
 
-def test_double_support_standing_still():
-    """A double support from a static posture back to it: the two feet's wrenches add up
-    to the wrench of the motion of all link masses (Vukobratović's route: momentum rates
-    and weights, no recursion, no contact model), each CoP is in its sole, each foot
-    presses, and the chain stays closed (at 10 ms samples, between the knots too)."""
+def _standing_still(problem, N):
     from flexitraj.model.cache import cached_model
     from flexitraj.ocp.tasks.walk import double_support_ocp, double_support_pose
     from flexitraj.reference.walk import PhaseSolution, WalkReference
-    problem = ft.load_problem(WALK)
     task, robot = problem.task, problem.robot.rigid()
     model = cached_model(robot, force_point="l_sole")
     ph = Phase("double", "right", 0.0, 0.6, np.zeros(2), np.array([0.0, 0.2]),
                np.array([0.0, 0.2]), static_start=True, static_end=True)
     at = np.array([0.0, 0.2, 0.0])
     q0 = double_support_pose(model, task, sole="l_sole", at=at, com=np.array([0.0, 0.1]))
-    c = Collocation(scheme="hermite-simpson", intervals=6, duration=0.6)
+    c = Collocation(scheme="hermite-simpson", intervals=N, duration=0.6)
     ocp = double_support_ocp(model, task, problem.robot.foot, ph, sole="l_sole", colloc=c,
                              q_start=q0, q_end=q0, compile=False, postures=(q0, q0))
     K = c.n_points
@@ -179,13 +174,25 @@ def test_double_support_standing_still():
                         phases=[PhaseSolution(phase=ph, colloc=c, values=res.values, model=model,
                                               other_sole="l_sole")],
                         stats={"soles": {"left": "l_sole", "right": "r_sole"}})
+    return ref, model, at, mg
+
+
+def test_double_support_standing_still():
+    """A double support from a static posture back to it: the two feet's wrenches add up
+    to the wrench of the motion of all link masses (Vukobratović's route: momentum rates
+    and weights, no recursion, no contact model), each CoP is in its sole, each foot
+    presses, and the chain stays closed: exactly at the knots, and between them (10 ms
+    samples) within a transcription error that falls with the grid (6 and 12 intervals)."""
+    problem = ft.load_problem(WALK)
+    ref, model, at, mg = _standing_still(problem, 6)
     t = np.linspace(0.0, 0.6, 61)
     ct = ref.contacts(t)
     s = ref.sample(t)
     wm = np.atleast_2d(model.evaluate("wrench_masses", s["q"], s["v"], s["a"]))
     wl, wr = ct["left"]["wrench"], ct["right"]["wrench"]
+    pl = np.append(ct["left"]["at"], np.zeros((t.size, 1)), axis=1)   # where the sole is
     total = wr + wl
-    total[:, 3:6] += np.cross(at, wl[:, 0:3])       # the left moment about the origin
+    total[:, 3:6] += np.cross(pl, wl[:, 0:3])       # the left moment about the origin
     np.testing.assert_allclose(total, wm, atol=1e-6 * mg)
     np.testing.assert_allclose(ct["zmp"], model.evaluate("zmp_masses", s["q"], s["v"], s["a"]),
                                atol=1e-8)
@@ -193,5 +200,12 @@ def test_double_support_standing_still():
     for side, at_ in (("right", np.zeros(2)), ("left", at[:2])):
         assert np.all(ct[side]["cop"] >= at_ + lo - 1e-9) and np.all(ct[side]["cop"] <= at_ + hi + 1e-9)
         assert np.all(ct[side]["wrench"][:, 2] <= 1e-9)
-    np.testing.assert_allclose(ref.sole_positions(t, "left")[:, :2], np.repeat(at[None, :2], t.size, 0),
-                               atol=1e-9)
+    knots = ref.phases[0].colloc.knot_times
+    err = {}
+    for N, r in ((6, ref), (12, _standing_still(problem, 12)[0])):
+        kn = r.phases[0].colloc.knot_times
+        np.testing.assert_allclose(r.sole_positions(kn, "left"), np.repeat(at[None], kn.size, 0),
+                                   atol=1e-9)
+        err[N] = np.abs(r.sole_positions(t, "left") - at).max()
+    assert knots.size == 7
+    assert err[6] < 1e-6 and err[12] < err[6] / 4, err

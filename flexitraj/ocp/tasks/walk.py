@@ -100,6 +100,15 @@ class Phase:
         return self.t0 + self.duration
 
 
+def foot_of(foot: Foot, side: str, root: str) -> Foot:
+    """The support rectangle of the ``side`` sole, ``foot`` being the one of the robot's
+    root sole (side ``root``): the same, mirrored in y for the other side."""
+    if side == root:
+        return foot
+    return Foot(center=np.array([foot.center[0], -foot.center[1]], float),
+                size=np.asarray(foot.size, float).copy())
+
+
 def sole_name(task: Task, side: str) -> str:
     return task.walk.left_sole if side == "left" else task.walk.right_sole
 
@@ -175,6 +184,15 @@ def _aligned(model: ElasticModel, q, frame: str):
     return R @ ca.DM(R0.T)
 
 
+INDEPENDENT = 1.0e-2
+"""A closed-chain row is kept where it is independent of the rows kept before it: the
+smallest singular value of their (row-normalized) Jacobian above this fraction of the
+largest. On the 13-DOF humanoid (hips z locked) the yaw row's is 2e-4 of the largest at
+the switch postures of walk13 (the others' 0.07 and more): a yaw that pitch and roll
+joints make only at second order; kept, IPOPT's multipliers diverged (dual
+infeasibility 1e12)."""
+
+
 def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=()):
     """The closed chain of double support (SX): the sole point at ``at`` (3,), the sole flat
     and not yawed; only the rows independent at the closed postures ``postures`` (default
@@ -196,8 +214,8 @@ def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=())
         basis, kept = np.zeros((0, model.n)), []
         for i in keep:
             trial = np.vstack([basis, Js[i]])
-            if (np.abs(Js[i]).max() > 1e-9
-                    and np.linalg.matrix_rank(trial, tol=1e-7) > basis.shape[0]):
+            sv = np.linalg.svd(trial, compute_uv=False)
+            if np.abs(Js[i]).max() > 1e-9 and sv[-1] > INDEPENDENT * sv[0]:
                 basis = trial
                 kept.append(i)
         keep = kept
@@ -209,10 +227,12 @@ def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=())
 
 def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase, *,
                        sole: str, colloc, q_start=None, q_end=None, compile: bool = True,
-                       motor_side: bool = False, postures: tuple = ()) -> MechanicalOCP:
+                       motor_side: bool = False, postures: tuple = (),
+                       other_foot: Foot | None = None) -> MechanicalOCP:
     """A double-support phase (see the module docstring) over ``model``, rooted at the
     phase's stance sole, with the environment wrench at the other sole ``sole``
-    (``model.force_point``)."""
+    (``model.force_point``). ``foot`` is the root sole's support rectangle, ``other_foot``
+    the other sole's (default the same; :func:`foot_of` mirrors it)."""
     n = model.n
     w_ = task.walk
     q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
@@ -230,20 +250,23 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
          + par(W["acceleration"]) * ca.sumsqr(a))
     mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
     inf = np.inf
-    lo, hi = (par(b) for b in foot.bounds(task.zmp_margin))
+    bounds_of = {"root foot": foot.bounds(task.zmp_margin),
+                 "other foot": (other_foot or foot).bounds(task.zmp_margin)}
     mu = par(w_.friction)
     rows = []          # (expr, lb, ub, between, name)
 
     def foot_rows(wr, label, btw):
         Fx, Fy, Fz, Mx, My = wr[0], wr[1], wr[2], wr[3], wr[4]
-        return [(-My - lo[0] * Fz, -inf, 0.0, btw, f"{label} CoP x >= sole min"),
-                (-My - hi[0] * Fz, 0.0, inf, btw, f"{label} CoP x <= sole max"),
-                (Mx - lo[1] * Fz, -inf, 0.0, btw, f"{label} CoP y >= sole min"),
-                (Mx - hi[1] * Fz, 0.0, inf, btw, f"{label} CoP y <= sole max"),
-                (Fx + mu * Fz, -inf, 0.0, btw, f"{label} friction +x"),
-                (-Fx + mu * Fz, -inf, 0.0, btw, f"{label} friction -x"),
-                (Fy + mu * Fz, -inf, 0.0, btw, f"{label} friction +y"),
-                (-Fy + mu * Fz, -inf, 0.0, btw, f"{label} friction -y")]
+        lo, hi = (par(b) for b in bounds_of[label])
+        # in units of the weight (m and 1), as the pressing rows
+        return [((-My - lo[0] * Fz) / mg, -inf, 0.0, btw, f"{label} CoP x >= sole min"),
+                ((-My - hi[0] * Fz) / mg, 0.0, inf, btw, f"{label} CoP x <= sole max"),
+                ((Mx - lo[1] * Fz) / mg, -inf, 0.0, btw, f"{label} CoP y >= sole min"),
+                ((Mx - hi[1] * Fz) / mg, 0.0, inf, btw, f"{label} CoP y <= sole max"),
+                ((Fx + mu * Fz) / mg, -inf, 0.0, btw, f"{label} friction +x"),
+                ((-Fx + mu * Fz) / mg, -inf, 0.0, btw, f"{label} friction -x"),
+                ((Fy + mu * Fz) / mg, -inf, 0.0, btw, f"{label} friction +y"),
+                ((-Fy + mu * Fz) / mg, -inf, 0.0, btw, f"{label} friction -y")]
     press, foot_range = {}, {}
     # the other foot's rows are linear in its wrench, which is interpolated linearly
     # between the points: they hold there where they hold at the points (the CoP of two
@@ -341,13 +364,21 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     extra = dict(extra=int(e.shape[0]), squares=squares, motor_side=ms)
     if ms is not None:
         extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit, static=static)
+    # The link motion of a double support is C² (no jerk continuity at its knots; the
+    # jerk stays continuous through the switches, walk_links). A C³ quartic spline has
+    # N + 4 coefficients per joint: the closed chain at its N + 1 knots and a rest end
+    # (q, v, a, jerk given) over-determine it (three rows per closure direction,
+    # measured: a left null space of dimension 15 on a 24-interval weight shift), and
+    # even without a rest end its values at the knots have an alternating mode (an
+    # even-degree spline interpolating at its knots): IPOPT crawled (alpha ~4e-3 over
+    # tens of iterations; 852 iterations for one step). C²: 29 and 56 iterations.
     le = model.index_LE
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=static,
                          names=model.joint_names, compile=compile,
                          jerk_weight=W.get("jerk", 0.0), driven=tuple(int(i) for i in le),
                          driven_frequency=tuple(_le_frequencies(model, *postures)),
-                         jerk_continuous=True, snap_weight=W["snap"],
+                         jerk_continuous=False, snap_weight=W["snap"],
                          crackle_weight=W["crackle"], crackle_ends=False,
                          parameters=par.values, **extra)
 
