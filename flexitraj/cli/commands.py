@@ -196,12 +196,9 @@ def _say(args, line: str) -> None:
 
 
 def _no_walk(problem) -> None:
-    """Walks are synthesized from Python for now (``synthesize_walk``): their saved runs
-    and closed loops are not in the commands yet."""
-    if problem.task is not None and problem.task.walk is not None:
-        raise ProblemError("a walk is synthesized from Python for now "
-                           "(flexitraj.ocp.walking.synthesize_walk); this command runs half "
-                           "steps", file=problem.file, table="task", field="kind")
+    """Walks are planned, not simulated yet (:func:`flexitraj.cli.walking.no_closed_loop`)."""
+    from flexitraj.cli.walking import no_closed_loop
+    no_closed_loop(problem)
 
 
 def _synthesize(problem, args, kind, warm=None):
@@ -243,7 +240,9 @@ def _save_run(folder, problem, args, *, reference=None, simulation=None, figures
 
 def optimize(args) -> int:
     problem = _problem(args)
-    _no_walk(problem)
+    if problem.task is not None and problem.task.walk is not None:
+        from flexitraj.cli.walking import optimize_walk
+        return optimize_walk(args, problem)
     _check_results_root(args)
     if args.reference == "elastic":
         check_elastic_reference(problem)
@@ -329,10 +328,13 @@ def compare(args) -> int:
     """Both references, both simulated on the true elastic robot; figures and a table.
     With ``--laws``: the control-law comparison of :mod:`flexitraj.sweep.law_comparison`."""
     if getattr(args, "laws", None) is not None:
+        _no_walk(_problem(args))
         return laws(args)
     from flexitraj.results.store import run_folder
     problem = _problem(args)
-    _no_walk(problem)
+    if problem.task is not None and problem.task.walk is not None:
+        from flexitraj.cli.walking import compare_walk
+        return compare_walk(args, problem)
     check_elastic_reference(problem)
     _check_results_root(args)
     if args.run and not args.force:
@@ -507,7 +509,19 @@ def _redraw(rec) -> tuple[dict, dict, list[str]]:
     from flexitraj import plots
     problem = _saved_problem(rec)
     figures, files, notes = {}, {}, []
-    if rec.reference is not None:         # optimize, simulate, a failed solve's last iterate
+    if rec.reference is not None and hasattr(rec.reference, "phase_table"):       # a walk
+        foot = problem.robot.foot if problem is not None else None
+        figures.update(plots.walk_figures(rec.reference, foot=foot))
+    elif (rec.meta.get("info") or {}).get("walk") and "runs" in rec.meta["info"]:
+        from flexitraj.cli.walking import compare_figures
+        runs = _compare_runs(rec)
+        refs = {k: r.reference for k, r in runs.items() if r.reference is not None}
+        if len(refs) == len(rec.meta["info"]["runs"]):
+            foot = problem.robot.foot if problem is not None else None
+            figures.update(compare_figures(refs, foot))
+        else:
+            notes.append("a run of the comparison is missing: its figures are kept as they were")
+    elif rec.reference is not None:       # optimize, simulate, a failed solve's last iterate
         figures.update(plots.standard_figures(rec.reference, rec.simulation,
                                               problem=problem))
     elif "runs" in (rec.meta.get("info") or {}):                          # compare

@@ -224,6 +224,8 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
              "tree": {"parents": {j.name: (j.parent or None) for j in robot.joints},
                       "points": {p_.name: p_.joint for p_ in robot.points}},
              "problem_sha256": problem.sha256}
+    if S is not None:
+        stats["relabel"] = S.tolist()
     if warm_start is not None:
         stats["warm_start"] = warm_start.kind
     ref = WalkReference(kind=reference, status=res.status, success=res.success, phases=sols,

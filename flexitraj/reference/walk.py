@@ -53,6 +53,30 @@ class WalkReference:
         return float(self.phases[-1].phase.t1)
 
     @property
+    def motor_names(self) -> tuple:
+        """The AE and AR joints (order of ``theta``, ``u``)."""
+        return tuple(self.phases[0].model.motor_names)
+
+    def phase_table(self) -> list[dict]:
+        """Per phase: ``kind``, ``stance``, ``t0``, ``t1`` [s], ``root_at``,
+        ``other_from``, ``other_to`` (world [m], lists) and ``intervals``."""
+        return [{"kind": ps.phase.kind, "stance": ps.phase.stance, "t0": float(ps.phase.t0),
+                 "t1": float(ps.phase.t1), "root_at": [float(x) for x in ps.phase.root_at],
+                 "other_from": [float(x) for x in ps.phase.other_from],
+                 "other_to": [float(x) for x in ps.phase.other_to],
+                 "intervals": int(ps.colloc.N)} for ps in self.phases]
+
+    def summary_json(self) -> dict:
+        """The JSON summary of a saved walk (``meta.json``)."""
+        st = self.stats or {}
+        return {"kind": self.kind, "status": self.status, "success": bool(self.success),
+                "duration": self.duration, "walk": True, "phases": self.phase_table(),
+                "stats": {k: st[k] for k in ("iterations", "objective", "solve_time",
+                                             "nlp_build_time", "max_violation",
+                                             "worst_constraint", "variables", "constraints",
+                                             "intervals", "steps") if k in st}}
+
+    @property
     def switches(self) -> np.ndarray:
         """The instants [s] between phases."""
         return np.array([p.phase.t1 for p in self.phases[:-1]])
@@ -152,6 +176,21 @@ class WalkReference:
                                                       model.motor_S))
         out.update(xi=xi, load=P, theta=th, dtheta=dth, ddtheta=ddth,
                    u=I_ * ddth + B_ * dth + S_ * P[:, mot])
+        return out
+
+    def periodic_residual(self) -> dict:
+        """A periodic gait's end relabelled against its start: ``{name: max |x(0) - S
+        x(T)|}`` for ``q, v, a, xi`` (over joint_names) and ``theta, u`` (over
+        motor_names), ``S`` the left <-> right relabelling (``stats["relabel"]``)."""
+        S = np.asarray(self.stats["relabel"], float)
+        start = self.local(0, 0.0, motor=True)
+        end = self.local(len(self.phases) - 1, self.phases[-1].colloc.T, motor=True)
+        mot = [self.joint_names.index(nm) for nm in self.motor_names]
+        Sm = S[np.ix_(mot, mot)]
+        out = {}
+        for key in ("q", "v", "a", "xi", "theta", "u"):
+            M = S if key in ("q", "v", "a", "xi") else Sm
+            out[key] = float(np.max(np.abs(start[key][0] - M @ end[key][0])))
         return out
 
     def switch_jumps(self) -> dict:

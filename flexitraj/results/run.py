@@ -19,9 +19,9 @@ from typing import Any, Mapping
 from flexitraj.results import store
 from flexitraj.results.provenance import (SavedProblemRecord, record_problem,
     problem_from_record, versions)
-from flexitraj.results.saved import SavedSimulation, load_reference
-from flexitraj.results.schema import (REFERENCE_SCHEMA, SIMULATION_SCHEMA, file_entry,
-    reference_arrays, simulation_arrays)
+from flexitraj.results.saved import SavedSimulation, SavedWalk, load_reference
+from flexitraj.results.schema import (REFERENCE_SCHEMA, SIMULATION_SCHEMA, WALK_SCHEMA,
+    file_entry, reference_arrays, simulation_arrays, walk_arrays)
 from flexitraj.results.store import (FORMAT, FORMAT_VERSION, IncompleteRunError, LOCK,
     dumps, fsync_dir, publish, read_npz, write_figure, write_text, figure_name)
 
@@ -57,7 +57,13 @@ class Run:
 
 
 def _is_reference(obj) -> bool:
-    return hasattr(obj, "sample") and hasattr(obj, "intervals") and hasattr(obj, "scheme")
+    return (hasattr(obj, "sample") and hasattr(obj, "intervals") and hasattr(obj, "scheme")) \
+        or _is_walk(obj)
+
+
+def _is_walk(obj) -> bool:
+    """A walk reference (synthesized or loaded): phases and a 1 ms grid."""
+    return hasattr(obj, "phase_table") and hasattr(obj, "grid")
 
 
 def _is_simulation(obj) -> bool:
@@ -143,14 +149,15 @@ def save(obj, folder: str | os.PathLike, *, problem=None, force: bool = False) -
 
 
 _PARTS = {"reference": (reference_arrays, REFERENCE_SCHEMA),
-          "simulation": (simulation_arrays, SIMULATION_SCHEMA)}
+          "simulation": (simulation_arrays, SIMULATION_SCHEMA),
+          "walk": (walk_arrays, WALK_SCHEMA)}
 
 
-def _write_part(tmp: Path, part: str, obj, files: dict) -> dict:
-    """``<part>.npz`` of a reference or a simulation into ``tmp``, its entry in
+def _write_part(tmp: Path, part: str, obj, files: dict, **kw) -> dict:
+    """``<part>.npz`` of a reference, a walk or a simulation into ``tmp``, its entry in
     ``files``; returns its JSON summary."""
     to_arrays, schema = _PARTS[part]
-    arrays, summary = to_arrays(obj)
+    arrays, summary = to_arrays(obj, **kw)
     path = tmp / f"{part}.npz"
     store.write_npz(path, arrays, schema)
     files[path.name] = file_entry(path, arrays, schema)
@@ -168,8 +175,14 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
     files: dict[str, Any] = {}
     timings = dict(run.timings or {})
     solver: dict[str, Any] = {}
-    if run.reference is not None:
+    walk = run.reference is not None and _is_walk(run.reference)
+    if walk:
+        foot = getattr(getattr(run.problem, "robot", None), "foot", None)
+        summary = meta["reference"] = _write_part(tmp, "walk", run.reference, files,
+                                                  foot=foot)
+    elif run.reference is not None:
         summary = meta["reference"] = _write_part(tmp, "reference", run.reference, files)
+    if run.reference is not None:
         solver["reference"] = summary.get("status")
         stats = summary.get("stats") or {}
         for k in ("model_build_time", "nlp_build_time", "solve_time"):
@@ -188,13 +201,19 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
     metrics = dict(run.metrics or {})
     if not metrics:
         metric_errors = {}
-        if run.reference is not None and run.simulation is not None:
+        if walk and run.simulation is None:
+            try:
+                from flexitraj.analysis.walk import walk_metrics
+                metrics["reference"] = walk_metrics(run.reference, foot=foot)
+            except Exception as exc:   # noqa: BLE001 -- recorded, never fatal for a save
+                metric_errors["reference"] = f"{type(exc).__name__}: {exc}"
+        elif run.reference is not None and run.simulation is not None:
             try:
                 metrics["tracking"] = tracking_metrics(run.reference, run.simulation)
             except Exception as exc:   # noqa: BLE001 -- recorded, never fatal for a save
                 metric_errors["tracking"] = f"{type(exc).__name__}: {exc}"
         problem = run.problem
-        if run.reference is not None and problem is not None and \
+        if run.reference is not None and problem is not None and not walk and \
                 not isinstance(problem, SavedProblemRecord):
             try:
                 metrics["reference"] = reference_metrics(run.reference, problem)
@@ -314,6 +333,8 @@ def load(folder: str | os.PathLike, *, exact: bool = False) -> RunRecord:
                                        summary=meta.get("reference"))
         if exact:
             rec.reference = rec.reference.exact()
+    if (folder / "walk.npz").is_file():
+        rec.reference = SavedWalk(read_npz(folder / "walk.npz"))
     if (folder / "simulation.npz").is_file():
         rec.simulation = SavedSimulation(read_npz(folder / "simulation.npz"))
     figdir = folder / "figures"

@@ -17,7 +17,7 @@ from flexitraj.results.provenance import problem_from_record
 from flexitraj.results.schema import SIMULATION_SCALARS, SIMULATION_SCHEMA
 from flexitraj.results.store import num, unjson
 
-__all__ = ["ModelParameters", "SavedReference", "SavedSimulation", "load_reference",
+__all__ = ["ModelParameters", "SavedReference", "SavedSimulation", "SavedWalk", "load_reference",
            "rebuild_model"]
 
 #: the former name of a loaded reference: one class, :class:`flexitraj.Reference`
@@ -118,3 +118,64 @@ class SavedSimulation(Frames):
     def __repr__(self) -> str:
         n = np.size(getattr(self, "t", ()))
         return f"SavedSimulation({self.kind!r}, status={self.status!r}, samples={n})"
+
+
+class SavedWalk:
+    """A walk reference loaded from ``walk.npz`` (:data:`flexitraj.results.schema.WALK_SCHEMA`):
+    what the figures, the metrics and the tables read of a
+    :class:`flexitraj.reference.walk.WalkReference` (``kind``, ``status``, ``success``,
+    ``duration``, ``stats``, ``joint_names``, ``motor_names``, :meth:`phase_table`,
+    :meth:`grid`, :meth:`stick_nodes`, ``switches``) without its models: the arrays as saved,
+    on their 1 ms grid."""
+
+    GRID_KEYS = ("t", "phase", "q", "dq", "ddq", "xi", "load", "theta", "dtheta", "u", "zmp",
+                 "stick_p") + tuple(f"{side}_{k}" for side in ("left", "right")
+                                    for k in ("wrench", "cop", "at", "loaded", "sole", "tilt"))
+
+    def __init__(self, arrays: Mapping[str, np.ndarray]):
+        self.arrays = a = dict(arrays)
+        self.kind = str(a["kind"])
+        self.status = str(a["status"])
+        self.success = bool(a["success"])
+        self.duration = float(a["duration"])
+        self.elasticity_estimate = float(a["elasticity_estimate"])
+        self.stats = unjson(json.loads(str(a["stats_json"]))) if "stats_json" in a else {}
+        self.joint_names = decode_names(a["joint_names"])
+        self.motor_names = decode_names(a["motor_names"])
+
+    def phase_table(self) -> list[dict]:
+        a = self.arrays
+        return [{"kind": str(k), "stance": str(s), "t0": float(t0), "t1": float(t1),
+                 "root_at": [float(x) for x in r], "other_from": [float(x) for x in f],
+                 "other_to": [float(x) for x in o], "intervals": int(n)}
+                for k, s, t0, t1, r, f, o, n in zip(
+                    decode_names(a["phase_kind"]), decode_names(a["phase_stance"]),
+                    a["phase_t0"], a["phase_t1"], a["phase_root_at"], a["phase_other_from"],
+                    a["phase_other_to"], a["phase_intervals"])]
+
+    @property
+    def switches(self) -> np.ndarray:
+        return np.asarray(self.arrays["phase_t1"], float)[:-1]
+
+    def grid(self, dt: float = 1.0e-3) -> dict:
+        """The saved 1 ms resampling (``dt`` must be its spacing)."""
+        t = np.asarray(self.arrays["t"], float)
+        if t.size > 1 and abs((t[1] - t[0]) - dt) > 1e-9:
+            raise ValueError(f"a saved walk is kept at {t[1] - t[0]:g} s, not {dt:g} s")
+        return {k: self.arrays[k] for k in self.GRID_KEYS if k in self.arrays}
+
+    def stick_nodes(self) -> tuple[tuple, np.ndarray]:
+        return decode_names(self.arrays["stick_names"]), np.asarray(self.arrays["stick_segments"])
+
+    def summary_json(self) -> dict:
+        return {"kind": self.kind, "status": self.status, "success": self.success,
+                "duration": self.duration, "walk": True, "phases": self.phase_table(),
+                "stats": {k: self.stats[k] for k in ("iterations", "objective", "solve_time",
+                                                     "nlp_build_time", "max_violation",
+                                                     "worst_constraint", "variables",
+                                                     "constraints", "intervals", "steps")
+                          if k in self.stats}}
+
+    def __repr__(self) -> str:
+        return (f"SavedWalk({self.kind!r}, status={self.status!r}, "
+                f"{len(self.phase_table())} phases, {self.duration:.3f} s)")

@@ -62,6 +62,92 @@ REFERENCE_SCHEMA: dict[str, tuple[str, str]] = {
     "foot_size": ("m", "support rectangle size (x, y)"),
 }
 
+_SIDE = {"wrench": ("N, N m", "the foot's wrench on the ground, moment about its sole point "
+                    "(0 in the air), (m, 6)"),
+         "cop": ("m", "centre of pressure, world (NaN unloaded), (m, 2)"),
+         "at": ("m", "sole point on the ground, world (NaN in the air), (m, 2)"),
+         "loaded": ("", "pressing on the ground, (m,)"),
+         "sole": ("m", "sole point, world, (m, 3)"),
+         "tilt": ("rad", "angle of the sole from flat, (m,)")}
+
+WALK_SCHEMA: dict[str, tuple[str, str]] = {
+    "kind": ("", "'rigid' or 'elastic'"),
+    "status": ("", "IPOPT return status"),
+    "success": ("", "whether the solver converged"),
+    "duration": ("s", "the walk's duration"),
+    "elasticity_estimate": ("", "factor on C, Bxi the reference was built with (inf: rigid)"),
+    "stats_json": ("", "solver statistics (JSON text)"),
+    "joint_names": ("", "non-LR joints (order of q, xi, load)"),
+    "motor_names": ("", "AE and AR joints (order of theta, u)"),
+    "phase_kind": ("", "'single' or 'double' support, per phase (P,)"),
+    "phase_stance": ("", "the sole a phase is rooted at, 'left' or 'right', (P,)"),
+    "phase_t0": ("s", "start of each phase (P,)"), "phase_t1": ("s", "end of each phase (P,)"),
+    "phase_root_at": ("m", "world position of the root sole, (P, 2)"),
+    "phase_other_from": ("m", "the other sole at the phase's start, world, (P, 2)"),
+    "phase_other_to": ("m", "the other sole at the phase's end, world, (P, 2)"),
+    "phase_intervals": ("", "collocation intervals of each phase (P,)"),
+    "colloc_phase": ("", "phase of each collocation point (K,)"),
+    "colloc_t": ("s", "walk time of each collocation point (K,)"),
+    "colloc_q": ("rad", "collocation values of q, (n, K)"),
+    "colloc_v": ("rad/s", "collocation values of dq, (n, K)"),
+    "colloc_a": ("rad/s^2", "collocation values of ddq, (n, K)"),
+    "t": ("s", "1 ms resampling: time (m,)"),
+    "phase": ("", "1 ms resampling: phase of each instant (the later one at a switch)"),
+    **{k: (u, f"1 ms resampling: {d}") for k, (u, d) in SAMPLE_SCHEMA.items()
+       if k in ("q", "dq", "ddq", "xi", "load", "theta", "dtheta", "u", "zmp")},
+    **{f"{side}_{k}": (u, f"1 ms resampling, the {side} foot: {d}")
+       for side in ("left", "right") for k, (u, d) in _SIDE.items()},
+    "stick_names": ("", "nodes of the stick figure: movable joints' frames, then points"),
+    "stick_segments": ("", "lines of the stick figure, index pairs into stick_names (k, 2)"),
+    "stick_p": ("m", "1 ms resampling: the stick nodes, world, (m, n_nodes, 3)"),
+    "soles": ("", "the left and right sole points' names"),
+    "foot_center": ("m", "the root sole's support rectangle centre (x, y)"),
+    "foot_size": ("m", "support rectangle size (x, y)"),
+    "root_side": ("", "the side of the robot's root sole as described (its foot rectangle; "
+                  "the other side's is mirrored in y)"),
+}
+"""The arrays of ``walk.npz``: a walk reference (:class:`flexitraj.reference.walk.WalkReference`),
+its phases and its 1 ms resampling in the world frame."""
+
+
+def walk_arrays(ref, foot=None) -> tuple[dict, dict]:
+    """The arrays of ``walk.npz`` and a JSON summary for ``meta.json``; ``foot`` the
+    problem's support rectangle (of the root sole)."""
+    if getattr(ref, "arrays", None) is not None:      # a loaded walk: as it was saved
+        return dict(ref.arrays), ref.summary_json()
+    g = ref.grid(GRID_DT)
+    table = ref.phase_table()
+    K = [ps.colloc.n_points for ps in ref.phases]
+    names, seg = ref.stick_nodes()
+    arrays = {
+        "kind": np.array(str(ref.kind)), "status": np.array(str(ref.status)),
+        "success": np.array(bool(ref.success)), "duration": np.array(float(ref.duration)),
+        "elasticity_estimate": np.array(float(ref.elasticity_estimate)),
+        "stats_json": np.array(dumps(ref.stats or {})),
+        "joint_names": str_array(ref.joint_names), "motor_names": str_array(ref.motor_names),
+        "phase_kind": str_array([r["kind"] for r in table]),
+        "phase_stance": str_array([r["stance"] for r in table]),
+        "phase_t0": np.array([r["t0"] for r in table], float),
+        "phase_t1": np.array([r["t1"] for r in table], float),
+        "phase_root_at": np.array([r["root_at"] for r in table], float).reshape(-1, 2),
+        "phase_other_from": np.array([r["other_from"] for r in table], float).reshape(-1, 2),
+        "phase_other_to": np.array([r["other_to"] for r in table], float).reshape(-1, 2),
+        "phase_intervals": np.array([r["intervals"] for r in table], np.int64),
+        "colloc_phase": np.repeat(np.arange(len(K)), K),
+        "colloc_t": np.concatenate([ps.phase.t0 + ps.colloc.t for ps in ref.phases]),
+        **{f"colloc_{k}": np.concatenate([ps.values[k] for ps in ref.phases], axis=1)
+           for k in ("q", "v", "a")},
+        **{k: np.asarray(v) for k, v in g.items()},
+        "stick_names": str_array(names), "stick_segments": np.asarray(seg, np.int64),
+        "soles": str_array([ref.stats["soles"]["left"], ref.stats["soles"]["right"]]),
+        "root_side": np.array(str(ref.stats.get("root_side", "right"))),
+    }
+    if foot is not None:
+        arrays["foot_center"] = np.asarray(foot.center, float)
+        arrays["foot_size"] = np.asarray(foot.size, float)
+    return arrays, ref.summary_json()
+
+
 #: the time-first arrays of a simulation (their units and meaning: SAMPLE_SCHEMA's)
 SIMULATION_ARRAYS = ("t", "q", "dq", "xi", "load", "theta", "dtheta", "u", "wrench", "zmp")
 SIMULATION_SCALARS = ("success", "status", "message", "t_fail", "zmp_exit_time",

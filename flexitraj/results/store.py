@@ -37,7 +37,9 @@ from typing import Any, Mapping
 import numpy as np
 
 FORMAT = "flexitraj-run"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: a walk (walk.npz, WALK_SCHEMA) beside references and simulations; runs of version 1
+load as they were."""
 
 LOCK = threading.Lock()
 _COUNTER_LOCK = threading.Lock()

@@ -1,0 +1,136 @@
+"""Metrics of a walk reference: pure functions of its phases and its 1 ms grid.
+
+The input is a :class:`flexitraj.reference.walk.WalkReference` or a loaded
+:class:`flexitraj.results.saved.SavedWalk` (``grid()``, ``phase_table()``, ``stats``);
+the jumps through the switches and the periodic relabelling residual need the synthesized
+one (its phases' splines). Lengths in m, angles in rad; plain dicts of floats.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+SIDES = ("left", "right")
+
+
+def foot_rectangle(center, size, side: str, root: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` (2,) of the ``side`` sole's support rectangle about its sole point:
+    the root sole's ``center``, ``size``, mirrored in y on the other side."""
+    c = np.array(center, float)
+    if side != root:
+        c[1] = -c[1]
+    half = np.asarray(size, float) / 2
+    return c - half, c + half
+
+
+def _outside_rectangle(p, lo, hi) -> np.ndarray:
+    """Distance (m,) of the points ``p`` (m, 2) outside the rectangle ``lo..hi`` (0 inside)."""
+    d = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+    return np.linalg.norm(d, axis=1)
+
+
+def _outside_hull(p, corners) -> float:
+    """Distance of ``p`` (2,) outside the convex hull of ``corners`` (k, 2) (0 inside):
+    the largest of its signed distances to the hull's edges (a lower bound of the
+    distance, exact but for the corners' regions)."""
+    from scipy.spatial import ConvexHull
+    hull = ConvexHull(corners)
+    eq = hull.equations                       # n . x + b <= 0 inside
+    return float(max(0.0, np.max(eq[:, :2] @ p + eq[:, 2])))
+
+
+def walk_metrics(walk, *, foot=None) -> dict:
+    """The headline numbers of a walk reference.
+
+    Parameters
+    ----------
+    walk : WalkReference or SavedWalk
+    foot : Foot, optional
+        The root sole's support rectangle (default: the one saved with the walk).
+
+    Returns
+    -------
+    dict
+        ``cop_excursion_max`` [m] (a loaded foot's CoP outside its sole, worst sample),
+        ``zmp_outside_support_max`` [m] (ZMP° outside the support polygon: the convex
+        hull of the loaded soles), ``closure_residual_max`` [m] (in double support, the
+        other sole's distance from its footstep), ``sole_tilt_max`` [rad] (a loaded sole's
+        angle from flat), ``min_normal_force`` [N] (the least pressing load of a foot in
+        double support away from its switches), ``swing_clearance_max`` [m], with the
+        synthesized walk also ``switch_jump_<q|v|a|xi|theta|u>`` (largest jump through
+        a switch) and, for a periodic gait, ``periodic_residual_<q|v|a|xi|u>``; the
+        solver's ``iterations``, ``solve_time`` [s], ``max_violation``.
+    """
+    g = walk.grid()
+    table = walk.phase_table()
+    st = walk.stats or {}
+    root = st.get("root_side", "right")
+    if foot is not None:
+        center, size = foot.center, foot.size
+    else:
+        arr = getattr(walk, "arrays", {}) or {}
+        if "foot_center" not in arr:
+            raise ValueError("walk_metrics needs the foot rectangle (foot=)")
+        center, size = arr["foot_center"], arr["foot_size"]
+    t = np.asarray(g["t"], float)
+    rect = {s: foot_rectangle(center, size, s, root) for s in SIDES}
+    fz = {s: -np.asarray(g[f"{s}_wrench"], float)[:, 2] for s in SIDES}
+    scale = max(float(max(np.max(fz[s]) for s in SIDES)), 1e-12)
+    loaded = {s: fz[s] > 1e-3 * scale for s in SIDES}
+    cop_exc = 0.0
+    for s in SIDES:
+        sel = loaded[s]
+        if np.any(sel):
+            cop = np.asarray(g[f"{s}_cop"], float)[sel] - np.asarray(g[f"{s}_at"], float)[sel]
+            cop_exc = max(cop_exc, float(np.max(_outside_rectangle(cop, *rect[s]))))
+    zmp = np.asarray(g["zmp"], float)
+    zmp_out = 0.0
+    for k in range(t.size):
+        corners = []
+        for s in SIDES:
+            if loaded[s][k]:
+                lo, hi = rect[s]
+                at = np.asarray(g[f"{s}_at"], float)[k]
+                corners += [at + [x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])]
+        if corners:
+            zmp_out = max(zmp_out, _outside_hull(zmp[k], np.array(corners)))
+    phase = np.asarray(g["phase"], int)
+    closure, fmin, tilt, clearance = 0.0, np.inf, 0.0, 0.0
+    for i, row in enumerate(table):
+        sel = phase == i
+        other = "left" if row["stance"] == "right" else "right"
+        sole = np.asarray(g[f"{other}_sole"], float)[sel]
+        if row["kind"] == "double":
+            target = np.append(np.asarray(row["other_to"], float), 0.0)
+            closure = max(closure, float(np.max(np.linalg.norm(sole - target, axis=1))))
+            # away from the switch instants, where a foot's load goes to zero
+            tt = t[sel]
+            T0, T1 = row["t0"], row["t1"]
+            mid = (tt > T0 + 0.2 * (T1 - T0)) & (tt < T1 - 0.2 * (T1 - T0))
+            if np.any(mid):
+                fmin = min(fmin, float(np.min(fz[other][sel][mid])),
+                           float(np.min(fz[row["stance"]][sel][mid])))
+            for s in SIDES:
+                tilt = max(tilt, float(np.max(np.asarray(g[f"{s}_tilt"], float)[sel])))
+        else:
+            tilt = max(tilt, float(np.max(np.asarray(g[f"{row['stance']}_tilt"], float)[sel])))
+            if sole.size:
+                clearance = max(clearance, float(np.max(sole[:, 2])))
+    out = {"cop_excursion_max": cop_exc, "zmp_outside_support_max": zmp_out,
+           "closure_residual_max": closure, "sole_tilt_max": tilt,
+           "min_normal_force": float(fmin) if np.isfinite(fmin) else float("nan"),
+           "swing_clearance_max": clearance, "duration": float(walk.duration),
+           "phases": len(table), "steps": int(sum(r["kind"] == "single" for r in table))}
+    if hasattr(walk, "switch_jumps"):
+        for k, v in walk.switch_jumps().items():
+            if k in ("q", "v", "a", "xi", "theta", "u"):
+                out[f"switch_jump_{k}"] = float(v)
+    if hasattr(walk, "periodic_residual") and st.get("relabel") is not None:
+        for k, v in walk.periodic_residual().items():
+            out[f"periodic_residual_{k}"] = float(v)
+    for k in ("iterations", "solve_time", "max_violation"):
+        if k in st:
+            out[k] = st[k]
+    return out
+
+
+__all__ = ["foot_rectangle", "walk_metrics"]

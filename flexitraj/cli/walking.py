@@ -1,0 +1,184 @@
+"""The commands on a walk (``[task] kind = "walk"``): ``optimize`` and ``compare`` plan
+its references (:func:`flexitraj.ocp.walking.synthesize_walk`) and save them with their
+phases, metrics and figures; the closed loop of a walk is not in flexitraj yet."""
+from __future__ import annotations
+
+import shutil
+import time
+
+from flexitraj.cli.commands import (_check_free, _check_results_root, _command, _publish_staged,
+                                    _run_folder, _save_failed, _say, _stage)
+from flexitraj.description.validate import check_elastic_reference
+from flexitraj.errors import EXIT_OK, ProblemError, SolverError
+
+#: the walk metrics a summary prints, with their units and scale
+_LINES = (("cop_excursion_max", "max CoP° outside its sole", 1e3, "mm"),
+          ("zmp_outside_support_max", "max ZMP° outside the support polygon", 1e3, "mm"),
+          ("closure_residual_max", "max closed-chain residual (double support)", 1e3, "mm"),
+          ("sole_tilt_max", "max loaded-sole tilt", 1e3, "mrad"),
+          ("min_normal_force", "least load of a foot in double support", 1.0, "N"),
+          ("switch_jump_q", "max jump of q° at a switch", 1.0, "rad"),
+          ("switch_jump_u", "max jump of u° at a switch", 1.0, "V"),
+          ("periodic_residual_q", "periodic relabelling residual of q°", 1.0, "rad"))
+
+
+def is_walk(problem) -> bool:
+    return problem.task is not None and problem.task.walk is not None
+
+
+def _check_scheme(args, problem) -> None:
+    scheme = getattr(args, "scheme", None)
+    if scheme and scheme != "hermite-simpson":
+        raise ProblemError(f"a walk is transcribed with hermite-simpson, not {scheme!r}",
+                           file=problem.file, field="--scheme")
+
+
+def _synthesize_walk(problem, args, kind, warm=None):
+    from flexitraj.ocp.walking import synthesize_walk
+    return synthesize_walk(problem, reference=kind, intervals=args.intervals,
+                           verbose=not args.quiet, warm_start=warm,
+                           progress=lambda line: _say(args, line))
+
+
+def walk_summary(ref, metrics: dict) -> str:
+    """A walk reference's solve and headline numbers, for the terminal."""
+    st = ref.stats or {}
+    lines = [ref.summary(),
+             f"  IPOPT {ref.status}: {st.get('iterations')} iterations, solve "
+             f"{st.get('solve_time', float('nan')):.2f} s, build "
+             f"{st.get('nlp_build_time', float('nan')):.2f} s, {st.get('variables')} "
+             f"variables, objective {st.get('objective', float('nan')):.6g}"]
+    for key, label, scale, unit in _LINES:
+        if key in metrics:
+            lines.append(f"  {label}: {scale * metrics[key]:.4g} {unit}")
+    return "\n".join(lines)
+
+
+def _save_walk(folder, problem, args, ref, metrics):
+    from flexitraj import plots
+    from flexitraj.results.run import Run, save
+    figs = plots.walk_figures(ref, foot=problem.robot.foot)
+    run = Run(reference=ref, figures=figs, metrics={"reference": metrics},
+              info={"command": _command(args)}, problem=problem)
+    return save(run, folder, problem=problem, force=args.force)
+
+
+def optimize_walk(args, problem) -> int:
+    """``flexitraj optimize`` on a walk: its reference, saved with figures and metrics."""
+    from flexitraj.analysis.walk import walk_metrics
+    _check_scheme(args, problem)
+    _check_results_root(args)
+    if args.reference == "elastic":
+        check_elastic_reference(problem)
+    if getattr(args, "warm_start", None):
+        raise ProblemError("a walk warm-starts from its own rigid walk (--warm-start takes "
+                           "half-step runs)", file=problem.file, field="--warm-start")
+    folder = _run_folder(args, problem, args.reference)
+    if args.run and not args.force:
+        _check_free(folder)
+    try:
+        ref = _synthesize_walk(problem, args, args.reference)
+    except SolverError as exc:
+        _save_failed(exc, args, problem, args.reference)
+        raise
+    met = walk_metrics(ref, foot=problem.robot.foot)
+    print(walk_summary(ref, met))
+    print(f"saved {_save_walk(folder, problem, args, ref, met)}")
+    return EXIT_OK
+
+
+def walk_table(metrics: dict) -> str:
+    """A markdown table of walk metrics, one column per reference."""
+    kinds = list(metrics)
+    rows = [("solve time [s]", "solve_time", 1.0), ("IPOPT iterations", "iterations", 1.0)]
+    rows += [(f"{label} [{unit}]", key, scale) for key, label, scale, unit in _LINES]
+    out = ["| metric | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]
+    for label, key, scale in rows:
+        if not any(key in metrics[k] for k in kinds):
+            continue
+        cells = []
+        for k in kinds:
+            v = metrics[k].get(key)
+            cells.append("" if v is None else (f"{int(v)}" if key == "iterations"
+                                               else f"{scale * float(v):.4g}"))
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def compare_walk(args, problem) -> int:
+    """``flexitraj compare`` on a walk: the rigid and the elastic reference (warm-started
+    from the rigid one), each saved as a run, and a comparison folder with their table and
+    figures (ZMP° of both from above, q° of both, u° of both)."""
+    from flexitraj.analysis.walk import walk_metrics
+    from flexitraj.results.run import Run, save
+    from flexitraj.results.store import run_folder, write_text
+    _check_scheme(args, problem)
+    check_elastic_reference(problem)
+    _check_results_root(args)
+    if args.run and not args.force:
+        _check_free(*(_run_folder(args, problem, "compare", sfx)
+                      for sfx in ("", "-rigid", "-elastic")))
+    t0 = time.perf_counter()
+    refs = {}
+    try:
+        refs["rigid"] = _synthesize_walk(problem, args, "rigid")
+        refs["elastic"] = _synthesize_walk(problem, args, "elastic", refs["rigid"])
+    except SolverError as exc:
+        _save_failed(exc, args, problem, "compare")
+        raise
+    metrics = {k: walk_metrics(r, foot=problem.robot.foot) for k, r in refs.items()}
+    for k, r in refs.items():
+        print(walk_summary(r, metrics[k]))
+    name = args.run or _run_folder(args, problem, "compare").name
+    folder = run_folder(problem.name, name, root=args.results)
+    runs = {k: run_folder(problem.name, f"{name}-{k}", root=args.results) for k in refs}
+    if not args.force:
+        for f in (*runs.values(), folder):
+            if f.exists():
+                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    stage = _stage(folder)
+    try:
+        for k, r in refs.items():
+            _save_walk(stage / runs[k].name, problem, args, r, metrics[k])
+        table = walk_table(metrics)
+        figures = compare_figures(refs, problem.robot.foot)
+        run = Run(figures=figures, metrics=metrics, problem=problem,
+                  info={"runs": {k: str(v) for k, v in runs.items()}, "walk": True,
+                        "table_markdown": table, "command": _command(args)})
+        inner = save(run, stage / folder.name, problem=problem)
+        write_text(inner / "metrics.md", table + "\n")
+        for k in refs:
+            _publish_staged(stage / runs[k].name, runs[k], args.force)
+        _publish_staged(inner, folder, args.force)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    print(table)
+    print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {folder} "
+          f"(and {', '.join(str(v) for v in runs.values())})")
+    return EXIT_OK
+
+
+def compare_figures(refs: dict, foot) -> dict:
+    """The figures of a walk comparison from its references (``{kind: walk}``)."""
+    from flexitraj import plots
+    labels = {f"{k} reference": r for k, r in refs.items()}
+    figs = {"walk_zmp_overlay": plots.plot_walk_zmp_paths(labels, foot=foot),
+            "walk_q_overlay": plots.plot_walk_joints({f"{k} q°": r for k, r in refs.items()},
+                                                     key="q")}
+    if "elastic" in refs:
+        figs["walk_u_overlay"] = plots.plot_walk_joints(
+            {f"{k} u°": r for k, r in refs.items()}, key="u",
+            title="u° [V] of the walk: rigid (u = I a + B v + S P) and elastic references")
+    return figs
+
+
+def no_closed_loop(problem) -> None:
+    """The closed loop of a walk (across its stance switches) is not in flexitraj yet."""
+    if is_walk(problem):
+        raise ProblemError("a walk is planned (optimize, compare) but not yet simulated in "
+                           "closed loop: its stance switches are not in the simulators",
+                           file=problem.file, table="task", field="kind")
+
+
+__all__ = ["compare_walk", "is_walk", "no_closed_loop", "optimize_walk", "walk_summary",
+           "walk_table"]
