@@ -11,6 +11,11 @@ import numpy as np
 
 SIDES = ("left", "right")
 
+LOADED = 0.05
+"""A foot's CoP is judged where the foot carries at least this fraction of the peak
+normal load (near a lift-off or a touch-down the CoP, a moment over a vanishing load, is
+judged by the moment it asks of the sole: ``cop_moment_excess_max``)."""
+
 
 def foot_rectangle(center, size, side: str, root: str) -> tuple[np.ndarray, np.ndarray]:
     """``(lo, hi)`` (2,) of the ``side`` sole's support rectangle about its sole point:
@@ -50,7 +55,10 @@ def walk_metrics(walk, *, foot=None) -> dict:
     Returns
     -------
     dict
-        ``cop_excursion_max`` [m] (a loaded foot's CoP outside its sole, worst sample),
+        ``cop_excursion_max`` [m] (a foot's CoP outside its sole, worst sample where it
+        carries at least :data:`LOADED` of the weight), ``cop_moment_excess_max`` [m]
+        (over every loaded sample, the distance outside times the foot's load, per
+        weight: the moment the sole cannot carry, in weight × metres),
         ``zmp_outside_support_max`` [m] (ZMP° outside the support polygon: the convex
         hull of the loaded soles), ``closure_residual_max`` [m] (in double support, the
         other sole's distance from its footstep), ``sole_tilt_max`` [rad] (a loaded sole's
@@ -74,14 +82,19 @@ def walk_metrics(walk, *, foot=None) -> dict:
     t = np.asarray(g["t"], float)
     rect = {s: foot_rectangle(center, size, s, root) for s in SIDES}
     fz = {s: -np.asarray(g[f"{s}_wrench"], float)[:, 2] for s in SIDES}
-    scale = max(float(max(np.max(fz[s]) for s in SIDES)), 1e-12)
-    loaded = {s: fz[s] > 1e-3 * scale for s in SIDES}
-    cop_exc = 0.0
+    weight = float(np.max(fz["left"] + fz["right"]))
+    weight = weight if weight > 0 else 1.0
+    loaded = {s: fz[s] > 1e-6 * weight for s in SIDES}
+    cop_exc, excess = 0.0, 0.0
     for s in SIDES:
         sel = loaded[s]
         if np.any(sel):
             cop = np.asarray(g[f"{s}_cop"], float)[sel] - np.asarray(g[f"{s}_at"], float)[sel]
-            cop_exc = max(cop_exc, float(np.max(_outside_rectangle(cop, *rect[s]))))
+            d = _outside_rectangle(cop, *rect[s])
+            excess = max(excess, float(np.max(d * fz[s][sel])) / weight)
+            heavy = fz[s][sel] >= LOADED * weight
+            if np.any(heavy):
+                cop_exc = max(cop_exc, float(np.max(d[heavy])))
     zmp = np.asarray(g["zmp"], float)
     zmp_out = 0.0
     for k in range(t.size):
@@ -115,7 +128,8 @@ def walk_metrics(walk, *, foot=None) -> dict:
             tilt = max(tilt, float(np.max(np.asarray(g[f"{row['stance']}_tilt"], float)[sel])))
             if sole.size:
                 clearance = max(clearance, float(np.max(sole[:, 2])))
-    out = {"cop_excursion_max": cop_exc, "zmp_outside_support_max": zmp_out,
+    out = {"cop_excursion_max": cop_exc, "cop_moment_excess_max": excess,
+           "zmp_outside_support_max": zmp_out,
            "closure_residual_max": closure, "sole_tilt_max": tilt,
            "min_normal_force": float(fmin) if np.isfinite(fmin) else float("nan"),
            "swing_clearance_max": clearance, "duration": float(walk.duration),

@@ -12,7 +12,8 @@ from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import EXIT_OK, ProblemError, SolverError
 
 #: the walk metrics a summary prints, with their units and scale
-_LINES = (("cop_excursion_max", "max CoP° outside its sole", 1e3, "mm"),
+_LINES = (("cop_excursion_max", "max CoP° outside its sole (foot loaded >= 5 %)", 1e3, "mm"),
+          ("cop_moment_excess_max", "max sole moment beyond its edge, per weight", 1e3, "mm"),
           ("zmp_outside_support_max", "max ZMP° outside the support polygon", 1e3, "mm"),
           ("closure_residual_max", "max closed-chain residual (double support)", 1e3, "mm"),
           ("sole_tilt_max", "max loaded-sole tilt", 1e3, "mrad"),

@@ -371,8 +371,10 @@ class Walk:
     (``pairs``, ``flip``) and advanced by one step."""
     pairs: tuple = ()
     """``((left joint, right joint), ...)``: the relabelling of a periodic gait."""
-    flip: tuple = ()
-    """Joints whose angle changes sign under the relabelling (roll and yaw)."""
+    flip: tuple | None = None
+    """Joints whose angle changes sign under the relabelling; ``None``: found from the
+    robot's geometry when the gait is planned (:func:`flexitraj.model.stance.mirror_signs`),
+    and a list given here is checked against it."""
 
 
 @dataclass(frozen=True)

@@ -476,8 +476,8 @@ def _walk(tt: _Table, robot: Robot) -> Walk:
                          f"{_show(pairs_raw)}")
         pairs = tuple((a, b) for a, b in pairs_raw)
     flip_raw = tt.raw("flip", None)
-    if flip_raw is None:        # DH humanoids: the axis is the name's suffix (x roll, z yaw)
-        flip = tuple(nm for nm in moving if nm.endswith(("_x", "_z")))
+    if flip_raw is None:        # from the robot's geometry, when the gait is planned
+        flip = None
     else:
         if not (isinstance(flip_raw, list) and all(isinstance(x, str) for x in flip_raw)):
             raise tt.err("flip", f"expected a list of joint names, got {_show(flip_raw)}")
@@ -494,11 +494,11 @@ def _walk(tt: _Table, robot: Robot) -> Walk:
                 seen.add(nm)
             if a == b:
                 raise tt.err("pairs", f"{a!r} is paired with itself")
-        for nm in flip:
+        for nm in flip or ():
             if nm not in moving:
                 raise tt.err("flip", f"{nm!r} is not a moving joint of the robot"
                              f"{_hint(nm, moving)}")
-        for a, b in pairs:
+        for a, b in pairs if flip is not None else ():
             if (a in flip) != (b in flip):
                 raise tt.err("flip", f"the pair ({a!r}, {b!r}) has one joint flipped and not "
                              "the other")
@@ -508,9 +508,6 @@ def _walk(tt: _Table, robot: Robot) -> Walk:
         if ds == 0.0:
             raise tt.err("double_support", "a periodic gait needs a double support > 0 (the "
                          "swing foot lands in it)")
-        if flip_raw is None and not flip:
-            raise tt.err("flip", "no joint name ends in _x or _z: list the roll and yaw joints "
-                         "whose angle changes sign under the left <-> right relabelling")
     return Walk(steps=steps, step_length=length, step_width=width, footsteps=footsteps,
                 first_swing=first, single_support=ss, double_support=ds,
                 start_double_support=ds0, end_double_support=ds1, left_sole=left,

@@ -167,4 +167,73 @@ def reroot(robot: Robot, *, sole: str, root_sole: str | None = None,
     return out
 
 
-__all__ = ["reroot", "carrier", "sole_joints", "SOLE_LINK", "FRAME_POINT"]
+def mirror_signs(model_a, model_b, *, sole_b: str, pairs, delta: float = 1.0e-3) -> dict:
+    """The sign of each joint's angle under the left <-> right relabelling, from the
+    robot's geometry.
+
+    ``model_a`` is rooted at one sole, ``model_b`` (the same robot, :func:`reroot`) at the
+    other, ``sole_b``; at ``q = 0`` the robot stands symmetric about the vertical plane
+    midway between the soles. The relabelled posture ``q'`` (``q'_j = s_j q_i`` for each
+    pair ``(i, j)``, a joint outside every pair its own partner) is the mirror image of
+    ``q`` when, in ``model_b``, every named point and the centre of mass sit where their
+    mirror images sit in ``model_a``. Each joint is moved alone by ``delta`` [rad] and
+    both signs tried.
+
+    Returns
+    -------
+    dict
+        ``{joint: +1 | -1 | 0}``: 0 where neither sign moves the points as the mirror
+        (a joint that moves no point, or pairs that are not mirror images).
+    """
+    n = model_a.n
+    names = list(model_a.joint_names)
+    if list(model_b.joint_names) != names:
+        raise ValueError("the two models' joints differ")
+    partner = {nm: nm for nm in names}
+    for a, b in pairs:
+        partner[a], partner[b] = b, a
+    q0 = np.zeros(n)
+    pb0 = np.asarray(model_a.point(q0, sole_b), float)
+    nrm = np.array([pb0[0], pb0[1], 0.0])
+    nrm = nrm / max(np.linalg.norm(nrm), 1e-12)
+    mid = pb0 / 2.0
+
+    def reflect(P):                       # (k, 3)
+        return P - 2.0 * np.outer((P - mid) @ nrm, nrm)
+
+    common = [p for p in model_a.point_names if p in model_b.point_names]
+
+    def cloud(model, q, shift):
+        P = np.asarray(model.points(q), float).reshape(3, -1).T
+        P = P[[model.point_names.index(p) for p in common]]
+        com = np.asarray(model.com(q), float).reshape(1, 3)
+        return np.vstack([P, com]) + shift
+
+    A0 = reflect(cloud(model_a, q0, 0.0))
+    B0 = cloud(model_b, q0, pb0)
+    # the mirror partner of each point at the symmetric standing pose (the centre of
+    # mass is its own)
+    d = np.linalg.norm(A0[:, None, :] - B0[None, :, :], axis=2)
+    order = np.argmin(d, axis=1)
+    out = {}
+    for i, nm in enumerate(names):
+        k = names.index(partner[nm])
+        qa = np.zeros(n)
+        qa[i] = delta
+        # displacements from the standing pose (a robot whose masses are not exactly
+        # symmetric, Talos's centre of mass 1 mm off the mid-plane, stays comparable)
+        target = reflect(cloud(model_a, qa, 0.0)) - A0
+        res = {}
+        for sgn in (1.0, -1.0):
+            qb = np.zeros(n)
+            qb[k] = sgn * delta
+            res[sgn] = float(np.max(np.abs((cloud(model_b, qb, pb0) - B0)[order] - target)))
+        moved = float(np.max(np.abs(target)))
+        best = min(res, key=res.get)
+        # (5 %: the centre of mass of a robot whose masses are not quite symmetric)
+        ok = moved > 1e-3 * delta and res[best] < 0.05 * moved and res[-best] > 0.5 * moved
+        out[nm] = int(best) if ok else 0
+    return out
+
+
+__all__ = ["reroot", "carrier", "mirror_signs", "sole_joints", "SOLE_LINK", "FRAME_POINT"]

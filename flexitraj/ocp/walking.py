@@ -26,7 +26,7 @@ from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
-from flexitraj.model.stance import carrier, reroot
+from flexitraj.model.stance import carrier, mirror_signs, reroot
 from flexitraj.ocp.nlp import solve_nlp
 from flexitraj.ocp.phases import phased_layout, stack
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
@@ -152,10 +152,9 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     start = _start_positions(st, task)
     phases = plan(task, start)
     elastic = reference == "elastic"
-    if w.periodic:
-        _check_periodic(problem, st)
+    flip = _check_periodic(problem, st) if w.periodic else ()
     say(f"{label}{len(phases)} phases; static postures at the switches")
-    poses = _switch_postures(st, task, phases, problem)
+    poses = _switch_postures(st, task, phases, flip)
     dims = _closure_dims(problem, task, phases)
     ss_T = w.single_support
     path = _guess_path(phases, poses)
@@ -197,7 +196,7 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         scale["e"] = g["e_scale"]
         nlps.append(ocp.transcribe(c, verbose=verbose, scale=scale))
     names = [f"phase {k} ({ph.kind} support, {ph.stance})" for k, ph in enumerate(phases)]
-    S = (relabel_matrix(st.base.joint_names, w.pairs, w.flip) if w.periodic else None)
+    S = (relabel_matrix(st.base.joint_names, w.pairs, flip) if w.periodic else None)
     links = walk_links(phased_layout(nlps, names), phases, ocps, collocs, n=st.base.n,
                        relabel=S, motor_side=elastic, torque_scale=task.torque_limit)
     nlp = stack(nlps, names=names, links=links)
@@ -239,6 +238,13 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     return ref
 
 
+DS_MIN_INTERVALS = 4
+"""The fewest intervals of a double support. Measured on walk13 with 8 intervals per
+single support: with 2 intervals in a 0.15 s double support the lifting foot's CoP left
+its sole by 1 cm between the checked instants (its load, from the dynamics, is not linear
+in time); the walks' own grids (24 per single support) give it 5."""
+
+
 def ds_intervals(N: int, ph, ss_T: float, n: int, c: int) -> int:
     """Intervals of a double support: the single supports' density, and enough for its
     closed chain. The motion of a double support is a C² quartic spline, ``2 N + 3``
@@ -246,10 +252,10 @@ def ds_intervals(N: int, ph, ss_T: float, n: int, c: int) -> int:
     coordinates (5 of 10 on the 13-DOF humanoid) and a static end ``4 n`` (q, v, a and the
     jerk), so a phase with ``s`` static ends needs ``(2 N + 3) n > c (N + 1) + 4 n s``
     (``n``, ``c`` of the robot as described, so that a rigid and an elastic walk share
-    their grids); at least 2 intervals."""
+    their grids); at least :data:`DS_MIN_INTERVALS`."""
     s = int(ph.static_start) + int(ph.static_end)
     need = int(np.floor((4 * n * s + c - 3 * n) / max(2 * n - c, 1))) + 1
-    return max(2, int(round(N * ph.duration / ss_T)), need)
+    return max(DS_MIN_INTERVALS, int(round(N * ph.duration / ss_T)), need)
 
 
 def _closure_dims(problem, task, phases) -> tuple[int, int]:
@@ -273,7 +279,9 @@ def _trunked(task, st, ph):
     return task if tf is None else replace(task, trunk_frame=tf)
 
 
-def _check_periodic(problem, st):
+def _check_periodic(problem, st) -> tuple:
+    """The joints a periodic gait's relabelling negates (``task.flip`` checked against the
+    robot's geometry, or found from it); its pairs alike in types, springs and motors."""
     w = problem.task.walk
     rob = problem.robot
     for a, b in w.pairs:
@@ -288,9 +296,35 @@ def _check_periodic(problem, st):
                 raise ProblemError(f"the pair ({a!r}, {b!r}) has {what} {va} and {vb}: a "
                                    "periodic gait needs left and right alike",
                                    file=problem.file, table="task", field="pairs")
+    other = other_side(st.root)
+    signs = mirror_signs(cached_model(st.robots[st.root]), cached_model(st.robots[other]),
+                         sole_b=sole_name(problem.task, other), pairs=w.pairs)
+    partner = {a: b for a, b in w.pairs} | {b: a for a, b in w.pairs}
+    for nm, sg in list(signs.items()):       # a pair shares its sign
+        pg = signs.get(partner.get(nm, nm), 0)
+        if sg and pg and sg != pg:
+            raise ProblemError(f"the pair ({nm!r}, {partner[nm]!r}) is not a mirror pair: "
+                               "moving one is not the mirror image of moving the other",
+                               file=problem.file, table="task", field="pairs")
+        signs[nm] = sg or pg
+    unknown = [nm for nm, sg in signs.items() if sg == 0]
+    if w.flip is None:
+        if unknown:
+            raise ProblemError(f"the robot's geometry does not tell the sign of {unknown} "
+                               "under the left <-> right relabelling (they move no point and "
+                               "not the centre of mass): list the joints to negate in flip",
+                               file=problem.file, table="task", field="flip")
+        return tuple(nm for nm, sg in signs.items() if sg < 0)
+    wrong = sorted(nm for nm, sg in signs.items() if sg and (sg < 0) != (nm in w.flip))
+    if wrong:
+        neg = sorted(nm for nm, sg in signs.items() if sg < 0)
+        raise ProblemError(f"flip does not mirror the robot at {wrong}: the geometry negates "
+                           f"{neg} (omit flip to use it)",
+                           file=problem.file, table="task", field="flip")
+    return tuple(w.flip)
 
 
-def _switch_postures(st: _Stances, task, phases, problem) -> list:
+def _switch_postures(st: _Stances, task, phases, flip=()) -> list:
     """``(q at the start, q at the end)`` of every phase: static double-support postures
     at the switches (the walk's ends given by ``task.q_start`` / ``q_end`` if set)."""
     w = task.walk
@@ -333,7 +367,7 @@ def _switch_postures(st: _Stances, task, phases, problem) -> list:
         out[k] = [q0, q1]
         prev = q1
     if w.periodic:        # the step starts as the double support ends, relabelled
-        S = relabel_matrix(names, w.pairs, w.flip)
+        S = relabel_matrix(names, w.pairs, flip)
         for k, ph in enumerate(phases):
             if ph.kind == "single":
                 out[k] = [S @ out[ds[-1]][1], out[k + 1][0]]

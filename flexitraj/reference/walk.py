@@ -342,6 +342,8 @@ class WalkReference:
                 sole = self.stats["soles"][side]
                 out[f"{side}_sole"][sel] = P[:, :, model.point_names.index(sole)] + o
                 carrier_ = model.robot.point(sole).joint
+                if carrier_ not in model.frame_names:      # on the root (ground) link
+                    continue
                 kj = model.frame_names.index(carrier_)
                 R = np.asarray(F[2 * kj], float).reshape(-1, 3, 3)
                 R0 = np.asarray(F0[2 * kj], float).reshape(3, 3)

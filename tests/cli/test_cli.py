@@ -539,16 +539,46 @@ def test_bad_solver_exit_2(capsys, tmp_path, extra, field):
     assert list(tmp_path.iterdir()) == []          # nothing written
 
 
-@pytest.mark.parametrize("command", ["optimize", "compare"])
-def test_walk_not_on_the_command_line_yet(capsys, tmp_path, command):
-    """A walk is refused by the commands that do not run walks yet, with one line naming
-    the file and the field, and nothing written."""
-    rc, out, err = run_cli(capsys, command, PROBLEMS / "walk13.toml", "--quiet",
+@pytest.mark.parametrize("argv", [["simulate"], ["compare", "--laws", "pd"]])
+def test_walk_not_simulated_yet(capsys, tmp_path, argv):
+    """A walk's closed loop is refused with one line naming the file and the field, and
+    nothing written."""
+    rc, out, err = run_cli(capsys, argv[0], PROBLEMS / "walk13.toml", *argv[1:], "--quiet",
                            "--results", tmp_path)
     assert rc == 2
     line = one_error_line(err)
     assert "walk13.toml" in line and "task.kind" in line, line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_walk_bad_scheme_exit_2(capsys, tmp_path):
+    rc, out, err = run_cli(capsys, "optimize", PROBLEMS / "walk13.toml", "--scheme",
+                           "trapezoidal", "--quiet", "--results", tmp_path)
+    assert rc == 2
+    line = one_error_line(err)
+    assert "walk13.toml" in line and "--scheme" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_optimize_and_plot_a_walk(capsys, tmp_path):
+    """optimize on a walk (one step with its double supports, a coarse grid): exit 0, a
+    run folder with walk.npz, its metrics and the walk's figures; plot draws them again."""
+    rc, out, err = run_cli(capsys, "optimize", PROBLEMS / "walk13.toml", "--set",
+                           "task.steps=1", "--intervals", "6", "--quiet", "--results",
+                           tmp_path, "--run", "w")
+    assert rc == 0, err
+    folder = tmp_path / "walk13" / "w"
+    assert (folder / "walk.npz").is_file()
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["status"] == "complete" and meta["format_version"] == 2
+    assert meta["reference"]["walk"] and len(meta["reference"]["phases"]) == 3
+    assert meta["metrics"]["reference"]["zmp_outside_support_max"] == 0.0
+    assert set(meta["figures"]) >= {"walk_top.png", "walk_stick.png", "walk_feet.png"}
+    assert "max ZMP° outside the support polygon" in out
+    before = (folder / "figures" / "walk_top.png").stat().st_mtime_ns
+    rc, out, err = run_cli(capsys, "plot", folder)
+    assert rc == 0, err
+    assert (folder / "figures" / "walk_top.png").stat().st_mtime_ns != before
 
 
 @pytest.mark.parametrize("argv", [

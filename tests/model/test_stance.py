@@ -98,3 +98,49 @@ def test_refused():
     soft = ft.load_problem(PROBLEMS / "walk13.toml", overrides=["joints.sole_x.type=LE"]).robot
     with pytest.raises(ProblemError, match="must be LR"):
         reroot(soft, sole="l_sole", root_sole="r_sole")
+
+
+def test_mirror_signs_relabel_a_posture_into_its_mirror_image(robots):
+    """The relabelling found by mirror_signs (one joint moved at a time) maps a whole
+    random posture on one sole into its mirror image on the other: every named point of
+    the re-rooted robot at ``S q`` is the reflection of its partner at ``q`` (an exact
+    check of the signs on a posture far from the standing one). On the DH humanoid, whose
+    right leg is described from the foot up, the pitch joints change sign and the roll
+    joints keep it; on Talos, both legs from the pelvis, roll and yaw change sign."""
+    from flexitraj.description.validate import derived_pairs
+    from flexitraj.model.stance import mirror_signs
+    from flexitraj.ocp.tasks.walk import relabel_matrix
+    R, L = robots
+    mR, mL = build_model(R.rigid()), build_model(L.rigid())
+    pairs = derived_pairs(R.joint_names)
+    signs = mirror_signs(mR, mL, sole_b="l_sole", pairs=pairs)
+    assert 0 not in signs.values()
+    flip = [nm for nm, s in signs.items() if s < 0]
+    if "r_knee" in signs:
+        assert set(flip) == {f"{s}_{j}" for s in "rl" for j in ("knee", "hip_y", "ankle_y")}
+    else:
+        assert set(flip) == {f"leg_{s}_{k}_joint" for s in ("left", "right")
+                             for k in (1, 2, 6)} | {"torso_1_joint"}
+    S = relabel_matrix(mR.joint_names, pairs, flip)
+    q = np.random.default_rng(3).uniform(-0.3, 0.3, mR.n)
+    pb0 = mR.point(np.zeros(mR.n), "l_sole")
+    n = np.array([pb0[0], pb0[1], 0.0]) / np.linalg.norm(pb0[:2])
+    mid = pb0 / 2
+    PA = np.asarray(mR.points(q)).reshape(3, -1).T
+    PA = PA - 2 * np.outer((PA - mid) @ n, n)             # reflected
+    PB = np.asarray(mL.points(S @ q)).reshape(3, -1).T + pb0
+    swap = {nm: nm.replace("l_", "#").replace("r_", "l_").replace("#", "r_")
+            for nm in mR.point_names}
+    for k, nm in enumerate(mR.point_names):
+        if nm.startswith(("l_", "r_")):
+            np.testing.assert_allclose(PB[mL.point_names.index(swap[nm])], PA[k], atol=1e-9)
+
+
+def test_mirror_signs_refuse_a_wrong_pair():
+    """Pairing the left knee with the right hip: no sign moves the points as the mirror."""
+    from flexitraj.model.stance import mirror_signs
+    robot = ft.load_problem(PROBLEMS / "walk13.toml").robot
+    other = reroot(robot, sole="l_sole", root_sole="r_sole")
+    signs = mirror_signs(build_model(robot.rigid()), build_model(other.rigid()),
+                         sole_b="l_sole", pairs=(("l_knee", "r_hip_y"), ("l_hip_y", "r_knee")))
+    assert signs["l_knee"] == 0 and signs["r_knee"] == 0

@@ -28,7 +28,7 @@ def test_walk_table():
     w = task.walk
     assert task.kind == "walk" and w.steps == 4 and w.first_swing == "left"
     assert task.duration == pytest.approx(4 * 0.7 + 3 * 0.15 + 0.6 + 0.6)
-    assert ("l_knee", "r_knee") in w.pairs and "l_hip_x" in w.flip and "l_knee" not in w.flip
+    assert ("l_knee", "r_knee") in w.pairs and w.flip is None     # flips: from the geometry
 
 
 @pytest.mark.parametrize("override, needle", [
@@ -70,12 +70,22 @@ def test_plan_of_walk13():
 
 
 def test_relabel_is_an_involution():
-    task = ft.load_problem(WALK).task
-    names = ft.load_problem(WALK).robot.joint_names
-    S = relabel_matrix(names, task.walk.pairs, task.walk.flip)
+    """The periodic gait's relabelling from the robot's geometry: on the DH humanoid (its
+    right leg described from the foot up) the pitch joints change sign, the roll joints
+    keep it; a flip list that says otherwise is refused in one line."""
+    from flexitraj.ocp.walking import _Stances, _check_periodic
+    problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml")
+    names = problem.robot.joint_names
+    flip = _check_periodic(problem, _Stances(problem.robot.rigid(), problem.task))
+    S = relabel_matrix(names, problem.task.walk.pairs, flip)
     np.testing.assert_array_equal(S @ S, np.eye(len(names)))
     i, k = names.index("l_hip_x"), names.index("r_hip_x")
-    assert S[i, k] == -1.0 and S[names.index("l_knee"), names.index("r_knee")] == 1.0
+    assert S[i, k] == 1.0 and S[names.index("l_knee"), names.index("r_knee")] == -1.0
+    bad = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                          overrides=['task.flip=["l_hip_x", "r_hip_x", "l_ankle_x", "r_ankle_x"]'])
+    with pytest.raises(ProblemError, match="task.flip") as err:
+        _check_periodic(bad, _Stances(bad.robot.rigid(), bad.task))
+    assert "\n" not in str(err.value)
 
 
 def _pendulum(fixed):

@@ -19,7 +19,8 @@ that sole's footstep (straight walking on flat ground: a translation).
 * **Double support** (:func:`double_support_ocp`): rooted at the sole that stood in the
   previous step (for ``DS_0``: that stands in the first), the chain is closed by the other
   sole: its position and flatness (and yaw, where the joints can change it) at every knot,
-  its velocity at both ends (touch-down and lift-off at rest). Its wrench ``F`` (the robot
+  its velocity and acceleration at both ends (touch-down and lift-off at rest: there the
+  single supports, rooted at either sole, take over the same motion). Its wrench ``F`` (the robot
   on the ground: force [N], moment about the sole point [N m]) is a variable at every point
   (the model's environment wrench, ``cached_model(robot, force_point=sole)``), so the load
   torques are ``P = H a + h + J^T F`` and the root wrench is the rest. Each foot's centre of
@@ -193,13 +194,17 @@ joints make only at second order; kept, IPOPT's multipliers diverged (dual
 infeasibility 1e12)."""
 
 
-def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=()):
+def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=(),
+                 full: bool = False):
     """The closed chain of double support (SX): the sole point at ``at`` (3,), the sole flat
     and not yawed; only the rows independent at the closed postures ``postures`` (default
     the standing pose q = 0): a yaw the joints cannot produce at first order while both
     soles are flat (the 13-DOF humanoid's hips z are locked) is no constraint there, and
     its row would make the Jacobian rank-deficient. Returns ``(rows, names, J)``: the rows,
-    their names and their Jacobian (for the velocity rows ``J v``)."""
+    their names and their Jacobian (for the velocity rows ``J v``); with ``full`` also the
+    names and the Jacobian of all six (the sole's velocity and acceleration at a switch,
+    where a single support rooted at that sole takes the motion over: a yaw rate held
+    there too)."""
     frame = model.robot.point(sole).joint
     k = model.point_names.index(sole)
     p = model.casadi["points"](q)[:, k]
@@ -222,6 +227,8 @@ def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=())
     rows = [cand[i][0] for i in keep]
     names = [f"closed chain: {sole} {cand[i][1]}" for i in keep]
     Jk = ca.jacobian(ca.vertcat(*rows), q)
+    if full:
+        return rows, names, Jk, [f"closed chain: {sole} {c[1]}" for c in cand], J(q)
     return rows, names, Jk
 
 
@@ -283,13 +290,21 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
         for i in range(6):
             rows.append((wr[i] / mg, -inf, inf, False, f"{label} wrench at its switch"))
     # the chain closed by the other sole, and its velocity at the ends
-    crow, cnames, Jc = closure_rows(model, q, sole, at, postures)
+    crow, cnames, Jc, enames, Je = closure_rows(model, q, sole, at, postures, full=True)
     closure = range(len(rows), len(rows) + len(crow))
     for r, nm in zip(crow, cnames):
         rows.append((r, -inf, inf, False, nm))
-    vel = range(len(rows), len(rows) + len(crow))
-    for r, nm in zip(ca.vertsplit(ca.mtimes(Jc, v)), cnames):
+    vel = range(len(rows), len(rows) + len(enames))
+    Jv = ca.mtimes(Je, v)
+    for r, nm in zip(ca.vertsplit(Jv), enames):
         rows.append((r, -inf, inf, False, nm + " (velocity)"))
+    # and its acceleration at the ends: the instants where the phase meets a single
+    # support rooted at either sole, whose model takes the sole that stands for fixed (an
+    # acceleration of it would change the load torques P across the switch: measured,
+    # a jump of 3 N m at a lift-off on walk13 without these rows)
+    acc = range(len(rows), len(rows) + len(enames))
+    for r, nm in zip(ca.vertsplit(ca.mtimes(Je, a) + ca.jtimes(Jv, q, v)), enames):
+        rows.append((r, -inf, inf, False, nm + " (acceleration)"))
     # trunk and torques, LE dynamics, as in single support
     if task.trunk_tilt_max is not None and task.trunk_frame is not None:
         trunk = _up(model, q, task.trunk_frame)
@@ -341,9 +356,9 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
         # the closed chain at the knots; its velocity at both ends
         for r in closure:
             lp[r, ::c.stride] = up_[r, ::c.stride] = 0.0
-        for r in vel:
+        for r in list(vel) + list(acc):
             lp[r, [0, -1]] = up_[r, [0, -1]] = 0.0
-        for r in list(closure) + list(vel):       # implied where q is given
+        for r in list(closure) + list(vel) + list(acc):   # implied where q is given
             lp[r, fixed_cols] = -inf
             up_[r, fixed_cols] = inf
         return lp, up_, lbt, ubt

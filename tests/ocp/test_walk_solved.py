@@ -1,0 +1,187 @@
+"""Solved walks of the 13-DOF humanoid, checked at 1 ms samples (coarse grids: 8 intervals
+per single support):
+
+* two steps, rigid and elastic references: each loaded foot's CoP in its sole, ZMP° in
+  the support polygon (the convex hull of the loaded soles), the chain closed in double
+  support (exactly at the knots, within the transcription's error between them), the
+  feet's wrenches adding up to the wrench of the motion of all link masses (momentum
+  rates, no recursion, no contact model), and q, v, a, θ, ξ, u continuous through every
+  switch; the elastic reference's deflections obey eq. 15 at the collocation points;
+* the periodic gait: its end relabelled left <-> right is its start (q, v, a, ξ, θ, u);
+* the saved walk: its metrics and figures from the file are those of the synthesized one.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import flexitraj as ft
+from flexitraj.analysis.walk import foot_rectangle, walk_metrics
+from flexitraj.errors import ProblemError
+from flexitraj.ocp.walking import synthesize_walk
+
+from paths import PROBLEMS
+
+WALK = PROBLEMS / "walk13.toml"
+SMALL = ["task.steps=2", "transcription.intervals=8"]
+
+
+@pytest.fixture(scope="module")
+def two_steps():
+    problem = ft.load_problem(WALK, overrides=SMALL)
+    rigid = synthesize_walk(problem, reference="rigid")
+    elastic = synthesize_walk(problem, reference="elastic", warm_start=rigid)
+    return problem, {"rigid": rigid, "elastic": elastic}
+
+
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_two_steps_contacts(two_steps, kind):
+    problem, refs = two_steps
+    ref = refs[kind]
+    assert ref.success and [p.phase.kind for p in ref.phases] == ["double", "single"] * 2 + ["double"]
+    m = walk_metrics(ref, foot=problem.robot.foot)
+    # the CoP rows hold at the collocation points (and, for the root foot, between them);
+    # the other foot's wrench is linear between its points: its CoP stays inside
+    assert m["cop_excursion_max"] < 1e-6 and m["cop_moment_excess_max"] < 1e-3
+    assert m["zmp_outside_support_max"] == 0.0
+    assert m["min_normal_force"] > 0.05 * problem.robot.total_mass * 9.81 * 0.99
+    g = ref.grid()
+    root = ref.stats["root_side"]
+    mg = problem.robot.total_mass * 9.81
+    for side in ("left", "right"):
+        lo, hi = foot_rectangle(problem.robot.foot.center, problem.robot.foot.size, side, root)
+        # loaded with 5 % of the weight or more (a CoP is M / F: near a switch, where a
+        # foot's load goes to zero, it is judged by its moment: cop_moment_excess_max)
+        on = g[f"{side}_wrench"][:, 2] < -0.05 * mg
+        rel = g[f"{side}_cop"][on] - g[f"{side}_at"][on]
+        assert on.sum() > 100
+        assert np.all(rel >= lo - 1e-6) and np.all(rel <= hi + 1e-6)
+        # no foot pulls on the ground
+        assert np.all(g[f"{side}_wrench"][:, 2] <= 1e-9 * mg)
+    # in single support the swing foot carries nothing
+    for i, row in enumerate(ref.phase_table()):
+        if row["kind"] == "single":
+            swing = "left" if row["stance"] == "right" else "right"
+            sel = g["phase"] == i
+            assert np.all(g[f"{swing}_wrench"][sel] == 0.0)
+
+
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_two_steps_closed_chain(two_steps, kind):
+    """The other sole on its footstep, flat: exactly at the knots, within 1 mm and 1 mrad
+    between them on this coarse grid."""
+    problem, refs = two_steps
+    ref = refs[kind]
+    for ps in ref.phases:
+        if ps.phase.kind != "double":
+            continue
+        tk = ps.phase.t0 + ps.colloc.knot_times
+        p = ref.sole_positions(tk, ps.phase.other)
+        target = np.append(ps.phase.other_to, 0.0)
+        np.testing.assert_allclose(p, np.repeat(target[None], tk.size, 0), atol=1e-8)
+    m = walk_metrics(ref, foot=problem.robot.foot)
+    assert m["closure_residual_max"] < 1e-3 and m["sole_tilt_max"] < 1e-3
+
+
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_two_steps_wrenches_are_the_motion_of_the_masses(two_steps, kind):
+    """Both feet's wrenches (from the phases' load_and_wrench and the other sole's
+    wrench variables) add up to the link masses' momentum rates and weights."""
+    _, refs = two_steps
+    ref = refs[kind]
+    t = np.linspace(0.0, ref.duration, 400)
+    c = ref.contacts(t)
+    s = ref.sample(t)
+    for i in np.unique(s["phase"]):
+        sel = s["phase"] == i
+        ps = ref.phases[i]
+        o = np.append(ps.phase.root_at, 0.0)
+        wm = np.atleast_2d(ps.model.evaluate("wrench_masses", s["q"][sel], s["v"][sel],
+                                             s["a"][sel]))
+        total = np.zeros_like(wm)
+        for side in ("left", "right"):
+            w = c[side]["wrench"][sel]
+            at = ref.sole_positions(t[sel], side) - o       # where the sole is (3-D)
+            total[:, :3] += w[:, :3]
+            total[:, 3:] += w[:, 3:] + np.cross(at, w[:, :3])
+        np.testing.assert_allclose(total, wm, atol=1e-6 * np.abs(wm).max())
+
+
+@pytest.mark.parametrize("kind", ["rigid", "elastic"])
+def test_two_steps_continuous_through_the_switches(two_steps, kind):
+    _, refs = two_steps
+    jumps = refs[kind].switch_jumps()
+    for key in ("q", "v", "a", "xi", "theta", "u"):
+        assert jumps[key] < 1e-8, (key, jumps[key])
+    if kind == "elastic":
+        # the motor side is the springs': xi != 0 on the AE joints
+        g = refs[kind].grid()
+        assert np.abs(g["xi"]).max() > 1e-4
+
+
+def test_elastic_walk_deflections_obey_eq15(two_steps):
+    """On the AE joints, Bxi dxi + C xi = -P at every collocation point (dxi from the
+    Hermite interpolant's slope, P from the phase's model)."""
+    _, refs = two_steps
+    ref = refs["elastic"]
+    for i, ps in enumerate(ref.phases):
+        loc = ref.local(i, ps.colloc.t, motor=True)
+        m = ps.model
+        ae = np.asarray(m.index_AE, int)
+        h = 1e-6
+        tl = np.clip(ps.colloc.t, h, ps.colloc.T - h)
+        dxi = (ref.local(i, tl + h, motor=True)["xi"] - ref.local(i, tl - h, motor=True)["xi"]) / (2 * h)
+        C, B = m.stiffness[ae], m.damping[ae]
+        P = loc["load"][:, ae]
+        inner = slice(1, -1)      # the FD steps stay inside the phase
+        resid = B * dxi[inner][:, ae] + C * loc["xi"][inner][:, ae] + P[inner]
+        assert np.abs(resid).max() < 1e-3 * np.abs(P).max(), np.abs(resid).max()
+
+
+def test_periodic_gait_maps_onto_itself():
+    problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                              overrides=["transcription.intervals=8"])
+    ref = synthesize_walk(problem, reference="elastic")
+    assert ref.success
+    res = ref.periodic_residual()
+    for key in ("q", "v", "a", "xi", "theta", "u"):
+        assert res[key] < 1e-7, (key, res[key])
+    # a step: the swing sole moves from one step behind to one ahead of the stance sole
+    table = ref.phase_table()
+    assert table[0]["kind"] == "single"
+    assert table[0]["other_to"][0] - table[0]["other_from"][0] == pytest.approx(0.6)
+    m = walk_metrics(ref, foot=problem.robot.foot)
+    assert m["periodic_residual_q"] < 1e-7 and m["zmp_outside_support_max"] == 0.0
+
+
+def test_saved_walk_is_the_walk(two_steps, tmp_path):
+    from flexitraj import plots
+    from flexitraj.results.run import load, save
+    problem, refs = two_steps
+    ref = refs["elastic"]
+    folder = save({"reference": ref, "problem": problem}, tmp_path / "w")
+    rec = load(folder)
+    assert (folder / "walk.npz").is_file() and not (folder / "reference.npz").exists()
+    saved = rec.reference
+    assert saved.kind == "elastic" and saved.phase_table() == ref.phase_table()
+    live = walk_metrics(ref, foot=problem.robot.foot)
+    again = walk_metrics(saved)
+    for key in ("cop_excursion_max", "zmp_outside_support_max", "closure_residual_max",
+                "min_normal_force", "swing_clearance_max"):
+        assert again[key] == pytest.approx(live[key], rel=1e-12, abs=1e-15)
+    assert rec.metrics["reference"]["switch_jump_u"] < 1e-8
+    g, h = ref.grid(), saved.grid()
+    for key in ("q", "u", "zmp", "left_cop", "stick_p"):
+        np.testing.assert_array_equal(np.asarray(g[key]), np.asarray(h[key]))
+    figs = plots.walk_figures(saved, foot=problem.robot.foot)
+    assert {"walk_top", "walk_stick", "walk_feet", "walk_joints", "walk_voltages"} <= set(figs)
+    # the top view draws every footstep: the two start soles and the two landings
+    top = figs["walk_top"].axes[0]
+    assert sum(type(p).__name__ == "Rectangle" for p in top.patches) == 4
+
+
+def test_periodic_pairs_must_be_alike():
+    """A periodic pair of other types is refused; springs on rigid joints do not matter."""
+    with pytest.raises(ProblemError, match="task.pairs"):
+        synthesize_walk(ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                                        overrides=['joints.l_knee.type="AR"']))
