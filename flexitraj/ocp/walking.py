@@ -40,10 +40,9 @@ WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
 
 WALK_OPTIONS = {"ipopt.acceptable_tol": 1.0e-6, "ipopt.acceptable_iter": 10}
 """IPOPT settings of every walk: stop at an acceptable point (tolerance 1e-6, 10 iterations
-running) when the strict one (1e-8) is not met. Measured on a double support of walk13
-(a 6 cm weight shift in 0.6 s, 24 intervals): the constraint violation reaches 1e-8 in 30
-iterations, then IPOPT creeps for 340 more (steps cut to 1/32 by its line search) to the
-same point."""
+running) when the strict one (1e-8) is not met. The walks of the problem files reach the
+strict optimum (design.md §9.1); before the double support's link motion was made C² they
+crept for hundreds of iterations at steps cut to 1/32."""
 
 
 class _Stances:

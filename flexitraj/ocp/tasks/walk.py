@@ -19,8 +19,9 @@ that sole's footstep (straight walking on flat ground: a translation).
 * **Double support** (:func:`double_support_ocp`): rooted at the sole that stood in the
   previous step (for ``DS_0``: that stands in the first), the chain is closed by the other
   sole: its position and flatness (and yaw, where the joints can change it) at every knot,
-  its velocity and acceleration at both ends (touch-down and lift-off at rest: there the
-  single supports, rooted at either sole, take over the same motion). Its wrench ``F`` (the robot
+  its velocity at both ends (touch-down and lift-off at rest), and where the root lifts
+  off, the other sole's acceleration too (the next single support, rooted at it, takes it
+  for fixed). Its wrench ``F`` (the robot
   on the ground: force [N], moment about the sole point [N m]) is a variable at every point
   (the model's environment wrench, ``cached_model(robot, force_point=sole)``), so the load
   torques are ``P = H a + h + J^T F`` and the root wrench is the rest. Each foot's centre of
@@ -298,10 +299,13 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     Jv = ca.mtimes(Je, v)
     for r, nm in zip(ca.vertsplit(Jv), enames):
         rows.append((r, -inf, inf, False, nm + " (velocity)"))
-    # and its acceleration at the ends: the instants where the phase meets a single
-    # support rooted at either sole, whose model takes the sole that stands for fixed (an
-    # acceleration of it would change the load torques P across the switch: measured,
-    # a jump of 3 N m at a lift-off on walk13 without these rows)
+    # and, where the root lifts off and the next single support is rooted at the other
+    # sole, that sole's acceleration: the next phase's model takes it for fixed, and its
+    # acceleration would change every load torque P across the switch (measured on
+    # walk13, 8 intervals per step: a jump of 3 N m without these rows, 0.12 N m without
+    # the yaw acceleration's, 5e-3 N m with them: the rest is the yaw rate's, which the
+    # 13-DOF humanoid's joints make only at second order; its row there too took the
+    # jump to 1e-13 on two steps but sent IPOPT into its restoration phase on four)
     acc = range(len(rows), len(rows) + len(enames))
     for r, nm in zip(ca.vertsplit(ca.mtimes(Je, a) + ca.jtimes(Jv, q, v)), enames):
         rows.append((r, -inf, inf, False, nm + " (acceleration)"))
@@ -356,8 +360,12 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
         # the closed chain at the knots; its velocity at both ends
         for r in closure:
             lp[r, ::c.stride] = up_[r, ::c.stride] = 0.0
-        for r in list(vel) + list(acc):
+        kept = [enames.index(nm) for nm in cnames]
+        for r in (vel[i] for i in kept):
             lp[r, [0, -1]] = up_[r, [0, -1]] = 0.0
+        if phase.lifts == "root":
+            for r in acc:
+                lp[r, -1] = up_[r, -1] = 0.0
         for r in list(closure) + list(vel) + list(acc):   # implied where q is given
             lp[r, fixed_cols] = -inf
             up_[r, fixed_cols] = inf
