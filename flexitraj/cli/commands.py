@@ -14,7 +14,8 @@ from flexitraj.description.validate import check_elastic_reference, load_problem
 from flexitraj.model.dynamics import build_model
 from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, ProblemError,
                               SolverError)
-
+from flexitraj.cli.folders import (_check_free, _check_results_root, _command, _mark_failed,
+                                   _publish_staged, _run_folder, _save_failed, _say, _stage)
 
 
 def _problem(args):
@@ -70,38 +71,6 @@ def _metrics(ref, sim, problem) -> dict:
     return {**tracking_metrics(ref, sim, foot=problem.robot.foot), **floor_metrics(ref, sim)}
 
 
-def _check_results_root(args) -> None:
-    """Refuse (exit 2) before any work a ``--results`` folder that cannot be made or
-    written (under a file, or without permission); nothing is created here."""
-    root = Path(args.results)
-    p = root
-    while not p.exists() and p != p.parent:
-        p = p.parent
-    if p.exists() and not p.is_dir():
-        raise ProblemError(f"cannot make the results folder: {str(p)!r} is a file",
-                           file=str(root), field="--results")
-    if p.exists() and not os.access(p, os.W_OK | os.X_OK):
-        raise ProblemError(f"cannot write in {str(p)!r} (permission denied)",
-                           file=str(root), field="--results")
-
-
-def _run_folder(args, problem, kind, suffix=""):
-    from flexitraj.results.store import new_run_name, run_folder
-    name = (args.run + suffix) if args.run else new_run_name(kind)
-    try:
-        return run_folder(problem.name, name, root=args.results)
-    except ValueError as exc:   # e.g. --run ../x
-        raise ProblemError(str(exc), field="--run") from None
-
-
-def _check_free(*folders):
-    """Refuse (exit 2) *before* any work when a run folder exists and --force is not given."""
-    for folder in folders:
-        if folder.exists():
-            raise ProblemError("run folder exists; use --force to replace it (or another --run)",
-                               file=str(folder))
-
-
 def _load_run(path, option, *, need_reference=True):
     """A saved run given on the command line; a missing, unfinished or foreign folder is
     the user's error (exit 2), not a traceback."""
@@ -113,62 +82,6 @@ def _load_run(path, option, *, need_reference=True):
     if need_reference and rec.reference is None:
         raise ProblemError(f"{path} holds no reference", field=option)
     return rec
-
-
-def _stage(folder: Path) -> Path:
-    """A hidden staging folder next to ``folder`` (``.<run>.stage.tmp-<pid>``: refused by
-    ``results.load``, removed by ``results.clean_stale`` when this process is dead)."""
-    stage = folder.parent / f".{folder.name}.stage.tmp-{os.getpid()}"
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
-    return stage
-
-
-def _mark_failed(path: Path, notes) -> None:
-    """Mark a (staged, unpublished) run folder failed: ``notes`` added to its failures,
-    ``FAILED`` written, ``meta.json`` (status failed) rewritten last."""
-    from flexitraj.results.store import dumps, write_text
-    meta = json.loads((path / "meta.json").read_text(encoding="utf-8"))
-    failures = list(meta.get("failures") or [])
-    failures += [n for n in notes if n not in failures]
-    meta.update(status="failed", failures=failures)
-    write_text(path / "FAILED", "\n".join(failures) + "\n")
-    write_text(path / "meta.json", dumps(meta))
-
-
-def _save_failure_note(exc: SolverError, folder: Path, problem, args, kind):
-    """A failure without a partial result (e.g. no static posture reaches A or B): a run
-    folder holding only ``meta.json`` (status failed, IPOPT's status, the error, the
-    problem copy, versions) and the ``FAILED`` marker."""
-    import datetime as dt
-    from flexitraj.results import store
-    from flexitraj.results.provenance import record_problem, versions
-    if folder.exists() and not args.force:
-        raise FileExistsError(f"run folder exists: {folder}")
-    failures = [f"{kind} reference: {exc}"]
-    meta = {"format": store.FORMAT, "format_version": store.FORMAT_VERSION, "status": "failed",
-            "run": folder.name,
-            "created": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-            "problem": record_problem(problem), "versions": versions(),
-            "failures": failures, "solver_status": {"reference": exc.status},
-            "timings": {}, "metrics": {}, "files": {}, "figures": [],
-            "info": {"error": str(exc), "status": exc.status, "command": _command(args)}}
-    stage = _stage(folder)
-    try:
-        inner = stage / folder.name
-        inner.mkdir()
-        store.write_text(inner / "FAILED", "\n".join(failures) + "\n")
-        store.write_text(inner / "meta.json", store.dumps(meta))
-        store.fsync_dir(inner)
-        store.publish(inner, folder, args.force)
-        store.fsync_dir(folder.parent)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
-
-
-def _command(args) -> str:
-    return " ".join(getattr(args, "argv", None) or sys.argv)
 
 
 def _reference_summary(ref, problem) -> str:
@@ -185,16 +98,6 @@ def _reference_summary(ref, problem) -> str:
         f"max residual of eqs. 14-17 {met['residual_max']:.2e} of the peak load torque"])
 
 
-_T0 = time.perf_counter()
-
-
-def _say(args, line: str) -> None:
-    """A progress line on stderr (the time since the command started), unless --quiet."""
-    if not getattr(args, "quiet", False):
-        t = time.perf_counter() - getattr(args, "t_start", _T0)
-        print(f"flexitraj: {t:6.1f} s  {line}", file=sys.stderr, flush=True)
-
-
 def _no_walk(problem) -> None:
     """Walks are planned, not simulated yet (:func:`flexitraj.cli.walking.no_closed_loop`)."""
     from flexitraj.cli.walking import no_closed_loop
@@ -207,23 +110,6 @@ def _synthesize(problem, args, kind, warm=None):
                       end_refinement=getattr(args, "end_refinement", None),
                       verbose=not args.quiet, warm_start=warm,
                       progress=lambda line: _say(args, line))
-
-
-def _save_failed(exc: SolverError, args, problem, kind):
-    """Keep the diagnostics of a failed solve (the last iterate) in a folder marked failed."""
-    from flexitraj.results.run import Run, save
-    try:
-        folder = _run_folder(args, problem, f"{kind}-failed")
-        if exc.result is None:
-            _save_failure_note(exc, folder, problem, args, kind)
-            print(f"diagnostics (error and status, marked failed) in {folder}", file=sys.stderr)
-            return
-        save(Run(reference=exc.result, info={"error": str(exc), "status": exc.status,
-                                             "command": _command(args)}, problem=problem),
-             folder, problem=problem, force=args.force)
-        print(f"diagnostics (last iterate, marked failed) in {folder}", file=sys.stderr)
-    except Exception as err:  # never hide the solver failure behind a saving problem
-        print(f"could not save diagnostics: {err}", file=sys.stderr)
 
 
 def _save_run(folder, problem, args, *, reference=None, simulation=None, figures=None,
@@ -364,15 +250,6 @@ def compare(args) -> int:
         return _compare_staged(args, problem, refs, stage, folder, runs, t0)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-
-
-def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
-    """Rename a finished, staged run folder into place (swapped with an existing one on
-    --force)."""
-    from flexitraj.results import store
-    store.fsync_dir(inner)
-    store.publish(inner, folder, force)
-    store.fsync_dir(folder.parent)
 
 
 #: the stick-figure animation of a comparison's elastic reference (``figures/``)

@@ -6,8 +6,8 @@ from __future__ import annotations
 import shutil
 import time
 
-from flexitraj.cli.commands import (_check_free, _check_results_root, _command, _publish_staged,
-                                    _run_folder, _save_failed, _say, _stage)
+from flexitraj.cli.folders import (_check_free, _check_results_root, _command, _publish_staged,
+                                   _run_folder, _save_failed, _say, _stage)
 from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import EXIT_OK, ProblemError, SolverError
 

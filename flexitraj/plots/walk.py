@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.collections import LineCollection
 from matplotlib.patches import Polygon, Rectangle
 
-from flexitraj.analysis.walk import foot_rectangle
+from flexitraj.analysis.walk import LOADED, foot_rectangle
 from flexitraj.plots.base import _finish, _grid, new_figure
 
 SIDE_COLOR = {"left": "C0", "right": "C3"}
@@ -69,10 +69,15 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.f
         ax.add_patch(Polygon(hull, closed=True, fc="0.85", ec="0.6", lw=0.6, alpha=0.5,
                              label="double-support polygon" if first else None))
         first = False
+    fz = {side: -np.asarray(g[f"{side}_wrench"], float)[:, 2] for side in ("left", "right")}
+    weight = max(float(np.max(fz["left"] + fz["right"])), 1e-12)
     for side in ("left", "right"):
-        cop = np.asarray(g[f"{side}_cop"], float)
+        # where the foot carries LOADED of the weight (near a lift-off the CoP is a moment
+        # over a vanishing load)
+        on = fz[side] >= LOADED * weight
+        cop = np.asarray(g[f"{side}_cop"], float)[on]
         ax.plot(cop[:, 0], cop[:, 1], ".", ms=1.2, color=SIDE_COLOR[side],
-                label=f"CoP° {side} foot")
+                label=f"CoP° {side} foot (loaded ≥ {100 * LOADED:g} %)")
     zmp = np.asarray(g["zmp"], float)
     ax.plot(zmp[:, 0], zmp[:, 1], color="k", lw=1.3, label="ZMP°")
     ax.set_aspect("equal", adjustable="datalim")
@@ -86,8 +91,8 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.f
 
 
 def plot_walk_stick(walk, *, every: float = 0.15, title: str | None = None):
-    """The stick figure over the whole walk, side view (x–z) and from above (x–y):
-    an instant every ``every`` seconds, coloured by time; the soles' paths dotted."""
+    """The stick figure over the whole walk, side view (x–z): an instant every ``every``
+    seconds, coloured by time; the soles' paths dotted."""
     g = walk.grid()
     names, seg = walk.stick_nodes()
     t = np.asarray(g["t"], float)
@@ -96,32 +101,29 @@ def plot_walk_stick(walk, *, every: float = 0.15, title: str | None = None):
     cmap = matplotlib.colormaps["viridis"]
     xr = float(np.ptp(P[idx][:, :, 0])) + 0.1
     zr = float(np.ptp(P[idx][:, :, 2])) + 0.1
-    yr = float(np.ptp(P[idx][:, :, 1])) + 0.1
-    fig = new_figure(max(7.0, min(4.0 + 6.0 * xr / zr, 14.0)), min(4.0 + 4.5 * yr / max(xr, 1e-3), 9.0))
-    axes = fig.subplots(2, 1, height_ratios=[zr, yr])
-    for ax, (a, b), ylabel in ((axes[0], (0, 2), "z [m]"), (axes[1], (0, 1), "y [m]")):
-        for k in idx:
-            c = cmap(t[k] / max(t[-1], 1e-12))
-            lines = [[(P[k, i, a], P[k, i, b]), (P[k, j, a], P[k, j, b])] for i, j in seg]
-            ax.add_collection(LineCollection(lines, colors=[c], lw=1.3, alpha=0.85))
-        for side in ("left", "right"):
-            sole = np.asarray(g[f"{side}_sole"], float)
-            ax.plot(sole[:, a], sole[:, b], ":", color=SIDE_COLOR[side], lw=1.0,
-                    label=f"{side} sole")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.35)
-        pa, pb = P[idx][:, :, a], P[idx][:, :, b]
-        pad = 0.05
-        ax.set_xlim(pa.min() - pad, pa.max() + pad)
-        ax.set_ylim(min(pb.min(), 0.0) - pad, pb.max() + pad)
-        ax.set_aspect("equal", adjustable="box")
-    axes[0].axhline(0.0, color="0.4", lw=0.8)
-    axes[1].set_xlabel("x [m]")
-    axes[0].legend(fontsize=8, loc="upper left")
+    fig = new_figure(max(6.0, min(1.5 + 6.0 * xr / zr, 16.0)), 6.0)
+    ax = fig.subplots()
+    for k in idx:
+        c = cmap(t[k] / max(t[-1], 1e-12))
+        lines = [[(P[k, i, 0], P[k, i, 2]), (P[k, j, 0], P[k, j, 2])] for i, j in seg]
+        ax.add_collection(LineCollection(lines, colors=[c], lw=1.3, alpha=0.85))
+    for side in ("left", "right"):
+        sole = np.asarray(g[f"{side}_sole"], float)
+        ax.plot(sole[:, 0], sole[:, 2], ":", color=SIDE_COLOR[side], lw=1.0,
+                label=f"{side} sole")
+    pad = 0.05
+    ax.set_xlim(P[idx][:, :, 0].min() - pad, P[idx][:, :, 0].max() + pad)
+    ax.set_ylim(min(P[idx][:, :, 2].min(), 0.0) - pad, P[idx][:, :, 2].max() + pad)
+    ax.set_aspect("equal", adjustable="box")
+    ax.axhline(0.0, color="0.4", lw=0.8)
+    ax.grid(True, alpha=0.35)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    ax.legend(fontsize=8, loc="upper left")
     sm = matplotlib.cm.ScalarMappable(cmap=cmap, norm=matplotlib.colors.Normalize(0, t[-1]))
-    fig.colorbar(sm, ax=list(axes), shrink=0.8, pad=0.01).set_label("t [s]")
-    return _finish(fig, title or f"{walk.kind} walk reference: the robot every {every:g} s "
-                   "(side view, and from above)")
+    fig.colorbar(sm, ax=ax, shrink=0.8, pad=0.01).set_label("t [s]")
+    return _finish(fig, title or f"{walk.kind} walk reference: the robot every {every:g} s, "
+                   "side view")
 
 
 def _shade_phases(ax, walk):
