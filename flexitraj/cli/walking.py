@@ -20,7 +20,8 @@ _LINES = (("cop_excursion_max", "max CoP° outside its sole (foot loaded >= 5 %)
           ("min_normal_force", "least load of a foot in double support", 1.0, "N"),
           ("switch_jump_q", "max jump of q° at a switch", 1.0, "rad"),
           ("switch_jump_u", "max jump of u° at a switch", 1.0, "V"),
-          ("periodic_residual_q", "periodic relabelling residual of q°", 1.0, "rad"))
+          ("periodic_residual_q", "periodic relabelling residual of q°", 1.0, "rad"),
+          ("periodic_residual_u", "periodic relabelling residual of u°", 1.0, "V"))
 
 
 def is_walk(problem) -> bool:
