@@ -12,8 +12,8 @@ import numpy as np
 SIDES = ("left", "right")
 
 LOADED = 0.05
-"""A foot's CoP is judged where the foot carries at least this fraction of the peak
-normal load (near a lift-off or a touch-down the CoP, a moment over a vanishing load, is
+"""A foot's CoP is judged where the foot carries at least this fraction of the robot's
+weight (near a lift-off or a touch-down the CoP, a moment over a vanishing load, is
 judged by the moment it asks of the sole: ``cop_moment_excess_max``)."""
 
 
@@ -65,7 +65,7 @@ def walk_metrics(walk, *, foot=None) -> dict:
         angle from flat), ``min_normal_force`` [N] (the least pressing load of a foot in
         double support away from its switches), ``swing_clearance_max`` [m], with the
         synthesized walk also ``switch_jump_<q|v|a|xi|theta|u>`` (largest jump through
-        a switch) and, for a periodic gait, ``periodic_residual_<q|v|a|xi|u>``; the
+        a switch) and, for a periodic gait, ``periodic_residual_<q|v|a|xi|theta|u>``; the
         solver's ``iterations``, ``solve_time`` [s], ``max_violation``.
     """
     g = walk.grid()
@@ -82,8 +82,7 @@ def walk_metrics(walk, *, foot=None) -> dict:
     t = np.asarray(g["t"], float)
     rect = {s: foot_rectangle(center, size, s, root) for s in SIDES}
     fz = {s: -np.asarray(g[f"{s}_wrench"], float)[:, 2] for s in SIDES}
-    weight = float(np.max(fz["left"] + fz["right"]))
-    weight = weight if weight > 0 else 1.0
+    weight = float(walk.weight)
     loaded = {s: fz[s] > 1e-6 * weight for s in SIDES}
     cop_exc, excess = 0.0, 0.0
     for s in SIDES:
@@ -136,7 +135,7 @@ def walk_metrics(walk, *, foot=None) -> dict:
            "phases": len(table), "steps": int(sum(r["kind"] == "single" for r in table))}
     if hasattr(walk, "switch_jumps"):
         for k, v in walk.switch_jumps().items():
-            if k in ("q", "v", "a", "xi", "theta", "u"):
+            if k in ("q", "v", "a", "xi", "theta", "u", "load"):
                 out[f"switch_jump_{k}"] = float(v)
     if hasattr(walk, "periodic_residual") and st.get("relabel") is not None:
         for k, v in walk.periodic_residual().items():

@@ -81,6 +81,8 @@ def _load_run(path, option, *, need_reference=True):
         raise ProblemError(f"cannot load the run: {exc}", field=option) from None
     if need_reference and rec.reference is None:
         raise ProblemError(f"{path} holds no reference", field=option)
+    if need_reference and hasattr(rec.reference, "phase_table"):
+        raise ProblemError(f"{path} holds a walk, not a half-step reference", field=option)
     return rec
 
 

@@ -25,14 +25,20 @@ _LINES = (("cop_excursion_max", "max CoP° outside its sole (foot loaded >= 5 %)
 
 
 def is_walk(problem) -> bool:
+    """Whether ``problem``'s task is a walk."""
     return problem.task is not None and problem.task.walk is not None
 
 
 def _check_scheme(args, problem) -> None:
+    """Refuse (exit 2) the options a walk does not take."""
     scheme = getattr(args, "scheme", None)
     if scheme and scheme != "hermite-simpson":
         raise ProblemError(f"a walk is transcribed with hermite-simpson, not {scheme!r}",
                            file=problem.file, field="--scheme")
+    if getattr(args, "end_refinement", None) is not None:
+        raise ProblemError("a walk's grids are set per phase ([transcription] "
+                           "end_refinement applies to its double supports at rest)",
+                           file=problem.file, field="--end-refinement")
 
 
 def _synthesize_walk(problem, args, kind, warm=None):

@@ -211,10 +211,15 @@ def mirror_signs(model_a, model_b, *, sole_b: str, pairs, delta: float = 1.0e-3)
 
     A0 = reflect(cloud(model_a, q0, 0.0))
     B0 = cloud(model_b, q0, pb0)
-    # the mirror partner of each point at the symmetric standing pose (the centre of
-    # mass is its own)
-    d = np.linalg.norm(A0[:, None, :] - B0[None, :, :], axis=2)
+    # the mirror partner of each point at the symmetric standing pose, one to one (the
+    # centre of mass is its own; Talos's is 1 mm off the mid-plane)
+    k = len(common)
+    d = np.linalg.norm(A0[:k, None, :] - B0[None, :k, :], axis=2)
     order = np.argmin(d, axis=1)
+    if len(set(order.tolist())) != k or (k and np.max(d[np.arange(k), order]) > 1e-6):
+        raise ValueError("the robot's named points are not mirror images of each other at "
+                         "its standing pose (or two share a place): no left <-> right pairing")
+    order = np.append(order, k)
     out = {}
     for i, nm in enumerate(names):
         k = names.index(partner[nm])

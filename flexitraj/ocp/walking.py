@@ -170,7 +170,7 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         qe = q1 if ph.static_end else None
         if ph.kind == "single":
             pt = phase_task(task, ph)
-            pt = _trunked(pt, st, ph)
+            pt = replace(_trunked(pt, st, ph), zmp_target=_target(task, ph.stance, st.root))
             mid = int(np.argmin(np.abs(c.t - c.T / 2)))
             ocp = halfstep_ocp(model, pt, foot_of(problem.robot.foot, ph.stance, st.root),
                                q_start=qs, q_end=qe,
@@ -273,6 +273,15 @@ def _closure_dims(problem, task, phases) -> tuple[int, int]:
     return model.n, len(rows)
 
 
+def _target(task, side: str, root: str) -> np.ndarray:
+    """``task.zmp_target`` (2,), given in the root sole's frame, for a phase on ``side``:
+    mirrored in y on the other sole (as its foot rectangle, ``foot_of``)."""
+    z = np.asarray(task.zmp_target, float).copy()
+    if side != root:
+        z[1] = -z[1]
+    return z
+
+
 def _trunked(task, st, ph):
     tf = st.trunk(ph.stance)
     return task if tf is None else replace(task, trunk_frame=tf)
@@ -355,10 +364,11 @@ def _switch_postures(st: _Stances, task, phases, flip=()) -> list:
         last = ("mid" if ph.static_end else ("lifting" if ph.lifts == "root" else "root"))
         centre = {key: at[:2] * x for key, x in frac.items()}
         q0 = double_support_pose(model, pt, sole=sole_name(task, ph.other), at=at,
-                                 com=centre[first] + np.asarray(task.zmp_target),
+                                 com=centre[first] + _target(task, ph.stance, st.root),
                                  q_guess=prev)
         q1 = double_support_pose(model, pt, sole=sole_name(task, ph.other), at=at,
-                                 com=centre[last] + np.asarray(task.zmp_target), q_guess=q0)
+                                 com=centre[last] + _target(task, ph.stance, st.root),
+                                 q_guess=q0)
         if ph.static_start and task.q_start is not None:
             q0 = np.asarray(task.q_start, float)
         if ph.static_end and task.q_end is not None:
@@ -379,12 +389,15 @@ def _switch_postures(st: _Stances, task, phases, flip=()) -> list:
 
 def _guess_path(phases, poses):
     """The initial guess of the link motion: the C² cubic spline through the postures at
-    the switches, at rest where the walk starts and ends; ``path(t) -> (q, v, a)``
+    the switches, at rest where the walk starts and ends at rest (a periodic gait: natural
+    ends); ``path(t) -> (q, v, a)``
     (each (n, m)) at walk times ``t``."""
     from scipy.interpolate import CubicSpline
     t = np.array([ph.t0 for ph in phases] + [phases[-1].t1])
     y = np.array([p[0] for p in poses] + [poses[-1][1]])
-    spl = CubicSpline(t, y, axis=0, bc_type="clamped")
+    periodic = not (phases[0].static_start or phases[-1].static_end)
+    # a periodic gait does not stop at its ends: no rest imposed there
+    spl = CubicSpline(t, y, axis=0, bc_type="natural" if periodic else "clamped")
 
     def path(tt):
         tt = np.asarray(tt, float)

@@ -26,7 +26,7 @@ def _foot_params(walk, foot):
     a = getattr(walk, "arrays", None) or {}
     if "foot_center" in a:
         return np.asarray(a["foot_center"], float), np.asarray(a["foot_size"], float)
-    return np.zeros(2), np.array([0.2, 0.1])
+    raise ValueError("the walk's foot rectangle is not known: pass foot=")
 
 
 def _footsteps(walk):
@@ -70,7 +70,7 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.f
                              label="double-support polygon" if first else None))
         first = False
     fz = {side: -np.asarray(g[f"{side}_wrench"], float)[:, 2] for side in ("left", "right")}
-    weight = max(float(np.max(fz["left"] + fz["right"])), 1e-12)
+    weight = float(walk.weight)
     for side in ("left", "right"):
         # where the foot carries LOADED of the weight (near a lift-off the CoP is a moment
         # over a vanishing load)
@@ -133,17 +133,18 @@ def _shade_phases(ax, walk):
 
 
 def plot_walk_feet(walk, *, title: str | None = None):
-    """Each foot's normal load and centre of pressure, and ZMP°, over time (double
-    supports shaded)."""
+    """Each foot's normal load and centre of pressure (where it carries 5 % of the
+    weight), and ZMP°, over time (double supports shaded)."""
     g = walk.grid()
     t = np.asarray(g["t"], float)
     fig, axes = _grid(3, ncols=1, cell=(9.5, 2.1))
     for ax in axes:
         _shade_phases(ax, walk)
     for side in ("left", "right"):
-        axes[0].plot(t, -np.asarray(g[f"{side}_wrench"])[:, 2], color=SIDE_COLOR[side],
-                     label=f"{side} foot")
-        cop = np.asarray(g[f"{side}_cop"], float)
+        fz = -np.asarray(g[f"{side}_wrench"])[:, 2]
+        axes[0].plot(t, fz, color=SIDE_COLOR[side], label=f"{side} foot")
+        cop = np.asarray(g[f"{side}_cop"], float).copy()
+        cop[fz < LOADED * float(walk.weight)] = np.nan     # a moment over a vanishing load
         axes[1].plot(t, cop[:, 0], color=SIDE_COLOR[side], lw=1.0)
         axes[2].plot(t, cop[:, 1], color=SIDE_COLOR[side], lw=1.0)
     zmp = np.asarray(g["zmp"], float)

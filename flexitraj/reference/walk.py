@@ -1,8 +1,9 @@
 """The reference of a walk: its phases, each on its own grid and over its own model.
 
 A :class:`WalkReference` holds, per phase (:class:`~flexitraj.ocp.tasks.walk.Phase`), the
-solved link motion ``q°, v°, a°`` at the phase's collocation points (a C³ spline: Hermite–
-Simpson with a continuous jerk, continuous through every switch), the extra variables (ZMP°,
+solved link motion ``q°, v°, a°`` at the phase's collocation points (Hermite–Simpson: a C³
+spline in single support, C² in double support, the jerk continuous through every switch
+off the LE joints), the extra variables (ZMP°,
 the second foot's wrench in double support, the motor side of an elastic reference) and the
 model it was solved on (rooted at the phase's stance sole). :meth:`sample` evaluates the
 motion at any instants of the walk; :meth:`contacts` the wrench, centre of pressure and
@@ -243,7 +244,7 @@ class WalkReference:
                 rec = out[side]
                 rec["wrench"][sel] = wr
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    cop = np.stack([-wr[:, 4] / wr[:, 2], wr[:, 3] / wr[:, 2]], axis=1)
+                    cop = zmp_from_wrench(wr)       # the foot's own wrench about its point
                 # the moment is about the sole point p (root: the origin)
                 rec["cop"][sel] = cop + p[:, :2] + o[:2]
                 rec["at"][sel] = p[:, :2] + o[:2]
@@ -298,7 +299,20 @@ class WalkReference:
                 seg.append((names.index(a), names.index(p)))
         return names, np.array(seg, int).reshape(-1, 2)
 
+    @property
+    def weight(self) -> float:
+        """The robot's weight [N]."""
+        m = self.phases[0].model
+        return float(m.total_mass * np.linalg.norm(m.robot.gravity))
+
     def grid(self, dt: float = 1.0e-3) -> dict:
+        """See :meth:`_grid`; computed once per ``dt``."""
+        cache = self.__dict__.setdefault("_grids", {})
+        if dt not in cache:
+            cache[dt] = self._grid(dt)
+        return cache[dt]
+
+    def _grid(self, dt: float = 1.0e-3) -> dict:
         """The walk on a uniform grid of spacing ``dt`` [s], world frame, time-first:
         ``t`` (m,), ``phase`` (m,), ``q, dq, ddq, xi, load`` (m, n), ``theta, dtheta, u``
         (m, nu), ``zmp`` (m, 2), per side ``{side}_wrench`` (m, 6), ``{side}_cop``,

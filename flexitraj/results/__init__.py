@@ -7,7 +7,7 @@ The package, by concept:
 * :mod:`~flexitraj.results.schema` -- the array schemas and the conversion of a
   reference or a simulation into arrays;
 * :mod:`~flexitraj.results.provenance` -- versions and the copy of the problem;
-* :mod:`~flexitraj.results.saved` -- the loaded reference and simulation;
+* :mod:`~flexitraj.results.saved` -- the loaded reference, walk and simulation;
 * :mod:`~flexitraj.results.run` -- the :class:`Run` bundle, :func:`save`, :func:`load`.
 
 
@@ -17,6 +17,7 @@ Layout of a run folder ``results/<problem>/<run>/``::
                        versions (flexitraj, casadi, IPOPT, numpy, python), solver
                        status, timings, metrics, and the schema of every array
     reference.npz      the reference (see REFERENCE_SCHEMA)
+    walk.npz           a walk's reference instead (see WALK_SCHEMA; format version 2)
     simulation.npz     the closed-loop simulation (see SIMULATION_SCHEMA)
     figures/*.png
     FAILED             present only when a part of the run failed (text: why)
@@ -36,7 +37,9 @@ A run is *complete* when ``meta.json`` says ``"status": "complete"`` and there i
 
 Loaded references. :func:`load` returns a :class:`RunRecord` whose ``reference`` is
 a :class:`flexitraj.Reference`, the class of a synthesized one (no casadi work on
-load; :meth:`flexitraj.Reference.from_saved`). What is exact:
+load; :meth:`flexitraj.Reference.from_saved`), or for a walk a
+:class:`~flexitraj.results.saved.SavedWalk` (its phases and its 1 ms grid, as saved;
+``exact`` does not apply). What is exact of a reference:
 
 * the collocation arrays (``q, v, a``, and ``t_fine, xi_fine`` of the motor side)
   are stored bit for bit, and the link side ``q, dq, ddq`` is evaluated at any time
@@ -62,17 +65,17 @@ from flexitraj.results.store import (FORMAT, FORMAT_VERSION, IncompleteRunError,
     dumps, fsync_dir, publish, write_text,
     figure_name, is_complete, new_run_name, run_folder)
 from flexitraj.results.schema import (GRID_DT, REFERENCE_SCHEMA, SAMPLE_SCHEMA,
-    SIMULATION_ARRAYS, SIMULATION_SCALARS, SIMULATION_SCHEMA, reference_arrays,
-    simulation_arrays)
+    SIMULATION_ARRAYS, SIMULATION_SCALARS, SIMULATION_SCHEMA, WALK_SCHEMA, reference_arrays,
+    simulation_arrays, walk_arrays)
 from flexitraj.results.provenance import (ipopt_version, problem_from_record, record_problem,
     versions)
-from flexitraj.results.saved import ModelParameters, SavedReference, SavedSimulation
+from flexitraj.results.saved import ModelParameters, SavedReference, SavedSimulation, SavedWalk
 from flexitraj.results.run import Run, RunRecord, load, save
 
 __all__ = [
     "FORMAT", "FORMAT_VERSION", "GRID_DT", "IncompleteRunError", "ModelParameters", "REFERENCE_SCHEMA",
     "Run", "RunRecord", "SAMPLE_SCHEMA", "SIMULATION_ARRAYS", "SIMULATION_SCALARS", "SIMULATION_SCHEMA",
-    "SavedReference", "SavedSimulation", "clean_stale", "dumps", "figure_name", "fsync_dir", "ipopt_version", "is_complete",
+    "SavedReference", "SavedSimulation", "SavedWalk", "WALK_SCHEMA", "clean_stale", "dumps", "figure_name", "fsync_dir", "ipopt_version", "is_complete",
     "load", "new_run_name", "problem_from_record", "publish", "record_problem", "reference_arrays", "run_folder", "save",
-    "simulation_arrays", "versions", "write_text",
+    "simulation_arrays", "versions", "walk_arrays", "write_text",
 ]

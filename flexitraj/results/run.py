@@ -176,6 +176,8 @@ def _write_run(run: Run, tmp: Path, name: str) -> dict:
     timings = dict(run.timings or {})
     solver: dict[str, Any] = {}
     walk = run.reference is not None and _is_walk(run.reference)
+    if not walk:            # the format of a folder without a walk is version 1's
+        meta["format_version"] = 1
     if walk:
         foot = getattr(getattr(run.problem, "robot", None), "foot", None)
         summary = meta["reference"] = _write_part(tmp, "walk", run.reference, files,

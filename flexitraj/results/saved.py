@@ -125,8 +125,10 @@ class SavedWalk:
     what the figures, the metrics and the tables read of a
     :class:`flexitraj.reference.walk.WalkReference` (``kind``, ``status``, ``success``,
     ``duration``, ``stats``, ``joint_names``, ``motor_names``, :meth:`phase_table`,
-    :meth:`grid`, :meth:`stick_nodes`, ``switches``) without its models: the arrays as saved,
-    on their 1 ms grid."""
+    :meth:`grid`, :meth:`stick_nodes`, ``switches``, ``weight``) without its models: the
+    arrays as saved, on their 1 ms grid. The collocation values (``colloc_*``) are kept in
+    the file but not read back: a saved walk is not sampled off its grid, and the jumps
+    through the switches and the periodic residual are in its metrics (``meta.json``)."""
 
     GRID_KEYS = ("t", "phase", "q", "dq", "ddq", "xi", "load", "theta", "dtheta", "u", "zmp",
                  "stick_p") + tuple(f"{side}_{k}" for side in ("left", "right")
@@ -143,7 +145,14 @@ class SavedWalk:
         self.joint_names = decode_names(a["joint_names"])
         self.motor_names = decode_names(a["motor_names"])
 
+    @property
+    def weight(self) -> float:
+        """The robot's weight [N]."""
+        return float(self.arrays["weight"])
+
     def phase_table(self) -> list[dict]:
+        """Per phase: ``kind``, ``stance``, ``t0``, ``t1``, ``root_at``, ``other_from``,
+        ``other_to``, ``intervals`` (as :meth:`WalkReference.phase_table`)."""
         a = self.arrays
         return [{"kind": str(k), "stance": str(s), "t0": float(t0), "t1": float(t1),
                  "root_at": [float(x) for x in r], "other_from": [float(x) for x in f],
@@ -165,9 +174,11 @@ class SavedWalk:
         return {k: self.arrays[k] for k in self.GRID_KEYS if k in self.arrays}
 
     def stick_nodes(self) -> tuple[tuple, np.ndarray]:
+        """``(names, segments)`` of the stick figure (as :meth:`WalkReference.stick_nodes`)."""
         return decode_names(self.arrays["stick_names"]), np.asarray(self.arrays["stick_segments"])
 
     def summary_json(self) -> dict:
+        """The JSON summary of ``meta.json``."""
         return {"kind": self.kind, "status": self.status, "success": self.success,
                 "duration": self.duration, "walk": True, "phases": self.phase_table(),
                 "stats": {k: self.stats[k] for k in ("iterations", "objective", "solve_time",

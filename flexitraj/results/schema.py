@@ -100,6 +100,10 @@ WALK_SCHEMA: dict[str, tuple[str, str]] = {
     "stick_names": ("", "nodes of the stick figure: movable joints' frames, then points"),
     "stick_segments": ("", "lines of the stick figure, index pairs into stick_names (k, 2)"),
     "stick_p": ("m", "1 ms resampling: the stick nodes, world, (m, n_nodes, 3)"),
+    "colloc_e": ("", "collocation values of each phase's extra variables (ZMP° [m]; in "
+                 "double support the other sole's wrench [N, N m]; the motor side), rows "
+                 "padded with NaN to the longest phase's, (rows, K); kept, not read back"),
+    "weight": ("N", "the robot's weight m |g|"),
     "soles": ("", "the left and right sole points' names"),
     "foot_center": ("m", "the root sole's support rectangle centre (x, y)"),
     "foot_size": ("m", "support rectangle size (x, y)"),
@@ -108,6 +112,14 @@ WALK_SCHEMA: dict[str, tuple[str, str]] = {
 }
 """The arrays of ``walk.npz``: a walk reference (:class:`flexitraj.reference.walk.WalkReference`),
 its phases and its 1 ms resampling in the world frame."""
+
+
+def _padded(blocks) -> np.ndarray:
+    """Blocks (rows_i, K_i) side by side, the short ones padded with NaN rows."""
+    rows = max(int(np.shape(b)[0]) for b in blocks)
+    out = [np.vstack([np.asarray(b, float), np.full((rows - np.shape(b)[0], np.shape(b)[1]),
+                                                    np.nan)]) for b in blocks]
+    return np.concatenate(out, axis=1)
 
 
 def walk_arrays(ref, foot=None) -> tuple[dict, dict]:
@@ -138,6 +150,8 @@ def walk_arrays(ref, foot=None) -> tuple[dict, dict]:
         **{f"colloc_{k}": np.concatenate([ps.values[k] for ps in ref.phases], axis=1)
            for k in ("q", "v", "a")},
         **{k: np.asarray(v) for k, v in g.items()},
+        "colloc_e": _padded([ps.values["e"] for ps in ref.phases]),
+        "weight": np.array(float(ref.weight)),
         "stick_names": str_array(names), "stick_segments": np.asarray(seg, np.int64),
         "soles": str_array([ref.stats["soles"]["left"], ref.stats["soles"]["right"]]),
         "root_side": np.array(str(ref.stats.get("root_side", "right"))),

@@ -38,8 +38,8 @@ import numpy as np
 
 FORMAT = "flexitraj-run"
 FORMAT_VERSION = 2
-"""2: a walk (walk.npz, WALK_SCHEMA) beside references and simulations; runs of version 1
-load as they were."""
+"""The newest format read and written: 2, a folder with a walk (``walk.npz``,
+``WALK_SCHEMA``); a folder without one is still written as version 1, its format."""
 
 LOCK = threading.Lock()
 _COUNTER_LOCK = threading.Lock()

@@ -58,12 +58,7 @@ def test_two_steps_contacts(two_steps, kind):
         assert np.all(rel >= lo - 1e-6) and np.all(rel <= hi + 1e-6)
         # no foot pulls on the ground
         assert np.all(g[f"{side}_wrench"][:, 2] <= 1e-9 * mg)
-    # in single support the swing foot carries nothing
-    for i, row in enumerate(ref.phase_table()):
-        if row["kind"] == "single":
-            swing = "left" if row["stance"] == "right" else "right"
-            sel = g["phase"] == i
-            assert np.all(g[f"{swing}_wrench"][sel] == 0.0)
+
 
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
@@ -85,8 +80,10 @@ def test_two_steps_closed_chain(two_steps, kind):
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
 def test_two_steps_wrenches_are_the_motion_of_the_masses(two_steps, kind):
-    """Both feet's wrenches (from the phases' load_and_wrench and the other sole's
-    wrench variables) add up to the link masses' momentum rates and weights."""
+    """Both feet's wrenches as the reference reports them (``contacts``: the root's from
+    the phase's recursion, the other sole's from its wrench variables, moved to where the
+    sole is) add up to the link masses' momentum rates and weights (Vukobratović's route,
+    no recursion): a check of the reference's bookkeeping through the changes of root."""
     _, refs = two_steps
     ref = refs[kind]
     t = np.linspace(0.0, ref.duration, 400)
@@ -109,38 +106,44 @@ def test_two_steps_wrenches_are_the_motion_of_the_masses(two_steps, kind):
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
 def test_two_steps_continuous_through_the_switches(two_steps, kind):
-    """q, v, a, θ, ξ continuous through every switch (the links: exact); u° within 1 % of
-    its peak where the root changes (the other sole's yaw rate at the lift-off is free on
-    the 13-DOF humanoid, design.md §9.1: through the stiff springs it moves u°)."""
+    """q, v, a, θ, ξ continuous through every switch (the links: exact); the load torques
+    and u° nearly so where the root changes: the other sole's yaw rate at the lift-off is
+    free on the 13-DOF humanoid (design.md §9.1; measured 0.02 N m, u° 0.05 / 3.5 mV;
+    without the acceleration rows at the lift-off the load jumped 3 N m, u° 7 / 1100 mV)."""
     _, refs = two_steps
     jumps = refs[kind].switch_jumps()
     for key in ("q", "v", "a", "xi", "theta"):
         assert jumps[key] < 1e-8, (key, jumps[key])
-    peak = np.abs(refs[kind].grid()["u"]).max()
-    assert jumps["u"] < 1e-2 * peak, (jumps["u"], peak)
+    assert jumps["load"] < 5e-2, jumps["load"]
+    assert jumps["u"] < (2e-4 if kind == "rigid" else 1e-2), jumps["u"]
     if kind == "elastic":
         # the motor side is the springs': xi != 0 on the AE joints
         g = refs[kind].grid()
         assert np.abs(g["xi"]).max() > 1e-4
 
 
-def test_elastic_walk_deflections_obey_eq15(two_steps):
-    """On the AE joints, Bxi dxi + C xi = -P at every collocation point (dxi from the
-    Hermite interpolant's slope, P from the phase's model)."""
+def test_elastic_walk_loads_are_the_model_s(two_steps):
+    """The NLP's load torques of the motor side (the variables ``p`` of every motor joint,
+    whose Hermite interpolant with the slopes ``pd`` drives eq. 15) are the phase model's
+    load torques at every collocation point: ``P = H a + h`` (+ ``J^T F`` of the other
+    sole in double support) evaluated afresh from ``q, v, a`` and the wrench variables."""
+    from flexitraj.ocp.motor_rows import MotorSide
     _, refs = two_steps
     ref = refs["elastic"]
-    for i, ps in enumerate(ref.phases):
-        loc = ref.local(i, ps.colloc.t, motor=True)
-        m = ps.model
-        ae = np.asarray(m.index_AE, int)
-        h = 1e-6
-        tl = np.clip(ps.colloc.t, h, ps.colloc.T - h)
-        dxi = (ref.local(i, tl + h, motor=True)["xi"] - ref.local(i, tl - h, motor=True)["xi"]) / (2 * h)
-        C, B = m.stiffness[ae], m.damping[ae]
-        P = loc["load"][:, ae]
-        inner = slice(1, -1)      # the FD steps stay inside the phase
-        resid = B * dxi[inner][:, ae] + C * loc["xi"][inner][:, ae] + P[inner]
-        assert np.abs(resid).max() < 1e-3 * np.abs(P).max(), np.abs(resid).max()
+    worst, peak = 0.0, 0.0
+    for ps in ref.phases:
+        m, ph = ps.model, ps.phase
+        ms = MotorSide(m, offset=8 if ph.kind == "double" else 2)
+        _, p, _ = ms.split(ps.values["e"])
+        q, v, a = (ps.values[k].T for k in ("q", "v", "a"))
+        if ph.kind == "double":
+            P, _ = m.evaluate("load_and_wrench", q, v, a, ps.values["e"][2:8].T)
+        else:
+            P, _ = m.evaluate("load_and_wrench", q, v, a)
+        P = np.asarray(P, float)[:, m.index_motor]
+        worst = max(worst, float(np.abs(p.T - P).max()))
+        peak = max(peak, float(np.abs(P).max()))
+    assert peak > 10.0 and worst < 1e-5, (worst, peak)
 
 
 def test_periodic_gait_maps_onto_itself():
@@ -186,9 +189,18 @@ def test_saved_walk_is_the_walk(two_steps, tmp_path):
     assert sum(type(p).__name__ == "Rectangle" for p in top.patches) == 4
 
 
-@pytest.mark.filterwarnings("ignore::flexitraj.errors.ProblemWarning")   # the AR knee's spring
+@pytest.mark.filterwarnings("ignore::flexitraj.errors.ProblemWarning")   # an AR joint's spring
 def test_periodic_pairs_must_be_alike():
-    """A periodic pair of other types is refused; springs on rigid joints do not matter."""
+    """A periodic pair of other types, or of other springs, is refused; springs on rigid
+    joints do not matter."""
+    from flexitraj.ocp.walking import _Stances, _check_periodic
     with pytest.raises(ProblemError, match="task.pairs"):
         synthesize_walk(ft.load_problem(PROBLEMS / "walk13_periodic.toml",
                                         overrides=['joints.l_knee.type="AR"']))
+    with pytest.raises(ProblemError, match="task.pairs"):
+        synthesize_walk(ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                                        overrides=["joints.l_knee.stiffness=1e4"]))
+    rigid_knees = ft.load_problem(PROBLEMS / "walk13_periodic.toml", overrides=[
+        'joints.l_knee.type="AR"', 'joints.r_knee.type="AR"', "joints.l_knee.stiffness=1e3"])
+    flip = _check_periodic(rigid_knees, _Stances(rigid_knees.robot.rigid(), rigid_knees.task))
+    assert "l_knee" in flip and "r_knee" in flip

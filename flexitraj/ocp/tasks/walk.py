@@ -187,9 +187,9 @@ def _aligned(model: ElasticModel, q, frame: str):
 
 
 INDEPENDENT = 1.0e-2
-"""A closed-chain row is kept where it is independent of the rows kept before it: the
-smallest singular value of their (row-normalized) Jacobian above this fraction of the
-largest. On the 13-DOF humanoid (hips z locked) the yaw row's is 2e-4 of the largest at
+"""The closed chain's yaw row is kept where it is independent of the rows kept before it:
+the smallest singular value of their (row-normalized) Jacobian above this fraction of the
+largest (the other rows: unless exactly dependent, 1e-7). On the 13-DOF humanoid (hips z locked) the yaw row's is 2e-4 of the largest at
 the switch postures of walk13 (the others' 0.07 and more): a yaw that pitch and roll
 joints make only at second order; kept, IPOPT's multipliers diverged (dual
 infeasibility 1e12)."""
@@ -203,9 +203,8 @@ def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=(),
     soles are flat (the 13-DOF humanoid's hips z are locked) is no constraint there, and
     its row would make the Jacobian rank-deficient. Returns ``(rows, names, J)``: the rows,
     their names and their Jacobian (for the velocity rows ``J v``); with ``full`` also the
-    names and the Jacobian of all six (the sole's velocity and acceleration at a switch,
-    where a single support rooted at that sole takes the motion over: a yaw rate held
-    there too)."""
+    names and the Jacobian of all six (the sole's acceleration where the root lifts off
+    and a single support rooted at that sole takes the motion over: its yaw too)."""
     frame = model.robot.point(sole).joint
     k = model.point_names.index(sole)
     p = model.casadi["points"](q)[:, k]
@@ -221,7 +220,10 @@ def closure_rows(model: ElasticModel, q, sole: str, at: np.ndarray, postures=(),
         for i in keep:
             trial = np.vstack([basis, Js[i]])
             sv = np.linalg.svd(trial, compute_uv=False)
-            if np.abs(Js[i]).max() > 1e-9 and sv[-1] > INDEPENDENT * sv[0]:
+            # the yaw row goes where it is weakly independent; any other only where it is
+            # exactly dependent (a singular posture: the chain keeps its other rows)
+            tol = INDEPENDENT if cand[i][1] == "yaw" else 1e-7
+            if np.abs(Js[i]).max() > 1e-9 and sv[-1] > tol * sv[0]:
                 basis = trial
                 kept.append(i)
         keep = kept
@@ -303,7 +305,7 @@ def double_support_ocp(model: ElasticModel, task: Task, foot: Foot, phase: Phase
     # sole, that sole's acceleration: the next phase's model takes it for fixed, and its
     # acceleration would change every load torque P across the switch (measured on
     # walk13, 8 intervals per step: a jump of 3 N m without these rows, 0.12 N m without
-    # the yaw acceleration's, 5e-3 N m with them: the rest is the yaw rate's, which the
+    # the yaw acceleration's, 0.02 N m with them: the rest is the yaw rate's, which the
     # 13-DOF humanoid's joints make only at second order; its row there too took the
     # jump to 1e-13 on two steps but sent IPOPT into its restoration phase on four)
     acc = range(len(rows), len(rows) + len(enames))
