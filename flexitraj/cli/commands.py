@@ -14,7 +14,8 @@ from flexitraj.description.validate import check_elastic_reference, load_problem
 from flexitraj.model.dynamics import build_model
 from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK, ProblemError,
                               SolverError)
-from flexitraj.cli.folders import (_check_free, _check_results_root, _command, _mark_failed,
+from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root,
+                                   _command, _comparison_folders, _mark_failed,
                                    _publish_staged, _run_folder, _save_failed, _say, _stage)
 
 
@@ -218,33 +219,17 @@ def compare(args) -> int:
     if getattr(args, "laws", None) is not None:
         _no_walk(_problem(args))
         return laws(args)
-    from flexitraj.results.store import run_folder
     problem = _problem(args)
     if problem.task is not None and problem.task.walk is not None:
         from flexitraj.cli.walking import compare_walk
         return compare_walk(args, problem)
     check_elastic_reference(problem)
     _check_results_root(args)
-    if args.run and not args.force:
-        _check_free(*(_run_folder(args, problem, "compare", sfx)
-                      for sfx in ("", "-rigid", "-elastic")))
     t0 = time.perf_counter()
-    refs = {}
-    try:
-        refs["rigid"] = _synthesize(problem, args, "rigid")
-        refs["elastic"] = _synthesize(problem, args, "elastic", refs["rigid"])
-    except SolverError as exc:
-        _save_failed(exc, args, problem, "compare")
-        raise
+    refs = _both_references(args, problem, _synthesize)
     for ref in refs.values():
         print(_reference_summary(ref, problem))
-    name = args.run or _run_folder(args, problem, "compare").name
-    folder = run_folder(problem.name, name, root=args.results)
-    runs = {kind: run_folder(problem.name, f"{name}-{kind}", root=args.results) for kind in refs}
-    if not args.force:
-        for f in (*runs.values(), folder):
-            if f.exists():
-                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    folder, runs = _comparison_folders(args, problem, refs)
     # the three folders are staged together and published together, the comparison's own
     # folder last (its presence marks a finished comparison; its meta.json lists the runs)
     stage = _stage(folder)

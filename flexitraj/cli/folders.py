@@ -134,3 +134,34 @@ def _publish_staged(inner: Path, folder: Path, force: bool) -> None:
     store.fsync_dir(inner)
     store.publish(inner, folder, force)
     store.fsync_dir(folder.parent)
+
+
+def _both_references(args, problem, synthesize) -> dict:
+    """``compare``'s start: refuse (exit 2) existing folders of the comparison, then the
+    rigid and the elastic reference (warm-started from the rigid one) by
+    ``synthesize(problem, args, kind, warm)``; a failed solve keeps its diagnostics."""
+    if args.run and not args.force:
+        _check_free(*(_run_folder(args, problem, "compare", sfx)
+                      for sfx in ("", "-rigid", "-elastic")))
+    refs = {}
+    try:
+        refs["rigid"] = synthesize(problem, args, "rigid", None)
+        refs["elastic"] = synthesize(problem, args, "elastic", refs["rigid"])
+    except SolverError as exc:
+        _save_failed(exc, args, problem, "compare")
+        raise
+    return refs
+
+
+def _comparison_folders(args, problem, kinds) -> tuple:
+    """``(folder, {kind: folder})`` of a comparison: its own and one per reference;
+    ``FileExistsError`` where one exists and ``--force`` is not given."""
+    from flexitraj.results.store import run_folder
+    name = args.run or _run_folder(args, problem, "compare").name
+    folder = run_folder(problem.name, name, root=args.results)
+    runs = {k: run_folder(problem.name, f"{name}-{k}", root=args.results) for k in kinds}
+    if not args.force:
+        for f in (*runs.values(), folder):
+            if f.exists():
+                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    return folder, runs

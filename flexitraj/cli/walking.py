@@ -6,8 +6,9 @@ from __future__ import annotations
 import shutil
 import time
 
-from flexitraj.cli.folders import (_check_free, _check_results_root, _command, _publish_staged,
-                                   _run_folder, _save_failed, _say, _stage)
+from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root, _command,
+                                   _comparison_folders, _publish_staged, _run_folder,
+                                   _save_failed, _say, _stage)
 from flexitraj.description.validate import check_elastic_reference
 from flexitraj.errors import EXIT_OK, ProblemError, SolverError
 
@@ -119,31 +120,16 @@ def compare_walk(args, problem) -> int:
     figures (ZMP° of both from above, q° of both, u° of both)."""
     from flexitraj.analysis.walk import walk_metrics
     from flexitraj.results.run import Run, save
-    from flexitraj.results.store import run_folder, write_text
+    from flexitraj.results.store import write_text
     _check_scheme(args, problem)
     check_elastic_reference(problem)
     _check_results_root(args)
-    if args.run and not args.force:
-        _check_free(*(_run_folder(args, problem, "compare", sfx)
-                      for sfx in ("", "-rigid", "-elastic")))
     t0 = time.perf_counter()
-    refs = {}
-    try:
-        refs["rigid"] = _synthesize_walk(problem, args, "rigid")
-        refs["elastic"] = _synthesize_walk(problem, args, "elastic", refs["rigid"])
-    except SolverError as exc:
-        _save_failed(exc, args, problem, "compare")
-        raise
+    refs = _both_references(args, problem, _synthesize_walk)
     metrics = {k: walk_metrics(r, foot=problem.robot.foot) for k, r in refs.items()}
     for k, r in refs.items():
         print(walk_summary(r, metrics[k]))
-    name = args.run or _run_folder(args, problem, "compare").name
-    folder = run_folder(problem.name, name, root=args.results)
-    runs = {k: run_folder(problem.name, f"{name}-{k}", root=args.results) for k in refs}
-    if not args.force:
-        for f in (*runs.values(), folder):
-            if f.exists():
-                raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
+    folder, runs = _comparison_folders(args, problem, refs)
     stage = _stage(folder)
     try:
         for k, r in refs.items():

@@ -43,6 +43,15 @@ def _footsteps(walk):
     return out
 
 
+def _draw_footsteps(ax, walk, foot, *, lw: float) -> None:
+    """Every footstep of ``walk``: its sole's rectangle, coloured by side."""
+    root = (walk.stats or {}).get("root_side", "right")
+    center, size = _foot_params(walk, foot)
+    for side, p in _footsteps(walk):
+        lo, hi = foot_rectangle(center, size, side, root)
+        ax.add_patch(Rectangle(p + lo, *(hi - lo), fill=False, ec=SIDE_COLOR[side], lw=lw))
+
+
 def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.figure.Figure":
     """The walk from above: the footsteps (each sole's rectangle), the support polygons
     of the double supports, ZMP° and each foot's centre of pressure [m]."""
@@ -52,9 +61,7 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.f
     center, size = _foot_params(walk, foot)
     fig = new_figure(10.0, 4.6)
     ax = fig.subplots()
-    for side, p in _footsteps(walk):
-        lo, hi = foot_rectangle(center, size, side, root)
-        ax.add_patch(Rectangle(p + lo, *(hi - lo), fill=False, ec=SIDE_COLOR[side], lw=1.4))
+    _draw_footsteps(ax, walk, foot, lw=1.4)
     first = True
     for row in walk.phase_table():
         if row["kind"] != "double":
@@ -184,13 +191,9 @@ def plot_walk_zmp_paths(walks: Mapping[str, object], *, foot=None, title: str | 
     """ZMP° of several walks from above, over the first one's footsteps."""
     walks = dict(walks)
     first = next(iter(walks.values()))
-    root = (first.stats or {}).get("root_side", "right")
-    center, size = _foot_params(first, foot)
     fig = new_figure(10.0, 4.2)
     ax = fig.subplots()
-    for side, p in _footsteps(first):
-        lo, hi = foot_rectangle(center, size, side, root)
-        ax.add_patch(Rectangle(p + lo, *(hi - lo), fill=False, ec=SIDE_COLOR[side], lw=1.2))
+    _draw_footsteps(ax, first, foot, lw=1.2)
     for i, (label, w) in enumerate(walks.items()):
         z = np.asarray(w.grid()["zmp"], float)
         ax.plot(z[:, 0], z[:, 1], color=f"C{i + 1}", lw=1.2, label=label)
