@@ -10,8 +10,8 @@ at once. As for the half step (:mod:`flexitraj.ocp.synthesis`):
   ``problem.reference.elasticity_estimate``, the motor side in the NLP, warm-started from
   the rigid walk on the same grids.
 
-The initial guess: static double-support postures at every switch (the centre of mass over
-the sole that carries the weight next), joined by minimum-jerk blends.
+The initial guess: static double-support postures at every switch, their centre of mass
+moving on at the walk's mean speed, joined by a C² cubic spline (``_guess_path``).
 """
 from __future__ import annotations
 
