@@ -62,8 +62,10 @@ def walk_metrics(walk, *, foot=None) -> dict:
         ``zmp_outside_support_max`` [m] (ZMP° outside the support polygon: the convex
         hull of the loaded soles), ``closure_residual_max`` [m] (in double support, the
         other sole's distance from its footstep), ``sole_tilt_max`` [rad] (a loaded sole's
-        angle from flat), ``min_normal_force`` [N] (the least pressing load of a foot in
-        double support away from its switches), ``swing_clearance_max`` [m], with the
+        angle from flat), ``sole_yaw_slip_max`` [rad] (in double support, the other sole's
+        turn about the vertical since the phase began), ``min_normal_force`` [N] (the least
+        load of a foot over the middle 60 % of each double support),
+        ``swing_clearance_max`` [m], with the
         synthesized walk also ``switch_jump_<q|v|a|xi|theta|u>`` (largest jump through
         a switch) and, for a periodic gait, ``periodic_residual_<q|v|a|xi|theta|u>``; the
         solver's ``iterations``, ``solve_time`` [s], ``max_violation``.
@@ -106,7 +108,7 @@ def walk_metrics(walk, *, foot=None) -> dict:
         if corners:
             zmp_out = max(zmp_out, _outside_hull(zmp[k], np.array(corners)))
     phase = np.asarray(g["phase"], int)
-    closure, fmin, tilt, clearance = 0.0, np.inf, 0.0, 0.0
+    closure, fmin, tilt, clearance, slip = 0.0, np.inf, 0.0, 0.0, 0.0
     for i, row in enumerate(table):
         sel = phase == i
         other = "left" if row["stance"] == "right" else "right"
@@ -123,13 +125,16 @@ def walk_metrics(walk, *, foot=None) -> dict:
                            float(np.min(fz[row["stance"]][sel][mid])))
             for s in SIDES:
                 tilt = max(tilt, float(np.max(np.asarray(g[f"{s}_tilt"], float)[sel])))
+            if "left_yaw" in g and np.any(sel):      # the standing sole's slip about z
+                yw = np.asarray(g[f"{other}_yaw"], float)[sel]
+                slip = max(slip, float(np.max(np.abs(yw - yw[0]))))
         else:
             tilt = max(tilt, float(np.max(np.asarray(g[f"{row['stance']}_tilt"], float)[sel])))
             if sole.size:
                 clearance = max(clearance, float(np.max(sole[:, 2])))
     out = {"cop_excursion_max": cop_exc, "cop_moment_excess_max": excess,
            "zmp_outside_support_max": zmp_out,
-           "closure_residual_max": closure, "sole_tilt_max": tilt,
+           "closure_residual_max": closure, "sole_tilt_max": tilt, "sole_yaw_slip_max": slip,
            "min_normal_force": float(fmin) if np.isfinite(fmin) else float("nan"),
            "swing_clearance_max": clearance, "duration": float(walk.duration),
            "phases": len(table), "steps": int(sum(r["kind"] == "single" for r in table))}

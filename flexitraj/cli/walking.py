@@ -18,6 +18,7 @@ _LINES = (("cop_excursion_max", "max CoP° outside its sole (foot loaded >= 5 %)
           ("zmp_outside_support_max", "max ZMP° outside the support polygon", 1e3, "mm"),
           ("closure_residual_max", "max closed-chain residual (double support)", 1e3, "mm"),
           ("sole_tilt_max", "max loaded-sole tilt", 1e3, "mrad"),
+          ("sole_yaw_slip_max", "max turn of the other sole in double support", 1e3, "mrad"),
           ("min_normal_force", "least load of a foot in double support", 1.0, "N"),
           ("switch_jump_q", "max jump of q° at a switch", 1.0, "rad"),
           ("switch_jump_u", "max jump of u° at a switch", 1.0, "V"),

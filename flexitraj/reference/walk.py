@@ -317,7 +317,8 @@ class WalkReference:
         ``t`` (m,), ``phase`` (m,), ``q, dq, ddq, xi, load`` (m, n), ``theta, dtheta, u``
         (m, nu), ``zmp`` (m, 2), per side ``{side}_wrench`` (m, 6), ``{side}_cop``,
         ``{side}_at`` (m, 2), ``{side}_loaded`` (m,), ``{side}_sole`` (m, 3),
-        ``{side}_tilt`` (m,) [rad] (the sole's angle from flat), ``stick_p`` (m, k, 3)
+        ``{side}_tilt``, ``{side}_yaw`` (m,) [rad] (the sole's angle from flat, its angle
+        about the vertical from the standing pose's), ``stick_p`` (m, k, 3)
         (the nodes of :meth:`stick_nodes`)."""
         T = self.duration
         m = int(round(T / dt))
@@ -336,6 +337,7 @@ class WalkReference:
                 out[f"{side}_{key}"] = c[side][key]
             out[f"{side}_sole"] = np.zeros((t.size, 3))
             out[f"{side}_tilt"] = np.zeros(t.size)
+            out[f"{side}_yaw"] = np.zeros(t.size)
         nj = len(self.joint_names)
         for i in np.unique(s["phase"]):
             sel = s["phase"] == i
@@ -363,6 +365,7 @@ class WalkReference:
                 R0 = np.asarray(F0[2 * kj], float).reshape(3, 3)
                 Rr = R @ R0.T
                 out[f"{side}_tilt"][sel] = np.arccos(np.clip(Rr[:, 2, 2], -1.0, 1.0))
+                out[f"{side}_yaw"][sel] = np.arctan2(Rr[:, 1, 0], Rr[:, 0, 0])
         out["stick_p"] = nodes
         return out
 

@@ -132,7 +132,8 @@ class SavedWalk:
 
     GRID_KEYS = ("t", "phase", "q", "dq", "ddq", "xi", "load", "theta", "dtheta", "u", "zmp",
                  "stick_p") + tuple(f"{side}_{k}" for side in ("left", "right")
-                                    for k in ("wrench", "cop", "at", "loaded", "sole", "tilt"))
+                                    for k in ("wrench", "cop", "at", "loaded", "sole", "tilt",
+                                              "yaw"))
 
     def __init__(self, arrays: Mapping[str, np.ndarray]):
         self.arrays = a = dict(arrays)

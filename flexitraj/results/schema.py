@@ -68,7 +68,8 @@ _SIDE = {"wrench": ("N, N m", "the foot's wrench on the ground, moment about its
          "at": ("m", "sole point on the ground, world (NaN in the air), (m, 2)"),
          "loaded": ("", "pressing on the ground, (m,)"),
          "sole": ("m", "sole point, world, (m, 3)"),
-         "tilt": ("rad", "angle of the sole from flat, (m,)")}
+         "tilt": ("rad", "angle of the sole from flat, (m,)"),
+         "yaw": ("rad", "angle of the sole about the vertical, from the standing pose's, (m,)")}
 
 WALK_SCHEMA: dict[str, tuple[str, str]] = {
     "kind": ("", "'rigid' or 'elastic'"),

@@ -76,6 +76,8 @@ def test_two_steps_closed_chain(two_steps, kind):
         np.testing.assert_allclose(p, np.repeat(target[None], tk.size, 0), atol=1e-8)
     m = walk_metrics(ref, foot=problem.robot.foot)
     assert m["closure_residual_max"] < 1e-3 and m["sole_tilt_max"] < 1e-3
+    # the yaw, no row on the 13-DOF humanoid (made at second order only): a small slip
+    assert 0.0 < m["sole_yaw_slip_max"] < 5e-3
 
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])
