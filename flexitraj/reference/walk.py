@@ -92,14 +92,7 @@ class WalkReference:
         """``{"q", "v", "a", "jerk": (m, n), "phase": (m,)}`` at the instants ``t`` [s]."""
         t = np.atleast_1d(np.asarray(t, float))
         k = self.phase_index(t)
-        n = len(self.joint_names)
-        out = {key: np.zeros((t.size, n)) for key in ("q", "v", "a", "jerk")}
-        for i in np.unique(k):
-            sel = k == i
-            ps = self.phases[i]
-            tl = np.clip(t[sel] - ps.phase.t0, 0.0, ps.colloc.T)
-            q, v, a, j = ps.colloc.sample(ps.values["q"], ps.values["v"], ps.values["a"], tl)
-            out["q"][sel], out["v"][sel], out["a"][sel], out["jerk"][sel] = q, v, a, j
+        out = self._by_phase(t, k, motor=False)
         out["phase"] = k
         return out
 
@@ -114,17 +107,26 @@ class WalkReference:
         ``dxi = -(p + C xi) / Bxi`` (eq. 15), ``p`` through ``pd``; then eq. 16. Every
         quantity is continuous through the switches (the links of the walk's NLP)."""
         t = np.atleast_1d(np.asarray(t, float))
-        k = self.phase_index(t)
+        return self._by_phase(t, self.phase_index(t), motor=True)
+
+    def _by_phase(self, t, k, *, motor: bool) -> dict:
+        """:meth:`local` of each instant's phase ``k``, gathered in time order."""
         out = None
         for i in np.unique(k):
             sel = k == i
-            ph = self.phases[i].phase
-            part = self.local(int(i), t[sel] - ph.t0, motor=True)
+            part = self.local(int(i), t[sel] - self.phases[i].phase.t0, motor=motor)
             if out is None:
                 out = {key: np.zeros((t.size,) + val.shape[1:]) for key, val in part.items()}
             for key, val in part.items():
                 out[key][sel] = val
         return out
+
+    @staticmethod
+    def _other_wrench(ps, tl) -> np.ndarray:
+        """The other sole's wrench (m, 6) of a double support at its local times ``tl``:
+        the NLP's values, linear between the collocation points."""
+        return np.stack([np.interp(tl, ps.colloc.t, ps.values["e"][2 + r]) for r in range(6)],
+                        axis=1)
 
     def local(self, i: int, tl, *, motor: bool = False) -> dict:
         """Phase ``i`` alone at its local times ``tl`` [s] (``0 .. T_i``; at a switch
@@ -141,9 +143,7 @@ class WalkReference:
             return out
         n, mot = len(self.joint_names), np.asarray(model.index_motor, int)
         if ph.kind == "double":
-            Fb = np.stack([np.interp(tl, ps.colloc.t, ps.values["e"][2 + r])
-                           for r in range(6)], axis=1)
-            P, _ = model.evaluate("load_and_wrench", q, v, a, Fb)
+            P, _ = model.evaluate("load_and_wrench", q, v, a, self._other_wrench(ps, tl))
         else:
             P, _ = model.evaluate("load_and_wrench", q, v, a)
         P = np.atleast_2d(np.asarray(P, float)).reshape(-1, n)
@@ -224,9 +224,7 @@ class WalkReference:
             q, v, a = s["q"][sel], s["v"][sel], s["a"][sel]
             o = np.append(ph.root_at, 0.0)
             if ph.kind == "double":
-                tl = np.clip(t[sel] - ph.t0, 0.0, ps.colloc.T)
-                Fb = np.stack([np.interp(tl, ps.colloc.t, ps.values["e"][2 + r])
-                               for r in range(6)], axis=1)
+                Fb = self._other_wrench(ps, np.clip(t[sel] - ph.t0, 0.0, ps.colloc.T))
                 _, wa = ps.model.evaluate("load_and_wrench", q, v, a, Fb)
                 # the other sole where it is (on its footstep at the knots, within the
                 # transcription's error between them)
