@@ -232,15 +232,11 @@ def _jacobians(model: ElasticModel) -> ca.Function:
 
 def _build_jacobians(model: ElasticModel) -> ca.Function:
     f = model.parametric["state_derivative"]
-    lw = model.casadi["load_and_wrench"]
-    n = model.n
     x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", model.parameters.size)
     has_F = model.force_point is not None
     dx = f(x, u, ca.DM.zeros(6), p) if has_F else f(x, u, p)
-    args = (x[:n], x[n:2 * n], dx[n:2 * n])
-    _, w = lw(*args, ca.DM.zeros(6)) if has_F else lw(*args)
-    zmp = zmp_from_wrench(w)
+    zmp = zmp_from_wrench(model.post_expression(x, u, ca.DM.zeros(6), p)[2])
     return ca.Function("flexitraj_lqr_lin_p", [x, u, p],
                        [ca.jacobian(dx, x), ca.jacobian(dx, u),
                         ca.jacobian(zmp, x), ca.jacobian(zmp, u)])

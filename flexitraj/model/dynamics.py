@@ -69,7 +69,7 @@ def total_wrench(w_root, F, point):
     casadi column (6,) or ndarray (..., 6)
     """
     if isinstance(w_root, (ca.SX, ca.MX, ca.DM)):
-        p = ca.DM(np.asarray(point, float))
+        p = point if isinstance(point, (ca.SX, ca.MX)) else ca.DM(np.asarray(point, float))
         return ca.vertcat(w_root[0:3] + F[0:3], w_root[3:6] + F[3:6] + ca.cross(p, F[0:3]))
     w = np.array(w_root, float, copy=True)
     F = np.asarray(F, float)
@@ -377,6 +377,20 @@ class ElasticModel:
         """``dx/dt`` (nx,) of the full elastic dynamics (eqs. 14–17); batched over
         leading rows when ``x`` is (N, nx)."""
         return self._with_force("state_derivative", (x, u), F)
+
+    def post_expression(self, x, u, F, p):
+        """``ddq, P, wrench`` as casadi expressions of the state ``x`` (nx,), the input
+        ``u`` (nu,), the force-point wrench ``F`` (6,; ignored without a force point) and
+        the parameters ``p`` (np,): the accelerations of the forward dynamics, the load
+        torques and the wrench on the ground (moments about the origin). The closed
+        loop's outputs at a sample and the ZMP a law measures."""
+        n = self.n
+        f = self.parametric["state_derivative"]
+        has_F = self.force_point is not None
+        ddq = (f(x, u, F, p) if has_F else f(x, u, p))[n:2 * n]
+        lw = self.casadi["load_and_wrench"]
+        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        return ddq, P, w
 
     def energy(self, x) -> tuple[float, float]:
         """Kinetic (links + rotors) and potential (gravity + springs) energy [J]."""

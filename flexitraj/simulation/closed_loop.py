@@ -125,7 +125,6 @@ class ClosedLoop:
 
     def _symbolic(self):
         m = self.model
-        has_F = m.force_point is not None
         nu, ns = m.nu, self.substeps
         x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
@@ -139,11 +138,7 @@ class ClosedLoop:
         step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, p], [xn, uc],
                            ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act",
                             "p"], ["x_next", "u"])
-        n = m.n
-        dx = rhs(x, u, F)
-        ddq = dx[n:2 * n]
-        lw = m.casadi["load_and_wrench"]
-        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        ddq, P, w = m.post_expression(x, u, F, p)
         post = ca.Function("flexitraj_cl_post", [x, u, F, p], [ddq, P, w],
                            ["x", "u", "F", "p"], ["ddq", "P", "wrench"])
         return step, post
@@ -154,8 +149,7 @@ class ClosedLoop:
         ``carries_input``), then the law's :meth:`~ControlLaw.symbols`, then ``p``;
         outputs ``x_next, u``."""
         m, law = self.model, self.law
-        nx, nu, n, ns = m.nx, m.nu, m.n, self.substeps
-        has_F = m.force_point is not None
+        nx, nu, ns = m.nx, m.nu, self.substeps
         x, u, F, p, rk4, rhs = self._rk4()
         thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
@@ -171,12 +165,7 @@ class ClosedLoop:
 
         def zmp(u_held):
             """The ZMP at the sample under ``u_held`` (the first substep's push)."""
-            Fm = act[0] * F
-            dx = rhs(x, u_held, Fm)
-            lw = m.casadi["load_and_wrench"]
-            _, w = lw(x[:n], x[n:2 * n], dx[n:2 * n], Fm) if has_F else \
-                lw(x[:n], x[n:2 * n], dx[n:2 * n])
-            return zmp_from_wrench(w)
+            return zmp_from_wrench(m.post_expression(x, u_held, act[0] * F, p)[2])
 
         own = law.symbols(m)
         ctx = LawContext(model=m, x=x, theta_ref=thr, dtheta_ref=dthr, u_ref=ur, kp=kp, kv=kv,
