@@ -152,3 +152,66 @@ def walk_metrics(walk, *, foot=None) -> dict:
 
 
 __all__ = ["foot_rectangle", "walk_metrics"]
+
+
+def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
+    """How a walk's closed-loop run (:class:`flexitraj.simulation.result.WalkSimulation`)
+    tracked its reference, over the walk and per phase.
+
+    Parameters
+    ----------
+    sim : WalkSimulation
+    foot : Foot
+        The root sole's support rectangle (mirrored for the other sole).
+    root : {"left", "right"}
+        The side the robot as described is rooted at.
+    weight : float
+        The robot's weight [N] (a foot is judged loaded from :data:`LOADED` of it).
+
+    Returns
+    -------
+    dict
+        ``zmp_error_max``, ``zmp_error_rms`` [m] (the ZMP of both feet against ZMP°);
+        ``link_error_max`` [rad] (``|q - q°|``), ``motor_error_max`` [rad]
+        (``|theta - theta°|``); per side ``{side}_cop_error_max`` [m] (where the foot
+        carries at least :data:`LOADED` of the weight in both the run and the
+        reference), ``{side}_cop_outside_time`` [s] (loaded, its CoP outside its sole),
+        ``{side}_pull_time`` [s] and ``{side}_pull_max`` [N] (the held sole pulling on
+        the ground: a real foot would have lifted), ``closure_residual_max`` [m, 1];
+        ``touchdown_speed_max`` [m/s, 1/s] (the landing sole's held rows just before
+        the impact) and ``phases``: per phase ``zmp_error_max``, ``link_error_max``.
+    """
+    t = np.asarray(sim.t, float)
+    dt = float(sim.dt)
+    e = np.linalg.norm(np.asarray(sim.zmp) - np.asarray(sim.zmp_ref), axis=1)
+    out = {"zmp_error_max": float(np.nanmax(e)),
+           "zmp_error_rms": float(np.sqrt(np.nanmean(e ** 2))),
+           "link_error_max": float(np.nanmax(np.abs(np.asarray(sim.q) - sim.q_ref))),
+           "motor_error_max": float(np.nanmax(np.abs(np.asarray(sim.theta) - sim.theta_ref)))}
+    for side in SIDES:
+        f, fr = sim.feet[side], sim.feet_ref[side]
+        fz, fz_ref = -np.asarray(f["wrench"])[:, 2], -np.asarray(fr["wrench"])[:, 2]
+        both = (fz >= LOADED * weight) & (fz_ref >= LOADED * weight)
+        d = np.linalg.norm(np.asarray(f["cop"]) - fr["cop"], axis=1)
+        out[f"{side}_cop_error_max"] = float(np.max(d[both])) if both.any() else 0.0
+        lo, hi = foot_rectangle(foot.center, foot.size, side, root)
+        loaded = fz >= LOADED * weight
+        rel = np.asarray(f["cop"])[:, :2] - np.asarray(f["sole"])[:, :2]
+        outside = np.zeros(t.size, bool)
+        outside[loaded] = _outside_rectangle(rel[loaded], lo, hi) > 0.0
+        out[f"{side}_cop_outside_time"] = float(np.count_nonzero(outside) * dt)
+        pull = fz < 0.0
+        out[f"{side}_pull_time"] = float(np.count_nonzero(pull) * dt)
+        out[f"{side}_pull_max"] = float(np.max(-fz[pull])) if pull.any() else 0.0
+    res = np.asarray(sim.closure_residual, float)
+    out["closure_residual_max"] = float(np.nanmax(res)) if np.isfinite(res).any() else 0.0
+    speeds = [float(np.max(np.abs(ev["velocity"]))) for ev in sim.events
+              if ev["event"] == "touch-down"]
+    out["touchdown_speed_max"] = max(speeds, default=0.0)
+    ph = np.asarray(sim.phase)
+    dq = np.abs(np.asarray(sim.q) - sim.q_ref)
+    out["phases"] = [{"kind": p["kind"], "stance": p["stance"],
+                      "zmp_error_max": float(np.nanmax(e[ph == i])) if (ph == i).any() else None,
+                      "link_error_max": float(np.nanmax(dq[ph == i])) if (ph == i).any() else None}
+                     for i, p in enumerate(sim.phases)]
+    return out

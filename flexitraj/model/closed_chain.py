@@ -34,6 +34,12 @@ Outputs
 the sole point, ground frame), and :meth:`ClosedChainModel.post_expression`, the symbolic
 ``ddq, P, wrench`` of the closed loop (the wrench of both feet, moments about the
 origin: its ZMP is the robot's).
+
+Its force point is the held sole, so that it has the signature of the base model
+everywhere (the closed loop, the linearizations, the equilibrium): the ``F`` input of its
+``state_derivative`` is ignored, the wrench there being the constraint's. The plain
+functions it shares with the base (``zmp``, ``load_and_wrench``, ...) take ``F`` as an
+input like the base's: given :meth:`closure_wrench`, they give the root sole's wrench.
 """
 from __future__ import annotations
 
@@ -52,7 +58,17 @@ stiff modes of the springs (up to 1e4 1/s on walk13), so it does not change the 
 and fast against a double support (0.15 s)."""
 
 #: the symbolic functions per (structure, sole, rows, omega): bounded
-_FUNCTIONS = LRUCache(8)
+_FUNCTIONS = LRUCache(16)
+
+
+def armature(model: ElasticModel) -> np.ndarray:
+    """The rigid motors' reflected inertia ``I / S`` on their joints (n,) [kg m²]: what
+    the forward dynamics add to the link inertia ``H`` on AR joints."""
+    arm = np.zeros(model.n)
+    for k, nm in enumerate(model.motor_names):
+        if not model.motor_is_AE[k]:
+            arm[model.joint_names.index(nm)] = model.motor_I[k] / model.motor_S[k]
+    return arm
 
 
 def _skew(w):
@@ -61,10 +77,13 @@ def _skew(w):
 
 
 def held_values(model: ElasticModel, q, sole: str) -> np.ndarray:
-    """The six candidate rows' values ``c(q)`` (6,) at the posture ``q`` (n,): the sole
-    point [m] and the rotation entries of :data:`ROWS`."""
-    f = _candidates(model, sole)
-    return np.asarray(f(np.asarray(q, float)), float).ravel()
+    """The six candidate rows' values ``c(q)`` (6,) at the posture ``q`` (n,) ((m, 6) at
+    postures (m, n)): the sole point [m] and the rotation entries of :data:`ROWS`."""
+    key = ("held", model.structure_key, sole)
+    f = _FUNCTIONS.get(key)
+    if f is None:
+        f = _FUNCTIONS[key] = _candidates(model, sole)
+    return np.asarray(model.evaluate(f, np.asarray(q, float)), float)
 
 
 def _candidate_expressions(model: ElasticModel, q, sole: str):
@@ -123,13 +142,17 @@ def _functions(base: ElasticModel, sole: str, rows: tuple, omega: float) -> dict
     pp = ca.vertcat(p0, tgt)
     P, w_root = base.casadi["load_and_wrench"](q, dq, ddq, Fc)
     out = {
-        "state_derivative": ca.Function("state_derivative_p", [x, u, pp], [dxc],
-                                        ["x", "u", "p"], ["dx"]),
+        # F (a push) is an input only for the signature of a model with a force point:
+        # the wrench at the held sole is the constraint's
+        "state_derivative": ca.Function("state_derivative_p", [x, u, F, pp], [dxc],
+                                        ["x", "u", "F", "p"], ["dx"]),
         "closure_wrench": ca.Function("closure_wrench_p", [x, u, pp], [Fc],
                                       ["x", "u", "p"], ["F"]),
         "closed_post": ca.Function("closed_post_p", [x, u, pp],
                                    [ddq, P, total_wrench(w_root, Fc, pnt), Fc],
                                    ["x", "u", "p"], ["ddq", "P", "wrench", "F"]),
+        "held_jacobian": ca.Function("held_jacobian", [q], [ca.jacobian(
+            ca.vertcat(*[cand[i] for i in idx]), q)], ["q"], ["J"]),
         "energy": ca.Function("energy_p", [x, pp],
                               list(base.parametric["energy"](x, p0)), ["x", "p"],
                               ["kinetic", "potential"]),
@@ -173,7 +196,7 @@ class ClosedChainModel(ElasticModel):
         if target.shape != (6,):
             raise ValueError(f"target: expected 6 values ({', '.join(ROWS)}), got {target.shape}")
         par = _functions(base, sole, rows, omega)
-        super().__init__(base.robot, base._rigid, base.structure, None, 0.0,
+        super().__init__(base.robot, base._rigid, base.structure, sole, 0.0,
                          parametric={k: par[k] for k in ("state_derivative", "energy",
                                                          "closure_wrench")},
                          key=f"{base.structure_key}:closed:{sole}:{','.join(rows)}:{omega:g}")
@@ -187,6 +210,7 @@ class ClosedChainModel(ElasticModel):
         self.parameter_names = base.parameter_names + tuple(f"target:{r}" for r in ROWS)
         self.casadi = _BoundFunctions(self._rigid, self.parametric, self.parameters)
         self._post = par["closed_post"]
+        self._held_jacobian = par["held_jacobian"]
 
     def post_expression(self, x, u, F, p):
         """``ddq, P, wrench`` (casadi expressions): accelerations, load torques and the
@@ -204,6 +228,25 @@ class ClosedChainModel(ElasticModel):
     def closure_wrench(self, x, u) -> np.ndarray:
         """The other sole's wrench ``F`` (6,) [N, N m] at the state ``x`` under ``u``."""
         return self.evaluate("closure_wrench", x, u)
+
+    def held_jacobian(self, q) -> np.ndarray:
+        """The held rows' Jacobian ``J_g`` (k, n) at the posture ``q`` (n,)."""
+        return np.asarray(self._held_jacobian(np.asarray(q, float)), float)
+
+    def impact(self, x) -> np.ndarray:
+        """The state (nx,) just after the sole is put down at the state ``x`` (nx,): a
+        perfectly inelastic impact, ``dq+ = dq - H^-1 J_g^T (J_g H^-1 J_g^T)^-1 J_g dq``
+        (``H`` with the rigid motors' armature), the held rows' velocity brought to zero
+        with the least kinetic energy; the motor rotors behind springs keep their
+        velocity (a spring passes no impulse)."""
+        x = np.array(x, float)
+        n = self.n
+        q, dq = x[:n], x[n:2 * n]
+        H = np.asarray(self.mass_matrix(q), float) + np.diag(armature(self))
+        J = self.held_jacobian(q)
+        HiJ = np.linalg.solve(H, J.T)
+        x[n:2 * n] = dq - HiJ @ np.linalg.solve(J @ HiJ, J @ dq)
+        return x
 
     def residual(self, q) -> np.ndarray:
         """The held rows' errors ``g(q)`` [m, 1]."""

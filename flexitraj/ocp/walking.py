@@ -45,8 +45,10 @@ strict optimum (design.md §9.1); before the double support's link motion was ma
 crept for hundreds of iterations at steps cut to 1/32."""
 
 
-class _Stances:
-    """The robot (rigid or estimate) rooted at either sole, and the models of the phases."""
+class Stances:
+    """``robot`` rooted at either sole of ``task.walk`` (:func:`flexitraj.model.stance.reroot`)
+    and the models of the phases: a single support's rooted at its stance sole, a double
+    support's with the other sole as its force point."""
 
     def __init__(self, robot, task):
         self.task = task
@@ -71,7 +73,7 @@ class _Stances:
         return cached_model(rob, force_point=sole_name(self.task, phase.other))
 
 
-def _start_positions(st: _Stances, task) -> dict:
+def _start_positions(st: Stances, task) -> dict:
     w = task.walk
     q0 = np.zeros(st.base.n)
     other = other_side(st.root)
@@ -144,7 +146,7 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     t0 = time.perf_counter()
     say(f"{label}models of {robot.name} on either sole")
     try:
-        st = _Stances(robot, task)
+        st = Stances(robot, task)
     except ProblemError as exc:          # located in the problem file
         raise ProblemError(exc.reason, file=problem.file, table=exc.table or "task",
                            field=exc.field) from None
@@ -332,7 +334,7 @@ def _check_periodic(problem, st) -> tuple:
     return tuple(w.flip)
 
 
-def _switch_postures(st: _Stances, task, phases, flip=()) -> list:
+def _switch_postures(st: Stances, task, phases, flip=()) -> list:
     """``(q at the start, q at the end)`` of every phase: static double-support postures
     at the switches (the walk's ends given by ``task.q_start`` / ``q_end`` if set)."""
     w = task.walk

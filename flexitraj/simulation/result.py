@@ -147,3 +147,75 @@ class Simulation:
                 f"zmp_exit_time={self.zmp_exit_time}, wall_time={self.wall_time:.3g} s)")
 
 
+
+
+@dataclass
+class WalkSimulation:
+    """A walk's closed-loop run (:func:`flexitraj.simulation.walking.simulate_walk`), world
+    frame (the walk's first root sole at the origin), time-first arrays at the control
+    instants.
+
+    Attributes
+    ----------
+    t : (m,) [s]
+    phase : (m,) int
+        The reference's phase of each instant (the later one at a switch).
+    q, dq : (m, n) [rad, rad/s]; theta, dtheta : (m, nu); xi : (m, n); u : (m, nu) [V]
+        The plant's link coordinates, motor angles, deflections and the held input.
+    load : (m, n) [N m]
+        Load torques.
+    zmp : (m, 2) [m]
+        The ZMP of both feet's wrench.
+    closure_residual : (m,) [m, 1]
+        The largest error of the held rows of the second sole in double support (NaN in
+        single support).
+    feet : {"left" | "right": {"wrench": (m, 6), "cop": (m, 2), "sole": (m, 3),
+        "loaded": (m,) bool}}
+        Each foot's wrench on the ground (force, moment about its sole point; zero in the
+        air), its CoP (NaN unloaded) and its sole point.
+    q_ref, theta_ref, u_ref, zmp_ref, feet_ref
+        The reference at the same instants (``feet_ref`` as the reference's grid:
+        ``wrench``, ``cop``, ``at``, ``loaded``, ``sole``).
+    events : list of dict
+        Touch-downs (the held rows' velocity just before the impact and their position
+        error) and lift-offs (with the new root's place) in time order.
+    phases : list of dict
+        Per phase: kind, stance, t0, t1, RK4 substeps, held rows.
+    success, status, message, t_fail
+        As :class:`Simulation`.
+    """
+
+    t: np.ndarray
+    phase: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    xi: np.ndarray
+    u: np.ndarray
+    load: np.ndarray
+    zmp: np.ndarray
+    closure_residual: np.ndarray
+    feet: dict
+    q_ref: np.ndarray
+    theta_ref: np.ndarray
+    u_ref: np.ndarray
+    zmp_ref: np.ndarray
+    feet_ref: dict
+    events: list
+    phases: list
+    success: bool
+    status: str
+    message: str
+    t_fail: float | None
+    joint_names: tuple
+    motor_names: tuple
+    kind: str
+    law: str
+    dt: float
+    substeps: int
+    spectral_radius: float
+    initial_state: str
+    wall_time: float
+    plant: str = "flexitraj"
+    extra: dict = field(default_factory=dict)

@@ -73,10 +73,10 @@ def test_relabel_is_an_involution():
     """The periodic gait's relabelling from the robot's geometry: on the DH humanoid (its
     right leg described from the foot up) the pitch joints change sign, the roll joints
     keep it; a flip list that says otherwise is refused in one line."""
-    from flexitraj.ocp.walking import _Stances, _check_periodic
+    from flexitraj.ocp.walking import Stances, _check_periodic
     problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml")
     names = problem.robot.joint_names
-    flip = _check_periodic(problem, _Stances(problem.robot.rigid(), problem.task))
+    flip = _check_periodic(problem, Stances(problem.robot.rigid(), problem.task))
     S = relabel_matrix(names, problem.task.walk.pairs, flip)
     np.testing.assert_array_equal(S @ S, np.eye(len(names)))
     i, k = names.index("l_hip_x"), names.index("r_hip_x")
@@ -84,7 +84,7 @@ def test_relabel_is_an_involution():
     bad = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
                           overrides=['task.flip=["l_hip_x", "r_hip_x", "l_ankle_x", "r_ankle_x"]'])
     with pytest.raises(ProblemError, match="task.flip") as err:
-        _check_periodic(bad, _Stances(bad.robot.rigid(), bad.task))
+        _check_periodic(bad, Stances(bad.robot.rigid(), bad.task))
     assert "\n" not in str(err.value)
 
 

@@ -195,7 +195,7 @@ def test_saved_walk_is_the_walk(two_steps, tmp_path):
 def test_periodic_pairs_must_be_alike():
     """A periodic pair of other types, or of other springs, is refused; springs on rigid
     joints do not matter."""
-    from flexitraj.ocp.walking import _Stances, _check_periodic
+    from flexitraj.ocp.walking import Stances, _check_periodic
     with pytest.raises(ProblemError, match="task.pairs"):
         synthesize_walk(ft.load_problem(PROBLEMS / "walk13_periodic.toml",
                                         overrides=['joints.l_knee.type="AR"']))
@@ -204,5 +204,5 @@ def test_periodic_pairs_must_be_alike():
                                         overrides=["joints.l_knee.stiffness=1e4"]))
     rigid_knees = ft.load_problem(PROBLEMS / "walk13_periodic.toml", overrides=[
         'joints.l_knee.type="AR"', 'joints.r_knee.type="AR"', "joints.l_knee.stiffness=1e3"])
-    flip = _check_periodic(rigid_knees, _Stances(rigid_knees.robot.rigid(), rigid_knees.task))
+    flip = _check_periodic(rigid_knees, Stances(rigid_knees.robot.rigid(), rigid_knees.task))
     assert "l_knee" in flip and "r_knee" in flip

@@ -1,0 +1,326 @@
+"""Closed-loop simulation of a walk on flexitraj's own plant, phase by phase.
+
+The true elastic robot (``problem.robot``) tracks a walk's reference
+(:class:`~flexitraj.reference.walk.WalkReference`, or a saved one) under the problem's
+control law, in the same compiled closed loop as the half step
+(:mod:`flexitraj.simulation.closed_loop`), one phase after the other:
+
+* a **single support** is the robot rooted at its stance sole, the sole held (welded);
+* a **double support** is the robot rooted at the same sole with its other sole held by
+  the ground (:class:`~flexitraj.model.closed_chain.ClosedChainModel`: the second sole's
+  wrench solved in the forward dynamics, along the directions the walk's NLP held,
+  :func:`flexitraj.ocp.tasks.walk.closure_rows`);
+* **where a sole is put down** it is held where it touched (its position, tilt and yaw as
+  it came down: a tracking error of micrometres and a fraction of a milliradian, reported
+  in :attr:`~flexitraj.simulation.result.WalkSimulation.events`), after a perfectly
+  inelastic impact (:meth:`~flexitraj.model.closed_chain.ClosedChainModel.impact`);
+* **where the root sole lifts off**, the robot is rooted at the other sole: the link
+  coordinates, motor angles and springs are the same quantities in both trees
+  (:func:`flexitraj.model.stance.reroot`), so the state passes over unchanged and only the
+  root's place in the world moves, to where the other sole is held.
+
+The controller is the problem's ``[control] law`` on every phase, its data (the tvlqr gains,
+the ZMP correction) made per phase on that phase's model: ``tvlqr`` is linearized on the
+closed chain in double support. A law that carries its input carries it over the switches.
+The world frame is the reference's (the walk's first root sole at the origin).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from flexitraj.control.controller import Controller, motor_state, sampling_margin
+from flexitraj.control.laws import law as get_law
+from flexitraj.description.types import Problem
+from flexitraj.model.cache import cached_model
+from flexitraj.model.closed_chain import ROWS, ClosedChainModel, held_values
+from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.reference.trajectory import ReferenceSample
+from flexitraj.simulation.closed_loop import closed_loop
+from flexitraj.simulation.result import WalkSimulation, frozen
+from flexitraj.simulation.setup import first_bad, starting_state, substeps_for
+
+
+class PhaseReference:
+    """One phase of a walk's reference, as a law's data and the tvlqr design read it:
+    ``kind``, ``duration`` [s], ``sample(t)`` (a
+    :class:`~flexitraj.reference.trajectory.ReferenceSample` at the phase's local times,
+    its ZMP° in the phase's frame), ``elasticity_estimate`` and ``design_model`` (the
+    estimated robot's model of the phase: the closed chain in double support)."""
+
+    def __init__(self, kind, duration, sample: ReferenceSample, estimate, design_model):
+        self.kind = kind
+        self.duration = float(duration)
+        self._s = sample
+        self.elasticity_estimate = float(estimate)
+        self.design_model = design_model
+        self.model = design_model
+
+    def sample(self, t) -> ReferenceSample:
+        t = np.atleast_1d(np.asarray(t, float))
+        k = np.clip(np.rint((t - self._s.t[0]) / max(self._s.t[1] - self._s.t[0], 1e-300)),
+                    0, self._s.t.size - 1).astype(int)
+        return ReferenceSample(**{f: getattr(self._s, f)[k] for f in vars(self._s)})
+
+
+def _phase_sample(g: dict, rows: np.ndarray, t0: float, origin) -> ReferenceSample:
+    """The walk's grid ``g`` on ``rows`` as a sample of local time ``t - t0``, its ZMP° in
+    the frame of a root at ``origin`` (2,) (world)."""
+    t = g["t"][rows] - t0
+    dth = g["dtheta"][rows]
+    ddth = np.gradient(dth, t, axis=0) if t.size > 1 else np.zeros_like(dth)
+    return ReferenceSample(t=t, q=g["q"][rows], dq=g["dq"][rows], ddq=g["ddq"][rows],
+                           xi=g["xi"][rows], theta=g["theta"][rows], dtheta=dth,
+                           ddtheta=ddth, u=g["u"][rows], load=g["load"][rows],
+                           wrench=np.full((t.size, 6), np.nan),
+                           zmp=g["zmp"][rows] - np.asarray(origin, float)[:2])
+
+
+def held_rows(model, q_start, q_end, sole: str) -> tuple:
+    """The closed chain's directions the walk's NLP holds at the postures ``q_start``,
+    ``q_end`` (:func:`flexitraj.ocp.tasks.walk.closure_rows`), by :data:`ROWS` name."""
+    import casadi as ca
+
+    from flexitraj.ocp.tasks.walk import closure_rows
+    q = ca.SX.sym("q", model.n)
+    _, names, _ = closure_rows(model, q, sole, np.zeros(3), postures=(q_start, q_end))
+    return tuple(r for r in ROWS if any(nm.endswith(" " + r) for nm in names))
+
+
+def _rz(psi: float) -> np.ndarray:
+    c, s = np.cos(psi), np.sin(psi)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None,
+                  substeps: int | None = None, compile: bool = True, verbose: bool = False,
+                  progress=None) -> WalkSimulation:
+    """Simulate the true elastic robot tracking a walk's ``reference`` (module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+        A walk (``[task] kind = "walk"``): its robot (TRUE parameters) is the plant,
+        ``[control]`` the controller, ``[simulation] initial_state`` the default start.
+    reference : WalkReference or SavedWalk
+        Read on its grid at the control period (``grid(dt)``, ``phase_table()``,
+        ``stats``).
+    initial_state : {"equilibrium", "reference"}, optional
+        "equilibrium": the static equilibrium of the closed loop on both feet at t = 0;
+        "reference": the reference's state.
+    gains : (kp, kv), optional
+        Override ``problem.control``'s gains.
+    substeps : int, optional
+        RK4 substeps per control period (default: from the spectral radius of each
+        phase's closed loop, the largest over the phases).
+    compile : bool
+        Compile the closed loops to C (one per stance sole and support, cached on disk).
+    verbose : bool
+        Print a line per phase.
+    progress : callable, optional
+        ``progress(line)`` per phase.
+
+    Returns
+    -------
+    WalkSimulation
+        ``success=False``, ``status="diverged"`` and ``t_fail`` where the state diverged
+        (the result kept up to there).
+    """
+    from flexitraj.ocp.tasks.walk import other_side
+    from flexitraj.ocp.walking import Stances
+    wall0 = time.perf_counter()
+    task = problem.task
+    if task is None or task.walk is None:
+        raise ValueError("simulate_walk: the problem's task is not a walk")
+    say = progress or (print if verbose else (lambda line: None))
+    controller = Controller.from_control(problem.control, gains)
+    dt = controller.dt
+    law = get_law(getattr(problem.control, "law", "pd"))
+    if initial_state is None:
+        initial_state = problem.simulation.initial_state
+    est = float(getattr(reference, "elasticity_estimate", np.inf))
+    if not np.isfinite(est):
+        est = float(problem.reference.elasticity_estimate)
+    plant_st = Stances(problem.robot, task)
+    design_st = Stances(problem.robot.scaled_elasticity(est), task)
+    g = reference.grid(dt)
+    t_all = np.asarray(g["t"], float)
+    table = reference.phase_table()
+    soles = {"left": task.walk.left_sole, "right": task.walk.right_sole}
+    M = t_all.size
+    n_j = len(reference.joint_names)
+    X = None
+    U = np.zeros((M, len(reference.motor_names)))
+    rec = {k: np.full((M,) + shp, np.nan) for k, shp in (
+        ("zmp", (2,)), ("load", (n_j,)), ("residual", ()))}
+    feet = {side: {"wrench": np.zeros((M, 6)), "cop": np.full((M, 2), np.nan),
+                   "sole": np.full((M, 3), np.nan), "loaded": np.zeros(M, bool)}
+            for side in soles}
+    phase_of = np.zeros(M, int)
+    events, phases_out = [], []
+    origin, psi = np.zeros(3), 0.0           # the current root sole's place in the world
+    x = None
+    u_prev = None
+    status, success, t_fail, message = "ok", True, None, ""
+    ns_used, rho_max = 0, 0.0
+    m_good = M
+    for i, ph in enumerate(table):
+        t0, t1 = ph["t0"], ph["t1"]
+        k0, k1 = int(round(t0 / dt)), int(round(t1 / dt))
+        if abs(k0 * dt - t0) > 1e-9 or abs(k1 * dt - t1) > 1e-9:
+            raise ValueError(f"phase {i} ({t0:g} - {t1:g} s) does not start and end on the "
+                             f"control grid of {dt:g} s")
+        rows = np.arange(k0, k1 + 1)
+        K = k1 - k0
+        stance, other = ph["stance"], other_side(ph["stance"])
+        planned = np.append(np.asarray(ph["root_at"], float), 0.0)
+        s = _phase_sample(g, rows, t0, planned)
+        dth_ref = np.array(s.dtheta, float)
+        single = ph["kind"] == "single"
+        # the plant and the design model of the phase
+        rob_model = cached_model(plant_st.robots[stance])
+        if single:
+            model = rob_model
+            design = cached_model(design_st.robots[stance])
+        else:
+            base = cached_model(plant_st.robots[stance], force_point=soles[other])
+            rows_held = held_rows(base, s.q[0], s.q[-1], soles[other])
+            if x is None:
+                q_at = s.q[0]
+            else:
+                q_at = x[:base.n]
+            target = held_values(base, q_at, soles[other])   # held where it touched
+            model = ClosedChainModel(base, sole=soles[other], rows=rows_held, target=target)
+            dbase = cached_model(design_st.robots[stance], force_point=soles[other])
+            design = ClosedChainModel(dbase, sole=soles[other], rows=rows_held, target=target)
+        if controller.nu != model.nu:
+            raise ValueError(f"the controller has {controller.nu} channels, the plant "
+                             f"{model.nu} motors")
+        if i == 0:
+            sampling_margin(model, controller)
+        pref = PhaseReference(reference.kind, t1 - t0, s, est, design)
+        tl = s.t
+        law_data = law.data(problem, pref, model, controller, s, dth_ref, tl, K)
+        if x is None:
+            affine = None if law_data is None else law.affine(law_data, model, controller, s,
+                                                              dth_ref)
+            F0 = np.zeros(6)
+            x, label = starting_state(model, controller, initial_state, s, dth_ref[0],
+                                      None, None, F0, affine=affine)
+            th0, dth0 = motor_state(model, x)
+            u_prev = controller(s.u[0], s.theta[0], dth_ref[0], th0, dth0)
+        elif not single and table[i - 1]["kind"] == "single":     # the swing sole lands
+            v_before = model.held_jacobian(x[:model.n]) @ x[model.n:2 * model.n]
+            err = model.residual(x[:model.n])
+            x = model.impact(x)
+            events.append({"event": "touch-down", "side": other, "t": float(t0),
+                           "velocity": v_before.tolist(), "position_error": err.tolist(),
+                           "rows": list(model.rows)})
+        if law.carries_input:
+            law.start(law_data, u_prev)
+        ns, rho = substeps_for(model, dt, K, x, s, substeps)
+        ns_used, rho_max = max(ns_used, ns), max(rho_max, rho if np.isfinite(rho) else 0.0)
+        cl = closed_loop(model, dt, ns, compile=compile, law=law)
+        Xp, Up = cl.run(x, s.theta[:K], dth_ref[:K], s.u[:K], controller.kp, controller.kv,
+                        law_data=law_data, parameters=model.parameters)
+        kb = first_bad(Xp, model)
+        good = Xp.shape[0] if kb is None else kb
+        if X is None:
+            X = np.full((M, Xp.shape[1]), np.nan)
+        X[rows[:good]] = Xp[:good]
+        U[rows[:min(good, K)]] = Up[:min(good, K)]
+        phase_of[rows] = i
+        # what the feet do (world frame); a switch instant is the later phase's
+        for side in soles:
+            feet[side]["wrench"][rows] = 0.0
+            feet[side]["cop"][rows] = np.nan
+            feet[side]["loaded"][rows] = False
+        if good:
+            Ug = np.vstack([Up, Up[-1:]])[:good]
+            _, P, w = cl.evaluate_post(Xp[:good], Ug, parameters=model.parameters)
+            rec["load"][rows[:good]] = P
+            Rw = _rz(psi)
+            zl = zmp_from_wrench(w)
+            rec["zmp"][rows[:good]] = (np.c_[zl, np.zeros(good)] @ Rw.T + origin)[:, :2]
+            q = Xp[:good, :model.n]
+            if single:
+                w_root = w
+            else:
+                Fo = np.asarray(model.evaluate("closure_wrench", Xp[:good], Ug), float)
+                po = np.asarray(model.base.point(q, soles[other]), float).reshape(-1, 3)
+                w_root = w.copy()
+                w_root[:, 0:3] -= Fo[:, 0:3]
+                w_root[:, 3:6] -= Fo[:, 3:6] + np.cross(po, Fo[:, 0:3])
+                rec["residual"][rows[:good]] = np.max(np.abs(
+                    np.atleast_2d(model.residual(q))), axis=1)
+                _store_foot(feet[other], rows[:good], Fo, po, Rw, origin)
+            _store_foot(feet[stance], rows[:good], w_root, np.zeros((good, 3)), Rw, origin)
+            for side in soles:
+                p_local = np.asarray(rob_model.point(q, soles[side]), float).reshape(-1, 3)
+                feet[side]["sole"][rows[:good]] = p_local @ Rw.T + origin
+        phases_out.append({"kind": ph["kind"], "stance": stance, "t0": t0, "t1": t1,
+                           "substeps": ns, "rows": list(model.rows) if not single else []})
+        say(f"[walk simulation] phase {i} ({ph['kind']} support on the {stance} sole, "
+            f"{t0:.3f} - {t1:.3f} s): {'ok' if kb is None else 'diverged'}, RK4 x {ns}")
+        if kb is not None:
+            status, success = "diverged", False
+            t_fail = float(t_all[rows[kb]])
+            m_good = int(rows[kb])
+            message = f"diverged at t = {t_fail:.4g} s in phase {i} ({ph['kind']} support)"
+            break
+        x = Xp[-1].copy()
+        u_prev = Up[-1] if K else u_prev
+        lifts_root = i + 1 < len(table) and table[i + 1]["stance"] != stance
+        if not single and lifts_root:
+            # rooted at the other sole from here on: the state is the same
+            q = x[:model.n]
+            p_o = np.asarray(model.base.point(q, soles[other]), float).ravel()
+            yaw = held_values(model.base, q, soles[other])[5]
+            origin = origin + _rz(psi) @ np.r_[p_o[:2], 0.0]
+            psi = psi + float(np.arcsin(np.clip(yaw, -1.0, 1.0)))
+            events.append({"event": "lift-off", "side": stance, "t": float(t1),
+                           "new_root": other, "root_at": origin[:2].tolist(),
+                           "root_yaw": psi})
+        elif not single and i + 1 < len(table):
+            events.append({"event": "lift-off", "side": other, "t": float(t1)})
+    if success:
+        message = (f"simulated {t_all[-1]:.4g} s of walk in {len(table)} phases, "
+                   f"{M - 1} control periods of {dt * 1e3:.4g} ms under the {law.name} law")
+    sl = slice(0, m_good)
+    base0 = cached_model(plant_st.robots[table[0]["stance"]])
+    q, dq, th_ae, dth_ae = base0.split_state(X[sl])
+    theta, dtheta = base0.motor_angles(q, th_ae), base0.motor_angles(dq, dth_ae)
+    wall = time.perf_counter() - wall0
+    sim = WalkSimulation(
+        t=frozen(t_all[sl]), phase=np.asarray(phase_of[sl]), q=frozen(q), dq=frozen(dq),
+        theta=frozen(theta), dtheta=frozen(dtheta), xi=frozen(base0.deflection(q, th_ae)),
+        u=frozen(U[sl]), load=frozen(rec["load"][sl]), zmp=frozen(rec["zmp"][sl]),
+        closure_residual=frozen(rec["residual"][sl]),
+        feet={side: {k: (frozen(v[sl]) if v.dtype != bool else np.asarray(v[sl]))
+                     for k, v in d.items()} for side, d in feet.items()},
+        q_ref=frozen(g["q"][sl]), theta_ref=frozen(g["theta"][sl]), u_ref=frozen(g["u"][sl]),
+        zmp_ref=frozen(g["zmp"][sl]),
+        feet_ref={side: {k: np.asarray(g[f"{side}_{k}"])[sl] for k in
+                         ("wrench", "cop", "at", "loaded", "sole") if f"{side}_{k}" in g}
+                  for side in soles},
+        events=events, phases=phases_out, success=success, status=status, message=message,
+        t_fail=t_fail, joint_names=tuple(reference.joint_names),
+        motor_names=tuple(reference.motor_names), kind=str(reference.kind), law=law.name,
+        dt=dt, substeps=ns_used, spectral_radius=rho_max, initial_state=str(initial_state),
+        wall_time=wall)
+    say(f"[walk simulation] {message} ({wall:.1f} s)")
+    return sim
+
+
+def _store_foot(rec: dict, rows, w, p_local, Rw, origin) -> None:
+    """A foot's wrench (robot on ground, moment about the sole point ``p_local``, the
+    root's frame) as world wrench, CoP and load flag on ``rows``."""
+    wf = np.c_[w[:, 0:3] @ Rw.T, w[:, 3:6] @ Rw.T]
+    rec["wrench"][rows] = wf
+    loaded = wf[:, 2] < 0.0
+    rec["loaded"][rows] = loaded
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cop = zmp_from_wrench(wf)
+    p_world = p_local @ Rw.T + origin
+    rec["cop"][rows] = np.where(loaded[:, None], cop + p_world[:, :2], np.nan)
