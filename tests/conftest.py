@@ -140,3 +140,18 @@ def soft_rigid(soft_problem, soft_model):
 def soft_elastic(soft_problem, soft_rigid):
     """halfstep13_soft's elastic reference, warm-started from the rigid one."""
     return _synthesize(soft_problem, reference="elastic", warm_start=soft_rigid)
+
+
+# --------------------------------------------------------------------- walk13, two steps
+@pytest.fixture(scope="session")
+def walk13_two_steps():
+    """``(problem, {"rigid": ..., "elastic": ...})``: problems/walk13.toml with two steps
+    and 8 intervals per single support, its rigid walk and its elastic walk warm-started
+    from it (tests/ocp/test_walk_solved.py, tests/simulation/test_walk_simulation.py)."""
+    import flexitraj as ft
+    from flexitraj.ocp.walking import synthesize_walk
+    problem = ft.load_problem(PROBLEMS / "walk13.toml",
+                              overrides=["task.steps=2", "transcription.intervals=8"])
+    rigid = synthesize_walk(problem, reference="rigid")
+    elastic = synthesize_walk(problem, reference="elastic", warm_start=rigid)
+    return problem, {"rigid": rigid, "elastic": elastic}

@@ -237,7 +237,7 @@ class ClosedChainModel(ElasticModel):
         """The state (nx,) just after the sole is put down at the state ``x`` (nx,): a
         perfectly inelastic impact, ``dq+ = dq - H^-1 J_g^T (J_g H^-1 J_g^T)^-1 J_g dq``
         (``H`` with the rigid motors' armature), the held rows' velocity brought to zero
-        with the least kinetic energy; the motor rotors behind springs keep their
+        the velocity change of least kinetic energy (Gauss); the motor rotors behind springs keep their
         velocity (a spring passes no impulse)."""
         x = np.array(x, float)
         n = self.n

@@ -27,6 +27,7 @@ The world frame is the reference's (the walk's first root sole at the origin).
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -75,6 +76,30 @@ def _phase_sample(g: dict, rows: np.ndarray, t0: float, origin) -> ReferenceSamp
                            ddtheta=ddth, u=g["u"][rows], load=g["load"][rows],
                            wrench=np.full((t.size, 6), np.nan),
                            zmp=g["zmp"][rows] - np.asarray(origin, float)[:2])
+
+
+def phase_reference(problem: Problem, reference, i: int):
+    """A walk's single support ``i`` alone as a half-step-like case: ``(problem_i,
+    reference_i)``, the problem with its robot (true parameters) rooted at the phase's
+    stance sole and the phase's :class:`PhaseReference` (local time, its frame), for
+    :func:`flexitraj.simulate` on any plant (the welded MuJoCo check of a walk)."""
+    from flexitraj.ocp.walking import Stances
+    table = reference.phase_table()
+    ph = table[i]
+    if ph["kind"] != "single":
+        raise ValueError(f"phase {i} is a double support: only a single support stands alone")
+    dt = float(problem.control.dt)
+    g = reference.grid(dt)
+    rows = np.arange(int(round(ph["t0"] / dt)), int(round(ph["t1"] / dt)) + 1)
+    s = _phase_sample(g, rows, ph["t0"], np.append(ph["root_at"], 0.0))
+    robot = Stances(problem.robot, problem.task).robots[ph["stance"]]
+    est = float(getattr(reference, "elasticity_estimate", np.inf))
+    if not np.isfinite(est):
+        est = float(problem.reference.elasticity_estimate)
+    design = cached_model(Stances(problem.robot.scaled_elasticity(est),
+                                  problem.task).robots[ph["stance"]])
+    return replace(problem, robot=robot), PhaseReference(reference.kind, ph["t1"] - ph["t0"],
+                                                         s, est, design)
 
 
 def held_rows(model, q_start, q_end, sole: str) -> tuple:

@@ -27,11 +27,10 @@ SMALL = ["task.steps=2", "transcription.intervals=8"]
 
 
 @pytest.fixture(scope="module")
-def two_steps():
-    problem = ft.load_problem(WALK, overrides=SMALL)
-    rigid = synthesize_walk(problem, reference="rigid")
-    elastic = synthesize_walk(problem, reference="elastic", warm_start=rigid)
-    return problem, {"rigid": rigid, "elastic": elastic}
+def two_steps(walk13_two_steps):
+    """tests/conftest.py's ``walk13_two_steps`` (two steps, 8 intervals per single
+    support), solved once per run."""
+    return walk13_two_steps
 
 
 @pytest.mark.parametrize("kind", ["rigid", "elastic"])

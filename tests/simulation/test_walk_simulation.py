@@ -1,0 +1,202 @@
+"""A walk in closed loop on flexitraj's own plant (flexitraj.simulation.walking), checked
+against independent references:
+
+* the double support's plant (model.closed_chain) against the constrained dynamics
+  written from the inertia matrix (CRBA) and finite-difference Jacobians of the held rows:
+  ``[H J^T; J 0] [ddq; mu] = [tau - h; -dJ dq - 2 omega J dq]``;
+* the inelastic impact against its definition (the held rows' velocity zero, the
+  velocity change of least kinetic energy: Gauss's principle);
+* the compiled RK4 closed loop against scipy's Radau (tight tolerances, restarted at every
+  control sample with the held input), across a touch-down and across a lift-off where
+  the robot is re-rooted at its other sole;
+* the feet's wrenches, both feet's ZMP and the closure along a whole walk under every law;
+* single support welded in MuJoCo against flexitraj's plant (the half step's check).
+"""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexitraj.analysis.walk import walk_tracking_metrics
+from flexitraj.model.cache import cached_model
+from flexitraj.model.closed_chain import ROWS, ClosedChainModel, armature, held_values
+from flexitraj.ocp.walking import Stances
+from flexitraj.simulation.walking import simulate_walk
+
+
+@pytest.fixture(scope="module")
+def walk(walk13_two_steps):
+    return walk13_two_steps
+
+
+@pytest.fixture(scope="module")
+def pd_run(walk):
+    problem, refs = walk
+    return simulate_walk(problem, refs["elastic"])
+
+
+def _closed(problem, rows=ROWS[:5], seed=0):
+    st = Stances(problem.robot, problem.task)
+    base = cached_model(st.robots[st.root], force_point="l_sole")
+    rng = np.random.default_rng(seed)
+    q = 0.05 * rng.standard_normal(base.n)
+    model = ClosedChainModel(base, sole="l_sole", rows=rows,
+                             target=held_values(base, q, "l_sole") + 1e-3)
+    x = np.r_[q, 0.3 * rng.standard_normal(base.n), q[base.index_AE] - 0.01,
+              0.1 * rng.standard_normal(base.n_theta)]
+    return base, model, x, rng.standard_normal(base.nu)
+
+
+def _held_jacobian_fd(base, q, rows, eps=1e-6):
+    idx = [ROWS.index(r) for r in rows]
+    return np.stack([(held_values(base, q + eps * e, "l_sole")[idx]
+                      - held_values(base, q - eps * e, "l_sole")[idx]) / (2 * eps)
+                     for e in np.eye(base.n)], axis=1)
+
+
+def test_closed_chain_dynamics_against_the_constrained_equations(walk):
+    problem, _ = walk
+    base, model, x, u = _closed(problem)
+    n = base.n
+    q, dq = x[:n], x[n:2 * n]
+    H = base.mass_matrix(q) + np.diag(armature(base))
+    free = base.state_derivative(x, u, np.zeros(6))            # no contact
+    J = _held_jacobian_fd(base, q, model.rows)
+    h = 1e-5
+    dJdq = (_held_jacobian_fd(base, q + h * dq, model.rows)
+            - _held_jacobian_fd(base, q - h * dq, model.rows)) / (2 * h) @ dq
+    g = model.residual(q)
+    w = model.omega
+    k = J.shape[0]
+    K = np.block([[H, J.T], [J, np.zeros((k, k))]])
+    rhs = np.r_[H @ free[n:2 * n], -dJdq - 2 * w * (J @ dq) - w ** 2 * g]
+    ddq = np.linalg.solve(K, rhs)[:n]
+    dx = model.state_derivative(x, u)
+    assert np.max(np.abs(dx[n:2 * n] - ddq)) < 1e-5 * np.max(np.abs(ddq))
+    # the rest of the state derivative is the free robot's (the motors behind springs)
+    np.testing.assert_allclose(np.r_[dx[:n], dx[2 * n:]], np.r_[free[:n], free[2 * n:]],
+                               rtol=0, atol=1e-9)
+    # the wrench: its generalized force is J^T mu (the robot's ground wrench is F)
+    F = model.closure_wrench(x, u)
+    J6 = base.jacobian(q, "l_sole")
+    gen = -J6.T @ F
+    mu = np.linalg.lstsq(J.T, gen, rcond=None)[0]
+    np.testing.assert_allclose(J.T @ mu, gen, atol=1e-8 * np.max(np.abs(gen)))
+
+
+def test_impact_holds_the_sole_with_the_least_kinetic_energy(walk):
+    problem, _ = walk
+    base, model, x, _ = _closed(problem, seed=1)
+    n = base.n
+    xp = model.impact(x)
+    q, dq, dqp = x[:n], x[n:2 * n], xp[n:2 * n]
+    J = _held_jacobian_fd(base, q, model.rows)
+    assert np.max(np.abs(J @ dqp)) < 1e-6 * np.max(np.abs(J @ dq))
+    H = base.mass_matrix(q) + np.diag(armature(base))
+    # Gauss: of the velocities that hold the rows (dqp + a null-space direction), dqp
+    # is the nearest to dq in the kinetic-energy metric
+    N = np.linalg.svd(J)[2][J.shape[0]:].T
+    rng = np.random.default_rng(2)
+    e0 = (dqp - dq) @ H @ (dqp - dq)
+    for _ in range(5):
+        v = dqp + N @ (1e-2 * rng.standard_normal(N.shape[1]))
+        assert (v - dq) @ H @ (v - dq) > e0
+    np.testing.assert_array_equal(xp[2 * n:], x[2 * n:])     # the rotors keep theirs
+
+
+@pytest.mark.parametrize("window", [(1.28, 1.33), (1.43, 1.48)],
+                         ids=["touch-down", "lift-off-and-reroot"])
+def test_walk_simulator_against_radau_across_a_switch(walk, pd_run, window):
+    """From the run's state at ``window[0]``, Radau (rtol 1e-10) with the run's held
+    inputs through the switch (the impact and the held sole's place taken from the run's
+    events, or the re-rooting) reaches the run's states to RK4's accuracy."""
+    problem, refs = walk
+    sim = pd_run
+    st = Stances(problem.robot, problem.task)
+    dt = sim.dt
+    k0, k1 = int(round(window[0] / dt)), int(round(window[1] / dt))
+    table = refs["elastic"].phase_table()
+    soles = {"left": problem.task.walk.left_sole, "right": problem.task.walk.right_sole}
+    base0 = cached_model(st.robots[st.root])
+    x = np.r_[sim.q[k0], sim.dq[k0], sim.theta[k0][base0.motor_is_AE],
+              sim.dtheta[k0][base0.motor_is_AE]]
+    worst = 0.0
+    for k in range(k0, k1):
+        tk = k * dt
+        i = int(sim.phase[k])
+        ph = table[i]
+        other = "left" if ph["stance"] == "right" else "right"
+        if ph["kind"] == "single":
+            model = cached_model(st.robots[ph["stance"]])
+        else:
+            base = cached_model(st.robots[ph["stance"]], force_point=soles[other])
+            rows = tuple(sim.phases[i]["rows"])
+            if abs(tk - ph["t0"]) < 1e-9 and table[i - 1]["kind"] == "single":
+                target = held_values(base, x[:base.n], soles[other])
+                model = ClosedChainModel(base, sole=soles[other], rows=rows, target=target)
+                x = model.impact(x)
+            elif k == k0 or abs(tk - ph["t0"]) < 1e-9:
+                target = held_values(base, x[:base.n], soles[other])
+                model = ClosedChainModel(base, sole=soles[other], rows=rows, target=target)
+        u = sim.u[k]
+        sol = solve_ivp(lambda _t, y: np.asarray(model.state_derivative(y, u), float).ravel(),
+                        (0.0, dt), x, method="Radau", rtol=1e-10, atol=1e-12)
+        x = sol.y[:, -1]
+        run = np.r_[sim.q[k + 1], sim.dq[k + 1], sim.theta[k + 1][base0.motor_is_AE],
+                    sim.dtheta[k + 1][base0.motor_is_AE]]
+        worst = max(worst, float(np.max(np.abs(x[:base0.n] - run[:base0.n]))))
+        x = run if k + 1 < k1 else x         # restart from the run (per-sample error)
+    assert worst < 1e-7
+
+
+def test_walk_runs_every_phase_under_every_law(walk, pd_run):
+    """The elastic walk (two steps, 8 intervals per single support) tracked under every
+    law: every phase runs, the soles are held, the two feet's wrenches make up both
+    feet's ZMP and the tracking stays within what the coarse reference allows."""
+    problem, refs = walk
+    ref = refs["elastic"]
+    runs = {"pd": pd_run}
+    for law in ("pd+torque", "tvlqr", "pd+zmp"):
+        runs[law] = simulate_walk(replace(problem, control=replace(problem.control, law=law)),
+                                  ref)
+    for law, sim in runs.items():
+        assert sim.success, (law, sim.message)
+        assert [p["kind"] for p in sim.phases] == ["double", "single"] * 2 + ["double"]
+        m = walk_tracking_metrics(sim, foot=problem.robot.foot, root=ref.stats["root_side"],
+                                  weight=ref.weight)
+        assert m["closure_residual_max"] < 1e-6, law
+        assert m["link_error_max"] < 0.05, law
+        # both feet's wrench about the origin has the run's ZMP
+        w = np.zeros((sim.t.size, 6))
+        for side in ("left", "right"):
+            f = np.asarray(sim.feet[side]["wrench"])
+            p = np.asarray(sim.feet[side]["sole"])
+            w[:, :3] += f[:, :3]
+            w[:, 3:] += f[:, 3:] + np.cross(p, f[:, :3])
+        zmp = np.c_[-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]]
+        assert np.max(np.abs(zmp - sim.zmp)) < 1e-9, law
+    # one lift-off re-roots the robot at the sole it stepped on, near its planned place
+    lift = [ev for ev in pd_run.events if ev["event"] == "lift-off" and "new_root" in ev]
+    assert len(lift) == 1
+    planned = [p["root_at"] for p in ref.phase_table() if p["stance"] == lift[0]["new_root"]]
+    assert np.linalg.norm(np.subtract(lift[0]["root_at"], planned[0])) < 2e-3
+
+
+def test_single_support_welded_in_mujoco_agrees_with_flexitraj(walk):
+    """A walk's single support on the root sole, from the reference's state: MuJoCo's
+    welded plant and flexitraj's agree as on the half step."""
+    pytest.importorskip("mujoco")
+    import flexitraj as ft
+    from flexitraj.simulation.walking import phase_reference
+    problem, refs = walk
+    ref = refs["elastic"]
+    i = next(k for k, p in enumerate(ref.phase_table())
+             if p["kind"] == "single" and p["stance"] == ref.stats["root_side"])
+    prob, pref = phase_reference(problem, ref, i)
+    own = ft.simulate(prob, pref, initial_state="reference", duration=0.2)
+    mj = ft.simulate(prob, pref, initial_state="reference", duration=0.2, plant="mujoco")
+    assert own.success and mj.success
+    assert np.max(np.abs(own.q - mj.q)) < 1e-6
