@@ -102,7 +102,7 @@ def _reference_summary(ref, problem) -> str:
 
 
 def _no_walk(problem) -> None:
-    """Walks are planned, not simulated yet (:func:`flexitraj.cli.walking.no_closed_loop`)."""
+    """``compare --laws`` is the half step's (:func:`flexitraj.cli.walking.no_closed_loop`)."""
     from flexitraj.cli.walking import no_closed_loop
     no_closed_loop(problem)
 
@@ -184,7 +184,9 @@ def _sim_failure(sim) -> str:
 def simulate(args) -> int:
     from flexitraj.analysis.metrics import comparison_table, to_markdown
     problem = _problem(args)
-    _no_walk(problem)
+    if problem.task is not None and problem.task.walk is not None:
+        from flexitraj.cli.walking import simulate_walk_command
+        return simulate_walk_command(args, problem)
     _check_results_root(args)
     if args.run and not args.force:
         _check_free(_run_folder(args, problem, "simulate"))

@@ -4,13 +4,14 @@ phases, metrics and figures; the closed loop of a walk is not in flexitraj yet."
 from __future__ import annotations
 
 import shutil
+import sys
 import time
 
 from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root, _command,
                                    _comparison_folders, _publish_staged, _run_folder,
                                    _save_failed, _say, _stage)
 from flexitraj.description.validate import check_elastic_reference
-from flexitraj.errors import EXIT_OK, ProblemError, SolverError
+from flexitraj.errors import EXIT_FAILED, EXIT_OK, ProblemError, SolverError
 
 #: the walk metrics a summary prints, with their units and scale
 _LINES = (("cop_excursion_max", "max CoP° outside its sole (foot loaded >= 5 %)", 1e3, "mm"),
@@ -115,6 +116,100 @@ def walk_table(metrics: dict) -> str:
     return "\n".join(out)
 
 
+_TRACKING = (("zmp_error_max", "max ZMP error", 1e3, "mm"),
+             ("zmp_error_rms", "RMS ZMP error", 1e3, "mm"),
+             ("left_cop_error_max", "max left CoP error", 1e3, "mm"),
+             ("right_cop_error_max", "max right CoP error", 1e3, "mm"),
+             ("left_cop_outside_time", "left CoP outside its sole", 1.0, "s"),
+             ("right_cop_outside_time", "right CoP outside its sole", 1.0, "s"),
+             ("link_error_max", "max link error", 1e3, "mrad"),
+             ("motor_error_max", "max motor error", 1e3, "mrad"),
+             ("slip_max", "max foot slip", 1e3, "mm"),
+             ("fall_time", "fell at", 1.0, "s"))
+
+
+def closed_loop_walk(problem, ref, args):
+    """``(sim, metrics)``: the walk ``ref`` tracked on ``args.plant`` (default flexitraj's)
+    under the problem's law, and its tracking metrics
+    (:func:`flexitraj.analysis.walk.walk_tracking_metrics`, on the floor also ``fell``,
+    ``fall_time``, ``slip_max``)."""
+    from flexitraj.analysis.walk import walk_tracking_metrics
+    from flexitraj.simulation.simulator import simulate
+    plant = getattr(args, "plant", None) or "flexitraj"
+    _say(args, f"simulating the {ref.kind} walk on the {plant} plant under the "
+               f"{problem.control.law} law")
+    try:
+        sim = simulate(problem, ref, plant=plant, verbose=not args.quiet)
+    except ValueError as exc:
+        raise ProblemError(str(exc), field="--plant") from None
+    met = walk_tracking_metrics(sim, foot=problem.robot.foot, root=ref.stats["root_side"],
+                                weight=ref.weight)
+    met["success"] = bool(sim.success)
+    met["status"] = sim.status
+    if sim.plant == "mujoco-floor":
+        met["fell"] = bool(sim.extra["fell"])
+        met["fall_time"] = sim.extra["fall_time"]
+        met["slip_max"] = max(sim.extra["slip_max"].values())
+        met["contacts"] = sim.extra["contacts"]
+    return sim, met
+
+
+def tracking_table(metrics: dict) -> str:
+    """A markdown table of closed-loop walk metrics, one column per run."""
+    kinds = list(metrics)
+    out = ["| closed loop | " + " | ".join(kinds) + " |", "|---|" + "---:|" * len(kinds)]
+    out.append("| status | " + " | ".join(str(metrics[k].get("status")) for k in kinds) + " |")
+    for key, label, scale, unit in _TRACKING:
+        if not any(metrics[k].get(key) is not None for k in kinds):
+            continue
+        cells = ["" if metrics[k].get(key) is None else f"{scale * float(metrics[k][key]):.4g}"
+                 for k in kinds]
+        out.append(f"| {label} [{unit}] | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def simulate_walk_command(args, problem) -> int:
+    """``flexitraj simulate`` on a walk: the reference (``--reference-result`` of a saved
+    walk, or solved), tracked on ``--plant``; the table, and a run folder with the
+    reference, the tracking metrics and the figure of the ZMP and the feet over time."""
+    from flexitraj import plots
+    from flexitraj.analysis.walk import walk_metrics
+    from flexitraj.results.run import Run, load, save
+    _check_scheme(args, problem)
+    _check_results_root(args)
+    if args.reference_result:
+        try:
+            ref = load(args.reference_result).reference
+        except (OSError, ValueError, KeyError) as exc:
+            raise ProblemError(f"cannot load the run: {exc}", field="--reference-result") \
+                from None
+        if ref is None or not hasattr(ref, "phase_table"):
+            raise ProblemError(f"{args.reference_result} holds no walk",
+                               field="--reference-result")
+    else:
+        if args.reference == "elastic":
+            check_elastic_reference(problem)
+        ref = _synthesize_walk(problem, args, args.reference)
+    sim, met = closed_loop_walk(problem, ref, args)
+    table = tracking_table({f"{ref.kind} on {sim.plant}": met})
+    print(table)
+    folder = _run_folder(args, problem, f"simulate-{ref.kind}")
+    figs = plots.walk_figures(ref, foot=problem.robot.foot)
+    figs["walk_tracking"] = plots.plot_walk_tracking({f"{ref.kind} reference": sim})
+    run = Run(reference=ref, figures=figs,
+              metrics={"reference": walk_metrics(ref, foot=problem.robot.foot),
+                       "closed_loop": met},
+              info={"command": _command(args), "plant": sim.plant, "law": sim.law,
+                    "table_markdown": table}, problem=problem)
+    path = save(run, folder, problem=problem, force=args.force)
+    print(f"saved {path}" + ("" if sim.success else " (closed loop failed)"))
+    if not sim.success:
+        print(f"flexitraj: failed: the walk's closed loop {sim.status}: {sim.message}",
+              file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 def compare_walk(args, problem) -> int:
     """``flexitraj compare`` on a walk: the rigid and the elastic reference (warm-started
     from the rigid one), each saved as a run, and a comparison folder with their table and
@@ -130,13 +225,25 @@ def compare_walk(args, problem) -> int:
     metrics = {k: walk_metrics(r, foot=problem.robot.foot) for k, r in refs.items()}
     for k, r in refs.items():
         print(walk_summary(r, metrics[k]))
+    sims, loops = {}, {}
+    if not getattr(args, "no_simulate", False):
+        for k, r in refs.items():
+            sims[k], loops[k] = closed_loop_walk(problem, r, args)
     folder, runs = _comparison_folders(args, problem, refs)
     stage = _stage(folder)
     try:
         for k, r in refs.items():
             _save_walk(stage / runs[k].name, problem, args, r, metrics[k])
         table = walk_table(metrics)
+        if loops:
+            table += "\n\n" + tracking_table({f"{k} reference": m for k, m in loops.items()})
+            for k in loops:
+                metrics[k] = dict(metrics[k], closed_loop=loops[k])
         figures = compare_figures(refs, problem.robot.foot)
+        if sims:
+            from flexitraj import plots
+            figures["walk_tracking"] = plots.plot_walk_tracking(
+                {f"{k} reference": sm for k, sm in sims.items()})
         run = Run(figures=figures, metrics=metrics, problem=problem,
                   info={"runs": {k: str(v) for k, v in runs.items()}, "walk": True,
                         "table_markdown": table, "command": _command(args)})
@@ -168,12 +275,12 @@ def compare_figures(refs: dict, foot) -> dict:
 
 
 def no_closed_loop(problem) -> None:
-    """The closed loop of a walk (across its stance switches) is not in flexitraj yet."""
+    """``compare --laws`` (the laws-and-estimates table) is the half step's."""
     if is_walk(problem):
-        raise ProblemError("a walk is planned (optimize, compare) but not yet simulated in "
-                           "closed loop: its stance switches are not in the simulators",
+        raise ProblemError("compare --laws is the half step's: a walk is compared under one "
+                           "law at a time ([control] law, flexitraj compare)",
                            file=problem.file, table="task", field="kind")
 
 
-__all__ = ["compare_walk", "is_walk", "no_closed_loop", "optimize_walk", "walk_summary",
-           "walk_table"]
+__all__ = ["closed_loop_walk", "compare_walk", "is_walk", "no_closed_loop", "optimize_walk",
+           "simulate_walk_command", "tracking_table", "walk_summary", "walk_table"]

@@ -236,9 +236,9 @@ class ClosedChainModel(ElasticModel):
     def impact(self, x) -> np.ndarray:
         """The state (nx,) just after the sole is put down at the state ``x`` (nx,): a
         perfectly inelastic impact, ``dq+ = dq - H^-1 J_g^T (J_g H^-1 J_g^T)^-1 J_g dq``
-        (``H`` with the rigid motors' armature), the held rows' velocity brought to zero
-        the velocity change of least kinetic energy (Gauss); the motor rotors behind springs keep their
-        velocity (a spring passes no impulse)."""
+        (``H`` with the rigid motors' armature): the held rows' velocity brought to zero
+        by the velocity change of least kinetic energy (Gauss); the motor rotors behind
+        springs keep their velocity (a spring passes no impulse)."""
         x = np.array(x, float)
         n = self.n
         q, dq = x[:n], x[n:2 * n]

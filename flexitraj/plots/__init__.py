@@ -27,12 +27,12 @@ from flexitraj.plots.run import (plot_deflections, plot_link_error, plot_load_to
 from flexitraj.plots.stick import animate_stick_figure, plot_stick_figure
 from flexitraj.plots.sweeps import plot_laws, sweep_summary_figures
 from flexitraj.plots.walk import (plot_walk_feet, plot_walk_joints, plot_walk_stick,
-    plot_walk_top, plot_walk_zmp_paths, walk_figures)
+    plot_walk_top, plot_walk_tracking, plot_walk_zmp_paths, walk_figures)
 
 __all__ = ["REF_STYLE", "SIM_STYLE", "WRENCH", "animate_stick_figure", "new_figure",
            "plot_deflections", "plot_floor", "plot_floor_stick", "plot_laws",
            "plot_link_error", "plot_load_torques", "plot_motor_angles", "plot_motor_error",
            "plot_stick_figure", "plot_walk_feet", "plot_walk_joints", "plot_walk_stick",
-           "plot_walk_top", "plot_walk_zmp_paths", "plot_wrench", "plot_zmp_path",
+           "plot_walk_top", "plot_walk_tracking", "plot_walk_zmp_paths", "plot_wrench", "plot_zmp_path",
            "plot_zmp_paths", "plot_zmp_time", "save_figures", "standard_figures",
            "sweep_summary_figures", "walk_figures"]

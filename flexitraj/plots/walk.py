@@ -218,3 +218,35 @@ def walk_figures(walk, *, foot=None) -> dict:
 
 __all__ = ["plot_walk_feet", "plot_walk_joints", "plot_walk_stick", "plot_walk_top",
            "plot_walk_zmp_paths", "walk_figures"]
+
+
+def plot_walk_tracking(runs: dict, *, title: str | None = None):
+    """A walk's closed-loop runs against their references over time: the ZMP's x and y
+    (run and ZMP°) and each foot's normal force (run and plan).
+
+    Parameters
+    ----------
+    runs : dict
+        ``{label: WalkSimulation}``.
+    """
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    for k, (label, sim) in enumerate(runs.items()):
+        c = f"C{k}"
+        t = np.asarray(sim.t)
+        for j, name in enumerate(("x", "y")):
+            ax[j].plot(t, 1e3 * np.asarray(sim.zmp)[:, j], c, lw=1.2, label=f"{label}: ZMP")
+            ax[j].plot(t, 1e3 * np.asarray(sim.zmp_ref)[:, j], c, lw=0.8, ls="--",
+                       label=f"{label}: ZMP°")
+            ax[j].set_ylabel(f"ZMP {name} [mm]")
+        for side, ls in (("left", "-"), ("right", ":")):
+            ax[2].plot(t, -np.asarray(sim.feet[side]["wrench"])[:, 2], c, ls=ls, lw=1.0,
+                       label=f"{label}: {side} foot")
+    ax[2].set_ylabel("normal force [N]")
+    ax[2].set_xlabel("t [s]")
+    ax[0].legend(fontsize=7, ncol=2)
+    ax[2].legend(fontsize=7, ncol=2)
+    first = next(iter(runs.values()))
+    fig.suptitle(title or f"the walk in closed loop ({first.plant}, {first.law} law)")
+    fig.tight_layout()
+    return fig

@@ -64,6 +64,27 @@ def last_input(law, data, cl, model, controller, s, dtheta_ref, X, U, K, F_K) ->
     return law.output(data, controller, model, K, X[K], s, dtheta_ref, zmp)
 
 
+def _simulate_walk(problem, reference, *, plant, initial_state, gains, substeps, compile,
+                   verbose, unsupported: dict):
+    """:func:`simulate` of a walk's reference: flexitraj's plant phase by phase
+    (:func:`flexitraj.simulation.walking.simulate_walk`) or the free robot on the MuJoCo
+    floor (:func:`flexitraj.simulation.mujoco_walk.simulate_walk_mujoco`)."""
+    given = [k for k, v in unsupported.items() if v is not None]
+    if given:
+        raise ValueError(f"a walk is simulated without {', '.join(given)}")
+    if plant == "flexitraj":
+        from flexitraj.simulation.walking import simulate_walk
+        return simulate_walk(problem, reference, initial_state=initial_state, gains=gains,
+                             substeps=substeps, compile=compile, verbose=verbose)
+    if plant == "mujoco-floor":
+        from flexitraj.simulation.mujoco_walk import simulate_walk_mujoco
+        return simulate_walk_mujoco(problem, reference, initial_state=initial_state,
+                                    gains=gains, substeps=substeps, verbose=verbose)
+    raise ValueError(f"plant {plant!r}: a walk runs on 'flexitraj' (its soles held phase by "
+                     "phase) or 'mujoco-floor' (free on the floor); MuJoCo welded holds one "
+                     "sole only")
+
+
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
              initial_state=None, dtheta0=None, ddtheta0=None, push: Push | None = None,
              gains=None, duration: float | None = None, substeps: int | None = None,
@@ -110,12 +131,23 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         the stance foot free on a floor (:mod:`flexitraj.simulation.mujoco_loop`). Every
         ``[control] law`` runs on every plant.
 
+    A walk's reference (``phase_table``) is simulated phase by phase
+    (:func:`flexitraj.simulation.walking.simulate_walk`, or
+    :func:`flexitraj.simulation.mujoco_walk.simulate_walk_mujoco` on ``"mujoco-floor"``)
+    and returns a :class:`~flexitraj.simulation.result.WalkSimulation`.
+
     Returns
     -------
     Simulation
         A diverged run (NaN, ``|q| > 10 rad`` or ``|dq| > 1e3 rad/s``) stops at the last
         good sample with ``success=False``, ``status="diverged"`` and ``t_fail`` set.
     """
+    if hasattr(reference, "phase_table"):          # a walk: phase by phase
+        return _simulate_walk(problem, reference, plant=plant, initial_state=initial_state,
+                              gains=gains, substeps=substeps, compile=compile,
+                              verbose=verbose, unsupported=dict(
+                                  model=model, dtheta0=dtheta0, ddtheta0=ddtheta0, push=push,
+                                  duration=duration))
     if plant != "flexitraj":
         if plant not in PLANTS:
             raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")

@@ -102,6 +102,50 @@ def phase_reference(problem: Problem, reference, i: int):
                                                          s, est, design)
 
 
+def phase_setup(problem: Problem, reference, i: int, *, stances, grid: dict, x, law,
+                controller, estimate: float) -> dict:
+    """What a run needs to enter phase ``i`` of a walk: ``{"sample"`` (the phase's
+    reference at its control instants, local time, ZMP° in its frame), ``"dtheta"``,
+    ``"model"`` (the plant: the stance-rooted robot, or its
+    :class:`~flexitraj.model.closed_chain.ClosedChainModel` with the second sole held
+    where the state ``x`` has it, or where the reference has it when ``x`` is None),
+    ``"design"`` (the same of the estimated robot), ``"law_data"``, ``"K"``, ``"rows"``
+    (grid indices)}``. ``stances`` = (the true robot's, the estimate's)
+    :class:`~flexitraj.ocp.walking.Stances`."""
+    from flexitraj.ocp.tasks.walk import other_side
+    plant_st, design_st = stances
+    dt = controller.dt
+    ph = reference.phase_table()[i]
+    k0, k1 = int(round(ph["t0"] / dt)), int(round(ph["t1"] / dt))
+    if abs(k0 * dt - ph["t0"]) > 1e-9 or abs(k1 * dt - ph["t1"]) > 1e-9:
+        raise ValueError(f"phase {i} ({ph['t0']:g} - {ph['t1']:g} s) does not start and end "
+                         f"on the control grid of {dt:g} s")
+    rows = np.arange(k0, k1 + 1)
+    K = k1 - k0
+    task = problem.task
+    soles = {"left": task.walk.left_sole, "right": task.walk.right_sole}
+    stance, other = ph["stance"], other_side(ph["stance"])
+    s = _phase_sample(grid, rows, ph["t0"], np.append(np.asarray(ph["root_at"], float), 0.0))
+    dth_ref = np.array(s.dtheta, float)
+    if ph["kind"] == "single":
+        model = cached_model(plant_st.robots[stance])
+        design = cached_model(design_st.robots[stance])
+    else:
+        base = cached_model(plant_st.robots[stance], force_point=soles[other])
+        held = held_rows(base, s.q[0], s.q[-1], soles[other])
+        target = held_values(base, s.q[0] if x is None else x[:base.n], soles[other])
+        model = ClosedChainModel(base, sole=soles[other], rows=held, target=target)
+        dbase = cached_model(design_st.robots[stance], force_point=soles[other])
+        design = ClosedChainModel(dbase, sole=soles[other], rows=held, target=target)
+    if controller.nu != model.nu:
+        raise ValueError(f"the controller has {controller.nu} channels, the plant "
+                         f"{model.nu} motors")
+    pref = PhaseReference(reference.kind, ph["t1"] - ph["t0"], s, estimate, design)
+    law_data = law.data(problem, pref, model, controller, s, dth_ref, s.t, K)
+    return {"sample": s, "dtheta": dth_ref, "model": model, "design": design,
+            "law_data": law_data, "K": K, "rows": rows}
+
+
 def held_rows(model, q_start, q_end, sole: str) -> tuple:
     """The closed chain's directions the walk's NLP holds at the postures ``q_start``,
     ``q_end`` (:func:`flexitraj.ocp.tasks.walk.closure_rows`), by :data:`ROWS` name."""
@@ -199,34 +243,14 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
         rows = np.arange(k0, k1 + 1)
         K = k1 - k0
         stance, other = ph["stance"], other_side(ph["stance"])
-        planned = np.append(np.asarray(ph["root_at"], float), 0.0)
-        s = _phase_sample(g, rows, t0, planned)
-        dth_ref = np.array(s.dtheta, float)
         single = ph["kind"] == "single"
-        # the plant and the design model of the phase
+        setup = phase_setup(problem, reference, i, stances=(plant_st, design_st), grid=g,
+                            x=x, law=law, controller=controller, estimate=est)
+        s, dth_ref, model, law_data = setup["sample"], setup["dtheta"], setup["model"], \
+            setup["law_data"]
         rob_model = cached_model(plant_st.robots[stance])
-        if single:
-            model = rob_model
-            design = cached_model(design_st.robots[stance])
-        else:
-            base = cached_model(plant_st.robots[stance], force_point=soles[other])
-            rows_held = held_rows(base, s.q[0], s.q[-1], soles[other])
-            if x is None:
-                q_at = s.q[0]
-            else:
-                q_at = x[:base.n]
-            target = held_values(base, q_at, soles[other])   # held where it touched
-            model = ClosedChainModel(base, sole=soles[other], rows=rows_held, target=target)
-            dbase = cached_model(design_st.robots[stance], force_point=soles[other])
-            design = ClosedChainModel(dbase, sole=soles[other], rows=rows_held, target=target)
-        if controller.nu != model.nu:
-            raise ValueError(f"the controller has {controller.nu} channels, the plant "
-                             f"{model.nu} motors")
         if i == 0:
             sampling_margin(model, controller)
-        pref = PhaseReference(reference.kind, t1 - t0, s, est, design)
-        tl = s.t
-        law_data = law.data(problem, pref, model, controller, s, dth_ref, tl, K)
         if x is None:
             affine = None if law_data is None else law.affine(law_data, model, controller, s,
                                                               dth_ref)
