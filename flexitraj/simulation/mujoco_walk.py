@@ -12,8 +12,9 @@ free base is not measured); its per-phase data are those of flexitraj's walk sim
 
 Measured per run: both feet's contact wrench, CoP, tilt and slip, the touch-down and
 lift-off times against the plan, whether and when the robot fell (its centre of mass
-:data:`~flexitraj.simulation.mujoco_loop.FALL_DROP` below where it settled, or a loaded
-foot tilted beyond :data:`~flexitraj.simulation.mujoco_loop.FALL_TILT`) and the trunk's
+:data:`~flexitraj.simulation.mujoco_loop.FALL_DROP` below the reference's, or a loaded
+foot tilted beyond :data:`~flexitraj.simulation.mujoco_loop.FALL_TILT`; the centre of
+mass is compared with the reference's, whose height changes as it walks) and the trunk's
 final position error against the reference.
 """
 from __future__ import annotations
@@ -23,7 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from flexitraj.control.controller import Controller, motor_state, sampling_margin
+from flexitraj.control.controller import Controller, sampling_margin
 from flexitraj.control.laws import law as get_law
 from flexitraj.description.types import Problem
 from flexitraj.model.cache import cached_model
@@ -102,6 +103,8 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
         return hold_law.output(cur["law_data"], controller, cur["model"], 0, x, s0, d0)
     settle_time, _, _ = _settle(plant, hold, dt, ns)
     com0 = float(d.subtree_com[plant.sole_body][2])
+    com_ref = _reference_com_height(reference, g, stances[0], dt)
+    com_ref = com_ref - com_ref[0] + com0          # from where it settled
     geoms = {root: plant.sole_geom, other_side(root): plant.swing_geom}
     site = {side: mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, soles[side]) for side in soles}
     n, e = model0.n, model0.n_theta
@@ -146,7 +149,7 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
         d.ctrl[plant.act] = u
         X[k], U[k], zmp[k] = x, u, z
         _record_feet(plant, feet, geoms, site, k)
-        com_drop[k] = com0 - float(d.subtree_com[plant.sole_body][2])
+        com_drop[k] = com_ref[k] - float(d.subtree_com[plant.sole_body][2])
         if k == M - 1:
             break
         for _ in range(ns):
@@ -174,7 +177,7 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
                                       -np.asarray(g[f"{side}_wrench"])[sl, 2] >= CONTACT * weight)
                 for side in soles}
     slip = {side: _slip(feet[side]["sole"][sl], loaded[side]) for side in soles}
-    trunk_error = _trunk_error(problem, reference, plant, g) if m_good == M else None
+    trunk_error = _trunk_error(problem, reference, plant, g, stances) if m_good == M else None
     q, dq, th_ae, dth_ae = model0.split_state(X[sl])
     wall = time.perf_counter() - wall0
     sim = WalkSimulation(
@@ -205,6 +208,17 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
                "settle_time": settle_time})
     say(f"[walk on the MuJoCo floor] {message} ({wall:.1f} s)")
     return sim
+
+
+def _reference_com_height(reference, g, stances, dt) -> np.ndarray:
+    """The reference's centre-of-mass height (m,) [m] on its grid ``g`` (each phase's
+    tree, rooted on the floor)."""
+    z = np.zeros(len(g["t"]))
+    for ph in reference.phase_table():
+        rows = np.arange(int(round(ph["t0"] / dt)), int(round(ph["t1"] / dt)) + 1)
+        model = cached_model(stances.robots[ph["stance"]])
+        z[rows] = np.asarray(model.evaluate("com", np.asarray(g["q"])[rows]), float)[:, 2]
+    return z
 
 
 def _record_feet(plant, feet, geoms, site, k) -> None:
@@ -264,15 +278,21 @@ def _slip(p, on) -> float:
     return best
 
 
-def _trunk_error(problem, reference, plant, g) -> float | None:
-    """The trunk frame's final position error [m] against the reference's."""
+def _trunk_error(problem, reference, plant, g, stances) -> float | None:
+    """The trunk frame's final position error [m] against the reference's (the frame's
+    origin in the last phase's tree at the reference's last posture)."""
+    from flexitraj.model.stance import FRAME_POINT
     tf = problem.task.trunk_frame
-    names, _ = reference.stick_nodes()
-    if tf is None or tf not in names:
-        return None
     mj = plant.mj
-    sid = mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_SITE, tf)
+    sid = -1 if tf is None else mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_SITE, tf)
     if sid < 0:
         return None
-    ref = np.asarray(g["stick_p"])[-1, list(names).index(tf)]
-    return float(np.linalg.norm(np.array(plant.d.site_xpos[sid]) - ref))
+    last = reference.phase_table()[-1]
+    model = cached_model(stances[0].robots[last["stance"]])
+    q = np.asarray(g["q"])[-1]
+    if FRAME_POINT + tf in model.point_names:
+        p = np.asarray(model.point(q, FRAME_POINT + tf), float)
+    else:
+        p = model.frame(q, tf)[:3, 3]
+    p = p + np.append(np.asarray(last["root_at"], float), 0.0)
+    return float(np.linalg.norm(np.array(plant.d.site_xpos[sid]) - p))
