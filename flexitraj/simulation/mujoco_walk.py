@@ -28,7 +28,7 @@ from flexitraj.control.controller import Controller, sampling_margin
 from flexitraj.control.laws import law as get_law
 from flexitraj.description.types import Problem
 from flexitraj.model.cache import cached_model
-from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 from flexitraj.simulation.mujoco_loop import FALL_DROP, FALL_TILT, _settle
 from flexitraj.simulation.mujoco_plant import MujocoPlant
 from flexitraj.simulation.result import WalkSimulation, frozen
@@ -38,15 +38,29 @@ from flexitraj.simulation.walking import phase_setup
 #: A foot is on the floor where its normal force is at least this fraction of the weight.
 CONTACT = 0.01
 
+WELD_SUBSTEPS = 8
+"""The fewest MuJoCo steps per control period with the soles held by welds."""
 
-def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gains=None,
-                         substeps: int | None = None, integrator: str = "RK4",
-                         verbose: bool = False, progress=None) -> WalkSimulation:
-    """Simulate a walk's ``reference`` tracked by the free robot on the MuJoCo floor.
+WELD_TIME = 4
+"""The welds' time constant in MuJoCo steps (``solref``; MuJoCo asks for at least 2):
+stiff constraints, solved with the rest of the dynamics (soft, as MuJoCo's are)."""
+
+
+def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
+                         initial_state=None, gains=None, substeps: int | None = None,
+                         integrator: str = "RK4", verbose: bool = False,
+                         progress=None) -> WalkSimulation:
+    """Simulate a walk's ``reference`` tracked by the robot in MuJoCo: free on the floor,
+    or (``floor=False``, ``plant="mujoco"``) with its soles held phase by phase.
 
     Parameters are those of :func:`flexitraj.simulation.walking.simulate_walk`;
     ``integrator`` is MuJoCo's, with ``substeps`` steps per control period (default:
-    from the spectral radius of the first phase's closed loop).
+    from the spectral radius of the first phase's closed loop; at least
+    :data:`WELD_SUBSTEPS` held).
+
+    ``floor=False`` is flexitraj's plant in MuJoCo: no contacts; the stance sole (and the
+    second sole in double support) held by MuJoCo weld constraints (:data:`WELD_TIME`),
+    each switched on where its sole stands, at its pose there.
 
     Returns
     -------
@@ -92,20 +106,28 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
     x0, label = starting_state(cur["model"], controller, initial_state, s0, d0[0], None, None,
                                np.zeros(6), affine=affine)
     ns, rho = substeps_for(cur["model"], dt, cur["K"], x0, s0, substeps)
+    if not floor and substeps is None:
+        ns = max(ns, WELD_SUBSTEPS)
     # the swing box on the other sole: the floor MJCF's "swing point"
     prob_m = replace(problem, task=replace(task, swing_point=soles[other_side(root)]))
     plant = MujocoPlant(prob_m, model0, floor=True, timestep=dt / ns, integrator=integrator)
+    geoms = {root: plant.sole_geom, other_side(root): plant.swing_geom}
+    welds = None if floor else _welded(plant, geoms, dt / ns)
     mj, m, d = plant.mj, plant.m, plant.d
     plant.set_state(x0)
     hold_law = law if law.holds_itself else get_law("pd")
 
     def hold(x):
         return hold_law.output(cur["law_data"], controller, cur["model"], 0, x, s0, d0)
-    settle_time, _, _ = _settle(plant, hold, dt, ns)
+    if floor:
+        settle_time, _, _ = _settle(plant, hold, dt, ns)
+    else:
+        settle_time = 0.0
+        mj.mj_forward(m, d)
+        _hold_soles(plant, welds, _held_sides(table, 0))
     com0 = float(d.subtree_com[plant.sole_body][2])
     com_ref = _reference_com_height(reference, g, stances[0], dt)
     com_ref = com_ref - com_ref[0] + com0          # from where it settled
-    geoms = {root: plant.sole_geom, other_side(root): plant.swing_geom}
     site = {side: mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, soles[side]) for side in soles}
     n, e = model0.n, model0.n_theta
     X = np.full((M, model0.nx), np.nan)
@@ -129,6 +151,8 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
         if i != i_cur:
             cur = setup(i, x)
             i_cur = i
+            if welds is not None:
+                _hold_soles(plant, welds, _held_sides(table, i))
             if law.carries_input:
                 law.start(cur["law_data"], u_prev)
         if diverged(x, n, e)[0]:
@@ -137,7 +161,13 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
             break
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
-        w = plant.wrench_on_world()
+        if welds is None:
+            _record_feet(plant, feet, geoms, site, k)
+            w = plant.wrench_on_world()
+        else:
+            _record_welds(plant, feet, welds, site, k)
+            w = sum(total_wrench(np.zeros(6), feet[side]["wrench"][k], feet[side]["sole"][k])
+                    for side in soles)
         with np.errstate(divide="ignore", invalid="ignore"):
             z = zmp_from_wrench(w)
         if np.all(np.isfinite(z)):
@@ -148,7 +178,6 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
                        cur["dtheta"], zmp_held - origin if law.measures_zmp else None)
         d.ctrl[plant.act] = u
         X[k], U[k], zmp[k] = x, u, z
-        _record_feet(plant, feet, geoms, site, k)
         com_drop[k] = com_ref[k] - float(d.subtree_com[plant.sole_body][2])
         if k == M - 1:
             break
@@ -165,13 +194,13 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
     tilted = np.zeros(m_good, bool)
     for side in soles:
         tilted |= loaded[side] & (feet[side]["tilt"][sl] > FALL_TILT)
-    fallen = np.flatnonzero((com_drop[sl] > FALL_DROP) | tilted)
+    fallen = np.flatnonzero((com_drop[sl] > FALL_DROP) | tilted) if floor else np.zeros(0, int)
     fell = bool(fallen.size)
     success = status == "ok" and not fell
     if status == "ok":
         status = "fell" if fell else "ok"
         message = (f"fell at t = {t[fallen[0]]:.4g} s" if fell else
-                   f"walked {t[-1]:.4g} s on the MuJoCo floor ({len(table)} phases, "
+                   f"walked {t[-1]:.4g} s {'on the MuJoCo floor' if floor else 'in MuJoCo, the soles held'} ({len(table)} phases, "
                    f"{ns} steps of {dt / ns * 1e6:.4g} µs per period) under the {law.name} law")
     contacts = {side: _contact_events(t[sl], loaded[side],
                                       -np.asarray(g[f"{side}_wrench"])[sl, 2] >= CONTACT * weight)
@@ -200,14 +229,76 @@ def simulate_walk_mujoco(problem: Problem, reference, *, initial_state=None, gai
         joint_names=tuple(reference.joint_names), motor_names=tuple(reference.motor_names),
         kind=str(reference.kind), law=law.name, dt=dt, substeps=ns,
         spectral_radius=float(rho) if np.isfinite(rho) else 0.0,
-        initial_state=f"{label} (settled on the floor)", wall_time=wall, plant="mujoco-floor",
+        initial_state=f"{label} (settled on the floor)" if floor else label, wall_time=wall,
+        plant="mujoco-floor" if floor else "mujoco",
         extra={"fell": fell, "fall_time": float(t[fallen[0]]) if fell else None,
                "tilt": {side: frozen(feet[side]["tilt"][sl]) for side in soles},
                "slip_max": slip, "contacts": contacts, "trunk_error": trunk_error,
                "com_drop_max": float(np.max(com_drop[sl])) if m_good else 0.0,
                "settle_time": settle_time})
-    say(f"[walk on the MuJoCo floor] {message} ({wall:.1f} s)")
+    say(f"[walk in MuJoCo] {message} ({wall:.1f} s)")
     return sim
+
+
+def _held_sides(table, i) -> tuple:
+    """The sides whose soles phase ``i`` holds: the stance sole, and the other in double
+    support."""
+    ph = table[i]
+    other = "left" if ph["stance"] == "right" else "right"
+    return (ph["stance"],) if ph["kind"] == "single" else (ph["stance"], other)
+
+
+def _welded(plant, geoms, h) -> dict:
+    """The plant rebuilt with no contacts and a weld constraint on each sole's body
+    (``{side: (equality id, body id)}``), all off."""
+    mj = plant.mj
+    bodies = {side: int(plant.m.geom_bodyid[g]) for side, g in geoms.items()}
+    tc = WELD_TIME * h
+    eq = "".join(f'<weld name="hold_{side}" body1="{mj.mj_id2name(plant.m, mj.mjtObj.mjOBJ_BODY, b)}" '
+                 f'solref="{tc:.6g} 1" active="false"/>' for side, b in bodies.items())
+    xml = plant.xml.replace("</mujoco>", f"  <equality>{eq}</equality>\n</mujoco>")
+    plant.xml = xml
+    plant.m = mj.MjModel.from_xml_string(xml)
+    plant.m.opt.integrator = getattr(mj.mjtIntegrator, "mjINT_RK4") if plant.integrator == "RK4" \
+        else plant.m.opt.integrator
+    plant.m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
+    plant.d = mj.MjData(plant.m)
+    return {side: (mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_EQUALITY, f"hold_{side}"), b)
+            for side, b in bodies.items()}
+
+
+def _hold_soles(plant, welds, sides) -> None:
+    """Switch on the welds of ``sides`` (each at its body's pose now) and off the others."""
+    mj, m, d = plant.mj, plant.m, plant.d
+    for side, (eid, b) in welds.items():
+        on = side in sides
+        if on and not d.eq_active[eid]:
+            R = np.array(d.xmat[b]).reshape(3, 3)
+            m.eq_data[eid, 0:3] = 0.0
+            m.eq_data[eid, 3:6] = -R.T @ np.array(d.xpos[b])     # the world in the body
+            q = np.zeros(4)
+            mj.mju_negQuat(q, np.array(d.xquat[b]))
+            m.eq_data[eid, 6:10] = q
+        d.eq_active[eid] = on
+
+
+def _record_welds(plant, feet, welds, site, k) -> None:
+    """Each held sole's wrench on the world (force, moment about its sole point) from its
+    weld's constraint force, and its CoP."""
+    d = plant.d
+    for side, (eid, b) in welds.items():
+        p_sole = np.array(d.site_xpos[site[side]])
+        rec = feet[side]
+        rec["sole"][k] = p_sole
+        if not d.eq_active[eid]:
+            continue
+        c = np.array(d.subtree_com[plant.m.body_rootid[b]])
+        tau, f = np.array(d.cfrc_ext[b, :3]), np.array(d.cfrc_ext[b, 3:])
+        w = -np.r_[f, tau + np.cross(c - p_sole, f)]
+        rec["wrench"][k] = w
+        rec["loaded"][k] = w[2] < 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rec["cop"][k] = zmp_from_wrench(w) + p_sole[:2] if w[2] < 0.0 else np.nan
 
 
 def _reference_com_height(reference, g, stances, dt) -> np.ndarray:

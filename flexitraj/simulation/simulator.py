@@ -67,8 +67,9 @@ def last_input(law, data, cl, model, controller, s, dtheta_ref, X, U, K, F_K) ->
 def _simulate_walk(problem, reference, *, plant, initial_state, gains, substeps, compile,
                    verbose, unsupported: dict):
     """:func:`simulate` of a walk's reference: flexitraj's plant phase by phase
-    (:func:`flexitraj.simulation.walking.simulate_walk`) or the free robot on the MuJoCo
-    floor (:func:`flexitraj.simulation.mujoco_walk.simulate_walk_mujoco`)."""
+    (:func:`flexitraj.simulation.walking.simulate_walk`) or in MuJoCo, its soles held
+    phase by phase or free on the floor
+    (:func:`flexitraj.simulation.mujoco_walk.simulate_walk_mujoco`)."""
     given = [k for k, v in unsupported.items() if v is not None]
     if given:
         raise ValueError(f"a walk is simulated without {', '.join(given)}")
@@ -76,13 +77,12 @@ def _simulate_walk(problem, reference, *, plant, initial_state, gains, substeps,
         from flexitraj.simulation.walking import simulate_walk
         return simulate_walk(problem, reference, initial_state=initial_state, gains=gains,
                              substeps=substeps, compile=compile, verbose=verbose)
-    if plant == "mujoco-floor":
+    if plant in ("mujoco", "mujoco-floor"):
         from flexitraj.simulation.mujoco_walk import simulate_walk_mujoco
-        return simulate_walk_mujoco(problem, reference, initial_state=initial_state,
-                                    gains=gains, substeps=substeps, verbose=verbose)
-    raise ValueError(f"plant {plant!r}: a walk runs on 'flexitraj' (its soles held phase by "
-                     "phase) or 'mujoco-floor' (free on the floor); MuJoCo welded holds one "
-                     "sole only")
+        return simulate_walk_mujoco(problem, reference, floor=plant == "mujoco-floor",
+                                    initial_state=initial_state, gains=gains,
+                                    substeps=substeps, verbose=verbose)
+    raise ValueError(f"plant: expected one of {', '.join(PLANTS)}, got {plant!r}")
 
 
 def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,

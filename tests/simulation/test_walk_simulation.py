@@ -200,3 +200,46 @@ def test_single_support_welded_in_mujoco_agrees_with_flexitraj(walk):
     mj = ft.simulate(prob, pref, initial_state="reference", duration=0.2, plant="mujoco")
     assert own.success and mj.success
     assert np.max(np.abs(own.q - mj.q)) < 1e-6
+
+
+def test_soles_held_in_mujoco_agree_with_flexitraj_along_the_walk(walk, pd_run):
+    """The whole walk with the soles held phase by phase: MuJoCo's welds (soft
+    constraints, time constant 4 steps) against flexitraj's held soles; the gap shrinks
+    with MuJoCo's step."""
+    pytest.importorskip("mujoco")
+    from flexitraj.simulation.mujoco_walk import simulate_walk_mujoco
+    problem, refs = walk
+    gaps = []
+    for ns in (8, 16):
+        sim = simulate_walk_mujoco(problem, refs["elastic"], floor=False, substeps=ns)
+        assert sim.success and sim.plant == "mujoco"
+        first = (sim.phase == 0) | (sim.phase == 1)         # before the first touch-down
+        gaps.append(float(np.max(np.abs(sim.q[first] - pd_run.q[first]))))
+    assert gaps[0] < 1e-4 and gaps[1] < 0.5 * gaps[0]
+
+
+@pytest.fixture(scope="module")
+def four_steps():
+    """walk13's four steps (8 intervals per single support): the elastic walk."""
+    import flexitraj as ft
+    from paths import PROBLEMS
+    from flexitraj.ocp.walking import synthesize_walk
+    problem = ft.load_problem(PROBLEMS / "walk13.toml", overrides=["transcription.intervals=8"])
+    return problem, synthesize_walk(problem, reference="elastic")
+
+
+def test_elastic_walk_walks_four_steps_on_the_mujoco_floor(four_steps):
+    """The free robot on the MuJoCo floor tracks walk13's elastic reference under pd (the
+    law the README recommends) through its four steps without falling; each foot lands
+    and lifts near the plan's instants and barely slips."""
+    pytest.importorskip("mujoco")
+    import flexitraj as ft
+    problem, ref = four_steps
+    sim = ft.simulate(problem, ref, plant="mujoco-floor")
+    assert sim.success and not sim.extra["fell"], sim.message
+    assert sim.t[-1] == pytest.approx(ref.duration)
+    ev = [e for side in ("left", "right") for e in sim.extra["contacts"][side]]
+    assert len(ev) == 8                        # four touch-downs, four lift-offs
+    assert all(e["t_run"] is not None and abs(e["t_run"] - e["t_plan"]) < 0.08 for e in ev)
+    assert max(sim.extra["slip_max"].values()) < 0.01
+    assert sim.extra["trunk_error"] < 0.05
