@@ -539,10 +539,10 @@ def test_bad_solver_exit_2(capsys, tmp_path, extra, field):
     assert list(tmp_path.iterdir()) == []          # nothing written
 
 
-@pytest.mark.parametrize("argv", [["simulate"], ["compare", "--laws", "pd"]])
-def test_walk_not_simulated_yet(capsys, tmp_path, argv):
-    """A walk's closed loop is refused with one line naming the file and the field, and
-    nothing written."""
+@pytest.mark.parametrize("argv", [["compare", "--laws", "pd"]])
+def test_walk_laws_table_refused(capsys, tmp_path, argv):
+    """The laws-and-estimates table is the half step's: on a walk it is refused with one
+    line naming the file and the field, and nothing written."""
     rc, out, err = run_cli(capsys, argv[0], PROBLEMS / "walk13.toml", *argv[1:], "--quiet",
                            "--results", tmp_path)
     assert rc == 2
@@ -579,6 +579,16 @@ def test_optimize_and_plot_a_walk(capsys, tmp_path):
     rc, out, err = run_cli(capsys, "plot", folder)
     assert rc == 0, err
     assert (folder / "figures" / "walk_top.png").stat().st_mtime_ns != before
+    # the saved walk in closed loop on flexitraj's plant: the tracking table and its figure
+    rc, out, err = run_cli(capsys, "simulate", PROBLEMS / "walk13.toml", "--set",
+                           "task.steps=1", "--reference-result", folder, "--quiet",
+                           "--results", tmp_path, "--run", "s")
+    assert rc == 0, err
+    assert "max ZMP error [mm]" in out and "| status | ok |" in out
+    meta = json.loads((tmp_path / "walk13" / "s" / "meta.json").read_text())
+    loop = meta["metrics"]["closed_loop"]
+    assert loop["success"] and loop["zmp_error_max"] < 0.2
+    assert "walk_tracking.png" in meta["figures"]
 
 
 @pytest.mark.parametrize("argv", [
