@@ -10,7 +10,7 @@ For each problem: the rigid walk, then the elastic one warm-started from it (bot
 ``--intervals`` per single support; kept in ``--references`` as run folders and read
 back from there by a later call), then every (plant, law, reference) run of
 ``ft.simulate``: the max and RMS ZMP error, each foot's max CoP error, the time a loaded
-foot's CoP is outside its sole, the max link error, and on the floor whether and when the
+foot's CoP is on its sole's edge (within 1 mm, or beyond), the max link error, and on the floor whether and when the
 robot fell and the largest slip of a foot. ``--figures`` writes, per problem, the ZMP and
 the feet's normal forces over time of both references under pd on the floor, and the top
 view of the floor runs. Uses only the public API.
@@ -74,7 +74,7 @@ def run(problem, ref, plant: str, law: str) -> tuple[dict, object]:
 
 def markdown(rows: list[dict]) -> str:
     head = ("| problem | plant | law | reference | status | max ZMP error [mm] | RMS [mm] | "
-            "max CoP error L / R [mm] | CoP out of its sole L / R [s] | max link error [mrad] "
+            "max CoP error L / R [mm] | CoP on an edge L / R [s] | max link error [mrad] "
             "| held sole pulls [s] | fell at [s] | max slip [mm] |")
     out = [head, "|" + "---|" * 4 + "---|" + "---:|" * 8]
     for r in rows:
@@ -85,7 +85,7 @@ def markdown(rows: list[dict]) -> str:
             f"| {r['problem']} | {r['plant']} | {r['law']} | {r['reference']} | {r['status']} | "
             f"{1e3 * r['zmp_error_max']:.3g} | {1e3 * r['zmp_error_rms']:.3g} | "
             f"{1e3 * r['left_cop_error_max']:.3g} / {1e3 * r['right_cop_error_max']:.3g} | "
-            f"{r['left_cop_outside_time']:.3g} / {r['right_cop_outside_time']:.3g} | "
+            f"{r['left_cop_edge_time']:.3g} / {r['right_cop_edge_time']:.3g} | "
             f"{1e3 * r['link_error_max']:.3g} | "
             f"{'' if r['plant'] == 'mujoco-floor' else f'{pull:.3g}'} | "
             f"{'' if fell is None else f'{fell:.3g}'} | "

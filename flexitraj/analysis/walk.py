@@ -17,6 +17,11 @@ weight (near a lift-off or a touch-down the CoP, a moment over a vanishing load,
 judged by the moment it asks of the sole: ``cop_moment_excess_max``)."""
 
 
+EDGE = 1.0e-3
+"""[m] A loaded foot's CoP this close to its sole's border, or beyond it, puts the foot
+on an edge (``walk_tracking_metrics``): on the floor it rolls there, held it would."""
+
+
 def foot_rectangle(center, size, side: str, root: str) -> tuple[np.ndarray, np.ndarray]:
     """``(lo, hi)`` (2,) of the ``side`` sole's support rectangle about its sole point:
     the root sole's ``center``, ``size``, mirrored in y on the other side."""
@@ -175,7 +180,8 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         ``link_error_max`` [rad] (``|q - q°|``), ``motor_error_max`` [rad]
         (``|theta - theta°|``); per side ``{side}_cop_error_max`` [m] (where the foot
         carries at least :data:`LOADED` of the weight in both the run and the
-        reference), ``{side}_cop_outside_time`` [s] (loaded, its CoP outside its sole),
+        reference), ``{side}_cop_edge_time`` [s] (loaded, its CoP within :data:`EDGE`
+        of its sole's border or beyond: the foot rolls on an edge, or would),
         ``{side}_pull_time`` [s] and ``{side}_pull_max`` [N] (the held sole pulling on
         the ground: a real foot would have lifted), ``closure_residual_max`` [m, 1];
         ``touchdown_speed_max`` [m/s, 1/s] (the landing sole's held rows just before
@@ -197,9 +203,9 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         lo, hi = foot_rectangle(foot.center, foot.size, side, root)
         loaded = fz >= LOADED * weight
         rel = np.asarray(f["cop"])[:, :2] - np.asarray(f["sole"])[:, :2]
-        outside = np.zeros(t.size, bool)
-        outside[loaded] = _outside_rectangle(rel[loaded], lo, hi) > 0.0
-        out[f"{side}_cop_outside_time"] = float(np.count_nonzero(outside) * dt)
+        edge = np.zeros(t.size, bool)
+        edge[loaded] = _outside_rectangle(rel[loaded], lo + EDGE, hi - EDGE) > 0.0
+        out[f"{side}_cop_edge_time"] = float(np.count_nonzero(edge) * dt)
         pull = fz < 0.0
         out[f"{side}_pull_time"] = float(np.count_nonzero(pull) * dt)
         out[f"{side}_pull_max"] = float(np.max(-fz[pull])) if pull.any() else 0.0
