@@ -205,10 +205,16 @@ def dare_cross(A, B, Q, R, N=None) -> np.ndarray:
 
 
 def design_model(problem, reference) -> tuple[ElasticModel, float]:
-    """The estimated elastic model the controller is designed on, and its factor."""
+    """The estimated elastic model the controller is designed on, and its factor: the
+    reference's ``design_model`` where it names one (a walk's phase,
+    :class:`flexitraj.simulation.walking.PhaseReference`), else the elastic reference's
+    own model, else the problem's robot with the estimate."""
     est = float(getattr(reference, "elasticity_estimate", np.inf))
     if not np.isfinite(est):
         est = float(problem.reference.elasticity_estimate)
+    dm = getattr(reference, "design_model", None)
+    if dm is not None:                       # a reference that names it (a walk's phase)
+        return dm, est
     rm = getattr(reference, "model", None)
     if rm is not None and getattr(reference, "kind", "") == "elastic":
         return rm, est                       # the model its motor side was computed with

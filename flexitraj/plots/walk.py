@@ -239,9 +239,17 @@ def plot_walk_tracking(runs: dict, *, title: str | None = None):
             ax[j].plot(t, 1e3 * np.asarray(sim.zmp_ref)[:, j], c, lw=0.8, ls="--",
                        label=f"{label}: ZMP°")
             ax[j].set_ylabel(f"ZMP {name} [mm]")
+        if getattr(sim, "extra", {}).get("fell"):
+            for a in ax:
+                a.axvline(float(t[-1]), color=c, lw=0.8, ls="-.")
+            ax[0].annotate(f"{label}: fell", (float(t[-1]), ax[0].get_ylim()[1]), color=c,
+                           fontsize=8, ha="right", va="top")
         for side, ls in (("left", "-"), ("right", ":")):
             ax[2].plot(t, -np.asarray(sim.feet[side]["wrench"])[:, 2], c, ls=ls, lw=1.0,
                        label=f"{label}: {side} foot")
+    top = max(float(np.nanpercentile(-np.asarray(sm.feet[sd]["wrench"])[:, 2], 99))
+              for sm in runs.values() for sd in ("left", "right"))
+    ax[2].set_ylim(-0.05 * top, 1.5 * top)     # the impacts' spikes clipped
     ax[2].set_ylabel("normal force [N]")
     ax[2].set_xlabel("t [s]")
     ax[0].legend(fontsize=7, ncol=2)

@@ -15,7 +15,7 @@ lift-off times against the plan, whether and when the robot fell (its centre of 
 :data:`~flexitraj.simulation.mujoco_loop.FALL_DROP` below the reference's, or a loaded
 foot tilted beyond :data:`~flexitraj.simulation.mujoco_loop.FALL_TILT`; the centre of
 mass is compared with the reference's, whose height changes as it walks) and the trunk's
-final position error against the reference.
+final position error against the reference. A run that falls stops there.
 """
 from __future__ import annotations
 
@@ -179,6 +179,11 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
         d.ctrl[plant.act] = u
         X[k], U[k], zmp[k] = x, u, z
         com_drop[k] = com_ref[k] - float(d.subtree_com[plant.sole_body][2])
+        if floor and (com_drop[k] > FALL_DROP or any(
+                -feet[sd]["wrench"][k, 2] >= CONTACT * weight and feet[sd]["tilt"][k] > FALL_TILT
+                for sd in soles)):
+            m_good = k + 1                  # fallen: the run stops here
+            break
         if k == M - 1:
             break
         for _ in range(ns):

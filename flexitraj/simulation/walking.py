@@ -20,8 +20,11 @@ control law, in the same compiled closed loop as the half step
   root's place in the world moves, to where the other sole is held.
 
 The controller is the problem's ``[control] law`` on every phase, its data (the tvlqr gains,
-the ZMP correction) made per phase on that phase's model: ``tvlqr`` is linearized on the
-closed chain in double support. A law that carries its input carries it over the switches.
+the ZMP correction) made per phase on that phase's model. ``tvlqr`` is designed on the
+estimated robot rooted at the stance sole with its other sole free, in double support too:
+designed on the closed chain, its gains act along the directions the model holds, and on
+a plant whose contact gives (MuJoCo's soft welds, the floor) the robot diverged within
+0.2 s (design.md §9.2). A law that carries its input carries it over the switches.
 The world frame is the reference's (the walk's first root sole at the origin).
 """
 from __future__ import annotations
@@ -48,7 +51,8 @@ class PhaseReference:
     ``kind``, ``duration`` [s], ``sample(t)`` (a
     :class:`~flexitraj.reference.trajectory.ReferenceSample` at the phase's local times,
     its ZMP° in the phase's frame), ``elasticity_estimate`` and ``design_model`` (the
-    estimated robot's model of the phase: the closed chain in double support)."""
+    estimated robot's model of the phase, rooted at its stance sole: the controller's
+    design model)."""
 
     def __init__(self, kind, duration, sample: ReferenceSample, estimate, design_model):
         self.kind = kind
@@ -56,7 +60,6 @@ class PhaseReference:
         self._s = sample
         self.elasticity_estimate = float(estimate)
         self.design_model = design_model
-        self.model = design_model
 
     def sample(self, t) -> ReferenceSample:
         t = np.atleast_1d(np.asarray(t, float))
@@ -109,7 +112,8 @@ def phase_setup(problem: Problem, reference, i: int, *, stances, grid: dict, x, 
     ``"model"`` (the plant: the stance-rooted robot, or its
     :class:`~flexitraj.model.closed_chain.ClosedChainModel` with the second sole held
     where the state ``x`` has it, or where the reference has it when ``x`` is None),
-    ``"design"`` (the same of the estimated robot), ``"law_data"``, ``"K"``, ``"rows"``
+    ``"design"`` (the estimated robot rooted at the stance sole, its other sole free: the
+    controller's design model), ``"law_data"``, ``"K"``, ``"rows"``
     (grid indices)}``. ``stances`` = (the true robot's, the estimate's)
     :class:`~flexitraj.ocp.walking.Stances`."""
     from flexitraj.ocp.tasks.walk import other_side
@@ -135,8 +139,8 @@ def phase_setup(problem: Problem, reference, i: int, *, stances, grid: dict, x, 
         held = held_rows(base, s.q[0], s.q[-1], soles[other])
         target = held_values(base, s.q[0] if x is None else x[:base.n], soles[other])
         model = ClosedChainModel(base, sole=soles[other], rows=held, target=target)
-        dbase = cached_model(design_st.robots[stance], force_point=soles[other])
-        design = ClosedChainModel(dbase, sole=soles[other], rows=held, target=target)
+        # the controller's design model: the open chain (module docstring)
+        design = cached_model(design_st.robots[stance], force_point=soles[other])
     if controller.nu != model.nu:
         raise ValueError(f"the controller has {controller.nu} channels, the plant "
                          f"{model.nu} motors")
