@@ -1,0 +1,434 @@
+"""Crocoddyl's biped walking example beside flexitraj's Talos walk on the same footsteps
+(see benchmarks/README.md, ``bench_crocoddyl.py``).
+
+    python benchmarks/bench_crocoddyl.py [--crocoddyl-python PATH] [--out FILE.json]
+                                         [--robot legs|full] [--intervals N] [--no-elastic]
+
+Crocoddyl runs in an interpreter of its own (``--crocoddyl-python``, else
+``$CROCODDYL_PYTHON``, else ``.venv-crocoddyl/bin/python`` under the repository root):
+``benchmarks/crocoddyl_walk.py`` builds and solves its example there and writes its knots
+to a JSON file. Without such an interpreter the script says how to make one and exits 2.
+
+* **Crocoddyl**: the first gait phase of its ``examples/bipedal_walk_ubound.py``: two
+  steps of Talos's legs (``example_robot_data.load("talos_legs")``, floating base),
+  ``createWalkingProblem(x0, 0.6, 0.1, 0.03, 35, 10)``, ``SolverBoxFDDP`` (see
+  ``crocoddyl_walk.py``). *First*: the first build + solve of the process; *warm*: the
+  best of 5 more.
+* **flexitraj**: ``benchmarks/talos_walk_crocoddyl.toml`` (the same footsteps, the same
+  clearance and phase durations, 0.03 s intervals), on the legs of the URDF that
+  Crocoddyl's environment reads (``--robot legs``: its torso subtree removed, the model
+  ``talos_legs`` builds) or on the file's whole robot, upper body locked (``--robot
+  full``). ``synthesize_walk`` rigid, twice in this process (*first*: the first call, the
+  compile cache as it is; *warm*: the second, after any background compile has
+  finished), then the elastic walk warm-started from it (``--no-elastic``: not).
+
+For each solution: the solve and build times, iterations, horizon and knots; each
+foot's centre of pressure at 1 ms beyond its sole (Crocoddyl: from its contact wrenches
+at its knots, held over each 0.03 s step as its Euler integrator holds them, and
+linearly interpolated; flexitraj: its reference's ``grid()``), judged where the foot
+carries 5 % of the weight or more, against the sole each program constrains (Crocoddyl's
+wrench cone box 0.10 m x 0.05 m, flexitraj's Talos sole 0.21 m x 0.13 m) and against
+the other one; the friction used; the contact residuals (a Crocoddyl stance sole's drift
+from where its contact began and its velocity, at the knots; flexitraj's closed-chain
+residual, the other sole's distance from its footstep and its velocity in double support
+at 1 ms, the stance sole being the root); where each swing sole lands and how high it
+goes. Every figure is measured in this run; the header names the machine and its load.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+from benchmarks.common import cpu_name, load_average  # noqa: E402
+
+PROBLEM = ROOT / "benchmarks" / "talos_walk_crocoddyl.toml"
+HELPER = ROOT / "benchmarks" / "crocoddyl_walk.py"
+DEFAULT_PYTHON = ROOT / ".venv-crocoddyl" / "bin" / "python"
+INSTALL = ("python -m venv .venv-crocoddyl && .venv-crocoddyl/bin/pip install "
+           "crocoddyl==3.2.0 pin==3.9.0 \"cmeel-urdfdom<5\" \"cmeel-tinyxml2<11\" "
+           "\"example-robot-data<5\" \"example-robot-data-loaders<5\"")
+CROC_BOX = (0.10, 0.05)
+"""The sole of Crocoddyl's wrench cone (``SimpleBipedGaitProblem``: ``box = [0.1, 0.05]``)."""
+CROC_MU = 0.7 * np.cos(np.pi / 4)
+"""Its friction: mu = 0.7, four facets, inner approximation."""
+LOADED = 0.05
+SIDES = ("left", "right")
+
+FORMULATIONS = {
+    "Crocoddyl only": [
+        "floating base: the pelvis a free body, the feet held by 6D contact constraints on "
+        "the acceleration (Baumgarte velocity gain 30, no position gain)",
+        "soft wrench cones: friction pyramid, CoP box and unilaterality as a quadratic "
+        "barrier cost (weight 10), not constraints",
+        "soft footsteps and CoM: the swing foot's placement and the CoM tracked by costs "
+        "(weight 1e6) along prescribed paths",
+        "impulse models at touch-down (the foot's velocity zeroed in one knot)",
+        "box-constrained torques (half of Talos's effort limits)"],
+    "flexitraj only": [
+        "hard CoP rows: each foot's CoP in its own sole at every point and between them",
+        "hard friction pyramids, minimum normal force, footsteps reached exactly, the closed "
+        "chain in double support as constraints",
+        "static start and end: at rest in double support, v = a = jerk = 0",
+        "elastic joints (hips and knees AE) and the motor side: deflections, motor angles, "
+        "voltages (the elastic walk)",
+        "C3 link motion in single support, jerk continuous through every switch"],
+}
+
+
+# ----------------------------------------------------------------------- Crocoddyl
+def crocoddyl_python(arg: str | None) -> str:
+    """The interpreter with crocoddyl; SystemExit(2) with the way to make one."""
+    path = arg or os.environ.get("CROCODDYL_PYTHON") or str(DEFAULT_PYTHON)
+    ok = Path(path).exists() and subprocess.run(
+        [path, "-c", "import crocoddyl, example_robot_data"], capture_output=True).returncode == 0
+    if not ok:
+        print(f"bench_crocoddyl.py: no Python with crocoddyl and example-robot-data at {path}: "
+              f"make one ({INSTALL}) or give --crocoddyl-python / CROCODDYL_PYTHON",
+              file=sys.stderr)
+        raise SystemExit(2)
+    return path
+
+
+def run_crocoddyl(python: str, tmp: str, repeat: int) -> dict:
+    out = os.path.join(tmp, "crocoddyl.json")
+    run = subprocess.run([python, str(HELPER), "--out", out, "--repeat", str(repeat)],
+                         capture_output=True, text=True, timeout=3600)
+    if run.returncode:
+        print(run.stdout[-3000:], run.stderr[-3000:], file=sys.stderr)
+        raise SystemExit(f"the Crocoddyl run failed (exit {run.returncode})")
+    with open(out, encoding="utf-8") as fh:
+        return json.load(fh)
+
+
+def crocoddyl_grid(k: dict, dt: float = 1.0e-3) -> dict:
+    """Crocoddyl's wrenches (sole frame) at ``dt``: held over each step and linear
+    between the knots of a contact; ``{side}_{held|linear}`` (m, 6), ``t`` (m,)."""
+    t_k, dt_k = np.asarray(k["t"]), np.asarray(k["dt"])
+    steps = np.flatnonzero(dt_k > 0)                 # the integrated knots
+    T = float(t_k[steps[-1]] + dt_k[steps[-1]])
+    t = np.arange(0.0, T - 0.5 * dt, dt)
+    idx = steps[np.clip(np.searchsorted(t_k[steps], t + 1e-12, side="right") - 1, 0,
+                        steps.size - 1)]
+    out = {"t": t}
+    for s in SIDES:
+        W = np.asarray(k[f"{s}_wrench"], float)
+        R = np.asarray(k[f"{s}_rot"], float)
+        # the wrench in the sole's own axes (the contact's is world-aligned)
+        Ws = np.concatenate([np.einsum("kji,kj->ki", R, W[:, :3]),
+                             np.einsum("kji,kj->ki", R, W[:, 3:])], axis=1)
+        on = np.array([s in c for c in k["contacts"]])
+        held = Ws[idx] * on[idx, None]
+        lin = held.copy()
+        nxt = np.minimum(idx + 1, len(k["t"]) - 1)
+        both = on[idx] & on[nxt] & (dt_k[nxt] > 0)
+        f = ((t - t_k[idx]) / dt_k[idx])[:, None]
+        lin[both] = ((1 - f) * Ws[idx] + f * Ws[nxt])[both]
+        out[f"{s}_held"], out[f"{s}_linear"] = held, lin
+    return out
+
+
+def crocoddyl_residuals(k: dict) -> dict:
+    """At the knots: each stance sole's drift (position, angle) from where its contact
+    began, its largest linear and angular speed in contact, each touch-down's distance
+    from its footstep and the swing soles' highest point."""
+    kinds = k["kind"]
+    out = {"drift": 0.0, "drift_angle": 0.0, "speed": 0.0, "angular_speed": 0.0,
+           "landing_error": 0.0, "swing_height": 0.0}
+    z0 = min(k["start"]["right"][2], k["start"]["left"][2])
+    for s in SIDES:
+        P = np.asarray(k[f"{s}_pos"]); R = np.asarray(k[f"{s}_rot"])
+        V = np.asarray(k[f"{s}_vel"])
+        on = np.array([s in c and kd == "integrated" for c, kd in zip(k["contacts"], kinds)])
+        k0 = None
+        for i in range(len(on)):
+            if on[i] and k0 is None:
+                k0 = i
+            if k0 is not None:
+                # the knot in contact and the state its step reaches
+                dR = R[k0].T @ R[i]
+                out["drift"] = max(out["drift"], float(np.linalg.norm(P[i] - P[k0])))
+                out["drift_angle"] = max(out["drift_angle"], float(np.arccos(
+                    np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0))))
+                out["speed"] = max(out["speed"], float(np.linalg.norm(V[i, :3])))
+                out["angular_speed"] = max(out["angular_speed"], float(np.linalg.norm(V[i, 3:])))
+                if not on[i]:
+                    k0 = None
+        swing = np.array([s not in c for c in k["contacts"]])
+        if np.any(swing):
+            out["swing_height"] = max(out["swing_height"], float(P[swing, 2].max() - z0))
+        landing = [i for i, (c, kd) in enumerate(zip(k["contacts"], kinds))
+                   if kd in ("impulse", "terminal") and (s in c or (kd == "terminal" and i > 0
+                                                                     and s not in k["contacts"][i - 1]))]
+        for i in landing:
+            out["landing_error"] = max(out["landing_error"], float(np.linalg.norm(
+                P[i] - np.asarray(k["footsteps"][s]))))
+    return out
+
+
+# ----------------------------------------------------------------------- flexitraj
+def legs_urdf(urdf: str, folder: str) -> str:
+    """``urdf`` without the subtree of ``torso_1_joint`` (its torso, arms and head): the
+    legs and pelvis that ``example_robot_data.load("talos_legs")`` keeps."""
+    tree = ET.parse(urdf)
+    robot = tree.getroot()
+    joints = robot.findall("joint")
+    drop_links, drop_joints = set(), {"torso_1_joint"}
+    frontier = [j.find("child").get("link") for j in joints if j.get("name") == "torso_1_joint"]
+    while frontier:
+        link = frontier.pop()
+        drop_links.add(link)
+        for j in joints:
+            if j.find("parent").get("link") == link:
+                drop_joints.add(j.get("name"))
+                frontier.append(j.find("child").get("link"))
+    for el in list(robot):
+        name = el.get("name")
+        if (el.tag == "link" and name in drop_links) or (el.tag == "joint" and name in drop_joints):
+            robot.remove(el)
+        elif el.tag in ("transmission", "gazebo"):
+            robot.remove(el)
+    path = os.path.join(folder, "talos_legs.urdf")
+    tree.write(path)
+    return path
+
+
+def run_flexitraj(problem, elastic: bool) -> dict:
+    from flexitraj.analysis.walk import walk_metrics
+    from flexitraj.common.compiled import wait_background
+    from flexitraj.ocp.walking import synthesize_walk
+
+    def solve(kind, warm=None):
+        t0 = time.perf_counter()
+        ref = synthesize_walk(problem, reference=kind, warm_start=warm,
+                              progress=lambda line: print(f"  {line}", file=sys.stderr,
+                                                          flush=True))
+        wall = time.perf_counter() - t0
+        st = ref.stats
+        return ref, {"wall": wall, "solve": st["solve_time"], "build": wall - st["solve_time"],
+                     "iterations": st["iterations"], "status": ref.status,
+                     "objective": st["objective"], "max_violation": st["max_violation"],
+                     "variables": st["variables"], "constraints": st["constraints"],
+                     "intervals": st["intervals"]}
+    runs = {}
+    rigid, runs["first"] = solve("rigid")
+    wait_background(timeout=1800.0)
+    rigid, runs["warm"] = solve("rigid")
+    refs = {"rigid": rigid}
+    if elastic:
+        refs["elastic"], runs["elastic"] = solve("elastic", rigid)
+    metrics = {kind: walk_metrics(ref, foot=problem.robot.foot) for kind, ref in refs.items()}
+    return {"runs": runs, "refs": refs, "metrics": metrics}
+
+
+def flexitraj_figures(ref, problem) -> dict:
+    """CoP, friction and contact figures of a walk at 1 ms (world axes, the soles flat to
+    the tilt ``walk_metrics`` reports)."""
+    g = ref.grid()
+    weight = ref.weight
+    out = {"cop": {}, "friction": 0.0}
+    for s in SIDES:
+        W = -np.asarray(g[f"{s}_wrench"], float)       # the ground's on the robot
+        cop = np.asarray(g[f"{s}_cop"], float) - np.asarray(g[f"{s}_at"], float)
+        out["cop"][s] = cop_figures(cop, W, weight)
+        out["friction"] = max(out["friction"], friction_used(W, weight))
+    # the other sole of each double support: its velocity (central differences at 1 ms)
+    t, phase = np.asarray(g["t"]), np.asarray(g["phase"], int)
+    speed = 0.0
+    for i, row in enumerate(ref.phase_table()):
+        sel = np.flatnonzero(phase == i)
+        if row["kind"] != "double" or sel.size < 3:
+            continue
+        other = "left" if row["stance"] == "right" else "right"
+        P = np.asarray(g[f"{other}_sole"], float)[sel]
+        V = np.gradient(P, t[sel], axis=0)
+        speed = max(speed, float(np.linalg.norm(V, axis=1).max()))
+    out["other_sole_speed"] = speed
+    z = {s: np.asarray(g[f"{s}_sole"], float)[:, 2] for s in SIDES}
+    out["swing_height"] = float(max(z["left"].max(), z["right"].max()))
+    return out
+
+
+# ------------------------------------------------------------------ shared measures
+def outside(p, size) -> np.ndarray:
+    """Distance (m,) of the points ``p`` (m, 2) outside the centred rectangle ``size``."""
+    half = np.asarray(size, float) / 2
+    return np.linalg.norm(np.maximum(np.abs(p) - half, 0.0), axis=1)
+
+
+def cop_figures(cop, W, weight) -> dict:
+    """The CoP (m, 2, about the sole point) of a foot whose wrench on the robot is ``W``
+    (m, 6): its largest distance outside Crocoddyl's box and Talos's sole where the foot
+    carries :data:`LOADED` of the weight or more."""
+    heavy = W[:, 2] >= LOADED * weight
+    if not np.any(heavy):
+        return {"croc_box": 0.0, "talos_sole": 0.0, "samples": 0}
+    c = cop[heavy]
+    return {"croc_box": float(outside(c, CROC_BOX).max()),
+            "talos_sole": float(outside(c, (0.21, 0.13)).max()), "samples": int(heavy.sum())}
+
+
+def friction_used(W, weight) -> float:
+    """max(|fx|, |fy|) / fz where the foot carries :data:`LOADED` of the weight or more."""
+    heavy = W[:, 2] >= LOADED * weight
+    if not np.any(heavy):
+        return 0.0
+    return float((np.abs(W[heavy, :2]).max(axis=1) / W[heavy, 2]).max())
+
+
+def crocoddyl_figures(res: dict) -> dict:
+    k = res["knots"]
+    g = crocoddyl_grid(k)
+    weight = k["mass"] * k["gravity"]
+    out = {"cop": {}, "friction": 0.0}
+    for s in SIDES:
+        for how in ("held", "linear"):
+            W = g[f"{s}_{how}"]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                cop = np.stack([-W[:, 4] / W[:, 2], W[:, 3] / W[:, 2]], axis=1)
+            out["cop"][f"{s}_{how}"] = cop_figures(cop, W, weight)
+        out["friction"] = max(out["friction"], friction_used(g[f"{s}_held"], weight))
+    out.update(crocoddyl_residuals(k))
+    out["samples_1ms"] = int(g["t"].size)
+    return out
+
+
+# ------------------------------------------------------------------------- report
+def markdown(res: dict) -> str:
+    c, f = res["crocoddyl"], res["flexitraj"]
+    cf = c["figures"]
+    mm = lambda x: f"{1e3 * x:.3g}"   # noqa: E731
+    fr = f["runs"]
+    lines = ["| | Crocoddyl | flexitraj rigid | flexitraj elastic |", "|---|---|---|---|"]
+
+    def row(name, a, b, e=""):
+        lines.append(f"| {name} | {a} | {b} | {e} |")
+    el = fr.get("elastic")
+    row("robot", f"talos_legs, {c['knots']['mass']:.2f} kg, floating base",
+        f"{f['robot']}, {f['mass']:.2f} kg, rooted at the stance sole", "the same, AE hips and knees" if el else "")
+    row("horizon; grid", f"{c['horizon']:.2f} s; {c['steps']} Euler steps of 0.03 s + "
+        f"{c['impulses']} impulses ({c['T']} running models)",
+        f"{f['horizon']:.2f} s; {sum(fr['first']['intervals'])} Hermite–Simpson intervals "
+        f"({'/'.join(str(n) for n in fr['first']['intervals'])})", "the same" if el else "")
+    row("variables", f"{c['knots']['nv'] * 2 * (c['T'] + 1)} states + {c['nu'] * c['steps']} "
+        "controls", f"{fr['first']['variables']}", f"{el['variables']}" if el else "")
+    row("first: build + solve [s]", f"{c['first']['build']:.2f} + {c['first']['solve']:.3f}",
+        f"{fr['first']['build']:.1f} + {fr['first']['solve']:.1f}",
+        f"{el['build']:.1f} + {el['solve']:.1f} (from the rigid)" if el else "")
+    row("warm: build + solve [s]", f"{c['warm']['build']:.2f} + {c['warm']['solve']:.3f}",
+        f"{fr['warm']['build']:.1f} + {fr['warm']['solve']:.1f}", "")
+    row("iterations", f"{c['warm']['iterations']} (stop {c['warm']['stop']:.1e})",
+        f"{fr['warm']['iterations']}", f"{el['iterations']}" if el else "")
+    fm = f["figures"]
+    for s in SIDES:
+        held, lin = cf["cop"][f"{s}_held"], cf["cop"][f"{s}_linear"]
+        row(f"{s} CoP beyond Crocoddyl's box 0.10 × 0.05 [mm]",
+            f"{mm(held['croc_box'])} held / {mm(lin['croc_box'])} linear",
+            mm(fm["rigid"]["cop"][s]["croc_box"]),
+            mm(fm["elastic"]["cop"][s]["croc_box"]) if el else "")
+        row(f"{s} CoP beyond Talos's sole 0.21 × 0.13 [mm]",
+            f"{mm(held['talos_sole'])} held / {mm(lin['talos_sole'])} linear",
+            mm(fm["rigid"]["cop"][s]["talos_sole"]),
+            mm(fm["elastic"]["cop"][s]["talos_sole"]) if el else "")
+    row("friction used, max(|fx|, |fy|) / fz", f"{cf['friction']:.3f} (cone {CROC_MU:.3f})",
+        f"{fm['rigid']['friction']:.3f} (pyramid 0.7)",
+        f"{fm['elastic']['friction']:.3f}" if el else "")
+    fmet = f["metrics"]
+    row("stance sole: drift [mm], angle [mrad]",
+        f"{mm(cf['drift'])}, {1e3 * cf['drift_angle']:.3g} (knots)", "0 (the root)", "0" if el else "")
+    row("stance sole: speed [mm/s], angular [mrad/s]",
+        f"{mm(cf['speed'])}, {1e3 * cf['angular_speed']:.3g} (knots)", "0 (the root)",
+        "0" if el else "")
+    row("other sole in double support: closure [µm], speed [mm/s]", "(not a closed chain)",
+        f"{1e6 * fmet['rigid']['closure_residual_max']:.3g}, {mm(fm['rigid']['other_sole_speed'])}",
+        f"{1e6 * fmet['elastic']['closure_residual_max']:.3g}, "
+        f"{mm(fm['elastic']['other_sole_speed'])}" if el else "")
+    row("touch-down from its footstep [mm]", mm(cf["landing_error"]), "0 (a row)", "0" if el else "")
+    row("swing sole's highest point [m]", f"{cf['swing_height']:.3f} (knots)",
+        f"{fm['rigid']['swing_height']:.3f}", f"{fm['elastic']['swing_height']:.3f}" if el else "")
+    r = res["ratios"]
+    row("ratio flexitraj / Crocoddyl, solve first / warm", "1",
+        f"{r['solve_first']:.0f} / {r['solve_warm']:.0f}", "")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--crocoddyl-python", default=None,
+                   help="a Python with crocoddyl (default $CROCODDYL_PYTHON, else "
+                        ".venv-crocoddyl/bin/python)")
+    p.add_argument("--out", default="bench_crocoddyl.json", help="the figures (JSON)")
+    p.add_argument("--robot", choices=("legs", "full"), default="legs")
+    p.add_argument("--intervals", type=int, default=None,
+                   help="per single support (default the problem's 35: 0.03 s)")
+    p.add_argument("--no-elastic", action="store_true")
+    p.add_argument("--repeat", type=int, default=5, help="Crocoddyl's warm runs")
+    a = p.parse_args(argv)
+    python = crocoddyl_python(a.crocoddyl_python)
+    import casadi as ca
+
+    import flexitraj as ft
+    load0 = load_average()
+    print(f"# bench_crocoddyl: flexitraj {ft.__version__}, casadi {ca.__version__}, "
+          f"Python {platform.python_version()}; {cpu_name()}, {os.cpu_count()} cpus; "
+          f"load {load0}", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        croc = run_crocoddyl(python, tmp, a.repeat)
+        print(f"crocoddyl {croc['versions']['crocoddyl']}, pinocchio {croc['versions']['pin']}, "
+              f"example-robot-data {croc['versions']['example-robot-data']}: first "
+              f"{croc['first']['build']:.2f} + {croc['first']['solve']:.3f} s, warm "
+              f"{croc['warm']['build']:.2f} + {croc['warm']['solve']:.3f} s, "
+              f"{croc['warm']['iterations']} iterations", flush=True)
+        over = [f"transcription.intervals={a.intervals}"] if a.intervals else []
+        if a.robot == "legs":
+            over.append(f"robot.urdf={json.dumps(legs_urdf(croc['urdf'], tmp))}")
+        problem = ft.load_problem(PROBLEM, overrides=over)
+        from flexitraj.model.cache import cached_model
+        mass = float(cached_model(problem.robot).total_mass)
+        fx = run_flexitraj(problem, elastic=not a.no_elastic)
+    k = croc["knots"]
+    kinds = k["kind"]
+    steps = sum(kd == "integrated" for kd in kinds)
+    crocoddyl = {key: croc[key] for key in ("versions", "walk", "th_stop", "solver", "first",
+                                             "warm", "warm_runs", "T")}
+    crocoddyl.update(horizon=float(np.sum(k["dt"])), steps=steps,
+                     impulses=sum(kd == "impulse" for kd in kinds) + 1,
+                     nu=k["nv"] - 6, figures=crocoddyl_figures(croc),
+                     knots={key: k[key] for key in ("mass", "nq", "nv", "footsteps", "start")})
+    refs = fx["refs"]
+    flexi = {"robot": "Talos legs" if a.robot == "legs" else "talos_reduced, upper body locked",
+             "mass": mass, "problem": str(PROBLEM.relative_to(ROOT)), "overrides": over,
+             "horizon": refs["rigid"].duration, "runs": fx["runs"], "metrics": fx["metrics"],
+             "figures": {kind: flexitraj_figures(ref, problem) for kind, ref in refs.items()}}
+    res = {"machine": {"cpu": cpu_name(), "cpus": os.cpu_count(), "load_start": load0,
+                       "load_end": load_average()},
+           "crocoddyl": crocoddyl, "flexitraj": flexi, "formulations": FORMULATIONS,
+           "ratios": {"solve_first": fx["runs"]["first"]["solve"] / croc["first"]["solve"],
+                      "solve_warm": fx["runs"]["warm"]["solve"] / croc["warm"]["solve"],
+                      "total_warm": fx["runs"]["warm"]["wall"]
+                      / (croc["warm"]["build"] + croc["warm"]["solve"])}}
+    print(markdown(res))
+    for who, items in FORMULATIONS.items():
+        print(f"{who}: " + "; ".join(items))
+    print(f"load at the end: {res['machine']['load_end']}")
+    Path(a.out).write_text(json.dumps(res, indent=1, default=float), encoding="utf-8")
+    print(f"figures written to {a.out}")
+    failed = [n for n, r in fx["runs"].items() if "Solve_Succeeded" not in str(r["status"])
+              and "Solved" not in str(r["status"])]
+    return 3 if failed or not croc["warm"]["converged"] else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
