@@ -18,9 +18,11 @@ to a JSON file. Without such an interpreter the script says how to make one and 
   clearance and phase durations, 0.03 s intervals), on the legs of the URDF that
   Crocoddyl's environment reads (``--robot legs``: its torso subtree removed, the model
   ``talos_legs`` builds) or on the file's whole robot, upper body locked (``--robot
-  full``). ``synthesize_walk`` rigid, twice in this process (*first*: the first call, the
-  compile cache as it is; *warm*: the second, after any background compile has
-  finished), then the elastic walk warm-started from it (``--no-elastic``: not).
+  full``). ``synthesize_walk`` rigid, twice in this process (*first*: the first call;
+  *warm*: the second, after the background compile has finished), then the elastic
+  walk warm-started from it (``--no-elastic``: not). The compile cache is empty at the
+  start (``--cache``: flexitraj's own, as it is), so the first rigid walk and the
+  elastic one compile their per-point functions.
 
 For each solution: the solve and build times, iterations, horizon and knots; each
 foot's centre of pressure at 1 ms beyond its sole (Crocoddyl: from its contact wrenches
@@ -40,6 +42,7 @@ import argparse
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -52,7 +55,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
-from benchmarks.common import cpu_name, load_average  # noqa: E402
+from benchmarks.common import cpu_name, load_average, wait_for_background  # noqa: E402
 
 PROBLEM = ROOT / "benchmarks" / "talos_walk_crocoddyl.toml"
 HELPER = ROOT / "benchmarks" / "crocoddyl_walk.py"
@@ -76,12 +79,15 @@ FORMULATIONS = {
         "soft footsteps and CoM: the swing foot's placement and the CoM tracked by costs "
         "(weight 1e6) along prescribed paths",
         "impulse models at touch-down (the foot's velocity zeroed in one knot)",
-        "box-constrained torques (half of Talos's effort limits)"],
+        "box-constrained torques (half of Talos's effort limits, 50-150 N m); no joint "
+        "limits"],
     "flexitraj only": [
         "hard CoP rows: each foot's CoP in its own sole at every point and between them",
         "hard friction pyramids, minimum normal force, footsteps reached exactly, the closed "
         "chain in double support as constraints",
         "static start and end: at rest in double support, v = a = jerk = 0",
+        "joint position limits (the URDF's) and torque limits (300 N m); the swing sole's lane, "
+        "tilt and lift-off profile as rows",
         "elastic joints (hips and knees AE) and the motor side: deflections, motor angles, "
         "voltages (the elastic walk)",
         "C3 link motion in single support, jerk continuous through every switch"],
@@ -207,24 +213,29 @@ def legs_urdf(urdf: str, folder: str) -> str:
 
 def run_flexitraj(problem, elastic: bool) -> dict:
     from flexitraj.analysis.walk import walk_metrics
-    from flexitraj.common.compiled import wait_background
+    from flexitraj.common.compiled import cache_dir
     from flexitraj.ocp.walking import synthesize_walk
 
     def solve(kind, warm=None):
+        lines = []
+
+        def say(line):
+            lines.append(line)
+            print(f"  {line}", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
-        ref = synthesize_walk(problem, reference=kind, warm_start=warm,
-                              progress=lambda line: print(f"  {line}", file=sys.stderr,
-                                                          flush=True))
+        ref = synthesize_walk(problem, reference=kind, warm_start=warm, progress=say)
         wall = time.perf_counter() - t0
         st = ref.stats
-        return ref, {"wall": wall, "solve": st["solve_time"], "build": wall - st["solve_time"],
+        found = [re.search(r"compile ([0-9.]+) s", ln) for ln in lines]
+        return ref, {"wall": wall, "compile": sum(float(m.group(1)) for m in found if m),
+                     "solve": st["solve_time"], "build": wall - st["solve_time"],
                      "iterations": st["iterations"], "status": ref.status,
                      "objective": st["objective"], "max_violation": st["max_violation"],
                      "variables": st["variables"], "constraints": st["constraints"],
                      "intervals": st["intervals"]}
     runs = {}
     rigid, runs["first"] = solve("rigid")
-    wait_background(timeout=1800.0)
+    wait_for_background(cache_dir(), timeout=1800.0)
     rigid, runs["warm"] = solve("rigid")
     refs = {"rigid": rigid}
     if elastic:
@@ -325,8 +336,10 @@ def markdown(res: dict) -> str:
     row("variables", f"{c['knots']['nv'] * 2 * (c['T'] + 1)} states + {c['nu'] * c['steps']} "
         "controls", f"{fr['first']['variables']}", f"{el['variables']}" if el else "")
     row("first: build + solve [s]", f"{c['first']['build']:.2f} + {c['first']['solve']:.3f}",
-        f"{fr['first']['build']:.1f} + {fr['first']['solve']:.1f}",
-        f"{el['build']:.1f} + {el['solve']:.1f} (from the rigid)" if el else "")
+        f"{fr['first']['build']:.1f} (compile {fr['first']['compile']:.1f}) + "
+        f"{fr['first']['solve']:.1f}",
+        f"{el['build']:.1f} (compile {el['compile']:.1f}) + {el['solve']:.1f}, from the rigid"
+        if el else "")
     row("warm: build + solve [s]", f"{c['warm']['build']:.2f} + {c['warm']['solve']:.3f}",
         f"{fr['warm']['build']:.1f} + {fr['warm']['solve']:.1f}", "")
     row("iterations", f"{c['warm']['iterations']} (stop {c['warm']['stop']:.1e})",
@@ -359,7 +372,7 @@ def markdown(res: dict) -> str:
     row("swing sole's highest point [m]", f"{cf['swing_height']:.3f} (knots)",
         f"{fm['rigid']['swing_height']:.3f}", f"{fm['elastic']['swing_height']:.3f}" if el else "")
     r = res["ratios"]
-    row("ratio flexitraj / Crocoddyl, solve first / warm", "1",
+    row("solve time / Crocoddyl's, first / warm", "1 / 1",
         f"{r['solve_first']:.0f} / {r['solve_warm']:.0f}", "")
     return "\n".join(lines)
 
@@ -374,6 +387,9 @@ def main(argv=None) -> int:
     p.add_argument("--intervals", type=int, default=None,
                    help="per single support (default the problem's 35: 0.03 s)")
     p.add_argument("--no-elastic", action="store_true")
+    p.add_argument("--cache", action="store_true",
+                   help="flexitraj's compile cache as it is (default: an empty one, so that "
+                        "the first walk compiles)")
     p.add_argument("--repeat", type=int, default=5, help="Crocoddyl's warm runs")
     a = p.parse_args(argv)
     python = crocoddyl_python(a.crocoddyl_python)
@@ -397,6 +413,8 @@ def main(argv=None) -> int:
         problem = ft.load_problem(PROBLEM, overrides=over)
         from flexitraj.model.cache import cached_model
         mass = float(cached_model(problem.robot).total_mass)
+        if not a.cache:
+            os.environ["FLEXITRAJ_CACHE"] = os.path.join(tmp, "cache")
         fx = run_flexitraj(problem, elastic=not a.no_elastic)
     k = croc["knots"]
     kinds = k["kind"]

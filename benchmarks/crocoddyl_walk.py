@@ -13,7 +13,7 @@ stepLength=0.6, stepHeight=0.1, timeStep=0.03, stepKnots=35, supportKnots=10)`` 
 guess ``xs = [x0] * (T + 1)``, ``us = problem.quasiStatic(...)``,
 ``solve(xs, us, 100, False, 0.1)``.
 
-The first build + solve is the process's first; the warm figure is the best of
+The first build + solve is the process's first (its modules imported before); the warm figure is the best of
 ``--repeat`` more (each a new problem and solver: ``SimpleBipedGaitProblem`` remembers
 that its first step was taken). The JSON holds the times, the solver's figures and, at
 every knot of the solution, its time step, the feet in contact and their wrenches, both
@@ -140,6 +140,9 @@ def main() -> int:
     p.add_argument("--out", required=True)
     p.add_argument("--repeat", type=int, default=5, help="warm runs after the first")
     a = p.parse_args()
+    import crocoddyl  # noqa: F401  (imported before the first run is timed)
+    import example_robot_data  # noqa: F401
+    from crocoddyl.utils import biped  # noqa: F401
     first, sol = run_once()
     warm = []
     for _ in range(max(a.repeat, 1)):
