@@ -146,41 +146,49 @@ def crocoddyl_grid(k: dict, dt: float = 1.0e-3) -> dict:
     return out
 
 
+def crocoddyl_contact(k: dict, side: str) -> np.ndarray:
+    """Whether the ``side`` sole is in contact at each knot: a contact of an Euler step,
+    or an impulse knot between two of them (the impulse holds only the landing foot)."""
+    on = np.array([side in c and kd == "integrated" for c, kd in zip(k["contacts"], k["kind"])])
+    for i, kd in enumerate(k["kind"]):
+        if kd == "impulse" and 0 < i < on.size - 1:
+            on[i] = on[i - 1] and on[i + 1]
+    return on
+
+
 def crocoddyl_residuals(k: dict) -> dict:
     """At the knots: each stance sole's drift (position, angle) from where its contact
-    began, its largest linear and angular speed in contact, each touch-down's distance
-    from its footstep and the swing soles' highest point."""
-    kinds = k["kind"]
+    began, over its contact and the state its last step reaches; its largest linear and
+    angular speed there; each touch-down's height above the ground and distance from its
+    footstep; the swing soles' highest point."""
     out = {"drift": 0.0, "drift_angle": 0.0, "speed": 0.0, "angular_speed": 0.0,
-           "landing_error": 0.0, "swing_height": 0.0}
+           "landing_height": 0.0, "landing_error": 0.0, "swing_height": 0.0}
     z0 = min(k["start"]["right"][2], k["start"]["left"][2])
     for s in SIDES:
-        P = np.asarray(k[f"{s}_pos"]); R = np.asarray(k[f"{s}_rot"])
-        V = np.asarray(k[f"{s}_vel"])
-        on = np.array([s in c and kd == "integrated" for c, kd in zip(k["contacts"], kinds)])
+        P, R, V = (np.asarray(k[f"{s}_{key}"]) for key in ("pos", "rot", "vel"))
+        on = crocoddyl_contact(k, s)
         k0 = None
-        for i in range(len(on)):
+        for i in range(on.size):
             if on[i] and k0 is None:
                 k0 = i
             if k0 is not None:
-                # the knot in contact and the state its step reaches
                 dR = R[k0].T @ R[i]
                 out["drift"] = max(out["drift"], float(np.linalg.norm(P[i] - P[k0])))
                 out["drift_angle"] = max(out["drift_angle"], float(np.arccos(
                     np.clip((np.trace(dR) - 1) / 2, -1.0, 1.0))))
                 out["speed"] = max(out["speed"], float(np.linalg.norm(V[i, :3])))
-                out["angular_speed"] = max(out["angular_speed"], float(np.linalg.norm(V[i, 3:])))
+                out["angular_speed"] = max(out["angular_speed"],
+                                           float(np.linalg.norm(V[i, 3:])))
                 if not on[i]:
                     k0 = None
-        swing = np.array([s not in c for c in k["contacts"]])
-        if np.any(swing):
-            out["swing_height"] = max(out["swing_height"], float(P[swing, 2].max() - z0))
-        landing = [i for i, (c, kd) in enumerate(zip(k["contacts"], kinds))
-                   if kd in ("impulse", "terminal") and (s in c or (kd == "terminal" and i > 0
-                                                                     and s not in k["contacts"][i - 1]))]
-        for i in landing:
-            out["landing_error"] = max(out["landing_error"], float(np.linalg.norm(
-                P[i] - np.asarray(k["footsteps"][s]))))
+        if np.any(~on):
+            out["swing_height"] = max(out["swing_height"], float(P[~on, 2].max() - z0))
+        # touch-downs: the impulse knots of this foot (the terminal one for the last step)
+        for i, (c, kd) in enumerate(zip(k["contacts"], k["kind"])):
+            if (kd == "impulse" and s in c) or (kd == "terminal" and not on[i - 1]):
+                out["landing_height"] = max(out["landing_height"], float(P[i, 2] - z0))
+                out["landing_error"] = max(out["landing_error"], float(np.linalg.norm(
+                    P[i, :2] - np.asarray(k["footsteps"][s])[:2])))
     return out
 
 
@@ -328,9 +336,10 @@ def markdown(res: dict) -> str:
         lines.append(f"| {name} | {a} | {b} | {e} |")
     el = fr.get("elastic")
     row("robot", f"talos_legs, {c['knots']['mass']:.2f} kg, floating base",
-        f"{f['robot']}, {f['mass']:.2f} kg, rooted at the stance sole", "the same, AE hips and knees" if el else "")
-    row("horizon; grid", f"{c['horizon']:.2f} s; {c['steps']} Euler steps of 0.03 s + "
-        f"{c['impulses']} impulses ({c['T']} running models)",
+        f"{f['robot']}, {f['mass']:.2f} kg, rooted at the stance sole",
+        "the same, AE hips and knees" if el else "")
+    row("horizon; grid", f"{c['horizon']:.2f} s; {c['steps']} Euler steps of 0.03 s, "
+        f"{c['impulses']} impulses ({c['T']} running models and the terminal one)",
         f"{f['horizon']:.2f} s; {sum(fr['first']['intervals'])} Hermite–Simpson intervals "
         f"({'/'.join(str(n) for n in fr['first']['intervals'])})", "the same" if el else "")
     row("variables", f"{c['knots']['nv'] * 2 * (c['T'] + 1)} states + {c['nu'] * c['steps']} "
@@ -368,12 +377,15 @@ def markdown(res: dict) -> str:
         f"{1e6 * fmet['rigid']['closure_residual_max']:.3g}, {mm(fm['rigid']['other_sole_speed'])}",
         f"{1e6 * fmet['elastic']['closure_residual_max']:.3g}, "
         f"{mm(fm['elastic']['other_sole_speed'])}" if el else "")
-    row("touch-down from its footstep [mm]", mm(cf["landing_error"]), "0 (a row)", "0" if el else "")
+    row("touch-down: height above the ground, distance from its footstep [mm]",
+        f"{mm(cf['landing_height'])}, {mm(cf['landing_error'])}", "0, 0 (rows)",
+        "0, 0" if el else "")
     row("swing sole's highest point [m]", f"{cf['swing_height']:.3f} (knots)",
         f"{fm['rigid']['swing_height']:.3f}", f"{fm['elastic']['swing_height']:.3f}" if el else "")
     r = res["ratios"]
-    row("solve time / Crocoddyl's, first / warm", "1 / 1",
-        f"{r['solve_first']:.0f} / {r['solve_warm']:.0f}", "")
+    row("solve time / Crocoddyl's, first / warm", "–",
+        f"{r['solve_first']:.0f} / {r['solve_warm']:.0f}",
+        f"{el['solve'] / c['warm']['solve']:.0f} (to the warm)" if el else "")
     return "\n".join(lines)
 
 
@@ -426,7 +438,8 @@ def main(argv=None) -> int:
                      nu=k["nv"] - 6, figures=crocoddyl_figures(croc),
                      knots={key: k[key] for key in ("mass", "nq", "nv", "footsteps", "start")})
     refs = fx["refs"]
-    flexi = {"robot": "Talos legs" if a.robot == "legs" else "talos_reduced, upper body locked",
+    flexi = {"robot": ("the same legs (its URDF, torso subtree removed)" if a.robot == "legs"
+                       else "talos_reduced, upper body locked"),
              "mass": mass, "problem": str(PROBLEM.relative_to(ROOT)), "overrides": over,
              "horizon": refs["rigid"].duration, "runs": fx["runs"], "metrics": fx["metrics"],
              "figures": {kind: flexitraj_figures(ref, problem) for kind, ref in refs.items()}}
