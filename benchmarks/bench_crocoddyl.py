@@ -261,8 +261,9 @@ def flexitraj_figures(ref, problem) -> dict:
     for s in SIDES:
         W = -np.asarray(g[f"{s}_wrench"], float)       # the ground's on the robot
         cop = np.asarray(g[f"{s}_cop"], float) - np.asarray(g[f"{s}_at"], float)
-        out["cop"][s] = cop_figures(cop, W, weight)
+        out["cop"][s] = cop_figures(cop, W, weight, np.asarray(g["t"]))
         out["friction"] = max(out["friction"], friction_used(W, weight))
+        out["liftoff_load"] = max(out.get("liftoff_load", 0.0), liftoff_load(W[:, 2], weight))
     # the other sole of each double support: its velocity (central differences at 1 ms)
     t, phase = np.asarray(g["t"]), np.asarray(g["phase"], int)
     speed = 0.0
@@ -287,16 +288,28 @@ def outside(p, size) -> np.ndarray:
     return np.linalg.norm(np.maximum(np.abs(p) - half, 0.0), axis=1)
 
 
-def cop_figures(cop, W, weight) -> dict:
+def cop_figures(cop, W, weight, t) -> dict:
     """The CoP (m, 2, about the sole point) of a foot whose wrench on the robot is ``W``
-    (m, 6): its largest distance outside Crocoddyl's box and Talos's sole where the foot
-    carries :data:`LOADED` of the weight or more."""
-    heavy = W[:, 2] >= LOADED * weight
-    if not np.any(heavy):
-        return {"croc_box": 0.0, "talos_sole": 0.0, "samples": 0}
-    c = cop[heavy]
-    return {"croc_box": float(outside(c, CROC_BOX).max()),
-            "talos_sole": float(outside(c, (0.21, 0.13)).max()), "samples": int(heavy.sum())}
+    (m, 6) at the instants ``t`` (m,): its largest distance outside Crocoddyl's box and
+    Talos's sole where the foot carries :data:`LOADED` of the weight or more, and the
+    instant and the load (per weight) of the largest."""
+    heavy = np.flatnonzero(W[:, 2] >= LOADED * weight)
+    out = {"samples": int(heavy.size)}
+    for name, size in (("croc_box", CROC_BOX), ("talos_sole", (0.21, 0.13))):
+        d = outside(cop[heavy], size) if heavy.size else np.zeros(1)
+        i = heavy[int(np.argmax(d))] if heavy.size else 0
+        out[name] = float(d.max())
+        out[f"{name}_t"] = float(t[i])
+        out[f"{name}_load"] = float(W[i, 2] / weight)
+    return out
+
+
+def liftoff_load(fz, weight) -> float:
+    """The largest load (per weight) of a foot in the last sample before it is unloaded
+    (``fz`` (m,) at 1 ms, zero in the air): what a lift-off takes off at once."""
+    on = fz > 1e-6 * weight
+    last = np.flatnonzero(on[:-1] & ~on[1:])
+    return float(fz[last].max() / weight) if last.size else 0.0
 
 
 def friction_used(W, weight) -> float:
@@ -317,10 +330,25 @@ def crocoddyl_figures(res: dict) -> dict:
             W = g[f"{s}_{how}"]
             with np.errstate(divide="ignore", invalid="ignore"):
                 cop = np.stack([-W[:, 4] / W[:, 2], W[:, 3] / W[:, 2]], axis=1)
-            out["cop"][f"{s}_{how}"] = cop_figures(cop, W, weight)
+            out["cop"][f"{s}_{how}"] = cop_figures(cop, W, weight, g["t"])
         out["friction"] = max(out["friction"], friction_used(g[f"{s}_held"], weight))
+        out["liftoff_load"] = max(out.get("liftoff_load", 0.0),
+                                  liftoff_load(g[f"{s}_held"][:, 2], weight))
     out.update(crocoddyl_residuals(k))
     out["samples_1ms"] = int(g["t"].size)
+    return out
+
+
+def crocoddyl_summary(croc: dict) -> dict:
+    """The Crocoddyl run's times, grid and figures (its knots left out)."""
+    k = croc["knots"]
+    kinds = k["kind"]
+    out = {key: croc[key] for key in ("versions", "walk", "th_stop", "solver", "first",
+                                       "warm", "warm_runs", "T")}
+    out.update(horizon=float(np.sum(k["dt"])), steps=sum(kd == "integrated" for kd in kinds),
+               impulses=sum(kd == "impulse" for kd in kinds) + 1, nu=k["nv"] - 6,
+               figures=crocoddyl_figures(croc),
+               knots={key: k[key] for key in ("mass", "nq", "nv", "footsteps", "start")})
     return out
 
 
@@ -364,6 +392,12 @@ def markdown(res: dict) -> str:
             f"{mm(held['talos_sole'])} held / {mm(lin['talos_sole'])} linear",
             mm(fm["rigid"]["cop"][s]["talos_sole"]),
             mm(fm["elastic"]["cop"][s]["talos_sole"]) if el else "")
+    worst = max((cf["cop"][f"{s}_held"] for s in SIDES), key=lambda x: x["croc_box"])
+    row("largest CoP excursion beyond Crocoddyl's box: instant, load / weight",
+        f"{worst['croc_box_t']:.3f} s, {worst['croc_box_load']:.3f}", "", "")
+    row("load / weight of a foot 1 ms before it lifts off", f"{cf['liftoff_load']:.3f}",
+        f"{fm['rigid']['liftoff_load']:.2g}",
+        f"{fm['elastic']['liftoff_load']:.2g}" if el else "")
     row("friction used, max(|fx|, |fy|) / fz", f"{cf['friction']:.3f} (cone {CROC_MU:.3f})",
         f"{fm['rigid']['friction']:.3f} (pyramid 0.7)",
         f"{fm['elastic']['friction']:.3f}" if el else "")
@@ -403,6 +437,8 @@ def main(argv=None) -> int:
                    help="flexitraj's compile cache as it is (default: an empty one, so that "
                         "the first walk compiles)")
     p.add_argument("--repeat", type=int, default=5, help="Crocoddyl's warm runs")
+    p.add_argument("--crocoddyl-only", action="store_true",
+                   help="Crocoddyl's half alone (seconds): its times and figures")
     a = p.parse_args(argv)
     python = crocoddyl_python(a.crocoddyl_python)
     import casadi as ca
@@ -419,6 +455,14 @@ def main(argv=None) -> int:
               f"{croc['first']['build']:.2f} + {croc['first']['solve']:.3f} s, warm "
               f"{croc['warm']['build']:.2f} + {croc['warm']['solve']:.3f} s, "
               f"{croc['warm']['iterations']} iterations", flush=True)
+        if a.crocoddyl_only:
+            res = {"machine": {"cpu": cpu_name(), "cpus": os.cpu_count(), "load_start": load0,
+                               "load_end": load_average()},
+                   "crocoddyl": crocoddyl_summary(croc)}
+            print(json.dumps(res["crocoddyl"], indent=1, default=float))
+            Path(a.out).write_text(json.dumps(res, indent=1, default=float), encoding="utf-8")
+            print(f"figures written to {a.out}")
+            return 0 if croc["warm"]["converged"] else 3
         over = [f"transcription.intervals={a.intervals}"] if a.intervals else []
         if a.robot == "legs":
             over.append(f"robot.urdf={json.dumps(legs_urdf(croc['urdf'], tmp))}")
@@ -428,15 +472,7 @@ def main(argv=None) -> int:
         if not a.cache:
             os.environ["FLEXITRAJ_CACHE"] = os.path.join(tmp, "cache")
         fx = run_flexitraj(problem, elastic=not a.no_elastic)
-    k = croc["knots"]
-    kinds = k["kind"]
-    steps = sum(kd == "integrated" for kd in kinds)
-    crocoddyl = {key: croc[key] for key in ("versions", "walk", "th_stop", "solver", "first",
-                                             "warm", "warm_runs", "T")}
-    crocoddyl.update(horizon=float(np.sum(k["dt"])), steps=steps,
-                     impulses=sum(kd == "impulse" for kd in kinds) + 1,
-                     nu=k["nv"] - 6, figures=crocoddyl_figures(croc),
-                     knots={key: k[key] for key in ("mass", "nq", "nv", "footsteps", "start")})
+    crocoddyl = crocoddyl_summary(croc)
     refs = fx["refs"]
     flexi = {"robot": ("the same legs (its URDF, torso subtree removed)" if a.robot == "legs"
                        else "talos_reduced, upper body locked"),
