@@ -34,7 +34,9 @@ the other one; the friction used; the contact residuals (a Crocoddyl stance sole
 from where its contact began and its velocity, at the knots; flexitraj's closed-chain
 residual, the other sole's distance from its footstep and its velocity in double support
 at 1 ms, the stance sole being the root); where each swing sole lands and how high it
-goes. Every figure is measured in this run; the header names the machine and its load.
+goes; the load a foot carries 1 ms before it lifts off. ``--crocoddyl-only``: the
+Crocoddyl half alone. Every figure is measured in this run; the header names the machine
+and its load.
 """
 from __future__ import annotations
 
@@ -74,8 +76,8 @@ FORMULATIONS = {
     "Crocoddyl only": [
         "floating base: the pelvis a free body, the feet held by 6D contact constraints on "
         "the acceleration (Baumgarte velocity gain 30, no position gain)",
-        "soft wrench cones: friction pyramid, CoP box and unilaterality as a quadratic "
-        "barrier cost (weight 10), not constraints",
+        "soft wrench cones: friction pyramid (mu 0.7, inner), CoP box 0.10 x 0.05 m and "
+        "unilaterality as a quadratic barrier cost (weight 10), not constraints",
         "soft footsteps and CoM: the swing foot's placement and the CoM tracked by costs "
         "(weight 1e6) along prescribed paths",
         "impulse models at touch-down (the foot's velocity zeroed in one knot)",
@@ -84,7 +86,7 @@ FORMULATIONS = {
     "flexitraj only": [
         "hard CoP rows: each foot's CoP in its own sole at every point and between them",
         "hard friction pyramids, minimum normal force, footsteps reached exactly, the closed "
-        "chain in double support as constraints",
+        "chain in double support as constraints; a foot's wrench zero where it lands or lifts",
         "static start and end: at rest in double support, v = a = jerk = 0",
         "joint position limits (the URDF's) and torque limits (300 N m); the swing sole's lane, "
         "tilt and lift-off profile as rows",
