@@ -204,8 +204,11 @@ def test_single_support_welded_in_mujoco_agrees_with_flexitraj(walk):
 
 def test_soles_held_in_mujoco_agree_with_flexitraj_along_the_walk(walk, pd_run):
     """The whole walk with the soles held phase by phase: MuJoCo's welds (soft
-    constraints, time constant 4 steps) against flexitraj's held soles; the gap shrinks
-    with MuJoCo's step."""
+    constraints, time constant 4 steps) against flexitraj's held soles, within 1e-4 rad
+    before the first touch-down. On this coarse reference the gap is the yaw of the second
+    sole, which a weld holds and flexitraj's closed chain of the 13-DOF humanoid leaves
+    free (its hips z are locked): it does not shrink with MuJoCo's step (on 24 intervals,
+    where that yaw is smaller, 3.2e-5 rad at 8 steps per period, 8.3e-6 at 16)."""
     pytest.importorskip("mujoco")
     from flexitraj.simulation.mujoco_walk import simulate_walk_mujoco
     problem, refs = walk
@@ -215,7 +218,7 @@ def test_soles_held_in_mujoco_agree_with_flexitraj_along_the_walk(walk, pd_run):
         assert sim.success and sim.plant == "mujoco"
         first = (sim.phase == 0) | (sim.phase == 1)         # before the first touch-down
         gaps.append(float(np.max(np.abs(sim.q[first] - pd_run.q[first]))))
-    assert gaps[0] < 1e-4 and gaps[1] < 0.5 * gaps[0]
+    assert gaps[0] < 1e-4 and gaps[1] < 1.1 * gaps[0]
 
 
 @pytest.fixture(scope="module")
