@@ -13,7 +13,7 @@ back from there by a later call), then every (plant, law, reference) run of
 foot's CoP is on its sole's edge (within 1 mm, or beyond), the max link error, and on the floor whether and when the
 robot fell and the largest slip of a foot. ``--figures`` writes, per problem, the ZMP and
 the feet's normal forces over time of both references under pd on the floor, and the top
-view of the floor runs. Uses only the public API.
+view of the elastic reference's floor run. Uses only the public API.
 """
 from __future__ import annotations
 
@@ -129,6 +129,10 @@ def main(argv=None) -> int:
                                            title=f"{name} on the MuJoCo floor under pd "
                                                  f"({a.intervals} intervals per single support)")
             fig.savefig(a.figures / f"{name}_floor_tracking.png", dpi=110)
+            if "elastic" in floor_pd:
+                plots.plot_walk_top(refs["elastic"], foot=problem.robot.foot,
+                                    run=floor_pd["elastic"]).savefig(
+                    a.figures / f"{name}_floor_top.png", dpi=110)
     if a.out:
         a.out.write_text(json.dumps({"machine": cpu_name(), "rows": rows}, indent=1,
                                     default=str))

@@ -196,6 +196,7 @@ def simulate_walk_command(args, problem) -> int:
     folder = _run_folder(args, problem, f"simulate-{ref.kind}")
     figs = plots.walk_figures(ref, foot=problem.robot.foot)
     figs["walk_tracking"] = plots.plot_walk_tracking({f"{ref.kind} reference": sim})
+    figs["walk_top_run"] = plots.plot_walk_top(ref, foot=problem.robot.foot, run=sim)
     run = Run(reference=ref, figures=figs,
               metrics={"reference": walk_metrics(ref, foot=problem.robot.foot),
                        "closed_loop": met},
@@ -244,6 +245,9 @@ def compare_walk(args, problem) -> int:
             from flexitraj import plots
             figures["walk_tracking"] = plots.plot_walk_tracking(
                 {f"{k} reference": sm for k, sm in sims.items()})
+            for k, sm in sims.items():
+                figures[f"walk_top_{k}_run"] = plots.plot_walk_top(
+                    refs[k], foot=problem.robot.foot, run=sm)
         run = Run(figures=figures, metrics=metrics, problem=problem,
                   info={"runs": {k: str(v) for k, v in runs.items()}, "walk": True,
                         "table_markdown": table, "command": _command(args)})

@@ -52,9 +52,12 @@ def _draw_footsteps(ax, walk, foot, *, lw: float) -> None:
         ax.add_patch(Rectangle(p + lo, *(hi - lo), fill=False, ec=SIDE_COLOR[side], lw=lw))
 
 
-def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.figure.Figure":
+def plot_walk_top(walk, *, foot=None, title: str | None = None,
+                  run=None) -> "matplotlib.figure.Figure":
     """The walk from above: the footsteps (each sole's rectangle), the support polygons
-    of the double supports, ZMP° and each foot's centre of pressure [m]."""
+    of the double supports, ZMP° and each foot's centre of pressure [m]; with ``run`` (a
+    :class:`~flexitraj.simulation.result.WalkSimulation` of this walk) also the run's ZMP
+    and each foot's CoP where it carries :data:`LOADED` of the weight."""
     from scipy.spatial import ConvexHull
     g = walk.grid()
     root = (walk.stats or {}).get("root_side", "right")
@@ -87,6 +90,15 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None) -> "matplotlib.f
                 label=f"CoP° {side} foot (loaded ≥ {100 * LOADED:g} %)")
     zmp = np.asarray(g["zmp"], float)
     ax.plot(zmp[:, 0], zmp[:, 1], color="k", lw=1.3, label="ZMP°")
+    if run is not None:
+        for side in ("left", "right"):
+            on = -np.asarray(run.feet[side]["wrench"], float)[:, 2] >= LOADED * weight
+            cop = np.asarray(run.feet[side]["cop"], float)[on]
+            ax.plot(cop[:, 0], cop[:, 1], "x", ms=2.0, mew=0.6, color=SIDE_COLOR[side],
+                    alpha=0.6, label=f"CoP {side} foot, {run.plant} run")
+        zr = np.asarray(run.zmp, float)
+        ax.plot(zr[:, 0], zr[:, 1], color="C2", lw=0.9,
+                label=f"ZMP, {run.plant} run ({run.law})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.35)
     ax.set_xlabel("x [m] (walking direction)")
