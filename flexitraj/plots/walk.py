@@ -97,7 +97,7 @@ def plot_walk_top(walk, *, foot=None, title: str | None = None,
             ax.plot(cop[:, 0], cop[:, 1], "x", ms=2.0, mew=0.6, color=SIDE_COLOR[side],
                     alpha=0.6, label=f"CoP {side} foot, {run.plant} run")
         zr = np.asarray(run.zmp, float)
-        ax.plot(zr[:, 0], zr[:, 1], color="C2", lw=0.9,
+        ax.plot(zr[:, 0], zr[:, 1], ".", color="C2", ms=1.0,     # dots: impacts jump
                 label=f"ZMP, {run.plant} run ({run.law})")
     ax.set_aspect("equal", adjustable="datalim")
     ax.grid(True, alpha=0.35)
@@ -241,8 +241,8 @@ def plot_walk_tracking(runs: dict, *, title: str | None = None):
     runs : dict
         ``{label: WalkSimulation}``.
     """
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(3, 1, figsize=(9, 7.5), sharex=True)
+    fig = new_figure(9.0, 7.5)
+    ax = fig.subplots(3, 1, sharex=True)
     for k, (label, sim) in enumerate(runs.items()):
         c = f"C{k}"
         t = np.asarray(sim.t)
@@ -267,6 +267,4 @@ def plot_walk_tracking(runs: dict, *, title: str | None = None):
     ax[0].legend(fontsize=7, ncol=2)
     ax[2].legend(fontsize=7, ncol=2)
     first = next(iter(runs.values()))
-    fig.suptitle(title or f"the walk in closed loop ({first.plant}, {first.law} law)")
-    fig.tight_layout()
-    return fig
+    return _finish(fig, title or f"the walk in closed loop ({first.plant}, {first.law} law)")
