@@ -131,7 +131,9 @@ def main(argv=None) -> int:
             fig.savefig(a.figures / f"{name}_floor_tracking.png", dpi=110)
             if "elastic" in floor_pd:
                 plots.plot_walk_top(refs["elastic"], foot=problem.robot.foot,
-                                    run=floor_pd["elastic"]).savefig(
+                                    run=floor_pd["elastic"],
+                                    title=f"{name}: the elastic reference and its run on the "
+                                          "MuJoCo floor under pd, from above").savefig(
                     a.figures / f"{name}_floor_top.png", dpi=110)
     if a.out:
         a.out.write_text(json.dumps({"machine": cpu_name(), "rows": rows}, indent=1,
