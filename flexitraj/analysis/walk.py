@@ -182,6 +182,8 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         carries at least :data:`LOADED` of the weight in both the run and the
         reference), ``{side}_cop_edge_time`` [s] (loaded, its CoP within :data:`EDGE`
         of its sole's border or beyond: the foot rolls on an edge, or would),
+        ``{side}_cop_outside_time`` [s] (loaded, its CoP strictly outside its sole: only a
+        held sole can have it),
         ``{side}_pull_time`` [s] and ``{side}_pull_max`` [N] (the held sole pulling on
         the ground: a real foot would have lifted), ``closure_residual_max`` [m, 1];
         ``touchdown_speed_max`` [m/s, 1/s] (the landing sole's held rows just before
@@ -203,9 +205,11 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         lo, hi = foot_rectangle(foot.center, foot.size, side, root)
         loaded = fz >= LOADED * weight
         rel = np.asarray(f["cop"])[:, :2] - np.asarray(f["sole"])[:, :2]
-        edge = np.zeros(t.size, bool)
+        edge, outside = np.zeros(t.size, bool), np.zeros(t.size, bool)
         edge[loaded] = _outside_rectangle(rel[loaded], lo + EDGE, hi - EDGE) > 0.0
+        outside[loaded] = _outside_rectangle(rel[loaded], lo, hi) > 0.0
         out[f"{side}_cop_edge_time"] = float(np.count_nonzero(edge) * dt)
+        out[f"{side}_cop_outside_time"] = float(np.count_nonzero(outside) * dt)
         pull = fz < 0.0
         out[f"{side}_pull_time"] = float(np.count_nonzero(pull) * dt)
         out[f"{side}_pull_max"] = float(np.max(-fz[pull])) if pull.any() else 0.0
