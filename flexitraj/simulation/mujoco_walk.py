@@ -128,7 +128,7 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
     com0 = float(d.subtree_com[plant.sole_body][2])
     com_ref = _reference_com_height(reference, g, stances[0], dt)
     com_ref = com_ref - com_ref[0] + com0          # from where it settled
-    site = {side: mj.mj_name2id(m, mj.mjtObj.mjOBJ_SITE, soles[side]) for side in soles}
+    site = {side: _sole_locator(plant, problem.robot, soles[side]) for side in soles}
     n, e = model0.n, model0.n_theta
     X = np.full((M, model0.nx), np.nan)
     U = np.zeros((M, model0.nu))
@@ -245,6 +245,26 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
     return sim
 
 
+def _sole_locator(plant, robot, sole: str):
+    """Where to read a sole point in MuJoCo: its site, or, for a point on the ground of the
+    robot as described (the root sole: no body carries it in the MJCF), the free root body
+    and the point's coordinates in it."""
+    mj = plant.mj
+    sid = mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_SITE, sole)
+    if sid >= 0:
+        return ("site", sid)
+    return ("root", np.asarray(robot.point(sole).xyz, float))
+
+
+def _sole_point(plant, where) -> np.ndarray:
+    """World position (3,) of a sole point located by :func:`_sole_locator`."""
+    d = plant.d
+    if where[0] == "site":
+        return np.array(d.site_xpos[where[1]])
+    b = plant.sole_body
+    return np.array(d.xpos[b]) + np.array(d.xmat[b]).reshape(3, 3) @ where[1]
+
+
 def _held_sides(table, i) -> tuple:
     """The sides whose soles phase ``i`` holds: the stance sole, and the other in double
     support."""
@@ -292,7 +312,7 @@ def _record_welds(plant, feet, welds, site, k) -> None:
     weld's constraint force, and its CoP."""
     d = plant.d
     for side, (eid, b) in welds.items():
-        p_sole = np.array(d.site_xpos[site[side]])
+        p_sole = _sole_point(plant, site[side])
         rec = feet[side]
         rec["sole"][k] = p_sole
         if not d.eq_active[eid]:
@@ -322,7 +342,7 @@ def _record_feet(plant, feet, geoms, site, k) -> None:
     CoP, sole point and tilt at sample ``k``."""
     d = plant.d
     for side, gid in geoms.items():
-        p_sole = np.array(d.site_xpos[site[side]])
+        p_sole = _sole_point(plant, site[side])
         F, Mo, num, fz = np.zeros(3), np.zeros(3), np.zeros(2), 0.0
         for c in range(d.ncon):
             con = d.contact[c]
