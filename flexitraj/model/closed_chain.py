@@ -248,6 +248,35 @@ class ClosedChainModel(ElasticModel):
         x[n:2 * n] = dq - HiJ @ np.linalg.solve(J @ HiJ, J @ dq)
         return x
 
+    def put_down(self, x, *, tol: float = 1e-12, max_iter: int = 20) -> np.ndarray:
+        """The state (nx,) with its posture brought onto the held rows (``g(q) = 0``) by the
+        smallest change in the kinetic-energy metric, ``dq = -H^-1 J_g^T (J_g H^-1
+        J_g^T)^-1 g`` repeated (Newton): a sole that touches down a little tilted or off
+        the floor is put down flat. The motor angles behind springs are kept.
+
+        Raises
+        ------
+        SolverError
+            The rows cannot be met (a posture out of reach).
+        """
+        from flexitraj.errors import SolverError
+        x = np.array(x, float)
+        n = self.n
+        for _ in range(max_iter):
+            g = self.residual(x[:n])
+            if np.max(np.abs(g)) < tol:
+                return x
+            q = x[:n]
+            H = np.asarray(self.mass_matrix(q), float) + np.diag(armature(self))
+            J = self.held_jacobian(q)
+            HiJ = np.linalg.solve(H, J.T)
+            x[:n] = q - HiJ @ np.linalg.solve(J @ HiJ, g)
+        if np.max(np.abs(self.residual(x[:n]))) < 1e3 * tol:
+            return x
+        raise SolverError(f"the sole {self.sole!r} cannot be put down on its held rows "
+                          f"(residual {np.max(np.abs(self.residual(x[:n]))):.3g})",
+                          status="put_down_failed")
+
     def residual(self, q) -> np.ndarray:
         """The held rows' errors ``g(q)`` [m, 1]."""
         c = held_values(self.base, q, self.sole)

@@ -39,11 +39,11 @@ from flexitraj.simulation.walking import phase_setup
 CONTACT = 0.01
 
 WELD_SUBSTEPS = 8
-"""The fewest MuJoCo steps per control period with the soles held by welds."""
+"""The fewest MuJoCo steps per control period with the soles held (``plant="mujoco"``)."""
 
 WELD_TIME = 4
-"""The welds' time constant in MuJoCo steps (``solref``; MuJoCo asks for at least 2):
-stiff constraints, solved with the rest of the dynamics (soft, as MuJoCo's are)."""
+"""The holding constraints' time constant in MuJoCo steps (``solref``; MuJoCo asks for at
+least 2): stiff constraints, solved with the rest of the dynamics (soft, as MuJoCo's are)."""
 
 
 def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
@@ -58,9 +58,10 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
     from the spectral radius of the first phase's closed loop; at least
     :data:`WELD_SUBSTEPS` held).
 
-    ``floor=False`` is flexitraj's plant in MuJoCo: no contacts; the stance sole (and the
-    second sole in double support) held by MuJoCo weld constraints (:data:`WELD_TIME`),
-    each switched on where its sole stands, at its pose there.
+    ``floor=False`` is flexitraj's plant in MuJoCo: no contacts; the stance sole held by
+    three point constraints (MuJoCo ``connect``, :data:`WELD_TIME`), the second sole in
+    double support by two (its yaw free) or three, as flexitraj's closed chain holds it,
+    each switched on where its sole stands.
 
     Returns
     -------
@@ -113,6 +114,7 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
     plant = MujocoPlant(prob_m, model0, floor=True, timestep=dt / ns, integrator=integrator)
     geoms = {root: plant.sole_geom, other_side(root): plant.swing_geom}
     welds = None if floor else _welded(plant, geoms, dt / ns)
+    site = {side: _sole_locator(plant, problem.robot, soles[side]) for side in soles}
     mj, m, d = plant.mj, plant.m, plant.d
     plant.set_state(x0)
     hold_law = law if law.holds_itself else get_law("pd")
@@ -124,11 +126,10 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
     else:
         settle_time = 0.0
         mj.mj_forward(m, d)
-        _hold_soles(plant, welds, _held_sides(table, 0))
+        _hold_soles(plant, welds, _held_sides(table, 0, cur["model"]), site, geoms)
     com0 = float(d.subtree_com[plant.sole_body][2])
     com_ref = _reference_com_height(reference, g, stances[0], dt)
     com_ref = com_ref - com_ref[0] + com0          # from where it settled
-    site = {side: _sole_locator(plant, problem.robot, soles[side]) for side in soles}
     n, e = model0.n, model0.n_theta
     X = np.full((M, model0.nx), np.nan)
     U = np.zeros((M, model0.nu))
@@ -152,7 +153,7 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
             cur = setup(i, x)
             i_cur = i
             if welds is not None:
-                _hold_soles(plant, welds, _held_sides(table, i))
+                _hold_soles(plant, welds, _held_sides(table, i, cur["model"]), site, geoms)
             if law.carries_input:
                 law.start(cur["law_data"], u_prev)
         if diverged(x, n, e)[0]:
@@ -265,57 +266,74 @@ def _sole_point(plant, where) -> np.ndarray:
     return np.array(d.xpos[b]) + np.array(d.xmat[b]).reshape(3, 3) @ where[1]
 
 
-def _held_sides(table, i) -> tuple:
-    """The sides whose soles phase ``i`` holds: the stance sole, and the other in double
-    support."""
+def _held_sides(table, i, model) -> dict:
+    """The soles phase ``i`` holds and how: ``{side: 6 or 5}``, the stance sole fully, the
+    other in double support along the rows of its closed chain (``model``'s; 5 where
+    its yaw is free)."""
     ph = table[i]
+    if ph["kind"] == "single":
+        return {ph["stance"]: 6}
     other = "left" if ph["stance"] == "right" else "right"
-    return (ph["stance"],) if ph["kind"] == "single" else (ph["stance"], other)
+    return {ph["stance"]: 6, other: 6 if "yaw" in model.rows else 5}
+
+
+#: [m] the offsets of the second and third held points of a sole: along its normal and
+#: along its x axis
+HOLD_ARM = 0.15
 
 
 def _welded(plant, geoms, h) -> dict:
-    """The plant rebuilt with no contacts and a weld constraint on each sole's body
-    (``{side: (equality id, body id)}``), all off."""
+    """The plant rebuilt with no contacts and, on each sole's body, three point
+    constraints (MuJoCo ``connect``; all off): the sole point, a point above it on the
+    sole's normal and one ahead of it along the sole's x axis (the sole box's axes), ``{side: (equality ids, body id)}``. The first two hold
+    the sole but its yaw; the third holds the yaw too."""
     mj = plant.mj
     bodies = {side: int(plant.m.geom_bodyid[g]) for side, g in geoms.items()}
     tc = WELD_TIME * h
-    eq = "".join(f'<weld name="hold_{side}" body1="{mj.mj_id2name(plant.m, mj.mjtObj.mjOBJ_BODY, b)}" '
-                 f'solref="{tc:.6g} 1" active="false"/>' for side, b in bodies.items())
+    eq = "".join(f'<connect name="hold_{side}_{k}" '
+                 f'body1="{mj.mj_id2name(plant.m, mj.mjtObj.mjOBJ_BODY, b)}" anchor="0 0 0" '
+                 f'solref="{tc:.6g} 1" active="false"/>'
+                 for side, b in bodies.items() for k in range(3))
     xml = plant.xml.replace("</mujoco>", f"  <equality>{eq}</equality>\n</mujoco>")
+    integrator = plant.m.opt.integrator
     plant.xml = xml
     plant.m = mj.MjModel.from_xml_string(xml)
-    plant.m.opt.integrator = getattr(mj.mjtIntegrator, "mjINT_RK4") if plant.integrator == "RK4" \
-        else plant.m.opt.integrator
+    plant.m.opt.integrator = integrator
     plant.m.opt.disableflags |= int(mj.mjtDisableBit.mjDSBL_CONTACT)
     plant.d = mj.MjData(plant.m)
-    return {side: (mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_EQUALITY, f"hold_{side}"), b)
-            for side, b in bodies.items()}
+    return {side: ([mj.mj_name2id(plant.m, mj.mjtObj.mjOBJ_EQUALITY, f"hold_{side}_{k}")
+                    for k in range(3)], b) for side, b in bodies.items()}
 
 
-def _hold_soles(plant, welds, sides) -> None:
-    """Switch on the welds of ``sides`` (each at its body's pose now) and off the others."""
-    mj, m, d = plant.mj, plant.m, plant.d
-    for side, (eid, b) in welds.items():
-        on = side in sides
-        if on and not d.eq_active[eid]:
-            R = np.array(d.xmat[b]).reshape(3, 3)
-            m.eq_data[eid, 0:3] = 0.0
-            m.eq_data[eid, 3:6] = -R.T @ np.array(d.xpos[b])     # the world in the body
-            q = np.zeros(4)
-            mj.mju_negQuat(q, np.array(d.xquat[b]))
-            m.eq_data[eid, 6:10] = q
-        d.eq_active[eid] = on
+def _hold_soles(plant, welds, held, sites, geoms) -> None:
+    """Hold the soles of ``held`` (``{side: 6 or 5}``, :func:`_held_sides`) and release
+    the others; a point constraint switched on holds its point where it is now (one
+    already on stays as it is)."""
+    d = plant.d
+    for side, (eids, b) in welds.items():
+        count = held.get(side, 0)
+        on = 3 if count == 6 else 2 if count == 5 else 0
+        p = _sole_point(plant, sites[side])
+        R = np.array(d.xmat[b]).reshape(3, 3)
+        xb = np.array(d.xpos[b])
+        S = np.array(d.geom_xmat[geoms[side]]).reshape(3, 3)   # the sole box: its normal
+        for k, eid in enumerate(eids):
+            if k < on and not d.eq_active[eid]:
+                pw = p + HOLD_ARM * (S[:, 2] if k == 1 else S[:, 0] if k == 2 else 0.0)
+                plant.m.eq_data[eid, 0:3] = R.T @ (pw - xb)    # on the sole's body
+                plant.m.eq_data[eid, 3:6] = pw                  # in the world
+            d.eq_active[eid] = k < on
 
 
 def _record_welds(plant, feet, welds, site, k) -> None:
-    """Each held sole's wrench on the world (force, moment about its sole point) from its
-    weld's constraint force, and its CoP."""
+    """Each held sole's wrench on the world (force, moment about its sole point) from the
+    constraint forces on its body, and its CoP."""
     d = plant.d
-    for side, (eid, b) in welds.items():
+    for side, (eids, b) in welds.items():
         p_sole = _sole_point(plant, site[side])
         rec = feet[side]
         rec["sole"][k] = p_sole
-        if not d.eq_active[eid]:
+        if not d.eq_active[eids[0]]:
             continue
         c = np.array(d.subtree_com[plant.m.body_rootid[b]])
         tau, f = np.array(d.cfrc_ext[b, :3]), np.array(d.cfrc_ext[b, 3:])

@@ -10,10 +10,12 @@ control law, in the same compiled closed loop as the half step
   the ground (:class:`~flexitraj.model.closed_chain.ClosedChainModel`: the second sole's
   wrench solved in the forward dynamics, along the directions the walk's NLP held,
   :func:`flexitraj.ocp.tasks.walk.closure_rows`);
-* **where a sole is put down** it is held where it touched (its position, tilt and yaw as
-  it came down: a tracking error of micrometres and a fraction of a milliradian, reported
-  in :attr:`~flexitraj.simulation.result.WalkSimulation.events`), after a perfectly
-  inelastic impact (:meth:`~flexitraj.model.closed_chain.ClosedChainModel.impact`);
+* **where a sole is put down** it is held flat on the floor where it touched (its x, y and
+  yaw as it came down): the posture is brought onto the floor by the smallest change in
+  the kinetic-energy metric (:meth:`~flexitraj.model.closed_chain.ClosedChainModel.put_down`;
+  the sole's height and tilt errors before it are reported in
+  :attr:`~flexitraj.simulation.result.WalkSimulation.events`), then a perfectly inelastic
+  impact (:meth:`~flexitraj.model.closed_chain.ClosedChainModel.impact`);
 * **where the root sole lifts off**, the robot is rooted at the other sole: the link
   coordinates, motor angles and springs are the same quantities in both trees
   (:func:`flexitraj.model.stance.reroot`), so the state passes over unchanged and only the
@@ -138,6 +140,7 @@ def phase_setup(problem: Problem, reference, i: int, *, stances, grid: dict, x, 
         base = cached_model(plant_st.robots[stance], force_point=soles[other])
         held = held_rows(base, s.q[0], s.q[-1], soles[other])
         target = held_values(base, s.q[0] if x is None else x[:base.n], soles[other])
+        target[[2, 3, 4]] = 0.0                        # on the floor and flat
         model = ClosedChainModel(base, sole=soles[other], rows=held, target=target)
         # the controller's design model: the open chain (module docstring)
         design = cached_model(design_st.robots[stance], force_point=soles[other])
@@ -265,8 +268,8 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
             u_prev = controller(s.u[0], s.theta[0], dth_ref[0], th0, dth0)
         elif not single and table[i - 1]["kind"] == "single":     # the swing sole lands
             v_before = model.held_jacobian(x[:model.n]) @ x[model.n:2 * model.n]
-            err = model.residual(x[:model.n])
-            x = model.impact(x)
+            err = model.residual(x[:model.n])       # against the floor, before it is put down
+            x = model.impact(model.put_down(x))
             events.append({"event": "touch-down", "side": other, "t": float(t0),
                            "velocity": v_before.tolist(), "position_error": err.tolist(),
                            "rows": list(model.rows)})
