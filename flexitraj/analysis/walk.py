@@ -156,7 +156,7 @@ def walk_metrics(walk, *, foot=None) -> dict:
     return out
 
 
-__all__ = ["foot_rectangle", "walk_metrics"]
+__all__ = ["foot_rectangle", "walk_metrics", "walk_tracking_metrics"]
 
 
 def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
@@ -187,7 +187,7 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         ``{side}_pull_time`` [s] and ``{side}_pull_max`` [N] (the held sole pulling on
         the ground: a real foot would have lifted), ``closure_residual_max`` [m, 1];
         ``touchdown_speed_max`` [m/s, 1/s] (the landing sole's held rows just before
-        the impact) and ``phases``: per phase ``zmp_error_max``, ``link_error_max``.
+        the impact; both None on the MuJoCo plants) and ``phases``: per phase ``zmp_error_max``, ``link_error_max``.
     """
     t = np.asarray(sim.t, float)
     dt = float(sim.dt)
@@ -214,10 +214,12 @@ def walk_tracking_metrics(sim, *, foot, root: str, weight: float) -> dict:
         out[f"{side}_pull_time"] = float(np.count_nonzero(pull) * dt)
         out[f"{side}_pull_max"] = float(np.max(-fz[pull])) if pull.any() else 0.0
     res = np.asarray(sim.closure_residual, float)
-    out["closure_residual_max"] = float(np.nanmax(res)) if np.isfinite(res).any() else 0.0
+    held = sim.plant == "flexitraj"           # MuJoCo: no closure rows, no impact map
+    out["closure_residual_max"] = (float(np.nanmax(res)) if np.isfinite(res).any() else 0.0) \
+        if held else None
     speeds = [float(np.max(np.abs(ev["velocity"]))) for ev in sim.events
               if ev["event"] == "touch-down"]
-    out["touchdown_speed_max"] = max(speeds, default=0.0)
+    out["touchdown_speed_max"] = max(speeds, default=0.0) if held else None
     ph = np.asarray(sim.phase)
     dq = np.abs(np.asarray(sim.q) - sim.q_ref)
     out["phases"] = [{"kind": p["kind"], "stance": p["stance"],

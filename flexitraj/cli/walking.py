@@ -6,11 +6,13 @@ from __future__ import annotations
 import shutil
 import sys
 import time
+import zipfile
 
 from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root, _command,
                                    _comparison_folders, _publish_staged, _run_folder,
                                    _save_failed, _say, _stage)
 from flexitraj.description.validate import check_elastic_reference
+from flexitraj.model.cache import cached_model
 from flexitraj.errors import EXIT_FAILED, EXIT_OK, ProblemError, SolverError
 
 #: the walk metrics a summary prints, with their units and scale
@@ -136,12 +138,22 @@ def closed_loop_walk(problem, ref, args):
     from flexitraj.analysis.walk import walk_tracking_metrics
     from flexitraj.simulation.simulator import simulate
     plant = getattr(args, "plant", None) or "flexitraj"
+    dt = float(problem.control.dt)
+    for row in ref.phase_table():
+        for t in (row["t0"], row["t1"]):
+            if abs(round(t / dt) * dt - t) > 1e-9:
+                raise ProblemError(f"the walk's phases switch at {t:g} s, not on the control "
+                                   f"grid of {dt:g} s", file=problem.file, table="control",
+                                   field="dt")
     _say(args, f"simulating the {ref.kind} walk on the {plant} plant under the "
                f"{problem.control.law} law")
     try:
         sim = simulate(problem, ref, plant=plant, verbose=not args.quiet)
     except ValueError as exc:
-        raise ProblemError(str(exc), field="--plant") from None
+        if str(exc).startswith("plant"):
+            raise ProblemError(str(exc), field="--plant") from None
+        raise ProblemError(f"the walk does not fit this problem ({exc})", file=problem.file,
+                           field="--reference-result") from None
     met = walk_tracking_metrics(sim, foot=problem.robot.foot, root=ref.stats["root_side"],
                                 weight=ref.weight)
     met["success"] = bool(sim.success)
@@ -177,15 +189,22 @@ def simulate_walk_command(args, problem) -> int:
     from flexitraj.results.run import Run, load, save
     _check_scheme(args, problem)
     _check_results_root(args)
+    if args.run and not args.force:
+        _check_free(_run_folder(args, problem, "simulate"))
     if args.reference_result:
         try:
             ref = load(args.reference_result).reference
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
             raise ProblemError(f"cannot load the run: {exc}", field="--reference-result") \
                 from None
         if ref is None or not hasattr(ref, "phase_table"):
             raise ProblemError(f"{args.reference_result} holds no walk",
                                field="--reference-result")
+        joints = tuple(cached_model(problem.robot).joint_names)
+        if tuple(ref.joint_names) != joints:
+            raise ProblemError(f"{args.reference_result} is a walk of other joints "
+                               f"({len(ref.joint_names)}, not this robot's {len(joints)})",
+                               file=problem.file, field="--reference-result")
     else:
         if args.reference == "elastic":
             check_elastic_reference(problem)
@@ -227,9 +246,12 @@ def compare_walk(args, problem) -> int:
     for k, r in refs.items():
         print(walk_summary(r, metrics[k]))
     sims, loops = {}, {}
-    if not getattr(args, "no_simulate", False):
-        for k, r in refs.items():
+    for k, r in refs.items():          # a failed closed loop is a result of the comparison
+        try:
             sims[k], loops[k] = closed_loop_walk(problem, r, args)
+        except SolverError as exc:
+            loops[k] = {"success": False, "status": exc.status, "message": str(exc)}
+            print(f"flexitraj: the {k} walk's closed loop failed: {exc}", file=sys.stderr)
     folder, runs = _comparison_folders(args, problem, refs)
     stage = _stage(folder)
     try:

@@ -229,7 +229,7 @@ def walk_figures(walk, *, foot=None) -> dict:
 
 
 __all__ = ["plot_walk_feet", "plot_walk_joints", "plot_walk_stick", "plot_walk_top",
-           "plot_walk_zmp_paths", "walk_figures"]
+           "plot_walk_tracking", "plot_walk_zmp_paths", "walk_figures"]
 
 
 def plot_walk_tracking(runs: dict, *, title: str | None = None):

@@ -189,7 +189,7 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
         Override ``problem.control``'s gains.
     substeps : int, optional
         RK4 substeps per control period (default: from the spectral radius of each
-        phase's closed loop, the largest over the phases).
+        phase's closed loop, per phase; the largest is reported).
     compile : bool
         Compile the closed loops to C (one per stance sole and support, cached on disk).
     verbose : bool
@@ -340,6 +340,8 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
                            "root_yaw": psi})
         elif not single and i + 1 < len(table):
             events.append({"event": "lift-off", "side": other, "t": float(t1)})
+    if success and M > 1:
+        U[M - 1] = U[M - 2]                  # the input held at the last sample
     if success:
         message = (f"simulated {t_all[-1]:.4g} s of walk in {len(table)} phases, "
                    f"{M - 1} control periods of {dt * 1e3:.4g} ms under the {law.name} law")

@@ -587,7 +587,8 @@ def test_optimize_and_plot_a_walk(capsys, tmp_path):
     assert "max ZMP error [mm]" in out and "| status | ok |" in out
     meta = json.loads((tmp_path / "walk13" / "s" / "meta.json").read_text())
     loop = meta["metrics"]["closed_loop"]
-    assert loop["success"] and loop["zmp_error_max"] < 0.2
+    assert loop["success"] and loop["closure_residual_max"] < 1e-6
+    assert loop["link_error_max"] < 0.05 and loop["touchdown_speed_max"] is not None
     assert "walk_tracking.png" in meta["figures"]
 
 

@@ -9,7 +9,8 @@ against independent references:
 * the compiled RK4 closed loop against scipy's Radau (tight tolerances, restarted at every
   control sample with the held input), across a touch-down and across a lift-off where
   the robot is re-rooted at its other sole;
-* the feet's wrenches, both feet's ZMP and the closure along a whole walk under every law;
+* the feet's wrenches against the momentum rates of the link masses, and the closure,
+  along a whole walk under every law;
 * single support welded in MuJoCo against flexitraj's plant (the half step's check).
 """
 from __future__ import annotations
@@ -107,12 +108,39 @@ def test_impact_holds_the_sole_with_the_least_kinetic_energy(walk):
     np.testing.assert_array_equal(xp[2 * n:], x[2 * n:])     # the rotors keep theirs
 
 
+def _put_down_and_impact(base, x, rows, sole):
+    """The touch-down written independently: the posture projected onto the floor (sole
+    flat at height 0, its x, y, yaw kept) by Newton steps in the kinetic-energy metric,
+    then ``[H J^T; J 0] [dq+; p] = [H dq; 0]`` (finite-difference Jacobians)."""
+    n = base.n
+    x = np.array(x, float)
+    idx = [ROWS.index(r) for r in rows]
+    target = held_values(base, x[:n], sole)
+    target[[2, 3, 4]] = 0.0
+    H = lambda q: base.mass_matrix(q) + np.diag(armature(base))     # noqa: E731
+    for _ in range(10):
+        q = x[:n]
+        g = held_values(base, q, sole)[idx] - target[idx]
+        J = _held_jacobian_fd(base, q, rows)
+        HiJ = np.linalg.solve(H(q), J.T)
+        x[:n] = q - HiJ @ np.linalg.solve(J @ HiJ, g)
+    q, dq = x[:n], x[n:2 * n]
+    J = _held_jacobian_fd(base, q, rows)
+    k = J.shape[0]
+    K = np.block([[H(q), J.T], [J, np.zeros((k, k))]])
+    x[n:2 * n] = np.linalg.solve(K, np.r_[H(q) @ dq, np.zeros(k)])[:n]
+    return x, target
+
+
 @pytest.mark.parametrize("window", [(1.28, 1.33), (1.43, 1.48)],
                          ids=["touch-down", "lift-off-and-reroot"])
 def test_walk_simulator_against_radau_across_a_switch(walk, pd_run, window):
     """From the run's state at ``window[0]``, Radau (rtol 1e-10) with the run's held
-    inputs through the switch (the impact and the held sole's place taken from the run's
-    events, or the re-rooting) reaches the run's states to RK4's accuracy."""
+    inputs, one control period at a time from the run's state, through the switch: at a
+    touch-down the sole put down and the impact written independently (Newton in the
+    kinetic-energy metric, the impact's KKT system) against the run's state after them;
+    at a lift-off the robot re-rooted at its other sole. Link angles and speeds agree to
+    RK4's accuracy."""
     problem, refs = walk
     sim = pd_run
     st = Stances(problem.robot, problem.task)
@@ -121,41 +149,53 @@ def test_walk_simulator_against_radau_across_a_switch(walk, pd_run, window):
     table = refs["elastic"].phase_table()
     soles = {"left": problem.task.walk.left_sole, "right": problem.task.walk.right_sole}
     base0 = cached_model(st.robots[st.root])
-    x = np.r_[sim.q[k0], sim.dq[k0], sim.theta[k0][base0.motor_is_AE],
-              sim.dtheta[k0][base0.motor_is_AE]]
-    worst = 0.0
+    ae = base0.motor_is_AE
+    n = base0.n
+
+    def state(k):
+        return np.r_[sim.q[k], sim.dq[k], sim.theta[k][ae], sim.dtheta[k][ae]]
+
+    worst_q, worst_v, impacts = 0.0, 0.0, 0
+    model = None
     for k in range(k0, k1):
-        tk = k * dt
         i = int(sim.phase[k])
         ph = table[i]
         other = "left" if ph["stance"] == "right" else "right"
+        x = state(k)
         if ph["kind"] == "single":
             model = cached_model(st.robots[ph["stance"]])
-        else:
+        elif model is None or not isinstance(model, ClosedChainModel):
             base = cached_model(st.robots[ph["stance"]], force_point=soles[other])
             rows = tuple(sim.phases[i]["rows"])
-            if abs(tk - ph["t0"]) < 1e-9 and table[i - 1]["kind"] == "single":
-                target = held_values(base, x[:base.n], soles[other])
-                model = ClosedChainModel(base, sole=soles[other], rows=rows, target=target)
-                x = model.impact(x)
-            elif k == k0 or abs(tk - ph["t0"]) < 1e-9:
-                target = held_values(base, x[:base.n], soles[other])
-                model = ClosedChainModel(base, sole=soles[other], rows=rows, target=target)
+            target = held_values(base, sim.q[int(round(ph["t0"] / dt))], soles[other])
+            model = ClosedChainModel(base, sole=soles[other], rows=rows, target=target)
+        # the period ending at a touch-down: on the swing's model, then the touch-down
+        nxt = int(sim.phase[k + 1])
+        lands = table[nxt]["kind"] == "double" and ph["kind"] == "single"
         u = sim.u[k]
         sol = solve_ivp(lambda _t, y: np.asarray(model.state_derivative(y, u), float).ravel(),
                         (0.0, dt), x, method="Radau", rtol=1e-10, atol=1e-12)
-        x = sol.y[:, -1]
-        run = np.r_[sim.q[k + 1], sim.dq[k + 1], sim.theta[k + 1][base0.motor_is_AE],
-                    sim.dtheta[k + 1][base0.motor_is_AE]]
-        worst = max(worst, float(np.max(np.abs(x[:base0.n] - run[:base0.n]))))
-        x = run if k + 1 < k1 else x         # restart from the run (per-sample error)
-    assert worst < 1e-7
+        y = sol.y[:, -1]
+        if lands:
+            nph = table[nxt]
+            base = cached_model(st.robots[nph["stance"]], force_point=soles[other])
+            y, target = _put_down_and_impact(base, y, tuple(sim.phases[nxt]["rows"]),
+                                             soles[other])
+            model = ClosedChainModel(base, sole=soles[other],
+                                     rows=tuple(sim.phases[nxt]["rows"]), target=target)
+            impacts += 1
+        run = state(k + 1)
+        worst_q = max(worst_q, float(np.max(np.abs(y[:n] - run[:n]))))
+        worst_v = max(worst_v, float(np.max(np.abs(y[n:2 * n] - run[n:2 * n]))))
+    assert impacts == (1 if window[0] < 1.3 else 0)
+    assert worst_q < 1e-7 and worst_v < 1e-4
 
 
 def test_walk_runs_every_phase_under_every_law(walk, pd_run):
     """The elastic walk (two steps, 8 intervals per single support) tracked under every
-    law: every phase runs, the soles are held, the two feet's wrenches make up both
-    feet's ZMP and the tracking stays within what the coarse reference allows."""
+    law: every phase runs, the soles are held, the two feet's wrenches add up to the
+    wrench of the link masses' motion and the tracking stays within what the coarse
+    reference allows."""
     problem, refs = walk
     ref = refs["elastic"]
     runs = {"pd": pd_run}
@@ -169,15 +209,46 @@ def test_walk_runs_every_phase_under_every_law(walk, pd_run):
                                   weight=ref.weight)
         assert m["closure_residual_max"] < 1e-6, law
         assert m["link_error_max"] < 0.05, law
-        # both feet's wrench about the origin has the run's ZMP
-        w = np.zeros((sim.t.size, 6))
-        for side in ("left", "right"):
-            f = np.asarray(sim.feet[side]["wrench"])
-            p = np.asarray(sim.feet[side]["sole"])
-            w[:, :3] += f[:, :3]
-            w[:, 3:] += f[:, 3:] + np.cross(p, f[:, :3])
-        zmp = np.c_[-w[:, 4] / w[:, 2], w[:, 3] / w[:, 2]]
-        assert np.max(np.abs(zmp - sim.zmp)) < 1e-9, law
+        # both feet's wrenches add up to the wrench of the link masses' motion (momentum
+        # rates of every body, no recursion, no contact model), its accelerations the
+        # plant's at the run's states, away from the switch instants
+        st = Stances(problem.robot, problem.task)
+        soles = {"left": problem.task.walk.left_sole, "right": problem.task.walk.right_sole}
+        table = ref.phase_table()
+        for i, ph in enumerate(table):
+            rows = np.flatnonzero(sim.phase == i)[2:-2:25]
+            other = "left" if ph["stance"] == "right" else "right"
+            if ph["kind"] == "single":
+                m = cached_model(st.robots[ph["stance"]])
+            else:
+                base = cached_model(st.robots[ph["stance"]], force_point=soles[other])
+                k0 = int(np.flatnonzero(sim.phase == i)[0])
+                tgt = held_values(base, sim.q[k0], soles[other])
+                tgt[[2, 3, 4]] = 0.0
+                m = ClosedChainModel(base, sole=soles[other], rows=tuple(sim.phases[i]["rows"]),
+                                     target=tgt)
+            # the root's place in the world as the run put it (the first sole at the
+            # origin; where the robot was re-rooted, its held sole's place and yaw)
+            o, psi = np.zeros(3), 0.0
+            for ev in sim.events:
+                if ev["event"] == "lift-off" and "new_root" in ev and ev["t"] <= ph["t0"] + 1e-9:
+                    o, psi = np.append(ev["root_at"], 0.0), ev["root_yaw"]
+            c, sn = np.cos(psi), np.sin(psi)
+            Rt = np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])   # world -> root
+            ae = m.motor_is_AE
+            for k in rows:
+                x = np.r_[sim.q[k], sim.dq[k], sim.theta[k][ae], sim.dtheta[k][ae]]
+                ddq = np.asarray(m.state_derivative(x, sim.u[k]), float)[m.n:2 * m.n]
+                wm = np.asarray(m.evaluate("wrench_masses", sim.q[k], sim.dq[k], ddq), float)
+                total = np.zeros(6)
+                for side in ("left", "right"):
+                    f = np.asarray(sim.feet[side]["wrench"])[k]
+                    f = np.r_[Rt @ f[:3], Rt @ f[3:]]
+                    p = Rt @ (np.asarray(sim.feet[side]["sole"])[k] - o)
+                    total[:3] += f[:3]
+                    total[3:] += f[3:] + np.cross(p, f[:3])
+                np.testing.assert_allclose(total, wm, atol=1e-6 * np.abs(wm).max(),
+                                           err_msg=f"{law} phase {i} t = {sim.t[k]:.3f}")
     # one lift-off re-roots the robot at the sole it stepped on, near its planned place
     lift = [ev for ev in pd_run.events if ev["event"] == "lift-off" and "new_root" in ev]
     assert len(lift) == 1
