@@ -5,6 +5,7 @@ import json
 import os
 import re
 import shutil
+import subprocess
 import sys
 import time
 import zipfile
@@ -442,6 +443,70 @@ def plot(args) -> int:
     for note in notes:
         print(f"flexitraj: note: {note}", file=sys.stderr)
     print(f"redrew {len(drawn)} figures in {folder / 'figures'}")
+    return EXIT_OK
+
+
+def _view_scene(rec) -> tuple[list, list, str]:
+    """``(skeletons, footprints, title)`` of a run folder for :func:`view`: a run's
+    reference (and the robot simulated under it), a walk, or a comparison's runs (each
+    kind's reference and robot; a walk comparison's two walks)."""
+    from flexitraj.plots import view as v
+    problem = _saved_problem(rec)
+    name = (rec.meta.get("problem") or {}).get("name") or rec.folder.parent.name
+    info = rec.meta.get("info") or {}
+    if rec.reference is not None:
+        skel, feet = v.run_scene(rec.reference, rec.simulation, problem=problem)
+        return skel, feet, f"{name}: {rec.folder.name}"
+    if "runs" not in info:
+        raise ProblemError(f"{rec.folder} holds no reference and lists no runs: nothing to "
+                           "view", field="RESULT")
+    runs = _compare_runs(rec)
+    missing = sorted(set(info["runs"]) - set(runs))
+    if missing or not runs:
+        raise ProblemError(f"run(s) {', '.join(missing) or 'of the comparison'} not found "
+                           f"beside {rec.folder}", field="RESULT")
+    skel, feet = [], []
+    for kind, r in runs.items():
+        s, f = v.run_scene(r.reference, r.simulation, problem=problem)
+        if hasattr(r.reference, "phase_table"):
+            s = [v.walk_skeleton(r.reference, label=f"{kind} walk")]
+        skel += s
+        feet = feet or f
+    return skel, feet, f"{name}: {' vs '.join(runs)} ({rec.folder.name})"
+
+
+def view(args) -> int:
+    """``flexitraj view RESULT [-o FILE] [--fps F] [--png FILE --time T]``: the 3D view of
+    a saved run as one HTML page (:mod:`flexitraj.plots.view`), written at once; a missing
+    meshcat, an unusable folder or an unwritable output is the user's error (exit 2)."""
+    try:
+        from flexitraj.plots import view as v
+        v._meshcat()
+    except ImportError as exc:
+        raise ProblemError(str(exc), field="view") from None
+    folder = Path(args.result)
+    rec = _load_run(folder, "RESULT", need_reference=False)
+    skel, feet, title = _view_scene(rec)
+    out = Path(args.output) if args.output else folder / "view.html"
+    if not out.parent.is_dir():
+        raise ProblemError(f"no folder {out.parent}", file=str(out), field="--output")
+    try:
+        v.write_view(out, skel, footprints=feet, title=title, fps=args.fps)
+    except OSError as exc:
+        raise ProblemError(f"cannot write the page: {exc.strerror or exc}", file=str(out),
+                           field="--output") from None
+    print(f"wrote {out} ({len(skel)} robot{'s' * (len(skel) != 1)}, "
+          f"{max(s.duration for s in skel):.3f} s)")
+    if args.png:
+        if v.find_browser() is None:
+            raise ProblemError("no Chromium found for --png (apt-get install chromium, or "
+                               "set FLEXITRAJ_BROWSER)", field="--png")
+        try:
+            png = v.screenshot(out, args.png, t=args.time)
+        except (RuntimeError, OSError, subprocess.TimeoutExpired) as exc:
+            raise ProblemError(f"cannot render the page: {exc}", file=str(args.png),
+                               field="--png") from None
+        print(f"wrote {png}")
     return EXIT_OK
 
 

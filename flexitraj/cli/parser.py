@@ -164,8 +164,38 @@ def _parser() -> argparse.ArgumentParser:
                         "folder or a sweep --out folder")
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
+    help_ = "write an interactive 3D view of a saved run (one HTML file, any browser)"
+    c = sub.add_parser("view", help=help_, description=help_ + (
+        ": the robot as a 3D stick figure moving over time, with the foot (a walk's "
+        "footsteps) and the ZMP; a run's reference and the robot simulated under it, a "
+        "comparison's rigid and elastic runs together. Needs the view extra (meshcat). "
+        "Open the page with #t=SECONDS to start paused at that instant."))
+    c.add_argument("result", metavar="RESULT",
+                   help="a run folder (results/<problem>/<run>): optimize, simulate or "
+                        "compare, a half step or a walk")
+    c.add_argument("-o", "--output", metavar="FILE",
+                   help="the page to write (default: RESULT/view.html)")
+    c.add_argument("--fps", type=_fps, default=50.0, metavar="F",
+                   help="key frames per second of motion, in (0, 1000] [50]")
+    c.add_argument("--png", metavar="FILE",
+                   help="also render the page to this PNG with a headless Chromium")
+    c.add_argument("--time", type=float, metavar="T",
+                   help="the instant [s] the PNG shows (default: the start)")
+    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS)
     add_sweep_parser(sub)
     return p
+
+
+def _fps(text: str) -> float:
+    try:
+        f = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1000], got {text!r}") \
+            from None
+    if not 0.0 < f <= 1000.0:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1000], got {f}")
+    return f
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:

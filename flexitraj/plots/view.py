@@ -1,0 +1,734 @@
+"""An interactive 3D view of references and runs: one self-contained HTML file.
+
+The robot is drawn as a stick figure in 3D -- a sphere at every joint frame's origin and
+named point, a cylinder from each to its parent -- moving over time, with the support
+rectangle (the footsteps of a walk) and the ZMP (its path on the floor and a disc where it
+is at each instant). Several robots share one scene: a reference and the robot simulated
+under it, or the rigid and the elastic runs of a comparison.
+
+The page is meshcat's viewer (three.js, bundled with the ``meshcat`` package: the
+``view`` extra) with the scene written into it as meshcat commands: no server, no
+network, any browser with WebGL. Drag to turn, scroll to zoom, right-drag to pan; the
+*Animations* panel plays, pauses and scrubs the motion (``timeScale`` slows it down), the
+*Scene* panel hides or shows each robot. ``view.html#t=0.75`` opens paused at 0.75 s.
+
+After loading, the page writes into its ``<pre id="flexitraj-probe">`` element (hidden)
+the world position of every node and of both ends of every bone at the instant shown, as
+JSON: :func:`probe` reads it through a headless Chromium (the tests compare it with the
+model's kinematics); :func:`screenshot` renders the page to a PNG.
+
+Units: metres and seconds, the ground frame of flexitraj (z up; a half step's stance sole
+at the origin, a walk's first root sole there).
+"""
+from __future__ import annotations
+
+import base64
+import html as _html
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from flexitraj.analysis.metrics import foot_of, model_positions, skeleton, uniform_grid
+
+#: colours of the kinds of reference (matplotlib's C0 and C1, as in the figures)
+KIND_COLOR = {"rigid": 0x1F77B4, "elastic": 0xFF7F0E}
+#: the other colours, in turn
+COLORS = (0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F)
+#: colours of the walk's feet (as in :mod:`flexitraj.plots.walk`: C0 left, C3 right)
+SIDE_COLOR = {"left": 0x1F77B4, "right": 0xD62728}
+#: opacity of a reference drawn beside the robot simulated under it
+GHOST_OPACITY = 0.35
+#: [frames/s] default key frames of the animation
+FPS = 50.0
+#: id of the page's element that holds the probe's JSON
+PROBE_ID = "flexitraj-probe"
+#: [m] a segment shorter than this at every instant is not drawn (coincident frames)
+MIN_BONE = 1.0e-3
+
+_NAMESPACE = uuid.UUID("6f1d0a52-6b7e-4c55-9d0e-3e0c1b9b1f00")
+
+
+# ------------------------------------------------------------------------------ the data
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """A stick robot over time: nodes joined by segments.
+
+    Attributes
+    ----------
+    label : str
+        Its name in the scene and the legend (e.g. ``"elastic reference"``).
+    t : ndarray, shape (m,) [s]
+        Increasing instants, from 0.
+    nodes : ndarray, shape (m, k, 3) [m]
+        World positions of the nodes (joint frames' origins, then named points).
+    node_names : tuple of str, length k
+    segments : ndarray of int, shape (s, 2)
+        Index pairs ``(parent, child)`` into the nodes.
+    joints : int
+        The first ``joints`` nodes are joint frames (drawn larger), the rest named points.
+    color : int
+        ``0xRRGGBB``.
+    opacity : float
+        1 opaque; a reference beside its simulation is drawn see-through.
+    zmp : ndarray, shape (m, 2) [m], optional
+        The ZMP (the measured one of a simulation, ZMP° of a reference).
+    note : str
+        What the legend says about it besides its label (may be empty).
+    """
+
+    label: str
+    t: np.ndarray
+    nodes: np.ndarray
+    node_names: tuple
+    segments: np.ndarray
+    joints: int
+    color: int = COLORS[0]
+    opacity: float = 1.0
+    zmp: np.ndarray | None = None
+    note: str = ""
+
+    def __post_init__(self):
+        t = np.asarray(self.t, float)
+        P = np.asarray(self.nodes, float)
+        seg = np.asarray(self.segments, int).reshape(-1, 2)
+        k = len(self.node_names)
+        if t.ndim != 1 or t.size < 1 or np.any(np.diff(t) <= 0) or not np.isfinite(t).all():
+            raise ValueError(f"{self.label}: t must be finite and increasing, shape (m,)")
+        if P.shape != (t.size, k, 3):
+            raise ValueError(f"{self.label}: nodes must have shape {(t.size, k, 3)}, "
+                             f"got {P.shape}")
+        if not np.isfinite(P).all():
+            raise ValueError(f"{self.label}: nodes are not finite")
+        if seg.size and (seg.min() < 0 or seg.max() >= k):
+            raise ValueError(f"{self.label}: a segment names a node outside 0..{k - 1}")
+        if not 0 <= self.joints <= k:
+            raise ValueError(f"{self.label}: joints must be in 0..{k}, got {self.joints}")
+        if self.zmp is not None and np.asarray(self.zmp).shape != (t.size, 2):
+            raise ValueError(f"{self.label}: zmp must have shape {(t.size, 2)}")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "nodes", P)
+        object.__setattr__(self, "segments", seg)
+        object.__setattr__(self, "node_names", tuple(self.node_names))
+        if self.zmp is not None:
+            object.__setattr__(self, "zmp", np.asarray(self.zmp, float))
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def at(self, t) -> np.ndarray:
+        """The nodes (len(t), k, 3) [m] at instants ``t`` [s], linearly interpolated
+        (clamped to ``[t_0, t_end]``)."""
+        return _interp(self.t, self.nodes, np.atleast_1d(np.asarray(t, float)))
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A rectangle on the floor: the support rectangle of a sole, or a footstep.
+
+    ``lo``, ``hi`` (2,) [m] its corners (x, y); ``color`` ``0xRRGGBB``; ``label`` its
+    name in the scene."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    color: int = 0x555555
+    label: str = "foot"
+
+
+# ------------------------------------------------------------------- from flexitraj objects
+def _kind_color(obj, default: int) -> int:
+    return KIND_COLOR.get(str(getattr(obj, "kind", "")), default)
+
+
+def reference_skeleton(reference, *, label: str | None = None, color: int | None = None,
+                       opacity: float = 1.0, dt: float = 1.0e-3) -> Skeleton:
+    """The stick robot of a half-step :class:`~flexitraj.Reference` (synthesized or loaded).
+
+    Sampled every ``dt`` [s] from 0 to T: the joint frames' origins and the named points
+    (:meth:`Reference.frame_positions`, :meth:`Reference.point_positions`), each frame
+    joined to its parent's (a root to the stance sole's origin, the ground origin), each
+    point to its joint; ``zmp`` is ZMP°."""
+    t = uniform_grid(float(reference.duration), dt)
+    sk = skeleton(reference)
+    frames = np.asarray(reference.frame_positions(t), float)
+    points = np.asarray(reference.point_positions(t), float) if sk["point_names"] else \
+        np.zeros((t.size, 0, 3))
+    zmp = np.asarray(reference.sample(t).zmp, float)
+    kind = getattr(reference, "kind", "")
+    return _tree_skeleton(label or f"{kind} reference".strip(), t, frames, points, sk,
+                          color if color is not None else _kind_color(reference, COLORS[0]),
+                          opacity, zmp)
+
+
+def simulation_skeleton(simulation, reference, *, label: str | None = None,
+                        color: int | None = None, opacity: float = 1.0) -> Skeleton:
+    """The stick robot of a closed-loop :class:`~flexitraj.Simulation` (or a loaded one),
+    at its control instants; ``zmp`` is the measured ZMP.
+
+    Welded runs (``plant="flexitraj"``, ``"mujoco"``) are drawn from their link angles
+    ``q`` through the reference's model (the stance sole at the origin). A floor run in
+    memory (``plant="mujoco-floor"``) is drawn where MuJoCo put its links
+    (``link_positions``), tipping included; a loaded floor run keeps no link positions and
+    is drawn from ``q`` on its sole at the origin (the legend says so)."""
+    t = np.asarray(simulation.t, float)
+    kind = getattr(simulation, "kind", "")
+    label = label or f"robot under the {kind} reference".replace("  ", " ")
+    color = color if color is not None else _kind_color(simulation, COLORS[1])
+    zmp = np.asarray(simulation.zmp, float)
+    links = getattr(simulation, "link_positions", None)
+    if links is not None:                      # a floor run: MuJoCo's world positions
+        P = np.asarray(links, float)
+        par = [int(p) for p in simulation.link_parents]
+        names = tuple(j.name for j in reference.model.robot.joints) \
+            if len(par) == len(reference.model.robot.joints) else \
+            tuple(f"link{i}" for i in range(len(par)))
+        sole = np.asarray(simulation.sole_position, float)[:, None, :]
+        nodes = np.concatenate([P, sole], axis=1)
+        k = len(par)
+        seg = [(k if p < 0 else p, i) for i, p in enumerate(par)]
+        cop = getattr(simulation, "cop", None)
+        return Skeleton(label, t, nodes, names + ("stance sole",), np.array(seg, int), k,
+                        color, opacity, zmp if cop is None else np.asarray(cop, float))
+    sk = skeleton(reference)
+    q = _columns(np.asarray(simulation.q, float), simulation.joint_names,
+                 reference.joint_names)
+    frames, points = model_positions(reference.model, q)
+    if not sk["point_names"]:
+        points = np.zeros((t.size, 0, 3))
+    note = ""
+    if getattr(simulation, "plant", "") == "mujoco-floor":
+        note = "floor run drawn from its joint angles, sole at the origin"
+    return _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note)
+
+
+def walk_skeleton(walk, *, label: str | None = None, color: int | None = None,
+                  opacity: float = 1.0) -> Skeleton:
+    """The stick robot of a walk (:class:`~flexitraj.reference.walk.WalkReference` or a
+    loaded :class:`~flexitraj.results.saved.SavedWalk`): its 1 ms world grid
+    (``grid()["stick_p"]``) and ``stick_nodes()``; ``zmp`` is ZMP°."""
+    g = walk.grid()
+    names, seg = walk.stick_nodes()
+    nj = len(walk.joint_names)
+    kind = getattr(walk, "kind", "")
+    return Skeleton(label or f"{kind} walk".strip(), np.asarray(g["t"], float),
+                    np.asarray(g["stick_p"], float), tuple(names), np.asarray(seg, int), nj,
+                    color if color is not None else _kind_color(walk, COLORS[0]), opacity,
+                    np.asarray(g["zmp"], float))
+
+
+def foot_footprints(foot) -> list[Footprint]:
+    """The stance sole's support rectangle (a :class:`flexitraj.Foot`) on the floor."""
+    lo, hi = foot.bounds()
+    return [Footprint(np.asarray(lo, float), np.asarray(hi, float), 0x555555, "foot")]
+
+
+def walk_footprints(walk, *, foot=None) -> list[Footprint]:
+    """Every footstep of a walk: its sole's support rectangle where it stands, coloured
+    by side (:data:`SIDE_COLOR`). ``foot`` (a :class:`flexitraj.Foot`) is needed for a
+    walk that does not keep its rectangle (a synthesized one)."""
+    from flexitraj.analysis.walk import foot_rectangle
+    from flexitraj.plots.walk import _foot_params, _footsteps
+    center, size = _foot_params(walk, foot)
+    root = (walk.stats or {}).get("root_side", "right")
+    out = []
+    for n, (side, p) in enumerate(_footsteps(walk)):
+        lo, hi = foot_rectangle(center, size, side, root)
+        out.append(Footprint(p + lo, p + hi, SIDE_COLOR[side], f"{side} {n}"))
+    return out
+
+
+def run_scene(reference=None, simulation=None, *, problem=None) -> tuple[list, list]:
+    """``(skeletons, footprints)`` of one run: a reference (see-through when its
+    simulation is drawn too) and the robot simulated under it, or a walk."""
+    if reference is not None and hasattr(reference, "phase_table"):
+        foot = problem.robot.foot if problem is not None else None
+        return [walk_skeleton(reference)], walk_footprints(reference, foot=foot)
+    skel = []
+    if reference is not None:
+        skel.append(reference_skeleton(reference, opacity=1.0 if simulation is None
+                                       else GHOST_OPACITY))
+    if simulation is not None:
+        if reference is None:
+            raise ValueError("a simulation is drawn through its reference's model: "
+                             "pass reference=")
+        skel.append(simulation_skeleton(simulation, reference))
+    foot = problem.robot.foot if problem is not None else _foot(reference, simulation)
+    return skel, (foot_footprints(foot) if foot is not None else [])
+
+
+def _foot(reference, simulation):
+    try:
+        return foot_of(reference, simulation)
+    except (ValueError, AttributeError):
+        return None
+
+
+def _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note="") -> Skeleton:
+    """A skeleton over a robot's tree (:func:`flexitraj.analysis.metrics.skeleton`): the
+    frames, the points, and the ground origin where a root frame hangs."""
+    nf = frames.shape[1]
+    par = [int(p) for p in sk["frame_parents"]]
+    nodes = [frames, points]
+    names = list(sk["frame_names"]) + list(sk["point_names"])
+    ground = None
+    if any(p < 0 for p in par):
+        ground = len(names)
+        nodes.append(np.zeros((t.size, 1, 3)))
+        names.append("ground origin")
+    seg = [(ground if p < 0 else p, i) for i, p in enumerate(par)]
+    seg += [(int(j), nf + k) for k, j in enumerate(sk["point_joints"])]
+    return Skeleton(label, t, np.concatenate(nodes, axis=1), tuple(names),
+                    np.array(seg, int).reshape(-1, 2), nf, color, opacity, zmp, note)
+
+
+def _columns(values, src, names) -> np.ndarray:
+    pos = {n: i for i, n in enumerate(tuple(src))}
+    return values[:, [pos[n] for n in names]]
+
+
+def _interp(t, y, tq) -> np.ndarray:
+    """``y`` (m, ...) sampled at ``t`` (m,), linearly interpolated at ``tq`` (clamped)."""
+    flat = y.reshape(y.shape[0], -1)
+    tq = np.clip(tq, t[0], t[-1])
+    if t.size == 1:
+        return np.repeat(y[:1], tq.size, axis=0)
+    k = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    w = ((tq - t[k]) / (t[k + 1] - t[k]))[:, None]
+    out = flat[k] * (1.0 - w) + flat[k + 1] * w
+    return out.reshape((tq.size,) + y.shape[1:])
+
+
+# ------------------------------------------------------------------------------ geometry
+def bone_transforms(a, b) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, quaternion and scale that carry a unit cylinder along y (three.js's
+    ``CylinderGeometry`` of height 1, centred) onto the segments ``a -> b``.
+
+    Parameters
+    ----------
+    a, b : ndarray, shape (m, 3) [m]
+
+    Returns
+    -------
+    position : (m, 3) [m] the midpoints
+    quaternion : (m, 4) ``(x, y, z, w)`` (three.js's order), the shortest rotation of
+        ``e_y`` onto ``(b - a) / |b - a|`` (identity where ``|b - a|`` = 0)
+    scale : (m, 3) ``(1, |b - a|, 1)``
+    """
+    a = np.atleast_2d(np.asarray(a, float))
+    b = np.atleast_2d(np.asarray(b, float))
+    d = b - a
+    L = np.linalg.norm(d, axis=1)
+    u = np.divide(d, L[:, None], out=np.tile([0.0, 1.0, 0.0], (len(d), 1)),
+                  where=L[:, None] > 1e-12)
+    # q = (e_y x u, 1 + e_y . u), normalized; e_y x u = (u_z, 0, -u_x)
+    q = np.column_stack([u[:, 2], np.zeros(len(u)), -u[:, 0], 1.0 + u[:, 1]])
+    flip = q[:, 3] < 1e-9                         # u = -e_y: half a turn about x
+    q[flip] = [1.0, 0.0, 0.0, 0.0]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    scale = np.column_stack([np.ones(len(L)), L, np.ones(len(L))])
+    return (a + b) / 2.0, q, scale
+
+
+def rotate(quaternion, v) -> np.ndarray:
+    """``v`` (m, 3) rotated by ``quaternion`` (m, 4) ``(x, y, z, w)``."""
+    q = np.atleast_2d(np.asarray(quaternion, float))
+    v = np.atleast_2d(np.asarray(v, float))
+    w, r = q[:, 3:4], q[:, :3]
+    t = 2.0 * np.cross(r, v)
+    return v + w * t + np.cross(r, t)
+
+
+# ------------------------------------------------------------------------------ the page
+def _meshcat():
+    """meshcat's geometry, commands and paths, and umsgpack (the ``view`` extra)."""
+    try:
+        import umsgpack
+        from meshcat import commands, geometry
+        from meshcat.path import Path as MPath
+    except ImportError:
+        raise ImportError("the 3D view needs meshcat (pip install -e \".[view]\")") from None
+    return geometry, commands, MPath, umsgpack
+
+
+def _viewer_js() -> str:
+    """meshcat's bundled viewer (three.js, dat.gui, msgpack): ``main.min.js``."""
+    import meshcat
+    path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    return path.read_text(encoding="utf-8")
+
+
+def _name(text: str) -> str:
+    """A scene-path element: no ``/``, nothing a browser would misread."""
+    return re.sub(r"[^A-Za-z0-9_.+ -]", "_", str(text)).strip() or "_"
+
+
+class _Scene:
+    """Meshcat commands (lowered dicts) with deterministic uuids."""
+
+    def __init__(self):
+        self.g, self.c, self.P, self.msgpack = _meshcat()
+        self.commands: list[dict] = []
+        self.clips: dict = {}
+
+    def _uuid(self, *key) -> str:
+        return str(uuid.uuid5(_NAMESPACE, "/".join(map(str, key))))
+
+    def path(self, *parts):
+        return self.P(tuple(_name(p) for p in parts))
+
+    def add(self, parts, geometry, material, matrix=None):
+        obj = self.g.Mesh(geometry, material) if not isinstance(geometry, self.g.Object) \
+            else geometry
+        for i, el in enumerate((obj, obj.geometry, obj.material)):
+            el.uuid = self._uuid(*parts, i)
+        self.commands.append(self.c.SetObject(obj, path=self.path(*parts)).lower())
+        if matrix is not None:
+            self.commands.append(self.c.SetTransform(matrix, self.path(*parts)).lower())
+
+    def animate(self, parts, frames, fps, **tracks):
+        """Key frames ``frames`` (frame numbers; time = frame / fps) of ``position``,
+        ``quaternion``, ``scale`` (each (m, 3 or 4)) of the node at ``parts``."""
+        jstype = {"position": "vector3", "quaternion": "quaternion", "scale": "vector3"}
+        self.clips[self.path(*parts).lower()] = {
+            "fps": fps, "name": "default",
+            "tracks": [{"name": "." + key, "type": jstype[key],
+                        "keys": [{"time": float(f), "value": [float(x) for x in v]}
+                                 for f, v in zip(frames, values)]}
+                       for key, values in tracks.items()]}
+
+    def packed(self) -> list[bytes]:
+        cmds = list(self.commands)
+        if self.clips:
+            cmds.append({"type": "set_animation", "path": "",
+                         "options": {"play": True, "repetitions": 1},
+                         "animations": [{"path": p, "clip": c} for p, c in self.clips.items()]})
+        return [self.msgpack.packb(c) for c in cmds]
+
+
+def _key_times(duration: float, fps: float) -> np.ndarray:
+    n = int(np.floor(duration * fps + 1e-9))
+    t = np.arange(n + 1) / fps
+    return t if duration - t[-1] < 1e-9 else np.append(t, duration)
+
+
+def _line(scene, parts, xyz, color, width=2.0):
+    g = scene.g
+    pts = np.asarray(xyz, np.float32).T                 # (3, m)
+    obj = g.Line(g.PointsGeometry(pts), g.LineBasicMaterial(color=color, linewidth=width))
+    scene.add(parts, obj, None)
+
+
+def _material(scene, color, opacity):
+    return scene.g.MeshLambertMaterial(color=int(color), opacity=float(opacity),
+                                       transparent=opacity < 1.0, depthWrite=opacity >= 1.0)
+
+
+def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float) -> dict:
+    g = scene.g
+    name = _name(sk.label)
+    tk = _key_times(sk.duration, fps)
+    frames = tk * fps
+    P = sk.at(tk)
+    mat = _material(scene, sk.color, sk.opacity)
+    nodes = []
+    for i, nm in enumerate(sk.node_names):
+        r = radius * (1.6 if i < sk.joints else 1.1)
+        scene.add(("flexitraj", name, "nodes", nm), g.Sphere(r), mat)
+        scene.animate(("flexitraj", name, "nodes", nm), frames, fps, position=P[:, i])
+        nodes.append(nm)
+    bones = []
+    seen = set()
+    for a, b in sk.segments:
+        if np.max(np.linalg.norm(sk.nodes[:, b] - sk.nodes[:, a], axis=1)) < MIN_BONE:
+            continue
+        bn = f"{sk.node_names[a]}-{sk.node_names[b]}"
+        if bn in seen:
+            continue
+        seen.add(bn)
+        pos, quat, scale = bone_transforms(P[:, a], P[:, b])
+        scene.add(("flexitraj", name, "bones", bn), g.Cylinder(1.0, radius), mat)
+        scene.animate(("flexitraj", name, "bones", bn), frames, fps,
+                      position=pos, quaternion=quat, scale=scale)
+        bones.append(bn)
+    if sk.zmp is not None:
+        z = _interp(sk.t, sk.zmp, tk)
+        lift = 1.0e-3 + 1.0e-4 * len(scene.clips)      # above the floor, one over another
+        _line(scene, ("flexitraj", name, "zmp path"),
+              np.column_stack([sk.zmp, np.full(len(sk.zmp), lift)]), sk.color)
+        disc = np.eye(4)
+        disc[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]      # the cylinder's axis up
+        scene.add(("flexitraj", name, "zmp", "disc"), g.Cylinder(2.0e-3, 1.5 * radius),
+                  _material(scene, sk.color, 1.0), disc)
+        scene.animate(("flexitraj", name, "zmp"), frames, fps,
+                      position=np.column_stack([z, np.full(len(z), lift)]))
+    return {"label": sk.label, "path": f"flexitraj/{name}", "color": f"#{sk.color:06x}",
+            "opacity": sk.opacity, "note": sk.note, "duration": sk.duration,
+            "nodes": nodes, "bones": bones, "zmp": sk.zmp is not None}
+
+
+def _camera(skeletons: Sequence[Skeleton]) -> dict:
+    """Where the camera starts: ``{"target": (3,), "position": (3,)}`` [m], world frame
+    (z up): looking at the middle of the robots' box from the front right, a little above,
+    all of them in view."""
+    allp = np.concatenate([s.nodes[::max(len(s.t) // 50, 1)].reshape(-1, 3)
+                           for s in skeletons])
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    center = (lo + hi) / 2.0
+    size = float(max(np.max(hi - lo), 0.1))
+    d = 0.95 * size
+    return {"target": [float(x) for x in center],
+            "position": [float(x) for x in center + d * np.array([0.8, -0.8, 0.35])]}
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{title}</title>
+<style>
+body {{ margin: 0; font-family: sans-serif; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+#flexitraj-hud {{ position: absolute; left: 10px; top: 8px; font-size: 13px;
+  background: rgba(255, 255, 255, 0.8); padding: 6px 9px; border-radius: 4px;
+  pointer-events: none; max-width: 45vw; }}
+#flexitraj-hud .title {{ font-weight: bold; margin-bottom: 3px; }}
+#flexitraj-hud .sw {{ display: inline-block; width: 11px; height: 11px; margin-right: 5px;
+  vertical-align: -1px; border: 1px solid #333; }}
+#flexitraj-hud .hint {{ color: #555; font-size: 11px; margin-top: 4px; }}
+#{probe} {{ display: none; }}
+</style>
+</head>
+<body>
+<div id="meshcat-pane"></div>
+<div id="flexitraj-hud"><div class="title">{title}</div>{legend}
+<div id="flexitraj-time">t = 0.000 s</div>
+<div class="hint">drag: turn, scroll: zoom, right-drag: pan; Animations: play, pause,
+time, timeScale; Scene: show or hide</div></div>
+<pre id="{probe}"></pre>
+<script>
+{viewer}
+</script>
+<script>
+(function () {{
+  var SCENE = {scene};
+  var COMMANDS = [
+{commands}
+  ];
+  function bytes(s) {{
+    var b = atob(s), a = new Uint8Array(b.length);
+    for (var i = 0; i < b.length; i++) a[i] = b.charCodeAt(i);
+    return a;
+  }}
+  var out = {{ok: false}};
+  try {{
+    var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+    window.viewer = viewer;
+    COMMANDS.forEach(function (c) {{ viewer.handle_command_bytearray(bytes(c)); }});
+    var THREE = MeshCat.THREE;
+    // the camera: meshcat's scene is z up, three.js's world y up; the camera's parent
+    // frame is three.js's world, where the orbit's target lives too
+    viewer.scene.updateWorldMatrix(true, true);
+    var cam = SCENE.camera, zup = function (p) {{
+      return viewer.scene.localToWorld(new THREE.Vector3(p[0], p[1], p[2])); }};
+    viewer.camera.position.copy(viewer.camera.parent.worldToLocal(zup(cam.position)));
+    viewer.controls.target.copy(zup(cam.target));
+    viewer.controls.update();
+    viewer.set_dirty();
+    var anim = viewer.animator;
+    var m = /[#&]t=([0-9.eE+-]+)/.exec(window.location.hash);
+    if (m) {{
+      anim.pause();
+      anim.seek(parseFloat(m[1]));
+      anim.display_progress(Math.max(0, Math.min(anim.duration, parseFloat(m[1]))));
+    }}
+    function world(path, local) {{
+      var o = viewer.scene_tree.find(path.split("/")).object;
+      o.updateWorldMatrix(true, false);
+      var p = local ? o.localToWorld(new THREE.Vector3(local[0], local[1], local[2]))
+                    : o.getWorldPosition(new THREE.Vector3());
+      viewer.scene.updateWorldMatrix(true, false);
+      p = viewer.scene.worldToLocal(p);            // meshcat's world: z up
+      return [p.x, p.y, p.z];
+    }}
+    out.t = anim.actions.length ? anim.actions[0].time : 0;
+    out.duration = anim.duration;
+    out.webgl = !!viewer.renderer.getContext();
+    out.nodes = {{}}; out.bones = {{}}; out.zmp = {{}};
+    SCENE.robots.forEach(function (s) {{
+      s.nodes.forEach(function (n) {{ out.nodes[s.label + "/" + n] =
+        world(s.path + "/nodes/" + n); }});
+      s.bones.forEach(function (n) {{ var p = s.path + "/bones/" + n;
+        out.bones[s.label + "/" + n] = [world(p, [0, -0.5, 0]), world(p, [0, 0.5, 0])]; }});
+      if (s.zmp) out.zmp[s.label] = world(s.path + "/zmp");
+    }});
+    out.ok = true;
+    var label = document.getElementById("flexitraj-time");
+    (function tick() {{
+      label.textContent = "t = " + anim.time.toFixed(3) + " s";
+      window.requestAnimationFrame(tick);
+    }})();
+  }} catch (e) {{
+    out.error = String(e);
+  }}
+  document.getElementById("{probe}").textContent = JSON.stringify(out);
+}})();
+</script>
+</body>
+</html>
+"""
+
+
+def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] = (),
+              title: str = "flexitraj", fps: float = FPS) -> str:
+    """The self-contained HTML page of a 3D scene (see the module docstring).
+
+    Parameters
+    ----------
+    skeletons : iterable of Skeleton
+        The robots, each animated over its own ``t`` (all start at 0).
+    footprints : iterable of Footprint
+        Rectangles on the floor (the support rectangle, footsteps).
+    title : str
+        The page's title and the heading of its legend.
+    fps : float
+        Key frames per second of motion [1/s]; three.js interpolates between them
+        (linearly: positions and lengths; spherically: rotations).
+
+    Returns
+    -------
+    str
+        The page (some 0.9 MB of viewer, plus some 10 kB per second of motion per robot).
+    """
+    skeletons = list(skeletons)
+    if not skeletons:
+        raise ValueError("nothing to view: no skeleton")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be positive, got {fps}")
+    labels = [_name(s.label) for s in skeletons]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"two skeletons share a label: {labels}")
+    scene = _Scene()
+    extent = np.ptp(np.concatenate([s.nodes[0] for s in skeletons]), axis=0).max()
+    radius = float(np.clip(0.01 * extent, 2.0e-3, 0.03))
+    info = [_draw_skeleton(scene, s, float(fps), radius) for s in skeletons]
+    for n, fp in enumerate(footprints):
+        lo, hi = np.asarray(fp.lo, float), np.asarray(fp.hi, float)
+        M = np.eye(4)
+        M[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -1.0e-3]
+        scene.add(("flexitraj", "floor", f"{n:02d} {fp.label}"),
+                  scene.g.Box([hi[0] - lo[0], hi[1] - lo[1], 2.0e-3]),
+                  _material(scene, fp.color, 0.5), M)
+    legend = "".join(
+        f'<div><span class="sw" style="background:{i["color"]};opacity:'
+        f'{max(i["opacity"], 0.5)}"></span>{_html.escape(i["label"])}'
+        + (f' <i>({_html.escape(i["note"])})</i>' if i["note"] else "") + "</div>"
+        for i in info)
+    commands = ",\n".join(f'    "{base64.b64encode(b).decode("ascii")}"'
+                          for b in scene.packed())
+    scene_json = json.dumps({"camera": _camera(skeletons),
+                             "robots": [{k: i[k] for k in ("label", "path", "nodes", "bones",
+                                                           "zmp")} for i in info]}
+                            ).replace("</", "<\\/")
+    return _PAGE.format(title=_html.escape(title), legend=legend, probe=PROBE_ID,
+                        viewer=_viewer_js(), scene=scene_json, commands=commands)
+
+
+def write_view(path, skeletons: Iterable[Skeleton], **kwargs) -> Path:
+    """Write :func:`view_html` to ``path`` (at once: a hidden temporary renamed into
+    place); returns the path."""
+    path = Path(path)
+    text = view_html(skeletons, **kwargs)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return path
+
+
+# --------------------------------------------------------------------- a headless browser
+#: names of the browser's program looked up on PATH (after ``$FLEXITRAJ_BROWSER``)
+BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+
+
+def find_browser() -> str | None:
+    """A Chromium to run headless: ``$FLEXITRAJ_BROWSER``, else the first of
+    :data:`BROWSERS` on PATH, else None."""
+    env = os.environ.get("FLEXITRAJ_BROWSER")
+    if env:
+        return shutil.which(env) or (env if Path(env).is_file() else None)
+    for name in BROWSERS:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def _headless(page: Path, t: float | None, extra: Sequence[str], *, browser: str | None,
+              timeout: float) -> str:
+    """Run the browser headless on ``page`` (at ``#t=``), return its standard output."""
+    exe = browser or find_browser()
+    if exe is None:
+        raise FileNotFoundError("no Chromium found (apt-get install chromium, or set "
+                                "FLEXITRAJ_BROWSER)")
+    url = Path(page).resolve().as_uri() + (f"#t={float(t):.6f}" if t is not None else "")
+    with tempfile.TemporaryDirectory(prefix="flexitraj-browser-") as profile:
+        cmd = [exe, "--headless", "--disable-gpu", "--use-angle=swiftshader",
+               "--enable-unsafe-swiftshader", "--no-first-run", "--disable-sync",
+               "--disable-background-networking", "--disable-component-update",
+               "--disable-extensions", f"--user-data-dir={profile}", *extra, url]
+        if hasattr(os, "geteuid") and os.geteuid() == 0:
+            cmd.insert(1, "--no-sandbox")           # Chromium refuses to run as root without
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    if done.returncode != 0:
+        raise RuntimeError(f"{Path(exe).name} exited with {done.returncode}: "
+                           f"{done.stderr.strip()[-500:]}")
+    return done.stdout
+
+
+def probe(page, t: float | None = None, *, browser: str | None = None,
+          timeout: float = 120.0) -> dict:
+    """What the page shows at ``t`` [s] (None: at load), read through a headless Chromium.
+
+    Returns
+    -------
+    dict
+        ``ok`` (bool; else ``error``), ``t`` and ``duration`` [s], ``webgl`` (bool),
+        ``nodes`` ``{"label/node": [x, y, z]}`` [m] world positions, ``bones``
+        ``{"label/a-b": [[x, y, z], [x, y, z]]}`` both ends of each cylinder, ``zmp``
+        ``{label: [x, y, z]}`` the disc's centre.
+    """
+    dom = _headless(Path(page), t, ["--dump-dom"], browser=browser, timeout=timeout)
+    m = re.search(rf'<pre id="{PROBE_ID}">(.*?)</pre>', dom, re.S)
+    if m is None or not m.group(1).strip():
+        raise RuntimeError("the page did not run its script (no probe in the page)")
+    return json.loads(_html.unescape(m.group(1)))
+
+
+def screenshot(page, png, *, t: float | None = None, size: tuple[int, int] = (1200, 800),
+               browser: str | None = None, timeout: float = 120.0) -> Path:
+    """Render the page at ``t`` [s] to the PNG ``png`` (``size`` in pixels) with a
+    headless Chromium; returns the path."""
+    png = Path(png).resolve()
+    _headless(Path(page), t, [f"--screenshot={png}", f"--window-size={size[0]},{size[1]}",
+                              "--hide-scrollbars", "--virtual-time-budget=3000"],
+              browser=browser, timeout=timeout)
+    if not png.is_file():
+        raise RuntimeError(f"the browser wrote no screenshot to {png}")
+    return png
+
+
+__all__ = ["BROWSERS", "COLORS", "FPS", "Footprint", "GHOST_OPACITY", "KIND_COLOR",
+           "Skeleton", "bone_transforms", "find_browser", "foot_footprints", "probe",
+           "reference_skeleton", "rotate", "run_scene", "screenshot", "simulation_skeleton",
+           "view_html", "walk_footprints", "walk_skeleton", "write_view"]
