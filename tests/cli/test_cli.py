@@ -449,6 +449,67 @@ def test_plot_keeps_every_file_of_every_kind(capsys, tmp_path, rigid_run, elasti
     no_leftovers(parent)
 
 
+def _view_page(path: Path) -> tuple[dict, dict]:
+    """The scene summary and the animation clips ``{path: clip}`` of a view page."""
+    import base64
+    import umsgpack
+    page = path.read_text(encoding="utf-8")
+    scene = json.loads(re.search(r"var SCENE = (.*?);\n", page).group(1))
+    block = re.search(r"var COMMANDS = \[(.*?)\];", page, re.S).group(1)
+    cmds = [umsgpack.unpackb(base64.b64decode(c)) for c in re.findall(r'"([^"]+)"', block)]
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    return scene, {a["path"]: a["clip"] for a in anim["animations"]}
+
+
+def test_view_of_every_kind_of_run(capsys, tmp_path, rigid_run, simulate_run, compare_run):
+    pytest.importorskip("meshcat")
+    from flexitraj.analysis.metrics import model_positions
+    robots = {rigid_run: ["rigid reference"],
+              simulate_run: ["elastic reference", "robot under the elastic reference"],
+              compare_run: ["rigid reference", "robot under the rigid reference",
+                            "elastic reference", "robot under the elastic reference"]}
+    pages = {}
+    for folder, labels in robots.items():
+        out = tmp_path / f"{folder.name}.html"
+        rc, o, err = run_cli(capsys, "view", folder, "-o", out, "--fps", "25")
+        assert rc == 0, err
+        assert f"wrote {out} ({len(labels)} robot" in o
+        scene, pages[folder] = _view_page(out)
+        assert [r["label"] for r in scene["robots"]] == labels
+    # the simulated robot stands where the model puts it with the simulation's own q
+    rec = io.load(simulate_run)
+    sim, model = rec.simulation, rec.reference.model
+    clips = pages[simulate_run]
+    frames = model_positions(model, np.asarray(sim.q))[0]
+    for i, joint in enumerate(model.robot.joints):
+        clip = clips[f"/flexitraj/robot under the elastic reference/nodes/{joint.name}"]
+        keys = clip["tracks"][0]["keys"]
+        k = np.rint(np.array([x["time"] for x in keys]) / clip["fps"] / 1e-3).astype(int)
+        np.testing.assert_allclose([x["value"] for x in keys], frames[k, i], atol=1e-9)
+    # by default the page goes into the run folder, which stays a loadable run
+    copy = tmp_path / NAME / "viewme"
+    shutil.copytree(rigid_run, copy)
+    rc, o, err = run_cli(capsys, "view", copy)
+    assert rc == 0, err
+    assert (copy / "view.html").is_file() and io.load(copy).reference is not None
+    no_leftovers(copy)
+
+
+def test_view_refuses_bad_input(capsys, tmp_path, rigid_run):
+    pytest.importorskip("meshcat")
+    rc, out, err = run_cli(capsys, "view", tmp_path / "nothing")
+    assert rc == 2 and "RESULT" in err and len(err.strip().splitlines()) == 1, err
+    target = tmp_path / "no" / "such" / "view.html"
+    rc, out, err = run_cli(capsys, "view", rigid_run, "-o", target)
+    assert rc == 2 and "--output" in err and str(target) in err, err
+    assert not target.parent.exists()
+    for fps in ("0", "-5", "x", "2000"):
+        with pytest.raises(SystemExit) as exc:
+            cli.main(["view", str(rigid_run), "--fps", fps])
+        assert exc.value.code == 2
+    capsys.readouterr()
+
+
 def test_plot_laws_and_sweep_folders(capsys, tmp_path):
     """``plot`` on a control-law comparison (``compare --laws --out``) and on its sweep
     folder: the figures drawn again from the tables, no file removed."""

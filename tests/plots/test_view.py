@@ -1,0 +1,197 @@
+"""The 3D view (:mod:`flexitraj.plots.view`): the page's scene is the robot's kinematics,
+and a headless Chromium shows the robot there.
+
+* the bone transform carries the unit cylinder onto its segment (closed form, any
+  direction, the two degenerate ones included);
+* the page's meshcat commands, decoded, put every node of the 13-DOF humanoid at every key
+  frame where the model's forward kinematics puts it, and every bone between its nodes;
+* in headless Chromium (three.js's animation mixer), the nodes are there at a key frame to
+  float precision and between key frames within the linear interpolation's bound
+  ``h^2 / 8 max |p''|``; the screenshot shows the robot.
+
+The browser tests skip without a Chromium, unless ``FLEXITRAJ_REQUIRE_BROWSER=1`` (CI),
+where a missing browser fails them.
+"""
+from __future__ import annotations
+
+import base64
+import json
+import os
+import re
+
+import numpy as np
+import pytest
+
+from flexitraj.analysis.metrics import model_positions
+from flexitraj.plots import view
+
+T, FPS = 0.6, 50.0
+
+
+def _browser():
+    exe = view.find_browser()
+    if exe is None:
+        if os.environ.get("FLEXITRAJ_REQUIRE_BROWSER") == "1":
+            pytest.fail("FLEXITRAJ_REQUIRE_BROWSER=1 but no Chromium found")
+        pytest.skip("no Chromium (apt-get install chromium)")
+    return exe
+
+
+# ------------------------------------------------------------------------------ geometry
+def test_bone_transforms_carry_the_unit_cylinder_onto_the_segment():
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(300, 3))
+    b = a + rng.normal(size=(300, 3))
+    b[0] = a[0] + [0.0, 2.0, 0.0]            # along +y: no rotation
+    b[1] = a[1] + [0.0, -3.0, 0.0]           # along -y: half a turn
+    b[2] = a[2]                              # zero length
+    pos, quat, scale = view.bone_transforms(a, b)
+    np.testing.assert_allclose(np.linalg.norm(quat, axis=1), 1.0, atol=1e-14)
+    for end, sign in ((a, -0.5), (b, 0.5)):
+        got = pos + view.rotate(quat, scale * [0.0, sign, 0.0])
+        np.testing.assert_allclose(got, end, atol=1e-12)
+    # the cylinder's radius directions stay unit vectors perpendicular to the segment
+    d = (b - a)[3:]
+    for e in ([1.0, 0.0, 0.0], [0.0, 0.0, 1.0]):
+        r = view.rotate(quat, scale * e)[3:]
+        np.testing.assert_allclose(np.linalg.norm(r, axis=1), 1.0, atol=1e-12)
+        np.testing.assert_allclose(np.sum(r * d, axis=1), 0.0, atol=1e-12)
+    np.testing.assert_allclose(quat[0], [0, 0, 0, 1], atol=1e-15)
+    assert scale[2, 1] == 0.0
+
+
+def test_a_skeleton_refuses_inconsistent_arrays():
+    t = np.array([0.0, 0.5, 1.0])
+    ok = dict(label="x", t=t, nodes=np.zeros((3, 2, 3)), node_names=("a", "b"),
+              segments=np.array([[0, 1]]), joints=2)
+    view.Skeleton(**ok)
+    for bad, match in ((dict(nodes=np.zeros((3, 3, 3))), "shape"),
+                       (dict(t=t[::-1]), "increasing"),
+                       (dict(segments=np.array([[0, 2]])), "outside"),
+                       (dict(nodes=np.full((3, 2, 3), np.nan)), "finite"),
+                       (dict(zmp=np.zeros((2, 2))), "zmp")):
+        with pytest.raises(ValueError, match=match):
+            view.Skeleton(**{**ok, **bad})
+    with pytest.raises(ValueError, match="nothing to view"):
+        view.view_html([])
+
+
+# --------------------------------------------------------------------- the humanoid's page
+@pytest.fixture(scope="module")
+def humanoid(halfstep13_problem, halfstep13_model):
+    """A rigid reference of the 13-DOF humanoid: a smooth step (the cubic
+    ``3 s^2 - 2 s^3``, which Hermite-Simpson holds exactly) from its zero posture to a
+    posture 0.3 rad away in every joint (the view draws kinematics; no optimal control
+    needed), its skeleton and its page."""
+    pytest.importorskip("meshcat")
+    from flexitraj.ocp.transcription import Collocation
+    from flexitraj.reference.trajectory import Reference
+    model = halfstep13_model
+    n = len(model.joint_names)
+    c = Collocation(scheme="hermite-simpson", intervals=6, duration=T)
+    d = 0.3 * np.where(np.arange(n) % 2, 1.0, -1.0)[:, None]
+    s = c.t / T
+    q, v, a = d * (3 * s**2 - 2 * s**3), d * (6 * s - 6 * s**2) / T, d * (6 - 12 * s) / T**2
+    ref = Reference(kind="rigid", status="Solve_Succeeded", success=True, duration=T,
+                    scheme="hermite-simpson", intervals=6, model=model, q=q, v=v, a=a)
+    skel, feet = view.run_scene(ref, problem=halfstep13_problem)
+    page = view.view_html(skel, footprints=feet, title="halfstep13", fps=FPS)
+    return ref, model, skel[0], feet, page
+
+
+def _commands(page: str) -> list[dict]:
+    import umsgpack
+    block = re.search(r"var COMMANDS = \[(.*?)\];", page, re.S).group(1)
+    return [umsgpack.unpackb(base64.b64decode(s)) for s in re.findall(r'"([^"]+)"', block)]
+
+
+def _kinematics(ref, model, t):
+    """Frame origins and points of the reference at ``t``, straight from the model."""
+    frames, points = model_positions(model, ref.sample(np.atleast_1d(t)).q)
+    return np.concatenate([frames, points, np.zeros((frames.shape[0], 1, 3))], axis=1)
+
+
+def test_the_page_holds_the_robot_at_every_key_frame(humanoid):
+    ref, model, sk, feet, page = humanoid
+    cmds = _commands(page)
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    label = "rigid reference"
+    tk = np.arange(int(T * FPS) + 1) / FPS
+    truth = _kinematics(ref, model, tk)
+    assert sk.node_names[-1] == "ground origin" and len(sk.node_names) == truth.shape[1]
+    for i, name in enumerate(sk.node_names):
+        clip = clips[f"/flexitraj/{label}/nodes/{name}"]
+        (track,) = clip["tracks"]
+        times = np.array([k["time"] for k in track["keys"]]) / clip["fps"]
+        np.testing.assert_allclose(times, tk, atol=1e-12)
+        p = np.array([k["value"] for k in track["keys"]])
+        np.testing.assert_allclose(p, truth[:, i], atol=1e-9, err_msg=name)
+    bones = [p for p in clips if "/bones/" in p]
+    assert len(bones) >= 12                      # the humanoid's links, coincident frames aside
+    names = list(sk.node_names)
+    for path in bones:
+        a, b = (names.index(n) for n in path.rsplit("/", 1)[1].split("-"))
+        tr = {x["name"]: np.array([k["value"] for k in x["keys"]])
+              for x in clips[path]["tracks"]}
+        for end, sign in ((a, -0.5), (b, 0.5)):
+            got = tr[".position"] + view.rotate(tr[".quaternion"],
+                                                tr[".scale"] * [0.0, sign, 0.0])
+            np.testing.assert_allclose(got, truth[:, end], atol=1e-9, err_msg=path)
+    zmp = np.array([k["value"] for k in clips[f"/flexitraj/{label}/zmp"]["tracks"][0]["keys"]])
+    np.testing.assert_allclose(zmp[:, :2], ref.sample(tk).zmp, atol=1e-9)
+    (box,) = [c for c in cmds if c["type"] == "set_object" and "/floor/" in c["path"]]
+    geo = box["object"]["geometries"][0]
+    np.testing.assert_allclose([geo["width"], geo["height"]], feet[0].hi - feet[0].lo)
+    # self-contained and reproducible
+    assert not re.search(r"<script[^>]+src=|<link[^>]+href=", page)
+    assert view.view_html([sk], footprints=feet, title="halfstep13", fps=FPS) == page
+
+
+def test_chromium_shows_the_robot_where_the_model_puts_it(humanoid, tmp_path):
+    browser = _browser()
+    ref, model, sk, feet, page = humanoid
+    path = tmp_path / "view.html"
+    path.write_text(page, encoding="utf-8")
+    label = "rigid reference"
+    t_key = 0.30                                  # a key frame (15 / 50 s)
+    t_mid = 0.31                                  # halfway between two
+    h = 1.0 / FPS
+    # the largest acceleration of a node near t_mid, by differences on a fine grid
+    tf = np.linspace(t_mid - h, t_mid + h, 81)
+    pf = _kinematics(ref, model, tf)
+    acc = np.max(np.linalg.norm(np.diff(pf, 2, axis=0), axis=2)) / (tf[1] - tf[0]) ** 2
+    bound = h ** 2 / 8.0 * acc
+    for t, tol in ((t_key, 2e-6), (t_mid, bound + 2e-6)):
+        got = view.probe(path, t, browser=browser)
+        assert got["ok"] and got["webgl"], got.get("error")
+        assert abs(got["t"] - t) < 1e-6 and abs(got["duration"] - T) < 1e-6
+        truth = _kinematics(ref, model, t)[0]
+        p = np.array([got["nodes"][f"{label}/{n}"] for n in sk.node_names])
+        err = np.max(np.linalg.norm(p - truth, axis=1))
+        assert err <= tol, (t, err, tol)
+        if t == t_key:
+            names = list(sk.node_names)
+            for key, (e0, e1) in got["bones"].items():
+                a, b = (names.index(n) for n in key.split("/", 1)[1].split("-"))
+                np.testing.assert_allclose([e0, e1], truth[[a, b]], atol=2e-6, err_msg=key)
+            np.testing.assert_allclose(got["zmp"][label][:2], ref.sample(t).zmp[0],
+                                       atol=2e-6)
+    assert bound < 2e-3                           # 50 key frames per second are enough
+
+
+def test_the_screenshot_shows_the_robot(humanoid, tmp_path):
+    browser = _browser()
+    from PIL import Image
+    *_, page = humanoid
+    path = tmp_path / "view.html"
+    path.write_text(page, encoding="utf-8")
+    png = view.screenshot(path, tmp_path / "view.png", t=0.3, size=(640, 480),
+                          browser=browser)
+    with Image.open(png) as im:
+        rgb = np.asarray(im.convert("RGB"), int)
+    assert rgb.shape == (480, 640, 3)
+    blue = np.array([0x1F, 0x77, 0xB4])           # the rigid reference's colour, lit
+    near = np.abs(rgb - blue).sum(axis=2) < 120
+    assert near.sum() > 300, near.sum()           # the robot's bones and joints
+    assert json.loads(json.dumps(view.KIND_COLOR))["rigid"] == 0x1F77B4
