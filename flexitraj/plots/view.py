@@ -606,7 +606,8 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
     Returns
     -------
     str
-        The page (some 0.9 MB of viewer, plus some 10 kB per second of motion per robot).
+        The page: 0.86 MB of viewer, plus the scene (``flexitraj view`` of a halfstep13
+        comparison, four robots over 0.75 s at 50 key frames per second: 2.2 MB in all).
     """
     skeletons = list(skeletons)
     if not skeletons:
