@@ -350,10 +350,13 @@ def rotate(quaternion, v) -> np.ndarray:
 # ------------------------------------------------------------------------------ the page
 def _meshcat():
     """meshcat's geometry, commands and paths, and umsgpack (the ``view`` extra)."""
+    import warnings
     try:
-        import umsgpack
-        from meshcat import commands, geometry
-        from meshcat.path import Path as MPath
+        with warnings.catch_warnings():     # meshcat's server module, imported with it
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import umsgpack
+            from meshcat import commands, geometry
+            from meshcat.path import Path as MPath
     except ImportError:
         raise ImportError("the 3D view needs meshcat (pip install -e \".[view]\")") from None
     return geometry, commands, MPath, umsgpack

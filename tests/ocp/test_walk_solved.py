@@ -191,6 +191,36 @@ def test_saved_walk_is_the_walk(two_steps, tmp_path):
     assert sum(type(p).__name__ == "Rectangle" for p in top.patches) == 4
 
 
+def test_view_of_a_walk(two_steps, tmp_path):
+    """The 3D view of the walk, synthesized and saved: its nodes at the key frames are the
+    walk's world stick nodes, each sole stands on one of the drawn footsteps wherever it
+    is on the ground, and the saved walk gives the same scene."""
+    pytest.importorskip("meshcat")
+    from flexitraj.plots import view
+    from flexitraj.results.run import load, save
+    problem, refs = two_steps
+    ref = refs["rigid"]
+    saved = load(save({"reference": ref, "problem": problem}, tmp_path / "w")).reference
+    skel, feet = view.run_scene(ref, problem=problem)
+    skel2, feet2 = view.run_scene(saved, problem=problem)
+    assert len(feet) == 4 and len(skel) == 1 and skel[0].label == "rigid walk"
+    g = ref.grid()
+    tk = np.arange(0.0, ref.duration, 0.02)
+    k = np.rint(tk / 1e-3).astype(int)
+    np.testing.assert_allclose(skel[0].at(tk), np.asarray(g["stick_p"])[k], atol=1e-12)
+    np.testing.assert_array_equal(skel2[0].nodes, skel[0].nodes)
+    assert [(f.lo.tolist(), f.hi.tolist()) for f in feet2] == \
+        [(f.lo.tolist(), f.hi.tolist()) for f in feet]
+    for side in ("left", "right"):
+        sole = np.asarray(g[f"{side}_sole"])
+        down = sole[:, 2] < 1e-4                            # on the ground
+        on = [np.all((sole[down, :2] >= f.lo - 1e-9) & (sole[down, :2] <= f.hi + 1e-9),
+                     axis=1) for f in feet if f.label.startswith(side)]
+        assert down.any() and np.any(on, axis=0).all(), side
+    page = view.view_html(skel + [view.walk_skeleton(refs["elastic"])], footprints=feet)
+    assert page.count('"label": "') == 2
+
+
 @pytest.mark.filterwarnings("ignore::flexitraj.errors.ProblemWarning")   # an AR joint's spring
 def test_periodic_pairs_must_be_alike():
     """A periodic pair of other types, or of other springs, is refused; springs on rigid
