@@ -8,6 +8,7 @@ output pipe was closed (``flexitraj model P | head``: no traceback). A
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -153,38 +154,49 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
     g.add_argument("--workers", type=_workers, metavar="N",
                    help="sweep worker processes (default: one per core; 0: in this process)")
-    help_ = "(re)draw the figures of a saved run"
-    c = sub.add_parser("plot", help=help_, description=help_ + (
+    def folder_cmd(name, help_, description, result_help):
+        """A command on a saved folder: ``flexitraj NAME RESULT ...``."""
+        c = sub.add_parser(name, help=help_, description=help_ + description)
+        c.add_argument("result", metavar="RESULT", help=result_help)
+        c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)
+        return c
+
+    folder_cmd("plot", "(re)draw the figures of a saved run", (
         ": the figures the folder's kind makes (optimize and simulate: Figs. 7-13, the "
         "link error and the stick figure; compare: the ZMP overlay, the floor figures and "
         "the GIF; compare --laws and sweep folders: their summary figures), drawn again "
-        "from the saved data. Nothing else of the folder is removed or changed."))
-    c.add_argument("result", metavar="RESULT",
-                   help="a run folder (results/<problem>/<run>), a compare --laws --out "
-                        "folder or a sweep --out folder")
-    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help=argparse.SUPPRESS)
-    help_ = "write an interactive 3D view of a saved run (one HTML file, any browser)"
-    c = sub.add_parser("view", help=help_, description=help_ + (
-        ": the robot as a 3D stick figure moving over time, with the foot (a walk's "
-        "footsteps) and the ZMP; a run's reference and the robot simulated under it, a "
-        "comparison's rigid and elastic runs together. Needs the view extra (meshcat). "
-        "Open the page with #t=SECONDS to start paused at that instant."))
-    c.add_argument("result", metavar="RESULT",
-                   help="a run folder (results/<problem>/<run>): optimize, simulate or "
-                        "compare, a half step or a walk")
+        "from the saved data. Nothing else of the folder is removed or changed."),
+        "a run folder (results/<problem>/<run>), a compare --laws --out folder or a sweep "
+        "--out folder")
+    c = folder_cmd(
+        "view", "write an interactive 3D view of a saved run (one HTML file, any browser)", (
+            ": the robot as a 3D stick figure moving over time, with the foot (a walk's "
+            "footsteps) and the ZMP; a run's reference and the robot simulated under it, a "
+            "comparison's rigid and elastic runs together. Needs the view extra (meshcat). "
+            "Open the page with #t=SECONDS to start paused at that instant."),
+        "a run folder (results/<problem>/<run>): optimize, simulate or compare, a half "
+        "step or a walk")
     c.add_argument("-o", "--output", metavar="FILE",
                    help="the page to write (default: RESULT/view.html)")
     c.add_argument("--fps", type=_fps, default=50.0, metavar="F",
                    help="key frames per second of motion, in (0, 1000] [50]")
     c.add_argument("--png", metavar="FILE",
                    help="also render the page to this PNG with a headless Chromium")
-    c.add_argument("--time", type=float, metavar="T",
+    c.add_argument("--time", type=_instant, metavar="T",
                    help="the instant [s] the PNG shows (default: the start)")
-    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help=argparse.SUPPRESS)
     add_sweep_parser(sub)
     return p
+
+
+def _instant(text: str) -> float:
+    try:
+        t = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a time >= 0 [s], got {text!r}") from None
+    if not (math.isfinite(t) and t >= 0.0):
+        raise argparse.ArgumentTypeError(f"expected a time >= 0 [s], got {t}")
+    return t
 
 
 def _fps(text: str) -> float:

@@ -503,9 +503,10 @@ def test_view_refuses_bad_input(capsys, tmp_path, rigid_run):
     rc, out, err = run_cli(capsys, "view", rigid_run, "-o", target)
     assert rc == 2 and "--output" in err and str(target) in err, err
     assert not target.parent.exists()
-    for fps in ("0", "-5", "x", "2000"):
+    for option, value in (("--fps", "0"), ("--fps", "-5"), ("--fps", "x"), ("--fps", "2000"),
+                          ("--time", "-1"), ("--time", "nan")):
         with pytest.raises(SystemExit) as exc:
-            cli.main(["view", str(rigid_run), "--fps", fps])
+            cli.main(["view", str(rigid_run), option, value])
         assert exc.value.code == 2
     capsys.readouterr()
 
