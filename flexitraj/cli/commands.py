@@ -481,7 +481,7 @@ def view(args) -> int:
     meshcat, an unusable folder or an unwritable output is the user's error (exit 2)."""
     try:
         from flexitraj.plots import view as v
-        v._meshcat()
+        v.require()
     except ImportError as exc:
         raise ProblemError(str(exc), field="view") from None
     folder = Path(args.result)

@@ -362,6 +362,12 @@ def _meshcat():
     return geometry, commands, MPath, umsgpack
 
 
+def require() -> None:
+    """Raise ImportError, with the install command, unless meshcat (the ``view`` extra)
+    can be imported."""
+    _meshcat()
+
+
 def _viewer_js() -> str:
     """meshcat's bundled viewer (three.js, dat.gui, msgpack): ``main.min.js``."""
     import meshcat
@@ -734,5 +740,6 @@ def screenshot(page, png, *, t: float | None = None, size: tuple[int, int] = (12
 
 __all__ = ["BROWSERS", "COLORS", "FPS", "Footprint", "GHOST_OPACITY", "KIND_COLOR",
            "Skeleton", "bone_transforms", "find_browser", "foot_footprints", "probe",
-           "reference_skeleton", "rotate", "run_scene", "screenshot", "simulation_skeleton",
-           "view_html", "walk_footprints", "walk_skeleton", "write_view"]
+           "reference_skeleton", "require", "rotate", "run_scene", "screenshot",
+           "simulation_skeleton", "view_html", "walk_footprints", "walk_skeleton",
+           "write_view"]
