@@ -8,9 +8,10 @@ under it, or the rigid and the elastic runs of a comparison.
 
 The page is meshcat's viewer (three.js, bundled with the ``meshcat`` package: the
 ``view`` extra) with the scene written into it as meshcat commands: no server, no
-network, any browser with WebGL. Drag to turn, scroll to zoom, right-drag to pan; the
-*Animations* panel plays, pauses and scrubs the motion (``timeScale`` slows it down), the
-*Scene* panel hides or shows each robot. ``view.html#t=0.75`` opens paused at 0.75 s.
+network, any browser with WebGL. Drag to turn, scroll to zoom, right-drag to pan; under
+*Open Controls*, the *Animations* panel plays, pauses and scrubs the motion
+(``timeScale`` slows it down), the *Scene* panel hides or shows each robot.
+``view.html#t=0.75`` opens paused at 0.75 s.
 
 After loading, the page writes into its ``<pre id="flexitraj-probe">`` element (hidden)
 the world position of every node and of both ends of every bone at the instant shown, as
@@ -520,8 +521,8 @@ body {{ margin: 0; font-family: sans-serif; }}
 <div id="meshcat-pane"></div>
 <div id="flexitraj-hud"><div class="title">{title}</div>{legend}
 <div id="flexitraj-time">t = 0.000 s</div>
-<div class="hint">drag: turn, scroll: zoom, right-drag: pan; Animations: play, pause,
-time, timeScale; Scene: show or hide</div></div>
+<div class="hint">drag: turn, scroll: zoom, right-drag: pan; Open Controls, then
+Animations: play, pause, time, timeScale; Scene: show or hide a robot</div></div>
 <pre id="{probe}"></pre>
 <script>
 {viewer}
