@@ -81,7 +81,9 @@ class Skeleton:
     opacity : float
         1 opaque; a reference beside its simulation is drawn see-through.
     zmp : ndarray, shape (m, 2) [m], optional
-        The ZMP (the measured one of a simulation, ZMP° of a reference).
+        The ZMP (the measured one of a simulation, ZMP° of a reference); NaN where there
+        is none (a floor run's CoP while its sole carries nothing): the path leaves those
+        instants out, the disc stays where it was.
     note : str
         What the legend says about it besides its label (may be empty).
     """
@@ -176,10 +178,12 @@ def simulation_skeleton(simulation, reference, *, label: str | None = None,
     at its control instants; ``zmp`` is the measured ZMP.
 
     Welded runs (``plant="flexitraj"``, ``"mujoco"``) are drawn from their link angles
-    ``q`` through the reference's model (the stance sole at the origin). A floor run in
-    memory (``plant="mujoco-floor"``) is drawn where MuJoCo put its links
-    (``link_positions``), tipping included; a loaded floor run keeps no link positions and
-    is drawn from ``q`` on its sole at the origin (the legend says so)."""
+    ``q`` through the reference's model (the stance sole at the origin). A floor run
+    (``plant="mujoco-floor"``, in memory or loaded) is drawn where MuJoCo put its links
+    (``link_positions``, each joined to its parent's, a root to ``sole_position``),
+    tipping and slipping included, and its ZMP is the measured centre of pressure
+    ``cop``; a floor run without link positions is drawn from ``q`` on its sole at the
+    origin (the legend says so)."""
     t = np.asarray(simulation.t, float)
     kind = getattr(simulation, "kind", "")
     label = label or f"robot under the {kind} reference".replace("  ", " ")
@@ -188,9 +192,9 @@ def simulation_skeleton(simulation, reference, *, label: str | None = None,
     links = getattr(simulation, "link_positions", None)
     if links is not None:                      # a floor run: MuJoCo's world positions
         P = np.asarray(links, float)
-        par = [int(p) for p in simulation.link_parents]
-        names = tuple(j.name for j in reference.model.robot.joints) \
-            if len(par) == len(reference.model.robot.joints) else \
+        sk = skeleton(reference)                 # the joints in the robot's order, as MuJoCo's
+        par = [int(p) for p in getattr(simulation, "link_parents", sk["frame_parents"])]
+        names = tuple(sk["frame_names"]) if len(par) == len(sk["frame_names"]) else \
             tuple(f"link{i}" for i in range(len(par)))
         sole = np.asarray(simulation.sole_position, float)[:, None, :]
         nodes = np.concatenate([P, sole], axis=1)
@@ -207,7 +211,7 @@ def simulation_skeleton(simulation, reference, *, label: str | None = None,
         points = np.zeros((t.size, 0, 3))
     note = ""
     if getattr(simulation, "plant", "") == "mujoco-floor":
-        note = "floor run drawn from its joint angles, sole at the origin"
+        note = "floor run drawn from its joint angles, sole at the origin"     # no links kept
     return _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note)
 
 
@@ -469,11 +473,14 @@ def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float) -> dict:
         scene.animate(("flexitraj", name, "bones", bn), frames, fps,
                       position=pos, quaternion=quat, scale=scale)
         bones.append(bn)
-    if sk.zmp is not None:
-        z = _interp(sk.t, sk.zmp, tk)
+    ok = None if sk.zmp is None else np.isfinite(sk.zmp).all(axis=1)
+    if ok is not None and ok.any():    # a CoP is NaN while its sole carries nothing
+        last = np.maximum.accumulate(np.where(ok, np.arange(ok.size), -1))
+        held = sk.zmp[np.where(last < 0, int(np.argmax(ok)), last)]
+        z = _interp(sk.t, held, tk)                     # the disc stays where it was last
         lift = 1.0e-3 + 1.0e-4 * len(scene.clips)      # above the floor, one over another
         _line(scene, ("flexitraj", name, "zmp path"),
-              np.column_stack([sk.zmp, np.full(len(sk.zmp), lift)]), sk.color)
+              np.column_stack([sk.zmp[ok], np.full(int(ok.sum()), lift)]), sk.color)
         disc = np.eye(4)
         disc[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]      # the cylinder's axis up
         scene.add(("flexitraj", name, "zmp", "disc"), g.Cylinder(2.0e-3, 1.5 * radius),
@@ -482,7 +489,7 @@ def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float) -> dict:
                       position=np.column_stack([z, np.full(len(z), lift)]))
     return {"label": sk.label, "path": f"flexitraj/{name}", "color": f"#{sk.color:06x}",
             "opacity": sk.opacity, "note": sk.note, "duration": sk.duration,
-            "nodes": nodes, "bones": bones, "zmp": sk.zmp is not None}
+            "nodes": nodes, "bones": bones, "zmp": ok is not None and bool(ok.any())}
 
 
 def _camera(skeletons: Sequence[Skeleton]) -> dict:

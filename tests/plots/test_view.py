@@ -76,6 +76,25 @@ def test_a_skeleton_refuses_inconsistent_arrays():
         view.view_html([])
 
 
+def test_a_zmp_with_gaps_is_drawn_where_it_is():
+    """A NaN ZMP (a CoP while nothing is carried) leaves the path; the disc holds."""
+    pytest.importorskip("meshcat")
+    t = np.linspace(0.0, 1.0, 11)
+    nodes = np.zeros((11, 2, 3))
+    nodes[:, 1] = [0.0, 0.0, 1.0]
+    zmp = np.column_stack([t, 0 * t])
+    zmp[4:7] = np.nan
+    sk = view.Skeleton("x", t, nodes, ("a", "b"), np.array([[0, 1]]), 2, zmp=zmp)
+    cmds = _commands(view.view_html([sk], fps=10.0))
+    (line,) = [c for c in cmds if c["type"] == "set_object" and c["path"].endswith("zmp path")]
+    assert b"nan" not in repr(line).encode().lower()
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    (disc,) = [a["clip"] for a in anim["animations"] if a["path"].endswith("/zmp")]
+    x = [k["value"][0] for k in disc["tracks"][0]["keys"]]
+    np.testing.assert_allclose(x, [0, 0.1, 0.2, 0.3, 0.3, 0.3, 0.3, 0.7, 0.8, 0.9, 1.0],
+                               atol=1e-12)
+
+
 # --------------------------------------------------------------------- the humanoid's page
 @pytest.fixture(scope="module")
 def humanoid(halfstep13_problem, halfstep13_model):

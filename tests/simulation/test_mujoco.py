@@ -275,6 +275,28 @@ def test_floor_run_saves_and_loads(halfstep13, tmp_path):
     np.testing.assert_array_equal(back.foot_tilt, sim.foot_tilt)
 
 
+def test_floor_run_in_3d(halfstep13, floor_runs, tmp_path):
+    """The 3D view of a floor run, in memory and loaded: MuJoCo's link positions, each
+    joined to its parent (a root to the stance sole), the CoP as its ZMP."""
+    pytest.importorskip("meshcat")
+    from flexitraj.plots import view
+    problem, refs = halfstep13
+    sim = floor_runs["elastic"]
+    back = ft.load(ft.save({"reference": refs["elastic"], "simulation": sim},
+                           tmp_path / "run", problem=problem))
+    nj = len(problem.robot.joints)
+    for s in (view.simulation_skeleton(sim, refs["elastic"]),
+              view.simulation_skeleton(back.simulation, back.reference)):
+        np.testing.assert_array_equal(s.nodes[:, :nj], sim.link_positions)
+        np.testing.assert_array_equal(s.nodes[:, nj], sim.sole_position)
+        np.testing.assert_array_equal(s.zmp, sim.cop)
+        assert [tuple(x) for x in s.segments] == \
+            [(nj if p < 0 else p, i) for i, p in enumerate(sim.link_parents)]
+        assert s.note == "" and s.node_names[:nj] == tuple(j.name for j in problem.robot.joints)
+    skel, feet = view.run_scene(back.reference, back.simulation, problem=problem)
+    assert "robot under the elastic reference" in view.view_html(skel, footprints=feet)
+
+
 def test_floor_figures(halfstep13, floor_runs):
     from flexitraj import plots
     problem, _ = halfstep13
