@@ -20,34 +20,37 @@ from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, Problem
 
 
 
-def _intervals(text: str) -> int:
+def _checked(text: str, convert, ok, expected: str):
+    """``convert(text)`` if it converts and ``ok`` of it holds, else the argparse error
+    ``expected EXPECTED, got ...``."""
     try:
-        n = int(text)
+        x = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if n < 2:   # 0 must not silently mean "the problem's default"
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {n}")
-    return n
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not ok(x):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {x}")
+    return x
+
+
+def _intervals(text: str) -> int:
+    # 0 must not silently mean "the problem's default"
+    return _checked(text, int, lambda n: n >= 2, "an integer >= 2")
 
 
 def _workers(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
-    return n
+    return _checked(text, int, lambda n: n >= 0, "an integer >= 0")
 
 
 def _refinement(text: str) -> float:
-    try:
-        r = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {text!r}") from None
-    if not 1.0 <= r <= 100.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {r}")
-    return r
+    return _checked(text, float, lambda r: 1.0 <= r <= 100.0, "a number in [1, 100]")
+
+
+def _instant(text: str) -> float:
+    return _checked(text, float, lambda t: math.isfinite(t) and t >= 0.0, "a time >= 0 [s]")
+
+
+def _fps(text: str) -> float:
+    return _checked(text, float, lambda f: 0.0 < f <= 1000.0, "a number in (0, 1000]")
 
 
 def _override(text: str) -> str:
@@ -187,27 +190,6 @@ def _parser() -> argparse.ArgumentParser:
                    help="the instant [s] the PNG shows (default: the start)")
     add_sweep_parser(sub)
     return p
-
-
-def _instant(text: str) -> float:
-    try:
-        t = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a time >= 0 [s], got {text!r}") from None
-    if not (math.isfinite(t) and t >= 0.0):
-        raise argparse.ArgumentTypeError(f"expected a time >= 0 [s], got {t}")
-    return t
-
-
-def _fps(text: str) -> float:
-    try:
-        f = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1000], got {text!r}") \
-            from None
-    if not 0.0 < f <= 1000.0:
-        raise argparse.ArgumentTypeError(f"expected a number in (0, 1000], got {f}")
-    return f
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:
