@@ -9,8 +9,9 @@ and a headless Chromium shows the robot there.
   float precision and between key frames within the linear interpolation's bound
   ``h^2 / 8 max |p''|``; the screenshot shows the robot.
 
-The browser tests skip without a Chromium, unless ``FLEXITRAJ_REQUIRE_BROWSER=1`` (CI),
-where a missing browser fails them.
+The browser tests skip without a Chromium, unless ``FLEXITRAJ_REQUIRE_BROWSER=1``, which
+``.ci/run`` sets only when it found a runnable browser (after trying to install one):
+there a missing or failing browser fails them.
 """
 from __future__ import annotations
 
@@ -33,7 +34,8 @@ def _browser():
     if exe is None:
         if os.environ.get("FLEXITRAJ_REQUIRE_BROWSER") == "1":
             pytest.fail("FLEXITRAJ_REQUIRE_BROWSER=1 but no Chromium found")
-        pytest.skip("no Chromium (apt-get install chromium)")
+        pytest.skip("no headless Chromium found: the 3D view's browser tests are skipped "
+                    "(apt-get install chromium, or set FLEXITRAJ_BROWSER)")
     return exe
 
 
