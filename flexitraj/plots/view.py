@@ -86,6 +86,16 @@ class Skeleton:
         instants out, the disc stays where it was.
     note : str
         What the legend says about it besides its label (may be empty).
+    soles : tuple of Sole
+        The feet, each drawn as a box of the sole's size moving with it.
+    xi : ndarray, shape (m, e) [rad], optional
+        The spring deflections of the elastic joints ``elastic``: their spheres are
+        coloured by it (:func:`deflection_colors`).
+    elastic : tuple of int, length e
+        Node indices (joint frames) of the elastic joints (AE, LE).
+    cops : tuple of (str, ndarray (m, 2) [m])
+        Each foot's centre of pressure, NaN while it carries nothing (a walk's feet; a
+        half step's stance foot's CoP is its ZMP, ``zmp``).
     """
 
     label: str
@@ -98,6 +108,10 @@ class Skeleton:
     opacity: float = 1.0
     zmp: np.ndarray | None = None
     note: str = ""
+    soles: tuple = ()
+    xi: np.ndarray | None = None
+    elastic: tuple = ()
+    cops: tuple = ()
 
     def __post_init__(self):
         t = np.asarray(self.t, float)
@@ -117,6 +131,26 @@ class Skeleton:
             raise ValueError(f"{self.label}: joints must be in 0..{k}, got {self.joints}")
         if self.zmp is not None and np.asarray(self.zmp).shape != (t.size, 2):
             raise ValueError(f"{self.label}: zmp must have shape {(t.size, 2)}")
+        soles = tuple(self.soles)
+        for sole in soles:
+            if sole.center.shape != (t.size, 3) or sole.quaternion.shape != (t.size, 4):
+                raise ValueError(f"{self.label}: sole {sole.name} must have {t.size} poses")
+        elastic = tuple(int(i) for i in self.elastic)
+        if any(not 0 <= i < self.joints for i in elastic):
+            raise ValueError(f"{self.label}: an elastic joint is not a joint node")
+        xi = None
+        if self.xi is not None:
+            xi = np.asarray(self.xi, float).reshape(t.size, -1)
+            if xi.shape != (t.size, len(elastic)) or not np.isfinite(xi).all():
+                raise ValueError(f"{self.label}: xi must be finite, shape "
+                                 f"{(t.size, len(elastic))}")
+        cops = tuple((str(n), np.asarray(c, float)) for n, c in self.cops)
+        if any(c.shape != (t.size, 2) for _, c in cops):
+            raise ValueError(f"{self.label}: each cop must have shape {(t.size, 2)}")
+        object.__setattr__(self, "soles", soles)
+        object.__setattr__(self, "elastic", elastic)
+        object.__setattr__(self, "xi", xi)
+        object.__setattr__(self, "cops", cops)
         object.__setattr__(self, "t", t)
         object.__setattr__(self, "nodes", P)
         object.__setattr__(self, "segments", seg)
@@ -147,87 +181,239 @@ class Footprint:
     label: str = "foot"
 
 
+@dataclass(frozen=True, eq=False)
+class Sole:
+    """A foot, drawn as a box of its sole's size lying on the sole and moving with it.
+
+    Attributes
+    ----------
+    name : str
+        Its name in the scene (e.g. ``"stance"``, ``"left"``).
+    center : ndarray, shape (m, 3) [m]
+        World position of the sole rectangle's centre, at the skeleton's instants.
+    quaternion : ndarray, shape (m, 4)
+        The sole's rotation from the ground axes, ``(x, y, z, w)``.
+    size : ndarray, shape (2,) [m]
+        Length (along the sole's x) and width (y): the problem's foot rectangle.
+    """
+
+    name: str
+    center: np.ndarray
+    quaternion: np.ndarray
+    size: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "center", np.atleast_2d(np.asarray(self.center, float)))
+        object.__setattr__(self, "quaternion",
+                           np.atleast_2d(np.asarray(self.quaternion, float)))
+        object.__setattr__(self, "size", np.asarray(self.size, float).reshape(2))
+
+
 # ------------------------------------------------------------------- from flexitraj objects
 def _kind_color(obj, default: int) -> int:
     return KIND_COLOR.get(str(getattr(obj, "kind", "")), default)
 
 
 def reference_skeleton(reference, *, label: str | None = None, color: int | None = None,
-                       opacity: float = 1.0, dt: float = 1.0e-3) -> Skeleton:
-    """The stick robot of a half-step :class:`~flexitraj.Reference` (synthesized or loaded).
+                       opacity: float = 1.0, dt: float = 1.0e-3, foot=None,
+                       swing_point: str | None = None) -> Skeleton:
+    """The robot of a half-step :class:`~flexitraj.Reference` (synthesized or loaded).
 
     Sampled every ``dt`` [s] from 0 to T: the joint frames' origins and the named points
     (:meth:`Reference.frame_positions`, :meth:`Reference.point_positions`), each frame
     joined to its parent's (a root to the stance sole's origin, the ground origin), each
-    point to its joint; ``zmp`` is ZMP°."""
+    point to its joint; ``zmp`` is ZMP° (the stance foot's CoP). With ``foot`` (a
+    :class:`flexitraj.Foot`) the stance foot is a box of the sole's size on the floor
+    and, with ``swing_point`` (the task's), the swing foot one under that point, turning
+    with its link; ``xi`` are the deflections of the elastic joints (ξ°)."""
     t = uniform_grid(float(reference.duration), dt)
     sk = skeleton(reference)
     frames = np.asarray(reference.frame_positions(t), float)
     points = np.asarray(reference.point_positions(t), float) if sk["point_names"] else \
         np.zeros((t.size, 0, 3))
-    zmp = np.asarray(reference.sample(t).zmp, float)
+    s = reference.sample(t)
+    zmp = np.asarray(s.zmp, float)
     kind = getattr(reference, "kind", "")
+    soles = _halfstep_soles(reference, s.q, foot, swing_point)
+    elastic, xi = _deflections(s.xi, reference.joint_names, sk["frame_names"])
     return _tree_skeleton(label or f"{kind} reference".strip(), t, frames, points, sk,
                           color if color is not None else _kind_color(reference, COLORS[0]),
-                          opacity, zmp)
+                          opacity, zmp, soles=soles, xi=xi, elastic=elastic)
 
 
 def simulation_skeleton(simulation, reference, *, label: str | None = None,
-                        color: int | None = None, opacity: float = 1.0) -> Skeleton:
-    """The stick robot of a closed-loop :class:`~flexitraj.Simulation` (or a loaded one),
-    at its control instants; ``zmp`` is the measured ZMP.
+                        color: int | None = None, opacity: float = 1.0, foot=None,
+                        swing_point: str | None = None) -> Skeleton:
+    """The robot of a closed-loop :class:`~flexitraj.Simulation` (or a loaded one),
+    at its control instants; ``zmp`` is the measured ZMP (the stance foot's CoP), ``xi``
+    the plant's spring deflections.
 
     Welded runs (``plant="flexitraj"``, ``"mujoco"``) are drawn from their link angles
     ``q`` through the reference's model (the stance sole at the origin). A floor run
     (``plant="mujoco-floor"``, in memory or loaded) is drawn where MuJoCo put its links
     (``link_positions``, each joined to its parent's, a root to ``sole_position``),
-    tipping and slipping included, and its ZMP is the measured centre of pressure
-    ``cop``; a floor run without link positions is drawn from ``q`` on its sole at the
-    origin (the legend says so)."""
+    the free base, the foot's tilt and lift-off included: its stance foot's box is
+    where MuJoCo put the sole (``sole_position``, ``sole_rotation``), the swing foot's
+    moves with it, and its ZMP is the measured centre of pressure ``cop``; a floor run
+    without link positions is drawn from ``q`` on its sole at the origin (the legend
+    says so). ``foot`` and ``swing_point``: as in :func:`reference_skeleton`."""
     t = np.asarray(simulation.t, float)
     kind = getattr(simulation, "kind", "")
     label = label or f"robot under the {kind} reference".replace("  ", " ")
     color = color if color is not None else _kind_color(simulation, COLORS[1])
     zmp = np.asarray(simulation.zmp, float)
+    q = _columns(np.asarray(simulation.q, float), simulation.joint_names,
+                 reference.joint_names)
+    sk = skeleton(reference)
+    elastic, xi = _deflections(simulation.xi, simulation.joint_names, sk["frame_names"])
     links = getattr(simulation, "link_positions", None)
     if links is not None:                      # a floor run: MuJoCo's world positions
         P = np.asarray(links, float)
-        sk = skeleton(reference)                 # the joints in the robot's order, as MuJoCo's
         par = [int(p) for p in getattr(simulation, "link_parents", sk["frame_parents"])]
         names = tuple(sk["frame_names"]) if len(par) == len(sk["frame_names"]) else \
             tuple(f"link{i}" for i in range(len(par)))
+        if names != tuple(sk["frame_names"]):
+            elastic, xi = (), None
+        base = getattr(simulation, "sole_rotation", None)
+        base = None if base is None else (np.asarray(simulation.sole_position, float),
+                                          np.asarray(base, float))
+        soles = _halfstep_soles(reference, q, foot, swing_point, base=base) \
+            if base is not None else ()
         sole = np.asarray(simulation.sole_position, float)[:, None, :]
         nodes = np.concatenate([P, sole], axis=1)
         k = len(par)
         seg = [(k if p < 0 else p, i) for i, p in enumerate(par)]
         cop = getattr(simulation, "cop", None)
         return Skeleton(label, t, nodes, names + ("stance sole",), np.array(seg, int), k,
-                        color, opacity, zmp if cop is None else np.asarray(cop, float))
-    sk = skeleton(reference)
-    q = _columns(np.asarray(simulation.q, float), simulation.joint_names,
-                 reference.joint_names)
+                        color, opacity, zmp if cop is None else np.asarray(cop, float),
+                        soles=soles, xi=xi, elastic=elastic)
     frames, points = model_positions(reference.model, q)
     if not sk["point_names"]:
         points = np.zeros((t.size, 0, 3))
     note = ""
     if getattr(simulation, "plant", "") == "mujoco-floor":
         note = "floor run drawn from its joint angles, sole at the origin"     # no links kept
-    return _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note)
+    soles = _halfstep_soles(reference, q, foot, swing_point)
+    return _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note,
+                          soles=soles, xi=xi, elastic=elastic)
+
+
+def _quaternions(R) -> np.ndarray:
+    """``(x, y, z, w)`` (m, 4) of the rotation matrices ``R`` (m, 3, 3) (Shepperd: from
+    the largest of the four squared components, to full precision)."""
+    R = np.asarray(R, float).reshape(-1, 3, 3)
+    d = np.stack([R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]], axis=1)
+    tr = d.sum(axis=1)
+    q = np.empty((len(R), 4))
+    pick = np.argmax(np.column_stack([d, tr]), axis=1)       # 0..2: x, y, z; 3: w
+    for k in range(4):
+        sel = pick == k
+        if not sel.any():
+            continue
+        M = R[sel]
+        if k == 3:
+            w = np.sqrt(1.0 + tr[sel]) / 2
+            v = [(M[:, 2, 1] - M[:, 1, 2]), (M[:, 0, 2] - M[:, 2, 0]),
+                 (M[:, 1, 0] - M[:, 0, 1])]
+            q[sel] = np.column_stack([v[0] / (4 * w), v[1] / (4 * w), v[2] / (4 * w), w])
+            continue
+        i, j, l = k, (k + 1) % 3, (k + 2) % 3
+        c = np.sqrt(np.maximum(1.0 + 2 * M[:, i, i] - tr[sel], 0.0)) / 2
+        out = np.empty((int(sel.sum()), 4))
+        out[:, i] = c
+        out[:, j] = (M[:, j, i] + M[:, i, j]) / (4 * c)
+        out[:, l] = (M[:, l, i] + M[:, i, l]) / (4 * c)
+        out[:, 3] = (M[:, l, j] - M[:, j, l]) / (4 * c)
+        q[sel] = out
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def _halfstep_soles(reference, q, foot, swing_point, *, base=None) -> tuple:
+    """The feet of a half step at link angles ``q`` (m, n): the stance sole (the foot
+    rectangle at the ground origin) and, with ``swing_point``, the swing sole (centred
+    on that point, aligned with the ground axes at the standing pose q = 0 and turning
+    with its link: the swing box of the OCP and the MuJoCo floor). ``base``: the stance
+    sole's world pose over time ``(position (m, 3), rotation (m, 3, 3))`` (a floor run)."""
+    if foot is None:
+        return ()
+    q = np.atleast_2d(np.asarray(q, float))
+    m = q.shape[0]
+    out = [("stance", np.tile(np.append(np.asarray(foot.center, float), 0.0), (m, 1)),
+            np.tile(np.eye(3), (m, 1, 1)))]
+    if swing_point is not None:
+        try:
+            model = reference.model
+            frame = model.robot.point(swing_point).joint
+            kj = model.frame_names.index(frame)
+            R = np.asarray(model.evaluate("frames", q)[2 * kj], float).reshape(m, 3, 3)
+            R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
+            p = np.asarray(model.point(q, swing_point), float).reshape(m, 3)
+            out.append(("swing", p, R @ R0.T))
+        except (AttributeError, KeyError, ValueError):    # no model, no such point
+            pass
+    if base is not None:
+        P0, R0 = base
+        out = [(n, P0 + np.einsum("mij,mj->mi", R0, c), R0 @ R) for n, c, R in out]
+    return tuple(Sole(n, c, _quaternions(R), foot.size) for n, c, R in out)
+
+
+def _deflections(xi, names, frame_names) -> tuple[tuple, np.ndarray | None]:
+    """``(node indices, xi (m, e))`` of the elastic joints: those of ``names`` (the
+    columns of ``xi`` (m, n) [rad]) among the joint frames whose deflection is not 0 at
+    every instant (AE and LE joints; an AR joint has none); ``((), None)`` if none."""
+    if xi is None:
+        return (), None
+    xi = np.asarray(xi, float)
+    pos = {n: i for i, n in enumerate(frame_names)}
+    idx, cols = [], []
+    for j, n in enumerate(names):
+        if n in pos and np.any(np.abs(xi[:, j]) > 0) and np.isfinite(xi[:, j]).all():
+            idx.append(pos[n])
+            cols.append(j)
+    return (tuple(idx), xi[:, cols]) if idx else ((), None)
 
 
 def walk_skeleton(walk, *, label: str | None = None, color: int | None = None,
-                  opacity: float = 1.0) -> Skeleton:
-    """The stick robot of a walk (:class:`~flexitraj.reference.walk.WalkReference` or a
+                  opacity: float = 1.0, foot=None) -> Skeleton:
+    """The robot of a walk (:class:`~flexitraj.reference.walk.WalkReference` or a
     loaded :class:`~flexitraj.results.saved.SavedWalk`): its 1 ms world grid
-    (``grid()["stick_p"]``) and ``stick_nodes()``; ``zmp`` is ZMP°."""
+    (``grid()["stick_p"]``) and ``stick_nodes()``; ``zmp`` is ZMP°, ``cops`` each
+    foot's centre of pressure (NaN while it carries nothing), ``soles`` each foot as a
+    box of the sole's size at its sole point, turned by its yaw (``foot``, a
+    :class:`flexitraj.Foot`, for a walk that does not keep its rectangle)."""
+    from flexitraj.analysis.walk import foot_rectangle
+    from flexitraj.plots.walk import _foot_params
     g = walk.grid()
     names, seg = walk.stick_nodes()
     nj = len(walk.joint_names)
     kind = getattr(walk, "kind", "")
-    return Skeleton(label or f"{kind} walk".strip(), np.asarray(g["t"], float),
+    t = np.asarray(g["t"], float)
+    cops, soles = [], []
+    for side in ("left", "right"):
+        c = np.array(g[f"{side}_cop"], float)
+        c[~np.asarray(g[f"{side}_loaded"], bool)] = np.nan
+        cops.append((side, c))
+    try:
+        center, size = _foot_params(walk, foot)
+    except ValueError:
+        center = None
+    if center is not None:
+        root = (walk.stats or {}).get("root_side", "right")
+        for side in ("left", "right"):
+            lo, hi = foot_rectangle(center, size, side, root)
+            yaw = np.asarray(g[f"{side}_yaw"], float)
+            cz, sz = np.cos(yaw), np.sin(yaw)
+            off = (lo + hi) / 2
+            p = np.asarray(g[f"{side}_sole"], float) + np.column_stack(
+                [cz * off[0] - sz * off[1], sz * off[0] + cz * off[1], 0 * yaw])
+            quat = np.column_stack([0 * yaw, 0 * yaw, np.sin(yaw / 2), np.cos(yaw / 2)])
+            soles.append(Sole(side, p, quat, size))
+    elastic, xi = _deflections(g["xi"], walk.joint_names, tuple(names)[:nj])
+    return Skeleton(label or f"{kind} walk".strip(), t,
                     np.asarray(g["stick_p"], float), tuple(names), np.asarray(seg, int), nj,
                     color if color is not None else _kind_color(walk, COLORS[0]), opacity,
-                    np.asarray(g["zmp"], float))
+                    np.asarray(g["zmp"], float), soles=tuple(soles), xi=xi,
+                    elastic=elastic, cops=tuple(cops))
 
 
 def foot_footprints(foot) -> list[Footprint]:
@@ -253,21 +439,58 @@ def walk_footprints(walk, *, foot=None) -> list[Footprint]:
 
 def run_scene(reference=None, simulation=None, *, problem=None) -> tuple[list, list]:
     """``(skeletons, footprints)`` of one run: a reference (see-through when its
-    simulation is drawn too) and the robot simulated under it, or a walk."""
+    simulation is drawn too) and the robot simulated under it, or a walk. ``problem``
+    (a :class:`flexitraj.Problem`) gives the foot rectangle and the swing point."""
+    foot = problem.robot.foot if problem is not None else None
     if reference is not None and hasattr(reference, "phase_table"):
-        foot = problem.robot.foot if problem is not None else None
-        return [walk_skeleton(reference)], walk_footprints(reference, foot=foot)
+        return [walk_skeleton(reference, foot=foot)], walk_footprints(reference, foot=foot)
+    if foot is None:
+        foot = _foot(reference, simulation)
+    swing = _swing_point(problem, reference)
     skel = []
     if reference is not None:
         skel.append(reference_skeleton(reference, opacity=1.0 if simulation is None
-                                       else GHOST_OPACITY))
+                                       else GHOST_OPACITY, foot=foot, swing_point=swing))
     if simulation is not None:
         if reference is None:
             raise ValueError("a simulation is drawn through its reference's model: "
                              "pass reference=")
-        skel.append(simulation_skeleton(simulation, reference))
-    foot = problem.robot.foot if problem is not None else _foot(reference, simulation)
+        skel.append(simulation_skeleton(simulation, reference, foot=foot,
+                                        swing_point=swing))
     return skel, (foot_footprints(foot) if foot is not None else [])
+
+
+def comparison_scene(runs, *, problem=None) -> tuple[list, list]:
+    """``(skeletons, footprints)`` of several runs in one scene: ``runs`` maps a label
+    (a reference's kind: ``"rigid"``, ``"elastic"``) to ``(reference, simulation)``
+    (simulation may be None), or to anything with ``reference`` and ``simulation``
+    attributes (a loaded run). Each reference is drawn see-through over the robot
+    simulated under it, in its kind's colour: the references ghosted one over the
+    other, the difference seen; a walk as its walk."""
+    skel, feet = [], []
+    for kind, r in runs.items():
+        ref, sim = (r.reference, r.simulation) if hasattr(r, "reference") else r
+        s, f = run_scene(ref, sim, problem=problem)
+        if hasattr(ref, "phase_table"):
+            foot = problem.robot.foot if problem is not None else None
+            s = [walk_skeleton(ref, label=f"{kind} walk", foot=foot)]
+        skel += s
+        feet = feet or f
+    if not skel:
+        raise ValueError("nothing to view: no run")
+    return skel, feet
+
+
+def _swing_point(problem, reference) -> str | None:
+    """The half step's swing point: the problem's task's, else the saved problem's."""
+    for source in (lambda: problem, lambda: reference.problem):
+        try:
+            task = getattr(source(), "task", None)
+        except (ValueError, AttributeError, KeyError, OSError):
+            continue
+        if task is not None and getattr(task, "swing_point", None):
+            return str(task.swing_point)
+    return None
 
 
 def _foot(reference, simulation):
@@ -277,7 +500,8 @@ def _foot(reference, simulation):
         return None
 
 
-def _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note="") -> Skeleton:
+def _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note="",
+                   **extra) -> Skeleton:
     """A skeleton over a robot's tree (:func:`flexitraj.analysis.metrics.skeleton`): the
     frames, the points, and the ground origin where a root frame hangs."""
     nf = frames.shape[1]
@@ -292,7 +516,8 @@ def _tree_skeleton(label, t, frames, points, sk, color, opacity, zmp, note="") -
     seg = [(ground if p < 0 else p, i) for i, p in enumerate(par)]
     seg += [(int(j), nf + k) for k, j in enumerate(sk["point_joints"])]
     return Skeleton(label, t, np.concatenate(nodes, axis=1), tuple(names),
-                    np.array(seg, int).reshape(-1, 2), nf, color, opacity, zmp, note)
+                    np.array(seg, int).reshape(-1, 2), nf, color, opacity, zmp, note,
+                    **extra)
 
 
 def _columns(values, src, names) -> np.ndarray:
@@ -446,18 +671,79 @@ def _material(scene, color, opacity):
                                        transparent=opacity < 1.0, depthWrite=opacity >= 1.0)
 
 
-def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float) -> dict:
+#: colours of the spring deflection's scale, -max .. 0 .. +max (matplotlib's coolwarm ends)
+DEFLECTION_COLORS = (0x3B4CC0, 0xDDDDDD, 0xB40426)
+
+
+def deflection_colors(xi, scale: float) -> np.ndarray:
+    """Colours ``0xRRGGBB`` (same shape as ``xi``) of spring deflections ``xi`` [rad] on
+    the scale ``-scale .. scale`` [rad] (:data:`DEFLECTION_COLORS`: blue, grey, red;
+    linear in RGB, clipped at the ends)."""
+    x = np.clip(np.asarray(xi, float) / max(float(scale), 1e-12), -1.0, 1.0)
+    rgb = np.array([[(c >> 16) & 255, (c >> 8) & 255, c & 255] for c in DEFLECTION_COLORS],
+                   float)
+    w = np.abs(x)[..., None]
+    end = np.where((x < 0)[..., None], rgb[0], rgb[2])
+    out = np.rint(rgb[1] * (1.0 - w) + end * w).astype(int)
+    return (out[..., 0] << 16) | (out[..., 1] << 8) | out[..., 2]
+
+
+def _held(values, ok):
+    """``values`` (m, 2) with the rows where ``ok`` is False replaced by the last good
+    one (the first good one before it)."""
+    last = np.maximum.accumulate(np.where(ok, np.arange(ok.size), -1))
+    return values[np.where(last < 0, int(np.argmax(ok)), last)]
+
+
+def _marker(scene, sk, name, key, xy, color, tk, fps, radius, lift, shape, trails):
+    """A marker on the floor at ``xy`` (m, 2) [m] (NaN: none; the marker stays where it
+    was), with its trail (the path so far) in ``trails``. Returns whether it is drawn."""
+    ok = np.isfinite(xy).all(axis=1)
+    if not ok.any():
+        return False
+    g = scene.g
+    z = _interp(sk.t, _held(xy, ok), tk)
+    line = ("flexitraj", name, f"{key} path")
+    _line(scene, line, np.column_stack([xy[ok], np.full(int(ok.sum()), lift)]), color)
+    trails.append({"path": "/".join(_name(p) for p in line),
+                   "t": [round(float(x), 4) for x in sk.t[ok]]})
+    M = np.eye(4)
+    if shape == "disc":
+        M[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]         # the cylinder's axis up
+        geo = g.Cylinder(2.0e-3, 1.5 * radius)
+    else:                                                    # a CoP: a small square
+        geo = g.Box([1.8 * radius, 1.8 * radius, 3.0e-3])
+    scene.add(("flexitraj", name, key, "marker"), geo, _material(scene, color, 1.0), M)
+    scene.animate(("flexitraj", name, key), tk * fps, fps,
+                  position=np.column_stack([z, np.full(len(z), lift)]))
+    return True
+
+
+def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float, xi_scale: float,
+                   trails: list, paint: list) -> dict:
+    """Draw ``sk``: a sphere at every node (the elastic joints' larger, coloured by
+    their deflection: ``paint``), a cylinder along every link (with the spheres, a
+    capsule), the feet as boxes, the ZMP and each foot's CoP as markers with trails."""
     g = scene.g
     name = _name(sk.label)
     tk = _key_times(sk.duration, fps)
     frames = tk * fps
     P = sk.at(tk)
     mat = _material(scene, sk.color, sk.opacity)
+    elastic = dict(zip(sk.elastic, range(len(sk.elastic))))
+    xi_k = _interp(sk.t, sk.xi, tk) if sk.xi is not None else None
     nodes = []
     for i, nm in enumerate(sk.node_names):
-        r = radius * (1.6 if i < sk.joints else 1.1)
-        scene.add(("flexitraj", name, "nodes", nm), g.Sphere(r), mat)
-        scene.animate(("flexitraj", name, "nodes", nm), frames, fps, position=P[:, i])
+        parts = ("flexitraj", name, "nodes", nm)
+        if i in elastic:
+            colors = deflection_colors(xi_k[:, elastic[i]], xi_scale)
+            scene.add(parts, g.Sphere(1.9 * radius), _material(scene, int(colors[0]),
+                                                               max(sk.opacity, 0.6)))
+            paint.append({"path": "/".join(_name(p) for p in parts),
+                          "colors": [int(c) for c in colors]})
+        else:
+            scene.add(parts, g.Sphere(radius * (1.15 if i < sk.joints else 0.9)), mat)
+        scene.animate(parts, frames, fps, position=P[:, i])
         nodes.append(nm)
     bones = []
     seen = set()
@@ -473,23 +759,34 @@ def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float) -> dict:
         scene.animate(("flexitraj", name, "bones", bn), frames, fps,
                       position=pos, quaternion=quat, scale=scale)
         bones.append(bn)
-    ok = None if sk.zmp is None else np.isfinite(sk.zmp).all(axis=1)
-    if ok is not None and ok.any():    # a CoP is NaN while its sole carries nothing
-        last = np.maximum.accumulate(np.where(ok, np.arange(ok.size), -1))
-        held = sk.zmp[np.where(last < 0, int(np.argmax(ok)), last)]
-        z = _interp(sk.t, held, tk)                     # the disc stays where it was last
-        lift = 1.0e-3 + 1.0e-4 * len(scene.clips)      # above the floor, one over another
-        _line(scene, ("flexitraj", name, "zmp path"),
-              np.column_stack([sk.zmp[ok], np.full(int(ok.sum()), lift)]), sk.color)
-        disc = np.eye(4)
-        disc[:3, :3] = [[1, 0, 0], [0, 0, -1], [0, 1, 0]]      # the cylinder's axis up
-        scene.add(("flexitraj", name, "zmp", "disc"), g.Cylinder(2.0e-3, 1.5 * radius),
-                  _material(scene, sk.color, 1.0), disc)
-        scene.animate(("flexitraj", name, "zmp"), frames, fps,
-                      position=np.column_stack([z, np.full(len(z), lift)]))
+    soles = []
+    for sole in sk.soles:
+        thick = 0.6 * radius
+        M = np.eye(4)
+        M[2, 3] = thick / 2                              # the box lies on the sole
+        scene.add(("flexitraj", name, "soles", sole.name, "box"),
+                  g.Box([float(sole.size[0]), float(sole.size[1]), thick]),
+                  _material(scene, SIDE_COLOR.get(sole.name, sk.color),
+                            max(sk.opacity, 0.5) * 0.9), M)
+        center = _interp(sk.t, sole.center, tk)
+        quat = _interp(sk.t, sole.quaternion, tk)
+        quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+        scene.animate(("flexitraj", name, "soles", sole.name), frames, fps,
+                      position=center, quaternion=quat)
+        soles.append(sole.name)
+    # above the floor and the stance foot's box, one over another
+    lift = 0.6 * radius + 1.0e-3 + 1.0e-4 * len(scene.clips)
+    zmp = sk.zmp is not None and _marker(scene, sk, name, "zmp", sk.zmp, sk.color, tk, fps,
+                                         radius, lift, "disc", trails)
+    cops = []
+    for side, c in sk.cops:
+        if _marker(scene, sk, name, f"cop {side}", c, SIDE_COLOR.get(side, sk.color), tk,
+                   fps, radius, lift + 5.0e-4, "square", trails):
+            cops.append(side)
     return {"label": sk.label, "path": f"flexitraj/{name}", "color": f"#{sk.color:06x}",
             "opacity": sk.opacity, "note": sk.note, "duration": sk.duration,
-            "nodes": nodes, "bones": bones, "zmp": ok is not None and bool(ok.any())}
+            "nodes": nodes, "bones": bones, "soles": soles, "zmp": bool(zmp), "cops": cops,
+            "elastic": [sk.node_names[i] for i in sk.elastic]}
 
 
 def _camera(skeletons: Sequence[Skeleton]) -> dict:
@@ -516,20 +813,28 @@ body {{ margin: 0; font-family: sans-serif; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
 #flexitraj-hud {{ position: absolute; left: 10px; top: 8px; font-size: 13px;
   background: rgba(255, 255, 255, 0.8); padding: 6px 9px; border-radius: 4px;
-  pointer-events: none; max-width: 45vw; }}
+  max-width: 45vw; }}
 #flexitraj-hud .title {{ font-weight: bold; margin-bottom: 3px; }}
 #flexitraj-hud .sw {{ display: inline-block; width: 11px; height: 11px; margin-right: 5px;
   vertical-align: -1px; border: 1px solid #333; }}
 #flexitraj-hud .hint {{ color: #555; font-size: 11px; margin-top: 4px; }}
+#flexitraj-hud .bar {{ display: inline-block; width: 90px; height: 10px; vertical-align: -1px;
+  margin: 0 4px; border: 1px solid #333; background: linear-gradient(to right, {xi_css}); }}
+#flexitraj-controls {{ margin-top: 5px; }}
+#flexitraj-controls input[type=range] {{ width: 260px; vertical-align: middle; }}
 #{probe} {{ display: none; }}
 </style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
 <div id="flexitraj-hud"><div class="title">{title}</div>{legend}
-<div id="flexitraj-time">t = 0.000 s</div>
-<div class="hint">drag: turn, scroll: zoom, right-drag: pan; Open Controls, then
-Animations: play, pause, time, timeScale; Scene: show or hide a robot</div></div>
+<div id="flexitraj-controls"><button id="flexitraj-play" type="button">pause</button>
+speed <select id="flexitraj-speed"><option>0.1</option><option>0.25</option>
+<option>0.5</option><option selected>1</option><option>2</option></select>
+<input id="flexitraj-slider" type="range" min="0" max="{duration}" step="0.001" value="0">
+<span id="flexitraj-time">t = 0.000 s</span></div>
+<div class="hint">drag: turn, scroll: zoom, right-drag: pan; the slider: time (it pauses);
+Open Controls, then Scene: show or hide a robot</div></div>
 <pre id="{probe}"></pre>
 <script>
 {viewer}
@@ -561,36 +866,90 @@ Animations: play, pause, time, timeScale; Scene: show or hide a robot</div></div
     viewer.controls.update();
     viewer.set_dirty();
     var anim = viewer.animator;
-    var m = /[#&]t=([0-9.eE+-]+)/.exec(window.location.hash);
-    if (m) {{
-      anim.pause();
-      anim.seek(parseFloat(m[1]));
-      anim.display_progress(Math.max(0, Math.min(anim.duration, parseFloat(m[1]))));
+    function node(path) {{ return viewer.scene_tree.find(path.split("/")).object; }}
+    function meshes(path, f) {{
+      node(path).traverse(function (o) {{ if (o.material || o.geometry) f(o); }}); }}
+    function now() {{ return anim.actions.length ? anim.actions[0].time : 0; }}
+    // what the key frames cannot carry: the elastic joints' colours, the trails so far
+    var shown = null;
+    function paint(t) {{
+      var k = Math.max(0, Math.round(t * SCENE.fps));
+      SCENE.paint.forEach(function (p) {{
+        var c = p.colors[Math.min(k, p.colors.length - 1)];
+        meshes(p.path, function (o) {{ if (o.material) o.material.color.setHex(c); }});
+      }});
+      SCENE.trails.forEach(function (p) {{
+        var n = 0;
+        while (n < p.t.length && p.t[n] <= t + 1e-9) n++;
+        meshes(p.path, function (o) {{ if (o.geometry) o.geometry.setDrawRange(0, n); }});
+      }});
+      viewer.set_dirty();
+      shown = t;
     }}
+    function seek(t) {{
+      t = Math.max(0, Math.min(anim.duration, t));
+      anim.pause();
+      anim.seek(t);
+      anim.display_progress(t);
+      paint(t);
+    }}
+    var m = /[#&]t=([0-9.eE+-]+)/.exec(window.location.hash);
+    if (m) seek(parseFloat(m[1])); else paint(0);
     function world(path, local) {{
-      var o = viewer.scene_tree.find(path.split("/")).object;
+      var o = node(path);
       o.updateWorldMatrix(true, false);
       var p = local ? o.localToWorld(new THREE.Vector3(local[0], local[1], local[2]))
                     : o.getWorldPosition(new THREE.Vector3());
+      var s = p.clone();
+      viewer.camera.updateMatrixWorld(true);
+      s.project(viewer.camera);                    // the pixel where it is drawn
+      var el = viewer.renderer.domElement;
+      screen[path] = [(s.x + 1) / 2 * el.clientWidth, (1 - s.y) / 2 * el.clientHeight];
       viewer.scene.updateWorldMatrix(true, false);
       p = viewer.scene.worldToLocal(p);            // meshcat's world: z up
       return [p.x, p.y, p.z];
     }}
-    out.t = anim.actions.length ? anim.actions[0].time : 0;
+    var screen = {{}};
+    out.t = now();
     out.duration = anim.duration;
     out.webgl = !!viewer.renderer.getContext();
-    out.nodes = {{}}; out.bones = {{}}; out.zmp = {{}};
+    out.size = [viewer.renderer.domElement.clientWidth,
+                viewer.renderer.domElement.clientHeight];
+    out.nodes = {{}}; out.bones = {{}}; out.zmp = {{}}; out.soles = {{}}; out.cops = {{}};
+    out.colors = {{}}; out.screen = {{}};
     SCENE.robots.forEach(function (s) {{
-      s.nodes.forEach(function (n) {{ out.nodes[s.label + "/" + n] =
-        world(s.path + "/nodes/" + n); }});
+      s.nodes.forEach(function (n) {{ var p = s.path + "/nodes/" + n;
+        out.nodes[s.label + "/" + n] = world(p);
+        out.screen[s.label + "/" + n] = screen[p]; }});
       s.bones.forEach(function (n) {{ var p = s.path + "/bones/" + n;
         out.bones[s.label + "/" + n] = [world(p, [0, -0.5, 0]), world(p, [0, 0.5, 0])]; }});
+      s.soles.forEach(function (n) {{ var p = s.path + "/soles/" + n;
+        out.soles[s.label + "/" + n] = world(p);
+        out.screen[s.label + "/sole " + n] = screen[p]; }});
       if (s.zmp) out.zmp[s.label] = world(s.path + "/zmp");
+      s.cops.forEach(function (n) {{ out.cops[s.label + "/" + n] = world(s.path + "/cop " + n); }});
+    }});
+    SCENE.paint.forEach(function (p) {{
+      meshes(p.path, function (o) {{ if (o.material) out.colors[p.path] = o.material.color.getHex(); }});
     }});
     out.ok = true;
     var label = document.getElementById("flexitraj-time");
+    var play = document.getElementById("flexitraj-play");
+    var slider = document.getElementById("flexitraj-slider");
+    play.onclick = function () {{
+      if (anim.playing) {{ anim.pause(); return; }}
+      if (now() >= anim.duration - 1e-6) anim.reset();
+      anim.play();
+    }};
+    document.getElementById("flexitraj-speed").onchange = function () {{
+      anim.mixer.timeScale = parseFloat(this.value); }};
+    slider.oninput = function () {{ seek(parseFloat(this.value)); }};
     (function tick() {{
-      label.textContent = "t = " + anim.time.toFixed(3) + " s";
+      var t = now();
+      if (t !== shown) paint(t);
+      label.textContent = "t = " + t.toFixed(3) + " s";
+      if (document.activeElement !== slider) slider.value = t;
+      play.textContent = anim.playing && t < anim.duration - 1e-6 ? "pause" : "play";
       window.requestAnimationFrame(tick);
     }})();
   }} catch (e) {{
@@ -623,8 +982,7 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
     Returns
     -------
     str
-        The page: 0.86 MB of viewer, plus the scene (``flexitraj view`` of a halfstep13
-        comparison, four robots over 0.75 s at 50 key frames per second: 2.2 MB in all).
+        The page: 0.86 MB of viewer, plus the scene (sizes measured in docs/cli.md).
     """
     skeletons = list(skeletons)
     if not skeletons:
@@ -635,9 +993,26 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
     if len(set(labels)) != len(labels):
         raise ValueError(f"two skeletons share a label: {labels}")
     scene = _Scene()
-    extent = np.ptp(np.concatenate([s.nodes[0] for s in skeletons]), axis=0).max()
-    radius = float(np.clip(0.01 * extent, 2.0e-3, 0.03))
-    info = [_draw_skeleton(scene, s, float(fps), radius) for s in skeletons]
+    first = np.concatenate([s.nodes[0] for s in skeletons])
+    extent = np.ptp(first, axis=0).max()
+    radius = float(np.clip(0.015 * extent, 3.0e-3, 0.03))
+    xi_scale = max([float(np.max(np.abs(s.xi))) for s in skeletons if s.xi is not None]
+                   or [0.0])
+    trails, paint = [], []
+    info = [_draw_skeleton(scene, s, float(fps), radius, xi_scale, trails, paint)
+            for s in skeletons]
+    # the floor: a slab under everything the robots reach
+    allp = np.concatenate([s.nodes[::max(len(s.t) // 50, 1)].reshape(-1, 3)
+                           for s in skeletons])
+    lo, hi = allp[:, :2].min(axis=0), allp[:, :2].max(axis=0)
+    for fp in footprints:
+        lo, hi = np.minimum(lo, fp.lo), np.maximum(hi, fp.hi)
+    pad = 0.25 * max(float(np.max(hi - lo)), 0.2)
+    M = np.eye(4)
+    M[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -6.0e-3]
+    scene.add(("flexitraj", "floor", "ground"),
+              scene.g.Box([float(hi[0] - lo[0]) + 2 * pad, float(hi[1] - lo[1]) + 2 * pad,
+                           1.0e-2]), _material(scene, 0xF2F2EE, 1.0), M)
     for n, fp in enumerate(footprints):
         lo, hi = np.asarray(fp.lo, float), np.asarray(fp.hi, float)
         M = np.eye(4)
@@ -650,21 +1025,40 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
         f'{max(i["opacity"], 0.5)}"></span>{_html.escape(i["label"])}'
         + (f' <i>({_html.escape(i["note"])})</i>' if i["note"] else "") + "</div>"
         for i in info)
+    marks = ["discs and their trails: the ZMP (a reference's ZMP°; the stance foot's CoP "
+             "in a half step)"]
+    if any(i["cops"] for i in info):
+        marks.append("squares: each foot's CoP (blue left, red right)")
+    if footprints:
+        marks.append("grey: the support polygon" if len(list(footprints)) == 1 else
+                     "on the floor: the footsteps")
+    legend += "".join(f'<div class="hint">{_html.escape(m)}</div>' for m in marks)
+    if paint:
+        mrad = 1e3 * xi_scale
+        legend += (f'<div class="hint">elastic joints, spring deflection: '
+                   f'{-mrad:.1f}<span class="bar"></span>{mrad:+.1f} mrad</div>')
+    xi_css = ", ".join(f"#{c:06x}" for c in DEFLECTION_COLORS)
     commands = ",\n".join(f'    "{base64.b64encode(b).decode("ascii")}"'
                           for b in scene.packed())
-    scene_json = json.dumps({"camera": _camera(skeletons),
+    scene_json = json.dumps({"camera": _camera(skeletons), "fps": float(fps),
+                             "paint": paint, "trails": trails,
                              "robots": [{k: i[k] for k in ("label", "path", "nodes", "bones",
-                                                           "zmp")} for i in info]}
-                            ).replace("</", "<\\/")
+                                                           "soles", "zmp", "cops")}
+                                        for i in info]},
+                            separators=(",", ":")).replace("</", "<\\/")
+    duration = max(s.duration for s in skeletons)
     return _PAGE.format(title=_html.escape(title), legend=legend, probe=PROBE_ID,
-                        viewer=_viewer_js(), scene=scene_json, commands=commands)
+                        viewer=_viewer_js(), scene=scene_json, commands=commands,
+                        xi_css=xi_css, duration=f"{duration:.6f}")
 
 
 def write_view(path, skeletons: Iterable[Skeleton], **kwargs) -> Path:
     """Write :func:`view_html` to ``path`` (at once: a hidden temporary renamed into
     place); returns the path."""
-    path = Path(path)
-    text = view_html(skeletons, **kwargs)
+    return _write_text(Path(path), view_html(skeletons, **kwargs))
+
+
+def _write_text(path: Path, text: str) -> Path:
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     try:
         tmp.write_text(text, encoding="utf-8")
@@ -672,6 +1066,113 @@ def write_view(path, skeletons: Iterable[Skeleton], **kwargs) -> Path:
     finally:
         tmp.unlink(missing_ok=True)
     return path
+
+
+class View:
+    """The 3D view's page, in memory and (when written) on disk; a notebook shows it.
+
+    Attributes
+    ----------
+    html : str
+        The self-contained page (:func:`view_html`).
+    path : Path or None
+        Where it was written (None: only in memory).
+    """
+
+    def __init__(self, html: str, path: Path | None = None):
+        self.html = html
+        self.path = None if path is None else Path(path)
+
+    @property
+    def size(self) -> int:
+        """[bytes] the page's size in UTF-8."""
+        return len(self.html.encode("utf-8"))
+
+    def save(self, path) -> Path:
+        """Write the page to ``path`` (at once); returns the path and keeps it."""
+        self.path = _write_text(Path(path), self.html)
+        return self.path
+
+    def _repr_html_(self) -> str:
+        doc = _html.escape(self.html, quote=True)
+        return (f'<iframe srcdoc="{doc}" style="width: 100%; height: 600px; border: 0" '
+                'sandbox="allow-scripts"></iframe>')
+
+    def __fspath__(self) -> str:
+        if self.path is None:
+            raise TypeError("this view was not written: call save(path)")
+        return str(self.path)
+
+    def __repr__(self) -> str:
+        where = str(self.path) if self.path is not None else "in memory"
+        return f"View({where}, {self.size / 1e6:.2f} MB)"
+
+
+def view(source=None, *, reference=None, simulation=None, runs=None, problem=None,
+         out=None, fps: float = FPS, title: str | None = None) -> View:
+    """An interactive 3D view of a run, a reference, a simulation or a comparison: one
+    self-contained HTML page (``flexitraj view`` on the command line).
+
+    Parameters
+    ----------
+    source : str, Path or loaded run, optional
+        A run folder (or what :func:`flexitraj.load` returned for one): its reference
+        and, if it has one, its simulation.
+    reference : Reference or WalkReference, optional
+        A half-step reference or a walk (synthesized or loaded).
+    simulation : Simulation, optional
+        The robot simulated under ``reference`` (welded or on the MuJoCo floor).
+    runs : mapping, optional
+        ``{label: (reference, simulation)}`` (or ``{label: loaded run}``) drawn together,
+        e.g. a comparison's ``{"rigid": ..., "elastic": ...}`` (:func:`comparison_scene`).
+    problem : Problem, optional
+        Its foot rectangle and swing point (else the saved problem's, else the model's
+        foot).
+    out : str or Path, optional
+        Write the page there (at once); None keeps it in memory.
+    fps : float
+        Key frames per second of motion [1/s].
+    title : str, optional
+        The page's title (default: the problem's name, or ``"flexitraj"``).
+
+    Returns
+    -------
+    View
+        ``html``, ``path`` (``out`` or None), ``size`` [bytes]; a notebook displays it in
+        an iframe, ``save(path)`` writes it.
+
+    Raises
+    ------
+    ImportError
+        Without meshcat (the ``view`` extra).
+    ValueError
+        Nothing to view, or a simulation without its reference.
+    """
+    require()
+    if source is not None:
+        rec = source
+        if isinstance(source, (str, os.PathLike)):
+            from flexitraj.results.run import load
+            rec = load(source)
+        reference = reference if reference is not None else rec.reference
+        simulation = simulation if simulation is not None else rec.simulation
+        if problem is None:
+            try:
+                problem = rec.problem
+            except (ValueError, AttributeError):
+                problem = None
+    if runs:
+        skel, feet = comparison_scene(runs, problem=problem)
+    elif reference is not None or simulation is not None:
+        skel, feet = run_scene(reference, simulation, problem=problem)
+    else:
+        raise ValueError("nothing to view: pass a run folder, reference= or runs=")
+    if title is None:
+        title = getattr(problem, "name", None) or "flexitraj"
+    page = View(view_html(skel, footprints=feet, title=str(title), fps=fps))
+    if out is not None:
+        page.save(out)
+    return page
 
 
 # --------------------------------------------------------------------- a headless browser
@@ -746,8 +1247,8 @@ def screenshot(page, png, *, t: float | None = None, size: tuple[int, int] = (12
     return png
 
 
-__all__ = ["BROWSERS", "COLORS", "FPS", "Footprint", "GHOST_OPACITY", "KIND_COLOR",
-           "Skeleton", "bone_transforms", "find_browser", "foot_footprints", "probe",
+__all__ = ["BROWSERS", "COLORS", "DEFLECTION_COLORS", "FPS", "Footprint", "GHOST_OPACITY",
+           "KIND_COLOR", "Skeleton", "Sole", "View", "comparison_scene", "deflection_colors", "bone_transforms", "find_browser", "foot_footprints", "probe",
            "reference_skeleton", "require", "rotate", "run_scene", "screenshot",
-           "simulation_skeleton", "view_html", "walk_footprints", "walk_skeleton",
+           "simulation_skeleton", "view", "view_html", "walk_footprints", "walk_skeleton",
            "write_view"]

@@ -217,8 +217,20 @@ def test_view_of_a_walk(two_steps, tmp_path):
         on = [np.all((sole[down, :2] >= f.lo - 1e-9) & (sole[down, :2] <= f.hi + 1e-9),
                      axis=1) for f in feet if f.label.startswith(side)]
         assert down.any() and np.any(on, axis=0).all(), side
-    page = view.view_html(skel + [view.walk_skeleton(refs["elastic"])], footprints=feet)
-    assert page.count('"label": "') == 2
+    page = view.view_html(skel + [view.walk_skeleton(refs["elastic"], foot=problem.robot.foot)],
+                          footprints=feet)
+    assert page.count('"label":"') == 2
+    # each foot a box of the sole at its sole point, each foot's CoP where it carries
+    sk = skel[0]
+    assert [s.name for s in sk.soles] == ["left", "right"] and \
+        [n for n, _ in sk.cops] == ["left", "right"]
+    for (side, cop), sole in zip(sk.cops, sk.soles):
+        loaded = np.asarray(g[f"{side}_loaded"], bool)
+        assert np.isnan(cop[~loaded]).all()
+        np.testing.assert_allclose(cop[loaded], np.asarray(g[f"{side}_cop"])[loaded])
+        np.testing.assert_allclose(sole.size, problem.robot.foot.size)
+        np.testing.assert_allclose(sole.center[:, 2], np.asarray(g[f"{side}_sole"])[:, 2])
+    assert sk.xi is None or sk.xi.shape[1] == len(sk.elastic)
 
 
 @pytest.mark.filterwarnings("ignore::flexitraj.errors.ProblemWarning")   # an AR joint's spring

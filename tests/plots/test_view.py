@@ -161,12 +161,76 @@ def test_the_page_holds_the_robot_at_every_key_frame(humanoid):
             np.testing.assert_allclose(got, truth[:, end], atol=1e-9, err_msg=path)
     zmp = np.array([k["value"] for k in clips[f"/flexitraj/{label}/zmp"]["tracks"][0]["keys"]])
     np.testing.assert_allclose(zmp[:, :2], ref.sample(tk).zmp, atol=1e-9)
-    (box,) = [c for c in cmds if c["type"] == "set_object" and "/floor/" in c["path"]]
+    (box,) = [c for c in cmds if c["type"] == "set_object" and "/floor/" in c["path"]
+              and not c["path"].endswith("ground")]
     geo = box["object"]["geometries"][0]
     np.testing.assert_allclose([geo["width"], geo["height"]], feet[0].hi - feet[0].lo)
     # self-contained and reproducible
     assert not re.search(r"<script[^>]+src=|<link[^>]+href=", page)
     assert view.view_html([sk], footprints=feet, title="halfstep13", fps=FPS) == page
+
+
+def test_the_feet_are_boxes_of_the_sole_on_the_soles(humanoid, halfstep13_problem):
+    """The stance foot: the foot rectangle at the origin; the swing foot: a box of the
+    sole's size centred under the swing point, turning with its link (at the standing
+    pose aligned with the ground)."""
+    ref, model, sk, feet, page = humanoid
+    foot, swing = halfstep13_problem.robot.foot, halfstep13_problem.task.swing_point
+    assert [s.name for s in sk.soles] == ["stance", "swing"]
+    cmds = _commands(page)
+    (anim,) = [c for c in cmds if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    tk = np.arange(int(T * FPS) + 1) / FPS
+    q = ref.sample(tk).q
+    for name, truth in (("stance", np.tile(np.append(foot.center, 0.0), (tk.size, 1))),
+                        ("swing", model.point(q, swing).reshape(-1, 3))):
+        tr = {x["name"]: np.array([k["value"] for k in x["keys"]])
+              for x in clips[f"/flexitraj/rigid reference/soles/{name}"]["tracks"]}
+        np.testing.assert_allclose(tr[".position"], truth, atol=1e-9, err_msg=name)
+        (box,) = [c for c in cmds if c["type"] == "set_object"
+                  and c["path"] == f"/flexitraj/rigid reference/soles/{name}/box"]
+        geo = box["object"]["geometries"][0]
+        np.testing.assert_allclose([geo["width"], geo["height"]], foot.size)
+    # the swing box's rotation: the link's rotation from the standing pose
+    frame = model.robot.point(swing).joint
+    R0 = model.frame(np.zeros(model.n), frame)[:3, :3]
+    tr = {x["name"]: np.array([k["value"] for k in x["keys"]])
+          for x in clips["/flexitraj/rigid reference/soles/swing"]["tracks"]}
+    for k in (0, 10, 30):
+        R = model.frame(q[k], frame)[:3, :3] @ R0.T
+        got = view.rotate(np.tile(tr[".quaternion"][k], (3, 1)), np.eye(3))   # R e_i
+        np.testing.assert_allclose(got, R.T, atol=1e-9)
+    # the standing pose is flat: q = 0 gives the identity
+    np.testing.assert_allclose(view._quaternions(np.eye(3)[None]), [[0, 0, 0, 1]])
+
+
+def test_elastic_joints_are_coloured_by_their_deflection_and_each_foot_has_its_cop():
+    pytest.importorskip("meshcat")
+    t = np.linspace(0.0, 1.0, 11)
+    nodes = np.zeros((11, 3, 3))
+    nodes[:, 1] = [0.0, 0.0, 0.5]
+    nodes[:, 2] = [0.0, 0.0, 1.0]
+    xi = np.column_stack([0.01 * np.sin(np.pi * t), -0.02 * t])
+    cop = np.column_stack([t, 0 * t])
+    cop[:3] = np.nan                                   # the left foot in the air
+    sk = view.Skeleton("x", t, nodes, ("a", "b", "c"), np.array([[0, 1], [1, 2]]), 3,
+                       xi=xi, elastic=(1, 2), cops=(("left", cop), ("right", -cop)))
+    page = view.view_html([sk], fps=10.0)
+    scene = json.loads(re.search(r"var SCENE = (\{.*?\});\n", page).group(1))
+    paint = {p["path"]: p["colors"] for p in scene["paint"]}
+    assert set(paint) == {"flexitraj/x/nodes/b", "flexitraj/x/nodes/c"}
+    rgb = lambda c: np.array([(np.asarray(c) >> s) & 255 for s in (16, 8, 0)])  # noqa: E731
+    np.testing.assert_allclose(rgb(paint["flexitraj/x/nodes/c"]),
+                               rgb(view.deflection_colors(xi[:, 1], 0.02)), atol=1)
+    assert paint["flexitraj/x/nodes/c"][-1] == view.DEFLECTION_COLORS[0]   # -max: blue
+    assert view.deflection_colors(0.0, 1.0) == view.DEFLECTION_COLORS[1]
+    assert view.deflection_colors(5.0, 1.0) == view.DEFLECTION_COLORS[2]   # clipped
+    assert scene["robots"][0]["cops"] == ["left", "right"]
+    trails = {p["path"]: p["t"] for p in scene["trails"]}
+    np.testing.assert_allclose(trails["flexitraj/x/cop left path"], t[3:])
+    with pytest.raises(ValueError, match="xi"):
+        view.Skeleton("x", t, nodes, ("a", "b", "c"), np.array([[0, 1]]), 3,
+                      xi=xi[:, :1], elastic=(1, 2))
 
 
 def test_chromium_shows_the_robot_where_the_model_puts_it(humanoid, tmp_path):

@@ -295,6 +295,14 @@ def test_floor_run_in_3d(halfstep13, floor_runs, tmp_path):
         assert s.note == "" and s.node_names[:nj] == tuple(j.name for j in problem.robot.joints)
     skel, feet = view.run_scene(back.reference, back.simulation, problem=problem)
     assert "robot under the elastic reference" in view.view_html(skel, footprints=feet)
+    # the feet where MuJoCo put them: the stance box on the tilting, lifting sole
+    stance, swing = skel[1].soles
+    R = np.asarray(sim.sole_rotation)
+    c = np.append(problem.robot.foot.center, 0.0)
+    np.testing.assert_allclose(stance.center, sim.sole_position + R @ c, atol=1e-12)
+    np.testing.assert_allclose(view.rotate(stance.quaternion, np.tile([0, 0, 1.0], (len(R), 1))),
+                               R[:, :, 2], atol=1e-9)
+    assert swing.name == "swing" and skel[1].xi is not None
 
 
 def test_floor_figures(halfstep13, floor_runs):
