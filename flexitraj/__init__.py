@@ -16,6 +16,10 @@ Data flows one way, and the subpackages show it::
 * :mod:`flexitraj.analysis`: metrics and tables;
 * :mod:`flexitraj.results`, :mod:`flexitraj.plots`, :mod:`flexitraj.sweep`,
   :mod:`flexitraj.cli`: run folders, figures, many cases, the command line.
+
+``flexitraj.view`` (:func:`flexitraj.plots.view.view`) is imported when first used: the
+3D view's page needs meshcat and the plots package, which ``import flexitraj`` does not
+load.
 """
 from flexitraj.errors import FlexitrajError, ProblemError, ProblemWarning, SolverError
 from flexitraj.description.types import (Control, DH, Foot, Joint, Limits, Motor, Point,
@@ -39,5 +43,13 @@ __all__ = [
     "SolverError",
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
     "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
-    "to_mjcf", "load_urdf", "TVLQR", "tvlqr", "__version__",
+    "to_mjcf", "load_urdf", "TVLQR", "tvlqr", "view", "__version__",
 ]
+
+
+def __getattr__(name):
+    """``flexitraj.view``: :func:`flexitraj.plots.view.view`, imported when first used."""
+    if name == "view":
+        from flexitraj.plots.view import view
+        return view
+    raise AttributeError(f"module 'flexitraj' has no attribute {name!r}")

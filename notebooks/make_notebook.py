@@ -244,6 +244,25 @@ for kind in refs:
 """)
 
 md(r"""
+## The robot in 3D
+
+`ft.view` draws both references (see-through) and the two robots simulated under them in
+one interactive 3D scene (drag to turn; the page's buttons play, pause, set the speed and
+the time): one self-contained page, shown here in a frame; `ft.view(..., out="view.html")`
+writes it to a file that opens offline in any browser. It needs meshcat (the `view`
+extra).
+""")
+
+code(r"""
+try:
+    view = ft.view(runs={kind: (refs[kind], sims[kind]) for kind in refs}, problem=problem)
+except ImportError as exc:      # no meshcat
+    view = None
+    print(exc)
+view
+""")
+
+md(r"""
 ## Comparison table
 
 `table` (SI units: rad, m, s, V) — the same metrics as `flexitraj compare`.

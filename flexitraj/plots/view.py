@@ -1115,9 +1115,9 @@ def view(source=None, *, reference=None, simulation=None, runs=None, problem=Non
 
     Parameters
     ----------
-    source : str, Path or loaded run, optional
+    source : str, Path, loaded run or reference, optional
         A run folder (or what :func:`flexitraj.load` returned for one): its reference
-        and, if it has one, its simulation.
+        and, if it has one, its simulation; a reference or walk: as ``reference``.
     reference : Reference or WalkReference, optional
         A half-step reference or a walk (synthesized or loaded).
     simulation : Simulation, optional
@@ -1149,6 +1149,9 @@ def view(source=None, *, reference=None, simulation=None, runs=None, problem=Non
         Nothing to view, or a simulation without its reference.
     """
     require()
+    if source is not None and not isinstance(source, (str, os.PathLike)) \
+            and not hasattr(source, "reference"):
+        reference, source = source, None          # a reference given first
     if source is not None:
         rec = source
         if isinstance(source, (str, os.PathLike)):

@@ -233,6 +233,28 @@ def test_elastic_joints_are_coloured_by_their_deflection_and_each_foot_has_its_c
                       xi=xi[:, :1], elastic=(1, 2))
 
 
+def test_ft_view_writes_the_page_and_a_notebook_shows_it(humanoid, halfstep13_problem,
+                                                         tmp_path):
+    import inspect
+    import flexitraj as ft
+    ref, *_ = humanoid
+    out = tmp_path / "v.html"
+    page = ft.view(ref, problem=halfstep13_problem, out=out, fps=FPS, title="halfstep13")
+    assert page.path == out and out.read_text(encoding="utf-8") == page.html
+    assert os.fspath(page) == str(out) and page.size == out.stat().st_size
+    skel, feet = view.run_scene(ref, problem=halfstep13_problem)
+    assert page.html == view.view_html(skel, footprints=feet, title="halfstep13", fps=FPS)
+    frame = page._repr_html_()                 # a notebook: the page in an iframe
+    assert frame.startswith('<iframe srcdoc="&lt;!DOCTYPE html&gt;') and '"' not in \
+        frame[len('<iframe srcdoc="'):frame.index('" style=')]
+    mem = ft.view(reference=ref, problem=halfstep13_problem, fps=FPS, title="halfstep13")
+    assert mem.path is None and mem.html == page.html and "in memory" in repr(mem)
+    params = inspect.signature(ft.view).parameters
+    assert all(p.kind is p.KEYWORD_ONLY for n, p in params.items() if n != "source")
+    with pytest.raises(ValueError, match="nothing to view"):
+        ft.view()
+
+
 def test_chromium_shows_the_robot_where_the_model_puts_it(humanoid, tmp_path):
     browser = _browser()
     ref, model, sk, feet, page = humanoid
