@@ -207,6 +207,7 @@ def simulate(args) -> int:
     folder = _run_folder(args, problem, f"simulate-{ref.kind}")
     print(to_markdown(comparison_table({ref.kind: met})))
     path = _save_run(folder, problem, args, reference=ref, simulation=sim)
+    _write_view(path, args, problem, reference=ref, simulation=sim)
     print(f"saved {path}" + ("" if sim.success else " (marked failed)"))
     if not sim.success:
         print(f"flexitraj: failed: {_sim_failure(sim)}", file=sys.stderr)
@@ -306,6 +307,8 @@ def _compare_staged(args, problem, refs, stage, folder, runs, t0) -> int:
         (path / "figures").mkdir(exist_ok=True)
         _stick_gif(refs["elastic"], path / "figures" / COMPARE_GIF, problem)
         _add_figure_entries(path, [COMPARE_GIF])
+        _write_view(path, args, problem, runs={k: (refs[k], sims[k]) for k in refs},
+                    title=f"{problem.name}: {' vs '.join(refs)} ({folder.name})")
         if notes:   # a comparison of a failed simulation is not a complete result either
             _mark_failed(path, notes)
 
@@ -446,6 +449,26 @@ def plot(args) -> int:
     return EXIT_OK
 
 
+#: the 3D view a half-step run folder holds beside its figures (``--no-view``: none)
+VIEW_FILE = "view.html"
+
+
+def _write_view(folder: Path, args, problem, *, title: str | None = None, **scene) -> None:
+    """The 3D view of a run (:func:`flexitraj.plots.view.view`: ``reference``,
+    ``simulation`` or ``runs``) written to ``folder/view.html``, unless ``--no-view``;
+    without meshcat a progress note instead: the run is complete without its view."""
+    if not getattr(args, "view", True):
+        return
+    try:
+        from flexitraj.plots import view as v
+        page = v.view(problem=problem, out=Path(folder) / VIEW_FILE,
+                      title=title or f"{problem.name}: {Path(folder).name}", **scene)
+    except ImportError as exc:
+        _say(args, f"no 3D view: {exc}")
+        return
+    _say(args, f"3D view: {page.path} ({page.size / 1e6:.1f} MB; --no-view: none)")
+
+
 def _view_scene(rec) -> tuple[list, list, str]:
     """``(skeletons, footprints, title)`` of a run folder for :func:`view`: a run's
     reference (and the robot simulated under it), a walk, or a comparison's runs (each
@@ -465,13 +488,7 @@ def _view_scene(rec) -> tuple[list, list, str]:
     if missing or not runs:
         raise ProblemError(f"run(s) {', '.join(missing) or 'of the comparison'} not found "
                            f"beside {rec.folder}", field="RESULT")
-    skel, feet = [], []
-    for kind, r in runs.items():
-        s, f = v.run_scene(r.reference, r.simulation, problem=problem)
-        if hasattr(r.reference, "phase_table"):
-            s = [v.walk_skeleton(r.reference, label=f"{kind} walk")]
-        skel += s
-        feet = feet or f
+    skel, feet = v.comparison_scene(runs, problem=problem)
     return skel, feet, f"{name}: {' vs '.join(runs)} ({rec.folder.name})"
 
 

@@ -107,6 +107,11 @@ def _parser() -> argparse.ArgumentParser:
                        help="the simulated robot: flexitraj's plant, MuJoCo welded, or MuJoCo "
                             "standing on a floor [flexitraj]")
 
+    def view_opt(c):
+        c.add_argument("--no-view", dest="view", action="store_false",
+                       help="do not write the run's 3D view (view.html beside its figures: "
+                            "one self-contained page, about 1.6 MB; a comparison's 2.3 MB)")
+
     c = problem_cmd("model", "print the structure of the generated model",
                     example="joints.l_knee.type=AE")
     c.add_argument("--markdown", action="store_true", help="the equations as Markdown")
@@ -141,10 +146,12 @@ def _parser() -> argparse.ArgumentParser:
                         "--reference first, as optimize does)")
     solver_opts(c)
     plant_opt(c)
+    view_opt(c)
     c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot",
                     example="control.kv=50.0")
     solver_opts(c)
     plant_opt(c)
+    view_opt(c)
     g = c.add_argument_group("control laws (flexitraj.sweep.law_comparison: every law x reference x estimate "
                              "on the sweep engine)")
     g.add_argument("--laws", metavar="LIST",

@@ -486,6 +486,12 @@ def test_view_of_every_kind_of_run(capsys, tmp_path, rigid_run, simulate_run, co
         keys = clip["tracks"][0]["keys"]
         k = np.rint(np.array([x["time"] for x in keys]) / clip["fps"] / 1e-3).astype(int)
         np.testing.assert_allclose([x["value"] for x in keys], frames[k, i], atol=1e-9)
+    # compare and simulate wrote theirs beside their figures: the same scene
+    for folder in (simulate_run, compare_run):
+        scene, _ = _view_page(folder / "view.html")
+        assert [r["label"] for r in scene["robots"]] == robots[folder], folder
+        assert 1.0e6 < (folder / "view.html").stat().st_size < 4.0e6
+        assert io.load(folder) is not None
     # by default the page goes into the run folder, which stays a loadable run
     copy = tmp_path / NAME / "viewme"
     shutil.copytree(rigid_run, copy)
@@ -493,6 +499,16 @@ def test_view_of_every_kind_of_run(capsys, tmp_path, rigid_run, simulate_run, co
     assert rc == 0, err
     assert (copy / "view.html").is_file() and io.load(copy).reference is not None
     no_leftovers(copy)
+
+
+def test_simulate_no_view(capsys, results, elastic_run):
+    """``--no-view``: the run without its page (a half step's simulate)."""
+    rc, out, err = run_cli(capsys, "simulate", P13, "--reference-result", elastic_run,
+                           "--quiet", "--results", results, "--run", "sim-noview",
+                           "--no-view")
+    assert rc == 0, err
+    folder = results / NAME / "sim-noview"
+    assert io.load(folder).simulation is not None and not (folder / "view.html").exists()
 
 
 def test_view_refuses_bad_input(capsys, tmp_path, rigid_run):
