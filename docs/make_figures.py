@@ -6,9 +6,10 @@
 Runs ``flexitraj compare PROBLEM`` (the command of the README, ≈ 30 s; ≈ 1 min the first
 time, when the C code is compiled) into a temporary results folder (or ``--results``,
 to keep it), copies the figures the docs show into ``--out`` and prints the metrics
-table (Markdown) for the README. With meshcat and a Chromium, it also renders the
-comparison's 3D view (``flexitraj view RUN --png``) at ``VIEW_TIME`` as ``view.png``. PNGs are drawn at 100 dpi and re-encoded with a
-256-colour palette when that is smaller; each must stay under 150 kB.
+table (Markdown) for the README. PNGs are drawn at 100 dpi and re-encoded with a
+256-colour palette when that is smaller; each must stay under 150 kB. The 3D view's
+picture (``view.png``) is the browser test's: ``FLEXITRAJ_VIEW_PNG=docs/figures/view.png
+python -m pytest tests/plots/test_view.py``, then :func:`compact_png`.
 """
 from __future__ import annotations
 
@@ -33,10 +34,6 @@ FIGURES = {
     "fig10_deflections_elastic": ("elastic", "fig10_deflections"),
     "stick_figure": ("elastic", "stick_figure"),
 }
-
-
-#: [s] the instant of the half step the 3D view's picture shows (mid-swing)
-VIEW_TIME = 0.4
 
 
 def compact_png(src: Path, dst: Path) -> int:
@@ -97,17 +94,6 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {out / (stem + '.png')}: {size / 1e3:.0f} kB")
             if size > MAX_BYTES:
                 too_big.append(stem)
-        png = Path(tmp) / "view.png"
-        rc = cli.main(["view", str(base / run), "-o", str(Path(tmp) / "view.html"),
-                       "--png", str(png), "--time", str(VIEW_TIME)])
-        if rc == 0:
-            size = compact_png(png, out / "view.png")
-            print(f"  {out / 'view.png'}: {size / 1e3:.0f} kB")
-            if size > MAX_BYTES:
-                too_big.append("view")
-        else:
-            print("make_figures: no 3D view (needs meshcat and a Chromium); view.png kept",
-                  file=sys.stderr)
         table = (base / run / "metrics.md").read_text(encoding="utf-8")
         if args.results:
             print(f"compare run kept in {base / run}")

@@ -1,22 +1,25 @@
 """An interactive 3D view of references and runs: one self-contained HTML file.
 
-The robot is drawn as a stick figure in 3D -- a sphere at every joint frame's origin and
-named point, a cylinder from each to its parent -- moving over time, with the support
-rectangle (the footsteps of a walk) and the ZMP (its path on the floor and a disc where it
-is at each instant). Several robots share one scene: a reference and the robot simulated
-under it, or the rigid and the elastic runs of a comparison.
+The robot is drawn in solids moving over time -- a capsule along every link (a cylinder
+between spheres at the joint frames' origins and named points), each foot a box of the
+sole's size, the elastic joints coloured by their spring deflection -- over the floor,
+with the support polygon (the footsteps of a walk), the ZMP and each foot's CoP as
+markers with trails. Several robots share one scene: a reference and the robot simulated
+under it, or the rigid and the elastic runs of a comparison. :func:`view` (``ft.view``)
+makes the page of a run, a reference or a comparison.
 
 The page is meshcat's viewer (three.js, bundled with the ``meshcat`` package: the
 ``view`` extra) with the scene written into it as meshcat commands: no server, no
-network, any browser with WebGL. Drag to turn, scroll to zoom, right-drag to pan; under
-*Open Controls*, the *Animations* panel plays, pauses and scrubs the motion
-(``timeScale`` slows it down), the *Scene* panel hides or shows each robot.
-``view.html#t=0.75`` opens paused at 0.75 s.
+network, any browser with WebGL. Its controls play, pause, set the speed and the time;
+drag to turn, scroll to zoom, right-drag to pan; under *Open Controls*, the *Scene*
+panel hides or shows each robot. ``view.html#t=0.75`` opens paused at 0.75 s.
 
 After loading, the page writes into its ``<pre id="flexitraj-probe">`` element (hidden)
-the world position of every node and of both ends of every bone at the instant shown, as
-JSON: :func:`probe` reads it through a headless Chromium (the tests compare it with the
-model's kinematics); :func:`screenshot` renders the page to a PNG.
+the world position of every node, of both ends of every bone, of each foot's box and
+marker at the instant shown, and where each node is drawn on the screen, as JSON:
+:func:`probe` reads it through a headless Chromium (the tests compare it with the
+model's kinematics); :func:`screenshot` renders the page to a PNG, :func:`snapshot`
+both in one browser run.
 
 Units: metres and seconds, the ground frame of flexitraj (z up; a half step's stance sole
 at the origin, a walk's first root sole there).
@@ -48,6 +51,8 @@ COLORS = (0x2CA02C, 0xD62728, 0x9467BD, 0x8C564B, 0xE377C2, 0x7F7F7F)
 SIDE_COLOR = {"left": 0x1F77B4, "right": 0xD62728}
 #: opacity of a reference drawn beside the robot simulated under it
 GHOST_OPACITY = 0.35
+#: the page's background, a vertical gradient (RGB in 0..1): light grey
+BACKGROUND = {"top_color": (1.0, 1.0, 1.0), "bottom_color": (0.80, 0.82, 0.84)}
 #: [frames/s] default key frames of the animation
 FPS = 50.0
 #: id of the page's element that holds the probe's JSON
@@ -646,6 +651,8 @@ class _Scene:
 
     def packed(self) -> list[bytes]:
         cmds = list(self.commands)
+        for key, rgb in BACKGROUND.items():                # a plain, light background
+            cmds.append(self.c.SetProperty(key, list(rgb), self.P(("Background",))).lower())
         if self.clips:
             cmds.append({"type": "set_animation", "path": "",
                          "options": {"play": True, "repetitions": 1},
@@ -686,6 +693,12 @@ def deflection_colors(xi, scale: float) -> np.ndarray:
     end = np.where((x < 0)[..., None], rgb[0], rgb[2])
     out = np.rint(rgb[1] * (1.0 - w) + end * w).astype(int)
     return (out[..., 0] << 16) | (out[..., 1] << 8) | out[..., 2]
+
+
+def _dark(color: int, f: float = 0.5) -> int:
+    """``color`` (0xRRGGBB) darkened by the factor ``f``: the ZMP's disc and trail, seen
+    on the robot's own feet."""
+    return sum(int(((color >> s) & 255) * f) << s for s in (16, 8, 0))
 
 
 def _held(values, ok):
@@ -776,8 +789,8 @@ def _draw_skeleton(scene, sk: Skeleton, fps: float, radius: float, xi_scale: flo
         soles.append(sole.name)
     # above the floor and the stance foot's box, one over another
     lift = 0.6 * radius + 1.0e-3 + 1.0e-4 * len(scene.clips)
-    zmp = sk.zmp is not None and _marker(scene, sk, name, "zmp", sk.zmp, sk.color, tk, fps,
-                                         radius, lift, "disc", trails)
+    zmp = sk.zmp is not None and _marker(scene, sk, name, "zmp", sk.zmp, _dark(sk.color), tk,
+                                         fps, radius, lift, "disc", trails)
     cops = []
     for side, c in sk.cops:
         if _marker(scene, sk, name, f"cop {side}", c, SIDE_COLOR.get(side, sk.color), tk,
@@ -910,6 +923,7 @@ Open Controls, then Scene: show or hide a robot</div></div>
       return [p.x, p.y, p.z];
     }}
     var screen = {{}};
+    viewer.set_3d_pane_size();                     // the window's size, as it is drawn
     out.t = now();
     out.duration = anim.duration;
     out.webgl = !!viewer.renderer.getContext();
@@ -1025,8 +1039,8 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
         f'{max(i["opacity"], 0.5)}"></span>{_html.escape(i["label"])}'
         + (f' <i>({_html.escape(i["note"])})</i>' if i["note"] else "") + "</div>"
         for i in info)
-    marks = ["discs and their trails: the ZMP (a reference's ZMP°; the stance foot's CoP "
-             "in a half step)"]
+    marks = ["dark discs and their trails: the ZMP (a reference's ZMP°; the stance foot's "
+             "CoP in a half step)"]
     if any(i["cops"] for i in info):
         marks.append("squares: each foot's CoP (blue left, red right)")
     if footprints:
@@ -1228,13 +1242,53 @@ def probe(page, t: float | None = None, *, browser: str | None = None,
         ``ok`` (bool; else ``error``), ``t`` and ``duration`` [s], ``webgl`` (bool),
         ``nodes`` ``{"label/node": [x, y, z]}`` [m] world positions, ``bones``
         ``{"label/a-b": [[x, y, z], [x, y, z]]}`` both ends of each cylinder, ``zmp``
-        ``{label: [x, y, z]}`` the disc's centre.
+        ``{label: [x, y, z]}`` the disc's centre, ``soles`` ``{"label/name": [x, y, z]}``
+        each foot's box, ``cops`` ``{"label/side": [x, y, z]}`` each foot's CoP marker,
+        ``colors`` ``{path: 0xRRGGBB}`` the elastic joints' colours, ``screen`` and
+        ``size``: where the nodes are drawn in the canvas [px] and its size (at load,
+        before the browser sizes the window: :func:`snapshot` gives them in the picture).
     """
     dom = _headless(Path(page), t, ["--dump-dom"], browser=browser, timeout=timeout)
     m = re.search(rf'<pre id="{PROBE_ID}">(.*?)</pre>', dom, re.S)
     if m is None or not m.group(1).strip():
         raise RuntimeError("the page did not run its script (no probe in the page)")
     return json.loads(_html.unescape(m.group(1)))
+
+
+def snapshot(page, png, *, t: float | None = None, size: tuple[int, int] = (1000, 700),
+             browser: str | None = None, timeout: float = 120.0) -> dict:
+    """The page at ``t`` [s], rendered to the PNG ``png`` (``size`` in pixels) and
+    probed, in one headless Chromium run.
+
+    Returns
+    -------
+    dict
+        As :func:`probe`, with ``screen`` ``{"label/node": [x, y]}`` [px, from the top
+        left] where each node (and ``"label/sole name"``, each foot's box) is drawn in
+        the picture.
+    """
+    png = Path(png).resolve()
+    dom = _headless(Path(page), t, ["--dump-dom", f"--screenshot={png}",
+                                    f"--window-size={size[0]},{size[1]}",
+                                    "--hide-scrollbars", "--virtual-time-budget=3000"],
+                    browser=browser, timeout=timeout)
+    if not png.is_file():
+        raise RuntimeError(f"the browser wrote no screenshot to {png}")
+    m = re.search(rf'<pre id="{PROBE_ID}">(.*?)</pre>', dom, re.S)
+    if m is None or not m.group(1).strip():
+        raise RuntimeError("the page did not run its script (no probe in the page)")
+    out = json.loads(_html.unescape(m.group(1)))
+    # the page is probed at load, in a canvas the browser then resizes to the picture:
+    # a perspective projection scales about the centre with the height
+    from PIL import Image
+    with Image.open(png) as im:
+        W, H = im.size
+    w, h = out.get("size") or (W, H)
+    k = H / h if h else 1.0
+    out["screen"] = {n: [W / 2 + (p[0] - w / 2) * k, H / 2 + (p[1] - h / 2) * k]
+                     for n, p in (out.get("screen") or {}).items()}
+    out["size"] = [W, H]
+    return out
 
 
 def screenshot(page, png, *, t: float | None = None, size: tuple[int, int] = (1200, 800),
@@ -1253,5 +1307,5 @@ def screenshot(page, png, *, t: float | None = None, size: tuple[int, int] = (12
 __all__ = ["BROWSERS", "COLORS", "DEFLECTION_COLORS", "FPS", "Footprint", "GHOST_OPACITY",
            "KIND_COLOR", "Skeleton", "Sole", "View", "comparison_scene", "deflection_colors", "bone_transforms", "find_browser", "foot_footprints", "probe",
            "reference_skeleton", "require", "rotate", "run_scene", "screenshot",
-           "simulation_skeleton", "view", "view_html", "walk_footprints", "walk_skeleton",
+           "simulation_skeleton", "snapshot", "view", "view_html", "walk_footprints", "walk_skeleton",
            "write_view"]

@@ -287,18 +287,56 @@ def test_chromium_shows_the_robot_where_the_model_puts_it(humanoid, tmp_path):
     assert bound < 2e-3                           # 50 key frames per second are enough
 
 
-def test_the_screenshot_shows_the_robot(humanoid, tmp_path):
+#: [s] the two instants of the half step the browser test renders (early, late swing)
+INSTANTS = (0.2, 0.55)
+
+
+def test_chromium_draws_the_half_step_and_its_swing_foot_moves(halfstep13_rigid_on,
+                                                               halfstep13_problem, tmp_path):
+    """halfstep13's rigid reference (N = 12) in headless Chromium at two instants: the
+    robot is drawn where the page projects it (its colour's pixels in its screen box),
+    and the two pictures differ where the swing foot moves, not in the background.
+    ``FLEXITRAJ_VIEW_PNG=path`` keeps the second picture (the README's)."""
     browser = _browser()
     from PIL import Image
-    *_, page = humanoid
-    path = tmp_path / "view.html"
-    path.write_text(page, encoding="utf-8")
-    png = view.screenshot(path, tmp_path / "view.png", t=0.3, size=(640, 480),
-                          browser=browser)
-    with Image.open(png) as im:
-        rgb = np.asarray(im.convert("RGB"), int)
-    assert rgb.shape == (480, 640, 3)
-    blue = np.array([0x1F, 0x77, 0xB4])           # the rigid reference's colour, lit
-    near = np.abs(rgb - blue).sum(axis=2) < 120
-    assert near.sum() > 300, near.sum()           # the robot's bones and joints
-    assert json.loads(json.dumps(view.KIND_COLOR))["rigid"] == 0x1F77B4
+    import flexitraj as ft
+    ref = halfstep13_rigid_on(12)
+    page = ft.view(ref, problem=halfstep13_problem, out=tmp_path / "view.html",
+                   title="halfstep13: rigid reference")
+    label = "rigid reference"
+    shots = []
+    for n, t in enumerate(INSTANTS):
+        png = tmp_path / f"view{n}.png"
+        got = view.snapshot(page.path, png, t=t, size=(1000, 700), browser=browser)
+        assert got["ok"] and got["webgl"] and abs(got["t"] - t) < 1e-6, got.get("error")
+        with Image.open(png) as im:
+            rgb = np.asarray(im.convert("RGB"), int)
+        assert rgb.shape == (700, 1000, 3)
+        # the robot's screen box: where its nodes are drawn, with a margin
+        xy = np.array([p for k, p in got["screen"].items() if k.startswith(label + "/")])
+        lo, hi = np.floor(xy.min(axis=0)) - 25, np.ceil(xy.max(axis=0)) + 25
+        blue = np.abs(rgb - [0x1F, 0x77, 0xB4]).sum(axis=2) < 120    # its colour, lit
+        inside = np.zeros_like(blue)
+        inside[max(int(lo[1]), 0):int(hi[1]), max(int(lo[0]), 0):int(hi[0])] = True
+        blue[:170, :480] = False                  # the legend (its swatch, the slider)
+        assert (blue & inside).sum() > 2000, (t, (blue & inside).sum())
+        assert (blue & ~inside).sum() < 0.02 * blue.sum()        # drawn where projected
+        shots.append((rgb, np.array(got["screen"][f"{label}/sole swing"]),
+                      np.array(got["screen"][f"{label}/sole stance"]), png))
+    (a, pa, sa, _), (b, pb, sb, last) = shots
+    assert np.linalg.norm(pb - pa) > 40                # the swing foot moved on screen
+    np.testing.assert_allclose(sa, sb, atol=0.5)       # the stance foot did not
+    diff = np.abs(a - b).sum(axis=2)
+
+    def window(p, r=18):
+        x, y = np.rint(p).astype(int)
+        return diff[y - r:y + r, x - r:x + r]
+
+    assert window(pa).mean() > 40 and window(pb).mean() > 40, \
+        (window(pa).mean(), window(pb).mean())          # where the foot was, where it is
+    assert window(sa).mean() < 20                       # the stance foot: (nearly) alike
+    assert window(np.array([960.0, 660.0]), 30).max() == 0      # the background: alike
+    keep = os.environ.get("FLEXITRAJ_VIEW_PNG")
+    if keep:
+        import shutil
+        shutil.copyfile(last, keep)
