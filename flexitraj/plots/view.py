@@ -1212,7 +1212,8 @@ def find_browser() -> str | None:
 
 def _headless(page: Path, t: float | None, extra: Sequence[str], *, browser: str | None,
               timeout: float) -> str:
-    """Run the browser headless on ``page`` (at ``#t=``), return its standard output."""
+    """Run the browser headless on ``page`` (at ``#t=``), return its standard output.
+    No host name resolves (the page must work offline); the page is read from disk."""
     exe = browser or find_browser()
     if exe is None:
         raise FileNotFoundError("no Chromium found (apt-get install chromium, or set "
@@ -1222,7 +1223,9 @@ def _headless(page: Path, t: float | None, extra: Sequence[str], *, browser: str
         cmd = [exe, "--headless", "--disable-gpu", "--use-angle=swiftshader",
                "--enable-unsafe-swiftshader", "--no-first-run", "--disable-sync",
                "--disable-background-networking", "--disable-component-update",
-               "--disable-extensions", f"--user-data-dir={profile}", *extra, url]
+               "--disable-extensions", f"--user-data-dir={profile}",
+               "--host-resolver-rules=MAP * ~NOTFOUND",    # offline: no host resolves
+               *extra, url]
         if hasattr(os, "geteuid") and os.geteuid() == 0:
             cmd.insert(1, "--no-sandbox")           # Chromium refuses to run as root without
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)

@@ -237,9 +237,20 @@ def test_ft_view_writes_the_page_and_a_notebook_shows_it(humanoid, halfstep13_pr
                                                          tmp_path):
     import inspect
     import flexitraj as ft
+    import socket
     ref, *_ = humanoid
     out = tmp_path / "v.html"
-    page = ft.view(ref, problem=halfstep13_problem, out=out, fps=FPS, title="halfstep13")
+    binds = []
+    real_bind = socket.socket.bind
+
+    def bind(sock, address):                  # nothing may listen while the page is made
+        binds.append(address)
+        return real_bind(sock, address)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(socket.socket, "bind", bind)
+        page = ft.view(ref, problem=halfstep13_problem, out=out, fps=FPS, title="halfstep13")
+    assert binds == []
     assert page.path == out and out.read_text(encoding="utf-8") == page.html
     assert os.fspath(page) == str(out) and page.size == out.stat().st_size
     skel, feet = view.run_scene(ref, problem=halfstep13_problem)
