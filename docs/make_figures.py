@@ -7,7 +7,9 @@ Runs ``flexitraj compare PROBLEM`` (the command of the README, ≈ 30 s; ≈ 1 m
 time, when the C code is compiled) into a temporary results folder (or ``--results``,
 to keep it), copies the figures the docs show into ``--out`` and prints the metrics
 table (Markdown) for the README. PNGs are drawn at 100 dpi and re-encoded with a
-256-colour palette when that is smaller; each must stay under 150 kB.
+256-colour palette when that is smaller; each must stay under 150 kB. The 3D view's
+picture (``view.png``) is the browser test's: ``FLEXITRAJ_VIEW_PNG=docs/figures/view.png
+python -m pytest tests/plots/test_view.py``, then :func:`compact_png`.
 """
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ output pipe was closed (``flexitraj model P | head``: no traceback). A
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -19,34 +20,37 @@ from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, Problem
 
 
 
-def _intervals(text: str) -> int:
+def _checked(text: str, convert, ok, expected: str):
+    """``convert(text)`` if it converts and ``ok`` of it holds, else the argparse error
+    ``expected EXPECTED, got ...``."""
     try:
-        n = int(text)
+        x = convert(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {text!r}") from None
-    if n < 2:   # 0 must not silently mean "the problem's default"
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {n}")
-    return n
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}") from None
+    if not ok(x):
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {x}")
+    return x
+
+
+def _intervals(text: str) -> int:
+    # 0 must not silently mean "the problem's default"
+    return _checked(text, int, lambda n: n >= 2, "an integer >= 2")
 
 
 def _workers(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {n}")
-    return n
+    return _checked(text, int, lambda n: n >= 0, "an integer >= 0")
 
 
 def _refinement(text: str) -> float:
-    try:
-        r = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {text!r}") from None
-    if not 1.0 <= r <= 100.0:
-        raise argparse.ArgumentTypeError(f"expected a number in [1, 100], got {r}")
-    return r
+    return _checked(text, float, lambda r: 1.0 <= r <= 100.0, "a number in [1, 100]")
+
+
+def _instant(text: str) -> float:
+    return _checked(text, float, lambda t: math.isfinite(t) and t >= 0.0, "a time >= 0 [s]")
+
+
+def _fps(text: str) -> float:
+    return _checked(text, float, lambda f: 0.0 < f <= 1000.0, "a number in (0, 1000]")
 
 
 def _override(text: str) -> str:
@@ -103,6 +107,11 @@ def _parser() -> argparse.ArgumentParser:
                        help="the simulated robot: flexitraj's plant, MuJoCo welded, or MuJoCo "
                             "standing on a floor [flexitraj]")
 
+    def view_opt(c):
+        c.add_argument("--no-view", dest="view", action="store_false",
+                       help="do not write the run's 3D view (view.html beside its figures: "
+                            "one self-contained page, about 1.6 MB; a comparison's 2.3 MB)")
+
     c = problem_cmd("model", "print the structure of the generated model",
                     example="joints.l_knee.type=AE")
     c.add_argument("--markdown", action="store_true", help="the equations as Markdown")
@@ -137,10 +146,12 @@ def _parser() -> argparse.ArgumentParser:
                         "--reference first, as optimize does)")
     solver_opts(c)
     plant_opt(c)
+    view_opt(c)
     c = problem_cmd("compare", "rigid vs elastic reference, both simulated on the elastic robot",
                     example="control.kv=50.0")
     solver_opts(c)
     plant_opt(c)
+    view_opt(c)
     g = c.add_argument_group("control laws (flexitraj.sweep.law_comparison: every law x reference x estimate "
                              "on the sweep engine)")
     g.add_argument("--laws", metavar="LIST",
@@ -153,17 +164,37 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--out", metavar="DIR", help="output folder of the laws comparison")
     g.add_argument("--workers", type=_workers, metavar="N",
                    help="sweep worker processes (default: one per core; 0: in this process)")
-    help_ = "(re)draw the figures of a saved run"
-    c = sub.add_parser("plot", help=help_, description=help_ + (
+    def folder_cmd(name, help_, description, result_help):
+        """A command on a saved folder: ``flexitraj NAME RESULT ...``."""
+        c = sub.add_parser(name, help=help_, description=help_ + description)
+        c.add_argument("result", metavar="RESULT", help=result_help)
+        c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help=argparse.SUPPRESS)
+        return c
+
+    folder_cmd("plot", "(re)draw the figures of a saved run", (
         ": the figures the folder's kind makes (optimize and simulate: Figs. 7-13, the "
         "link error and the stick figure; compare: the ZMP overlay, the floor figures and "
         "the GIF; compare --laws and sweep folders: their summary figures), drawn again "
-        "from the saved data. Nothing else of the folder is removed or changed."))
-    c.add_argument("result", metavar="RESULT",
-                   help="a run folder (results/<problem>/<run>), a compare --laws --out "
-                        "folder or a sweep --out folder")
-    c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help=argparse.SUPPRESS)
+        "from the saved data. Nothing else of the folder is removed or changed."),
+        "a run folder (results/<problem>/<run>), a compare --laws --out folder or a sweep "
+        "--out folder")
+    c = folder_cmd(
+        "view", "write an interactive 3D view of a saved run (one HTML file, any browser)", (
+            ": the robot as a 3D stick figure moving over time, with the foot (a walk's "
+            "footsteps) and the ZMP; a run's reference and the robot simulated under it, a "
+            "comparison's rigid and elastic runs together. Needs the view extra (meshcat). "
+            "Open the page with #t=SECONDS to start paused at that instant."),
+        "a run folder (results/<problem>/<run>): optimize, simulate or compare, a half "
+        "step or a walk")
+    c.add_argument("-o", "--output", metavar="FILE",
+                   help="the page to write (default: RESULT/view.html)")
+    c.add_argument("--fps", type=_fps, default=50.0, metavar="F",
+                   help="key frames per second of motion, in (0, 1000] [50]")
+    c.add_argument("--png", metavar="FILE",
+                   help="also render the page to this PNG with a headless Chromium")
+    c.add_argument("--time", type=_instant, metavar="T",
+                   help="the instant [s] the PNG shows (default: the start)")
     add_sweep_parser(sub)
     return p
 
