@@ -24,7 +24,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from flexitraj.control.controller import Controller, sampling_margin
+from flexitraj.control.controller import sampling_margin
 from flexitraj.control.laws import law as get_law
 from flexitraj.description.types import Problem
 from flexitraj.model.cache import cached_model
@@ -33,7 +33,7 @@ from flexitraj.simulation.mujoco_loop import FALL_DROP, FALL_TILT, _settle
 from flexitraj.simulation.mujoco_plant import MujocoPlant
 from flexitraj.simulation.result import WalkSimulation, frozen
 from flexitraj.simulation.setup import diverged, starting_state, substeps_for
-from flexitraj.simulation.walking import phase_setup
+from flexitraj.simulation.walking import phase_setup, walk_run_setup
 
 #: A foot is on the floor where its normal force is at least this fraction of the weight.
 CONTACT = 0.01
@@ -73,19 +73,12 @@ def simulate_walk_mujoco(problem: Problem, reference, *, floor: bool = True,
         against the reference's), ``settle_time``.
     """
     from flexitraj.ocp.tasks.walk import other_side, sole_name
-    from flexitraj.ocp.walking import Stances
     wall0 = time.perf_counter()
     task = problem.task
     say = progress or (print if verbose else (lambda line: None))
-    controller = Controller.from_control(problem.control, gains)
+    controller, law, initial_state, est, stances = walk_run_setup(
+        problem, reference, gains=gains, initial_state=initial_state)
     dt = controller.dt
-    law = get_law(getattr(problem.control, "law", "pd"))
-    if initial_state is None:
-        initial_state = problem.simulation.initial_state
-    est = float(getattr(reference, "elasticity_estimate", np.inf))
-    if not np.isfinite(est):
-        est = float(problem.reference.elasticity_estimate)
-    stances = (Stances(problem.robot, task), Stances(problem.robot.scaled_elasticity(est), task))
     root = stances[0].root
     soles = {side: sole_name(task, side) for side in ("left", "right")}
     g = reference.grid(dt)

@@ -83,6 +83,30 @@ def _phase_sample(g: dict, rows: np.ndarray, t0: float, origin) -> ReferenceSamp
                            zmp=g["zmp"][rows] - np.asarray(origin, float)[:2])
 
 
+def walk_run_setup(problem: Problem, reference, *, gains=None, initial_state=None):
+    """What every plant's walk run starts from: ``(controller, law, initial_state,
+    estimate, (the true robot's, the estimate's) Stances)``.
+
+    Raises
+    ------
+    ValueError
+        The problem's task is not a walk.
+    """
+    from flexitraj.ocp.walking import Stances
+    task = problem.task
+    if task is None or task.walk is None:
+        raise ValueError("the problem's task is not a walk")
+    controller = Controller.from_control(problem.control, gains)
+    law = get_law(getattr(problem.control, "law", "pd"))
+    if initial_state is None:
+        initial_state = problem.simulation.initial_state
+    est = float(getattr(reference, "elasticity_estimate", np.inf))
+    if not np.isfinite(est):
+        est = float(problem.reference.elasticity_estimate)
+    stances = (Stances(problem.robot, task), Stances(problem.robot.scaled_elasticity(est), task))
+    return controller, law, initial_state, est, stances
+
+
 def phase_reference(problem: Problem, reference, i: int):
     """A walk's single support ``i`` alone as a half-step-like case: ``(problem_i,
     reference_i)``, the problem with its robot (true parameters) rooted at the phase's
@@ -204,22 +228,12 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
         (the result kept up to there).
     """
     from flexitraj.ocp.tasks.walk import other_side
-    from flexitraj.ocp.walking import Stances
     wall0 = time.perf_counter()
     task = problem.task
-    if task is None or task.walk is None:
-        raise ValueError("simulate_walk: the problem's task is not a walk")
     say = progress or (print if verbose else (lambda line: None))
-    controller = Controller.from_control(problem.control, gains)
+    controller, law, initial_state, est, (plant_st, design_st) = walk_run_setup(
+        problem, reference, gains=gains, initial_state=initial_state)
     dt = controller.dt
-    law = get_law(getattr(problem.control, "law", "pd"))
-    if initial_state is None:
-        initial_state = problem.simulation.initial_state
-    est = float(getattr(reference, "elasticity_estimate", np.inf))
-    if not np.isfinite(est):
-        est = float(problem.reference.elasticity_estimate)
-    plant_st = Stances(problem.robot, task)
-    design_st = Stances(problem.robot.scaled_elasticity(est), task)
     g = reference.grid(dt)
     t_all = np.asarray(g["t"], float)
     table = reference.phase_table()
@@ -243,18 +257,13 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
     m_good = M
     for i, ph in enumerate(table):
         t0, t1 = ph["t0"], ph["t1"]
-        k0, k1 = int(round(t0 / dt)), int(round(t1 / dt))
-        if abs(k0 * dt - t0) > 1e-9 or abs(k1 * dt - t1) > 1e-9:
-            raise ValueError(f"phase {i} ({t0:g} - {t1:g} s) does not start and end on the "
-                             f"control grid of {dt:g} s")
-        rows = np.arange(k0, k1 + 1)
-        K = k1 - k0
         stance, other = ph["stance"], other_side(ph["stance"])
         single = ph["kind"] == "single"
         setup = phase_setup(problem, reference, i, stances=(plant_st, design_st), grid=g,
                             x=x, law=law, controller=controller, estimate=est)
         s, dth_ref, model, law_data = setup["sample"], setup["dtheta"], setup["model"], \
             setup["law_data"]
+        rows, K = setup["rows"], setup["K"]
         rob_model = cached_model(plant_st.robots[stance])
         if i == 0:
             sampling_margin(model, controller)
