@@ -17,6 +17,7 @@ from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK
 from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root,
                                    _command, _comparison_folders, _mark_failed,
                                    _publish_staged, _run_folder, _save_failed, _say, _stage)
+from flexitraj.cli.identify import excite, identify   # noqa: F401  (the commands)
 
 
 def _problem(args):

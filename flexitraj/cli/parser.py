@@ -165,7 +165,55 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help=argparse.SUPPRESS)
     add_sweep_parser(sub)
+    add_identification_parsers(problem_cmd, plant_opt)
     return p
+
+
+def add_identification_parsers(problem_cmd, plant_opt) -> None:
+    """``flexitraj excite P --out RUN`` and ``flexitraj identify P --data RUN``."""
+    c = problem_cmd("excite", "excite the springs about the standing posture and record "
+                              "the sensors (encoders, voltages)", example="control.kp=400.0")
+    c.add_argument("--out", required=True, metavar="RUN",
+                   help="the run folder to write (measurements.npz, excitation.json)")
+    plant_opt(c)
+    c.add_argument("--duration", type=float, default=4.0, metavar="S",
+                   help="seconds of excitation, 0.3 s fades included [4]")
+    c.add_argument("--band", default="0.5,40", metavar="LO,HI",
+                   help="the multisine's frequency band [Hz] [0.5,40]")
+    c.add_argument("--amplitude", type=float, default=0.01, metavar="RAD",
+                   help="designed peak of each motor's multisine, before the scaling that "
+                        "keeps the ZMP in the foot and the joints in their limits [0.01]")
+    c.add_argument("--max-amplitude", type=float, default=0.1, metavar="RAD",
+                   help="cap of a motor's peak [0.1]")
+    c.add_argument("--zmp-margin", type=float, default=0.03, metavar="M",
+                   help="how far inside the foot's edges the ZMP stays [0.03]")
+    c.add_argument("--noise", type=float, default=0.0, metavar="RAD",
+                   help="encoder noise, standard deviation [0]")
+    c.add_argument("--quantization", type=float, default=0.0, metavar="RAD",
+                   help="encoder quantization step [0: none]")
+    c.add_argument("--wrench", action="store_true", help="also record the ground wrench")
+    c.add_argument("--seed", type=int, default=0, help="seeds the phases and the noise [0]")
+    c.add_argument("--force", action="store_true", help="replace an existing run folder")
+    c.add_argument("--quiet", action="store_true", help="only the folder written")
+    c = problem_cmd("identify", "identify the springs' stiffness and damping from an "
+                                "excitation run", example="joints.r_knee.type=AE")
+    c.add_argument("--data", required=True, metavar="RUN",
+                   help="an excitation run folder (flexitraj excite) or its measurements.npz")
+    c.add_argument("--method", choices=("ls-joint", "ls-motor", "output-error"),
+                   default="ls-motor",
+                   help="least squares on the joint equation (load from the link encoders), "
+                        "on the motor equation (from the voltages), or output error "
+                        "[ls-motor]")
+    c.add_argument("--cutoff", type=float, default=20.0, metavar="HZ",
+                   help="cut-off of the zero-phase filter of every signal [20]")
+    c.add_argument("--no-shift", action="store_true",
+                   help="no half-sample shift of the zero-order-hold voltages (biased)")
+    c.add_argument("--mass-scale", action="store_true",
+                   help="output error: also fit one factor on the link masses")
+    c.add_argument("--out", metavar="FILE",
+                   help="the TOML snippet to write [RUN/identified-METHOD.toml]")
+    c.add_argument("--no-figures", action="store_true", help="no figures")
+    c.add_argument("--quiet", action="store_true", help="no iteration lines")
 
 
 def add_sweep_parser(subparsers) -> argparse.ArgumentParser:

@@ -92,7 +92,8 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
     missing = [j.joint for j in joints if not j.identified]
     status = "partial" if missing else "ok"
     message = (f"{len(joints) - len(missing)} of {len(joints)} elastic joints identified "
-               f"from {len(s.t)} rows ({len(data.t)} samples, filter {cutoff:g} Hz)")
+               f"from {joints[0].rows} rows ({len(data.t)} samples, filter {cutoff:g} Hz, "
+               f"rows every {s.decimation} samples)")
     if missing:
         message += (f"; not identified (relative std above {MAX_RELATIVE_STD:.0%} or C <= 0): "
                     f"{', '.join(missing)}")

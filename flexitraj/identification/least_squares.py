@@ -26,6 +26,10 @@ from flexitraj.errors import ProblemError
 from flexitraj.identification.result import MAX_RELATIVE_STD, JointEstimate
 from flexitraj.identification.signals import Signals
 
+#: a joint whose filtered deflection's standard deviation is below this many times its
+#: noise is not identified (the noise in the regressor biases C by about 1 / ratio²)
+MIN_SIGNAL_TO_NOISE = 10.0
+
 
 def regress(phi: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Least squares ``phi x ≈ y``: ``(x, std, residual)``, the standard deviations
@@ -68,12 +72,16 @@ def link_load(model, s: Signals) -> np.ndarray:
 
 
 def estimate_joint(name: str, jtype: str, equation: str, xi, dxi, P, C0: float, B0: float,
-                   *, noise: float = 0.0) -> tuple[JointEstimate, tuple]:
+                   *, noise: float = 0.0, decimation: int = 1) -> tuple[JointEstimate, tuple]:
     """One joint's ``C, Bxi`` from ``C xi + Bxi dxi = -P`` (rows (r,) each); raises a
     :class:`~flexitraj.ProblemError` naming the joint when the data do not move its
-    spring at all. Returns the estimate and ``(measured, predicted)`` spring torques."""
-    y = -np.asarray(P, float)
-    phi = np.column_stack([xi, dxi])
+    spring at all. ``noise`` [rad] is the standard deviation of the filtered deflection's
+    noise: a joint whose deflection varies by less than :data:`MIN_SIGNAL_TO_NOISE`
+    times it is not identified. The regression takes every ``decimation``-th row.
+    Returns the estimate and ``(measured, predicted)`` spring torques on every row."""
+    y_all = -np.asarray(P, float)
+    phi_all = np.column_stack([xi, dxi])
+    y, phi = y_all[::decimation], phi_all[::decimation]
     scale = np.std(phi, axis=0)
     if not np.all(scale > 1e-14) or np.std(dxi) < 1e-12:
         raise ProblemError(f"the data do not excite joint {name}: its deflection does not "
@@ -84,16 +92,18 @@ def estimate_joint(name: str, jtype: str, equation: str, xi, dxi, P, C0: float, 
     C, Bxi = float(x[0]), float(x[1])
     den = float(np.sum((y - y.mean()) ** 2))
     fit = 1.0 - float(r @ r) / den if den > 0 else float("nan")
-    ok = C > 0 and sd[0] <= MAX_RELATIVE_STD * abs(C)
+    # errors in the regressor bias C towards zero by about (noise / signal)² of xi
+    snr = np.std(phi[:, 0]) / noise if noise > 0 else np.inf
+    ok = C > 0 and sd[0] <= MAX_RELATIVE_STD * abs(C) and snr >= MIN_SIGNAL_TO_NOISE
     est = JointEstimate(joint=name, type=jtype, equation=equation, stiffness=C, damping=Bxi,
                         stiffness_std=float(sd[0]), damping_std=float(sd[1]),
                         nominal_stiffness=float(C0), nominal_damping=float(B0),
                         residual_rms=float(np.sqrt(np.mean(r ** 2))), fit_ratio=fit,
                         rows=len(y), identified=bool(ok))
-    return est, (y, y - r)
+    return est, (y_all, phi_all @ x)
 
 
-def least_squares(model, s: Signals, *, method: str = "ls-joint", noise: float = 0.0):
+def least_squares(model, s: Signals, *, method: str = "ls-joint"):
     """Every elastic joint's estimate by ``method`` ("ls-joint" or "ls-motor"; LE joints
     from the joint equation in both). Returns ``(estimates, fits)``, the second
     ``{joint: (t, measured, predicted)}`` of the spring torque [N m]."""
@@ -109,7 +119,9 @@ def least_squares(model, s: Signals, *, method: str = "ls-joint", noise: float =
         else:
             P, eq = P_link[:, i], "joint"
         est, (y, yhat) = estimate_joint(nm, ty, eq, xi[:, i], dxi[:, i], P,
-                                        model.stiffness[i], model.damping[i], noise=noise)
+                                        model.stiffness[i], model.damping[i],
+                                        noise=np.sqrt(2) * s.noise if ty == "AE" else s.noise,
+                                        decimation=s.decimation)
         out.append(est)
         fits[nm] = (np.asarray(s.t), y, yhat)
     return out, fits

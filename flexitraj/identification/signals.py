@@ -13,9 +13,9 @@ derivatives, the filter's edges cut off and the rows decimated.
 * **Derivatives** of the filtered signals by compact central differences
   (:func:`derivatives`): the second difference and the shifted input are the same
   two-period mean of the motor equation, exact for a zero-order hold.
-* The filter's start-up and the first and last ``edge`` seconds are cut off; the rows
-  are decimated to the filter's Nyquist rate (the residuals of rows closer together
-  are correlated, and the standard deviations assume they are not).
+* The first and last ``edge`` seconds (the filter's start-up) are cut off; the
+  regressions take the rows at the filter's Nyquist rate (the residuals of rows closer
+  together are correlated, and the standard deviations assume they are not).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from flexitraj.errors import ProblemError
 from flexitraj.identification.measurements import Measurements
 
 #: default cut-off frequency of the zero-phase filter [Hz]
-CUTOFF = 40.0
+CUTOFF = 20.0
 #: order of the Butterworth filter (run twice by filtfilt)
 ORDER = 4
 
@@ -73,9 +73,29 @@ def derivatives(x: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     return d1, d2
 
 
+def encoder_noise(x: np.ndarray) -> float:
+    """The standard deviation [rad] of white noise on the samples ``x`` (m, k), from
+    their fourth differences (variance ``70 σ²`` for white noise, while those of a
+    smooth motion are of the order of its fourth derivative times ``dt⁴``): the median
+    over the columns."""
+    d4 = np.diff(np.asarray(x, float), 4, axis=0)
+    if d4.size == 0:
+        return 0.0
+    return float(np.median(np.sqrt(np.mean(d4 ** 2, axis=0) / 70.0)))
+
+
+def noise_gain(dt: float, cutoff: float, order: int = ORDER) -> float:
+    """The standard deviation of white noise of unit standard deviation after
+    :func:`lowpass` (the square root of its noise bandwidth over Nyquist)."""
+    from scipy.signal import butter, freqz
+    b, a = butter(order, cutoff / (0.5 / dt))
+    _, h = freqz(b, a, worN=4096)
+    return float(np.sqrt(np.mean(np.abs(h) ** 4)))
+
+
 @dataclass(frozen=True, eq=False)
 class Signals:
-    """Filtered signals and their derivatives on the kept (decimated) rows.
+    """Filtered signals and their derivatives, every sample but the cut edges.
 
     Attributes
     ----------
@@ -84,9 +104,12 @@ class Signals:
     theta, dtheta, ddtheta : (r, nu) over ``motor_names``
     u : (r, nu) [V] the input, ZOH-shifted (or not) and filtered
     wrench : (r, 6) or None
+    noise : float [rad]
+        The encoders' noise (given, or :func:`encoder_noise` of the data) after the
+        filter (:func:`noise_gain`).
     cutoff : float [Hz]
     decimation : int
-        Every ``decimation``-th filtered sample is a row.
+        Every ``decimation``-th sample is a row of the regressions.
     shifted : bool
         Whether ``u`` had the half-sample shift.
     """
@@ -100,6 +123,7 @@ class Signals:
     ddtheta: np.ndarray
     u: np.ndarray
     wrench: np.ndarray | None
+    noise: float
     cutoff: float
     decimation: int
     shifted: bool
@@ -117,13 +141,13 @@ def prepare(m: Measurements, *, cutoff: float = CUTOFF, shift: bool = True,
     shift : bool
         The ZOH half-sample shift of ``u`` (:func:`zoh_shift`).
     edge : float, optional
-        Seconds cut off at both ends (default: ``max(0.1, 10 / cutoff)``).
+        Seconds cut off at both ends (default: ``max(0.1, 3 / cutoff)``).
     decimation : int, optional
-        Keep every ``decimation``-th row (default: the filter's Nyquist rate,
-        ``floor(1 / (2 cutoff dt))``).
+        Regress every ``decimation``-th row (default: the filter's Nyquist rate,
+        ``floor(1 / (2 cutoff dt))``); the signals keep every row.
     """
     dt = m.dt
-    edge = max(0.1, 10.0 / cutoff) if edge is None else float(edge)
+    edge = max(0.1, 3.0 / cutoff) if edge is None else float(edge)
     if decimation is None:
         decimation = max(1, int(np.floor(0.5 / (cutoff * dt))))
     u = zoh_shift(m.u) if shift else np.asarray(m.u, float)
@@ -136,11 +160,14 @@ def prepare(m: Measurements, *, cutoff: float = CUTOFF, shift: bool = True,
     dq, ddq = derivatives(q, dt)
     dth, ddth = derivatives(theta, dt)
     k0 = int(np.ceil(edge / dt))
-    rows = np.arange(k0, len(m.t) - k0, decimation)
-    if rows.size < 10:
-        raise ProblemError(f"too short: {len(m.t)} samples of {dt:g} s leave {rows.size} rows "
+    rows = np.arange(k0, len(m.t) - k0)
+    if rows[::decimation].size < 10:
+        raise ProblemError(f"too short: {len(m.t)} samples of {dt:g} s leave "
+                           f"{rows[::decimation].size} rows "
                            f"after cutting {edge:g} s at each end", field="t")
     return Signals(t=m.t[rows], q=q[rows], dq=dq[rows], ddq=ddq[rows], theta=theta[rows],
                    dtheta=dth[rows], ddtheta=ddth[rows], u=uf[rows],
-                   wrench=None if w is None else w[rows], cutoff=float(cutoff),
+                   wrench=None if w is None else w[rows],
+                   noise=noise_gain(dt, cutoff) * (m.noise if m.noise > 0 else encoder_noise(
+                       np.hstack([m.q, m.theta]))), cutoff=float(cutoff),
                    decimation=int(decimation), shifted=bool(shift))

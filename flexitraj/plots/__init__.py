@@ -15,12 +15,14 @@ One module per kind of figure, every function importable from ``flexitraj.plots`
 * :mod:`~flexitraj.plots.floor`: floor runs (``plant="mujoco-floor"``);
 * :mod:`~flexitraj.plots.walk`: walks (the top view, the stick figure over the walk, the
   feet's loads, two walks compared);
-* :mod:`~flexitraj.plots.sweeps`: many runs, a sweep's summary and the control laws' bars.
+* :mod:`~flexitraj.plots.sweeps`: many runs, a sweep's summary and the control laws' bars;
+* :mod:`~flexitraj.plots.identification`: an identification's fits and estimates.
 """
 from __future__ import annotations
 
 from flexitraj.plots.base import REF_STYLE, SIM_STYLE, WRENCH, new_figure, save_figures
 from flexitraj.plots.floor import plot_floor, plot_floor_stick
+from flexitraj.plots.identification import plot_estimates, plot_identification
 from flexitraj.plots.run import (plot_deflections, plot_link_error, plot_load_torques,
     plot_motor_angles, plot_motor_error, plot_wrench, plot_zmp_path, plot_zmp_paths,
     plot_zmp_time, standard_figures)
@@ -30,7 +32,7 @@ from flexitraj.plots.walk import (plot_walk_feet, plot_walk_joints, plot_walk_st
     plot_walk_top, plot_walk_zmp_paths, walk_figures)
 
 __all__ = ["REF_STYLE", "SIM_STYLE", "WRENCH", "animate_stick_figure", "new_figure",
-           "plot_deflections", "plot_floor", "plot_floor_stick", "plot_laws",
+           "plot_deflections", "plot_estimates", "plot_identification", "plot_floor", "plot_floor_stick", "plot_laws",
            "plot_link_error", "plot_load_torques", "plot_motor_angles", "plot_motor_error",
            "plot_stick_figure", "plot_walk_feet", "plot_walk_joints", "plot_walk_stick",
            "plot_walk_top", "plot_walk_zmp_paths", "plot_wrench", "plot_zmp_path",
