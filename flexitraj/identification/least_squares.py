@@ -29,6 +29,9 @@ from flexitraj.identification.signals import Signals
 #: a joint whose filtered deflection's standard deviation is below this many times its
 #: noise is not identified (the noise in the regressor biases C by about 1 / ratio²)
 MIN_SIGNAL_TO_NOISE = 10.0
+#: a spring whose deflection [rad] or deflection rate [rad/s] varies (standard
+#: deviation) by less than this does not move: the data are refused
+STILL = (1e-10, 1e-8)
 
 
 def regress(phi: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -83,7 +86,7 @@ def estimate_joint(name: str, jtype: str, equation: str, xi, dxi, P, C0: float, 
     phi_all = np.column_stack([xi, dxi])
     y, phi = y_all[::decimation], phi_all[::decimation]
     scale = np.std(phi, axis=0)
-    if not np.all(scale > 1e-14) or np.std(dxi) < 1e-12:
+    if scale[0] < STILL[0] or scale[1] < STILL[1]:
         raise ProblemError(f"the data do not excite joint {name}: its deflection does not "
                            f"change (std {np.std(xi):.2g} rad, rate {np.std(dxi):.2g} rad/s)",
                            field=name)
