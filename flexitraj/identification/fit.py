@@ -17,7 +17,8 @@ from flexitraj.model.cache import cached_model
 
 def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
              cutoff: float = CUTOFF, shift: bool = True, mass_scale: bool = False,
-             model=None, max_iterations: int = 20, verbose: bool = False) -> IdentificationResult:
+             model=None, max_iterations: int = 20, window: float | None = 1.5,
+             verbose: bool = False) -> IdentificationResult:
     """Identify the stiffness ``C`` and damping ``Bxi`` of every elastic joint.
 
     Parameters
@@ -45,6 +46,8 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
         ``build_model(problem.robot)``, to reuse one.
     max_iterations : int
         Gauss–Newton iterations at most (output error).
+    window : float, optional
+        Output error: the seconds of data fitted, the middle of the run (None: all).
     verbose : bool
         Print the output-error iterations.
 
@@ -81,7 +84,7 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
         s = prepare(data, cutoff=cutoff, shift=shift)
         start, _ = least_squares(model, s, method="ls-motor")
         res = output_error(problem, data, model=model, start=start, mass_scale=mass_scale,
-                           max_iterations=max_iterations, verbose=verbose)
+                           max_iterations=max_iterations, window=window, verbose=verbose)
         return IdentificationResult(**{**res, "cutoff": cutoff, "shifted": shift,
                                        "wall_time": time.perf_counter() - wall0,
                                        "info": info})
