@@ -1,12 +1,15 @@
 """Accuracy of the spring identification (docs/identification.md), measured.
 
-For each problem: an excitation run on MuJoCo (welded, the problem's robot as the true
-robot), encoder noise of each given level; then every method, with the model's masses
-as written and, for ``--mass-error E``, times ``1 + E`` (the model's link masses and
-inertias wrong by E; output error then also fits the mass factor). Per case: how many
-elastic joints were identified, the largest error of C and Bxi over them, the time.
-With ``--loop``: the elastic reference built with the identified values (output error,
-the first noise level) against the one built with the true values, both tracked on
+For each problem: the true robot is the problem's with every elastic joint's C times
+``--truth C B``'s first factor and Bxi times its second (the problem file's values are
+then a nominal guess, wrong by that much: a joint not identified keeps its wrong
+nominal value). An excitation run on MuJoCo (welded), encoder noise of each given
+level; then every method, with the model's masses as written and, for
+``--mass-error E``, times ``1 + E`` (the model's link masses and inertias wrong by E;
+output error then also fits the mass factor). Per case: how many elastic joints were
+identified, the largest error of C and Bxi over them, the time. With ``--loop``: the
+elastic references built with the true values, with the identified ones (output error,
+the first noise level) and with the nominal ones, each tracked by the true robot on
 MuJoCo: the closed-loop max |ZMP - ZMP°|.
 
     python benchmarks/bench_identification.py --problems halfstep13 halfstep13_soft \\
@@ -35,6 +38,13 @@ def scaled_masses(robot, factor: float):
                               for j in robot.joints])
 
 
+def true_robot(robot, c: float, b: float):
+    """``robot`` with every elastic joint's C times ``c`` and Bxi times ``b``."""
+    return robot.with_joints([dataclasses.replace(j, stiffness=j.stiffness * c,
+                                                  damping=j.damping * b) if j.elastic else j
+                              for j in robot.joints])
+
+
 def errors(res, true_robot):
     """``(identified, of, max |dC/C|, max |dB/B|, not identified)`` against the truth."""
     truth = {j.name: j for j in true_robot.joints}
@@ -59,6 +69,8 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=4.0)
     ap.add_argument("--window", type=float, default=1.5, help="output error's window [s]")
     ap.add_argument("--plant", default="mujoco")
+    ap.add_argument("--truth", nargs=2, type=float, default=[1.1, 1.2], metavar=("C", "B"),
+                    help="the true robot's C and Bxi over the problem file's [1.1 1.2]")
     ap.add_argument("--loop", action="store_true")
     ap.add_argument("--markdown", action="store_true")
     args = ap.parse_args(argv)
@@ -77,8 +89,9 @@ def main(argv=None) -> int:
                  "|---|---|---:|---:|"]
     for name in args.problems:
         problem = ft.load_problem(ROOT / "problems" / f"{name}.toml")
+        truth = dataclasses.replace(problem, robot=true_robot(problem.robot, *args.truth))
         t0 = time.perf_counter()
-        run = excite(problem, plant=args.plant, duration=args.duration, noise=0.0)
+        run = excite(truth, plant=args.plant, duration=args.duration, noise=0.0)
         print(f"{name}: {run.message} ({time.perf_counter() - t0:.1f} s)", flush=True)
         best = None
         for noise in args.noise:
@@ -91,7 +104,7 @@ def main(argv=None) -> int:
                     res = identify(model_problem, data, method=method, window=args.window,
                                    mass_scale=(method == "output-error" and mass != 0))
                     dt = time.perf_counter() - t1
-                    k, of, dc, db, missing = errors(res, problem.robot)
+                    k, of, dc, db, missing = errors(res, truth.robot)
                     ms = f"{res.mass_scale:.4f}" if res.mass_scale != 1.0 else "–"
                     row = (f"| {name} | {noise:g} | {'as written' if mass == 0 else f'× {1 + mass:g}'} "
                            f"| {method} | {k}/{of} | {100 * dc:.2f} % | {100 * db:.2f} % | {ms} | "
@@ -101,27 +114,21 @@ def main(argv=None) -> int:
                     if method == "output-error" and mass == 0 and best is None:
                         best = res
         if args.loop:
-            rigid = ft.synthesize(problem, reference="rigid")
-            true_ref = ft.synthesize(problem, reference="elastic", warm_start=rigid)
-            e_true, st = zmp_error(problem, true_ref, args.plant)
+            from flexitraj.model.cache import cached_model
+            rigid = ft.synthesize(truth, reference="rigid")
+            true_ref = ft.synthesize(truth, reference="elastic", warm_start=rigid)
+            e_true, _ = zmp_error(truth, true_ref, args.plant)
             loop_rows.append(f"| {name} | the true values | {1e3 * e_true:.4f} | – |")
+            cases = [("the nominal values (the problem file's)", problem.robot)]
             if best is not None:
-                from flexitraj.model.cache import cached_model
-                est = cached_model(best.robot(problem.robot))
-                ident_ref = ft.synthesize(problem, reference="elastic", warm_start=rigid,
-                                          estimate_model=est)
-                e_id, st2 = zmp_error(problem, ident_ref, args.plant)
-                loop_rows.append(f"| {name} | the identified values (output error, noise "
-                                 f"{args.noise[0]:g} rad) | {1e3 * e_id:.4f} | "
-                                 f"{e_id / e_true - 1:+.1%} |")
-            for f in (0.8, 1.2):
-                est = ft.build_model(problem.robot.scaled_elasticity(f))
-                ref = ft.synthesize(problem, reference="elastic", warm_start=rigid,
-                                    estimate_model=est)
-                e, _ = zmp_error(problem, ref, args.plant)
-                loop_rows.append(f"| {name} | the true values × {f:g} | {1e3 * e:.4f} | "
-                                 f"{e / e_true - 1:+.1%} |")
-            print("\n".join(loop_rows[-4:]), flush=True)
+                cases.insert(0, (f"the identified values (output error, noise "
+                                 f"{args.noise[0]:g} rad)", best.robot(problem.robot)))
+            for label, robot in cases:
+                ref = ft.synthesize(truth, reference="elastic", warm_start=rigid,
+                                    estimate_model=cached_model(robot))
+                e, _ = zmp_error(truth, ref, args.plant)
+                loop_rows.append(f"| {name} | {label} | {1e3 * e:.4f} | {e / e_true - 1:+.1%} |")
+            print("\n".join(loop_rows[-len(cases) - 1:]), flush=True)
     print()
     print("\n".join(rows))
     if args.loop:

@@ -12,6 +12,7 @@ Data flows one way, and the subpackages show it::
 * :mod:`flexitraj.reference`: the reference trajectory ``q°, θ°, ξ°, u°``;
 * :mod:`flexitraj.control`: the control laws, one class each, and their registry;
 * :mod:`flexitraj.simulation`: the closed loop on the true robot (own plant, MuJoCo);
+* :mod:`flexitraj.identification`: the springs' stiffness and damping from measured motion;
 * :mod:`flexitraj.export`: URDF and MJCF out;
 * :mod:`flexitraj.analysis`: metrics and tables;
 * :mod:`flexitraj.results`, :mod:`flexitraj.plots`, :mod:`flexitraj.sweep`,
@@ -28,6 +29,7 @@ from flexitraj.reference.trajectory import Reference, ReferenceSample
 from flexitraj.control.controller import Controller, sampling_margin
 from flexitraj.control.lqr import TVLQR, tvlqr
 from flexitraj.simulation.simulator import Push, Simulation, simulate
+from flexitraj.identification import IdentificationResult, Measurements, excite, identify
 from flexitraj.export.mjcf import to_mjcf
 from flexitraj.results.run import load, save
 
@@ -40,4 +42,5 @@ __all__ = [
     "Reference", "ReferenceSample", "Task", "build_model", "load", "load_problem", "load_robot",
     "save", "synthesize", "simulate", "Simulation", "Push", "Controller", "sampling_margin",
     "to_mjcf", "load_urdf", "TVLQR", "tvlqr", "__version__",
+    "excite", "identify", "IdentificationResult", "Measurements",
 ]

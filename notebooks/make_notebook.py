@@ -50,6 +50,7 @@ reference built from a wrong estimate of the elasticity.
 | `ESTIMATES` | `FLEXITRAJ_NB_ESTIMATES` (comma list) | `reference.elasticity_estimate` values |
 | `RESULTS` | `FLEXITRAJ_NB_RESULTS` | a `flexitraj compare` run folder to load instead of optimising |
 | `VERBOSE` | `FLEXITRAJ_NB_VERBOSE` (0/1) | IPOPT progress of the two main references |
+| | `FLEXITRAJ_NB_IDENT_DURATION` | seconds of excitation of the identification section (4) |
 | | `FLEXITRAJ_NB_SUMMARY` | if set, the last cell writes a JSON summary there |
 
 **Results kept in variables** (for further work in the notebook):
@@ -66,7 +67,10 @@ reference built from a wrong estimate of the elasticity.
   `zmp_error_max` [m], `q_error_max` [rad], `zmp_error_rms` [m], `zmp_excursion_max` [m],
   `success`;
 * `laws_study` — DataFrame, one row per control law × reference × estimate: the columns
-  of `laws.csv` (`law`, `reference`, `estimate`, `max_zmp_error_m`, ...).
+  of `laws.csv` (`law`, `reference`, `estimate`, `max_zmp_error_m`, ...);
+* `run`, `ident`, `identification` — the excitation run, the identification result and a
+  DataFrame of the elastic references built with the true, identified and nominal
+  springs (index `built with`; `zmp_error_max` [m], `q_error_max` [rad]).
 
 pandas is needed by this notebook only (`pip install pandas`).
 """)
@@ -365,6 +369,45 @@ display(study_figure(estimate_study, "estimate", "elasticity estimate (C, Bxi) /
 """)
 
 md(r"""
+## Identifying the springs
+
+The elastic reference needs `C` and `Bxi`. Here the true robot's springs are 10 % stiffer
+and 20 % more damped than the problem file says (the file is a nominal guess). flexitraj
+excites them about the standing posture (a multisine of the motor references, the ZMP
+kept inside the foot), records the encoders with 1e-5 rad of noise and the voltages,
+identifies `C` and `Bxi` by least squares on the motor equation (`flexitraj excite` and
+`flexitraj identify` do the same from the command line), and builds the elastic
+reference from the identified values (a joint not identified keeps the file's value).
+Each reference is tracked by the true robot. docs/identification.md has the method and
+the accuracy tables.
+""")
+
+code(r"""
+from flexitraj.identification import excite, identify
+
+IDENT_DURATION = float(_env("FLEXITRAJ_NB_IDENT_DURATION") or 4.0)
+t0 = time.perf_counter()
+truth = dataclasses.replace(problem, robot=problem.robot.with_joints([
+    dataclasses.replace(j, stiffness=1.1 * j.stiffness, damping=1.2 * j.damping)
+    if j.elastic else j for j in problem.robot.joints]))
+run = excite(truth, duration=IDENT_DURATION, noise=1e-5)
+ident = identify(problem, run.measurements, method="ls-motor")
+display(Markdown(run.message + ". " + ident.message + "\n\n" + ident.table()))
+display(plots.plot_identification(ident))
+ident_rows = []
+for label, robot in (("true values", truth.robot), ("identified", ident.robot(problem.robot)),
+                     ("nominal (file)", problem.robot)):
+    ref = ft.synthesize(truth, reference="elastic", intervals=N, warm_start=refs["rigid"],
+                        estimate_model=ft.build_model(robot))
+    m = tracking_metrics(ref, simulate(truth, ref), foot=problem.robot.foot)
+    ident_rows.append({"built with": label, "zmp_error_max": m["zmp_error_max"],
+                       "q_error_max": m["q_error_max"]})
+identification = pd.DataFrame(ident_rows).set_index("built with")
+timings["identification"] = time.perf_counter() - t0
+identification
+""")
+
+md(r"""
 ## On a real floor (MuJoCo)
 
 The same two references, tracked by the robot standing on a floor in MuJoCo
@@ -491,6 +534,11 @@ summary = {
     "sensitivity": {"columns": list(sensitivity.columns), "rows": _records(sensitivity)},
     "estimate_study": {"columns": list(estimate_study.columns), "rows": _records(estimate_study)},
     "laws_study": {"columns": list(laws_study.columns), "rows": _records(laws_study)},
+    "identification": {"joints": {j.joint: {"stiffness": j.stiffness, "damping": j.damping,
+                                            "identified": j.identified} for j in ident.joints},
+                       "true": {j.name: {"stiffness": j.stiffness, "damping": j.damping}
+                                for j in truth.robot.joints if j.elastic},
+                       "zmp_error_max": identification["zmp_error_max"].to_dict()},
     "timings": {k: float(v) for k, v in timings.items()},
 }
 if SUMMARY:

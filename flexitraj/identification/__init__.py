@@ -19,6 +19,8 @@ from flexitraj.identification.excitation import Excitation, multisine, standing_
 from flexitraj.identification.fit import identify
 from flexitraj.identification.measurements import Measurements, from_simulation, load_measurements
 from flexitraj.identification.result import METHODS, IdentificationResult, JointEstimate
+from flexitraj.identification.session import ExcitationRun, excite
 
-__all__ = ["Excitation", "IdentificationResult", "JointEstimate", "METHODS", "Measurements",
-           "from_simulation", "identify", "load_measurements", "multisine", "standing_posture"]
+__all__ = ["Excitation", "ExcitationRun", "IdentificationResult", "JointEstimate", "METHODS",
+           "Measurements", "excite", "from_simulation", "identify", "load_measurements",
+           "multisine", "standing_posture"]

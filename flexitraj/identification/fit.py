@@ -10,7 +10,8 @@ from flexitraj.description.types import Problem
 from flexitraj.errors import ProblemError
 from flexitraj.identification.least_squares import least_squares
 from flexitraj.identification.measurements import Measurements, check
-from flexitraj.identification.result import MAX_RELATIVE_STD, METHODS, IdentificationResult
+from flexitraj.identification.result import (MAX_DAMPING_RELATIVE_STD, MAX_RELATIVE_STD,
+                                             METHODS, IdentificationResult)
 from flexitraj.identification.signals import CUTOFF, prepare
 from flexitraj.model.cache import cached_model
 
@@ -98,7 +99,9 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
                f"from {joints[0].rows} rows ({len(data.t)} samples, filter {cutoff:g} Hz, "
                f"rows every {s.decimation} samples)")
     if missing:
-        message += (f"; not identified (relative std above {MAX_RELATIVE_STD:.0%} or C <= 0): "
+        message += (f"; not identified (C's relative std above {MAX_RELATIVE_STD:.0%}, Bxi's "
+                    f"above {MAX_DAMPING_RELATIVE_STD:.0%}, a value <= 0, or the deflection "
+                    "within ten times its noise): "
                     f"{', '.join(missing)}")
     return IdentificationResult(method=method, status=status, message=message,
                                 joints=tuple(joints), fits=fits, cutoff=float(cutoff),

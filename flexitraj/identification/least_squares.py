@@ -23,7 +23,7 @@ from __future__ import annotations
 import numpy as np
 
 from flexitraj.errors import ProblemError
-from flexitraj.identification.result import MAX_RELATIVE_STD, JointEstimate
+from flexitraj.identification.result import JointEstimate, well_determined
 from flexitraj.identification.signals import Signals
 
 #: a joint whose filtered deflection's standard deviation is below this many times its
@@ -97,7 +97,7 @@ def estimate_joint(name: str, jtype: str, equation: str, xi, dxi, P, C0: float, 
     fit = 1.0 - float(r @ r) / den if den > 0 else float("nan")
     # errors in the regressor bias C towards zero by about (noise / signal)² of xi
     snr = np.std(phi[:, 0]) / noise if noise > 0 else np.inf
-    ok = C > 0 and sd[0] <= MAX_RELATIVE_STD * abs(C) and snr >= MIN_SIGNAL_TO_NOISE
+    ok = well_determined(C, sd[0], Bxi, sd[1]) and snr >= MIN_SIGNAL_TO_NOISE
     est = JointEstimate(joint=name, type=jtype, equation=equation, stiffness=C, damping=Bxi,
                         stiffness_std=float(sd[0]), damping_std=float(sd[1]),
                         nominal_stiffness=float(C0), nominal_damping=float(B0),

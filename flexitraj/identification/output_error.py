@@ -13,8 +13,9 @@ the AE motor angles over the noise, and continuity joins the intervals::
     min  sum_k |y(x_k) - y_k|² / σ²      s.t.  s_{i+1} = Φ_M(s_i; C, Bxi, s)
 
 solved by Gauss–Newton: each step is the equality-constrained linear least squares of
-the linearized residuals (the sparse KKT system, solved by LU), with a step halved
-until the merit ``cost + ρ |continuity|₁`` decreases. The sensitivities are the RK4
+the linearized residuals (the sparse KKT system, solved by LU), shortened so that no
+parameter changes by more than :data:`MAX_STEP` of itself and stays positive, then
+halved until the merit ``cost + ρ |continuity|₁`` decreases. The sensitivities are the RK4
 variational equations of the CasADi Jacobian of the dynamics (compiled to C, evaluated
 on every interval at once), with the Jacobian of each substep's start held over the substep (one
 Jacobian and four rates per substep): the Gauss–Newton direction is then off by the
@@ -34,11 +35,13 @@ import time
 import casadi as ca
 import numpy as np
 
-from flexitraj.identification.result import MAX_RELATIVE_STD, JointEstimate
+from flexitraj.identification.result import JointEstimate, well_determined
 from flexitraj.identification.signals import derivatives, encoder_noise, lowpass
 
 #: default shooting interval [s]
 INTERVAL = 0.05
+#: the largest relative change of a parameter in one Gauss–Newton step
+MAX_STEP = 0.5
 #: default length of the data fitted [s] (the middle of the run): the sensitivities
 #: cost one Jacobian of the dynamics per RK4 stage and sample
 WINDOW = 1.5
@@ -239,7 +242,8 @@ def output_error(problem, data, *, model, start, mass_scale: bool = False,
     Cout[n:, 2 * n:2 * n + model.n_theta] = np.eye(model.n_theta)
 
     def evaluate(S, p):
-        X, D = _simulate(sens, S, Ub, p, substeps, dt)
+        with np.errstate(over="ignore", invalid="ignore"):   # a diverging trial step
+            X, D = _simulate(sens, S, Ub, p, substeps, dt)
         R = (X[:, :Mi] @ Cout.T - Yb[:, :Mi]) / sigma          # (Ns, Mi, ny)
         defect = X[:-1, Mi] - S[1:]                            # (Ns - 1, nx)
         return X, D, R, defect
@@ -308,13 +312,14 @@ def output_error(problem, data, *, model, start, mass_scale: bool = False,
         rho_m = max(rho_m, 2.0 * float(np.max(np.abs(lam))) if lam.size else 1.0)
         sd = _parameter_std(lu, K.shape[0], Ns * nx, npar, pref, R, nx)
         c0, v0 = merit(R, defect, rho_m)
-        step = 1.0
-        for _ in range(8):
+        # a trust region: no parameter moves by more than MAX_STEP of itself at once
+        step = min(1.0, MAX_STEP / max(float(np.max(np.abs(dp) / np.abs(p))), 1e-300))
+        for _ in range(12):
             S1, p1 = S + step * dS, p + step * dp
-            if np.all(p1[:ne] > 0):
+            if np.all(p1 > 0):
                 X1, D1, R1, d1 = evaluate(S1, p1)
                 c1, v1 = merit(R1, d1, rho_m)
-                if np.isfinite(c1) and c1 + v1 <= c0 + v0 + 1e-12 * (c0 + 1):
+                if np.isfinite(c1 + v1) and c1 + v1 <= c0 + v0 + 1e-12 * (c0 + 1):
                     break
             step *= 0.5
         else:
@@ -342,7 +347,7 @@ def output_error(problem, data, *, model, start, mass_scale: bool = False,
         C, Bx = float(p[k]), float(p[ne + k])
         r = resid[:, :, i].reshape(-1)
         den = float(np.sum((meas[:, i] - meas[:, i].mean()) ** 2))
-        ok = status == "ok" and C > 0 and sd[k] <= MAX_RELATIVE_STD * C
+        ok = status == "ok" and well_determined(C, sd[k], Bx, sd[ne + k])
         joints.append(JointEstimate(
             joint=nm, type=model.types[i], equation="output-error", stiffness=C, damping=Bx,
             stiffness_std=float(sd[k]), damping_std=float(sd[ne + k]),

@@ -10,9 +10,11 @@ import numpy as np
 #: the methods of :func:`flexitraj.identification.identify`
 METHODS = ("ls-joint", "ls-motor", "output-error")
 
-#: a joint whose stiffness estimate has a relative standard deviation above this is
-#: reported as not identified (``JointEstimate.identified`` False)
-MAX_RELATIVE_STD = 0.2
+#: a joint whose stiffness estimate has a relative standard deviation above this, or
+#: whose damping estimate has one above :data:`MAX_DAMPING_RELATIVE_STD`, is reported
+#: as not identified (``JointEstimate.identified`` False)
+MAX_RELATIVE_STD = 0.02
+MAX_DAMPING_RELATIVE_STD = 0.25
 
 
 @dataclass(frozen=True)
@@ -38,8 +40,8 @@ class JointEstimate:
         ``1 - |residual|² / |measured - mean|²`` of the fitted quantity (1: perfect).
     rows : int
     identified : bool
-        The estimate is positive and its relative standard deviation is at most
-        :data:`MAX_RELATIVE_STD`.
+        The estimates are positive and their relative standard deviations at most
+        :data:`MAX_RELATIVE_STD` (C) and :data:`MAX_DAMPING_RELATIVE_STD` (Bxi).
     """
 
     joint: str
@@ -55,6 +57,12 @@ class JointEstimate:
     fit_ratio: float
     rows: int
     identified: bool
+
+
+def well_determined(C: float, C_std: float, B: float, B_std: float) -> bool:
+    """Whether estimates ``C, Bxi`` with these standard deviations count as identified."""
+    return bool(C > 0 and B > 0 and C_std <= MAX_RELATIVE_STD * C
+                and B_std <= MAX_DAMPING_RELATIVE_STD * B)
 
 
 @dataclass(frozen=True, eq=False)

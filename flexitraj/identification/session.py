@@ -34,7 +34,8 @@ class ExcitationRun:
     excitation : Excitation
         The motion commanded.
     scale : float
-        The factor the designed amplitudes were scaled by to keep the bounds.
+        The factor the balanced amplitudes were scaled by to keep the bounds (before each
+        motor's cap).
     bound : str
         What limits the amplitude (e.g. "the ZMP").
     status : {"ok", "failed"}
@@ -134,8 +135,10 @@ def excite(problem: Problem, *, plant: str = "flexitraj", duration: float = 4.0,
     elif out is not None:
         message = f"the ZMP left the foot at t = {out:.4g} s on the {plant} plant"
     else:
+        pk = exc.peaks()
         message = (f"{duration:g} s of excitation on the {plant} plant ({len(sim.t)} samples "
-                   f"of {sim.dt * 1e3:g} ms), amplitude x {scale:.3g} (bounded by {bound})")
+                   f"of {sim.dt * 1e3:g} ms), motor peaks {1e3 * pk.min():.3g}-"
+                   f"{1e3 * pk.max():.3g} mrad (bounded by {bound})")
     m = from_simulation(sim, noise=noise, quantization=quantization, seed=seed + 1,
                         wrench=wrench, info={"problem": problem.name,
                                              "problem_sha256": problem.sha256,

@@ -46,6 +46,7 @@ def summary(tmp_path_factory):
            "FLEXITRAJ_NB_SCALES": ",".join(map(str, SCALES)),
            "FLEXITRAJ_NB_ESTIMATES": ",".join(map(str, ESTIMATES)),
            "FLEXITRAJ_NB_VERBOSE": "0",
+           "FLEXITRAJ_NB_IDENT_DURATION": "2.0",
            "FLEXITRAJ_NB_SUMMARY": str(out)}
     mp = pytest.MonkeyPatch()
     for k, v in env.items():
@@ -183,3 +184,19 @@ def test_laws_study(summary):
         if r["law"] == "pd" and r["reference"] == "elastic":
             assert r["max_zmp_error_m"] == pytest.approx(est[r["estimate"]]["zmp_error_max"],
                                                          rel=1e-12)
+
+
+def test_identification_loop(summary):
+    """The springs identified from 2 s of excitation (noise 1e-5 rad) are the true ones
+    (10 % stiffer, 20 % more damped than the file) where identified; the elastic
+    reference built with them tracks as well as the one built with the true values,
+    better than the one built with the file's."""
+    ident = summary["identification"]
+    true = ident["true"]
+    found = [nm for nm, j in ident["joints"].items() if j["identified"]]
+    assert {"r_knee", "r_hip_y"} <= set(found)
+    for nm in found:
+        assert ident["joints"][nm]["stiffness"] == pytest.approx(true[nm]["stiffness"], rel=0.01)
+    zmp = ident["zmp_error_max"]
+    assert zmp["identified"] <= 1.1 * zmp["true values"]
+    assert zmp["identified"] < zmp["nominal (file)"]

@@ -185,3 +185,40 @@ def test_measurements_round_trip_and_noise(tmp_path, pendulum_run):
     back = load_measurements(m.save(tmp_path / "m.npz"))
     np.testing.assert_array_equal(back.q, m.q)
     assert back.noise == 1e-4 and back.joint_names == m.joint_names
+
+
+def _scaled_masses(problem, factor):
+    robot = problem.robot.with_joints([dataclasses.replace(j, mass=j.mass * factor,
+                                                           inertia=np.asarray(j.inertia) * factor)
+                                       for j in problem.robot.joints])
+    return dataclasses.replace(problem, robot=robot)
+
+
+def test_output_error_and_a_wrong_mass():
+    """1e-5 rad of encoder noise on the pendulum: output error recovers C and Bxi within
+    its standard deviations. With the link mass 5 % too high in the model, the joint
+    equation's C and Bxi are 5 % high (P scales with the mass), the motor equation's are
+    not, output error's are biased unless it fits the mass factor, which then comes out
+    1 / 1.05."""
+    true = ft.load_problem(PENDULUM, overrides=[f"joints.hinge.stiffness={C_TRUE}",
+                                                f"joints.hinge.damping={B_TRUE}"])
+    run = excite(true, duration=2.0, noise=1e-5, seed=5)
+    problem = ft.load_problem(PENDULUM)
+    oe = identify(problem, run.measurements, method="output-error")
+    est = oe.estimate("hinge")
+    assert oe.success and oe.iterations >= 1 and est.equation == "output-error"
+    assert abs(est.stiffness - C_TRUE) < 4 * est.stiffness_std
+    assert abs(est.damping - B_TRUE) < 4 * est.damping_std
+    assert est.stiffness_std < 1e-3 * C_TRUE
+    heavy = _scaled_masses(problem, 1.05)
+    joint = identify(heavy, run.measurements, method="ls-joint").estimate("hinge")
+    motor = identify(heavy, run.measurements, method="ls-motor").estimate("hinge")
+    assert joint.stiffness / C_TRUE == pytest.approx(1.05, abs=2e-3)
+    assert joint.damping / B_TRUE == pytest.approx(1.05, abs=2e-2)
+    assert motor.stiffness / C_TRUE == pytest.approx(1.0, abs=5e-3)
+    biased = identify(heavy, run.measurements, method="output-error").estimate("hinge")
+    assert abs(biased.stiffness / C_TRUE - 1) > 0.01
+    free = identify(heavy, run.measurements, method="output-error", mass_scale=True)
+    assert free.mass_scale == pytest.approx(1 / 1.05, rel=1e-3)
+    assert free.estimate("hinge").stiffness == pytest.approx(C_TRUE, rel=1e-3)
+    assert free.estimate("hinge").damping == pytest.approx(B_TRUE, rel=1e-2)
