@@ -54,6 +54,18 @@ def errors(res, true_robot):
     return len(ok), len(res.joints), dc, db, [j.joint for j in res.joints if not j.identified]
 
 
+def joint_rows(name, method, res, true_robot) -> list[str]:
+    """One Markdown row per elastic joint: its errors and standard deviations."""
+    truth = {j.name: j for j in true_robot.joints}
+    out = []
+    for j in res.joints:
+        C, B = truth[j.joint].stiffness, truth[j.joint].damping
+        out.append(f"| {name} | {method} | {j.joint} | {j.stiffness / C - 1:+.2%} | "
+                   f"{j.stiffness_std / C:.2%} | {j.damping / B - 1:+.2%} | "
+                   f"{j.damping_std / B:.2%} | {'yes' if j.identified else 'no'} |")
+    return out
+
+
 def zmp_error(problem, ref, plant):
     import flexitraj as ft
     sim = ft.simulate(problem, ref, plant=plant)
@@ -72,6 +84,8 @@ def main(argv=None) -> int:
     ap.add_argument("--truth", nargs=2, type=float, default=[1.1, 1.2], metavar=("C", "B"),
                     help="the true robot's C and Bxi over the problem file's [1.1 1.2]")
     ap.add_argument("--loop", action="store_true")
+    ap.add_argument("--per-joint", action="store_true",
+                    help="also each joint's errors (the first noise level, masses as written)")
     ap.add_argument("--markdown", action="store_true")
     args = ap.parse_args(argv)
 
@@ -87,6 +101,7 @@ def main(argv=None) -> int:
             "|---|---:|---|---|---:|---:|---:|---:|---:|---|"]
     loop_rows = ["| problem | reference built with | max \\|ZMP − ZMP°\\| [mm] | vs true |",
                  "|---|---|---:|---:|"]
+    per_joint = []
     for name in args.problems:
         problem = ft.load_problem(ROOT / "problems" / f"{name}.toml")
         truth = dataclasses.replace(problem, robot=true_robot(problem.robot, *args.truth))
@@ -113,6 +128,8 @@ def main(argv=None) -> int:
                     print(row, f"[{res.status}]", flush=True)
                     if method == "output-error" and mass == 0 and best is None:
                         best = res
+                    if args.per_joint and mass == 0 and noise == args.noise[0]:
+                        per_joint.append(joint_rows(name, method, res, truth.robot))
         if args.loop:
             from flexitraj.model.cache import cached_model
             rigid = ft.synthesize(truth, reference="rigid")
@@ -134,6 +151,12 @@ def main(argv=None) -> int:
     if args.loop:
         print()
         print("\n".join(loop_rows))
+    if per_joint:
+        print()
+        print("| problem | method | joint | ΔC/C | σ_C/C | ΔBξ/Bξ | σ_Bξ/Bξ | identified |")
+        print("|---|---|---|---:|---:|---:|---:|---|")
+        for rows_ in per_joint:
+            print("\n".join(rows_))
     return 0
 
 
