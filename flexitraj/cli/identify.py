@@ -56,11 +56,15 @@ def identify(args) -> int:
     try:
         res = run_identification(problem, data, method=args.method, cutoff=args.cutoff,
                                  shift=not args.no_shift, mass_scale=args.mass_scale,
-                                 verbose=not args.quiet)
+                                 window=args.window, verbose=not args.quiet)
     except ProblemError as exc:
-        if exc.file is None and exc.field not in ("method", "mass_scale", "cutoff"):
+        if exc.file is None and exc.field not in ("method", "mass_scale", "cutoff", "window"):
             exc = exc.with_file(str(folder / "measurements.npz"))
         raise exc from None
+    if res.status == "failed":         # nothing written: no value is identified
+        print(res.table())
+        print(f"flexitraj: failed: {res.message} (status: {res.status})", file=sys.stderr)
+        return EXIT_FAILED
     out = Path(args.out) if args.out else folder / f"identified-{res.method}.toml"
     _write_atomic(out, res.toml(source=f"{problem.name}, {data.duration:.3g} s of data"))
     figures = []
@@ -74,9 +78,6 @@ def identify(args) -> int:
     if res.mass_scale != 1.0:
         print(f"link mass scale {res.mass_scale:.5g} ± {res.mass_scale_std:.2g}")
     print(f"wrote {out}" + "".join(f", {f}" for f in figures))
-    if res.status == "failed":
-        print(f"flexitraj: failed: {res.message} (status: {res.status})", file=sys.stderr)
-        return EXIT_FAILED
     if res.overrides():
         print("use them with: " + " ".join(f"--set {o}" for o in res.overrides()))
     return EXIT_OK

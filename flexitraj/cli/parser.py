@@ -210,6 +210,8 @@ def add_identification_parsers(problem_cmd, plant_opt) -> None:
                    help="no half-sample shift of the zero-order-hold voltages (biased)")
     c.add_argument("--mass-scale", action="store_true",
                    help="output error: also fit one factor on the link masses")
+    c.add_argument("--window", type=float, default=1.5, metavar="S",
+                   help="output error: the seconds of data fitted, the middle of the run [1.5]")
     c.add_argument("--out", metavar="FILE",
                    help="the TOML snippet to write [RUN/identified-METHOD.toml]")
     c.add_argument("--no-figures", action="store_true", help="no figures")

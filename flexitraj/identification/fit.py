@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from flexitraj.description.types import Problem
 from flexitraj.errors import ProblemError
 from flexitraj.identification.least_squares import least_squares
@@ -70,6 +72,9 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
     if method not in METHODS:
         raise ProblemError(f"expected one of {', '.join(METHODS)}, got {method!r}",
                            field="method")
+    if window is not None and not (np.isfinite(window) and window > 0):
+        raise ProblemError(f"expected a positive number of seconds, got {window!r}",
+                           field="window")
     model = model or cached_model(problem.robot)
     if not any(t in ("AE", "LE") for t in model.types):
         raise ProblemError("the robot has no elastic joint (AE or LE) to identify",

@@ -46,7 +46,7 @@ MAX_STEP = 0.5
 #: cost one Jacobian of the dynamics per RK4 stage and sample
 WINDOW = 1.5
 #: Gauss–Newton stops when no parameter moves by more than this many of its standard
-#: deviations (and the intervals join to 1 % of the noise)
+#: deviations (and the intervals join to 10 % of the noise)
 STEP_TOLERANCE = 1e-2
 
 
@@ -248,12 +248,22 @@ def output_error(problem, data, *, model, start, mass_scale: bool = False,
         defect = X[:-1, Mi] - S[1:]                            # (Ns - 1, nx)
         return X, D, R, defect
 
+    pos = np.r_[np.arange(n), 2 * n + np.arange(model.n_theta)]
+    vel = np.setdiff1d(np.arange(nx), pos)
+
+    def joined(defect) -> bool:
+        """Whether the intervals join: the defects' effect on the next interval's angles
+        (the angle defect plus the rate defect over an interval) below 10 % of the noise."""
+        d = np.abs(defect)
+        return float(np.max(d[:, pos]) + Mi * dt * np.max(d[:, vel])) < 0.1 * sigma
+
     def merit(R, defect, rho):
         return float(np.sum(R ** 2)), float(rho * np.sum(np.abs(defect)))
 
     X, D, R, defect = evaluate(S, p)
     rho_m = 1.0
     status, message, it = "failed", "", 0
+    last_rel = np.inf
     for it in range(1, max_iterations + 1):
         # the linearized problem: min |R + Js ds_i + Jp dp|² s.t. A_i ds_i + B_i dp - ds_{i+1} = -d_i
         Jx = np.einsum("yx,bkxz->bkyz", Cout, D[:, :Mi]) / sigma   # (Ns, Mi, ny, nx + np)
@@ -323,14 +333,22 @@ def output_error(problem, data, *, model, start, mass_scale: bool = False,
                     break
             step *= 0.5
         else:
-            message = "no step decreased the merit function"
+            # at the noise floor the merit no longer decreases measurably: converged if
+            # the last step was already statistically insignificant
+            if last_rel < 10 * STEP_TOLERANCE and joined(defect):
+                status = "ok"
+                message = (f"converged in {it - 1} Gauss–Newton iterations (no further "
+                           "decrease of the merit)")
+            else:
+                message = "no step decreased the merit function"
             break
         S, p, X, D, R, defect = S1, p1, X1, D1, R1, d1
         rel = float(np.max(np.abs(step * dp) / np.maximum(sd, 1e-300)))
+        last_rel = rel
         if verbose:
             print(f"  output error {it:2d}: cost {c1:.6g}, continuity "
                   f"{np.max(np.abs(defect)):.2e}, step {step:g}, max |dp|/std {rel:.2e}")
-        if rel < STEP_TOLERANCE and np.max(np.abs(defect)) < 1e-2 * sigma + 1e-12:
+        if rel < STEP_TOLERANCE and joined(defect):
             status = "ok"
             message = f"converged in {it} Gauss–Newton iterations"
             break
