@@ -32,8 +32,8 @@ def excite(args) -> int:
                          noise=args.noise, quantization=args.quantization,
                          wrench=args.wrench, seed=args.seed, zmp_margin=args.zmp_margin)
     if not run.success:
-        print(f"flexitraj: failed: {run.message} (status: {run.simulation.status})",
-              file=sys.stderr)
+        status = run.simulation.status if not run.simulation.success else "zmp_outside"
+        print(f"flexitraj: failed: {run.message} (status: {status})", file=sys.stderr)
         return EXIT_FAILED
     run.save(out, force=args.force)
     s = run.summary
