@@ -92,7 +92,7 @@ def main(argv=None) -> int:
     import flexitraj as ft
     from flexitraj.identification import identify
     from flexitraj.identification.measurements import from_simulation
-    from flexitraj.identification.session import excite
+    from flexitraj.identification.experiment import excite
 
     print(f"# {cpu_name()}, load {load_average()}; {args.plant}, {args.duration:g} s of "
           f"excitation at the control rate; output error on the middle {args.window:g} s")

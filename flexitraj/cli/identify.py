@@ -21,7 +21,7 @@ def _numbers(text: str, option: str, count: int) -> tuple[float, ...]:
 
 
 def excite(args) -> int:
-    from flexitraj.identification.session import excite as run_excitation
+    from flexitraj.identification.experiment import excite as run_excitation
     problem = load_problem(args.problem, overrides=args.overrides)
     out = Path(args.out)
     if out.exists() and not args.force:

@@ -13,13 +13,13 @@
 * :mod:`~flexitraj.identification.result`: :class:`IdentificationResult`,
   :class:`JointEstimate`, the TOML snippet;
 * :mod:`~flexitraj.identification.fit`: :func:`identify`;
-* :mod:`~flexitraj.identification.session`: :func:`excite` (design, run, record).
+* :mod:`~flexitraj.identification.experiment`: :func:`excite` (design, run, record).
 """
 from flexitraj.identification.excitation import Excitation, multisine, standing_posture
 from flexitraj.identification.fit import identify
 from flexitraj.identification.measurements import Measurements, from_simulation, load_measurements
 from flexitraj.identification.result import METHODS, IdentificationResult, JointEstimate
-from flexitraj.identification.session import ExcitationRun, excite
+from flexitraj.identification.experiment import ExcitationRun, excite
 
 __all__ = ["Excitation", "ExcitationRun", "IdentificationResult", "JointEstimate", "METHODS",
            "Measurements", "excite", "from_simulation", "identify", "load_measurements",

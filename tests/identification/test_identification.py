@@ -16,7 +16,7 @@ import flexitraj as ft
 from flexitraj.cli import parser as cli
 from flexitraj.identification import from_simulation, identify, load_measurements
 from flexitraj.identification.measurements import Measurements
-from flexitraj.identification.session import excite
+from flexitraj.identification.experiment import excite
 from flexitraj.identification.signals import derivatives, encoder_noise, zoh_shift
 
 from paths import PROBLEMS
