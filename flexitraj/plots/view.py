@@ -1194,7 +1194,8 @@ def view(source=None, *, reference=None, simulation=None, runs=None, problem=Non
 
 # --------------------------------------------------------------------- a headless browser
 #: names of the browser's program looked up on PATH (after ``$FLEXITRAJ_BROWSER``)
-BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable")
+BROWSERS = ("chromium", "chromium-headless-shell", "chromium-browser", "google-chrome",
+            "google-chrome-stable")
 
 
 def find_browser() -> str | None:
