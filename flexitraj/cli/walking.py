@@ -222,6 +222,7 @@ def simulate_walk_command(args, problem) -> int:
               info={"command": _command(args), "plant": sim.plant, "law": sim.law,
                     "table_markdown": table}, problem=problem)
     path = save(run, folder, problem=problem, force=args.force)
+    _walk_view(path, args, problem, {f"{ref.kind} walk": ref})
     print(f"saved {path}" + ("" if sim.success else " (closed loop failed)"))
     if not sim.success:
         print(f"flexitraj: failed: the walk's closed loop {sim.status}: {sim.message}",
@@ -278,12 +279,23 @@ def compare_walk(args, problem) -> int:
         for k in refs:
             _publish_staged(stage / runs[k].name, runs[k], args.force)
         _publish_staged(inner, folder, args.force)
+        _walk_view(folder, args, problem, refs)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     print(table)
     print(f"compare finished in {time.perf_counter() - t0:.1f} s; saved {folder} "
           f"(and {', '.join(str(v) for v in runs.values())})")
     return EXIT_OK
+
+
+def _walk_view(folder, args, problem, refs: dict) -> None:
+    """The 3D view of the walks ``refs`` (``{label: walk}``, each on its footsteps) in
+    ``folder/view.html``, as the half step's runs write theirs (``--no-view``: none)."""
+    from flexitraj.cli.commands import _write_view
+    if len(refs) == 1:
+        _write_view(folder, args, problem, reference=next(iter(refs.values())))
+    else:
+        _write_view(folder, args, problem, runs={k: (r, None) for k, r in refs.items()})
 
 
 def compare_figures(refs: dict, foot) -> dict:

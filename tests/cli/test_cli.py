@@ -668,6 +668,7 @@ def test_optimize_and_plot_a_walk(capsys, tmp_path):
     assert loop["success"] and loop["closure_residual_max"] < 1e-6
     assert loop["link_error_max"] < 0.05 and loop["touchdown_speed_max"] is not None
     assert "walk_tracking.png" in meta["figures"]
+    assert (tmp_path / "walk13" / "s" / "view.html").stat().st_size > 1e5   # its 3D view
 
 
 @pytest.mark.parametrize("argv", [
