@@ -17,7 +17,8 @@ from flexitraj.errors import (EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED, EXIT_OK
                               SolverError)
 from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root,
                                    _command, _comparison_folders, _mark_failed,
-                                   _publish_staged, _run_folder, _save_failed, _say, _stage)
+                                   _publish_staged, _run_folder, _save_failed, _say, _stage,
+                                   _write_view)
 from flexitraj.cli.identify import excite, identify   # noqa: F401  (the commands)
 
 
@@ -450,26 +451,6 @@ def plot(args) -> int:
         print(f"flexitraj: note: {note}", file=sys.stderr)
     print(f"redrew {len(drawn)} figures in {folder / 'figures'}")
     return EXIT_OK
-
-
-#: the 3D view a half-step run folder holds beside its figures (``--no-view``: none)
-VIEW_FILE = "view.html"
-
-
-def _write_view(folder: Path, args, problem, *, title: str | None = None, **scene) -> None:
-    """The 3D view of a run (:func:`flexitraj.plots.view.view`: ``reference``,
-    ``simulation`` or ``runs``) written to ``folder/view.html``, unless ``--no-view``;
-    without meshcat a progress note instead: the run is complete without its view."""
-    if not getattr(args, "view", True):
-        return
-    try:
-        from flexitraj.plots import view as v
-        page = v.view(problem=problem, out=Path(folder) / VIEW_FILE,
-                      title=title or f"{problem.name}: {Path(folder).name}", **scene)
-    except ImportError as exc:
-        _say(args, f"no 3D view: {exc}")
-        return
-    _say(args, f"3D view: {page.path} ({page.size / 1e6:.1f} MB; --no-view: none)")
 
 
 def _view_scene(rec) -> tuple[list, list, str]:

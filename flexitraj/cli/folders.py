@@ -165,3 +165,23 @@ def _comparison_folders(args, problem, kinds) -> tuple:
             if f.exists():
                 raise FileExistsError(f"run folder exists: {f} (use --force to replace it)")
     return folder, runs
+
+
+#: the 3D view a run folder holds beside its figures (``--no-view``: none)
+VIEW_FILE = "view.html"
+
+
+def _write_view(folder: Path, args, problem, *, title: str | None = None, **scene) -> None:
+    """The 3D view of a run (:func:`flexitraj.plots.view.view`: ``reference``,
+    ``simulation`` or ``runs``) written to ``folder/view.html``, unless ``--no-view``;
+    without meshcat a progress note instead: the run is complete without its view."""
+    if not getattr(args, "view", True):
+        return
+    try:
+        from flexitraj.plots import view as v
+        page = v.view(problem=problem, out=Path(folder) / VIEW_FILE,
+                      title=title or f"{problem.name}: {Path(folder).name}", **scene)
+    except ImportError as exc:
+        _say(args, f"no 3D view: {exc}")
+        return
+    _say(args, f"3D view: {page.path} ({page.size / 1e6:.1f} MB; --no-view: none)")

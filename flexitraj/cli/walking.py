@@ -10,7 +10,7 @@ import zipfile
 
 from flexitraj.cli.folders import (_both_references, _check_free, _check_results_root, _command,
                                    _comparison_folders, _publish_staged, _run_folder,
-                                   _save_failed, _say, _stage)
+                                   _save_failed, _say, _stage, _write_view)
 from flexitraj.description.validate import check_elastic_reference
 from flexitraj.model.cache import cached_model
 from flexitraj.errors import EXIT_FAILED, EXIT_OK, ProblemError, SolverError
@@ -291,7 +291,6 @@ def compare_walk(args, problem) -> int:
 def _walk_view(folder, args, problem, refs: dict) -> None:
     """The 3D view of the walks ``refs`` (``{label: walk}``, each on its footsteps) in
     ``folder/view.html``, as the half step's runs write theirs (``--no-view``: none)."""
-    from flexitraj.cli.commands import _write_view
     if len(refs) == 1:
         _write_view(folder, args, problem, reference=next(iter(refs.values())))
     else:
