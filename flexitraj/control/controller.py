@@ -75,6 +75,7 @@ import casadi as ca
 import numpy as np
 
 from flexitraj.description.types import Control
+from flexitraj.model.dynamics import armature
 
 #: ``sampling_margin`` warns when a motor runs above this fraction of the limit.
 MARGIN_WARNING = 0.9
@@ -259,14 +260,8 @@ def zmp_sensitivity(model, q, joints, kp) -> np.ndarray:
     rigid-sole sensitivity is the one the correction acts through."""
     q = np.asarray(q, float)
     jn, mn = list(model.joint_names), list(model.motor_names)
-    H = np.array(model.mass_matrix(q), float)
-    arm = np.zeros(model.n)
     ar = np.asarray(model.index_AR, int)
-    for k, nm in enumerate(mn):
-        i = jn.index(nm)
-        if i in ar:
-            arm[i] = model.motor_I[k] / model.motor_S[k]
-    H = H + np.diag(arm)
+    H = np.array(model.mass_matrix(q), float) + np.diag(armature(model))
     # LE joints (a compliant sole) are held: through a free hinge an internal torque
     # cannot reach the ground at once, the spring passes it on over its own mode
     free = np.setdiff1d(np.arange(model.n), np.asarray(model.index_LE, int))

@@ -47,7 +47,7 @@ import casadi as ca
 import numpy as np
 
 from flexitraj.common.cache import LRUCache
-from flexitraj.model.dynamics import ElasticModel, _BoundFunctions, total_wrench
+from flexitraj.model.dynamics import ElasticModel, _BoundFunctions, armature, total_wrench
 
 #: The six directions a closed chain may hold, in the order of the targets.
 ROWS = ("x", "y", "z", "pitch (flat)", "roll (flat)", "yaw")
@@ -59,16 +59,6 @@ and fast against a double support (0.15 s)."""
 
 #: the symbolic functions per (structure, sole, rows, omega): bounded
 _FUNCTIONS = LRUCache(16)
-
-
-def armature(model: ElasticModel) -> np.ndarray:
-    """The rigid motors' reflected inertia ``I / S`` on their joints (n,) [kg m²]: what
-    the forward dynamics add to the link inertia ``H`` on AR joints."""
-    arm = np.zeros(model.n)
-    for k, nm in enumerate(model.motor_names):
-        if not model.motor_is_AE[k]:
-            arm[model.joint_names.index(nm)] = model.motor_I[k] / model.motor_S[k]
-    return arm
 
 
 def _skew(w):
@@ -241,12 +231,18 @@ class ClosedChainModel(ElasticModel):
         springs keep their velocity (a spring passes no impulse)."""
         x = np.array(x, float)
         n = self.n
-        q, dq = x[:n], x[n:2 * n]
+        x[n:2 * n] = self._project(x[:n], x[n:2 * n], rate=True)
+        return x
+
+    def _project(self, q, v, *, rate: bool) -> np.ndarray:
+        """``v - H^-1 J_g^T (J_g H^-1 J_g^T)^-1 r`` at the posture ``q``, ``r = J_g v``
+        (``rate``: a velocity) or ``r = g(q)`` (``v = q``: a Newton step of the posture):
+        the smallest change in the kinetic-energy metric that meets the held rows."""
         H = np.asarray(self.mass_matrix(q), float) + np.diag(armature(self))
         J = self.held_jacobian(q)
         HiJ = np.linalg.solve(H, J.T)
-        x[n:2 * n] = dq - HiJ @ np.linalg.solve(J @ HiJ, J @ dq)
-        return x
+        r = J @ v if rate else self.residual(q)
+        return v - HiJ @ np.linalg.solve(J @ HiJ, r)
 
     def put_down(self, x, *, tol: float = 1e-12, max_iter: int = 20) -> np.ndarray:
         """The state (nx,) with its posture brought onto the held rows (``g(q) = 0``) by the
@@ -266,11 +262,7 @@ class ClosedChainModel(ElasticModel):
             g = self.residual(x[:n])
             if np.max(np.abs(g)) < tol:
                 return x
-            q = x[:n]
-            H = np.asarray(self.mass_matrix(q), float) + np.diag(armature(self))
-            J = self.held_jacobian(q)
-            HiJ = np.linalg.solve(H, J.T)
-            x[:n] = q - HiJ @ np.linalg.solve(J @ HiJ, g)
+            x[:n] = self._project(x[:n], x[:n], rate=False)
         if np.max(np.abs(self.residual(x[:n]))) < 1e3 * tol:
             return x
         raise SolverError(f"the sole {self.sole!r} cannot be put down on its held rows "

@@ -78,6 +78,16 @@ def total_wrench(w_root, F, point):
     return w
 
 
+def armature(model: "ElasticModel") -> np.ndarray:
+    """The rigid motors' reflected inertia ``I / S`` on their joints (n,) [kg m²]: what
+    the forward dynamics add to the link inertia ``H`` on AR joints."""
+    arm = np.zeros(model.n)
+    for k, nm in enumerate(model.motor_names):
+        if not model.motor_is_AE[k]:
+            arm[model.joint_names.index(nm)] = model.motor_I[k] / model.motor_S[k]
+    return arm
+
+
 def bind_parameters(f: ca.Function, p, sym=ca.MX.sym) -> ca.Function:
     """``f`` with its last input (a parameter vector such as
     :attr:`ElasticModel.parameters`) fixed to the numbers ``p``: by default an MX

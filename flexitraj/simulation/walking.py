@@ -41,7 +41,7 @@ from flexitraj.control.laws import law as get_law
 from flexitraj.description.types import Problem
 from flexitraj.model.cache import cached_model
 from flexitraj.model.closed_chain import ROWS, ClosedChainModel, held_values
-from flexitraj.model.dynamics import zmp_from_wrench
+from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 from flexitraj.reference.trajectory import ReferenceSample
 from flexitraj.simulation.closed_loop import closed_loop
 from flexitraj.simulation.result import WalkSimulation, frozen
@@ -314,9 +314,7 @@ def simulate_walk(problem: Problem, reference, *, initial_state=None, gains=None
             else:
                 Fo = np.asarray(model.evaluate("closure_wrench", Xp[:good], Ug), float)
                 po = np.asarray(model.base.point(q, soles[other]), float).reshape(-1, 3)
-                w_root = w.copy()
-                w_root[:, 0:3] -= Fo[:, 0:3]
-                w_root[:, 3:6] -= Fo[:, 3:6] + np.cross(po, Fo[:, 0:3])
+                w_root = total_wrench(w, -Fo, po)         # both feet's, less the other's
                 rec["residual"][rows[:good]] = np.max(np.abs(
                     np.atleast_2d(model.residual(q))), axis=1)
                 _store_foot(feet[other], rows[:good], Fo, po, Rw, origin)

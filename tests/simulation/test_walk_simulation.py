@@ -23,7 +23,8 @@ from scipy.integrate import solve_ivp
 
 from flexitraj.analysis.walk import walk_tracking_metrics
 from flexitraj.model.cache import cached_model
-from flexitraj.model.closed_chain import ROWS, ClosedChainModel, armature, held_values
+from flexitraj.model.closed_chain import ROWS, ClosedChainModel, held_values
+from flexitraj.model.dynamics import armature
 from flexitraj.ocp.walking import Stances
 from flexitraj.simulation.walking import simulate_walk
 
