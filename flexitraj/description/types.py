@@ -481,6 +481,65 @@ class SimulationOptions:
     """Sliding friction coefficient of the soles on the floor (``plant="mujoco-floor"``)."""
 
 
+PLATFORM_KINDS = ("fixed", "prescribed")
+"""The kinds of support, ``[platform] kind``: an immobile floor, or a support frame that
+moves by a known motion."""
+
+PLATFORM_AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
+"""The coordinates of a prescribed platform motion: translations along the world's x, y,
+z [m], then rotations about x, y, z [rad] (``R = Rz(yaw) Ry(pitch) Rx(roll)``, about the
+platform's ``pivot``)."""
+
+PLATFORM_REFERENCES = ("aware", "blind")
+"""How a reference is planned on a moving platform, ``[platform] reference``: with the
+platform's motion (``"aware"``) or as if the floor were fixed (``"blind"``)."""
+
+
+@dataclass(frozen=True)
+class Sine:
+    """One sine of a platform coordinate: ``amplitude * sin(2 pi frequency t + phase)``
+    (``amplitude`` in m or rad, ``frequency`` in Hz, ``phase`` in rad)."""
+
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The support the stance foot stands on (``[platform]``).
+
+    Attributes
+    ----------
+    kind : str
+        ``"fixed"`` (the default: the immobile floor) or ``"prescribed"``.
+    sines : tuple of (str, tuple of Sine)
+        Per coordinate of :data:`PLATFORM_AXES`, the sines whose sum is its motion.
+    samples : ndarray, shape (m, 7), or None
+        Instead of sines, samples ``t, surge, sway, heave, roll, pitch, yaw`` (s, m, rad)
+        read from ``[platform] samples`` (a CSV file), interpolated by a C² cubic spline.
+    samples_file : str
+        That file's path (for messages and records).
+    pivot : ndarray, shape (3,)
+        The point of the platform frame [m] about which the rotations turn (the ground
+        origin by default; a ship's deck rolls about a point below it).
+    reference : str
+        ``"aware"`` or ``"blind"`` (:data:`PLATFORM_REFERENCES`).
+    """
+
+    kind: str = "fixed"
+    sines: tuple = ()
+    samples: np.ndarray | None = None
+    samples_file: str = ""
+    pivot: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0, 0.0]))
+    reference: str = "aware"
+
+    @property
+    def moving(self) -> bool:
+        """The support moves (``kind != "fixed"``)."""
+        return self.kind != "fixed"
+
+
 @dataclass(frozen=True, eq=False)
 class Problem:
     """A validated problem: a robot plus control, task and solver options.
@@ -520,4 +579,5 @@ class Problem:
     undamped: tuple[tuple[str, str, str | None, str | None, str | None], ...] = field(
         default=(), repr=False)
     solver: SolverOptions = field(default_factory=SolverOptions)
+    platform: Platform = field(default_factory=Platform)
 

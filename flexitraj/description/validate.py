@@ -372,6 +372,16 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
         elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True))
     rf.finish()
 
+    from flexitraj.description.platform import read_platform
+    platform = read_platform(t.sub("platform"), path.parent,
+                             task.duration if task is not None else None)
+    if platform.moving and (task is None or task.kind != "halfstep"):
+        raise ProblemError("a moving platform is supported for a half step only",
+                           file=file, table="platform", field="kind")
+    if platform.moving and solver.name != "ipopt":
+        raise ProblemError("a moving platform is solved with IPOPT only", file=file,
+                           table="solver", field="name")
+
     st = t.sub("simulation")
     st = st if st is not None else _Table({}, file, "simulation")
     simulation = SimulationOptions(
@@ -387,10 +397,13 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
     if robot_hashed:
         h.update(robot_hashed.encode())
     h.update(repr(items).encode())
+    if platform.samples is not None:
+        h.update(np.ascontiguousarray(platform.samples).tobytes())
     return Problem(name=path.stem, file=file, robot=robot, control=control, task=task,
                    transcription=transcription, reference=reference, simulation=simulation,
                    description=description, text=text + ("\n" + robot_text if robot_text else ""),
-                   sha256=h.hexdigest(), overrides=_freeze(items), solver=solver)
+                   sha256=h.hexdigest(), overrides=_freeze(items), solver=solver,
+                   platform=platform)
 
 
 TRUNK_FRAME = "trunk_x"

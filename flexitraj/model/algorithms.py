@@ -278,24 +278,30 @@ def _is_zero(x) -> bool:
     return isinstance(x, (int, float)) and x == 0
 
 
-def _ground_accel(robot: Robot):
-    return ca.vertcat(ca.DM.zeros(3), -ca.DM(robot.gravity))
+def _ground_motion(robot: Robot, base=None):
+    """The ground frame's spatial velocity and acceleration (minus gravity), (6,) each:
+    at rest under the robot's gravity, or ``base`` (12,) of a moving platform
+    (:mod:`flexitraj.model.platform`)."""
+    if base is None:
+        return ca.DM.zeros(6), ca.vertcat(ca.DM.zeros(3), -ca.DM(robot.gravity))
+    return base[0:6], base[6:12]
 
 
-def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=None):
+def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=None, base=None):
     """Recursive Newton–Euler: joint torques (n,) and the spatial force that the
     ground transmits to the robot, ``[n; f]`` in the ground frame about its origin.
 
     ``fext`` (per body, or ``None``): the environment's spatial force on each body, in
     its body frame; ``fext_ground``: the one on the links fixed to the ground, in the
-    ground frame.
+    ground frame; ``base`` (12,): the ground frame's twist and acceleration minus
+    gravity when it moves (``None``: at rest).
     """
     nb = len(bodies.parent)
     v, a, f = [None] * nb, [None] * nb, [None] * nb
-    a0 = _ground_accel(robot)
+    v0, a0 = _ground_motion(robot, base)
     for k in range(nb):
         p, i = bodies.parent[k], bodies.dof[k]
-        vp = ca.DM.zeros(6) if p < 0 else v[p]
+        vp = v0 if p < 0 else v[p]
         ap = a0 if p < 0 else a[p]
         Ib = ca.DM(pack(bodies.inertia[k]))
         extra = [] if i < 0 else [dq[i], ddq[i]]
@@ -303,7 +309,10 @@ def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=Non
         if fext is not None and fext[k] is not None:
             f[k] = f[k] - fext[k]
     tau = [None] * bodies.n
-    f_root = ca.SX(ca.DM(bodies.ground_inertia) @ a0)
+    Ig = ca.DM(bodies.ground_inertia)
+    f_root = ca.SX(Ig @ a0)
+    if base is not None:
+        f_root = f_root + cross_force(v0, Ig @ v0)
     if fext_ground is not None:
         f_root = f_root - fext_ground
     for k in reversed(range(nb)):
@@ -345,14 +354,16 @@ def crba(robot: Robot, bodies: Bodies, X):
                         for i in range(n)])
 
 
-def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
+def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None, base=None):
     """Articulated-body algorithm: ddq (n,) for joint torques ``tau`` with ``armature``
-    (``fext`` as in :func:`rnea`; forces on the ground-fixed links do not move it)."""
+    (``fext`` and ``base`` as in :func:`rnea`; forces on the ground-fixed links do not
+    move it)."""
     nb, n = len(bodies.parent), bodies.n
     v, c, IA, pA = [None] * nb, [None] * nb, [None] * nb, [None] * nb
+    v0, a0 = _ground_motion(robot, base)
     for k in range(nb):
         p, i = bodies.parent[k], bodies.dof[k]
-        vp = ca.DM.zeros(6) if p < 0 else v[p]
+        vp = v0 if p < 0 else v[p]
         Ib = ca.DM(pack(bodies.inertia[k]))
         v[k], c[k], pA[k] = X[k].call("velocity", vp, Ib, *([] if i < 0 else [dq[i]]))
         IA[k] = ca.SX(Ib)
@@ -376,7 +387,6 @@ def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None):
             pA[p] = pA[p] + X[k].force(pa)
     a = [None] * nb
     ddq = [None] * n
-    a0 = _ground_accel(robot)
     for k in range(nb):
         p, i = bodies.parent[k], bodies.dof[k]
         ap = a0 if p < 0 else a[p]

@@ -178,10 +178,14 @@ class ElasticModel:
 
     def __init__(self, robot: Robot, functions: Mapping[str, ca.Function],
                  structure: ModelStructure, force_point: str | None, build_time: float, *,
-                 parametric: Mapping[str, ca.Function], key: str = ""):
+                 parametric: Mapping[str, ca.Function], key: str = "",
+                 platform: bool = False):
         self.robot = robot
         self.structure = structure
         self.force_point = force_point
+        self.platform = bool(platform)
+        """The ground frame may move: the dynamics take a ``base`` input (12,)
+        (:mod:`flexitraj.model.platform`; ``build_model(..., platform=True)``)."""
         self.build_time = build_time
         self.structure_key = key
         """Hash of what the casadi expressions depend on (:func:`flexitraj.model.keys.structure_key`):
@@ -318,36 +322,50 @@ class ElasticModel:
                for i, (o, v) in enumerate(zip(out, vec))]
         return res[0] if len(res) == 1 else tuple(res)
 
-    def _with_force(self, name, args, F):
+    def _with_force(self, name, args, F, base=None):
         if F is None:
             if self.force_point is not None:
                 args = args + (np.zeros(6),)
-            return self.evaluate(name, *args)
-        if self.force_point is None:
+        elif self.force_point is None:
             raise ValueError("this model was built without a force_point; "
                              "use build_model(robot, force_point=NAME)")
-        return self.evaluate(name, *args, F)
+        else:
+            args = args + (F,)
+        return self.evaluate(name, *self._with_base(args, base))
+
+    def _with_base(self, args, base):
+        """``args`` and, on a platform model, its ``base`` (the fixed floor's by default)."""
+        if not self.platform:
+            if base is not None:
+                raise ValueError("this model was built without a platform; "
+                                 "use build_model(robot, platform=True)")
+            return args
+        if base is None:
+            base = np.r_[np.zeros(9), -np.asarray(self.robot.gravity, float)]
+        return args + (base,)
 
     def mass_matrix(self, q) -> np.ndarray:
         """Link-side inertia matrix ``H(q)``, (n, n) [kg m^2]."""
         return self.evaluate("mass_matrix", q)
 
-    def bias(self, q, dq) -> np.ndarray:
-        """Centrifugal, Coriolis and gravity torques ``h(q, dq)``, (n,) [N m]."""
-        return self.evaluate("bias", q, dq)
+    def bias(self, q, dq, *, base=None) -> np.ndarray:
+        """Centrifugal, Coriolis and gravity torques ``h(q, dq)``, (n,) [N m] (on a
+        platform model, for the platform's ``base`` (12,), at rest by default)."""
+        return self.evaluate("bias", *self._with_base((q, dq), base))
 
-    def load_torque(self, q, dq, ddq, F=None) -> np.ndarray:
+    def load_torque(self, q, dq, ddq, F=None, *, base=None) -> np.ndarray:
         """Load (reduced) torque ``P = H ddq + h (+ J^T F)``, (n,) [N m] (RNEA)."""
-        return self._with_force("load_torque", (q, dq, ddq), F)
+        return self._with_force("load_torque", (q, dq, ddq), F, base)
 
-    def ground_wrench(self, q, dq, ddq, F=None) -> np.ndarray:
+    def ground_wrench(self, q, dq, ddq, F=None, *, base=None) -> np.ndarray:
         """Wrench the robot exerts on the platform, (6,): force [N] and moment about
-        the ground origin [N m], ground frame."""
-        return self._with_force("ground_wrench", (q, dq, ddq), F)
+        the ground origin [N m], ground (platform) frame."""
+        return self._with_force("ground_wrench", (q, dq, ddq), F, base)
 
-    def zmp(self, q, dq, ddq, F=None) -> np.ndarray:
-        """Zero-Moment Point (2,) [m] on the sole plane, from the ground wrench."""
-        return self._with_force("zmp", (q, dq, ddq), F)
+    def zmp(self, q, dq, ddq, F=None, *, base=None) -> np.ndarray:
+        """Zero-Moment Point (2,) [m] on the sole plane, from the ground wrench
+        (relative to the platform on a platform model)."""
+        return self._with_force("zmp", (q, dq, ddq), F, base)
 
     def zmp_from_masses(self, q, dq, ddq) -> np.ndarray:
         """ZMP (2,) from the motion of all link masses (Vukobratović–Borovac)."""
@@ -383,23 +401,23 @@ class ElasticModel:
         rows ``[linear; angular]`` in the ground frame."""
         return self.evaluate(f"jacobian:{name}", q)
 
-    def state_derivative(self, x, u, F=None) -> np.ndarray:
+    def state_derivative(self, x, u, F=None, *, base=None) -> np.ndarray:
         """``dx/dt`` (nx,) of the full elastic dynamics (eqs. 14–17); batched over
         leading rows when ``x`` is (N, nx)."""
-        return self._with_force("state_derivative", (x, u), F)
+        return self._with_force("state_derivative", (x, u), F, base)
 
-    def post_expression(self, x, u, F, p):
+    def post_expression(self, x, u, F, p, base=None):
         """``ddq, P, wrench`` as casadi expressions of the state ``x`` (nx,), the input
-        ``u`` (nu,), the force-point wrench ``F`` (6,; ignored without a force point) and
-        the parameters ``p`` (np,): the accelerations of the forward dynamics, the load
-        torques and the wrench on the ground (moments about the origin). The closed
-        loop's outputs at a sample and the ZMP a law measures."""
+        ``u`` (nu,), the force-point wrench ``F`` (6,; ignored without a force point),
+        the platform's ``base`` (12,; ignored without a platform) and the parameters
+        ``p`` (np,): the accelerations of the forward dynamics, the load torques and the
+        wrench on the ground (moments about the origin). The closed loop's outputs at a
+        sample and the ZMP a law measures."""
         n = self.n
         f = self.parametric["state_derivative"]
-        has_F = self.force_point is not None
-        ddq = (f(x, u, F, p) if has_F else f(x, u, p))[n:2 * n]
-        lw = self.casadi["load_and_wrench"]
-        P, w = lw(x[:n], x[n:2 * n], ddq, F) if has_F else lw(x[:n], x[n:2 * n], ddq)
+        env = ([F] if self.force_point is not None else []) + ([base] if self.platform else [])
+        ddq = f(x, u, *env, p)[n:2 * n]
+        P, w = self.casadi["load_and_wrench"](x[:n], x[n:2 * n], ddq, *env)
         return ddq, P, w
 
     def energy(self, x) -> tuple[float, float]:
@@ -414,12 +432,14 @@ class ElasticModel:
         dxi[..., self.index_AE] -= np.asarray(dtheta, float)
         return self.stiffness * xi + self.damping * dxi
 
-    def static_state(self, q, *, tol: float = 1e-12, max_iter: int = 50) -> np.ndarray:
+    def static_state(self, q, *, tol: float = 1e-12, max_iter: int = 50,
+                     base=None) -> np.ndarray:
         """The static equilibrium state ``x`` (dq = 0, dtheta = 0) whose link angles equal
         ``q`` on AE/AR joints; LE joints settle where their springs hold the load.
 
         Motor angles follow from ``C (q - theta) = -P`` on AE joints (``P`` the
-        gravity load). Returns ``x`` (nx,).
+        gravity load; on a platform model, the load under its ``base`` (12,), the floor
+        at rest by default). Returns ``x`` (nx,).
         """
         q = np.array(q, dtype=float)
         zero = np.zeros(self.n)
@@ -427,13 +447,13 @@ class ElasticModel:
         for _ in range(max_iter):
             if le.size == 0:
                 break
-            P = self.bias(q, zero)
+            P = self.bias(q, zero, base=base)
             r = P[le] + self.stiffness[le] * (q[le] - self.q_rest[le])
             if np.max(np.abs(r)) < tol * max(1.0, np.max(np.abs(P))):
                 break
             Jg = self.evaluate("gravity_jacobian", q)[np.ix_(le, le)] + np.diag(self.stiffness[le])
             q[le] -= np.linalg.solve(Jg, r)
-        P = self.bias(q, zero)
+        P = self.bias(q, zero, base=base)
         ae = self.index_AE
         theta = q[ae] + P[ae] / self.stiffness[ae]
         return self.join_state(q, zero, theta, np.zeros(ae.size))
@@ -455,7 +475,8 @@ class ElasticModel:
         ValueError
             ``robot`` has another structure.
         """
-        if structure_key(robot, self.force_point) != self.structure_key:
+        if structure_key(robot, self.force_point) + (":platform" if self.platform else "") \
+                != self.structure_key:
             raise ValueError(f"robot {robot.name!r} does not have the structure of this model "
                              "(tree, masses, geometry or joint types differ): build_model it")
         return self._rebind(robot)
@@ -463,7 +484,8 @@ class ElasticModel:
     def _rebind(self, robot: Robot) -> "ElasticModel":
         """:meth:`with_robot` for a robot whose structure key the caller checked."""
         return ElasticModel(robot, self._rigid, self.structure, self.force_point, 0.0,
-                            parametric=self.parametric, key=self.structure_key)
+                            parametric=self.parametric, key=self.structure_key,
+                            platform=self.platform)
 
     def __repr__(self) -> str:
         s = self.structure
@@ -471,7 +493,8 @@ class ElasticModel:
                 f"LR {s.nc} locked), nx={s.nx}, nu={s.nu})")
 
 
-def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = True) -> ElasticModel:
+def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = True,
+                platform: bool = False) -> ElasticModel:
     """Generate the symbolic elastic model of ``robot`` for its joint types.
 
     Parameters
@@ -481,6 +504,12 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     force_point : str, optional
         Named point (or joint frame) where an environment wrench ``F`` (6,) acts;
         when given, the load/wrench/dynamics functions take ``F`` as an extra input.
+    platform : bool
+        The ground frame moves (a platform, :mod:`flexitraj.model.platform`): the bias,
+        load, wrench, ZMP and forward-dynamics functions take its ``base`` (12,) as an
+        input after ``F`` (``bias(q, dq, base)``, ``state_derivative(x, u[, F], base,
+        p)``); the wrench and the ZMP are then relative to the platform. The fixed
+        floor's functions are those of ``platform=False``, unchanged.
     reduce : bool
         Recursions over the reduced tree (:func:`flexitraj.model.algorithms.rigid_bodies`) or every
         body (``False``: the same dynamics to round-off, for checks).
@@ -553,15 +582,17 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             kf = [j.name for j in robot.joints].index(force_point)
             pf = T[kf][1]
         fext, fext_ground = push_on_bodies(bodies, B, kf, pf, F)
-    fin = [F] if F is not None else []
-    fnames = ["F"] if F is not None else []
+    base = ca.SX.sym("base", 12) if platform else None
+    bin_, bnames = ([base], ["base"]) if platform else ([], [])
+    fin = ([F] if F is not None else []) + bin_
+    fnames = (["F"] if F is not None else []) + bnames
 
-    tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground)
+    tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground, base=base)
     wrench = _wrench_on_platform(f_root)
     H = crba(robot, bodies, X)
-    h_tau, _ = rnea(robot, bodies, X, q, dq, ca.SX.zeros(n))
+    h_tau, _ = rnea(robot, bodies, X, q, dq, ca.SX.zeros(n), base=base)
     fns["mass_matrix"] = ca.Function("mass_matrix", [q], [H], ["q"], ["H"])
-    fns["bias"] = ca.Function("bias", [q, dq], [h_tau], ["q", "dq"], ["h"])
+    fns["bias"] = ca.Function("bias", [q, dq] + bin_, [h_tau], ["q", "dq"] + bnames, ["h"])
     fns["load_torque"] = ca.Function("load_torque", [q, dq, ddq] + fin, [tau],
                                      ["q", "dq", "ddq"] + fnames, ["P"])
     fns["ground_wrench"] = ca.Function("ground_wrench", [q, dq, ddq] + fin, [wrench],
@@ -631,7 +662,7 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             k = mot[names[i]]
             tau_j[i] = (u[k] - Bp[k] * dq[i]) / Sp[k]
             arm[i] = Ip[k] / Sp[k]
-    ddq_fd = aba(robot, bodies, X, q, dq, ca.vertcat(*tau_j), arm, fext)
+    ddq_fd = aba(robot, bodies, X, q, dq, ca.vertcat(*tau_j), arm, fext, base=base)
     dx = ca.vertcat(dq, ddq_fd, dth, ca.vertcat(*ddth) if ne_ else ca.SX.zeros(0))
     par: dict[str, ca.Function] = {}
     par["state_derivative"] = ca.Function("state_derivative_p", [x, u] + fin + [p], [dx],
@@ -655,5 +686,6 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     par["energy"] = ca.Function("energy_p", [x, p], [kin, pot], ["x", "p"],
                                 ["kinetic", "potential"])
     return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0,
-                        parametric=par,
-                        key=structure_key(robot, force_point) + ("" if reduce else ":full"))
+                        parametric=par, platform=platform,
+                        key=structure_key(robot, force_point) + ("" if reduce else ":full")
+                        + (":platform" if platform else ""))
