@@ -22,7 +22,9 @@ import numpy as np
 
 
 def load_rate_function(model) -> ca.Function:
-    """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque.
+    """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque (on a
+    platform model ``(q, v, a, jerk, base, dbase)``, the platform's base input and its
+    time derivative, :mod:`flexitraj.model.platform`).
 
     On a model with LE joints the ``jerk`` rows of the LE coordinates are not used:
     their jerk is the one the LE dynamics imply at ``(q, v, a)`` and the other
@@ -42,19 +44,27 @@ def load_rate_function(model) -> ca.Function:
     """
     n = model.n
     q, v, a, j = (ca.SX.sym(s, n) for s in ("q", "v", "a", "j"))
-    P = model.casadi["load_torque"](q, v, a) if model.force_point is None else \
-        model.casadi["load_torque"](q, v, a, ca.DM.zeros(6))
+    env = [ca.DM.zeros(6)] if model.force_point is not None else []
+    b, db = ca.SX.sym("base", 12), ca.SX.sym("dbase", 12)
+    if model.platform:
+        env.append(b)
+    P = model.casadi["load_torque"](q, v, a, *env)
     le = [int(i) for i in np.asarray(model.index_LE, int)]
     keep = ca.DM.ones(n)
     keep[le] = 0
     j0 = j * keep                                            # the LE jerk set to zero
     dP = ca.jtimes(P, q, v) + ca.jtimes(P, v, a) + ca.jtimes(P, a, j0)
+    if model.platform:                       # the platform's motion in time
+        dP = dP + ca.jtimes(P, b, db)
     if le:
         H_L = ca.jacobian(P, a)[:, le]                      # dP/da on the LE columns (n, nL)
         C = ca.DM(np.asarray(model.stiffness, float)[le])
         Bxi = ca.DM(np.asarray(model.damping, float)[le])
         jL = -ca.solve(H_L[le, :], dP[le] + Bxi * a[le] + C * v[le])
         dP = dP + ca.mtimes(H_L, jL)
+    if model.platform:
+        return ca.Function("load_rate", [q, v, a, j, b, db], [dP],
+                           ["q", "v", "a", "jerk", "base", "dbase"], ["dP"])
     return ca.Function("load_rate", [q, v, a, j], [dP], ["q", "v", "a", "jerk"], ["dP"])
 
 

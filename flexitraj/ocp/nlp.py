@@ -94,6 +94,7 @@ class MechanicalOCP:
         point is the derivative of the scheme's acceleration interpolant (at a knot, of
         the interval that starts there; at ``T``, of the last one).
     e_bounds : (lb, ub) pair of (extra,) arrays, optional
+        Bounds of ``e`` at every point, or (extra, n_points) arrays point by point.
     linear : callable, optional
         ``linear(colloc, Z) -> [(rows, lb, ub, name), ...]`` with ``Z`` the unpacked
         (physical) decision blocks: extra constraint rows, linear (affine) in ``z``,
@@ -410,9 +411,10 @@ class MechanicalOCP:
             rows_n = self.extra if key == "e" else n
             lo = np.full((rows_n, K), -np.inf)
             hi = np.full((rows_n, K), np.inf)
-            if bnd is not None:
-                lo[:] = np.asarray(bnd[0], float)[:, None]
-                hi[:] = np.asarray(bnd[1], float)[:, None]
+            if bnd is not None:           # (rows,) for every point, or (rows, K)
+                b0, b1 = (np.asarray(b, float) for b in bnd)
+                lo[:] = b0 if b0.ndim == 2 else b0[:, None]
+                hi[:] = b1 if b1.ndim == 2 else b1[:, None]
             rows = np.ones(rows_n, bool)
             if key == "e":
                 lb[key], ub[key] = lo, hi

@@ -26,6 +26,7 @@ from flexitraj.description.types import Problem
 from flexitraj.description.validate import check_elastic_reference
 from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.model.platform import platform_motion
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.reference.trajectory import Reference
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
@@ -160,13 +161,25 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     say(f"{label}models of {robot.name} ({'rigid' if reference == 'rigid' else 'elastic'}; "
         "built once per robot structure, then reused)")
     t0 = time.perf_counter()
+    # a reference aware of a moving platform is planned with its motion; a blind one
+    # (and any on the fixed floor) on the floor at rest
+    motion = platform_motion(problem.platform, robot.gravity)
+    aware = motion is not None and problem.platform.reference == "aware"
+    if aware:
+        label = f"[{reference}, on the moving platform] "
+
+    def given(m, rob):
+        """A pre-built model if it has the platform's input as the plan needs, else the
+        cached one."""
+        return m if m is not None and m.platform == aware else cached_model(rob,
+                                                                            platform=aware)
     if reference == "rigid":
-        m_nlp = rigid_model or cached_model(robot.rigid())
+        m_nlp = given(rigid_model, robot.rigid())
         # the reference is expressed over the problem's joints (LE at rest), with the
         # problem's structure; P and wrench depend only on the kinematics and masses
-        m_ref = plant_model or cached_model(robot)
+        m_ref = given(plant_model, robot)
     else:
-        m_nlp = estimate_model or cached_model(robot.scaled_elasticity(est))
+        m_nlp = given(estimate_model, robot.scaled_elasticity(est))
         m_ref = m_nlp
         if warm_start is None:
             if verbose:
@@ -200,22 +213,24 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             say(f"{label}the coarse solve failed ({exc.status}): starting from the blend")
     say(f"{label}static postures at A and B")
 
-    def pose(target, given):
-        if given is None:
-            return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp))
+    def pose(target, posture, t):
+        if posture is None:
+            base = motion.base(t)[0] if aware else None
+            return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp),
+                               base=base)
         # a given posture is over the problem's joints; the rigid NLP lacks the LE ones
         names = robot.joint_names
-        return np.array([given[names.index(nm)] for nm in m_nlp.joint_names], float)
+        return np.array([posture[names.index(nm)] for nm in m_nlp.joint_names], float)
 
     same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
                  and warm_start.intervals == colloc.N
                  and np.allclose(warm_start.colloc.knot_times, colloc.knot_times))
-    q_start = pose(task.start, task.q_start)
-    q_end = pose(task.end, task.q_end)
+    q_start = pose(task.start, task.q_start, 0.0)
+    q_end = pose(task.end, task.q_end, task.duration)
     mid = int(np.argmin(np.abs(colloc.t - colloc.T / 2)))
     elastic = reference == "elastic"
     ocp = halfstep_ocp(m_nlp, task, robot.foot, q_start=q_start, q_end=q_end, mid_index=mid,
-                       motor_side=elastic, colloc=colloc)
+                       motor_side=elastic, colloc=colloc, platform=motion if aware else None)
     if warm_start is not None:
         ws = warm_start
         src = ws.model
@@ -235,7 +250,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     scale = ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"])
     # the extra variables at the points: ZMP, then (elastic) the motor side
     qg, vg, ag = guess["q"].T, guess["v"].T, guess["a"].T
-    P, w = m_nlp.evaluate("load_and_wrench", qg, vg, ag)
+    b_pts = [motion.base(colloc.t)] if aware else []
+    P, w = m_nlp.evaluate("load_and_wrench", qg, vg, ag, *b_pts)
     P, w = np.atleast_2d(P), np.atleast_2d(w)
     zmp = zmp_from_wrench(w).T
     e_guess, e_scale = [zmp], [np.maximum(np.abs(zmp).max(axis=1), 0.01)]
@@ -247,6 +263,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         e_guess.append(e_ms)
         e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
                     np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+    if aware:                   # the platform's base input: fixed by its bounds
+        e_guess.append(b_pts[0].T)
+        e_scale.append(np.ones(12))
     guess["e"] = np.vstack(e_guess)
     scale["e"] = np.concatenate(e_scale)
     say(f"{label}NLP on {colloc.N} intervals ({colloc.scheme}): transcribing, compiling its "
@@ -292,6 +311,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                     q=Q, v=V, a=A, stats=stats,
                     elasticity_estimate=est if reference == "elastic" else np.inf,
                     knots=colloc.knot_times)
+    ref.platform = motion if aware else None
     say(f"{label}{res.message} in {res.solve_time:.1f} s")
     if not res.success:
         raise SolverError(f"the {reference} reference did not converge; most violated: "

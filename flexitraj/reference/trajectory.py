@@ -231,6 +231,9 @@ class Reference(Frames):
         self.colloc = Collocation(scheme=self.scheme, intervals=self.intervals,
                                   duration=self.duration, knots=knots)
         self.knots = self.colloc.knot_times
+        self.platform = None
+        """The :class:`~flexitraj.model.platform.PlatformMotion` the reference was planned
+        on (``None``: a fixed floor, or a reference blind to the platform's motion)."""
         self._dP = None
         # a loaded reference (from_saved)
         self.arrays: dict | None = None
@@ -508,8 +511,7 @@ class Reference(Frames):
         m = self.model
         tc = np.clip(t, 0.0, self.duration)   # the reference holds its end state beyond [0, T]
         q, dq, ddq, jerk = self.link_motion(tc)
-        P, w = m.evaluate("load_and_wrench", q, dq, ddq) if m.force_point is None else \
-            m.evaluate("load_and_wrench", q, dq, ddq, np.zeros(6))
+        P, w = m.evaluate("load_and_wrench", q, dq, ddq, *self._environment(m, tc))
         P, w = np.atleast_2d(P), np.atleast_2d(w)
         xi = np.zeros_like(q)
         xi[:, m.index_LE] = q[:, m.index_LE] - m.q_rest[m.index_LE]
@@ -540,7 +542,9 @@ class Reference(Frames):
         ae = m.index_AE
         if self._dP is None:
             self._dP = load_rate_function(m)
-        dP = np.atleast_2d(m.evaluate(self._dP, q, dq, ddq, jerk))[:, ae]
+        rate = [self.platform.base_rate(t)] if m.platform else []
+        dP = np.atleast_2d(m.evaluate(self._dP, q, dq, ddq, jerk,
+                                      *self._environment(m, t, force=False), *rate))[:, ae]
         tf, xf = self.t_fine, self.xi_fine
         # cubic Hermite on the fine grid, slopes from the ODE itself
         i = np.clip(np.searchsorted(tf, t, side="right") - 1, 0, len(tf) - 2)
@@ -554,6 +558,20 @@ class Reference(Frames):
         ddxi = (-dP - C * dxi) / B
         return xi, dxi, ddxi
 
+    def _environment(self, m: ElasticModel, t, *, force: bool = True) -> list:
+        """The inputs of ``m``'s load functions after ``(q, dq, ddq)`` at times ``t``: no
+        force-point wrench, and on a platform model the platform's base input (m, 12)
+        (:attr:`platform`; the floor at rest without one)."""
+        env = [np.zeros(6)] if (force and m.force_point is not None) else []
+        if m.platform:
+            t = np.atleast_1d(np.asarray(t, float))
+            if self.platform is not None:
+                env.append(self.platform.base(t))
+            else:
+                env.append(np.tile(np.r_[np.zeros(9), -np.asarray(m.robot.gravity, float)],
+                                   (t.size, 1)))
+        return env
+
     def compute_motor_side(self, *, dt_fine: float = 1.0e-4) -> None:
         """Integrate the AE deflections ``Bxi dxi + C xi = -P°`` on a fine grid."""
         m = self.model
@@ -565,7 +583,7 @@ class Reference(Frames):
         near = np.abs(tf[:, None] - knots[None, :]).min(axis=1) < 1e-2 * (tf[1] - tf[0])
         tf = np.union1d(tf[~near], knots)
         q, dq, ddq, _ = self.link_motion(tf)
-        P = np.atleast_2d(m.evaluate("load_torque", q, dq, ddq))
+        P = np.atleast_2d(m.evaluate("load_torque", q, dq, ddq, *self._environment(m, tf)))
         C, B = m.stiffness[ae], m.damping[ae]
         if np.any(B <= 0):
             bad = [m.joint_names[i] for i in ae[B <= 0]]
@@ -580,7 +598,8 @@ class Reference(Frames):
         if getattr(self, "_P_fine_cache", None) is None:
             m = self.model
             q, dq, ddq, _ = self.link_motion(self.t_fine)
-            self._P_fine_cache = np.atleast_2d(m.evaluate("load_torque", q, dq, ddq))[:, m.index_AE]
+            self._P_fine_cache = np.atleast_2d(m.evaluate(
+                "load_torque", q, dq, ddq, *self._environment(m, self.t_fine)))[:, m.index_AE]
         return self._P_fine_cache
 
     @_P_fine.setter

@@ -104,12 +104,19 @@ def lift_profile(task: Task, t) -> np.ndarray:
     return task.swing_lift * task.clearance * s ** 6
 
 
-def _node_pieces(model: ElasticModel, task: Task):
+def _node_pieces(model: ElasticModel, task: Task, base=None):
     """SX expressions at one point: load torque P, wrench, swing point, foot up-z,
-    trunk up-z (``None`` without a trunk bound)."""
+    trunk up-z (``None`` without a trunk bound). On a platform model, ``base`` (SX or
+    numbers, 12) is the platform's base input at the point (the floor at rest when
+    ``None``)."""
     n = model.n
     q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
-    P, w = model.casadi["load_and_wrench"](q, v, a)
+    if model.platform:
+        if base is None:
+            base = ca.DM(np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)])
+        P, w = model.casadi["load_and_wrench"](q, v, a, base)
+    else:
+        P, w = model.casadi["load_and_wrench"](q, v, a)
     pts = model.casadi["points"](q)
     k = model.point_names.index(task.swing_point)
     swing = pts[:, k]
@@ -122,7 +129,7 @@ def _node_pieces(model: ElasticModel, task: Task):
 def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.ndarray | None,
                  q_end: np.ndarray | None, mid_index: int, compile: bool = True,
                  motor_side: bool = False, colloc=None, side: float = 1.0,
-                 postures: tuple = ()) -> MechanicalOCP:
+                 postures: tuple = (), platform=None) -> MechanicalOCP:
     """Build the half-step problem for ``model`` (rigid or elastic configuration).
 
     Parameters
@@ -155,13 +162,23 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     postures : tuple of ndarray
         Postures for the LE joints' natural frequencies when an end is free (default
         the given ends).
+    platform : PlatformMotion, optional
+        The support's prescribed motion, for a model built with ``platform=True``: its
+        base input (12,) at each point is appended to the extra variables ``e`` and fixed
+        there by their bounds (between the points it is interpolated linearly).
 
     The link motion is a C³ spline (``MechanicalOCP.jerk_continuous``) in both cases,
     except on LE joints (``driven``): their rows, at every collocation point, determine
     their Hermite–Simpson motion (two degrees of freedom per interval), as before.
     """
     n = model.n
-    q, v, a, P, w, swing, up, trunk = _node_pieces(model, task)
+    if model.platform and platform is None:
+        raise ValueError("a platform model needs the platform's motion (platform=)")
+    ms = MotorSide(model, offset=2) if motor_side else None
+    n_base = 12 if model.platform else 0
+    e = ca.SX.sym("e", 2 + (ms.size if ms else 0) + n_base)
+    base = e[e.shape[0] - n_base:] if n_base else None
+    q, v, a, P, w, swing, up, trunk = _node_pieces(model, task, base)
     j = ca.SX.sym("j", n)
     W = task.weights
     mot = model.index_motor
@@ -209,8 +226,6 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         raise ValueError("halfstep_ocp needs the grid (colloc)")
     # extra variables at the points: the ZMP (its rate is a quadratic term over the
     # points: no second derivatives of a ZMP rate in the node), then the motor side
-    ms = MotorSide(model, offset=2) if motor_side else None
-    e = ca.SX.sym("e", 2 + (ms.size if ms else 0))
     rows += zmp_and_motor_rows(model, e, w, P, par, tl, mg, ms)
     node = ca.Function("halfstep_node", [q, v, a, j, e, par.symbol],
                        [L, ca.vertcat(*[r[0] for r in rows])])
@@ -257,6 +272,12 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         return out + ms_squares(c, Z) if ms_squares is not None else out
 
     extra = dict(extra=int(e.shape[0]), squares=squares, motor_side=ms)
+    if n_base:              # the platform's base input at the points: fixed variables
+        b_pts = platform.base(colloc.t).T                    # (12, K)
+        lo_e = np.full((int(e.shape[0]), colloc.n_points), -np.inf)
+        hi_e = np.full_like(lo_e, np.inf)
+        lo_e[-n_base:], hi_e[-n_base:] = b_pts, b_pts
+        extra["e_bounds"] = (lo_e, hi_e)
     if ms is not None:
         extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit, static=static)
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
@@ -346,12 +367,14 @@ def joint_bounds(model: ElasticModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
-                q_guess: np.ndarray | None = None) -> np.ndarray:
+                q_guess: np.ndarray | None = None, base=None) -> np.ndarray:
     """Inverse kinematics of a static posture with the swing point at ``target``.
 
     Minimises ``|q - q_guess|²`` subject to: swing point at ``target``, swing foot
     flat, centre of mass above ``task.zmp_target`` (the static ZMP), LE springs
-    in static equilibrium, joint limits.
+    in static equilibrium, joint limits. On a platform model, with ``base`` (12,) the
+    platform's base input at that instant, the springs' load and the static ZMP (in
+    place of the centre of mass) are those under it.
 
     Raises
     ------
@@ -364,12 +387,19 @@ def static_pose(model: ElasticModel, task: Task, *, target: np.ndarray,
         q_guess = default_guess(model)
     q = ca.SX.sym("q", n)
     z = ca.SX.zeros(n)
-    qs, vs, as_, Ps, ws, sws, ups, trs = _node_pieces(model, task)
+    qs, vs, as_, Ps, ws, sws, ups, trs = _node_pieces(
+        model, task, None if base is None else ca.DM(np.asarray(base, float)))
     trs = ca.DM.zeros(3) if trs is None else trs
-    f_node = ca.Function("node", [qs, vs, as_], [Ps, sws, ups, trs])
-    Pq, sw, upq, trq = f_node(q, z, z)
-    com = model.casadi["com"](q)
-    g = [sw - ca.DM(target), upq[0:2], com[0:2] - ca.DM(task.zmp_target)]
+    f_node = ca.Function("node", [qs, vs, as_], [Ps, sws, ups, trs, ws])
+    Pq, sw, upq, trq, wq = f_node(q, z, z)
+    if base is None:
+        com = model.casadi["com"](q)
+        balance = com[0:2] - ca.DM(task.zmp_target)
+    else:       # on a moving platform: the static ZMP under the base's acceleration
+        mg = model.total_mass * float(np.linalg.norm(model.robot.gravity))
+        tx, ty = (float(x) for x in task.zmp_target)
+        balance = ca.vertcat(-wq[4] - tx * wq[2], wq[3] - ty * wq[2]) / mg
+    g = [sw - ca.DM(target), upq[0:2], balance]
     glo, ghi = [0.0] * 7, [0.0] * 7
     if task.trunk_tilt_max is not None and task.trunk_frame is not None:
         st = float(np.sin(task.trunk_tilt_max))
