@@ -240,9 +240,13 @@ def _build_jacobians(model: ElasticModel) -> ca.Function:
     f = model.parametric["state_derivative"]
     x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", model.parameters.size)
-    has_F = model.force_point is not None
-    dx = f(x, u, ca.DM.zeros(6), p) if has_F else f(x, u, p)
-    zmp = zmp_from_wrench(model.post_expression(x, u, ca.DM.zeros(6), p)[2])
+    # a platform model is linearized on the floor at rest: the gains are designed there
+    base = ca.DM(np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)])
+    env = ([ca.DM.zeros(6)] if model.force_point is not None else []) + \
+        ([base] if model.platform else [])
+    dx = f(x, u, *env, p)
+    zmp = zmp_from_wrench(model.post_expression(x, u, ca.DM.zeros(6), p,
+                                                base if model.platform else None)[2])
     return ca.Function("flexitraj_lqr_lin_p", [x, u, p],
                        [ca.jacobian(dx, x), ca.jacobian(dx, u),
                         ca.jacobian(zmp, x), ca.jacobian(zmp, u)])

@@ -87,6 +87,8 @@ class ClosedLoop:
         funcs = None
         if compile:
             stem = f"flexitraj_closed_loop_{model.robot.name}"
+            if model.platform:
+                stem += "_platform"
             if own_step:          # pd keeps its library (and its cache entry) as it was
                 stem += "_" + law.name.replace("+", "_")
             funcs = compile_functions([step, post], stem, flags=FAST_FLAGS, folder="simulate")
@@ -100,9 +102,10 @@ class ClosedLoop:
         self._post_map = LRUCache(4)     # map per number of samples: bounded
 
     def _rk4(self):
-        """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F)`` of the plant and its
-        right-hand side ``rhs(x, u, F)`` (``F`` ignored without a force point), and the
-        parameter symbol ``p``."""
+        """``x, u, F`` (symbols), one RK4 substep ``rk4(x, u, F, b, p)`` of the plant and
+        its right-hand side ``rhs(x, u, F, b)`` (``F`` ignored without a force point;
+        ``b`` the platform's base input (12,) at the substep's start, middle and end, 36
+        values, or none without a platform), and the parameter symbol ``p``."""
         m = self.model
         f = m.parametric["state_derivative"]
         has_F = m.force_point is not None
@@ -111,17 +114,37 @@ class ClosedLoop:
         u = ca.MX.sym("u", m.nu)
         F = ca.MX.sym("F", 6)
         p = ca.MX.sym("p", m.parameters.size)
+        nb = self.n_base
+        b = ca.MX.sym("b", 3 * nb)
 
-        def rhs(xx, uu, FF):
-            return f(xx, uu, FF, p) if has_F else f(xx, uu, p)
+        def rhs(xx, uu, FF, bb=None):
+            env = ([FF] if has_F else []) + ([bb] if nb else [])
+            return f(xx, uu, *env, p)
 
-        k1 = rhs(x, u, F)
-        k2 = rhs(x + (h / 2) * k1, u, F)
-        k3 = rhs(x + (h / 2) * k2, u, F)
-        k4 = rhs(x + h * k3, u, F)
-        rk4 = ca.Function("flexitraj_rk4", [x, u, F, p],
+        b0, bh, b1 = (b[i * nb:(i + 1) * nb] for i in range(3)) if nb else (None,) * 3
+        k1 = rhs(x, u, F, b0)
+        k2 = rhs(x + (h / 2) * k1, u, F, bh)
+        k3 = rhs(x + (h / 2) * k2, u, F, bh)
+        k4 = rhs(x + h * k3, u, F, b1)
+        rk4 = ca.Function("flexitraj_rk4", [x, u, F, b, p],
                           [x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)])
         return x, u, F, p, rk4, rhs
+
+    @property
+    def n_base(self) -> int:
+        """Length of the platform's base input (12; 0 on a fixed floor)."""
+        return 12 if self.model.platform else 0
+
+    def _base_symbol(self):
+        """The step's platform input: the base at the ``2 substeps + 1`` RK4 stage times
+        of a period (``t_k + i dt / (2 substeps)``), 12 values each; and its inputs list."""
+        nb = self.n_base
+        base = ca.MX.sym("base", nb * (2 * self.substeps + 1))
+        return base, ([base] if nb else []), (["base"] if nb else [])
+
+    def _substep_base(self, base, j):
+        nb = self.n_base
+        return base[2 * j * nb:(2 * j + 3) * nb] if nb else ca.MX(0, 1)
 
     def _symbolic(self):
         m = self.model
@@ -130,17 +153,20 @@ class ClosedLoop:
         thr, dthr, ur = (ca.MX.sym(s, nu) for s in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
+        base, b_in, b_names = self._base_symbol()
         th, dth = motor_state(m, x)
         uc = Controller.expression(ur, thr, dthr, th, dth, kp, kv)
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F, p)
-        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, p], [xn, uc],
-                           ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act",
-                            "p"], ["x_next", "u"])
-        ddq, P, w = m.post_expression(x, u, F, p)
-        post = ca.Function("flexitraj_cl_post", [x, u, F, p], [ddq, P, w],
-                           ["x", "u", "F", "p"], ["ddq", "P", "wrench"])
+            xn = rk4(xn, uc, act[j] * F, self._substep_base(base, j), p)
+        step = ca.Function("flexitraj_cl_step", [x, thr, dthr, ur, kp, kv, F, act, *b_in, p],
+                           [xn, uc], ["x", "theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F",
+                                      "act", *b_names, "p"], ["x_next", "u"])
+        b1 = ca.MX.sym("base", self.n_base)
+        ddq, P, w = m.post_expression(x, u, F, p, b1 if self.n_base else None)
+        b1_in = [b1] if self.n_base else []
+        post = ca.Function("flexitraj_cl_post", [x, u, F, *b1_in, p], [ddq, P, w],
+                           ["x", "u", "F", *b_names, "p"], ["ddq", "P", "wrench"])
         return step, post
 
     def _law_step(self) -> ca.Function:
@@ -154,8 +180,9 @@ class ClosedLoop:
         thr, dthr, ur = (ca.MX.sym(nm, nu) for nm in ("theta_ref", "dtheta_ref", "u_ref"))
         kp, kv = ca.MX.sym("kp", nu), ca.MX.sym("kv", nu)
         act = ca.MX.sym("act", ns)
-        head = [thr, dthr, ur, kp, kv, F, act]
-        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act"]
+        base, b_in, b_names = self._base_symbol()
+        head = [thr, dthr, ur, kp, kv, F, act, *b_in]
+        head_names = ["theta_ref", "dtheta_ref", "u_ref", "kp", "kv", "F", "act", *b_names]
         if law.carries_input:
             z = ca.MX.sym("z", nx + nu)
             x, u_prev = z[:nx], z[nx:]
@@ -165,7 +192,8 @@ class ClosedLoop:
 
         def zmp(u_held):
             """The ZMP at the sample under ``u_held`` (the first substep's push)."""
-            return zmp_from_wrench(m.post_expression(x, u_held, act[0] * F, p)[2])
+            b0 = base[0:self.n_base] if self.n_base else None
+            return zmp_from_wrench(m.post_expression(x, u_held, act[0] * F, p, b0)[2])
 
         own = law.symbols(m)
         ctx = LawContext(model=m, x=x, theta_ref=thr, dtheta_ref=dthr, u_ref=ur, kp=kp, kv=kv,
@@ -173,7 +201,7 @@ class ClosedLoop:
         uc = law.expression(ctx, dict(own))
         xn = x
         for j in range(ns):
-            xn = rk4(xn, uc, act[j] * F, p)
+            xn = rk4(xn, uc, act[j] * F, self._substep_base(base, j), p)
         if law.carries_input:
             xn = ca.vertcat(xn, uc)
         name = "flexitraj_cl_step_" + law.name.replace("+", "_")
@@ -181,7 +209,7 @@ class ClosedLoop:
                            ["x", *head_names, *(nm for nm, _ in own), "p"], ["x_next", "u"])
 
     def run(self, x0, theta_ref, dtheta_ref, u_ref, kp, kv, F=None, act=None, *, law_data=None,
-            parameters):
+            parameters, base=None):
         """Run ``K = len(theta_ref)`` control periods from ``x0``.
 
         ``theta_ref, dtheta_ref, u_ref``: (K, nu) at ``t_0 .. t_{K-1}``; ``kp, kv``:
@@ -196,6 +224,9 @@ class ClosedLoop:
 
         ``parameters`` (np,): the plant's :attr:`~flexitraj.ElasticModel.parameters`
         (required: the loop is shared by every model of its structure).
+
+        ``base`` (K, 12 (2 substeps + 1)): on a platform plant, its base input at the RK4
+        stage times of each period (:func:`base_samples`; the floor at rest by default).
         """
         p = np.asarray(parameters, float)
         K = int(np.shape(theta_ref)[0])
@@ -210,21 +241,44 @@ class ClosedLoop:
         extra = self.law.inputs(law_data, K) if law_data is not None else []
         if self.law.carries_input:
             z0 = np.r_[z0, np.asarray(law_data.u_prev, float)]
+        b_in = []
+        if self.n_base:
+            b_in = [self._fixed_base(K, 2 * self.substeps + 1) if base is None else base]
         X, U = call_buffered(self._acc[K], [z0, theta_ref, dtheta_ref, u_ref, kp, kv, F, act,
-                                            *extra, p])
+                                            *b_in, *extra, p])
         return np.vstack([z0[None, :], X])[:, :self.model.nx], U
 
-    def evaluate_post(self, X, U, F=None, *, parameters):
+    def evaluate_post(self, X, U, F=None, *, parameters, base=None):
         """``ddq, P, wrench`` at each row of ``X`` (m, nx) under ``U`` (m, nu), for the
-        plant ``parameters`` (np,) (required: the loop is shared by its structure)."""
+        plant ``parameters`` (np,) (required: the loop is shared by its structure) and,
+        on a platform plant, its ``base`` (m, 12) (the floor at rest by default)."""
         p = np.asarray(parameters, float)
         N = X.shape[0]
         if N not in self._post_map:
             self._post_map[N] = self.post.map(N, "serial")
         if F is None:
             F = np.zeros((N, 6))
-        ddq, P, w = call_buffered(self._post_map[N], [X, U, F, p])
+        b_in = []
+        if self.n_base:
+            b_in = [self._fixed_base(N, 1) if base is None else base]
+        ddq, P, w = call_buffered(self._post_map[N], [X, U, F, *b_in, p])
         return ddq, P, w
+
+    def _fixed_base(self, rows: int, times: int) -> np.ndarray:
+        """The floor at rest as the base input, (rows, 12 times)."""
+        b = np.r_[np.zeros(9), -np.asarray(self.model.robot.gravity, float)]
+        return np.tile(b, (rows, times))
+
+
+def base_samples(motion, t: np.ndarray, dt: float, substeps: int) -> np.ndarray:
+    """The platform's base input (K, 12 (2 substeps + 1)) at the RK4 stage times
+    ``t_k + i dt / (2 substeps)``, i = 0 … 2 substeps, of the periods starting at ``t``
+    (K,) [s] (:meth:`ClosedLoop.run`); ``motion`` a
+    :class:`~flexitraj.model.platform.PlatformMotion`."""
+    t = np.asarray(t, float)
+    frac = np.arange(2 * substeps + 1) / (2 * substeps)
+    tt = (t[:, None] + dt * frac[None, :]).ravel()
+    return motion.base(tt).reshape(t.size, -1)
 
 
 def call_buffered(f: ca.Function, args) -> list[np.ndarray]:
@@ -292,16 +346,19 @@ _LIN_BOUND = LRUCache(8)    # ... bound to a model's parameters
 
 
 def _linearization(model: ElasticModel) -> ca.Function:
-    """``(x, u, F) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call): the
-    linearization of the model's structure (:data:`_LIN`, built once per structure with
-    ``p`` an input) bound to its parameters."""
+    """``(x, u, F[, base]) -> (f, df/dx, df/du)`` (SX virtual machine; ~0.4 ms per call):
+    the linearization of the model's structure (:data:`_LIN`, built once per structure
+    with ``p`` an input) bound to its parameters; ``base`` (12,) on a platform model."""
     lin = _LIN.get(model.structure_key)
     if lin is None:
         f = model.parametric["state_derivative"]
         x, u, F = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("F", 6)
         p = ca.SX.sym("p", model.parameters.size)
-        dx = f(x, u, F, p) if model.force_point is not None else f(x, u, p)
-        lin = ca.Function("lin_p", [x, u, F, p], [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
+        b = [ca.SX.sym("base", 12)] if model.platform else []
+        env = ([F] if model.force_point is not None else []) + b
+        dx = f(x, u, *env, p)
+        lin = ca.Function("lin_p", [x, u, F, *b, p],
+                          [dx, ca.jacobian(dx, x), ca.jacobian(dx, u)])
         _LIN[model.structure_key] = lin
     return per_model(_LIN_BOUND, model, lambda: bind_parameters(lin, model.parameters))
 
@@ -324,12 +381,23 @@ def _spectral_radius(model: ElasticModel, states, inputs, F=None) -> float:
     inputs = np.atleast_2d(inputs)
     F = np.zeros((states.shape[0], 6)) if F is None else np.atleast_2d(F)
     rho = 0.0
+    B = _floor_base(model)
     for x, u, w in zip(states, inputs, F):
-        A = np.array(lin(x, u, w)[1])
+        A = np.array(lin(x, u, w, *B)[1])
         if not np.all(np.isfinite(A)):
             continue
         rho = max(rho, float(np.max(np.abs(np.linalg.eigvals(A)))))
     return rho
+
+
+def _floor_base(model: ElasticModel, base=None) -> list:
+    """The base input of a platform model's linearization (``base``, or the floor at
+    rest); nothing for a fixed-floor model."""
+    if not model.platform:
+        return []
+    if base is None:
+        return [np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)]]
+    return [np.asarray(base, float)]
 
 
 def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
@@ -339,7 +407,7 @@ def choose_substeps(rho: float, dt: float, rho_h: float = RHO_H) -> int:
 
 def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, dtheta_ref=None,
                 *, F=None, q_guess=None, tol: float = 1e-10, max_iter: int = 50,
-                affine=None) -> np.ndarray:
+                affine=None, base=None) -> np.ndarray:
     """Static equilibrium of the CLOSED loop: the state ``x = (q, 0, theta, 0)`` at which
     the plant, under ``u = u° + Kp (theta° - theta) + Kv (dtheta° - 0)``, has zero
     accelerations (``ddq = 0``, ``ddtheta = 0``): the springs carry the gravity load
@@ -350,7 +418,8 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
 
     ``affine = (u0, Kx)`` replaces the law by ``u = u0 - Kx x`` (``u0`` (nu,), ``Kx``
     (nu, nx)): the static equilibrium under another law that is affine in the state
-    (``tvlqr``, ``pd+torque``).
+    (``tvlqr``, ``pd+torque``). ``base`` (12,): a platform plant's base input at the
+    instant (the floor at rest by default): at rest relative to the platform.
 
     Raises
     ------
@@ -360,14 +429,14 @@ def equilibrium(model: ElasticModel, controller: Controller, u_ref, theta_ref, d
     key = content_hash("equilibrium", model.structure_key, model.parameters, controller.kp,
                        controller.kv, u_ref, theta_ref, dtheta_ref, F, q_guess, tol, max_iter,
                        None if affine is None else affine[0],
-                       None if affine is None else affine[1])
+                       None if affine is None else affine[1], base)
     return memoized(_RESULTS, key, lambda: _equilibrium(
         model, controller, u_ref, theta_ref, dtheta_ref, F=F, q_guess=q_guess, tol=tol,
-        max_iter=max_iter, affine=affine))
+        max_iter=max_iter, affine=affine, base=base))
 
 
 def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None,
-                 q_guess=None, tol=1e-10, max_iter=50, affine=None) -> np.ndarray:
+                 q_guess=None, tol=1e-10, max_iter=50, affine=None, base=None) -> np.ndarray:
     m = model
     n, e, nu = m.n, m.n_theta, m.nu
     u_ref = np.asarray(u_ref, float)
@@ -375,6 +444,7 @@ def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None
     dtheta_ref = np.zeros(nu) if dtheta_ref is None else np.asarray(dtheta_ref, float)
     F = np.zeros(6) if F is None else np.asarray(F, float)
     lin = _linearization(m)
+    B = _floor_base(m, base)
     if q_guess is None:
         q = np.array(m.q_rest, dtype=float)
         q[m.index_motor] = theta_ref
@@ -406,7 +476,7 @@ def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None
 
     for _ in range(max_iter):
         x, u = residual(z)
-        dx, A, B = (np.array(v) for v in lin(x, u, F))
+        dx, A, Bu = (np.array(v) for v in lin(x, u, F, *B))
         r = dx.ravel()[rows]
         res_norm = float(np.max(np.abs(r)))
         if not np.isfinite(res_norm):
@@ -414,14 +484,14 @@ def _equilibrium(model, controller, u_ref, theta_ref, dtheta_ref=None, *, F=None
         if res_norm < tol:
             return x
         if affine is not None:
-            J = A[np.ix_(rows, cols)] - B[rows] @ np.asarray(affine[1], float)[:, cols]
+            J = A[np.ix_(rows, cols)] - Bu[rows] @ np.asarray(affine[1], float)[:, cols]
         else:
-            J = A[np.ix_(rows, cols)] - B[rows] @ (kp[:, None] * Tm)
+            J = A[np.ix_(rows, cols)] - Bu[rows] @ (kp[:, None] * Tm)
         step = np.linalg.solve(J, r)
         # damped Newton: halve the step until the residual decreases
         lam, improved = 1.0, False
         for _ in range(30):
-            rt = np.array(lin(*residual(z - lam * step), F)[0]).ravel()[rows]
+            rt = np.array(lin(*residual(z - lam * step), F, *B)[0]).ravel()[rows]
             if np.all(np.isfinite(rt)) and np.max(np.abs(rt)) < res_norm:
                 improved = True
                 break

@@ -79,16 +79,17 @@ def zmp_outside(wrench: np.ndarray, t: np.ndarray, foot):
 
 
 def starting_state(model, controller, option, sample0, dtheta_ref0, dtheta0, ddtheta0, F0,
-                   affine=None):
+                   affine=None, base0=None):
     """``(x0, label)``: the plant state at ``t = 0`` for ``option`` ("equilibrium" under the
-    law, or its ``affine`` form; "reference"; or a state array), with the motor velocity
-    and acceleration offsets ``dtheta0``, ``ddtheta0`` (nu,) added."""
+    law, or its ``affine`` form, at rest relative to a platform whose base input is
+    ``base0`` (12,); "reference"; or a state array), with the motor velocity and
+    acceleration offsets ``dtheta0``, ``ddtheta0`` (nu,) added."""
     n, e = model.n, model.n_theta
     if isinstance(option, str):
         if option == "equilibrium":
             x = equilibrium(model, controller, sample0.u[0], sample0.theta[0], dtheta_ref0,
                             F=F0, q_guess=None if model.index_LE.size == 0 else sample0.q[0],
-                            affine=affine)
+                            affine=affine, base=base0)
             label = "equilibrium"
         elif option == "reference":
             ae = model.motor_is_AE
@@ -133,8 +134,14 @@ def plant_model(problem: Problem, reference, model: ElasticModel | None, push) -
     robot content, rebound for other stiffness or motor numbers); raises ValueError when it does not fit the push or the
     reference's joints (both plants, :func:`simulate` and
     :func:`flexitraj.simulation.mujoco_loop.simulate_mujoco`)."""
+    moving = problem.platform.moving
     if model is None:      # built once per robot content and force point (flexitraj.common.cache)
-        model = cached_model(problem.robot, force_point=push.point if push is not None else None)
+        model = cached_model(problem.robot, force_point=push.point if push is not None else None,
+                             platform=moving)
+    elif model.platform != moving:
+        raise ValueError("the problem's platform " + ("moves" if moving else "is fixed") +
+                         f" but the model was built with platform={model.platform}; use "
+                         f"build_model(problem.robot, platform={moving})")
     elif push is not None and model.force_point != push.point:
         raise ValueError(f"the push acts at {push.point!r} but the model was built with "
                          f"force_point={model.force_point!r}; use "

@@ -38,7 +38,8 @@ import time
 
 import numpy as np
 
-from flexitraj.simulation.closed_loop import (closed_loop)
+from flexitraj.simulation.closed_loop import base_samples, closed_loop
+from flexitraj.model.platform import platform_motion
 from flexitraj.control.controller import Controller, motor_state, sampling_margin
 from flexitraj.description.types import Problem
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
@@ -51,15 +52,18 @@ from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, f
 #: The plants :func:`simulate` can run (``plant=``).
 PLANTS = ("flexitraj", "mujoco", "mujoco-floor")
 
-def last_input(law, data, cl, model, controller, s, dtheta_ref, X, U, K, F_K) -> np.ndarray:
+def last_input(law, data, cl, model, controller, s, dtheta_ref, X, U, K, F_K,
+               base_K=None) -> np.ndarray:
     """What ``law`` would output at the last sample ``t_K`` (numpy), reading the ZMP
-    under the input held over the last period for a law that ``measures_zmp``."""
+    under the input held over the last period for a law that ``measures_zmp`` (on a
+    platform plant under its base input ``base_K`` (12,) there)."""
     zmp = None
     if law.measures_zmp:
         u_prev = U[K - 1] if K > 0 else data.u_prev
         _, _, w = cl.evaluate_post(X[K][None, :], u_prev[None, :],
                                    None if F_K is None else F_K[None, :],
-                                   parameters=model.parameters)
+                                   parameters=model.parameters,
+                                   base=None if base_K is None else base_K[None, :])
         zmp = zmp_from_wrench(w[0])
     return law.output(data, controller, model, K, X[K], s, dtheta_ref, zmp)
 
@@ -172,6 +176,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     if ddtheta0 is None:
         ddtheta0 = opts.ddtheta0
     dt, T, K, t, s, dtheta_ref = control_grid(reference, controller, duration, timings)
+    motion = platform_motion(problem.platform, problem.robot.gravity)
+    base_t = None if motion is None else motion.base(t)      # (K + 1, 12) at the samples
 
     # the environment wrench on the plant's F input (robot on environment = -push)
     F_samples = None
@@ -188,7 +194,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         timings["law_design"] = time.perf_counter() - t1
     affine = None if law_data is None else law.affine(law_data, model, controller, s, dtheta_ref)
     x0, label = starting_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
-                               ddtheta0, F0, affine=affine)
+                               ddtheta0, F0, affine=affine,
+                               base0=None if base_t is None else base_t[0])
     if law.carries_input:     # the input that held the robot still before t0
         th0, dth0 = motor_state(model, x0)
         law.start(law_data, controller(s.u[0], s.theta[0], dtheta_ref[0], th0, dth0))
@@ -211,7 +218,8 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
         Fk, act = None, None
     t1 = time.perf_counter()
     X, U = cl.run(x0, s.theta[:K], dtheta_ref[:K], s.u[:K], controller.kp, controller.kv,
-                  Fk, act, law_data=law_data, parameters=model.parameters)
+                  Fk, act, law_data=law_data, parameters=model.parameters,
+                  base=None if motion is None else base_samples(motion, t[:K], dt, ns))
     timings["integrate"] = time.perf_counter() - t1
 
     t1 = time.perf_counter()
@@ -237,10 +245,12 @@ def simulate(problem: Problem, reference, *, model: ElasticModel | None = None,
     Uall[:n_held] = U[:n_held]
     if m_good == K + 1:
         Uall[K] = last_input(law, law_data, cl, model, controller, s, dtheta_ref, X, U, K,
-                             None if F_samples is None else F_samples[K])
+                             None if F_samples is None else F_samples[K],
+                             None if base_t is None else base_t[K])
     if m_good:
         _, P, w = cl.evaluate_post(X, Uall, None if F_samples is None else F_samples[:m_good],
-                                   parameters=model.parameters)
+                                   parameters=model.parameters,
+                                   base=None if base_t is None else base_t[:m_good])
     else:
         P, w = np.zeros((0, model.n)), np.zeros((0, 6))
     zmp, zmp_exit, frac = zmp_outside(w, t, problem.robot.foot)
