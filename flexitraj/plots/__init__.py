@@ -16,13 +16,15 @@ One module per kind of figure, every function importable from ``flexitraj.plots`
 * :mod:`~flexitraj.plots.walk`: walks (the top view, the stick figure over the walk, the
   feet's loads, two walks compared);
 * :mod:`~flexitraj.plots.sweeps`: many runs, a sweep's summary and the control laws' bars;
-* :mod:`~flexitraj.plots.identification`: an identification's fits and estimates.
+* :mod:`~flexitraj.plots.identification`: an identification's fits and estimates;
+* :mod:`~flexitraj.plots.platform`: a moving platform's motion and the ZMP relative to it.
 """
 from __future__ import annotations
 
 from flexitraj.plots.base import REF_STYLE, SIM_STYLE, WRENCH, new_figure, save_figures
 from flexitraj.plots.floor import plot_floor, plot_floor_stick
 from flexitraj.plots.identification import plot_estimates, plot_identification
+from flexitraj.plots.platform import plot_platform
 from flexitraj.plots.run import (plot_deflections, plot_link_error, plot_load_torques,
     plot_motor_angles, plot_motor_error, plot_wrench, plot_zmp_path, plot_zmp_paths,
     plot_zmp_time, standard_figures)
@@ -33,7 +35,7 @@ from flexitraj.plots.walk import (plot_walk_feet, plot_walk_joints, plot_walk_st
 
 __all__ = ["REF_STYLE", "SIM_STYLE", "WRENCH", "animate_stick_figure", "new_figure",
            "plot_deflections", "plot_estimates", "plot_identification", "plot_floor", "plot_floor_stick", "plot_laws",
-           "plot_link_error", "plot_load_torques", "plot_motor_angles", "plot_motor_error",
+           "plot_link_error", "plot_load_torques", "plot_motor_angles", "plot_motor_error", "plot_platform",
            "plot_stick_figure", "plot_walk_feet", "plot_walk_joints", "plot_walk_stick",
            "plot_walk_top", "plot_walk_tracking", "plot_walk_zmp_paths", "plot_wrench", "plot_zmp_path",
            "plot_zmp_paths", "plot_zmp_time", "save_figures", "standard_figures",

@@ -135,7 +135,8 @@ def solve_rigid(spec: Mapping) -> dict:
                 "compile_time": compile_seconds() - c0,
                 "stats": {"solve_time": _solve_time(exc)}}
     st = ref.stats
-    return {"ok": True, "status": ref.status, "q": np.asarray(ref.q), "v": np.asarray(ref.v),
+    return {"ok": True, "status": ref.status, "aware": ref.platform is not None,
+            "q": np.asarray(ref.q), "v": np.asarray(ref.v),
             "a": np.asarray(ref.a), "duration": float(ref.duration), "scheme": ref.scheme,
             "intervals": int(ref.intervals), "knots": np.asarray(ref.colloc.knot_times),
             "joint_names": list(ref.joint_names),
@@ -147,17 +148,27 @@ def solve_rigid(spec: Mapping) -> dict:
             "time": time.perf_counter() - t0, "compile_time": compile_seconds() - c0}
 
 
-def rigid_reference(payload: Mapping, model):
+def rigid_reference(payload: Mapping, model, problem=None):
+    """The shared rigid reference of ``payload`` over ``model``; planned on a moving
+    platform (``payload["aware"]``), it is given ``problem``'s platform motion and the
+    platform model of ``model``'s robot."""
+    from flexitraj.model.platform import platform_motion
     from flexitraj.reference.trajectory import Reference
+    motion = None
+    if payload.get("aware") and problem is not None:
+        motion = platform_motion(problem.platform, problem.robot.gravity)
+        model = cached_model(model.robot, platform=True)
     if tuple(payload["joint_names"]) != tuple(model.joint_names):
         raise ValueError(f"the shared rigid reference is over {payload['joint_names']}, "
                          f"the case's robot over {list(model.joint_names)}")
-    return Reference(kind="rigid", status=payload["status"], success=True,
-                     duration=float(payload["duration"]), scheme=payload["scheme"],
-                     intervals=int(payload["intervals"]), model=model,
-                     q=np.array(payload["q"], float), v=np.array(payload["v"], float),
-                     a=np.array(payload["a"], float), stats=dict(payload["stats"]),
-                     elasticity_estimate=np.inf, knots=np.array(payload["knots"], float))
+    ref = Reference(kind="rigid", status=payload["status"], success=True,
+                    duration=float(payload["duration"]), scheme=payload["scheme"],
+                    intervals=int(payload["intervals"]), model=model,
+                    q=np.array(payload["q"], float), v=np.array(payload["v"], float),
+                    a=np.array(payload["a"], float), stats=dict(payload["stats"]),
+                    elasticity_estimate=np.inf, knots=np.array(payload["knots"], float))
+    ref.platform = motion
+    return ref
 
 
 def finish_case(spec: Mapping, rigid: Mapping) -> dict:
@@ -200,8 +211,8 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
         return done(ok=False, **fail)
     stage = "rigid"
     try:
-        plant = cached_model(problem.robot)
-        ref = rigid_reference(rigid, plant)
+        plant = cached_model(problem.robot, platform=problem.platform.moving)
+        ref = rigid_reference(rigid, cached_model(problem.robot), problem)
         if spec["kind"] == "elastic":
             stage = "elastic"
             t1 = time.perf_counter()
@@ -228,7 +239,8 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
                 sim = simulate(problem, ref, model=plant, plant=which)
             else:
                 sim = simulate(problem, ref, push=push, plant=which,
-                               model=cached_model(problem.robot, force_point=push.point))
+                               model=cached_model(problem.robot, force_point=push.point,
+                                                  platform=problem.platform.moving))
             met = tracking_metrics(ref, sim, foot=problem.robot.foot)
             if which == "mujoco-floor":
                 met.update(floor_metrics(ref, sim))

@@ -1,0 +1,72 @@
+"""Figures of a moving platform: its motion, and the ZMP relative to the foot of runs on it."""
+from __future__ import annotations
+
+from typing import Mapping
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from flexitraj.analysis.metrics import foot_of
+from flexitraj.description.types import PLATFORM_AXES
+from flexitraj.model.platform import platform_motion
+from flexitraj.plots.base import REF_STYLE, SIM_STYLE, _grid
+
+_UNITS = {"surge": ("mm", 1e3), "sway": ("mm", 1e3), "heave": ("mm", 1e3),
+          "roll": ("deg", 180 / np.pi), "pitch": ("deg", 180 / np.pi), "yaw": ("deg", 180 / np.pi)}
+
+
+def plot_platform(problem, runs: Mapping[str, object] | None = None, *, foot=None,
+                  duration: float | None = None) -> Figure:
+    """The platform's motion over time and, for each run, the ZMP relative to the foot.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its ``[platform]`` (a moving one) gives the motion.
+    runs : mapping of str to Simulation, optional
+        Label -> a closed-loop run on the platform (its ``zmp`` relative to the platform,
+        solid, and ``zmp_ref`` dashed).
+    foot : Foot, optional
+        The support rectangle drawn as the bounds of the ZMP (default the robot's).
+    duration : float, optional
+        Time span of the motion panels [s] (default: the task's).
+
+    Returns
+    -------
+    Figure
+        Panels: translations [mm], rotations [deg], ZMP x and ZMP y [mm].
+    """
+    motion = platform_motion(problem.platform, problem.robot.gravity)
+    if motion is None:
+        raise ValueError("the problem's platform does not move")
+    T = duration or (problem.task.duration if problem.task is not None else 1.0)
+    t = np.linspace(0.0, T, 400)
+    c = motion.coordinates(t)
+    runs = dict(runs or {})
+    fig, axes = _grid(4 if runs else 2, ncols=2, cell=(4.2, 2.6))
+    for ax, group, unit in ((axes[0], PLATFORM_AXES[:3], "mm"), (axes[1], PLATFORM_AXES[3:], "deg")):
+        for k, name in enumerate(PLATFORM_AXES):
+            if name in group and np.abs(c[:, k]).max() > 0:
+                ax.plot(t, c[:, k] * _UNITS[name][1], label=name, **SIM_STYLE)
+        ax.set_ylabel(f"platform [{unit}]")
+        ax.set_xlabel("t [s]")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    axes[0].set_title("translations of the pivot")
+    axes[1].set_title(f"rotations about the pivot {np.round(motion.pivot, 3).tolist()} m")
+    if runs:
+        f = foot_of(foot if foot is not None else problem.robot.foot)
+        lo, hi = f.bounds(0.0)
+        for i, ax in enumerate(axes[2:4]):
+            for n, (label, sim) in enumerate(runs.items()):
+                color = f"C{n}"
+                ax.plot(sim.t, np.asarray(sim.zmp)[:, i] * 1e3, color=color, label=label,
+                        **SIM_STYLE)
+                ax.plot(sim.t, np.asarray(sim.zmp_ref)[:, i] * 1e3, color=color, **REF_STYLE)
+            for b in (lo[i], hi[i]):
+                ax.axhline(b * 1e3, color="k", lw=0.8)
+            ax.set_ylabel(f"ZMP {'xy'[i]} relative to the platform [mm]")
+            ax.set_xlabel("t [s]")
+        axes[2].set_title("ZMP (solid) and ZMP° (dashed); foot edges black")
+        axes[2].legend(fontsize=7)
+    return fig
