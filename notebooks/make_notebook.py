@@ -68,6 +68,9 @@ reference built from a wrong estimate of the elasticity.
   `success`;
 * `laws_study` — DataFrame, one row per control law × reference × estimate: the columns
   of `laws.csv` (`law`, `reference`, `estimate`, `max_zmp_error_m`, ...);
+* `deck`, `deck_refs`, `deck_sims`, `platform_study` — the deck problem, its elastic
+  references planned `"aware"` and `"blind"`, their runs on the moving deck and their
+  metrics (index `plan`; `zmp_error_max` [m], `time_outside` [s], ...);
 * `run`, `ident`, `identification` — the excitation run, the identification result and a
   DataFrame of the elastic references built with the true, identified and nominal
   springs (index `built with`; `zmp_error_max` [m], `q_error_max` [rad]).
@@ -501,6 +504,37 @@ display(plots.plot_laws(law_rows, LAWS, ESTIMATES, title="Control laws on the tr
 """)
 
 md(r"""
+## On a moving deck
+
+`problems/halfstep13_deck.toml` puts the stance foot on a ship-like deck that heaves
+(2 cm at 0.3 Hz), rolls (2° at 0.25 Hz) and pitches (1.5° at 0.4 Hz) about a point 1 m
+below the sole. The elastic reference is planned twice: with the deck's motion
+(`[platform] reference = "aware"`), and as if the deck stood still (`"blind"`, the seed's
+rigid-reference logic one level up). Both are tracked under pd on the moving deck; the
+ZMP is relative to the deck ([docs/platform.md](../docs/platform.md)).
+""")
+
+code(r"""
+t0 = time.perf_counter()
+deck = ft.load_problem(ROOT / "problems" / "halfstep13_deck.toml")
+deck_refs, deck_sims = {}, {}
+for plan in ("aware", "blind"):
+    p_plan = dataclasses.replace(deck, platform=dataclasses.replace(deck.platform, reference=plan))
+    rigid_plan = ft.synthesize(p_plan, reference="rigid", intervals=N)
+    deck_refs[plan] = ft.synthesize(p_plan, reference="elastic", intervals=N,
+                                    warm_start=rigid_plan)
+    deck_sims[plan] = simulate(deck, deck_refs[plan])      # on the moving deck
+platform_study = pd.DataFrame([
+    {"plan": plan, **{k: tracking_metrics(deck_refs[plan], sim, foot=deck.robot.foot)[k]
+                      for k in ("zmp_error_max", "zmp_error_rms", "time_outside",
+                                "zmp_excursion_max", "q_error_max")}}
+    for plan, sim in deck_sims.items()]).set_index("plan")
+timings["platform"] = time.perf_counter() - t0
+display(plots.plot_platform(deck, {f"{plan} elastic reference": s for plan, s in deck_sims.items()}))
+platform_study
+""")
+
+md(r"""
 ## Summary
 """)
 
@@ -558,6 +592,8 @@ summary = {
                        "true": {j.name: {"stiffness": j.stiffness, "damping": j.damping}
                                 for j in truth.robot.joints if j.elastic},
                        "zmp_error_max": identification["zmp_error_max"].to_dict()},
+    "platform": {plan: {k: _clean(v) for k, v in row.items()}
+                 for plan, row in platform_study.to_dict(orient="index").items()},
     "timings": {k: float(v) for k, v in timings.items()},
 }
 if SUMMARY:

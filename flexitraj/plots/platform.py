@@ -6,7 +6,6 @@ from typing import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from flexitraj.analysis.metrics import foot_of
 from flexitraj.description.types import PLATFORM_AXES
 from flexitraj.model.platform import platform_motion
 from flexitraj.plots.base import REF_STYLE, SIM_STYLE, _grid
@@ -55,8 +54,7 @@ def plot_platform(problem, runs: Mapping[str, object] | None = None, *, foot=Non
     axes[0].set_title("translations of the pivot")
     axes[1].set_title(f"rotations about the pivot {np.round(motion.pivot, 3).tolist()} m")
     if runs:
-        f = foot_of(foot if foot is not None else problem.robot.foot)
-        lo, hi = f.bounds(0.0)
+        lo, hi = (foot if foot is not None else problem.robot.foot).bounds(0.0)
         for i, ax in enumerate(axes[2:4]):
             for n, (label, sim) in enumerate(runs.items()):
                 color = f"C{n}"

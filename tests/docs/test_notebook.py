@@ -200,3 +200,12 @@ def test_identification_loop(summary):
     zmp = ident["zmp_error_max"]
     assert zmp["identified"] <= 1.1 * zmp["true values"]
     assert zmp["identified"] < zmp["nominal (file)"]
+
+
+def test_platform_study(summary):
+    """On the moving deck the elastic reference planned with its motion follows its ZMP°
+    within millimetres; planned as if the deck stood still it is off by centimetres."""
+    study = summary["platform"]
+    assert set(study) == {"aware", "blind"}
+    assert study["aware"]["zmp_error_max"] < 5e-3
+    assert study["blind"]["zmp_error_max"] > 10 * study["aware"]["zmp_error_max"]

@@ -188,3 +188,22 @@ def test_every_bottom_panel_has_x_tick_labels():
     assert len(figs["fig07_motor_angles"].axes) == 10
     bad = {name: b for name, fig in figs.items() if (b := _bottoms_without_tick_labels(fig))}
     assert bad == {}
+
+
+def test_platform_figure():
+    """The platform's motion (its nonzero coordinates) and each run's ZMP relative to it."""
+    from flexitraj.plots import plot_platform
+    deck = ft.load_problem(PROBLEMS / "halfstep13_deck.toml")
+    t = np.linspace(0.0, deck.task.duration, 50)
+    run = SimpleNamespace(t=t, zmp=np.c_[0.01 * np.sin(t), 0.02 * t],
+                          zmp_ref=np.zeros((t.size, 2)))
+    fig = plot_platform(deck, {"a run": run})
+    axes = fig.get_axes()
+    assert len(axes) == 4
+    assert {ln.get_label() for ln in axes[0].get_lines()} == {"heave"}
+    assert {ln.get_label() for ln in axes[1].get_lines()} == {"roll", "pitch"}
+    y = axes[3].get_lines()[0].get_ydata()
+    assert np.allclose(y, 1e3 * run.zmp[:, 1])        # mm
+    assert len(plot_platform(deck).get_axes()) == 2
+    with pytest.raises(ValueError, match="does not move"):
+        plot_platform(ft.load_problem(PROBLEMS / "halfstep13.toml"))
