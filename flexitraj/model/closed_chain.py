@@ -202,11 +202,12 @@ class ClosedChainModel(ElasticModel):
         self._post = par["closed_post"]
         self._held_jacobian = par["held_jacobian"]
 
-    def post_expression(self, x, u, F, p):
+    def post_expression(self, x, u, F, p, base=None):
         """``ddq, P, wrench`` (casadi expressions): accelerations, load torques and the
         wrench of both feet (moments about the origin), at the state ``x`` under ``u``
         for the parameters ``p``; ``F`` is ignored (the other sole's wrench is the
-        constraint's, :meth:`closure_wrench`)."""
+        constraint's, :meth:`closure_wrench`), and so is ``base`` (a double support stands
+        on the floor at rest)."""
         ddq, P, w, _ = self._post(x, u, p)
         return ddq, P, w
 
