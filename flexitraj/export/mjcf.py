@@ -59,6 +59,25 @@ URDF meshes are not exported.
 
 Integrator ``RK4`` and timestep ``dt / substeps`` (:func:`to_mjcf` argument; the MuJoCo
 plant sets it from the same spectral-radius rule as flexitraj's own simulator).
+
+A moving platform (``problem.platform.moving``, :mod:`flexitraj.model.platform`) is a
+body ``platform`` between the world and the robot, on six joints (:data:`PLATFORM_JOINTS`,
+in this order): slides ``platform_surge``, ``platform_sway``, ``platform_heave`` along the
+world's x, y, z, then hinges ``platform_yaw``, ``platform_pitch``, ``platform_roll`` about
+z, y, x, anchored at the platform's ``pivot`` ``c``. MuJoCo composes the joints of a
+body in order, each about the axes as turned by the previous ones and each hinge about
+its anchor, so at the coordinates ``(s, roll, pitch, yaw)`` the body's frame has the
+orientation ``R = Rz(yaw) Ry(pitch) Rx(roll)`` and the origin ``s + c - R c``: exactly
+:meth:`~flexitraj.model.platform.PlatformMotion.pose` (the chain world → slides → to the
+pivot → hinges → back from the pivot, in one body). Each platform joint has the armature
+:data:`PLATFORM_ARMATURE`, which makes the platform's inertia dwarf the robot's: the
+MuJoCo plant drives it along the prescribed motion by ``qfrc_applied``
+(:mod:`flexitraj.simulation.mujoco_platform`). Welded, the robot hangs from the
+platform body (its stance sole fixed in the platform frame, which is the ground frame);
+on the floor the floor is a box :data:`FLOOR_BOX` of the platform body whose top face is
+the platform's plane ``z = 0`` (MuJoCo allows planes in static bodies only), and the free
+stance foot stands on it. On a fixed floor the MJCF is that of the immobile world, as
+before.
 """
 from __future__ import annotations
 
@@ -93,6 +112,25 @@ the ground through LR joints (e.g. elastic LE sole joints): flexitraj's sole pla
 the massless ground, but a free body between the floor contact and the sole springs
 needs a mass (a plate of a few mm of rubber); with LR sole joints the plate is the
 foot itself and nothing is added."""
+
+
+PLATFORM_JOINTS = (("surge", "slide", "1 0 0"), ("sway", "slide", "0 1 0"),
+                   ("heave", "slide", "0 0 1"), ("yaw", "hinge", "0 0 1"),
+                   ("pitch", "hinge", "0 1 0"), ("roll", "hinge", "1 0 0"))
+"""The platform body's joints ``platform_<axis>`` in the MJCF's order: (axis of
+:data:`~flexitraj.description.types.PLATFORM_AXES`, MuJoCo joint type, joint axis)."""
+PLATFORM_ARMATURE = 1.0e12
+"""Armature of every platform joint, kg (slides) or kg m² (hinges): with the drive's
+force ``armature × (prescribed acceleration + PD)`` the platform's acceleration differs
+from the prescribed one by the robot's reaction on the joint (≲ 1e3 N or N m) over the
+armature, ≲ 1e-9 m/s² (the robot's 70 kg and ~10 kg m² are 1e-11 of it). Larger values
+leave MuJoCo's factorization of the mass matrix intact too (the platform's rows are
+eliminated last), but gain nothing that the drive's PD does not already correct."""
+FLOOR_BOX = (5.0, 5.0, 0.05)
+"""m: half sizes of the floor box of a moving platform (its top face the platform's
+plane z = 0)."""
+DECK_RGBA = "0.55 0.6 0.65 1"
+"""Colour of the moving platform's floor box (and of its visual deck when welded)."""
 
 
 VISUAL_GROUP = 2
@@ -223,6 +261,21 @@ def _link_visuals(j, link: np.ndarray, child_pos: list, point_pos: list) -> list
     return out
 
 
+def platform_head(pivot, indent: str) -> list[str]:
+    """The opening lines (XML) of the platform body: ``<body name="platform">``, its
+    (negligible) inertial and its six joints :data:`PLATFORM_JOINTS`, the hinges anchored
+    at ``pivot`` (3,) [m] of the platform frame (see the module docstring)."""
+    arm = xml_number(PLATFORM_ARMATURE)
+    out = [f'{indent}<body name="platform" pos="0 0 0">',
+           f'{indent}  <inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
+           f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>']
+    for axis, kind, direction in PLATFORM_JOINTS:
+        anchor = f' pos="{_vec(pivot)}"' if kind == "hinge" else ""
+        out.append(f'{indent}  <joint name="platform_{axis}" type="{kind}" axis="{direction}"'
+                   f'{anchor} armature="{arm}"/>')
+    return out
+
+
 def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = None,
             friction: float | None = None, visuals: bool = True) -> str:
     """The MJCF (XML text) of ``problem``'s elastic robot.
@@ -250,7 +303,8 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         Hinges ``J`` (AR, LE), ``J_theta`` and ``J_xi`` (AE); actuators named after their
         joints (AE and AR, ``motor_names`` order); sites at every link frame and named
         point; with ``floor``: the free joint ``stance_sole``, geoms ``stance_sole``,
-        ``swing_sole``, ``floor``.
+        ``swing_sole``, ``floor``. On a moving platform also the body ``platform`` and its
+        joints ``platform_<axis>`` (:data:`PLATFORM_JOINTS`).
     """
     robot = problem.robot
     joints = {j.name: j for j in robot.joints}
@@ -265,12 +319,14 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
     frames = _standing_frames(problem) if swing is not None else None
     foot = robot.foot
     hz = SOLE_THICKNESS / 2
+    platform = getattr(problem, "platform", None)
+    moving = platform is not None and platform.moving
 
     out = ['<?xml version="1.0"?>',
            f"<mujoco model={quoteattr(robot.name)}>",
            f"  <!-- generated by flexitraj.export.mjcf from {escape(problem.file or robot.name)}: "
            f"elastic robot, {'free stance foot on a floor' if floor else 'stance sole welded'}"
-           " -->",
+           f"{', on a moving platform' if moving else ''} -->",
            '  <compiler angle="radian" autolimits="true" inertiafromgeom="false" '
            'balanceinertia="false" boundmass="0" boundinertia="0"/>',
            f'  <option timestep="{xml_number(h)}" integrator="RK4" gravity="{_vec(robot.gravity)}" '
@@ -282,10 +338,22 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
            f'group="{VISUAL_GROUP}" mass="0"/></default>',
            '  </default>',
            "  <worldbody>"]
-    if floor:
+    top = "    "            # the indent of what stands on the support
+    if moving:
+        out.extend(platform_head(platform.pivot, "    "))
+        top = "      "
+        if floor:
+            fb = FLOOR_BOX
+            out.append(f'{top}<geom name="floor" type="box" pos="0 0 {xml_number(-fb[2])}" '
+                       f'size="{_vec(fb)}" rgba="{DECK_RGBA}"/>')
+        elif visuals:
+            out.append(f'{top}<geom name="deck_visual" class="visual" type="box" '
+                       f'pos="0 0 {xml_number(-hz)}" size="{_vec([1.0, 1.0, hz])}" '
+                       f'rgba="{DECK_RGBA}"/>')
+    if floor and not moving:
         out.append('    <geom name="floor" type="plane" size="0 0 1" pos="0 0 0"/>')
-    elif visuals:       # the stance sole, welded: a visual box on the sole plane
-        out.append(f'    <geom name="stance_sole_visual" class="visual" type="box" '
+    elif not floor and visuals:   # the stance sole, welded: a visual box on the sole plane
+        out.append(f'{top}<geom name="stance_sole_visual" class="visual" type="box" '
                    f'pos="{_vec([foot.center[0], foot.center[1], hz])}" '
                    f'size="{_vec([foot.size[0] / 2, foot.size[1] / 2, hz])}" '
                    f'rgba="{FOOT_RGBA}"/>')
@@ -363,6 +431,8 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         out.append(f"{indent}</body>")
 
     if floor:
+        if moving:      # the free robot is not the platform's child: it stands on its box
+            out.append("    </body>")
         plate = _static_mass(children, joints) <= 0.0
         out.append('    <body name="stance_sole" pos="0 0 0">')
         out.append('      <freejoint name="stance_sole"/>')
@@ -381,7 +451,9 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         out.append("    </body>")
     else:
         for c in children["ground"]:
-            emit(c, np.eye(4), "    ")
+            emit(c, np.eye(4), top)
+        if moving:
+            out.append("    </body>")
     out.append("  </worldbody>")
     if floor:
         sr = f'solref="{_vec(FLOOR_SOLREF)}" solimp="{_vec(FLOOR_SOLIMP)}"'

@@ -42,6 +42,7 @@ state is a failed simulation: ``success=False``, ``status="mujoco_warning"`` or
 """
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -52,6 +53,8 @@ from flexitraj.description.types import Problem
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.errors import SolverError
 from flexitraj.simulation.mujoco_plant import INTEGRATORS, MujocoPlant, _mujoco  # noqa: F401  (re-exported)
+from flexitraj.simulation.mujoco_platform import PlatformDrive
+from flexitraj.model.platform import platform_motion
 from flexitraj.control.laws import law as get_law
 from flexitraj.simulation.result import Simulation, frozen
 from flexitraj.simulation.setup import (MAX_ANGLE, MAX_VELOCITY, control_grid, diverged,
@@ -140,19 +143,38 @@ class FloorSimulation(Simulation):
     put_down_lift: float = 0.0
 
 
-def _settle(plant: MujocoPlant, hold, dt: float, ns: int) -> tuple[float, float, float]:
+def _settle(plant: MujocoPlant, hold, dt: float, ns: int,
+            drive: PlatformDrive | None = None) -> tuple[float, float, float]:
     """Put the robot of ``plant`` (its welded state set) on the floor and let it settle
     under the control ``hold(x)`` (held over each period ``dt`` of ``ns`` steps): first
     with :data:`SETTLE_DRAG` on the free stance foot, then without, each phase until every
     speed is below :data:`SETTLE_SPEED` (at most :data:`SETTLE_TIME`); the time is then
     reset to 0. Returns the settling time [s], the max ``|qvel|`` at its end and how far
-    the state was lifted [m] so that no sole starts inside the floor."""
+    the state was lifted [m] so that no sole starts inside the floor.
+
+    On a moving platform (``drive``) the platform is held still at its pose at ``t = 0``
+    while the robot, put on it in that pose, settles; at ``t = 0`` the platform starts
+    with its velocity at ``t = 0`` and the whole robot is given the platform's rigid
+    velocity there (:func:`_move_with_platform`): it starts at rest relative to the
+    platform."""
     mj, m, d = plant.mj, plant.m, plant.d
+    if drive is not None:
+        drive.held = True
+        drive.place(0.0)
+        mj.mj_kinematics(m, d)
+        R0, o0 = plant.support_pose()
+        d.qpos[plant.free_pos:plant.free_pos + 3] = o0
+        quat = np.zeros(4)
+        mj.mju_mat2Quat(quat, R0.ravel())
+        d.qpos[plant.free_pos + 3:plant.free_pos + 7] = quat
     mj.mj_forward(m, d)
     # the lowest sole corner at z = 0: no sole starts inside the floor (the welded
     # equilibrium of a rigid reference sags the swing sole below the stance sole)
     put_down_lift = -plant.lowest_sole_point()
-    d.qpos[plant.free_pos + 2] += put_down_lift
+    if drive is None:
+        d.qpos[plant.free_pos + 2] += put_down_lift
+    else:               # along the platform's normal
+        d.qpos[plant.free_pos:plant.free_pos + 3] += R0[:, 2] * put_down_lift
     mj.mj_forward(m, d)
     nsettle = int(round(SETTLE_TIME / dt))
     free = slice(plant.free_vel, plant.free_vel + 6)
@@ -175,8 +197,27 @@ def _settle(plant: MujocoPlant, hold, dt: float, ns: int) -> tuple[float, float,
                 break
     m.dof_damping[free] = damping0
     d.time = 0.0
+    if drive is not None:
+        _move_with_platform(plant, drive)
     mj.mj_forward(m, d)
     return steps * dt, settle_res, put_down_lift
+
+
+def _move_with_platform(plant: MujocoPlant, drive: PlatformDrive) -> None:
+    """Release the platform held still by the settling (``drive.held``) at ``t = 0``: its
+    joints get their velocities at ``t = 0`` and the free stance foot (and so the whole
+    robot, whose joints are relative) the platform's rigid velocity at ``t = 0`` added to
+    its own (MuJoCo's free joint: the body origin's world velocity, then the angular
+    velocity in the body's frame)."""
+    d = plant.d
+    drive.held = False
+    drive.place(0.0)
+    v0, w = drive.velocity_field(0.0)
+    a = plant.free_vel
+    p = np.array(d.qpos[plant.free_pos:plant.free_pos + 3])
+    Rb = np.array(d.xmat[plant.sole_body]).reshape(3, 3)
+    d.qvel[a:a + 3] += v0 + np.cross(w, p)
+    d.qvel[a + 3:a + 6] += Rb.T @ w
 
 
 def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
@@ -204,7 +245,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     SolverError
         No static equilibrium, or the floor plant did not settle (MuJoCo warning).
     """
-    mj = _mujoco()
+    _mujoco()           # the mujoco package, or an ImportError saying how to install it
     wall0 = time.perf_counter()
     timings = {}
     model = plant_model(problem, reference, model, push)
@@ -225,9 +266,11 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     F0 = None
     if model.force_point is not None:
         F0 = -push.wrench * float(push.active(0.0)) if push is not None else np.zeros(6)
+    motion = platform_motion(problem.platform, problem.robot.gravity)
     x0, label = starting_state(model, controller, initial_state, s, dtheta_ref[0], dtheta0,
                                ddtheta0, F0, affine=None if law_data is None else
-                               law.affine(law_data, model, controller, s, dtheta_ref))
+                               law.affine(law_data, model, controller, s, dtheta_ref),
+                               base0=None if motion is None else motion.base(t[0])[0])
     # the law that holds the robot before t0 (and settles it on the floor): the law
     # itself where the initial state is its own equilibrium, else pd
     hold_law = law if law.holds_itself else get_law("pd")
@@ -241,8 +284,23 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
 
     t1 = time.perf_counter()
     plant = MujocoPlant(problem, model, floor=floor, timestep=dt / ns, integrator=integrator)
-    d, m = plant.d, plant.m
+    drive = None if motion is None else PlatformDrive(plant, motion, timestep=dt / ns,
+                                                        duration=T + dt)
     timings["build"] = time.perf_counter() - t1
+    with contextlib.nullcontext() if drive is None else drive:
+        return _run(problem, reference, plant, drive, model, law, law_data, controller, hold,
+                    x0, label, s, dtheta_ref, t, dt, T, K, ns, rho, push, floor, integrator,
+                    timings, wall0, verbose)
+
+
+def _run(problem, reference, plant, drive, model, law, law_data, controller, hold, x0,
+         label, s, dtheta_ref, t, dt, T, K, ns, rho, push, floor, integrator, timings,
+         wall0, verbose):
+    """The time loop of :func:`simulate_mujoco` on the built ``plant`` (its platform driven
+    by ``drive``, None on a fixed floor), from the initial state ``x0``; returns the
+    :class:`~flexitraj.simulation.result.Simulation` (or :class:`FloorSimulation`)."""
+    mj = plant.mj
+    d, m = plant.d, plant.m
     n, e, nu = model.n, model.n_theta, model.nu
     motor_B = np.asarray(model.motor_B, float)
     motor_I = np.asarray(model.motor_I, float)
@@ -251,11 +309,13 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
 
     t1 = time.perf_counter()
     plant.set_state(x0)
+    if drive is not None:
+        drive.place(0.0)
     settle_time, settle_res, put_down_lift = 0.0, 0.0, 0.0
     z_com0 = None
     if floor:
-        settle_time, settle_res, put_down_lift = _settle(plant, hold, dt, ns)
-        z_com0 = float(d.subtree_com[plant.sole_body][2])
+        settle_time, settle_res, put_down_lift = _settle(plant, hold, dt, ns, drive)
+        z_com0 = float(plant.to_support(d.subtree_com[plant.sole_body])[2])
         x0 = plant.get_state()
         label = label + " (settled on the floor)"
     timings["settle"] = time.perf_counter() - t1
@@ -275,6 +335,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
     sole_R = np.zeros((K + 1, 3, 3))
     corner_p = np.zeros((K + 1, 4, 3))
     link_p = np.zeros((K + 1, len(problem.robot.joints), 3))
+    platform_err = np.zeros((K + 1, 2))
     status, message, t_fail, m_good = "ok", "", None, K + 1
     dof_q = plant.q_vel
     d.ctrl[plant.act] = hold(x0)        # the input held before t0 (pd+zmp's first reading)
@@ -293,7 +354,7 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             mj.mj_forward(m, d)
             mj.mj_rnePostConstraint(m, d)
             with np.errstate(divide="ignore", invalid="ignore"):
-                zmp_k = zmp_from_wrench(plant.wrench_on_world())
+                zmp_k = zmp_from_wrench(plant.wrench_on_support())
             if np.all(np.isfinite(zmp_k)):
                 zmp_held = zmp_k
             else:               # no load on the floor: no ZMP, the last reading is kept
@@ -303,8 +364,10 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         mj.mj_forward(m, d)
         mj.mj_rnePostConstraint(m, d)
         X[k], U[k] = x, u
-        W[k] = plant.wrench_on_world()
+        W[k] = plant.wrench_on_support()
         ddq_all[k] = [sum(d.qacc[a] for a in va) for va in dof_q]
+        if drive is not None:
+            platform_err[k] = drive.error()
         if floor:
             cop[k] = plant.cop()[0]
             p, R = plant.sole_pose()
@@ -314,8 +377,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
             corners = plant.sole_corners()
             corner_h[k] = float(np.max(corners[:, 2]))
             corner_p[k] = corners
-            link_p[k] = d.site_xpos[plant.link_sites]
-            com_drop[k] = z_com0 - float(d.subtree_com[plant.sole_body][2])
+            link_p[k] = plant.to_support(d.site_xpos[plant.link_sites])
+            com_drop[k] = z_com0 - float(plant.to_support(d.subtree_com[plant.sole_body])[2])
         if k == K:
             break
         for j in range(ns):
@@ -338,6 +401,10 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         if no_reading:
             message += (f"; the floor carried no load at {no_reading} control instants "
                         "(no ZMP reading: the last one was kept)")
+        if drive is not None:
+            message += (f"; the platform followed its motion within "
+                        f"{np.max(platform_err[:m_good, 0]):.2g} m and "
+                        f"{np.max(platform_err[:m_good, 1]):.2g} rad")
 
     t1 = time.perf_counter()
     sl = slice(0, m_good)
@@ -384,7 +451,8 @@ def simulate_mujoco(problem: Problem, reference, *, floor: bool = False,
         joint_names=tuple(model.joint_names), motor_names=tuple(model.motor_names),
         kind=str(getattr(reference, "kind", "")), dt=dt, substeps=ns, spectral_radius=rho,
         initial_state=label, push=push, wall_time=wall, timings=timings,
-        plant="mujoco-floor" if floor else "mujoco", **extra)
+        plant="mujoco-floor" if floor else "mujoco",
+        platform_error=None if drive is None else frozen(platform_err[sl]), **extra)
     if verbose:
         print(f"simulate: {sim.kind} reference on the {sim.plant} plant, {K} periods of "
               f"{dt * 1e3:.4g} ms, MuJoCo {integrator} x {ns} steps; {status}; "

@@ -3,6 +3,12 @@ map between flexitraj's state ``x = (q, dq, theta_AE, dtheta_AE)`` and MuJoCo's 
 qvel``, and what MuJoCo measures (the wrench on what holds the robot, the floor's contact
 forces and centre of pressure, the stance sole's pose and corners, pushes, warnings).
 
+On a moving platform (``problem.platform.moving``) the MJCF has a body ``platform`` on six
+joints (:mod:`flexitraj.export.mjcf`); the measurements that flexitraj's own plant makes
+relative to the platform are made here in the SUPPORT FRAME: the platform body's frame
+(:meth:`MujocoPlant.support_pose`), or the world on a fixed floor, where every
+measurement is the world's, computed as before.
+
 :class:`MujocoPlant` holds no control law and no time loop: those are
 :func:`flexitraj.simulation.mujoco_loop.simulate_mujoco`'s.
 """
@@ -10,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flexitraj.description.types import Problem
+from flexitraj.description.types import PLATFORM_AXES, Problem
 from flexitraj.model.dynamics import ElasticModel
 from flexitraj.export.mjcf import to_mjcf
 
@@ -42,6 +48,16 @@ class MujocoPlant:
         [s] MuJoCo's step.
     integrator : {"RK4", "Euler", "implicit", "implicitfast"}
         MuJoCo's integrator (RK4 by default: see :mod:`flexitraj.simulation.mujoco_loop`).
+
+    Attributes
+    ----------
+    moving : bool
+        The problem's platform moves: the MJCF has the body ``platform``.
+    platform_body : int
+        Its body id (-1 on a fixed floor).
+    platform_pos, platform_vel : ndarray (6,) of int
+        ``qpos`` and ``qvel`` addresses of its joints in
+        :data:`~flexitraj.description.types.PLATFORM_AXES` order (empty on a fixed floor).
     """
 
     def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float,
@@ -86,7 +102,19 @@ class MujocoPlant:
                              for nm in model.motor_names], int)
         if np.any(self.act < 0):
             raise RuntimeError("MJCF without an actuator per motor")
-        self.top_bodies = [b for b in range(1, m.nbody) if m.body_parentid[b] == 0]
+        platform = getattr(problem, "platform", None)
+        self.moving = platform is not None and platform.moving
+        self.platform_body = -1
+        self.platform_pos = np.zeros(0, int)
+        self.platform_vel = np.zeros(0, int)
+        if self.moving:
+            self.platform_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "platform")
+            self.platform_pos = np.array([jadr(f"platform_{a}") for a in PLATFORM_AXES], int)
+            self.platform_vel = np.array([vadr(f"platform_{a}") for a in PLATFORM_AXES], int)
+        # what holds the welded robot: the world, or the platform body
+        holder = self.platform_body if self.moving and not floor else 0
+        self.top_bodies = [b for b in range(1, m.nbody) if m.body_parentid[b] == holder
+                           and b != self.platform_body]
         if floor:
             self.sole_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "stance_sole")
             self.sole_geom = mj.mj_name2id(m, mj.mjtObj.mjOBJ_GEOM, "stance_sole")
@@ -143,6 +171,36 @@ class MujocoPlant:
             M += np.cross(p, f)
         return -np.r_[F, M]
 
+    def support_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """World orientation ``R`` (3, 3) and origin ``o`` (3,) [m] of the support frame:
+        the platform body's (needs ``mj_kinematics``), or the world's (identity, 0) on a
+        fixed floor."""
+        if not self.moving:
+            return np.eye(3), np.zeros(3)
+        b = self.platform_body
+        return np.array(self.d.xmat[b]).reshape(3, 3), np.array(self.d.xpos[b])
+
+    def wrench_on_support(self) -> np.ndarray:
+        """(6,) force [N] and moment [N m] that the robot exerts on what holds it (the
+        weld, or the floor's contacts), in the support frame about its origin
+        (:meth:`support_pose`): relative to the platform, as flexitraj's plant's wrench;
+        :meth:`wrench_on_world` itself on a fixed floor. Needs ``mj_forward`` +
+        ``mj_rnePostConstraint``."""
+        w = self.wrench_on_world()
+        if not self.moving:
+            return w
+        R, o = self.support_pose()
+        F, M = w[:3], w[3:]
+        return np.r_[R.T @ F, R.T @ (M - np.cross(o, F))]
+
+    def to_support(self, p: np.ndarray) -> np.ndarray:
+        """World points ``p`` (..., 3) [m] in the support frame (unchanged on a fixed
+        floor)."""
+        if not self.moving:
+            return p
+        R, o = self.support_pose()
+        return (np.asarray(p, float) - o) @ R
+
     def contact_force(self, i: int):
         """World force (3,) the floor exerts on the sole of contact ``i``, and its point."""
         mj, d = self.mj, self.d
@@ -155,32 +213,41 @@ class MujocoPlant:
         return f, np.array(con.pos)
 
     def cop(self) -> tuple[np.ndarray, float]:
-        """CoP (2,) of the stance sole's contacts on the floor and their normal load [N]."""
+        """CoP (2,) [m] of the stance sole's contacts on the floor and their normal load
+        [N], in the support frame (relative to the platform)."""
         d = self.d
         num, fz = np.zeros(2), 0.0
+        Rs = self.support_pose()[0] if self.moving else None
         for i in range(d.ncon):
             con = d.contact[i]
             if self.sole_geom not in (con.geom1, con.geom2):
                 continue
             f, p = self.contact_force(i)
+            if Rs is not None:
+                f, p = Rs.T @ f, self.to_support(p)
             num += p[:2] * f[2]
             fz += f[2]
         return (num / fz if fz > 0 else np.full(2, np.nan)), fz
 
     def sole_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        """World position (3,) and rotation (3, 3) of the stance sole body."""
+        """Position (3,) [m] and rotation (3, 3) of the stance sole body in the support
+        frame (the world on a fixed floor)."""
         b = self.sole_body
-        return np.array(self.d.xpos[b]), np.array(self.d.xmat[b]).reshape(3, 3)
+        p, R = np.array(self.d.xpos[b]), np.array(self.d.xmat[b]).reshape(3, 3)
+        if not self.moving:
+            return p, R
+        return self.to_support(p), self.support_pose()[0].T @ R
 
     def sole_corners(self) -> np.ndarray:
-        """World positions (4, 3) of the stance sole's bottom corners."""
+        """Positions (4, 3) [m] of the stance sole's bottom corners in the support frame."""
         p, R = self.sole_pose()
         sx, sy, sz = self.sole_size
         loc = np.array([[a * sx, b * sy, -sz] for a in (-1, 1) for b in (-1, 1)]) + self.sole_pos
         return p + loc @ R.T
 
     def lowest_sole_point(self) -> float:
-        """[m] height of the lowest corner of the stance and swing soles."""
+        """[m] height of the lowest corner of the stance and swing soles above the
+        support's plane (the platform's ``z = 0``, or the world's)."""
         z = []
         for g in (self.sole_geom, self.swing_geom):
             if g < 0:
@@ -188,7 +255,7 @@ class MujocoPlant:
             p, R = np.array(self.d.geom_xpos[g]), np.array(self.d.geom_xmat[g]).reshape(3, 3)
             h = self.m.geom_size[g]
             loc = np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * h
-            z.append(np.min((p + loc @ R.T)[:, 2]))
+            z.append(np.min(self.to_support(p + loc @ R.T)[:, 2]))
         return float(min(z))
 
     def apply_push(self, push, t0: float, h: float | None) -> None:

@@ -105,6 +105,11 @@ class Simulation:
         The plant that produced the run (:mod:`flexitraj.simulation.mujoco_loop`; floor runs are a
         :class:`~flexitraj.simulation.mujoco_loop.FloorSimulation` with ``cop``, ``foot_tilt``,
         ``foot_slip``, ``liftoff_time``, ``fell``).
+    platform_error : (m, 2) [m, rad] or None
+        On a MuJoCo plant on a moving platform: the platform body's position and
+        orientation errors against the prescribed motion's pose at each sample
+        (:meth:`flexitraj.simulation.mujoco_platform.PlatformDrive.error`); None
+        elsewhere.
     """
 
     t: np.ndarray
@@ -140,6 +145,7 @@ class Simulation:
     wall_time: float
     timings: dict = field(default_factory=dict)
     plant: str = "flexitraj"
+    platform_error: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return (f"Simulation({self.kind} reference, {self.status}, {len(self.t)} samples, "
