@@ -10,6 +10,8 @@
   equilibrium;
 * :mod:`~flexitraj.simulation.mujoco_plant`: :class:`MujocoPlant`, the compiled MJCF,
   state maps, measurements;
+* :mod:`~flexitraj.simulation.mujoco_platform`: :class:`PlatformDrive`, a moving
+  platform's prescribed motion in MuJoCo;
 * :mod:`~flexitraj.simulation.mujoco_loop`: the MuJoCo time loop (welded or on the
   floor), settling, ``FloorSimulation``.
 """
