@@ -32,6 +32,20 @@ and the run's message says how often. MuJoCo's ``RK4`` integrator runs with the 
 ``dt / substeps`` of flexitraj's spectral-radius rule (8 × 125 µs on the seed's robot);
 the result is a :class:`flexitraj.simulation.simulator.Simulation`.
 
+On a moving platform (``problem.platform.moving``) the MJCF's platform body carries the
+weld or the floor (:mod:`flexitraj.export.mjcf`) and follows the prescribed motion at
+every RK4 stage (:class:`~flexitraj.simulation.mujoco_platform.PlatformDrive`); the run's
+time is the motion's (``t = 0`` at the first sample), the initial state is flexitraj's
+equilibrium at rest relative to the platform at ``t = 0`` placed on the platform in its
+pose there, and the wrench, the ZMP (``pd+zmp``'s reading too), the CoP and the sole's
+pose, tilt and slip are relative to the platform (its frame, about its origin), as on
+flexitraj's own plant. On the floor the robot settles with the platform held still at
+its pose at ``t = 0``; at ``t = 0`` the platform starts with its velocity there and the
+whole robot is given the platform's rigid velocity, so that it starts at rest relative
+to the platform (the platform's acceleration at ``t = 0``, nothing on the problems'
+sines that start at phase 0, is not part of the settling). The result's
+``platform_error`` is the platform's tracking error at each sample.
+
 The compiled MuJoCo model, its state maps and its measurements are
 :class:`flexitraj.simulation.mujoco_plant.MujocoPlant`'s (importable from here too); this module
 owns the time loop, the settling and the :class:`FloorSimulation` result.
@@ -80,6 +94,11 @@ FALL_DROP = 0.1
 @dataclass(frozen=True, eq=False)
 class FloorSimulation(Simulation):
     """A :class:`~flexitraj.simulation.simulator.Simulation` on the floor (``plant="mujoco-floor"``).
+
+    On a moving platform every position, orientation, height and the CoP are in the
+    platform's frame (relative to the platform: "the world" below reads "the platform",
+    "vertical" its normal, "the floor" its plane ``z = 0``; ``platform_error`` holds how
+    well the platform followed its motion).
 
     Attributes (besides those of Simulation)
     ----------------------------------------

@@ -260,7 +260,7 @@ class MujocoPlant:
 
     def apply_push(self, push, t0: float, h: float | None) -> None:
         """Set ``xfrc_applied`` for the step ``[t0, t0 + h)``: the push's wrench (force,
-        moment about its point, world frame) moved to the CoM of the point's body and
+        moment about its point, ground frame: the world's, or the platform's) moved to the CoM of the point's body and
         weighted by the fraction of the step it covers (``h=None``: the push at the
         instant ``t0``, for the measurements at a sample)."""
         mj, m, d = self.mj, self.m, self.d
@@ -275,6 +275,9 @@ class MujocoPlant:
         mj.mj_kinematics(m, d)
         mj.mj_comPos(m, d)
         F, M = push.wrench[:3], push.wrench[3:]
+        if self.moving:     # the push's wrench is in the ground (platform) frame
+            R = self.support_pose()[0]
+            F, M = R @ F, R @ M
         lever = np.array(d.site_xpos[site]) - np.array(d.xipos[body])
         d.xfrc_applied[body, :3] = frac * F
         d.xfrc_applied[body, 3:] = frac * (M + np.cross(lever, F))
