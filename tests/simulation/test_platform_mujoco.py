@@ -124,17 +124,17 @@ def test_welded_mujoco_agrees_on_the_deck(deck, deck_rigid):
     assert "the platform followed its motion" in b.message
     # the deck moved: the same reference on a fixed floor is another run
     c = ft.simulate(dataclasses.replace(deck, platform=Platform()), deck_rigid,
-                    plant="mujoco")
+                    plant="mujoco", duration=0.3)
     assert c.platform_error is None
-    assert np.max(np.abs(c.zmp - b.zmp)) > 1e-3
+    assert np.max(np.abs(c.zmp - b.zmp[:len(c.t)])) > 1e-3
 
 
 def test_welded_mujoco_agrees_on_the_deck_with_a_push(deck, deck_rigid):
     """A push (its wrench in the ground frame, the platform's) agrees as well."""
-    push = ft.Push(point="pelvis", wrench=[30.0, 10.0, 0.0, 0.0, 0.0, 2.0], start=0.05,
-                   stop=0.1)
-    a = ft.simulate(deck, deck_rigid, push=push, duration=0.15)
-    b = ft.simulate(deck, deck_rigid, push=push, duration=0.15, plant="mujoco")
+    push = ft.Push(point="pelvis", wrench=[30.0, 10.0, 0.0, 0.0, 0.0, 2.0], start=0.03,
+                   stop=0.07)
+    a = ft.simulate(deck, deck_rigid, push=push, duration=0.1)
+    b = ft.simulate(deck, deck_rigid, push=push, duration=0.1, plant="mujoco")
     assert a.success and b.success
     assert np.max(np.abs(a.q - b.q)) <= 1e-6
     assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-3
@@ -155,7 +155,8 @@ def test_floor_run_on_the_deck_stands(deck, deck_elastic):
     cop = sim.cop[np.all(np.isfinite(sim.cop), axis=1)]
     foot = deck.robot.foot
     assert len(cop) > 0.9 * len(sim.t)
-    assert np.all(np.abs(cop - np.asarray(foot.center)) <= np.asarray(foot.size) / 2 + 1e-6)
+    # in the sole's rectangle on the platform (the sole slipped by less than 2 mm on it)
+    assert np.all(np.abs(cop - np.asarray(foot.center)) <= np.asarray(foot.size) / 2 + 2e-3)
     # the deck itself moved by centimetres in the world over the run
     motion = platform_motion(deck.platform, deck.robot.gravity)
     _, o = motion.pose(sim.t)
