@@ -1,5 +1,5 @@
 """Blind against platform-aware references on a moving platform, tracked in closed loop
-(README, "On a moving platform"; design.md §9.3).
+(README, "On a moving platform"; docs/platform.md).
 
     python benchmarks/platform_closed_loop.py [--problem halfstep13_deck] [--intervals N]
         [--laws pd pd+torque tvlqr pd+zmp] [--plants flexitraj mujoco mujoco-floor]
@@ -12,8 +12,7 @@ the moving platform by every (plant, law): the max and RMS error of the ZMP rela
 the platform against the reference's ZMP°, the time the ZMP spends outside the foot, the
 largest excursion beyond it, the max link error and, on the floor, the stance foot's
 tilt, slip and whether the robot fell. ``--figures`` writes the platform's motion and the
-ZMP relative to the foot of the four references under pd on flexitraj's plant. Uses only
-the public API.
+ZMP relative to the foot of the four references under pd on flexitraj's plant.
 """
 from __future__ import annotations
 

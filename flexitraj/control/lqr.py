@@ -49,6 +49,7 @@ import numpy as np
 
 from flexitraj.common.cache import LRUCache, per_model
 from flexitraj.model.dynamics import ElasticModel, bind_parameters, zmp_from_wrench
+from flexitraj.model.platform import fixed_base
 from flexitraj.errors import SolverError
 
 
@@ -241,7 +242,7 @@ def _build_jacobians(model: ElasticModel) -> ca.Function:
     x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", model.parameters.size)
     # a platform model is linearized on the floor at rest: the gains are designed there
-    base = ca.DM(np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)])
+    base = ca.DM(fixed_base(model.robot.gravity))
     env = ([ca.DM.zeros(6)] if model.force_point is not None else []) + \
         ([base] if model.platform else [])
     dx = f(x, u, *env, p)

@@ -49,7 +49,7 @@ def read_platform(table: _Table | None, folder: Path, duration: float | None) ->
     Raises
     ------
     ProblemError
-        A bad field (unknown axis, a non-positive frequency, a CSV that cannot be read,
+        A bad field (unknown axis, a negative frequency, a CSV that cannot be read,
         is not increasing in time or does not cover the task).
     """
     if table is None:

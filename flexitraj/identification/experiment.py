@@ -14,7 +14,7 @@ import numpy as np
 from flexitraj.description.types import Problem
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.identification.excitation import Excitation, design, spring_frequencies
-from flexitraj.identification.measurements import Measurements, from_simulation
+from flexitraj.identification.measurements import Measurements, from_simulation, refuse_platform
 from flexitraj.model.cache import cached_model
 
 #: the file names of an excitation run folder
@@ -122,6 +122,7 @@ def excite(problem: Problem, *, plant: str = "flexitraj", duration: float = 4.0,
         ``status`` "failed" when the run on ``plant`` diverged or its ZMP left the foot.
     """
     wall0 = time.perf_counter()
+    refuse_platform(problem)
     from flexitraj.simulation.simulator import simulate
     model = cached_model(problem.robot)
     exc, scale, bound = design(problem, model=model, zmp_margin=zmp_margin, duration=duration,

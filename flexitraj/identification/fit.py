@@ -11,7 +11,7 @@ import numpy as np
 from flexitraj.description.types import Problem
 from flexitraj.errors import ProblemError
 from flexitraj.identification.least_squares import least_squares
-from flexitraj.identification.measurements import Measurements, check
+from flexitraj.identification.measurements import Measurements, check, refuse_platform
 from flexitraj.identification.result import (MAX_DAMPING_RELATIVE_STD, MAX_RELATIVE_STD,
                                              METHODS, IdentificationResult)
 from flexitraj.identification.signals import CUTOFF, prepare
@@ -69,6 +69,7 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
         or an unknown method; the message names the array or the joint.
     """
     wall0 = time.perf_counter()
+    refuse_platform(problem)
     if method not in METHODS:
         raise ProblemError(f"expected one of {', '.join(METHODS)}, got {method!r}",
                            field="method")

@@ -211,3 +211,13 @@ def cropped(m: Measurements, start: float = 0.0, stop: float | None = None) -> M
     k = (m.t >= start - 1e-12) & (m.t <= stop + 1e-12)
     return replace(m, t=m.t[k], q=m.q[k], theta=m.theta[k], u=m.u[k],
                    wrench=None if m.wrench is None else m.wrench[k])
+
+
+def refuse_platform(problem) -> None:
+    """Refuse a problem whose platform moves: the excitation, the sensors and the
+    identification's models stand on the floor at rest (a moving deck would bias ``C``
+    and ``Bxi``). Raises ProblemError naming ``[platform] kind``."""
+    if problem.platform.moving:
+        raise ProblemError("identification runs on the floor at rest: set kind = \"fixed\" "
+                           "(the springs do not depend on the platform)",
+                           file=problem.file or None, table="platform", field="kind")

@@ -33,6 +33,7 @@ from flexitraj.model.keys import structure_key
 from flexitraj.model.algorithms import (_wrench_on_platform, aba, crba, joint_transforms,
     push_on_bodies, rigid_bodies, rnea)
 from flexitraj.model.kinematics import Tree, body_frames, point_jacobian
+from flexitraj.model.platform import fixed_base
 
 
 def zmp_from_wrench(w):
@@ -341,7 +342,7 @@ class ElasticModel:
                                  "use build_model(robot, platform=True)")
             return args
         if base is None:
-            base = np.r_[np.zeros(9), -np.asarray(self.robot.gravity, float)]
+            base = fixed_base(self.robot.gravity)
         return args + (base,)
 
     def mass_matrix(self, q) -> np.ndarray:
@@ -368,12 +369,21 @@ class ElasticModel:
         return self._with_force("zmp", (q, dq, ddq), F, base)
 
     def zmp_from_masses(self, q, dq, ddq) -> np.ndarray:
-        """ZMP (2,) from the motion of all link masses (Vukobratović–Borovac)."""
+        """ZMP (2,) from the motion of all link masses (Vukobratović–Borovac), on the
+        floor at rest (a platform model refuses: the masses' route knows no platform)."""
+        self._at_rest_only("zmp_from_masses")
         return self.evaluate("zmp_masses", q, dq, ddq)
 
     def wrench_from_masses(self, q, dq, ddq) -> np.ndarray:
-        """Platform wrench (6,) from the link masses' momentum rates (no F)."""
+        """Platform wrench (6,) from the link masses' momentum rates (no F), on the floor
+        at rest (a platform model refuses)."""
+        self._at_rest_only("wrench_from_masses")
         return self.evaluate("wrench_masses", q, dq, ddq)
+
+    def _at_rest_only(self, name: str) -> None:
+        if self.platform:
+            raise ValueError(f"{name} is the floor at rest's: on a platform model use "
+                             "ground_wrench(..., base=...) or a model without platform=True")
 
     def frame(self, q, name: str) -> np.ndarray:
         """World pose (4, 4) of joint ``name``'s link frame ``T_i``."""

@@ -14,7 +14,7 @@ with ``R`` the orientation of ``P`` in the world and ``dv/dt`` the derivative of
 P-coordinates ``v = R^T do/dt`` (``o`` the origin's world position): the body-coordinate
 twist and its derivative, Featherstone's spatial quantities of a moving base, with
 gravity as a fictitious uniform acceleration. The fixed floor is
-:data:`FIXED_BASE` ``= (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 9.81)``.
+:func:`fixed_base` ``= (0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 9.81)`` under standard gravity.
 
 A prescribed motion is given by six coordinates (:data:`PLATFORM_AXES`): translations
 ``s = (surge, sway, heave)`` of the pivot and rotations ``R = Rz(yaw) Ry(pitch)
@@ -27,12 +27,9 @@ import numpy as np
 
 from flexitraj.description.types import DEFAULT_GRAVITY, PLATFORM_AXES, Platform
 
-#: the base input of the fixed floor under standard gravity: no motion, minus gravity
-FIXED_BASE = np.array([0.0] * 11 + [9.81])
-
-
 def fixed_base(gravity=DEFAULT_GRAVITY) -> np.ndarray:
-    """The base input (12,) of an immobile floor: zero twist, acceleration ``-g``."""
+    """The base input (12,) of an immobile floor: zero twist, acceleration ``-g`` (the
+    one home of the floor at rest as a base input)."""
     return np.r_[np.zeros(9), -np.asarray(gravity, float)]
 
 
@@ -82,8 +79,8 @@ class PlatformMotion:
     Parameters
     ----------
     platform : Platform
-        Sines per coordinate, or samples interpolated by a C² cubic spline (beyond the
-        samples the spline's end polynomials continue).
+        Sines per coordinate, or samples interpolated by a C² cubic spline (a time
+        beyond the samples is refused with a ValueError).
     gravity : array_like (3,)
         The world's gravity [m/s²].
     """
@@ -111,6 +108,10 @@ class PlatformMotion:
         if not self.moving:
             return out
         if self._spline is not None:
+            t0, t1 = self._spline.x[0], self._spline.x[-1]
+            if t.size and (t.min() < t0 - 1e-9 or t.max() > t1 + 1e-9):
+                raise ValueError(f"the platform's samples ({self.platform.samples_file}) cover "
+                                 f"t = {t0:g} … {t1:g} s, not t = {t.min():g} … {t.max():g} s")
             return self._spline(t, order) if order else self._spline(t)
         for axis, sines in self.platform.sines:
             k = PLATFORM_AXES.index(axis)

@@ -123,12 +123,18 @@ class MotorSide:
         return mul(self.I, ddth) + mul(self.B, dth) + mul(self.S, p)
 
     def linear_rows(self, t, torque_scale: float, voltage_limit: float | None = None,
-                    static: tuple = ("start", "end")):
+                    static: tuple = ("start", "end"), end_rates: dict | None = None):
         """``linear(colloc, Z)`` rows for :class:`~flexitraj.ocp.nlp.MechanicalOCP`: the
         exact deflection steps between consecutive points ``t`` (K,), static deflections
         (``dxi = 0``) and a zero load rate at the ends named in ``static`` (a phase of a
         walk joins its neighbours at the others: the caller ties ``xi``, ``p`` and ``pd``
-        across), and ``|u°| <= voltage_limit``."""
+        across), and ``|u°| <= voltage_limit``.
+
+        ``end_rates`` (``{"start": (nA,), "end": (nA,)}`` [N m/s]): on a moving platform
+        the robot at rest relative to it still sees its load change, so the load rate at
+        those ends is the given one, and the deflection at ``T`` lags its static value
+        (no ``dxi = 0`` row there; at ``t0`` the run starts from the static deflection)."""
+        rates = dict(end_rates or {})
         t = np.asarray(t, float)
         steps = np.array([etd_weights(self.lam, float(h)) for h in np.diff(t)])  # (K-1, nA, 5)
         coef = [ca.DM(steps[:, :, c].T) for c in range(5)]          # each nA × (K-1)
@@ -144,12 +150,12 @@ class MotorSide:
             # pd: the slopes of the C² cubic spline through the load p at the points,
             # clamped to 0 at the static ends
             out = []
-            if "start" in static:
-                out.append((self._mul(1.0 / self.pd_scale, pd[:, 0]), 0.0, 0.0,
-                            "AE load rate at t0"))
-            if "end" in static:
-                out.append((self._mul(1.0 / self.pd_scale, pd[:, -1]), 0.0, 0.0,
-                            "AE load rate at T"))
+            for end, col, name in (("start", 0, "AE load rate at t0"),
+                                   ("end", -1, "AE load rate at T")):
+                if end in static:
+                    r = np.asarray(rates.get(end, np.zeros(self.nA)), float)
+                    out.append((self._mul(1.0 / self.pd_scale, pd[:, col])
+                                - ca.DM(r / self.pd_scale), 0.0, 0.0, name))
             if t.size > 2:
                 h0 = ca.repmat(ca.DM(np.diff(t)[:-1]).T, self.nA, 1)
                 h1 = ca.repmat(ca.DM(np.diff(t)[1:]).T, self.nA, 1)
@@ -162,7 +168,7 @@ class MotorSide:
             if "start" in static:
                 out.append(((pA[:, 0] + self._mul(self.C, xi[:, 0])) / torque_scale, 0.0, 0.0,
                             "AE static start (dxi = 0)"))
-            if "end" in static:
+            if "end" in static and "end" not in rates:
                 out.append(((pA[:, -1] + self._mul(self.C, xi[:, -1])) / torque_scale, 0.0,
                             0.0, "AE static end (dxi = 0)"))
             if voltage_limit is not None:

@@ -170,9 +170,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
 
     def given(m, rob):
         """A pre-built model if it has the platform's input as the plan needs, else the
-        cached one."""
-        return m if m is not None and m.platform == aware else cached_model(rob,
-                                                                            platform=aware)
+        cached one of its robot (or of ``rob`` without one)."""
+        if m is not None and m.platform == aware:
+            return m
+        return cached_model(m.robot if m is not None else rob, platform=aware)
     if reference == "rigid":
         m_nlp = given(rigid_model, robot.rigid())
         # the reference is expressed over the problem's joints (LE at rest), with the
@@ -301,7 +302,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
              "worst_constraint": res.worst_constraint, "variables": nlp.size,
              "constraints": int(nlp.g.shape[0]), "message": res.message, "solver": solver,
              "timing": res.timing,
-             "problem_sha256": problem.sha256}
+             "problem_sha256": problem.sha256,
+             # how the reference stands: on the fixed floor (None), or on a moving
+             # platform, planned with its motion ("aware") or without it ("blind")
+             "platform": (problem.platform.reference if problem.platform.moving else None)}
     if coarse is not None:
         stats["coarse_intervals"] = coarse.intervals
         stats["coarse_iterations"] = coarse.stats["iterations"]

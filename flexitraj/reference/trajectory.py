@@ -27,6 +27,7 @@ import numpy as np
 
 from flexitraj.common.cache import content_hash
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.model.platform import fixed_base
 from flexitraj.common.hermite import hermite
 from flexitraj.model.spring_inverse import integrate_deflection, load_rate_function
 from flexitraj.ocp.transcription import Collocation
@@ -542,7 +543,10 @@ class Reference(Frames):
         ae = m.index_AE
         if self._dP is None:
             self._dP = load_rate_function(m)
-        rate = [self.platform.base_rate(t)] if m.platform else []
+        rate = []
+        if m.platform:              # the platform's motion in time (none: at rest)
+            rate = [self.platform.base_rate(t) if self.platform is not None
+                    else np.zeros((np.size(t), 12))]
         dP = np.atleast_2d(m.evaluate(self._dP, q, dq, ddq, jerk,
                                       *self._environment(m, t, force=False), *rate))[:, ae]
         tf, xf = self.t_fine, self.xi_fine
@@ -568,8 +572,7 @@ class Reference(Frames):
             if self.platform is not None:
                 env.append(self.platform.base(t))
             else:
-                env.append(np.tile(np.r_[np.zeros(9), -np.asarray(m.robot.gravity, float)],
-                                   (t.size, 1)))
+                env.append(np.tile(fixed_base(m.robot.gravity), (t.size, 1)))
         return env
 
     def compute_motor_side(self, *, dt_fine: float = 1.0e-4) -> None:

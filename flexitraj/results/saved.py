@@ -29,7 +29,9 @@ def rebuild_model(ref: Reference):
 
     The robot of the saved problem text gets the saved model parameters (joint
     types, C, Bxi, rest angles, motors: the reference's model, e.g. the *estimated*
-    elasticity). Raises ValueError without a problem copy or when the joints differ.
+    elasticity). A reference planned on a moving platform (``stats["platform"] ==
+    "aware"``) gets the platform model and its motion (``ref.platform``) back. Raises
+    ValueError without a problem copy or when the joints differ.
     """
     from dataclasses import replace as _replace
 
@@ -55,7 +57,12 @@ def rebuild_model(ref: Reference):
             i = mpos[j.name]
             kw["motor"] = Motor(I=float(p.motor_I[i]), B=float(p.motor_B[i]), S=float(p.motor_S[i]))
         joints.append(_replace(j, **kw))
-    model = build_model(robot.with_joints(joints), force_point=p.force_point)
+    aware = (ref.stats or {}).get("platform") == "aware"
+    model = build_model(robot.with_joints(joints), force_point=p.force_point, platform=aware)
+    if aware:               # planned on a moving platform: its motion, from the saved problem
+        from flexitraj.model.platform import platform_motion
+        problem = problem_from_record(ref.problem_record or {})
+        ref.platform = platform_motion(problem.platform, problem.robot.gravity)
     if tuple(model.joint_names) != p.joint_names or tuple(model.motor_names) != p.motor_names:
         raise ValueError("the rebuilt model's joints differ from the saved reference's")
     return model

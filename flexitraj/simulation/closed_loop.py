@@ -50,6 +50,7 @@ from flexitraj.common.compiled import FAST_FLAGS, compile_functions
 from flexitraj.control.controller import Controller, motor_state
 from flexitraj.control.laws import ControlLaw, LawContext, law as get_law
 from flexitraj.model.dynamics import ElasticModel, bind_parameters, zmp_from_wrench
+from flexitraj.model.platform import fixed_base
 from flexitraj.errors import SolverError
 
 #: Substeps are chosen so that ``rho * h <= RHO_H``. RK4 is stable up to 2.79 on the
@@ -266,8 +267,7 @@ class ClosedLoop:
 
     def _fixed_base(self, rows: int, times: int) -> np.ndarray:
         """The floor at rest as the base input, (rows, 12 times)."""
-        b = np.r_[np.zeros(9), -np.asarray(self.model.robot.gravity, float)]
-        return np.tile(b, (rows, times))
+        return np.tile(fixed_base(self.model.robot.gravity), (rows, times))
 
 
 def base_samples(motion, t: np.ndarray, dt: float, substeps: int) -> np.ndarray:
@@ -396,7 +396,7 @@ def _floor_base(model: ElasticModel, base=None) -> list:
     if not model.platform:
         return []
     if base is None:
-        return [np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)]]
+        return [fixed_base(model.robot.gravity)]
     return [np.asarray(base, float)]
 
 

@@ -135,8 +135,7 @@ def solve_rigid(spec: Mapping) -> dict:
                 "compile_time": compile_seconds() - c0,
                 "stats": {"solve_time": _solve_time(exc)}}
     st = ref.stats
-    return {"ok": True, "status": ref.status, "aware": ref.platform is not None,
-            "q": np.asarray(ref.q), "v": np.asarray(ref.v),
+    return {"ok": True, "status": ref.status, "q": np.asarray(ref.q), "v": np.asarray(ref.v),
             "a": np.asarray(ref.a), "duration": float(ref.duration), "scheme": ref.scheme,
             "intervals": int(ref.intervals), "knots": np.asarray(ref.colloc.knot_times),
             "joint_names": list(ref.joint_names),
@@ -149,13 +148,16 @@ def solve_rigid(spec: Mapping) -> dict:
 
 
 def rigid_reference(payload: Mapping, model, problem=None):
-    """The shared rigid reference of ``payload`` over ``model``; planned on a moving
-    platform (``payload["aware"]``), it is given ``problem``'s platform motion and the
-    platform model of ``model``'s robot."""
+    """The shared rigid reference of ``payload`` over ``model``; when ``problem``'s plan
+    is aware of a moving platform, it is given the platform's motion and the platform
+    model of ``model``'s robot (decided from the problem, so that a payload saved before
+    a resume needs no flag)."""
     from flexitraj.model.platform import platform_motion
     from flexitraj.reference.trajectory import Reference
     motion = None
-    if payload.get("aware") and problem is not None:
+    aware = (problem is not None and problem.platform.moving
+             and problem.platform.reference == "aware")      # what the case's plan is
+    if aware:
         motion = platform_motion(problem.platform, problem.robot.gravity)
         model = cached_model(model.robot, platform=True)
     if tuple(payload["joint_names"]) != tuple(model.joint_names):

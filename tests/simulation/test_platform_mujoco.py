@@ -117,10 +117,12 @@ def test_welded_mujoco_agrees_on_the_deck(deck, deck_rigid):
     assert a.success and b.success, (a.message, b.message)
     assert a.substeps == b.substeps and len(a.t) == len(b.t)
     assert a.t[-1] == pytest.approx(0.75)
-    assert np.max(np.abs(a.q - b.q)) <= 1e-6                  # measured 2.7e-13 rad
-    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-3              # measured 5.9e-11 m
+    # round-off (the issue asks 1e-6 rad and 1 mm): a drive read at the steps' starts only
+    # would be off by far more
+    assert np.max(np.abs(a.q - b.q)) <= 1e-10                 # measured 2.7e-13 rad
+    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-8              # measured 5.9e-11 m
     assert b.platform_error is not None and b.platform_error.shape == (len(b.t), 2)
-    assert np.max(b.platform_error) <= 1e-9                   # measured 6e-14 m, rad
+    assert np.max(b.platform_error) <= 1e-12                  # measured 6e-14 m, rad
     assert "the platform followed its motion" in b.message
     # the deck moved: the same reference on a fixed floor is another run
     c = ft.simulate(dataclasses.replace(deck, platform=Platform()), deck_rigid,
@@ -136,8 +138,8 @@ def test_welded_mujoco_agrees_on_the_deck_with_a_push(deck, deck_rigid):
     a = ft.simulate(deck, deck_rigid, push=push, duration=0.1)
     b = ft.simulate(deck, deck_rigid, push=push, duration=0.1, plant="mujoco")
     assert a.success and b.success
-    assert np.max(np.abs(a.q - b.q)) <= 1e-6
-    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-3
+    assert np.max(np.abs(a.q - b.q)) <= 1e-8                  # measured 8.2e-10 rad
+    assert np.max(np.abs(a.zmp - b.zmp)) <= 1e-6
 
 
 def test_floor_run_on_the_deck_stands(deck, deck_elastic):
@@ -149,7 +151,7 @@ def test_floor_run_on_the_deck_stands(deck, deck_elastic):
     assert sim.success, sim.message
     assert sim.plant == "mujoco-floor" and not sim.fell
     assert sim.t[-1] == pytest.approx(0.75)
-    assert np.max(sim.platform_error) <= 1e-9                 # measured 6e-14 m, rad
+    assert np.max(sim.platform_error) <= 1e-12                # measured 6e-14 m, rad
     assert np.max(sim.foot_tilt) < 5e-3                       # measured 0.32 mrad
     assert np.max(sim.foot_slip) < 2e-3                       # measured 0.36 mm
     cop = sim.cop[np.all(np.isfinite(sim.cop), axis=1)]

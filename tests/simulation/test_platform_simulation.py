@@ -11,7 +11,8 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import flexitraj as ft
-from flexitraj.description.types import Sine
+from flexitraj.description.types import Platform, Sine
+from flexitraj.model.dynamics import zmp_from_wrench
 from flexitraj.model.platform import platform_motion
 
 from paths import PROBLEMS
@@ -36,15 +37,15 @@ def deck():
 
 def test_zero_motion_reproduces_the_fixed_floor():
     """A prescribed motion of zero amplitude: the same reference and closed loop as the
-    fixed floor's (the platform's input carries the floor at rest)."""
+    same problem on the fixed floor (the platform's input carries the floor at rest)."""
     still = _deck(sines=(("heave", (Sine(0.0, 0.3),)),))
-    floor = ft.load_problem(PROBLEMS / "halfstep13.toml", overrides=[f"transcription.intervals={N}"])
+    floor = dataclasses.replace(still, platform=Platform())
     r0, rf = ft.synthesize(still, reference="rigid"), ft.synthesize(floor, reference="rigid")
     assert r0.model.platform and not rf.model.platform
     assert np.abs(r0.q - rf.q).max() < 1e-10
     s0, sf = ft.simulate(still, r0), ft.simulate(floor, rf)
     assert np.abs(s0.q - sf.q).max() < 1e-10
-    assert np.abs(s0.zmp - sf.zmp).max() < 1e-9
+    assert np.abs(s0.zmp - sf.zmp).max() < 1e-10
 
 
 def test_aware_reference_keeps_its_zmp_in_the_foot(deck):
@@ -100,3 +101,25 @@ def test_aware_plan_saves_what_a_blind_one_loses(deck):
         err[name] = np.linalg.norm(sim.zmp - sim.zmp_ref, axis=1).max()
     assert err["aware"] < 5e-3
     assert err["blind"] > 10 * err["aware"]
+
+
+def test_saved_aware_reference_keeps_its_platform(deck, tmp_path):
+    """A saved aware reference comes back with the platform model and the deck's motion:
+    its rebuilt model gives the saved ZMP° again."""
+    p, _, elastic, blind = deck
+    assert elastic.stats["platform"] == "aware" and blind.stats["platform"] == "blind"
+    ft.save(elastic, tmp_path / "aware", problem=p)
+    back = ft.load(tmp_path / "aware").reference.exact()
+    assert back.model.platform and back.platform is not None
+    t = np.linspace(0.0, p.task.duration, 41)
+    q, dq, ddq, _ = back.link_motion(t)
+    w = back.model.evaluate("load_and_wrench", q, dq, ddq, back.platform.base(t))[1]
+    assert np.abs(zmp_from_wrench(w) - elastic.sample(t).zmp).max() < 1e-6
+
+
+def test_identification_refuses_a_moving_platform():
+    """Excitation and identification stand on the floor at rest: a deck would bias the
+    springs' estimates, so a platform problem is refused with a one-line error."""
+    from flexitraj.identification import excite
+    with pytest.raises(ft.ProblemError, match="platform.kind"):
+        excite(_deck(), duration=0.1)

@@ -40,6 +40,7 @@ import numpy as np
 from flexitraj.analysis.metrics import lane_normals
 from flexitraj.description.types import Foot, Task
 from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
+from flexitraj.model.platform import fixed_base
 from flexitraj.errors import SolverError
 from flexitraj.ocp.motor_rows import MotorSide
 from flexitraj.ocp.nlp import MechanicalOCP
@@ -113,7 +114,7 @@ def _node_pieces(model: ElasticModel, task: Task, base=None):
     q, v, a = ca.SX.sym("q", n), ca.SX.sym("v", n), ca.SX.sym("a", n)
     if model.platform:
         if base is None:
-            base = ca.DM(np.r_[np.zeros(9), -np.asarray(model.robot.gravity, float)])
+            base = ca.DM(fixed_base(model.robot.gravity))
         P, w = model.casadi["load_and_wrench"](q, v, a, base)
     else:
         P, w = model.casadi["load_and_wrench"](q, v, a)
@@ -279,7 +280,10 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
         lo_e[-n_base:], hi_e[-n_base:] = b_pts, b_pts
         extra["e_bounds"] = (lo_e, hi_e)
     if ms is not None:
-        extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit, static=static)
+        extra["linear"] = ms.linear_rows(colloc.t, tl, task.voltage_limit, static=static,
+                                         end_rates=_platform_end_rates(
+                                             model, platform, q_start, q_end, colloc.T)
+                                         if n_base else None)
     return MechanicalOCP(n=n, node=node, row_names=tuple(r[4] for r in rows), bounds=bounds,
                          q_bounds=(qlo, qhi), fixed=fixed, static_ends=static,
                          names=model.joint_names, compile=compile,
@@ -290,6 +294,21 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
                          jerk_continuous=True, snap_weight=W["snap"],
                          crackle_weight=W["crackle"], crackle_ends=False,
                          parameters=par.values, **extra)
+
+
+def _platform_end_rates(model: ElasticModel, platform, q_start, q_end, T: float) -> dict:
+    """The AE load rates (nA,) [N m/s] at the ends at rest relative to a moving platform:
+    ``dP/dt = dP/dbase · dbase/dt`` at the end postures (the ends given, ``None`` free)."""
+    from flexitraj.model.spring_inverse import load_rate_function
+    f = load_rate_function(model)
+    z = np.zeros(model.n)
+    out = {}
+    for end, qe, te in (("start", q_start, 0.0), ("end", q_end, T)):
+        if qe is not None:
+            t = np.array([te])
+            dP = np.array(f(qe, z, z, z, platform.base(t)[0], platform.base_rate(t)[0])).ravel()
+            out[end] = dP[model.index_AE]
+    return out
 
 
 def joint_rows(model: ElasticModel, q, v, P, par: NodeParameters, torque_limit: float) -> list:
