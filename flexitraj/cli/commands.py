@@ -225,6 +225,9 @@ def compare(args) -> int:
     if getattr(args, "laws", None) is not None:
         _no_walk(_problem(args))
         return laws(args)
+    if getattr(args, "identified", None):
+        raise ProblemError("--identified is an estimate of the laws table: give --laws "
+                           "(and --out)", field="--identified")
     problem = _problem(args)
     if problem.task is not None and problem.task.walk is not None:
         from flexitraj.cli.walking import compare_walk
@@ -553,7 +556,7 @@ def laws(args) -> int:
     case ran (a diverged law is a finding, recorded with ``success = False``), 2 for
     invalid input, 3 when every case failed."""
     from flexitraj.sweep.law_comparison import (parse_estimates, parse_laws, parse_push,
-                                                run_laws)
+                                                read_identified, run_laws)
     from flexitraj.description.tables import parse_override
     t0 = time.perf_counter()
     laws = parse_laws(args.laws)
@@ -563,11 +566,14 @@ def laws(args) -> int:
     problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
     check_elastic_reference(problem)           # every law runs on an elastic reference too
     pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
+    identified = (read_identified(args.identified, problem.robot)
+                  if getattr(args, "identified", None) else None)
     overrides = dict(parse_override(s, args.problem) for s in args.overrides)
     res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,
                    intervals=args.intervals, scheme=args.scheme,
                    workers=getattr(args, "workers", None),
-                   progress=not getattr(args, "quiet", False), pushes=pushes)
+                   progress=not getattr(args, "quiet", False), pushes=pushes,
+                   identified=identified)
     print(res["markdown"])
     n = len(res["rows"])
     nf = sum(not r["success"] for r in res["rows"])

@@ -66,6 +66,10 @@ def identify(args) -> int:
         print(f"flexitraj: failed: {res.message} (status: {res.status})", file=sys.stderr)
         return EXIT_FAILED
     out = Path(args.out) if args.out else folder / f"identified-{res.method}.toml"
+    source = f"{data.duration:.3g} s of data from {folder}"
+    written = None
+    if args.write_problem:         # first: a problem that would not load stops everything
+        written = res.write_problem(args.write_problem, problem=problem, source=source)
     _write_atomic(out, res.toml(source=f"{problem.name}, {data.duration:.3g} s of data"))
     figures = []
     if not args.no_figures:
@@ -77,7 +81,8 @@ def identify(args) -> int:
     print(res.message)
     if res.mass_scale != 1.0:
         print(f"link mass scale {res.mass_scale:.5g} ± {res.mass_scale_std:.2g}")
-    print(f"wrote {out}" + "".join(f", {f}" for f in figures))
+    print(f"wrote {out}" + (f", {written}" if written else "")
+          + "".join(f", {f}" for f in figures))
     if res.overrides():
         print("use them with: " + " ".join(f"--set {o}" for o in res.overrides()))
     return EXIT_OK

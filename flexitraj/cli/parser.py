@@ -158,6 +158,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma-separated control laws: pd, pd+torque, tvlqr, pd+zmp")
     g.add_argument("--estimates", metavar="LIST",
                    help="comma-separated stiffness estimates (x true C, Bxi) [1.0]")
+    g.add_argument("--identified", metavar="FILE",
+                   help="also the estimate 'identified': the per-joint C and Bxi of this "
+                        "file (flexitraj identify's RUN/identified-METHOD.toml, or a problem "
+                        "file written by identify --write-problem)")
     g.add_argument("--push", action="append", metavar="POINT:FX,FY,FZ:START:STOP",
                    help="also run every case under this push (N, s; repeatable), e.g. "
                         "pelvis:40,0,0:0.2:0.3")
@@ -245,6 +249,10 @@ def add_identification_parsers(problem_cmd, plant_opt) -> None:
                    help="output error: the seconds of data fitted, the middle of the run [1.5]")
     c.add_argument("--out", metavar="FILE",
                    help="the TOML snippet to write [RUN/identified-METHOD.toml]")
+    c.add_argument("--write-problem", metavar="FILE",
+                   help="also write a whole problem file: PROBLEM (with its --set) with the "
+                        "identified stiffness and damping in its joints (relative paths "
+                        "re-rooted at FILE's folder)")
     c.add_argument("--no-figures", action="store_true", help="no figures")
     c.add_argument("--quiet", action="store_true", help="no iteration lines")
 

@@ -3,7 +3,8 @@
 Design model
     The reference's *estimated* elastic model: the problem's robot with ``C`` and
     ``Bxi`` times the reference's ``elasticity_estimate`` (for a rigid reference, which
-    has none, the problem's ``[reference] elasticity_estimate``), i.e. the plant the
+    has none, the problem's ``[reference] elasticity_estimate``; the joints of
+    ``[reference] estimate_joints`` at those values first), i.e. the plant the
     controller believes in. Its state is ``x = (q, dq, theta_AE, dtheta_AE)`` (link and
     motor encoders), its input ``u`` [V] over ``motor_names``.
 Linearization
@@ -219,7 +220,7 @@ def design_model(problem, reference) -> tuple[ElasticModel, float]:
     if rm is not None and getattr(reference, "kind", "") == "elastic":
         return rm, est                       # the model its motor side was computed with
     from flexitraj.model.cache import cached_model
-    return cached_model(problem.robot.scaled_elasticity(est)), est
+    return cached_model(problem.reference.estimate_robot(problem.robot, est)), est
 
 
 _LIN = LRUCache(8)          # linearizations per structure (flexitraj.common.cache)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from collections import abc
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Iterator, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
@@ -228,6 +228,23 @@ class Robot:
                 j = replace(j, type="LR")
             out.append(j)
         return self.with_joints(out)
+
+    def with_springs(self, values: Mapping[str, tuple[float, float]]) -> "Robot":
+        """A copy whose named joints have these springs: ``{joint: (C [N m/rad],
+        Bxi [N m s/rad])}`` (the other joints as they are).
+
+        Raises
+        ------
+        KeyError
+            A name that is not a joint of the robot.
+        """
+        names = {j.name for j in self.joints}
+        unknown = [n for n in values if n not in names]
+        if unknown:
+            raise KeyError(unknown[0])
+        return self.with_joints([
+            replace(j, stiffness=float(values[j.name][0]), damping=float(values[j.name][1]))
+            if j.name in values else j for j in self.joints])
 
     def scaled_elasticity(self, factor: float) -> "Robot":
         """A copy whose elastic elements have ``C`` and ``Bxi`` times ``factor``."""
@@ -465,9 +482,30 @@ class SolverOptions:
 
 @dataclass(frozen=True)
 class ReferenceOptions:
-    """How the elastic reference is built (``elasticity_estimate`` scales C, Bxi)."""
+    """How the elastic reference is built: the *estimate* of the springs it is planned
+    with (and ``tvlqr`` designed on), the plant keeping the robot's true values.
+
+    Attributes
+    ----------
+    elasticity_estimate : float
+        Factor on every elastic joint's ``C`` and ``Bxi`` (after ``estimate_joints``).
+    estimate_joints : tuple of (str, float, float)
+        ``(joint, C [N m/rad], Bxi [N m s/rad])`` of elastic joints whose estimate is
+        given by value (e.g. identified, :mod:`flexitraj.identification`), in the file's
+        order; the other joints' estimate is their true value. Empty: none.
+    """
 
     elasticity_estimate: float = 1.0
+    estimate_joints: tuple[tuple[str, float, float], ...] = ()
+
+    def estimate_robot(self, robot: "Robot", factor: float | None = None) -> "Robot":
+        """The robot the elastic reference is planned with: ``robot`` with the
+        ``estimate_joints`` values, then every elastic joint's ``C``, ``Bxi`` times
+        ``factor`` (default ``elasticity_estimate``)."""
+        if self.estimate_joints:
+            robot = robot.with_springs({n: (c, b) for n, c, b in self.estimate_joints})
+        return robot.scaled_elasticity(self.elasticity_estimate if factor is None
+                                       else float(factor))
 
 
 @dataclass(frozen=True)

@@ -369,7 +369,8 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
     rf = t.sub("reference")
     rf = rf if rf is not None else _Table({}, file, "reference")
     reference = ReferenceOptions(
-        elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True))
+        elasticity_estimate=rf.num("elasticity_estimate", 1.0, lo=0.0, lo_open=True),
+        estimate_joints=_estimate_joints(rf, robot))
     rf.finish()
 
     st = t.sub("simulation")
@@ -391,6 +392,30 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
                    transcription=transcription, reference=reference, simulation=simulation,
                    description=description, text=text + ("\n" + robot_text if robot_text else ""),
                    sha256=h.hexdigest(), overrides=_freeze(items), solver=solver)
+
+
+def _estimate_joints(rf: _Table, robot: Robot) -> tuple[tuple[str, float, float], ...]:
+    """``[reference] estimate_joints = { NAME = { stiffness = C, damping = Bxi } }``: the
+    estimate of these elastic joints' springs, by value."""
+    et = rf.sub("estimate_joints")
+    if et is None:
+        return ()
+    types = {j.name: j.type for j in robot.joints}
+    out = []
+    for name in list(et.data):
+        if name not in types:
+            raise et.err(name, f"unknown joint{_hint(name, types)}")
+        if types[name] not in ("AE", "LE"):
+            raise et.err(name, f"not an elastic joint (type {types[name]}): only AE and LE "
+                               "joints have a spring to estimate")
+        jt = et.sub(name)
+        if jt is None:
+            raise et.err(name, "expected a table { stiffness = C, damping = Bxi }")
+        C = jt.num("stiffness", lo=0.0, lo_open=True)
+        B = jt.num("damping", lo=0.0)
+        jt.finish()
+        out.append((name, float(C), float(B)))
+    return tuple(out)
 
 
 TRUNK_FRAME = "trunk_x"

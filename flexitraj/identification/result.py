@@ -3,9 +3,12 @@ a status, after :class:`scipy.optimize.OptimizeResult`) of one :class:`JointEsti
 per elastic joint, and the TOML snippet of the identified values."""
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
+
+from flexitraj.errors import ProblemError
 
 #: the methods of :func:`flexitraj.identification.identify`
 METHODS = ("ls-joint", "ls-motor", "output-error")
@@ -137,14 +140,61 @@ class IdentificationResult:
                         f"joints.{j.joint}.damping={max(j.damping, 0.0):.6g}"]
         return out
 
+    def values(self) -> dict:
+        """``{"joints.NAME.stiffness": C, "joints.NAME.damping": Bxi}`` [N m/rad,
+        N m s/rad] of the identified joints, at full precision (a negative damping
+        estimate as 0)."""
+        out = {}
+        for j in self.joints:
+            if j.identified:
+                out[f"joints.{j.joint}.stiffness"] = float(j.stiffness)
+                out[f"joints.{j.joint}.damping"] = max(float(j.damping), 0.0)
+        return out
+
+    def write_problem(self, path, *, problem, source: str = ""):
+        """Write the problem file ``path``: ``problem``'s file (with its own overrides)
+        with the identified stiffness and damping in its joints (the joints not
+        identified keep the file's values), atomically, checked by loading it.
+
+        Parameters
+        ----------
+        path : str or Path
+            The problem file to write; its relative paths (a robot file, a URDF) are
+            re-rooted at its folder.
+        problem : Problem
+            A problem loaded from a file (``ft.load_problem``).
+        source : str
+            Where the data came from, for the header comment.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        ProblemError
+            ``problem`` has no file, no joint was identified, or ``path`` cannot be
+            written (naming it); nothing is written then.
+        """
+        from flexitraj.description.write import write_problem
+        values = self.values()
+        if not values:
+            raise ProblemError("no elastic joint was identified: no problem file to write",
+                               file=str(path), field="joints")
+        names = ", ".join(j.joint for j in self.joints if j.identified)
+        missing = ", ".join(j.joint for j in self.joints if not j.identified)
+        header = (f"{problem.name} with the springs identified by flexitraj ({self.method}"
+                  f"{', ' + source if source else ''}): {names}"
+                  + (f"\nnot identified (the file's values kept): {missing}" if missing else "")
+                  + "\nwritten from the parsed tables of " + Path(problem.file).name
+                  + " (its comments are not kept)")
+        return write_problem(path, problem, overrides=values, header=header)
+
     def robot(self, robot):
         """``robot`` with the identified stiffness and damping (the other joints as they
         are), e.g. the model of an elastic reference (``ft.build_model``)."""
-        values = {j.joint: j for j in self.joints if j.identified}
-        return robot.with_joints([
-            replace(jt, stiffness=values[jt.name].stiffness,
-                    damping=max(values[jt.name].damping, 0.0)) if jt.name in values else jt
-            for jt in robot.joints])
+        return robot.with_springs({j.joint: (j.stiffness, max(j.damping, 0.0))
+                                   for j in self.joints if j.identified})
 
     def toml(self, *, source: str = "") -> str:
         """The identified values as a ``[joints]`` table of a problem file: dotted keys,

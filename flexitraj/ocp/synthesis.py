@@ -92,7 +92,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         ``build_model(problem.robot)``: the robot as described (its true elasticity).
         A rigid reference is expressed over its joints (LE joints at rest).
     estimate_model : ElasticModel, optional
-        ``build_model(problem.robot.scaled_elasticity(problem.reference.elasticity_estimate))``:
+        ``build_model(problem.reference.estimate_robot(problem.robot))`` (the springs
+        times ``elasticity_estimate``, those of ``estimate_joints`` by value):
         the model an elastic reference is optimized and its motor side computed on.
     rigid_model : ElasticModel, optional
         ``build_model(problem.robot.rigid())``: the model of a rigid reference's NLP.
@@ -166,7 +167,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         # problem's structure; P and wrench depend only on the kinematics and masses
         m_ref = plant_model or cached_model(robot)
     else:
-        m_nlp = estimate_model or cached_model(robot.scaled_elasticity(est))
+        m_nlp = estimate_model or cached_model(problem.reference.estimate_robot(robot))
         m_ref = m_nlp
         if warm_start is None:
             if verbose:

@@ -137,7 +137,8 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     w = task.walk
     N = int(intervals or problem.transcription.intervals)
     est = problem.reference.elasticity_estimate
-    robot = problem.robot.rigid() if reference == "rigid" else problem.robot.scaled_elasticity(est)
+    robot = (problem.robot.rigid() if reference == "rigid"
+             else problem.reference.estimate_robot(problem.robot))
     if reference == "elastic" and warm_start is None:
         say(f"{label}solving the rigid walk first (its warm start)")
         warm_start = synthesize_walk(problem, reference="rigid", intervals=N, verbose=verbose,

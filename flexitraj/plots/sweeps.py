@@ -149,10 +149,26 @@ def _sweep_safe(key: str) -> str:
 
 
 # --------------------------------------------------------------------------- control laws
-def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[float],
+def _estimate(e):
+    """An estimate of a laws row: a factor (float) or a label (str, e.g. "identified")."""
+    try:
+        return float(e)
+    except (TypeError, ValueError):
+        return str(e)
+
+
+def _same_estimate(a, b) -> bool:
+    a, b = _estimate(a), _estimate(b)
+    if isinstance(a, float) and isinstance(b, float):
+        return abs(a - b) < 1e-12
+    return a == b
+
+
+def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence,
               path=None, *, title: str = "control laws", dpi: int = 120):
     """Grouped bars of the closed-loop max ``|ZMP − ZMP°|`` [mm] (log scale) per stiffness
-    estimate, one bar per control law, one panel per reference kind (rows of
+    estimate (a factor, or a label such as "identified": the per-joint identified
+    values), one bar per control law, one panel per reference kind (rows of
     :func:`flexitraj.sweep.law_comparison.laws_rows`). Failed cases are hatched at their last value.
 
     Returns the Figure, or the path written when ``path`` is given.
@@ -167,7 +183,7 @@ def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[
             for e in estimates:
                 r = next((r for r in rows if r["law"] == law and r["reference"] == kind
                           and r["estimate"] is not None
-                          and abs(float(r["estimate"]) - float(e)) < 1e-12), None)
+                          and _same_estimate(r["estimate"], e)), None)
                 v = None if r is None else r.get("max_zmp_error_m")
                 vals.append(np.nan if v is None else 1e3 * float(v))
                 failed.append(r is not None and not r["success"])
@@ -176,8 +192,9 @@ def plot_laws(rows: Sequence[Mapping], laws: Sequence[str], estimates: Sequence[
                 if f:
                     b.set_hatch("xx")
         ax.set_yscale("log")
-        ax.set_xticks(x, [f"{e:g}" for e in estimates])
-        ax.set_xlabel("stiffness estimate (× true C, Bξ)")
+        ax.set_xticks(x, [f"{_estimate(e):g}" if isinstance(_estimate(e), float) else str(e)
+                          for e in estimates])
+        ax.set_xlabel("stiffness estimate (× true C, Bξ; identified: per joint)")
         ax.set_title(f"{kind} reference")
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[0].set_ylabel("max |ZMP − ZMP°| [mm]")

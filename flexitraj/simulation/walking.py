@@ -103,7 +103,7 @@ def walk_run_setup(problem: Problem, reference, *, gains=None, initial_state=Non
     est = float(getattr(reference, "elasticity_estimate", np.inf))
     if not np.isfinite(est):
         est = float(problem.reference.elasticity_estimate)
-    stances = (Stances(problem.robot, task), Stances(problem.robot.scaled_elasticity(est), task))
+    stances = (Stances(problem.robot, task), Stances(problem.reference.estimate_robot(problem.robot, est), task))
     return controller, law, initial_state, est, stances
 
 
@@ -125,7 +125,7 @@ def phase_reference(problem: Problem, reference, i: int):
     est = float(getattr(reference, "elasticity_estimate", np.inf))
     if not np.isfinite(est):
         est = float(problem.reference.elasticity_estimate)
-    design = cached_model(Stances(problem.robot.scaled_elasticity(est),
+    design = cached_model(Stances(problem.reference.estimate_robot(problem.robot, est),
                                   problem.task).robots[ph["stance"]])
     return replace(problem, robot=robot), PhaseReference(reference.kind, ph["t1"] - ph["t0"],
                                                          s, est, design)

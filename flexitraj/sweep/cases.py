@@ -205,8 +205,7 @@ def finish_case(spec: Mapping, rigid: Mapping) -> dict:
         if spec["kind"] == "elastic":
             stage = "elastic"
             t1 = time.perf_counter()
-            est = cached_model(problem.robot.scaled_elasticity(
-                problem.reference.elasticity_estimate))
+            est = cached_model(problem.reference.estimate_robot(problem.robot))
             try:
                 ref = synthesize(problem, reference="elastic", warm_start=ref,
                                  estimate_model=est, max_iter=spec["max_iter"], verbose=False)

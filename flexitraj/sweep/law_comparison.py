@@ -9,7 +9,11 @@ case of a sweep (:mod:`flexitraj.sweep`, Dask): the sweep file is written to
 sweep's own folder is ``DIR/sweep`` (``results.csv``, the shared rigid reference;
 rerunning resumes). The estimate scales the elastic reference's ``C`` and ``Bxi`` and,
 for ``tvlqr``, the design model's (so the rigid reference's rows differ across
-estimates only for ``tvlqr``).
+estimates only for ``tvlqr``). With ``--identified FILE`` (a ``[joints]`` table written
+by ``flexitraj identify``, :func:`read_identified`) the estimate axis has one more value,
+a table ``{label = "identified", joints = {NAME = {stiffness, damping}}, source}``
+(:func:`flexitraj.sweep.spec.estimate_table`): those joints' estimate by value
+(``[reference] estimate_joints``), the factor 1; its rows are labelled "identified".
 
 Outputs: ``DIR/laws.csv`` (:data:`COLUMNS`), ``DIR/laws.md`` (the Markdown table) and
 ``DIR/figures/laws.png`` (:func:`flexitraj.plots.plot_laws`).
@@ -21,6 +25,7 @@ import math
 from pathlib import Path
 
 from flexitraj.errors import ProblemError
+from flexitraj.sweep.spec import estimate_label
 
 #: columns of laws.csv (lengths in m, angles in rad, voltages in V, times in s)
 COLUMNS = ("law", "reference", "estimate", "push", "max_zmp_error_m", "rms_zmp_error_m",
@@ -52,6 +57,77 @@ def parse_estimates(text: str) -> tuple[float, ...]:
         raise ProblemError(f"expected a comma-separated list of positive numbers, got "
                            f"{text!r}", field="--estimates")
     return tuple(dict.fromkeys(vals))
+
+
+#: the label of the ``--identified`` estimate in laws.csv, laws.md and the figure
+IDENTIFIED = "identified"
+
+
+def read_identified(path, robot, *, option: str = "--identified") -> dict:
+    """The estimate axis table of an identified-values file: ``{"label": "identified",
+    "source": path, "joints": {NAME: {"stiffness": C, "damping": Bxi}}}``.
+
+    Parameters
+    ----------
+    path : str or Path
+        A TOML file with a ``[joints]`` table of ``NAME.stiffness`` [N m/rad] and
+        ``NAME.damping`` [N m s/rad] (``flexitraj identify``'s
+        ``identified-METHOD.toml``, or a problem file written by ``--write-problem``:
+        there only the elastic joints that set both are read).
+    robot : Robot
+        The problem's robot: every joint read must be one of its elastic joints.
+
+    Raises
+    ------
+    ProblemError
+        One line naming the file and the field: no such file, invalid TOML, no
+        ``[joints]`` table, no elastic joint with values, an unknown or rigid joint, a
+        value that is not a positive number (damping: >= 0).
+    """
+    import tomllib
+    path = Path(path)
+    file = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ProblemError("no such file", file=file, field=option) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ProblemError(f"cannot read the file ({exc})", file=file, field=option) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ProblemError(f"invalid TOML ({exc})", file=file, field=option) from None
+    joints = data.get("joints")
+    if not isinstance(joints, dict):
+        raise ProblemError("expected a [joints] table of NAME.stiffness and NAME.damping "
+                           "(flexitraj identify writes one)", file=file, field="joints")
+    types = {j.name: j.type for j in robot.joints}
+    whole = "robot" in data            # a whole problem file: its rigid joints are skipped
+    out = {}
+    for name, table in joints.items():
+        if not isinstance(table, dict):
+            raise ProblemError("expected a table {stiffness, damping}", file=file,
+                               field=f"joints.{name}")
+        if whole and ("stiffness" not in table or types.get(name) not in ("AE", "LE")):
+            continue
+        if name not in types:
+            raise ProblemError(f"not a joint of robot {robot.name}", file=file,
+                               field=f"joints.{name}")
+        if types[name] not in ("AE", "LE"):
+            raise ProblemError(f"not an elastic joint of the problem (type {types[name]})",
+                               file=file, field=f"joints.{name}")
+        vals = {}
+        for key, lo_open in (("stiffness", True), ("damping", False)):
+            v = table.get(key)
+            if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+                    or v < 0 or (lo_open and v == 0)):
+                raise ProblemError(f"expected a number {'>' if lo_open else '>='} 0, got "
+                                   f"{v!r}" if v is not None else "missing", file=file,
+                                   field=f"joints.{name}.{key}")
+            vals[key] = float(v)
+        out[name] = vals
+    if not out:
+        raise ProblemError("no elastic joint's stiffness and damping (every joint not "
+                           "identified?)", file=file, field="joints")
+    return {"label": IDENTIFIED, "joints": out, "source": file}
 
 
 def parse_push(text: str, robot) -> dict:
@@ -100,18 +176,20 @@ def _toml_value(v) -> str:
 
 
 def sweep_text(problem_file, laws, estimates, *, overrides=None, intervals=None,
-               scheme=None, pushes=()) -> str:
-    """The sweep file (TOML) of the comparison."""
+               scheme=None, pushes=(), identified=None) -> str:
+    """The sweep file (TOML) of the comparison; ``identified``: an estimate table
+    (:func:`read_identified`) appended to the estimate axis."""
+    axis = [float(e) for e in estimates] + ([identified] if identified else [])
     lines = [f"# flexitraj compare --laws: every law x reference x estimate",
              f"base = {_toml_value(str(Path(problem_file).resolve()))}",
              'description = "control laws for elastic joints"', "", "[axes]",
              f'"control.law" = {_toml_value(list(laws))}',
              'reference = ["rigid", "elastic"]',
-             f'"reference.elasticity_estimate" = {_toml_value([float(e) for e in estimates])}']
+             f'"reference.elasticity_estimate" = {_toml_value(axis)}']
     if pushes:
         lines.append(f"push = {_toml_value(['none', *pushes])}")
     for k, v in (overrides or {}).items():
-        if k in ("control.law", "reference.elasticity_estimate"):
+        if k in ("control.law", "reference.elasticity_estimate", "reference.estimate_joints"):
             raise ProblemError(f"{k} is an axis of the comparison (use --laws / --estimates)",
                                field="--set")
         lines.append(f'"{k}" = [{_toml_value(v)}]')
@@ -129,13 +207,29 @@ def laws_rows(sweep_rows) -> list[dict]:
     out = []
     for r in sweep_rows:
         row = {"law": r.get("control.law"), "reference": r.get("reference"),
-               "estimate": r.get("reference.elasticity_estimate"),
+               "estimate": estimate_label(r.get("reference.elasticity_estimate")),
                "push": push_label(r.get("push")),
                "success": bool(r.get("ok")), "status": r.get("status")}
         for k, src in _FROM_SWEEP.items():
             row[k] = r.get(src)
         out.append(row)
     return out
+
+
+def estimate_key(e):
+    """An estimate as a key of the table: a factor as a float, a label as a string."""
+    if isinstance(e, str):
+        try:
+            return float(e)
+        except ValueError:
+            return e
+    return float(e)
+
+
+def estimate_text(e) -> str:
+    """``"0.8"`` or ``"identified"``."""
+    k = estimate_key(e)
+    return f"{k:g}" if isinstance(k, float) else k
 
 
 def _fmt(v, scale=1.0, digits=4) -> str:
@@ -150,20 +244,20 @@ def markdown(rows, laws, estimates) -> str:
     the mean simulation time [s] over the estimates."""
     pushes = list(dict.fromkeys(r["push"] for r in rows)) or ["none"]
     head = (["law", "reference"] + (["push"] if pushes != ["none"] else [])
-            + [f"max ZMP err [mm] @ {e:g}" for e in estimates]
+            + [f"max ZMP err [mm] @ {estimate_text(e)}" for e in estimates]
             + ["worst RMS ZMP err [mm]", "max time outside [s]", "max link err [mrad]",
                "peak u [V]", "sim time [s]"])
     lines = ["| " + " | ".join(head) + " |",
              "|" + "|".join(["---", "---"] + ["---:"] * (len(head) - 2)) + "|"]
     for law, push, kind in ((a, b, c) for a in laws for b in pushes
                             for c in ("rigid", "elastic")):
-        sel = {float(r["estimate"]): r for r in rows
+        sel = {estimate_key(r["estimate"]): r for r in rows
                if r["law"] == law and r["reference"] == kind and r["push"] == push}
         if not sel:
             continue
         cells = [law, kind] + ([push] if pushes != ["none"] else [])
         for e in estimates:
-            r = sel.get(float(e))
+            r = sel.get(estimate_key(e))
             if r is None:
                 cells.append("–")
             else:
@@ -191,18 +285,21 @@ def write_csv(rows, path: Path) -> None:
 
 
 def run_laws(problem_file, laws, estimates, out, *, overrides=None, intervals=None,
-             scheme=None, workers=None, progress=True, pushes=()) -> dict:
-    """Run the comparison into ``out`` (see the module docstring); returns
-    ``{"rows", "markdown", "figure", "sweep"}``."""
+             scheme=None, workers=None, progress=True, pushes=(), identified=None) -> dict:
+    """Run the comparison into ``out`` (see the module docstring); ``identified``: an
+    estimate table (:func:`read_identified`), its rows labelled with its label after
+    the factors. Returns ``{"rows", "markdown", "figure", "sweep"}``."""
     from flexitraj.sweep import run_sweep
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     sweep_file = out / "laws_sweep.toml"
     sweep_file.write_text(sweep_text(problem_file, laws, estimates, overrides=overrides,
-                                     intervals=intervals, scheme=scheme, pushes=pushes))
+                                     intervals=intervals, scheme=scheme, pushes=pushes,
+                                     identified=identified))
     res = run_sweep(sweep_file, out / "sweep", workers=workers, progress=progress,
                     figures=False)
     rows = sorted_rows(laws_rows(res.rows), laws, pushes)
+    estimates = [*estimates, *([identified["label"]] if identified else [])]
     write_csv(rows, out / "laws.csv")
     table = markdown(rows, laws, estimates)
     (out / "laws.md").write_text(table + "\n")
@@ -221,7 +318,13 @@ def sorted_rows(rows, laws, pushes=()) -> list[dict]:
     labels = ["none", *(push_label(p) for p in pushes)]
     return sorted(rows, key=lambda r: (order.get(r["law"], 99), labels.index(r["push"])
                                        if r["push"] in labels else 99,
-                                       r["reference"] != "rigid", float(r["estimate"] or 0)))
+                                       r["reference"] != "rigid", _estimate_order(r["estimate"])))
+
+
+def _estimate_order(e) -> tuple:
+    """Factors first, in increasing order, then labelled estimates by label."""
+    k = estimate_key(e if e is not None else 0.0)
+    return (0, k, "") if isinstance(k, float) else (1, 0.0, k)
 
 
 def laws_figures(rows, laws, estimates, pushes=(), *, name: str) -> dict:
@@ -255,7 +358,7 @@ def read_comparison(out) -> dict:
         spec = tomllib.loads(path.read_text(encoding="utf-8"))
         axes = spec["axes"]
         laws = [str(x) for x in axes["control.law"]]
-        estimates = [float(x) for x in axes["reference.elasticity_estimate"]]
+        estimates = [estimate_key(estimate_label(x)) for x in axes["reference.elasticity_estimate"]]
         pushes = [p for p in axes.get("push", []) if p != "none"]
         name = Path(spec["base"]).stem
     except (OSError, ValueError, KeyError, TypeError) as exc:

@@ -37,6 +37,10 @@ SCALE_AXES = {"stiffness_scale": "stiffness", "damping_scale": "damping"}
 SPECIAL_AXES = ("reference", "push", *SCALE_AXES, "plant", "types")
 #: keys of a ``push`` axis value (a table; or the string "none")
 PUSH_KEYS = ("point", "force", "moment", "start", "stop")
+#: the estimate axis: a value is a factor on C, Bxi (the problem field) or a table of
+#: :data:`ESTIMATE_KEYS` -- the estimate given joint by joint (:func:`estimate_overrides`)
+ESTIMATE_AXIS = "reference.elasticity_estimate"
+ESTIMATE_KEYS = ("label", "joints", "source")
 RESULTS_FILE = "results.csv"
 CONTEXT_FILE = "sweep.json"
 
@@ -92,8 +96,14 @@ class Case:
     @property
     def overrides(self) -> dict:
         """The problem-field overrides (the special axes removed; a ``types`` assignment
-        becomes ``joints.NAME.type`` overrides)."""
-        out = {k: v for k, v in self.values.items() if k not in SPECIAL_AXES}
+        becomes ``joints.NAME.type`` overrides; an estimate table, those of
+        :func:`estimate_overrides`)."""
+        out = {}
+        for k, v in self.values.items():
+            if k == ESTIMATE_AXIS:
+                out.update(estimate_overrides(v))
+            elif k not in SPECIAL_AXES:
+                out[k] = v
         for joint, kind in (self.values.get("types") or {}).items():
             out[f"joints.{joint}.type"] = kind
         return out
@@ -318,6 +328,16 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                     push_of(v)
                 except (ValueError, TypeError) as exc:
                     raise err("axes", k, str(exc)) from None
+        elif k == ESTIMATE_AXIS and any(isinstance(v, Mapping) for v in vals):
+            labels = []
+            for v in vals:
+                if isinstance(v, Mapping):
+                    try:
+                        labels.append(estimate_table(v)["label"])
+                    except ValueError as exc:
+                        raise err("axes", _quote(k), str(exc)) from None
+            if len(set(labels)) != len(labels):
+                raise err("axes", _quote(k), "two estimate tables have one label")
         elif k in SCALE_AXES:
             bad = [v for v in vals if not is_number(v) or v <= 0]
             if bad:
@@ -453,6 +473,52 @@ def type_assignments(sweep: Sweep) -> list[dict]:
     return out
 
 
+def estimate_table(value) -> dict:
+    """An estimate axis table, checked: ``{label = "identified", joints = {NAME = {
+    stiffness = C, damping = Bxi}}, source = "..."}`` (``source``, optional: where the
+    values come from, for the record). Returns ``{"label", "joints", "source"}``.
+
+    Raises
+    ------
+    ValueError
+        A missing or unknown key, an empty label or joints table (the joints' values are
+        checked by the problem, ``[reference] estimate_joints``).
+    """
+    if not isinstance(value, Mapping):
+        raise ValueError(f"expected a number or a table {{label, joints}}, got {value!r}")
+    unknown = [k for k in value if k not in ESTIMATE_KEYS]
+    if unknown:
+        raise ValueError(f"unknown key {unknown[0]!r}; allowed: {', '.join(ESTIMATE_KEYS)}")
+    label = value.get("label")
+    if not isinstance(label, str) or not label.strip():
+        raise ValueError("label: expected a non-empty string, e.g. \"identified\"")
+    joints = value.get("joints")
+    if not isinstance(joints, Mapping) or not joints:
+        raise ValueError("joints: expected a table {NAME = {stiffness = C, damping = Bxi}}")
+    source = value.get("source", "")
+    if not isinstance(source, str):
+        raise ValueError("source: expected a string")
+    return {"label": label.strip(), "joints": {str(k): dict(v) if isinstance(v, Mapping) else v
+                                               for k, v in joints.items()}, "source": source}
+
+
+def estimate_overrides(value) -> dict:
+    """The problem overrides of an estimate axis value: a number ``f`` ->
+    ``{"reference.elasticity_estimate": f}``; a table (:func:`estimate_table`) -> the
+    factor 1 and ``reference.estimate_joints`` = its joints (applied to the elastic
+    reference's model and tvlqr's design model only; the plant keeps the true values)."""
+    if isinstance(value, Mapping):
+        return {ESTIMATE_AXIS: 1.0, "reference.estimate_joints": estimate_table(value)["joints"]}
+    return {ESTIMATE_AXIS: value}
+
+
+def estimate_label(value):
+    """What a row of an estimate axis is called: the factor (a float), or a table's label."""
+    if isinstance(value, Mapping):
+        return str(value.get("label", "table"))
+    return value
+
+
 def push_of(value):
     """A :class:`flexitraj.Push` from a ``push`` axis value: ``"none"`` (None) or a table
     ``{point, force = [fx, fy, fz] (N), moment = [mx, my, mz] (N m, optional), start,
@@ -497,7 +563,8 @@ def _check_fields(sweep: Sweep) -> None:
                for j, ch in zip(sweep.types_joints, sweep.types_choices) for t in ch]
     for table, k, v in checks:
         try:
-            load_problem(sweep.base, overrides={**base, k: v})
+            load_problem(sweep.base, overrides={**base, **(
+                estimate_overrides(v) if k == ESTIMATE_AXIS else {k: v})})
         except ProblemError as exc:
             reason = exc.reason
             if exc.table or exc.field:
