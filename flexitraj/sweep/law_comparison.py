@@ -127,7 +127,7 @@ def read_identified(path, robot, *, option: str = "--identified") -> dict:
     if not out:
         raise ProblemError("no elastic joint's stiffness and damping (every joint not "
                            "identified?)", file=file, field="joints")
-    return {"label": IDENTIFIED, "joints": out, "source": file}
+    return {"label": IDENTIFIED, "joints": out, "source": str(path.resolve())}
 
 
 def parse_push(text: str, robot) -> dict:
