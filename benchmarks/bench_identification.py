@@ -79,7 +79,9 @@ def main(argv=None) -> int:
     ap.add_argument("--mass-error", nargs="*", type=float, default=[0.05])
     ap.add_argument("--methods", nargs="+", default=["ls-joint", "ls-motor", "output-error"])
     ap.add_argument("--duration", type=float, default=4.0)
-    ap.add_argument("--window", type=float, default=1.5, help="output error's window [s]")
+    ap.add_argument("--window", type=float, default=3.0, help="output error's window [s] [3]")
+    ap.add_argument("--cutoff", type=float, default=12.0,
+                    help="least squares' (and output error's start's) filter [Hz] [12]")
     ap.add_argument("--plant", default="mujoco")
     ap.add_argument("--truth", nargs=2, type=float, default=[1.1, 1.2], metavar=("C", "B"),
                     help="the true robot's C and Bxi over the problem file's [1.1 1.2]")
@@ -95,7 +97,8 @@ def main(argv=None) -> int:
     from flexitraj.identification.experiment import excite
 
     print(f"# {cpu_name()}, load {load_average()}; {args.plant}, {args.duration:g} s of "
-          f"excitation at the control rate; output error on the middle {args.window:g} s")
+          f"excitation at the control rate; least squares filtered at {args.cutoff:g} Hz; "
+          f"output error on the middle {args.window:g} s")
     rows = ["| problem | noise [rad] | model masses | method | identified | max \\|ΔC/C\\| "
             "| max \\|ΔBξ/Bξ\\| | mass factor | time [s] | not identified |",
             "|---|---:|---|---|---:|---:|---:|---:|---:|---|"]
@@ -117,6 +120,7 @@ def main(argv=None) -> int:
                 for method in args.methods:
                     t1 = time.perf_counter()
                     res = identify(model_problem, data, method=method, window=args.window,
+                                   cutoff=args.cutoff,
                                    mass_scale=(method == "output-error" and mass != 0))
                     dt = time.perf_counter() - t1
                     k, of, dc, db, missing = errors(res, truth.robot)

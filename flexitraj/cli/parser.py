@@ -239,14 +239,14 @@ def add_identification_parsers(problem_cmd, plant_opt) -> None:
                    help="least squares on the joint equation (load from the link encoders), "
                         "on the motor equation (from the voltages), or output error "
                         "[ls-motor]")
-    c.add_argument("--cutoff", type=float, default=20.0, metavar="HZ",
-                   help="cut-off of the zero-phase filter of every signal [20]")
+    c.add_argument("--cutoff", type=float, default=12.0, metavar="HZ",
+                   help="cut-off of the zero-phase filter of every signal [12]")
     c.add_argument("--no-shift", action="store_true",
                    help="no half-sample shift of the zero-order-hold voltages (biased)")
     c.add_argument("--mass-scale", action="store_true",
                    help="output error: also fit one factor on the link masses")
-    c.add_argument("--window", type=float, default=1.5, metavar="S",
-                   help="output error: the seconds of data fitted, the middle of the run [1.5]")
+    c.add_argument("--window", type=float, default=3.0, metavar="S",
+                   help="output error: the seconds of data fitted, the middle of the run [3]")
     c.add_argument("--out", metavar="FILE",
                    help="the TOML snippet to write [RUN/identified-METHOD.toml]")
     c.add_argument("--write-problem", metavar="FILE",

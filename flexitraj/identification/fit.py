@@ -14,13 +14,14 @@ from flexitraj.identification.least_squares import least_squares
 from flexitraj.identification.measurements import Measurements, check
 from flexitraj.identification.result import (MAX_DAMPING_RELATIVE_STD, MAX_RELATIVE_STD,
                                              METHODS, IdentificationResult)
+from flexitraj.identification.output_error import WINDOW
 from flexitraj.identification.signals import CUTOFF, prepare
 from flexitraj.model.cache import cached_model
 
 
 def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
              cutoff: float = CUTOFF, shift: bool = True, mass_scale: bool = False,
-             model=None, max_iterations: int = 20, window: float | None = 1.5,
+             model=None, max_iterations: int = 20, window: float | None = WINDOW,
              verbose: bool = False) -> IdentificationResult:
     """Identify the stiffness ``C`` and damping ``Bxi`` of every elastic joint.
 
@@ -50,7 +51,8 @@ def identify(problem: Problem, data: Measurements, *, method: str = "ls-joint",
     max_iterations : int
         Gauss–Newton iterations at most (output error).
     window : float, optional
-        Output error: the seconds of data fitted, the middle of the run (None: all).
+        Output error: the seconds of data fitted, the middle of the run (default
+        :data:`~flexitraj.identification.output_error.WINDOW`, 3 s; None: all).
     verbose : bool
         Print the output-error iterations.
 

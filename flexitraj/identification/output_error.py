@@ -43,8 +43,10 @@ INTERVAL = 0.05
 #: the largest relative change of a parameter in one Gauss–Newton step
 MAX_STEP = 0.5
 #: default length of the data fitted [s] (the middle of the run): the sensitivities
-#: cost one Jacobian of the dynamics per RK4 stage and sample
-WINDOW = 1.5
+#: cost one Jacobian of the dynamics per RK4 stage and sample. 3 s of a 4 s run
+#: (docs/identification.md, MuJoCo, noise 1e-5 rad): Bxi within 0.56 % on halfstep13
+#: (2.65 % on 1.5 s), within 1 % on halfstep13_soft (6.0 %), in 1.4-2.8 times the time
+WINDOW = 3.0
 #: Gauss–Newton stops when no parameter moves by more than this many of its standard
 #: deviations (and the intervals join to 10 % of the noise)
 STEP_TOLERANCE = 1e-2

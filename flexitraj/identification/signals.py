@@ -26,8 +26,13 @@ import numpy as np
 from flexitraj.errors import ProblemError
 from flexitraj.identification.measurements import Measurements
 
-#: default cut-off frequency of the zero-phase filter [Hz]
-CUTOFF = 20.0
+#: default cut-off frequency of the zero-phase filter [Hz]: 12 Hz, measured
+#: (docs/identification.md: 4 s on MuJoCo, noise 1e-5 rad, eight noise seeds) to give
+#: the least-squares damping a smaller error than 20 Hz on halfstep13 (worst joint's RMS
+#: 6.0 % against 8.6 %, ls-motor) and halfstep13_soft (4.2 % against 13.3 %): the noise
+#: of the twice-differentiated encoders grows with the cut-off faster than the springs'
+#: signal (resonances 0.9-15 Hz), and one filter on every column keeps the equation exact
+CUTOFF = 12.0
 #: order of the Butterworth filter (run twice by filtfilt)
 ORDER = 4
 
