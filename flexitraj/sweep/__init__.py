@@ -7,7 +7,9 @@ A *sweep file* (TOML) names a base problem and the fields to vary::
 
     [axes]                                    # Cartesian product of these lists
     "joints.r_knee.stiffness" = [1.0e4, 2.0e4] # any problem field (a TOML literal each)
-    "reference.elasticity_estimate" = [0.8, 1.0]
+    "reference.elasticity_estimate" = [0.8, 1.0, { label = "identified", joints = { r_knee = { stiffness = 2.2e4, damping = 36.0 } } }]
+                                              # a factor, or a table: those joints' estimate
+                                              # by value at factor 1 (estimate_joints)
     reference = ["rigid", "elastic"]          # special: the reference kind
     stiffness_scale = [0.5, 1.0, 2.0]         # special: x the TRUE stiffness of every AE/LE joint
     damping_scale = [1.0]                     # special: x the TRUE damping of every AE/LE joint

@@ -119,8 +119,9 @@ def read_identified(path, robot, *, option: str = "--identified") -> dict:
             v = table.get(key)
             if (isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
                     or v < 0 or (lo_open and v == 0)):
-                raise ProblemError(f"expected a number {'>' if lo_open else '>='} 0, got "
-                                   f"{v!r}" if v is not None else "missing", file=file,
+                want = f"a number {'>' if lo_open else '>='} 0 [N m{'' if lo_open else ' s'}/rad]"
+                raise ProblemError(f"expected {want}, got {v!r}" if v is not None
+                                   else f"missing (expected {want})", file=file,
                                    field=f"joints.{name}.{key}")
             vals[key] = float(v)
         out[name] = vals
