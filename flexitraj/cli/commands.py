@@ -566,7 +566,7 @@ def laws(args) -> int:
     problem = load_problem(args.problem, overrides=args.overrides)   # validates file, --set
     check_elastic_reference(problem)           # every law runs on an elastic reference too
     pushes = [parse_push(p, problem.robot) for p in (getattr(args, "push", None) or [])]
-    identified = (read_identified(args.identified, problem.robot)
+    identified = (read_identified(args.identified, robot=problem.robot)
                   if getattr(args, "identified", None) else None)
     overrides = dict(parse_override(s, args.problem) for s in args.overrides)
     res = run_laws(args.problem, laws, estimates, args.out, overrides=overrides,

@@ -170,7 +170,7 @@ def problem_data(source, *, overrides: Sequence[str] | Mapping[str, Any] = (),
     return data
 
 
-def write_problem(out: str | os.PathLike, source, *,
+def write_problem(out: str | os.PathLike, *, source,
                   overrides: Sequence[str] | Mapping[str, Any] = (), header: str = "",
                   option: str = "--write-problem") -> Path:
     """Write a problem file ``out``: ``source`` with ``overrides`` (see

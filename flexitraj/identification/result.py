@@ -188,7 +188,7 @@ class IdentificationResult:
                   + (f"\nnot identified (the file's values kept): {missing}" if missing else "")
                   + "\nwritten from the parsed tables of " + Path(problem.file).name
                   + " (its comments are not kept)")
-        return write_problem(path, problem, overrides=values, header=header)
+        return write_problem(path, source=problem, overrides=values, header=header)
 
     def robot(self, robot):
         """``robot`` with the identified stiffness and damping (the other joints as they

@@ -63,7 +63,7 @@ def parse_estimates(text: str) -> tuple[float, ...]:
 IDENTIFIED = "identified"
 
 
-def read_identified(path, robot, *, option: str = "--identified") -> dict:
+def read_identified(path, *, robot, option: str = "--identified") -> dict:
     """The estimate axis table of an identified-values file: ``{"label": "identified",
     "source": path, "joints": {NAME: {"stiffness": C, "damping": Bxi}}}``.
 

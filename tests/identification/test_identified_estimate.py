@@ -71,7 +71,7 @@ def test_identify_writes_a_problem_and_compare_takes_the_identified_values(tmp_p
     for part in ("control", "task", "transcription", "reference", "simulation", "solver"):
         assert _same(getattr(loaded, part), getattr(original, part)), part
     # the whole problem file is also an identified-values file
-    whole = read_identified(written, original.robot)["joints"]
+    whole = read_identified(written, robot=original.robot)["joints"]
     assert list(whole) == list(snippet)
     for name, vals in snippet.items():
         assert whole[name] == pytest.approx(vals, rel=1e-5)
@@ -174,7 +174,7 @@ def test_write_problem_reroots_paths_and_writes_nothing_invalid(tmp_path):
     shutil.copy(PROBLEMS / "robots" / "humanoid25.toml", src / "robots")
     out = tmp_path / "out" / "p2.toml"
     out.parent.mkdir()
-    write_problem(out, src / "p.toml", overrides=["joints.r_knee.stiffness=2.5e4",
+    write_problem(out, source=src / "p.toml", overrides=["joints.r_knee.stiffness=2.5e4",
                                                    "control.kp=400.0"], header="a test")
     text = out.read_text()
     assert text.startswith("# a test\n")
@@ -185,7 +185,7 @@ def test_write_problem_reroots_paths_and_writes_nothing_invalid(tmp_path):
     assert _same(a.robot, b.robot) and _same(a.control, b.control) and _same(a.task, b.task)
     before = out.read_bytes()
     with pytest.raises(ft.ProblemError, match="would not load") as exc:
-        write_problem(out, src / "p.toml", overrides=["joints.r_knee.stiffness=-1.0"])
+        write_problem(out, source=src / "p.toml", overrides=["joints.r_knee.stiffness=-1.0"])
     assert exc.value.file == str(out)
     assert out.read_bytes() == before and not list(out.parent.glob(".*"))
     # TOML written for any table shape reads back equal
