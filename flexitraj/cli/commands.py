@@ -456,8 +456,9 @@ def plot(args) -> int:
     return EXIT_OK
 
 
-def _view_scene(rec) -> tuple[list, list, str]:
-    """``(skeletons, footprints, title)`` of a run folder for :func:`view`: a run's
+def _view_scene(rec) -> tuple[list, list, str, object]:
+    """``(skeletons, footprints, title, platform)`` of a run folder for :func:`view`
+    (``platform``: the moving platform's motion, or None): a run's
     reference (and the robot simulated under it), a walk, or a comparison's runs (each
     kind's reference and robot; a walk comparison's two walks)."""
     from flexitraj.plots import view as v
@@ -466,7 +467,7 @@ def _view_scene(rec) -> tuple[list, list, str]:
     info = rec.meta.get("info") or {}
     if rec.reference is not None:
         skel, feet = v.run_scene(rec.reference, rec.simulation, problem=problem)
-        return skel, feet, f"{name}: {rec.folder.name}"
+        return skel, feet, f"{name}: {rec.folder.name}", v.platform_of(problem)
     if "runs" not in info:
         raise ProblemError(f"{rec.folder} holds no reference and lists no runs: nothing to "
                            "view", field="RESULT")
@@ -476,7 +477,8 @@ def _view_scene(rec) -> tuple[list, list, str]:
         raise ProblemError(f"run(s) {', '.join(missing) or 'of the comparison'} not found "
                            f"beside {rec.folder}", field="RESULT")
     skel, feet = v.comparison_scene(runs, problem=problem)
-    return skel, feet, f"{name}: {' vs '.join(runs)} ({rec.folder.name})"
+    return (skel, feet, f"{name}: {' vs '.join(runs)} ({rec.folder.name})",
+            v.platform_of(problem))
 
 
 def view(args) -> int:
@@ -490,12 +492,13 @@ def view(args) -> int:
         raise ProblemError(str(exc), field="view") from None
     folder = Path(args.result)
     rec = _load_run(folder, "RESULT", need_reference=False)
-    skel, feet, title = _view_scene(rec)
+    skel, feet, title, platform = _view_scene(rec)
     out = Path(args.output) if args.output else folder / "view.html"
     if not out.parent.is_dir():
         raise ProblemError(f"no folder {out.parent}", file=str(out), field="--output")
     try:
-        v.write_view(out, skel, footprints=feet, title=title, fps=args.fps)
+        v.write_view(out, skel, footprints=feet, title=title, fps=args.fps,
+                     platform=platform)
     except OSError as exc:
         raise ProblemError(f"cannot write the page: {exc.strerror or exc}", file=str(out),
                            field="--output") from None

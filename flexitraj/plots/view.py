@@ -978,7 +978,7 @@ Open Controls, then Scene: show or hide a robot</div></div>
 
 
 def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] = (),
-              title: str = "flexitraj", fps: float = FPS) -> str:
+              title: str = "flexitraj", fps: float = FPS, platform=None) -> str:
     """The self-contained HTML page of a 3D scene (see the module docstring).
 
     Parameters
@@ -992,6 +992,10 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
     fps : float
         Key frames per second of motion [1/s]; three.js interpolates between them
         (linearly: positions and lengths; spherically: rotations).
+    platform : PlatformMotion, optional
+        A moving platform (:mod:`flexitraj.model.platform`): the robots, their floor and
+        markers are drawn in its frame, and that frame moves in the world by the
+        platform's pose at every key frame (the camera stays in the world).
 
     Returns
     -------
@@ -1046,6 +1050,13 @@ def view_html(skeletons: Iterable[Skeleton], *, footprints: Iterable[Footprint] 
     if footprints:
         marks.append("grey: the support polygon" if len(list(footprints)) == 1 else
                      "on the floor: the footsteps")
+    if platform is not None:
+        # everything under "flexitraj" is in the platform's frame: that node moves
+        tk = _key_times(max(s.duration for s in skeletons), fps)
+        R, o = platform.pose(tk)
+        scene.animate(("flexitraj",), tk * fps, fps, position=o,
+                      quaternion=_quaternions(R))
+        marks.append("the floor is the moving platform's, the robot on it")
     legend += "".join(f'<div class="hint">{_html.escape(m)}</div>' for m in marks)
     if paint:
         mrad = 1e3 * xi_scale
@@ -1186,10 +1197,20 @@ def view(source=None, *, reference=None, simulation=None, runs=None, problem=Non
         raise ValueError("nothing to view: pass a run folder, reference= or runs=")
     if title is None:
         title = getattr(problem, "name", None) or "flexitraj"
-    page = View(view_html(skel, footprints=feet, title=str(title), fps=fps))
+    page = View(view_html(skel, footprints=feet, title=str(title), fps=fps,
+                          platform=platform_of(problem)))
     if out is not None:
         page.save(out)
     return page
+
+
+def platform_of(problem):
+    """The :class:`~flexitraj.model.platform.PlatformMotion` a view of ``problem``'s runs
+    moves with (``None``: no problem, or a fixed floor)."""
+    if problem is None or not getattr(problem, "platform", None):
+        return None
+    from flexitraj.model.platform import platform_motion
+    return platform_motion(problem.platform, problem.robot.gravity)
 
 
 # --------------------------------------------------------------------- a headless browser

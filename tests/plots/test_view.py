@@ -351,3 +351,50 @@ def test_chromium_draws_the_half_step_and_its_swing_foot_moves(halfstep13_rigid_
     if keep:
         import shutil
         shutil.copyfile(last, keep)
+
+
+# ---------------------------------------------------------------------- a moving platform
+def _deck_motion():
+    import flexitraj as ft
+    from flexitraj.model.platform import platform_motion
+    from paths import PROBLEMS
+    deck = ft.load_problem(PROBLEMS / "halfstep13_deck.toml")
+    return platform_motion(deck.platform, deck.robot.gravity)
+
+
+def test_a_platform_carries_the_scene(humanoid):
+    """On a moving platform the whole scene (robots, floor, markers: the ``flexitraj``
+    node) moves by the platform's pose at every key frame; on a fixed floor it stands."""
+    ref, model, sk, feet, page0 = humanoid
+    motion = _deck_motion()
+    page = view.view_html([sk], footprints=feet, title="halfstep13", fps=FPS, platform=motion)
+    (anim,) = [c for c in _commands(page) if c["type"] == "set_animation"]
+    (clip,) = [a["clip"] for a in anim["animations"] if a["path"].endswith("/flexitraj")]
+    tracks = {tr["name"]: tr["keys"] for tr in clip["tracks"]}
+    times = np.array([k["time"] for k in tracks[".position"]]) / FPS
+    R, o = motion.pose(times)
+    np.testing.assert_allclose([k["value"] for k in tracks[".position"]], o, atol=1e-12)
+    v = np.array([0.3, -0.2, 1.1])
+    turned = [view.rotate(np.array(k["value"]), v)[0] for k in tracks[".quaternion"]]
+    np.testing.assert_allclose(turned, R @ v, atol=1e-12)
+    assert np.ptp(o[:, 2]) > 0.01 and times[-1] == pytest.approx(T)     # the deck heaves
+    (anim0,) = [c for c in _commands(page0) if c["type"] == "set_animation"]
+    assert not [a for a in anim0["animations"] if a["path"].endswith("/flexitraj")]
+
+
+def test_chromium_moves_the_robot_with_the_platform(humanoid, tmp_path):
+    """In the browser the robot's nodes are where the platform's pose puts the model's
+    kinematics: ``R(t) p + o(t)``, at a key frame."""
+    browser = _browser()
+    ref, model, sk, feet, _ = humanoid
+    motion = _deck_motion()
+    path = tmp_path / "view.html"
+    path.write_text(view.view_html([sk], footprints=feet, fps=FPS, platform=motion),
+                    encoding="utf-8")
+    t = 0.30
+    got = view.probe(path, t, browser=browser)
+    assert got["ok"] and got["webgl"], got.get("error")
+    R, o = motion.pose(np.array([t]))
+    truth = _kinematics(ref, model, t)[0] @ R[0].T + o[0]
+    p = np.array([got["nodes"][f"rigid reference/{n}"] for n in sk.node_names])
+    assert np.max(np.linalg.norm(p - truth, axis=1)) <= 2e-6
