@@ -33,28 +33,29 @@ def fixed_base(gravity=DEFAULT_GRAVITY) -> np.ndarray:
     return np.r_[np.zeros(9), -np.asarray(gravity, float)]
 
 
-def _rx(a):
+def _rot(a, axis: int):
+    """Rotations (..., 3, 3) by the angles ``a`` (...) about the coordinate axis ``axis``
+    (0: x, 1: y, 2: z)."""
     c, s = np.cos(a), np.sin(a)
+    i, k = [n for n in range(3) if n != axis]          # the plane turned, right-handed
+    if axis == 1:
+        i, k = k, i
     R = np.zeros(np.shape(a) + (3, 3))
-    R[..., 0, 0] = 1.0
-    R[..., 1, 1], R[..., 1, 2], R[..., 2, 1], R[..., 2, 2] = c, -s, s, c
+    R[..., axis, axis] = 1.0
+    R[..., i, i], R[..., i, k], R[..., k, i], R[..., k, k] = c, -s, s, c
     return R
+
+
+def _rx(a):
+    return _rot(a, 0)
 
 
 def _ry(a):
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros(np.shape(a) + (3, 3))
-    R[..., 1, 1] = 1.0
-    R[..., 0, 0], R[..., 0, 2], R[..., 2, 0], R[..., 2, 2] = c, s, -s, c
-    return R
+    return _rot(a, 1)
 
 
 def _rz(a):
-    c, s = np.cos(a), np.sin(a)
-    R = np.zeros(np.shape(a) + (3, 3))
-    R[..., 2, 2] = 1.0
-    R[..., 0, 0], R[..., 0, 1], R[..., 1, 0], R[..., 1, 1] = c, -s, s, c
-    return R
+    return _rot(a, 2)
 
 
 def _hat(w):
