@@ -3,13 +3,22 @@
 ::
 
     [platform]
-    kind = "prescribed"          # "fixed" (default) or "prescribed"
+    kind = "prescribed"          # "fixed" (default), "prescribed" or "elastic"
     reference = "aware"          # or "blind": planned as if the floor were fixed
     pivot = [0.0, 0.0, -1.5]     # m, platform frame: the point the rotations turn about
     heave = { amplitude = 0.03, frequency = 0.3 }            # m, Hz (phase 0 rad)
     roll = [{ amplitude = 0.05, frequency = 0.25, phase = 0.0 },
             { amplitude = 0.01, frequency = 0.6 }]          # rad: a sum of sines
     # or, instead of sines: samples = "deck.csv"  (columns t, surge, ..., yaw; s, m, rad)
+
+    [platform]                   # a deck on springs, moved by the robot
+    kind = "elastic"
+    mass = 60.0                  # kg
+    inertia = [5.0, 5.0, 9.0]    # kg m², principal moments about the com, deck axes
+    com = [0.0, 0.0, -0.05]      # m, deck frame (default: the pivot)
+    pivot = [0.0, 0.0, -0.05]    # m: where the roll and pitch springs turn the deck
+    heave = { stiffness = 2.0e5, damping = 2.0e3 }   # N/m, N s/m
+    roll = { stiffness = 4.0e4, damping = 300.0 }    # N m/rad, N m s/rad
 
 Every error names the file, the table and the field (exit 2 on the command line).
 """
@@ -22,8 +31,8 @@ from pathlib import Path
 import numpy as np
 
 from flexitraj.description.tables import _Table, _frozen_array
-from flexitraj.description.types import (PLATFORM_AXES, PLATFORM_KINDS, PLATFORM_REFERENCES,
-    Platform, Sine)
+from flexitraj.description.types import (DEFAULT_MOTOR, DH, PLATFORM_AXES, PLATFORM_KINDS,
+    PLATFORM_REFERENCES, Joint, Limits, Motor, Platform, Robot, Sine)
 from flexitraj.errors import ProblemError
 
 #: the most samples a platform CSV may hold
@@ -57,6 +66,8 @@ def read_platform(table: _Table | None, folder: Path, duration: float | None) ->
     kind = table.str("kind", "fixed", choices=PLATFORM_KINDS)
     reference = table.str("reference", "aware", choices=PLATFORM_REFERENCES)
     pivot = table.vec("pivot", 3, default=[0.0, 0.0, 0.0])
+    if kind == "elastic":
+        return _elastic(table, reference, pivot)
     sines = []
     for axis in PLATFORM_AXES:
         if not table.has(axis):
@@ -78,6 +89,40 @@ def read_platform(table: _Table | None, folder: Path, duration: float | None) ->
                                 f"{', '.join(PLATFORM_AXES)}, or samples = \"FILE.csv\"")
     return Platform(kind=kind, sines=tuple(sines), samples=samples, samples_file=samples_file,
                     pivot=pivot, reference=reference)
+
+
+def _elastic(table: _Table, reference: str, pivot) -> Platform:
+    """``kind = "elastic"``: the deck's body and its springs, one table
+    ``{stiffness, damping}`` per sprung coordinate."""
+    mass = table.num("mass", lo=0.0, lo_open=True)
+    com = table.vec("com", 3, default=list(pivot))
+    moments = table.vec("inertia", 3, lo=0.0)
+    springs = []
+    for axis in PLATFORM_AXES:
+        if not table.has(axis):
+            continue
+        raw = table.raw(axis)
+        if not isinstance(raw, dict):
+            raise table.err(axis, "expected a table {stiffness, damping} (kind = \"elastic\": "
+                                  f"a spring, not a motion), got {type(raw).__name__}")
+        t = _Table(raw, table.file, f"{table.name}.{axis}")
+        k = t.num("stiffness", lo=0.0, lo_open=True)
+        c = t.num("damping", 0.0, lo=0.0)
+        t.finish()
+        springs.append((axis, k, c))
+    if table.has("samples"):
+        raise table.err("samples", 'kind = "elastic": the deck moves with the robot, not by '
+                                   'samples (use kind = "prescribed")')
+    table.finish()
+    if not springs:
+        raise table.err("kind", 'kind = "elastic" needs at least one spring: '
+                                f"{{stiffness, damping}} on one of {', '.join(PLATFORM_AXES)}")
+    a, b, c = sorted(moments)
+    if a == 0.0 or a + b < c * (1 - 1e-9):
+        raise table.err("inertia", "expected three positive principal moments [kg m²] that "
+                                   "satisfy the triangle inequality")
+    return Platform(kind="elastic", pivot=pivot, reference=reference, mass=mass, com=com,
+                    inertia=_frozen_array(np.diag(moments)), springs=tuple(springs))
 
 
 def _sines(table: _Table, axis: str) -> tuple[Sine, ...]:
@@ -149,3 +194,36 @@ def read_samples(path: str, duration: float | None) -> np.ndarray:
         raise ProblemError(f"the samples cover t = {t[0]:g} … {t[-1]:g} s, the task "
                            f"0 … {duration:g} s", file=str(p), field="samples")
     return _frozen_array(out)
+
+
+def support_joint(axis: str, *, stiffness: float, damping: float, pivot, mass: float = 0.0,
+                  com=(0.0, 0.0, 0.0), inertia=None, motor=None, limits=None) -> Joint:
+    """The LE joint of one sprung deck coordinate ``platform_<axis>``."""
+    origin = np.eye(4)
+    origin[:3, 3] = np.asarray(pivot, float)
+    return Joint(name=f"platform_{axis}", parent="ground", type="LE", dh=DH(),
+                 origin=_frozen_array(origin), stiffness=float(stiffness),
+                 damping=float(damping), q_locked=0.0,
+                 motor=motor or Motor(**DEFAULT_MOTOR), limits=limits or Limits(),
+                 mass=float(mass), com=_frozen_array(np.asarray(com, float)),
+                 inertia=_frozen_array(np.zeros((3, 3)) if inertia is None
+                                       else np.asarray(inertia, float)),
+                 support=axis)
+
+
+def with_support(robot: Robot, platform) -> Robot:
+    """``robot`` standing on the elastic ``platform``
+    (:class:`~flexitraj.description.types.Platform`, ``kind = "elastic"``): its sprung
+    coordinates appended as LE joints ``platform_<axis>`` (:data:`PLATFORM_AXES` order),
+    the deck's mass, centre of mass and inertia carried by the first."""
+    springs = {a: (k, d) for a, k, d in platform.springs}
+    joints = []
+    for axis in PLATFORM_AXES:
+        if axis not in springs:
+            continue
+        first = not joints
+        joints.append(support_joint(
+            axis, stiffness=springs[axis][0], damping=springs[axis][1], pivot=platform.pivot,
+            mass=platform.mass if first else 0.0, com=platform.com if first else (0, 0, 0),
+            inertia=platform.inertia if first else None))
+    return robot.with_joints(tuple(robot.without_support().joints) + tuple(joints))

@@ -100,6 +100,15 @@ class Joint:
         :mod:`flexitraj.description.urdf_robot`); ``None`` (DH joints): ``Tz(d) Tx(l) Rx(alpha)``.
     urdf_link : str
         The URDF link whose frame is this joint's link frame ("" for DH joints).
+    support : str
+        ``""`` for a joint of the robot. A coordinate of an elastic platform
+        (``[platform] kind = "elastic"``): one of :data:`PLATFORM_AXES`, a translation [m]
+        or a rotation [rad] of the deck (the support frame ``P``) in the world, held by
+        this joint's spring (an LE joint; ``stiffness`` in N/m or N m/rad). Such a joint
+        is not in the robot's tree: :func:`flexitraj.model.dynamics.build_model` moves the
+        robot's ground frame by it. Its ``origin`` translation is the deck's pivot
+        (where the rotations turn, in ``P``); its ``mass``, ``com`` and ``inertia`` are part
+        of the deck's body, given in ``P``.
     """
 
     name: str
@@ -117,6 +126,7 @@ class Joint:
     inertia: np.ndarray
     body_to_link: np.ndarray | None = None
     urdf_link: str = ""
+    support: str = ""
 
     @property
     def link(self) -> np.ndarray:
@@ -208,7 +218,26 @@ class Robot:
 
     @property
     def total_mass(self) -> float:
-        return float(sum(j.mass for j in self.joints))
+        """The robot's mass [kg] (an elastic platform's deck not counted)."""
+        return float(sum(j.mass for j in self.joints if not j.support))
+
+    @property
+    def support_joints(self) -> tuple[Joint, ...]:
+        """The coordinates of an elastic platform (:attr:`Joint.support`), in
+        :data:`PLATFORM_AXES` order; empty on a floor."""
+        return tuple(j for j in self.joints if j.support)
+
+    def without_support(self) -> "Robot":
+        """The robot alone: a copy without the elastic platform's joints."""
+        if not self.support_joints:
+            return self
+        return self.with_joints([j for j in self.joints if not j.support])
+
+    def locked_support(self) -> "Robot":
+        """A copy whose elastic platform is held at its springs' rest (its joints LR at
+        ``q_locked``): the fixed floor a platform-blind reference is planned on."""
+        return self.with_joints([replace(j, type="LR") if j.support else j
+                                 for j in self.joints])
 
     def with_joints(self, joints: Sequence[Joint]) -> "Robot":
         """A copy with other joints (e.g. every elastic element made rigid)."""
@@ -217,12 +246,15 @@ class Robot:
     def rigid(self) -> "Robot":
         """The rigid robot of the same configuration (DESIGN §1, References).
 
-        Every elastic element is taken as rigid: AE becomes AR, LE becomes LR at
-        its rest angle.
+        Every elastic element of the robot is taken as rigid: AE becomes AR, LE becomes LR
+        at its rest angle. An elastic platform's springs (:attr:`Joint.support`) are not
+        the robot's: they stay as they are.
         """
         out = []
         for j in self.joints:
-            if j.type == "AE":
+            if j.support:
+                pass
+            elif j.type == "AE":
                 j = replace(j, type="AR")
             elif j.type == "LE":
                 j = replace(j, type="LR")
@@ -250,7 +282,7 @@ class Robot:
         """A copy whose elastic elements have ``C`` and ``Bxi`` times ``factor``."""
         return self.with_joints([
             replace(j, stiffness=j.stiffness * factor, damping=j.damping * factor)
-            if j.elastic else j for j in self.joints])
+            if j.elastic and not j.support else j for j in self.joints])
 
 
 #: the control laws of ``[control] law`` (see :mod:`flexitraj.control.controller`)
@@ -519,9 +551,9 @@ class SimulationOptions:
     """Sliding friction coefficient of the soles on the floor (``plant="mujoco-floor"``)."""
 
 
-PLATFORM_KINDS = ("fixed", "prescribed")
-"""The kinds of support, ``[platform] kind``: an immobile floor, or a support frame that
-moves by a known motion."""
+PLATFORM_KINDS = ("fixed", "prescribed", "elastic")
+"""The kinds of support, ``[platform] kind``: an immobile floor, a support frame that
+moves by a known motion, or a deck on springs that moves with the robot."""
 
 PLATFORM_AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 """The coordinates of a prescribed platform motion: translations along the world's x, y,
@@ -563,6 +595,17 @@ class Platform:
         origin by default; a ship's deck rolls about a point below it).
     reference : str
         ``"aware"`` or ``"blind"`` (:data:`PLATFORM_REFERENCES`).
+    mass : float
+        ``kind = "elastic"``: the deck's mass [kg].
+    com : ndarray, shape (3,)
+        ``kind = "elastic"``: the deck's centre of mass [m] in ``P``.
+    inertia : ndarray, shape (3, 3)
+        ``kind = "elastic"``: the deck's inertia [kg m²] about its centre of mass, ``P``'s
+        axes.
+    springs : tuple of (str, float, float)
+        ``kind = "elastic"``: per sprung coordinate of :data:`PLATFORM_AXES`, its
+        stiffness [N/m or N m/rad] and damping [N s/m or N m s/rad]; the other
+        coordinates are held at 0.
     """
 
     kind: str = "fixed"
@@ -571,11 +614,22 @@ class Platform:
     samples_file: str = ""
     pivot: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0, 0.0]))
     reference: str = "aware"
+    mass: float = 0.0
+    com: np.ndarray = field(default_factory=lambda: _frozen_array([0.0, 0.0, 0.0]))
+    inertia: np.ndarray = field(default_factory=lambda: _frozen_array(np.zeros((3, 3))))
+    springs: tuple = ()
 
     @property
     def moving(self) -> bool:
-        """The support moves (``kind != "fixed"``)."""
-        return self.kind != "fixed"
+        """The support moves by a prescribed motion (``kind == "prescribed"``): the
+        model takes it as its base input."""
+        return self.kind == "prescribed"
+
+    @property
+    def elastic(self) -> bool:
+        """The support is a deck on springs (``kind == "elastic"``): its coordinates are
+        joints of the robot's description (:attr:`Joint.support`)."""
+        return self.kind == "elastic"
 
 
 @dataclass(frozen=True, eq=False)

@@ -376,12 +376,21 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
     from flexitraj.description.platform import read_platform
     platform = read_platform(t.sub("platform"), path.parent,
                              task.duration if task is not None else None)
-    if platform.moving and (task is None or task.kind != "halfstep"):
-        raise ProblemError("a moving platform is supported for a half step only",
+    on_deck = platform.moving or platform.elastic
+    if on_deck and (task is None or task.kind != "halfstep"):
+        raise ProblemError(f"a {platform.kind} platform is supported for a half step only",
                            file=file, table="platform", field="kind")
-    if platform.moving and solver.name != "ipopt":
-        raise ProblemError("a moving platform is solved with IPOPT only", file=file,
+    if on_deck and solver.name != "ipopt":
+        raise ProblemError(f"a {platform.kind} platform is solved with IPOPT only", file=file,
                            table="solver", field="name")
+    if platform.elastic:
+        from flexitraj.description.platform import with_support
+        taken = [f"platform_{a}" for a, _, _ in platform.springs
+                 if f"platform_{a}" in {j.name for j in robot.joints}]
+        if taken:
+            raise ProblemError(f"the robot has a joint {taken[0]!r}: that name is the elastic "
+                               "platform's", file=file, table="platform", field="kind")
+        robot = with_support(robot, platform)
 
     st = t.sub("simulation")
     st = st if st is not None else _Table({}, file, "simulation")

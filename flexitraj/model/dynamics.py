@@ -34,6 +34,7 @@ from flexitraj.model.algorithms import (_wrench_on_platform, aba, crba, joint_tr
     push_on_bodies, rigid_bodies, rnea)
 from flexitraj.model.kinematics import Tree, body_frames, point_jacobian
 from flexitraj.model.platform import fixed_base
+from flexitraj.model.support import Deck
 
 
 def zmp_from_wrench(w):
@@ -187,6 +188,10 @@ class ElasticModel:
         self.platform = bool(platform)
         """The ground frame may move: the dynamics take a ``base`` input (12,)
         (:mod:`flexitraj.model.platform`; ``build_model(..., platform=True)``)."""
+        self.support = tuple(j.support for j in robot.support_joints if j.type != "LR")
+        """The coordinates of an elastic platform among :attr:`joint_names` (their axes,
+        :data:`~flexitraj.description.types.PLATFORM_AXES`; empty on a floor): the
+        model's points, frames, wrench and ZMP are then relative to the deck."""
         self.build_time = build_time
         self.structure_key = key
         """Hash of what the casadi expressions depend on (:func:`flexitraj.model.keys.structure_key`):
@@ -381,7 +386,7 @@ class ElasticModel:
         return self.evaluate("wrench_masses", q, dq, ddq)
 
     def _at_rest_only(self, name: str) -> None:
-        if self.platform:
+        if self.platform or self.support:
             raise ValueError(f"{name} is the floor at rest's: on a platform model use "
                              "ground_wrench(..., base=...) or a model without platform=True")
 
@@ -529,7 +534,14 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     ElasticModel
     """
     t0 = time.perf_counter()
-    tree = Tree.of(robot)
+    support = robot.support_joints
+    core = robot.without_support()       # the robot's tree; an elastic deck moves its ground
+    if support:
+        if platform:
+            raise ValueError("an elastic platform's model takes no base input (platform=True)")
+        if robot.joints[len(core.joints):] != support:
+            raise ValueError("an elastic platform's joints must follow every joint of the robot")
+    tree = Tree.of(core)
     types_all = [j.type for j in robot.joints]
     names = tuple(j.name for j in robot.joints if j.type != "LR")
     types = tuple(j.type for j in robot.joints if j.type != "LR")
@@ -543,14 +555,18 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     q = ca.SX.sym("q", n)
     dq = ca.SX.sym("dq", n)
     ddq = ca.SX.sym("ddq", n)
-    bodies = rigid_bodies(robot, tree, reduce=reduce)
-    X = joint_transforms(bodies, q)
-    B, T = body_frames(robot, tree, q)
+    nc_ = sum(1 for j in core.joints if j.type != "LR")      # the robot's coordinates
+    qc, dqc, ddqc = q[:nc_], dq[:nc_], ddq[:nc_]
+    bodies = rigid_bodies(core, tree, reduce=reduce)
+    X = joint_transforms(bodies, qc)
+    B, T = body_frames(core, tree, qc)
+    # an elastic deck's joints are not in the tree: their frames are the deck's, P
+    T = T + [(ca.DM.eye(3), ca.DM.zeros(3))] * len(support)
 
     # named points & frames
     pts, pt_joint = [], []
     for p in robot.points:
-        k = -1 if p.joint == "ground" else [j.name for j in robot.joints].index(p.joint)
+        k = -1 if p.joint == "ground" else [j.name for j in core.joints].index(p.joint)
         if k < 0:
             pts.append(ca.DM(p.xyz))
         else:
@@ -567,19 +583,19 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     fns["points"] = ca.Function("points", [q], [P_all], ["q"], ["points"])
     m_tot = robot.total_mass
     coms = []
-    for k, j in enumerate(robot.joints):
+    for k, j in enumerate(core.joints):
         R, o = T[k]
         coms.append(o + R @ ca.DM(j.com))
-    com = sum((j.mass * c for j, c in zip(robot.joints, coms)), ca.SX.zeros(3)) / m_tot
+    com = sum((j.mass * c for j, c in zip(core.joints, coms)), ca.SX.zeros(3)) / m_tot
     fns["com"] = ca.Function("com", [q], [com], ["q"], ["com"])
     for p, k, pw in zip(robot.points, pt_joint, pts):
         fns[f"jacobian:{p.name}"] = ca.Function(
-            f"jacobian_{p.name}", [q], [point_jacobian(robot, tree, B, k, pw, n)], ["q"], ["J"])
+            f"jacobian_{p.name}", [q], [point_jacobian(core, tree, B, k, pw, n)], ["q"], ["J"])
     for k, j in enumerate(robot.joints):
         if f"jacobian:{j.name}" not in fns:
-            fns[f"jacobian:{j.name}"] = ca.Function(
-                f"jacobian_{j.name}", [q], [point_jacobian(robot, tree, B, k, T[k][1], n)],
-                ["q"], ["J"])
+            J = (point_jacobian(core, tree, B, k, T[k][1], n) if not j.support
+                 else ca.SX.zeros(6, n))          # the deck's frame, relative to the deck
+            fns[f"jacobian:{j.name}"] = ca.Function(f"jacobian_{j.name}", [q], [J], ["q"], ["J"])
 
     # external wrench
     F = ca.SX.sym("F", 6) if force_point is not None else None
@@ -589,7 +605,7 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             i = [p.name for p in robot.points].index(force_point)
             kf, pf = pt_joint[i], pts[i]
         else:
-            kf = [j.name for j in robot.joints].index(force_point)
+            kf = [j.name for j in core.joints].index(force_point)
             pf = T[kf][1]
         fext, fext_ground = push_on_bodies(bodies, B, kf, pf, F)
     base = ca.SX.sym("base", 12) if platform else None
@@ -597,10 +613,16 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     fin = ([F] if F is not None else []) + bin_
     fnames = (["F"] if F is not None else []) + bnames
 
-    tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground, base=base)
-    wrench = _wrench_on_platform(f_root)
-    H = crba(robot, bodies, X)
-    h_tau, _ = rnea(robot, bodies, X, q, dq, ca.SX.zeros(n), base=base)
+    if support:           # the deck's motion is the robot's base; its load, the deck's
+        deck = Deck(robot, q[nc_:], dq[nc_:], ddq[nc_:])
+        tau, wrench = deck.loads(bodies, X, qc, dqc, ddqc, fext, fext_ground)
+        H = ca.jacobian(tau, ddq)
+        h_tau = ca.substitute(tau, ddq, ca.SX.zeros(n))
+    else:
+        tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground, base=base)
+        wrench = _wrench_on_platform(f_root)
+        H = crba(robot, bodies, X)
+        h_tau, _ = rnea(robot, bodies, X, q, dq, ca.SX.zeros(n), base=base)
     fns["mass_matrix"] = ca.Function("mass_matrix", [q], [H], ["q"], ["H"])
     fns["bias"] = ca.Function("bias", [q, dq] + bin_, [h_tau], ["q", "dq"] + bnames, ["h"])
     fns["load_torque"] = ca.Function("load_torque", [q, dq, ddq] + fin, [tau],
@@ -611,7 +633,8 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
                              ["q", "dq", "ddq"] + fnames, ["zmp"])
     fns["load_and_wrench"] = ca.Function("load_and_wrench", [q, dq, ddq] + fin, [tau, wrench],
                                          ["q", "dq", "ddq"] + fnames, ["P", "wrench"])
-    g_tau, _ = rnea(robot, bodies, X, q, ca.SX.zeros(n), ca.SX.zeros(n))
+    g_tau = (ca.substitute(h_tau, dq, ca.SX.zeros(n)) if support else
+             rnea(robot, bodies, X, q, ca.SX.zeros(n), ca.SX.zeros(n))[0])
     fns["gravity_jacobian"] = ca.Function("gravity_jacobian", [q], [ca.jacobian(g_tau, q)],
                                           ["q"], ["dg"])
 
@@ -619,7 +642,7 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
     g = ca.DM(robot.gravity)
     Fm = ca.SX.zeros(3)
     Mm = ca.SX.zeros(3)
-    for k, j in enumerate(robot.joints):
+    for k, j in enumerate(core.joints):
         if j.mass == 0.0:
             continue
         c = coms[k]
@@ -672,7 +695,10 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             k = mot[names[i]]
             tau_j[i] = (u[k] - Bp[k] * dq[i]) / Sp[k]
             arm[i] = Ip[k] / Sp[k]
-    ddq_fd = aba(robot, bodies, X, q, dq, ca.vertcat(*tau_j), arm, fext, base=base)
+    if support:
+        ddq_fd = deck.forward(bodies, X, qc, dqc, ca.vertcat(*tau_j), arm, fext, fext_ground)
+    else:
+        ddq_fd = aba(robot, bodies, X, q, dq, ca.vertcat(*tau_j), arm, fext, base=base)
     dx = ca.vertcat(dq, ddq_fd, dth, ca.vertcat(*ddth) if ne_ else ca.SX.zeros(0))
     par: dict[str, ca.Function] = {}
     par["state_derivative"] = ca.Function("state_derivative_p", [x, u] + fin + [p], [dx],
@@ -680,7 +706,10 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
 
     # energy (for conservation checks)
     kin = 0.5 * ca.dot(dq, H @ dq)
-    pot = -sum((j.mass * ca.dot(g, c) for j, c in zip(robot.joints, coms)), ca.SX(0))
+    if support:           # gravity in the world: the links and the deck where it stands
+        pot = deck.potential(core, coms)
+    else:
+        pot = -sum((j.mass * ca.dot(g, c) for j, c in zip(robot.joints, coms)), ca.SX(0))
     ae_i = 0
     for i, ty in enumerate(types):
         if ty == "LE":
@@ -695,6 +724,8 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             kin += 0.5 * Ip[k] / Sp[k] * dq[i] ** 2
     par["energy"] = ca.Function("energy_p", [x, p], [kin, pot], ["x", "p"],
                                 ["kinetic", "potential"])
+    if support:           # the masses' route knows no moving deck
+        del fns["wrench_masses"], fns["zmp_masses"]
     return ElasticModel(robot, fns, structure, force_point, time.perf_counter() - t0,
                         parametric=par, platform=platform,
                         key=structure_key(robot, force_point) + ("" if reduce else ":full")

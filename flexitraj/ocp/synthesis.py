@@ -175,14 +175,23 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         if m is not None and m.platform == aware:
             return m
         return cached_model(m.robot if m is not None else rob, platform=aware)
+    # on an elastic platform, an aware plan moves the deck on its springs; a blind one
+    # holds it at their rest, as a rigid floor
+    deck = problem.platform.elastic
+    plan = robot.locked_support() if deck and problem.platform.reference == "blind" else robot
+    if deck and plan is robot:
+        label = f"[{reference}, on the elastic platform] "
     if reference == "rigid":
-        m_nlp = given(rigid_model, robot.rigid())
+        m_nlp = given(rigid_model, plan.rigid())
         # the reference is expressed over the problem's joints (LE at rest), with the
         # problem's structure; P and wrench depend only on the kinematics and masses
         m_ref = given(plant_model, robot)
     else:
-        m_nlp = given(estimate_model, problem.reference.estimate_robot(robot))
-        m_ref = m_nlp
+        m_nlp = given(estimate_model, problem.reference.estimate_robot(plan))
+        # a blind plan on an elastic deck is expressed over the problem's joints (the
+        # deck at its springs' rest), on the estimate model with the deck's springs
+        m_ref = m_nlp if plan is robot else cached_model(
+            problem.reference.estimate_robot(robot))
         if warm_start is None:
             if verbose:
                 print("elastic reference: solving the rigid reference first (warm start)")
@@ -306,7 +315,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
              "problem_sha256": problem.sha256,
              # how the reference stands: on the fixed floor (None), or on a moving
              # platform, planned with its motion ("aware") or without it ("blind")
-             "platform": (problem.platform.reference if problem.platform.moving else None)}
+             "platform": (problem.platform.reference
+                          if problem.platform.moving or deck else None)}
     if coarse is not None:
         stats["coarse_intervals"] = coarse.intervals
         stats["coarse_iterations"] = coarse.stats["iterations"]
