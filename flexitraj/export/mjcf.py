@@ -228,7 +228,7 @@ def _children(robot) -> dict:
 def _standing_frames(problem: Problem) -> dict:
     """World pose (4×4) of every link frame at ``q = q_locked`` (LR and LE rest angles,
     0 elsewhere)."""
-    robot = problem.robot
+    robot = problem.robot.without_support()
     joints = {j.name: j for j in robot.joints}
     children = _children(robot)
     out = {"ground": np.eye(4)}
@@ -268,18 +268,45 @@ def _link_visuals(j, link: np.ndarray, child_pos: list, point_pos: list) -> list
     return out
 
 
-def platform_head(pivot, indent: str) -> list[str]:
+def platform_head(pivot, indent: str, springs=None) -> list[str]:
     """The opening lines (XML) of the platform body: ``<body name="platform">``, its
-    (negligible) inertial and its six joints :data:`PLATFORM_JOINTS`, the hinges anchored
-    at ``pivot`` (3,) [m] of the platform frame (see the module docstring)."""
-    arm = xml_number(PLATFORM_ARMATURE)
+    inertial and its joints, the hinges anchored at ``pivot`` (3,) [m] of the platform
+    frame (see the module docstring).
+
+    A prescribed platform (``springs`` None): a negligible inertial and the six joints
+    :data:`PLATFORM_JOINTS`, each with the armature :data:`PLATFORM_ARMATURE`. An
+    elastic one: ``springs`` its support joints (:attr:`Robot.support_joints`), the deck's
+    inertial and a joint per sprung coordinate with their stiffness, damping and
+    ``springref`` (the LE law ``C (q - q_rest) + Bxi dq``), in the same order.
+    """
+    if springs is None:
+        arm = xml_number(PLATFORM_ARMATURE)
+        out = [f'{indent}<body name="platform" pos="0 0 0">',
+               f'{indent}  <inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
+               f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>']
+        for axis, kind, direction in PLATFORM_JOINTS:
+            anchor = f' pos="{_vec(pivot)}"' if kind == "hinge" else ""
+            out.append(f'{indent}  <joint name="platform_{axis}" type="{kind}" axis="{direction}"'
+                       f'{anchor} armature="{arm}"/>')
+        return out
+    by_axis = {j.support: j for j in springs}
+    mass = sum(j.mass for j in springs)
+    com = sum((j.mass * np.asarray(j.com, float) for j in springs), np.zeros(3)) / mass
+    inertia = np.zeros((3, 3))
+    for j in springs:
+        r = np.asarray(j.com, float) - com
+        inertia += np.asarray(j.inertia, float) + j.mass * (r @ r * np.eye(3) - np.outer(r, r))
     out = [f'{indent}<body name="platform" pos="0 0 0">',
-           f'{indent}  <inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
-           f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>']
+           f'{indent}  <inertial pos="{_vec(com)}" mass="{xml_number(mass)}" '
+           f'fullinertia="{_vec(inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]])}"/>']
     for axis, kind, direction in PLATFORM_JOINTS:
+        j = by_axis.get(axis)
+        if j is None:
+            continue
         anchor = f' pos="{_vec(pivot)}"' if kind == "hinge" else ""
-        out.append(f'{indent}  <joint name="platform_{axis}" type="{kind}" axis="{direction}"'
-                   f'{anchor} armature="{arm}"/>')
+        out.append(f'{indent}  <joint name="{j.name}" type="{kind}" axis="{direction}"'
+                   f'{anchor} stiffness="{xml_number(j.stiffness)}" '
+                   f'damping="{xml_number(j.damping)}" springref="{xml_number(j.q_locked)}"/>')
     return out
 
 
@@ -333,6 +360,8 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         joints ``platform_<axis>`` (:data:`PLATFORM_JOINTS`).
     """
     robot = problem.robot
+    springs = robot.support_joints       # an elastic platform's: the platform body's joints
+    robot = robot.without_support()
     joints = {j.name: j for j in robot.joints}
     children = _children(robot)
     points: dict[str, list] = {}
@@ -346,10 +375,11 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
     foot = robot.foot
     hz = SOLE_THICKNESS / 2
     platform = getattr(problem, "platform", None)
-    moving = platform is not None and platform.moving
+    driven = platform is not None and platform.moving
+    moving = driven or bool(springs)         # the robot stands on a platform body
 
     tolerance = ""
-    if moving:          # the solver's test of the fixed floor (module docstring)
+    if driven:          # the solver's test of the fixed floor (module docstring)
         tol = solver_tolerance(to_mjcf(dataclasses.replace(problem, platform=Platform()),
                                        floor=floor, timestep=timestep, friction=friction,
                                        visuals=False))
@@ -372,7 +402,9 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
            "  <worldbody>"]
     top = "    "            # the indent of what stands on the support
     if moving:
-        out.extend(platform_head(platform.pivot, "    "))
+        out.extend(platform_head(platform.pivot if driven else
+                                 np.asarray(springs[0].origin, float)[:3, 3], "    ",
+                                 None if driven else springs))
         top = "      "
         if floor:
             fb = FLOOR_BOX

@@ -52,12 +52,17 @@ class MujocoPlant:
     Attributes
     ----------
     moving : bool
-        The problem's platform moves: the MJCF has the body ``platform``.
+        The problem's platform moves by a prescribed motion (driven by
+        :class:`~flexitraj.simulation.mujoco_platform.PlatformDrive`).
+    on_platform : bool
+        The robot stands on a platform body ``platform`` (a prescribed or an elastic one):
+        the measurements are relative to it.
     platform_body : int
         Its body id (-1 on a fixed floor).
     platform_pos, platform_vel : ndarray (6,) of int
         ``qpos`` and ``qvel`` addresses of its joints in
-        :data:`~flexitraj.description.types.PLATFORM_AXES` order (empty on a fixed floor).
+        :data:`~flexitraj.description.types.PLATFORM_AXES` order (empty unless ``moving``:
+        an elastic deck's joints are the model's joints ``platform_<axis>``).
     """
 
     def __init__(self, problem: Problem, model: ElasticModel, *, floor: bool, timestep: float,
@@ -104,15 +109,17 @@ class MujocoPlant:
             raise RuntimeError("MJCF without an actuator per motor")
         platform = getattr(problem, "platform", None)
         self.moving = platform is not None and platform.moving
+        self.on_platform = self.moving or (platform is not None and platform.elastic)
         self.platform_body = -1
         self.platform_pos = np.zeros(0, int)
         self.platform_vel = np.zeros(0, int)
-        if self.moving:
+        if self.on_platform:
             self.platform_body = mj.mj_name2id(m, mj.mjtObj.mjOBJ_BODY, "platform")
+        if self.moving:
             self.platform_pos = np.array([jadr(f"platform_{a}") for a in PLATFORM_AXES], int)
             self.platform_vel = np.array([vadr(f"platform_{a}") for a in PLATFORM_AXES], int)
         # what holds the welded robot: the world, or the platform body
-        holder = self.platform_body if self.moving and not floor else 0
+        holder = self.platform_body if self.on_platform and not floor else 0
         self.top_bodies = [b for b in range(1, m.nbody) if m.body_parentid[b] == holder
                            and b != self.platform_body]
         if floor:
@@ -175,7 +182,7 @@ class MujocoPlant:
         """World orientation ``R`` (3, 3) and origin ``o`` (3,) [m] of the support frame:
         the platform body's (needs ``mj_kinematics``), or the world's (identity, 0) on a
         fixed floor."""
-        if not self.moving:
+        if not self.on_platform:
             return np.eye(3), np.zeros(3)
         b = self.platform_body
         return np.array(self.d.xmat[b]).reshape(3, 3), np.array(self.d.xpos[b])
@@ -187,7 +194,7 @@ class MujocoPlant:
         :meth:`wrench_on_world` itself on a fixed floor. Needs ``mj_forward`` +
         ``mj_rnePostConstraint``."""
         w = self.wrench_on_world()
-        if not self.moving:
+        if not self.on_platform:
             return w
         R, o = self.support_pose()
         F, M = w[:3], w[3:]
@@ -196,7 +203,7 @@ class MujocoPlant:
     def to_support(self, p: np.ndarray) -> np.ndarray:
         """World points ``p`` (..., 3) [m] in the support frame (unchanged on a fixed
         floor)."""
-        if not self.moving:
+        if not self.on_platform:
             return p
         R, o = self.support_pose()
         return (np.asarray(p, float) - o) @ R
@@ -217,7 +224,7 @@ class MujocoPlant:
         [N], in the support frame (relative to the platform)."""
         d = self.d
         num, fz = np.zeros(2), 0.0
-        Rs = self.support_pose()[0] if self.moving else None
+        Rs = self.support_pose()[0] if self.on_platform else None
         for i in range(d.ncon):
             con = d.contact[i]
             if self.sole_geom not in (con.geom1, con.geom2):
@@ -234,7 +241,7 @@ class MujocoPlant:
         frame (the world on a fixed floor)."""
         b = self.sole_body
         p, R = np.array(self.d.xpos[b]), np.array(self.d.xmat[b]).reshape(3, 3)
-        if not self.moving:
+        if not self.on_platform:
             return p, R
         return self.to_support(p), self.support_pose()[0].T @ R
 
@@ -275,7 +282,7 @@ class MujocoPlant:
         mj.mj_kinematics(m, d)
         mj.mj_comPos(m, d)
         F, M = push.wrench[:3], push.wrench[3:]
-        if self.moving:     # the push's wrench is in the ground (platform) frame
+        if self.on_platform:     # the push's wrench is in the ground (platform) frame
             R = self.support_pose()[0]
             F, M = R @ F, R @ M
         lever = np.array(d.site_xpos[site]) - np.array(d.xipos[body])
