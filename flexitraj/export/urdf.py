@@ -124,8 +124,12 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
     Returns
     -------
     str
-        See the module docstring for the link and joint layout.
+        See the module docstring for the link and joint layout. An elastic platform's
+        deck (:attr:`~flexitraj.description.types.Joint.support`) is not part of the
+        robot's tree: the URDF is the robot's, on its ground frame (the MJCF has the
+        deck, :mod:`flexitraj.export.mjcf`).
     """
+    robot = robot.without_support()
     if mujoco:
         robot = mujoco_robot(robot)
     out = ['<?xml version="1.0"?>',

@@ -21,7 +21,7 @@ import casadi as ca
 import numpy as np
 
 
-def load_rate_function(model) -> ca.Function:
+def load_rate_function(model, held=()) -> ca.Function:
     """casadi Function ``(q, v, a, jerk) -> dP/dt`` (n,) of the model's load torque (on a
     platform model ``(q, v, a, jerk, base, dbase)``, the platform's base input and its
     time derivative, :mod:`flexitraj.model.platform`).
@@ -41,6 +41,10 @@ def load_rate_function(model) -> ca.Function:
     wherever ``q, v, a`` and the other coordinates' jerk are (the C³ link motion of
     :attr:`~flexitraj.ocp.nlp.MechanicalOCP.jerk_continuous`), and it is the derivative
     of the LE motion wherever that motion satisfies eq. 14 (README, "Convergence").
+
+    ``held``: positions in ``q`` of LE coordinates that the reference holds instead (a
+    platform-blind plan's elastic deck, at its springs' rest): their jerk is the given
+    one.
     """
     n = model.n
     q, v, a, j = (ca.SX.sym(s, n) for s in ("q", "v", "a", "j"))
@@ -49,7 +53,7 @@ def load_rate_function(model) -> ca.Function:
     if model.platform:
         env.append(b)
     P = model.casadi["load_torque"](q, v, a, *env)
-    le = [int(i) for i in np.asarray(model.index_LE, int)]
+    le = [int(i) for i in np.asarray(model.index_LE, int) if int(i) not in set(held)]
     keep = ca.DM.ones(n)
     keep[le] = 0
     j0 = j * keep                                            # the LE jerk set to zero

@@ -199,7 +199,7 @@ class Deck:
         deck's accelerations ``a``: the deck's rows ``load(a) = tau_deck`` are solved for
         ``a`` exactly (their Jacobian in ``a``, a small dense system), then substituted.
         """
-        nc = qc.shape[0]
+        nc = sum(1 for j in self.core.joints if j.type != "LR")
         a = ca.SX.sym("a_deck", len(self.free))
         ddc = [ca.SX(0.0)] * len(PLATFORM_AXES)
         for i, k in enumerate(self.free):

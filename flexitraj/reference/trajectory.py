@@ -542,7 +542,7 @@ class Reference(Frames):
         m = self.model
         ae = m.index_AE
         if self._dP is None:
-            self._dP = load_rate_function(m)
+            self._dP = load_rate_function(m, held=self.held_coordinates)
         rate = []
         if m.platform:              # the platform's motion in time (none: at rest)
             rate = [self.platform.base_rate(t) if self.platform is not None
@@ -561,6 +561,16 @@ class Reference(Frames):
         dxi = (-P[:, ae] - C * xi) / B
         ddxi = (-dP - C * dxi) / B
         return xi, dxi, ddxi
+
+    @property
+    def held_coordinates(self) -> tuple:
+        """Positions in ``q`` of the LE coordinates this reference holds at rest instead
+        of moving them by their springs: an elastic platform's deck under a plan blind to
+        it (``stats["platform"] == "blind"``); empty otherwise."""
+        if not getattr(self.model, "support", ()) or self.stats.get("platform") != "blind":
+            return ()
+        names = {j.name for j in self.model.robot.support_joints}
+        return tuple(i for i, nm in enumerate(self.model.joint_names) if nm in names)
 
     def _environment(self, m: ElasticModel, t, *, force: bool = True) -> list:
         """The inputs of ``m``'s load functions after ``(q, dq, ddq)`` at times ``t``: no
