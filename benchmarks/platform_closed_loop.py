@@ -1,13 +1,15 @@
 """Blind against platform-aware references on a moving platform, tracked in closed loop
 (README, "On a moving platform"; docs/platform.md).
 
-    python benchmarks/platform_closed_loop.py [--problem halfstep13_deck] [--intervals N]
+    python benchmarks/platform_closed_loop.py [--problem halfstep13_deck | halfstep13_elastic_floor]
+        [--intervals N]
         [--laws pd pd+torque tvlqr pd+zmp] [--plants flexitraj mujoco mujoco-floor]
         [--out FILE.json] [--markdown] [--figures DIR]
 
 Four references of the problem: rigid and elastic (the seed's two kinds), each planned
-with the platform's motion (``[platform] reference = "aware"``) or as if the floor stood
-still (``"blind"``: the seed's rigid-reference logic one level up). Each is tracked on
+with the platform's motion (``[platform] reference = "aware"``; on an elastic platform,
+with the deck on its springs) or as if the floor stood still (``"blind"``: the seed's
+rigid-reference logic one level up). Each is tracked on
 the moving platform by every (plant, law): the max and RMS error of the ZMP relative to
 the platform against the reference's ZMP°, the time the ZMP spends outside the foot, the
 largest excursion beyond it, the max link error and, on the floor, the stance foot's
@@ -55,7 +57,14 @@ def references(problem) -> dict:
 def run(problem, ref, plant: str, law: str) -> tuple[dict, object]:
     p = replace(problem, control=replace(problem.control, law=law))
     t0 = time.perf_counter()
-    sim = ft.simulate(p, ref, plant=plant)
+    try:
+        sim = ft.simulate(p, ref, plant=plant)
+    except ft.SolverError as exc:          # e.g. a floor run that cannot settle
+        nan = float("nan")
+        return (dict(zmp_error_max=nan, zmp_error_rms=nan, time_outside=nan,
+                     zmp_excursion_max=nan, q_error_max=nan, status=str(exc.status),
+                     wall=time.perf_counter() - t0, t_end=0.0, fell=True, fall_time=0.0,
+                     foot_tilt_max=nan, foot_slip_max=nan), None)
     met = tracking_metrics(ref, sim, foot=problem.robot.foot)
     out = {k: met[k] for k in ("zmp_error_max", "zmp_error_rms", "time_outside",
                                "zmp_excursion_max", "q_error_max")}
@@ -103,7 +112,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     over = [] if args.intervals is None else [f"transcription.intervals={args.intervals}"]
     problem = ft.load_problem(ROOT / "problems" / f"{args.problem}.toml", overrides=over)
-    if not problem.platform.moving:
+    if not (problem.platform.moving or problem.platform.elastic):
         print(f"{args.problem}: the platform does not move", file=sys.stderr)
         return 2
     print(f"{args.problem} on {problem.transcription.intervals} intervals; {cpu_name()}, "
@@ -114,7 +123,7 @@ def main(argv=None) -> int:
         for law in args.laws:
             for (plan, kind), ref in refs.items():
                 met, sim = run(problem, ref, plant, law)
-                if plant == "flexitraj" and law == "pd":
+                if plant == "flexitraj" and law == "pd" and sim is not None:
                     sims[plan, kind] = sim
                 rows.append(dict(plant=plant, law=law, plan=plan, reference=kind, **met))
                 print(f"  {plant:12s} {law:9s} {plan:5s} {kind:7s} {met['status']:8s} "

@@ -71,6 +71,9 @@ reference built from a wrong estimate of the elasticity.
 * `deck`, `deck_refs`, `deck_sims`, `platform_study` — the deck problem, its elastic
   references planned `"aware"` and `"blind"`, their runs on the moving deck and their
   metrics (index `plan`; `zmp_error_max` [m], `time_outside` [s], ...);
+* `floor_deck`, `floor_refs`, `floor_sims`, `floor_study` — the same on the compliant
+  floor (`halfstep13_elastic_floor`: a deck on springs that the robot moves), and the
+  deck's own motion in each run (`floor_study`'s `heave_mm`, `roll_mrad`, `pitch_mrad`);
 * `run`, `ident`, `identification` — the excitation run, the identification result and a
   DataFrame of the elastic references built with the true, identified and nominal
   springs (index `built with`; `zmp_error_max` [m], `q_error_max` [rad]).
@@ -535,6 +538,43 @@ platform_study
 """)
 
 md(r"""
+## On a compliant floor
+
+`problems/halfstep13_elastic_floor.toml` puts the stance foot on a 60 kg deck held by
+springs in heave, roll and pitch (`[platform] kind = "elastic"`): the deck moves with the
+robot, so its coordinates are joints of the model (`platform_heave`, `platform_roll`,
+`platform_pitch`, LE joints after the robot's own). An aware plan moves the deck on its
+springs in the NLP; a blind one holds it still, as a rigid floor. Both elastic references
+are tracked under pd on the sprung deck.
+""")
+
+code(r"""
+t0 = time.perf_counter()
+floor_deck = ft.load_problem(ROOT / "problems" / "halfstep13_elastic_floor.toml")
+floor_refs, floor_sims, rows = {}, {}, []
+for plan in ("aware", "blind"):
+    p_plan = dataclasses.replace(floor_deck, platform=dataclasses.replace(floor_deck.platform,
+                                                                          reference=plan))
+    rigid_plan = ft.synthesize(p_plan, reference="rigid", intervals=N)
+    floor_refs[plan] = ft.synthesize(p_plan, reference="elastic", intervals=N,
+                                     warm_start=rigid_plan)
+    sim = floor_sims[plan] = simulate(floor_deck, floor_refs[plan])
+    m = tracking_metrics(floor_refs[plan], sim, foot=floor_deck.robot.foot)
+    deck_q = {nm: sim.q[:, list(sim.joint_names).index(nm)] for nm in
+              ("platform_heave", "platform_roll", "platform_pitch")}
+    rows.append({"plan": plan, **{k: m[k] for k in ("zmp_error_max", "zmp_error_rms",
+                                                     "time_outside", "q_error_max")},
+                 "heave_mm": 1e3 * np.abs(deck_q["platform_heave"]).max(),
+                 "roll_mrad": 1e3 * np.abs(deck_q["platform_roll"]).max(),
+                 "pitch_mrad": 1e3 * np.abs(deck_q["platform_pitch"]).max()})
+floor_study = pd.DataFrame(rows).set_index("plan")
+timings["elastic_floor"] = time.perf_counter() - t0
+display(plots.plot_platform(floor_deck, {f"{plan} elastic reference": s
+                                         for plan, s in floor_sims.items()}))
+floor_study
+""")
+
+md(r"""
 ## Summary
 """)
 
@@ -594,6 +634,8 @@ summary = {
                        "zmp_error_max": identification["zmp_error_max"].to_dict()},
     "platform": {plan: {k: _clean(v) for k, v in row.items()}
                  for plan, row in platform_study.to_dict(orient="index").items()},
+    "elastic_floor": {plan: {k: _clean(v) for k, v in row.items()}
+                      for plan, row in floor_study.to_dict(orient="index").items()},
     "timings": {k: float(v) for k, v in timings.items()},
 }
 if SUMMARY:

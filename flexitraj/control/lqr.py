@@ -42,6 +42,8 @@ Law
 """
 from __future__ import annotations
 
+import dataclasses
+
 import time
 from dataclasses import dataclass, field
 
@@ -254,6 +256,53 @@ def _build_jacobians(model: ElasticModel) -> ca.Function:
                         ca.jacobian(zmp, x), ca.jacobian(zmp, u)])
 
 
+class _Restricted:
+    """A reference seen over fewer joints (``model``'s): its samples' ``q``, ``dq``, ``ddq``
+    restricted to them."""
+
+    def __init__(self, reference, model: ElasticModel):
+        self._ref = reference
+        self.model = model
+        names = list(reference.model.joint_names)
+        self._cols = [names.index(nm) for nm in model.joint_names]
+        self.duration = reference.duration
+        self.kind = reference.kind
+        self.elasticity_estimate = getattr(reference, "elasticity_estimate", np.inf)
+
+    def sample(self, t):
+        s = self._ref.sample(t)
+        c = self._cols
+        return dataclasses.replace(s, q=s.q[:, c], dq=s.dq[:, c], ddq=s.ddq[:, c])
+
+
+def _held_design(problem, reference, *, duration, R, zmp_weight) -> "TVLQR":
+    """The gains of a reference that holds coordinates its model moves (a blind plan on
+    an elastic deck, :attr:`~flexitraj.Reference.held_coordinates`): designed on the model
+    with the deck held (its plan's), then zero on the held coordinates' rows and columns
+    of the plant's state -- a blind controller does not feed the deck back."""
+    from flexitraj.model.cache import cached_model
+    full, est = design_model(problem, reference)
+    held = cached_model(full.robot.locked_support())
+    out = tvlqr(problem, _Restricted(reference, held), R=R, model=held, duration=duration,
+                zmp_weight=zmp_weight)
+    n, nf = held.n, full.n
+    cols = [list(full.joint_names).index(nm) for nm in held.joint_names]
+    idx = np.r_[cols, [nf + c for c in cols], 2 * nf + np.arange(held.nx - 2 * n)]
+
+    def grow(a, axes):
+        z = np.zeros([full.nx if i in axes else a.shape[i] for i in range(a.ndim)])
+        z[np.ix_(*[idx if i in axes else np.arange(a.shape[i]) for i in range(a.ndim)])] = a
+        z.setflags(write=False)
+        return z
+
+    x_ref, _ = reference_states(full, reference, out.t)
+    x_ref.setflags(write=False)
+    return dataclasses.replace(out, K=grow(out.K, (2,)), Q=grow(out.Q, (0, 1)), x_ref=x_ref,
+                               P_terminal=grow(out.P_terminal, (0, 1)),
+                               A_final=grow(out.A_final, (0, 1)),
+                               B_final=grow(out.B_final, (0,)), estimate=est)
+
+
 def reference_states(model: ElasticModel, reference, t: np.ndarray):
     """``x°`` (m, nx) and ``u°`` (m, nu) of ``reference`` at ``t`` (held at its end,
     at rest, beyond its duration)."""
@@ -299,6 +348,10 @@ def tvlqr(problem, reference, *, Q=None, R=None, model: ElasticModel | None = No
     TVLQR
         ``K`` (m, nu, nx) at ``t_k = k dt``, k = 0..floor(T/dt).
     """
+    held = tuple(getattr(reference, "held_coordinates", ()) or ())
+    if held and model is None and Q is None:
+        return _held_design(problem, reference, duration=duration, R=R,
+                            zmp_weight=zmp_weight)
     timings = {}
     t0 = time.perf_counter()
     if model is None:

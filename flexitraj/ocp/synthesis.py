@@ -51,6 +51,20 @@ def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.nd
     return out
 
 
+def _solved_le(reference, name: str) -> bool:
+    """Whether ``reference``'s NLP moved the LE joint ``name`` on its spring (rather than
+    holding it at rest, as a rigid reference holds the robot's): an elastic deck's joint
+    that its plan did not hold."""
+    deck = {j.name for j in reference.model.robot.support_joints}
+    return name in deck and reference.stats.get("platform") != "blind"
+
+
+def _deck_types(robot) -> tuple:
+    """The joint types of ``robot``'s elastic deck (empty on a floor): LE when it moves
+    on its springs, LR when held."""
+    return tuple(j.type for j in robot.support_joints)
+
+
 def coarse_intervals(intervals: int) -> int:
     """Intervals of the coarse solve that starts a rigid reference on ``intervals``
     (``[solver] initial_guess = "coarse"``): a quarter of them, at least 8; a grid of
@@ -171,10 +185,14 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
 
     def given(m, rob):
         """A pre-built model if it has the platform's input as the plan needs, else the
-        cached one of its robot (or of ``rob`` without one)."""
+        cached one of its robot (or of ``rob`` without one); ``rob``'s own when the
+        model's elastic deck moves where the plan holds it, or the other way round."""
+        if m is not None and _deck_types(m.robot) != _deck_types(rob):
+            m = None
         if m is not None and m.platform == aware:
             return m
         return cached_model(m.robot if m is not None else rob, platform=aware)
+
     # on an elastic platform, an aware plan moves the deck on its springs; a blind one
     # holds it at their rest, as a rigid floor
     deck = problem.platform.elastic
@@ -248,11 +266,17 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         Q, V, A = ws.link_motion(colloc.t)[:3]
         Q, V, A = Q.T, V.T, A.T
         qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
-        # joints the warm start lacks follow the static blend
+        # joints the warm start lacks follow the static blend, and so do its LE joints,
+        # except an elastic deck's that a warm start of the same kind moved on its springs
+        # (the coarse rigid reference's). Measured on halfstep13_elastic_floor, N = 50:
+        # the fine rigid solve 61 iterations with the coarse deck motion, 87 without; the
+        # elastic one from the rigid reference's deck motion 89 iterations to J = 2.5170,
+        # from the blend 78 to 2.5157
         idx = {nm: i for i, nm in enumerate(src.joint_names)}
         guess = {"q": qs.copy(), "v": vs.copy(), "a": as_.copy()}
+        same = ws.kind == reference
         for k, nm in enumerate(m_nlp.joint_names):
-            if nm in idx and m_nlp.types[k] != "LE":
+            if nm in idx and (m_nlp.types[k] != "LE" or (same and _solved_le(ws, nm))):
                 guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
     else:
         qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)

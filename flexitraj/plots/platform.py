@@ -21,7 +21,8 @@ def plot_platform(problem, runs: Mapping[str, object] | None = None, *, foot=Non
     Parameters
     ----------
     problem : Problem
-        Its ``[platform]`` (a moving one) gives the motion.
+        Its ``[platform]`` (a moving one) gives the motion; an elastic one's motion is
+        each run's (the deck's joints ``platform_<axis>`` of its ``q``).
     runs : mapping of str to Simulation, optional
         Label -> a closed-loop run on the platform (its ``zmp`` relative to the platform,
         solid, and ``zmp_ref`` dashed).
@@ -34,25 +35,49 @@ def plot_platform(problem, runs: Mapping[str, object] | None = None, *, foot=Non
     -------
     Figure
         Panels: translations [mm], rotations [deg], ZMP x and ZMP y [mm].
+
+    Raises
+    ------
+    ValueError
+        A fixed floor, or an elastic platform without runs.
     """
-    motion = platform_motion(problem.platform, problem.robot.gravity)
-    if motion is None:
-        raise ValueError("the problem's platform does not move")
-    T = duration or (problem.task.duration if problem.task is not None else 1.0)
-    t = np.linspace(0.0, T, 400)
-    c = motion.coordinates(t)
     runs = dict(runs or {})
+    deck = problem.platform.elastic
+    motion = platform_motion(problem.platform, problem.robot.gravity)
+    if motion is None and not deck:
+        raise ValueError("the problem's platform does not move")
+    if deck and not runs:
+        raise ValueError("an elastic platform moves with the robot: give the runs on it")
+    T = duration or (problem.task.duration if problem.task is not None else 1.0)
     fig, axes = _grid(4 if runs else 2, ncols=2, cell=(4.2, 2.6))
+    if deck:        # each run's own deck motion (its support joints), one colour a run
+        curves = []
+        for n, (label, sim) in enumerate(runs.items()):
+            names = list(sim.joint_names)
+            for j in problem.robot.support_joints:
+                if j.name in names:
+                    curves.append((j.support, np.asarray(sim.t),
+                                   np.asarray(sim.q)[:, names.index(j.name)],
+                                   dict(color=f"C{n}", label=f"{j.support}, {label}",
+                                        ls=("-", "--", ":", "-.")[
+                                            PLATFORM_AXES.index(j.support) % 4])))
+        pivot = np.asarray(problem.robot.support_joints[0].origin, float)[:3, 3]
+    else:
+        t = np.linspace(0.0, T, 400)
+        c = motion.coordinates(t)
+        curves = [(name, t, c[:, k], dict(label=name, **SIM_STYLE))
+                  for k, name in enumerate(PLATFORM_AXES) if np.abs(c[:, k]).max() > 0]
+        pivot = motion.pivot
     for ax, group, unit in ((axes[0], PLATFORM_AXES[:3], "mm"), (axes[1], PLATFORM_AXES[3:], "deg")):
-        for k, name in enumerate(PLATFORM_AXES):
-            if name in group and np.abs(c[:, k]).max() > 0:
-                ax.plot(t, c[:, k] * _UNITS[name][1], label=name, **SIM_STYLE)
-        ax.set_ylabel(f"platform [{unit}]")
+        for name, tt, y, style in curves:
+            if name in group:
+                ax.plot(tt, y * _UNITS[name][1], **style)
+        ax.set_ylabel(f"{'deck' if deck else 'platform'} [{unit}]")
         ax.set_xlabel("t [s]")
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=8)
-    axes[0].set_title("translations of the pivot")
-    axes[1].set_title(f"rotations about the pivot {np.round(motion.pivot, 3).tolist()} m")
+            ax.legend(fontsize=7 if deck else 8)
+    axes[0].set_title("translations of the pivot" + (" (on its springs)" if deck else ""))
+    axes[1].set_title(f"rotations about the pivot {np.round(pivot, 3).tolist()} m")
     if runs:
         lo, hi = (foot if foot is not None else problem.robot.foot).bounds(0.0)
         for i, ax in enumerate(axes[2:4]):

@@ -566,7 +566,9 @@ def _check_joint_overrides(problem_path: Path, problem: ft.Problem):
     ovr = data.get("joints", {})
     if isinstance(data.get("robot"), str) and ovr:
         base = ft.load_robot(problem_path.parent / data["robot"])
-        assert {j.name for j in base.joints} == {j.name for j in problem.robot.joints}
+        # an elastic platform's deck joints are added to the robot (Joint.support)
+        assert {j.name for j in base.joints} == {j.name for j in problem.robot.joints
+                                                 if not j.support}
     for name, fields in ovr.items():
         j = problem.robot.joint(name)
         for key, value in fields.items():

@@ -209,3 +209,14 @@ def test_platform_study(summary):
     assert set(study) == {"aware", "blind"}
     assert study["aware"]["zmp_error_max"] < 5e-3
     assert study["blind"]["zmp_error_max"] > 10 * study["aware"]["zmp_error_max"]
+
+
+def test_elastic_floor_study(summary):
+    """On the compliant floor the deck sinks under the robot (6.4 mm statically) and
+    rocks with the step; the aware elastic reference follows its ZMP° within
+    millimetres, the blind one is off by centimetres."""
+    study = summary["elastic_floor"]
+    assert set(study) == {"aware", "blind"}
+    assert study["aware"]["heave_mm"] > 6.0
+    assert study["aware"]["zmp_error_max"] < 5e-3
+    assert study["blind"]["zmp_error_max"] > 10 * study["aware"]["zmp_error_max"]
