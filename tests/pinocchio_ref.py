@@ -30,6 +30,12 @@ def _rz(t: float) -> np.ndarray:
     return M
 
 
+def _tz(d: float) -> np.ndarray:
+    M = np.eye(4)
+    M[2, 3] = d
+    return M
+
+
 def _dh_const(alpha: float, l: float, d: float) -> np.ndarray:
     """Tz(d) · Tx(l) · Rx(alpha), written out independently of flexitraj."""
     Tz = np.eye(4)
@@ -145,12 +151,16 @@ def build(robot) -> PinRef:
         j = joints[name]
         pid, M_parent = placed[j.parent]
         L = _dh_const(j.dh.alpha, j.dh.l, j.dh.d)
+        slide = getattr(j, "prismatic", False)
         if j.type == "LR":
             jid = pid
-            M_T = M_parent @ np.asarray(j.origin) @ _rz(j.q_locked + j.dh.theta0) @ L
+            motion = (_rz(j.dh.theta0) @ _tz(j.q_locked) if slide
+                      else _rz(j.q_locked + j.dh.theta0))
+            M_T = M_parent @ np.asarray(j.origin) @ motion @ L
         else:
             placement = M_parent @ np.asarray(j.origin) @ _rz(j.dh.theta0)
-            jid = model.addJoint(pid, pin.JointModelRZ(), _se3(placement), name)
+            jm = pin.JointModelPZ() if slide else pin.JointModelRZ()
+            jid = model.addJoint(pid, jm, _se3(placement), name)
             if pid == 0:
                 root_joints.append(jid)
             M_T = L
@@ -174,7 +184,7 @@ def build(robot) -> PinRef:
 
 # --------------------------------------------------------------------------- test robots
 from paths import PROBLEMS  # noqa: E402  (tests/ is on sys.path: conftest.py, benchmarks/)
-ROBOTS = ("halfstep13", "humanoid25", "humanoid25_AR", "toytree", "randomtree")
+ROBOTS = ("halfstep13", "humanoid25", "humanoid25_AR", "toytree", "randomtree", "slidetree")
 
 
 def all_ar(robot):
@@ -198,6 +208,8 @@ def load(name: str):
         return ft.load_problem(PROBLEMS / "toytree.toml").robot
     if name == "randomtree":
         return random_tree(0)
+    if name == "slidetree":
+        return random_tree(1, prismatic=("r1", "c1", "c4", "c6"))
     raise KeyError(name)
 
 
@@ -209,7 +221,7 @@ def _box_inertia(rng, mass):
     return [I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]]
 
 
-def random_tree_toml(seed: int = 0) -> str:
+def random_tree_toml(seed: int = 0, prismatic=()) -> str:
     """TOML text of a random branched robot that exercises what the reference humanoid
     does not: several root children (one an LR link with mass welded to the ground),
     LR joints mid-chain and at a leaf, a massless moving link, random DH parameters
@@ -238,7 +250,7 @@ def random_tree_toml(seed: int = 0) -> str:
         if k == 4:
             rpy[1] = np.pi / 2
         out += ["[[robot.joints]]", f'name = "{name}"', f'parent = "{parent}"',
-                f'type = "{jtype}"',
+                f'type = "{jtype}"'] + (['motion = "prismatic"'] if name in prismatic else []) + [
                 f"dh = {{ alpha = {alpha!r}, l = {l!r}, d = {d!r}, theta0 = {theta0!r} }}",
                 f"origin = {{ xyz = [{', '.join(map(repr, xyz))}], "
                 f"rpy = [{', '.join(map(repr, rpy))}] }}",
@@ -255,13 +267,15 @@ def random_tree_toml(seed: int = 0) -> str:
     return "\n".join(out)
 
 
-def random_tree(seed: int = 0):
-    """Load :func:`random_tree_toml` through flexitraj's validating reader."""
+def random_tree(seed: int = 0, prismatic=()):
+    """Load :func:`random_tree_toml` through flexitraj's validating reader (the joints
+    named in ``prismatic`` slide instead of turning: a root, an AE, an LR mid-chain and
+    an AE leaf in ``slidetree``)."""
     import tempfile
 
     import flexitraj as ft
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "randomtree.toml"
-        path.write_text(random_tree_toml(seed))
+        path.write_text(random_tree_toml(seed, prismatic))
         return ft.load_robot(path)

@@ -150,6 +150,8 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
         name = _identifier(t, "name")
         parent = t.str("parent")
         jtype = t.str("type", choices=JOINT_TYPES)
+        # the joint turns about its frame's z axis, or slides along it [m]
+        prismatic = t.str("motion", "revolute", choices=("revolute", "prismatic")) == "prismatic"
         dh_t = t.sub("dh")
         if dh_t is None:
             dh = DH()
@@ -198,7 +200,8 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
                    also=("type", "limits.q"))
     return Joint(name=name, parent=parent, type=jtype, dh=dh, origin=_frozen_array(origin),
                  stiffness=float(stiffness or 0.0), damping=damping, q_locked=q_locked,
-                 motor=motor, limits=limits, mass=mass, com=com, inertia=inertia)
+                 motor=motor, limits=limits, mass=mass, com=com, inertia=inertia,
+                 prismatic=prismatic)
 
 
 def read_points(pts, t: _Table, table: str, where: str, known) -> list[tuple[str, str, np.ndarray]]:

@@ -30,6 +30,14 @@ def rz4(angle: float) -> np.ndarray:
     return T
 
 
+def tz4(distance: float) -> np.ndarray:
+    """Homogeneous transform (4, 4) of a translation by ``distance`` [m] along z: a
+    prismatic joint's motion in its frame."""
+    T = np.eye(4)
+    T[2, 3] = distance
+    return T
+
+
 # --------------------------------------------------------------------------- data
 @dataclass(frozen=True)
 class Motor:
@@ -100,6 +108,10 @@ class Joint:
         :mod:`flexitraj.description.urdf_robot`); ``None`` (DH joints): ``Tz(d) Tx(l) Rx(alpha)``.
     urdf_link : str
         The URDF link whose frame is this joint's link frame ("" for DH joints).
+    prismatic : bool
+        The joint slides by ``q`` [m] along the z axis of its frame (a URDF ``prismatic``
+        joint) instead of turning about it: its body frame is ``T_parent · origin ·
+        Rz(theta0) · Tz(q)``, its stiffness in N/m, its limits in m and m/s.
     support : str
         ``""`` for a joint of the robot. A coordinate of an elastic platform
         (``[platform] kind = "elastic"``): one of :data:`PLATFORM_AXES`, a translation [m]
@@ -127,12 +139,21 @@ class Joint:
     body_to_link: np.ndarray | None = None
     urdf_link: str = ""
     support: str = ""
+    prismatic: bool = False
+
+    def motion(self, q: float) -> np.ndarray:
+        """The joint's motion (4, 4) at the coordinate ``q`` [rad or m]: from its frame
+        (``T_parent · origin``) to its body frame, ``Rz(q + theta0)`` or, prismatic,
+        ``Rz(theta0) Tz(q)``."""
+        if self.prismatic:
+            return rz4(self.dh.theta0) @ tz4(q)
+        return rz4(q + self.dh.theta0)
 
     @property
     def link(self) -> np.ndarray:
         """Constant transform from the joint's body frame to its link frame, (4, 4).
 
-        The body frame is ``T_parent · origin · Rz(q + theta0)``; the link frame (where
+        The body frame is ``T_parent · origin · motion(q)`` (:meth:`motion`); the link frame (where
         ``com`` and ``inertia`` are given, and where children attach) is the body frame
         times this transform: ``Tz(d) · Tx(l) · Rx(alpha)`` for a DH joint, the stored
         :attr:`body_to_link` for a joint read from a URDF (frame + axis form).

@@ -40,8 +40,9 @@ from flexitraj.errors import ProblemError
 from flexitraj.description.tables import _hint, _read_text
 from flexitraj.description.fields import rot_rpy
 
-MOVING_TYPES = ("revolute", "continuous")
-"""URDF joint types with one angle (the others are ``fixed`` or refused)."""
+MOVING_TYPES = ("revolute", "continuous", "prismatic")
+"""URDF joint types with one coordinate, an angle or a distance (the others are ``fixed``
+or refused)."""
 INERTIA_ROUNDOFF = 1e-9
 """Relative tolerance of the inertia checks (of the link's scale, see the module
 docstring): below it a non-physical inertia is round-off and projected silently."""
@@ -327,7 +328,7 @@ def _joint(name: str, el, e, links) -> UrdfJoint:
     axis = axis / norm if norm > 0 else axis
     lim = el.find("limit")
     limits = velocity = None
-    if lim is not None and jtype == "revolute":
+    if lim is not None and jtype in ("revolute", "prismatic"):
         lo = float(_floats(lim.get("lower"), 1, (0.0,), e("limit.lower"))[0])
         hi = float(_floats(lim.get("upper"), 1, (0.0,), e("limit.upper"))[0])
         if lo < hi:

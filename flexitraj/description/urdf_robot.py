@@ -29,8 +29,9 @@ stance sole. :func:`load_urdf` reads the URDF and re-roots its tree at the link 
 * Inertials: ``<inertial><origin xyz rpy>`` gives the CoM and the axes of the inertia
   tensor in the link frame; the tensor is rotated into the link frame (``R I R^T``).
 
-Supported joint types: ``revolute`` and ``continuous`` (one angle) and ``fixed``.
-``prismatic``, ``floating`` and ``planar`` joints are refused with a message naming the
+Supported joint types: ``revolute`` and ``continuous`` (one angle), ``prismatic`` (one
+distance along the axis, :attr:`~flexitraj.description.types.Joint.prismatic`) and
+``fixed``. ``floating`` and ``planar`` joints are refused with a message naming the
 joint. A ``<mimic>`` joint must be LR, as must the joint it mimics: its locked angle is
 then ``multiplier * q_locked(master) + offset`` (a gripper's fingers); a moving mimic
 joint is refused. ``<mimic>`` on a fixed joint is ignored (the
@@ -72,8 +73,6 @@ from flexitraj.description.urdf_parse import (MOVING_TYPES, Urdf, UrdfJoint, par
     resolve_uri, srdf_group_state)
 
 REFUSED_TYPES = {
-    "prismatic": "prismatic joints are not supported (flexitraj's joints are revolute: "
-                 "make it fixed in the URDF)",
     "floating": "floating joints are not supported (the robot is rooted at its stance "
                 "sole, see [robot] root; remove the floating base joint)",
     "planar": "planar joints are not supported",
@@ -415,7 +414,8 @@ def _check_types(urdf: Urdf) -> None:
                                field="type")
         if j.type not in MOVING_TYPES + ("fixed",):
             raise ProblemError(f"unknown joint type {j.type!r} (expected revolute, "
-                               "continuous or fixed)", file=file, table=f"joint[{j.name}]",
+                               "continuous, prismatic or fixed)", file=file,
+                               table=f"joint[{j.name}]",
                                field="type")
     by_name = {j.name: j for j in urdf.joints}
     for j in urdf.joints:
@@ -457,7 +457,7 @@ def _check_joint_table(jt: _Table, urdf: Urdf) -> None:
         uj = next(j for j in urdf.joints if j.name == nm)
         if uj.type not in MOVING_TYPES:
             raise jt.err(nm, f"{nm!r} is a {uj.type} joint of {file}: only moving "
-                             "(revolute, continuous) joints take a type")
+                             "(revolute, continuous, prismatic) joints take a type")
         sub = jt.sub(nm)
         for key in sub.data:
             if key in ("name", "parent", "dh", "origin", "mass", "com", "inertia"):
@@ -560,6 +560,8 @@ def _joints(urdf: Urdf, t: _Table, jt: _Table, root: str, made: list, inertials:
         uj: UrdfJoint = d["urdf"]
         _identifier_or_fail(uj.name, file, f"joint[{uj.name}]")
         raw: dict[str, Any] = {"name": uj.name, "parent": "ground", "type": default_type}
+        if uj.type == "prismatic":          # it slides along its axis [m]
+            raw["motion"] = "prismatic"
         if uj.limits is not None:
             raw["limits"] = {"q": list(uj.limits)}
         if uj.velocity is not None:

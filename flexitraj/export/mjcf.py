@@ -93,7 +93,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from flexitraj.description.types import Platform, Problem, rz4
+from flexitraj.description.types import Platform, Problem
 from flexitraj.errors import ProblemError
 from flexitraj.export.urdf import xml_number
 
@@ -238,7 +238,7 @@ def _standing_frames(problem: Problem) -> dict:
         for c in children[parent]:
             j = joints[c]
             q = j.q_locked if j.type in ("LR", "LE") else 0.0
-            out[c] = out[parent] @ np.asarray(j.origin, float) @ rz4(q + j.dh.theta0) @ j.link
+            out[c] = out[parent] @ np.asarray(j.origin, float) @ j.motion(q) @ j.link
             stack.append(c)
     return out
 
@@ -427,31 +427,32 @@ def to_mjcf(problem: Problem, *, floor: bool = False, timestep: float | None = N
         origin = np.asarray(j.origin, float)
         link = np.asarray(j.link, float)
         if j.type == "LR":
-            M = parent_link @ origin @ rz4(j.q_locked + j.dh.theta0)
+            M = parent_link @ origin @ j.motion(j.q_locked)
             out.append(f"{indent}<body name={quoteattr(name)} {_pose(M)}>")
             inner = indent + "  "
         else:
-            M = parent_link @ origin @ rz4(j.dh.theta0)
+            M = parent_link @ origin @ j.motion(0.0)
             I_arm = j.motor.I / j.motor.S
+            kind = "slide" if j.prismatic else "hinge"
             B_m = j.motor.B / j.motor.S
             if j.type == "AE":
                 out.append(f"{indent}<body name={quoteattr(name + '_rotor')} {_pose(M)}>")
                 out.append(f'{indent}  <inertial pos="0 0 0" mass="{xml_number(MIN_MASS)}" '
                            f'diaginertia="{_vec([MIN_INERTIA] * 3)}"/>')
-                out.append(f'{indent}  <joint name={quoteattr(name + "_theta")} type="hinge" '
+                out.append(f'{indent}  <joint name={quoteattr(name + "_theta")} type="{kind}" '
                            f'axis="0 0 1" armature="{xml_number(I_arm)}" damping="{xml_number(B_m)}"/>')
                 out.append(f"{indent}  <body name={quoteattr(name)} pos=\"0 0 0\">")
-                out.append(f'{indent}    <joint name={quoteattr(name + "_xi")} type="hinge" '
+                out.append(f'{indent}    <joint name={quoteattr(name + "_xi")} type="{kind}" '
                            f'axis="0 0 1" stiffness="{xml_number(j.stiffness)}" '
                            f'damping="{xml_number(j.damping)}"/>')
                 inner = indent + "    "
             else:
                 out.append(f"{indent}<body name={quoteattr(name)} {_pose(M)}>")
                 if j.type == "AR":
-                    out.append(f'{indent}  <joint name={quoteattr(name)} type="hinge" '
+                    out.append(f'{indent}  <joint name={quoteattr(name)} type="{kind}" '
                                f'axis="0 0 1" armature="{xml_number(I_arm)}" damping="{xml_number(B_m)}"/>')
                 else:   # LE
-                    out.append(f'{indent}  <joint name={quoteattr(name)} type="hinge" '
+                    out.append(f'{indent}  <joint name={quoteattr(name)} type="{kind}" '
                                f'axis="0 0 1" stiffness="{xml_number(j.stiffness)}" '
                                f'damping="{xml_number(j.damping)}" springref="{xml_number(j.q_locked)}" '
                                f'ref="0"/>')

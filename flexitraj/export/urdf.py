@@ -44,7 +44,7 @@ from xml.sax.saxutils import escape, quoteattr
 import numpy as np
 
 from flexitraj.description.fields import rot_rpy
-from flexitraj.description.types import Robot, rz4
+from flexitraj.description.types import Robot
 
 BODY_SUFFIX = "__rz"
 DH_SUFFIX = "__dh"
@@ -147,12 +147,12 @@ def to_urdf(robot: Robot, *, mujoco: bool = False, name: str | None = None) -> s
         origin = np.asarray(j.origin, float)
         jn = quoteattr(j.name)
         if j.type == "LR":
-            M = origin @ rz4(j.q_locked + j.dh.theta0)
+            M = origin @ j.motion(j.q_locked)
             out.append(f'  <joint name={jn} type="fixed">')
             out.append(f"    {_origin(M)}")
         else:
-            M = origin @ rz4(j.dh.theta0)
-            out.append(f'  <joint name={jn} type="revolute">')
+            M = origin @ j.motion(0.0)
+            out.append(f'  <joint name={jn} type="{"prismatic" if j.prismatic else "revolute"}">')
             out.append(f"    {_origin(M)}")
             out.append('    <axis xyz="0 0 1"/>')
             lo, hi = j.limits.q if j.limits.q is not None else (-WIDE_LIMIT, WIDE_LIMIT)

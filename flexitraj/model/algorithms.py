@@ -27,10 +27,11 @@ import casadi as ca
 import numpy as np
 
 from flexitraj.model import spatial
-from flexitraj.description.types import Robot, rz4
+from flexitraj.description.types import Robot
 from flexitraj.model.kinematics import Tree, clean_constant
 from flexitraj.model.spatial import (PACKED, cross_force, force, joint_velocity_product,
-    motion, pack, packed, transform_inertia, unpack, with_axis)
+    motion, pack, packed, slide_velocity_product, transform_inertia, unpack, with_axis,
+    with_slide)
 
 
 # ------------------------------------------------------------------ the tree of bodies
@@ -62,6 +63,8 @@ class Bodies:
     ground_inertia : ndarray
         Composite spatial inertia (6, 6) of the links fixed to the ground, in the ground
         frame about its origin.
+    slide : tuple of bool
+        Per body: its joint is prismatic (it slides along z, :attr:`axis` 5).
     """
 
     parent: tuple[int, ...]
@@ -73,11 +76,17 @@ class Bodies:
     inertia: tuple[np.ndarray, ...]
     host: tuple[int, ...]
     ground_inertia: np.ndarray
+    slide: tuple[bool, ...] = ()
 
     @property
     def n(self) -> int:
         """Number of joint coordinates."""
         return sum(1 for d in self.dof if d >= 0)
+
+    def axis(self, k: int) -> int:
+        """The component of body ``k``'s motion subspace in a spatial vector: 2 (the
+        angular z of a revolute joint) or 5 (the linear z of a prismatic one)."""
+        return 5 if self.slide and self.slide[k] else 2
 
 
 def _link_inertia(joint) -> np.ndarray:
@@ -105,7 +114,7 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
     """
     nj = len(robot.joints)
     host, pose = [-1] * nj, [np.eye(4)] * nj
-    parent, dof, joint, rot, off, th0, inertia = [], [], [], [], [], [], []
+    parent, dof, joint, rot, off, th0, inertia, slide = [], [], [], [], [], [], [], []
     ground = np.zeros((6, 6))
     for k in tree.order:
         j, p = robot.joints[k], tree.parent[k]
@@ -114,17 +123,20 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
         C = Gp @ Lp @ j.origin                    # joint frame (before Rz) in the host's frame
         locked = tree.dof[k] < 0
         if locked and reduce:
-            host[k], pose[k] = hp, C @ rz4(j.q_locked + j.dh.theta0)
+            host[k], pose[k] = hp, C @ j.motion(j.q_locked)
         else:
             if locked:
-                C = C @ rz4(j.q_locked + j.dh.theta0)
+                C = C @ j.motion(j.q_locked)
+            elif j.prismatic:                     # Rz(theta0) is constant: folded in
+                C = C @ j.motion(0.0)
             host[k], pose[k] = len(parent), np.eye(4)
             parent.append(hp)
             dof.append(tree.dof[k])
             joint.append(k)
+            slide.append(bool(j.prismatic and not locked))
             rot.append(clean_constant(C[:3, :3]))
             off.append(clean_constant(C[:3, 3]))
-            th0.append(0.0 if locked else float(j.dh.theta0))
+            th0.append(0.0 if locked or j.prismatic else float(j.dh.theta0))
             inertia.append(np.zeros((6, 6)))
         X = spatial.xlt_pose(pose[k])
         Ik = X.T @ _link_inertia(j) @ X
@@ -135,7 +147,7 @@ def rigid_bodies(robot: Robot, tree: Tree, *, reduce: bool = True) -> Bodies:
     inertia = [clean_constant(0.5 * (I + I.T)) for I in inertia]
     return Bodies(parent=tuple(parent), dof=tuple(dof), joint=tuple(joint), rotation=tuple(rot),
                   offset=tuple(off), theta0=tuple(th0), inertia=tuple(inertia),
-                  host=tuple(host), ground_inertia=ground)
+                  host=tuple(host), ground_inertia=ground, slide=tuple(slide))
 
 
 # --------------------------------------------------------- Plücker-structured algebra
@@ -154,11 +166,16 @@ def _template(name: str) -> ca.Function:
     sym = ca.SX.sym
     R, r, c, s = sym("R", 3, 3), sym("r", 3), sym("c"), sym("s")
     rot = name.endswith("_rot")
+    slide = name.endswith("_slide")             # a prismatic joint: its axis the linear z
     cs, Xin = ((c, s), [R, r, c, s]) if rot else (None, [R, r])
+    moving = rot or slide
+    axis_in = with_slide if slide else with_axis
+    vel_product = slide_velocity_product if slide else joint_velocity_product
+    ax = 5 if slide else 2
     m6, f6, I, Ib = sym("m", 6), sym("f", 6), sym("I", 21), sym("Ib", 21)
     vp, ap, cj, U = sym("vp", 6), sym("ap", 6), sym("cj", 6), sym("U", 6)
     dq, ddq, tau, arm, uu, Dinv = (sym(nm) for nm in ("dq", "ddq", "tau", "arm", "uu", "Dinv"))
-    base = name.removesuffix("_rot").removesuffix("_const")
+    base = name.removesuffix("_rot").removesuffix("_const").removesuffix("_slide")
     if base == "motion":
         ins, outs = Xin + [m6], [motion(R, r, cs, m6)]
     elif base == "force":
@@ -168,29 +185,29 @@ def _template(name: str) -> ca.Function:
     elif base == "rnea":          # one body of the Newton–Euler forward pass: v, a, f
         Ibm = unpack(Ib)
         v, a = motion(R, r, cs, vp), motion(R, r, cs, ap)
-        if rot:
-            v = with_axis(v, dq)
-            a = with_axis(a + joint_velocity_product(v, dq), ddq)
-        ins = Xin + [vp, ap, Ib] + ([dq, ddq] if rot else [])
+        if moving:
+            v = axis_in(v, dq)
+            a = axis_in(a + vel_product(v, dq), ddq)
+        ins = Xin + [vp, ap, Ib] + ([dq, ddq] if moving else [])
         outs = [v, a, Ibm @ a + cross_force(v, Ibm @ v)]
     elif base == "velocity":      # one body of the ABA's first pass: v, c, pA
         Ibm = unpack(Ib)
         v = motion(R, r, cs, vp)
-        if rot:
-            v = with_axis(v, dq)
-        cv = joint_velocity_product(v, dq) if rot else ca.SX.zeros(6)
-        ins = Xin + [vp, Ib] + ([dq] if rot else [])
+        if moving:
+            v = axis_in(v, dq)
+        cv = vel_product(v, dq) if moving else ca.SX.zeros(6)
+        ins = Xin + [vp, Ib] + ([dq] if moving else [])
         outs = [v, cv, cross_force(v, Ibm @ v)]
     elif base in ("articulate", "articulate0"):   # the ABA's second pass at a joint
         IA = unpack(I)
-        Uc = IA[:, 2]
-        D = Uc[2] + (arm if base == "articulate" else 0)
+        Uc = IA[:, ax]
+        D = Uc[ax] + (arm if base == "articulate" else 0)
         Di = 2 / (D + D)                           # (1 / D would be folded into x / D)
-        u_ = tau - f6[2]
+        u_ = tau - f6[ax]
         W = Uc * Di
         Ia = IA - W @ Uc.T
         if base == "articulate0":                  # no armature: Ia S = U - U D / D = 0
-            Ia = ca.vertcat(*[ca.horzcat(*[0 if 2 in (i, k) else Ia[i, k] for k in range(6)])
+            Ia = ca.vertcat(*[ca.horzcat(*[0 if ax in (i, k) else Ia[i, k] for k in range(6)])
                               for i in range(6)])
         Ia = unpack(packed(Ia))
         ins = [I, f6, cj, tau] + ([arm] if base == "articulate" else [])
@@ -198,7 +215,7 @@ def _template(name: str) -> ca.Function:
     elif base == "accel":         # one body of the ABA's last pass: a, ddq
         a = motion(R, r, cs, ap) + cj
         qdd = (uu - ca.dot(U, a)) * Dinv
-        ins, outs = Xin + [ap, cj, U, uu, Dinv], [with_axis(a, qdd), qdd]
+        ins, outs = Xin + [ap, cj, U, uu, Dinv], [axis_in(a, qdd), qdd]
     else:
         raise KeyError(name)
     _TEMPLATES[name] = f = ca.Function(name, ins, outs)
@@ -217,15 +234,21 @@ class JointTransform:
 
     __slots__ = ("R", "r", "c", "s", "kind", "args")
 
-    def __init__(self, R: np.ndarray, r: np.ndarray, c=None, s=None):
-        self.R, self.r = ca.DM(R), ca.DM(r)
+    def __init__(self, R: np.ndarray, r, c=None, s=None, *, slide: bool = False):
+        self.R = ca.DM(R)
+        self.r = r if isinstance(r, ca.SX) else ca.DM(r)
         self.c, self.s = c, s
-        self.kind = "_const" if c is None else "_rot"
+        self.kind = "_slide" if slide else ("_const" if c is None else "_rot")
         self.args = [self.R, self.r] + ([] if c is None else [c, s])
 
     def call(self, name: str, *args):
-        """The template ``name`` of this transform's kind on ``args``."""
-        return _template(name + self.kind)(*self.args, *args)
+        """The template ``name`` of this transform's kind on ``args`` (a prismatic
+        joint's transform is a translation, ``r`` its coordinate's: the constant
+        transform's templates, but for the recursions' own steps)."""
+        kind = self.kind
+        if kind == "_slide" and name in ("motion", "force", "inertia"):
+            kind = "_const"
+        return _template(name + kind)(*self.args, *args)
 
     def motion(self, m):
         """``X m`` for a motion vector ``m = [w; v]`` (6,) of the parent frame."""
@@ -246,6 +269,10 @@ def joint_transforms(bodies: Bodies, q) -> list[JointTransform]:
     for k, i in enumerate(bodies.dof):
         if i < 0:
             out.append(JointTransform(bodies.rotation[k], bodies.offset[k]))
+        elif bodies.axis(k) == 5:       # prismatic: the frame slides along its z axis
+            R = bodies.rotation[k]
+            out.append(JointTransform(R, ca.DM(bodies.offset[k]) + ca.DM(R[:, 2]) * q[i],
+                                      slide=True))
         else:
             th = q[i] + bodies.theta0[k] if bodies.theta0[k] else q[i]
             out.append(JointTransform(bodies.rotation[k], bodies.offset[k],
@@ -318,7 +345,7 @@ def rnea(robot: Robot, bodies: Bodies, X, q, dq, ddq, fext=None, fext_ground=Non
     for k in reversed(range(nb)):
         i, p = bodies.dof[k], bodies.parent[k]
         if i >= 0:
-            tau[i] = f[k][2]
+            tau[i] = f[k][bodies.axis(k)]
         if p < 0:
             f_root = f_root + X[k].force(f[k])
         else:
@@ -334,21 +361,21 @@ def crba(robot: Robot, bodies: Bodies, X):
         p = bodies.parent[k]
         if p >= 0:
             Ic[p] = Ic[p] + X[k].inertia(Ic[k])
-    col2 = [PACKED[i, 2] for i in range(6)]
     entries = {}
     for k in range(nb):
         i = bodies.dof[k]
         if i < 0:
             continue
-        F = Ic[k][col2]
-        entries[i, i] = F[2]
+        ax = bodies.axis(k)
+        F = Ic[k][[PACKED[r, ax] for r in range(6)]]
+        entries[i, i] = F[ax]
         j = k
         while bodies.parent[j] >= 0:
             F = X[j].force(F)
             j = bodies.parent[j]
             jj = bodies.dof[j]
             if jj >= 0:
-                entries[i, jj] = entries[jj, i] = F[2]
+                entries[i, jj] = entries[jj, i] = F[bodies.axis(j)]
     zero = ca.SX(0)
     return ca.vertcat(*[ca.horzcat(*[entries.get((i, k), zero) for k in range(n)])
                         for i in range(n)])
@@ -373,12 +400,13 @@ def aba(robot: Robot, bodies: Bodies, X, q, dq, tau, armature, fext=None, base=N
     for k in reversed(range(nb)):
         i = bodies.dof[k]
         if i >= 0:
+            sl = "_slide" if bodies.axis(k) == 5 else ""
             if _is_zero(armature[i]):
-                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate0")(IA[k], pA[k], c[k],
-                                                                        tau[i])
+                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate0" + sl)(
+                    IA[k], pA[k], c[k], tau[i])
             else:
-                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate")(IA[k], pA[k], c[k],
-                                                                       tau[i], armature[i])
+                U[k], Dinv[k], uu[k], Ia, pa = _template("articulate" + sl)(
+                    IA[k], pA[k], c[k], tau[i], armature[i])
         else:
             Ia, pa = IA[k], pA[k]
         p = bodies.parent[k]

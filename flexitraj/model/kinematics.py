@@ -4,7 +4,10 @@ Convention (DESIGN §1, seed eq. 5)::
 
     T_i = T_parent · T_origin_i · Rz(q_i + theta0_i) · Tz(d_i) · Tx(l_i) · Rx(alpha_i)
 
-Joint ``i`` rotates about the z axis of ``T_parent · T_origin_i``. For the
+Joint ``i`` rotates about the z axis of ``T_parent · T_origin_i``; a prismatic joint
+(:attr:`~flexitraj.description.types.Joint.prismatic`) slides along it instead, its body
+frame ``T_parent · T_origin_i · Rz(theta0_i) · Tz(q_i)`` and its motion subspace
+``[0, 0, 0, 0, 0, 1]``. For the
 dynamics every joint gets a *body frame* ``B_i = T_parent · T_origin_i · Rz(q_i + theta0_i)``,
 in which the joint's motion subspace is the constant ``[0, 0, 1, 0, 0, 0]``;
 the link frame ``T_i`` (where the inertial data are given) is ``B_i · L_i`` with
@@ -107,7 +110,7 @@ def body_frames(robot: Robot, tree: Tree, q) -> tuple[list, list]:
     T = [None] * len(robot.joints)
     for k in tree.order:
         j = robot.joints[k]
-        th = angles[k] + j.dh.theta0
+        th = j.dh.theta0 if j.prismatic else angles[k] + j.dh.theta0
         R_rot = rot_z(ca.cos(th), ca.sin(th))
         Ro, po = ca.DM(clean_constant(j.origin[:3, :3])), ca.DM(clean_constant(j.origin[:3, 3]))
         if tree.parent[k] < 0:
@@ -116,6 +119,8 @@ def body_frames(robot: Robot, tree: Tree, q) -> tuple[list, list]:
             Rp, pp = T[tree.parent[k]]
         Rb = Rp @ Ro @ R_rot
         pb = pp + Rp @ po
+        if j.prismatic:                 # the slide along the joint frame's z axis
+            pb = pb + (Rp @ Ro)[:, 2] * angles[k]
         L = clean_constant(j.link)
         B[k] = (Rb, pb)
         T[k] = (Rb @ ca.DM(L[:3, :3]), pb + Rb @ ca.DM(L[:3, 3]))
@@ -135,6 +140,9 @@ def point_jacobian(robot: Robot, tree: Tree, B: list, k: int, p, n: int):
             continue
         Rb, pb = B[a]
         z = Rb[:, 2]
-        J[0:3, i] = ca.cross(z, p - pb)
-        J[3:6, i] = z
+        if robot.joints[a].prismatic:
+            J[0:3, i] = z
+        else:
+            J[0:3, i] = ca.cross(z, p - pb)
+            J[3:6, i] = z
     return J

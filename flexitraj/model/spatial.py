@@ -120,6 +120,17 @@ def joint_velocity_product(v, dq):
     return ca.vertcat(v[1] * dq, -v[0] * dq, 0, v[4] * dq, -v[3] * dq, 0)
 
 
+def with_slide(m, x):
+    """``m + S x`` for a prismatic joint's axis ``S = e_z`` (linear)."""
+    return ca.vertcat(m[0], m[1], m[2], m[3], m[4], m[5] + x)
+
+
+def slide_velocity_product(v, dq):
+    """``v × (S dq)`` (6,) for a prismatic joint's axis ``S = e_z`` (linear):
+    ``[omega; v] × [0; e_z dq] = [0; omega × e_z dq]``."""
+    return ca.vertcat(0, 0, 0, v[1] * dq, -v[0] * dq, 0)
+
+
 def cross_force(v, h):
     """``v ×* h`` (6,): the force cross product of a motion ``v`` and a force ``h``."""
     return ca.vertcat(ca.cross(v[0:3], h[0:3]) + ca.cross(v[3:6], h[3:6]),

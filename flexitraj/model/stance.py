@@ -23,7 +23,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from flexitraj.description.types import Foot, Robot, rz4
+from flexitraj.description.types import Foot, Robot
 from flexitraj.description.urdf_robot import load_urdf
 from flexitraj.errors import ProblemError
 from flexitraj.export.urdf import rpy_from_matrix, to_urdf
@@ -59,7 +59,7 @@ def _frame0(robot: Robot, joint: str) -> np.ndarray:
     T = np.eye(4)
     for j in reversed(chain):
         ang = j.q_locked if j.type == "LR" else 0.0
-        T = T @ np.asarray(j.origin, float) @ rz4(ang + j.dh.theta0) @ j.link
+        T = T @ np.asarray(j.origin, float) @ j.motion(ang) @ j.link
     return T
 
 

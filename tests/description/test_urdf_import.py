@@ -242,16 +242,19 @@ def test_frames_mass_com_vs_pinocchio(case, built):
     assert max(worst_p, worst_R, worst_c) <= RTOL, (worst_p, worst_R, worst_c)
 
 
-def _random_urdf(seed: int) -> str:
+def _random_urdf(seed: int, prismatic=()) -> str:
     """A random tree URDF: oblique unit axes, origins and inertial frames with random rpy,
     fixed joints inside the tree, a continuous joint, and a massless fixed "sole" leaf
-    deep in the tree (rooting there reverses several joints)."""
+    deep in the tree (rooting there reverses several joints); the joints ``j<k>`` for
+    ``k`` in ``prismatic`` slide along their axes."""
     rng = np.random.default_rng(seed)
     n = 10
     parent = [-1] + [int(rng.integers(0, i)) for i in range(1, n)]
     deepest = max(range(n), key=lambda k: _depth(parent, k))
     kinds = ["revolute"] * (n - 1)
     kinds[2], kinds[5], kinds[7] = "fixed", "fixed", "continuous"
+    for k in prismatic:
+        kinds[k - 1] = "prismatic"
 
     def vec(v):
         return " ".join(repr(float(x)) for x in v)
@@ -270,7 +273,7 @@ def _random_urdf(seed: int) -> str:
         axis = rng.normal(size=3)
         axis /= np.linalg.norm(axis)
         lim = ('<limit lower="-3" upper="3" effort="100" velocity="10"/>'
-               if kinds[k - 1] == "revolute" else "")
+               if kinds[k - 1] in ("revolute", "prismatic") else "")
         out.append(f'<joint name="j{k}" type="{kinds[k - 1]}"><parent link="l{parent[k]}"/>'
                    f'<child link="l{k}"/><origin xyz="{vec(rng.normal(0, 0.3, 3))}" '
                    f'rpy="{vec(rng.uniform(-3, 3, 3))}"/><axis xyz="{vec(axis)}"/>{lim}</joint>')
@@ -288,12 +291,15 @@ def _depth(parent, k):
     return d
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3])
-def test_random_oblique_tree_vs_pinocchio(seed, tmp_path):
+@pytest.mark.parametrize("seed, prismatic", [(1, ()), (2, ()), (3, ()), (1, (1, 4, 9)),
+                                             (2, (2, 5, 7, 9))])
+def test_random_oblique_tree_vs_pinocchio(seed, prismatic, tmp_path):
     """Any unit axis, origin and inertial rpy, fixed joints inside the tree, a continuous
-    joint, re-rooted at a sole deep in the tree: H, h, ground wrench, frames, CoM."""
+    joint, re-rooted at a sole deep in the tree: H, h, ground wrench, frames, CoM; with
+    prismatic joints too (forward and reversed by the re-rooting, Pinocchio reading the
+    same URDF)."""
     path = tmp_path / "random.urdf"
-    path.write_text(_random_urdf(seed), encoding="utf-8")
+    path.write_text(_random_urdf(seed, prismatic), encoding="utf-8")
     moving = [f"j{k}" for k in range(1, 10) if k - 1 not in (2, 5)]
     joints = {nm: {"type": "AR"} for nm in moving}
     joints[moving[0]] = {"type": "LR", "q_locked": 0.7}

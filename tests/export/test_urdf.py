@@ -61,7 +61,8 @@ def test_structure(name, cases):
     assert "ground" in links
     for j in robot.joints:
         e = joints[j.name]
-        assert e.get("type") == ("fixed" if j.type == "LR" else "revolute")
+        assert e.get("type") == ("fixed" if j.type == "LR" else
+                                 "prismatic" if j.prismatic else "revolute")
         assert e.find("parent").get("link") == j.parent
         assert joints[j.name + urdf.DH_SUFFIX].get("type") == "fixed"
         inertial = links[j.name].find("inertial")
@@ -110,7 +111,8 @@ def test_pinocchio_loads(name, cases, pin_models):
     pm, pd, iq = pin_models(name)
     assert pm.nq == pm.nv == model.n                    # one coordinate per non-LR joint
     assert sorted(pm.names[i] for i in range(1, pm.njoints)) == sorted(model.joint_names)
-    assert all(pm.joints[i].shortname() == "JointModelRZ" for i in range(1, pm.njoints))
+    kinds = {j.name: "JointModelPZ" if j.prismatic else "JointModelRZ" for j in robot.joints}
+    assert all(pm.joints[i].shortname() == kinds[pm.names[i]] for i in range(1, pm.njoints))
     assert sum(Y.mass for Y in pm.inertias) == pytest.approx(robot.total_mass, rel=1e-14)
 
 

@@ -6,7 +6,8 @@ exporter and not from flexitraj's kinematics. For each robot, at 50 seeded rando
 states: H vs ``pin.crba``, h vs ``pin.rnea(q, v, 0)``, P vs ``pin.rnea(q, v, a)``, the
 platform wrench vs the root-joint forces of ``pin.rnea``, and the forward dynamics
 (``state_derivative``) vs ``pin.aba`` with the motors' armature ``I/S``. Everything to
-1e-9 relative to the norm of the Pinocchio value.
+1e-9 relative to the norm of the Pinocchio value. ``slidetree`` has prismatic joints (a
+root, an AE, an LR and an AE leaf: Pinocchio's ``JointModelPZ``).
 """
 from __future__ import annotations
 
@@ -150,7 +151,8 @@ def _tau_and_armature(model, q, dq, theta, dtheta, u):
 
 
 @pytest.mark.parametrize("name", ["humanoid25_AR", "toytree_AR", "randomtree_AR",
-                                  "halfstep13", "toytree", "randomtree"])
+                                  "slidetree_AR", "halfstep13", "toytree", "randomtree",
+                                  "slidetree"])
 def test_forward_dynamics(name, cases):
     """``state_derivative`` vs ``pin.aba``: all-AR robots (armature I/S, torque
     (u - B dq)/S), and the mixed AE/LE/AR configurations (spring torques on AE/LE)."""

@@ -33,11 +33,22 @@ def _mj_derivative(plant, x, u):
 
 
 @pytest.mark.parametrize("name", ["halfstep13", "halfstep13_soft", "arm2", "toytree",
-                                  "talos_halfstep"])
+                                  "talos_halfstep", "slidetree", "halfstep13_elastic_floor"])
 def test_mjcf_equations_are_the_models(name):
     """MuJoCo's forward dynamics of the MJCF equal flexitraj's eqs. 14–17 (AE rotor +
-    spring hinges, AR armature, LE springs) at random states and voltages."""
-    problem = ft.load_problem(PROBLEMS / f"{name}.toml")
+    spring hinges, AR armature, LE springs) at random states and voltages; on a tree with
+    prismatic joints (slides), and with the robot on an elastic deck (the deck's slide and
+    hinges with their springs, its dynamics coupled with the robot's)."""
+    if name == "slidetree":
+        import dataclasses
+        import pinocchio_ref
+        problem = ft.load_problem(PROBLEMS / "toytree.toml")
+        robot = pinocchio_ref.load("slidetree")
+        problem = dataclasses.replace(problem, robot=robot, control=dataclasses.replace(
+            problem.control, kp=np.ones(len(robot.motor_names)),
+            kv=np.ones(len(robot.motor_names))))
+    else:
+        problem = ft.load_problem(PROBLEMS / f"{name}.toml")
     model = ft.build_model(problem.robot)
     plant = MujocoPlant(problem, model, floor=False, timestep=1e-4)
     rng = np.random.default_rng(1)
