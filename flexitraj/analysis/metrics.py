@@ -134,6 +134,8 @@ def tracking_metrics(reference, simulation, *, foot=None) -> dict:
         ``theta_error_max``, ``theta_error_rms`` [rad]: max over motors of the
         per-motor max / RMS over time of ``|theta° - theta|``;
         ``q_error_max``, ``q_error_rms`` [rad]: the same for ``|q° - q|`` over joints;
+        (the robot's joints: an elastic platform's deck coordinates, in m and rad, are in
+        ``per_joint`` only);
         ``zmp_error_max``, ``zmp_error_rms`` [m]: of ``|ZMP - ZMP°|`` (Euclidean, x–y);
         ``zmp_excursion_max`` [m]: largest distance of the ZMP beyond the foot;
         ``time_outside`` [s], ``fraction_outside``, ``first_exit_time`` [s or None];
@@ -163,11 +165,14 @@ def tracking_metrics(reference, simulation, *, foot=None) -> dict:
     th_max, th_rms = e_th.max(axis=0), _rms(e_th)
     q_max, q_rms = e_q.max(axis=0), _rms(e_q)
     xi_max, u_peak = xi.max(axis=0), u.max(axis=0)
+    robot = getattr(getattr(reference, "model", None), "robot", None)
+    deck = {j.name for j in getattr(robot, "support_joints", ())}
+    links = np.array([nm not in deck for nm in jn], bool)
     return {
         "theta_error_max": float(th_max.max()) if th_max.size else 0.0,
         "theta_error_rms": float(th_rms.max()) if th_rms.size else 0.0,
-        "q_error_max": float(q_max.max()) if q_max.size else 0.0,
-        "q_error_rms": float(q_rms.max()) if q_rms.size else 0.0,
+        "q_error_max": float(q_max[links].max()) if links.any() else 0.0,
+        "q_error_rms": float(q_rms[links].max()) if links.any() else 0.0,
         "zmp_error_max": float(e_z.max()),
         "zmp_error_rms": float(_rms(e_z)),
         "zmp_excursion_max": float(zmp_excursion(sim.zmp, foot).max()),
