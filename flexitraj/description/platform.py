@@ -227,3 +227,19 @@ def with_support(robot: Robot, platform) -> Robot:
             mass=platform.mass if first else 0.0, com=platform.com if first else (0, 0, 0),
             inertia=platform.inertia if first else None))
     return robot.with_joints(tuple(robot.without_support().joints) + tuple(joints))
+
+
+def deck_body(joints) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """``mass, com (3,), inertia (3, 3), pivot (3,)`` of an elastic deck from its joints
+    (``robot.support_joints``): the sum of their links (each given in ``P``; the inertia
+    about the deck's centre of mass), and the pivot (their origin's translation)."""
+    joints = tuple(joints)
+    m = float(sum(j.mass for j in joints))
+    com = (sum((j.mass * np.asarray(j.com, float) for j in joints), np.zeros(3)) / m
+           if m > 0 else np.zeros(3))
+    I = np.zeros((3, 3))
+    for j in joints:
+        r = np.asarray(j.com, float) - com
+        I += np.asarray(j.inertia, float) + j.mass * (r @ r * np.eye(3) - np.outer(r, r))
+    pivot = np.asarray(joints[0].origin, float)[:3, 3] if joints else np.zeros(3)
+    return m, com, I, pivot

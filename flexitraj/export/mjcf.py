@@ -93,6 +93,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
+from flexitraj.description.platform import deck_body
 from flexitraj.description.types import Platform, Problem
 from flexitraj.errors import ProblemError
 from flexitraj.export.urdf import xml_number
@@ -290,12 +291,7 @@ def platform_head(pivot, indent: str, springs=None) -> list[str]:
                        f'{anchor} armature="{arm}"/>')
         return out
     by_axis = {j.support: j for j in springs}
-    mass = sum(j.mass for j in springs)
-    com = sum((j.mass * np.asarray(j.com, float) for j in springs), np.zeros(3)) / mass
-    inertia = np.zeros((3, 3))
-    for j in springs:
-        r = np.asarray(j.com, float) - com
-        inertia += np.asarray(j.inertia, float) + j.mass * (r @ r * np.eye(3) - np.outer(r, r))
+    mass, com, inertia, _ = deck_body(springs)
     out = [f'{indent}<body name="platform" pos="0 0 0">',
            f'{indent}  <inertial pos="{_vec(com)}" mass="{xml_number(mass)}" '
            f'fullinertia="{_vec(inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]])}"/>']

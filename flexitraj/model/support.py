@@ -26,6 +26,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from flexitraj.description.platform import deck_body
 from flexitraj.description.types import PLATFORM_AXES, Robot
 from flexitraj.model.algorithms import _wrench_on_platform, aba, rnea
 
@@ -137,21 +138,6 @@ def deck_coordinates(robot: Robot, q_support, *, rate: bool = False):
     return ca.vertcat(*out)
 
 
-def deck_body(robot: Robot) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """``mass, com (3,), inertia (3, 3), pivot (3,)`` of the deck: the sum of its support
-    joints' links (each given in ``P``), and its pivot (their origin's translation)."""
-    joints = robot.support_joints
-    m = float(sum(j.mass for j in joints))
-    com = (sum((j.mass * np.asarray(j.com, float) for j in joints), np.zeros(3)) / m
-           if m > 0 else np.zeros(3))
-    I = np.zeros((3, 3))
-    for j in joints:
-        r = np.asarray(j.com, float) - com
-        I += np.asarray(j.inertia, float) + j.mass * (r @ r * np.eye(3) - np.outer(r, r))
-    pivot = np.asarray(joints[0].origin, float)[:3, 3] if joints else np.zeros(3)
-    return m, com, I, pivot
-
-
 class Deck:
     """The elastic deck inside :func:`flexitraj.model.dynamics.build_model`: the base
     input of the robot's recursions from the deck's coordinates, the loads of both, the
@@ -163,7 +149,7 @@ class Deck:
     def __init__(self, robot: Robot, qs, dqs, ddqs):
         self.robot = robot
         self.core = robot.without_support()
-        self.mass, self.com, self.inertia, self.pivot = deck_body(robot)
+        self.mass, self.com, self.inertia, self.pivot = deck_body(robot.support_joints)
         self.gravity = np.asarray(robot.gravity, float)
         self.free = [PLATFORM_AXES.index(j.support) for j in robot.support_joints
                      if j.type != "LR"]
