@@ -165,8 +165,7 @@ def tracking_metrics(reference, simulation, *, foot=None) -> dict:
     th_max, th_rms = e_th.max(axis=0), _rms(e_th)
     q_max, q_rms = e_q.max(axis=0), _rms(e_q)
     xi_max, u_peak = xi.max(axis=0), u.max(axis=0)
-    robot = getattr(getattr(reference, "model", None), "robot", None)
-    deck = {j.name for j in getattr(robot, "support_joints", ())}
+    deck = set(getattr(model_parameters(reference), "deck_joints", ()))
     links = np.array([nm not in deck for nm in jn], bool)
     return {
         "theta_error_max": float(th_max.max()) if th_max.size else 0.0,

@@ -467,7 +467,8 @@ def _view_scene(rec) -> tuple[list, list, str, object]:
     info = rec.meta.get("info") or {}
     if rec.reference is not None:
         skel, feet = v.run_scene(rec.reference, rec.simulation, problem=problem)
-        return skel, feet, f"{name}: {rec.folder.name}", v.platform_of(problem)
+        one = rec.simulation if rec.simulation is not None else rec.reference
+        return skel, feet, f"{name}: {rec.folder.name}", v.platform_of(problem, one)
     if "runs" not in info:
         raise ProblemError(f"{rec.folder} holds no reference and lists no runs: nothing to "
                            "view", field="RESULT")

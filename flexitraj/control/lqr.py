@@ -276,6 +276,7 @@ class _Restricted:
 
 
 def _held_design(problem, reference, *, duration, R, zmp_weight) -> "TVLQR":
+    # (an explicit Q or model is the caller's design: it is used as given)
     """The gains of a reference that holds coordinates its model moves (a blind plan on
     an elastic deck, :attr:`~flexitraj.Reference.held_coordinates`): designed on the model
     with the deck held (its plan's), then zero on the held coordinates' rows and columns

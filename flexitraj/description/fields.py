@@ -11,7 +11,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from flexitraj.description.types import (DH,
-    JOINT_TYPES, Foot, Joint, Limits, Motor)
+    JOINT_TYPES, PLATFORM_JOINT_NAMES, Foot, Joint, Limits, Motor)
 from flexitraj.description.tables import _frozen_array
 from flexitraj.errors import ProblemError
 from flexitraj.description.tables import (_Table, _hint, _identifier)
@@ -148,6 +148,9 @@ def _joint(t: _Table, default_motor: Motor, override: _JointOverride | None = No
 
     try:
         name = _identifier(t, "name")
+        if name in PLATFORM_JOINT_NAMES:
+            raise t.err("name", f"{name!r} is reserved for a platform's coordinate "
+                                "([platform]; the MJCF's platform joints)")
         parent = t.str("parent")
         jtype = t.str("type", choices=JOINT_TYPES)
         # the joint turns about its frame's z axis, or slides along it [m]

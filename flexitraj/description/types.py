@@ -581,6 +581,10 @@ PLATFORM_AXES = ("surge", "sway", "heave", "roll", "pitch", "yaw")
 z [m], then rotations about x, y, z [rad] (``R = Rz(yaw) Ry(pitch) Rx(roll)``, about the
 platform's ``pivot``)."""
 
+PLATFORM_JOINT_NAMES = tuple(f"platform_{a}" for a in PLATFORM_AXES)
+"""The names ``platform_<axis>`` of a platform's coordinates (an elastic deck's joints,
+the MJCF's platform joints): reserved, no robot joint takes one."""
+
 PLATFORM_REFERENCES = ("aware", "blind")
 """How a reference is planned on a moving platform, ``[platform] reference``: with the
 platform's motion (``"aware"``) or as if the floor were fixed (``"blind"``)."""

@@ -378,18 +378,15 @@ def _problem(path: Path, data: dict, text: str, items: list[tuple[str, Any]],
                              task.duration if task is not None else None)
     on_deck = platform.moving or platform.elastic
     if on_deck and (task is None or task.kind != "halfstep"):
-        raise ProblemError(f"a {platform.kind} platform is supported for a half step only",
+        raise ProblemError(f"{'an' if platform.elastic else 'a'} {platform.kind} platform is "
+                           "supported for a half step only",
                            file=file, table="platform", field="kind")
     if on_deck and solver.name != "ipopt":
-        raise ProblemError(f"a {platform.kind} platform is solved with IPOPT only", file=file,
+        raise ProblemError(f"{'an' if platform.elastic else 'a'} {platform.kind} platform is "
+                           "solved with IPOPT only", file=file,
                            table="solver", field="name")
-    if platform.elastic:
+    if platform.elastic:        # (no robot joint is named platform_<axis>: reserved)
         from flexitraj.description.platform import with_support
-        taken = [f"platform_{a}" for a, _, _ in platform.springs
-                 if f"platform_{a}" in {j.name for j in robot.joints}]
-        if taken:
-            raise ProblemError(f"the robot has a joint {taken[0]!r}: that name is the elastic "
-                               "platform's", file=file, table="platform", field="kind")
         robot = with_support(robot, platform)
 
     st = t.sub("simulation")

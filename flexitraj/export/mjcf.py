@@ -297,7 +297,10 @@ def platform_head(pivot, indent: str, springs=None) -> list[str]:
            f'fullinertia="{_vec(inertia[[0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]])}"/>']
     for axis, kind, direction in PLATFORM_JOINTS:
         j = by_axis.get(axis)
-        if j is None:
+        if j is None or j.type == "LR":     # a held coordinate: no joint (at its rest, 0)
+            if j is not None and j.q_locked != 0.0:
+                raise ValueError(f"{j.name}: a held deck coordinate must be at 0, not "
+                                 f"{j.q_locked}")
             continue
         anchor = f' pos="{_vec(pivot)}"' if kind == "hinge" else ""
         out.append(f'{indent}  <joint name="{j.name}" type="{kind}" axis="{direction}"'

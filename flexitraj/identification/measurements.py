@@ -217,7 +217,7 @@ def refuse_platform(problem) -> None:
     """Refuse a problem whose platform moves: the excitation, the sensors and the
     identification's models stand on the floor at rest (a moving deck would bias ``C``
     and ``Bxi``). Raises ProblemError naming ``[platform] kind``."""
-    if problem.platform.moving:
+    if problem.platform.moving or problem.platform.elastic:
         raise ProblemError("identification runs on the floor at rest: set kind = \"fixed\" "
                            "(the springs do not depend on the platform)",
                            file=problem.file or None, table="platform", field="kind")

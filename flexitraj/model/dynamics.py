@@ -189,6 +189,8 @@ class ElasticModel:
         """The ground frame may move: the dynamics take a ``base`` input (12,)
         (:mod:`flexitraj.model.platform`; ``build_model(..., platform=True)``)."""
         self.support = tuple(j.support for j in robot.support_joints if j.type != "LR")
+        self.deck_joints = tuple(j.name for j in robot.support_joints if j.type != "LR")
+        """The names of those coordinates among :attr:`joint_names`."""
         """The coordinates of an elastic platform among :attr:`joint_names` (their axes,
         :data:`~flexitraj.description.types.PLATFORM_AXES`; empty on a floor): the
         model's points, frames, wrench and ZMP are then relative to the deck."""
@@ -386,7 +388,10 @@ class ElasticModel:
         return self.evaluate("wrench_masses", q, dq, ddq)
 
     def _at_rest_only(self, name: str) -> None:
-        if self.platform or self.support:
+        if self.robot.support_joints:
+            raise ValueError(f"{name} is the floor at rest's: a model on an elastic platform "
+                             "has the robot's wrench on the deck (ground_wrench)")
+        if self.platform:
             raise ValueError(f"{name} is the floor at rest's: on a platform model use "
                              "ground_wrench(..., base=...) or a model without platform=True")
 
@@ -605,6 +610,9 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
             i = [p.name for p in robot.points].index(force_point)
             kf, pf = pt_joint[i], pts[i]
         else:
+            if force_point not in [j.name for j in core.joints]:
+                raise ValueError(f"force point {force_point!r}: not a point or a joint of the "
+                                 "robot (an elastic platform's deck takes no push)")
             kf = [j.name for j in core.joints].index(force_point)
             pf = T[kf][1]
         fext, fext_ground = push_on_bodies(bodies, B, kf, pf, F)
@@ -617,7 +625,9 @@ def build_model(robot: Robot, *, force_point: str | None = None, reduce: bool = 
         deck = Deck(robot, q[nc_:], dq[nc_:], ddq[nc_:])
         tau, wrench = deck.loads(bodies, X, qc, dqc, ddqc, fext, fext_ground)
         H = ca.jacobian(tau, ddq)
-        h_tau = ca.substitute(tau, ddq, ca.SX.zeros(n))
+        # the bias (and the gravity load below): no acceleration, no push
+        rest = ca.vertcat(ddq, F) if F is not None else ddq
+        h_tau = ca.substitute(tau, rest, ca.SX.zeros(rest.shape[0]))
     else:
         tau, f_root = rnea(robot, bodies, X, q, dq, ddq, fext, fext_ground, base=base)
         wrench = _wrench_on_platform(f_root)

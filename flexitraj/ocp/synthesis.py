@@ -247,9 +247,15 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             base = motion.base(t)[0] if aware else None
             return static_pose(m_nlp, task, target=target, q_guess=default_guess(m_nlp),
                                base=base)
-        # a given posture is over the problem's joints; the rigid NLP lacks the LE ones
-        names = robot.joint_names
-        return np.array([posture[names.index(nm)] for nm in m_nlp.joint_names], float)
+        # a given posture is over the robot's joints (an elastic deck's are not among
+        # them: they settle on their springs under it); the rigid NLP lacks the LE ones
+        names = robot.without_support().joint_names
+        given = dict(zip(names, np.asarray(posture, float)))
+        q = np.array([given.get(nm, 0.0) for nm in m_nlp.joint_names], float)
+        deck = [k for k, nm in enumerate(m_nlp.joint_names) if nm not in given]
+        if deck:
+            q[deck] = m_nlp.static_state(q)[:m_nlp.n][deck]
+        return q
 
     same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme
                  and warm_start.intervals == colloc.N

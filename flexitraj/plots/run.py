@@ -59,11 +59,19 @@ def plot_motor_angles(reference, simulation=None, *, motors: Sequence[str] | Non
 
 
 # --------------------------------------------------------------------------- Fig. 8
+def _robot_joints(reference, names) -> tuple[str, ...]:
+    """``names`` without an elastic platform's coordinates (in m and rad, not the robot's
+    links: :func:`flexitraj.plots.plot_platform` draws them)."""
+    from flexitraj.analysis.metrics import model_parameters
+    deck = set(getattr(model_parameters(reference), "deck_joints", ()))
+    return tuple(nm for nm in names if nm not in deck)
+
+
 def _tracking_error(reference, simulation, attr: str, names_attr: str, symbol: str,
                     what: str, label: str | None) -> Figure:
     """``attr°(t) − attr(t)`` [mrad] per named column, over the simulation's times."""
     ref_names = getattr(reference, names_attr)
-    names = _sim_names(simulation, names_attr, ref_names)
+    names = _robot_joints(reference, _sim_names(simulation, names_attr, ref_names))
     s = reference.sample(np.asarray(simulation.t, float))
     e = (_cols(getattr(s, attr), ref_names, names) - np.asarray(getattr(simulation, attr))) * 1e3
     fig = new_figure(8.0, 4.2)
@@ -94,7 +102,8 @@ def plot_link_error(reference, simulation, *, label: str | None = None) -> Figur
 def plot_load_torques(reference, simulation=None, *, joints: Sequence[str] | None = None,
                       label: str | None = None) -> Figure:
     """Fig. 9: load torques ``P°`` and ``P`` [N m], one panel per joint."""
-    return _panels(reference, simulation, tuple(joints or reference.joint_names), "load",
+    return _panels(reference, simulation,
+                   tuple(joints or _robot_joints(reference, reference.joint_names)), "load",
                    "joint_names", ylabel="P [N m]", label=label, symbol="P",
                    title="Load torques P° (reference) and P (simulated) [N m]")
 
@@ -103,7 +112,8 @@ def plot_load_torques(reference, simulation=None, *, joints: Sequence[str] | Non
 def _elastic_joints(reference) -> tuple[str, ...]:
     from flexitraj.analysis.metrics import model_parameters
     m = model_parameters(reference)
-    return tuple(nm for nm, ty in zip(m.joint_names, m.types) if ty in ("AE", "LE"))
+    return _robot_joints(reference, tuple(nm for nm, ty in zip(m.joint_names, m.types)
+                                          if ty in ("AE", "LE")))
 
 
 def plot_deflections(reference, simulation=None, *, joints: Sequence[str] | None = None,

@@ -42,6 +42,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from flexitraj.analysis.metrics import foot_of, model_positions, skeleton, uniform_grid
+from flexitraj.description.types import PLATFORM_AXES, PLATFORM_JOINT_NAMES
 
 #: colours of the kinds of reference (matplotlib's C0 and C1, as in the figures)
 KIND_COLOR = {"rigid": 0x1F77B4, "elastic": 0xFF7F0E}
@@ -365,11 +366,12 @@ def _halfstep_soles(reference, q, foot, swing_point, *, base=None) -> tuple:
 def _deflections(xi, names, frame_names) -> tuple[tuple, np.ndarray | None]:
     """``(node indices, xi (m, e))`` of the elastic joints: those of ``names`` (the
     columns of ``xi`` (m, n) [rad]) among the joint frames whose deflection is not 0 at
-    every instant (AE and LE joints; an AR joint has none); ``((), None)`` if none."""
+    every instant (AE and LE joints; an AR joint has none; an elastic platform's deck,
+    whose frames are the deck's, is not one of the robot's); ``((), None)`` if none."""
     if xi is None:
         return (), None
     xi = np.asarray(xi, float)
-    pos = {n: i for i, n in enumerate(frame_names)}
+    pos = {n: i for i, n in enumerate(frame_names) if n not in PLATFORM_JOINT_NAMES}
     idx, cols = [], []
     for j, n in enumerate(names):
         if n in pos and np.any(np.abs(xi[:, j]) > 0) and np.isfinite(xi[:, j]).all():
@@ -1197,20 +1199,44 @@ def view(source=None, *, reference=None, simulation=None, runs=None, problem=Non
         raise ValueError("nothing to view: pass a run folder, reference= or runs=")
     if title is None:
         title = getattr(problem, "name", None) or "flexitraj"
+    one = None if runs else (simulation if simulation is not None else reference)
     page = View(view_html(skel, footprints=feet, title=str(title), fps=fps,
-                          platform=platform_of(problem)))
+                          platform=platform_of(problem, one)))
     if out is not None:
         page.save(out)
     return page
 
 
-def platform_of(problem):
+def platform_of(problem, run=None):
     """The :class:`~flexitraj.model.platform.PlatformMotion` a view of ``problem``'s runs
-    moves with (``None``: no problem, or a fixed floor)."""
+    moves with (``None``: no problem, or a fixed floor). On an elastic platform, the
+    deck's motion in ``run`` (a simulation, or a reference), the deck's joints of its
+    ``q`` interpolated as samples; ``None`` without a run (a comparison: each run moves
+    its deck otherwise, by millimetres)."""
     if problem is None or not getattr(problem, "platform", None):
         return None
-    from flexitraj.model.platform import platform_motion
-    return platform_motion(problem.platform, problem.robot.gravity)
+    from flexitraj.model.platform import PlatformMotion, platform_motion
+    if not problem.platform.elastic:
+        return platform_motion(problem.platform, problem.robot.gravity)
+    if run is None:
+        return None
+    from dataclasses import replace as _replace
+    if getattr(run, "t", None) is not None and getattr(run, "q", None) is not None \
+            and np.ndim(run.q) == 2 and len(run.t) == len(run.q):
+        t, q, names = np.asarray(run.t, float), np.asarray(run.q, float), run.joint_names
+    else:                                   # a reference: its motion at 1 ms
+        t = uniform_grid(float(run.duration), 1.0e-3)
+        q, names = np.asarray(run.sample(t).q, float), run.joint_names
+    names = list(names)
+    samples = np.zeros((t.size, 1 + len(PLATFORM_AXES)))
+    samples[:, 0] = t
+    for j in problem.robot.support_joints:
+        if j.name in names:
+            samples[:, 1 + PLATFORM_AXES.index(j.support)] = q[:, names.index(j.name)]
+    if t.size < 4:
+        return None
+    deck = _replace(problem.platform, kind="prescribed", samples=samples)
+    return PlatformMotion(deck, problem.robot.gravity)
 
 
 # --------------------------------------------------------------------- a headless browser

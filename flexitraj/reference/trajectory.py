@@ -161,6 +161,14 @@ class ModelParameters:
     force_point: str | None = None
 
     @property
+    def deck_joints(self) -> tuple:
+        """An elastic platform's coordinates among :attr:`joint_names` (their names are
+        reserved: ``platform_<axis>``, LE)."""
+        from flexitraj.description.types import PLATFORM_JOINT_NAMES
+        return tuple(nm for nm, t in zip(self.joint_names, self.types)
+                     if nm in PLATFORM_JOINT_NAMES and t == "LE")
+
+    @property
     def n(self) -> int:
         return len(self.joint_names)
 

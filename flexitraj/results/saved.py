@@ -57,7 +57,10 @@ def rebuild_model(ref: Reference):
             i = mpos[j.name]
             kw["motor"] = Motor(I=float(p.motor_I[i]), B=float(p.motor_B[i]), S=float(p.motor_S[i]))
         joints.append(_replace(j, **kw))
-    aware = (ref.stats or {}).get("platform") == "aware"
+    # planned with a prescribed motion (a model with the base input); an elastic deck's
+    # plan has the deck among its joints instead
+    aware = ((ref.stats or {}).get("platform") == "aware"
+             and not any(j.support for j in robot.joints))
     model = build_model(robot.with_joints(joints), force_point=p.force_point, platform=aware)
     if aware:               # planned on a moving platform: its motion, from the saved problem
         from flexitraj.model.platform import platform_motion

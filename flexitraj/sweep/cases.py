@@ -72,7 +72,7 @@ def load_case_problem(spec: Mapping):
     if scales:
         extra = {}
         for j in problem.robot.joints:
-            if j.type in ("AE", "LE"):
+            if j.type in ("AE", "LE") and not j.support:    # the robot's springs, not a deck's
                 for attr, factor in scales.items():
                     extra[f"joints.{j.name}.{attr}"] = float(getattr(j, attr)) * float(factor)
         problem = load_problem(spec["base"], overrides={**overrides, **extra})
@@ -143,7 +143,9 @@ def solve_rigid(spec: Mapping) -> dict:
                       "objective": float(st.get("objective", math.nan)),
                       "solve_time": float(st.get("solve_time", math.nan)),
                       "nlp_build_time": float(st.get("nlp_build_time", math.nan)),
-                      "message": str(st.get("message", ""))},
+                      "message": str(st.get("message", "")),
+                      # aware or blind on a platform (a blind plan holds an elastic deck)
+                      "platform": st.get("platform")},
             "time": time.perf_counter() - t0, "compile_time": compile_seconds() - c0}
 
 

@@ -117,3 +117,49 @@ def test_mujoco_floor_run_stands(aware):
     m = tracking_metrics(elastic, s)
     assert m["zmp_error_max"] < 5e-3
     assert np.degrees(np.max(s.foot_tilt)) < 0.1
+
+
+def test_push_save_reload_and_view(aware, tmp_path):
+    """A push on the robot standing on the deck (in the deck's frame); the run saved and
+    loaded (the reference's model rebuilt with its deck, its metrics without rebuilding
+    it); the 3D view moves the scene by the run's deck pose."""
+    pb, _, elastic = aware
+    push = ft.Push(point="r_hip_y", wrench=np.r_[30.0, 0.0, 0.0, 0.0, 0.0, 0.0], start=0.2,
+                   stop=0.3)
+    base = ft.simulate(pb, elastic)
+    pushed = ft.simulate(pb, elastic, push=push)
+    assert pushed.success
+    assert np.abs(pushed.zmp - base.zmp).max() > 1e-3          # the push moved the ZMP
+    folder = tmp_path / "run"
+    ft.save({"reference": elastic, "simulation": base}, folder, problem=pb)
+    run = ft.load(folder)
+    m = tracking_metrics(run.reference, run.simulation)
+    assert m["zmp_error_max"] == pytest.approx(
+        tracking_metrics(elastic, base)["zmp_error_max"], rel=1e-9)
+    assert run.reference.model.joint_names == elastic.model.joint_names
+    assert run.reference.model.support == ("heave", "roll", "pitch")
+    from flexitraj.plots.view import platform_of
+    motion = platform_of(pb, base)
+    t = np.array([0.1, 0.4])
+    heave = np.interp(t, base.t, base.q[:, list(base.joint_names).index("platform_heave")])
+    assert motion.pose(t)[1][:, 2] == pytest.approx(heave, abs=1e-6)
+
+
+def test_scaled_springs_and_refusals(tmp_path):
+    """``stiffness_scale`` sweeps scale the robot's springs, not the deck's; identification
+    and walks refuse an elastic platform with one-line errors."""
+    from flexitraj.sweep.cases import load_case_problem
+    spec = {"base": str(DECK), "base_overrides": {}, "overrides": {},
+            "scales": {"stiffness": 2.0}}
+    pb = load_case_problem(spec)
+    ref = ft.load_problem(DECK)
+    for j, k in zip(pb.robot.joints, ref.robot.joints):
+        assert j.stiffness == (k.stiffness if (j.support or j.type not in ("AE", "LE"))
+                               else 2.0 * k.stiffness)
+    from flexitraj.identification.measurements import refuse_platform
+    with pytest.raises(ft.ProblemError, match="kind"):
+        refuse_platform(ref)
+    with pytest.raises(ft.ProblemError, match="an elastic platform"):
+        ft.load_problem(PROBLEMS / "walk13.toml", overrides=[
+            'platform.kind="elastic"', "platform.mass=60.0", "platform.inertia=[5, 5, 9]",
+            "platform.heave={stiffness=2e5, damping=2e3}"])
