@@ -60,6 +60,14 @@ def model_parameters(reference):
     return p if p is not None else reference.model
 
 
+def deck_joints(reference) -> tuple[str, ...]:
+    """An elastic platform's coordinates among a reference's joints (none on a floor):
+    from its saved parameters or its model, without rebuilding one."""
+    p = getattr(reference, "parameters", None)
+    p = p if p is not None else getattr(reference, "model", None)
+    return tuple(getattr(p, "deck_joints", ()) or ())
+
+
 def foot_of(reference, simulation=None):
     """The support rectangle (:class:`flexitraj.Foot`) of a reference or simulation."""
     for obj in (simulation, reference):
@@ -165,7 +173,7 @@ def tracking_metrics(reference, simulation, *, foot=None) -> dict:
     th_max, th_rms = e_th.max(axis=0), _rms(e_th)
     q_max, q_rms = e_q.max(axis=0), _rms(e_q)
     xi_max, u_peak = xi.max(axis=0), u.max(axis=0)
-    deck = set(getattr(model_parameters(reference), "deck_joints", ()))
+    deck = set(deck_joints(reference))
     links = np.array([nm not in deck for nm in jn], bool)
     return {
         "theta_error_max": float(th_max.max()) if th_max.size else 0.0,

@@ -62,8 +62,8 @@ def plot_motor_angles(reference, simulation=None, *, motors: Sequence[str] | Non
 def _robot_joints(reference, names) -> tuple[str, ...]:
     """``names`` without an elastic platform's coordinates (in m and rad, not the robot's
     links: :func:`flexitraj.plots.plot_platform` draws them)."""
-    from flexitraj.analysis.metrics import model_parameters
-    deck = set(getattr(model_parameters(reference), "deck_joints", ()))
+    from flexitraj.analysis.metrics import deck_joints
+    deck = set(deck_joints(reference))
     return tuple(nm for nm in names if nm not in deck)
 
 
