@@ -271,16 +271,10 @@ class Robot:
         at its rest angle. An elastic platform's springs (:attr:`Joint.support`) are not
         the robot's: they stay as they are.
         """
-        out = []
-        for j in self.joints:
-            if j.support:
-                pass
-            elif j.type == "AE":
-                j = replace(j, type="AR")
-            elif j.type == "LE":
-                j = replace(j, type="LR")
-            out.append(j)
-        return self.with_joints(out)
+        rigid = {"AE": "AR", "LE": "LR"}
+        return self.with_joints([replace(j, type=rigid[j.type])
+                                 if j.type in rigid and not j.support else j
+                                 for j in self.joints])
 
     def with_springs(self, values: Mapping[str, tuple[float, float]]) -> "Robot":
         """A copy whose named joints have these springs: ``{joint: (C [N m/rad],
