@@ -42,10 +42,8 @@ Law
 """
 from __future__ import annotations
 
-import dataclasses
-
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -272,15 +270,15 @@ class _Restricted:
     def sample(self, t):
         s = self._ref.sample(t)
         c = self._cols
-        return dataclasses.replace(s, q=s.q[:, c], dq=s.dq[:, c], ddq=s.ddq[:, c])
+        return replace(s, q=s.q[:, c], dq=s.dq[:, c], ddq=s.ddq[:, c])
 
 
 def _held_design(problem, reference, *, duration, R, zmp_weight) -> "TVLQR":
-    # (an explicit Q or model is the caller's design: it is used as given)
     """The gains of a reference that holds coordinates its model moves (a blind plan on
     an elastic deck, :attr:`~flexitraj.Reference.held_coordinates`): designed on the model
     with the deck held (its plan's), then zero on the held coordinates' rows and columns
-    of the plant's state -- a blind controller does not feed the deck back."""
+    of the plant's state -- a blind controller does not feed the deck back. (An explicit
+    ``Q`` or ``model`` given to :func:`tvlqr` is the caller's design, used as given.)"""
     from flexitraj.model.cache import cached_model
     full, est = design_model(problem, reference)
     held = cached_model(full.robot.locked_support())
@@ -298,7 +296,7 @@ def _held_design(problem, reference, *, duration, R, zmp_weight) -> "TVLQR":
 
     x_ref, _ = reference_states(full, reference, out.t)
     x_ref.setflags(write=False)
-    return dataclasses.replace(out, K=grow(out.K, (2,)), Q=grow(out.Q, (0, 1)), x_ref=x_ref,
+    return replace(out, K=grow(out.K, (2,)), Q=grow(out.Q, (0, 1)), x_ref=x_ref,
                                P_terminal=grow(out.P_terminal, (0, 1)),
                                A_final=grow(out.A_final, (0, 1)),
                                B_final=grow(out.B_final, (0,)), estimate=est)

@@ -249,12 +249,11 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
                                base=base)
         # a given posture is over the robot's joints (an elastic deck's are not among
         # them: they settle on their springs under it); the rigid NLP lacks the LE ones
-        names = robot.without_support().joint_names
-        given = dict(zip(names, np.asarray(posture, float)))
-        q = np.array([given.get(nm, 0.0) for nm in m_nlp.joint_names], float)
-        deck = [k for k, nm in enumerate(m_nlp.joint_names) if nm not in given]
-        if deck:
-            q[deck] = m_nlp.static_state(q)[:m_nlp.n][deck]
+        values = dict(zip(robot.without_support().joint_names, np.asarray(posture, float)))
+        q = np.array([values.get(nm, 0.0) for nm in m_nlp.joint_names], float)
+        settle = [k for k, nm in enumerate(m_nlp.joint_names) if nm not in values]
+        if settle:
+            q[settle] = m_nlp.static_state(q)[:m_nlp.n][settle]
         return q
 
     same_grid = (warm_start is not None and warm_start.scheme == colloc.scheme

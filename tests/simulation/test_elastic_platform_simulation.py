@@ -163,3 +163,20 @@ def test_scaled_springs_and_refusals(tmp_path):
         ft.load_problem(PROBLEMS / "walk13.toml", overrides=[
             'platform.kind="elastic"', "platform.mass=60.0", "platform.inertia=[5, 5, 9]",
             "platform.heave={stiffness=2e5, damping=2e3}"])
+
+
+def test_blind_tvlqr_does_not_feed_the_deck_back(blind):
+    """``tvlqr`` of a blind plan is designed with the deck held: zero gains on the deck's
+    state, the robot's gains those of the held model; it tracks without diverging."""
+    from flexitraj.control.lqr import tvlqr
+    pb, ref = blind
+    pb = dataclasses.replace(pb, control=dataclasses.replace(pb.control, law="tvlqr"))
+    lq = tvlqr(pb, ref)
+    m = ref.model
+    deck = [k for k, nm in enumerate(m.joint_names) if nm in m.deck_joints]
+    cols = deck + [m.n + k for k in deck]
+    assert lq.K.shape[2] == m.nx and np.abs(lq.K[:, :, cols]).max() == 0.0
+    assert np.abs(lq.K).max() > 0.0
+    s = ft.simulate(pb, ref)
+    assert s.success
+    assert tracking_metrics(ref, s)["zmp_error_max"] < 0.1
