@@ -3,18 +3,31 @@
 For every AE joint the deflection obeys the first-order equation (eq. 15)
 ``Bxi dxi + C xi = -P``, with the fast rate ``lambda = -C / Bxi`` (about -670 1/s for
 C = 2e4, Bxi = 30): stiff on any grid a half step is solved on. The NLP carries, at
-every collocation point, the extra variables ``e = (xi over AE, p over motors, pd over
-AE)``: the AE deflections, the load torque ``p = P(q, v, a)`` of every motor joint (tied
-to the link motion by node rows) and its rate ``pd`` on the AE joints: the slopes of the
-C² cubic spline through ``p`` at the points (linear rows, clamped to 0 at the static
-ends; no second derivatives of the load rate in the NLP, whose per-point Hessian would
-otherwise triple in size). Between consecutive points the deflection equation is integrated
-*exactly* for a load interpolated by the cubic Hermite polynomial of ``(P, dP/dt)``
-(exponential time differencing: ``xi_1 = e^{lambda h} xi_0 + ∫ e^{lambda (h - s)} f(s) ds``,
-``f = -P / Bxi``), which is 4th-order accurate and stable for any ``lambda h``; the rows
+every collocation point, the extra variables ``e = (ddxi over AE, p over motors, pd over
+AE)``: the AE deflections' second derivative, the load torque ``p = P(q, v, a)`` of every
+motor joint (tied to the link motion by node rows) and its rate ``pd`` on the AE joints:
+the slopes of the C² cubic spline through ``p`` at the points (linear rows, clamped to 0
+at the static ends; no second derivatives of the load rate in the NLP, whose per-point
+Hessian would otherwise triple in size).
+
+Why ``ddxi`` and not ``xi``: differentiating eq. 15 twice, ``ddxi`` obeys the same
+first-order equation, ``d(ddxi)/dt = lambda ddxi + f''`` with ``f = -P / Bxi``, and the
+other two follow from it *algebraically* with small coefficients,
+
+    dxi = -(Bxi ddxi + pd) / C,     xi = -(Bxi dxi + p) / C,
+
+whereas from ``xi`` they need ``C / Bxi`` and its square: ``u°`` would depend on ``xi``
+with a gain ``I C² / Bxi²`` (4.5e9 I at a hundred times halfstep13_soft's stiffness),
+and the NLP's Newton systems with it. Both forms are the same solution: if ``ddxi``
+solves its equation and ``dxi``, ``xi`` are defined as above, ``xi`` solves eq. 15 and
+``d(xi)/dt = dxi``, ``d(dxi)/dt = ddxi``, from the static start ``dxi(0) = 0``.
+
+Between consecutive points ``ddxi`` is integrated *exactly* for the load interpolated by
+the cubic Hermite polynomial of ``(P, dP/dt)`` (exponential time differencing:
+``y_1 = e^{lambda h} y_0 + ∫ e^{lambda (h - s)} f''(s) ds``, ``f''`` linear in ``s``;
+the moments in closed form, :func:`etd_moments`), stable for any ``lambda h``; the rows
 are linear in the decision variables. Then, exactly (eq. 16),
 
-    dxi = -(p + C xi) / Bxi,    ddxi = -(pd + C dxi) / Bxi,
     u = I (a - ddxi) + B (v - dxi) + S p          (AE; theta = q - xi)
     u = I a + B v + S p                           (AR, eq. 17)
 
@@ -28,36 +41,75 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from flexitraj.common.hermite import basis
-
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(200)
 _GL_X = (_GL_X + 1) / 2
 _GL_W = _GL_W / 2
+REST_RESOLUTION = 1.0
+"""Largest ``|lambda| h`` of the last step at which an AE joint keeps its rest row at a
+static end (:meth:`MotorSide.resolved_rest`)."""
+_CLOSED_FORM = 4.0
+"""``|lambda h|`` above which :func:`etd_moments` uses its recurrence (quadrature below)."""
 
 
-def etd_weights(lam: np.ndarray, h: float) -> np.ndarray:
-    """Weights of one exact step of ``dxi/dt = lam xi + f(t)`` over ``[0, h]`` with ``f``
-    the cubic Hermite interpolant of ``(f0, f0', f1, f1')``.
+def etd_moments(z: np.ndarray, degree: int = 3) -> np.ndarray:
+    """``M_j(z) = ∫_0^1 e^{z (1 - x)} x^j dx`` for ``j = 0 .. degree``.
+
+    For ``|z| > 4`` by the recurrence ``M_0 = (e^z - 1) / z``, ``M_j = (j M_{j-1} - 1) / z``
+    (exact, and stable there: each step divides the error by ``|z| / j``); for smaller
+    ``|z|`` by 200-point Gauss–Legendre quadrature of the smooth kernel (exact to
+    round-off). A quadrature alone cannot resolve the kernel's layer of width ``1 / |z|``
+    at ``x = 1`` once ``|z|`` is in the thousands (a hundred times halfstep13_soft's
+    stiffness and more).
+
+    Parameters
+    ----------
+    z : ndarray, shape (k,)
+        ``lambda h`` (dimensionless).
+    degree : int
+        Highest power ``j``.
+
+    Returns
+    -------
+    ndarray, shape (k, degree + 1)
+    """
+    z = np.atleast_1d(np.asarray(z, float))
+    out = np.empty((z.size, degree + 1))
+    big = np.abs(z) > _CLOSED_FORM
+    if np.any(big):
+        zb = z[big]
+        m = np.expm1(zb) / zb
+        out[big, 0] = m
+        for j in range(1, degree + 1):
+            m = (j * m - 1.0) / zb
+            out[big, j] = m
+    if np.any(~big):
+        kern = np.exp(np.outer(z[~big], 1.0 - _GL_X)) * _GL_W        # (k, m)
+        out[~big] = kern @ np.vander(_GL_X, degree + 1, increasing=True)
+    return out
+
+
+def etd_curvature_weights(lam: np.ndarray, h: float) -> np.ndarray:
+    """Weights of one exact step of ``dy/dt = lam y + f''(t)`` over ``[0, h]``, ``f'' ``
+    the second derivative (linear in ``t``) of the cubic Hermite interpolant of
+    ``(f0, f0', f1, f1')``: the step of ``ddxi``.
 
     Parameters
     ----------
     lam : ndarray, shape (k,)
-        Rates [1/s] (any sign; here ``-C / Bxi``).
+        Rates [1/s].
     h : float
         Step [s].
 
     Returns
     -------
     ndarray, shape (k, 5)
-        ``(E, w0, w0', w1, w1')`` with ``xi(h) = E xi(0) + w0 f0 + w0' f0' + w1 f1 + w1' f1'``.
+        ``(E, w0, w0', w1, w1')`` with ``y(h) = E y(0) + w0 f0 + w0' f0' + w1 f1 + w1' f1'``.
     """
     lam = np.atleast_1d(np.asarray(lam, float))
-    s = _GL_X
-    kern = np.exp(np.outer(lam * h, 1.0 - s))                 # e^{lam (h - sigma h)}
-    h00, h10, h01, h11 = basis(s)
-    H = np.stack([h00, h * h10, h01, h * h11])                 # (4, m)
-    w = h * (kern * _GL_W) @ H.T                               # (k, 4)
-    return np.column_stack([np.exp(lam * h), w])
+    M0, M1 = etd_moments(lam * h, 1).T
+    # h² f'' = f0 (12x - 6) + h f0' (6x - 4) + f1 (6 - 12x) + h f1' (6x - 2)
+    return np.column_stack([np.exp(lam * h), (12 * M1 - 6 * M0) / h, 6 * M1 - 4 * M0,
+                            (6 * M0 - 12 * M1) / h, 6 * M1 - 2 * M0])
 
 
 class MotorSide:
@@ -93,7 +145,8 @@ class MotorSide:
         self.S = np.asarray(model.motor_S, float)
 
     def split(self, E):
-        """``e`` (size × K) -> ``xi`` (nA × K), ``p`` (nu × K), ``pd`` (nA × K)."""
+        """``e`` (size × K) -> ``ddxi`` (nA × K) [rad/s²], ``p`` (nu × K) [N m], ``pd``
+        (nA × K) [N m/s]."""
         nA, nu, o = self.nA, self.nu, self.offset
         return E[o:o + nA, :], E[o + nA:o + nA + nu, :], E[o + nA + nu:o + 2 * nA + nu, :]
 
@@ -104,15 +157,24 @@ class MotorSide:
             return c[:, None] * X
         return ca.mtimes(ca.diag(ca.DM(c)), X)
 
+    def deflections(self, E):
+        """The AE deflections ``xi`` [rad], ``dxi`` [rad/s], ``ddxi`` [rad/s²] (each
+        nA × K) at the points from ``e`` (module: ``dxi = -(Bxi ddxi + pd) / C``,
+        ``xi = -(Bxi dxi + p) / C``); numpy or casadi."""
+        dd, p, pd = self.split(E)
+        mul = self._mul
+        pA = p[self.ae_in_mot.tolist(), :]
+        dxi = -mul(1.0 / self.C, mul(self.Bxi, dd) + pd)
+        xi = -mul(1.0 / self.C, mul(self.Bxi, dxi) + pA)
+        return xi, dxi, dd
+
     def voltage(self, E, v, a):
         """``u°`` (nu × K) [V] at the points from ``e`` and the link ``v, a`` (n × K);
         numpy or casadi."""
-        xi, p, pd = self.split(E)
+        _, p, _ = self.split(E)
+        _, dxi, ddxi = self.deflections(E)
         mul = self._mul
         va, aa = v[self.mot.tolist(), :], a[self.mot.tolist(), :]
-        pA = p[self.ae_in_mot.tolist(), :]
-        dxi = -mul(1.0 / self.Bxi, pA + mul(self.C, xi))
-        ddxi = -mul(1.0 / self.Bxi, pd + mul(self.C, dxi))
         # theta = q - xi on AE rows, q on AR rows
         sel = np.zeros((self.nu, self.nA))
         sel[self.ae_in_mot, np.arange(self.nA)] = 1.0
@@ -122,13 +184,30 @@ class MotorSide:
             dth, ddth = va - ca.mtimes(ca.DM(sel), dxi), aa - ca.mtimes(ca.DM(sel), ddxi)
         return mul(self.I, ddth) + mul(self.B, dth) + mul(self.S, p)
 
+    def resolved_rest(self, h: float) -> np.ndarray:
+        """Which AE joints keep their rest row ``dxi(T) = 0`` with a last step of ``h``
+        [s]: those whose deflection mode the step resolves, ``|lambda| h <= 1``
+        (:data:`REST_RESOLUTION`), shape (nA,) bool.
+
+        At a static end the continuous deflection comes to rest over a layer of duration
+        ~``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). A step longer than that cannot
+        resolve the layer, and the row would constrain the motion instead (in the stiff
+        limit ``dxi(T) = 0`` becomes the load's second derivative vanishing at ``T``).
+        Measured on halfstep13_soft, N = 40: its elastic objective 2.2513 with the row
+        on every AE joint, 2.0505 without (its AE joints made AR: 2.0505), and with every
+        stiffness x 100 IPOPT crawled to its iteration limit with it. Without the row the
+        deflection's rate at ``T`` is what the exact steps leave there, and it decays at
+        the rate ``lambda`` after ``T``."""
+        return np.abs(self.lam) * float(h) <= REST_RESOLUTION
+
     def linear_rows(self, t, torque_scale: float, voltage_limit: float | None = None,
                     static: tuple = ("start", "end"), end_rates: dict | None = None):
         """``linear(colloc, Z)`` rows for :class:`~flexitraj.ocp.nlp.MechanicalOCP`: the
-        exact deflection steps between consecutive points ``t`` (K,), static deflections
-        (``dxi = 0``) and a zero load rate at the ends named in ``static`` (a phase of a
-        walk joins its neighbours at the others: the caller ties ``xi``, ``p`` and ``pd``
-        across), and ``|u°| <= voltage_limit``.
+        exact steps of ``ddxi`` between consecutive points ``t`` (K,), static deflections
+        (``dxi = 0``; at ``T`` where the last step resolves the deflection's mode,
+        :meth:`resolved_rest`) and a zero load rate at the ends named in ``static`` (a phase of a
+        walk joins its neighbours at the others: the caller ties ``ddxi``, ``p`` and
+        ``pd`` across, and with them ``xi`` and ``dxi``), and ``|u°| <= voltage_limit``.
 
         ``end_rates`` (``{"start": (nA,), "end": (nA,)}`` [N m/s]): on a moving platform
         the robot at rest relative to it still sees its load change, so the load rate at
@@ -136,17 +215,26 @@ class MotorSide:
         (no ``dxi = 0`` row there; at ``t0`` the run starts from the static deflection)."""
         rates = dict(end_rates or {})
         t = np.asarray(t, float)
-        steps = np.array([etd_weights(self.lam, float(h)) for h in np.diff(t)])  # (K-1, nA, 5)
+        steps = np.array([etd_curvature_weights(self.lam, float(h))
+                          for h in np.diff(t)])                     # (K-1, nA, 5)
+        # each step row in units of the load: divided by its largest gain on p (that
+        # gain falls like 1 / |lambda h| as the joint stiffens)
+        gain = np.maximum(np.abs(steps[:, :, 1]), np.abs(steps[:, :, 3])) / self.Bxi  # (K-1, nA)
+        steps = steps / (gain * torque_scale)[:, :, None]
         coef = [ca.DM(steps[:, :, c].T) for c in range(5)]          # each nA × (K-1)
-        Cs = self.C / torque_scale
+        # the rest rows in units of the load over the horizon: Bxi ddxi ~ pd ~ P / T
+        Bs = self.Bxi * (float(t[-1] - t[0]) / torque_scale)
+        Cs = ca.DM(1.0 / (gain * torque_scale).T)
 
         def rows(colloc, Z):
-            xi, p, pd = self.split(Z["e"])
+            dd, p, pd = self.split(Z["e"])
             pA = p[self.ae_in_mot.tolist(), :]
             f = -self._mul(1.0 / self.Bxi, pA)
             fd = -self._mul(1.0 / self.Bxi, pd)
-            step = (xi[:, 1:] - coef[0] * xi[:, :-1] - coef[1] * f[:, :-1] - coef[2] * fd[:, :-1]
+            step = (Cs * dd[:, 1:] - coef[0] * dd[:, :-1] - coef[1] * f[:, :-1] - coef[2] * fd[:, :-1]
                     - coef[3] * f[:, 1:] - coef[4] * fd[:, 1:])
+            # dxi = 0 at a static end: Bxi ddxi + pd = 0 there
+            rest = self._mul(Bs / self.Bxi, self._mul(self.Bxi, dd) + pd)
             # pd: the slopes of the C² cubic spline through the load p at the points,
             # clamped to 0 at the static ends
             out = []
@@ -164,13 +252,14 @@ class MotorSide:
                                  + (pA[:, 2:] - pA[:, 1:-1]) / (h1 * h1)))
                 out.append((spline * (float(np.diff(t).min()) / torque_scale), 0.0, 0.0,
                             "AE load rate (C² spline of the load)"))
-            out.append((self._mul(Cs, step), 0.0, 0.0, "AE deflection step (eq. 15, exact)"))
+            out.append((step, 0.0, 0.0,
+                        "AE deflection acceleration step (eq. 15 twice differentiated, exact)"))
             if "start" in static:
-                out.append(((pA[:, 0] + self._mul(self.C, xi[:, 0])) / torque_scale, 0.0, 0.0,
-                            "AE static start (dxi = 0)"))
+                out.append((rest[:, 0], 0.0, 0.0, "AE static start (dxi = 0)"))
             if "end" in static and "end" not in rates:
-                out.append(((pA[:, -1] + self._mul(self.C, xi[:, -1])) / torque_scale, 0.0,
-                            0.0, "AE static end (dxi = 0)"))
+                keep = self.resolved_rest(float(t[-1] - t[-2]))
+                if keep.any():
+                    out.append((rest[keep.tolist(), -1], 0.0, 0.0, "AE static end (dxi = 0)"))
             if voltage_limit is not None:
                 u = self.voltage(Z["e"], Z["v"], Z["a"])
                 out.append((u, -voltage_limit, voltage_limit, "voltage limit |u°|"))
@@ -202,16 +291,16 @@ class MotorSide:
 
     def guess(self, t, P):
         """``e`` rows of the motor side (2 nA + nu) × K from the load ``P`` at the points
-        (K × n): the load rates from its clamped spline, the deflections by the same
-        exact steps from the static start."""
+        (K × n): the load rates from its clamped spline, ``ddxi`` by the same exact steps
+        from the static start (``dxi = 0``: ``ddxi = -pd / Bxi``)."""
         t = np.asarray(t, float)
         pA = P[:, self.ae].T
         pd = self.spline_slopes(t, pA)
         f, fd = -pA / self.Bxi[:, None], -pd / self.Bxi[:, None]
-        xi = np.zeros_like(pA)
-        xi[:, 0] = -pA[:, 0] / self.C
+        dd = np.zeros_like(pA)
+        dd[:, 0] = fd[:, 0]
         for i, h in enumerate(np.diff(t)):
-            E, w0, w0d, w1, w1d = etd_weights(self.lam, float(h)).T
-            xi[:, i + 1] = (E * xi[:, i] + w0 * f[:, i] + w0d * fd[:, i] + w1 * f[:, i + 1]
+            E, w0, w0d, w1, w1d = etd_curvature_weights(self.lam, float(h)).T
+            dd[:, i + 1] = (E * dd[:, i] + w0 * f[:, i] + w0d * fd[:, i] + w1 * f[:, i + 1]
                             + w1d * fd[:, i + 1])
-        return np.vstack([xi, P[:, self.mot].T, pd])
+        return np.vstack([dd, P[:, self.mot].T, pd])

@@ -449,10 +449,10 @@ def _phase_guess(ocp, c, model, ph, path, k, warm) -> dict:
     ms = ocp.motor_side
     if ms is not None:
         e_ms = ms.guess(c.t, P)
-        xi, p, pd = ms.split(np.vstack([np.zeros((ms.offset, c.n_points)), e_ms]))
+        dd, p, pd = ms.split(np.vstack([np.zeros((ms.offset, c.n_points)), e_ms]))
         ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
         e.append(e_ms)
-        e_scale += [np.maximum(np.abs(xi).max(axis=1), 1e-4),
+        e_scale += [np.maximum(np.abs(dd).max(axis=1), 1e-6),
                     np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
     return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale)}
 

@@ -153,14 +153,14 @@ class WalkReference:
         dxi[:, le], ddxi[:, le] = v[:, le], a[:, le]
         if self.kind == "elastic" and np.asarray(model.index_AE).size:
             ms = MotorSide(model, offset=8 if ph.kind == "double" else 2)
-            X, Pp, Pd = ms.split(ps.values["e"])
+            _, Pp, Pd = ms.split(ps.values["e"])
+            X, dX, _ = ms.deflections(ps.values["e"])
             pA = Pp[ms.ae_in_mot]
             C, B = ms.C, ms.Bxi
             tk = ps.colloc.t
             k = np.clip(np.searchsorted(tk, tl, side="right") - 1, 0, tk.size - 2)
             h = (tk[k + 1] - tk[k])[:, None]
             f = ((tl - tk[k]) / h[:, 0])[:, None]
-            dX = -(pA + C[:, None] * X) / B[:, None]
             x_t = hermite(X[:, k].T, dX[:, k].T, X[:, k + 1].T, dX[:, k + 1].T, h, f)
             y0, d0, y1, d1 = pA[:, k].T, Pd[:, k].T, pA[:, k + 1].T, Pd[:, k + 1].T
             p_t = hermite(y0, d0, y1, d1, h, f)

@@ -1,7 +1,9 @@
 """The C³ link motion and the motor side inside the elastic NLP (flexitraj.ocp.motor_rows).
 
-1. the exact deflection step (exponential time differencing with a cubic Hermite load)
-   against scipy's stiff integrator, for the stiffest AE joint of the half step;
+1. the exact step of the deflection's second derivative (exponential time differencing
+   with a cubic Hermite load) and its moments against scipy's stiff integrator and
+   quadrature, up to a thousand times the half step's stiffness, and the deflections
+   recovered from it against eq. 15 integrated directly;
 2. ``MechanicalOCP(jerk_continuous=True)`` on the minimum-jerk move (x: 0 -> 1 in 1 s,
    v = a = 0 at both ends, min ∫ jerk²; analytic optimum: the quintic 10 s³ − 15 s⁴ +
    6 s⁵, J* = 720): the jerk is continuous at every knot, and the objective converges to
@@ -19,26 +21,86 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flexitraj.ocp.motor_rows import etd_weights
+from flexitraj.ocp.motor_rows import etd_curvature_weights, etd_moments
 from flexitraj.ocp.nlp import MechanicalOCP, solve_nlp
 from flexitraj.ocp.transcription import Collocation, graded_knots
 
 
-@pytest.mark.parametrize("lam, h", [(-2.0e4 / 30, 0.015), (-2.0e3 / 10, 0.004), (-5.0, 0.1)])
-def test_exact_deflection_step_matches_a_stiff_integrator(lam, h):
-    """xi' = lam xi + f(t), f the cubic with f(0) = f0, f'(0) = d0, f(h) = f1, f'(h) = d1."""
-    f0, d0, f1, d1, xi0 = 0.7, -30.0, -0.4, 55.0, 2e-3
-    E, w0, w0d, w1, w1d = etd_weights(np.array([lam]), h)[0]
-    step = E * xi0 + w0 * f0 + w0d * d0 + w1 * f1 + w1d * d1
-
-    def f(t):
+def _cubic(h, f0, d0, f1, d1):
+    """The cubic with f(0) = f0, f'(0) = d0, f(h) = f1, f'(h) = d1, and its derivatives."""
+    def f(t, k=0):
         s = t / h
-        return ((2 * s ** 3 - 3 * s ** 2 + 1) * f0 + h * (s ** 3 - 2 * s ** 2 + s) * d0
-                + (-2 * s ** 3 + 3 * s ** 2) * f1 + h * (s ** 3 - s ** 2) * d1)
+        if k == 0:
+            return ((2 * s ** 3 - 3 * s ** 2 + 1) * f0 + h * (s ** 3 - 2 * s ** 2 + s) * d0
+                    + (-2 * s ** 3 + 3 * s ** 2) * f1 + h * (s ** 3 - s ** 2) * d1)
+        if k == 1:
+            return ((6 * s ** 2 - 6 * s) * (f0 - f1) / h + (3 * s ** 2 - 4 * s + 1) * d0
+                    + (3 * s ** 2 - 2 * s) * d1)
+        return ((12 * s - 6) * (f0 - f1) / h ** 2 + (6 * s - 4) * d0 / h
+                + (6 * s - 2) * d1 / h)
+    return f
 
-    sol = solve_ivp(lambda t, x: lam * x + f(t), (0.0, h), [xi0], method="Radau",
-                    rtol=1e-12, atol=1e-15)
+
+@pytest.mark.parametrize("lam, h", [(-2.0e4 / 30, 0.015), (-2.0e3 / 10, 0.004), (-5.0, 0.1),
+                                    (-2.0e6 / 30, 0.0125), (-2.0e7 / 30, 0.025)])
+def test_exact_deflection_acceleration_step_matches_a_stiff_integrator(lam, h):
+    """y' = lam y + f''(t), f the cubic with f(0) = f0, f'(0) = d0, f(h) = f1, f'(h) = d1;
+    up to lam h = -1.7e4 (a thousand times halfstep13_soft's stiffness), where a
+    quadrature of the kernel e^{lam (h - s)} alone was wrong by 1e-3."""
+    f0, d0, f1, d1, y0 = 0.7, -30.0, -0.4, 55.0, 2e-3
+    E, w0, w0d, w1, w1d = etd_curvature_weights(np.array([lam]), h)[0]
+    step = E * y0 + w0 * f0 + w0d * d0 + w1 * f1 + w1d * d1
+    f = _cubic(h, f0, d0, f1, d1)
+    sol = solve_ivp(lambda t, x: lam * x + f(t, 2), (0.0, h), [y0], method="Radau",
+                    rtol=1e-12, atol=1e-15, first_step=min(h, 0.01 / abs(lam)))
     assert step == pytest.approx(sol.y[0, -1], rel=1e-8, abs=1e-14)
+
+
+@pytest.mark.parametrize("z", [-1e-6, -0.3, -3.99, -4.01, -40.0, -1.7e4, 2.5])
+def test_etd_moments_match_adaptive_quadrature(z):
+    """M_j(z) = ∫_0^1 e^{z (1 - x)} x^j dx on both sides of the switch between the
+    quadrature and the recurrence (|z| = 4), against scipy's adaptive quadrature."""
+    from scipy.integrate import quad
+    M = etd_moments(np.array([z]), 3)[0]
+    for j in range(4):
+        # in u = 1 - x the kernel's layer is at u = 0, of width 1 / |z|
+        cut = min(1.0, 60.0 / abs(z))
+        ref = sum(quad(lambda u: np.exp(z * u) * (1 - u) ** j, lo, hi, epsabs=0,
+                       epsrel=1e-13, limit=200)[0] for lo, hi in ((0.0, cut), (cut, 1.0)))
+        assert M[j] == pytest.approx(ref, rel=1e-10)
+
+
+def test_deflections_solve_eq15_from_the_static_start():
+    """The deflections the motor side recovers from ``ddxi`` (``MotorSide.guess``, the
+    same exact steps the NLP's rows take) against eq. 15 integrated directly by scipy
+    for the same Hermite-interpolated load, from the static start ``xi = -P / C``: ``xi``,
+    its rate and its second derivative agree at every point."""
+    from flexitraj.common.hermite import hermite
+    from flexitraj.ocp.motor_rows import MotorSide
+    ms = MotorSide(_Model())
+    t = np.concatenate([[0.0], np.cumsum(np.full(12, 0.01))])
+    P = np.zeros((t.size, 2))
+    P[:, 0] = 40 * np.sin(np.pi * t / t[-1]) ** 2 + 5
+    P[:, 1] = 3 * t
+    E = ms.guess(t, P)
+    xi, dxi, dd = ms.deflections(E)
+    pd = ms.split(E)[2][0]
+    C, B = _Model.stiffness[0], _Model.damping[0]
+
+    def load(tt):
+        k = min(int(np.searchsorted(t, tt, side="right") - 1), t.size - 2)
+        h = t[k + 1] - t[k]
+        return hermite(P[k, 0], pd[k], P[k + 1, 0], pd[k + 1], h, (tt - t[k]) / h)
+
+    sol = solve_ivp(lambda tt, x: [-(load(tt) + C * x[0]) / B], (0, t[-1]), [-P[0, 0] / C],
+                    t_eval=t, method="Radau", rtol=1e-12, atol=1e-14, max_step=1e-3)
+    np.testing.assert_allclose(xi[0], sol.y[0], rtol=0, atol=1e-9 * np.abs(sol.y[0]).max())
+    dxi_ode = -(P[:, 0] + C * sol.y[0]) / B
+    np.testing.assert_allclose(dxi[0], dxi_ode, rtol=0, atol=1e-6 * np.abs(dxi_ode).max())
+    # ddxi: the rate of eq. 15's right-hand side, -(pd + C dxi) / B
+    np.testing.assert_allclose(dd[0], -(pd + C * dxi[0]) / B, rtol=0,
+                               atol=1e-9 * np.abs(dd[0]).max())
+    assert dxi[0, 0] == pytest.approx(0.0, abs=1e-15)        # the static start
 
 
 def _min_jerk(N: int, continuous: bool, refine: float = 1.0, cost=None):
@@ -108,12 +170,15 @@ def test_voltage_map_is_eq16():
     ms = MotorSide(_Model())
     rng = np.random.default_rng(1)
     K = 5
-    xi, p, pd = rng.normal(size=(1, K)) * 1e-3, rng.normal(size=(2, K)) * 50, rng.normal(size=(1, K)) * 500
+    dd, p, pd = rng.normal(size=(1, K)) * 1e-1, rng.normal(size=(2, K)) * 50, rng.normal(size=(1, K)) * 500
     v, a = rng.normal(size=(2, K)), rng.normal(size=(2, K)) * 10
-    u = ms.voltage(np.vstack([xi, p, pd]), v, a)
+    u = ms.voltage(np.vstack([dd, p, pd]), v, a)
     C, B = 2.0e4, 30.0
-    dxi = -(p[0] + C * xi[0]) / B                     # eq. 15
-    ddxi = -(pd[0] + C * dxi) / B                     # its time derivative
+    xi, dxi, ddxi = (x[0] for x in ms.deflections(np.vstack([dd, p, pd])))
+    assert B * dxi + C * xi == pytest.approx(-p[0], rel=1e-12)          # eq. 15
+    assert B * ddxi + C * dxi == pytest.approx(-pd[0], rel=1e-12)       # its time derivative
+    np.testing.assert_array_equal(ddxi, dd[0])
+    xi = xi[None, :]
     I, Bm, S = 0.0229, 0.0328, 0.0022
     u_ae = I * (a[0] - ddxi) + Bm * (v[0] - dxi) - S * (C * xi[0] + B * dxi)   # eq. 16
     u_ar = I * a[1] + Bm * v[1] + S * p[1]                                     # eq. 17
@@ -123,7 +188,7 @@ def test_voltage_map_is_eq16():
     E = ca.MX.sym("e", 4, K)
     Vs, As = ca.MX.sym("v", 2, K), ca.MX.sym("a", 2, K)
     f = ca.Function("u", [E, Vs, As], [ms.voltage(E, Vs, As)])
-    np.testing.assert_allclose(np.array(f(np.vstack([xi, p, pd]), v, a)), u, rtol=1e-12)
+    np.testing.assert_allclose(np.array(f(np.vstack([dd, p, pd]), v, a)), u, rtol=1e-12)
 
 
 def test_snap_quadratic_is_the_integral_of_the_snap_squared():

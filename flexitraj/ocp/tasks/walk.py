@@ -538,7 +538,7 @@ def walk_links(layout: PhasedLayout, phases: list[Phase], ocps: list[MechanicalO
                             for c in range(nA) if SA[r, c] != 0.0]
                     ms_rows.append(row(ent))
             out.append(Link(sp.vstack(ms_rows), 0.0, 0.0,
-                            "phase switch: AE deflection and load rate continuity"))
+                            "phase switch: AE deflection acceleration and load rate continuity"))
             # the C² spline of the load through the switch (its slope pd at the switch)
             ti, tk_ = collocs[i].t, collocs[k].t
             g0, g1 = ti[-1] - ti[-2], tk_[1] - tk_[0]
