@@ -44,7 +44,7 @@ import numpy as np
 _GL_X, _GL_W = np.polynomial.legendre.leggauss(200)
 _GL_X = (_GL_X + 1) / 2
 _GL_W = _GL_W / 2
-REST_RESOLUTION = 1.0
+REST_RESOLUTION = 0.1
 """Largest ``|lambda| h`` of the last step at which an AE joint keeps its rest row at a
 static end (:meth:`MotorSide.resolved_rest`)."""
 _CLOSED_FORM = 4.0
@@ -186,18 +186,21 @@ class MotorSide:
 
     def resolved_rest(self, h: float) -> np.ndarray:
         """Which AE joints keep their rest row ``dxi(T) = 0`` with a last step of ``h``
-        [s]: those whose deflection mode the step resolves, ``|lambda| h <= 1``
+        [s]: those whose deflection mode the step resolves, ``|lambda| h <= 0.1``
         (:data:`REST_RESOLUTION`), shape (nA,) bool.
 
         At a static end the continuous deflection comes to rest over a layer of duration
-        ~``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). A step longer than that cannot
-        resolve the layer, and the row would constrain the motion instead (in the stiff
-        limit ``dxi(T) = 0`` becomes the load's second derivative vanishing at ``T``).
-        Measured on halfstep13_soft, N = 40: its elastic objective 2.2513 with the row
-        on every AE joint, 2.0505 without (its AE joints made AR: 2.0505), and with every
-        stiffness x 100 IPOPT crawled to its iteration limit with it. Without the row the
-        deflection's rate at ``T`` is what the exact steps leave there, and it decays at
-        the rate ``lambda`` after ``T``."""
+        ~``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). Steps not much shorter than that
+        cannot resolve the layer, and the row would constrain the motion instead (in the
+        stiff limit ``dxi(T) = 0`` becomes the load's second derivative vanishing at
+        ``T``). Measured on halfstep13_soft, N = 40 (end steps 4 ms: ``|lambda| h`` = 0.8
+        on its ankles, 2.7 on the other AE joints): its elastic objective 2.2513 with
+        the row on every AE joint (32 iterations), 2.0505 without (16; its AE joints
+        made AR: 2.0505), 1.9646 at IPOPT's acceptable level after 202 iterations with
+        the row on the ankles only; with every stiffness x 100, IPOPT crawled to its
+        iteration limit with the row. Without the row the deflection's rate at ``T`` is
+        what the exact steps leave there, and it decays at the rate ``lambda`` after
+        ``T``."""
         return np.abs(self.lam) * float(h) <= REST_RESOLUTION
 
     def linear_rows(self, t, torque_scale: float, voltage_limit: float | None = None,
