@@ -190,7 +190,7 @@ class MotorSide:
         (:data:`REST_RESOLUTION`), shape (nA,) bool.
 
         At a static end the continuous deflection comes to rest over a layer of duration
-        ~``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). Steps not much shorter than that
+        about ``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). Steps not much shorter than that
         cannot resolve the layer, and the row would constrain the motion instead (in the
         stiff limit ``dxi(T) = 0`` becomes the load's second derivative vanishing at
         ``T``). Measured on halfstep13_soft, N = 40 (end steps 4 ms: ``|lambda| h`` = 0.8

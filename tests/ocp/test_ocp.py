@@ -633,12 +633,16 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured on the current formulation: x 100 stops at "
-                   "IPOPT's 300-iteration limit, x 1000 at its acceptable level (docs/"
-                   "optimal-control.md, the rigid limit)")
 def test_rigid_limit_converges(rigid_limit):
-    """Every stiffened elastic NLP converges (warm-started from the rigid reference)."""
-    assert all(r["success"] for r in rigid_limit), [(r["k"], r["status"]) for r in rigid_limit]
+    """Every stiffened elastic NLP converges to IPOPT's optimal level (not "acceptable")
+    within 150 iterations, warm-started from the rigid reference. (Measured: 16 / 17 /
+    21 iterations at k = 10 / 100 / 1000; before the motor side carried the deflection's
+    second derivative and dropped the unresolved rest rows, 31 / 300 (the limit) / 62
+    at the acceptable level.)"""
+    assert all(r["status"] == "Solve_Succeeded" for r in rigid_limit), \
+        [(r["k"], r["status"]) for r in rigid_limit]
+    assert all(r["iterations"] <= 150 for r in rigid_limit), \
+        [(r["k"], r["iterations"]) for r in rigid_limit]
 
 
 @pytest.mark.slow
@@ -652,9 +656,9 @@ def test_rigid_limit_deflection_vanishes(rigid_limit):
 @pytest.mark.slow
 def test_rigid_limit_approaches_rigid_reference(rigid_soft, rigid_limit):
     """max|q° - q°_rigid| and the objective gap to the rigid optimum fall monotonically as
-    the stiffness grows. (Measured on the half step in its lane, N = 40 graded: 8.7e-2,
-    7.7e-2, 1.0e-3, 3.0e-5 rad for k = 1, 10, 100, 1000, objective gap 0.56, 0.33, 0.025,
-    0.0018, the x 100 and x 1000 solves not converged to IPOPT's tolerance. Up to k = 100
+    the stiffness grows. (Measured on the half step in its lane, N = 40 graded: 9.1e-3,
+    4.5e-3, 2.3e-3, 6.0e-4 rad for k = 1, 10, 100, 1000, objective gap 0.364, 0.146,
+    0.067, 0.017, every solve converged. Up to k = 100
     the sole's zero-jerk end rows hold, and with them the continuous motion's sole layer
     at the ends, of duration ~1/omega; at k = 1000 the end interval no longer resolves
     omega and the rows are dropped, see MechanicalOCP.driven_frequency.)"""

@@ -530,15 +530,32 @@ def walk_links(layout: PhasedLayout, phases: list[Phase], ocps: list[MechanicalO
             # the relabelling of the AE joints (the pairs' types agree: checked)
             SA = Sm[np.ix_(mi.ae, mi.ae)]
             ms_rows = []
-            for blk_off_i, blk_off_k in ((mi.offset, mk.offset),
-                                         (mi.offset + nA + mi.nu, mk.offset + nA + mk.nu)):
-                for r in range(nA):
-                    ent = [(layout.offset(k, "e", blk_off_k + r, 0), 1.0)]
-                    ent += [(layout.offset(i, "e", blk_off_i + c, -1), -SA[r, c])
-                            for c in range(nA) if SA[r, c] != 0.0]
-                    ms_rows.append(row(ent))
+
+            def c_xi(ph, ms, r, col):
+                """``C xi`` of AE joint ``r`` at point ``col`` of phase ``ph``:
+                ``(Bxi² / C) ddxi + (Bxi / C) pd - p`` (MotorSide.deflections)."""
+                C, B = float(ms.C[r]), float(ms.Bxi[r])
+                return [(layout.offset(ph, "e", ms.offset + r, col), B * B / C),
+                        (layout.offset(ph, "e", ms.offset + nA + ms.nu + r, col), B / C),
+                        (layout.offset(ph, "e", ms.offset + nA + int(ms.ae_in_mot[r]), col),
+                         -1.0)]
+            # the deflection (a state: continuous even where the load jumps a little as
+            # the root changes, design.md §9.1), in N m
+            for r in range(nA):
+                ent = c_xi(k, mk, r, 0)
+                for c in range(nA):
+                    if SA[r, c] != 0.0:
+                        f = -SA[r, c] * float(mk.C[r] / mi.C[c])
+                        ent += [(col, f * v) for col, v in c_xi(i, mi, c, -1)]
+                ms_rows.append(row(ent) / torque_scale)
+            # the load rate
+            for r in range(nA):
+                ent = [(layout.offset(k, "e", mk.offset + nA + mk.nu + r, 0), 1.0)]
+                ent += [(layout.offset(i, "e", mi.offset + nA + mi.nu + c, -1), -SA[r, c])
+                        for c in range(nA) if SA[r, c] != 0.0]
+                ms_rows.append(row(ent))
             out.append(Link(sp.vstack(ms_rows), 0.0, 0.0,
-                            "phase switch: AE deflection acceleration and load rate continuity"))
+                            "phase switch: AE deflection and load rate continuity"))
             # the C² spline of the load through the switch (its slope pd at the switch)
             ti, tk_ = collocs[i].t, collocs[k].t
             g0, g1 = ti[-1] - ti[-2], tk_[1] - tk_[0]
