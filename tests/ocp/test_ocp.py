@@ -25,7 +25,6 @@ from __future__ import annotations
 
 
 import casadi as ca
-import os
 
 import numpy as np
 import pytest
@@ -596,12 +595,11 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
     """Elastic references of halfstep13_soft with every stiffness (LE and AE) times k
     (dampings unchanged), compared with the rigid reference on the 1 ms grid.
 
-    Long: three more elastic solves of halfstep13_soft with its motor side (each over a
-    minute, the stiffest up to 300 iterations), so these three tests run only with
-    ``FLEXITRAJ_LONG_TESTS=1``; the model's own rigid limit is tested in CI
+    Three more elastic solves of halfstep13_soft with its motor side (16-21 iterations
+    each, about a minute in all; before the motor side carried the deflection's second
+    derivative the stiffest took up to 300 iterations and the study ran only on
+    request); the model's own rigid limit is tested too
     (tests/model/test_single_joint.py::test_rigid_limit)."""
-    if not os.environ.get("FLEXITRAJ_LONG_TESTS"):
-        pytest.skip("long OCP rigid-limit study: set FLEXITRAJ_LONG_TESTS=1")
     base = problems["halfstep13_soft"]
     t = grid(rigid_soft)
     q_rigid = rigid_soft.sample(t).q
