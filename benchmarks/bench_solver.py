@@ -7,7 +7,7 @@ benchmarks/README.md, ``bench_solver.py``).
                                       [--grid-solvers ipopt fatrop] [--max-solve 300]
                                       [--out FILE.json] [--markdown]
 
-Part 1, per problem (every ``problems/*.toml`` with a ``[task]`` by default) at its own
+Part 1, per problem (every ``problems/*.toml`` with a half-step ``[task]`` by default) at its own
 ``[transcription] intervals`` (or ``--intervals``): ``synthesize`` the rigid reference
 from each initial guess (``[solver] initial_guess``: ``blend``, the minimum-jerk blend
 of the static postures; ``coarse``, the same reference on a quarter of the intervals
@@ -130,8 +130,9 @@ def main(argv=None) -> int:
           f"load {load_average()}", flush=True)
     names = a.problems
     if names is None:
+        # the half steps: a walk is synthesize_walk's (benchmarks/bench_walk.py)
         names = sorted(p.stem for p in (ROOT / "problems").glob("*.toml")
-                       if ft.load_problem(p).task is not None)
+                       if getattr(ft.load_problem(p).task, "kind", None) == "halfstep")
     results = {"problems": {}, "grid": {}}
     for name in names:
         base = ft.load_problem(ROOT / "problems" / f"{name}.toml")

@@ -89,8 +89,8 @@ def etd_moments(z: np.ndarray, degree: int = 3) -> np.ndarray:
 
 
 def etd_curvature_weights(lam: np.ndarray, h: float) -> np.ndarray:
-    """Weights of one exact step of ``dy/dt = lam y + f''(t)`` over ``[0, h]``, ``f'' ``
-    the second derivative (linear in ``t``) of the cubic Hermite interpolant of
+    """Weights of one exact step of ``dy/dt = lam y + f''(t)`` over ``[0, h]``, with
+    ``f''`` the second derivative (linear in ``t``) of the cubic Hermite interpolant of
     ``(f0, f0', f1, f1')``: the step of ``ddxi``.
 
     Parameters
@@ -120,7 +120,7 @@ class MotorSide:
     nA, nu : int
         AE joints and motors (AE + AR).
     size : int
-        Rows of the extra block ``e = (xi, p, pd)``: ``nA + nu + nA``.
+        Rows of the extra block ``e = (ddxi, p, pd)``: ``nA + nu + nA``.
     """
 
     def __init__(self, model, offset: int = 0):
@@ -193,12 +193,10 @@ class MotorSide:
         about ``1 / |lambda|`` (1.5 ms at C/Bxi = 667 1/s). Steps not much shorter than that
         cannot resolve the layer, and the row would constrain the motion instead (in the
         stiff limit ``dxi(T) = 0`` becomes the load's second derivative vanishing at
-        ``T``). Measured on halfstep13_soft, N = 40 (end steps 4 ms: ``|lambda| h`` = 0.8
-        on its ankles, 2.7 on the other AE joints): its elastic objective 2.2513 with
-        the row on every AE joint (32 iterations), 2.0505 without (16; its AE joints
-        made AR: 2.0505), 1.9646 at IPOPT's acceptable level after 202 iterations with
-        the row on the ankles only; with every stiffness x 100, IPOPT crawled to its
-        iteration limit with the row. Without the row the deflection's rate at ``T`` is
+        ``T``). Measured on halfstep13_soft, N = 40 (last step 2.7 ms: ``|lambda| h`` =
+        0.54 and 1.8): its elastic objective 2.2513 with the row on every AE joint (32
+        iterations), 2.0505 without (16; its AE joints made AR: 2.0505); with the AE
+        stiffnesses x 100 and the row, 2.2199. Without the row the deflection's rate at ``T`` is
         what the exact steps leave there, and it decays at the rate ``lambda`` after
         ``T``."""
         return np.abs(self.lam) * float(h) <= REST_RESOLUTION
@@ -209,8 +207,8 @@ class MotorSide:
         exact steps of ``ddxi`` between consecutive points ``t`` (K,), static deflections
         (``dxi = 0``; at ``T`` where the last step resolves the deflection's mode,
         :meth:`resolved_rest`) and a zero load rate at the ends named in ``static`` (a phase of a
-        walk joins its neighbours at the others: the caller ties ``ddxi``, ``p`` and
-        ``pd`` across, and with them ``xi`` and ``dxi``), and ``|u°| <= voltage_limit``.
+        walk joins its neighbours at the others: the caller ties ``xi`` and ``pd``
+        across), and ``|u°| <= voltage_limit``.
 
         ``end_rates`` (``{"start": (nA,), "end": (nA,)}`` [N m/s]): on a moving platform
         the robot at rest relative to it still sees its load change, so the load rate at
@@ -225,19 +223,19 @@ class MotorSide:
         gain = np.maximum(np.abs(steps[:, :, 1]), np.abs(steps[:, :, 3])) / self.Bxi  # (K-1, nA)
         steps = steps / (gain * torque_scale)[:, :, None]
         coef = [ca.DM(steps[:, :, c].T) for c in range(5)]          # each nA × (K-1)
+        lead = ca.DM(1.0 / (gain * torque_scale).T)                 # on ddxi at the step's end
         # the rest rows in units of the load over the horizon: Bxi ddxi ~ pd ~ P / T
-        Bs = self.Bxi * (float(t[-1] - t[0]) / torque_scale)
-        Cs = ca.DM(1.0 / (gain * torque_scale).T)
+        horizon = float(t[-1] - t[0]) / torque_scale
 
         def rows(colloc, Z):
             dd, p, pd = self.split(Z["e"])
             pA = p[self.ae_in_mot.tolist(), :]
             f = -self._mul(1.0 / self.Bxi, pA)
             fd = -self._mul(1.0 / self.Bxi, pd)
-            step = (Cs * dd[:, 1:] - coef[0] * dd[:, :-1] - coef[1] * f[:, :-1] - coef[2] * fd[:, :-1]
+            step = (lead * dd[:, 1:] - coef[0] * dd[:, :-1] - coef[1] * f[:, :-1] - coef[2] * fd[:, :-1]
                     - coef[3] * f[:, 1:] - coef[4] * fd[:, 1:])
             # dxi = 0 at a static end: Bxi ddxi + pd = 0 there
-            rest = self._mul(Bs / self.Bxi, self._mul(self.Bxi, dd) + pd)
+            rest = (self._mul(self.Bxi, dd) + pd) * horizon
             # pd: the slopes of the C² cubic spline through the load p at the points,
             # clamped to 0 at the static ends
             out = []
@@ -262,7 +260,8 @@ class MotorSide:
             if "end" in static and "end" not in rates:
                 keep = self.resolved_rest(float(t[-1] - t[-2]))
                 if keep.any():
-                    out.append((rest[keep.tolist(), -1], 0.0, 0.0, "AE static end (dxi = 0)"))
+                    out.append((rest[np.flatnonzero(keep).tolist(), -1], 0.0, 0.0,
+                                "AE static end (dxi = 0)"))
             if voltage_limit is not None:
                 u = self.voltage(Z["e"], Z["v"], Z["a"])
                 out.append((u, -voltage_limit, voltage_limit, "voltage limit |u°|"))

@@ -102,9 +102,10 @@ class WalkReference:
 
         Rigid: ``theta = q``, ``u = I a + B v + S P`` with the load ``P`` of the phase's
         model (in double support with the other sole's wrench interpolated). Elastic: the
-        NLP's motor side (deflections ``xi`` and loads ``p``, ``pd`` of the AE joints at the
-        collocation points) as cubic Hermite interpolants: ``xi`` through its slope
-        ``dxi = -(p + C xi) / Bxi`` (eq. 15), ``p`` through ``pd``; then eq. 16. Every
+        NLP's motor side (deflections ``xi`` and their rates ``dxi``, from its ``ddxi``, and
+        loads ``p``, ``pd`` of the AE joints at the collocation points,
+        ``MotorSide.deflections``) as cubic Hermite interpolants: ``xi`` through ``dxi``,
+        ``p`` through ``pd``; then eq. 16. Every
         quantity is continuous through the switches (the links of the walk's NLP)."""
         t = np.atleast_1d(np.asarray(t, float))
         return self._by_phase(t, self.phase_index(t), motor=True)

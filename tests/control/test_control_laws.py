@@ -323,9 +323,9 @@ def test_tvlqr_beats_pd_on_halfstep13(halfstep, halfstep13_rigid_on, estimate, i
     design model too stiff it does not on the current references (the half step with the
     swing foot's lift-off and the smooth snap): at 1.2 and 1.4 measured 7.3 vs 5.5 mm and
     14.9 vs 9.3 mm at N = 50, 15.0 vs 9.3 mm at 1.4 and N = 25 (before the elastic NLP
-    dropped its unresolved rest rows 7.06 vs 6.69 mm and 14.3 vs 11.4 mm at N = 25, 6.9 vs
-    6.3 mm and 14.5 vs 10.8 mm at N = 50: those references cost pd more, tvlqr the same;
-    on older references it lost at 1.4 only, 17.4 vs 16.2 mm at N = 50; on the earlier,
+    dropped its unresolved rest rows 7.06 vs 6.69 mm and 14.3 vs 11.4 mm at N = 25, 7.4 vs
+    6.1 mm and 15.1 vs 10.3 mm at N = 50: those references cost pd more, tvlqr the same;
+    just before the lane bound 6.9 vs 6.3 mm and 14.5 vs 10.8 mm at N = 50; on older references it lost at 1.4 only, 17.4 vs 16.2 mm at N = 50; on the earlier,
     jerk-discontinuous ones at none), so there the test holds it within 2 x pd."""
     problem, model, rigid = halfstep
     if intervals != problem.transcription.intervals:

@@ -59,7 +59,7 @@ def test_exact_deflection_acceleration_step_matches_a_stiff_integrator(lam, h):
 @pytest.mark.parametrize("z", [-1e-6, -0.3, -3.99, -4.01, -40.0, -1.7e4, 2.5])
 def test_etd_moments_match_adaptive_quadrature(z):
     """M_j(z) = ∫_0^1 e^{z (1 - x)} x^j dx on both sides of the switch between the
-    quadrature and the recurrence (|z| = 4), against scipy's adaptive quadrature."""
+    quadrature and the recurrence (``|z|`` = 4), against scipy's adaptive quadrature."""
     from scipy.integrate import quad
     M = etd_moments(np.array([z]), 3)[0]
     for j in range(4):
@@ -257,3 +257,36 @@ def test_load_rate_uses_the_jerk_the_le_dynamics_imply():
         fd = (load(*state(t + d)[:3]) - load(*state(t - d)[:3])) / (2 * d)
         scale = np.abs(fd).max()
         assert np.abs(dP - fd).max() < 1e-6 * scale, (t, np.abs(dP - fd).max(), scale)
+
+
+class _Model3:
+    """Three AE joints (C/Bxi = 10, 1000, 18 1/s) and one AR motor."""
+    index_motor = np.array([0, 1, 2, 3])
+    index_AE = np.array([0, 1, 2])
+    stiffness = np.array([300.0, 3.0e4, 540.0, 0.0])
+    damping = np.array([30.0, 30.0, 30.0, 0.0])
+    motor_I = np.full(4, 0.0229)
+    motor_B = np.full(4, 0.0328)
+    motor_S = np.full(4, 0.0022)
+    joint_names = ("a", "b", "c", "d")
+
+
+def test_rest_row_at_T_only_on_the_resolved_joints():
+    """With a last step of 5 ms, ``|lambda| h`` = 0.05, 5, 0.09: the rest row ``dxi(T) = 0``
+    (``Bxi ddxi + pd = 0``) is kept on the first and third joints only, and reads their
+    own values; the start's on all three."""
+    from flexitraj.ocp.motor_rows import MotorSide
+    ms = MotorSide(_Model3())
+    t = np.linspace(0.0, 0.05, 11)
+    np.testing.assert_array_equal(ms.resolved_rest(0.005), [True, False, True])
+    E = ca.SX.sym("e", ms.size, t.size)
+    Z = {"e": E, "v": ca.SX.zeros(4, t.size), "a": ca.SX.zeros(4, t.size)}
+    rows = {name: expr for expr, _, _, name in ms.linear_rows(t, 100.0)(None, Z)}
+    val = np.arange(ms.size * t.size, dtype=float) + 1.0
+    dd, _, pd = ms.split(val.reshape(ms.size, t.size, order="F"))
+    f = ca.Function("f", [ca.vec(E)], [rows["AE static end (dxi = 0)"],
+                                         rows["AE static start (dxi = 0)"]])
+    end, start = (np.ravel(np.array(x)) for x in f(val))
+    scale = 0.05 / 100.0
+    np.testing.assert_allclose(end, ((30.0 * dd + pd) * scale)[[0, 2], -1], rtol=1e-12)
+    np.testing.assert_allclose(start, ((30.0 * dd + pd) * scale)[:, 0], rtol=1e-12)

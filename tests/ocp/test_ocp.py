@@ -597,8 +597,8 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
     Three more elastic solves of halfstep13_soft with its motor side (16-21 iterations
     each, about a minute in all; before the motor side carried the deflection's second
-    derivative the stiffest took up to 300 iterations and the study ran only on
-    request); the model's own rigid limit is tested too
+    derivative the x 100 solve stopped at 300 iterations, the x 1000 one at IPOPT's
+    acceptable level, and the study ran only on request); the model's own rigid limit is tested too
     (tests/model/test_single_joint.py::test_rigid_limit)."""
     base = problems["halfstep13_soft"]
     t = grid(rigid_soft)
@@ -632,7 +632,8 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 
 @pytest.mark.slow
 def test_rigid_limit_converges(rigid_limit):
-    """Every stiffened elastic NLP converges to IPOPT's optimal level (not "acceptable")
+    """Every elastic NLP of the study (k = 1 and the stiffened ones) converges to IPOPT's
+    optimal level (not "acceptable")
     within 150 iterations, warm-started from the rigid reference. (Measured: 16 / 17 /
     21 iterations at k = 10 / 100 / 1000; before the motor side carried the deflection's
     second derivative and dropped the unresolved rest rows, 31 / 300 (the limit) / 62

@@ -151,9 +151,9 @@ def halfstep_ocp(model: ElasticModel, task: Task, foot: Foot, *, q_start: np.nda
     compile : bool
         Compile the per-point derivative functions to C (cached).
     motor_side : bool
-        The elastic reference's NLP: the AE deflections, the motor load torques and
-        their rates are extra variables at the points, tied to the link motion, with
-        the exact deflection steps, ``∫|u°|²``, ``∫|du°/dt|²`` and ``|u°| <=
+        The elastic reference's NLP: the AE deflections' second derivatives, the motor
+        load torques and their rates are extra variables at the points, tied to the
+        link motion, with the exact deflection steps, ``∫|u°|²``, ``∫|du°/dt|²`` and ``|u°| <=
         task.voltage_limit`` (:mod:`flexitraj.ocp.motor_rows`). Needs ``colloc``.
     colloc : Collocation, optional
         The grid (for the motor side's exact steps).
