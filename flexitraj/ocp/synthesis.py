@@ -5,7 +5,8 @@
 * ``reference="elastic"``: the robot with its elasticity scaled by
   ``problem.reference.elasticity_estimate``; its NLP is always solved (warm-started
   from the rigid solution, the C -> ∞ limit): the link motion with the LE springs'
-  dynamics and the motor side (AE deflections and ``u°`` at the points, eqs. 15–16,
+  dynamics and the motor side (the AE deflections' second derivatives and ``u°`` at the
+  points, eqs. 15–16,
   :mod:`flexitraj.ocp.motor_rows`) with the motor effort in the objective. The
   reference then samples ``xi°, theta°, u° = tau_i°`` from the exact inverse dynamics
   through the springs over its ``q°`` (:mod:`flexitraj.model.spring_inverse`); ``stats`` keeps the

@@ -97,9 +97,9 @@ def test_deflections_solve_eq15_from_the_static_start():
     np.testing.assert_allclose(xi[0], sol.y[0], rtol=0, atol=1e-9 * np.abs(sol.y[0]).max())
     dxi_ode = -(P[:, 0] + C * sol.y[0]) / B
     np.testing.assert_allclose(dxi[0], dxi_ode, rtol=0, atol=1e-6 * np.abs(dxi_ode).max())
-    # ddxi: the rate of eq. 15's right-hand side, -(pd + C dxi) / B
-    np.testing.assert_allclose(dd[0], -(pd + C * dxi[0]) / B, rtol=0,
-                               atol=1e-9 * np.abs(dd[0]).max())
+    # ddxi: the rate of eq. 15's right-hand side, -(pd + C dxi) / B, along scipy's xi
+    np.testing.assert_allclose(dd[0], -(pd + C * dxi_ode) / B, rtol=0,
+                               atol=1e-5 * np.abs(dd[0]).max())
     assert dxi[0, 0] == pytest.approx(0.0, abs=1e-15)        # the static start
 
 
@@ -277,8 +277,10 @@ def test_rest_row_at_T_only_on_the_resolved_joints():
     own values; the start's on all three."""
     from flexitraj.ocp.motor_rows import MotorSide
     ms = MotorSide(_Model3())
-    t = np.linspace(0.0, 0.05, 11)
+    # the first steps shorter: the rows must read the last one
+    t = np.array([0.0, 1e-5, 2e-5, 0.01, 0.02, 0.03, 0.04, 0.045, 0.05])
     np.testing.assert_array_equal(ms.resolved_rest(0.005), [True, False, True])
+    np.testing.assert_array_equal(ms.resolved_rest(1e-5), [True, True, True])
     E = ca.SX.sym("e", ms.size, t.size)
     Z = {"e": E, "v": ca.SX.zeros(4, t.size), "a": ca.SX.zeros(4, t.size)}
     rows = {name: expr for expr, _, _, name in ms.linear_rows(t, 100.0)(None, Z)}
@@ -290,3 +292,30 @@ def test_rest_row_at_T_only_on_the_resolved_joints():
     scale = 0.05 / 100.0
     np.testing.assert_allclose(end, ((30.0 * dd + pd) * scale)[[0, 2], -1], rtol=1e-12)
     np.testing.assert_allclose(start, ((30.0 * dd + pd) * scale)[:, 0], rtol=1e-12)
+
+
+def test_step_rows_hold_on_the_exact_motor_side():
+    """The NLP's rows of the motor side (``MotorSide.linear_rows``: the exact steps of
+    ``ddxi``, the C² spline of the load, the static start) vanish on the motor side
+    that ``MotorSide.guess`` builds by its own step recursion, on a graded grid whose
+    ``|lambda| h`` runs from 0.005 to 10 (the quadrature's and the recurrence's
+    branches of the moments); and they do not on a perturbed one."""
+    from flexitraj.ocp.motor_rows import MotorSide
+    ms = MotorSide(_Model3())
+    h = np.geomspace(5e-4, 1e-2, 12)
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    P = np.zeros((t.size, 4))
+    P[:, :3] = 30 * np.sin(np.pi * t / t[-1])[:, None] ** 2 * np.array([1.0, -2.0, 0.5])
+    P[:, 3] = 4.0
+    E = ms.guess(t, P)
+    Es = ca.SX.sym("e", ms.size, t.size)
+    Z = {"e": Es, "v": ca.SX.zeros(4, t.size), "a": ca.SX.zeros(4, t.size)}
+    rows = ms.linear_rows(t, 100.0, static=("start",))(None, Z)
+    names = [name for _, _, _, name in rows]
+    assert "AE deflection acceleration step (eq. 15 twice differentiated, exact)" in names
+    f = ca.Function("g", [Es], [ca.vertcat(*[ca.vec(r) for r, _, _, _ in rows])])
+    g = np.ravel(np.array(f(E)))
+    assert np.abs(g).max() < 1e-10, np.abs(g).max()
+    bad = E.copy()
+    bad[1, 6] *= 1.01                                    # one ddxi off by 1 %
+    assert np.abs(np.ravel(np.array(f(bad)))).max() > 1e-4

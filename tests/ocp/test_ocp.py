@@ -633,14 +633,14 @@ def rigid_limit(problems, rigid_soft, elastic_soft):
 @pytest.mark.slow
 def test_rigid_limit_converges(rigid_limit):
     """Every elastic NLP of the study (k = 1 and the stiffened ones) converges to IPOPT's
-    optimal level (not "acceptable")
-    within 150 iterations, warm-started from the rigid reference. (Measured: 16 / 17 /
+    optimal level (not "acceptable") within 50 iterations (the aim: 150), warm-started
+    from the rigid reference. (Measured: 16 / 17 /
     21 iterations at k = 10 / 100 / 1000; before the motor side carried the deflection's
     second derivative and dropped the unresolved rest rows, 31 / 300 (the limit) / 62
     at the acceptable level.)"""
     assert all(r["status"] == "Solve_Succeeded" for r in rigid_limit), \
         [(r["k"], r["status"]) for r in rigid_limit]
-    assert all(r["iterations"] <= 150 for r in rigid_limit), \
+    assert all(r["iterations"] <= 50 for r in rigid_limit), \
         [(r["k"], r["iterations"]) for r in rigid_limit]
 
 
@@ -893,7 +893,7 @@ def test_elastic_reference_holds_when_the_grid_is_refined(halfstep13_grids):
 @pytest.mark.slow
 def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
     """The largest |Δu°| per ms of the elastic reference (1 ms resampling) at N and 2N
-    within 10 % (measured 0.0182 and 0.0178 V at N = 50 and 100). It is a quasi-step of
+    within 10 % (measured 0.0177 and 0.0174 V at N = 50 and 100). It is a quasi-step of
     u°, ``I (H Δsnap) / C`` over the spring's time constant, where the snap of the link
     motion jumps: it grew with N (0.036 -> 0.051 V) while the crackle term penalized the
     snap's jump from rest at both ends, which forced a snap layer one or two intervals
@@ -907,8 +907,8 @@ def test_voltage_rate_holds_when_the_grid_is_refined(halfstep13_grids):
 def test_nlp_motor_side_is_close_to_the_exact_pass(halfstep13_grids):
     """u° of the NLP (deflections by exact steps, load rate from the spline of the load)
     against the exact inverse dynamics through the springs over the same q°, at the
-    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.014 and 0.0087 V at
-    N = 50 and 100, peak 0.39 V; 0.027 and 0.029 V while the crackle term also penalized
+    points: within 6 % of the peak voltage on N and 2N. (Measured: 0.014 and 0.0058 V at
+    N = 50 and 100, peak 0.54 V; before the rest row's change 0.014 and 0.0087 V; 0.027 and 0.029 V while the crackle term also penalized
     the snap's jump from rest, which put a quasi-step of u° the spline of the load does
     not see at the first interior knot; see docs/optimal-control.md, "Convergence".)"""
     for n_, r in sorted(halfstep13_grids.items()):
