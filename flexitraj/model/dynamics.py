@@ -189,11 +189,11 @@ class ElasticModel:
         """The ground frame may move: the dynamics take a ``base`` input (12,)
         (:mod:`flexitraj.model.platform`; ``build_model(..., platform=True)``)."""
         self.support = tuple(j.support for j in robot.support_joints if j.type != "LR")
-        self.deck_joints = tuple(j.name for j in robot.support_joints if j.type != "LR")
-        """The names of those coordinates among :attr:`joint_names`."""
         """The coordinates of an elastic platform among :attr:`joint_names` (their axes,
         :data:`~flexitraj.description.types.PLATFORM_AXES`; empty on a floor): the
         model's points, frames, wrench and ZMP are then relative to the deck."""
+        self.deck_joints = tuple(j.name for j in robot.support_joints if j.type != "LR")
+        """The names of those coordinates among :attr:`joint_names`."""
         self.build_time = build_time
         self.structure_key = key
         """Hash of what the casadi expressions depend on (:func:`flexitraj.model.keys.structure_key`):
