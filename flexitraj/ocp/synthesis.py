@@ -31,14 +31,11 @@ from flexitraj.model.platform import platform_motion
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.reference.trajectory import Reference
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
-from flexitraj.ocp.nlp import solve_nlp
+from flexitraj.ocp.nlp import solve_nlp, warm_start_options
 from flexitraj.ocp.stagewise import transcribe_stagewise
-from flexitraj.ocp.transcription import Collocation, graded_knots, minimum_jerk
+from flexitraj.ocp.transcription import Collocation, graded_knots, rest_blend
 
 
-WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone",
-                      "fatrop.mu_init": 1.0e-4}
-"""Solver options of a warm-started solve (IPOPT's and FATROP's)."""
 
 
 def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
@@ -64,6 +61,26 @@ def _deck_types(robot) -> tuple:
     """The joint types of ``robot``'s elastic deck (empty on a floor): LE when it moves
     on its springs, LR when held."""
     return tuple(j.type for j in robot.support_joints)
+
+
+def _mid_swing_posture(model: ElasticModel, task, q_start, q_end, motion) -> np.ndarray | None:
+    """The static posture at mid swing that the blend passes through: the swing point
+    midway between its ends, ``task.clearance`` above them (the mid-swing clearance
+    row), the swing foot flat, the centre of mass over the static ZMP; ``None`` if
+    there is none (the blend then goes straight from A to B).
+
+    IPOPT's iterations on the coarse grid of the default guess (docs/solvers.md): on
+    talos_halfstep (N = 12) 76 from the quintic blend (its end jerk breaks the
+    static-end rows), 57 from the septic one straight from A to B, 47 through this
+    posture; on halfstep13 43, 45 and 18."""
+    target = 0.5 * (np.asarray(task.start, float) + np.asarray(task.end, float))
+    target[2] += task.clearance
+    base = motion.base(0.5 * task.duration)[0] if motion is not None else None
+    try:
+        return static_pose(model, task, target=target,
+                           q_guess=0.5 * (np.asarray(q_start) + np.asarray(q_end)), base=base)
+    except SolverError:
+        return None
 
 
 def coarse_intervals(intervals: int) -> int:
@@ -100,8 +117,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         grid. For an elastic reference without one, the rigid reference is solved
         first; for a rigid one, with ``[solver] initial_guess = "coarse"`` (the
         default), the same reference on :func:`coarse_intervals` intervals. On the
-        same grid the solver starts with :data:`WARM_START_OPTIONS` (a small barrier
-        parameter, so that it stays near the warm start).
+        same grid the solver starts with
+        :func:`~flexitraj.ocp.nlp.warm_start_options` (a small barrier parameter, so
+        that it stays near the warm start; smaller where the start meets every row).
     verbose : bool
         Print IPOPT's iteration lines and a summary.
     plant_model : ElasticModel, optional
@@ -119,7 +137,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     solver_options : dict, optional
         Options of the NLP solver, ``{"ipopt.<name>": value}`` or
         ``{"fatrop.<name>": value}`` (the other solver's are ignored), over flexitraj's
-        own (:data:`~flexitraj.ocp.nlp.MUMPS_OPTIONS`, :data:`WARM_START_OPTIONS`).
+        own (:data:`~flexitraj.ocp.nlp.MUMPS_OPTIONS`,
+        :func:`~flexitraj.ocp.nlp.warm_start_options`).
     progress : callable, optional
         ``progress(line)`` is called with a short line at each stage (the models, the
         postures at A and B, the NLP and its compiled functions, IPOPT, done); default:
@@ -271,7 +290,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         src = ws.model
         Q, V, A = ws.link_motion(colloc.t)[:3]
         Q, V, A = Q.T, V.T, A.T
-        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
+        qs, vs, as_ = rest_blend(colloc, q_start, q_end)
         # joints the warm start lacks follow the static blend, and so do its LE joints,
         # except an elastic deck's that a warm start of the same kind moved on its springs
         # (the coarse rigid reference's). Measured on halfstep13_elastic_floor, N = 50:
@@ -285,7 +304,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             if nm in idx and (m_nlp.types[k] != "LE" or (same and _solved_le(ws, nm))):
                 guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
     else:
-        qs, vs, as_ = minimum_jerk(colloc, q_start, q_end)
+        qs, vs, as_ = rest_blend(colloc, q_start, q_end,
+                                 via=_mid_swing_posture(m_nlp, task, q_start, q_end,
+                                                        motion if aware else None))
         guess = {"q": qs, "v": vs, "a": as_}
     # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
     scale = ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"])
@@ -322,15 +343,12 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     say(f"{label}{solver.upper()}: solving {nlp.size} variables, {int(nlp.g.shape[0])} "
         f"constraints (NLP ready in {time.perf_counter() - t_nlp:.1f} s, compile "
         f"{nlp.compile_time:.1f} s)")
-    # From a warm start on the same grid, a small initial barrier parameter and the
-    # monotone update keep IPOPT near it (measured on halfstep13_soft, elastic from rigid:
-    # about 20 iterations instead of 74, as the adaptive strategy from mu = 0.1 first
-    # walks far away)
-    options = dict(WARM_START_OPTIONS if same_grid else {}, **(solver_options or {}))
-    res = solve_nlp(nlp, guess=ocp.guess(colloc, guess["q"], guess["v"], guess["a"],
-                                         guess.get("e")),
-                    verbose=verbose, max_iter=max_iter, options=options, label=label,
-                    solver=solver)
+    z0 = ocp.guess(colloc, guess["q"], guess["v"], guess["a"], guess.get("e"))
+    # from a warm start on the same grid: a small barrier parameter, smaller still where
+    # the start meets every row (flexitraj.ocp.nlp.warm_start_options)
+    options = dict(warm_start_options(nlp, z0) if same_grid else {}, **(solver_options or {}))
+    res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
+                    label=label, solver=solver)
     vals = res.values
     fill = m_ref.q_rest.copy()
     Q = _embed(vals["q"], m_nlp, m_ref, fill)

@@ -358,6 +358,46 @@ def minimum_jerk(colloc: "Collocation", q0, q1):
     return q0[:, None] + d * b, d * db, d * ddb
 
 
+def rest_blend(colloc: "Collocation", q0, q1, *, via=None):
+    """Blend ``q0 -> q1`` at rest at both ends, with zero jerk there too, at the
+    collocation points; through ``via`` at mid-time when given.
+
+    The blend is ``q0 + (q1 - q0) b(s)`` with the septic ``b = 35 s⁴ - 84 s⁵ + 70 s⁶
+    - 20 s⁷`` (``s = t / T``): velocity, acceleration and jerk vanish at both ends, so
+    the guess meets the static-end rows (v = a = jerk = 0) of a half step, which the
+    quintic :func:`minimum_jerk` does not (its end jerk is ``60 (q1 - q0) / T³``).
+    ``via`` adds ``(via - (q0 + q1) / 2) w(s)`` with ``w = 256 s⁴ (1 - s)⁴``: 1 at
+    ``s = 1/2``, zero with its first three derivatives at both ends, so ``q(T/2) =
+    via`` and the ends are unchanged.
+
+    Parameters
+    ----------
+    colloc : Collocation
+    q0, q1 : array_like, shape (n,)
+    via : array_like, shape (n,), optional
+        The posture at ``t = T / 2``.
+
+    Returns
+    -------
+    q, v, a : ndarray, shape (n, n_points) [rad, rad/s, rad/s²]
+    """
+    q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    T = colloc.T
+    s = colloc.t / T
+    P = np.polynomial.Polynomial
+    b = P([0, 0, 0, 0, 35, -84, 70, -20])
+    curves = [(q1 - q0, b)]
+    if via is not None:
+        curves.append((np.asarray(via, float) - 0.5 * (q0 + q1), 256 * P([0, 1, -1]) ** 4))
+    q = np.repeat(q0[:, None], s.size, axis=1)
+    v, a = np.zeros_like(q), np.zeros_like(q)
+    for d, c in curves:
+        q = q + d[:, None] * c(s)
+        v = v + d[:, None] * c.deriv(1)(s) / T
+        a = a + d[:, None] * c.deriv(2)(s) / T ** 2
+    return q, v, a
+
+
 def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -> np.ndarray:
     """Knot times (N + 1,) of a grid refined towards both ends.
 

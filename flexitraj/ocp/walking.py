@@ -27,7 +27,7 @@ from flexitraj.errors import ProblemError, SolverError
 from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 from flexitraj.model.stance import carrier, mirror_signs, reroot
-from flexitraj.ocp.nlp import solve_nlp
+from flexitraj.ocp.nlp import solve_nlp, warm_start_options
 from flexitraj.ocp.phases import phased_layout, stack
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
 from flexitraj.ocp.tasks.walk import (SIDES, closure_rows, double_support_ocp,
@@ -36,7 +36,6 @@ from flexitraj.ocp.tasks.walk import (SIDES, closure_rows, double_support_ocp,
 from flexitraj.ocp.transcription import Collocation, graded_knots
 from flexitraj.reference.walk import PhaseSolution, WalkReference
 
-WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone"}
 
 WALK_OPTIONS = {"ipopt.acceptable_tol": 1.0e-6, "ipopt.acceptable_iter": 10}
 """IPOPT settings of every walk: stop at an acceptable point (tolerance 1e-6, 10 iterations
@@ -207,8 +206,8 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     build = time.perf_counter() - t0
     say(f"{label}IPOPT: {nlp.size} variables, {int(nlp.g.shape[0])} constraints "
         f"(ready in {build:.1f} s, compile {nlp.compile_time:.1f} s)")
-    options = dict(WALK_OPTIONS, **(WARM_START_OPTIONS if warm_start is not None else {}),
-                   **(solver_options or {}))
+    options = dict(WALK_OPTIONS, **(warm_start_options(nlp, z0) if warm_start is not None
+                                    else {}), **(solver_options or {}))
     res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
                     label=label)
     parts = nlp.layout.split(res.z)
