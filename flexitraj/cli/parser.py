@@ -133,7 +133,7 @@ def _parser() -> argparse.ArgumentParser:
                         "start) [rigid; note: simulate's default is elastic]")
     c.add_argument("--warm-start", metavar="RESULT",
                    help="a saved reference run folder, the initial guess (default: a "
-                        "minimum-jerk blend; for elastic, the rigid reference)")
+                        "blend of the static postures; for elastic, the rigid reference)")
     solver_opts(c)
     c = problem_cmd("simulate", "simulate the true elastic robot under the problem's "
                                 "[control] law (pd: u° + Kp Δθ + Kv Δθ̇)",

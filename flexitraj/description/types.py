@@ -523,8 +523,9 @@ class SolverOptions:
     initial_guess: str = "coarse"
     """``"coarse"``: a rigid reference starts from the same reference solved on a quarter
     of the intervals (at least 8, itself from the blend), interpolated; on fewer than 16
-    intervals, and with ``"blend"``, from the minimum-jerk blend of the static postures at
-    A and B."""
+    intervals, and with ``"blend"``, from the blend of the static postures at A and B
+    through the static mid-swing posture, at rest with zero jerk at both ends
+    (:func:`~flexitraj.ocp.transcription.rest_blend`)."""
 
 
 @dataclass(frozen=True)

@@ -706,16 +706,16 @@ parameter and the monotone update keep IPOPT near the start (measured on
 halfstep13_soft, elastic from rigid: about 20 iterations instead of 74, as the adaptive
 strategy from mu = 0.1 first walks far away)."""
 
-FEASIBLE_START_OPTIONS = {**WARM_START_OPTIONS, "ipopt.mu_init": 1.0e-6,
+FEASIBLE_START_OPTIONS = {**WARM_START_OPTIONS, "ipopt.mu_init": 1.0e-8,
                           "ipopt.bound_push": 1.0e-6, "ipopt.bound_frac": 1.0e-6,
                           "ipopt.slack_bound_push": 1.0e-6, "ipopt.slack_bound_frac": 1.0e-6}
 """IPOPT options of a warm start that already meets every row (:func:`warm_start_options`):
-a barrier parameter of 1e-6, and the start moved off its bounds by 1e-6 instead of
+a barrier parameter of 1e-8, and the start moved off its bounds by 1e-6 instead of
 IPOPT's 1e-2, which would throw away the feasible point. Measured on the shipped half
-steps, elastic from the rigid reference on the same grid (docs/solvers.md): 22 -> 8
-iterations on halfstep13 (N = 50), 30 -> 8 on talos_halfstep; from a start that
-misses rows (an LE joint the rigid reference lacks) it costs iterations instead
-(halfstep13_elastic_floor 30 -> 50), hence the test."""
+steps, elastic from the rigid reference on the same grid (docs/solvers.md): 22 -> 6
+iterations on halfstep13 (N = 50), 30 -> 6 on talos_halfstep (barrier 1e-6: 8 and 8);
+from a start that misses rows (an LE joint the rigid reference lacks) a small barrier
+costs iterations instead (halfstep13_elastic_floor 30 -> 50 at 1e-6), hence the test."""
 
 FEASIBLE_START_TOL = 1.0e-6
 """Largest row violation (the solver's scaled rows) of a start taken as feasible."""

@@ -30,7 +30,8 @@ from flexitraj.model.dynamics import ElasticModel, zmp_from_wrench
 from flexitraj.model.platform import platform_motion
 from flexitraj.errors import ProblemError, SolverError
 from flexitraj.reference.trajectory import Reference
-from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
+from flexitraj.ocp.tasks.halfstep import (default_guess, halfstep_ocp, mid_swing_pose,
+                                          static_pose)
 from flexitraj.ocp.nlp import solve_nlp, warm_start_options
 from flexitraj.ocp.stagewise import transcribe_stagewise
 from flexitraj.ocp.transcription import Collocation, graded_knots, rest_blend
@@ -61,26 +62,6 @@ def _deck_types(robot) -> tuple:
     """The joint types of ``robot``'s elastic deck (empty on a floor): LE when it moves
     on its springs, LR when held."""
     return tuple(j.type for j in robot.support_joints)
-
-
-def _mid_swing_posture(model: ElasticModel, task, q_start, q_end, motion) -> np.ndarray | None:
-    """The static posture at mid swing that the blend passes through: the swing point
-    midway between its ends, ``task.clearance`` above them (the mid-swing clearance
-    row), the swing foot flat, the centre of mass over the static ZMP; ``None`` if
-    there is none (the blend then goes straight from A to B).
-
-    IPOPT's iterations on the coarse grid of the default guess (docs/solvers.md): on
-    talos_halfstep (N = 12) 76 from the quintic blend (its end jerk breaks the
-    static-end rows), 57 from the septic one straight from A to B, 47 through this
-    posture; on halfstep13 43, 45 and 18."""
-    target = 0.5 * (np.asarray(task.start, float) + np.asarray(task.end, float))
-    target[2] += task.clearance
-    base = motion.base(0.5 * task.duration)[0] if motion is not None else None
-    try:
-        return static_pose(model, task, target=target,
-                           q_guess=0.5 * (np.asarray(q_start) + np.asarray(q_end)), base=base)
-    except SolverError:
-        return None
 
 
 def coarse_intervals(intervals: int) -> int:
@@ -304,9 +285,13 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
             if nm in idx and (m_nlp.types[k] != "LE" or (same and _solved_le(ws, nm))):
                 guess["q"][k], guess["v"][k], guess["a"][k] = Q[idx[nm]], V[idx[nm]], A[idx[nm]]
     else:
-        qs, vs, as_ = rest_blend(colloc, q_start, q_end,
-                                 via=_mid_swing_posture(m_nlp, task, q_start, q_end,
-                                                        motion if aware else None))
+        # through the static posture at mid swing, if there is one
+        try:
+            via = mid_swing_pose(m_nlp, task, q_start=q_start, q_end=q_end,
+                                 base=motion.base(0.5 * task.duration)[0] if aware else None)
+        except SolverError:
+            via = None
+        qs, vs, as_ = rest_blend(colloc, q_start, q_end, via=via)
         guess = {"q": qs, "v": vs, "a": as_}
     # every decision variable scaled by the magnitude of its guess (MechanicalOCP.scale_from)
     scale = ocp.scale_from(colloc, guess["q"], guess["v"], guess["a"])

@@ -457,3 +457,28 @@ def default_guess(model: ElasticModel) -> np.ndarray:
     lo, hi = joint_bounds(model)
     span = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
     return np.clip(np.zeros(model.n), lo + 0.1 * span, hi - 0.1 * span)
+
+
+def mid_swing_pose(model: ElasticModel, task: Task, *, q_start: np.ndarray,
+                   q_end: np.ndarray, base=None) -> np.ndarray:
+    """The static posture at mid swing, which the initial guess of a half step passes
+    through (:func:`~flexitraj.ocp.transcription.rest_blend`): :func:`static_pose`
+    with the swing point midway between ``task.start`` and ``task.end`` and
+    ``task.clearance`` above them (the mid-swing clearance row), from the mean of the
+    end postures ``q_start``, ``q_end`` (n,) [rad].
+
+    IPOPT's iterations on the coarse grid of the default guess (docs/solvers.md): on
+    talos_halfstep (N = 12) 76 from the quintic blend (its end jerk breaks the
+    static-end rows), 57 from the septic one straight from A to B, 47 through this
+    posture; on halfstep13 43, 45 and 18.
+
+    Raises
+    ------
+    SolverError
+        When no such posture exists.
+    """
+    target = 0.5 * (np.asarray(task.start, float) + np.asarray(task.end, float))
+    target[2] += task.clearance
+    return static_pose(model, task, target=target,
+                       q_guess=0.5 * (np.asarray(q_start, float) + np.asarray(q_end, float)),
+                       base=base)
