@@ -33,9 +33,10 @@ from ``problem.task`` and ``problem.robot`` (nothing of it is restated here):
   points. At a midpoint ``v``, ``a`` and ``u`` are linear in the knot variables (the
   Hermite interpolation; Drake's defect makes ``f(x_mid, u_mid)`` the interpolant's
   derivative), so all of these but the ZMP term are exact quadratic costs.
-  Initial guess: flexitraj's (minimum-jerk blend of the end postures, ``u`` its inverse
-  dynamics at the knots). Solver: Drake's ``IpoptSolver`` (its IPOPT, linear
-  solver SPRAL) with flexitraj's ``tol = 1e-8`` and ``mu_strategy = adaptive``.
+  Initial guess: the quintic minimum-jerk blend of the end postures (flexitraj's
+  former one; ``u`` its inverse dynamics at the knots). Solver: Drake's
+  ``IpoptSolver`` (its IPOPT, linear solver SPRAL) with flexitraj's ``tol = 1e-8``
+  and ``mu_strategy = adaptive``.
 
 What differs (what Drake's ``DirectCollocation`` allows or imposes)
 ------------------------------------------------------------------

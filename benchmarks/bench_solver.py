@@ -9,9 +9,9 @@ benchmarks/README.md, ``bench_solver.py``).
 
 Part 1, per problem (every ``problems/*.toml`` with a half-step ``[task]`` by default) at its own
 ``[transcription] intervals`` (or ``--intervals``): ``synthesize`` the rigid reference
-from each initial guess (``[solver] initial_guess``: ``blend``, the minimum-jerk blend
-of the static postures; ``coarse``, the same reference on a quarter of the intervals
-first), then the elastic one warm-started from it, with each solver. Per solve: wall
+from each initial guess (``[solver] initial_guess``: ``blend``, the rest blend
+of the static postures through the mid-swing one; ``coarse``, the same reference on a
+quarter of the intervals first), then the elastic one warm-started from it, with each solver. Per solve: wall
 time, iterations, time per iteration, and its split between
 
 * the KKT solves (IPOPT: ``PDSystemSolverTotal`` of its timing statistics, which it

@@ -69,8 +69,9 @@ def coarse_intervals(intervals: int) -> int:
     (``[solver] initial_guess = "coarse"``): a quarter of them, at least 8; a grid of
     fewer than twice that (N < 16) starts from the blend. The coarse solve itself starts
     from the blend (one level). Measured on
-    halfstep13 at N = 50: 50 IPOPT iterations (6.5 s) from the minimum-jerk blend; 14
-    (2.0 s) from the solution on 12 intervals (43 iterations, 0.7 s), the same optimum."""
+    halfstep13 at N = 50: 19 IPOPT iterations (3.0 s) from the blend; 14 (1.8 s) from
+    the solution on 12 intervals (18 iterations, 0.6 s), the same optimum (with the
+    former quintic blend: 50, and 14 + 43)."""
     return max(8, int(intervals) // 4)
 
 

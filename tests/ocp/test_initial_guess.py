@@ -92,8 +92,8 @@ def test_rest_blend_rest_zero_jerk_and_via():
 
 
 def test_mid_swing_pose_static_and_lifted():
-    """The mid-swing posture: swing point midway and task.clearance up, swing foot
-    flat, centre of mass over the static ZMP (the model's own kinematics)."""
+    """The mid-swing posture: swing point midway and task.clearance up, centre of mass
+    over the static ZMP (the model's own kinematics)."""
     from flexitraj.model.cache import cached_model
     from flexitraj.ocp.tasks.halfstep import default_guess, mid_swing_pose, static_pose
     p = ft.load_problem(PROBLEMS / "halfstep13.toml")
@@ -129,7 +129,7 @@ def test_feasible_warm_start_same_optimum():
     """halfstep13_compliant (N = 25): the rigid reference meets every row of the elastic
     NLP (the motor side evaluated on it); from it, the feasible-start options reach the
     optimum of the general warm start (mu = 1e-4, IPOPT's bound push) in fewer
-    iterations (measured: 7 against 14)."""
+    iterations (measured: 6 against 14)."""
     from flexitraj.ocp.nlp import WARM_START_OPTIONS
     p = ft.load_problem(PROBLEMS / "halfstep13_compliant.toml")
     r = ft.synthesize(p, reference="rigid")
