@@ -306,3 +306,78 @@ class MotorSide:
             dd[:, i + 1] = (E * dd[:, i] + w0 * f[:, i] + w0d * fd[:, i] + w1 * f[:, i + 1]
                             + w1d * fd[:, i + 1])
         return np.vstack([dd, P[:, self.mot].T, pd])
+
+
+def chain_guess(sides: list, times: list, loads: list) -> list:
+    """Motor-side guesses of consecutive phases (a walk's) that meet the rows joining
+    them (:func:`~flexitraj.ocp.tasks.walk.walk_links`): one C² spline of the load
+    through every phase, clamped to 0 at the first and last points, and ``ddxi`` by the
+    exact steps across the switches, the deflection continuous there.
+
+    At a switch the load may jump (the tree's root changes): the spline's row at the
+    switch reads the next phase's load there, the row before it the ending phase's,
+    as the NLP's rows do; ``pd`` is the same on both sides. The deflection ``xi`` is
+    carried across; ``dxi`` and ``ddxi`` follow from it and the next phase's ``p``,
+    ``pd`` (:meth:`MotorSide.deflections` read backwards).
+
+    Parameters
+    ----------
+    sides : list of MotorSide
+        One per phase, with the same AE joints in the same order.
+    times : list of ndarray, each (K_i,)
+        Each phase's points [s], from its own start.
+    loads : list of ndarray, each (K_i, n)
+        The load ``P`` at each phase's points [N m].
+
+    Returns
+    -------
+    list of ndarray, each (2 nA + nu, K_i)
+        The rows ``(ddxi, p, pd)`` of each phase, as :meth:`MotorSide.guess`.
+    """
+    from scipy.linalg import solve_banded
+    m0 = sides[0]
+    nA = m0.nA
+    pA = [np.asarray(P, float)[:, ms.ae].T for ms, P in zip(sides, loads)]
+    K = [np.asarray(t).size for t in times]
+    Kg = sum(K) - (len(K) - 1)
+    # the banded system of the slopes, one row per global knot
+    ab = np.zeros((3, Kg))
+    rhs = np.zeros((nA, Kg))
+    ab[1, 0] = ab[1, -1] = 1.0                       # clamped at the first and last points
+    j0 = 0
+    for i, (t, p) in enumerate(zip(times, pA)):
+        t = np.asarray(t, float)
+        for ll in range(1, K[i] - 1):                # the phase's interior knots
+            j = j0 + ll
+            h0, h1 = t[ll] - t[ll - 1], t[ll + 1] - t[ll]
+            ab[2, j - 1], ab[1, j], ab[0, j + 1] = 1 / h0, 2 * (1 / h0 + 1 / h1), 1 / h1
+            rhs[:, j] = 3 * ((p[:, ll] - p[:, ll - 1]) / h0 ** 2 + (p[:, ll + 1] - p[:, ll]) / h1 ** 2)
+        if i + 1 < len(times):                       # the switch: the next phase's load
+            tn, pn = np.asarray(times[i + 1], float), pA[i + 1]
+            j = j0 + K[i] - 1
+            g0, g1 = t[-1] - t[-2], tn[1] - tn[0]
+            ab[2, j - 1], ab[1, j], ab[0, j + 1] = 1 / g0, 2 * (1 / g0 + 1 / g1), 1 / g1
+            rhs[:, j] = 3 * ((pn[:, 0] - p[:, -2]) / g0 ** 2 + (pn[:, 1] - pn[:, 0]) / g1 ** 2)
+        j0 += K[i] - 1
+    pd_g = solve_banded((1, 1), ab, rhs.T).T if Kg > 2 else np.zeros((nA, Kg))
+    out, j0, xi_end = [], 0, None
+    for i, (ms, t, P, p) in enumerate(zip(sides, times, loads, pA)):
+        t = np.asarray(t, float)
+        pd = pd_g[:, j0:j0 + K[i]]
+        f, fd = -p / ms.Bxi[:, None], -pd / ms.Bxi[:, None]
+        dd = np.zeros_like(p)
+        if xi_end is None:                           # a static start: dxi = 0
+            dd[:, 0] = fd[:, 0]
+        else:                                        # xi carried across the switch
+            dxi0 = -(ms.C * xi_end + p[:, 0]) / ms.Bxi
+            dd[:, 0] = -(ms.C * dxi0 + pd[:, 0]) / ms.Bxi
+        for k, h in enumerate(np.diff(t)):
+            E, w0, w0d, w1, w1d = etd_curvature_weights(ms.lam, float(h)).T
+            dd[:, k + 1] = (E * dd[:, k] + w0 * f[:, k] + w0d * fd[:, k] + w1 * f[:, k + 1]
+                            + w1d * fd[:, k + 1])
+        dxi = -(ms.Bxi * dd[:, -1] + pd[:, -1]) / ms.C
+        xi_end = -(ms.Bxi * dxi + p[:, -1]) / ms.C
+        out.append(np.vstack([dd, np.asarray(P, float)[:, ms.mot].T, pd]))
+        j0 += K[i] - 1
+    return out
+

@@ -27,6 +27,7 @@ from flexitraj.errors import ProblemError, SolverError
 from flexitraj.model.cache import cached_model
 from flexitraj.model.dynamics import total_wrench, zmp_from_wrench
 from flexitraj.model.stance import carrier, mirror_signs, reroot
+from flexitraj.ocp.motor_rows import chain_guess
 from flexitraj.ocp.nlp import solve_nlp, warm_start_options
 from flexitraj.ocp.phases import phased_layout, stack
 from flexitraj.ocp.tasks.halfstep import default_guess, halfstep_ocp, static_pose
@@ -189,6 +190,8 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         collocs.append(c)
         ocps.append(ocp)
         guesses.append(guess)
+    if elastic:
+        _chain_motor_side(ocps, collocs, guesses)
     say(f"{label}NLP: {len(phases)} phases, {sum(c.N for c in collocs)} intervals; "
         "transcribing and compiling (once per robot structure, then cached on disk)")
     nlps = []
@@ -453,7 +456,29 @@ def _phase_guess(ocp, c, model, ph, path, k, warm) -> dict:
         e.append(e_ms)
         e_scale += [np.maximum(np.abs(dd).max(axis=1), 1e-6),
                     np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
-    return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale)}
+    return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale),
+            "P": P}
+
+
+def _chain_motor_side(ocps, collocs, guesses) -> None:
+    """The phases' motor-side guesses made one across the switches
+    (:func:`~flexitraj.ocp.motor_rows.chain_guess`), in place, with their scales: the
+    warm start of an elastic walk from a rigid one then meets every row
+    (:func:`~flexitraj.ocp.nlp.warm_start_options`). A periodic gait's closing switch
+    is left as each phase's guess has it."""
+    sides = [o.motor_side for o in ocps]
+    if any(ms is None for ms in sides) or sides[0].nA == 0 or any(
+            not np.array_equal(ms.ae, sides[0].ae) for ms in sides):
+        return
+    chained = chain_guess(sides, [c.t for c in collocs], [g["P"] for g in guesses])
+    for ms, g, e_ms in zip(sides, guesses, chained):
+        g["e"][ms.offset:ms.offset + ms.size] = e_ms
+        dd, _, pd = ms.split(g["e"])
+        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
+        n_rest = ms.size
+        sc = g["e_scale"]
+        sc[sc.size - n_rest:sc.size - n_rest + ms.nA] = np.maximum(np.abs(dd).max(axis=1), 1e-6)
+        sc[sc.size - ms.nA:] = ms.pd_scale
 
 
 __all__ = ["synthesize_walk", "SIDES"]

@@ -319,3 +319,63 @@ def test_step_rows_hold_on_the_exact_motor_side():
     bad = E.copy()
     bad[1, 6] *= 1.01                                    # one ddxi off by 1 %
     assert np.abs(np.ravel(np.array(f(bad)))).max() > 1e-4
+
+
+def test_chained_guess_meets_the_switch_rows_and_eq15():
+    """The motor-side guess of consecutive phases (``chain_guess``, a walk's) across a
+    switch where the load jumps (the tree's root changes): the load rate is one C²
+    spline (the rows of each phase and ``walk_links``'s switch row hold, ``pd``
+    continuous, clamped to 0 at both ends), the deflection is continuous, and ``xi``
+    agrees with eq. 15 integrated by scipy through both phases for the same
+    Hermite-interpolated load (jumping at the switch)."""
+    from flexitraj.common.hermite import hermite
+    from flexitraj.ocp.motor_rows import MotorSide, chain_guess
+    sides = [MotorSide(_Model3()), MotorSide(_Model3())]
+    times = [np.concatenate([[0.0], np.cumsum(np.linspace(0.004, 0.012, 16))]),
+             np.concatenate([[0.0], np.cumsum(np.full(10, 0.01))])]
+    T0 = times[0][-1]
+    loads = []
+    for k, t in enumerate(times):
+        tg = t + (T0 if k else 0.0)
+        P = np.zeros((t.size, 4))
+        P[:, 0] = 40 * np.sin(3 * tg) + 5 + 0.5 * k       # the jump: 0.5 N m at the switch
+        P[:, 1] = 20 * np.cos(5 * tg) - 2 * k
+        P[:, 2] = 3 * tg + 10 * tg ** 2
+        P[:, 3] = 1.0
+        loads.append(P)
+    E = chain_guess(sides, times, loads)
+    parts = [ms.split(e) for ms, e in zip(sides, E)]
+    pA = [P[:, :3].T for P in loads]
+    (dd0, _, pd0), (dd1, _, pd1) = parts
+    # the spline's rows: interior knots of each phase, the switch row, the ends
+    for t, p, pd in ((times[0], pA[0], pd0), (times[1], pA[1], pd1)):
+        h0, h1 = np.diff(t)[:-1], np.diff(t)[1:]
+        r = (pd[:, :-2] / h0 + 2 * pd[:, 1:-1] * (1 / h0 + 1 / h1) + pd[:, 2:] / h1
+             - 3 * ((p[:, 1:-1] - p[:, :-2]) / h0 ** 2 + (p[:, 2:] - p[:, 1:-1]) / h1 ** 2))
+        assert np.abs(r).max() < 1e-9 * np.abs(p).max() / h0.min() ** 2
+    g0, g1 = np.diff(times[0])[-1], np.diff(times[1])[0]
+    sw = (pd0[:, -2] / g0 + 2 * pd1[:, 0] * (1 / g0 + 1 / g1) + pd1[:, 1] / g1
+          - 3 * ((pA[1][:, 0] - pA[0][:, -2]) / g0 ** 2 + (pA[1][:, 1] - pA[1][:, 0]) / g1 ** 2))
+    assert np.abs(sw).max() < 1e-9 * np.abs(pA[1]).max() / g1 ** 2
+    np.testing.assert_allclose(pd0[:, -1], pd1[:, 0], rtol=1e-12, atol=1e-9)
+    assert np.abs(pd0[:, 0]).max() < 1e-9 and np.abs(pd1[:, -1]).max() < 1e-9
+    # the deflection is continuous at the switch; its rate jumps with the load
+    xs = [ms.deflections(e) for ms, e in zip(sides, E)]
+    np.testing.assert_allclose(xs[0][0][:, -1], xs[1][0][:, 0], rtol=1e-10, atol=1e-14)
+    # eq. 15 through both phases: C xi + Bxi dxi = -p, from the static start
+    ms = sides[0]
+    for j in range(3):
+        def load(tt, j=j):
+            k = 0 if tt < T0 else 1
+            t, p, pd = times[k], pA[k][j], (pd0, pd1)[k][j]
+            s = tt - (T0 if k else 0.0)
+            i = min(int(np.searchsorted(t, s, side="right") - 1), t.size - 2)
+            h = t[i + 1] - t[i]
+            return hermite(p[i], pd[i], p[i + 1], pd[i + 1], h, (s - t[i]) / h)
+        C, B = ms.C[j], ms.Bxi[j]
+        t_all = np.concatenate([times[0], T0 + times[1][1:]])
+        sol = solve_ivp(lambda tt, x: [-(load(tt) + C * x[0]) / B], (0, t_all[-1]),
+                        [-pA[0][j, 0] / C], t_eval=t_all, method="Radau", rtol=1e-12,
+                        atol=1e-15, max_step=5e-4)
+        xi = np.concatenate([xs[0][0][j], xs[1][0][j, 1:]])
+        np.testing.assert_allclose(xi, sol.y[0], rtol=0, atol=1e-7 * np.abs(sol.y[0]).max())
