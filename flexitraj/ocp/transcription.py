@@ -382,20 +382,39 @@ def rest_blend(colloc: "Collocation", q0, q1, *, via=None):
     q, v, a : ndarray, shape (n, n_points) [rad, rad/s, rad/s²]
     """
     q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
+    b = np.polynomial.Polynomial([0, 0, 0, 0, 35, -84, 70, -20])
+    q, v, a = _curve(colloc, q1 - q0, b)
+    q = q + q0[:, None]
+    if via is not None:
+        dq, dv, da = mid_bump(colloc, np.asarray(via, float) - 0.5 * (q0 + q1))
+        q, v, a = q + dq, v + dv, a + da
+    return q, v, a
+
+
+def mid_bump(colloc: "Collocation", d):
+    """``d w(s)`` with ``w = 256 s⁴ (1 - s)⁴`` (``s = t / T``) and its rates at the
+    collocation points: ``d`` at mid-time, zero with its first three derivatives at both
+    ends (so it moves a C³ motion through a posture at ``T / 2`` and leaves its ends).
+
+    Parameters
+    ----------
+    colloc : Collocation
+    d : array_like, shape (n,)
+        The displacement at ``t = T / 2`` [rad].
+
+    Returns
+    -------
+    q, v, a : ndarray, shape (n, n_points) [rad, rad/s, rad/s²]
+    """
+    return _curve(colloc, np.asarray(d, float), 256 * np.polynomial.Polynomial([0, 1, -1]) ** 4)
+
+
+def _curve(colloc, d, c):
+    """``d c(t / T)`` (n × points) and its first two time derivatives."""
     T = colloc.T
     s = colloc.t / T
-    P = np.polynomial.Polynomial
-    b = P([0, 0, 0, 0, 35, -84, 70, -20])
-    curves = [(q1 - q0, b)]
-    if via is not None:
-        curves.append((np.asarray(via, float) - 0.5 * (q0 + q1), 256 * P([0, 1, -1]) ** 4))
-    q = np.repeat(q0[:, None], s.size, axis=1)
-    v, a = np.zeros_like(q), np.zeros_like(q)
-    for d, c in curves:
-        q = q + d[:, None] * c(s)
-        v = v + d[:, None] * c.deriv(1)(s) / T
-        a = a + d[:, None] * c.deriv(2)(s) / T ** 2
-    return q, v, a
+    d = np.asarray(d, float)[:, None]
+    return d * c(s), d * c.deriv(1)(s) / T, d * c.deriv(2)(s) / T ** 2
 
 
 def graded_knots(intervals: int, duration: float, end_refinement: float = 1.0) -> np.ndarray:
