@@ -247,3 +247,30 @@ def test_periodic_pairs_must_be_alike():
         'joints.l_knee.type="AR"', 'joints.r_knee.type="AR"', "joints.l_knee.stiffness=1e3"])
     flip = _check_periodic(rigid_knees, Stances(rigid_knees.robot.rigid(), rigid_knees.task))
     assert "l_knee" in flip and "r_knee" in flip
+
+
+def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch):
+    """The elastic walk's start from the rigid walk (its motion, and the motor side
+    chained across the switches, ``motor_rows.chain_guess``) meets every row of the
+    elastic NLP, the switch rows included, so it gets the feasible-start options."""
+    import flexitraj.ocp.walking as walking
+    from flexitraj.ocp.nlp import (FEASIBLE_START_OPTIONS, FEASIBLE_START_TOL,
+                                   warm_start_options)
+    problem, refs = two_steps
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(nlp, *, guess, **kw):
+        seen["nlp"], seen["guess"] = nlp, guess
+        raise Stop
+
+    monkeypatch.setattr(walking, "solve_nlp", capture)
+    with pytest.raises(Stop):
+        synthesize_walk(problem, reference="elastic", warm_start=refs["rigid"])
+    nlp, z = seen["nlp"], seen["guess"]
+    viol, worst = nlp.violation(z)
+    assert viol <= FEASIBLE_START_TOL, (viol, worst)
+    assert any("phase switch: AE" in nm for nm in nlp.gnames)
+    assert warm_start_options(nlp, z) == FEASIBLE_START_OPTIONS
