@@ -308,17 +308,21 @@ class MotorSide:
         return np.vstack([dd, P[:, self.mot].T, pd])
 
 
-def chain_guess(sides: list, times: list, loads: list) -> list:
+def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
     """Motor-side guesses of consecutive phases (a walk's) that meet the rows joining
     them (:func:`~flexitraj.ocp.tasks.walk.walk_links`): one C² spline of the load
-    through every phase, clamped to 0 at the first and last points, and ``ddxi`` by the
-    exact steps across the switches, the deflection continuous there.
+    through every phase and ``ddxi`` by the exact steps across the switches, the
+    deflection continuous there.
 
     At a switch the load may jump (the tree's root changes): the spline's row at the
     switch reads the next phase's load there, the row before it the ending phase's,
     as the NLP's rows do; ``pd`` is the same on both sides. The deflection ``xi`` is
     carried across; ``dxi`` and ``ddxi`` follow from it and the next phase's ``p``,
-    ``pd`` (:meth:`MotorSide.deflections` read backwards).
+    ``pd`` (:meth:`MotorSide.deflections` read backwards). Without ``closing`` the walk
+    starts and ends at rest: the spline clamped to 0 at the first and last points, the
+    deflection static at the start. With it (a periodic gait), the last phase's end
+    joins the first one's start relabelled: ``pd`` and ``xi`` at the start are
+    ``closing`` times those at the end, and the closing switch's spline row holds.
 
     Parameters
     ----------
@@ -328,56 +332,106 @@ def chain_guess(sides: list, times: list, loads: list) -> list:
         Each phase's points [s], from its own start.
     loads : list of ndarray, each (K_i, n)
         The load ``P`` at each phase's points [N m].
+    closing : ndarray, shape (nA, nA), optional
+        The relabelling of the AE joints from the end to the start (orthogonal: a
+        signed permutation).
 
     Returns
     -------
     list of ndarray, each (2 nA + nu, K_i)
         The rows ``(ddxi, p, pd)`` of each phase, as :meth:`MotorSide.guess`.
     """
-    from scipy.linalg import solve_banded
-    m0 = sides[0]
-    nA = m0.nA
+    import scipy.sparse as sps
+    from scipy.sparse.linalg import spsolve
+    nA = sides[0].nA
+    times = [np.asarray(t, float) for t in times]
     pA = [np.asarray(P, float)[:, ms.ae].T for ms, P in zip(sides, loads)]
-    K = [np.asarray(t).size for t in times]
-    Kg = sum(K) - (len(K) - 1)
-    # the banded system of the slopes, one row per global knot
-    ab = np.zeros((3, Kg))
-    rhs = np.zeros((nA, Kg))
-    ab[1, 0] = ab[1, -1] = 1.0                       # clamped at the first and last points
+    K = [t.size for t in times]
+    Kg = sum(K) - (len(K) - 1)                   # global knots, each switch once
+    S = None if closing is None else np.asarray(closing, float)
+    nk = Kg - 1 if S is not None else Kg         # periodic: the last knot is S^T (knot 0)
+    rows, cols, vals = [], [], []
+    rhs = np.zeros(nA * nk)
+
+    def put(eq, j, coef):
+        """coef * pd[:, j] in the rows ``eq`` (nA of them)."""
+        if S is not None and j == Kg - 1:       # pd_end = S^T pd_0
+            for r in range(nA):
+                for c in range(nA):
+                    if S[c, r] != 0.0:
+                        rows.append(eq + r), cols.append(c), vals.append(coef * S[c, r])
+            return
+        for r in range(nA):
+            rows.append(eq + r), cols.append(nA * j + r), vals.append(coef)
+
+    def spline_row(j, pd_prev, h0, h1, p_prev, p_here, p_next):
+        eq = nA * j
+        put(eq, pd_prev, 1 / h0)
+        put(eq, j, 2 * (1 / h0 + 1 / h1))
+        put(eq, j + 1, 1 / h1)
+        rhs[eq:eq + nA] = 3 * ((p_here - p_prev) / h0 ** 2 + (p_next - p_here) / h1 ** 2)
+
     j0 = 0
     for i, (t, p) in enumerate(zip(times, pA)):
-        t = np.asarray(t, float)
-        for ll in range(1, K[i] - 1):                # the phase's interior knots
-            j = j0 + ll
-            h0, h1 = t[ll] - t[ll - 1], t[ll + 1] - t[ll]
-            ab[2, j - 1], ab[1, j], ab[0, j + 1] = 1 / h0, 2 * (1 / h0 + 1 / h1), 1 / h1
-            rhs[:, j] = 3 * ((p[:, ll] - p[:, ll - 1]) / h0 ** 2 + (p[:, ll + 1] - p[:, ll]) / h1 ** 2)
-        if i + 1 < len(times):                       # the switch: the next phase's load
-            tn, pn = np.asarray(times[i + 1], float), pA[i + 1]
+        for ll in range(1, K[i] - 1):            # the phase's interior knots
+            spline_row(j0 + ll, j0 + ll - 1, t[ll] - t[ll - 1], t[ll + 1] - t[ll],
+                       p[:, ll - 1], p[:, ll], p[:, ll + 1])
+        if i + 1 < len(times):                   # a switch: the next phase's load
+            tn, pn = times[i + 1], pA[i + 1]
             j = j0 + K[i] - 1
-            g0, g1 = t[-1] - t[-2], tn[1] - tn[0]
-            ab[2, j - 1], ab[1, j], ab[0, j + 1] = 1 / g0, 2 * (1 / g0 + 1 / g1), 1 / g1
-            rhs[:, j] = 3 * ((pn[:, 0] - p[:, -2]) / g0 ** 2 + (pn[:, 1] - pn[:, 0]) / g1 ** 2)
+            spline_row(j, j - 1, t[-1] - t[-2], tn[1] - tn[0], p[:, -2], pn[:, 0], pn[:, 1])
         j0 += K[i] - 1
-    pd_g = solve_banded((1, 1), ab, rhs.T).T if Kg > 2 else np.zeros((nA, Kg))
-    out, j0, xi_end = [], 0, None
-    for i, (ms, t, P, p) in enumerate(zip(sides, times, loads, pA)):
-        t = np.asarray(t, float)
-        pd = pd_g[:, j0:j0 + K[i]]
-        f, fd = -p / ms.Bxi[:, None], -pd / ms.Bxi[:, None]
-        dd = np.zeros_like(p)
-        if xi_end is None:                           # a static start: dxi = 0
-            dd[:, 0] = fd[:, 0]
-        else:                                        # xi carried across the switch
-            dxi0 = -(ms.C * xi_end + p[:, 0]) / ms.Bxi
-            dd[:, 0] = -(ms.C * dxi0 + pd[:, 0]) / ms.Bxi
-        for k, h in enumerate(np.diff(t)):
-            E, w0, w0d, w1, w1d = etd_curvature_weights(ms.lam, float(h)).T
-            dd[:, k + 1] = (E * dd[:, k] + w0 * f[:, k] + w0d * fd[:, k] + w1 * f[:, k + 1]
-                            + w1d * fd[:, k + 1])
-        dxi = -(ms.Bxi * dd[:, -1] + pd[:, -1]) / ms.C
-        xi_end = -(ms.Bxi * dxi + p[:, -1]) / ms.C
-        out.append(np.vstack([dd, np.asarray(P, float)[:, ms.mot].T, pd]))
+    if S is None:                                # clamped at the first and last points
+        for j in (0, Kg - 1):
+            put(nA * j, j, 1.0)
+    else:                                        # the closing switch, at knot 0
+        t, p, t0, p0 = times[-1], pA[-1], times[0], pA[0]
+        g0, g1 = t[-1] - t[-2], t0[1] - t0[0]
+        eq = 0
+        for r in range(nA):                      # (S pd_last[-2]) / g0
+            for c in range(nA):
+                if S[r, c] != 0.0:
+                    rows.append(eq + r), cols.append(nA * (Kg - 2) + c)
+                    vals.append(S[r, c] / g0)
+        put(eq, 0, 2 * (1 / g0 + 1 / g1))
+        put(eq, 1, 1 / g1)
+        rhs[0:nA] = 3 * ((p0[:, 0] - S @ p[:, -2]) / g0 ** 2 + (p0[:, 1] - p0[:, 0]) / g1 ** 2)
+    A = sps.csr_matrix((vals, (rows, cols)), shape=(nA * nk, nA * nk))
+    x = np.atleast_1d(spsolve(A.tocsc(), rhs)) if nk > 1 else np.zeros(nA * nk)
+    pd_g = x.reshape(nk, nA).T
+    if S is not None:
+        pd_g = np.hstack([pd_g, S.T @ pd_g[:, :1]])
+    pds, j0 = [], 0
+    for i in range(len(times)):
+        pds.append(pd_g[:, j0:j0 + K[i]])
         j0 += K[i] - 1
-    return out
 
+    def run(xi0):
+        """ddxi of every phase from the deflection ``xi0`` at the start (None: static)."""
+        dds, xi = [], xi0
+        for ms, t, p, pd in zip(sides, times, pA, pds):
+            f, fd = -p / ms.Bxi[:, None], -pd / ms.Bxi[:, None]
+            dd = np.zeros_like(p)
+            if xi is None:                       # a static start: dxi = 0
+                dd[:, 0] = fd[:, 0]
+            else:                                # xi carried across the switch
+                dxi0 = -(ms.C * xi + p[:, 0]) / ms.Bxi
+                dd[:, 0] = -(ms.C * dxi0 + pd[:, 0]) / ms.Bxi
+            for k, h in enumerate(np.diff(t)):
+                E, w0, w0d, w1, w1d = etd_curvature_weights(ms.lam, float(h)).T
+                dd[:, k + 1] = (E * dd[:, k] + w0 * f[:, k] + w0d * fd[:, k]
+                                + w1 * f[:, k + 1] + w1d * fd[:, k + 1])
+            dxi = -(ms.Bxi * dd[:, -1] + pd[:, -1]) / ms.C
+            xi = -(ms.Bxi * dxi + p[:, -1]) / ms.C
+            dds.append(dd)
+        return dds, xi
+
+    if S is None:
+        dds, _ = run(None)
+    else:                                        # xi_0 = S xi_end, xi_end affine in xi_0
+        r0 = run(np.zeros(nA))[1]
+        Phi = np.column_stack([run(e)[1] - r0 for e in np.eye(nA)])
+        xi0 = np.linalg.solve(np.eye(nA) - S @ Phi, S @ r0)
+        dds, _ = run(xi0)
+    return [np.vstack([dd, np.asarray(P, float)[:, ms.mot].T, pd])
+            for dd, ms, P, pd in zip(dds, sides, loads, pds)]

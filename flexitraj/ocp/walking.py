@@ -190,8 +190,9 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         collocs.append(c)
         ocps.append(ocp)
         guesses.append(guess)
+    S = (relabel_matrix(st.base.joint_names, w.pairs, flip) if w.periodic else None)
     if elastic:
-        _chain_motor_side(ocps, collocs, guesses)
+        _chain_motor_side(ocps, collocs, guesses, relabel=S)
     say(f"{label}NLP: {len(phases)} phases, {sum(c.N for c in collocs)} intervals; "
         "transcribing and compiling (once per robot structure, then cached on disk)")
     nlps = []
@@ -200,7 +201,6 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
         scale["e"] = g["e_scale"]
         nlps.append(ocp.transcribe(c, verbose=verbose, scale=scale))
     names = [f"phase {k} ({ph.kind} support, {ph.stance})" for k, ph in enumerate(phases)]
-    S = (relabel_matrix(st.base.joint_names, w.pairs, flip) if w.periodic else None)
     links = walk_links(phased_layout(nlps, names), phases, ocps, collocs, n=st.base.n,
                        relabel=S, motor_side=elastic, torque_scale=task.torque_limit)
     nlp = stack(nlps, names=names, links=links)
@@ -460,17 +460,20 @@ def _phase_guess(ocp, c, model, ph, path, k, warm) -> dict:
             "P": P}
 
 
-def _chain_motor_side(ocps, collocs, guesses) -> None:
+def _chain_motor_side(ocps, collocs, guesses, relabel=None) -> None:
     """The phases' motor-side guesses made one across the switches
-    (:func:`~flexitraj.ocp.motor_rows.chain_guess`), in place, with their scales: the
-    warm start of an elastic walk from a rigid one then meets every row
-    (:func:`~flexitraj.ocp.nlp.warm_start_options`). A periodic gait's closing switch
-    is left as each phase's guess has it."""
+    (:func:`~flexitraj.ocp.motor_rows.chain_guess`; a periodic gait's closing switch
+    through ``relabel``, n × n), in place, with their scales: the warm start of an
+    elastic walk from a rigid one then meets every row
+    (:func:`~flexitraj.ocp.nlp.warm_start_options`)."""
     sides = [o.motor_side for o in ocps]
     if any(ms is None for ms in sides) or sides[0].nA == 0 or any(
             not np.array_equal(ms.ae, sides[0].ae) for ms in sides):
         return
-    chained = chain_guess(sides, [c.t for c in collocs], [g["P"] for g in guesses])
+    ae = sides[0].ae
+    closing = None if relabel is None else np.asarray(relabel, float)[np.ix_(ae, ae)]
+    chained = chain_guess(sides, [c.t for c in collocs], [g["P"] for g in guesses],
+                          closing=closing)
     for ms, g, e_ms in zip(sides, guesses, chained):
         g["e"][ms.offset:ms.offset + ms.size] = e_ms
         dd, _, pd = ms.split(g["e"])

@@ -379,3 +379,38 @@ def test_chained_guess_meets_the_switch_rows_and_eq15():
                         atol=1e-15, max_step=5e-4)
         xi = np.concatenate([xs[0][0][j], xs[1][0][j, 1:]])
         np.testing.assert_allclose(xi, sol.y[0], rtol=0, atol=1e-7 * np.abs(sol.y[0]).max())
+
+
+def test_chained_guess_closes_a_periodic_gait():
+    """With ``closing`` (a periodic gait's relabelling of the AE joints, here a signed
+    permutation): the load rate and the deflection at the start are the relabelled
+    ones at the end, and the closing switch's spline row (``walk_links``'s, the last
+    phase's end joined to the first one's start) holds, with a load that jumps there."""
+    from flexitraj.ocp.motor_rows import MotorSide, chain_guess
+    sides = [MotorSide(_Model3()), MotorSide(_Model3())]
+    times = [np.concatenate([[0.0], np.cumsum(np.linspace(0.006, 0.012, 12))]),
+             np.concatenate([[0.0], np.cumsum(np.full(8, 0.01))])]
+    S = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+    rng = np.random.default_rng(3)
+    loads = [np.column_stack([20 * np.sin(7 * t + k) + rng.normal(0, 0.1, t.size)
+                              for k in range(4)]) for t in times]
+    E = chain_guess(sides, times, loads, closing=S)
+    (dd0, _, pd0), (dd1, _, pd1) = (ms.split(e) for ms, e in zip(sides, E))
+    pA = [P[:, :3].T for P in loads]
+    np.testing.assert_allclose(pd0[:, 0], S @ pd1[:, -1], atol=1e-9)
+    np.testing.assert_allclose(pd0[:, -1], pd1[:, 0], atol=1e-9)
+    xs = [ms.deflections(e)[0] for ms, e in zip(sides, E)]
+    np.testing.assert_allclose(xs[0][:, 0], S @ xs[1][:, -1], rtol=0,
+                               atol=1e-10 * np.abs(xs[1]).max())
+    np.testing.assert_allclose(xs[0][:, -1], xs[1][:, 0], rtol=0,
+                               atol=1e-10 * np.abs(xs[1]).max())
+    g0, g1 = np.diff(times[1])[-1], np.diff(times[0])[0]
+    row = (S @ pd1[:, -2] / g0 + 2 * pd0[:, 0] * (1 / g0 + 1 / g1) + pd0[:, 1] / g1
+           - 3 * ((pA[0][:, 0] - S @ pA[1][:, -2]) / g0 ** 2
+                  + (pA[0][:, 1] - pA[0][:, 0]) / g1 ** 2))
+    assert np.abs(row).max() < 1e-9 * np.abs(pA[0]).max() / g1 ** 2
+    for t, p, pd in ((times[0], pA[0], pd0), (times[1], pA[1], pd1)):
+        h0, h1 = np.diff(t)[:-1], np.diff(t)[1:]
+        r = (pd[:, :-2] / h0 + 2 * pd[:, 1:-1] * (1 / h0 + 1 / h1) + pd[:, 2:] / h1
+             - 3 * ((p[:, 1:-1] - p[:, :-2]) / h0 ** 2 + (p[:, 2:] - p[:, 1:-1]) / h1 ** 2))
+        assert np.abs(r).max() < 1e-9 * np.abs(p).max() / h0.min() ** 2
