@@ -310,9 +310,11 @@ class MotorSide:
 
 def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
     """Motor-side guesses of consecutive phases (a walk's) that meet the rows joining
-    them (:func:`~flexitraj.ocp.tasks.walk.walk_links`): one C² spline of the load
-    through every phase and ``ddxi`` by the exact steps across the switches, the
-    deflection continuous there.
+    them (:func:`~flexitraj.ocp.tasks.walk.walk_links`) and each phase's own
+    (:meth:`MotorSide.linear_rows`): one C² spline of the load through every phase and
+    ``ddxi`` by the exact steps across the switches, the deflection continuous there.
+    Not met: the rest row at the walk's end where it is kept (:meth:`MotorSide.resolved_rest`;
+    no shipped walk's grid keeps it), as :meth:`MotorSide.guess` does not.
 
     At a switch the load may jump (the tree's root changes): the spline's row at the
     switch reads the next phase's load there, the row before it the ending phase's,

@@ -383,14 +383,14 @@ def test_chained_guess_meets_the_switch_rows_and_eq15():
 
 def test_chained_guess_closes_a_periodic_gait():
     """With ``closing`` (a periodic gait's relabelling of the AE joints, here a signed
-    permutation): the load rate and the deflection at the start are the relabelled
+    3-cycle, not its own inverse): the load rate and the deflection at the start are the relabelled
     ones at the end, and the closing switch's spline row (``walk_links``'s, the last
     phase's end joined to the first one's start) holds, with a load that jumps there."""
     from flexitraj.ocp.motor_rows import MotorSide, chain_guess
     sides = [MotorSide(_Model3()), MotorSide(_Model3())]
     times = [np.concatenate([[0.0], np.cumsum(np.linspace(0.006, 0.012, 12))]),
              np.concatenate([[0.0], np.cumsum(np.full(8, 0.01))])]
-    S = np.array([[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0]])
+    S = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])   # S != S^T
     rng = np.random.default_rng(3)
     loads = [np.column_stack([20 * np.sin(7 * t + k) + rng.normal(0, 0.1, t.size)
                               for k in range(4)]) for t in times]

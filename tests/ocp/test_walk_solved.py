@@ -274,3 +274,27 @@ def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch)
     assert viol <= FEASIBLE_START_TOL, (viol, worst)
     assert any("phase switch: AE" in nm for nm in nlp.gnames)
     assert warm_start_options(nlp, z) == FEASIBLE_START_OPTIONS
+
+
+def test_elastic_periodic_gait_starts_feasible(monkeypatch):
+    """The same on the periodic gait: the closing switch (its end joined to its
+    relabelled start) is met by the chained guess too (``chain_guess(closing=...)``)."""
+    import flexitraj.ocp.walking as walking
+    from flexitraj.ocp.nlp import FEASIBLE_START_TOL
+    problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                              overrides=["transcription.intervals=8"])
+    rigid = synthesize_walk(problem, reference="rigid")
+    seen = {}
+
+    class Stop(Exception):
+        pass
+
+    def capture(nlp, *, guess, **kw):
+        seen["nlp"], seen["guess"] = nlp, guess
+        raise Stop
+
+    monkeypatch.setattr(walking, "solve_nlp", capture)
+    with pytest.raises(Stop):
+        synthesize_walk(problem, reference="elastic", warm_start=rigid)
+    viol, worst = seen["nlp"].violation(seen["guess"])
+    assert viol <= FEASIBLE_START_TOL, (viol, worst)
