@@ -37,8 +37,6 @@ from flexitraj.ocp.stagewise import transcribe_stagewise
 from flexitraj.ocp.transcription import Collocation, graded_knots, rest_blend
 
 
-
-
 def _embed(values: np.ndarray, src: ElasticModel, dst: ElasticModel, fill: np.ndarray) -> np.ndarray:
     """Rows of ``values`` (over ``src.joint_names``) placed into ``dst``'s joint order;
     joints absent from ``src`` take ``fill`` (dst order)."""
