@@ -249,41 +249,11 @@ def test_periodic_pairs_must_be_alike():
     assert "l_knee" in flip and "r_knee" in flip
 
 
-def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch):
-    """The elastic walk's start from the rigid walk (its motion, and the motor side
-    chained across the switches, ``motor_rows.chain_guess``) meets every row of the
-    elastic NLP, the switch rows included, so it gets the feasible-start options."""
+
+def _elastic_start(problem, rigid, monkeypatch):
+    """The elastic walk's NLP and its start from the ``rigid`` walk (the solve itself
+    is stopped before it begins)."""
     import flexitraj.ocp.walking as walking
-    from flexitraj.ocp.nlp import (FEASIBLE_START_OPTIONS, FEASIBLE_START_TOL,
-                                   warm_start_options)
-    problem, refs = two_steps
-    seen = {}
-
-    class Stop(Exception):
-        pass
-
-    def capture(nlp, *, guess, **kw):
-        seen["nlp"], seen["guess"] = nlp, guess
-        raise Stop
-
-    monkeypatch.setattr(walking, "solve_nlp", capture)
-    with pytest.raises(Stop):
-        synthesize_walk(problem, reference="elastic", warm_start=refs["rigid"])
-    nlp, z = seen["nlp"], seen["guess"]
-    viol, worst = nlp.violation(z)
-    assert viol <= FEASIBLE_START_TOL, (viol, worst)
-    assert any("phase switch: AE" in nm for nm in nlp.gnames)
-    assert warm_start_options(nlp, z) == FEASIBLE_START_OPTIONS
-
-
-def test_elastic_periodic_gait_starts_feasible(monkeypatch):
-    """The same on the periodic gait: the closing switch (its end joined to its
-    relabelled start) is met by the chained guess too (``chain_guess(closing=...)``)."""
-    import flexitraj.ocp.walking as walking
-    from flexitraj.ocp.nlp import FEASIBLE_START_TOL
-    problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
-                              overrides=["transcription.intervals=8"])
-    rigid = synthesize_walk(problem, reference="rigid")
     seen = {}
 
     class Stop(Exception):
@@ -296,5 +266,30 @@ def test_elastic_periodic_gait_starts_feasible(monkeypatch):
     monkeypatch.setattr(walking, "solve_nlp", capture)
     with pytest.raises(Stop):
         synthesize_walk(problem, reference="elastic", warm_start=rigid)
-    viol, worst = seen["nlp"].violation(seen["guess"])
+    return seen["nlp"], seen["guess"]
+
+
+def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch):
+    """The elastic walk's start from the rigid walk (its motion, and the motor side
+    chained across the switches, ``motor_rows.chain_guess``) meets every row of the
+    elastic NLP, the switch rows included, so it gets the feasible-start options."""
+    from flexitraj.ocp.nlp import (FEASIBLE_START_OPTIONS, FEASIBLE_START_TOL,
+                                   warm_start_options)
+    problem, refs = two_steps
+    nlp, z = _elastic_start(problem, refs["rigid"], monkeypatch)
+    viol, worst = nlp.violation(z)
+    assert viol <= FEASIBLE_START_TOL, (viol, worst)
+    assert any("phase switch: AE" in nm for nm in nlp.gnames)
+    assert warm_start_options(nlp, z) == FEASIBLE_START_OPTIONS
+
+
+def test_elastic_periodic_gait_starts_feasible(monkeypatch):
+    """The same on the periodic gait: the closing switch (its end joined to its
+    relabelled start) is met by the chained guess too (``chain_guess(closing=...)``)."""
+    from flexitraj.ocp.nlp import FEASIBLE_START_TOL
+    problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
+                              overrides=["transcription.intervals=8"])
+    rigid = synthesize_walk(problem, reference="rigid")
+    nlp, z = _elastic_start(problem, rigid, monkeypatch)
+    viol, worst = nlp.violation(z)
     assert viol <= FEASIBLE_START_TOL, (viol, worst)
