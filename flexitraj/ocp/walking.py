@@ -209,8 +209,10 @@ def synthesize_walk(problem: Problem, *, reference: str = "rigid", intervals: in
     build = time.perf_counter() - t0
     say(f"{label}IPOPT: {nlp.size} variables, {int(nlp.g.shape[0])} constraints "
         f"(ready in {build:.1f} s, compile {nlp.compile_time:.1f} s)")
-    options = dict(WALK_OPTIONS, **(warm_start_options(nlp, z0) if warm_start is not None
-                                    else {}), **(solver_options or {}))
+    # the caller's options over the warm start's over the walk's (one dict: the same key
+    # may come from more than one)
+    options = {**WALK_OPTIONS, **(warm_start_options(nlp, z0) if warm_start is not None
+                                  else {}), **(solver_options or {})}
     res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
                     label=label)
     parts = nlp.layout.split(res.z)

@@ -250,23 +250,24 @@ def test_periodic_pairs_must_be_alike():
 
 
 
-def _elastic_start(problem, rigid, monkeypatch):
-    """The elastic walk's NLP and its start from the ``rigid`` walk (the solve itself
-    is stopped before it begins)."""
+def _elastic_start(problem, rigid, monkeypatch, solver_options=None):
+    """The elastic walk's NLP, its start from the ``rigid`` walk and the solver's
+    options (the solve itself is stopped before it begins)."""
     import flexitraj.ocp.walking as walking
     seen = {}
 
     class Stop(Exception):
         pass
 
-    def capture(nlp, *, guess, **kw):
-        seen["nlp"], seen["guess"] = nlp, guess
+    def capture(nlp, *, guess, options, **kw):
+        seen["nlp"], seen["guess"], seen["options"] = nlp, guess, options
         raise Stop
 
     monkeypatch.setattr(walking, "solve_nlp", capture)
     with pytest.raises(Stop):
-        synthesize_walk(problem, reference="elastic", warm_start=rigid)
-    return seen["nlp"], seen["guess"]
+        synthesize_walk(problem, reference="elastic", warm_start=rigid,
+                        solver_options=solver_options)
+    return seen["nlp"], seen["guess"], seen["options"]
 
 
 def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch):
@@ -276,11 +277,16 @@ def test_elastic_walk_starts_feasible_from_the_rigid_one(two_steps, monkeypatch)
     from flexitraj.ocp.nlp import (FEASIBLE_START_OPTIONS, FEASIBLE_START_TOL,
                                    warm_start_options)
     problem, refs = two_steps
-    nlp, z = _elastic_start(problem, refs["rigid"], monkeypatch)
+    nlp, z, opts = _elastic_start(problem, refs["rigid"], monkeypatch)
     viol, worst = nlp.violation(z)
     assert viol <= FEASIBLE_START_TOL, (viol, worst)
     assert any("phase switch: AE" in nm for nm in nlp.gnames)
     assert warm_start_options(nlp, z) == FEASIBLE_START_OPTIONS
+    assert opts["ipopt.mu_init"] == FEASIBLE_START_OPTIONS["ipopt.mu_init"]
+    # the caller's options over the warm start's (the same key from both)
+    _, _, opts = _elastic_start(problem, refs["rigid"], monkeypatch,
+                                solver_options={"ipopt.mu_init": 1e-5})
+    assert opts["ipopt.mu_init"] == 1e-5 and opts["ipopt.acceptable_iter"] == 10
 
 
 def test_elastic_periodic_gait_starts_feasible(monkeypatch):
@@ -290,6 +296,6 @@ def test_elastic_periodic_gait_starts_feasible(monkeypatch):
     problem = ft.load_problem(PROBLEMS / "walk13_periodic.toml",
                               overrides=["transcription.intervals=8"])
     rigid = synthesize_walk(problem, reference="rigid")
-    nlp, z = _elastic_start(problem, rigid, monkeypatch)
+    nlp, z, _ = _elastic_start(problem, rigid, monkeypatch)
     viol, worst = nlp.violation(z)
     assert viol <= FEASIBLE_START_TOL, (viol, worst)
