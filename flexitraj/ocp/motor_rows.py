@@ -298,14 +298,34 @@ class MotorSide:
         t = np.asarray(t, float)
         pA = P[:, self.ae].T
         pd = self.spline_slopes(t, pA)
+        return np.vstack([self.steps(t, pA, pd), P[:, self.mot].T, pd])
+
+    def steps(self, t, pA, pd, xi0=None) -> np.ndarray:
+        """``ddxi`` (nA × K) at the points ``t`` (K,) by the exact steps the NLP's rows
+        take, for the AE loads ``pA`` [N m] and their rates ``pd`` [N m/s] (each
+        nA × K), from the deflection ``xi0`` (nA,) [rad] at ``t[0]`` (``None``: the
+        static start, ``dxi = 0``)."""
         f, fd = -pA / self.Bxi[:, None], -pd / self.Bxi[:, None]
-        dd = np.zeros_like(pA)
-        dd[:, 0] = fd[:, 0]
+        dd = np.zeros_like(pA, dtype=float)
+        if xi0 is None:
+            dd[:, 0] = fd[:, 0]
+        else:                           # MotorSide.deflections read backwards
+            dxi0 = -(self.C * xi0 + pA[:, 0]) / self.Bxi
+            dd[:, 0] = -(self.C * dxi0 + pd[:, 0]) / self.Bxi
         for i, h in enumerate(np.diff(t)):
             E, w0, w0d, w1, w1d = etd_curvature_weights(self.lam, float(h)).T
             dd[:, i + 1] = (E * dd[:, i] + w0 * f[:, i] + w0d * fd[:, i] + w1 * f[:, i + 1]
                             + w1d * fd[:, i + 1])
-        return np.vstack([dd, P[:, self.mot].T, pd])
+        return dd
+
+    def scales(self, E) -> np.ndarray:
+        """Scales (size,) of the motor side's variables from their guess ``e`` (rows from
+        :attr:`offset`): ``ddxi`` at least 1e-6 rad/s², ``p`` 1 N m, ``pd`` 10 N m/s;
+        sets :attr:`pd_scale` (the end rows of ``pd``) to the last."""
+        dd, p, pd = self.split(E)
+        self.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
+        return np.concatenate([np.maximum(np.abs(dd).max(axis=1), 1e-6),
+                               np.maximum(np.abs(p).max(axis=1), 1.0), self.pd_scale])
 
 
 def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
@@ -409,20 +429,11 @@ def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
         j0 += K[i] - 1
 
     def run(xi0):
-        """ddxi of every phase from the deflection ``xi0`` at the start (None: static)."""
+        """ddxi of every phase from the deflection ``xi0`` at the start (None: static),
+        ``xi`` carried across each switch; and ``xi`` at the end."""
         dds, xi = [], xi0
         for ms, t, p, pd in zip(sides, times, pA, pds):
-            f, fd = -p / ms.Bxi[:, None], -pd / ms.Bxi[:, None]
-            dd = np.zeros_like(p)
-            if xi is None:                       # a static start: dxi = 0
-                dd[:, 0] = fd[:, 0]
-            else:                                # xi carried across the switch
-                dxi0 = -(ms.C * xi + p[:, 0]) / ms.Bxi
-                dd[:, 0] = -(ms.C * dxi0 + pd[:, 0]) / ms.Bxi
-            for k, h in enumerate(np.diff(t)):
-                E, w0, w0d, w1, w1d = etd_curvature_weights(ms.lam, float(h)).T
-                dd[:, k + 1] = (E * dd[:, k] + w0 * f[:, k] + w0d * fd[:, k]
-                                + w1 * f[:, k + 1] + w1d * fd[:, k + 1])
+            dd = ms.steps(t, p, pd, xi)
             dxi = -(ms.Bxi * dd[:, -1] + pd[:, -1]) / ms.C
             xi = -(ms.Bxi * dxi + p[:, -1]) / ms.C
             dds.append(dd)

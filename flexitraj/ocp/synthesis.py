@@ -304,11 +304,8 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
     ms = ocp.motor_side
     if ms is not None:
         e_ms = ms.guess(colloc.t, P)
-        dd, p, pd = ms.split(np.vstack([zmp, e_ms]))
-        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
         e_guess.append(e_ms)
-        e_scale += [np.maximum(np.abs(dd).max(axis=1), 1e-6),
-                    np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+        e_scale.append(ms.scales(np.vstack([zmp, e_ms])))
     if aware:                   # the platform's base input: fixed by its bounds
         e_guess.append(b_pts[0].T)
         e_scale.append(np.ones(12))

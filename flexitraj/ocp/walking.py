@@ -453,11 +453,8 @@ def _phase_guess(ocp, c, model, ph, path, k, warm) -> dict:
     ms = ocp.motor_side
     if ms is not None:
         e_ms = ms.guess(c.t, P)
-        dd, p, pd = ms.split(np.vstack([np.zeros((ms.offset, c.n_points)), e_ms]))
-        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
         e.append(e_ms)
-        e_scale += [np.maximum(np.abs(dd).max(axis=1), 1e-6),
-                    np.maximum(np.abs(p).max(axis=1), 1.0), ms.pd_scale]
+        e_scale.append(ms.scales(np.vstack([np.zeros((ms.offset, c.n_points)), e_ms])))
     return {"q": q, "v": v, "a": a, "e": np.vstack(e), "e_scale": np.concatenate(e_scale),
             "P": P}
 
@@ -478,12 +475,7 @@ def _chain_motor_side(ocps, collocs, guesses, relabel=None) -> None:
                           closing=closing)
     for ms, g, e_ms in zip(sides, guesses, chained):
         g["e"][ms.offset:ms.offset + ms.size] = e_ms
-        dd, _, pd = ms.split(g["e"])
-        ms.pd_scale = np.maximum(np.abs(pd).max(axis=1), 10.0)
-        n_rest = ms.size
-        sc = g["e_scale"]
-        sc[sc.size - n_rest:sc.size - n_rest + ms.nA] = np.maximum(np.abs(dd).max(axis=1), 1e-6)
-        sc[sc.size - ms.nA:] = ms.pd_scale
+        g["e_scale"][ms.offset:ms.offset + ms.size] = ms.scales(g["e"])
 
 
 __all__ = ["synthesize_walk", "SIDES"]

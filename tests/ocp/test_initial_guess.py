@@ -92,12 +92,16 @@ def test_rest_blend_rest_zero_jerk_and_via():
 
 
 def test_mid_swing_pose_static_and_lifted():
-    """The mid-swing posture: swing point midway and task.clearance up, centre of mass
-    over the static ZMP (the model's own kinematics)."""
+    """The mid-swing posture: swing point midway and task.clearance up (the model's
+    kinematics), and static over the ZMP target: the ground wrench of the posture at
+    rest by Pinocchio's RNEA (an independent model built from the joints) has its ZMP
+    there."""
+    import pinocchio_ref as pr
     from flexitraj.model.cache import cached_model
     from flexitraj.ocp.tasks.halfstep import default_guess, mid_swing_pose, static_pose
     p = ft.load_problem(PROBLEMS / "halfstep13.toml")
-    m = cached_model(p.robot.rigid())
+    rigid = p.robot.rigid()
+    m = cached_model(rigid)
     task = p.task
     A = static_pose(m, task, target=task.start, q_guess=default_guess(m))
     B = static_pose(m, task, target=task.end, q_guess=default_guess(m))
@@ -106,8 +110,12 @@ def test_mid_swing_pose_static_and_lifted():
     sw = pts[:, m.point_names.index(task.swing_point)]
     target = 0.5 * (np.asarray(task.start) + np.asarray(task.end)) + [0, 0, task.clearance]
     assert np.allclose(sw, target, atol=1e-8), (sw, target)
-    com = np.array(m.casadi["com"](M)).ravel()
-    assert np.allclose(com[:2], task.zmp_target, atol=1e-8)
+    ref = pr.build(rigid)
+    assert tuple(ref.joint_names) == tuple(m.joint_names)
+    z = np.zeros(m.n)
+    W = ref.ground_wrench(M, z, z)                     # (F, M about the ground origin)
+    zmp = np.array([-W[4], W[3]]) / W[2]
+    assert np.allclose(zmp, task.zmp_target, atol=1e-7), (zmp, task.zmp_target)
     assert np.abs(M - 0.5 * (A + B)).max() < 1.0   # near the ends' mean, not another branch
 
 
