@@ -699,12 +699,25 @@ N = 100 36-46 s (129 it, acceptable level only) -> 6.8 s (50 it, solved), N = 20
 explained: fewer rejected steps as well as cheaper factorizations.)"""
 
 
+START_OPTIONS = {"ipopt.bound_mult_init_method": "mu-based"}
+"""IPOPT options of a half step's solve from a guess (not a warm start on its grid,
+:func:`~flexitraj.ocp.synthesis.synthesize`): the bound multipliers start at
+``mu_init / slack`` instead of IPOPT's constant 1, multipliers consistent with the
+barrier. Measured on the shipped half steps (rigid, fine + coarse iterations, constant ->
+mu-based, docs/solvers.md): talos_halfstep 15 + 47 -> 21 + 28, halfstep13_elastic_floor
+59 + 46 -> 22 + 22, halfstep13_deck 31 + 44 -> 26 + 34; 369 -> 282 in sum over the
+seven; the optima the same to 1e-9. A walk keeps the constant: walk13's rigid walk takes
+66 iterations (81) mu-based, but to another local optimum (11.087 against 11.425)."""
+
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone",
                       "fatrop.mu_init": 1.0e-4}
 """Solver options of a warm-started solve (IPOPT's and FATROP's): a small barrier
 parameter and the monotone update keep IPOPT near the start (measured on
 halfstep13_soft, elastic from rigid: about 20 iterations instead of 74, as the adaptive
-strategy from mu = 0.1 first walks far away)."""
+strategy from mu = 0.1 first walks far away).
+Its bound multipliers start at IPOPT's constant 1, not :data:`START_OPTIONS`' values
+(from the rigid reference the elastic half steps take 87 iterations in sum so, 91
+mu-based)."""
 
 FEASIBLE_START_OPTIONS = {**WARM_START_OPTIONS, "ipopt.mu_init": 1.0e-8,
                           "ipopt.bound_push": 1.0e-6, "ipopt.bound_frac": 1.0e-6,

@@ -32,7 +32,7 @@ from flexitraj.errors import ProblemError, SolverError
 from flexitraj.reference.trajectory import Reference
 from flexitraj.ocp.tasks.halfstep import (default_guess, halfstep_ocp, mid_swing_pose,
                                           static_pose)
-from flexitraj.ocp.nlp import solve_nlp, warm_start_options
+from flexitraj.ocp.nlp import START_OPTIONS, solve_nlp, warm_start_options
 from flexitraj.ocp.stagewise import transcribe_stagewise
 from flexitraj.ocp.transcription import Collocation, graded_knots, rest_blend
 
@@ -118,6 +118,7 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         Options of the NLP solver, ``{"ipopt.<name>": value}`` or
         ``{"fatrop.<name>": value}`` (the other solver's are ignored), over flexitraj's
         own (:data:`~flexitraj.ocp.nlp.MUMPS_OPTIONS`,
+        :data:`~flexitraj.ocp.nlp.START_OPTIONS`,
         :func:`~flexitraj.ocp.nlp.warm_start_options`).
     progress : callable, optional
         ``progress(line)`` is called with a short line at each stage (the models, the
@@ -326,8 +327,10 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         f"{nlp.compile_time:.1f} s)")
     z0 = ocp.guess(colloc, guess["q"], guess["v"], guess["a"], guess.get("e"))
     # from a warm start on the same grid: a small barrier parameter, smaller still where
-    # the start meets every row (flexitraj.ocp.nlp.warm_start_options)
-    options = dict(warm_start_options(nlp, z0) if same_grid else {}, **(solver_options or {}))
+    # the start meets every row (flexitraj.ocp.nlp.warm_start_options); from a guess:
+    # mu-based bound multipliers (START_OPTIONS)
+    options = {**(warm_start_options(nlp, z0) if same_grid else START_OPTIONS),
+               **(solver_options or {})}
     res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
                     label=label, solver=solver)
     vals = res.values

@@ -153,3 +153,24 @@ def test_feasible_warm_start_same_optimum():
     t = np.linspace(0.0, r.duration, int(round(r.duration / 1e-3)) + 1)
     assert np.abs(fast.sample(t).q - slow.sample(t).q).max() < 1e-4
     assert np.abs(fast.sample(t).u - slow.sample(t).u).max() < 1e-3 * np.abs(slow.sample(t).u).max()
+
+
+def test_mu_based_bound_multipliers_same_optimum_fewer_iterations():
+    """A solve from the blend starts its bound multipliers at ``mu_init / slack``
+    (:data:`~flexitraj.ocp.nlp.START_OPTIONS`) instead of IPOPT's constant 1: on
+    halfstep13_elastic_floor's rigid half step on 12 intervals (its coarse solve) it
+    reaches the same optimum in fewer iterations (measured: 22 against 46)."""
+    from flexitraj.ocp.nlp import START_OPTIONS
+    assert START_OPTIONS["ipopt.bound_mult_init_method"] == "mu-based"
+    p = ft.load_problem(PROBLEMS / "halfstep13_elastic_floor.toml",
+                        overrides={"solver.initial_guess": "blend"})
+    mu = ft.synthesize(p, reference="rigid", intervals=12)
+    const = ft.synthesize(p, reference="rigid", intervals=12,
+                          solver_options={"ipopt.bound_mult_init_method": "constant"})
+    assert mu.success and const.success
+    assert mu.stats["iterations"] < const.stats["iterations"], (
+        mu.stats["iterations"], const.stats["iterations"])
+    jm, jc = mu.stats["objective"], const.stats["objective"]
+    assert abs(jm - jc) <= 1e-7 * jc, (jm, jc)
+    t = np.linspace(0.0, mu.duration, int(round(mu.duration / 1e-3)) + 1)
+    assert np.abs(mu.sample(t).q - const.sample(t).q).max() < 1e-4
