@@ -700,14 +700,16 @@ explained: fewer rejected steps as well as cheaper factorizations.)"""
 
 
 START_OPTIONS = {"ipopt.bound_mult_init_method": "mu-based"}
-"""IPOPT options of a half step's solve from a guess (not a warm start on its grid,
-:func:`~flexitraj.ocp.synthesis.synthesize`): the bound multipliers start at
-``mu_init / slack`` instead of IPOPT's constant 1, multipliers consistent with the
-barrier. Measured on the shipped half steps (rigid, fine + coarse iterations, constant ->
-mu-based, docs/solvers.md): talos_halfstep 15 + 47 -> 21 + 28, halfstep13_elastic_floor
-59 + 46 -> 22 + 22, halfstep13_deck 31 + 44 -> 26 + 34; 369 -> 282 in sum over the
-seven; the optima the same to 1e-9. A walk keeps the constant: walk13's rigid walk takes
-66 iterations (81) mu-based, but to another local optimum (11.087 against 11.425)."""
+"""IPOPT options of a half step's solve from the blend
+(:func:`~flexitraj.ocp.synthesis.synthesize`; not from a reference): the bound
+multipliers start at ``mu_init / slack`` instead of IPOPT's constant 1, multipliers
+consistent with the barrier. Measured on the shipped half steps (rigid, the coarse solves
+of the default guess, constant -> mu-based, docs/solvers.md): talos_halfstep 47 -> 28
+iterations, halfstep13_elastic_floor 46 -> 22, halfstep13_deck 44 -> 34; 369 -> 314 in
+sum with the fine solves; the optima the same to 1e-9. The fine solve from the coarse
+reference keeps the constant (mu-based: halfstep13 at N = 200 42 iterations, against 17),
+and so does a walk (walk13's rigid walk, mu-based: 66 iterations instead of 81, to another
+local optimum, 11.087 against 11.425)."""
 
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone",
                       "fatrop.mu_init": 1.0e-4}

@@ -327,10 +327,11 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         f"{nlp.compile_time:.1f} s)")
     z0 = ocp.guess(colloc, guess["q"], guess["v"], guess["a"], guess.get("e"))
     # from a warm start on the same grid: a small barrier parameter, smaller still where
-    # the start meets every row (flexitraj.ocp.nlp.warm_start_options); from a guess:
-    # mu-based bound multipliers (START_OPTIONS)
-    options = {**(warm_start_options(nlp, z0) if same_grid else START_OPTIONS),
-               **(solver_options or {})}
+    # the start meets every row (flexitraj.ocp.nlp.warm_start_options); from the blend:
+    # mu-based bound multipliers (START_OPTIONS); from another grid's reference: neither
+    own = (warm_start_options(nlp, z0) if same_grid
+           else START_OPTIONS if warm_start is None else {})
+    options = {**own, **(solver_options or {})}
     res = solve_nlp(nlp, guess=z0, verbose=verbose, max_iter=max_iter, options=options,
                     label=label, solver=solver)
     vals = res.values
