@@ -145,14 +145,21 @@ def test_feasible_warm_start_same_optimum():
     general = {**WARM_START_OPTIONS, "ipopt.bound_push": 1e-2, "ipopt.bound_frac": 1e-2,
                "ipopt.slack_bound_push": 1e-2, "ipopt.slack_bound_frac": 1e-2}
     slow = ft.synthesize(p, reference="elastic", warm_start=r, solver_options=general)
+    t = _fewer_iterations_same_optimum(fast, slow)
+    assert np.abs(fast.sample(t).u - slow.sample(t).u).max() < 1e-3 * np.abs(slow.sample(t).u).max()
+
+
+def _fewer_iterations_same_optimum(fast, slow):
+    """Both solved, ``fast`` in fewer iterations, the same objective (1e-7 relative) and
+    link motion (1e-4 rad on a 1 ms grid); returns that grid [s]."""
     assert fast.success and slow.success
     assert fast.stats["iterations"] < slow.stats["iterations"], (
         fast.stats["iterations"], slow.stats["iterations"])
     jf, js = fast.stats["objective"], slow.stats["objective"]
-    assert abs(jf - js) <= 1e-7 * js, (jf, js)
-    t = np.linspace(0.0, r.duration, int(round(r.duration / 1e-3)) + 1)
+    assert abs(jf - js) <= 1e-7 * abs(js), (jf, js)
+    t = np.linspace(0.0, slow.duration, int(round(slow.duration / 1e-3)) + 1)
     assert np.abs(fast.sample(t).q - slow.sample(t).q).max() < 1e-4
-    assert np.abs(fast.sample(t).u - slow.sample(t).u).max() < 1e-3 * np.abs(slow.sample(t).u).max()
+    return t
 
 
 def test_mu_based_bound_multipliers_same_optimum_fewer_iterations():
@@ -167,10 +174,4 @@ def test_mu_based_bound_multipliers_same_optimum_fewer_iterations():
     mu = ft.synthesize(p, reference="rigid", intervals=12)
     const = ft.synthesize(p, reference="rigid", intervals=12,
                           solver_options={"ipopt.bound_mult_init_method": "constant"})
-    assert mu.success and const.success
-    assert mu.stats["iterations"] < const.stats["iterations"], (
-        mu.stats["iterations"], const.stats["iterations"])
-    jm, jc = mu.stats["objective"], const.stats["objective"]
-    assert abs(jm - jc) <= 1e-7 * jc, (jm, jc)
-    t = np.linspace(0.0, mu.duration, int(round(mu.duration / 1e-3)) + 1)
-    assert np.abs(mu.sample(t).q - const.sample(t).q).max() < 1e-4
+    _fewer_iterations_same_optimum(mu, const)
