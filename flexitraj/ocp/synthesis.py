@@ -99,7 +99,9 @@ def synthesize(problem: Problem, *, reference: str = "rigid", intervals: int | N
         default), the same reference on :func:`coarse_intervals` intervals. On the
         same grid the solver starts with
         :func:`~flexitraj.ocp.nlp.warm_start_options` (a small barrier parameter, so
-        that it stays near the warm start; smaller where the start meets every row).
+        that it stays near the warm start; smaller where the start meets every row);
+        from the blend (no reference to start from) with
+        :data:`~flexitraj.ocp.nlp.START_OPTIONS` (mu-based bound multipliers).
     verbose : bool
         Print IPOPT's iteration lines and a summary.
     plant_model : ElasticModel, optional

@@ -3,8 +3,9 @@
 The coarse guess (the same reference on a quarter of the intervals first) reaches the
 blend's optimum -- same objective to IPOPT's tolerance, same motion on a 1 ms grid --
 in fewer fine-grid iterations, and records the coarse solve in the stats. Measured on
-halfstep13_rigid (N = 25): 21 iterations from the blend, 15 (+ 18 on 8 intervals) from
-the coarse guess.
+halfstep13_deck (N = 50): 41 iterations from the blend, 31 (+ 34 on 12 intervals) from
+the coarse guess. A solve from the blend starts IPOPT's bound multipliers mu-based
+(:data:`~flexitraj.ocp.nlp.START_OPTIONS`), a solve from a reference at IPOPT's constant.
 
 The blend itself (:func:`~flexitraj.ocp.transcription.rest_blend`) is at rest with zero
 jerk at both ends and passes through the static mid-swing posture
@@ -35,7 +36,7 @@ def test_coarse_intervals():
 def both():
     out = {}
     for guess in ("blend", "coarse"):
-        p = ft.load_problem(PROBLEMS / "halfstep13_rigid.toml",
+        p = ft.load_problem(PROBLEMS / "halfstep13_deck.toml",
                             overrides={"solver.initial_guess": guess})
         out[guess] = ft.synthesize(p, reference="rigid")
     return out
@@ -167,11 +168,33 @@ def test_mu_based_bound_multipliers_same_optimum_fewer_iterations():
     (:data:`~flexitraj.ocp.nlp.START_OPTIONS`) instead of IPOPT's constant 1: on
     halfstep13_elastic_floor's rigid half step on 12 intervals (its coarse solve) it
     reaches the same optimum in fewer iterations (measured: 22 against 46)."""
-    from flexitraj.ocp.nlp import START_OPTIONS
-    assert START_OPTIONS["ipopt.bound_mult_init_method"] == "mu-based"
     p = ft.load_problem(PROBLEMS / "halfstep13_elastic_floor.toml",
                         overrides={"solver.initial_guess": "blend"})
     mu = ft.synthesize(p, reference="rigid", intervals=12)
     const = ft.synthesize(p, reference="rigid", intervals=12,
                           solver_options={"ipopt.bound_mult_init_method": "constant"})
     _fewer_iterations_same_optimum(mu, const)
+
+
+def test_mu_based_start_only_from_the_blend(monkeypatch):
+    """The coarse solve (from the blend) is the only one started mu-based: the fine solve
+    from the coarse reference and the elastic warm start keep IPOPT's constant (mu-based,
+    halfstep13's fine solve at N = 200 took 42 iterations against 17)."""
+    import flexitraj.ocp.synthesis as synthesis
+    from flexitraj.ocp.nlp import START_OPTIONS
+    seen = []
+    solve = synthesis.solve_nlp
+
+    def spy(nlp, **kw):
+        seen.append((nlp.colloc.N, dict(kw.get("options") or {})))
+        return solve(nlp, **kw)
+
+    monkeypatch.setattr(synthesis, "solve_nlp", spy)
+    p = ft.load_problem(PROBLEMS / "halfstep13_compliant.toml")
+    ft.synthesize(p, reference="elastic")
+    key = "ipopt.bound_mult_init_method"
+    assert [N for N, _ in seen] == [coarse_intervals(25), 25, 25], seen
+    (_, coarse), (_, fine), (_, elastic) = seen
+    assert coarse[key] == START_OPTIONS[key] == "mu-based"
+    assert key not in fine and key not in elastic, (fine, elastic)
+    assert elastic["ipopt.mu_init"] <= 1e-4          # the warm start's own options
