@@ -708,8 +708,9 @@ of the default guess, constant -> mu-based, docs/solvers.md): talos_halfstep 47 
 iterations, halfstep13_elastic_floor 46 -> 22, halfstep13_deck 44 -> 34; 369 -> 314 in
 sum with the fine solves; the optima the same to 1e-9. The fine solve from the coarse
 reference keeps the constant (mu-based: halfstep13 at N = 200 42 iterations, against 17),
-and so does a walk (walk13's rigid walk, mu-based: 66 iterations instead of 81, to another
-local optimum, 11.087 against 11.425)."""
+and so does a walk (mu-based, walk13's rigid walk takes 66 iterations instead of 81, to
+another local optimum, 11.087 against 11.425; talos_walk's 107 instead of 97, to a higher
+one)."""
 
 WARM_START_OPTIONS = {"ipopt.mu_init": 1.0e-4, "ipopt.mu_strategy": "monotone",
                       "fatrop.mu_init": 1.0e-4}
