@@ -73,8 +73,9 @@ def ipopt_version() -> str:
 def halfstep_nlp(problem, kind: str, N: int):
     """The NLP ``synthesize`` builds for ``kind`` at N intervals from a cold start, with
     its initial guess (the quintic minimum-jerk blend between the static end postures:
-    the former guess) and the scales of that guess. (A warm-started ``synthesize`` takes its guess and scales from
-    the warm start; the elastic rows here only time the build.)"""
+    the former guess) and the scales of that guess. (A warm-started ``synthesize`` takes
+    its guess and scales from the warm start; the elastic rows here only time the
+    build.)"""
     task = problem.task
     robot = problem.robot
     m = build_model(robot.rigid() if kind == "rigid" else

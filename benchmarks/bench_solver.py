@@ -11,8 +11,8 @@ Part 1, per problem (every ``problems/*.toml`` with a half-step ``[task]`` by de
 ``[transcription] intervals`` (or ``--intervals``): ``synthesize`` the rigid reference
 from each initial guess (``[solver] initial_guess``: ``blend``, the rest blend
 of the static postures through the mid-swing one; ``coarse``, the same reference on a
-quarter of the intervals first), then the elastic one warm-started from it, with each solver. Per solve: wall
-time, iterations, time per iteration, and its split between
+quarter of the intervals first), then the elastic one warm-started from it, with each
+solver. Per solve: wall time, iterations, time per iteration, and its split between
 
 * the KKT solves (IPOPT: ``PDSystemSolverTotal`` of its timing statistics, which it
   writes to a temporary file; FATROP: its ``compute_sd_time``),

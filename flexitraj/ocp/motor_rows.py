@@ -375,16 +375,17 @@ def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
     rows, cols, vals = [], [], []
     rhs = np.zeros(nA * nk)
 
+    def block(eq, j, M):
+        """M @ pd[:, j] (M: nA × nA) in the rows ``eq`` (nA of them)."""
+        r, c = np.nonzero(M)
+        rows.extend(eq + r), cols.extend(nA * j + c), vals.extend(M[r, c])
+
     def put(eq, j, coef):
-        """coef * pd[:, j] in the rows ``eq`` (nA of them)."""
+        """coef * pd[:, j] in the rows ``eq``."""
         if S is not None and j == Kg - 1:       # pd_end = S^T pd_0
-            for r in range(nA):
-                for c in range(nA):
-                    if S[c, r] != 0.0:
-                        rows.append(eq + r), cols.append(c), vals.append(coef * S[c, r])
-            return
-        for r in range(nA):
-            rows.append(eq + r), cols.append(nA * j + r), vals.append(coef)
+            block(eq, 0, coef * S.T)
+        else:
+            block(eq, j, coef * np.eye(nA))
 
     def spline_row(j, pd_prev, h0, h1, p_prev, p_here, p_next):
         eq = nA * j
@@ -410,11 +411,7 @@ def chain_guess(sides: list, times: list, loads: list, *, closing=None) -> list:
         t, p, t0, p0 = times[-1], pA[-1], times[0], pA[0]
         g0, g1 = t[-1] - t[-2], t0[1] - t0[0]
         eq = 0
-        for r in range(nA):                      # (S pd_last[-2]) / g0
-            for c in range(nA):
-                if S[r, c] != 0.0:
-                    rows.append(eq + r), cols.append(nA * (Kg - 2) + c)
-                    vals.append(S[r, c] / g0)
+        block(eq, Kg - 2, S / g0)                # (S pd_last[-2]) / g0
         put(eq, 0, 2 * (1 / g0 + 1 / g1))
         put(eq, 1, 1 / g1)
         rhs[0:nA] = 3 * ((p0[:, 0] - S @ p[:, -2]) / g0 ** 2 + (p0[:, 1] - p0[:, 0]) / g1 ** 2)

@@ -67,9 +67,9 @@ def coarse_intervals(intervals: int) -> int:
     (``[solver] initial_guess = "coarse"``): a quarter of them, at least 8; a grid of
     fewer than twice that (N < 16) starts from the blend. The coarse solve itself starts
     from the blend (one level). Measured on
-    halfstep13 at N = 50: 19 IPOPT iterations (3.0 s) from the blend; 14 (1.8 s) from
-    the solution on 12 intervals (18 iterations, 0.6 s), the same optimum (with the
-    former quintic blend: 50, and 14 + 43)."""
+    halfstep13 at N = 50: 17 IPOPT iterations from the blend; 14 (1.6 s) from
+    the solution on 12 intervals (15 iterations, 0.4 s), the same optimum (with the
+    former quintic blend and IPOPT's constant bound multipliers: 50, and 14 + 43)."""
     return max(8, int(intervals) // 4)
 
 

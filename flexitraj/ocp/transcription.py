@@ -349,13 +349,8 @@ def minimum_jerk(colloc: "Collocation", q0, q1):
     q, v, a : ndarray, shape (n, n_points) [rad, rad/s, rad/s²]
     """
     q0, q1 = np.asarray(q0, float), np.asarray(q1, float)
-    T = colloc.T
-    s = colloc.t / T
-    b = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
-    db = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / T
-    ddb = (60 * s - 180 * s ** 2 + 120 * s ** 3) / T ** 2
-    d = (q1 - q0)[:, None]
-    return q0[:, None] + d * b, d * db, d * ddb
+    q, v, a = _curve(colloc, q1 - q0, np.polynomial.Polynomial([0, 0, 0, 10, -15, 6]))
+    return q + q0[:, None], v, a
 
 
 def rest_blend(colloc: "Collocation", q0, q1, *, via=None):

@@ -467,10 +467,11 @@ def mid_swing_pose(model: ElasticModel, task: Task, *, q_start: np.ndarray,
     ``task.clearance`` above them (the mid-swing clearance row), from the mean of the
     end postures ``q_start``, ``q_end`` (n,) [rad].
 
-    IPOPT's iterations on the coarse grid of the default guess (docs/solvers.md): on
-    talos_halfstep (N = 12) 76 from the quintic blend (its end jerk breaks the
-    static-end rows), 57 from the septic one straight from A to B, 47 through this
-    posture; on halfstep13 43, 45 and 18.
+    IPOPT's iterations on the coarse grid of the default guess (docs/solvers.md; IPOPT's
+    constant bound multipliers): on talos_halfstep (N = 12) 76 from the quintic blend
+    (its end jerk breaks the static-end rows), 57 from the septic one straight from A to
+    B, 47 through this posture (28 with :data:`~flexitraj.ocp.nlp.START_OPTIONS`); on
+    halfstep13 43, 45 and 18 (15).
 
     Raises
     ------
